@@ -1,0 +1,3 @@
+from gripmpc.cli import main
+
+raise SystemExit(main())
