@@ -1,0 +1,160 @@
+"""gripmpc: human-like grip-force control for robot-to-human handovers.
+
+Examples:
+    gripmpc data info ../handovers_dataset/dataset_pairwise          # what a data set holds
+    gripmpc data info recording.csv --json                           # the same, one JSON object
+    gripmpc data synth out/synth --pairs 13 --per-set 10 --seed 0    # Handovers@RPL-layout synthetic data
+    gripmpc train out/synth --out out/model                          # the paper's LSTM recipe
+    gripmpc evaluate out/model/forecaster.pt out/synth --json out/eval.json
+    gripmpc simulate --out out/sim --set "baton_mass: 1.8"            # a simulated robot-to-human handover
+
+Exit status: 0 on success, 1 when a run fails its own check (the baton was dropped), 2 on bad usage or input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def _add_data_options(parser: argparse.ArgumentParser) -> None:
+    """Options every command that reads a data set shares."""
+    parser.add_argument("data", type=Path, help="Handovers@RPL tree or zip, one handover folder, or a long-form CSV")
+    parser.add_argument("--settings", type=_int_list, default=[1],
+                        help="Handovers@RPL settings to read, e.g. 1,2 (default: 1, the 0.8 kg baton)")
+    parser.add_argument("--directions", choices=["both", "forward", "reverse"], default="both",
+                        help="handovers (participant 1 gives), handovers_reverse (participant 2 gives), or both")
+    parser.add_argument("--exclude", action="append", default=[], metavar="GLOB",
+                        help="skip folders or files whose path matches GLOB (repeatable)")
+    parser.add_argument("--strict", action="store_true", help="stop at the first unusable handover")
+
+
+def _load(args: argparse.Namespace):
+    from gripmpc.data import load_handovers
+
+    return load_handovers(args.data, settings=args.settings, directions=args.directions,
+                          exclude=args.exclude, strict=args.strict)
+
+
+def _data_info(args: argparse.Namespace) -> int:
+    report = _load(args)
+    summary = report.summary()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(report.format_summary())
+    return 0
+
+
+def _data_synth(args: argparse.Namespace) -> int:
+    from gripmpc.data import SynthConfig, write_synthetic
+
+    config = SynthConfig(pairs=args.pairs, per_set=args.per_set, settings=tuple(args.settings), seed=args.seed)
+    written = write_synthetic(args.out, config, zipped=args.zip, progress=not args.quiet)
+    print(f"wrote {written} handovers under {args.out}")
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    from gripmpc.models import TrainConfig, train
+
+    config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
+                         hidden_size=args.hidden_size, num_layers=args.num_layers, threads=args.threads,
+                         test_pairs=tuple(args.test_pairs) if args.test_pairs else None)
+    metrics = train(config, _load(args).handovers, args.out, progress=not args.quiet)
+    print(json.dumps(metrics, indent=2))
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from gripmpc.models import evaluate, format_evaluation
+
+    result = evaluate(args.model, _load(args).handovers, test_pairs=args.test_pairs, seed=args.seed)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+    print(format_evaluation(result))
+    return 0
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from gripmpc.systems.run import run_from_args
+
+    return run_from_args(scenario_file=args.scenario, overrides=args.set, out_dir=args.out, meshcat=args.meshcat)
+
+
+def add_simulate_options(parser: argparse.ArgumentParser) -> None:
+    """Options shared by ``gripmpc simulate`` and ``examples/handover_diagram.py``."""
+    parser.add_argument("--scenario", type=Path, help="HandoverScenario YAML file (default: built-in scenario)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one scenario field, e.g. --set baton_mass=1.8 (repeatable)")
+    parser.add_argument("--out", type=Path, default=Path("out/handover"), help="output folder")
+    parser.add_argument("--meshcat", action="store_true", help="also serve a live Meshcat view (opens a port)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gripmpc", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    data = commands.add_parser("data", help="inspect or generate handover data")
+    data_actions = data.add_subparsers(dest="action", required=True)
+    info = data_actions.add_parser("info", help="summarise a data set: pairs, handovers, skipped, rate")
+    _add_data_options(info)
+    info.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    info.set_defaults(run=_data_info)
+
+    synth = data_actions.add_parser("synth", help="write a synthetic data set in the Handovers@RPL layout")
+    synth.add_argument("out", type=Path, help="output folder (gets dataset_pairwise/...)")
+    synth.add_argument("--pairs", type=int, default=13, help="participant pairs (default 13)")
+    synth.add_argument("--per-set", type=int, default=10, help="handovers per set and direction (default 10)")
+    synth.add_argument("--settings", type=_int_list, default=[1, 2], help="settings to generate (default 1,2)")
+    synth.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    synth.add_argument("--zip", action="store_true", help="write zips, as the published data set does")
+    synth.add_argument("--quiet", action="store_true", help="no progress bar")
+    synth.set_defaults(run=_data_synth)
+
+    train = commands.add_parser("train", help="train the LSTM grip-force forecaster (the paper's recipe)")
+    _add_data_options(train)
+    train.add_argument("--out", type=Path, required=True, help="output folder for checkpoint, metrics, plots")
+    train.add_argument("--test-pairs", type=_int_list, help="held-out pairs (default: the two highest-numbered)")
+    train.add_argument("--epochs", type=int, default=100, help="epochs (default 100)")
+    train.add_argument("--batch-size", type=int, default=30, help="batch size (default 30)")
+    train.add_argument("--lr", type=float, default=5e-4, help="Adam learning rate (default 5e-4)")
+    train.add_argument("--hidden-size", type=int, default=40, help="LSTM hidden units (default 40)")
+    train.add_argument("--num-layers", type=int, default=2, help="LSTM layers (default 2)")
+    train.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    train.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.set_defaults(run=_train)
+
+    evaluate = commands.add_parser("evaluate", help="compare the LSTM with the loadshare and constant baselines")
+    evaluate.add_argument("model", type=Path, help="forecaster checkpoint (.pt)")
+    _add_data_options(evaluate)
+    evaluate.add_argument("--test-pairs", type=_int_list, help="held-out pairs (default: the checkpoint's)")
+    evaluate.add_argument("--seed", type=int, default=0, help="seed of the fixed evaluation windows (default 0)")
+    evaluate.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
+    evaluate.set_defaults(run=_evaluate)
+
+    simulate = commands.add_parser("simulate", help="simulate a robot-to-human handover in Drake")
+    add_simulate_options(simulate)
+    simulate.set_defaults(run=_simulate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except ValueError as e:  # our errors already say where and what
+        print(f"gripmpc: error: {e}", file=sys.stderr)
+        return 2
