@@ -36,8 +36,8 @@ class Handover:
         pair: participant pair number (Handovers@RPL ``PairN``; ``Pair13_part1`` and ``_part2`` are pair 13).
         source: where it came from (file or folder, plus the handover's name), for messages.
         t: (T,) time [s], uniform at 1/RATE_HZ, with t = 0 at the grip crossing (``t[zero_index] == 0``).
-        wrench: (T, 6) interaction wrench [N, N·m], order :data:`WRENCH_NAMES`, in the data set's
-            interaction frame (giver -> taker sense), as recorded: not tared.
+        wrench: (T, 6) interaction wrench [N, N·m], order :data:`WRENCH_NAMES`, in the interaction
+            frame I (see below), as recorded: not tared.
         grip_giver: (T,) giver's grip force [N].
         grip_taker: (T,) taker's grip force [N].
         zero_index: index of t = 0.
@@ -46,6 +46,16 @@ class Handover:
         setting: Handovers@RPL setting (1: 0.8 kg, 2: 1.8 kg, 3: 0.8 kg, giver's vision impaired); 0 if unknown.
         reverse: True for the data set's ``handovers_reverse_*`` (participant 2 gives).
     """
+
+    The interaction frame I is that of the data set's middle sensor, read in the giver -> taker sense (the
+    data set sign-transforms its ``handovers_reverse`` recordings to the same sense):
+        y: vertical, up. Tared f_y is the vertical load [N] the taker has taken over from the giver: about 0
+           in the giver-only hold, rising towards the baton's weight as the taker takes it.
+        z: horizontal, along the handover, from giver to taker. Tared f_z > 0 when the taker pulls the baton
+           away from the giver (or the giver pushes it back), < 0 when the two hands push together.
+        x: completes the right-handed frame (horizontal, across the handover).
+        Torques are about the sensor's centre, in I.
+    A robot reads the same quantities from its wrist force/torque sensor, rotated into I (gripmpc.systems).
 
     pair: int
     source: str
