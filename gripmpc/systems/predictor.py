@@ -1,0 +1,282 @@
+"""GripForcePredictor: the learned giver-grip forecast as a 120 Hz Drake system.
+
+The system streams the wrist wrench, mapped into the interaction frame and tare the forecaster was trained on
+(:mod:`gripmpc.systems.frames`, :func:`gripmpc.data.handover.giver_hold_tare`), through the forecaster's pure
+LSTM step (:meth:`gripmpc.models.forecaster.GripForecaster.step`, numpy, O(1) per tick), keeping the recurrent
+state, the tares and the trailing tare buffer as Drake discrete state: contexts clone, simulations replay.
+
+**When it arms.** The forecaster was trained on windows that start 260–1250 ms before the grip crossing and
+end 0–250 ms before it, tared on the giver-only hold. A deployed window therefore has to start a few hundred
+ms before the taker arrives, which is not known in advance. The predictor runs two *lanes* (two LSTM states, two
+tares) on a rolling basis: a lane *arms* (tare = :func:`giver_hold_tare` of the trailing 100 ms of wrist
+wrench, LSTM state reset, window starts at this sample) and re-arms whenever its window reaches
+``window_max`` s. Lane A first arms after ``arm_delay`` s of valid samples, lane B ``window_max / 2`` s later,
+so from then on the older lane's window is always ``[window_max / 2, window_max)`` long (0.5–1 s by default:
+inside the trained range), and its tare was taken at least ``window_max / 2`` s earlier, i.e. on the
+giver-only hold before the taker's first touch. When ``release`` first reads 1 the older lane becomes the
+*active* lane: it stops re-arming and keeps streaming; the other lane stops.
+
+**What it outputs.** Before release starts: ``hold_grip`` over the whole horizon. From the tick release
+starts: the active lane's forecast scaled to start from the robot's current hold grip. The scale
+``hold_grip / max(forecast[0], min_forecast_start)`` (clipped to ``[0, max_scale]``) is frozen at that tick,
+so the human-like profile keeps its shape and still falls to 0; the reference is clipped at >= 0. (Before
+release the robot tracks ``hold_grip``, so that is its current grip; the controller keeps the no-slip floor
+on top of any reference.) A release that arrives before any lane is armed arms lane A on the spot.
+
+**Faults.** A wrist wrench sample with a NaN/inf entry is skipped: no state changes at all (buffer, lanes,
+ages, release latch), so nothing non-finite ever reaches the LSTM or the output. Windows and delays count
+valid samples. A ``release`` input that is NaN reads as 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import logging
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S, giver_hold_tare
+from gripmpc.systems.frames import DEFAULT_R_IG, as_rotation, interaction_wrench
+
+log = logging.getLogger(__name__)
+
+# Indices into the "scalars" discrete-state group.
+_N_BUF = 0  # valid samples held in the tare buffer (<= buffer length)
+_N_VALID = 1  # valid wrist samples seen since the start
+_ARMED = (2, 3)  # lane A / lane B armed (0/1)
+_AGE = (4, 5)  # samples in each lane's window (since its last arming, this sample included)
+_RELEASED = 6  # release has started (latched, 0/1)
+_ACTIVE = 7  # the lane followed after release starts (0/1), -1 before
+_SCALE = 8  # frozen reference scale hold_grip / forecast[0] (0 before release)
+_WINDOW = 9  # window length [samples] of the active lane when release started
+_N_SCALARS = 10
+
+
+@dc.dataclass
+class PredictorConfig:
+    """Settings of :class:`GripForcePredictor` (builtins only, so a scenario can nest and YAML-load it)."""
+
+    checkpoint: str | None = None  # forecaster checkpoint file; None = the shipped default forecaster.pt
+    hold_grip: float = 20.0  # [N] grip reference before release starts (a human giver holds 18-20 N)
+    arm_delay: float = 0.25  # [s] of valid wrist samples before lane A first arms (tare + LSTM reset)
+    window_max: float = 1.0  # [s] a lane re-arms when its window reaches this (window at release: [w/2, w))
+    min_forecast_start: float = 1.0  # [N] floor on forecast[0] in the release scale hold_grip / forecast[0]
+    max_scale: float = 3.0  # upper bound on that scale (a forecast starting near 0 must not blow up)
+    R_IG: list[list[float]] = dc.field(default_factory=lambda: DEFAULT_R_IG.tolist())  # G -> I rotation
+
+
+def _validate(config: PredictorConfig) -> None:
+    def positive(name: str, value, *, allow_zero: bool = False) -> None:
+        ok = (
+            isinstance(value, int | float)
+            and math.isfinite(value)
+            and (value >= 0 if allow_zero else value > 0)
+        )
+        if not ok:
+            raise ValueError(
+                f"PredictorConfig.{name}: expected a finite number {'>=' if allow_zero else '>'} 0, "
+                f"got {value!r}"
+            )
+
+    positive("hold_grip", config.hold_grip, allow_zero=True)
+    positive("arm_delay", config.arm_delay, allow_zero=True)
+    positive("window_max", config.window_max)
+    positive("min_forecast_start", config.min_forecast_start)
+    positive("max_scale", config.max_scale)
+    if round(config.window_max * RATE_HZ) < 2:
+        raise ValueError(
+            f"PredictorConfig.window_max: {config.window_max} s is under two samples at {RATE_HZ} Hz"
+        )
+    as_rotation(config.R_IG, "PredictorConfig.R_IG")
+
+
+class GripForcePredictor(LeafSystem):
+    """Human-like grip-force reference from the wrist wrench, with the learned forecaster, at 120 Hz.
+
+    Ports (connect by name):
+        input ``wrench``: (6,) wrist wrench [fx, fy, fz, tx, ty, tz] [N, N·m] in the gripper frame G, about
+            G's origin (the wrench the gripper applies to the object; a static hold of mass m reads
+            (0, 0, m·g, 0, 0, 0)). NaN entries mark a dropped sample (skipped).
+        input ``release``: (1,) 1.0 once the taker's interaction is detected (e.g. :class:`ReleaseTrigger`);
+            >= 0.5 counts as set, NaN as 0. Latched inside.
+        output ``grip_force_reference``: (70,) giver grip reference [N] at this tick and the next 69 ticks
+            (1/120 s apart): ``hold_grip`` before release, the scaled forecast after. From state (no
+            direct feedthrough).
+        output ``forecast``: (70,) raw forecast [N] of the older (after release: the active) lane, unscaled;
+            zeros before any lane is armed. From state. For logging and plots.
+
+    State (discrete, all updated every 1/120 s, offset 0): group 0 the reference (70), 1 the forecast (70),
+    2 the LSTM states of lanes A and B (2 × state_size), 3 their tares in G (2 × 6), 4 the trailing tare
+    buffer of wrist wrench samples in G (n × 6, oldest first; n = 100 ms), 5 the scalars (counters, armed
+    flags, window ages, release latch, active lane, frozen scale). See the module docstring for the design.
+
+    Args:
+        config: settings (None = defaults, shipped checkpoint).
+        forecaster: an already loaded :class:`~gripmpc.models.forecaster.GripForecaster` to use instead of
+            loading ``config.checkpoint`` (its weights are read, never its streaming state).
+
+    Raises:
+        ValueError: on a bad config field (named), an unusable checkpoint (file named), or a forecaster whose
+            horizon or rate does not match 120 Hz.
+    """
+
+    def __init__(self, config: PredictorConfig | None = None, *, forecaster=None):
+        super().__init__()
+        self._config = config = dc.replace(config) if config is not None else PredictorConfig()
+        if not isinstance(config, PredictorConfig):
+            raise ValueError(f"config: expected a PredictorConfig, got {type(config).__name__}")
+        _validate(config)
+        if forecaster is None:
+            from gripmpc.models.forecaster import load_forecaster
+
+            forecaster = load_forecaster(config.checkpoint)
+        for attr in ("step", "initial_state", "state_size", "horizon", "rate_hz"):
+            if not hasattr(forecaster, attr):
+                raise ValueError(
+                    f"forecaster: {type(forecaster).__name__} has no {attr!r} (need a GripForecaster)"
+                )
+        if abs(float(forecaster.rate_hz) - RATE_HZ) > 1e-9:
+            raise ValueError(f"forecaster: rate {forecaster.rate_hz} Hz, the predictor runs at {RATE_HZ} Hz")
+        self._forecaster = forecaster  # weights: a plain attribute, not state
+        self._R_IG = as_rotation(config.R_IG, "PredictorConfig.R_IG")
+        self._horizon = H = int(forecaster.horizon)
+        self._state_size = int(forecaster.state_size)
+        self._n_tare = round(TARE_WINDOW_S * RATE_HZ)
+        self._arm_at = round(config.arm_delay * RATE_HZ)  # lane A first arms on valid sample number max(1, .)
+        self._window_n = round(config.window_max * RATE_HZ)
+        self._stagger = self._window_n // 2
+        self.period = 1.0 / RATE_HZ
+
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        self._release = self.DeclareVectorInputPort("release", 1)
+        self._reference = self.DeclareDiscreteState(np.full(H, config.hold_grip))
+        self._forecast = self.DeclareDiscreteState(np.zeros(H))
+        lstm0 = np.concatenate([forecaster.initial_state(), forecaster.initial_state()])
+        self._lstm = self.DeclareDiscreteState(lstm0)
+        self._tare = self.DeclareDiscreteState(np.zeros(12))
+        self._buffer = self.DeclareDiscreteState(np.zeros(self._n_tare * 6))
+        scalars = np.zeros(_N_SCALARS)
+        scalars[_ACTIVE] = -1.0
+        self._scalars = self.DeclareDiscreteState(scalars)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareStateOutputPort("grip_force_reference", self._reference)
+        self.DeclareStateOutputPort("forecast", self._forecast)
+
+    @property
+    def config(self) -> PredictorConfig:
+        """A copy of the settings in use."""
+        return dc.replace(self._config)
+
+    @property
+    def forecaster(self):
+        """The forecaster whose weights are used (its own streaming state is never touched)."""
+        return self._forecaster
+
+    @property
+    def horizon(self) -> int:
+        """Length of the reference [samples at 120 Hz]."""
+        return self._horizon
+
+    def scalars(self, context) -> dict:
+        """Readable view of the scalar state in ``context`` (counters, flags, lanes, scale)."""
+        s = context.get_discrete_state(self._scalars).get_value()
+        return dict(
+            n_valid=int(s[_N_VALID]),
+            armed=(bool(s[_ARMED[0]]), bool(s[_ARMED[1]])),
+            window=(int(s[_AGE[0]]), int(s[_AGE[1]])),
+            released=bool(s[_RELEASED]),
+            active_lane=int(s[_ACTIVE]),
+            scale=float(s[_SCALE]),
+            release_window=int(s[_WINDOW]),
+        )
+
+    def tare(self, context, lane: int) -> np.ndarray:
+        """(6,) the tare [N, N·m] in G that lane ``lane`` (0 = A, 1 = B) last armed with."""
+        return context.get_discrete_state(self._tare).get_value()[6 * lane : 6 * lane + 6].copy()
+
+    # -- the 120 Hz update --------------------------------------------------------------------------------
+    def _update(self, context, discrete_state) -> None:
+        w = np.asarray(self._wrench.Eval(context), dtype=float)
+        if not np.isfinite(w).all():
+            return  # dropped sample: hold every state (the event still "updates" to the same values)
+        release_in = float(self._release.Eval(context)[0])
+        release_now = release_in >= 0.5  # NaN >= 0.5 is False
+
+        s = context.get_discrete_state(self._scalars).get_value().copy()
+        lstm = context.get_discrete_state(self._lstm).get_value().copy()
+        tare = context.get_discrete_state(self._tare).get_value().copy()
+        buf = context.get_discrete_state(self._buffer).get_value().reshape(self._n_tare, 6).copy()
+        forecast = context.get_discrete_state(self._forecast).get_value().copy()
+
+        # trailing 100 ms tare buffer (oldest first)
+        buf[:-1] = buf[1:]
+        buf[-1] = w
+        s[_N_BUF] = min(s[_N_BUF] + 1, self._n_tare)
+        s[_N_VALID] += 1
+        n_valid = int(s[_N_VALID])
+        released = bool(s[_RELEASED])
+        nothing_armed = not (s[_ARMED[0]] or s[_ARMED[1]])
+
+        S = self._state_size
+        lane_forecast = [None, None]
+        for lane in (0, 1):
+            if released and lane != int(s[_ACTIVE]):
+                continue  # after release only the active lane streams
+            first_arm = self._arm_at + lane * self._stagger
+            arm = (
+                (not s[_ARMED[lane]] and n_valid >= max(1, first_arm))
+                or (not released and s[_ARMED[lane]] and s[_AGE[lane]] >= self._window_n)
+                or (lane == 0 and release_now and nothing_armed)
+            )
+            if arm:
+                n = int(s[_N_BUF])
+                tare[6 * lane : 6 * lane + 6] = giver_hold_tare(buf[self._n_tare - n :])
+                lstm[lane * S : (lane + 1) * S] = self._forecaster.initial_state()
+                s[_ARMED[lane]] = 1.0
+                s[_AGE[lane]] = 0.0
+            if not s[_ARMED[lane]]:
+                continue
+            x = interaction_wrench(w, tare[6 * lane : 6 * lane + 6], self._R_IG)  # tared, in I
+            new_state, f = self._forecaster.step(lstm[lane * S : (lane + 1) * S], x)
+            lstm[lane * S : (lane + 1) * S] = new_state
+            s[_AGE[lane]] += 1.0
+            lane_forecast[lane] = np.asarray(f, dtype=float)
+            if not (np.isfinite(new_state).all() and np.isfinite(f).all()):
+                log.warning("forecaster returned non-finite values; sample skipped")
+                return  # hold every state: never let a NaN into the state or the reference
+
+        if released:
+            lead = int(s[_ACTIVE])
+        else:
+            armed = [lane for lane in (0, 1) if s[_ARMED[lane]]]
+            lead = max(armed, key=lambda lane: s[_AGE[lane]]) if armed else -1
+        if lead >= 0:
+            forecast = lane_forecast[lead]
+
+        if release_now and not released and lead >= 0:
+            s[_RELEASED] = 1.0
+            s[_ACTIVE] = float(lead)
+            s[_WINDOW] = s[_AGE[lead]]
+            start = max(float(forecast[0]), self._config.min_forecast_start)
+            s[_SCALE] = min(max(self._config.hold_grip / start, 0.0), self._config.max_scale)
+            released = True
+            log.info(
+                "release starts: lane %s, window %d samples, scale %.3f", "AB"[lead], s[_WINDOW], s[_SCALE]
+            )
+
+        if released:
+            reference = np.maximum(s[_SCALE] * forecast, 0.0)
+        else:
+            reference = np.full(self._horizon, self._config.hold_grip)
+
+        discrete_state.get_mutable_vector(self._reference).SetFromVector(reference)
+        discrete_state.get_mutable_vector(self._forecast).SetFromVector(forecast)
+        discrete_state.get_mutable_vector(self._lstm).SetFromVector(lstm)
+        discrete_state.get_mutable_vector(self._tare).SetFromVector(tare)
+        discrete_state.get_mutable_vector(self._buffer).SetFromVector(buf.reshape(-1))
+        discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+
+
+__all__ = ["GripForcePredictor", "PredictorConfig"]
