@@ -1,0 +1,170 @@
+"""Forecaster checkpoints: one plain dict of builtins and tensors, written atomically, loaded without pickle
+code.
+
+Layout (``FORMAT``)::
+
+    {"format": "gripmpc-forecaster/1",
+     "config": dataclasses.asdict(ForecasterConfig),          # the architecture: rebuilt from here on load
+     "model": GripLSTM.state_dict(),                          # loaded strictly
+     "norm": {"mean": (6,), "std": (6,), "grip_mean": (), "grip_std": ()},   # float64 tensors
+     "train": {...}}                                          # metadata: test_pairs, data, command, ...
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import os
+import pickle
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from gripmpc.models.config import ForecasterConfig
+from gripmpc.models.lstm import GripLSTM
+from gripmpc.models.normalizer import Normalizer
+
+FORMAT = "gripmpc-forecaster/1"
+
+
+@dc.dataclass
+class Checkpoint:
+    """A loaded checkpoint.
+
+    Attributes:
+        model: the network, in eval mode.
+        norm: its normalisation.
+        train: training metadata (``test_pairs``, ``data``, ``command``, ...), plain types.
+        path: the file it came from.
+    """
+
+    model: GripLSTM
+    norm: Normalizer
+    train: dict[str, Any]
+    path: Path | None = None
+
+
+def save_checkpoint(
+    path: str | Path, model: GripLSTM, norm: Normalizer, train: dict[str, Any] | None = None
+) -> Path:
+    """Write ``model`` + ``norm`` + ``train`` metadata to ``path`` atomically (temp file in the same folder,
+    then rename), so a reader never sees a half-written checkpoint.
+
+    Args:
+        path: destination (.pt); its folder is created.
+        model: the trained network.
+        norm: the normalisation fitted on the training pairs.
+        train: metadata of plain types (str, int, float, bool, None, lists, dicts).
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = {
+        "format": FORMAT,
+        "config": dc.asdict(model.config),
+        "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "norm": {
+            "mean": torch.as_tensor(np.asarray(norm.mean, dtype=np.float64)),
+            "std": torch.as_tensor(np.asarray(norm.std, dtype=np.float64)),
+            "grip_mean": torch.tensor(float(norm.grip_mean), dtype=torch.float64),
+            "grip_std": torch.tensor(float(norm.grip_std), dtype=torch.float64),
+        },
+        "train": dict(train or {}),
+    }
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(blob, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _vector(norm: dict, key: str, shape: tuple[int, ...]) -> np.ndarray:
+    value = norm[key]
+    if not isinstance(value, torch.Tensor):
+        raise TypeError(f"norm.{key}: expected a tensor, got {type(value).__name__}")
+    array = value.detach().cpu().numpy().astype(np.float64)
+    if array.shape != shape:
+        raise ValueError(f"norm.{key}: expected shape {shape}, got {array.shape}")
+    if not np.isfinite(array).all():
+        raise ValueError(f"norm.{key}: non-finite values")
+    return array
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    """Load a checkpoint written by :func:`save_checkpoint`.
+
+    Uses ``torch.load(..., weights_only=True)``, which unpickles only tensors and builtins: a file that would
+    run code on load is rejected, never executed. The architecture comes from the file; the state dict loads
+    strictly.
+
+    Args:
+        path: a ``.pt`` file.
+
+    Raises:
+        ValueError: naming ``path`` if it is missing, truncated, corrupted, not a gripmpc checkpoint, of
+            another format version, or if its config, weights or normalisation do not fit together.
+    """
+    path = Path(path)
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        if not isinstance(blob, dict):
+            raise ValueError(f"expected a dict, got {type(blob).__name__}")
+        if blob.get("format") != FORMAT:
+            raise ValueError(f"format: expected {FORMAT!r}, got {blob.get('format')!r}")
+        config = blob["config"]
+        if not isinstance(config, dict):
+            raise TypeError("config: expected a dict")
+        fields = {f.name: f.type for f in dc.fields(ForecasterConfig)}
+        if set(config) != set(fields):
+            raise ValueError(f"config: expected keys {sorted(fields)}, got {sorted(config)}")
+        for key in ("input_size", "hidden_size", "num_layers", "horizon"):
+            if not isinstance(config[key], int) or isinstance(config[key], bool):
+                raise TypeError(f"config.{key}: expected an int, got {config[key]!r}")
+        if not isinstance(config["rate_hz"], (int, float)) or not config["rate_hz"] > 0:
+            raise ValueError(f"config.rate_hz: expected a positive number, got {config['rate_hz']!r}")
+        model = GripLSTM(ForecasterConfig(**config))
+        model.load_state_dict(blob["model"], strict=True)
+        norm = blob["norm"]
+        if not isinstance(norm, dict):
+            raise TypeError("norm: expected a dict")
+        n_in = model.config.input_size
+        normalizer = Normalizer(
+            mean=_vector(norm, "mean", (n_in,)),
+            std=_vector(norm, "std", (n_in,)),
+            grip_mean=float(_vector(norm, "grip_mean", ())),
+            grip_std=float(_vector(norm, "grip_std", ())),
+        )
+        if not (normalizer.std > 0).all() or not normalizer.grip_std > 0:
+            raise ValueError("norm: standard deviations must be > 0")
+        for name, p in model.state_dict().items():
+            if not torch.isfinite(p).all():
+                raise ValueError(f"model.{name}: non-finite weights")
+        train = blob.get("train", {})
+        if not isinstance(train, dict):
+            raise TypeError("train: expected a dict")
+    except (
+        OSError,
+        RuntimeError,
+        EOFError,
+        pickle.UnpicklingError,
+        zipfile.BadZipFile,
+        KeyError,
+        TypeError,
+        ValueError,
+        AttributeError,
+        IndexError,
+    ) as e:
+        raise ValueError(f"{path}: not a usable gripmpc forecaster checkpoint: {e}") from e
+    model.eval()
+    return Checkpoint(model=model, norm=normalizer, train=train, path=path)

@@ -1,0 +1,234 @@
+"""Streaming grip-force forecaster for control: O(1) work per 120 Hz wrench sample.
+
+:class:`GripForecaster` carries the LSTM state between samples and runs one LSTM step per sample in plain
+numpy with float64 weights (about 20 µs here; a single-step ``nn.LSTM`` call costs ~6x that in per-call
+overhead). The stored normalisation is folded into the first layer's input weights and into the head, so the
+step reads tared wrenches in N, N·m and returns grip forces in N.
+
+Recurrent state layout (a flat float vector of size ``2 * num_layers * hidden_size``)::
+
+    [h_0, h_1, ..., h_{L-1}, c_0, c_1, ..., c_{L-1}]      each (hidden_size,), layer 0 first
+
+i.e. torch's ``(h_n, c_n)``, each ``(num_layers, 1, hidden_size)``, flattened and concatenated. The zero
+vector is the state after :meth:`GripForecaster.reset` (torch's default initial state).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gripmpc.models.checkpoint import Checkpoint, load_checkpoint
+from gripmpc.models.lstm import GripLSTM
+from gripmpc.models.normalizer import Normalizer
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "forecaster.pt"
+"""The shipped forecaster, trained on the synthetic data set (see checkpoints/MODEL_CARD.md)."""
+
+
+def _as_wrench(name: str, value, n: int) -> np.ndarray:
+    w = np.asarray(value, dtype=np.float64)
+    if w.shape != (n,):
+        raise ValueError(f"{name}: expected shape ({n},), got {w.shape}")
+    if not np.isfinite(w).all():
+        raise ValueError(f"{name}: non-finite values {w.tolist()}")
+    return w
+
+
+class GripForecaster:
+    """Giver grip forecast over the next ``horizon`` samples from a stream of tared wrenches.
+
+    Inputs are tared interaction wrenches ``[fx, fy, fz, tx, ty, tz]`` [N, N·m] in the data set's interaction
+    frame I (tared with :func:`gripmpc.data.giver_hold_tare`, as in training); outputs are giver grip forces
+    [N] at the current sample and the ``horizon - 1`` following ones (1 / rate_hz apart).
+
+    Args:
+        model: the trained network (its weights are copied; later changes to ``model`` do not leak in).
+        norm: the normalisation stored with it.
+        train: training metadata from the checkpoint (kept for ``info``).
+        path: the checkpoint file, if any.
+    """
+
+    def __init__(
+        self, model: GripLSTM, norm: Normalizer, *, train: dict | None = None, path: Path | None = None
+    ):
+        self.config = model.config
+        self.norm = norm
+        self.info = dict(train or {})
+        self.path = path
+        c = self.config
+        H, L = c.hidden_size, c.num_layers
+        sd = {k: v.detach().cpu().to(torch.float64).numpy().copy() for k, v in model.state_dict().items()}
+        mean, std = np.asarray(norm.mean, dtype=np.float64), np.asarray(norm.std, dtype=np.float64)
+        # Sigmoid(z) = 0.5 * (1 + tanh(z / 2)): halve the i, f, o gate rows (torch order i, f, g, o) so that
+        # one tanh call per layer serves all four gates.
+        scale = np.full(4 * H, 0.5)
+        scale[2 * H : 3 * H] = 1.0
+        self._w_ih, self._w_hh, self._b = [], [], []
+        for layer in range(L):
+            w_ih, w_hh = sd[f"lstm.weight_ih_l{layer}"], sd[f"lstm.weight_hh_l{layer}"]
+            b = sd[f"lstm.bias_ih_l{layer}"] + sd[f"lstm.bias_hh_l{layer}"]
+            if layer == 0:  # fold x_n = (x - mean) / std into the input weights
+                b = b - w_ih @ (mean / std)
+                w_ih = w_ih / std
+            self._w_ih.append(np.ascontiguousarray(w_ih * scale[:, None]))
+            self._w_hh.append(np.ascontiguousarray(w_hh * scale[:, None]))
+            self._b.append(b * scale)
+        # Fold y = (W h + b) * grip_std + grip_mean into the head.
+        self._w_head = np.ascontiguousarray(sd["head.weight"] * norm.grip_std)
+        self._b_head = sd["head.bias"] * norm.grip_std + norm.grip_mean
+        self._torch = GripLSTM(c).to(torch.float64)  # float64 twin for whole-window predict()
+        self._torch.load_state_dict({k: torch.from_numpy(v) for k, v in sd.items()})
+        self._torch.eval()
+        self._mean_t = torch.from_numpy(mean.copy())
+        self._std_t = torch.from_numpy(std.copy())
+        self._state = np.zeros(self.state_size)
+
+    # -- properties the Drake GripForcePredictor needs -------------------------------------------------------
+    @property
+    def horizon(self) -> int:
+        """Forecast length [samples]."""
+        return self.config.horizon
+
+    @property
+    def hidden_size(self) -> int:
+        """LSTM hidden units per layer."""
+        return self.config.hidden_size
+
+    @property
+    def num_layers(self) -> int:
+        """Stacked LSTM layers."""
+        return self.config.num_layers
+
+    @property
+    def rate_hz(self) -> float:
+        """Sample rate of inputs and outputs [Hz]."""
+        return self.config.rate_hz
+
+    @property
+    def state_size(self) -> int:
+        """Length of the flat recurrent state: 2 * num_layers * hidden_size (see the module docstring)."""
+        return 2 * self.config.num_layers * self.config.hidden_size
+
+    def initial_state(self) -> np.ndarray:
+        """(state_size,) the state after :meth:`reset`: zeros."""
+        return np.zeros(self.state_size)
+
+    @property
+    def state(self) -> np.ndarray:
+        """(state_size,) a copy of the carried recurrent state."""
+        return self._state.copy()
+
+    def set_state(self, state) -> None:
+        """Set the carried recurrent state.
+
+        Raises:
+            ValueError: if ``state`` is not a finite (state_size,) vector.
+        """
+        self._state = _as_wrench("state", state, self.state_size).copy()
+
+    # -- streaming -------------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the past: start a new window at the next :meth:`update`."""
+        self._state = np.zeros(self.state_size)
+
+    def step(self, state, wrench) -> tuple[np.ndarray, np.ndarray]:
+        """Pure LSTM step: no attribute of ``self`` changes.
+
+        Args:
+            state: (state_size,) recurrent state (layout in the module docstring).
+            wrench: (6,) tared interaction wrench [N, N·m] in frame I.
+
+        Returns:
+            (new_state (state_size,), forecast (horizon,) giver grip [N] from this sample on).
+
+        Raises:
+            ValueError: naming the argument if a shape is wrong or a value is not finite.
+        """
+        state = _as_wrench("state", state, self.state_size)
+        x = _as_wrench("wrench", wrench, self.config.input_size)
+        return self._step(state, x)
+
+    def _step(self, state: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        H, L = self.config.hidden_size, self.config.num_layers
+        new = np.empty_like(state)
+        for layer in range(L):
+            h = state[layer * H : (layer + 1) * H]
+            c = state[(L + layer) * H : (L + layer + 1) * H]
+            t = np.tanh(self._w_ih[layer] @ x + self._w_hh[layer] @ h + self._b[layer])  # (4H,)
+            sig_i, sig_f, g = 0.5 * (t[:H] + 1.0), 0.5 * (t[H : 2 * H] + 1.0), t[2 * H : 3 * H]
+            c_new = sig_f * c + sig_i * g
+            x = 0.5 * (t[3 * H :] + 1.0) * np.tanh(c_new)  # h of this layer = input of the next
+            new[layer * H : (layer + 1) * H] = x
+            new[(L + layer) * H : (L + layer + 1) * H] = c_new
+        return new, self._w_head @ x + self._b_head
+
+    def update(self, wrench) -> np.ndarray:
+        """Feed one 120 Hz sample and return the forecast from it on; O(1) work (one LSTM step).
+
+        Args:
+            wrench: (6,) tared interaction wrench [N, N·m] in frame I.
+
+        Returns:
+            (horizon,) giver grip forecast [N]; element k is the grip k samples after this one.
+
+        Raises:
+            ValueError: naming ``wrench`` if its shape is wrong or a value is not finite (the state is then
+                left unchanged).
+        """
+        x = _as_wrench("wrench", wrench, self.config.input_size)
+        self._state, forecast = self._step(self._state, x)
+        return forecast
+
+    # -- whole windows ---------------------------------------------------------------------------------------
+    def predict(self, window) -> np.ndarray:
+        """Forecast from a whole window, independent of the streaming state (which is left unchanged).
+
+        Args:
+            window: (T, 6) tared interaction wrench [N, N·m] in frame I, oldest first, T >= 1 (numpy array or
+                torch tensor). The forecast starts at the window's last sample.
+
+        Returns:
+            (horizon,) giver grip forecast [N] (float64; the same as streaming the window from :meth:`reset`).
+
+        Raises:
+            ValueError: naming ``window`` if it is not (T >= 1, 6) or holds non-finite values.
+        """
+        if isinstance(window, torch.Tensor):
+            window = window.detach().cpu().numpy()
+        w = np.asarray(window, dtype=np.float64)
+        if w.ndim != 2 or w.shape[1] != self.config.input_size or len(w) == 0:
+            raise ValueError(f"window: expected shape (T >= 1, {self.config.input_size}), got {w.shape}")
+        if not np.isfinite(w).all():
+            raise ValueError("window: non-finite values")
+        with torch.no_grad():
+            x = (torch.from_numpy(w) - self._mean_t) / self._std_t
+            y = self._torch(x[None])[0].numpy()
+        return self.norm.grip_to_newton(y)
+
+    def __repr__(self) -> str:
+        c = self.config
+        where = f", path={str(self.path)!r}" if self.path else ""
+        return (
+            f"GripForecaster(layers={c.num_layers}, hidden={c.hidden_size}, horizon={c.horizon}, "
+            f"rate_hz={c.rate_hz:g}{where})"
+        )
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: Checkpoint) -> GripForecaster:
+        """Wrap a loaded :class:`Checkpoint`."""
+        return cls(checkpoint.model, checkpoint.norm, train=checkpoint.train, path=checkpoint.path)
+
+
+def load_forecaster(path: str | Path | None = None) -> GripForecaster:
+    """Load a streaming forecaster from a checkpoint.
+
+    Args:
+        path: a checkpoint written by ``gripmpc train``; None = the shipped default ``DEFAULT_CHECKPOINT``.
+
+    Raises:
+        ValueError: naming the file if it is missing or not a usable checkpoint (see :func:`load_checkpoint`).
+    """
+    return GripForecaster.from_checkpoint(load_checkpoint(DEFAULT_CHECKPOINT if path is None else path))
