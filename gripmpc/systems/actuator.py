@@ -1,0 +1,120 @@
+"""The giver's grip actuator as a Drake system: grip command -> applied grip -> finger joint forces."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from gripmpc.control.actuator import dc_gain, grip_actuator, state_from_grip
+from gripmpc.data.handover import GRIP_THRESHOLD
+
+
+class GripActuator(LeafSystem):
+    """The MPC's python-control actuator model (:func:`gripmpc.control.actuator.grip_actuator`) as discrete
+    state, driving the two finger joints of a parallel-jaw gripper.
+
+    Input ports:
+        grip_force_command: (1,) commanded grip [N] (held between the controller's ticks). A non-finite
+            command is ignored (the last finite one is kept).
+    Output ports:
+        grip_force: (1,) applied grip force [N] = C x, the normal force each finger presses with.
+        finger_forces: (2,) generalized forces [N] on the (left, right) finger joints, whose axes are +y_G:
+            squeezing, (-g, +g) with g = max(grip_force, 0); open, (+open_force, -open_force).
+    Both outputs come from state only (no direct feedthrough).
+
+    Opening after a release: when the command has stayed below ``open_threshold`` [N] for ``open_delay`` [s]
+    (the handover's release is complete and the controller no longer asks for grip), the fingers are driven
+    open with ``open_force`` against their joint limits, so the giver's fingers come off the baton. A
+    command at or above the threshold closes them again at once (re-grip, e.g. when the taker aborts).
+
+    State (discrete, period ``dt``): the actuator state x (nx), the last finite command (1), and the time [s]
+    the command has spent below the threshold (1).
+    """
+
+    def __init__(
+        self,
+        *,
+        dt: float = 1e-3,
+        bandwidth_hz: float = 30.0,
+        damping: float = 0.7,
+        initial_grip: float = 0.0,
+        open_threshold: float = GRIP_THRESHOLD,
+        open_delay: float = 0.1,
+        open_force: float = 2.0,
+    ):
+        """Make the actuator.
+
+        Args:
+            dt: update period [s], > 0 (default the plant's 1 ms); the model is discretised (ZOH) at dt.
+            bandwidth_hz: natural frequency [Hz] of the actuator lag (the MPC config's actuator_bandwidth_hz).
+            damping: damping ratio of the lag (the MPC config's actuator_damping).
+            initial_grip: grip [N] at rest at t = 0 (the state starts at its steady state), >= 0.
+            open_threshold: command [N] below which the fingers count as released, > 0.
+            open_delay: time [s] below the threshold after which the fingers open, >= 0.
+            open_force: force [N] per finger that opens the fingers, > 0.
+
+        Raises:
+            ValueError: naming the argument that is out of range.
+        """
+        super().__init__()
+        self._model = grip_actuator(dt, bandwidth_hz, damping)  # ValueError naming dt/bandwidth/damping
+        for name, value, low, strict in (
+            ("initial_grip", initial_grip, 0.0, False),
+            ("open_threshold", open_threshold, 0.0, True),
+            ("open_delay", open_delay, 0.0, False),
+            ("open_force", open_force, 0.0, True),
+        ):
+            if not np.isfinite(value) or value < low or (strict and value == low):
+                raise ValueError(
+                    f"{name}: expected a finite value {'>' if strict else '>='} {low}, got {value}"
+                )
+        self._A = np.asarray(self._model.A, float)
+        self._B = np.asarray(self._model.B, float)[:, 0]
+        self._C = np.asarray(self._model.C, float)[0]
+        if np.any(np.asarray(self._model.D, float) != 0):
+            raise ValueError("actuator model: must be strictly proper (D = 0) so its output is state")
+        self._dt = float(dt)
+        self._open_threshold = float(open_threshold)
+        self._open_delay = float(open_delay)
+        self._open_force = float(open_force)
+
+        self._command = self.DeclareVectorInputPort("grip_force_command", 1)
+        self._x = self.DeclareDiscreteState(state_from_grip(self._model, initial_grip))
+        self._last = self.DeclareDiscreteState([float(initial_grip) / dc_gain(self._model)])
+        self._below = self.DeclareDiscreteState([0.0])
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        state_only = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("grip_force", 1, self._calc_grip, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("finger_forces", 2, self._calc_fingers, prerequisites_of_calc=state_only)
+
+    @property
+    def model(self):
+        """The discrete python-control model (command [N] -> grip [N]) at period dt."""
+        return self._model
+
+    def is_open(self, context) -> bool:
+        """Whether the fingers are being driven open (the command stayed below the threshold long enough)."""
+        below = context.get_discrete_state(self._below).GetAtIndex(0)
+        return below >= self._open_delay - 1e-9 and below > 0.0
+
+    def _update(self, context, discrete_state):
+        u = float(self._command.Eval(context)[0])
+        if not np.isfinite(u):
+            u = context.get_discrete_state(self._last).GetAtIndex(0)
+        x = context.get_discrete_state(self._x).get_value()
+        discrete_state.get_mutable_vector(self._x).SetFromVector(self._A @ x + self._B * u)
+        discrete_state.get_mutable_vector(self._last).SetAtIndex(0, u)
+        below = context.get_discrete_state(self._below).GetAtIndex(0)
+        discrete_state.get_mutable_vector(self._below).SetAtIndex(
+            0, below + self._dt if u < self._open_threshold else 0.0
+        )
+
+    def _calc_grip(self, context, output: BasicVector):
+        output.SetAtIndex(0, float(self._C @ context.get_discrete_state(self._x).get_value()))
+
+    def _calc_fingers(self, context, output: BasicVector):
+        if self.is_open(context):
+            output.SetFromVector([self._open_force, -self._open_force])
+            return
+        grip = max(float(self._C @ context.get_discrete_state(self._x).get_value()), 0.0)
+        output.SetFromVector([-grip, grip])

@@ -1,0 +1,209 @@
+"""A scripted human taker: reach, close with a human-like grip, take the load, lift and pull away (or abort)."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+@dc.dataclass
+class TakerConfig:
+    """The taker's script. Times are simulation times [s]; positions are of the hand's grasp frame H in W [m].
+
+    The giver's grasp frame G sits at the world origin by default, and the baton hangs below it, so the taker
+    grasps at z = ``grasp_height`` (the baton's lower half) and comes in along x from ``start_x`` > 0.
+    """
+
+    start_x: float = 0.25  # where the hand waits and withdraws to, along +x_W [m]
+    grasp_height: float = -0.15  # z of H while grasping [m] (the baton's lower half)
+    open_width: float = 0.045  # |y| of each open finger's pad face from H [m]
+    reach_start: float = 0.5  # the hand starts moving in [s]
+    contact_time: float = 1.0  # the hand has arrived and starts to close its fingers [s]
+    close_duration: float = 0.25  # rise time of the taker's grip from 0 to `grip` [s]
+    grip: float = 30.0  # the taker's hold grip [N] per finger (30-38 N in the Handovers@RPL sample)
+    load_delay: float = 0.1  # after contact_time, the taker starts taking the load [s]
+    load_duration: float = 0.4  # the taker's upward force rises to load_share x the baton weight in [s]
+    load_share: float = 1.0  # fraction of the baton's weight the taker's arm carries once loaded
+    lift_time: float = 1.9  # the taker starts to lift and pull away [s]
+    lift_height: float = 0.05  # rise of the hand during the lift [m]
+    lift_duration: float = 0.4  # [s]
+    pull_distance: float = 0.2  # the hand moves this far along +x_W while pulling away [m]
+    pull_duration: float = 0.7  # [s]
+    release_duration: float = 0.1  # on abort: the taker's grip and load fall to zero in [s]
+    withdraw_delay: float = 0.2  # on abort: the hand starts withdrawing this long after the abort [s]
+    withdraw_duration: float = 0.5  # [s]
+    open_force: float = 5.0  # force [N] that holds each finger open
+
+
+def _min_jerk(t: float, start: float, duration: float) -> tuple[float, float]:
+    """Minimum-jerk blend s(t) in [0, 1] from ``start`` over ``duration`` [s], and its rate ds/dt [1/s]."""
+    if duration <= 0:
+        return (1.0 if t >= start else 0.0), 0.0
+    tau = (t - start) / duration
+    if tau <= 0:
+        return 0.0, 0.0
+    if tau >= 1:
+        return 1.0, 0.0
+    s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+    ds = 30 * tau**2 * (1 - tau) ** 2 / duration
+    return float(s), float(ds)
+
+
+def validate_taker(config: TakerConfig, abort_time: float | None) -> None:
+    """Check a taker script.
+
+    Raises:
+        ValueError: naming the field that is out of range or out of order.
+    """
+    for f in dc.fields(config):
+        value = getattr(config, f.name)
+        if not np.isfinite(value):
+            raise ValueError(f"taker.{f.name}: expected a finite number, got {value}")
+    for name in (
+        "close_duration",
+        "load_duration",
+        "lift_duration",
+        "pull_duration",
+        "release_duration",
+        "withdraw_duration",
+        "load_delay",
+        "withdraw_delay",
+        "open_width",
+        "grip",
+        "load_share",
+    ):
+        if getattr(config, name) < 0:
+            raise ValueError(f"taker.{name}: expected a value >= 0, got {getattr(config, name)}")
+    if config.open_force <= 0:
+        raise ValueError(f"taker.open_force: expected a value > 0, got {config.open_force}")
+    if not (0 <= config.reach_start <= config.contact_time <= config.lift_time):
+        raise ValueError(
+            "taker: expected 0 <= reach_start <= contact_time <= lift_time, got "
+            f"{config.reach_start}, {config.contact_time}, {config.lift_time}"
+        )
+    if abort_time is not None and not (np.isfinite(abort_time) and abort_time >= 0):
+        raise ValueError(f"taker_abort_time: expected null or a value >= 0 [s], got {abort_time}")
+
+
+class ScriptedTaker(LeafSystem):
+    """The taker's hand, scripted like a person; a source system (its outputs depend on time only).
+
+    Output ports:
+        desired_state: (10,) the taker model instance's desired state [m, m/s] for the plant's
+            ``desired_state`` input: carriage (x, y, z) positions of H in W, two finger entries (ignored: the
+            fingers have no PD), then the five velocities.
+        actuation: (5,) actuation [N] for the taker instance (order x, y, z, left finger, right finger): on
+            the carriage, feed-forward added to the implicit PD (z: the hand's weight plus the share of the
+            baton's weight the taker carries); on the fingers, the squeeze (left -f, right +f, finger axes +y)
+            or, while open, +-open_force outwards.
+        grip_force: (1,) the taker's commanded grip [N] (per finger).
+
+    Script: wait at start_x; reach (minimum jerk) to x = 0 by contact_time; close with a minimum-jerk grip
+    rising to ``grip`` over close_duration; after load_delay, take the load (upward force rising to
+    load_share x baton weight over load_duration); at lift_time lift by lift_height and pull away by
+    pull_distance. With ``abort_time`` (s after contact_time), the taker instead lets go there: grip and
+    load fall to zero over release_duration, the fingers open, and after withdraw_delay the hand withdraws
+    to start_x.
+    """
+
+    def __init__(
+        self,
+        config: TakerConfig | None = None,
+        *,
+        baton_weight: float = 0.8 * 9.81,
+        hand_weight: float = 0.5 * 9.81,
+        abort_time: float | None = None,
+    ):
+        """Make the taker.
+
+        Args:
+            config: the script (default TakerConfig()).
+            baton_weight: the baton's weight m g [N] the taker expects to carry, >= 0.
+            hand_weight: weight [N] that the z carriage carries (palm and fingers), compensated, >= 0.
+            abort_time: time [s] after ``config.contact_time`` at which the taker lets go; None = never.
+
+        Raises:
+            ValueError: naming the field or argument that is out of range.
+        """
+        super().__init__()
+        self._config = dc.replace(config or TakerConfig())
+        validate_taker(self._config, abort_time)
+        for name, value in (("baton_weight", baton_weight), ("hand_weight", hand_weight)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+        self._baton_weight = float(baton_weight)
+        self._hand_weight = float(hand_weight)
+        self._abort = None if abort_time is None else self._config.contact_time + float(abort_time)
+        self.DeclareVectorOutputPort(
+            "desired_state", 10, self._calc_desired, prerequisites_of_calc={self.time_ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "actuation", 5, self._calc_actuation, prerequisites_of_calc={self.time_ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "grip_force", 1, self._calc_grip, prerequisites_of_calc={self.time_ticket()}
+        )
+
+    @property
+    def config(self) -> TakerConfig:
+        """A copy of the script."""
+        return dc.replace(self._config)
+
+    @property
+    def abort_time(self) -> float | None:
+        """Simulation time [s] of the abort, or None."""
+        return self._abort
+
+    def _let_go(self, t: float) -> float:
+        """1 before the abort (or without one), falling to 0 over release_duration after it."""
+        if self._abort is None:
+            return 1.0
+        return 1.0 - _min_jerk(t, self._abort, self._config.release_duration)[0]
+
+    def carriage(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(3,) position [m] and (3,) velocity [m/s] of H the script asks for at time ``t`` [s]."""
+        c = self._config
+        s_reach, ds_reach = _min_jerk(t, c.reach_start, c.contact_time - c.reach_start)
+        x = c.start_x * (1 - s_reach)
+        vx = -c.start_x * ds_reach
+        z, vz = c.grasp_height, 0.0
+        if self._abort is not None and t >= self._abort:
+            s_w, ds_w = _min_jerk(t, self._abort + c.withdraw_delay, c.withdraw_duration)
+            return np.array([x + (c.start_x - x) * s_w, 0.0, z]), np.array(
+                [vx + (c.start_x - x) * ds_w, 0.0, 0.0]
+            )
+        s_lift, ds_lift = _min_jerk(t, c.lift_time, c.lift_duration)
+        s_pull, ds_pull = _min_jerk(t, c.lift_time, c.pull_duration)
+        return (
+            np.array([x + c.pull_distance * s_pull, 0.0, z + c.lift_height * s_lift]),
+            np.array([vx + c.pull_distance * ds_pull, 0.0, vz + c.lift_height * ds_lift]),
+        )
+
+    def grip(self, t: float) -> float:
+        """The taker's commanded grip [N] per finger at time ``t`` [s] (0 while open)."""
+        c = self._config
+        return c.grip * _min_jerk(t, c.contact_time, c.close_duration)[0] * self._let_go(t)
+
+    def load(self, t: float) -> float:
+        """Upward force [N] the taker's arm adds to carry the baton at time ``t`` [s]."""
+        c = self._config
+        s = _min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
+        return c.load_share * self._baton_weight * s * self._let_go(t)
+
+    def _calc_desired(self, context, output: BasicVector):
+        q, v = self.carriage(context.get_time())
+        output.SetFromVector(np.concatenate([q, [0.0, 0.0], v, [0.0, 0.0]]))
+
+    def _calc_actuation(self, context, output: BasicVector):
+        t = context.get_time()
+        grip = self.grip(t)
+        closing = t >= self._config.contact_time and (
+            self._abort is None or grip > 0.05 * self._config.grip or t < self._abort
+        )
+        f_left, f_right = (-grip, grip) if closing else (self._config.open_force, -self._config.open_force)
+        output.SetFromVector([0.0, 0.0, self._hand_weight + self.load(t), f_left, f_right])
+
+    def _calc_grip(self, context, output: BasicVector):
+        output.SetAtIndex(0, self.grip(context.get_time()))
