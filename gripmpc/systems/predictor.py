@@ -7,8 +7,8 @@ state, the tares and the trailing tare buffer as Drake discrete state: contexts 
 
 **When it arms.** The forecaster was trained on windows that start 260–1250 ms before the grip crossing and
 end 0–250 ms before it, tared on the giver-only hold. A deployed window therefore has to start a few hundred
-ms before the taker arrives, which is not known in advance. The predictor runs two *lanes* (two LSTM states, two
-tares) on a rolling basis: a lane *arms* (tare = :func:`giver_hold_tare` of the trailing 100 ms of wrist
+ms before the taker arrives, which is not known in advance. The predictor runs two *lanes* (two LSTM states,
+two tares) on a rolling basis: a lane *arms* (tare = :func:`giver_hold_tare` of the trailing 100 ms of wrist
 wrench, LSTM state reset, window starts at this sample) and re-arms whenever its window reaches
 ``window_max`` s. Lane A first arms after ``arm_delay`` s of valid samples, lane B ``window_max / 2`` s later,
 so from then on the older lane's window is always ``[window_max / 2, window_max)`` long (0.5–1 s by default:

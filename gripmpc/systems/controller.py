@@ -1,0 +1,283 @@
+"""GripController: the grip-force MPC (:class:`gripmpc.control.GripMPC`) as a Drake system.
+
+Every ``config.dt`` s (1/120 s by default) the controller
+
+1. reads the grip reference (70,), the wrist wrench (6,) and the measured grip (1,);
+2. corrects its actuator-state estimate with the measured grip (steady-state Kalman filter of the MPC's own
+   discrete actuator model, gain from :func:`gripmpc.control.actuator.actuator_observer_gain`, i.e.
+   ``control.dlqe``): ``x̂ = x̂⁻ + M (y − C x̂⁻ − D u_prev)`` with ``M = A⁻¹ L`` (filter form of the
+   predictor gain ``L``);
+3. solves the MPC with the load the giver still carries, the wrist wrench's force in G
+   (:func:`gripmpc.systems.frames.load_from_wrench`; the MPC holds it over the horizon), the estimate ``x̂``
+   and ``last_command`` (so GripMPC's fallback works);
+4. stores the first command, the prediction ``x̂⁻ ← A x̂ + B u`` for the next tick, the last valid load and
+   the plan, all as discrete state; the outputs read that state only (no direct feedthrough).
+
+**Faults.** A NaN/inf entry in the reference, the wrench or the measured grip is a fault: the controller hands
+the non-finite input to GripMPC, which falls back (``max(last command, no-slip minimum of the last valid
+load)``), and on top of that keeps the command at least at the no-slip minimum of the *last valid load held in
+this context's state* (so the floor never depends on solver memory outside the context). A faulty measurement
+skips the observer's correction (prediction only); a faulty wrench leaves the last valid load unchanged. The
+fault is logged once when it starts (``logging`` warning) and once when the next valid tick recovers (info).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import logging
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from gripmpc.systems.frames import load_from_wrench
+
+log = logging.getLogger(__name__)
+
+STATUS_CODES = {"optimal": 0, "saturated": 1, "fallback": 2}
+"""Numeric form of GripPlan.status in the ``status`` output (any other status reads 3)."""
+_OTHER_STATUS = 3
+
+FAULT_REASONS = ("", "non-finite reference", "non-finite wrench", "non-finite measured grip")
+"""Controller-level fault reasons, by code (0 = no fault); several at once keep the first."""
+
+
+@dc.dataclass(frozen=True)
+class ControllerStatus:
+    """What the ``plan`` output holds: the controller's last GripPlan, rebuilt from state, plus its fault.
+
+    Attributes:
+        plan: the last :class:`gripmpc.control.GripPlan` (``reason`` is the controller's fault reason, or the
+            plan's status for solver-side outcomes; solver detail goes to the log).
+        fault: the controller-level fault reason of the last tick ("" if none, see :data:`FAULT_REASONS`).
+        load: (3,) the last valid load [N] in G the controller holds on to.
+        state_estimate: (nx,) the actuator-state estimate used by that tick's solve.
+    """
+
+    plan: object
+    fault: str
+    load: np.ndarray
+    state_estimate: np.ndarray
+
+
+class GripController(LeafSystem):
+    """Tracks a grip-force reference with GripMPC every ``config.dt`` s, never below the no-slip grip.
+
+    Ports (connect by name):
+        input ``grip_force_reference``: (horizon,) grip reference [N] at this tick and the following ones,
+            ``config.dt`` apart (e.g. :class:`GripForcePredictor`'s output).
+        input ``wrench``: (6,) wrist wrench [fx, fy, fz, tx, ty, tz] [N, N·m] in the gripper frame G (the
+            wrench the gripper applies to the object; a static hold of mass m reads (0, 0, m·g, 0, 0, 0)).
+            Its force part is the load the jaws must supply. NaN entries mark a dropped sample.
+        input ``grip_force_measured``: (1,) applied grip force [N] (the actuator's output).
+        output ``grip_force_command``: (1,) grip command [N] for the actuator. From state (no direct
+            feedthrough).
+        output ``plan``: abstract :class:`ControllerStatus` (the last GripPlan, the fault, the load, the
+            state estimate), rebuilt from state (no direct feedthrough).
+        output ``status``: (5,) [status code (:data:`STATUS_CODES`), no-slip floor of the first step [N],
+            solve time [s], fault code (index in :data:`FAULT_REASONS`), load magnitude [N]]. From state.
+
+    State (discrete, updated every ``config.dt`` s, offset 0): group 0 the command (1), 1 the actuator-state
+    prediction x̂⁻ for the next tick (nx), 2 the last valid load in G (3), 3 the status vector (5), 4 the
+    last plan's command, grip and no-slip floor (3 × horizon), 5 the last plan's contact forces in G
+    (horizon × n_contacts × 3), 6 the state estimate used by the last solve (nx).
+
+    Args:
+        config: the MPC settings (None = ``GripMPCConfig()``).
+        initial_grip: grip [N] the actuator is assumed to hold at t = 0 (command and state estimate start at
+            rest there).
+        process_noise: variance [N²] of the command disturbance in the observer model.
+        measurement_noise: variance [N²] of the grip measurement noise in the observer model.
+
+    Raises:
+        ValueError: on a bad config field (GripMPC names it) or a bad keyword argument (named).
+    """
+
+    def __init__(
+        self,
+        config=None,
+        *,
+        initial_grip: float = 0.0,
+        process_noise: float = 1.0,
+        measurement_noise: float = 0.01,
+    ):
+        super().__init__()
+        from gripmpc.control import GripMPC, GripMPCConfig
+        from gripmpc.control.actuator import actuator_observer_gain, steady_state
+
+        config = dc.replace(config) if config is not None else GripMPCConfig()
+        if not isinstance(config, GripMPCConfig):
+            raise ValueError(f"config: expected a GripMPCConfig, got {type(config).__name__}")
+        if (
+            isinstance(initial_grip, bool)
+            or not isinstance(initial_grip, int | float)
+            or not (math.isfinite(initial_grip) and initial_grip >= 0)
+        ):
+            raise ValueError(f"initial_grip: must be a finite grip >= 0 [N], got {initial_grip!r}")
+        self._config = config
+        self._mpc = GripMPC(config)  # QP and OSQP workspace built once, here (the only mutable attribute)
+        act = self._mpc.actuator
+        self._A = np.asarray(act.A, float)
+        self._B = np.asarray(act.B, float)[:, 0]
+        self._C = np.asarray(act.C, float)[0]
+        self._D = float(np.asarray(act.D, float)[0, 0])
+        L = actuator_observer_gain(act, process_noise=process_noise, measurement_noise=measurement_noise)
+        self._M = np.linalg.solve(self._A, L)  # filter-form gain: x̂ = x̂⁻ + M (y − ŷ⁻)
+        N = self._horizon = int(config.horizon)
+        self.period = float(config.dt)
+
+        # One dry solve on a fresh workspace fixes the plan's shapes (contact count) from GripMPC itself.
+        probe = GripMPC(config).solve(np.zeros(N), np.zeros(3), last_command=0.0)
+        self._plan_type = type(probe)
+        self._contact_shape = np.asarray(probe.contact_forces).shape
+
+        x0 = steady_state(act, float(initial_grip))
+        self._reference = self.DeclareVectorInputPort("grip_force_reference", N)
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        self._measured = self.DeclareVectorInputPort("grip_force_measured", 1)
+        self._command = self.DeclareDiscreteState(np.array([float(initial_grip)]))
+        self._x_pred = self.DeclareDiscreteState(x0)
+        self._load = self.DeclareDiscreteState(np.zeros(3))
+        self._status = self.DeclareDiscreteState(np.zeros(5))
+        plan0 = np.concatenate(
+            [np.full(N, float(initial_grip)), np.full(N, float(initial_grip)), np.zeros(N)]
+        )
+        self._plan_vec = self.DeclareDiscreteState(plan0)
+        self._contacts = self.DeclareDiscreteState(np.zeros(int(np.prod(self._contact_shape))))
+        self._x_used = self.DeclareDiscreteState(x0.copy())
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareStateOutputPort("grip_force_command", self._command)
+        self.DeclareAbstractOutputPort(
+            "plan",
+            lambda: AbstractValue.Make(self._status_from_vectors(np.zeros(5), plan0, None, np.zeros(3), x0)),
+            self._calc_plan,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+        self.DeclareStateOutputPort("status", self._status)
+
+    @property
+    def config(self):
+        """A copy of the MPC settings in use."""
+        return dc.replace(self._config)
+
+    @property
+    def mpc(self):
+        """The wrapped :class:`gripmpc.control.GripMPC` (its workspace is a cache, not state)."""
+        return self._mpc
+
+    @property
+    def observer_gain(self) -> np.ndarray:
+        """(nx,) filter-form Kalman gain M used for the actuator-state correction."""
+        return self._M.copy()
+
+    # -- the periodic update -----------------------------------------------------------------------------
+    def _update(self, context, discrete_state) -> None:
+        from gripmpc.control import min_no_slip_grip
+
+        cfg = self._config
+        reference = np.asarray(self._reference.Eval(context), dtype=float)
+        wrench = np.asarray(self._wrench.Eval(context), dtype=float)
+        measured = float(self._measured.Eval(context)[0])
+        u_prev = float(context.get_discrete_state(self._command).GetAtIndex(0))
+        x_pred = context.get_discrete_state(self._x_pred).get_value().copy()
+        last_load = context.get_discrete_state(self._load).get_value().copy()
+        was_fault = int(context.get_discrete_state(self._status).GetAtIndex(3))
+
+        fault = 0
+        if not np.isfinite(reference).all():
+            fault = 1
+        load = load_from_wrench(wrench)
+        if np.isfinite(load).all():
+            last_load = load
+        elif not fault:
+            fault = 2
+        if math.isfinite(measured):
+            x_est = x_pred + self._M * (measured - self._C @ x_pred - self._D * u_prev)
+        else:
+            x_est = x_pred  # prediction only
+            if not fault:
+                fault = 3
+
+        if fault == 3:  # only the measurement is bad: make GripMPC fall back on it
+            plan = self._mpc.solve(reference, load, np.full_like(x_est, np.nan), last_command=u_prev)
+        else:
+            plan = self._mpc.solve(reference, load, x_est, last_command=u_prev)
+        command = float(plan.command[0])
+        if not math.isfinite(command):
+            command = -math.inf
+        floor = min_no_slip_grip(last_load, cfg.mu, cfg.safety_factor)
+        # GripMPC already keeps this; held here from the context's own state (a fault falls back to it too)
+        command = max(command, floor, u_prev) if fault else max(command, floor)
+        command = min(command, float(cfg.grip_max))  # saturated: the most the gripper can give
+        if fault and not was_fault:
+            log.warning(
+                "grip controller fault: %s; fallback command %.3f N (%s: %s)",
+                FAULT_REASONS[fault],
+                command,
+                plan.status,
+                getattr(plan, "reason", ""),
+            )
+        elif was_fault and not fault:
+            log.info("grip controller recovered from %r", FAULT_REASONS[was_fault])
+
+        x_next = self._A @ x_est + self._B * command
+        grip = np.asarray(plan.grip, dtype=float)
+        plan_floor = np.asarray(plan.no_slip_floor, dtype=float)
+        plan_command = np.asarray(plan.command, dtype=float).copy()
+        plan_command[0] = command
+        contacts = np.asarray(plan.contact_forces, dtype=float).reshape(-1)
+        status = [
+            STATUS_CODES.get(plan.status, _OTHER_STATUS),
+            float(plan_floor[0]),
+            float(plan.solve_time_s),
+            fault,
+            float(np.linalg.norm(last_load)),
+        ]
+        discrete_state.get_mutable_vector(self._command).SetAtIndex(0, command)
+        discrete_state.get_mutable_vector(self._x_pred).SetFromVector(x_next)
+        discrete_state.get_mutable_vector(self._load).SetFromVector(last_load)
+        discrete_state.get_mutable_vector(self._status).SetFromVector(status)
+        discrete_state.get_mutable_vector(self._plan_vec).SetFromVector(
+            np.concatenate([plan_command, _finite(grip, command), _finite(plan_floor, floor)])
+        )
+        discrete_state.get_mutable_vector(self._contacts).SetFromVector(_finite(contacts, 0.0))
+        discrete_state.get_mutable_vector(self._x_used).SetFromVector(x_est)
+
+    # -- outputs -----------------------------------------------------------------------------------------
+    def _calc_plan(self, context, value) -> None:
+        xd = context.get_discrete_state()
+        value.set_value(
+            self._status_from_vectors(
+                xd.get_vector(self._status).get_value(),
+                xd.get_vector(self._plan_vec).get_value(),
+                xd.get_vector(self._contacts).get_value(),
+                xd.get_vector(self._load).get_value(),
+                xd.get_vector(self._x_used).get_value(),
+            )
+        )
+
+    def _status_from_vectors(self, status, plan_vec, contacts, load, x_used) -> ControllerStatus:
+        N = self._horizon
+        code = int(status[0])
+        name = next((k for k, v in STATUS_CODES.items() if v == code), "other")
+        fault = FAULT_REASONS[int(status[3])] if 0 <= int(status[3]) < len(FAULT_REASONS) else ""
+        contacts = np.zeros(self._contact_shape) if contacts is None else np.asarray(contacts)
+        plan = self._plan_type(
+            command=np.array(plan_vec[:N]),
+            grip=np.array(plan_vec[N : 2 * N]),
+            contact_forces=contacts.reshape(self._contact_shape).copy(),
+            status=name,
+            solve_time_s=float(status[2]),
+            no_slip_floor=np.array(plan_vec[2 * N :]),
+            reason=fault or ("" if name == "optimal" else name),
+        )
+        return ControllerStatus(plan=plan, fault=fault, load=np.array(load), state_estimate=np.array(x_used))
+
+
+def _finite(values: np.ndarray, fill: float) -> np.ndarray:
+    """``values`` with non-finite entries replaced by ``fill`` (state must never hold NaN)."""
+    return np.where(np.isfinite(values), values, fill)
+
+
+__all__ = ["ControllerStatus", "GripController", "STATUS_CODES", "FAULT_REASONS"]

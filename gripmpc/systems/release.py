@@ -1,0 +1,188 @@
+"""ReleaseTrigger: detect the taker's interaction in the tared wrist wrench and latch a release flag.
+
+The trigger calibrates on the giver-only hold, then watches the tared force:
+
+1. **Calibration.** After ``calibration_start`` s of valid wrist samples it records ``calibration_duration`` s
+   of them. At the end, the tare is :func:`gripmpc.data.handover.giver_hold_tare` of the recorded samples
+   (the mean of the last 100 ms: the same tare training and the predictor use), and the threshold is
+   ``max(threshold_floor, k × d_max)`` with ``d_max`` the largest tared-force deviation ``‖f − f_tare‖`` seen
+   over the whole calibration window: k times the loads the robot sees while it still holds alone (sensor
+   noise, settling), never below a floor in N.
+2. **Detection.** Release starts once ``‖f − f_tare‖ > threshold`` for ``persistence`` consecutive valid
+   samples, and then stays on (latched). The force norm is frame-independent, so the test reads the same in G
+   and in the interaction frame I; torques are not used (they stay below 0.2 N·m in human handovers).
+
+A sample with a NaN/inf entry (a dropped sample) is skipped: it never counts towards calibration or detection,
+and it resets the persistence count (a dropout is no evidence of contact). The trigger is a system of its own
+with the interface ``wrench`` in, ``release`` out, so a learned classifier (the prior work's LSTM) can replace
+it without touching the diagram.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import logging
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from gripmpc.data.handover import RATE_HZ, giver_hold_tare
+
+log = logging.getLogger(__name__)
+
+_N_VALID = 0  # valid samples seen
+_N_CAL = 1  # samples recorded for calibration
+_CALIBRATED = 2  # 0/1
+_THRESHOLD = 3  # [N]
+_COUNT = 4  # consecutive valid samples above the threshold
+_N_SCALARS = 5
+
+
+@dc.dataclass
+class ReleaseTriggerConfig:
+    """Settings of :class:`ReleaseTrigger` (builtins only, so a scenario can nest and YAML-load it)."""
+
+    calibration_start: float = 0.1  # [s] of valid samples skipped before calibrating (the hold settles)
+    calibration_duration: float = 0.3  # [s] of giver-only hold recorded for the tare and the threshold
+    k: float = 3.0  # threshold = max(threshold_floor, k × largest tared-force deviation while calibrating)
+    threshold_floor: float = 0.5  # [N] smallest threshold on ‖f − f_tare‖
+    persistence: int = 3  # consecutive valid samples above the threshold before release starts
+
+
+def _validate(config: ReleaseTriggerConfig) -> None:
+    def number(name: str, value, low: float, strict: bool) -> None:
+        ok = (
+            isinstance(value, int | float)
+            and math.isfinite(value)
+            and (value > low if strict else value >= low)
+        )
+        if not ok:
+            raise ValueError(
+                f"ReleaseTriggerConfig.{name}: expected a finite number {'>' if strict else '>='} "
+                f"{low}, got {value!r}"
+            )
+
+    number("calibration_start", config.calibration_start, 0.0, False)
+    number("calibration_duration", config.calibration_duration, 0.0, True)
+    number("k", config.k, 0.0, True)
+    number("threshold_floor", config.threshold_floor, 0.0, True)
+    if (
+        isinstance(config.persistence, bool)
+        or not isinstance(config.persistence, int)
+        or config.persistence < 1
+    ):
+        raise ValueError(
+            f"ReleaseTriggerConfig.persistence: expected an integer >= 1, got {config.persistence!r}"
+        )
+    if round(config.calibration_duration * RATE_HZ) < 1:
+        raise ValueError(
+            f"ReleaseTriggerConfig.calibration_duration: {config.calibration_duration} s is under "
+            f"one sample at {RATE_HZ} Hz"
+        )
+
+
+class ReleaseTrigger(LeafSystem):
+    """Latched release flag from the taker's interaction in the tared wrist wrench, at 120 Hz.
+
+    Ports (connect by name):
+        input ``wrench``: (6,) wrist wrench [fx, fy, fz, tx, ty, tz] [N, N·m] in the gripper frame G (the
+            wrench the gripper applies to the object). NaN entries mark a dropped sample (skipped).
+        output ``release``: (1,) 0.0 until the interaction is detected, then 1.0 for good. From state (no
+            direct feedthrough).
+        output ``detection``: (3,) [tared force deviation ‖f − f_tare‖ of the last valid sample [N],
+            threshold [N] (0 until calibrated), calibrated (0/1)]. From state. For logging and plots.
+
+    State (discrete, updated every 1/120 s, offset 0): group 0 the release flag (1), 1 the detection
+    statistics (3), 2 the calibration samples in G (n × 6), 3 the tare in G (6), 4 scalars (counters,
+    calibrated flag, threshold, persistence count). The design is in the module docstring.
+
+    Args:
+        config: settings (None = defaults).
+
+    Raises:
+        ValueError: on a bad config field (named).
+    """
+
+    def __init__(self, config: ReleaseTriggerConfig | None = None):
+        super().__init__()
+        config = dc.replace(config) if config is not None else ReleaseTriggerConfig()
+        if not isinstance(config, ReleaseTriggerConfig):
+            raise ValueError(f"config: expected a ReleaseTriggerConfig, got {type(config).__name__}")
+        _validate(config)
+        self._config = config
+        self._skip = round(config.calibration_start * RATE_HZ)
+        self._n_cal = round(config.calibration_duration * RATE_HZ)
+        self.period = 1.0 / RATE_HZ
+
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        self._release = self.DeclareDiscreteState(np.zeros(1))
+        self._detection = self.DeclareDiscreteState(np.zeros(3))
+        self._samples = self.DeclareDiscreteState(np.zeros(self._n_cal * 6))
+        self._tare = self.DeclareDiscreteState(np.zeros(6))
+        self._scalars = self.DeclareDiscreteState(np.zeros(_N_SCALARS))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareStateOutputPort("release", self._release)
+        self.DeclareStateOutputPort("detection", self._detection)
+
+    @property
+    def config(self) -> ReleaseTriggerConfig:
+        """A copy of the settings in use."""
+        return dc.replace(self._config)
+
+    def threshold(self, context) -> float:
+        """Calibrated threshold [N] on ‖f − f_tare‖ in ``context`` (inf until calibrated)."""
+        s = context.get_discrete_state(self._scalars).get_value()
+        return float(s[_THRESHOLD]) if s[_CALIBRATED] else math.inf
+
+    def tare(self, context) -> np.ndarray:
+        """(6,) the calibrated tare [N, N·m] in G (zeros until calibrated)."""
+        return context.get_discrete_state(self._tare).get_value().copy()
+
+    def _update(self, context, discrete_state) -> None:
+        s = context.get_discrete_state(self._scalars).get_value().copy()
+        w = np.asarray(self._wrench.Eval(context), dtype=float)
+        if not np.isfinite(w).all():
+            if s[_COUNT]:
+                s[_COUNT] = 0.0  # a dropout is no evidence of contact
+                discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+            return
+        s[_N_VALID] += 1
+        cfg = self._config
+        if not s[_CALIBRATED]:
+            if s[_N_VALID] > self._skip:
+                samples = context.get_discrete_state(self._samples).get_value().reshape(self._n_cal, 6).copy()
+                samples[int(s[_N_CAL])] = w
+                s[_N_CAL] += 1
+                if s[_N_CAL] >= self._n_cal:
+                    tare = giver_hold_tare(samples)
+                    d_max = float(np.linalg.norm(samples[:, :3] - tare[:3], axis=1).max())
+                    s[_THRESHOLD] = max(cfg.threshold_floor, cfg.k * d_max)
+                    s[_CALIBRATED] = 1.0
+                    discrete_state.get_mutable_vector(self._tare).SetFromVector(tare)
+                    discrete_state.get_mutable_vector(self._detection).SetFromVector(
+                        [0.0, s[_THRESHOLD], 1.0]
+                    )
+                    log.info(
+                        "release trigger calibrated: tare %s, threshold %.3f N (max deviation %.3f N)",
+                        np.round(tare, 3).tolist(),
+                        s[_THRESHOLD],
+                        d_max,
+                    )
+                discrete_state.get_mutable_vector(self._samples).SetFromVector(samples.reshape(-1))
+            discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+            return
+        tare = context.get_discrete_state(self._tare).get_value()
+        deviation = float(np.linalg.norm(w[:3] - tare[:3]))
+        latched = context.get_discrete_state(self._release).GetAtIndex(0) >= 0.5
+        s[_COUNT] = s[_COUNT] + 1 if deviation > s[_THRESHOLD] else 0.0
+        if s[_COUNT] >= cfg.persistence and not latched:
+            discrete_state.get_mutable_vector(self._release).SetAtIndex(0, 1.0)
+            log.info(
+                "release: tared force %.3f N > %.3f N for %d samples", deviation, s[_THRESHOLD], s[_COUNT]
+            )
+        discrete_state.get_mutable_vector(self._detection).SetAtIndex(0, deviation)
+        discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+
+
+__all__ = ["ReleaseTrigger", "ReleaseTriggerConfig"]
