@@ -1,0 +1,142 @@
+"""ReleaseTrigger: ports, rate, the calibrated threshold by hand, persistence, latching, NaN samples."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from gripmpc.data.handover import giver_hold_tare
+from gripmpc.systems.release import ReleaseTrigger, ReleaseTriggerConfig
+
+DT = 1 / 120
+HOLD = np.array([0.0, 0.0, 0.8 * 9.81, 0.0, 0.0, 0.0])  # wrist wrench of a static 0.8 kg hold, in G
+NAN = np.full(6, np.nan)
+
+
+def run(trigger, samples):
+    """Tick ``trigger`` once per sample; returns (release flags (T,), context)."""
+    context = trigger.CreateDefaultContext()
+    port = trigger.GetInputPort("wrench")
+    flags = []
+    for w in samples:
+        port.FixValue(context, np.asarray(w, dtype=float))
+        context.SetDiscreteState(trigger.EvalUniquePeriodicDiscreteUpdate(context))
+        flags.append(trigger.GetOutputPort("release").Eval(context)[0])
+    return np.array(flags), context
+
+
+def noisy_hold(n, std=0.05, seed=0):
+    return HOLD + np.random.default_rng(seed).normal(0.0, std, (n, 6))
+
+
+def test_ports_sizes_rate_and_no_feedthrough():
+    trigger = ReleaseTrigger()
+    assert trigger.num_input_ports() == 1 and trigger.GetInputPort("wrench").size() == 6
+    assert trigger.GetOutputPort("release").size() == 1
+    assert trigger.GetOutputPort("detection").size() == 3
+    for name in ("release", "detection"):
+        assert not trigger.HasDirectFeedthrough(output_port=trigger.GetOutputPort(name).get_index())
+    event = trigger.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert event.period_sec() == DT and event.offset_sec() == 0.0
+    context = trigger.CreateDefaultContext()
+    assert trigger.GetOutputPort("release").Eval(context)[0] == 0.0
+
+
+def test_threshold_is_k_times_the_largest_deviation_of_the_calibration_window():
+    cfg = ReleaseTriggerConfig()
+    skip, n_cal = round(cfg.calibration_start * 120), round(cfg.calibration_duration * 120)
+    samples = noisy_hold(skip + n_cal + 5, std=0.2)
+    trigger = ReleaseTrigger()
+    flags, context = run(trigger, samples)
+    window = samples[skip : skip + n_cal]
+    tare = window[-12:].mean(axis=0)  # the last 100 ms, by hand
+    d_max = np.linalg.norm(window[:, :3] - tare[:3], axis=1).max()
+    assert d_max * cfg.k > cfg.threshold_floor  # the noise, not the floor, sets this threshold
+    assert trigger.threshold(context) == pytest.approx(cfg.k * d_max, rel=1e-12)
+    np.testing.assert_allclose(trigger.tare(context), giver_hold_tare(window), atol=1e-12)
+    assert not flags.any()
+
+
+def test_a_noise_free_hold_gets_the_floor_and_is_infinite_before_calibrating():
+    trigger = ReleaseTrigger()
+    _, context = run(trigger, [HOLD] * 5)
+    assert trigger.threshold(context) == math.inf
+    _, context = run(trigger, [HOLD] * 60)
+    assert trigger.threshold(context) == ReleaseTriggerConfig().threshold_floor
+
+
+def test_a_noisy_hold_never_releases():
+    flags, _ = run(ReleaseTrigger(), noisy_hold(600, std=0.1, seed=3))
+    assert not flags.any()
+
+
+def test_the_taker_taking_load_releases_after_persistence_samples_and_latches():
+    cfg = ReleaseTriggerConfig()
+    samples = [HOLD] * 60 + [HOLD - [0, 0, 2.0, 0, 0, 0]] * 5 + [HOLD] * 10  # taker takes 2 N, then lets go
+    flags, _ = run(ReleaseTrigger(), samples)
+    first = int(np.argmax(flags))
+    assert flags.any() and first == 60 + cfg.persistence - 1  # the third sample above 0.5 N
+    assert flags[first:].all()  # latched, though the load came back
+
+
+def test_a_pull_along_the_handover_also_releases():
+    flags, _ = run(ReleaseTrigger(), [HOLD] * 60 + [HOLD - [1.0, 0, 0, 0, 0, 0]] * 4)
+    assert flags[-1] == 1.0
+
+
+def test_a_spike_shorter_than_the_persistence_does_not_release():
+    flags, _ = run(ReleaseTrigger(), [HOLD] * 60 + [HOLD + [0, 0, 5.0, 0, 0, 0]] * 2 + [HOLD] * 20)
+    assert not flags.any()
+
+
+def test_nan_samples_never_release_and_never_count():
+    trigger = ReleaseTrigger()
+    flags, context = run(trigger, [NAN] * 300)
+    assert not flags.any()
+    assert trigger.threshold(context) == math.inf  # NaN samples do not calibrate either
+    assert np.isfinite(trigger.GetOutputPort("detection").Eval(context)).all()
+    # after calibration: above, NaN, above, above -> the NaN resets the count, no release yet
+    above = HOLD - [0, 0, 2.0, 0, 0, 0]
+    flags, _ = run(trigger, [HOLD] * 60 + [above, NAN, above, above])
+    assert not flags.any()
+    flags, _ = run(trigger, [HOLD] * 60 + [above, NAN, above, above, above])
+    assert flags[-1] == 1.0
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("calibration_start", -1.0),
+        ("calibration_duration", 0.0),
+        ("k", 0.0),
+        ("threshold_floor", -0.1),
+        ("persistence", 0),
+        ("persistence", 2.5),
+        ("k", float("nan")),
+    ],
+)
+def test_bad_config_names_the_field(field, value):
+    with pytest.raises(ValueError, match=f"ReleaseTriggerConfig.{field}"):
+        ReleaseTrigger(ReleaseTriggerConfig(**{field: value}))
+
+
+def test_in_a_diagram_the_release_lands_on_the_predicted_tick():
+    """Load drops 3 N half a period after t = 1 s: ticks 121, 122, 123 see it, release is state after 123."""
+    t_step = 1.0 + 0.5 * DT
+    times = [0.0, t_step, 2.0]
+    values = np.stack([HOLD, HOLD - [0, 0, 3.0, 0, 0, 0], HOLD - [0, 0, 3.0, 0, 0, 0]], axis=1)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values)))
+    trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger())
+    builder.Connect(source.get_output_port(), trigger.GetInputPort("wrench"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = trigger.GetMyContextFromRoot(simulator.get_context())
+    simulator.AdvanceTo(123 * DT - 1e-6)
+    assert trigger.GetOutputPort("release").Eval(context)[0] == 0.0
+    simulator.AdvanceTo(123 * DT + 1e-6)
+    assert trigger.GetOutputPort("release").Eval(context)[0] == 1.0
