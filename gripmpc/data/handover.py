@@ -45,7 +45,6 @@ class Handover:
             the giver-only hold ends here and the tare is taken just before it.
         setting: Handovers@RPL setting (1: 0.8 kg, 2: 1.8 kg, 3: 0.8 kg, giver's vision impaired); 0 if unknown.
         reverse: True for the data set's ``handovers_reverse_*`` (participant 2 gives).
-    """
 
     The interaction frame I is that of the data set's middle sensor, read in the giver -> taker sense (the
     data set sign-transforms its ``handovers_reverse`` recordings to the same sense):
@@ -56,6 +55,7 @@ class Handover:
         x: completes the right-handed frame (horizontal, across the handover).
         Torques are about the sensor's centre, in I.
     A robot reads the same quantities from its wrist force/torque sensor, rotated into I (gripmpc.systems).
+    """
 
     pair: int
     source: str
