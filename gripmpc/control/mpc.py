@@ -1,0 +1,485 @@
+"""GripMPC: a grip-force tracking MPC on OSQP that never plans a slip.
+
+Each tick, :meth:`GripMPC.solve` follows a grip reference (the forecaster's horizon) as closely as the
+actuator allows while every contact force of the plan stays inside its friction cone scaled by the safety
+factor. The sparse QP (:mod:`gripmpc.control.qp`) and the OSQP workspace are built once in ``__init__``;
+each tick rewrites q, l, u in place, calls ``update`` and warm-starts from the previous solution shifted
+by one step.
+
+Safety rules:
+
+- ``optimal``: the plan meets the bounds, rate limits and cones (verified after the solve, to 1e-6 N,
+  with the grip recomputed from the commands by the actuator model).
+- ``saturated``: no plan holds the load within ``grip_max`` (or within the actuator's reach from its
+  present state): command ``grip_max`` over the whole horizon. The plan reports the grip the actuator
+  will really apply and the contact forces that load needs (outside the cones: the plan does not lie).
+- ``fallback``: NaN/inf inputs, solver failure, non-finite or unverifiable output: command
+  ``max(last command, no-slip floor of the last valid load)`` (at most grip_max). The next valid tick
+  recovers.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import logging
+import math
+import time
+
+import numpy as np
+import osqp
+
+from gripmpc.control.actuator import (
+    actuator_observer_gain,
+    as_discrete_actuator,
+    grip_actuator,
+    state_from_grip,
+    steady_state,
+)
+from gripmpc.control.grasp import Contact, GraspContacts, no_slip_floor, parallel_jaw
+from gripmpc.control.qp import GripQP, QpSettings
+
+__all__ = ["GripMPCConfig", "GripPlan", "GripMPC"]
+
+_log = logging.getLogger(__name__)
+
+_VERIFY_TOL = 1e-6  # [N] the promised constraint accuracy of an 'optimal' plan
+
+
+@dc.dataclass
+class GripMPCConfig:
+    """Settings of the grip MPC. Builtins and nested dataclasses only (YAML via ``yaml_load_typed``).
+
+    Validated by ``GripMPC.__init__`` (``ValueError`` naming the field).
+    """
+
+    dt: float = 1.0 / 120.0  # controller period [s], > 0
+    horizon: int = 70  # N, prediction steps (70 at 120 Hz = the forecaster's 583 ms)
+    mu: float = 0.5  # pad friction coefficient [-], > 0 (contacts without their own mu)
+    safety_factor: float = 1.3  # s >= 1: every contact keeps ||f_t|| <= mu f_n / s
+    grip_max: float = 40.0  # largest grip command [N], > 0
+    grip_rate_max: float = 300.0  # largest command change per second [N/s], > 0 (inf: none)
+    cone_facets: int = 8  # facets of the inner friction pyramids (general contact form) [-], >= 3
+    w_track: float = 1.0  # weight on (grip - reference)² per step [1/N²], > 0
+    w_rate: float = 0.05  # weight on (command_k - command_{k-1})² [1/N²], >= 0
+    w_command: float = 0.0  # weight on command² [1/N²], >= 0
+    w_contact: float = 1e-4  # regularisation on structural pushes and friction forces² (general form) [1/N²]
+    actuator_bandwidth_hz: float = 30.0  # natural frequency of the default second-order actuator lag [Hz]
+    actuator_damping: float = 0.7  # damping ratio of the default actuator lag [-]
+    jaw_width: float = 0.04  # pad separation of the default parallel jaw [m] (contacts at y = ±w/2 in G)
+    contacts: list[Contact] = dc.field(default_factory=list)  # contact layout in G; empty = parallel jaw
+    formulation: str = "auto"  # 'auto': parallel jaws with contact forces eliminated; 'general': n contacts
+    eps: float = 1e-5  # OSQP eps_abs = eps_rel [-] (absolute part in N)
+    max_iter: int = 4000  # OSQP iteration limit per tick [-]
+    margin: float = 1e-4  # constraint tightening [N] so that OSQP's residuals never cross a true limit
+    polish: bool = True  # OSQP solution polishing (active-set refinement)
+
+
+@dc.dataclass(frozen=True)
+class GripPlan:
+    """One tick's plan over the horizon (step k ends at time (k+1) dt from now).
+
+    Attributes:
+        command: (N,) grip commands [N]; apply ``command[0]`` now.
+        grip: (N,) applied grip [N] at the end of each period, predicted by the actuator model.
+        contact_forces: (N, n_contacts, 3) forces [N] the contacts apply to the object, in G.
+        no_slip_floor: (N,) minimum no-slip grip [N] for the load forecast (safety factor included).
+        status: 'optimal', 'saturated' or 'fallback'.
+        reason: why the plan is saturated or a fallback ('' when optimal).
+        solve_time_s: wall time of :meth:`GripMPC.solve` [s].
+        iterations: OSQP iterations (0 when OSQP did not run).
+    """
+
+    command: np.ndarray
+    grip: np.ndarray
+    contact_forces: np.ndarray
+    no_slip_floor: np.ndarray
+    status: str
+    reason: str
+    solve_time_s: float
+    iterations: int = 0
+
+
+class GripMPC:
+    """Grip-force tracking MPC with friction-cone no-slip constraints (OSQP, built once, warm-started).
+
+    Args:
+        config: settings; None = ``GripMPCConfig()``.
+        actuator: optional SISO python-control model (command [N] -> grip [N]); continuous (discretised by
+            ZOH at ``config.dt``) or discrete with period ``config.dt``. None = :func:`grip_actuator` from
+            ``config.actuator_bandwidth_hz`` and ``config.actuator_damping``.
+
+    Raises:
+        ValueError: naming the config field or ``actuator`` when invalid.
+    """
+
+    def __init__(self, config: GripMPCConfig | None = None, actuator=None):
+        self.config = config = config if config is not None else GripMPCConfig()
+        _validate(config)
+        if actuator is None:
+            self.actuator = grip_actuator(config.dt, config.actuator_bandwidth_hz, config.actuator_damping)
+        else:
+            self.actuator = as_discrete_actuator(actuator, config.dt, name="actuator")
+        a = np.asarray(self.actuator.A, float)
+        b = np.asarray(self.actuator.B, float)[:, 0]
+        c = np.asarray(self.actuator.C, float)[0]
+        d = float(np.asarray(self.actuator.D, float)[0, 0])
+        self._a, self._b, self._c, self._d = a, b, c, d
+        if config.contacts:
+            self.grasp = GraspContacts.from_contacts(config.contacts, config.mu, name="contacts")
+        else:
+            self.grasp = parallel_jaw(config.jaw_width, config.mu)
+        eliminate = config.formulation == "auto" and self.grasp.is_parallel_jaw
+        self._eliminated = eliminate
+        self._floor_facets = None if eliminate else config.cone_facets
+        settings = QpSettings(
+            horizon=config.horizon,
+            dt=config.dt,
+            grip_max=config.grip_max,
+            grip_rate_max=config.grip_rate_max,
+            safety_factor=config.safety_factor,
+            cone_facets=config.cone_facets,
+            w_track=config.w_track,
+            w_rate=config.w_rate,
+            w_command=config.w_command,
+            w_contact=config.w_contact,
+            margin=config.margin,
+            eliminate_contacts=eliminate,
+        )
+        self._qp = qp = GripQP(a, b, c, d, self.grasp, settings)
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            qp.P,
+            qp.q,
+            qp.A,
+            qp.l,
+            qp.u,
+            warm_starting=True,
+            polishing=config.polish,
+            eps_abs=config.eps,
+            eps_rel=config.eps,
+            eps_prim_inf=1e-6,
+            eps_dual_inf=1e-6,
+            max_iter=config.max_iter,
+            verbose=False,
+        )
+        self._warm_x: np.ndarray | None = None
+        self._warm_y: np.ndarray | None = None
+        self._floor_cache: dict[bytes, float] = {}
+        self._last_valid_floor = 0.0  # [N] floor of the last valid load (fallback)
+        self._last_valid_load = np.zeros((config.horizon, 3))  # [N] in G
+        self._last_command = 0.0  # [N] command[0] of the last plan returned
+        self._last_state = np.zeros(qp.nx)  # actuator state of the last valid tick
+
+    # ------------------------------------------------------------------------------------------------------
+    # Helpers for users and for the Drake wrapper.
+
+    @property
+    def horizon(self) -> int:
+        """N, the number of steps in a plan."""
+        return self.config.horizon
+
+    @property
+    def contact_forms_eliminated(self) -> bool:
+        """True when the parallel jaw's contact forces are eliminated analytically (the small QP)."""
+        return self._eliminated
+
+    def steady_state(self, command: float) -> np.ndarray:
+        """Actuator state (nx,) at rest under a constant ``command`` [N]."""
+        return steady_state(self.actuator, command)
+
+    def state_from_grip(self, grip: float) -> np.ndarray:
+        """Actuator state (nx,) at rest with measured applied grip ``grip`` [N]."""
+        return state_from_grip(self.actuator, grip)
+
+    def observer_gain(self, process_noise: float = 1.0, measurement_noise: float = 0.01) -> np.ndarray:
+        """Steady-state Kalman gain L (nx,) (``control.dlqe``) for estimating the actuator state.
+
+        Use: ``x̂ ← A x̂ + B u + L (y_measured - C x̂ - D u)`` once per period, with ``A, B, C, D`` from
+        ``self.actuator``. See :func:`gripmpc.control.actuator.actuator_observer_gain`.
+        """
+        return actuator_observer_gain(self.actuator, process_noise, measurement_noise)
+
+    def no_slip_floor(self, load: np.ndarray) -> np.ndarray:
+        """(N,) or () minimum no-slip grip [N] (safety factor included) for load rows (N, 3) or (3,) in G."""
+        load = np.asarray(load, float)
+        if load.ndim == 1:
+            return np.asarray(self._floor_rows(load[None, :])[0])
+        return self._floor_rows(load)
+
+    # ------------------------------------------------------------------------------------------------------
+
+    def solve(self, reference, load, state=None, *, last_command: float | None = None) -> GripPlan:
+        """Plan the grip commands for the next ``horizon`` periods.
+
+        Args:
+            reference: (N,) grip-force reference [N]; ``reference[k]`` is the wanted grip at time (k+1) dt.
+            load: (N, 3) load forecast or (3,) the latest measured load [N] in G (held over the horizon):
+                the force the giver's contacts must supply to the object.
+            state: (nx,) actuator state in ``self.actuator``'s coordinates, or None: the steady state at
+                ``last_command`` (or at zero grip when that is None too).
+            last_command: the command applied over the last period [N] (rate limit and fallback); None =
+                no rate limit on ``command[0]``, and the rate penalty refers to the previous plan's command.
+
+        Returns:
+            The plan; never NaN, never below the no-slip floor unless ``status == 'saturated'``.
+
+        Raises:
+            ValueError: naming ``reference``, ``load``, ``state`` or ``last_command`` (wrong shape or type).
+        """
+        start = time.perf_counter()
+        qp = self._qp
+        n_steps = self.config.horizon
+        reference = _as_array("reference", reference, (n_steps,))
+        load = _as_array("load", load, ((3,), (n_steps, 3)))
+        if state is not None:
+            state = _as_array("state", state, (qp.nx,))
+        if last_command is not None:
+            if isinstance(last_command, bool) or not isinstance(last_command, int | float | np.floating):
+                raise ValueError(
+                    f"last_command: expected a number [N] or None, got {type(last_command).__name__}"
+                )
+            last_command = float(last_command)
+
+        last_ok = last_command is not None and math.isfinite(last_command)
+        # One reduction per input: a NaN or inf anywhere (or an overflow) makes the sum non-finite.
+        inputs_finite = (
+            math.isfinite(float(reference.sum()))
+            and math.isfinite(float(load.sum()))
+            and (state is None or math.isfinite(float(state.sum())))
+            and (last_command is None or last_ok)
+        )
+        if not inputs_finite:
+            return self._fallback("non-finite input (NaN or inf)", last_command, state, start)
+
+        if load.ndim == 1:  # the latest measured load, held over the horizon
+            floor = np.full(n_steps, float(self._floor_rows(load[None, :])[0]))
+            load = np.broadcast_to(load, (n_steps, 3))
+        else:
+            floor = self._floor_rows(load)  # (N,)
+        self._last_valid_floor = float(floor.max())
+        self._last_valid_load = np.array(load)
+        if state is None:
+            state = self.steady_state(last_command if last_ok else 0.0)
+        self._last_state = state
+        u_prev = last_command if last_ok else self._last_command
+
+        # Obvious saturation: some step's floor is beyond what any command in [0, grip_max] can reach.
+        reach = qp.reachable_grip(state)
+        if not np.all(floor + self.config.margin <= reach):
+            k = int(np.argmax(floor + self.config.margin > reach))
+            why = (
+                "no-slip floor is infinite (the contacts cannot balance this load)"
+                if not math.isfinite(floor[k])
+                else f"no-slip floor {floor[k]:.3f} N at step {k} is beyond the reachable {reach[k]:.3f} N "
+                f"(grip_max {self.config.grip_max} N)"
+            )
+            return self._saturated(why, load, floor, state, start)
+
+        qp.fill(reference, load, state, u_prev, last_ok, floor)
+        solver = self._solver
+        solver.update(q=qp.q, l=qp.l, u=qp.u)
+        if self._warm_x is not None:
+            solver.warm_start(x=self._warm_x, y=self._warm_y)
+        else:
+            solver.warm_start(x=np.zeros(qp.n), y=np.zeros(qp.m))
+        result = solver.solve(raise_error=False)
+        status = result.info.status_val
+        iterations = int(result.info.iter)
+        if status in (
+            osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
+            osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+        ):
+            self._warm_x = self._warm_y = None
+            return self._saturated(
+                "no plan holds the load within grip_max and the rate limit from the present actuator state",
+                load,
+                floor,
+                state,
+                start,
+                iterations,
+            )
+        if status != osqp.SolverStatus.OSQP_SOLVED or result.x is None or not np.isfinite(result.x).all():
+            self._warm_x = self._warm_y = None
+            return self._fallback(
+                f"OSQP status {result.info.status!r}", last_command, state, start, iterations
+            )
+
+        x = result.x
+        command = np.clip(x[qp.iu], 0.0, self.config.grip_max)
+        grip = qp.predict_grip(state, command)
+        forces = qp.contact_forces(grip, load, x)
+        problem = self._verify(command, grip, forces, load, floor, u_prev if last_ok else None)
+        if problem:
+            _log.warning("GripMPC: plan rejected by verification: %s", problem)
+            self._warm_x = self._warm_y = None
+            return self._fallback(
+                f"plan failed verification: {problem}", last_command, state, start, iterations
+            )
+        self._warm_x = x[qp.col_shift]
+        self._warm_y = result.y[qp.row_shift]
+        self._last_command = float(command[0])
+        return GripPlan(
+            command=command,
+            grip=grip,
+            contact_forces=forces,
+            no_slip_floor=floor,
+            status="optimal",
+            reason="",
+            solve_time_s=time.perf_counter() - start,
+            iterations=iterations,
+        )
+
+    # ------------------------------------------------------------------------------------------------------
+
+    def _floor_rows(self, load: np.ndarray) -> np.ndarray:
+        s = self.config.safety_factor
+        if self._floor_facets is None:
+            return no_slip_floor(load, self.grasp, s)
+        out = np.empty(load.shape[0])
+        for k, row in enumerate(load):
+            key = row.tobytes()
+            value = self._floor_cache.get(key)
+            if value is None:
+                if len(self._floor_cache) > 4096:
+                    self._floor_cache.clear()
+                value = float(no_slip_floor(row, self.grasp, s, cone_facets=self._floor_facets))
+                self._floor_cache[key] = value
+            out[k] = value
+        return out
+
+    def _verify(self, command, grip, forces, load, floor, u_prev) -> str:
+        """Check an 'optimal' plan against the true limits: '' if it holds, else what failed.
+
+        Commands are already clipped to [0, grip_max]. The grip is the actuator model's response to them.
+        With eliminated contact forces the cones hold exactly when grip >= floor (the forces are built from
+        the grip that way); otherwise every contact force is checked against its circular cone.
+        """
+        cfg = self.config
+        tol = _VERIFY_TOL
+        if not (math.isfinite(float(grip.sum())) and math.isfinite(float(forces.sum()))):
+            return "non-finite plan"
+        steps = np.diff(command, prepend=command[0] if u_prev is None else u_prev)
+        worst = float(np.abs(steps).max())
+        if worst > cfg.grip_rate_max * cfg.dt + tol:
+            return f"rate limit exceeded by {worst - cfg.grip_rate_max * cfg.dt:.2e} N"
+        below = float((floor - grip).max())
+        if below > tol:
+            return f"grip below the no-slip floor by {below:.2e} N"
+        if self._eliminated:
+            return ""
+        normals = self.grasp.normals
+        f_n = np.einsum("kcj,cj->kc", forces, normals)
+        f_t = np.linalg.norm(forces - f_n[..., None] * normals[None], axis=-1)
+        excess = f_t - self.grasp.mu[None, :] * f_n / cfg.safety_factor
+        if np.max(excess) > tol:
+            return f"friction cone exceeded by {np.max(excess):.2e} N"
+        if np.max(np.abs(forces.sum(axis=1) - load)) > tol:
+            return "contact forces do not balance the load"
+        return ""
+
+    def _saturated(self, reason, load, floor, state, start, iterations=0) -> GripPlan:
+        qp = self._qp
+        command = np.full(self.config.horizon, self.config.grip_max)
+        grip = qp.predict_grip(state, command)
+        forces = qp.contact_forces(grip, load, None)
+        self._last_command = float(command[0])
+        self._warm_x = self._warm_y = None
+        _log.debug("GripMPC saturated: %s", reason)
+        return GripPlan(
+            command=command,
+            grip=grip,
+            contact_forces=forces,
+            no_slip_floor=np.asarray(floor, float),
+            status="saturated",
+            reason=reason,
+            solve_time_s=time.perf_counter() - start,
+            iterations=iterations,
+        )
+
+    def _fallback(self, reason, last_command, state, start, iterations=0) -> GripPlan:
+        qp = self._qp
+        n_steps = self.config.horizon
+        previous = (
+            last_command if last_command is not None and math.isfinite(last_command) else self._last_command
+        )
+        value = min(max(previous, self._last_valid_floor, 0.0), self.config.grip_max)
+        command = np.full(n_steps, value)
+        if state is None or not np.isfinite(state).all():
+            state = self._last_state
+        grip = qp.predict_grip(state, command)
+        floor = np.full(n_steps, self._last_valid_floor)
+        forces = qp.contact_forces(grip, self._last_valid_load, None)
+        self._last_command = value
+        _log.warning("GripMPC fallback: %s; commanding %.3f N", reason, value)
+        return GripPlan(
+            command=command,
+            grip=grip,
+            contact_forces=forces,
+            no_slip_floor=floor,
+            status="fallback",
+            reason=reason,
+            solve_time_s=time.perf_counter() - start,
+            iterations=iterations,
+        )
+
+
+def _validate(config: GripMPCConfig) -> None:
+    if not isinstance(config, GripMPCConfig):
+        raise ValueError(f"config: expected a GripMPCConfig, got {type(config).__name__}")
+
+    def number(name, low=None, *, strict=True, allow_inf=False):
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"GripMPCConfig.{name}: expected a number, got {value!r}")
+        if math.isnan(value) or (math.isinf(value) and not allow_inf):
+            raise ValueError(f"GripMPCConfig.{name}: must be finite, got {value!r}")
+        if low is not None and (value <= low if strict else value < low):
+            raise ValueError(f"GripMPCConfig.{name}: must be {'>' if strict else '>='} {low}, got {value!r}")
+
+    def integer(name, low):
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f"GripMPCConfig.{name}: must be an integer >= {low}, got {value!r}")
+
+    number("dt", 0.0)
+    integer("horizon", 1)
+    number("mu", 0.0)
+    number("safety_factor", 1.0, strict=False)
+    number("grip_max", 0.0)
+    number("grip_rate_max", 0.0, allow_inf=True)
+    integer("cone_facets", 3)
+    number("w_track", 0.0)
+    number("w_rate", 0.0, strict=False)
+    number("w_command", 0.0, strict=False)
+    number("w_contact", 0.0, strict=False)
+    number("actuator_bandwidth_hz", 0.0)
+    number("actuator_damping", 0.0)
+    number("jaw_width", 0.0)
+    number("eps", 0.0)
+    integer("max_iter", 1)
+    number("margin", 0.0, strict=False)
+    if not isinstance(config.polish, bool):
+        raise ValueError(f"GripMPCConfig.polish: expected a bool, got {config.polish!r}")
+    if config.formulation not in ("auto", "general"):
+        raise ValueError(
+            f"GripMPCConfig.formulation: must be 'auto' or 'general', got {config.formulation!r}"
+        )
+    if not isinstance(config.contacts, list) or not all(isinstance(c, Contact) for c in config.contacts):
+        raise ValueError("GripMPCConfig.contacts: expected a list of Contact")
+    if config.margin >= config.grip_rate_max * config.dt:
+        raise ValueError("GripMPCConfig.margin: must be smaller than grip_rate_max * dt")
+
+
+def _as_array(name: str, value, shapes) -> np.ndarray:
+    """Convert to a float array of one of the allowed shapes (ValueError naming ``name``)."""
+    if value is None:
+        raise ValueError(f"{name}: is required")
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name}: expected numbers, got {type(value).__name__}") from e
+    allowed = shapes if isinstance(shapes[0], tuple) else (shapes,)
+    if array.shape not in allowed:
+        expected = " or ".join(str(s) for s in allowed)
+        raise ValueError(f"{name}: expected shape {expected}, got {array.shape}")
+    return array
