@@ -61,8 +61,13 @@ def save_checkpoint(
 
     Returns:
         The path written.
+
+    Raises:
+        ValueError: naming the entry if ``train`` holds anything but plain types (it could not be loaded with
+            ``weights_only=True``).
     """
     path = Path(path)
+    _check_plain(dict(train or {}), "train")
     path.parent.mkdir(parents=True, exist_ok=True)
     blob = {
         "format": FORMAT,
@@ -99,6 +104,35 @@ def _vector(norm: dict, key: str, shape: tuple[int, ...]) -> np.ndarray:
     if not np.isfinite(array).all():
         raise ValueError(f"norm.{key}: non-finite values")
     return array
+
+
+def _short(error: BaseException) -> str:
+    """The informative line of an error (torch's weights-only refusal spans a page)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    for line in lines:
+        if "WeightsUnpickler error" in line:
+            return "refused to unpickle anything but tensors and builtins (weights_only): " + line
+    text = " ".join(lines) or type(error).__name__
+    return text if len(text) <= 600 else text[:600] + " ..."
+
+
+def _check_plain(value: Any, where: str) -> None:
+    """Raise ValueError unless ``value`` is made of None, bool, int, float, str, list, tuple, dict only."""
+    if value is None or type(value) in (bool, int, float, str):
+        return
+    if type(value) in (list, tuple):
+        for i, v in enumerate(value):
+            _check_plain(v, f"{where}[{i}]")
+        return
+    if type(value) is dict:
+        for k, v in value.items():
+            if type(k) is not str:
+                raise ValueError(f"{where}: key {k!r} is not a str")
+            _check_plain(v, f"{where}.{k}")
+        return
+    raise ValueError(
+        f"{where}: {type(value).__name__} is not a plain type (None, bool, int, float, str, list, dict)"
+    )
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:
@@ -165,6 +199,6 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         AttributeError,
         IndexError,
     ) as e:
-        raise ValueError(f"{path}: not a usable gripmpc forecaster checkpoint: {e}") from e
+        raise ValueError(f"{path}: not a usable gripmpc forecaster checkpoint: {_short(e)}") from e
     model.eval()
     return Checkpoint(model=model, norm=normalizer, train=train, path=path)

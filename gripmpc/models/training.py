@@ -213,7 +213,7 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
         "train_config": _jsonable(dc.asdict(config)),
         "data": _data_description(handovers, segments),
         "command": " ".join(sys.argv),
-        "torch": torch.__version__,
+        "torch": str(torch.__version__),
     }
     ckpt = save_checkpoint(out_dir / "forecaster.pt", model, norm, meta)
     (out_dir / "config.json").write_text(json.dumps(_jsonable(dc.asdict(config)), indent=2) + "\n")

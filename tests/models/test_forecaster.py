@@ -1,0 +1,170 @@
+"""Streaming forecaster: O(1) updates agree with whole-window predictions; pure step; state; bad inputs."""
+
+import numpy as np
+import pytest
+import torch
+from models_fixtures import make_handover
+
+from gripmpc.models import (
+    DEFAULT_CHECKPOINT,
+    ForecasterConfig,
+    GripForecaster,
+    GripLSTM,
+    Normalizer,
+    load_forecaster,
+    save_checkpoint,
+)
+
+
+@pytest.fixture(scope="module")
+def forecaster():
+    torch.manual_seed(3)
+    model = GripLSTM()
+    with torch.no_grad():
+        for p in model.parameters():  # larger than the init so that every gate saturates sometimes
+            p.mul_(4.0)
+    norm = Normalizer(
+        mean=np.array([0.0, 2.0, -0.5, 0.01, 0.0, 0.02]),
+        std=np.array([0.1, 2.5, 0.8, 0.03, 0.02, 0.04]),
+        grip_mean=9.0,
+        grip_std=7.0,
+    )
+    return GripForecaster(model, norm)
+
+
+@pytest.fixture(scope="module")
+def window():
+    h = make_handover(2, 3)
+    return h.tared_wrench[h.zero_index - 150 : h.zero_index + 1]  # 151 samples, t_o = -1250 ms .. t_e = 0
+
+
+def test_streaming_equals_whole_window(forecaster, window):
+    forecaster.reset()
+    for k, w in enumerate(window):
+        streamed = forecaster.update(w)
+        if k in (0, 30, len(window) - 1):
+            whole = forecaster.predict(window[: k + 1])
+            np.testing.assert_allclose(streamed, whole, rtol=0, atol=1e-5)
+    assert streamed.shape == (70,) and np.ptp(streamed) > 1.0  # a real forecast, not a constant
+
+
+def test_predict_matches_the_float32_network_with_the_normalisation(forecaster, window):
+    """predict() = GripLSTM(normalised window) * grip_std + grip_mean, computed here by hand in float32."""
+    model = forecaster._torch.float()  # noqa: SLF001 - the twin, cast for an independent float32 run
+    try:
+        x = torch.from_numpy(((window - forecaster.norm.mean) / forecaster.norm.std).astype(np.float32))
+        with torch.no_grad():
+            expected = model(x[None])[0].numpy() * 7.0 + 9.0
+    finally:
+        model.double()
+    np.testing.assert_allclose(forecaster.predict(window), expected, rtol=0, atol=2e-3)
+
+
+def test_state_layout_is_torch_h_then_c(forecaster, window):
+    forecaster.reset()
+    for w in window[:20]:
+        forecaster.update(w)
+    x = torch.from_numpy((window[:20] - forecaster.norm.mean) / forecaster.norm.std)
+    with torch.no_grad():
+        _, (h, c) = forecaster._torch.lstm(x[None])  # noqa: SLF001
+    expected = np.concatenate([h.numpy().ravel(), c.numpy().ravel()])  # [h_0, h_1, c_0, c_1]
+    assert forecaster.state_size == 2 * 2 * 40 == forecaster.state.size
+    np.testing.assert_allclose(forecaster.state, expected, rtol=0, atol=1e-10)
+
+
+def test_step_is_pure_and_update_uses_it(forecaster, window):
+    forecaster.reset()
+    s0 = forecaster.initial_state()
+    assert s0.shape == (160,) and not s0.any()
+    s1, f1 = forecaster.step(s0, window[0])
+    s1b, f1b = forecaster.step(s0, window[0])
+    np.testing.assert_array_equal(s1, s1b)
+    np.testing.assert_array_equal(f1, f1b)
+    assert not forecaster.state.any() and not s0.any()  # neither the forecaster nor the argument changed
+    np.testing.assert_array_equal(forecaster.update(window[0]), f1)
+    np.testing.assert_array_equal(forecaster.state, s1)
+    forecaster.set_state(s0)
+    np.testing.assert_array_equal(forecaster.update(window[0]), f1)
+
+
+def test_reset_forgets(forecaster, window):
+    forecaster.reset()
+    first = forecaster.update(window[-1])
+    forecaster.update(window[0])
+    forecaster.reset()
+    np.testing.assert_array_equal(forecaster.update(window[-1]), first)
+
+
+def test_properties_for_the_drake_system(forecaster):
+    assert (forecaster.horizon, forecaster.hidden_size, forecaster.num_layers, forecaster.rate_hz) == (
+        70,
+        40,
+        2,
+        120.0,
+    )
+
+
+@pytest.mark.parametrize("bad", [np.zeros(5), np.zeros((1, 6)), np.zeros(7), [1.0, 2.0]])
+def test_bad_wrench_shape(forecaster, bad):
+    with pytest.raises(ValueError, match="wrench"):
+        forecaster.update(bad)
+    with pytest.raises(ValueError, match="wrench"):
+        forecaster.step(forecaster.initial_state(), bad)
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_non_finite_wrench_leaves_the_state_unchanged(forecaster, window, value):
+    forecaster.reset()
+    forecaster.update(window[0])
+    before = forecaster.state
+    bad = window[1].copy()
+    bad[2] = value
+    with pytest.raises(ValueError, match="wrench"):
+        forecaster.update(bad)
+    np.testing.assert_array_equal(forecaster.state, before)
+
+
+@pytest.mark.parametrize("bad", [np.zeros(159), np.full(160, np.nan), np.zeros((2, 80))])
+def test_bad_state(forecaster, bad):
+    with pytest.raises(ValueError, match="state"):
+        forecaster.step(bad, np.zeros(6))
+    with pytest.raises(ValueError, match="state"):
+        forecaster.set_state(bad)
+
+
+@pytest.mark.parametrize("bad", [np.zeros((0, 6)), np.zeros((10, 5)), np.zeros(6), np.full((3, 6), np.nan)])
+def test_bad_window(forecaster, bad):
+    with pytest.raises(ValueError, match="window"):
+        forecaster.predict(bad)
+
+
+def test_predict_takes_torch_tensors(forecaster, window):
+    np.testing.assert_array_equal(forecaster.predict(torch.from_numpy(window)), forecaster.predict(window))
+
+
+def test_load_forecaster_from_a_file(tmp_path, window):
+    torch.manual_seed(0)
+    model = GripLSTM(ForecasterConfig(hidden_size=12, num_layers=3, horizon=10))
+    norm = Normalizer(mean=np.zeros(6), std=np.ones(6), grip_mean=1.0, grip_std=2.0)
+    f = load_forecaster(save_checkpoint(tmp_path / "f.pt", model, norm, {"test_pairs": [9]}))
+    assert (f.hidden_size, f.num_layers, f.horizon, f.state_size) == (12, 3, 10, 72)
+    assert f.info["test_pairs"] == [9]
+    f.reset()
+    for w in window[:-1]:
+        f.update(w)
+    np.testing.assert_allclose(f.update(window[-1]), f.predict(window), rtol=0, atol=1e-5)
+
+
+def test_load_forecaster_missing_file_names_it(tmp_path):
+    with pytest.raises(ValueError, match="missing.pt"):
+        load_forecaster(tmp_path / "missing.pt")
+
+
+def test_shipped_default_checkpoint_loads_and_is_small():
+    assert DEFAULT_CHECKPOINT.is_file(), f"{DEFAULT_CHECKPOINT} is not shipped"
+    assert DEFAULT_CHECKPOINT.stat().st_size < 1_000_000
+    f = load_forecaster()
+    assert (f.horizon, f.hidden_size, f.num_layers, f.rate_hz) == (70, 40, 2, 120.0)
+    h = make_handover(1, 0)
+    forecast = f.predict(h.tared_wrench[h.zero_index - 150 : h.zero_index - 29])  # t_e = -250 ms
+    assert np.isfinite(forecast).all()
