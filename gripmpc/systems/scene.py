@@ -7,9 +7,9 @@ Frames (shared with the systems engineer's modules):
        at ``X_WG`` (default: identity). The reaction of that weld is the wrist force/torque reading.
     H: the taker's grasp frame (its ``palm`` body), at the carriage joint positions (x, y, z) in W.
 
-Model files are loaded as ``package://gripmpc/<file>.sdf`` (see :func:`configure_parser`); the scenario's baton
-size, baton mass and friction coefficient are applied through the SceneGraph / plant API, never by SDF copies:
-size and friction by :func:`add_handover_scene` (before Finalize), mass and inertia by
+Model files are loaded as ``package://gripmpc/<file>.sdf`` (see :func:`configure_parser`); the scenario's
+baton size, baton mass and friction coefficient are applied through the SceneGraph / plant API, never by SDF
+copies: size and friction by :func:`add_handover_scene` (before Finalize), mass and inertia by
 :func:`set_baton_mass_properties` on a plant context.
 """
 
@@ -218,7 +218,9 @@ def set_default_poses(
 
 
 def cylinder_inertia(mass: float, radius: float, length: float) -> SpatialInertia:
-    """Spatial inertia of a solid cylinder (axis z) about its centre: Ixx = Iyy = m(3r^2 + L^2)/12, Izz = m r^2/2.
+    """Spatial inertia of a solid cylinder (axis z) about its centre.
+
+    Ixx = Iyy = m (3 r^2 + L^2) / 12, Izz = m r^2 / 2.
 
     Raises:
         ValueError: if a value is not finite and > 0.

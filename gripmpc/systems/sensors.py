@@ -1,4 +1,4 @@
-"""The giver's wrist force/torque sensor: the wrist weld's reaction, sampled at 120 Hz, zeroed, with faults."""
+"""The giver's wrist force/torque sensor: the wrist weld's reaction at 120 Hz, zeroed, with faults."""
 
 from __future__ import annotations
 

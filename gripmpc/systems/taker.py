@@ -1,4 +1,4 @@
-"""A scripted human taker: reach, close with a human-like grip, take the load, lift and pull away (or abort)."""
+"""Scripted human taker: reach, close with a human-like grip, take the load, lift and pull away, or abort."""
 
 from __future__ import annotations
 

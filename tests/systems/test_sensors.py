@@ -1,0 +1,139 @@
+"""WristForceTorqueSensor: [tau, f] -> [f, tau] in one adapter, the gripper's weight zeroed, 120 Hz sampling,
+and the fault options (noise, bias, quantisation, dropout) deterministic per seed."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import DiagramBuilder
+
+from gripmpc.systems.scene import add_handover_scene, model_mass
+from gripmpc.systems.sensors import WristForceTorqueSensor, reaction_to_wrist_wrench
+
+G = 9.81
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _parser_without_network():
+    """Drake 1.51's default PackageMap throws at construction without ``package_map`` in DRAKE_ALLOW_NETWORK
+    (empty download cache); nothing here is remote and the machine is offline."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DRAKE_ALLOW_NETWORK", "meshcat:package_map")
+        yield
+
+
+@pytest.fixture(scope="module")
+def plant_and_scene():
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
+    scene = add_handover_scene(plant, scene_graph)
+    plant.Finalize()
+    return plant, scene
+
+
+def make(plant_and_scene, **kwargs):
+    plant, scene = plant_and_scene
+    sensor = WristForceTorqueSensor(plant, scene.wrist_weld, scene.giver, **kwargs)
+    return sensor, sensor.CreateDefaultContext(), plant, scene
+
+
+def feed(sensor, context, plant, scene, tau, f):
+    """Fix the reaction input: the wrist weld gets SpatialForce(tau, f), every other joint zero."""
+    forces = [SpatialForce(np.zeros(3), np.zeros(3)) for _ in range(plant.num_joints())]
+    forces[int(scene.wrist_weld.index())] = SpatialForce(np.asarray(tau, float), np.asarray(f, float))
+    sensor.GetInputPort("reaction_forces").FixValue(context, AbstractValue.Make(forces))
+
+
+def tick(sensor, context):
+    context.SetDiscreteState(sensor.EvalUniquePeriodicDiscreteUpdate(context))
+    return sensor.GetOutputPort("wrench").Eval(context)
+
+
+def test_ports_rate_and_no_feedthrough(plant_and_scene):
+    sensor, context, _, _ = make(plant_and_scene)
+    assert sensor.GetOutputPort("wrench").size() == 6
+    assert not sensor.HasAnyDirectFeedthrough()
+    event = sensor.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert event.period_sec() == 1 / 120 and event.offset_sec() == 0.0
+
+
+def test_adapter_swaps_drake_order_and_removes_the_gripper_weight(plant_and_scene):
+    """Static hold of m = 0.8 kg: the world pushes the palm up with (m_G + m) g; the sensor must read
+    (0, 0, m g) in [f, tau] order. A reaction torque (1, 2, 3) N m must land in entries 3..5, not 0..2."""
+    sensor, context, plant, scene = make(plant_and_scene)
+    m_G = model_mass(plant, scene.giver)
+    # The gripper's centre of mass lies at x_G < 0 (palm behind the grasp): its weight's torque about G is
+    # p x w; the world's reaction torque in a static hold cancels it, so the zeroed torque is 0.
+    p = plant.CalcCenterOfMassPositionInWorld(plant.CreateDefaultContext(), [scene.giver])
+    w = np.array([0.0, 0.0, -m_G * G])
+    tau_world = -np.cross(p, w)
+    feed(sensor, context, plant, scene, tau_world, [0.0, 0.0, (m_G + 0.8) * G])
+    wrench = tick(sensor, context)
+    np.testing.assert_allclose(wrench, [0, 0, 0.8 * G, 0, 0, 0], atol=1e-9)
+    feed(sensor, context, plant, scene, tau_world + [1.0, 2.0, 3.0], [0.5, -0.25, (m_G + 0.8) * G])
+    wrench = tick(sensor, context)
+    np.testing.assert_allclose(wrench, [0.5, -0.25, 0.8 * G, 1.0, 2.0, 3.0], atol=1e-9)
+
+
+def test_reaction_to_wrist_wrench_by_hand():
+    out = reaction_to_wrist_wrench(
+        np.array([1.0, 2, 3, 4, 5, 6]), np.array([0, 0, -10.0]), np.array([0.1, 0, 0])
+    )
+    # f = f_world + w; tau = tau_world + p x w, p x w = (0.1, 0, 0) x (0, 0, -10) = (0, 1, 0)
+    np.testing.assert_allclose(out, [4, 5, -4, 1, 3, 3])
+
+
+def test_output_holds_between_samples(plant_and_scene):
+    sensor, context, plant, scene = make(plant_and_scene)
+    feed(sensor, context, plant, scene, np.zeros(3), [0, 0, 20.0])
+    before = sensor.GetOutputPort("wrench").Eval(context).copy()
+    np.testing.assert_array_equal(before, 0.0)  # state, not the input: nothing until the sample
+    assert tick(sensor, context)[2] != 0.0
+
+
+def test_bias_noise_quantisation_and_dropout(plant_and_scene):
+    plant, scene = plant_and_scene
+    m_G = model_mass(plant, scene.giver)
+    p = plant.CalcCenterOfMassPositionInWorld(plant.CreateDefaultContext(), [scene.giver])
+    tau_world = -np.cross(p, [0.0, 0.0, -m_G * G])
+
+    def series(n=400, **kwargs):
+        sensor, context, _, _ = make(plant_and_scene, **kwargs)
+        feed(sensor, context, plant, scene, tau_world, [0.0, 0.0, (m_G + 0.8) * G])
+        return np.array([tick(sensor, context).copy() for _ in range(n)])
+
+    biased = series(bias=0.3)
+    np.testing.assert_allclose(
+        biased[:, :3], np.array([0.3, 0.3, 0.8 * G + 0.3]) + 0 * biased[:, :3], atol=1e-9
+    )
+    np.testing.assert_allclose(biased[:, 3:], 0.3 * 0.05, atol=1e-9)
+
+    noisy = series(noise_std=0.2, seed=3)
+    assert np.std(noisy[:, 0]) == pytest.approx(0.2, rel=0.2)
+    assert np.std(noisy[:, 3]) == pytest.approx(0.2 * 0.05, rel=0.2)
+    np.testing.assert_array_equal(noisy, series(noise_std=0.2, seed=3))  # same seed, same samples
+    assert not np.array_equal(noisy, series(noise_std=0.2, seed=4))
+
+    quantised = series(n=5, quantization=0.5)
+    np.testing.assert_allclose(quantised[:, 2], round(0.8 * G / 0.5) * 0.5)
+
+    dropped = series(dropout_probability=0.25, seed=1)
+    nan_rows = np.isnan(dropped).any(axis=1)
+    assert np.isnan(dropped[nan_rows]).all()  # a dropped sample is NaN in all six entries
+    assert nan_rows.mean() == pytest.approx(0.25, abs=0.07)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(noise_std=-1.0),
+        dict(dropout_probability=1.0),
+        dict(period=0.0),
+        dict(torque_scale=0.0),
+        dict(bias=float("nan")),
+    ],
+)
+def test_bad_options_raise_naming_them(plant_and_scene, bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        make(plant_and_scene, **bad)
