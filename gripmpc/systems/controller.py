@@ -75,11 +75,12 @@ class GripController(LeafSystem):
             feedthrough).
         output ``plan``: abstract :class:`ControllerStatus` (the last GripPlan, the fault, the load, the
             state estimate), rebuilt from state (no direct feedthrough).
-        output ``status``: (5,) [status code (:data:`STATUS_CODES`), no-slip floor of the first step [N],
-            solve time [s], fault code (index in :data:`FAULT_REASONS`), load magnitude [N]]. From state.
+        output ``status``: (6,) [status code (:data:`STATUS_CODES`), no-slip floor of the first step [N],
+            solve time [s], fault code (index in :data:`FAULT_REASONS`), magnitude of the last valid load [N],
+            OSQP iterations]. From state.
 
     State (discrete, updated every ``config.dt`` s, offset 0): group 0 the command (1), 1 the actuator-state
-    prediction x̂⁻ for the next tick (nx), 2 the last valid load in G (3), 3 the status vector (5), 4 the
+    prediction x̂⁻ for the next tick (nx), 2 the last valid load in G (3), 3 the status vector (6), 4 the
     last plan's command, grip and no-slip floor (3 × horizon), 5 the last plan's contact forces in G
     (horizon × n_contacts × 3), 6 the state estimate used by the last solve (nx).
 
@@ -89,6 +90,10 @@ class GripController(LeafSystem):
             rest there).
         process_noise: variance [N²] of the command disturbance in the observer model.
         measurement_noise: variance [N²] of the grip measurement noise in the observer model.
+        reference_lead: steps [periods] by which the reference is advanced before it reaches GripMPC (the
+            last element repeated at the end). GripMPC wants ``reference[k]`` at (k+1)·dt after this tick; a
+            reference whose element 0 refers to the previous tick (the usual wiring: the predictor computed it
+            at the same rate, and simultaneous events see each other's state one tick late) needs 2.
 
     Raises:
         ValueError: on a bad config field (GripMPC names it) or a bad keyword argument (named).
@@ -101,9 +106,10 @@ class GripController(LeafSystem):
         initial_grip: float = 0.0,
         process_noise: float = 1.0,
         measurement_noise: float = 0.01,
+        reference_lead: int = 2,
     ):
         super().__init__()
-        from gripmpc.control import GripMPC, GripMPCConfig
+        from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
         from gripmpc.control.actuator import actuator_observer_gain, steady_state
 
         config = dc.replace(config) if config is not None else GripMPCConfig()
@@ -127,10 +133,16 @@ class GripController(LeafSystem):
         N = self._horizon = int(config.horizon)
         self.period = float(config.dt)
 
-        # One dry solve on a fresh workspace fixes the plan's shapes (contact count) from GripMPC itself.
-        probe = GripMPC(config).solve(np.zeros(N), np.zeros(3), last_command=0.0)
-        self._plan_type = type(probe)
-        self._contact_shape = np.asarray(probe.contact_forces).shape
+        if (
+            isinstance(reference_lead, bool)
+            or not isinstance(reference_lead, int)
+            or not 0 <= reference_lead < N
+        ):
+            raise ValueError(f"reference_lead: expected an integer in [0, {N}), got {reference_lead!r}")
+        self._lead = reference_lead
+        self._plan_type = GripPlan
+        self._contact_shape = (N, self._mpc.grasp.count, 3)
+        self._mpc_log = logging.getLogger(type(self._mpc).__module__)
 
         x0 = steady_state(act, float(initial_grip))
         self._reference = self.DeclareVectorInputPort("grip_force_reference", N)
@@ -139,7 +151,7 @@ class GripController(LeafSystem):
         self._command = self.DeclareDiscreteState(np.array([float(initial_grip)]))
         self._x_pred = self.DeclareDiscreteState(x0)
         self._load = self.DeclareDiscreteState(np.zeros(3))
-        self._status = self.DeclareDiscreteState(np.zeros(5))
+        self._status = self.DeclareDiscreteState(np.zeros(6))
         plan0 = np.concatenate(
             [np.full(N, float(initial_grip)), np.full(N, float(initial_grip)), np.zeros(N)]
         )
@@ -150,7 +162,7 @@ class GripController(LeafSystem):
         self.DeclareStateOutputPort("grip_force_command", self._command)
         self.DeclareAbstractOutputPort(
             "plan",
-            lambda: AbstractValue.Make(self._status_from_vectors(np.zeros(5), plan0, None, np.zeros(3), x0)),
+            lambda: AbstractValue.Make(self._status_from_vectors(np.zeros(6), plan0, None, np.zeros(3), x0)),
             self._calc_plan,
             prerequisites_of_calc={self.xd_ticket()},
         )
@@ -173,9 +185,6 @@ class GripController(LeafSystem):
 
     # -- the periodic update -----------------------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
-        from gripmpc.control import min_no_slip_grip
-
-        cfg = self._config
         reference = np.asarray(self._reference.Eval(context), dtype=float)
         wrench = np.asarray(self._wrench.Eval(context), dtype=float)
         measured = float(self._measured.Eval(context)[0])
@@ -198,25 +207,35 @@ class GripController(LeafSystem):
             x_est = x_pred  # prediction only
             if not fault:
                 fault = 3
+        if self._lead:
+            reference = np.concatenate([reference[self._lead :], np.full(self._lead, reference[-1])])
 
-        if fault == 3:  # only the measurement is bad: make GripMPC fall back on it
-            plan = self._mpc.solve(reference, load, np.full_like(x_est, np.nan), last_command=u_prev)
-        else:
-            plan = self._mpc.solve(reference, load, x_est, last_command=u_prev)
+        # A fault hands the non-finite input to GripMPC, which falls back; its per-tick warning is kept to the
+        # first tick of a fault (this controller logs the fault once itself).
+        quiet = _Quiet() if fault and was_fault else None
+        if quiet:
+            self._mpc_log.addFilter(quiet)
+        try:
+            state = np.full_like(x_est, np.nan) if fault == 3 else x_est
+            plan = self._mpc.solve(reference, load, state, last_command=u_prev)
+        finally:
+            if quiet:
+                self._mpc_log.removeFilter(quiet)
         command = float(plan.command[0])
         if not math.isfinite(command):
             command = -math.inf
-        floor = min_no_slip_grip(last_load, cfg.mu, cfg.safety_factor)
-        # GripMPC already keeps this; held here from the context's own state (a fault falls back to it too)
+        floor = float(self._mpc.no_slip_floor(last_load))
+        # GripMPC keeps this already; held here from the context's own state (so a fault falls back to the
+        # last valid load of *this* context, whatever the solver saw last).
         command = max(command, floor, u_prev) if fault else max(command, floor)
-        command = min(command, float(cfg.grip_max))  # saturated: the most the gripper can give
+        command = min(command, float(self._config.grip_max))  # saturated: the most the gripper can give
         if fault and not was_fault:
             log.warning(
-                "grip controller fault: %s; fallback command %.3f N (%s: %s)",
+                "grip controller fault: %s; fallback command %.3f N (GripMPC %s: %s)",
                 FAULT_REASONS[fault],
                 command,
                 plan.status,
-                getattr(plan, "reason", ""),
+                plan.reason,
             )
         elif was_fault and not fault:
             log.info("grip controller recovered from %r", FAULT_REASONS[was_fault])
@@ -229,17 +248,20 @@ class GripController(LeafSystem):
         contacts = np.asarray(plan.contact_forces, dtype=float).reshape(-1)
         status = [
             STATUS_CODES.get(plan.status, _OTHER_STATUS),
-            float(plan_floor[0]),
+            float(plan_floor[0]) if math.isfinite(plan_floor[0]) else floor,
             float(plan.solve_time_s),
             fault,
             float(np.linalg.norm(last_load)),
+            float(getattr(plan, "iterations", 0)),
         ]
         discrete_state.get_mutable_vector(self._command).SetAtIndex(0, command)
         discrete_state.get_mutable_vector(self._x_pred).SetFromVector(x_next)
         discrete_state.get_mutable_vector(self._load).SetFromVector(last_load)
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)
         discrete_state.get_mutable_vector(self._plan_vec).SetFromVector(
-            np.concatenate([plan_command, _finite(grip, command), _finite(plan_floor, floor)])
+            np.concatenate(
+                [_finite(plan_command, command), _finite(grip, command), _finite(plan_floor, floor)]
+            )
         )
         discrete_state.get_mutable_vector(self._contacts).SetFromVector(_finite(contacts, 0.0))
         discrete_state.get_mutable_vector(self._x_used).SetFromVector(x_est)
@@ -273,6 +295,13 @@ class GripController(LeafSystem):
             reason=fault or ("" if name == "optimal" else name),
         )
         return ControllerStatus(plan=plan, fault=fault, load=np.array(load), state_estimate=np.array(x_used))
+
+
+class _Quiet(logging.Filter):
+    """Drops GripMPC's per-tick fallback warnings while a fault persists."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "fallback" not in record.getMessage()
 
 
 def _finite(values: np.ndarray, fill: float) -> np.ndarray:

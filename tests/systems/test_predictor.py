@@ -1,0 +1,256 @@
+"""GripForcePredictor: ports and rate, the same numbers as the plain GripForecaster on a recorded handover,
+arming schedule, release scaling, NaN samples, context cloning, the rotation parameter, a small Diagram."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from gripmpc.data.handover import giver_hold_tare
+from gripmpc.models.forecaster import DEFAULT_CHECKPOINT, GripForecaster, load_forecaster
+from gripmpc.systems.frames import DEFAULT_R_IG, interaction_wrench, wrist_wrench
+from gripmpc.systems.predictor import GripForcePredictor, PredictorConfig
+
+torch.set_num_threads(1)
+DT = 1 / 120
+HOLD = np.array([0.0, 0.0, 0.8 * 9.81, 0.0, 0.0, 0.0])  # wrist wrench of a static 0.8 kg hold, in G
+NAN = np.full(6, np.nan)
+SAMPLE = [
+    Path(__file__).resolve().parents[1] / "fixtures" / "handovers_rpl_sample" / "handover_sample",
+    Path("/work/shared/data/handovers_rpl_sample/handover_sample"),
+]
+
+
+@pytest.fixture(scope="module")
+def forecaster() -> GripForecaster:
+    """The shipped forecaster; until it ships, a seeded untrained GripLSTM (equivalence needs no training)."""
+    if DEFAULT_CHECKPOINT.exists():
+        return load_forecaster()
+    from gripmpc.models.config import ForecasterConfig
+    from gripmpc.models.lstm import GripLSTM
+    from gripmpc.models.normalizer import Normalizer
+
+    torch.manual_seed(0)
+    norm = Normalizer(mean=np.zeros(6), std=np.full(6, 0.5), grip_mean=10.0, grip_std=5.0)
+    return GripForecaster(GripLSTM(ForecasterConfig()), norm)
+
+
+@pytest.fixture(scope="module")
+def recorded() -> np.ndarray:
+    """(T, 6) wrist wrench in G a robot giver would read in the real Handovers@RPL sample handover.
+
+    The recorded interaction wrench (frame I), tared on the giver-only hold before the taker's grip passes
+    1 N, mapped back to G on top of a static 0.8 kg hold; from 20 samples after the giver picks the baton up
+    (index 260) until the taker holds it (index 600).
+    """
+    folder = next((p for p in SAMPLE if p.is_dir()), None)
+    if folder is None:
+        pytest.skip("the Handovers@RPL sample is not here")
+    read = lambda name: np.loadtxt(folder / name, delimiter=",", skiprows=1)  # noqa: E731
+    interaction = read("Wrench_interaction_saved.csv")
+    taker = -read("Wrench_taker_saved.csv")[:, 2]
+    hold_end = int(np.argmax(taker[260:] > 1.0)) + 260
+    return wrist_wrench(interaction[260:600] - giver_hold_tare(interaction, hold_end), HOLD)
+
+
+def run(predictor, wrenches, release=None, context=None):
+    """Tick once per sample; returns (references (T, 70), forecasts (T, 70), context)."""
+    context = context or predictor.CreateDefaultContext()
+    release = np.zeros(len(wrenches)) if release is None else release
+    refs, fcs = [], []
+    for w, r in zip(wrenches, release, strict=True):
+        predictor.GetInputPort("wrench").FixValue(context, np.asarray(w, dtype=float))
+        predictor.GetInputPort("release").FixValue(context, [float(r)])
+        context.SetDiscreteState(predictor.EvalUniquePeriodicDiscreteUpdate(context))
+        refs.append(predictor.GetOutputPort("grip_force_reference").Eval(context).copy())
+        fcs.append(predictor.GetOutputPort("forecast").Eval(context).copy())
+    return np.array(refs), np.array(fcs), context
+
+
+def plain_forecasts(forecaster, wrenches, config):
+    """The documented two-lane schedule run with the plain GripForecaster's own reset()/update().
+
+    Returns (T, 70) the forecast of the older armed lane at each sample (NaN before any lane is armed), and
+    the window start of that lane.
+    """
+    W = round(config.window_max * 120)
+    first = [max(1, round(config.arm_delay * 120)) - 1, max(1, round(config.arm_delay * 120)) - 1 + W // 2]
+    out = np.full((len(wrenches), 2, 70), np.nan)
+    start = np.full((len(wrenches), 2), -1)
+    for lane in (0, 1):
+        armed_at, tare = None, None
+        for k, w in enumerate(wrenches):
+            if k >= first[lane] and (k - first[lane]) % W == 0:
+                armed_at, tare = k, giver_hold_tare(wrenches[max(0, k - 11) : k + 1])
+                forecaster.reset()
+            if armed_at is not None:
+                out[k, lane] = forecaster.update(interaction_wrench(w, tare, DEFAULT_R_IG))
+                start[k, lane] = armed_at
+    older = np.where((start[:, 1] < 0) | ((start[:, 0] >= 0) & (start[:, 0] < start[:, 1])), 0, 1)
+    return out[np.arange(len(wrenches)), older], start[np.arange(len(wrenches)), older]
+
+
+def test_ports_sizes_rate_and_no_feedthrough(forecaster):
+    predictor = GripForcePredictor(forecaster=forecaster)
+    assert [predictor.get_input_port(i).get_name() for i in range(2)] == ["wrench", "release"]
+    assert predictor.GetInputPort("wrench").size() == 6 and predictor.GetInputPort("release").size() == 1
+    for name in ("grip_force_reference", "forecast"):
+        port = predictor.GetOutputPort(name)
+        assert port.size() == 70
+        assert not predictor.HasDirectFeedthrough(output_port=port.get_index())
+    event = predictor.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert event.period_sec() == DT and event.offset_sec() == 0.0
+    assert predictor.num_discrete_state_groups() == 6
+
+
+@pytest.mark.skipif(not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt has not landed")
+def test_constructs_with_no_arguments_from_the_shipped_checkpoint():
+    predictor = GripForcePredictor()
+    context = predictor.CreateDefaultContext()
+    np.testing.assert_array_equal(predictor.GetOutputPort("grip_force_reference").Eval(context), 20.0)
+
+
+def test_same_numbers_as_the_plain_forecaster_on_the_recorded_handover(forecaster, recorded):
+    config = PredictorConfig()
+    predictor = GripForcePredictor(config, forecaster=forecaster)
+    refs, fcs, context = run(predictor, recorded)
+    expected, start = plain_forecasts(forecaster, recorded, config)
+    armed = start >= 0
+    assert armed.sum() == len(recorded) - round(config.arm_delay * 120) + 1
+    np.testing.assert_allclose(fcs[armed], expected[armed], atol=1e-6)
+    np.testing.assert_array_equal(fcs[~armed], 0.0)
+    np.testing.assert_array_equal(refs, config.hold_grip)  # no release: the hold grip throughout
+    # and the whole-window path (torch, float64) agrees at the last sample
+    k = len(recorded) - 1
+    tare = giver_hold_tare(recorded[max(0, start[k] - 11) : start[k] + 1])
+    window = interaction_wrench(recorded[start[k] : k + 1], tare)
+    np.testing.assert_allclose(fcs[k], forecaster.predict(window), atol=1e-6)
+
+
+def test_the_window_at_release_lies_in_the_stagger_range(forecaster):
+    config = PredictorConfig()
+    predictor = GripForcePredictor(config, forecaster=forecaster)
+    n = 400
+    for release_at in (100, 180, 250, 399):
+        release = (np.arange(n) >= release_at).astype(float)
+        _, _, context = run(predictor, [HOLD] * n, release)
+        window = predictor.scalars(context)["release_window"]
+        assert 60 <= window < 120, (release_at, window)  # [window_max / 2, window_max) at 120 Hz
+
+
+def test_release_scales_the_forecast_to_start_at_the_hold_grip(forecaster, recorded):
+    config = PredictorConfig(hold_grip=15.0)
+    predictor = GripForcePredictor(config, forecaster=forecaster)
+    release_at = 150
+    release = (np.arange(len(recorded)) >= release_at).astype(float)
+    refs, fcs, context = run(predictor, recorded, release)
+    np.testing.assert_array_equal(refs[:release_at], 15.0)
+    scale = 15.0 / max(fcs[release_at, 0], config.min_forecast_start)
+    scale = min(scale, config.max_scale)
+    assert predictor.scalars(context)["scale"] == pytest.approx(scale)
+    np.testing.assert_allclose(refs[release_at:], np.maximum(scale * fcs[release_at:], 0.0), atol=1e-12)
+    if fcs[release_at, 0] >= config.min_forecast_start and scale < config.max_scale:
+        assert refs[release_at, 0] == pytest.approx(15.0)
+    assert (refs >= 0).all()
+    # after release only the active lane streams: it never re-arms, its window keeps growing
+    s = predictor.scalars(context)
+    assert (
+        s["released"]
+        and s["window"][s["active_lane"]] == s["release_window"] + len(recorded) - 1 - release_at
+    )
+
+
+def test_release_before_arming_arms_on_the_spot(forecaster):
+    predictor = GripForcePredictor(PredictorConfig(arm_delay=1.0), forecaster=forecaster)
+    refs, fcs, context = run(predictor, [HOLD] * 5, np.ones(5))
+    s = predictor.scalars(context)
+    assert s["released"] and s["active_lane"] == 0 and s["window"][0] == 5
+    assert np.isfinite(refs).all() and not np.allclose(fcs, 0.0)
+
+
+def test_nan_samples_are_skipped_and_never_reach_the_output(forecaster, recorded):
+    predictor = GripForcePredictor(forecaster=forecaster)
+    drop = np.zeros(len(recorded), bool)
+    drop[[5, 40, 41, 42, 130, 200, 201, 250]] = True
+    with_nan = np.where(drop[:, None], NAN, recorded)
+    release = (np.arange(len(recorded)) >= 220).astype(float)
+    refs, fcs, _ = run(predictor, with_nan, release)
+    assert np.isfinite(refs).all() and np.isfinite(fcs).all()
+    # a dropped sample changes no state: the same as the sequence without those samples
+    refs_kept, fcs_kept, _ = run(predictor, recorded[~drop], release[~drop])
+    np.testing.assert_allclose(refs[~drop], refs_kept, atol=1e-12)
+    np.testing.assert_allclose(fcs[~drop], fcs_kept, atol=1e-12)
+    # and at a dropped sample the outputs hold the previous tick's values
+    np.testing.assert_array_equal(refs[41], refs[39])
+
+
+def test_all_state_lives_in_the_context(forecaster, recorded):
+    predictor = GripForcePredictor(forecaster=forecaster)
+    _, _, context = run(predictor, recorded[:150])
+    clone = context.Clone()
+    refs_a, fcs_a, _ = run(predictor, recorded[150:], np.ones(len(recorded) - 150), context)
+    _, _, _ = run(predictor, recorded[::-1])  # another context in between must not leak in
+    refs_b, fcs_b, _ = run(predictor, recorded[150:], np.ones(len(recorded) - 150), clone)
+    np.testing.assert_array_equal(refs_a, refs_b)
+    np.testing.assert_array_equal(fcs_a, fcs_b)
+
+
+def test_the_rotation_parameter_maps_a_turned_gripper_to_the_same_forecast(forecaster, recorded):
+    """Gripper turned by Q about z reads W_G' = blockdiag(Q, Q) W_G; with R_IG' = R_IG Qᵀ nothing changes."""
+    c, s = np.cos(0.7), np.sin(0.7)
+    Q = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # v_G' = Q v_G
+    turned = np.concatenate([recorded[:, :3] @ Q.T, recorded[:, 3:] @ Q.T], axis=1)
+    base = GripForcePredictor(forecaster=forecaster)
+    rotated = GripForcePredictor(PredictorConfig(R_IG=(DEFAULT_R_IG @ Q.T).tolist()), forecaster=forecaster)
+    _, fcs, _ = run(base, recorded[:200])
+    _, fcs_turned, _ = run(rotated, turned[:200])
+    np.testing.assert_allclose(fcs_turned, fcs, atol=1e-9)
+    _, fcs_wrong, _ = run(base, turned[:200])  # the default rotation on the turned gripper differs
+    assert np.abs(fcs_wrong - fcs).max() > 1e-3
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("hold_grip", -1.0),
+        ("arm_delay", -0.1),
+        ("window_max", 0.0),
+        ("window_max", 0.004),
+        ("min_forecast_start", 0.0),
+        ("max_scale", float("inf")),
+        ("R_IG", np.diag([1.0, 1.0, -1.0]).tolist()),
+    ],
+)
+def test_bad_config_names_the_field(forecaster, field, value):
+    with pytest.raises(ValueError, match=f"PredictorConfig.{field}"):
+        GripForcePredictor(PredictorConfig(**{field: value}), forecaster=forecaster)
+
+
+def test_a_bad_checkpoint_names_the_file(tmp_path):
+    bad = tmp_path / "nope.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="nope.pt"):
+        GripForcePredictor(PredictorConfig(checkpoint=str(bad)))
+
+
+def test_in_a_diagram_it_replays_like_the_ticks(forecaster, recorded):
+    """TrajectorySource (sample k at t = k/120) -> predictor; the Simulator's 120 Hz events see sample k."""
+    n = 120
+    times = np.arange(n) * DT
+    builder = DiagramBuilder()
+    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, recorded[:n].T)))
+    release = builder.AddSystem(ConstantVectorSource([0.0]))
+    predictor = builder.AddNamedSystem("predictor", GripForcePredictor(forecaster=forecaster))
+    builder.Connect(source.get_output_port(), predictor.GetInputPort("wrench"))
+    builder.Connect(release.get_output_port(), predictor.GetInputPort("release"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo((n - 1) * DT + 1e-6)  # runs the events at samples 0 .. n-1
+    context = predictor.GetMyContextFromRoot(simulator.get_context())
+    _, fcs, _ = run(predictor, recorded[:n])
+    np.testing.assert_allclose(predictor.GetOutputPort("forecast").Eval(context), fcs[-1], atol=1e-9)
+    assert predictor.scalars(context)["n_valid"] == n
