@@ -23,6 +23,7 @@ fault is logged once when it starts (``logging`` warning) and once when the next
 
 from __future__ import annotations
 
+import copy
 import dataclasses as dc
 import logging
 import math
@@ -112,9 +113,10 @@ class GripController(LeafSystem):
         from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
         from gripmpc.control.actuator import actuator_observer_gain, steady_state
 
-        config = dc.replace(config) if config is not None else GripMPCConfig()
+        config = GripMPCConfig() if config is None else config
         if not isinstance(config, GripMPCConfig):
             raise ValueError(f"config: expected a GripMPCConfig, got {type(config).__name__}")
+        config = copy.deepcopy(config)  # ours: later edits of the caller's object do not leak in
         if (
             isinstance(initial_grip, bool)
             or not isinstance(initial_grip, int | float)

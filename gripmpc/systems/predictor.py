@@ -30,6 +30,7 @@ valid samples. A ``release`` input that is NaN reads as 0.
 
 from __future__ import annotations
 
+import copy
 import dataclasses as dc
 import logging
 import math
@@ -124,9 +125,10 @@ class GripForcePredictor(LeafSystem):
 
     def __init__(self, config: PredictorConfig | None = None, *, forecaster=None):
         super().__init__()
-        self._config = config = dc.replace(config) if config is not None else PredictorConfig()
+        config = PredictorConfig() if config is None else config
         if not isinstance(config, PredictorConfig):
             raise ValueError(f"config: expected a PredictorConfig, got {type(config).__name__}")
+        self._config = config = copy.deepcopy(config)  # later edits of the caller's object do not leak in
         _validate(config)
         if forecaster is None:
             from gripmpc.models.forecaster import load_forecaster

@@ -20,6 +20,7 @@ it without touching the diagram.
 
 from __future__ import annotations
 
+import copy
 import dataclasses as dc
 import logging
 import math
@@ -106,9 +107,10 @@ class ReleaseTrigger(LeafSystem):
 
     def __init__(self, config: ReleaseTriggerConfig | None = None):
         super().__init__()
-        config = dc.replace(config) if config is not None else ReleaseTriggerConfig()
+        config = ReleaseTriggerConfig() if config is None else config
         if not isinstance(config, ReleaseTriggerConfig):
             raise ValueError(f"config: expected a ReleaseTriggerConfig, got {type(config).__name__}")
+        config = copy.deepcopy(config)  # ours: later edits of the caller's object do not leak in
         _validate(config)
         self._config = config
         self._skip = round(config.calibration_start * RATE_HZ)

@@ -1,0 +1,255 @@
+"""GripController: ports and rate, no-slip grip by hand, tracking, observer, NaN faults, a small Diagram."""
+
+import logging
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
+
+from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
+from gripmpc.systems.controller import FAULT_REASONS, STATUS_CODES, ControllerStatus, GripController
+
+G = 9.81
+CFG = GripMPCConfig()
+HOLD = np.array([0.0, 0.0, 0.8 * G, 0.0, 0.0, 0.0])  # wrist wrench of a static 0.8 kg hold, in G
+FLOOR_08 = CFG.safety_factor * 0.8 * G / (2 * CFG.mu)  # 2 mu f_n >= s m g, by hand: 10.2 N
+NAN6 = np.full(6, np.nan)
+
+
+@pytest.fixture(scope="module")
+def controller() -> GripController:
+    return GripController(initial_grip=20.0)
+
+
+class Loop:
+    """The controller closed with the MPC's own actuator model, simulated here in numpy."""
+
+    def __init__(self, controller, context=None, grip0=20.0):
+        self.c = controller
+        self.ctx = context or controller.CreateDefaultContext()
+        act = controller.mpc.actuator
+        self.A, self.B = np.asarray(act.A), np.asarray(act.B)[:, 0]
+        self.C = np.asarray(act.C)[0]
+        self.x = controller.mpc.state_from_grip(grip0)
+
+    @property
+    def grip(self) -> float:
+        return float(self.C @ self.x)
+
+    def tick(self, reference, wrench, measured=None) -> float:
+        c, ctx = self.c, self.ctx
+        c.GetInputPort("grip_force_reference").FixValue(ctx, np.broadcast_to(reference, (70,)).astype(float))
+        c.GetInputPort("wrench").FixValue(ctx, np.asarray(wrench, float))
+        c.GetInputPort("grip_force_measured").FixValue(ctx, [self.grip if measured is None else measured])
+        ctx.SetDiscreteState(c.EvalUniquePeriodicDiscreteUpdate(ctx))
+        u = float(c.GetOutputPort("grip_force_command").Eval(ctx)[0])
+        self.x = self.A @ self.x + self.B * u
+        return u
+
+    def status(self) -> np.ndarray:
+        return self.c.GetOutputPort("status").Eval(self.ctx)
+
+
+def test_ports_sizes_rate_and_no_feedthrough(controller):
+    names = [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())]
+    assert names == ["grip_force_reference", "wrench", "grip_force_measured"]
+    assert [controller.GetInputPort(n).size() for n in names] == [70, 6, 1]
+    assert controller.GetOutputPort("grip_force_command").size() == 1
+    assert controller.GetOutputPort("status").size() == 6
+    for name in ("grip_force_command", "plan", "status"):
+        port = controller.GetOutputPort(name)
+        assert not controller.HasDirectFeedthrough(output_port=port.get_index()), name
+    event = controller.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert event.period_sec() == CFG.dt == 1 / 120 and event.offset_sec() == 0.0
+    context = controller.CreateDefaultContext()
+    assert controller.GetOutputPort("grip_force_command").Eval(context)[0] == 20.0
+
+
+def test_constructs_with_no_arguments_and_holds_the_no_slip_grip():
+    """STYLE.md §2.9: defaults just work; zero reference, static 0.8 kg load -> at least s m g / (2 mu)."""
+    controller = GripController()
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("grip_force_reference").FixValue(context, np.zeros(CFG.horizon))
+    controller.GetInputPort("wrench").FixValue(context, HOLD)
+    controller.GetInputPort("grip_force_measured").FixValue(context, [0.0])
+    command = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).GetAtIndex(0)
+    assert command >= FLOOR_08 - 1e-6
+
+
+def test_zero_reference_settles_on_the_no_slip_floor_and_never_below(controller):
+    loop = Loop(controller)
+    commands = [loop.tick(0.0, HOLD) for _ in range(60)]
+    assert min(commands) >= FLOOR_08 - 1e-6
+    assert commands[-1] == pytest.approx(FLOOR_08, abs=0.05)  # the cheapest safe grip
+    assert loop.grip >= FLOOR_08 - 0.05
+    plan = controller.GetOutputPort("plan").Eval(loop.ctx).plan
+    assert plan.no_slip_floor[0] == pytest.approx(FLOOR_08, rel=0.05)  # the MPC's pyramid floor >= the cone's
+
+
+def test_it_tracks_a_reference_above_the_floor(controller):
+    loop = Loop(controller, grip0=12.0)
+    for _ in range(60):
+        loop.tick(18.0, HOLD)
+    assert loop.grip == pytest.approx(18.0, abs=0.1)
+    assert controller.GetOutputPort("status").Eval(loop.ctx)[0] == STATUS_CODES["optimal"]
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    load=st.tuples(st.floats(-8, 8), st.floats(-5, 5), st.floats(0, 18)),
+    reference=st.floats(0, 40),
+)
+def test_the_command_never_drops_below_the_no_slip_grip_of_the_load(controller, load, reference):
+    wrench = np.array([*load, 0.0, 0.0, 0.0])
+    floor = CFG.safety_factor * np.hypot(load[0], load[2]) / (2 * CFG.mu)  # y (squeeze) is not friction
+    loop = Loop(controller, grip0=20.0)
+    for _ in range(3):
+        u = loop.tick(reference, wrench)
+        assert np.isfinite(u)
+        assert u >= min(floor, CFG.grip_max) - 1e-6
+        assert u <= CFG.grip_max + 1e-9
+
+
+def test_the_first_command_is_gripmpc_on_the_advanced_reference():
+    """One tick from rest: the controller's command equals a fresh GripMPC fed the reference advanced by 2."""
+    controller = GripController(initial_grip=15.0)
+    reference = 15.0 + 3.0 * np.sin(np.arange(70) / 5.0)
+    loop = Loop(controller, grip0=15.0)
+    u = loop.tick(reference, HOLD)
+    plan = controller.GetOutputPort("plan").Eval(loop.ctx).plan
+    advanced = np.concatenate([reference[2:], [reference[-1]] * 2])
+    x0 = controller.mpc.steady_state(15.0)
+    expected = GripMPC(CFG).solve(advanced, HOLD[:3], x0, last_command=15.0).command
+    assert u == pytest.approx(expected[0], abs=1e-9)
+    np.testing.assert_allclose(plan.command, expected, atol=1e-9)
+    unshifted = GripMPC(CFG).solve(reference, HOLD[:3], x0, last_command=15.0).command
+    assert np.abs(unshifted - expected).max() > 0.1  # the test can tell a missing shift
+
+
+def test_the_observer_converges_to_the_true_actuator_state():
+    """Estimate starts at rest at 0 N while the real actuator sits at 18 N: the filter must find it."""
+    controller = GripController(initial_grip=0.0)
+    loop = Loop(controller, grip0=18.0)
+    errors = []
+    for _ in range(40):
+        x_true = loop.x.copy()  # the state whose output this tick measures
+        loop.tick(18.0, HOLD)
+        estimate = controller.GetOutputPort("plan").Eval(loop.ctx).state_estimate
+        errors.append(np.linalg.norm(estimate - x_true) / np.linalg.norm(x_true))
+    assert errors[0] > 0.1  # it did start wrong
+    assert errors[-1] < 1e-3
+
+
+@pytest.mark.parametrize(
+    "bad, fault",
+    [("wrench", 2), ("reference", 1), ("measured", 3)],
+)
+def test_a_nan_input_falls_back_safely_logs_once_and_recovers(bad, fault, caplog):
+    controller = GripController(initial_grip=20.0)
+    loop = Loop(controller)
+    for _ in range(20):
+        last = loop.tick(14.0, HOLD)
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="gripmpc"):
+        for _ in range(5):
+            args = dict(reference=14.0, wrench=HOLD, measured=None)
+            if bad == "wrench":
+                args["wrench"] = NAN6
+            elif bad == "reference":
+                args["reference"] = np.nan
+            else:
+                args["measured"] = np.nan
+            u = loop.tick(**args)
+            assert np.isfinite(u) and u >= max(last, FLOOR_08) - 1e-9  # max(last command, no-slip floor)
+            status = loop.status()
+            assert status[0] == STATUS_CODES["fallback"] and status[3] == fault
+            assert np.isfinite(controller.GetOutputPort("status").Eval(loop.ctx)).all()
+            out = controller.GetOutputPort("plan").Eval(loop.ctx)
+            assert out.fault == FAULT_REASONS[fault] and out.plan.status == "fallback"
+            assert np.isfinite(out.plan.command).all() and np.isfinite(out.state_estimate).all()
+        faults = [
+            r
+            for r in caplog.records
+            if r.name == "gripmpc.systems.controller" and r.levelno == logging.WARNING
+        ]
+        assert len(faults) == 1 and FAULT_REASONS[fault] in faults[0].getMessage()
+        mpc_warnings = [r for r in caplog.records if r.name == "gripmpc.control.mpc"]
+        assert len(mpc_warnings) <= 1
+        loop.tick(14.0, HOLD)
+        assert loop.status()[3] == 0 and loop.status()[0] == STATUS_CODES["optimal"]
+        assert any("recovered" in r.getMessage() for r in caplog.records)
+
+
+def test_a_nan_wrench_keeps_the_floor_of_the_last_valid_load_in_this_context():
+    """The fallback floor comes from the context's state, not from what the solver saw last."""
+    controller = GripController(initial_grip=25.0)
+    heavy = np.array([0.0, 0.0, 1.8 * G, 0.0, 0.0, 0.0])
+    loop = Loop(controller, grip0=25.0)
+    for _ in range(10):
+        loop.tick(0.0, heavy)  # holds 1.8 kg: floor 23 N
+    saved = loop.ctx.Clone()
+    other = Loop(controller, grip0=25.0)
+    for _ in range(60):
+        other.tick(0.0, HOLD)  # another context teaches the shared GripMPC a light load and a low command
+    replay = Loop(controller, context=saved, grip0=25.0)
+    u = replay.tick(0.0, NAN6)
+    assert u >= CFG.safety_factor * 1.8 * G / (2 * CFG.mu) - 1e-9
+
+
+def test_plan_port_holds_the_last_gripplan(controller):
+    loop = Loop(controller)
+    u = loop.tick(16.0, HOLD)
+    out = controller.GetOutputPort("plan").Eval(loop.ctx)
+    assert isinstance(out, ControllerStatus) and isinstance(out.plan, GripPlan)
+    assert out.plan.command[0] == u and out.plan.command.shape == (70,)
+    assert out.plan.contact_forces.shape == (70, 2, 3)
+    np.testing.assert_allclose(out.load, HOLD[:3])
+    # the contact forces balance the load (computed from the plan, checked by hand)
+    np.testing.assert_allclose(
+        out.plan.contact_forces.sum(axis=1), np.broadcast_to(HOLD[:3], (70, 3)), atol=1e-5
+    )
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(initial_grip=-1.0), "initial_grip"),
+        (dict(initial_grip=float("nan")), "initial_grip"),
+        (dict(reference_lead=70), "reference_lead"),
+        (dict(config="x"), "config"),
+        (dict(config=GripMPCConfig(mu=-0.5)), "mu"),
+        (dict(measurement_noise=0.0), "measurement_noise"),
+    ],
+)
+def test_bad_arguments_are_value_errors_naming_them(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        GripController(**kwargs)
+
+
+def test_in_a_diagram_with_a_drake_actuator_it_holds_and_tracks():
+    """Controller -> LinearSystem (the MPC's actuator matrices, period dt) -> back: no algebraic loop."""
+    controller = GripController(initial_grip=15.0)
+    act = controller.mpc.actuator
+    builder = DiagramBuilder()
+    ctrl = builder.AddNamedSystem("grip_controller", controller)
+    actuator = builder.AddNamedSystem(
+        "actuator",
+        LinearSystem(np.asarray(act.A), np.asarray(act.B), np.asarray(act.C), np.asarray(act.D), CFG.dt),
+    )
+    reference = builder.AddSystem(ConstantVectorSource(np.full(70, 17.0)))
+    wrench = builder.AddSystem(ConstantVectorSource(HOLD))
+    builder.Connect(reference.get_output_port(), ctrl.GetInputPort("grip_force_reference"))
+    builder.Connect(wrench.get_output_port(), ctrl.GetInputPort("wrench"))
+    builder.Connect(ctrl.GetOutputPort("grip_force_command"), actuator.get_input_port())
+    builder.Connect(actuator.get_output_port(), ctrl.GetInputPort("grip_force_measured"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    actuator_context = actuator.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    actuator_context.SetDiscreteState(controller.mpc.state_from_grip(15.0))
+    simulator.AdvanceTo(0.5)
+    grip = actuator.get_output_port().Eval(actuator_context)[0]
+    assert grip == pytest.approx(17.0, abs=0.1)
