@@ -24,6 +24,8 @@ from gripmpc.models.checkpoint import Checkpoint, load_checkpoint
 from gripmpc.models.lstm import GripLSTM
 from gripmpc.models.normalizer import Normalizer
 
+_ONE = np.ones(1)
+
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "forecaster.pt"
 """The shipped forecaster, trained on the synthetic data set (see checkpoints/MODEL_CARD.md)."""
 
@@ -66,16 +68,15 @@ class GripForecaster:
         # one tanh call per layer serves all four gates.
         scale = np.full(4 * H, 0.5)
         scale[2 * H : 3 * H] = 1.0
-        self._w_ih, self._w_hh, self._b = [], [], []
+        # Per layer one matrix [W_ih | W_hh | b] acting on [x, h, 1]: one matmul per layer and step.
+        self._w = []
         for layer in range(L):
             w_ih, w_hh = sd[f"lstm.weight_ih_l{layer}"], sd[f"lstm.weight_hh_l{layer}"]
             b = sd[f"lstm.bias_ih_l{layer}"] + sd[f"lstm.bias_hh_l{layer}"]
             if layer == 0:  # fold x_n = (x - mean) / std into the input weights
                 b = b - w_ih @ (mean / std)
                 w_ih = w_ih / std
-            self._w_ih.append(np.ascontiguousarray(w_ih * scale[:, None]))
-            self._w_hh.append(np.ascontiguousarray(w_hh * scale[:, None]))
-            self._b.append(b * scale)
+            self._w.append(np.ascontiguousarray(np.column_stack([w_ih, w_hh, b]) * scale[:, None]))
         # Fold y = (W h + b) * grip_std + grip_mean into the head.
         self._w_head = np.ascontiguousarray(sd["head.weight"] * norm.grip_std)
         self._b_head = sd["head.bias"] * norm.grip_std + norm.grip_mean
@@ -153,17 +154,16 @@ class GripForecaster:
 
     def _step(self, state: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         H, L = self.config.hidden_size, self.config.num_layers
-        new = np.empty_like(state)
+        hs, cs = [], []
         for layer in range(L):
-            h = state[layer * H : (layer + 1) * H]
-            c = state[(L + layer) * H : (L + layer + 1) * H]
-            t = np.tanh(self._w_ih[layer] @ x + self._w_hh[layer] @ h + self._b[layer])  # (4H,)
-            sig_i, sig_f, g = 0.5 * (t[:H] + 1.0), 0.5 * (t[H : 2 * H] + 1.0), t[2 * H : 3 * H]
-            c_new = sig_f * c + sig_i * g
-            x = 0.5 * (t[3 * H :] + 1.0) * np.tanh(c_new)  # h of this layer = input of the next
-            new[layer * H : (layer + 1) * H] = x
-            new[(L + layer) * H : (L + layer + 1) * H] = c_new
-        return new, self._w_head @ x + self._b_head
+            buf = np.concatenate((x, state[layer * H : (layer + 1) * H], _ONE))  # [x, h, 1]
+            t = np.tanh(self._w[layer] @ buf)  # (4H,): tanh(z / 2) for i, f, o; tanh(z) for g
+            s = 0.5 * t + 0.5  # sigmoid(z) in the i, f, o blocks (the g block of s is unused)
+            c = s[H : 2 * H] * state[(L + layer) * H : (L + layer + 1) * H] + s[:H] * t[2 * H : 3 * H]
+            x = s[3 * H :] * np.tanh(c)  # h of this layer = input of the next
+            hs.append(x)
+            cs.append(c)
+        return np.concatenate(hs + cs), self._w_head @ x + self._b_head
 
     def update(self, wrench) -> np.ndarray:
         """Feed one 120 Hz sample and return the forecast from it on; O(1) work (one LSTM step).
