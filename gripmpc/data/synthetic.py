@@ -102,15 +102,15 @@ class SynthConfig:
     contact_grip: tuple[float, float] = (1.0, 3.0)  # taker's grip while first grasping [N]
     # Interaction forces.
     push: tuple[float, float] = (0.3, 2.5)  # taker's push along -z at contact, at 0.8 kg [N] (sample ≈1.7 N)
-    pull: tuple[float, float] = (0.0, 1.5)  # taker's pull along +z during the transfer [N]
+    pull: tuple[float, float] = (0.0, 1.0)  # taker's pull along +z during the transfer [N]
     shear_giver: float = 0.28  # Fy = -shear_giver * m (g + a_y) in the giver-only hold [-] (sample: -2.2 N)
     shear_taker: float = 0.55  # Fy = +shear_taker * m (g + a_y) in the taker-only hold [-] (sample: +4.3 N)
     # The motion.
     reach_time: tuple[float, float] = (0.8, 1.3)  # giver's reach [s]
     reach_distance: tuple[float, float] = (0.25, 0.5)  # along the handover [m]
     reach_lift: tuple[float, float] = (0.1, 0.35)  # upwards [m]
-    withdraw_time: tuple[float, float] = (0.6, 1.0)  # taker's withdrawal [s]
-    withdraw_distance: tuple[float, float] = (0.25, 0.5)  # along the handover [m]
+    withdraw_time: tuple[float, float] = (0.8, 1.4)  # taker's withdrawal [s]
+    withdraw_distance: tuple[float, float] = (0.2, 0.4)  # along the handover [m]
     withdraw_drop: tuple[float, float] = (0.1, 0.3)  # downwards [m]
     p_regrasp: float = 0.3  # per trial: the giver first puts the baton down and picks it up again [-]
     p_putdown: float = 0.3  # per trial: the taker puts the baton down before the recording ends [-]
@@ -243,6 +243,7 @@ class _Trial:
     push_width: float
     pull: float
     knock: np.ndarray  # (6,) lateral/torque knock at contact [N, N·m]
+    transfer_moment: np.ndarray  # (6,) torques while both hold (peak at half share) [N·m]
     shear_giver: float
     shear_taker: float
     tilt: np.ndarray  # (6,) cross-talk of the static shear Fy into each channel [-, m]
@@ -290,6 +291,11 @@ def _draw_trial(
         push_width=rng.uniform(0.05, 0.09),
         pull=max(0.0, _jit(rng, taker["pull"] * push_scale, 2 * sp)),
         knock=rng.normal(0, 1, 6) * np.array([0.25, 0.15, 0.0, 0.04, 0.03, 0.03]) * push_scale,
+        # Sample: Tx dips by ≈0.15 N·m and Ty rises by ≈0.08 N·m around the crossing.
+        transfer_moment=np.array(
+            [0.0, 0.0, 0.0, rng.normal(-0.1, 0.05), rng.normal(0.06, 0.04), rng.normal(0.0, 0.02)]
+        )
+        * (mass / 0.8),
         shear_giver=_jit(rng, c.shear_giver, sp / 2),
         shear_taker=_jit(rng, c.shear_taker, sp / 2),
         # Fit to the sample: Fx ≈ 0.17 Fy + 0.009 W, Tx ≈ 0.011 Fy + 0.0145 W, Tz ≈ -0.015 Fy + 0.0046 W.
@@ -421,6 +427,8 @@ def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[s
     wrench[:, 2] += fz
     wrench[:, 2] -= tr.push * _bump((tau - tr.push_time) / tr.push_width)
     wrench[:, 2] += tr.pull * 4.0 * share * (1.0 - share) * taker_env
+    both = (4.0 * share * (1.0 - share) * giver_env * taker_env) ** 2
+    wrench += both[:, None] * tr.transfer_moment[None, :]
     knock = _bump((tau - tr.touch - 0.04) / 0.05) - 0.6 * _bump((tau - tr.touch - 0.14) / 0.07)
     wrench += knock[:, None] * tr.knock[None, :]
     hold_any = np.clip(giver_env + carried_taker, 0, 1)
