@@ -130,18 +130,23 @@ def test_the_first_command_is_gripmpc_on_the_advanced_reference():
     assert np.abs(unshifted - expected).max() > 0.1  # the test can tell a missing shift
 
 
-def test_the_observer_converges_to_the_true_actuator_state():
-    """Estimate starts at rest at 0 N while the real actuator sits at 18 N: the filter must find it."""
+def test_the_observer_corrects_the_actuator_state_from_the_measured_grip():
+    """Estimate starts at rest at 0 N while the real actuator sits at 18 N: the filter must find it.
+
+    The actuator is fast and stable, so even a pure prediction forgets its initial error within ~0.2 s; what
+    only a correction does is match the measured grip on the first tick (C M ~ 1 when R << Q).
+    """
     controller = GripController(initial_grip=0.0)
     loop = Loop(controller, grip0=18.0)
-    errors = []
+    errors, grip_errors = [], []
     for _ in range(40):
         x_true = loop.x.copy()  # the state whose output this tick measures
         loop.tick(18.0, HOLD)
         estimate = controller.GetOutputPort("plan").Eval(loop.ctx).state_estimate
         errors.append(np.linalg.norm(estimate - x_true) / np.linalg.norm(x_true))
-    assert errors[0] > 0.1  # it did start wrong
-    assert errors[-1] < 1e-3
+        grip_errors.append(abs(loop.C @ estimate - loop.C @ x_true))
+    assert grip_errors[0] < 1.0  # corrected at once (C M ~ 0.97): within 1 N of the measured 18 N
+    assert errors[-1] < 1e-6
 
 
 @pytest.mark.parametrize(
