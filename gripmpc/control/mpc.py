@@ -31,6 +31,7 @@ import osqp
 from gripmpc.control.actuator import (
     actuator_observer_gain,
     as_discrete_actuator,
+    dc_gain,
     grip_actuator,
     state_from_grip,
     steady_state,
@@ -43,6 +44,8 @@ __all__ = ["GripMPCConfig", "GripPlan", "GripMPC"]
 _log = logging.getLogger(__name__)
 
 _VERIFY_TOL = 1e-6  # [N] the promised constraint accuracy of an 'optimal' plan
+_SOLVED = osqp.SolverStatus.OSQP_SOLVED
+_INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
 
 
 @dc.dataclass
@@ -70,8 +73,8 @@ class GripMPCConfig:
     formulation: str = "auto"  # 'auto': parallel jaws with contact forces eliminated; 'general': n contacts
     eps: float = 1e-5  # OSQP eps_abs = eps_rel [-] (absolute part in N)
     max_iter: int = 4000  # OSQP iteration limit per tick [-]
-    margin: float = 1e-4  # constraint tightening [N] so that OSQP's residuals never cross a true limit
-    polish: bool = True  # OSQP solution polishing (active-set refinement)
+    margin: float = 1e-3  # constraint tightening [N] so that OSQP's residuals stay inside the true limits
+    polish: bool = False  # OSQP solution polishing (active-set refinement; exact but about 100 µs a tick)
 
 
 @dc.dataclass(frozen=True)
@@ -130,6 +133,8 @@ class GripMPC:
             self.grasp = parallel_jaw(config.jaw_width, config.mu)
         eliminate = config.formulation == "auto" and self.grasp.is_parallel_jaw
         self._eliminated = eliminate
+        self._jaw_normal = tuple(float(v) for v in self.grasp.normals[0])
+        self._jaw_floor_gain = config.safety_factor / float(self.grasp.mu.sum())
         self._floor_facets = None if eliminate else config.cone_facets
         settings = QpSettings(
             horizon=config.horizon,
@@ -162,11 +167,21 @@ class GripMPC:
             max_iter=config.max_iter,
             verbose=False,
         )
+        # osqp-python's OSQP wraps an extension solver; calling it directly skips per-call copies (about 30 µs a
+        # tick). Only if this osqp version lacks it, the public API is used.
+        ext = getattr(self._solver, "_solver", None)
+        needed = ("update_data_vec", "warm_start", "solve", "info", "solution")
+        self._ext = ext if ext is not None and all(hasattr(ext, name) for name in needed) else None
+        self._zeros_x, self._zeros_y = np.zeros(qp.n), np.zeros(qp.m)
+        try:
+            self._dc_gain = dc_gain(self.actuator)
+        except ValueError:  # an integrating actuator: any grip is reachable in steady state
+            self._dc_gain = math.inf
         self._warm_x: np.ndarray | None = None
         self._warm_y: np.ndarray | None = None
         self._floor_cache: dict[bytes, float] = {}
         self._last_valid_floor = 0.0  # [N] floor of the last valid load (fallback)
-        self._last_valid_load = np.zeros((config.horizon, 3))  # [N] in G
+        self._last_valid_load = np.zeros(3)  # [N] in G, (3,) held or (N, 3)
         self._last_command = 0.0  # [N] command[0] of the last plan returned
         self._last_state = np.zeros(qp.nx)  # actuator state of the last valid tick
 
@@ -241,23 +256,25 @@ class GripMPC:
             last_command = float(last_command)
 
         last_ok = last_command is not None and math.isfinite(last_command)
-        # One reduction per input: a NaN or inf anywhere (or an overflow) makes the sum non-finite.
+        # One reduction per input: a NaN or inf anywhere (or an overflow) makes the square sum non-finite.
         inputs_finite = (
-            math.isfinite(float(reference.sum()))
-            and math.isfinite(float(load.sum()))
-            and (state is None or math.isfinite(float(state.sum())))
+            math.isfinite(float(reference @ reference))
+            and math.isfinite(float(load.ravel() @ load.ravel()))
+            and (state is None or math.isfinite(float(state @ state)))
             and (last_command is None or last_ok)
         )
         if not inputs_finite:
             return self._fallback("non-finite input (NaN or inf)", last_command, state, start)
 
-        if load.ndim == 1:  # the latest measured load, held over the horizon
-            floor = np.full(n_steps, float(self._floor_rows(load[None, :])[0]))
-            load = np.broadcast_to(load, (n_steps, 3))
+        # load stays (3,) when one measured load is held over the horizon (cheaper below), else (N, 3).
+        if load.ndim == 1:
+            floor_value = self._held_floor(load)
+            floor = np.full(n_steps, floor_value)
         else:
             floor = self._floor_rows(load)  # (N,)
-        self._last_valid_floor = float(floor.max())
-        self._last_valid_load = np.array(load)
+            floor_value = float(floor.max())
+        self._last_valid_floor = floor_value if math.isfinite(floor_value) else self.config.grip_max
+        self._last_valid_load = load
         if state is None:
             state = self.steady_state(last_command if last_ok else 0.0)
         self._last_state = state
@@ -265,30 +282,31 @@ class GripMPC:
 
         # Obvious saturation: some step's floor is beyond what any command in [0, grip_max] can reach.
         reach = qp.reachable_grip(state)
-        if not np.all(floor + self.config.margin <= reach):
-            k = int(np.argmax(floor + self.config.margin > reach))
-            why = (
-                "no-slip floor is infinite (the contacts cannot balance this load)"
-                if not math.isfinite(floor[k])
-                else f"no-slip floor {floor[k]:.3f} N at step {k} is beyond the reachable {reach[k]:.3f} N "
-                f"(grip_max {self.config.grip_max} N)"
-            )
-            return self._saturated(why, load, floor, state, start)
+        short = floor + self.config.margin - reach
+        if not float(short.max()) <= 0.0:  # also catches an infinite floor
+            return self._saturated(self._why_unreachable(floor, reach, short), load, floor, state, start)
 
         qp.fill(reference, load, state, u_prev, last_ok, floor)
         solver = self._solver
-        solver.update(q=qp.q, l=qp.l, u=qp.u)
         if self._warm_x is not None:
-            solver.warm_start(x=self._warm_x, y=self._warm_y)
+            warm_x = qp.warm_primal(self._warm_x, state)
+            warm_y = self._warm_y
         else:
-            solver.warm_start(x=np.zeros(qp.n), y=np.zeros(qp.m))
-        result = solver.solve(raise_error=False)
-        status = result.info.status_val
-        iterations = int(result.info.iter)
-        if status in (
-            osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
-            osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
-        ):
+            warm_x, warm_y = self._zeros_x, self._zeros_y
+        if self._ext is not None:  # the extension object: no argument copies, no result namespace
+            ext = self._ext
+            ext.update_data_vec(q=qp.q, l=qp.l, u=qp.u)
+            ext.warm_start(warm_x, warm_y)
+            ext.solve()
+            info, solution = ext.info, ext.solution
+        else:
+            solver.update(q=qp.q, l=qp.l, u=qp.u)
+            solver.warm_start(x=warm_x, y=warm_y)
+            info = solution = solver.solve(raise_error=False)
+            info = solution.info
+        status = info.status_val
+        iterations = int(info.iter)
+        if status in _INFEASIBLE:
             self._warm_x = self._warm_y = None
             return self._saturated(
                 "no plan holds the load within grip_max and the rate limit from the present actuator state",
@@ -298,17 +316,28 @@ class GripMPC:
                 start,
                 iterations,
             )
-        if status != osqp.SolverStatus.OSQP_SOLVED or result.x is None or not np.isfinite(result.x).all():
+        x = None if status != _SOLVED else solution.x
+        if x is None or not math.isfinite(float(x @ x)):
             self._warm_x = self._warm_y = None
-            return self._fallback(
-                f"OSQP status {result.info.status!r}", last_command, state, start, iterations
-            )
+            return self._fallback(f"OSQP status {info.status!r}", last_command, state, start, iterations)
 
-        x = result.x
-        command = np.clip(x[qp.iu], 0.0, self.config.grip_max)
+        command = np.minimum(np.maximum(x[:n_steps], 0.0), self.config.grip_max)
         grip = qp.predict_grip(state, command)
         forces = qp.contact_forces(grip, load, x)
         problem = self._verify(command, grip, forces, load, floor, u_prev if last_ok else None)
+        if problem:  # rare: OSQP's residual crossed the margin. Refine once at 100x tighter tolerance.
+            solver.update_settings(eps_abs=self.config.eps * 1e-2, eps_rel=self.config.eps * 1e-2)
+            solver.warm_start(x=solution.x, y=solution.y)
+            refined = solver.solve(raise_error=False)
+            solver.update_settings(eps_abs=self.config.eps, eps_rel=self.config.eps)
+            iterations += int(refined.info.iter)
+            if refined.info.status_val == _SOLVED and math.isfinite(float(refined.x @ refined.x)):
+                solution = refined
+                x = refined.x
+                command = np.minimum(np.maximum(x[:n_steps], 0.0), self.config.grip_max)
+                grip = qp.predict_grip(state, command)
+                forces = qp.contact_forces(grip, load, x)
+                problem = self._verify(command, grip, forces, load, floor, u_prev if last_ok else None)
         if problem:
             _log.warning("GripMPC: plan rejected by verification: %s", problem)
             self._warm_x = self._warm_y = None
@@ -316,7 +345,7 @@ class GripMPC:
                 f"plan failed verification: {problem}", last_command, state, start, iterations
             )
         self._warm_x = x[qp.col_shift]
-        self._warm_y = result.y[qp.row_shift]
+        self._warm_y = solution.y[qp.row_shift]
         self._last_command = float(command[0])
         return GripPlan(
             command=command,
@@ -329,7 +358,31 @@ class GripMPC:
             iterations=iterations,
         )
 
+    def _why_unreachable(self, floor, reach, short) -> str:
+        k = int(np.argmax(np.where(np.isnan(short), np.inf, short)))
+        if not math.isfinite(floor[k]):
+            return "no-slip floor is infinite: the contacts cannot balance this load"
+        if floor[k] > self.config.grip_max * abs(self._dc_gain):
+            return (
+                f"load too heavy: no-slip floor {floor[k]:.3f} N at step {k} exceeds what grip_max "
+                f"{self.config.grip_max} N holds ({self.config.grip_max * abs(self._dc_gain):.3f} N)"
+            )
+        return (
+            f"no-slip floor {floor[k]:.3f} N at step {k} is beyond the {reach[k]:.3f} N that the actuator can "
+            "reach from its present state"
+        )
+
     # ------------------------------------------------------------------------------------------------------
+
+    def _held_floor(self, load: np.ndarray) -> float:
+        """No-slip floor [N] of one finite load row (3,)."""
+        if self._floor_facets is None:  # parallel jaw, exact cone: s ||L - (L·n) n|| / Σμ, in floats
+            n = self._jaw_normal
+            lx, ly, lz = float(load[0]), float(load[1]), float(load[2])
+            along = lx * n[0] + ly * n[1] + lz * n[2]
+            tx, ty, tz = lx - along * n[0], ly - along * n[1], lz - along * n[2]
+            return self._jaw_floor_gain * math.sqrt(tx * tx + ty * ty + tz * tz)
+        return float(self._floor_rows(load[None, :])[0])
 
     def _floor_rows(self, load: np.ndarray) -> np.ndarray:
         s = self.config.safety_factor
@@ -356,10 +409,10 @@ class GripMPC:
         """
         cfg = self.config
         tol = _VERIFY_TOL
-        if not (math.isfinite(float(grip.sum())) and math.isfinite(float(forces.sum()))):
-            return "non-finite plan"
-        steps = np.diff(command, prepend=command[0] if u_prev is None else u_prev)
-        worst = float(np.abs(steps).max())
+        # command and grip are finite here: the solution was checked, the state and load too.
+        worst = float(np.abs(command[1:] - command[:-1]).max()) if command.size > 1 else 0.0
+        if u_prev is not None:
+            worst = max(worst, abs(float(command[0]) - u_prev))
         if worst > cfg.grip_rate_max * cfg.dt + tol:
             return f"rate limit exceeded by {worst - cfg.grip_rate_max * cfg.dt:.2e} N"
         below = float((floor - grip).max())

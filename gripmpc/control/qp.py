@@ -32,6 +32,8 @@ import dataclasses as dc
 import numpy as np
 import scipy.sparse as sp
 
+INFINITY = 1e30  # OSQP's infinity (OSQP_INFTY): bounds beyond it are treated as absent
+
 from gripmpc.control.grasp import GraspContacts, pyramid_directions
 
 __all__ = ["QpSettings", "GripQP"]
@@ -163,17 +165,17 @@ class GripQP:
         add(eye_u, np.zeros(n_steps), np.full(n_steps, settings.grip_max), np.arange(n_steps))
         offset += n_steps
         # 3. rate
-        step = settings.grip_rate_max * settings.dt - settings.margin
+        step = min(settings.grip_rate_max * settings.dt - settings.margin, INFINITY)
         lo = np.full(n_steps, -step)
         hi = np.full(n_steps, step)
-        lo[0], hi[0] = -np.inf, np.inf
+        lo[0], hi[0] = -INFINITY, INFINITY
         add(diff, lo, hi, np.arange(n_steps))
         self.row_rate0 = offset
         self.rate_step = step
         offset += n_steps
         # 4. no-slip
         if self.eliminate:
-            add(grip_map, np.zeros(n_steps), np.full(n_steps, np.inf), np.arange(n_steps))
+            add(grip_map, np.zeros(n_steps), np.full(n_steps, INFINITY), np.arange(n_steps))
             self.rows_floor = slice(offset, offset + n_steps)
             offset += n_steps
         else:
@@ -213,7 +215,7 @@ class GripQP:
             npyr = n_steps * nc * m
             add(
                 pyr,
-                np.full(npyr, -np.inf),
+                np.full(npyr, -INFINITY),
                 np.full(npyr, -settings.margin),
                 np.repeat(np.arange(n_steps), nc * m),
             )
@@ -225,7 +227,7 @@ class GripQP:
             add(
                 eye_p,
                 np.zeros(n_steps * nc),
-                np.full(n_steps * nc, np.inf),
+                np.full(n_steps * nc, INFINITY),
                 np.repeat(np.arange(n_steps), nc),
             )
             offset += n_steps * nc
@@ -261,7 +263,28 @@ class GripQP:
             gamma[k, k] += self.d
         self.phi, self.gamma = phi, gamma
         self._gamma_positive_sum = np.clip(gamma, 0.0, None).sum(axis=1)  # best case reach per N of command
-        self._gamma_negative_sum = np.clip(gamma, None, 0.0).sum(axis=1)
+        self._reach_offset = settings.grip_max * self._gamma_positive_sum
+
+        # Views into q for the in-place fill; x0 -> A x̃0 (scaled); stacked state prediction (scaled).
+        self._q_u = self.q[:n_steps]
+        self._q_x = self.q[n_steps : n_steps * (1 + nx)].reshape(n_steps, nx)
+        self._a_x0 = a_s @ np.diag(1.0 / scale)
+        self._x_slice = slice(n_steps, n_steps * (1 + nx))
+        states_x0 = np.zeros((n_steps * nx, nx))
+        states_u = np.zeros((n_steps * nx, n_steps))
+        power = np.eye(nx)
+        impulse = [b]
+        for k in range(n_steps):
+            power = a @ power
+            states_x0[k * nx : (k + 1) * nx] = power / scale[:, None]
+            for j in range(k + 1):
+                states_u[k * nx : (k + 1) * nx, j] = impulse[k - j] / scale
+            impulse.append(a @ impulse[-1])
+        self._states_from_x0, self._states_from_u = states_x0, states_u
+        if self.eliminate:
+            self._floor_start = self.rows_floor.start
+            self._jaw_share = grasp.mu / grasp.mu.sum()
+        self._normals_row = grasp.normals[None]  # (1, n_contacts, 3)
 
     def _step_of_columns(self) -> np.ndarray:
         steps = np.empty(self.n, dtype=int)
@@ -292,30 +315,39 @@ class GripQP:
             floor: (N,) no-slip floor [N] (parallel jaw form).
         """
         s = self.settings
-        q = self.q
-        q[self.iu] = self._q_track_u * reference
-        q[self.ix] = reference[:, None] * self._q_track_x[None, :]
-        q[self.iu[0]] += -2.0 * s.w_rate * u_prev
-        x0_s = x0 / self.scale
-        ax0 = self.a_scaled @ x0_s
-        self.l[self.rows_dyn0] = ax0
-        self.u[self.rows_dyn0] = ax0
+        n_steps = self.horizon
+        np.multiply(reference, self._q_track_u, out=self._q_u)
+        np.multiply(reference[:, None], self._q_track_x[None, :], out=self._q_x)
+        self._q_u[0] -= 2.0 * s.w_rate * u_prev
+        ax0 = self._a_x0 @ x0  # (nx,) A x0 in scaled coordinates
+        self.l[: self.nx] = ax0
+        self.u[: self.nx] = ax0
         if rate_from_last:
             self.l[self.row_rate0] = u_prev - self.rate_step
             self.u[self.row_rate0] = u_prev + self.rate_step
         else:
-            self.l[self.row_rate0] = -np.inf
-            self.u[self.row_rate0] = np.inf
+            self.l[self.row_rate0] = -INFINITY
+            self.u[self.row_rate0] = INFINITY
         if self.eliminate:
-            self.l[self.rows_floor] = floor + s.margin
+            np.add(floor, s.margin, out=self.l[self._floor_start : self._floor_start + n_steps])
         else:
             flat = load.ravel()
             self.l[self.rows_balance] = flat
             self.u[self.rows_balance] = flat
 
+    def warm_primal(self, shifted: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """Make a shifted solution consistent with the new initial state: states re-simulated from ``x0``.
+
+        Args:
+            shifted: (n,) previous solution shifted one step (modified in place and returned).
+            x0: (nx,) actuator state now, user coordinates.
+        """
+        shifted[self._x_slice] = self._states_from_x0 @ x0 + self._states_from_u @ shifted[: self.horizon]
+        return shifted
+
     def reachable_grip(self, x0: np.ndarray) -> np.ndarray:
         """(N,) an upper bound [N] on the grip reachable at each step with commands in [0, grip_max]."""
-        return self.phi @ x0 + self.settings.grip_max * self._gamma_positive_sum
+        return self.phi @ x0 + self._reach_offset
 
     def predict_grip(self, x0: np.ndarray, command: np.ndarray) -> np.ndarray:
         """(N,) applied grip [N] at the end of each period under ``command`` (N,), from state ``x0``."""
@@ -330,16 +362,23 @@ class GripQP:
         """
         grasp = self.grasp
         if self.eliminate:
+            # f_c = g n_c + (load pressed into jaw c along its normal) + (μ_c / Σμ) (tangential load).
             n0 = grasp.normals[0]
+            if load.ndim == 1:  # one load row held over the horizon: the grip-free part is one (2, 3) block
+                along = float(load @ n0)
+                tangential = load - along * n0
+                base = np.outer(self._jaw_share, tangential)
+                base[0] += max(along, 0.0) * n0
+                base[1] += max(-along, 0.0) * grasp.normals[1]
+                return grip[:, None, None] * self._normals_row + base
             along = load @ n0  # (N,) load component along contact 0's normal
-            tangential = load - along[:, None] * n0[None, :]
-            share = grasp.mu / grasp.mu.sum()
-            forces = np.empty((self.horizon, 2, 3))
-            push0 = grip + np.maximum(along, 0.0)
-            push1 = grip + np.maximum(-along, 0.0)
-            forces[:, 0] = push0[:, None] * n0 + share[0] * tangential
-            forces[:, 1] = push1[:, None] * grasp.normals[1] + share[1] * tangential
-            return forces
+            tangential = load - along[:, None] * n0
+            base = np.empty((load.shape[0], 2, 3))
+            base[:, 0] = np.maximum(along, 0.0)[:, None] * n0 + self._jaw_share[0] * tangential
+            base[:, 1] = np.maximum(-along, 0.0)[:, None] * grasp.normals[1] + self._jaw_share[1] * tangential
+            return base + grip[:, None, None] * grasp.normals[None]
+        if load.ndim == 1:
+            load = np.broadcast_to(load, (self.horizon, 3))
         nc = self.nc
         if solution is None:
             pt = np.zeros((self.horizon, 3 * nc))
