@@ -178,7 +178,13 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
 
         history = {"train_mse_n2": [], "test_mse_n2": []}
         start = time.perf_counter()
-        bar = tqdm(range(config.epochs), desc="train", unit="epoch", disable=not progress, file=sys.stderr)
+        bar = tqdm(
+            range(config.epochs),
+            desc="train",
+            unit="epoch",
+            disable=None if progress else True,
+            file=sys.stderr,
+        )
         for _ in bar:
             model.train()
             index, e, o = draw_windows(len(train_seg), bounds, rng, config.windows_per_handover)
