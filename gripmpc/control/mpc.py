@@ -167,8 +167,8 @@ class GripMPC:
             max_iter=config.max_iter,
             verbose=False,
         )
-        # osqp-python's OSQP wraps an extension solver; calling it directly skips per-call copies (about 30 µs a
-        # tick). Only if this osqp version lacks it, the public API is used.
+        # osqp-python's OSQP wraps an extension solver; calling it directly skips per-call copies (about 30 µs
+        # a tick). Only if this osqp version lacks it, the public API is used.
         ext = getattr(self._solver, "_solver", None)
         needed = ("update_data_vec", "warm_start", "solve", "info", "solution")
         self._ext = ext if ext is not None and all(hasattr(ext, name) for name in needed) else None
@@ -368,8 +368,8 @@ class GripMPC:
                 f"{self.config.grip_max} N holds ({self.config.grip_max * abs(self._dc_gain):.3f} N)"
             )
         return (
-            f"no-slip floor {floor[k]:.3f} N at step {k} is beyond the {reach[k]:.3f} N that the actuator can "
-            "reach from its present state"
+            f"no-slip floor {floor[k]:.3f} N at step {k} is beyond the {reach[k]:.3f} N that the actuator "
+            "can reach from its present state"
         )
 
     # ------------------------------------------------------------------------------------------------------

@@ -32,9 +32,9 @@ import dataclasses as dc
 import numpy as np
 import scipy.sparse as sp
 
-INFINITY = 1e30  # OSQP's infinity (OSQP_INFTY): bounds beyond it are treated as absent
-
 from gripmpc.control.grasp import GraspContacts, pyramid_directions
+
+INFINITY = 1e30  # OSQP's infinity (OSQP_INFTY): bounds beyond it are treated as absent
 
 __all__ = ["QpSettings", "GripQP"]
 
@@ -331,9 +331,8 @@ class GripQP:
         if self.eliminate:
             np.add(floor, s.margin, out=self.l[self._floor_start : self._floor_start + n_steps])
         else:
-            flat = load.ravel()
-            self.l[self.rows_balance] = flat
-            self.u[self.rows_balance] = flat
+            self.l[self.rows_balance].reshape(n_steps, 3)[:] = load  # (3,) held or (N, 3)
+            self.u[self.rows_balance].reshape(n_steps, 3)[:] = load
 
     def warm_primal(self, shifted: np.ndarray, x0: np.ndarray) -> np.ndarray:
         """Make a shifted solution consistent with the new initial state: states re-simulated from ``x0``.
