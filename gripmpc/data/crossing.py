@@ -201,10 +201,10 @@ def make_handover(
     n = len(g)
     # Output sample times relative to the crossing, covering the input span; input index = p + t * rate_hz.
     ratio = rate_hz / RATE_HZ
-    k_min = math.ceil(-p / ratio - 1e-9)
-    k_max = math.floor((n - 1 - p) / ratio + 1e-9)
+    k_min = math.ceil(-p / ratio - 1e-6)  # tolerate rates known to ~1e-9 (times printed with 9 digits)
+    k_max = math.floor((n - 1 - p) / ratio + 1e-6)
     steps = np.arange(k_min, k_max + 1)
-    pos = p + steps * ratio
+    pos = np.clip(p + steps * ratio, 0.0, n - 1.0)
     src = np.arange(n, dtype=float)
     wrench_r = np.stack([np.interp(pos, src, wrench[:, c]) for c in range(6)], axis=1)
     g_r, k_r = np.interp(pos, src, g), np.interp(pos, src, k)

@@ -68,7 +68,7 @@ def _check_time(name: str, t: np.ndarray, lines: list[int]) -> float:
             f"{name}: line {lines[i]}, column 't': non-uniform sampling (step {dt[off[0]]:g} s, "
             f"expected {step:g} s ± {_UNIFORM_TOLERANCE:.0%})"
         )
-    return 1.0 / step
+    return (len(t) - 1) / float(t[-1] - t[0])  # the mean step: more digits than any single one
 
 
 def _read_csv(path: Path, strict: bool, on_skip: Callable[[str, str, str], None]) -> list[Handover]:
