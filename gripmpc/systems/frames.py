@@ -91,6 +91,21 @@ def interaction_wrench(wrench_G, tare_G, R_IG=DEFAULT_R_IG) -> np.ndarray:
     return out
 
 
+def interaction_matrix(R_IG=DEFAULT_R_IG) -> np.ndarray:
+    """(6, 6) matrix −blockdiag(R_IG, R_IG): ``W_I = interaction_matrix(R_IG) @ (W_G − tare_G)``.
+
+    The checked rotation turned into one matrix, for code that maps a wrench every tick (no re-validation).
+
+    Raises:
+        ValueError: if ``R_IG`` is not a proper rotation.
+    """
+    R = as_rotation(R_IG)
+    out = np.zeros((6, 6))
+    out[:3, :3] = -R
+    out[3:, 3:] = -R
+    return out
+
+
 def wrist_wrench(interaction_I, hold_G, R_IG=DEFAULT_R_IG) -> np.ndarray:
     """Inverse of :func:`interaction_wrench`: W_G = hold_G − blockdiag(R_IGᵀ, R_IGᵀ) W_I.
 

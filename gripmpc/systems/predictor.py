@@ -39,7 +39,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S, giver_hold_tare
-from gripmpc.systems.frames import DEFAULT_R_IG, as_rotation, interaction_wrench
+from gripmpc.systems.frames import DEFAULT_R_IG, as_rotation, interaction_matrix
 
 log = logging.getLogger(__name__)
 
@@ -142,7 +142,7 @@ class GripForcePredictor(LeafSystem):
         if abs(float(forecaster.rate_hz) - RATE_HZ) > 1e-9:
             raise ValueError(f"forecaster: rate {forecaster.rate_hz} Hz, the predictor runs at {RATE_HZ} Hz")
         self._forecaster = forecaster  # weights: a plain attribute, not state
-        self._R_IG = as_rotation(config.R_IG, "PredictorConfig.R_IG")
+        self._to_I = interaction_matrix(as_rotation(config.R_IG, "PredictorConfig.R_IG"))  # (6, 6)
         self._horizon = H = int(forecaster.horizon)
         self._state_size = int(forecaster.state_size)
         self._n_tare = round(TARE_WINDOW_S * RATE_HZ)
@@ -240,7 +240,7 @@ class GripForcePredictor(LeafSystem):
                 s[_AGE[lane]] = 0.0
             if not s[_ARMED[lane]]:
                 continue
-            x = interaction_wrench(w, tare[6 * lane : 6 * lane + 6], self._R_IG)  # tared, in I
+            x = self._to_I @ (w - tare[6 * lane : 6 * lane + 6])  # tared, in I (frames.interaction_wrench)
             new_state, f = self._forecaster.step(lstm[lane * S : (lane + 1) * S], x)
             lstm[lane * S : (lane + 1) * S] = new_state
             s[_AGE[lane]] += 1.0

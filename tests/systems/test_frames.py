@@ -10,6 +10,7 @@ from gripmpc.data.handover import giver_hold_tare
 from gripmpc.systems.frames import (
     DEFAULT_R_IG,
     as_rotation,
+    interaction_matrix,
     interaction_wrench,
     load_from_wrench,
     wrist_wrench,
@@ -92,3 +93,8 @@ def test_bad_shapes_name_the_argument():
 
 def test_load_is_the_force_part_in_G():
     np.testing.assert_array_equal(load_from_wrench(HOLD_G + [1, 2, 0, 4, 5, 6]), [1.0, 2.0, M * G])
+
+
+def test_interaction_matrix_is_the_same_map():
+    w = HOLD_G + np.arange(6.0)
+    np.testing.assert_allclose(interaction_matrix() @ (w - HOLD_G), interaction_wrench(w, HOLD_G), atol=1e-12)

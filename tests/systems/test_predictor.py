@@ -20,10 +20,7 @@ torch.set_num_threads(1)
 DT = 1 / 120
 HOLD = np.array([0.0, 0.0, 0.8 * 9.81, 0.0, 0.0, 0.0])  # wrist wrench of a static 0.8 kg hold, in G
 NAN = np.full(6, np.nan)
-SAMPLE = [
-    Path(__file__).resolve().parents[1] / "fixtures" / "handovers_rpl_sample" / "handover_sample",
-    Path("/work/shared/data/handovers_rpl_sample/handover_sample"),
-]
+SAMPLE = [Path(__file__).resolve().parents[1] / "fixtures" / "handovers_rpl_sample" / "handover_sample"]
 
 
 @pytest.fixture(scope="module")

@@ -28,10 +28,7 @@ DT = 1 / 120
 CFG = GripMPCConfig()
 HOLD = np.array([0.0, 0.0, 0.8 * 9.81, 0.0, 0.0, 0.0])
 START, STOP = 260, 600  # 20 samples after the giver picks the baton up .. the taker holds it alone
-SAMPLE = [
-    Path(__file__).resolve().parents[1] / "fixtures" / "handovers_rpl_sample" / "handover_sample",
-    Path("/work/shared/data/handovers_rpl_sample/handover_sample"),
-]
+SAMPLE = [Path(__file__).resolve().parents[1] / "fixtures" / "handovers_rpl_sample" / "handover_sample"]
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,174 @@
+"""Per-tick wall time of the 120 Hz grip-control systems: predictor update + controller update.
+
+Usage:
+    python benchmarks/bench_controller_tick.py [--checkpoint PT] [--repeats R] [--json OUT]
+
+The real Handovers@RPL sample handover (tests/fixtures) is replayed as the wrist wrench a robot giver would
+read (0.8 kg hold, frame G), R times with fresh contexts, through ReleaseTrigger -> GripForcePredictor ->
+GripController, each updated with ``EvalUniquePeriodicDiscreteUpdate`` + ``SetDiscreteState`` (what the
+Simulator does per event, without the diagram's scheduling). The grip actuator is the MPC's own model in
+numpy. Warm-up ticks (the first 20 of each replay) are dropped. Rows (µs per tick, median and p99):
+
+    predictor              GripForcePredictor update (two LSTM lanes before release, one after)
+    controller             GripController update (observer + GripMPC.solve + state writes)
+    predictor + controller the tick the target is about (issue 4: p99 <= 1 ms)
+    trigger                ReleaseTrigger update (for completeness)
+    GripMPC.solve alone    the solver call inside the controller, from GripPlan.solve_time_s
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SAMPLE = ROOT / "tests" / "fixtures" / "handovers_rpl_sample" / "handover_sample"
+WARMUP = 20
+
+
+def machine_line() -> str:
+    from importlib.metadata import version
+
+    import osqp
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (
+        f"machine: {cpu}, {os.cpu_count()} cores, load avg {load:.2f}; torch {torch.__version__} threads "
+        f"{torch.get_num_threads()}; numpy {np.__version__}; osqp {osqp.__version__}; drake "
+        f"{version('drake')}; python {platform.python_version()}"
+    )
+
+
+def recorded_wrench() -> np.ndarray:
+    """(T, 6) wrist wrench in G from the sample handover (see tests/systems/test_reuse.py)."""
+    from gripmpc.data.handover import giver_hold_tare
+    from gripmpc.systems.frames import wrist_wrench
+
+    def read(name):
+        return np.loadtxt(SAMPLE / name, delimiter=",", skiprows=1)
+
+    interaction = read("Wrench_interaction_saved.csv")
+    taker = -read("Wrench_taker_saved.csv")[:, 2]
+    hold_end = int(np.argmax(taker[260:] > 1.0)) + 260
+    hold = np.array([0.0, 0.0, 0.8 * 9.81, 0.0, 0.0, 0.0])
+    return wrist_wrench(interaction[260:600] - giver_hold_tare(interaction, hold_end), hold)
+
+
+def replay(wrench, trigger, predictor, controller) -> dict[str, np.ndarray]:
+    """One replay with fresh contexts; per-tick wall times [s] of each update (warm-up dropped)."""
+    ct, cp, cc = (s.CreateDefaultContext() for s in (trigger, predictor, controller))
+    act = controller.mpc.actuator
+    A, B, C = np.asarray(act.A), np.asarray(act.B)[:, 0], np.asarray(act.C)[0]
+    x = controller.mpc.state_from_grip(20.0)
+    clock = time.perf_counter
+    times = {"trigger": [], "predictor": [], "controller": [], "solve": []}
+    release_port, reference_port = (
+        trigger.GetOutputPort("release"),
+        predictor.GetOutputPort("grip_force_reference"),
+    )
+    plan_port = controller.GetOutputPort("plan")
+    for w in wrench:
+        release = release_port.Eval(ct).copy()
+        reference = reference_port.Eval(cp).copy()
+        trigger.GetInputPort("wrench").FixValue(ct, w)
+        predictor.GetInputPort("wrench").FixValue(cp, w)
+        predictor.GetInputPort("release").FixValue(cp, release)
+        controller.GetInputPort("wrench").FixValue(cc, w)
+        controller.GetInputPort("grip_force_reference").FixValue(cc, reference)
+        controller.GetInputPort("grip_force_measured").FixValue(cc, [C @ x])
+        for name, system, context in (
+            ("trigger", trigger, ct),
+            ("predictor", predictor, cp),
+            ("controller", controller, cc),
+        ):
+            t0 = clock()
+            context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+            times[name].append(clock() - t0)
+        times["solve"].append(plan_port.Eval(cc).plan.solve_time_s)
+        u = controller.GetOutputPort("grip_force_command").Eval(cc)[0]
+        x = A @ x + B * u
+    return {k: np.asarray(v[WARMUP:]) for k, v in times.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--checkpoint", help="forecaster checkpoint (default: the shipped forecaster.pt)")
+    parser.add_argument("--repeats", type=int, default=3, help="replays of the sample handover (default 3)")
+    parser.add_argument(
+        "--json", type=Path, metavar="OUT", help="write the figures as one JSON object to OUT"
+    )
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    from gripmpc.systems.controller import GripController
+    from gripmpc.systems.predictor import GripForcePredictor, PredictorConfig
+    from gripmpc.systems.release import ReleaseTrigger
+
+    print(machine_line())
+    wrench = recorded_wrench()
+    trigger, predictor, controller = (
+        ReleaseTrigger(),
+        GripForcePredictor(PredictorConfig(checkpoint=args.checkpoint)),
+        GripController(initial_grip=20.0),
+    )
+    runs = [replay(wrench, trigger, predictor, controller) for _ in range(args.repeats)]
+    t = {k: np.concatenate([r[k] for r in runs]) for k in runs[0]}
+    t["predictor + controller"] = t["predictor"] + t["controller"]
+    rows = [
+        ("predictor", t["predictor"]),
+        ("controller", t["controller"]),
+        ("predictor + controller", t["predictor + controller"]),
+        ("trigger", t["trigger"]),
+        ("GripMPC.solve alone", t["solve"]),
+    ]
+    print(f"{len(wrench)} ticks per replay x {args.repeats} replays, first {WARMUP} of each dropped")
+    print(f"{'update':<26}{'median µs':>11}{'p99 µs':>9}{'max µs':>9}")
+    for name, v in rows:
+        print(f"{name:<26}{np.median(v) * 1e6:11.0f}{np.percentile(v, 99) * 1e6:9.0f}{v.max() * 1e6:9.0f}")
+    p99 = float(np.percentile(t["predictor + controller"], 99))
+    print(f"target p99 <= 1000 µs for predictor + controller: {'met' if p99 <= 1e-3 else 'NOT met'}")
+    if args.json:
+        result = {
+            "machine": machine_line(),
+            "ticks": int(len(t["predictor"])),
+            "us": {
+                name: {
+                    "median": float(np.median(v) * 1e6),
+                    "p99": float(np.percentile(v, 99) * 1e6),
+                    "max": float(v.max() * 1e6),
+                }
+                for name, v in rows
+            },
+            "target_p99_us": 1000.0,
+            "target_met": p99 <= 1e-3,
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
