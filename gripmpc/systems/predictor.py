@@ -28,8 +28,6 @@ ages, release latch), so nothing non-finite ever reaches the LSTM or the output.
 valid samples. A ``release`` input that is NaN reads as 0.
 """
 
-from __future__ import annotations
-
 import copy
 import dataclasses as dc
 import logging

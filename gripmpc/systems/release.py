@@ -18,8 +18,6 @@ with the interface ``wrench`` in, ``release`` out, so a learned classifier (the 
 it without touching the diagram.
 """
 
-from __future__ import annotations
-
 import copy
 import dataclasses as dc
 import logging

@@ -251,3 +251,11 @@ def test_in_a_diagram_it_replays_like_the_ticks(forecaster, recorded):
     _, fcs, _ = run(predictor, recorded[:n])
     np.testing.assert_allclose(predictor.GetOutputPort("forecast").Eval(context), fcs[-1], atol=1e-9)
     assert predictor.scalars(context)["n_valid"] == n
+
+
+def test_the_config_loads_from_yaml_with_drakes_typed_loader():
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    config = yaml_load_typed(schema=PredictorConfig, data="hold_grip: 15\nR_IG: [[1,0,0],[0,1,0],[0,0,1]]\n")
+    assert config.hold_grip == 15.0 and config.R_IG == np.eye(3).tolist() and config.checkpoint is None
+    assert yaml_load_typed(schema=PredictorConfig, data=yaml_dump_typed(config)) == config

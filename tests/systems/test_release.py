@@ -140,3 +140,12 @@ def test_in_a_diagram_the_release_lands_on_the_predicted_tick():
     assert trigger.GetOutputPort("release").Eval(context)[0] == 0.0
     simulator.AdvanceTo(123 * DT + 1e-6)
     assert trigger.GetOutputPort("release").Eval(context)[0] == 1.0
+
+
+def test_the_config_loads_from_yaml_with_drakes_typed_loader():
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    config = yaml_load_typed(schema=ReleaseTriggerConfig, data="persistence: 4\nk: 2.5\n")
+    assert config.persistence == 4 and config.k == 2.5
+    assert yaml_load_typed(schema=ReleaseTriggerConfig, data=yaml_dump_typed(config)) == config
+    ReleaseTrigger(config)
