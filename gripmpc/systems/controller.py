@@ -226,7 +226,9 @@ class GripController(LeafSystem):
         command = float(plan.command[0])
         if not math.isfinite(command):
             command = -math.inf
-        floor = float(self._mpc.no_slip_floor(last_load))
+        floor = float(plan.no_slip_floor[0]) if not fault else math.nan  # GripMPC's floor of this load
+        if not math.isfinite(floor):
+            floor = float(self._mpc.no_slip_floor(last_load))
         # GripMPC keeps this already; held here from the context's own state (so a fault falls back to the
         # last valid load of *this* context, whatever the solver saw last).
         command = max(command, floor, u_prev) if fault else max(command, floor)
@@ -250,7 +252,7 @@ class GripController(LeafSystem):
         contacts = np.asarray(plan.contact_forces, dtype=float).reshape(-1)
         status = [
             STATUS_CODES.get(plan.status, _OTHER_STATUS),
-            float(plan_floor[0]) if math.isfinite(plan_floor[0]) else floor,
+            floor,
             float(plan.solve_time_s),
             fault,
             float(np.linalg.norm(last_load)),
@@ -260,12 +262,15 @@ class GripController(LeafSystem):
         discrete_state.get_mutable_vector(self._x_pred).SetFromVector(x_next)
         discrete_state.get_mutable_vector(self._load).SetFromVector(last_load)
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)
-        discrete_state.get_mutable_vector(self._plan_vec).SetFromVector(
-            np.concatenate(
+        plan_vec = np.concatenate([plan_command, grip, plan_floor])
+        if not np.isfinite(plan_vec).all():  # GripMPC promises finite plans; state must never hold NaN anyway
+            plan_vec = np.concatenate(
                 [_finite(plan_command, command), _finite(grip, command), _finite(plan_floor, floor)]
             )
-        )
-        discrete_state.get_mutable_vector(self._contacts).SetFromVector(_finite(contacts, 0.0))
+        if not np.isfinite(contacts).all():
+            contacts = _finite(contacts, 0.0)
+        discrete_state.get_mutable_vector(self._plan_vec).SetFromVector(plan_vec)
+        discrete_state.get_mutable_vector(self._contacts).SetFromVector(contacts)
         discrete_state.get_mutable_vector(self._x_used).SetFromVector(x_est)
 
     # -- outputs -----------------------------------------------------------------------------------------
