@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from gripmpc.control.actuator import dc_gain, grip_actuator, state_from_grip
-from gripmpc.data.handover import GRIP_THRESHOLD
+from gripmpc.data.handover import GRIP_THRESHOLD, RATE_HZ
 
 
 class GripActuator(LeafSystem):
@@ -27,14 +27,14 @@ class GripActuator(LeafSystem):
     open with ``open_force`` against their joint limits, so the giver's fingers come off the baton. A
     command at or above the threshold closes them again at once (re-grip, e.g. when the taker aborts).
 
-    State (discrete, period ``dt``): the actuator state x (nx), the last finite command (1), and the time [s]
-    the command has spent below the threshold (1).
+    State (one discrete group, period ``dt``): the actuator state x (nx), the last finite command (1), and
+    the time [s] the command has spent below the threshold (1).
     """
 
     def __init__(
         self,
         *,
-        dt: float = 1e-3,
+        dt: float = 1.0 / RATE_HZ,
         bandwidth_hz: float = 30.0,
         damping: float = 0.7,
         initial_grip: float = 0.0,
@@ -45,7 +45,9 @@ class GripActuator(LeafSystem):
         """Make the actuator.
 
         Args:
-            dt: update period [s], > 0 (default the plant's 1 ms); the model is discretised (ZOH) at dt.
+            dt: update period [s], > 0; the model is discretised (ZOH) at dt. The default, 1/120 s, is the
+                MPC's own period, so the MPC's actuator model and this one are the same discrete system (and
+                the finger forces, a zero-order hold between updates, cost no Python per plant step).
             bandwidth_hz: natural frequency [Hz] of the actuator lag (the MPC config's actuator_bandwidth_hz).
             damping: damping ratio of the lag (the MPC config's actuator_damping).
             initial_grip: grip [N] at rest at t = 0 (the state starts at its steady state), >= 0.
@@ -79,9 +81,13 @@ class GripActuator(LeafSystem):
         self._open_force = float(open_force)
 
         self._command = self.DeclareVectorInputPort("grip_force_command", 1)
-        self._x = self.DeclareDiscreteState(state_from_grip(self._model, initial_grip))
-        self._last = self.DeclareDiscreteState([float(initial_grip) / dc_gain(self._model)])
-        self._below = self.DeclareDiscreteState([0.0])
+        # One state group (fewer Python-Drake crossings per 1 ms tick): [x (nx), last command, time below].
+        self._nx = nx = self._A.shape[0]
+        x0 = state_from_grip(self._model, initial_grip)
+        self._state = self.DeclareDiscreteState(
+            np.concatenate([x0, [initial_grip / dc_gain(self._model), 0.0]])
+        )
+        self._i_last, self._i_below = nx, nx + 1
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         state_only = {self.xd_ticket()}
         self.DeclareVectorOutputPort("grip_force", 1, self._calc_grip, prerequisites_of_calc=state_only)
@@ -92,29 +98,32 @@ class GripActuator(LeafSystem):
         """The discrete python-control model (command [N] -> grip [N]) at period dt."""
         return self._model
 
+    def _is_open(self, below: float) -> bool:
+        return below > 0.0 and below >= self._open_delay - 1e-9
+
     def is_open(self, context) -> bool:
         """Whether the fingers are being driven open (the command stayed below the threshold long enough)."""
-        below = context.get_discrete_state(self._below).GetAtIndex(0)
-        return below >= self._open_delay - 1e-9 and below > 0.0
+        return self._is_open(context.get_discrete_state(self._state).GetAtIndex(self._i_below))
 
     def _update(self, context, discrete_state):
-        u = float(self._command.Eval(context)[0])
+        u = self._command.Eval(context)[0]
+        old = context.get_discrete_state(self._state).get_value()
+        new = old.copy()
         if not np.isfinite(u):
-            u = context.get_discrete_state(self._last).GetAtIndex(0)
-        x = context.get_discrete_state(self._x).get_value()
-        discrete_state.get_mutable_vector(self._x).SetFromVector(self._A @ x + self._B * u)
-        discrete_state.get_mutable_vector(self._last).SetAtIndex(0, u)
-        below = context.get_discrete_state(self._below).GetAtIndex(0)
-        discrete_state.get_mutable_vector(self._below).SetAtIndex(
-            0, below + self._dt if u < self._open_threshold else 0.0
-        )
+            u = old[self._i_last]
+        nx = self._nx
+        new[:nx] = self._A @ old[:nx] + self._B * u
+        new[self._i_last] = u
+        new[self._i_below] = old[self._i_below] + self._dt if u < self._open_threshold else 0.0
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
 
     def _calc_grip(self, context, output: BasicVector):
-        output.SetAtIndex(0, float(self._C @ context.get_discrete_state(self._x).get_value()))
+        output.SetAtIndex(0, float(self._C @ context.get_discrete_state(self._state).get_value()[: self._nx]))
 
     def _calc_fingers(self, context, output: BasicVector):
-        if self.is_open(context):
+        state = context.get_discrete_state(self._state).get_value()
+        if self._is_open(state[self._i_below]):
             output.SetFromVector([self._open_force, -self._open_force])
             return
-        grip = max(float(self._C @ context.get_discrete_state(self._x).get_value()), 0.0)
+        grip = max(float(self._C @ state[: self._nx]), 0.0)
         output.SetFromVector([-grip, grip])

@@ -11,6 +11,8 @@ from pydrake.systems.framework import LeafSystem
 
 from gripmpc.data.handover import RATE_HZ
 
+_BLOCK = 1024  # samples per block of random numbers (see WristForceTorqueSensor._draws)
+
 
 def reaction_to_wrist_wrench(
     reaction_coeffs: np.ndarray, gripper_weight_G: np.ndarray, p_GScm_G: np.ndarray
@@ -35,9 +37,9 @@ def reaction_to_wrist_wrench(
         (6,) wrench [fx, fy, fz, tx, ty, tz] [N, N m] applied by the gripper to the object, in G, about G.
     """
     tau_world, f_world = reaction_coeffs[:3], reaction_coeffs[3:]
-    force = f_world + gripper_weight_G
-    torque = tau_world + np.cross(p_GScm_G, gripper_weight_G)
-    return np.concatenate([force, torque])
+    (px, py, pz), (wx, wy, wz) = p_GScm_G, gripper_weight_G
+    p_cross_w = np.array([py * wz - pz * wy, pz * wx - px * wz, px * wy - py * wx])  # (np.cross is slow)
+    return np.concatenate([f_world + gripper_weight_G, tau_world + p_cross_w])
 
 
 class WristForceTorqueSensor(LeafSystem):
@@ -53,8 +55,8 @@ class WristForceTorqueSensor(LeafSystem):
 
     Each sample k (at t = k * period) is the true wrench + bias + N(0, noise_std^2) noise, then quantised;
     torque entries use ``torque_scale`` [m] times the force figures. The noise and dropout of sample k come
-    from ``numpy.random.default_rng([seed, k])``, with k a state counter, so cloned contexts and replays give
-    identical samples.
+    from ``numpy.random.default_rng([seed, k // 1024])`` (row k % 1024), with k a state counter, so cloned
+    contexts and replays give identical samples.
 
     State: the held sample (6) and the sample counter (1), both discrete.
     """
@@ -117,6 +119,8 @@ class WristForceTorqueSensor(LeafSystem):
         self._quantum = quantization * scale
         self._dropout = float(dropout_probability)
         self._seed = int(seed)
+        self._random = bool(self._dropout > 0.0 or np.any(self._noise > 0))
+        self._block_index, self._block = -1, None  # cache of _draws (see there)
 
         context = plant.CreateDefaultContext()
         X_WG: RigidTransform = child.CalcPoseInWorld(context)
@@ -148,13 +152,25 @@ class WristForceTorqueSensor(LeafSystem):
         reaction = self._reaction.Eval(context)[self._weld_index]
         return reaction_to_wrist_wrench(reaction.get_coeffs(), self._weight_G, self._p_GScm)
 
+    def _draws(self, k: int) -> np.ndarray:
+        """The random numbers of sample k: block k // _BLOCK of default_rng([seed, block]), cached.
+
+        The cache (the last block) changes no result: sample k's numbers depend on (seed, k) only.
+        """
+        block = k // _BLOCK
+        if self._block_index != block:
+            rng = np.random.default_rng([self._seed, block])
+            self._block = np.column_stack([rng.standard_normal((_BLOCK, 6)), rng.random(_BLOCK)])
+            self._block_index = block
+        return self._block[k % _BLOCK]
+
     def _update(self, context, discrete_state):
         k = int(context.get_discrete_state(self._count).GetAtIndex(0))
         wrench = self.true_wrench(context) + self._bias
-        if self._dropout > 0.0 or np.any(self._noise > 0):
-            rng = np.random.default_rng([self._seed, k])
-            wrench = wrench + self._noise * rng.standard_normal(6)
-            if rng.random() < self._dropout:
+        if self._random:
+            draws = self._draws(k)  # (7,): six standard normals and one uniform, fixed by (seed, k)
+            wrench = wrench + self._noise * draws[:6]
+            if draws[6] < self._dropout:
                 wrench = np.full(6, np.nan)
         if np.any(self._quantum > 0):
             quantum = np.where(self._quantum > 0, self._quantum, 1.0)

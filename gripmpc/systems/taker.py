@@ -1,11 +1,9 @@
 """Scripted human taker: reach, close with a human-like grip, take the load, lift and pull away, or abort."""
 
-from __future__ import annotations
-
 import dataclasses as dc
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 
 @dc.dataclass
@@ -90,6 +88,8 @@ def validate_taker(config: TakerConfig, abort_time: float | None) -> None:
 class ScriptedTaker(LeafSystem):
     """The taker's hand, scripted like a person; a source system (its outputs depend on time only).
 
+    The script is sampled every ``period`` into discrete state (zero-order hold), which the ports read.
+
     Output ports:
         desired_state: (10,) the taker model instance's desired state [m, m/s] for the plant's
             ``desired_state`` input: carriage (x, y, z) positions of H in W, two finger entries (ignored: the
@@ -115,6 +115,7 @@ class ScriptedTaker(LeafSystem):
         baton_weight: float = 0.8 * 9.81,
         hand_weight: float = 0.5 * 9.81,
         abort_time: float | None = None,
+        period: float = 1e-3,
     ):
         """Make the taker.
 
@@ -123,6 +124,7 @@ class ScriptedTaker(LeafSystem):
             baton_weight: the baton's weight m g [N] the taker expects to carry, >= 0.
             hand_weight: weight [N] that the z carriage carries (palm and fingers), compensated, >= 0.
             abort_time: time [s] after ``config.contact_time`` at which the taker lets go; None = never.
+            period: the script is sampled (zero-order hold) every period [s], > 0 (default the plant's 1 ms).
 
         Raises:
             ValueError: naming the field or argument that is out of range.
@@ -135,16 +137,20 @@ class ScriptedTaker(LeafSystem):
                 raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
         self._baton_weight = float(baton_weight)
         self._hand_weight = float(hand_weight)
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period: expected a finite value > 0 [s], got {period}")
         self._abort = None if abort_time is None else self._config.contact_time + float(abort_time)
-        self.DeclareVectorOutputPort(
-            "desired_state", 10, self._calc_desired, prerequisites_of_calc={self.time_ticket()}
-        )
-        self.DeclareVectorOutputPort(
-            "actuation", 5, self._calc_actuation, prerequisites_of_calc={self.time_ticket()}
-        )
-        self.DeclareVectorOutputPort(
-            "grip_force", 1, self._calc_grip, prerequisites_of_calc={self.time_ticket()}
-        )
+        self._period = float(period)
+        # The script is sampled into state once per period (one Python call), and the ports read the state
+        # directly (no Python per evaluation): the plant steps at 1 ms and reads them every step.
+        desired, actuation, grip = self.sample(0.0)
+        self._desired = self.DeclareDiscreteState(desired)
+        self._actuation = self.DeclareDiscreteState(actuation)
+        self._grip = self.DeclareDiscreteState(grip)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareStateOutputPort("desired_state", self._desired)
+        self.DeclareStateOutputPort("actuation", self._actuation)
+        self.DeclareStateOutputPort("grip_force", self._grip)
 
     @property
     def config(self) -> TakerConfig:
@@ -192,18 +198,22 @@ class ScriptedTaker(LeafSystem):
         s = _min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
         return c.load_share * self._baton_weight * s * self._let_go(t)
 
-    def _calc_desired(self, context, output: BasicVector):
-        q, v = self.carriage(context.get_time())
-        output.SetFromVector(np.concatenate([q, [0.0, 0.0], v, [0.0, 0.0]]))
-
-    def _calc_actuation(self, context, output: BasicVector):
-        t = context.get_time()
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The script at time ``t`` [s]: desired_state (10,), actuation (5,), grip_force (1,)."""
+        q, v = self.carriage(t)
         grip = self.grip(t)
-        closing = t >= self._config.contact_time and (
-            self._abort is None or grip > 0.05 * self._config.grip or t < self._abort
+        c = self._config
+        closing = t >= c.contact_time and (self._abort is None or t < self._abort or grip > 0.05 * c.grip)
+        f_left, f_right = (-grip, grip) if closing else (c.open_force, -c.open_force)
+        return (
+            np.concatenate([q, [0.0, 0.0], v, [0.0, 0.0]]),
+            np.array([0.0, 0.0, self._hand_weight + self.load(t), f_left, f_right]),
+            np.array([grip]),
         )
-        f_left, f_right = (-grip, grip) if closing else (self._config.open_force, -self._config.open_force)
-        output.SetFromVector([0.0, 0.0, self._hand_weight + self.load(t), f_left, f_right])
 
-    def _calc_grip(self, context, output: BasicVector):
-        output.SetAtIndex(0, self.grip(context.get_time()))
+    def _update(self, context, discrete_state):
+        # The values for the period that starts now (the event time is the context's time).
+        desired, actuation, grip = self.sample(context.get_time())
+        discrete_state.get_mutable_vector(self._desired).SetFromVector(desired)
+        discrete_state.get_mutable_vector(self._actuation).SetFromVector(actuation)
+        discrete_state.get_mutable_vector(self._grip).SetFromVector(grip)

@@ -27,7 +27,7 @@ def test_ports_rate_and_no_feedthrough():
     assert actuator.GetOutputPort("grip_force").size() == 1
     assert actuator.GetOutputPort("finger_forces").size() == 2
     assert not actuator.HasAnyDirectFeedthrough()
-    assert actuator.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 1e-3
+    assert actuator.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 1 / 120  # the MPC's dt
 
 
 def test_step_response_matches_python_control_and_fingers_squeeze():
@@ -47,7 +47,7 @@ def test_starts_at_rest_at_the_initial_grip():
 
 
 def test_fingers_open_after_the_release_and_close_again_on_a_regrip():
-    actuator = GripActuator(initial_grip=5.0, open_threshold=1.0, open_delay=0.1, open_force=2.0)
+    actuator = GripActuator(dt=1e-3, initial_grip=5.0, open_threshold=1.0, open_delay=0.1, open_force=2.0)
     commands = np.concatenate([np.full(50, 5.0), np.full(150, 0.0), np.full(20, 8.0)])
     grips, fingers, _ = run(actuator, commands)
     # Below the threshold for 100 ticks (0.1 s) before opening; squeezing (left force <= 0) until then.

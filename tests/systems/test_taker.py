@@ -27,8 +27,10 @@ def _parser_without_network():
 
 
 def outputs(taker, t):
+    """The ports' values after the update at time t (the state holds the script sampled at t)."""
     context = taker.CreateDefaultContext()
     context.SetTime(t)
+    context.SetDiscreteState(taker.EvalUniquePeriodicDiscreteUpdate(context))
     return (
         taker.GetOutputPort("desired_state").Eval(context).copy(),
         taker.GetOutputPort("actuation").Eval(context).copy(),
@@ -36,11 +38,14 @@ def outputs(taker, t):
     )
 
 
-def test_ports_and_no_state():
+def test_ports_rate_and_no_feedthrough():
     taker = ScriptedTaker()
     assert [taker.GetOutputPort(n).size() for n in ("desired_state", "actuation", "grip_force")] == [10, 5, 1]
     assert taker.num_input_ports() == 0
-    assert taker.CreateDefaultContext().num_total_states() == 0
+    assert taker.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 1e-3
+    # The initial state is the script at t = 0 (no jump at the first update).
+    context = taker.CreateDefaultContext()
+    np.testing.assert_array_equal(taker.GetOutputPort("actuation").Eval(context), taker.sample(0.0)[1])
 
 
 def test_script_reaches_closes_like_a_person_takes_the_load_and_pulls_away():

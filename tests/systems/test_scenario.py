@@ -1,0 +1,101 @@
+"""HandoverScenario / load_scenario: yaml_load_typed defaults, files, --set overrides, errors naming keys."""
+
+import dataclasses as dc
+
+import pytest
+from pydrake.common.yaml import yaml_dump_typed
+
+from gripmpc.control import GripMPCConfig
+from gripmpc.systems.scenario import (
+    SCENARIOS,
+    HandoverScenario,
+    dump_scenario,
+    load_scenario,
+    overrides_to_yaml,
+    scenario_path,
+)
+
+
+def test_defaults_have_the_issue_field_names_and_the_shared_rates():
+    s = load_scenario()
+    names = {f.name for f in dc.fields(HandoverScenario)}
+    assert {"baton_mass", "mu", "taker_abort_time", "sensor_noise_std", "sensor_bias", "seed"} <= names
+    assert s.baton_mass == 0.8 and s.taker_abort_time is None
+    assert s.plant_config.time_step == 1e-3 and s.plant_config.discrete_contact_approximation == "sap"
+    assert s.mpc.dt == 1 / 120 and s.mpc.horizon == 70
+    assert isinstance(s.mpc, GripMPCConfig)
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_shipped_scenario_loads(path):
+    assert isinstance(load_scenario(path), HandoverScenario)
+
+
+def test_shipped_scenarios_by_name_and_their_values():
+    assert load_scenario("heavy_baton").baton_mass == 1.8
+    assert load_scenario("taker_abort.yaml").taker_abort_time == pytest.approx(0.15)
+    with pytest.raises(ValueError, match="no_such_scenario"):
+        scenario_path("no_such_scenario")
+
+
+def test_overrides_nest_dotted_keys_and_accept_yaml_items():
+    s = load_scenario(
+        overrides=[
+            "baton_mass=1.8",
+            "mpc.mu=0.4",
+            "taker_abort_time: 0.2",
+            "taker.grip=35",
+            "predictor.hold_grip=15",
+        ]
+    )
+    assert (s.baton_mass, s.mpc.mu, s.taker_abort_time, s.taker.grip) == (1.8, 0.4, 0.2, 35.0)
+    assert s.predictor.hold_grip == 15.0
+    assert s.mpc.horizon == 70  # the rest of a nested config keeps its defaults
+    assert load_scenario(overrides=["taker_abort_time=0.3", "taker_abort_time=null"]).taker_abort_time is None
+    assert overrides_to_yaml(["a.b=1", "a.c=x"]) == "a:\n  b: 1\n  c: x\n"
+
+
+def test_file_then_overrides_on_top(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("baton_mass: 1.2\nmu: 0.4\n")
+    s = load_scenario(path, overrides=["mu=0.3"])
+    assert (s.baton_mass, s.mu) == (1.2, 0.3)
+
+
+@pytest.mark.parametrize(
+    ("item", "key"),
+    [
+        ("bogus=1", "bogus"),
+        ("mpc.bogus=1", "mpc.bogus"),
+        ("taker.nope: 2", "taker.nope"),
+        ("plant_config.foo=1", "foo"),
+    ],
+)
+def test_unknown_keys_raise_naming_the_key(item, key):
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        load_scenario(overrides=[item])
+
+
+def test_unknown_key_in_a_file_names_the_file(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("baton_mas: 1.8\n")
+    with pytest.raises(ValueError, match=r"bad\.yaml.*baton_mas"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("item", ["baton_mass=heavy", "=3", "justtext"])
+def test_bad_values_and_items_raise(item):
+    with pytest.raises(ValueError):
+        load_scenario(overrides=[item])
+
+
+def test_missing_file_raises_naming_it(tmp_path):
+    with pytest.raises(ValueError, match="missing"):
+        load_scenario(tmp_path / "missing.yaml")
+
+
+def test_dumped_scenario_loads_back_to_the_same_values(tmp_path):
+    s = load_scenario(overrides=["baton_mass=1.8", "mpc.mu=0.4", "taker_abort_time=0.2"])
+    again = load_scenario(dump_scenario(s, tmp_path / "scenario.yaml"))
+    assert yaml_dump_typed(again) == yaml_dump_typed(s)
+    assert again.baton_mass == 1.8 and again.taker_abort_time == 0.2
