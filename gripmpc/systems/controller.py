@@ -7,16 +7,22 @@ Every ``config.dt`` s (1/120 s by default) the controller
    discrete actuator model, gain from :func:`gripmpc.control.actuator.actuator_observer_gain`, i.e.
    ``control.dlqe``): ``x̂ = x̂⁻ + M (y − C x̂⁻ − D u_prev)`` with ``M = A⁻¹ L`` (filter form of the
    predictor gain ``L``);
-3. solves the MPC with the load the giver still carries, the wrist wrench's force in G
-   (:func:`gripmpc.systems.frames.load_from_wrench`; the MPC holds it over the horizon), the estimate ``x̂``
-   and ``last_command`` (so GripMPC's fallback works);
-4. stores the first command, the prediction ``x̂⁻ ← A x̂ + B u`` for the next tick, the last valid load and
+3. advances the reference by ``reference_lead`` steps (see the constructor) and solves the MPC with the load
+   the giver still carries, the wrist wrench's force in G (:func:`gripmpc.systems.frames.load_from_wrench`;
+   the MPC holds it over the horizon), the estimate ``x̂`` and ``last_command`` (so GripMPC's fallback
+   works);
+4. applies ``command[0]`` clamped to ``[no-slip floor of the load, grip_max]``: GripMPC keeps the *predicted
+   grip* above the floor, and may command below it for a tick while the lagging actuator is still above;
+   the controller keeps the command itself above the floor too (a conservative choice: the grip never has
+   to catch up from below when the load stays);
+5. stores the first command, the prediction ``x̂⁻ ← A x̂ + B u`` for the next tick, the last valid load and
    the plan, all as discrete state; the outputs read that state only (no direct feedthrough).
 
 **Faults.** A NaN/inf entry in the reference, the wrench or the measured grip is a fault: the controller hands
 the non-finite input to GripMPC, which falls back (``max(last command, no-slip minimum of the last valid
-load)``), and on top of that keeps the command at least at the no-slip minimum of the *last valid load held in
-this context's state* (so the floor never depends on solver memory outside the context). A faulty measurement
+load)``), and on top of that keeps the command at least at ``max(last command, no-slip minimum of the last
+valid load held in this context's state)`` (so the floor never depends on solver memory outside the
+context). A faulty measurement
 skips the observer's correction (prediction only); a faulty wrench leaves the last valid load unchanged. The
 fault is logged once when it starts (``logging`` warning) and once when the next valid tick recovers (info).
 """
