@@ -86,14 +86,17 @@ class SynthConfig:
     grip_base: float = 8.6  # [N]
     grip_per_weight: float = 1.33  # [N/N]; 0.8 kg -> ≈19 N (sample: 18–20 N), 1.8 kg -> ≈32 N
     grip_margin: tuple[float, float] = (0.8, 1.25)  # giver's multiplier on the hold grip [-]
-    grip_load_coupling: float = 1.0  # exponent on the inertial load factor |g + a| / g of the hold grip [-]
+    grip_load_coupling: float = 0.6  # exponent on the inertial load factor |g + a| / g of the hold grip [-]
+    grip_unload_ratio: float = 0.3  # grip follows load decreases (|g + a| < g) only by this fraction [-]
     # The transfer (taker's load share 0 -> 1 at a trapezoidal rate).
     transfer_time: float = 0.80  # at 0.8 kg [s] (sample: ≈0.7 s from the first load to the full load)
     transfer_time_per_kg: float = 0.25  # extra transfer time per kg above 0.8 kg [s/kg]
     transfer_speed: tuple[float, float] = (0.8, 1.25)  # taker's multiplier on the transfer time [-]
     release_share: tuple[float, float] = (0.55, 0.8)  # giver's share s0 at which the grip reaches 0 [-]
     anticipation: tuple[float, float] = (0.02, 0.14)  # giver's lead of the release over the share [s]
-    touch_lead: tuple[float, float] = (-0.02, 0.08)  # taker's touch before the load transfer starts [s]
+    touch_lead: tuple[float, float] = (0.06, 0.18)  # taker's touch before the load transfer starts [s]
+    reaction: float = 0.04  # the giver's release starts at least this long after the taker's touch [s]
+    contact_delay: float = 0.03  # from the touch to the taker's fingers closing [s]
     # The taker's grip: hold * sat((s - taker_offset) / taker_gain_share), plus a contact grip.
     taker_hold_grip: tuple[float, float] = (28.0, 42.0)  # at 0.8 kg [N] (sample: 32–38 N)
     taker_hold_per_kg: float = 14.0  # extra taker hold grip per kg above 0.8 kg [N/kg]
@@ -106,8 +109,8 @@ class SynthConfig:
     shear_giver: float = 0.28  # Fy = -shear_giver * m (g + a_y) in the giver-only hold [-] (sample: -2.2 N)
     shear_taker: float = 0.55  # Fy = +shear_taker * m (g + a_y) in the taker-only hold [-] (sample: +4.3 N)
     # The motion.
-    reach_time: tuple[float, float] = (0.8, 1.3)  # giver's reach [s]
-    reach_distance: tuple[float, float] = (0.25, 0.5)  # along the handover [m]
+    reach_time: tuple[float, float] = (0.9, 1.4)  # giver's reach [s]
+    reach_distance: tuple[float, float] = (0.2, 0.4)  # along the handover [m]
     reach_lift: tuple[float, float] = (0.1, 0.35)  # upwards [m]
     withdraw_time: tuple[float, float] = (0.8, 1.4)  # taker's withdrawal [s]
     withdraw_distance: tuple[float, float] = (0.2, 0.4)  # along the handover [m]
@@ -230,10 +233,12 @@ class _Trial:
     mass: float
     hold_grip: float
     coupling: float
+    unload_ratio: float
     transfer_time: float
     release_share: float
     anticipation: float
     touch: float
+    contact_delay: float
     taker_hold: float
     taker_offset: float
     taker_gain_share: float
@@ -270,7 +275,9 @@ def _draw_trial(
     c, sp = config, config.trial_spread
     weight = mass * GRAVITY
     extra_kg = mass - 0.8
-    touch = -max(-0.02, taker["touch_lead"] + 0.02 * rng.standard_normal())
+    touch = -max(0.02, taker["touch_lead"] + 0.02 * rng.standard_normal())
+    # Anticipation is bounded by the touch: the giver starts to let go only once the taker has made contact.
+    anticipation = min(giver["anticipation"] + 0.02 * float(rng.standard_normal()), -touch - c.reaction)
     push_scale = math.sqrt(mass / 0.8)
     reach_end = touch + rng.uniform(-0.05, 0.1)
     transfer = _jit(rng, (c.transfer_time + c.transfer_time_per_kg * extra_kg) * taker["transfer_speed"], sp)
@@ -278,16 +285,18 @@ def _draw_trial(
         mass=mass,
         hold_grip=_jit(rng, (c.grip_base + c.grip_per_weight * weight) * giver["grip_margin"], sp),
         coupling=c.grip_load_coupling,
+        unload_ratio=c.grip_unload_ratio,
         transfer_time=transfer,
         release_share=float(np.clip(giver["release_share"] + 0.04 * rng.standard_normal(), 0.4, 0.95)),
-        anticipation=giver["anticipation"] + 0.02 * float(rng.standard_normal()),
+        anticipation=anticipation,
         touch=touch,
+        contact_delay=c.contact_delay,
         taker_hold=_jit(rng, taker["taker_hold"] + c.taker_hold_per_kg * extra_kg, sp),
         taker_offset=float(np.clip(taker["taker_offset"] + 0.02 * rng.standard_normal(), 0.0, 0.3)),
         taker_gain_share=_jit(rng, taker["taker_gain_share"], sp),
         contact_grip=_jit(rng, taker["contact_grip"], 2 * sp),
         push=_jit(rng, taker["push"] * push_scale, 2 * sp),
-        push_time=touch + rng.uniform(0.08, 0.16),
+        push_time=touch + rng.uniform(0.2, 0.32),  # sample: knock at -0.36 s, push peak at -0.07 s
         push_width=rng.uniform(0.05, 0.09),
         pull=max(0.0, _jit(rng, taker["pull"] * push_scale, 2 * sp)),
         knock=rng.normal(0, 1, 6) * np.array([0.25, 0.15, 0.0, 0.04, 0.03, 0.03]) * push_scale,
@@ -369,12 +378,14 @@ def _clean_grips(tr: _Trial, tau: np.ndarray, acc: np.ndarray | None = None) -> 
     if tr.regrasp is not None:  # grip overshoot while lifting the baton again (sample: 22.9 N peak)
         x = tau - tr.regrasp[1]
         overshoot = 1.0 + 0.2 * np.where(x > 0, np.exp(-x / 0.3) * (1 - np.exp(-x / 0.05)), 0.0)
+    # Grip-load coupling: people raise their grip with the inertial load, and lower it less readily.
+    load = 1.0 + np.maximum(load - 1.0, 0.0) + tr.unload_ratio * np.minimum(load - 1.0, 0.0)
     giver = tr.hold_grip * load**tr.coupling * release * giver_env * overshoot
     # Saturating linear law in the share, exactly 0 before the transfer starts.
     rest = _sat(np.array(-tr.taker_offset / tr.taker_gain_share), 6.0)
     follow = (_sat((share - tr.taker_offset) / tr.taker_gain_share, 6.0) - rest) / (1.0 - rest)
-    contact = tr.contact_grip * _mj((tau - tr.touch) / 0.06) * (1.0 - follow)
-    taker_load = 1.0 + (load - 1.0) * share
+    contact = tr.contact_grip * _mj((tau - tr.touch - tr.contact_delay) / 0.2) * (1.0 - follow)
+    taker_load = 1.0 + (load**tr.coupling - 1.0) * share
     taker = (tr.taker_hold * follow * taker_load + contact) * taker_env
     return giver, taker
 
@@ -442,7 +453,7 @@ def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[s
 
     def handle(grip: np.ndarray, carried: np.ndarray) -> np.ndarray:
         idle = rng.uniform(*config.idle_offset)
-        reading = grip + idle + _drift(rng, tau, 0.4) * np.clip(grip / 10.0, 0, 1)
+        reading = grip + idle + _drift(rng, tau, 0.8) * np.clip(grip / 10.0, 0, 1)  # physiological
         reading = reading + rng.normal(0, config.grip_noise, n)
         out = np.zeros((n, 6))
         out[:, 2] = -reading

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from gripmpc.cli import main
-from gripmpc.data import SynthConfig, find_crossing, load_handovers, synthesize_handover, write_synthetic
+from gripmpc.data import (
+    SynthConfig,
+    find_crossing,
+    load_handovers,
+    make_handover,
+    synthesize_handover,
+    write_synthetic,
+)
 from gripmpc.data.synthetic import GRAVITY
 
 CONFIG = SynthConfig(pairs=4, per_set=2, settings=(1, 2), seed=5)
@@ -179,3 +186,36 @@ def test_bad_config_names_the_field(tmp_path):
         write_synthetic(tmp_path, SynthConfig(settings=(4,)), progress=False)
     with pytest.raises(ValueError, match="release_share"):
         write_synthetic(tmp_path, SynthConfig(release_share=(0.9, 0.5)), progress=False)
+
+
+def test_future_giver_grip_is_learnable_from_the_wrench_but_not_trivially():
+    """A ridge regression on the tared wrench before t_e (the paper's windows, t_e in [-250, 0] ms) predicts
+    the next 70 grip samples of held-out pairs clearly better than the mean trajectory — and not perfectly."""
+    cfg = SynthConfig(seed=11)
+    rng = np.random.default_rng(0)
+    x, y, pair = [], [], []
+    for p in range(1, 14):
+        for set_number, reverse, i in [(1, False, 0), (1, True, 0), (2, False, 1), (2, True, 1)]:
+            tables = synthesize_handover(cfg, p, set_number, reverse, i)
+            h = make_handover(
+                tables["Wrench_interaction_saved.csv"],
+                -tables["Wrench_giver_saved.csv"][:, 2],
+                -tables["Wrench_taker_saved.csv"][:, 2],
+                rate_hz=cfg.rate_hz,
+                pair=p,
+            )
+            w = h.tared_wrench
+            for te in h.zero_index - rng.integers(0, 31, size=4):
+                x.append(w[te - 60 : te + 1 : 10].ravel())
+                y.append(h.grip_giver[te : te + 70])
+                pair.append(p)
+    x, y, test = np.array(x), np.array(y), np.array(pair) >= 12
+    mu, sd, y_mean = x[~test].mean(0), x[~test].std(0) + 1e-9, y[~test].mean(0)
+    a = (x - mu) / sd
+    coef = np.linalg.solve(
+        a[~test].T @ a[~test] + 100.0 * np.eye(a.shape[1]), a[~test].T @ (y[~test] - y_mean)
+    )
+    rmse_ridge = np.sqrt(np.mean((a[test] @ coef + y_mean - y[test]) ** 2))
+    rmse_const = np.sqrt(np.mean((y_mean - y[test]) ** 2))
+    assert rmse_ridge < 0.8 * rmse_const
+    assert rmse_ridge > 0.5  # not a deterministic function of W: noise, styles, unobserved grip margins
