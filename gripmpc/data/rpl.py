@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import fnmatch
+import logging
 import os
 import re
 import zipfile
@@ -25,6 +26,8 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from gripmpc.data.handover import DataError
+
+log = logging.getLogger(__name__)
 
 INTERACTION_FILE = "Wrench_interaction_saved.csv"
 GIVER_FILE = "Wrench_giver_saved.csv"
@@ -209,4 +212,13 @@ def read_signals(src: HandoverSource) -> tuple[np.ndarray, np.ndarray, np.ndarra
     giver = read_wrench_file(src, GIVER_FILE)
     taker = read_wrench_file(src, TAKER_FILE)
     n = min(len(wrench), len(giver), len(taker))
+    if not len(wrench) == len(giver) == len(taker):
+        log.warning(
+            "%s: files differ in length (interaction %d, giver %d, taker %d rows); using the first %d",
+            src.source,
+            len(wrench),
+            len(giver),
+            len(taker),
+            n,
+        )
     return wrench[:n], -giver[:n, 2], -taker[:n, 2]

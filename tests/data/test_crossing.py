@@ -30,6 +30,25 @@ def test_noise_crossing_near_zero_is_never_taken_even_when_it_is_the_last_one():
     assert find_crossing(giver[idle], taker[idle]) is None
 
 
+def test_the_last_of_two_real_crossings_wins():
+    """A first, aborted exchange followed by the real one: t = 0 is the second crossing."""
+    giver, taker = sample_grips()
+    first = slice(300, 420)  # the handover up to +0.17 s (both still holding)
+    g2, k2 = np.concatenate([giver[first], giver[300:]]), np.concatenate([taker[first], taker[300:]])
+    assert find_crossing(g2[:120], k2[:120]) == 100
+    assert find_crossing(g2, k2) == 120 + 100
+
+
+def test_taker_noise_spike_long_before_the_grasp_does_not_end_the_giver_hold():
+    h = load_handovers(SAMPLE).handovers[0]
+    w, g, k = _raw()
+    k = k.copy()
+    k[200] = 1.5  # one spike above 1 N, 1.7 s before the crossing
+    spiked = make_handover(w, g, k, rate_hz=RATE_HZ)
+    assert spiked.hold_end_index == h.hold_end_index
+    np.testing.assert_allclose(spiked.tare, h.tare)
+
+
 def test_crossing_is_interpolated_between_samples():
     i = np.arange(20, dtype=float)
     giver = 20.0 - 2.0 * i  # crosses the taker at i = 5.3: 20 - 2i = 2i - 1.2

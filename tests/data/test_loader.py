@@ -127,6 +127,16 @@ def test_each_bad_file_is_a_data_error_naming_file_line_and_column(tmp_path, edi
     assert message in str(e.value)
 
 
+def test_files_of_different_lengths_are_cut_to_the_shortest_with_a_warning(tmp_path, caplog):
+    folder = copy_sample(tmp_path / "h")
+    f = folder / "Wrench_giver_saved.csv"
+    f.write_text("\n".join(f.read_text().splitlines()[:-10]) + "\n")
+    with caplog.at_level(logging.WARNING):
+        (h,) = load_handovers(folder).handovers
+    assert "files differ in length" in caplog.text
+    assert len(h.t) == 790
+
+
 def test_missing_file_and_missing_path_and_not_a_zip(tmp_path):
     folder = copy_sample(tmp_path / "h")
     (folder / "Wrench_giver_saved.csv").unlink()
