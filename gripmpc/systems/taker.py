@@ -24,6 +24,8 @@ class TakerConfig:
     load_delay: float = 0.1  # after contact_time, the taker starts taking the load [s]
     load_duration: float = 0.4  # the taker's upward force rises to load_share x the baton weight in [s]
     load_share: float = 1.0  # fraction of the baton's weight the taker's arm carries once loaded
+    push: float = 1.0  # while closing, the taker pushes the baton towards the giver (-x_W) with this [N]
+    pull: float = 1.5  # while taking the load, it pulls the baton away (+x_W) with up to this [N]
     lift_time: float = 1.9  # the taker starts to lift and pull away [s]
     lift_height: float = 0.05  # rise of the hand during the lift [m]
     lift_duration: float = 0.4  # [s]
@@ -60,6 +62,8 @@ def validate_taker(config: TakerConfig, abort_time: float | None) -> None:
         if not np.isfinite(value):
             raise ValueError(f"taker.{f.name}: expected a finite number, got {value}")
     for name in (
+        "push",
+        "pull",
         "close_duration",
         "load_duration",
         "lift_duration",
@@ -95,8 +99,8 @@ class ScriptedTaker(LeafSystem):
             ``desired_state`` input: carriage (x, y, z) positions of H in W, two finger entries (ignored: the
             fingers have no PD), then the five velocities.
         actuation: (5,) actuation [N] for the taker instance (order x, y, z, left finger, right finger): on
-            the carriage, feed-forward added to the implicit PD (z: the hand's weight plus the share of the
-            baton's weight the taker carries); on the fingers, the squeeze (left -f, right +f, finger axes +y)
+            the carriage, feed-forward added to the implicit PD (x: the push, then the pull; z: the hand's
+            weight plus the share of the baton's weight the taker carries); on the fingers, the squeeze (left -f, right +f, finger axes +y)
             or, while open, +-open_force outwards.
         grip_force: (1,) the taker's commanded grip [N] (per finger).
 
@@ -198,6 +202,16 @@ class ScriptedTaker(LeafSystem):
         s = _min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
         return c.load_share * self._baton_weight * s * self._let_go(t)
 
+    def horizontal(self, t: float) -> float:
+        """Force [N] along +x_W the taker's arm adds at time ``t`` [s]: a push towards the giver while it
+        closes its fingers, then a pull that grows with the load it takes (as in the Handovers@RPL data: tared
+        f_z < 0 at the touch, then > 0)."""
+        c = self._config
+        closing = _min_jerk(t, c.contact_time, c.close_duration)[0]
+        push = c.push * 4.0 * closing * (1.0 - closing)  # a bump, 0 -> push -> 0 over the close
+        pull = c.pull * _min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
+        return (pull - push) * self._let_go(t)
+
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The script at time ``t`` [s]: desired_state (10,), actuation (5,), grip_force (1,)."""
         q, v = self.carriage(t)
@@ -207,7 +221,7 @@ class ScriptedTaker(LeafSystem):
         f_left, f_right = (-grip, grip) if closing else (c.open_force, -c.open_force)
         return (
             np.concatenate([q, [0.0, 0.0], v, [0.0, 0.0]]),
-            np.array([0.0, 0.0, self._hand_weight + self.load(t), f_left, f_right]),
+            np.array([self.horizontal(t), 0.0, self._hand_weight + self.load(t), f_left, f_right]),
             np.array([grip]),
         )
 

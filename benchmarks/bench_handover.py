@@ -1,0 +1,98 @@
+"""Benchmark: real-time factor of the nominal 3 s closed-loop handover, and the 120 Hz controller tick.
+
+Runs the default scenario headless (no Meshcat) ``--runs`` times after one warm-up run, and reports the
+real-time factor (simulated s per wall s, AdvanceTo only) and the controller tick (release trigger +
+predictor + MPC controller updates, replayed on each run's logged inputs) median and p99.
+Targets (issue 4): real-time factor >= 5 on the 2-core machine, tick p99 <= 1 ms.
+
+    python benchmarks/bench_handover.py [--runs 3] [--set key=value ...] [--json OUT]
+"""
+
+import argparse
+import json
+import os
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def machine_line() -> str:
+    import control
+    import osqp
+    import pydrake
+    import torch
+
+    return (
+        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch threads "
+        f"{torch.get_num_threads()}, python {platform.python_version()}, numpy {np.__version__}, "
+        f"drake {getattr(pydrake, '__version__', '?')}, osqp {osqp.__version__}, "
+        f"control {control.__version__}, "
+        f"load average {os.getloadavg()[0]:.2f}"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--runs", type=int, default=3, help="timed runs after one warm-up run (default 3)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
+    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    from gripmpc.systems.run import simulate
+    from gripmpc.systems.scenario import load_scenario
+
+    scenario = load_scenario(overrides=["replay=false", *args.set])
+    print(machine_line())
+    simulate(scenario, tick_timing=False)  # warm-up (imports, first solves)
+    rows = []
+    for _ in range(args.runs):
+        result = simulate(scenario, tick_timing=True)
+        m = result.metrics
+        rows.append(
+            {
+                "real_time_factor": m["real_time_factor"],
+                "wall_time_s": m["wall_time_s"],
+                "tick_median_us": m["controller_tick_us"]["median"],
+                "tick_p99_us": m["controller_tick_us"]["p99"],
+                "transferred": m["transferred"],
+                "dropped": m["dropped"],
+            }
+        )
+    print(
+        f"{'run':<5}{'sim s':>7}{'wall s':>9}{'RTF':>7}{'tick median µs':>16}{'tick p99 µs':>13}"
+        f"{'transferred':>13}"
+    )
+    for i, r in enumerate(rows):
+        print(
+            f"{i:<5}{scenario.duration:7.2f}{r['wall_time_s']:9.3f}{r['real_time_factor']:7.2f}"
+            f"{r['tick_median_us']:16.0f}{r['tick_p99_us']:13.0f}{r['transferred']!s:>13}"
+        )
+    summary = {
+        "machine": machine_line(),
+        "scenario_overrides": args.set,
+        "sim_time_s": scenario.duration,
+        "real_time_factor_median": float(np.median([r["real_time_factor"] for r in rows])),
+        "tick_median_us": float(np.median([r["tick_median_us"] for r in rows])),
+        "tick_p99_us": float(np.median([r["tick_p99_us"] for r in rows])),
+        "targets": {"real_time_factor": ">= 5", "tick_p99_us": "<= 1000"},
+        "runs": rows,
+    }
+    print(
+        f"median RTF {summary['real_time_factor_median']:.2f} (target >= 5); tick median "
+        f"{summary['tick_median_us']:.0f} µs, p99 {summary['tick_p99_us']:.0f} µs (target <= 1000)"
+    )
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

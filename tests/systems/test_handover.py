@@ -1,0 +1,195 @@
+"""The closed-loop handover: the diagram's structure, and one simulation per scenario shared by its asserts
+(nominal transfer, no drop, slip <= 2 mm, no-slip margin >= 0 along the whole run, taker abort -> the giver
+keeps the baton, 1.8 kg and lower mu transfer, NaN/dropped wrench samples never cause a release)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from gripmpc.cli import main as cli_main
+from gripmpc.control import min_no_slip_grip
+from gripmpc.models.forecaster import DEFAULT_CHECKPOINT
+from gripmpc.systems.diagram import MONITOR_NAMES, build_handover_diagram
+from gripmpc.systems.run import compute_metrics, simulate
+from gripmpc.systems.scenario import load_scenario
+
+torch.set_num_threads(1)
+G = 9.81
+_I = {n: i for i, n in enumerate(MONITOR_NAMES)}
+needs_checkpoint = pytest.mark.skipif(
+    not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt is missing"
+)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _parser_without_network():
+    """Drake 1.51's default PackageMap throws at construction without ``package_map`` in DRAKE_ALLOW_NETWORK
+    (empty download cache); nothing here is remote and the machine is offline. Meshcat stays allowed."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DRAKE_ALLOW_NETWORK", "meshcat:package_map")
+        yield
+
+
+def sim(*overrides):
+    return simulate(load_scenario(overrides=["replay=false", *overrides]), tick_timing=False)
+
+
+@pytest.fixture(scope="module")
+def nominal(tmp_path_factory):
+    """The default scenario through the CLI (``gripmpc simulate``), headless: exit code, metrics, files."""
+    out = tmp_path_factory.mktemp("nominal")
+    code = cli_main(["simulate", "--out", str(out), "--set", "replay=false"])
+    return code, json.loads((out / "metrics.json").read_text()), out
+
+
+@pytest.fixture(scope="module")
+def nominal_signals():
+    return sim()
+
+
+@pytest.fixture(scope="module")
+def abort():
+    return sim("taker_abort_time=0.15")
+
+
+@pytest.fixture(scope="module")
+def heavy():
+    return simulate(load_scenario("heavy_baton", overrides=["replay=false"]), tick_timing=False)
+
+
+@pytest.fixture(scope="module")
+def slippery():
+    return simulate(load_scenario("low_friction", overrides=["replay=false"]), tick_timing=False)
+
+
+@pytest.fixture(scope="module")
+def dropouts():
+    """The giver holds alone (the taker never comes) with 20 % dropped and noisy wrist samples."""
+    return sim(
+        "duration=1.2",
+        "sensor_dropout_probability=0.2",
+        "sensor_noise_std=0.1",
+        "seed=3",
+        "taker.reach_start=10",
+        "taker.contact_time=10",
+        "taker.lift_time=10",
+    )
+
+
+@needs_checkpoint
+def test_diagram_is_named_and_wired_by_name():
+    handles = build_handover_diagram(load_scenario(overrides=["replay=false"]))
+    assert handles.diagram.get_name() == "handover"
+    names = {s.get_name() for s in handles.diagram.GetSystems()}
+    assert {
+        "wrist_sensor",
+        "release_trigger",
+        "grip_force_predictor",
+        "grip_controller",
+        "grip_actuator",
+        "scripted_taker",
+        "handover_monitor",
+    } <= names
+    assert handles.visualizer is None  # no Meshcat unless asked
+    connections = {
+        (a.get_system().get_name(), a.get_name(), b.get_system().get_name(), b.get_name())
+        for b, a in handles.diagram.connection_map().items()
+    }
+    for edge in [
+        ("wrist_sensor", "wrench", "grip_controller", "wrench"),
+        ("release_trigger", "release", "grip_force_predictor", "release"),
+        ("grip_force_predictor", "grip_force_reference", "grip_controller", "grip_force_reference"),
+        ("grip_actuator", "grip_force", "grip_controller", "grip_force_measured"),
+        ("grip_controller", "grip_force_command", "grip_actuator", "grip_force_command"),
+    ]:
+        assert edge in connections
+    context = handles.create_context()
+    plant_context = handles.plant.GetMyContextFromRoot(context)
+    assert handles.scene.baton_body.get_mass(plant_context) == pytest.approx(0.8)
+
+
+@needs_checkpoint
+def test_scenario_mass_reaches_the_plant():
+    handles = build_handover_diagram(load_scenario(overrides=["replay=false", "baton_mass=1.8"]))
+    plant_context = handles.plant.GetMyContextFromRoot(handles.create_context())
+    assert handles.scene.baton_body.get_mass(plant_context) == pytest.approx(1.8)
+
+
+@needs_checkpoint
+def test_nominal_handover_transfers_through_the_cli(nominal):
+    code, metrics, out = nominal
+    assert metrics["transferred"] and not metrics["dropped"]
+    assert code == 0
+    assert metrics["release_duration_ms"] is not None and 0 < metrics["release_duration_ms"] < 1500
+    assert metrics["real_time_factor"] > 0 and metrics["controller_tick_us"]["p99"] > 0
+    assert (out / "handover.png").stat().st_size > 10_000
+    assert not (out / "replay.html").exists()  # replay=false: Meshcat never started
+    assert load_scenario(out / "scenario.yaml").baton_mass == 0.8  # the resolved scenario, loadable
+
+
+@needs_checkpoint
+def test_nominal_handover_slips_at_most_2_mm(nominal):
+    assert nominal[1]["max_slip_mm"] <= 2.0
+
+
+@needs_checkpoint
+def test_no_slip_margin_stays_non_negative_along_the_whole_run(nominal_signals):
+    """Recomputed here from the plant's contact forces (not the controller's estimate) at every sample."""
+    s = nominal_signals
+    t, truth = s.signals["truth"]
+    F = truth[:, [_I["F_giver_x"], _I["F_giver_y"], _I["F_giver_z"]]]
+    grip = np.interp(t, s.signals["grip_force"][0], s.signals["grip_force"][1][:, 0])
+    carrying = np.linalg.norm(F[:, [0, 2]], axis=1) > 0.05 * 0.8 * G
+    assert carrying.sum() > 60  # the giver carried load for > 0.5 s: the check is not vacuous
+    required = np.array([min_no_slip_grip(f, 0.5, 1.0) for f in F[carrying]])
+    assert np.all(grip[carrying] - required >= 0.0)
+    assert s.metrics["min_no_slip_margin_n"] >= 0.0
+
+
+@needs_checkpoint
+def test_taker_abort_leaves_the_baton_in_the_givers_hand(abort):
+    m, truth = abort.metrics, abort.signals["truth"][1]
+    assert not m["dropped"] and not m["transferred"]
+    assert truth[-1, _I["n_giver"]] > 0 and truth[-1, _I["n_taker"]] == 0
+    assert truth[-1, _I["F_giver_z"]] == pytest.approx(0.8 * G, rel=0.05)  # the giver carries it all again
+    assert abs(truth[-1, _I["p_WB_z"]] - truth[0, _I["p_WB_z"]]) < 0.01  # still where it was held
+    # The giver re-gripped: its applied grip ends above the true no-slip grip of the full weight.
+    assert abort.signals["grip_force"][1][-1, 0] > 0.8 * G / (2 * 0.5)
+
+
+@needs_checkpoint
+def test_heavy_baton_transfers_without_a_drop(heavy):
+    assert heavy.metrics["transferred"] and not heavy.metrics["dropped"]
+
+
+@needs_checkpoint
+def test_lower_friction_transfers_without_a_drop(slippery):
+    assert slippery.metrics["transferred"] and not slippery.metrics["dropped"]
+
+
+@needs_checkpoint
+def test_dropped_wrench_samples_never_cause_a_release(dropouts):
+    wrench = dropouts.signals["wrench"][1]
+    assert np.isnan(wrench).any(axis=1).sum() > 20  # faults really happened
+    assert np.all(dropouts.signals["release"][1] == 0.0)
+    command = dropouts.signals["grip_force_command"][1][:, 0]
+    assert np.isfinite(command).all() and command[12:].min() >= 0.8 * G / (2 * 0.5)  # never below no-slip
+    assert not dropouts.metrics["dropped"] and dropouts.metrics["max_slip_mm"] <= 2.0
+
+
+def test_metrics_flag_a_drop_from_the_signals():
+    """compute_metrics on hand-made signals: the baton sinks 0.3 m and touches nothing -> dropped."""
+    scenario = load_scenario()
+    t = np.arange(0, 1, 1 / 120)
+    truth = np.zeros((len(t), len(MONITOR_NAMES)))
+    truth[:, 3:12] = np.eye(3).ravel()
+    truth[:, _I["p_WB_z"]] = np.linspace(-0.07, -0.37, len(t))
+    signals = {
+        "truth": (t, truth),
+        "grip_force": (t, np.zeros((len(t), 1))),
+        "release": (t, np.zeros((len(t), 1))),
+    }
+    m = compute_metrics(scenario, signals)
+    assert m["dropped"] and not m["transferred"] and m["release_duration_ms"] is None
