@@ -100,8 +100,8 @@ class ScriptedTaker(LeafSystem):
             fingers have no PD), then the five velocities.
         actuation: (5,) actuation [N] for the taker instance (order x, y, z, left finger, right finger): on
             the carriage, feed-forward added to the implicit PD (x: the push, then the pull; z: the hand's
-            weight plus the share of the baton's weight the taker carries); on the fingers, the squeeze (left -f, right +f, finger axes +y)
-            or, while open, +-open_force outwards.
+            weight plus the share of the baton's weight the taker carries); on the fingers, the squeeze
+            (left -f, right +f, finger axes +y) or, while open, +-open_force outwards.
         grip_force: (1,) the taker's commanded grip [N] (per finger).
 
     Script: wait at start_x; reach (minimum jerk) to x = 0 by contact_time; close with a minimum-jerk grip
