@@ -97,6 +97,15 @@ def test_bad_handovers_are_skipped_with_reasons_and_loading_goes_on(tmp_path, ca
         load_handovers(d, strict=True)
 
 
+def test_strict_raises_on_an_unusable_but_readable_handover(tmp_path):
+    d = tmp_path / "Pair1/Setting1/Set1/handovers_P1_S1"
+    copy_sample(d / "ok")
+    copy_sample(d / "short", rows=slice(0, 440))  # 40 rows after the crossing
+    assert load_handovers(tmp_path).skipped_reasons == {"too short after t = 0 (needs 583.33 ms)": 1}
+    with pytest.raises(DataError, match=r"short: too short after t = 0"):
+        load_handovers(tmp_path, strict=True)
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from data_helpers import SAMPLE
 
 from gripmpc.cli import main
 from gripmpc.data import (
@@ -219,3 +220,22 @@ def test_future_giver_grip_is_learnable_from_the_wrench_but_not_trivially():
     rmse_const = np.sqrt(np.mean((y_mean - y[test]) ** 2))
     assert rmse_ridge < 0.8 * rmse_const
     assert rmse_ridge > 0.5  # not a deterministic function of W: noise, styles, unobserved grip margins
+
+
+def _lead_of_release_over_load(h, mass):
+    """Time [s] from the giver's grip falling below 90 % of the hold to tared f_y passing 10 % of weight."""
+    hold = np.mean(h.grip_giver[h.hold_end_index - 12 : h.hold_end_index])
+    above = np.flatnonzero(h.grip_giver[: h.zero_index] >= 0.9 * hold)
+    release = h.t[above[-1] + 1]
+    loaded = h.t[
+        h.hold_end_index + np.flatnonzero(h.tared_wrench[h.hold_end_index :, 1] > 0.1 * mass * GRAVITY)[0]
+    ]
+    return loaded - release
+
+
+def test_giver_release_anticipates_the_load_transfer_as_in_the_sample(synth):
+    real = load_handovers(SAMPLE).handovers[0]
+    lead_real = _lead_of_release_over_load(real, 0.8)
+    assert 0.05 < lead_real < 0.25  # the sample: the giver lets go ≈130 ms before f_y shows the taker's load
+    leads = [_lead_of_release_over_load(h, 0.8) for h in _by_setting(synth[2], 1)]
+    assert 0.05 < np.median(leads) < 0.25
