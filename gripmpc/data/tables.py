@@ -114,4 +114,4 @@ def format_table(header: Sequence[str], table: np.ndarray, fmt: str = "%.9g") ->
     """CSV text of a 2-D float array under ``header`` (fast: one %-format over all cells)."""
     table = np.asarray(table, dtype=float)
     row = ",".join([fmt] * table.shape[1]) + "\n"
-    return ",".join(header) + "\n" + (row * len(table)) % tuple(table.ravel())
+    return ",".join(header) + "\n" + (row * len(table)) % tuple(table.ravel().tolist())
