@@ -25,8 +25,11 @@ class TakerConfig:
     load_duration: float = 0.4  # the taker's upward force rises to load_share x the baton weight in [s]
     load_share: float = 1.0  # fraction of the baton's weight the taker's arm carries once loaded
     push: float = 1.0  # while closing, the taker pushes the baton towards the giver (-x_W) with this [N]
-    pull: float = 1.5  # while taking the load, it pulls the baton away (+x_W) with up to this [N]
-    lift_time: float = 1.9  # the taker starts to lift and pull away [s]
+    # While taking the load, the taker may pull the baton away (+x_W) with up to `pull` [N]. Default 0: the
+    # giver's controller holds every force it feels as load (no-slip floor), so a steady pull during the
+    # transfer keeps it gripping (a tug of war) instead of letting go; the taker pulls away after lift_time.
+    pull: float = 0.0
+    lift_time: float = 2.1  # the taker starts to lift and pull away [s]
     lift_height: float = 0.05  # rise of the hand during the lift [m]
     lift_duration: float = 0.4  # [s]
     pull_distance: float = 0.2  # the hand moves this far along +x_W while pulling away [m]

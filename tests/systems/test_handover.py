@@ -51,7 +51,7 @@ def nominal_signals():
 
 @pytest.fixture(scope="module")
 def abort():
-    return sim("taker_abort_time=0.15")
+    return simulate(load_scenario("taker_abort", overrides=["replay=false"]), tick_timing=False)
 
 
 @pytest.fixture(scope="module")
@@ -151,6 +151,7 @@ def test_no_slip_margin_stays_non_negative_along_the_whole_run(nominal_signals):
 @needs_checkpoint
 def test_taker_abort_leaves_the_baton_in_the_givers_hand(abort):
     m, truth = abort.metrics, abort.signals["truth"][1]
+    assert m["release_start_s"] is not None  # the giver had started to release: the abort is mid-transfer
     assert not m["dropped"] and not m["transferred"]
     assert truth[-1, _I["n_giver"]] > 0 and truth[-1, _I["n_taker"]] == 0
     assert truth[-1, _I["F_giver_z"]] == pytest.approx(0.8 * G, rel=0.05)  # the giver carries it all again
