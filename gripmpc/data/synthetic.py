@@ -260,6 +260,7 @@ class _Trial:
     withdraw_time: float
     withdraw: np.ndarray  # (3,) [m]
     wobble: tuple[float, float, float]  # lateral wobble amplitude [m], frequency [Hz], phase [rad]
+    taker_relax: float = 0.0  # fraction of the taker's hold grip relaxed over the seconds after [-]
     heading: float = 0.0  # direction of the handover in the motion-capture frame [rad]
     regrasp: tuple[float, float] | None = None  # (put down, pick up) times [s]
     putdown: float | None = None  # taker puts the baton down at this time [s]
@@ -330,7 +331,8 @@ def _draw_trial(
                 _jit(rng, taker["withdraw_distance"], sp),
             ]
         ),
-        wobble=(rng.uniform(0.003, 0.012), rng.uniform(0.5, 1.5), rng.uniform(0, 2 * np.pi)),
+        wobble=(rng.uniform(0.002, 0.007), rng.uniform(0.5, 1.5), rng.uniform(0, 2 * np.pi)),
+        taker_relax=rng.uniform(0.0, 0.2),
     )
 
 
@@ -358,7 +360,7 @@ def _envelopes(tr: _Trial, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     giver = np.ones_like(tau)
     if tr.regrasp is not None:
         down, up = tr.regrasp
-        giver = 1.0 - _mj((tau - down) / 0.15) + _mj((tau - up) / 0.1)
+        giver = 1.0 - _mj((tau - down) / 0.2) + _mj((tau - up) / 0.25)  # sample: ≈0.2 s down, ≈0.3 s up
     taker = np.ones_like(tau)
     if tr.putdown is not None:
         taker = 1.0 - _mj((tau - tr.putdown) / 0.25)
@@ -386,7 +388,9 @@ def _clean_grips(tr: _Trial, tau: np.ndarray, acc: np.ndarray | None = None) -> 
     follow = (_sat((share - tr.taker_offset) / tr.taker_gain_share, 6.0) - rest) / (1.0 - rest)
     contact = tr.contact_grip * _mj((tau - tr.touch - tr.contact_delay) / 0.2) * (1.0 - follow)
     taker_load = 1.0 + (load**tr.coupling - 1.0) * share
-    taker = (tr.taker_hold * follow * taker_load + contact) * taker_env
+    # After taking the load the taker slowly relaxes the grip (sample: 37 N peak, ≈30 N two seconds later).
+    relax = 1.0 - tr.taker_relax * (1.0 - np.exp(-np.maximum(tau - tr.transfer_time, 0.0) / 1.0))
+    taker = (tr.taker_hold * follow * taker_load * relax + contact) * taker_env
     return giver, taker
 
 
