@@ -44,6 +44,7 @@ __all__ = ["GripMPCConfig", "GripPlan", "GripMPC"]
 _log = logging.getLogger(__name__)
 
 _VERIFY_TOL = 1e-6  # [N] the promised constraint accuracy of an 'optimal' plan
+CUSHION = 0.002  # [N] the tracked reference is clipped to floor + CUSHION (solver conditioning)
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
 _INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
 
@@ -280,13 +281,25 @@ class GripMPC:
         self._last_state = state
         u_prev = last_command if last_ok else self._last_command
 
-        # Obvious saturation: some step's floor is beyond what any command in [0, grip_max] can reach.
-        reach = qp.reachable_grip(state)
-        short = floor + self.config.margin - reach
-        if not float(short.max()) <= 0.0:  # also catches an infinite floor
-            return self._saturated(self._why_unreachable(floor, reach, short), load, floor, state, start)
+        margin = self.config.margin
+        # Too heavy: no grip within grip_max holds the load, even at rest. Command grip_max.
+        if not floor_value + margin <= self.config.grip_max * self._dc_gain:  # also an infinite floor
+            return self._saturated(self._why_too_heavy(floor), load, floor, state, start)
+        # Too fast: the fastest admissible rise (rate limit, then grip_max) cannot reach the floor in time at
+        # some steps. The plan then has to rise at that limit there: the QP keeps those steps at least at the
+        # ramp's grip (a plan that exists), holds the true floor at all other steps, and reports 'saturated'.
+        ramp = qp.ramp_command(u_prev, last_ok)
+        ramp_grip = qp.predict_grip(state, ramp)
+        short = floor + margin > ramp_grip
+        transient = bool(short.any())
+        # At the unreachable steps the bound sits 2 % below the ramp's grip (binding exactly on the ramp would
+        # make the active set as ill-conditioned as the actuator's inverse); the tracked reference still asks
+        # for the true floor there, so the plan rises as fast as the rate limit lets it.
+        qp_floor = np.minimum(floor, 0.98 * ramp_grip - margin) if transient else floor
+        if transient and not self._eliminated:  # the general form has no floor row to relax: rise at the ramp
+            return self._saturated(self._why_too_fast(short), load, floor, state, start, command=ramp)
 
-        qp.fill(reference, load, state, u_prev, last_ok, floor)
+        qp.fill(np.maximum(reference, floor + CUSHION), load, state, u_prev, last_ok, qp_floor)
         solver = self._solver
         if self._warm_x is not None:
             warm_x = qp.warm_primal(self._warm_x, state)
@@ -306,15 +319,16 @@ class GripMPC:
             info = solution.info
         status = info.status_val
         iterations = int(info.iter)
-        if status in _INFEASIBLE:
+        if status in _INFEASIBLE:  # not expected (the ramp is a feasible plan); guard: rise at the ramp
             self._warm_x = self._warm_y = None
             return self._saturated(
-                "no plan holds the load within grip_max and the rate limit from the present actuator state",
+                f"OSQP reports the QP infeasible ({info.status!r}); rising at the rate limit",
                 load,
                 floor,
                 state,
                 start,
                 iterations,
+                command=ramp,
             )
         x = None if status != _SOLVED else solution.x
         if x is None or not math.isfinite(float(x @ x)):
@@ -324,7 +338,7 @@ class GripMPC:
         command = np.minimum(np.maximum(x[:n_steps], 0.0), self.config.grip_max)
         grip = qp.predict_grip(state, command)
         forces = qp.contact_forces(grip, load, x)
-        problem = self._verify(command, grip, forces, load, floor, u_prev if last_ok else None)
+        problem = self._verify(command, grip, forces, load, qp_floor, u_prev if last_ok else None)
         if problem:  # rare: OSQP's residual crossed the margin. Refine once at 100x tighter tolerance.
             solver.update_settings(eps_abs=self.config.eps * 1e-2, eps_rel=self.config.eps * 1e-2)
             solver.warm_start(x=solution.x, y=solution.y)
@@ -337,7 +351,7 @@ class GripMPC:
                 command = np.minimum(np.maximum(x[:n_steps], 0.0), self.config.grip_max)
                 grip = qp.predict_grip(state, command)
                 forces = qp.contact_forces(grip, load, x)
-                problem = self._verify(command, grip, forces, load, floor, u_prev if last_ok else None)
+                problem = self._verify(command, grip, forces, load, qp_floor, u_prev if last_ok else None)
         if problem:
             _log.warning("GripMPC: plan rejected by verification: %s", problem)
             self._warm_x = self._warm_y = None
@@ -352,27 +366,28 @@ class GripMPC:
             grip=grip,
             contact_forces=forces,
             no_slip_floor=floor,
-            status="optimal",
-            reason="",
+            status="saturated" if transient else "optimal",
+            reason=self._why_too_fast(short) if transient else "",
             solve_time_s=time.perf_counter() - start,
             iterations=iterations,
         )
 
-    def _why_unreachable(self, floor, reach, short) -> str:
-        k = int(np.argmax(np.where(np.isnan(short), np.inf, short)))
+    def _why_too_heavy(self, floor) -> str:
+        k = int(np.argmax(np.where(np.isnan(floor), np.inf, floor)))
         if not math.isfinite(floor[k]):
             return "no-slip floor is infinite: the contacts cannot balance this load"
-        if floor[k] > self.config.grip_max * abs(self._dc_gain):
-            return (
-                f"load too heavy: no-slip floor {floor[k]:.3f} N at step {k} exceeds what grip_max "
-                f"{self.config.grip_max} N holds ({self.config.grip_max * abs(self._dc_gain):.3f} N)"
-            )
         return (
-            f"no-slip floor {floor[k]:.3f} N at step {k} is beyond the {reach[k]:.3f} N that the actuator "
-            "can reach from its present state"
+            f"load too heavy: no-slip floor {floor[k]:.3f} N at step {k} exceeds the "
+            f"{self.config.grip_max * self._dc_gain:.3f} N that grip_max {self.config.grip_max} N holds"
         )
 
-    # ------------------------------------------------------------------------------------------------------
+    @staticmethod
+    def _why_too_fast(short) -> str:
+        steps = np.flatnonzero(short)
+        return (
+            f"no-slip floor unreachable in time at {steps.size} step(s) (first {steps[0]}, last "
+            f"{steps[-1]}): the plan rises at the rate limit / actuator response there"
+        )
 
     def _held_floor(self, load: np.ndarray) -> float:
         """No-slip floor [N] of one finite load row (3,)."""
@@ -430,9 +445,10 @@ class GripMPC:
             return "contact forces do not balance the load"
         return ""
 
-    def _saturated(self, reason, load, floor, state, start, iterations=0) -> GripPlan:
+    def _saturated(self, reason, load, floor, state, start, iterations=0, command=None) -> GripPlan:
         qp = self._qp
-        command = np.full(self.config.horizon, self.config.grip_max)
+        if command is None:
+            command = np.full(self.config.horizon, self.config.grip_max)
         grip = qp.predict_grip(state, command)
         forces = qp.contact_forces(grip, load, None)
         self._last_command = float(command[0])

@@ -264,6 +264,7 @@ class GripQP:
         self.phi, self.gamma = phi, gamma
         self._gamma_positive_sum = np.clip(gamma, 0.0, None).sum(axis=1)  # best case reach per N of command
         self._reach_offset = settings.grip_max * self._gamma_positive_sum
+        self._ramp_steps = np.arange(1, n_steps + 1) * min(self.rate_step, INFINITY / n_steps)
 
         # Views into q for the in-place fill; x0 -> A x̃0 (scaled); stacked state prediction (scaled).
         self._q_u = self.q[:n_steps]
@@ -347,6 +348,12 @@ class GripQP:
     def reachable_grip(self, x0: np.ndarray) -> np.ndarray:
         """(N,) an upper bound [N] on the grip reachable at each step with commands in [0, grip_max]."""
         return self.phi @ x0 + self._reach_offset
+
+    def ramp_command(self, u_prev: float, rate_from_last: bool) -> np.ndarray:
+        """(N,) the fastest admissible rise: from ``u_prev`` at the rate limit up to grip_max."""
+        if not rate_from_last:
+            return np.full(self.horizon, self.settings.grip_max)
+        return np.minimum(np.maximum(u_prev, 0.0) + self._ramp_steps, self.settings.grip_max)
 
     def predict_grip(self, x0: np.ndarray, command: np.ndarray) -> np.ndarray:
         """(N,) applied grip [N] at the end of each period under ``command`` (N,), from state ``x0``."""
