@@ -5,6 +5,8 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+_BLOCK = 1000  # script samples computed at once (see ScriptedTaker._row)
+
 
 @dc.dataclass
 class TakerConfig:
@@ -40,18 +42,18 @@ class TakerConfig:
     open_force: float = 5.0  # force [N] that holds each finger open
 
 
-def _min_jerk(t: float, start: float, duration: float) -> tuple[float, float]:
-    """Minimum-jerk blend s(t) in [0, 1] from ``start`` over ``duration`` [s], and its rate ds/dt [1/s]."""
+def _min_jerk(t, start: float, duration: float):
+    """Minimum-jerk blend s(t) in [0, 1] from ``start`` over ``duration`` [s], and its rate ds/dt [1/s].
+
+    ``t`` may be a float or an array of times (then both results are arrays of its shape).
+    """
+    t = np.asarray(t, dtype=float)
     if duration <= 0:
-        return (1.0 if t >= start else 0.0), 0.0
-    tau = (t - start) / duration
-    if tau <= 0:
-        return 0.0, 0.0
-    if tau >= 1:
-        return 1.0, 0.0
+        return np.where(t >= start, 1.0, 0.0), np.zeros_like(t)
+    tau = np.clip((t - start) / duration, 0.0, 1.0)
     s = tau**3 * (10 - 15 * tau + 6 * tau**2)
     ds = 30 * tau**2 * (1 - tau) ** 2 / duration
-    return float(s), float(ds)
+    return s, ds
 
 
 def validate_taker(config: TakerConfig, abort_time: float | None) -> None:
@@ -148,6 +150,7 @@ class ScriptedTaker(LeafSystem):
             raise ValueError(f"period: expected a finite value > 0 [s], got {period}")
         self._abort = None if abort_time is None else self._config.contact_time + float(abort_time)
         self._period = float(period)
+        self._block_start, self._block = -(10**9), None  # cache of _row (see there)
         # The script is sampled into state once per period (one Python call), and the ports read the state
         # directly (no Python per evaluation): the plant steps at 1 ms and reads them every step.
         desired, actuation, grip = self.sample(0.0)
@@ -169,44 +172,47 @@ class ScriptedTaker(LeafSystem):
         """Simulation time [s] of the abort, or None."""
         return self._abort
 
-    def _let_go(self, t: float) -> float:
+    def _let_go(self, t):
         """1 before the abort (or without one), falling to 0 over release_duration after it."""
         if self._abort is None:
-            return 1.0
+            return np.ones_like(np.asarray(t, dtype=float))
         return 1.0 - _min_jerk(t, self._abort, self._config.release_duration)[0]
 
-    def carriage(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(3,) position [m] and (3,) velocity [m/s] of H the script asks for at time ``t`` [s]."""
+    def carriage(self, t):
+        """Position [m] and velocity [m/s] of H the script asks for at time(s) ``t`` [s]: (3,) each for a
+        float ``t``, (n, 3) each for an array of n times."""
         c = self._config
+        t = np.asarray(t, dtype=float)
         s_reach, ds_reach = _min_jerk(t, c.reach_start, c.contact_time - c.reach_start)
         x = c.start_x * (1 - s_reach)
         vx = -c.start_x * ds_reach
-        z, vz = c.grasp_height, 0.0
-        if self._abort is not None and t >= self._abort:
-            s_w, ds_w = _min_jerk(t, self._abort + c.withdraw_delay, c.withdraw_duration)
-            return np.array([x + (c.start_x - x) * s_w, 0.0, z]), np.array(
-                [vx + (c.start_x - x) * ds_w, 0.0, 0.0]
-            )
         s_lift, ds_lift = _min_jerk(t, c.lift_time, c.lift_duration)
         s_pull, ds_pull = _min_jerk(t, c.lift_time, c.pull_duration)
-        return (
-            np.array([x + c.pull_distance * s_pull, 0.0, z + c.lift_height * s_lift]),
-            np.array([vx + c.pull_distance * ds_pull, 0.0, vz + c.lift_height * ds_lift]),
-        )
+        px, pz = x + c.pull_distance * s_pull, c.grasp_height + c.lift_height * s_lift
+        vxx, vz = vx + c.pull_distance * ds_pull, c.lift_height * ds_lift
+        if self._abort is not None:  # after an abort: no lift or pull, withdraw to start_x instead
+            after = t >= self._abort
+            s_w, ds_w = _min_jerk(t, self._abort + c.withdraw_delay, c.withdraw_duration)
+            px = np.where(after, x + (c.start_x - x) * s_w, px)
+            vxx = np.where(after, vx + (c.start_x - x) * ds_w, vxx)
+            pz = np.where(after, c.grasp_height, pz)
+            vz = np.where(after, 0.0, vz)
+        zero = np.zeros_like(t)
+        return np.stack([px, zero, pz], axis=-1), np.stack([vxx, zero, vz], axis=-1)
 
-    def grip(self, t: float) -> float:
-        """The taker's commanded grip [N] per finger at time ``t`` [s] (0 while open)."""
+    def grip(self, t):
+        """The taker's commanded grip [N] per finger at time(s) ``t`` [s] (0 while open)."""
         c = self._config
         return c.grip * _min_jerk(t, c.contact_time, c.close_duration)[0] * self._let_go(t)
 
-    def load(self, t: float) -> float:
-        """Upward force [N] the taker's arm adds to carry the baton at time ``t`` [s]."""
+    def load(self, t):
+        """Upward force [N] the taker's arm adds to carry the baton at time(s) ``t`` [s]."""
         c = self._config
         s = _min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
         return c.load_share * self._baton_weight * s * self._let_go(t)
 
-    def horizontal(self, t: float) -> float:
-        """Force [N] along +x_W the taker's arm adds at time ``t`` [s]: a push towards the giver while it
+    def horizontal(self, t):
+        """Force [N] along +x_W the taker's arm adds at time(s) ``t`` [s]: a push towards the giver while it
         closes its fingers, then a pull that grows with the load it takes (as in the Handovers@RPL data: tared
         f_z < 0 at the touch, then > 0)."""
         c = self._config
@@ -215,22 +221,52 @@ class ScriptedTaker(LeafSystem):
         pull = c.pull * _min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
         return (pull - push) * self._let_go(t)
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The script at time ``t`` [s]: desired_state (10,), actuation (5,), grip_force (1,)."""
+    def sample_many(self, t: np.ndarray) -> np.ndarray:
+        """The script at n times ``t`` [s]: (n, 16) rows [desired_state (10), actuation (5), grip (1)]."""
+        c = self._config
+        t = np.asarray(t, dtype=float).reshape(-1)
         q, v = self.carriage(t)
         grip = self.grip(t)
-        c = self._config
-        closing = t >= c.contact_time and (self._abort is None or t < self._abort or grip > 0.05 * c.grip)
-        f_left, f_right = (-grip, grip) if closing else (c.open_force, -c.open_force)
-        return (
-            np.concatenate([q, [0.0, 0.0], v, [0.0, 0.0]]),
-            np.array([self.horizontal(t), 0.0, self._hand_weight + self.load(t), f_left, f_right]),
-            np.array([grip]),
+        closing = t >= c.contact_time
+        if self._abort is not None:
+            closing &= (t < self._abort) | (grip > 0.05 * c.grip)
+        zeros = np.zeros((len(t), 2))
+        return np.column_stack(
+            [
+                q,
+                zeros,
+                v,
+                zeros,  # desired_state
+                self.horizontal(t),
+                np.zeros(len(t)),
+                self._hand_weight + self.load(t),  # carriage feed-forward
+                np.where(closing, -grip, c.open_force),
+                np.where(closing, grip, -c.open_force),  # fingers
+                grip,
+            ]
         )
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The script at time ``t`` [s]: desired_state (10,), actuation (5,), grip_force (1,)."""
+        row = self.sample_many(np.array([t]))[0]
+        return row[:10], row[10:15], row[15:]
+
+    def _row(self, t: float) -> np.ndarray:
+        """The script at ``t``, from a cache of _BLOCK samples on the period grid (computed vectorised).
+
+        The cache changes no result (the rows are a pure function of time); times off the grid are computed.
+        """
+        k = round(t / self._period)
+        if abs(k * self._period - t) > 1e-9:
+            return self.sample_many(np.array([t]))[0]
+        if not (self._block_start <= k < self._block_start + _BLOCK):
+            self._block_start = k
+            self._block = self.sample_many((k + np.arange(_BLOCK)) * self._period)
+        return self._block[k - self._block_start]
 
     def _update(self, context, discrete_state):
         # The values for the period that starts now (the event time is the context's time).
-        desired, actuation, grip = self.sample(context.get_time())
-        discrete_state.get_mutable_vector(self._desired).SetFromVector(desired)
-        discrete_state.get_mutable_vector(self._actuation).SetFromVector(actuation)
-        discrete_state.get_mutable_vector(self._grip).SetFromVector(grip)
+        row = self._row(context.get_time())
+        discrete_state.get_mutable_vector(self._desired).SetFromVector(row[:10])
+        discrete_state.get_mutable_vector(self._actuation).SetFromVector(row[10:15])
+        discrete_state.get_mutable_vector(self._grip).SetFromVector(row[15:])
