@@ -103,8 +103,10 @@ def _folder_reader(folder: Path) -> Callable[[str], str]:
     return read
 
 
-def zip_sources(path: Path, exclude: Sequence[str] = (), outer: Sequence[str] = ()) -> list[HandoverSource]:
-    """Handover folders inside one zip.
+def zip_sources(
+    path: Path, exclude: Sequence[str] = (), outer: Sequence[str] = ()
+) -> Iterator[HandoverSource]:
+    """Handover folders inside one zip, read through one open handle while the caller iterates.
 
     Args:
         path: the zip file.
@@ -112,40 +114,43 @@ def zip_sources(path: Path, exclude: Sequence[str] = (), outer: Sequence[str] = 
         outer: path components above the zip (to read pair/setting from the tree).
 
     Raises:
-        DataError: if the file is not a readable zip.
+        DataError: if the file is not a readable zip (raised before the first handover is yielded).
     """
     try:
         zf = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError) as e:
         raise DataError(f"{path}: not a readable zip file ({e})") from e
+    return _zip_members(zf, path, exclude, outer)
+
+
+def _zip_members(
+    zf: zipfile.ZipFile, path: Path, exclude: Sequence[str], outer: Sequence[str]
+) -> Iterator[HandoverSource]:
     with zf:
         names = [n for n in zf.namelist() if not n.startswith("__MACOSX/") and not n.endswith("/")]
-    folders: dict[str, dict[str, str]] = {}
-    for n in names:
-        p = PurePosixPath(n)
-        folders.setdefault(str(p.parent), {})[p.name] = n
-    out = []
-    for folder in sorted(folders):
-        members = folders[folder]
-        if INTERACTION_FILE not in members:
-            continue
-        inner = [] if folder == "." else list(PurePosixPath(folder).parts)
-        where = f"{path}:{folder}" if inner else str(path)
-        if _matches(str(path) + "/" + folder, exclude):
-            continue
-        pair, setting, reverse = path_info([*outer, path.name, *inner])
+        folders: dict[str, dict[str, str]] = {}
+        for n in names:
+            p = PurePosixPath(n)
+            folders.setdefault(str(p.parent), {})[p.name] = n
+        for folder in sorted(folders):
+            members = folders[folder]
+            if INTERACTION_FILE not in members:
+                continue
+            inner = [] if folder == "." else list(PurePosixPath(folder).parts)
+            where = f"{path}:{folder}" if inner else str(path)
+            if _matches(str(path) + "/" + folder, exclude):
+                continue
+            pair, setting, reverse = path_info([*outer, path.name, *inner])
 
-        def read(name: str, members=members) -> str:
-            if name not in members:
-                raise KeyError(name)
-            try:
-                with zipfile.ZipFile(path) as z:
-                    return z.read(members[name]).decode("utf-8")
-            except (zipfile.BadZipFile, OSError, UnicodeDecodeError) as e:  # e.g. CRC error in a member
-                raise DataError(f"{path}:{members[name]}: cannot read: {e}") from e
+            def read(name: str, members=members) -> str:
+                if name not in members:
+                    raise KeyError(name)
+                try:
+                    return zf.read(members[name]).decode("utf-8")
+                except (zipfile.BadZipFile, OSError, UnicodeDecodeError, ValueError) as e:  # e.g. CRC error
+                    raise DataError(f"{path}:{members[name]}: cannot read: {e}") from e
 
-        out.append(HandoverSource(where, pair, setting, reverse, read))
-    return out
+            yield HandoverSource(where, pair, setting, reverse, read)
 
 
 def iter_sources(

@@ -3,6 +3,7 @@
 import json
 import logging
 import shutil
+import zipfile
 
 import numpy as np
 import pytest
@@ -59,6 +60,23 @@ def test_zip_and_extracted_folder_give_the_same_handover(tmp_path):
     np.testing.assert_array_equal(h.wrench, folder.wrench)
     np.testing.assert_array_equal(h.grip_giver, folder.grip_giver)
     assert "take_07" in h.source
+
+
+def test_corrupt_member_of_a_zip_is_skipped_and_the_rest_loads(tmp_path):
+    z = tmp_path / "handovers_P4_S1.zip"
+    with zipfile.ZipFile(z, "w") as zf:  # stored, so that a flipped byte is a CRC error
+        for name in ("a", "b"):
+            for f in sorted(SAMPLE.iterdir()):
+                zf.write(f, f"handovers_P4_S1/{name}/{f.name}")
+    data = bytearray(z.read_bytes())
+    with zipfile.ZipFile(z) as zf:
+        info = zf.getinfo("handovers_P4_S1/b/Wrench_taker_saved.csv")
+    at = info.header_offset + 30 + len(info.filename) + 1000
+    data[at] = ord("7") if data[at] != ord("7") else ord("8")
+    z.write_bytes(bytes(data))
+    report = load_handovers(z)
+    assert len(report.handovers) == 1 and report.skipped_reasons == {"unreadable file": 1}
+    assert "Wrench_taker_saved.csv: cannot read" in report.skipped[0][1]
 
 
 def test_extracted_folder_beside_its_zip_is_read_once(tmp_path):
