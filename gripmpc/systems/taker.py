@@ -260,13 +260,16 @@ class ScriptedTaker(LeafSystem):
         if abs(k * self._period - t) > 1e-9:
             return self.sample_many(np.array([t]))[0]
         if not (self._block_start <= k < self._block_start + _BLOCK):
-            self._block_start = k
-            self._block = self.sample_many((k + np.arange(_BLOCK)) * self._period)
+            self._block_start = k - 1  # one sample of overlap: _update also reads the previous sample
+            self._block = self.sample_many((k - 1 + np.arange(_BLOCK)) * self._period)
         return self._block[k - self._block_start]
 
     def _update(self, context, discrete_state):
         # The values for the period that starts now (the event time is the context's time).
-        row = self._row(context.get_time())
+        t = context.get_time()
+        row = self._row(t)
+        if t > 0 and np.array_equal(row, self._row(t - self._period)):
+            return  # unchanged since the last sample: the state (pre-filled with the current values) stays
         discrete_state.get_mutable_vector(self._desired).SetFromVector(row[:10])
         discrete_state.get_mutable_vector(self._actuation).SetFromVector(row[10:15])
         discrete_state.get_mutable_vector(self._grip).SetFromVector(row[15:])
