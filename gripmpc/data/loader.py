@@ -93,7 +93,7 @@ class LoadReport:
         s = self.summary()
         lines = [
             f"data        {s['path']}",
-            f"pairs       {', '.join(map(str, s['pairs'])) or '-'}",
+            f"pairs       {', '.join(str(p) if p else '0 (unknown)' for p in s['pairs']) or '-'}",
             f"handovers   {s['handovers']} loaded ({s['directions']['forward']} forward, "
             f"{s['directions']['reverse']} reverse), {s['skipped']} skipped",
         ]
