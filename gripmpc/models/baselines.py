@@ -87,21 +87,25 @@ class LoadShareBaseline:
 
 @dc.dataclass
 class ConstantBaseline:
-    """The mean training grip trajectory over the horizon, aligned on t_e's offset to t = 0.
+    """The mean training grip trajectory over the horizon: one forecast for every window.
 
-    For a window ending at offset e (t_e = e / rate_hz), the forecast is the mean over training handovers of
-    the giver grip at offsets e .. e + horizon - 1: the average human release, placed where it happens
-    relative to the crossing. It knows the crossing time exactly (the LSTM must infer it from W), but nothing
-    about the handover at hand. ``aligned=False`` gives the plain mean trajectory over all window ends
-    instead.
+    Default (``aligned=False``): the plain mean over all window ends, i.e. the training grip averaged over
+    offsets e .. e + horizon - 1 and over e in [e_min, e_max]. This is what a robot could use online: it
+    knows nothing about the handover at hand.
+
+    ``aligned=True``: the mean trajectory for the window's own end offset e (t_e = e / rate_hz relative to the
+    crossing). That forecast knows where t = 0 lies, and t = 0 is the giver/taker grip crossing, fixed by the
+    grip being forecast: it leaks the release timing, which no online predictor has, so it is an oracle
+    reference, not the ``constant`` row of :func:`gripmpc.models.evaluate`.
 
     Attributes:
-        aligned: align on t_e's offset (default) or average over all offsets.
-        table: (e_max - e_min + 1, horizon) mean trajectory per end offset [N] (None until fitted).
+        aligned: per end offset (oracle timing) or the plain mean (default).
+        table: (e_max - e_min + 1, horizon) mean trajectory per end offset [N] (None until fitted; all rows
+            equal when not aligned).
     """
 
     name: str = "constant"
-    aligned: bool = True
+    aligned: bool = False
     table: np.ndarray | None = None
     e_min: int = 0
 

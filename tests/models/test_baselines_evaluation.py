@@ -38,9 +38,9 @@ def test_loadshare_recovers_a_linear_law_and_reads_the_actual_future_fy():
     assert base.predict_load(np.array([100.0])) == 0.0  # clamped: no negative grip
 
 
-def test_constant_is_the_mean_training_trajectory_aligned_on_t_e(handovers):
+def test_constant_is_the_mean_training_trajectory(handovers):
     seg = cut_segments(handovers, BOUNDS)
-    base = ConstantBaseline().fit(seg)
+    base = ConstantBaseline(aligned=True).fit(seg)
     for end in (-30, -11, 0):
         by_hand = np.mean(
             [h.grip_giver[h.zero_index + end : h.zero_index + end + 70] for h in handovers], axis=0
@@ -48,8 +48,17 @@ def test_constant_is_the_mean_training_trajectory_aligned_on_t_e(handovers):
         np.testing.assert_allclose(
             base.predict_windows(seg, np.array([3]), np.array([end]), np.array([-90]))[0], by_hand, atol=1e-12
         )
-    plain = ConstantBaseline(aligned=False).fit(seg)
-    np.testing.assert_allclose(plain.table[0], base.table.mean(axis=0))
+    plain = ConstantBaseline().fit(seg)  # the default: one trajectory for every window end
+    by_hand = np.mean(
+        [h.grip_giver[h.zero_index + e : h.zero_index + e + 70] for h in handovers for e in range(-30, 1)],
+        axis=0,
+    )
+    for end in (-30, 0):
+        np.testing.assert_allclose(
+            plain.predict_windows(seg, np.array([0]), np.array([end]), np.array([-90]))[0],
+            by_hand,
+            atol=1e-12,
+        )
 
 
 def test_baselines_need_fit_and_data(handovers):
@@ -108,8 +117,15 @@ def test_evaluation_json_and_hand_computed_rmse(model):
         lstm.append(f.predict(h.tared_wrench[z + start : z + end + 1]))
         load.append(np.maximum(0, a + b * -h.tared_wrench[z + end : z + end + 70, 1]))
         const.append(
-            np.mean([t.grip_giver[t.zero_index + end : t.zero_index + end + 70] for t in train_h], axis=0)
-        )
+            np.mean(
+                [
+                    t.grip_giver[t.zero_index + k : t.zero_index + k + 70]
+                    for t in train_h
+                    for k in range(-30, 1)
+                ],
+                axis=0,
+            )
+        )  # the plain mean over every window end
     actual = np.array(actual)
     for name, pred, tol in (("lstm", lstm, 1e-4), ("loadshare", load, 1e-9), ("constant", const, 1e-9)):
         rmse = np.sqrt(np.mean((np.array(pred) - actual) ** 2))
