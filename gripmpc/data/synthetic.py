@@ -20,7 +20,8 @@ shared/research/handover-facts.md):
   taker grip ≈ −2.9 + 50·s N).
 - The interaction sensor (between the baton's halves, frame I of handover.py) reads the shear of the half the
   holder does not hold: Fy ≈ −0.28·m·(g + a_y) in the giver-only hold and +0.55·m·(g + a_y) in the taker-only
-  hold (−2.2 N / +4.3 N for 0.8 kg, as in the sample), the horizontal inertial force of that half along z,
+  hold (−2.2 N / +4.3 N for 0.8 kg, as in the sample; swapped in the sign-transformed reverse recordings),
+  the horizontal inertial force of that half along z,
   the push at contact and the taker's pull, tilt cross-talk into Fx and Fz, and lever torques.
 - Before the handover the giver reaches (minimum-jerk lift and carry); some trials start with the giver
   putting the baton down and picking it up again (as the real sample does), some end with the taker putting
@@ -506,6 +507,12 @@ def synthesize_handover(
     if setting == 3:  # giver's vision impaired: later, less anticipatory release
         trial.anticipation -= 0.05
     trial.heading = giver["heading"] + (math.pi if reverse else 0.0)
+    if reverse:
+        # The sensor's shear asymmetry belongs to the baton's halves, not to the roles: participant 2 now
+        # holds the half whose hold reads +0.55·m·g forward. The data set sign-transforms reverse recordings
+        # (all six components) into the giver->taker sense, so the giver-only hold reads -0.55·m·g and the
+        # taker-only hold +0.28·m·g there; the tared rise is the same.
+        trial.shear_giver, trial.shear_taker = trial.shear_taker, trial.shear_giver
     return _render(config, trial, rng)
 
 

@@ -141,7 +141,10 @@ def test_tared_fy_rises_by_the_weight_share_and_raw_offsets_scale_with_mass(synt
         rise = [h.tared_wrench[h.zero_index + 80 : h.zero_index + 90, 1].mean() for h in hs]
         expected = (cfg.shear_giver + cfg.shear_taker) * weight  # sample: ≈6.3 N of 7.85 N
         assert np.median(rise) == pytest.approx(expected, rel=0.15)
-        assert np.median([h.tare[1] for h in hs]) == pytest.approx(-cfg.shear_giver * weight, rel=0.25)
+        forward = [h.tare[1] for h in hs if not h.reverse]  # sample: -2.2 N giver-only, +4.3 N taker-only
+        assert np.median(forward) == pytest.approx(-cfg.shear_giver * weight, rel=0.25)
+        reverse = [h.tare[1] for h in hs if h.reverse]  # sign-transformed: the other half's shear
+        assert np.median(reverse) == pytest.approx(-cfg.shear_taker * weight, rel=0.25)
     # Frame convention: tared f_y ≈ 0 in the giver-only hold, then rising in the mean as the taker takes over.
     hs = _by_setting(report, 1)
     mean_fy = np.mean([h.tared_wrench[h.zero_index - 40 : h.zero_index + 60, 1] for h in hs], axis=0)
