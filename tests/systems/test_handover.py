@@ -94,8 +94,8 @@ def test_diagram_is_named_and_wired_by_name():
     } <= names
     assert handles.visualizer is None  # no Meshcat unless asked
     connections = {
-        (a.get_system().get_name(), a.get_name(), b.get_system().get_name(), b.get_name())
-        for b, a in handles.diagram.connection_map().items()
+        (src.get_name(), src.get_output_port(i).get_name(), dst.get_name(), dst.get_input_port(j).get_name())
+        for (dst, j), (src, i) in handles.diagram.connection_map().items()
     }
     for edge in [
         ("wrist_sensor", "wrench", "grip_controller", "wrench"),
