@@ -11,7 +11,7 @@ ms before the taker arrives, which is not known in advance. The predictor runs t
 two tares) on a rolling basis: a lane *arms* (tare = :func:`giver_hold_tare` of the trailing 100 ms of wrist
 wrench, LSTM state reset, window starts at this sample) and re-arms whenever its window reaches
 ``window_max`` s. Lane A first arms after ``arm_delay`` s of valid samples, lane B ``window_max / 2`` s later,
-so from then on the older lane's window is always ``[window_max / 2, window_max)`` long (0.5–1 s by default:
+so from then on the older lane's window is always ``(window_max / 2, window_max]`` long (0.5–1 s by default:
 inside the trained range), and its tare was taken at least ``window_max / 2`` s earlier, i.e. on the
 giver-only hold before the taker's first touch. When ``release`` first reads 1 the older lane becomes the
 *active* lane: it stops re-arming and keeps streaming; the other lane stops.
@@ -60,7 +60,7 @@ class PredictorConfig:
     checkpoint: str | None = None  # forecaster checkpoint file; None = the shipped default forecaster.pt
     hold_grip: float = 20.0  # [N] grip reference before release starts (a human giver holds 18-20 N)
     arm_delay: float = 0.25  # [s] of valid wrist samples before lane A first arms (tare + LSTM reset)
-    window_max: float = 1.0  # [s] a lane re-arms when its window reaches this (window at release: [w/2, w))
+    window_max: float = 1.0  # [s] a lane re-arms when its window reaches this (window at release: (w/2, w])
     min_forecast_start: float = 1.0  # [N] floor on forecast[0] in the release scale hold_grip / forecast[0]
     max_scale: float = 3.0  # upper bound on that scale (a forecast starting near 0 must not blow up)
     R_IG: list[list[float]] = dc.field(default_factory=lambda: DEFAULT_R_IG.tolist())  # G -> I rotation

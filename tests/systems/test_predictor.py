@@ -132,12 +132,14 @@ def test_same_numbers_as_the_plain_forecaster_on_the_recorded_handover(forecaste
 def test_the_window_at_release_lies_in_the_stagger_range(forecaster):
     config = PredictorConfig()
     predictor = GripForcePredictor(config, forecaster=forecaster)
-    n = 400
-    for release_at in (100, 180, 250, 399):
+    n = 300
+    _, start = plain_forecasts(forecaster, np.tile(HOLD, (n, 1)), config)
+    for release_at in (100, 147, 148, 149, 150, 208, 209, 250, 299):  # lane A re-arms at 149, B at 209
         release = (np.arange(n) >= release_at).astype(float)
-        _, _, context = run(predictor, [HOLD] * n, release)
+        _, _, context = run(predictor, [HOLD] * (release_at + 1), release[: release_at + 1])
         window = predictor.scalars(context)["release_window"]
-        assert 60 <= window < 120, (release_at, window)  # [window_max / 2, window_max) at 120 Hz
+        assert window == release_at - start[release_at] + 1, release_at  # the documented schedule
+        assert 60 < window <= 120, (release_at, window)  # (window_max / 2, window_max] at 120 Hz
 
 
 def test_release_scales_the_forecast_to_start_at_the_hold_grip(forecaster, recorded):
