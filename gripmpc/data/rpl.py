@@ -65,8 +65,12 @@ class HandoverSource:
 
 
 def path_info(parts: Sequence[str]) -> tuple[int, int, bool]:
-    """(pair, setting, reverse) read from path components (Handovers@RPL names); 0/False where unknown."""
-    pair = setting = 0
+    """(pair, setting, reverse) read from path components (Handovers@RPL names); 0/False where unknown.
+
+    The setting comes from a ``SettingK`` folder, else from the set number (``SetM`` or ``handovers_PN_SM``:
+    sets 2k-1 and 2k belong to setting k).
+    """
+    pair = setting = set_number = 0
     reverse = False
     for part in parts:
         stem = part[:-4] if part.lower().endswith(".zip") else part
@@ -74,11 +78,16 @@ def path_info(parts: Sequence[str]) -> tuple[int, int, bool]:
             pair = int(m.group(1))
         elif m := _SETTING.match(stem):
             setting = int(m.group(1))
+        elif m := _SET.match(stem):
+            set_number = int(m.group(1))
         elif m := _ZIPNAME.match(stem):
             reverse = bool(m.group(1))
             pair = pair or int(m.group(2))
+            set_number = set_number or int(m.group(3))
         elif stem.lower().startswith("handovers_reverse"):
             reverse = True
+    if not setting and set_number:
+        setting = (set_number + 1) // 2
     return pair, setting, reverse
 
 

@@ -52,6 +52,23 @@ def test_settings_directions_and_exclude(tmp_path):
         load_handovers(d, directions="sideways")
 
 
+@pytest.mark.parametrize(
+    ("parts", "expected"),
+    [
+        (("dataset_pairwise", "Pair3", "Setting2", "Set3", "handovers_P3_S3.zip", "h"), (3, 2, False)),
+        (("Pair13_part2", "Setting1", "Set2", "handovers_reverse_P13_S2", "h"), (13, 1, True)),
+        (("handovers_P1_S1_new.zip", "h"), (1, 1, False)),
+        (("handovers_reverse_P7_S5.zip", "h"), (7, 3, True)),  # set 5 -> setting 3
+        (("Pair2", "Set4", "take"), (2, 2, False)),
+        (("somewhere", "handover_sample"), (0, 0, False)),
+    ],
+)
+def test_path_names_give_pair_setting_and_direction(parts, expected):
+    from gripmpc.data.rpl import path_info
+
+    assert path_info(parts) == expected
+
+
 def test_zip_and_extracted_folder_give_the_same_handover(tmp_path):
     folder = load_handovers(SAMPLE).handovers[0]
     z = zip_folder(SAMPLE, tmp_path / "handovers_P4_S1.zip", "handovers_P4_S1/take_07")
