@@ -1,0 +1,185 @@
+"""Safety rules of GripMPC: saturation, fallback, recovery, never NaN, never below the no-slip minimum."""
+
+import math
+
+import numpy as np
+import pytest
+from control_checks import TOL, cone_excess, jaw_floor, simulate_grip
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from gripmpc.control import GripMPC, GripMPCConfig
+
+JAW_NORMALS = np.array([[0, -1, 0], [0, 1, 0]], float)
+BATON = np.array([0.0, 0.0, 7.848])  # 0.8 kg baton's weight [N] in G, carried by friction
+
+
+@settings(max_examples=20)
+@given(
+    mu=st.floats(0.3, 1.0),
+    s=st.floats(1.0, 2.0),
+    direction=arrays(float, 3, elements=st.floats(-1.0, 1.0)),
+    excess=st.floats(1.2, 5.0),
+    start=st.floats(0.0, 40.0),
+)
+def test_too_heavy_a_load_commands_grip_max_and_the_plan_does_not_lie(mu, s, direction, excess, start):
+    cfg = GripMPCConfig(mu=mu, safety_factor=s)
+    mpc = GripMPC(cfg)
+    norm = math.hypot(direction[0], direction[2])
+    if norm < 1e-3:
+        direction = np.array([0.0, 0.0, 1.0])
+        norm = 1.0
+    # A load whose no-slip floor is `excess` times grip_max.
+    load = direction * excess * cfg.grip_max * 2 * mu / (s * norm)
+    state = mpc.steady_state(start)
+    plan = mpc.solve(np.full(cfg.horizon, 10.0), load, state, last_command=start)
+    assert plan.status == "saturated"
+    assert "too heavy" in plan.reason
+    np.testing.assert_array_equal(plan.command, cfg.grip_max)
+    np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
+    np.testing.assert_allclose(plan.no_slip_floor, jaw_floor(load, mu, s), rtol=1e-12)
+    # The contact forces are the ones this load needs; they leave the cones, and the plan says so.
+    np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(load, (70, 3)), atol=TOL)
+    assert cone_excess(plan.contact_forces, JAW_NORMALS, [mu, mu], s).max() > 0.0
+
+
+def test_a_sudden_load_rises_at_the_rate_limit_then_holds_the_floor():
+    """From an open gripper, the baton's floor is out of reach for a few ticks: 'saturated', rising at the
+    rate limit (not a jump to grip_max), then 'optimal' on the floor."""
+    cfg = GripMPCConfig()
+    mpc = GripMPC(cfg)
+    floor = float(jaw_floor(BATON, cfg.mu, cfg.safety_factor))
+    a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
+    c = np.asarray(mpc.actuator.C)[0]
+    x, command, statuses = mpc.steady_state(0.0), 0.0, []
+    for _ in range(30):
+        plan = mpc.solve(np.zeros(cfg.horizon), BATON, x, last_command=command)
+        statuses.append(plan.status)
+        step = plan.command[0] - command
+        assert step <= cfg.grip_rate_max * cfg.dt + TOL
+        if plan.status == "saturated":
+            assert "unreachable in time" in plan.reason
+            assert step >= cfg.grip_rate_max * cfg.dt - 5e-3 or plan.command[0] >= floor  # rising flat out
+        command = float(plan.command[0])
+        x = a @ x + b * command
+    assert statuses[0] == "saturated" and statuses[-1] == "optimal"
+    assert set(statuses) == {"saturated", "optimal"}
+    assert c @ x >= floor - TOL and c @ x <= floor + 0.01  # then holds the floor (reference 0 is below it)
+
+
+@pytest.mark.parametrize("bad", ["reference", "load", "load_forecast", "state", "last_command"])
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_non_finite_inputs_fall_back_to_the_safe_command_and_recover(bad, value):
+    cfg = GripMPCConfig()
+    mpc = GripMPC(cfg)
+    floor = float(jaw_floor(BATON, cfg.mu, cfg.safety_factor))
+    state = mpc.steady_state(12.0)
+    first = mpc.solve(np.full(70, 12.0), BATON, state, last_command=12.0)  # the last valid load: the baton
+    assert first.status == "optimal"
+    args = {
+        "reference": np.full(70, 5.0),
+        "load": np.array([0.0, 0.0, 2.0]),  # a lighter load, so a fallback that used it would be visible
+        "state": mpc.steady_state(5.0),
+        "last_command": 5.0,
+    }
+    if bad == "load_forecast":
+        forecast = np.tile(args["load"], (70, 1))
+        forecast[33, 2] = value
+        args["load"] = forecast
+    elif bad in ("reference", "load", "state"):
+        broken = np.array(args[bad], dtype=float)
+        broken.flat[broken.size // 2] = value
+        args[bad] = broken
+    else:
+        args[bad] = float(value)
+    plan = mpc.solve(args["reference"], args["load"], args["state"], last_command=args["last_command"])
+    assert plan.status == "fallback"
+    assert "non-finite" in plan.reason
+    for name in ("command", "grip", "contact_forces", "no_slip_floor"):
+        assert np.isfinite(getattr(plan, name)).all(), name
+    # max(last command, floor of the last valid load): last command 5 N (or 12 N when it is the bad one).
+    last = 5.0 if bad != "last_command" else first.command[0]
+    np.testing.assert_allclose(plan.command, max(last, floor), rtol=1e-12)
+    # The next valid tick recovers.
+    again = mpc.solve(
+        np.full(70, 12.0), BATON, mpc.steady_state(plan.command[0]), last_command=plan.command[0]
+    )
+    assert again.status == "optimal"
+    assert again.grip.min() >= floor - TOL
+
+
+def test_solver_failure_falls_back_and_the_next_tick_recovers():
+    cfg = GripMPCConfig(max_iter=1)  # OSQP cannot converge in one iteration from a cold start
+    mpc = GripMPC(cfg)
+    floor = float(jaw_floor(BATON, cfg.mu, cfg.safety_factor))
+    plan = mpc.solve(np.full(70, 15.0), BATON, mpc.steady_state(11.0), last_command=11.0)
+    assert plan.status == "fallback"
+    assert "OSQP" in plan.reason
+    np.testing.assert_allclose(plan.command, max(11.0, floor))
+    assert np.isfinite(plan.grip).all()
+
+
+def test_non_finite_solver_output_falls_back(monkeypatch):
+    """A solution with a NaN must never reach the plan."""
+    mpc = GripMPC(GripMPCConfig())
+    ext = mpc._ext if mpc._ext is not None else pytest.skip("osqp without the extension object")
+
+    class Poisoned:
+        """The real solver, whose solution gets a NaN."""
+
+        def __getattr__(self, name):
+            return getattr(ext, name)
+
+        @property
+        def solution(self):
+            sol = ext.solution
+            x = np.array(sol.x)
+            x[3] = np.nan
+            return type("S", (), {"x": x, "y": sol.y})()
+
+    monkeypatch.setattr(mpc, "_ext", Poisoned())
+    plan = mpc.solve(np.full(70, 15.0), BATON, mpc.steady_state(12.0), last_command=12.0)
+    assert plan.status == "fallback"
+    assert np.isfinite(plan.command).all() and plan.command[0] >= 12.0
+
+
+@settings(max_examples=30)
+@given(
+    reference=arrays(float, 70, elements=st.floats(allow_nan=True, allow_infinity=True, width=32)),
+    load=arrays(float, 3, elements=st.floats(allow_nan=True, allow_infinity=True, width=32)),
+    last=st.one_of(st.none(), st.floats(allow_nan=True, allow_infinity=True)),
+)
+def test_never_nan_never_below_the_floor_whatever_comes_in(reference, load, last):
+    """Garbage in (NaN, inf, huge numbers): the plan is finite and, unless 'saturated', holds the floor of
+    the last valid load."""
+    mpc = GripMPC(GripMPCConfig())
+    plan = mpc.solve(reference, load, None, last_command=last)
+    for name in ("command", "grip", "contact_forces", "no_slip_floor"):
+        assert np.isfinite(getattr(plan, name)).all(), name
+    assert plan.status in ("optimal", "saturated", "fallback")
+    if plan.status == "optimal":
+        assert plan.grip.min() >= float(jaw_floor(load, 0.5, 1.3)) - TOL
+    if plan.status == "fallback":
+        assert plan.command.min() >= 0.0 and plan.command.max() <= 40.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"reference": np.zeros(69)}, "reference"),
+        ({"reference": np.zeros((70, 1))}, "reference"),
+        ({"reference": "fast"}, "reference"),
+        ({"load": np.zeros(2)}, "load"),
+        ({"load": np.zeros((69, 3))}, "load"),
+        ({"load": np.zeros((70, 6))}, "load"),
+        ({"state": np.zeros(3)}, "state"),
+        ({"last_command": "12"}, "last_command"),
+        ({"last_command": np.zeros(2)}, "last_command"),
+    ],
+)
+def test_wrong_shapes_raise_value_error_naming_the_argument(kwargs, name):
+    mpc = GripMPC(GripMPCConfig())
+    args = {"reference": np.zeros(70), "load": np.zeros(3), "state": None, "last_command": None} | kwargs
+    with pytest.raises(ValueError, match=name):
+        mpc.solve(args["reference"], args["load"], args["state"], last_command=args["last_command"])
