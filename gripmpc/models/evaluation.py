@@ -90,7 +90,9 @@ def evaluate(
 ) -> dict:
     """Compare the checkpoint's LSTM with the loadshare and constant baselines on held-out pairs.
 
-    The baselines are fitted on the handovers of every other pair in ``handovers`` (the training pairs).
+    The baselines are fitted on the handovers of every other pair in ``handovers`` (the training pairs):
+    ``loadshare`` = :class:`LoadShareBaseline` (driven by the actual future f_y), ``constant`` =
+    :class:`ConstantBaseline` (the plain mean training trajectory, not aligned on t_e: see its docstring).
 
     Args:
         model_path: forecaster checkpoint (.pt).

@@ -144,7 +144,6 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
             tqdm.write(message, file=sys.stderr)
     is_test = np.isin(segments.pairs, test_pairs)
     train_seg, test_seg = segments.select(~is_test), segments.select(is_test)
-    assert not set(train_seg.pairs.tolist()) & set(test_pairs)  # internal invariant, not user input
 
     # Normalisation from the training pairs only: wrench over the input region, grip over the output region.
     o0 = bounds.o_min
