@@ -19,15 +19,16 @@ import numpy as np
 
 
 def machine_line() -> str:
+    from importlib.metadata import version
+
     import control
     import osqp
-    import pydrake
     import torch
 
     return (
         f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch threads "
         f"{torch.get_num_threads()}, python {platform.python_version()}, numpy {np.__version__}, "
-        f"drake {getattr(pydrake, '__version__', '?')}, osqp {osqp.__version__}, "
+        f"drake {version('drake')}, osqp {osqp.__version__}, "
         f"control {control.__version__}, "
         f"load average {os.getloadavg()[0]:.2f}"
     )

@@ -246,7 +246,8 @@ def _series(signal):
 def run(scenario: HandoverScenario, out_dir: Path, *, meshcat: bool = False) -> dict:
     """Simulate ``scenario`` and write metrics.json, handover.png, scenario.yaml and (if asked) replay.html.
 
-    Meshcat starts only if ``scenario.replay`` or ``meshcat`` (a live view) is asked for.
+    Meshcat starts only if ``scenario.replay`` (the default: replay.html, a server on localhost only) or
+    ``meshcat`` (a live view on all interfaces) is asked for; ``scenario.replay = False`` opens no port.
 
     Returns:
         The metrics, plus ``outputs`` (paths written).
@@ -256,9 +257,14 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat: bool = False) -> 
     written = {"scenario": str(dump_scenario(scenario, out_dir / "scenario.yaml"))}
     viewer = None
     if scenario.replay or meshcat:
-        from pydrake.geometry import StartMeshcat
+        from pydrake.geometry import Meshcat, MeshcatParams
 
-        viewer = StartMeshcat()
+        # Recording a replay needs a Meshcat instance, i.e. a local server; without --meshcat it listens on
+        # localhost only and is closed when the run returns. ``--set replay=false`` opens no port at all.
+        params = MeshcatParams()
+        if not meshcat:
+            params.host = "localhost"
+        viewer = Meshcat(params)
         if meshcat:
             log.warning("Meshcat is serving the live view at %s", viewer.web_url())
     result = simulate(scenario, meshcat=viewer)

@@ -194,3 +194,14 @@ def test_metrics_flag_a_drop_from_the_signals():
     }
     m = compute_metrics(scenario, signals)
     assert m["dropped"] and not m["transferred"] and m["release_duration_ms"] is None
+
+
+@needs_checkpoint
+def test_a_short_run_writes_a_self_contained_replay(tmp_path):
+    """replay=true (the CLI default) records Meshcat into replay.html: one file, scripts inlined."""
+    from gripmpc.systems.run import run
+
+    metrics = run(load_scenario(overrides=["duration=0.2"]), tmp_path)
+    html = (tmp_path / "replay.html").read_text()
+    assert metrics["outputs"]["replay"].endswith("replay.html") and len(html) > 100_000
+    assert '<script src="http' not in html and "baton" in html
