@@ -204,4 +204,5 @@ def test_a_short_run_writes_a_self_contained_replay(tmp_path):
     metrics = run(load_scenario(overrides=["duration=0.2"]), tmp_path)
     html = (tmp_path / "replay.html").read_text()
     assert metrics["outputs"]["replay"].endswith("replay.html") and len(html) > 100_000
-    assert '<script src="http' not in html and "baton" in html
+    assert '<script src="http' not in html  # nothing to fetch: viewable offline
+    assert html.count("handle_command_bytearray(") > 20  # the scene's geometry and the animation, inlined
