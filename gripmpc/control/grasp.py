@@ -13,8 +13,6 @@ contact's tangent basis ``T_c``. Friction is credited with the grip part of the 
 normal force ``σ_c g + p_c`` is at least that, so the true cone holds too.
 """
 
-from __future__ import annotations
-
 import dataclasses as dc
 import math
 from collections.abc import Sequence
@@ -67,7 +65,7 @@ class GraspContacts:
     @staticmethod
     def from_contacts(
         contacts: Sequence[Contact], default_mu: float, *, name: str = "contacts"
-    ) -> GraspContacts:
+    ) -> "GraspContacts":
         """Validate and convert configured contacts.
 
         Raises:

@@ -18,8 +18,6 @@ Safety rules:
   recovers.
 """
 
-from __future__ import annotations
-
 import dataclasses as dc
 import logging
 import math

@@ -1,0 +1,234 @@
+"""Actuator models, grasp geometry and the no-slip helper, the config and the built-once QP."""
+
+import dataclasses as dc
+import math
+
+import control as ct
+import numpy as np
+import pytest
+from control_checks import TOL, jaw_floor
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from gripmpc.control import (
+    Contact,
+    GripMPC,
+    GripMPCConfig,
+    actuator_observer_gain,
+    as_discrete_actuator,
+    grip_actuator,
+    min_no_slip_grip,
+    no_slip_floor,
+    parallel_jaw,
+    pyramid_directions,
+    state_from_grip,
+)
+
+# ------------------------------------------------------------------------------------------------ actuator
+
+
+@pytest.mark.parametrize("dt", [1 / 120, 1e-3])
+def test_grip_actuator_is_the_zoh_second_order_lag_with_unit_dc_gain(dt):
+    model = grip_actuator(dt, bandwidth_hz=30.0, damping=0.7)
+    assert model.dt == dt and model.ninputs == 1 and model.noutputs == 1 and model.nstates == 2
+    assert ct.dcgain(model) == pytest.approx(1.0, rel=1e-12)
+    wn = 2 * np.pi * 30.0
+    continuous_poles = np.roots([1, 2 * 0.7 * wn, wn**2])
+    np.testing.assert_allclose(np.sort_complex(model.poles()), np.sort_complex(np.exp(continuous_poles * dt)))
+    # Same step response as python-control's own c2d of the transfer function.
+    reference = ct.c2d(ct.tf([wn**2], [1, 2 * 0.7 * wn, wn**2]), dt, method="zoh")
+    t = np.arange(50) * dt
+    np.testing.assert_allclose(
+        ct.step_response(model, t).outputs, ct.step_response(reference, t).outputs, atol=1e-12
+    )
+
+
+def test_user_models_continuous_discrete_and_their_errors():
+    dt = 1 / 120
+    lag = ct.tf([1.0], [0.02, 1.0])
+    discrete = grip_actuator(dt, model=lag)
+    assert discrete.dt == dt and ct.dcgain(discrete) == pytest.approx(1.0)
+    same = as_discrete_actuator(ct.c2d(ct.ss(lag), dt), dt)
+    np.testing.assert_allclose(same.A, ct.c2d(ct.ss(lag), dt).A)  # discrete with matching dt: used as is
+    with pytest.raises(ValueError, match="actuator: discrete with period"):
+        GripMPC(GripMPCConfig(dt=dt), actuator=ct.c2d(lag, 1e-3))
+    with pytest.raises(ValueError, match="actuator: must be SISO"):
+        GripMPC(GripMPCConfig(), actuator=ct.rss(2, 2, 1))
+    with pytest.raises(ValueError, match="actuator"):
+        GripMPC(GripMPCConfig(), actuator=np.eye(2))
+    with pytest.raises(ValueError, match="model"):
+        grip_actuator(dt, model=ct.tf([1.0, 0.0, 0.0], [1.0, 1.0]))  # improper
+    for kwargs, name in (
+        ({"dt": 0.0}, "dt"),
+        ({"bandwidth_hz": -1.0}, "bandwidth_hz"),
+        ({"damping": 0.0}, "damping"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            grip_actuator(**({"dt": dt} | kwargs))
+
+
+def test_observer_gain_makes_the_estimator_converge_and_state_from_grip_is_at_rest():
+    model = grip_actuator(1 / 120)
+    a, c = np.asarray(model.A), np.asarray(model.C)
+    gain = actuator_observer_gain(model)
+    assert np.max(np.abs(np.linalg.eigvals(a - np.outer(gain, c[0])))) < 1.0  # predictor error dynamics
+    x = state_from_grip(model, 12.0)
+    assert float(c[0] @ x) == pytest.approx(12.0)
+    np.testing.assert_allclose(np.asarray(model.A) @ x + np.asarray(model.B)[:, 0] * 12.0, x, atol=1e-12)
+    assert GripMPC().observer_gain().shape == (2,)
+
+
+# ------------------------------------------------------------------------------------------------- grasp
+
+
+def test_min_no_slip_grip_by_hand():
+    # 0.8 kg baton held vertically: 7.848 N along z, two pads with mu 0.5, s 1.3 -> 1.3 * 7.848 / (2 * 0.5).
+    assert min_no_slip_grip(np.array([0, 0, 7.848]), 0.5, 1.3) == pytest.approx(10.2024, abs=1e-9)
+    assert min_no_slip_grip(np.array([0.0, 6.0, 0.0]), 0.5) == 0.0  # squeeze-axis load: the jaws carry it
+    assert min_no_slip_grip(np.array([3.0, -2.0, 4.0]), 0.5) == pytest.approx(5.0)
+    for args, name in (
+        ((np.zeros(2), 0.5), "load"),
+        ((np.array([0, 0, np.nan]), 0.5), "load"),
+        ((np.zeros(3), 0.0), "mu"),
+        ((np.zeros(3), 0.5, 0.9), "safety_factor"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            min_no_slip_grip(*args)
+
+
+@settings(max_examples=30)
+@given(facets=st.integers(3, 24), t=arrays(float, 2, elements=st.floats(-3.0, 3.0)), f_n=st.floats(0.1, 20.0))
+def test_every_point_of_the_inner_pyramid_lies_in_the_true_cone(facets, t, f_n):
+    directions, inner = pyramid_directions(facets)
+    mu, s = 0.6, 1.3
+    inside_pyramid = np.all(directions @ t <= inner * mu * f_n / s)
+    if inside_pyramid:
+        assert np.linalg.norm(t) <= mu * f_n / s + 1e-12
+    # and its vertices touch the circle: the pyramid is the largest inscribed regular polygon
+    angles = 2 * np.pi * np.arange(facets) / facets
+    vertices = mu * f_n / s * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    assert np.all(vertices @ directions.T <= inner * mu * f_n / s + 1e-9)
+
+
+@settings(max_examples=20)
+@given(load=arrays(float, 3, elements=st.floats(-10.0, 10.0)), facets=st.sampled_from([4, 8, 16]))
+def test_pyramid_floor_of_a_parallel_jaw_lies_between_the_cone_floor_and_its_inner_bound(load, facets):
+    jaw = parallel_jaw(mu=0.5)
+    exact = float(jaw_floor(load, 0.5, 1.3))
+    pyramid = float(no_slip_floor(load, jaw, 1.3, cone_facets=facets))
+    assert exact - 1e-9 <= pyramid <= exact / math.cos(math.pi / facets) + 1e-9
+    assert float(no_slip_floor(2 * load, jaw, 1.3, cone_facets=facets)) == pytest.approx(
+        2 * pyramid, abs=1e-7
+    )
+
+
+def test_contacts_are_validated_by_name():
+    with pytest.raises(ValueError, match=r"contacts\[1\]\.normal"):
+        GripMPC(GripMPCConfig(contacts=[Contact(), Contact(normal=[0, 0, 0])]))
+    with pytest.raises(ValueError, match=r"contacts\[0\]\.mu"):
+        GripMPC(GripMPCConfig(contacts=[Contact(mu=-1.0), Contact(normal=[0, -1, 0])]))
+    with pytest.raises(ValueError, match=r"contacts\[0\]\.position"):
+        GripMPC(GripMPCConfig(contacts=[Contact(position=[0, 0])]))
+
+
+def test_a_single_contact_cannot_hold_a_pulling_load():
+    """One finger pushing +y cannot pull the object along -y: infinite floor, so 'saturated'."""
+    cfg = GripMPCConfig(horizon=10, contacts=[Contact(normal=[0, 1, 0])])
+    mpc = GripMPC(cfg)
+    assert math.isinf(float(mpc.no_slip_floor(np.array([0.0, -1.0, 0.0]))))
+    plan = mpc.solve(np.zeros(10), [0.0, -1.0, 0.0])
+    assert plan.status == "saturated" and "infinite" in plan.reason
+    assert np.isfinite(plan.command).all() and np.isfinite(plan.contact_forces).all()
+
+
+# ------------------------------------------------------------------------------------------ config, build
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("dt", 0.0),
+        ("dt", float("nan")),
+        ("horizon", 0),
+        ("horizon", 7.5),
+        ("mu", 0.0),
+        ("safety_factor", 0.99),
+        ("grip_max", -1.0),
+        ("grip_rate_max", 0.0),
+        ("cone_facets", 2),
+        ("w_track", 0.0),
+        ("w_rate", -1.0),
+        ("actuator_bandwidth_hz", 0.0),
+        ("actuator_damping", -0.1),
+        ("jaw_width", 0.0),
+        ("formulation", "dense"),
+        ("eps", 0.0),
+        ("max_iter", 0),
+        ("margin", -1.0),
+        ("polish", "yes"),
+    ],
+)
+def test_config_validation_names_the_field(field, value):
+    with pytest.raises(ValueError, match=f"GripMPCConfig.{field}"):
+        GripMPC(dc.replace(GripMPCConfig(), **{field: value}))
+
+
+def test_config_serialises_and_loads_from_yaml_typed():
+    cfg = GripMPCConfig(mu=0.4, contacts=[Contact(normal=[0, -1, 0], mu=0.3), Contact(normal=[0, 1, 0])])
+    data = dc.asdict(cfg)
+    assert GripMPCConfig(**(data | {"contacts": [Contact(**c) for c in data["contacts"]]})) == cfg
+    yaml = pytest.importorskip("pydrake.common.yaml")
+    text = "mu: 0.4\nhorizon: 20\ncontacts:\n  - {normal: [0, -1, 0], mu: 0.3}\n  - {normal: [0, 1, 0]}\n"
+    loaded = yaml.yaml_load_typed(schema=GripMPCConfig, data=text)
+    assert loaded.horizon == 20 and loaded.contacts[0].mu == 0.3 and loaded.contacts[1].mu is None
+    GripMPC(loaded)  # and it builds
+
+
+def test_the_qp_is_built_once_and_each_tick_only_updates_vectors():
+    mpc = GripMPC(GripMPCConfig())
+    solver, p_data, a_data = mpc._solver, mpc._qp.P.data.copy(), mpc._qp.A.data.copy()
+    for t in range(5):
+        mpc.solve(np.full(70, 12.0 + t), [0.0, 0.0, 7.0 + 0.1 * t], mpc.steady_state(12.0), last_command=12.0)
+    assert mpc._solver is solver
+    np.testing.assert_array_equal(mpc._qp.P.data, p_data)
+    np.testing.assert_array_equal(mpc._qp.A.data, a_data)
+
+
+def test_warm_start_from_the_shifted_plan_saves_iterations():
+    """The same moving-reference closed loop, warm (shifted) vs cold each tick."""
+
+    def loop(cold: bool) -> list[int]:
+        mpc = GripMPC(GripMPCConfig())
+        a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
+        x, u, iterations = mpc.steady_state(12.0), 12.0, []
+        for t in range(40):
+            if cold:
+                mpc._warm_x = mpc._warm_y = None
+            reference = 13 + 4 * np.sin(0.05 * (t + np.arange(70)))
+            plan = mpc.solve(reference, [0.2, 0.0, 7.848 + 0.5 * np.sin(0.03 * t)], x, last_command=u)
+            assert plan.status == "optimal"
+            iterations.append(plan.iterations)
+            u = float(plan.command[0])
+            x = a @ x + b * u
+        return iterations[5:]
+
+    assert np.mean(loop(cold=False)) < 0.8 * np.mean(loop(cold=True))
+
+
+def test_a_held_load_equals_the_same_load_as_a_forecast():
+    load = np.array([0.5, 1.0, 7.0])
+    plans = []
+    for given_load in (load, np.tile(load, (70, 1))):
+        mpc = GripMPC(GripMPCConfig())
+        plans.append(mpc.solve(np.full(70, 9.0), given_load, mpc.steady_state(11.0), last_command=11.0))
+    np.testing.assert_allclose(plans[0].command, plans[1].command, atol=1e-9)
+    np.testing.assert_allclose(plans[0].contact_forces, plans[1].contact_forces, atol=1e-9)
+
+
+def test_defaults_hold_the_baton_from_rest_at_the_last_command():
+    """state=None: steady state at last_command; the command never drops below 1.3 m g / (2 mu)."""
+    mpc = GripMPC()
+    plan = mpc.solve(np.zeros(70), [0.0, 0.0, 7.848], last_command=12.0)
+    assert plan.status == "optimal"
+    assert plan.grip.min() >= 1.3 * 7.848 / (2 * 0.5) - TOL
