@@ -108,6 +108,11 @@ def test_diagram_is_named_and_wired_by_name():
     context = handles.create_context()
     plant_context = handles.plant.GetMyContextFromRoot(context)
     assert handles.scene.baton_body.get_mass(plant_context) == pytest.approx(0.8)
+    # The simulated actuator is the MPC's own discrete actuator model (same period, same matrices).
+    ours, mpcs = handles.actuator.model, handles.controller.mpc.actuator
+    assert ours.dt == mpcs.dt == 1 / 120
+    for a, b in ((ours.A, mpcs.A), (ours.B, mpcs.B), (ours.C, mpcs.C), (ours.D, mpcs.D)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 @needs_checkpoint
