@@ -70,10 +70,19 @@ class HandoverMonitor(LeafSystem):
 
     def __init__(self, plant: MultibodyPlant, scene: HandoverScene):
         super().__init__()
-        self._baton = scene.baton_body.index()
-        self._giver = {plant.GetBodyByName(n, scene.giver).index() for n in ("left_finger", "right_finger")}
-        self._giver_left = plant.GetBodyByName("left_finger", scene.giver).index()
-        self._taker = {plant.GetBodyByName(n, scene.taker).index() for n in ("left_finger", "right_finger")}
+        self._baton = int(scene.baton_body.index())
+        finger = {
+            (m, n): int(plant.GetBodyByName(n, m).index())
+            for m in (scene.giver, scene.taker)
+            for n in ("left_finger", "right_finger")
+        }
+        # body index -> (0: giver left, 1: giver right, 2: taker)
+        self._role = {
+            finger[(scene.giver, "left_finger")]: 0,
+            finger[(scene.giver, "right_finger")]: 1,
+            finger[(scene.taker, "left_finger")]: 2,
+            finger[(scene.taker, "right_finger")]: 2,
+        }
         self._R_GW = scene.X_WG.rotation().inverse().matrix()
         self._X_GW = scene.X_WG.inverse()
         self._contacts = self.DeclareAbstractInputPort(
@@ -86,23 +95,27 @@ class HandoverMonitor(LeafSystem):
 
     def _calc(self, context, output: BasicVector):
         results = self._contacts.Eval(context)
-        X_WB = self._poses.Eval(context)[int(self._baton)]
+        X_WB = self._poses.Eval(context)[self._baton]
         X_GB = self._X_GW @ X_WB
         f_giver, f_taker = np.zeros(3), np.zeros(3)
         n_giver = n_taker = 0
         squeeze = [0.0, 0.0]
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
-            a, b = info.bodyA_index(), info.bodyB_index()
-            if self._baton not in (a, b):
+            a, b = int(info.bodyA_index()), int(info.bodyB_index())
+            if b == self._baton:
+                role, f_on_baton = self._role.get(a), info.contact_force()  # force on B, in W
+            elif a == self._baton:
+                role, f_on_baton = self._role.get(b), -info.contact_force()
+            else:
                 continue
-            other = a if b == self._baton else b
-            f_on_baton = info.contact_force() if b == self._baton else -info.contact_force()  # in W
-            if other in self._giver:
+            if role is None:
+                continue
+            if role < 2:
                 f_giver += f_on_baton
                 n_giver += 1
-                squeeze[0 if other == self._giver_left else 1] += abs((self._R_GW @ f_on_baton)[1])
-            elif other in self._taker:
+                squeeze[role] += abs(self._R_GW[1] @ f_on_baton)
+            else:
                 f_taker += f_on_baton
                 n_taker += 1
         output.SetFromVector(
