@@ -150,7 +150,7 @@ class ScriptedTaker(LeafSystem):
             raise ValueError(f"period: expected a finite value > 0 [s], got {period}")
         self._abort = None if abort_time is None else self._config.contact_time + float(abort_time)
         self._period = float(period)
-        self._block_start, self._block = -(10**9), None  # cache of _row (see there)
+        self._block_start, self._block, self._changed = -(10**9), None, None  # cache of _row (see there)
         # The script is sampled into state once per period (one Python call), and the ports read the state
         # directly (no Python per evaluation): the plant steps at 1 ms and reads them every step.
         desired, actuation, grip = self.sample(0.0)
@@ -251,24 +251,27 @@ class ScriptedTaker(LeafSystem):
         row = self.sample_many(np.array([t]))[0]
         return row[:10], row[10:15], row[15:]
 
-    def _row(self, t: float) -> np.ndarray:
-        """The script at ``t``, from a cache of _BLOCK samples on the period grid (computed vectorised).
+    def _row(self, t: float) -> tuple[np.ndarray, bool]:
+        """The script at ``t`` and whether it differs from the sample one period earlier, from a cache of
+        _BLOCK samples on the period grid (computed vectorised).
 
         The cache changes no result (the rows are a pure function of time); times off the grid are computed.
         """
         k = round(t / self._period)
         if abs(k * self._period - t) > 1e-9:
-            return self.sample_many(np.array([t]))[0]
-        if not (self._block_start <= k < self._block_start + _BLOCK):
-            self._block_start = k - 1  # one sample of overlap: _update also reads the previous sample
+            return self.sample_many(np.array([t]))[0], True
+        if not (self._block_start < k < self._block_start + _BLOCK):
+            self._block_start = k - 1  # one sample of overlap: the first row's change needs its predecessor
             self._block = self.sample_many((k - 1 + np.arange(_BLOCK)) * self._period)
-        return self._block[k - self._block_start]
+            self._changed = np.concatenate([[True], np.any(self._block[1:] != self._block[:-1], axis=1)])
+        i = k - self._block_start
+        return self._block[i], bool(self._changed[i])
 
     def _update(self, context, discrete_state):
         # The values for the period that starts now (the event time is the context's time).
         t = context.get_time()
-        row = self._row(t)
-        if t > 0 and np.array_equal(row, self._row(t - self._period)):
+        row, changed = self._row(t)
+        if t > 0 and not changed:
             return  # unchanged since the last sample: the state (pre-filled with the current values) stays
         discrete_state.get_mutable_vector(self._desired).SetFromVector(row[:10])
         discrete_state.get_mutable_vector(self._actuation).SetFromVector(row[10:15])
