@@ -23,9 +23,24 @@ so the human-like profile keeps its shape and still falls to 0; the reference is
 release the robot tracks ``hold_grip``, so that is its current grip; the controller keeps the no-slip floor
 on top of any reference.) A release that arrives before any lane is armed arms lane A on the spot.
 
-**Faults.** A wrist wrench sample with a NaN/inf entry is skipped: no state changes at all (buffer, lanes,
-ages, release latch), so nothing non-finite ever reaches the LSTM or the output. Windows and delays count
-valid samples. A ``release`` input that is NaN reads as 0.
+Which forecast, ``after_release``:
+
+* ``"frozen"`` (default): the profile forecast at the tick release starts is *played out*, as the paper
+  proposes (the giver computes its grip variation beforehand): ``j`` ticks later the reference is
+  ``scale · profile[j:]`` followed by zeros (past the forecast horizon the release is complete). A forecaster
+  trained on windows ending 0–250 ms before the crossing does not know how far into the release it already
+  is: streamed on, it keeps forecasting "the fall starts now" (measured on the real sample with a checkpoint
+  trained on synthetic data: forecast[0] stays at 14–17 N from 125 ms before to 330 ms after the crossing
+  while the giver's grip went to 0), so a receding reference built from it would never fall.
+* ``"streaming"``: the latest forecast of the active lane every tick, scaled (the receding-horizon variant,
+  for forecasters that track the release phase).
+
+The active lane keeps streaming after release either way (the ``forecast`` output, for logs and plots).
+
+**Faults.** A wrist wrench sample with a NaN/inf entry is skipped: no state changes (buffer, lanes, ages,
+release latch), so nothing non-finite ever reaches the LSTM or the output. Windows and delays count valid
+samples. The one exception is time itself: a ``"frozen"`` profile being played out advances by one tick on a
+dropped sample too. A ``release`` input that is NaN reads as 0.
 """
 
 import copy
@@ -50,7 +65,9 @@ _RELEASED = 6  # release has started (latched, 0/1)
 _ACTIVE = 7  # the lane followed after release starts (0/1), -1 before
 _SCALE = 8  # frozen reference scale hold_grip / forecast[0] (0 before release)
 _WINDOW = 9  # window length [samples] of the active lane when release started
-_N_SCALARS = 10
+_ELAPSED = 10  # ticks since release started (the position in a frozen profile)
+_N_SCALARS = 11
+_AFTER_RELEASE = ("frozen", "streaming")
 
 
 @dc.dataclass
@@ -63,6 +80,7 @@ class PredictorConfig:
     window_max: float = 1.0  # [s] a lane re-arms when its window reaches this (window at release: (w/2, w])
     min_forecast_start: float = 1.0  # [N] floor on forecast[0] in the release scale hold_grip / forecast[0]
     max_scale: float = 3.0  # upper bound on that scale (a forecast starting near 0 must not blow up)
+    after_release: str = "frozen"  # 'frozen': play out the release-start forecast; 'streaming': latest one
     R_IG: list[list[float]] = dc.field(default_factory=lambda: DEFAULT_R_IG.tolist())  # G -> I rotation
 
 
@@ -89,6 +107,10 @@ def _validate(config: PredictorConfig) -> None:
             f"PredictorConfig.window_max: {config.window_max} s is under two samples at {RATE_HZ} Hz"
         )
     as_rotation(config.R_IG, "PredictorConfig.R_IG")
+    if config.after_release not in _AFTER_RELEASE:
+        raise ValueError(
+            f"PredictorConfig.after_release: expected one of {_AFTER_RELEASE}, got {config.after_release!r}"
+        )
 
 
 class GripForcePredictor(LeafSystem):
@@ -109,7 +131,8 @@ class GripForcePredictor(LeafSystem):
     State (discrete, all updated every 1/120 s, offset 0): group 0 the reference (70), 1 the forecast (70),
     2 the LSTM states of lanes A and B (2 × state_size), 3 their tares in G (2 × 6), 4 the trailing tare
     buffer of wrist wrench samples in G (n × 6, oldest first; n = 100 ms), 5 the scalars (counters, armed
-    flags, window ages, release latch, active lane, frozen scale). See the module docstring for the design.
+    flags, window ages, release latch, active lane, frozen scale, ticks since release), 6 the forecast frozen
+    when release started (70, unscaled). See the module docstring for the design.
 
     Args:
         config: settings (None = defaults, shipped checkpoint).
@@ -160,6 +183,7 @@ class GripForcePredictor(LeafSystem):
         scalars = np.zeros(_N_SCALARS)
         scalars[_ACTIVE] = -1.0
         self._scalars = self.DeclareDiscreteState(scalars)
+        self._profile = self.DeclareDiscreteState(np.zeros(H))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_reference", self._reference)
         self.DeclareStateOutputPort("forecast", self._forecast)
@@ -190,6 +214,7 @@ class GripForcePredictor(LeafSystem):
             active_lane=int(s[_ACTIVE]),
             scale=float(s[_SCALE]),
             release_window=int(s[_WINDOW]),
+            elapsed=int(s[_ELAPSED]),
         )
 
     def tare(self, context, lane: int) -> np.ndarray:
@@ -199,8 +224,15 @@ class GripForcePredictor(LeafSystem):
     # -- the 120 Hz update --------------------------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
         w = np.asarray(self._wrench.Eval(context), dtype=float)
-        if not np.isfinite(w).all():
-            return  # dropped sample: hold every state (the event still "updates" to the same values)
+        if not np.isfinite(w).all():  # dropped sample: hold every state but the clock of a frozen profile
+            s = context.get_discrete_state(self._scalars).get_value()
+            if s[_RELEASED] and self._config.after_release == "frozen":
+                s = s.copy()
+                s[_ELAPSED] += 1
+                profile = context.get_discrete_state(self._profile).get_value()
+                discrete_state.get_mutable_vector(self._reference).SetFromVector(self._played(profile, s))
+                discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+            return
         release_in = float(self._release.Eval(context)[0])
         release_now = release_in >= 0.5  # NaN >= 0.5 is False
 
@@ -261,13 +293,20 @@ class GripForcePredictor(LeafSystem):
             s[_WINDOW] = s[_AGE[lead]]
             start = max(float(forecast[0]), self._config.min_forecast_start)
             s[_SCALE] = min(max(self._config.hold_grip / start, 0.0), self._config.max_scale)
+            s[_ELAPSED] = -1.0  # +1 below: 0 on the release tick
+            discrete_state.get_mutable_vector(self._profile).SetFromVector(forecast)
             released = True
             log.info(
                 "release starts: lane %s, window %d samples, scale %.3f", "AB"[lead], s[_WINDOW], s[_SCALE]
             )
 
         if released:
-            reference = np.maximum(s[_SCALE] * forecast, 0.0)
+            s[_ELAPSED] += 1
+            if self._config.after_release == "frozen":
+                profile = discrete_state.get_vector(self._profile).get_value()
+                reference = self._played(profile, s)
+            else:
+                reference = np.maximum(s[_SCALE] * forecast, 0.0)
         else:
             reference = np.full(self._horizon, self._config.hold_grip)
 
@@ -277,6 +316,13 @@ class GripForcePredictor(LeafSystem):
         discrete_state.get_mutable_vector(self._tare).SetFromVector(tare)
         discrete_state.get_mutable_vector(self._buffer).SetFromVector(buf.reshape(-1))
         discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+
+    def _played(self, profile: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """(H,) the frozen profile ``s[_ELAPSED]`` ticks in, scaled, zeros past its horizon, >= 0."""
+        j = min(int(s[_ELAPSED]), self._horizon)
+        out = np.zeros(self._horizon)
+        out[: self._horizon - j] = profile[j:]
+        return np.maximum(s[_SCALE] * out, 0.0)
 
 
 __all__ = ["GripForcePredictor", "PredictorConfig"]

@@ -102,7 +102,7 @@ def test_ports_sizes_rate_and_no_feedthrough(forecaster):
         assert not predictor.HasDirectFeedthrough(output_port=port.get_index())
     event = predictor.GetUniquePeriodicDiscreteUpdateAttribute()
     assert event.period_sec() == DT and event.offset_sec() == 0.0
-    assert predictor.num_discrete_state_groups() == 6
+    assert predictor.num_discrete_state_groups() == 7
 
 
 @pytest.mark.skipif(not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt has not landed")
@@ -142,8 +142,35 @@ def test_the_window_at_release_lies_in_the_stagger_range(forecaster):
         assert 60 < window <= 120, (release_at, window)  # (window_max / 2, window_max] at 120 Hz
 
 
-def test_release_scales_the_forecast_to_start_at_the_hold_grip(forecaster, recorded):
+def played(profile, j):
+    """The frozen profile j ticks in, zeros past its end (by hand)."""
+    return np.concatenate([profile[j:], np.zeros(min(j, len(profile)))])[: len(profile)]
+
+
+def test_frozen_release_plays_out_the_release_start_forecast(forecaster, recorded):
     config = PredictorConfig(hold_grip=15.0)
+    predictor = GripForcePredictor(config, forecaster=forecaster)
+    release_at = 150
+    release = (np.arange(len(recorded)) >= release_at).astype(float)
+    refs, fcs, context = run(predictor, recorded, release)
+    np.testing.assert_array_equal(refs[:release_at], 15.0)
+    scale = min(15.0 / max(fcs[release_at, 0], config.min_forecast_start), config.max_scale)
+    assert predictor.scalars(context)["scale"] == pytest.approx(scale)
+    for j in (0, 1, 30, 69, 70, 150):
+        expected = np.maximum(scale * played(fcs[release_at], j), 0.0)
+        np.testing.assert_allclose(refs[release_at + j], expected, atol=1e-12)
+    np.testing.assert_array_equal(refs[release_at + 70 :], 0.0)  # past the horizon: released
+    assert not np.allclose(fcs[release_at + 30], fcs[release_at])  # the stream went on, the plan did not
+    # a dropped sample during playback still advances it by one tick
+    with_nan = recorded.copy()
+    with_nan[release_at + 10] = np.nan
+    refs_nan, _, _ = run(predictor, with_nan, release)
+    np.testing.assert_allclose(refs_nan[release_at + 10], refs[release_at + 10], atol=1e-12)
+    np.testing.assert_allclose(refs_nan[release_at + 20], refs[release_at + 20], atol=1e-12)
+
+
+def test_streaming_release_scales_the_latest_forecast(forecaster, recorded):
+    config = PredictorConfig(hold_grip=15.0, after_release="streaming")
     predictor = GripForcePredictor(config, forecaster=forecaster)
     release_at = 150
     release = (np.arange(len(recorded)) >= release_at).astype(float)
@@ -172,10 +199,11 @@ def test_release_before_arming_arms_on_the_spot(forecaster):
     assert np.isfinite(refs).all() and not np.allclose(fcs, 0.0)
 
 
-def test_nan_samples_are_skipped_and_never_reach_the_output(forecaster, recorded):
-    predictor = GripForcePredictor(forecaster=forecaster)
+@pytest.mark.parametrize("after_release", ["streaming", "frozen"])
+def test_nan_samples_are_skipped_and_never_reach_the_output(forecaster, recorded, after_release):
+    predictor = GripForcePredictor(PredictorConfig(after_release=after_release), forecaster=forecaster)
     drop = np.zeros(len(recorded), bool)
-    drop[[5, 40, 41, 42, 130, 200, 201, 250]] = True
+    drop[[5, 40, 41, 42, 130, 200, 201] + ([250] if after_release == "streaming" else [])] = True
     with_nan = np.where(drop[:, None], NAN, recorded)
     release = (np.arange(len(recorded)) >= 220).astype(float)
     refs, fcs, _ = run(predictor, with_nan, release)
@@ -222,6 +250,7 @@ def test_the_rotation_parameter_maps_a_turned_gripper_to_the_same_forecast(forec
         ("window_max", 0.004),
         ("min_forecast_start", 0.0),
         ("max_scale", float("inf")),
+        ("after_release", "later"),
         ("R_IG", np.diag([1.0, 1.0, -1.0]).tolist()),
     ],
 )

@@ -127,13 +127,29 @@ def test_the_release_follows_the_recorded_taker_contact(handover, nominal):
     np.testing.assert_array_equal(reference[:first], 20.0)  # the hold grip until then
 
 
-@pytest.mark.skipif(not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt has not landed")
-def test_after_release_the_grip_falls_the_human_way(handover, nominal):
+def test_after_release_the_grip_falls_to_the_no_slip_floor_of_what_is_left(handover, nominal):
+    """The frozen profile is played out: 70 ticks after release starts the reference is 0 and the command
+    sits on the no-slip floor of the load the giver still carries (the taker holds the rest)."""
     wrench, _, _ = handover
     command, release, reference = nominal
-    first = int(np.argmax(release > 0.5))
-    assert reference[-1] < 0.5 * reference[first]  # the forecast profile falls
-    assert command[-1] < 20.0 and command[-1] >= floor_of(wrench[-1:, :3])[0] - 1e-6
+    first = int(np.argmax(release > 0.5)) + 1  # the predictor sees the trigger's flag one tick later
+    np.testing.assert_array_equal(reference[first + 70 :], 0.0)
+    assert reference[first + 69] >= 0.0 and reference[first - 1] == 20.0
+    later = slice(first + 80, None)
+    assert len(command[later]) > 50
+    np.testing.assert_allclose(command[later], floor_of(wrench[later, :3]), atol=0.5)
+    assert command[-1] < 0.5 * command[first]
+
+
+@pytest.mark.skipif(not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt has not landed")
+def test_the_shipped_forecaster_plans_a_human_like_fall(handover, nominal):
+    """Giver grip in the data: 18-20 N held, below 1 N 0.2-0.5 s after the taker's grip passes 1 N."""
+    _, contact, _ = handover
+    _, release, reference = nominal
+    first = int(np.argmax(release > 0.5)) + 1  # the predictor sees the trigger's flag one tick later
+    assert reference[first] == pytest.approx(20.0, abs=1e-6)  # starts from the hold grip
+    below = int(np.argmax(reference[first:] < 1.0))
+    assert 0 < below < 70 and 0.15 <= (first + below - contact) * DT <= 0.8
 
 
 def test_dropped_samples_never_release_early_nor_unsafe(handover, forecaster):
