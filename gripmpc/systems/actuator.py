@@ -22,13 +22,16 @@ class GripActuator(LeafSystem):
             squeezing, (-g, +g) with g = max(grip_force, 0); open, (+open_force, -open_force).
     Both outputs come from state only (no direct feedthrough).
 
-    Opening after a release: when the command has stayed below ``open_threshold`` [N] for ``open_delay`` [s]
-    (the handover's release is complete and the controller no longer asks for grip), the fingers are driven
-    open with ``open_force`` against their joint limits, so the giver's fingers come off the baton. A
-    command at or above the threshold closes them again at once (re-grip, e.g. when the taker aborts).
+    Opening after a release: once the command has spent ``open_delay`` [s] in total below ``open_threshold``
+    [N] since it last reached ``regrip_threshold`` [N] (the handover's release is complete and the controller
+    no longer asks for grip), the fingers are driven open with ``open_force`` against their joint limits, so
+    the giver's fingers come off the baton. A command at or above ``regrip_threshold`` resets that time and
+    closes the fingers again at once (re-grip, e.g. when the taker aborts). Commands between the two
+    thresholds neither count nor reset (hysteresis: the no-slip floor of a noisy, nearly zero load flickers
+    around GRIP_THRESHOLD and must neither keep the fingers on the baton nor close them again).
 
     State (one discrete group, period ``dt``): the actuator state x (nx), the last finite command (1), and
-    the time [s] the command has spent below the threshold (1).
+    the time [s] the command has spent below the threshold since it last reached the re-grip threshold (1).
     """
 
     def __init__(
@@ -39,6 +42,7 @@ class GripActuator(LeafSystem):
         damping: float = 0.7,
         initial_grip: float = 0.0,
         open_threshold: float = GRIP_THRESHOLD,
+        regrip_threshold: float = 2.0 * GRIP_THRESHOLD,
         open_delay: float = 0.1,
         open_force: float = 2.0,
     ):
@@ -52,6 +56,7 @@ class GripActuator(LeafSystem):
             damping: damping ratio of the lag (the MPC config's actuator_damping).
             initial_grip: grip [N] at rest at t = 0 (the state starts at its steady state), >= 0.
             open_threshold: command [N] below which the fingers count as released, > 0.
+            regrip_threshold: command [N] at or above which the fingers (re)close, >= open_threshold.
             open_delay: time [s] below the threshold after which the fingers open, >= 0.
             open_force: force [N] per finger that opens the fingers, > 0.
 
@@ -76,7 +81,13 @@ class GripActuator(LeafSystem):
         if np.any(np.asarray(self._model.D, float) != 0):
             raise ValueError("actuator model: must be strictly proper (D = 0) so its output is state")
         self._dt = float(dt)
+        if not (np.isfinite(regrip_threshold) and regrip_threshold >= open_threshold):
+            raise ValueError(
+                f"regrip_threshold: expected a finite value >= open_threshold = {open_threshold}, "
+                f"got {regrip_threshold}"
+            )
         self._open_threshold = float(open_threshold)
+        self._regrip_threshold = float(regrip_threshold)
         self._open_delay = float(open_delay)
         self._open_force = float(open_force)
 
@@ -114,7 +125,10 @@ class GripActuator(LeafSystem):
         nx = self._nx
         new[:nx] = self._A @ old[:nx] + self._B * u
         new[self._i_last] = u
-        new[self._i_below] = old[self._i_below] + self._dt if u < self._open_threshold else 0.0
+        if u >= self._regrip_threshold:
+            new[self._i_below] = 0.0
+        elif u < self._open_threshold:
+            new[self._i_below] = old[self._i_below] + self._dt
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
 
     def _calc_grip(self, context, output: BasicVector):

@@ -275,6 +275,7 @@ def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | Non
             damping=mpc.actuator_damping,
             initial_grip=s.hold_grip,
             open_delay=s.finger_open_delay,
+            regrip_threshold=s.finger_regrip_threshold,
             open_force=s.finger_open_force,
         ),
     )

@@ -66,6 +66,7 @@ class HandoverScenario:
     hold_grip: float = 20.0  # the giver's grip [N] per finger before release
     controller_knows_mu: bool = True  # the controller's MPC uses the true mu (else mpc.mu)
     finger_open_delay: float = 0.1  # [s] of command below GRIP_THRESHOLD after which the giver opens
+    finger_regrip_threshold: float = 2.0  # command [N] at or above which the giver's fingers close again
     finger_open_force: float = 2.0  # force [N] per finger that opens the giver's fingers
 
     mpc: GripMPCConfig = dc.field(default_factory=GripMPCConfig)  # the grip MPC (dt 1/120 s, horizon 70)

@@ -59,6 +59,19 @@ def test_fingers_open_after_the_release_and_close_again_on_a_regrip():
     assert grips[-1] > 4.0
 
 
+def test_commands_between_the_thresholds_neither_count_nor_reset():
+    """Hysteresis: 1.5 N blips (between open 1 N and re-grip 2 N) pause the count; a 2 N command resets it."""
+    actuator = GripActuator(
+        dt=1e-3, initial_grip=0.0, open_threshold=1.0, regrip_threshold=2.0, open_delay=0.1
+    )
+    blips = np.tile([0.0] * 9 + [1.5], 12)  # 108 ticks below, 12 between: open after 100 below-ticks
+    _, fingers, _ = run(actuator, blips)
+    first_open = int(np.argmax(fingers[:, 0] > 0))
+    assert fingers[first_open, 0] == 2.0 and 100 <= first_open <= 113
+    _, fingers, _ = run(actuator, np.concatenate([np.zeros(60), [2.0], np.zeros(60)]))
+    assert np.all(fingers[:, 0] <= 0.0)  # the 2 N command restarted the count: never 100 ticks below
+
+
 def test_nan_command_keeps_the_last_command():
     grips, _, _ = run(GripActuator(initial_grip=10.0), [10.0] * 5 + [float("nan")] * 50)
     assert np.isfinite(grips).all()
@@ -73,6 +86,7 @@ def test_nan_command_keeps_the_last_command():
         dict(open_threshold=0.0),
         dict(open_force=float("nan")),
         dict(bandwidth_hz=-3.0),
+        dict(regrip_threshold=0.5),
     ],
 )
 def test_bad_arguments_raise_naming_them(bad):
