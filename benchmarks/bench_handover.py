@@ -1,7 +1,8 @@
 """Benchmark: real-time factor of the nominal 3 s closed-loop handover, and the 120 Hz controller tick.
 
 Runs the default scenario headless (no Meshcat) ``--runs`` times after one warm-up run, and reports the
-real-time factor (simulated s per wall s, AdvanceTo only) and the controller tick (release trigger +
+real-time factor (simulated s per wall s, AdvanceTo only; also per CPU s of this process, which depends
+less on other load) and the controller tick (release trigger +
 predictor + MPC controller updates, replayed on each run's logged inputs) median and p99.
 Targets (issue 4): real-time factor >= 5 on the 2-core machine, tick p99 <= 1 ms.
 
@@ -59,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(
             {
                 "real_time_factor": m["real_time_factor"],
+                "real_time_factor_cpu": m["real_time_factor_cpu"],
                 "wall_time_s": m["wall_time_s"],
                 "tick_median_us": m["controller_tick_us"]["median"],
                 "tick_p99_us": m["controller_tick_us"]["p99"],
@@ -67,26 +69,28 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
     print(
-        f"{'run':<5}{'sim s':>7}{'wall s':>9}{'RTF':>7}{'tick median µs':>16}{'tick p99 µs':>13}"
-        f"{'transferred':>13}"
+        f"{'run':<5}{'sim s':>7}{'wall s':>9}{'RTF':>7}{'RTF cpu':>9}{'tick median µs':>16}"
+        f"{'tick p99 µs':>13}{'transferred':>13}"
     )
     for i, r in enumerate(rows):
         print(
             f"{i:<5}{scenario.duration:7.2f}{r['wall_time_s']:9.3f}{r['real_time_factor']:7.2f}"
-            f"{r['tick_median_us']:16.0f}{r['tick_p99_us']:13.0f}{r['transferred']!s:>13}"
+            f"{r['real_time_factor_cpu']:9.2f}{r['tick_median_us']:16.0f}{r['tick_p99_us']:13.0f}{r['transferred']!s:>13}"
         )
     summary = {
         "machine": machine_line(),
         "scenario_overrides": args.set,
         "sim_time_s": scenario.duration,
         "real_time_factor_median": float(np.median([r["real_time_factor"] for r in rows])),
+        "real_time_factor_cpu_median": float(np.median([r["real_time_factor_cpu"] for r in rows])),
         "tick_median_us": float(np.median([r["tick_median_us"] for r in rows])),
         "tick_p99_us": float(np.median([r["tick_p99_us"] for r in rows])),
         "targets": {"real_time_factor": ">= 5", "tick_p99_us": "<= 1000"},
         "runs": rows,
     }
     print(
-        f"median RTF {summary['real_time_factor_median']:.2f} (target >= 5); tick median "
+        f"median RTF {summary['real_time_factor_median']:.2f} (target >= 5; per CPU second "
+        f"{summary['real_time_factor_cpu_median']:.2f}); tick median "
         f"{summary['tick_median_us']:.0f} µs, p99 {summary['tick_p99_us']:.0f} µs (target <= 1000)"
     )
     if args.json:

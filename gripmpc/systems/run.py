@@ -15,7 +15,8 @@ the plant's contact results, exceeds 5 % of the baton's weight):
         giver's fingers on the baton in G from the plant's contact results, while the giver carries load.
     release_duration_ms: from the release trigger's firing to the first sample with the applied grip below
         GRIP_THRESHOLD (null if either never happens).
-    sim_time_s, wall_time_s (of the simulation alone), real_time_factor (= sim / wall).
+    sim_time_s, wall_time_s (of the simulation alone), real_time_factor (= sim / wall); also cpu_time_s and
+        real_time_factor_cpu (= sim / this process's CPU time), a figure less sensitive to other load.
     controller_tick_us: {median, p99} wall time of one 120 Hz control tick (release trigger + predictor +
         MPC controller updates), measured after the run by replaying the logged wrench and grip through fresh
         copies of those systems (``EvalUniquePeriodicDiscreteUpdate``).
@@ -158,9 +159,9 @@ def simulate(scenario: HandoverScenario, *, meshcat=None, tick_timing: bool = Tr
     if handles.visualizer is not None and scenario.replay:
         handles.visualizer.StartRecording(set_transforms_while_recording=True)
     simulator.Initialize()
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     # AdvanceTo(T) leaves the events due exactly at T unrun; publish once so the loggers hold the last sample.
     handles.diagram.ForcedPublish(context)
     if handles.visualizer is not None and scenario.replay:
@@ -173,6 +174,8 @@ def simulate(scenario: HandoverScenario, *, meshcat=None, tick_timing: bool = Tr
         sim_time_s=float(context.get_time()),
         wall_time_s=wall,
         real_time_factor=float(context.get_time()) / wall if wall > 0 else math.inf,
+        cpu_time_s=cpu,
+        real_time_factor_cpu=float(context.get_time()) / cpu if cpu > 0 else math.inf,
     )
     if tick_timing:
         ticks = controller_tick_times(handles, signals) * 1e6
