@@ -168,3 +168,25 @@ def test_shipped_default_checkpoint_loads_and_is_small():
     h = make_handover(1, 0)
     forecast = f.predict(h.tared_wrench[h.zero_index - 150 : h.zero_index - 29])  # t_e = -250 ms
     assert np.isfinite(forecast).all()
+
+
+def test_shipped_forecaster_on_the_real_sample():
+    """The shipped model, trained on synthetic data only, on the one real Handovers@RPL recording."""
+    from pathlib import Path
+
+    from gripmpc.data import load_handovers
+
+    sample = Path(__file__).parents[1] / "fixtures" / "handovers_rpl_sample" / "handover_sample"
+    h = load_handovers(sample).handovers[0]
+    z, w = h.zero_index, h.tared_wrench
+    f = load_forecaster()
+    f.reset()
+    for x in w[z - 150 : z + 1]:  # stream t_o = -1250 ms .. t_e = 0
+        streamed = f.update(x)
+    np.testing.assert_allclose(streamed, f.predict(w[z - 150 : z + 1]), rtol=0, atol=1e-5)
+    actual = h.grip_giver[z : z + 70]
+    assert (
+        np.sqrt(np.mean((streamed - actual) ** 2)) < 2.5
+    )  # measured 0.88 N; untrained weights: 5.2 N
+    # release (first step < 1 N) within 100 ms of the recorded one (measured: 42 ms)
+    assert abs(int(np.argmax(streamed < 1.0)) - int(np.argmax(actual < 1.0))) <= 12
