@@ -14,6 +14,8 @@ numpy. Warm-up ticks (the first 20 of each replay) are dropped. Rows (µs per ti
     predictor + controller the tick the target is about (issue 4: p99 <= 1 ms)
     trigger                ReleaseTrigger update (for completeness)
     GripMPC.solve alone    the solver call inside the controller, from GripPlan.solve_time_s
+    ... CPU                the same tick in thread CPU time (time.thread_time): the tick's cost without the
+                           waits a loaded machine adds to wall time (a less load-sensitive p99)
 """
 
 from __future__ import annotations
@@ -78,8 +80,15 @@ def replay(wrench, trigger, predictor, controller) -> dict[str, np.ndarray]:
     act = controller.mpc.actuator
     A, B, C = np.asarray(act.A), np.asarray(act.B)[:, 0], np.asarray(act.C)[0]
     x = controller.mpc.state_from_grip(20.0)
-    clock = time.perf_counter
-    times = {"trigger": [], "predictor": [], "controller": [], "solve": []}
+    clock, cpu = time.perf_counter, time.thread_time
+    times = {
+        "trigger": [],
+        "predictor": [],
+        "controller": [],
+        "solve": [],
+        "predictor cpu": [],
+        "controller cpu": [],
+    }
     release_port, reference_port = (
         trigger.GetOutputPort("release"),
         predictor.GetOutputPort("grip_force_reference"),
@@ -99,9 +108,12 @@ def replay(wrench, trigger, predictor, controller) -> dict[str, np.ndarray]:
             ("predictor", predictor, cp),
             ("controller", controller, cc),
         ):
-            t0 = clock()
+            t0, c0 = clock(), cpu()
             context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
-            times[name].append(clock() - t0)
+            c1, t1 = cpu(), clock()
+            times[name].append(t1 - t0)
+            if name != "trigger":
+                times[f"{name} cpu"].append(c1 - c0)
         times["solve"].append(plan_port.Eval(cc).plan.solve_time_s)
         u = controller.GetOutputPort("grip_force_command").Eval(cc)[0]
         x = A @ x + B * u
@@ -136,19 +148,25 @@ def main(argv: list[str] | None = None) -> int:
     runs = [replay(wrench, trigger, predictor, controller) for _ in range(args.repeats)]
     t = {k: np.concatenate([r[k] for r in runs]) for k in runs[0]}
     t["predictor + controller"] = t["predictor"] + t["controller"]
+    t["predictor + controller cpu"] = t["predictor cpu"] + t["controller cpu"]
     rows = [
         ("predictor", t["predictor"]),
         ("controller", t["controller"]),
         ("predictor + controller", t["predictor + controller"]),
         ("trigger", t["trigger"]),
         ("GripMPC.solve alone", t["solve"]),
+        ("predictor + controller CPU", t["predictor + controller cpu"]),
     ]
     print(f"{len(wrench)} ticks per replay x {args.repeats} replays, first {WARMUP} of each dropped")
     print(f"{'update':<26}{'median µs':>11}{'p99 µs':>9}{'max µs':>9}")
     for name, v in rows:
         print(f"{name:<26}{np.median(v) * 1e6:11.0f}{np.percentile(v, 99) * 1e6:9.0f}{v.max() * 1e6:9.0f}")
     p99 = float(np.percentile(t["predictor + controller"], 99))
-    print(f"target p99 <= 1000 µs for predictor + controller: {'met' if p99 <= 1e-3 else 'NOT met'}")
+    p99_cpu = float(np.percentile(t["predictor + controller cpu"], 99))
+    print(
+        f"target p99 <= 1000 µs for predictor + controller: wall {'met' if p99 <= 1e-3 else 'NOT met'}, "
+        f"CPU {'met' if p99_cpu <= 1e-3 else 'NOT met'} (wall p99 includes waits for a loaded CPU)"
+    )
     if args.json:
         result = {
             "machine": machine_line(),
@@ -163,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
             },
             "target_p99_us": 1000.0,
             "target_met": p99 <= 1e-3,
+            "target_met_cpu": p99_cpu <= 1e-3,
         }
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2) + "\n")
