@@ -185,8 +185,6 @@ def test_shipped_forecaster_on_the_real_sample():
         streamed = f.update(x)
     np.testing.assert_allclose(streamed, f.predict(w[z - 150 : z + 1]), rtol=0, atol=1e-5)
     actual = h.grip_giver[z : z + 70]
-    assert (
-        np.sqrt(np.mean((streamed - actual) ** 2)) < 2.5
-    )  # measured 0.88 N; untrained weights: 5.2 N
+    assert np.sqrt(np.mean((streamed - actual) ** 2)) < 2.5  # measured 0.88 N; untrained weights: 5.2 N
     # release (first step < 1 N) within 100 ms of the recorded one (measured: 42 ms)
     assert abs(int(np.argmax(streamed < 1.0)) - int(np.argmax(actual < 1.0))) <= 12
