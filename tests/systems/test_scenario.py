@@ -3,6 +3,8 @@
 import dataclasses as dc
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydrake.common.yaml import yaml_dump_typed
 
 from gripmpc.control import GripMPCConfig
@@ -99,3 +101,15 @@ def test_dumped_scenario_loads_back_to_the_same_values(tmp_path):
     again = load_scenario(dump_scenario(s, tmp_path / "scenario.yaml"))
     assert yaml_dump_typed(again) == yaml_dump_typed(s)
     assert again.baton_mass == 1.8 and again.taker_abort_time == 0.2
+
+
+@settings(max_examples=60, deadline=None)
+@given(mass=st.floats(0.05, 5.0), mu=st.floats(0.1, 1.5), abort=st.one_of(st.none(), st.floats(0.0, 2.0)))
+def test_any_set_values_land_in_their_fields(mass, mu, abort):
+    items = [
+        f"baton_mass={mass!r}",
+        f"mpc.mu={mu!r}",
+        f"taker_abort_time={'null' if abort is None else repr(abort)}",
+    ]
+    s = load_scenario(overrides=items)
+    assert (s.baton_mass, s.mpc.mu, s.taker_abort_time) == (mass, mu, abort)

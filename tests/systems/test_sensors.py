@@ -3,6 +3,9 @@ and the fault options (noise, bias, quantisation, dropout) deterministic per see
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
@@ -137,3 +140,16 @@ def test_bias_noise_quantisation_and_dropout(plant_and_scene):
 def test_bad_options_raise_naming_them(plant_and_scene, bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         make(plant_and_scene, **bad)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    coeffs=arrays(float, 6, elements=st.floats(-100, 100)),
+    weight=arrays(float, 3, elements=st.floats(-20, 20)),
+    p=arrays(float, 3, elements=st.floats(-0.2, 0.2)),
+)
+def test_adapter_is_newton_euler_in_gripmpc_order(coeffs, weight, p):
+    """Any reaction [tau, f]: the output is [f + w, tau + p x w] (np.cross as the second computation)."""
+    out = reaction_to_wrist_wrench(coeffs, weight, p)
+    np.testing.assert_allclose(out[:3], coeffs[3:] + weight, atol=1e-12)
+    np.testing.assert_allclose(out[3:], coeffs[:3] + np.cross(p, weight), atol=1e-9)
