@@ -22,6 +22,7 @@ the plant's contact results, exceeds 5 % of the baton's weight):
         copies of those systems (``EvalUniquePeriodicDiscreteUpdate``).
 """
 
+import copy
 import dataclasses as dc
 import json
 import logging
@@ -270,6 +271,11 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat: bool = False) -> 
         viewer = Meshcat(params)
         if meshcat:
             log.warning("Meshcat is serving the live view at %s", viewer.web_url())
+    if meshcat and scenario.simulator_config.target_realtime_rate == 0:
+        # A live view is for watching: run it at real time (the replay and the metrics are unaffected).
+        simulator_config = copy.copy(scenario.simulator_config)  # a Drake config, not a dataclass
+        simulator_config.target_realtime_rate = 1.0
+        scenario = dc.replace(scenario, simulator_config=simulator_config)
     result = simulate(scenario, meshcat=viewer)
     metrics = dict(result.metrics)
     written["plot"] = str(plot_handover(result, out_dir / "handover.png"))
