@@ -4,18 +4,31 @@ Each tick, :meth:`GripMPC.solve` follows a grip reference (the forecaster's hori
 actuator allows while every contact force of the plan stays inside its friction cone scaled by the safety
 factor. The sparse QP (:mod:`gripmpc.control.qp`) and the OSQP workspace are built once in ``__init__``;
 each tick rewrites q, l, u in place, calls ``update`` and warm-starts from the previous solution shifted
-by one step.
+by one step (states re-simulated from the new initial state).
+
+The tracked reference is ``max(reference, floor + CUSHION)``: where the reference asks for less than the
+no-slip floor, the plan is not pushed against its own safety constraint. (Pushed, OSQP needs thousands of
+iterations once many consecutive floor rows are active with a slow actuator or fast sampling: the active
+rows are then nearly dependent. The plans are the same to within CUSHION = 2 mN.)
 
 Safety rules:
 
 - ``optimal``: the plan meets the bounds, rate limits and cones (verified after the solve, to 1e-6 N,
-  with the grip recomputed from the commands by the actuator model).
-- ``saturated``: no plan holds the load within ``grip_max`` (or within the actuator's reach from its
-  present state): command ``grip_max`` over the whole horizon. The plan reports the grip the actuator
-  will really apply and the contact forces that load needs (outside the cones: the plan does not lie).
+  with the grip recomputed from the commands by the actuator model). Constraints are tightened by
+  ``margin`` (1 mN); should OSQP's residual still cross a limit, one 100x tighter re-solve is tried first.
+- ``saturated``, load too heavy (the floor exceeds what ``grip_max`` holds at rest): command ``grip_max``
+  over the whole horizon.
+- ``saturated``, too fast (the floor is reachable at rest but not in time, e.g. a load appears while the
+  gripper is open): even the fastest admissible rise (the rate limit, then grip_max) falls short at some
+  steps. The plan rises at that limit there and holds the floor afterwards; no jump to grip_max.
+  In both cases the plan reports the grip the actuator will really apply and the contact forces the load
+  needs, outside the cones where they are: the plan does not lie.
 - ``fallback``: NaN/inf inputs, solver failure, non-finite or unverifiable output: command
   ``max(last command, no-slip floor of the last valid load)`` (at most grip_max). The next valid tick
   recovers.
+
+Limits: the cones are enforced at the samples (the end of each period); the continuous-time grip between
+samples is not constrained. The load is a force; a load torque is not modelled.
 """
 
 import dataclasses as dc
@@ -42,7 +55,7 @@ __all__ = ["GripMPCConfig", "GripPlan", "GripMPC"]
 _log = logging.getLogger(__name__)
 
 _VERIFY_TOL = 1e-6  # [N] the promised constraint accuracy of an 'optimal' plan
-CUSHION = 0.002  # [N] the tracked reference is clipped to floor + CUSHION (solver conditioning)
+CUSHION = 0.002  # [N] the tracked reference is max(reference, floor + CUSHION) (see the module docstring)
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
 _INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
 

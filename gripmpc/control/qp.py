@@ -13,14 +13,15 @@ The predicted grip ``g_k = C x_{k+1} + D u_k`` [N] is the applied grip at the en
 compared with ``reference[k]``.
 
 Cost: ``Σ w_track (g_k - r_k)² + w_rate (u_k - u_{k-1})² + w_command u_k² + w_contact (p² + ||t||²)``, with
-``u_{-1}`` the last command.
+``u_{-1}`` the last command and ``r`` the tracked reference (GripMPC passes max(reference, floor + CUSHION)).
 
 Rows (each block step-major, so shifting a solution by one step is a fixed permutation):
 
 1. dynamics ``x_{k+1} - A x_k - B u_k = 0`` (``= A x_0`` for k = 0), equality;
 2. command bounds ``0 <= u_k <= grip_max``;
 3. rate ``|u_k - u_{k-1}| <= grip_rate_max dt - margin`` (k = 0 against the last command, if known);
-4. parallel jaw (contact forces eliminated): ``g_k >= floor_k + margin`` with ``floor_k = s ||L_t,k|| / Σμ``;
+4. parallel jaw (contact forces eliminated): ``g_k >= floor_k + margin`` with ``floor_k = s ||L_t,k|| / Σμ``
+   (exact in the circular cones: the two pads' friction forces split in proportion to μ);
    general: balance ``Σ_c (σ_c g_k + p_c) n_c + T_c t_c = L_k`` (3 rows, equality), inner pyramids
    ``d_j · t_c - cos(π/m) μ_c σ_c g_k / s <= -margin``, and ``p_{c,k} >= 0``.
 """
