@@ -2,7 +2,10 @@
 
 import os
 
-os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
+# Tests run offline. Meshcat (localhost only) stays allowed for the replay test. Drake 1.51's Parser registers
+# the remote `drake_models` package at construction and throws if `package_map` is not allowed and the
+# download cache is empty; allowing it only lets the map exist: gripmpc loads nothing remote.
+os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat:package_map")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from hypothesis import settings  # noqa: E402

@@ -23,15 +23,6 @@ needs_checkpoint = pytest.mark.skipif(
 )
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _parser_without_network():
-    """Drake 1.51's default PackageMap throws at construction without ``package_map`` in DRAKE_ALLOW_NETWORK
-    (empty download cache); nothing here is remote and the machine is offline. Meshcat stays allowed."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("DRAKE_ALLOW_NETWORK", "meshcat:package_map")
-        yield
-
-
 def sim(*overrides):
     return simulate(load_scenario(overrides=["replay=false", *overrides]), tick_timing=False)
 

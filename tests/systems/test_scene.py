@@ -23,16 +23,6 @@ from gripmpc.systems.sensors import WristForceTorqueSensor
 G = 9.81
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _parser_without_network():
-    """Drake 1.51: every Parser's default PackageMap registers the remote ``drake_models`` package, which
-    throws at construction when DRAKE_ALLOW_NETWORK lacks ``package_map`` and the download cache is empty.
-    Allowing ``package_map`` only lets the map exist: nothing here is remote and the machine is offline."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("DRAKE_ALLOW_NETWORK", "meshcat:package_map")
-        yield
-
-
 def build_hold(mass: float, grip: float, mu: float = 0.5, *, taker_weight: float = 0.5 * G):
     """Giver holding the baton with a constant grip [N]; the taker waits open and away (PD holds it)."""
     builder = DiagramBuilder()

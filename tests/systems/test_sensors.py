@@ -17,15 +17,6 @@ from gripmpc.systems.sensors import WristForceTorqueSensor, reaction_to_wrist_wr
 G = 9.81
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _parser_without_network():
-    """Drake 1.51's default PackageMap throws at construction without ``package_map`` in DRAKE_ALLOW_NETWORK
-    (empty download cache); nothing here is remote and the machine is offline."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("DRAKE_ALLOW_NETWORK", "meshcat:package_map")
-        yield
-
-
 @pytest.fixture(scope="module")
 def plant_and_scene():
     builder = DiagramBuilder()

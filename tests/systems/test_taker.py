@@ -17,15 +17,6 @@ from gripmpc.systems.taker import ScriptedTaker, TakerConfig
 G = 9.81
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _parser_without_network():
-    """Drake 1.51's default PackageMap throws at construction without ``package_map`` in DRAKE_ALLOW_NETWORK
-    (empty download cache); nothing here is remote and the machine is offline."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("DRAKE_ALLOW_NETWORK", "meshcat:package_map")
-        yield
-
-
 def outputs(taker, t):
     """The ports' values after the update at time t (the state holds the script sampled at t)."""
     context = taker.CreateDefaultContext()
