@@ -19,8 +19,9 @@ Safety rules:
 - ``saturated``, load too heavy (the floor exceeds what ``grip_max`` holds at rest): command ``grip_max``
   over the whole horizon.
 - ``saturated``, too fast (the floor is reachable at rest but not in time, e.g. a load appears while the
-  gripper is open): even the fastest admissible rise (the rate limit, then grip_max) falls short at some
-  steps. The plan rises at that limit there and holds the floor afterwards; no jump to grip_max.
+  gripper is open): the rate-limited rise falls short at some steps. The commands are then never below
+  the grip that holds the floor at rest (the first may jump over the rate limit to it: safety first),
+  the plan rises as fast as the actuator allows and holds the floor afterwards; no jump to grip_max.
   In both cases the plan reports the grip the actuator will really apply and the contact forces the load
   needs, outside the cones where they are: the plan does not lie.
 - ``fallback``: NaN/inf inputs, solver failure, non-finite or unverifiable output: command
@@ -57,6 +58,7 @@ _log = logging.getLogger(__name__)
 _VERIFY_TOL = 1e-6  # [N] the promised constraint accuracy of an 'optimal' plan
 CUSHION = 0.002  # [N] the tracked reference is max(reference, floor + CUSHION) (see the module docstring)
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
+_SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
 _INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
 
 
@@ -303,14 +305,24 @@ class GripMPC:
         ramp_grip = qp.predict_grip(state, ramp)
         short = floor + margin > ramp_grip
         transient = bool(short.any())
-        # At the unreachable steps the bound sits 2 % below the ramp's grip (binding exactly on the ramp would
-        # make the active set as ill-conditioned as the actuator's inverse); the tracked reference still asks
-        # for the true floor there, so the plan rises as fast as the rate limit lets it.
-        qp_floor = np.minimum(floor, 0.98 * ramp_grip - margin) if transient else floor
+        command_floor, qp_floor, reason = None, floor, ""
+        if transient:
+            # Never command less than what holds the floor at rest: the first command may jump up to it,
+            # over the rate limit (safety first), then the ramp continues at the rate limit.
+            command_floor = np.minimum(floor / self._dc_gain, self.config.grip_max)
+            ramp = np.maximum(ramp, command_floor)
+            ramp_grip = qp.predict_grip(state, ramp)
+            short = floor + margin > ramp_grip
+            reason = self._why_too_fast(short)
+            # At the steps still unreachable the bound sits 2 % below the ramp's grip (binding exactly on the
+            # ramp would make the active set as ill-conditioned as the actuator's inverse); the tracked
+            # reference still asks for the true floor there, so the plan rises as fast as it can.
+            qp_floor = np.where(short, 0.98 * ramp_grip - margin, floor)
         if transient and not self._eliminated:  # the general form has no floor row to relax: rise at the ramp
-            return self._saturated(self._why_too_fast(short), load, floor, state, start, command=ramp)
+            return self._saturated(reason, load, floor, state, start, command=ramp)
 
-        qp.fill(np.maximum(reference, floor + CUSHION), load, state, u_prev, last_ok, qp_floor)
+        qp.fill(np.maximum(reference, floor + CUSHION), load, state, u_prev, last_ok, qp_floor, command_floor)
+        lowest = 0.0 if command_floor is None else command_floor  # commands are clipped into their bounds
         solver = self._solver
         if self._warm_x is not None:
             warm_x = qp.warm_primal(self._warm_x, state)
@@ -341,15 +353,20 @@ class GripMPC:
                 iterations,
                 command=ramp,
             )
-        x = None if status != _SOLVED else solution.x
+        # 'solved inaccurate' (OSQP stopped at max_iter close to the tolerance) is used only if the plan then
+        # passes the same verification against the true limits; its reason says so.
+        x = solution.x if status in (_SOLVED, _SOLVED_INACCURATE) else None
+        if status == _SOLVED_INACCURATE:
+            reason = (reason + "; " if reason else "") + "OSQP solved inaccurate (plan verified)"
         if x is None or not math.isfinite(float(x @ x)):
             self._warm_x = self._warm_y = None
             return self._fallback(f"OSQP status {info.status!r}", last_command, state, start, iterations)
 
-        command = np.minimum(np.maximum(x[:n_steps], 0.0), self.config.grip_max)
+        command = np.minimum(np.maximum(x[:n_steps], lowest), self.config.grip_max)
         grip = qp.predict_grip(state, command)
         forces = qp.contact_forces(grip, load, x)
-        problem = self._verify(command, grip, forces, load, qp_floor, u_prev if last_ok else None)
+        rate_reference = u_prev if last_ok and not transient else None  # a transient may jump at step 0
+        problem = self._verify(command, grip, forces, load, qp_floor, rate_reference)
         if problem:  # rare: OSQP's residual crossed the margin. Refine once at 100x tighter tolerance.
             solver.update_settings(eps_abs=self.config.eps * 1e-2, eps_rel=self.config.eps * 1e-2)
             solver.warm_start(x=solution.x, y=solution.y)
@@ -359,10 +376,10 @@ class GripMPC:
             if refined.info.status_val == _SOLVED and math.isfinite(float(refined.x @ refined.x)):
                 solution = refined
                 x = refined.x
-                command = np.minimum(np.maximum(x[:n_steps], 0.0), self.config.grip_max)
+                command = np.minimum(np.maximum(x[:n_steps], lowest), self.config.grip_max)
                 grip = qp.predict_grip(state, command)
                 forces = qp.contact_forces(grip, load, x)
-                problem = self._verify(command, grip, forces, load, qp_floor, u_prev if last_ok else None)
+                problem = self._verify(command, grip, forces, load, qp_floor, rate_reference)
         if problem:
             _log.warning("GripMPC: plan rejected by verification: %s", problem)
             self._warm_x = self._warm_y = None
@@ -378,7 +395,7 @@ class GripMPC:
             contact_forces=forces,
             no_slip_floor=floor,
             status="saturated" if transient else "optimal",
-            reason=self._why_too_fast(short) if transient else "",
+            reason=reason,
             solve_time_s=time.perf_counter() - start,
             iterations=iterations,
         )
@@ -395,9 +412,15 @@ class GripMPC:
     @staticmethod
     def _why_too_fast(short) -> str:
         steps = np.flatnonzero(short)
+        if steps.size == 0:
+            return (
+                "no-slip floor unreachable in time at the rate limit: the first command jumps to the grip "
+                "that holds the floor (rate limit overridden)"
+            )
         return (
             f"no-slip floor unreachable in time at {steps.size} step(s) (first {steps[0]}, last "
-            f"{steps[-1]}): the plan rises at the rate limit / actuator response there"
+            f"{steps[-1]}) even with the first command at the floor's holding grip: the plan rises as fast "
+            "as the rate limit and the actuator allow"
         )
 
     def _held_floor(self, load: np.ndarray) -> float:

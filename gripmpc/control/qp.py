@@ -164,6 +164,8 @@ class GripQP:
         # 2. command bounds
         eye_u = sp.csc_matrix((np.ones(n_steps), (np.arange(n_steps), self.iu)), shape=(n_steps, self.n))
         add(eye_u, np.zeros(n_steps), np.full(n_steps, settings.grip_max), np.arange(n_steps))
+        self._command_rows = slice(offset, offset + n_steps)
+        self._command_floor_set = False
         offset += n_steps
         # 3. rate
         step = min(settings.grip_rate_max * settings.dt - settings.margin, INFINITY)
@@ -305,6 +307,7 @@ class GripQP:
         u_prev: float,
         rate_from_last: bool,
         floor: np.ndarray,
+        command_floor: np.ndarray | None = None,
     ) -> None:
         """Rewrite q, l, u in place for one tick.
 
@@ -315,6 +318,8 @@ class GripQP:
             u_prev: the command applied in the previous period [N] (rate penalty; rate row if known).
             rate_from_last: whether the first command is rate-limited against ``u_prev``.
             floor: (N,) no-slip floor [N] (parallel jaw form).
+            command_floor: (N,) lower bounds on the commands [N] for this tick (the first may then jump above
+                the rate limit to reach it), or None for 0.
         """
         s = self.settings
         n_steps = self.horizon
@@ -324,9 +329,17 @@ class GripQP:
         ax0 = self._a_x0 @ x0  # (nx,) A x0 in scaled coordinates
         self.l[: self.nx] = ax0
         self.u[: self.nx] = ax0
+        if command_floor is not None:
+            self.l[self._command_rows] = command_floor
+            self._command_floor_set = True
+        elif self._command_floor_set:
+            self.l[self._command_rows] = 0.0
+            self._command_floor_set = False
         if rate_from_last:
             self.l[self.row_rate0] = u_prev - self.rate_step
             self.u[self.row_rate0] = u_prev + self.rate_step
+            if command_floor is not None:
+                self.u[self.row_rate0] = max(u_prev + self.rate_step, float(command_floor[0]))
         else:
             self.l[self.row_rate0] = -INFINITY
             self.u[self.row_rate0] = INFINITY

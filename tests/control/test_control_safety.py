@@ -44,27 +44,31 @@ def test_too_heavy_a_load_commands_grip_max_and_the_plan_does_not_lie(mu, s, dir
     assert cone_excess(plan.contact_forces, JAW_NORMALS, [mu, mu], s).max() > 0.0
 
 
-def test_a_sudden_load_rises_at_the_rate_limit_then_holds_the_floor():
-    """From an open gripper, the baton's floor is out of reach for a few ticks: 'saturated', rising at the
-    rate limit (not a jump to grip_max), then 'optimal' on the floor."""
-    cfg = GripMPCConfig()
+@pytest.mark.parametrize("dt", [1 / 120, 1e-3])
+def test_a_sudden_load_jumps_to_the_floor_then_holds_it(dt):
+    """From an open gripper, the baton's floor is out of reach for a few ticks: 'saturated', every command
+    at least the grip that holds the floor (the first jumps over the rate limit to it, not to grip_max),
+    then 'optimal' on the floor."""
+    cfg = GripMPCConfig(dt=dt)
     mpc = GripMPC(cfg)
     floor = float(jaw_floor(BATON, cfg.mu, cfg.safety_factor))
     a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
     c = np.asarray(mpc.actuator.C)[0]
     x, command, statuses = mpc.steady_state(0.0), 0.0, []
-    for _ in range(30):
+    for _ in range(round(0.25 / dt)):
         plan = mpc.solve(np.zeros(cfg.horizon), BATON, x, last_command=command)
         statuses.append(plan.status)
-        step = plan.command[0] - command
-        assert step <= cfg.grip_rate_max * cfg.dt + TOL
+        assert plan.status in ("saturated", "optimal"), plan.reason
         if plan.status == "saturated":
             assert "unreachable in time" in plan.reason
-            assert step >= cfg.grip_rate_max * cfg.dt - 5e-3 or plan.command[0] >= floor  # rising flat out
+            assert plan.command.min() >= floor - TOL  # never below the floor's holding grip (DC gain 1)
+            assert plan.command[0] < 0.5 * cfg.grip_max  # no jump to grip_max
+            np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, x, plan.command), atol=1e-9)
+        else:
+            assert plan.grip.min() >= floor - TOL
         command = float(plan.command[0])
         x = a @ x + b * command
     assert statuses[0] == "saturated" and statuses[-1] == "optimal"
-    assert set(statuses) == {"saturated", "optimal"}
     assert c @ x >= floor - TOL and c @ x <= floor + 0.01  # then holds the floor (reference 0 is below it)
 
 
