@@ -158,3 +158,6 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:  # our errors already say where and what
         print(f"gripmpc: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed early (`gripmpc data info ... | head`): not an error
+        sys.stdout = None
+        return 0
