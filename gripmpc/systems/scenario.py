@@ -26,9 +26,23 @@ SCENARIOS = Path(__file__).parent / "scenarios"
 """Folder of the shipped scenario files (default.yaml, heavy_baton.yaml, taker_abort.yaml, ...)."""
 
 
+PLANT_TIME_STEP = 1.0 / 240.0
+"""Default plant step [s]: two steps per 120 Hz control tick, so plant steps and control events coincide."""
+
+
 def _plant_config() -> MultibodyPlantConfig:
-    # Point contact + SAP at 1 ms with sphere-grid pads holds by friction (shared/research/drake-notes.md §2).
-    return MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap", contact_model="point")
+    # Point contact + SAP with sphere-grid pads holds by friction (shared/research/drake-notes.md §2). The SAP
+    # near-rigid regime is off (threshold 0): with it on (Drake's default 1.0) SAP softens these stiff pad
+    # contacts and a held baton creeps at a rate that grows with the step (1.8 kg at 1.5x the no-slip grip:
+    # 0.07 mm/s at 1 ms, 0.28 mm/s at 1/240 s). With it off the baton settles by 0.06 mm at 1/240 s and
+    # stays, holds at 0.95x (the pads' tilted normals add 6.7 % friction) and falls at 0.9x, at 1 ms and
+    # 1/240 s alike. The plant alone then simulates 3 s in 0.26 s here (1.03 s at 1 ms).
+    return MultibodyPlantConfig(
+        time_step=PLANT_TIME_STEP,
+        discrete_contact_approximation="sap",
+        contact_model="point",
+        sap_near_rigid_threshold=0.0,
+    )
 
 
 @dc.dataclass

@@ -10,6 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from gripmpc.systems.actuator import GripActuator
+from gripmpc.systems.scenario import HandoverScenario
 from gripmpc.systems.scene import (
     add_handover_scene,
     configure_parser,
@@ -23,10 +24,22 @@ from gripmpc.systems.sensors import WristForceTorqueSensor
 G = 9.81
 
 
-def build_hold(mass: float, grip: float, mu: float = 0.5, *, taker_weight: float = 0.5 * G):
+# The scene's friction behaviour is checked both at a 1 ms step with Drake's default SAP settings and with the
+# plant config the scenarios use by default (HandoverScenario().plant_config).
+PLANT_CONFIGS = {
+    "1ms": lambda: MultibodyPlantConfig(
+        time_step=1e-3, discrete_contact_approximation="sap", contact_model="point"
+    ),
+    "scenario_default": lambda: HandoverScenario().plant_config,
+}
+
+
+def build_hold(
+    mass: float, grip: float, mu: float = 0.5, *, taker_weight: float = 0.5 * G, plant_config: str = "1ms"
+):
     """Giver holding the baton with a constant grip [N]; the taker waits open and away (PD holds it)."""
     builder = DiagramBuilder()
-    config = MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap", contact_model="point")
+    config = PLANT_CONFIGS[plant_config]()
     plant, scene_graph = AddMultibodyPlant(config, builder)
     scene = add_handover_scene(plant, scene_graph, mu=mu)
     set_default_poses(
@@ -91,13 +104,14 @@ def test_bad_scene_arguments_raise_naming_them(bad):
         add_handover_scene(plant, scene_graph, **bad)
 
 
+@pytest.mark.parametrize("plant_config", sorted(PLANT_CONFIGS))
 @pytest.mark.parametrize("mass", [0.8, 1.8])
-def test_gripper_holds_the_baton_by_friction_and_the_wrist_reads_its_weight(mass):
+def test_gripper_holds_the_baton_by_friction_and_the_wrist_reads_its_weight(mass, plant_config):
     """Grip 1.5 x the no-slip minimum m g / (2 mu): the baton must not move and the sensor reads (0, 0, m g).
 
     Must not pass merely because gravity is off or the mass is not applied: the next test drops it."""
     grip = 1.5 * mass * G / (2 * 0.5)
-    simulator, plant, scene, sensor = build_hold(mass, grip)
+    simulator, plant, scene, sensor = build_hold(mass, grip, plant_config=plant_config)
     z0 = baton_z(simulator, plant, scene)
     simulator.AdvanceTo(1.0)
     assert abs(baton_z(simulator, plant, scene) - z0) < 1e-4  # < 0.1 mm in 1 s
@@ -106,9 +120,10 @@ def test_gripper_holds_the_baton_by_friction_and_the_wrist_reads_its_weight(mass
     np.testing.assert_allclose(wrench[3:], 0.0, atol=1e-3)  # zeroed: the gripper's own weight torque removed
 
 
-def test_too_weak_a_grip_drops_the_heavy_baton():
+@pytest.mark.parametrize("plant_config", sorted(PLANT_CONFIGS))
+def test_too_weak_a_grip_drops_the_heavy_baton(plant_config):
     grip = 0.8 * 1.8 * G / (2 * 0.5)
-    simulator, plant, scene, sensor = build_hold(1.8, grip)
+    simulator, plant, scene, sensor = build_hold(1.8, grip, plant_config=plant_config)
     simulator.AdvanceTo(0.5)
     assert baton_z(simulator, plant, scene) < -0.2  # fell well below the fingers
     wrench = sensor.GetOutputPort("wrench").Eval(sensor.GetMyContextFromRoot(simulator.get_context()))
