@@ -87,6 +87,8 @@ class GripMPCConfig:
     formulation: str = "auto"  # 'auto': parallel jaws with contact forces eliminated; 'general': n contacts
     eps: float = 1e-5  # OSQP eps_abs = eps_rel [-] (absolute part in N)
     max_iter: int = 4000  # OSQP iteration limit per tick [-]
+    rho: float = 0.3  # OSQP's initial ADMM step size [-], > 0 (warm-started ticks converge by the first
+    # termination check, 25 iterations, where OSQP's default 0.1 needs 50 on about 45 % of the ticks)
     margin: float = 1e-3  # constraint tightening [N] so that OSQP's residuals stay inside the true limits
     polish: bool = False  # OSQP solution polishing (active-set refinement; exact but about 100 µs a tick)
 
@@ -179,6 +181,7 @@ class GripMPC:
             eps_prim_inf=1e-6,
             eps_dual_inf=1e-6,
             max_iter=config.max_iter,
+            rho=config.rho,
             verbose=False,
         )
         # osqp-python's OSQP wraps an extension solver; calling it directly skips per-call copies (about 30 µs
@@ -459,7 +462,8 @@ class GripMPC:
         cfg = self.config
         tol = _VERIFY_TOL
         # command and grip are finite here: the solution was checked, the state and load too.
-        worst = float(np.abs(command[1:] - command[:-1]).max()) if command.size > 1 else 0.0
+        step = command[1:] - command[:-1]
+        worst = max(float(step.max()), -float(step.min())) if command.size > 1 else 0.0
         if u_prev is not None:
             worst = max(worst, abs(float(command[0]) - u_prev))
         if worst > cfg.grip_rate_max * cfg.dt + tol:
@@ -560,6 +564,7 @@ def _validate(config: GripMPCConfig) -> None:
     number("jaw_width", 0.0)
     number("eps", 0.0)
     integer("max_iter", 1)
+    number("rho", 0.0)
     number("margin", 0.0, strict=False)
     if not isinstance(config.polish, bool):
         raise ValueError(f"GripMPCConfig.polish: expected a bool, got {config.polish!r}")

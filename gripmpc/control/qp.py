@@ -288,6 +288,8 @@ class GripQP:
         if self.eliminate:
             self._floor_start = self.rows_floor.start
             self._jaw_share = grasp.mu / grasp.mu.sum()
+            self._jaw_share_floats = tuple(float(v) for v in self._jaw_share)
+            self._jaw_normals = tuple(tuple(float(v) for v in n) for n in grasp.normals)
         self._normals_row = grasp.normals[None]  # (1, n_contacts, 3)
 
     def _step_of_columns(self) -> np.ndarray:
@@ -385,12 +387,22 @@ class GripQP:
             # f_c = g n_c + (load pressed into jaw c along its normal) + (μ_c / Σμ) (tangential load).
             n0 = grasp.normals[0]
             if load.ndim == 1:  # one load row held over the horizon: the grip-free part is one (2, 3) block
-                along = float(load @ n0)
-                tangential = load - along * n0
-                base = np.outer(self._jaw_share, tangential)
-                base[0] += max(along, 0.0) * n0
-                base[1] += max(-along, 0.0) * grasp.normals[1]
-                return grip[:, None, None] * self._normals_row + base
+                # In Python floats: each numpy call on a 3-vector costs about 2 µs here.
+                (a0, a1, a2), (b0, b1, b2) = self._jaw_normals
+                s0, s1 = self._jaw_share_floats
+                lx, ly, lz = load.tolist()
+                along = lx * a0 + ly * a1 + lz * a2
+                tx, ty, tz = lx - along * a0, ly - along * a1, lz - along * a2
+                p0, p1 = max(along, 0.0), max(-along, 0.0)
+                base = np.array(
+                    [
+                        [s0 * tx + p0 * a0, s0 * ty + p0 * a1, s0 * tz + p0 * a2],
+                        [s1 * tx + p1 * b0, s1 * ty + p1 * b1, s1 * tz + p1 * b2],
+                    ]
+                )
+                forces = grip[:, None, None] * self._normals_row
+                forces += base
+                return forces
             along = load @ n0  # (N,) load component along contact 0's normal
             tangential = load - along[:, None] * n0
             base = np.empty((load.shape[0], 2, 3))
