@@ -86,10 +86,11 @@ class GripController(LeafSystem):
             solve time [s], fault code (index in :data:`FAULT_REASONS`), magnitude of the last valid load [N],
             OSQP iterations]. From state.
 
-    State (discrete, updated every ``config.dt`` s, offset 0): group 0 the command (1), 1 the actuator-state
-    prediction x̂⁻ for the next tick (nx), 2 the last valid load in G (3), 3 the status vector (6), 4 the
-    last plan's command, grip and no-slip floor (3 × horizon), 5 the last plan's contact forces in G
-    (horizon × n_contacts × 3), 6 the state estimate used by the last solve (nx).
+    State (discrete, updated every ``config.dt`` s, offset 0): group 0 the command (1), 1 the status vector
+    (6), 2 the memory, one vector (fewer Python-Drake crossings per tick): the actuator-state prediction x̂⁻
+    for the next tick (nx), the last valid load in G (3), the state estimate used by the last solve (nx), the
+    last plan's command, grip and no-slip floor (3 × horizon) and its contact forces in G
+    (horizon × n_contacts × 3), in this order.
 
     Args:
         config: the MPC settings (None = ``GripMPCConfig()``).
@@ -153,19 +154,23 @@ class GripController(LeafSystem):
         self._mpc_log = logging.getLogger(type(self._mpc).__module__)
 
         x0 = steady_state(act, float(initial_grip))
+        nx = x0.size
         self._reference = self.DeclareVectorInputPort("grip_force_reference", N)
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self._measured = self.DeclareVectorInputPort("grip_force_measured", 1)
         self._command = self.DeclareDiscreteState(np.array([float(initial_grip)]))
-        self._x_pred = self.DeclareDiscreteState(x0)
-        self._load = self.DeclareDiscreteState(np.zeros(3))
         self._status = self.DeclareDiscreteState(np.zeros(6))
         plan0 = np.concatenate(
             [np.full(N, float(initial_grip)), np.full(N, float(initial_grip)), np.zeros(N)]
         )
-        self._plan_vec = self.DeclareDiscreteState(plan0)
-        self._contacts = self.DeclareDiscreteState(np.zeros(int(np.prod(self._contact_shape))))
-        self._x_used = self.DeclareDiscreteState(x0.copy())
+        # Slices of the memory group: x̂⁻, last valid load, x̂ used, plan (command, grip, floor), contacts.
+        n_contacts = int(np.prod(self._contact_shape))
+        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts])
+        self._m_pred, self._m_load, self._m_used, self._m_plan, self._m_contacts = (
+            slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        )
+        memory0 = np.concatenate([x0, np.zeros(3), x0, plan0, np.zeros(n_contacts)])
+        self._memory = self.DeclareDiscreteState(memory0)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_command", self._command)
         self.DeclareAbstractOutputPort(
@@ -197,9 +202,10 @@ class GripController(LeafSystem):
         wrench = np.asarray(self._wrench.Eval(context), dtype=float)
         measured = float(self._measured.Eval(context)[0])
         u_prev = float(context.get_discrete_state(self._command).GetAtIndex(0))
-        x_pred = context.get_discrete_state(self._x_pred).get_value().copy()
-        last_load = context.get_discrete_state(self._load).get_value().copy()
         was_fault = int(context.get_discrete_state(self._status).GetAtIndex(3))
+        memory = context.get_discrete_state(self._memory).get_value().copy()
+        x_pred = memory[self._m_pred]
+        last_load = memory[self._m_load]
 
         fault = 0
         if not np.isfinite(reference).all():
@@ -250,45 +256,46 @@ class GripController(LeafSystem):
         elif was_fault and not fault:
             log.info("grip controller recovered from %r", FAULT_REASONS[was_fault])
 
-        x_next = self._A @ x_est + self._B * command
-        grip = np.asarray(plan.grip, dtype=float)
-        plan_floor = np.asarray(plan.no_slip_floor, dtype=float)
-        plan_command = np.asarray(plan.command, dtype=float).copy()
-        plan_command[0] = command
-        contacts = np.asarray(plan.contact_forces, dtype=float).reshape(-1)
+        N = self._horizon
+        plan_slice = memory[self._m_plan]
+        plan_slice[:N] = plan.command
+        plan_slice[0] = command
+        plan_slice[N : 2 * N] = plan.grip
+        plan_slice[2 * N :] = plan.no_slip_floor
+        memory[self._m_contacts] = plan.contact_forces.reshape(-1)
+        memory[self._m_used] = x_est
+        memory[self._m_load] = last_load
+        memory[self._m_pred] = self._A @ x_est + self._B * command
+        # GripMPC promises finite plans; state must never hold NaN anyway (one reduction checks them all).
+        if not math.isfinite(float(memory @ memory)):
+            plan_slice[:N] = _finite(plan_slice[:N], command)
+            plan_slice[N : 2 * N] = _finite(plan_slice[N : 2 * N], command)
+            plan_slice[2 * N :] = _finite(plan_slice[2 * N :], floor)
+            memory[self._m_contacts] = _finite(memory[self._m_contacts], 0.0)
+        lx, ly, lz = last_load.tolist()
         status = [
             STATUS_CODES.get(plan.status, _OTHER_STATUS),
             floor,
             float(plan.solve_time_s),
             fault,
-            float(np.linalg.norm(last_load)),
+            math.sqrt(lx * lx + ly * ly + lz * lz),
             float(getattr(plan, "iterations", 0)),
         ]
         discrete_state.get_mutable_vector(self._command).SetAtIndex(0, command)
-        discrete_state.get_mutable_vector(self._x_pred).SetFromVector(x_next)
-        discrete_state.get_mutable_vector(self._load).SetFromVector(last_load)
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)
-        plan_vec = np.concatenate([plan_command, grip, plan_floor])
-        if not np.isfinite(plan_vec).all():  # GripMPC promises finite plans; state must never hold NaN anyway
-            plan_vec = np.concatenate(
-                [_finite(plan_command, command), _finite(grip, command), _finite(plan_floor, floor)]
-            )
-        if not np.isfinite(contacts).all():
-            contacts = _finite(contacts, 0.0)
-        discrete_state.get_mutable_vector(self._plan_vec).SetFromVector(plan_vec)
-        discrete_state.get_mutable_vector(self._contacts).SetFromVector(contacts)
-        discrete_state.get_mutable_vector(self._x_used).SetFromVector(x_est)
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
 
     # -- outputs -----------------------------------------------------------------------------------------
     def _calc_plan(self, context, value) -> None:
         xd = context.get_discrete_state()
+        memory = xd.get_vector(self._memory).get_value()
         value.set_value(
             self._status_from_vectors(
                 xd.get_vector(self._status).get_value(),
-                xd.get_vector(self._plan_vec).get_value(),
-                xd.get_vector(self._contacts).get_value(),
-                xd.get_vector(self._load).get_value(),
-                xd.get_vector(self._x_used).get_value(),
+                memory[self._m_plan],
+                memory[self._m_contacts],
+                memory[self._m_load],
+                memory[self._m_used],
             )
         )
 
