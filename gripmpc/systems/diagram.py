@@ -97,35 +97,45 @@ class HandoverMonitor(LeafSystem):
         results = self._contacts.Eval(context)
         X_WB = self._poses.Eval(context)[self._baton]
         X_GB = self._X_GW @ X_WB
-        f_giver, f_taker = np.zeros(3), np.zeros(3)
-        n_giver = n_taker = 0
-        squeeze = [0.0, 0.0]
+        # Per contact only the binding calls; the sums are one numpy expression over all contacts.
+        baton, role_of = self._baton, self._role.get
+        roles, signs, forces = [], [], []
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             a, b = int(info.bodyA_index()), int(info.bodyB_index())
-            if b == self._baton:
-                role, f_on_baton = self._role.get(a), info.contact_force()  # force on B, in W
-            elif a == self._baton:
-                role, f_on_baton = self._role.get(b), -info.contact_force()
+            if b == baton:  # contact_force() is the force on B, in W
+                role, sign = role_of(a), 1.0
+            elif a == baton:
+                role, sign = role_of(b), -1.0
             else:
                 continue
             if role is None:
                 continue
-            if role < 2:
-                f_giver += f_on_baton
-                n_giver += 1
-                squeeze[role] += abs(self._R_GW[1] @ f_on_baton)
-            else:
-                f_taker += f_on_baton
-                n_taker += 1
+            roles.append(role)
+            signs.append(sign)
+            forces.append(info.contact_force())
+        f_giver_G, f_taker_G = np.zeros(3), np.zeros(3)
+        n_giver = n_taker = 0
+        squeeze = 0.0
+        if roles:
+            roles_array = np.array(roles)
+            F_G = (
+                np.array(forces) * np.array(signs)[:, None]
+            ) @ self._R_GW.T  # (k, 3) forces on the baton, in G
+            giver = roles_array < 2
+            n_giver = int(giver.sum())
+            n_taker = len(roles) - n_giver
+            f_giver_G = F_G[giver].sum(axis=0)
+            f_taker_G = F_G[~giver].sum(axis=0)
+            squeeze = 0.5 * float(np.abs(F_G[giver, 1]).sum())  # mean of the two fingers' |y_G| sums
         output.SetFromVector(
             np.concatenate(
                 [
                     X_GB.translation(),
                     X_GB.rotation().matrix().ravel(),
-                    self._R_GW @ f_giver,
-                    self._R_GW @ f_taker,
-                    [n_giver, n_taker, 0.5 * sum(squeeze), X_WB.translation()[2]],
+                    f_giver_G,
+                    f_taker_G,
+                    [n_giver, n_taker, squeeze, X_WB.translation()[2]],
                 ]
             )
         )
