@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from gripmpc.control import min_no_slip_grip
+from gripmpc.control import no_slip_floor, parallel_jaw
 from gripmpc.data.handover import GRIP_THRESHOLD
 from gripmpc.systems.diagram import MONITOR_NAMES, HandoverDiagram, build_handover_diagram, controller_config
 from gripmpc.systems.scenario import HandoverScenario, dump_scenario, load_scenario
@@ -84,7 +84,7 @@ def compute_metrics(scenario: HandoverScenario, signals: dict, *, g: float = 9.8
     in_hold = carrying & (np.arange(len(t)) >= k_ref)
     max_slip_mm = float(slip[in_hold].max() * 1e3) if in_hold.any() else 0.0
 
-    required = np.array([min_no_slip_grip(f, scenario.mu, 1.0) for f in F_giver])
+    required = no_slip_floor(F_giver, parallel_jaw(mu=scenario.mu), 1.0)  # min_no_slip_grip, row by row
     margin = grip - required
     min_margin = float(margin[carrying].min()) if carrying.any() else None
 
@@ -127,19 +127,25 @@ def controller_tick_times(handles: HandoverDiagram, signals: dict) -> np.ndarray
     c_trig, c_pred, c_ctrl = contexts
     t_w, wrench = signals["wrench"]
     t_g, grip = signals["grip_force"]
+    measured = np.interp(t_w, t_g, grip[:, 0])[:, None]  # (n, 1) applied grip at the wrench samples
+    # Ports resolved once, outside the timed loop (a name lookup is not part of a tick).
+    trigger_wrench, release = trigger.GetInputPort("wrench"), trigger.GetOutputPort("release")
+    predictor_wrench, predictor_release = predictor.GetInputPort("wrench"), predictor.GetInputPort("release")
+    reference = predictor.GetOutputPort("grip_force_reference")
+    controller_reference = controller.GetInputPort("grip_force_reference")
+    controller_wrench = controller.GetInputPort("wrench")
+    controller_measured = controller.GetInputPort("grip_force_measured")
     times = np.empty(len(t_w))
     for k in range(len(t_w)):
         start = time.perf_counter()
-        trigger.GetInputPort("wrench").FixValue(c_trig, wrench[k])
+        trigger_wrench.FixValue(c_trig, wrench[k])
         c_trig.SetDiscreteState(trigger.EvalUniquePeriodicDiscreteUpdate(c_trig))
-        predictor.GetInputPort("wrench").FixValue(c_pred, wrench[k])
-        predictor.GetInputPort("release").FixValue(c_pred, trigger.GetOutputPort("release").Eval(c_trig))
+        predictor_wrench.FixValue(c_pred, wrench[k])
+        predictor_release.FixValue(c_pred, release.Eval(c_trig))
         c_pred.SetDiscreteState(predictor.EvalUniquePeriodicDiscreteUpdate(c_pred))
-        controller.GetInputPort("grip_force_reference").FixValue(
-            c_ctrl, predictor.GetOutputPort("grip_force_reference").Eval(c_pred)
-        )
-        controller.GetInputPort("wrench").FixValue(c_ctrl, wrench[k])
-        controller.GetInputPort("grip_force_measured").FixValue(c_ctrl, [np.interp(t_w[k], t_g, grip[:, 0])])
+        controller_reference.FixValue(c_ctrl, reference.Eval(c_pred))
+        controller_wrench.FixValue(c_ctrl, wrench[k])
+        controller_measured.FixValue(c_ctrl, measured[k])
         c_ctrl.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(c_ctrl))
         times[k] = time.perf_counter() - start
     return times
@@ -199,7 +205,7 @@ def plot_handover(result: HandoverResult, path: Path) -> Path:
     s, sig = result.handles.scenario, result.signals
     t, truth = sig["truth"]
     F_giver = truth[:, [_I["F_giver_x"], _I["F_giver_y"], _I["F_giver_z"]]]
-    floor_true = np.array([min_no_slip_grip(f, s.mu, 1.0) for f in F_giver])
+    floor_true = no_slip_floor(F_giver, parallel_jaw(mu=s.mu), 1.0)
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
     ax = axes[0]
     tr, ref = sig["grip_force_reference"]
