@@ -129,10 +129,11 @@ class GripForcePredictor(LeafSystem):
             zeros before any lane is armed. From state. For logging and plots.
 
     State (discrete, all updated every 1/120 s, offset 0): group 0 the reference (70), 1 the forecast (70),
-    2 the LSTM states of lanes A and B (2 × state_size), 3 their tares in G (2 × 6), 4 the trailing tare
-    buffer of wrist wrench samples in G (n × 6, oldest first; n = 100 ms), 5 the scalars (counters, armed
-    flags, window ages, release latch, active lane, frozen scale, ticks since release), 6 the forecast frozen
-    when release started (70, unscaled). See the module docstring for the design.
+    2 the memory, one vector (fewer Python-Drake crossings per tick), in this order: the LSTM states of lanes
+    A and B (2 × state_size), their tares in G (2 × 6), the trailing tare buffer of wrist wrench samples in G
+    (n × 6, oldest first; n = 100 ms), the scalars (counters, armed flags, window ages, release latch, active
+    lane, frozen scale, ticks since release), the forecast frozen when release started (70, unscaled). See
+    the module docstring for the design.
 
     Args:
         config: settings (None = defaults, shipped checkpoint).
@@ -177,13 +178,14 @@ class GripForcePredictor(LeafSystem):
         self._reference = self.DeclareDiscreteState(np.full(H, config.hold_grip))
         self._forecast = self.DeclareDiscreteState(np.zeros(H))
         lstm0 = np.concatenate([forecaster.initial_state(), forecaster.initial_state()])
-        self._lstm = self.DeclareDiscreteState(lstm0)
-        self._tare = self.DeclareDiscreteState(np.zeros(12))
-        self._buffer = self.DeclareDiscreteState(np.zeros(self._n_tare * 6))
         scalars = np.zeros(_N_SCALARS)
         scalars[_ACTIVE] = -1.0
-        self._scalars = self.DeclareDiscreteState(scalars)
-        self._profile = self.DeclareDiscreteState(np.zeros(H))
+        parts = (lstm0, np.zeros(12), np.zeros(self._n_tare * 6), scalars, np.zeros(H))
+        bounds = np.cumsum([0, *(part.size for part in parts)])
+        self._m_lstm, self._m_tare, self._m_buffer, self._m_scalars, self._m_profile = (
+            slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        )
+        self._memory = self.DeclareDiscreteState(np.concatenate(parts))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_reference", self._reference)
         self.DeclareStateOutputPort("forecast", self._forecast)
@@ -205,7 +207,7 @@ class GripForcePredictor(LeafSystem):
 
     def scalars(self, context) -> dict:
         """Readable view of the scalar state in ``context`` (counters, flags, lanes, scale)."""
-        s = context.get_discrete_state(self._scalars).get_value()
+        s = context.get_discrete_state(self._memory).get_value()[self._m_scalars]
         return dict(
             n_valid=int(s[_N_VALID]),
             armed=(bool(s[_ARMED[0]]), bool(s[_ARMED[1]])),
@@ -219,27 +221,31 @@ class GripForcePredictor(LeafSystem):
 
     def tare(self, context, lane: int) -> np.ndarray:
         """(6,) the tare [N, N·m] in G that lane ``lane`` (0 = A, 1 = B) last armed with."""
-        return context.get_discrete_state(self._tare).get_value()[6 * lane : 6 * lane + 6].copy()
+        return (
+            context.get_discrete_state(self._memory).get_value()[self._m_tare][6 * lane : 6 * lane + 6].copy()
+        )
 
     # -- the 120 Hz update --------------------------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
         w = np.asarray(self._wrench.Eval(context), dtype=float)
         if not np.isfinite(w).all():  # dropped sample: hold every state but the clock of a frozen profile
-            s = context.get_discrete_state(self._scalars).get_value()
-            if s[_RELEASED] and self._config.after_release == "frozen":
-                s = s.copy()
+            memory = context.get_discrete_state(self._memory).get_value()
+            if memory[self._m_scalars][_RELEASED] and self._config.after_release == "frozen":
+                memory = memory.copy()
+                s = memory[self._m_scalars]
                 s[_ELAPSED] += 1
-                profile = context.get_discrete_state(self._profile).get_value()
+                profile = memory[self._m_profile]
                 discrete_state.get_mutable_vector(self._reference).SetFromVector(self._played(profile, s))
-                discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+                discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
             return
         release_in = float(self._release.Eval(context)[0])
         release_now = release_in >= 0.5  # NaN >= 0.5 is False
 
-        s = context.get_discrete_state(self._scalars).get_value().copy()
-        lstm = context.get_discrete_state(self._lstm).get_value().copy()
-        tare = context.get_discrete_state(self._tare).get_value().copy()
-        buf = context.get_discrete_state(self._buffer).get_value().reshape(self._n_tare, 6).copy()
+        memory = context.get_discrete_state(self._memory).get_value().copy()  # the views below write into it
+        s = memory[self._m_scalars]
+        lstm = memory[self._m_lstm]
+        tare = memory[self._m_tare]
+        buf = memory[self._m_buffer].reshape(self._n_tare, 6)
         forecast = context.get_discrete_state(self._forecast).get_value().copy()
 
         # trailing 100 ms tare buffer (oldest first)
@@ -294,7 +300,7 @@ class GripForcePredictor(LeafSystem):
             start = max(float(forecast[0]), self._config.min_forecast_start)
             s[_SCALE] = min(max(self._config.hold_grip / start, 0.0), self._config.max_scale)
             s[_ELAPSED] = -1.0  # +1 below: 0 on the release tick
-            discrete_state.get_mutable_vector(self._profile).SetFromVector(forecast)
+            memory[self._m_profile] = forecast
             released = True
             log.info(
                 "release starts: lane %s, window %d samples, scale %.3f", "AB"[lead], s[_WINDOW], s[_SCALE]
@@ -303,7 +309,7 @@ class GripForcePredictor(LeafSystem):
         if released:
             s[_ELAPSED] += 1
             if self._config.after_release == "frozen":
-                profile = discrete_state.get_vector(self._profile).get_value()
+                profile = memory[self._m_profile]
                 reference = self._played(profile, s)
             else:
                 reference = np.maximum(s[_SCALE] * forecast, 0.0)
@@ -312,10 +318,7 @@ class GripForcePredictor(LeafSystem):
 
         discrete_state.get_mutable_vector(self._reference).SetFromVector(reference)
         discrete_state.get_mutable_vector(self._forecast).SetFromVector(forecast)
-        discrete_state.get_mutable_vector(self._lstm).SetFromVector(lstm)
-        discrete_state.get_mutable_vector(self._tare).SetFromVector(tare)
-        discrete_state.get_mutable_vector(self._buffer).SetFromVector(buf.reshape(-1))
-        discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
 
     def _played(self, profile: np.ndarray, s: np.ndarray) -> np.ndarray:
         """(H,) the frozen profile ``s[_ELAPSED]`` ticks in, scaled, zeros past its horizon, >= 0."""

@@ -102,7 +102,7 @@ def test_ports_sizes_rate_and_no_feedthrough(forecaster):
         assert not predictor.HasDirectFeedthrough(output_port=port.get_index())
     event = predictor.GetUniquePeriodicDiscreteUpdateAttribute()
     assert event.period_sec() == DT and event.offset_sec() == 0.0
-    assert predictor.num_discrete_state_groups() == 7
+    assert predictor.num_discrete_state_groups() == 3  # reference, forecast, memory
 
 
 @pytest.mark.skipif(not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt has not landed")
