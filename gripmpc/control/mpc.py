@@ -306,8 +306,10 @@ class GripMPC:
         # ramp's grip (a plan that exists), holds the true floor at all other steps, and reports 'saturated'.
         ramp = qp.ramp_command(u_prev, last_ok)
         ramp_grip = qp.predict_grip(state, ramp)
-        short = floor + margin > ramp_grip
-        transient = bool(short.any())
+        if load.ndim == 1:  # a constant floor: one reduction instead of a comparison and a reduction
+            transient = floor_value + margin > float(ramp_grip.min())
+        else:
+            transient = bool((floor + margin > ramp_grip).any())
         command_floor, qp_floor, reason = None, floor, ""
         if transient:
             # Never command less than what holds the floor at rest: the first command may jump up to it,
@@ -324,7 +326,8 @@ class GripMPC:
         if transient and not self._eliminated:  # the general form has no floor row to relax: rise at the ramp
             return self._saturated(reason, load, floor, state, start, command=ramp)
 
-        qp.fill(np.maximum(reference, floor + CUSHION), load, state, u_prev, last_ok, qp_floor, command_floor)
+        tracked = np.maximum(reference, (floor_value if load.ndim == 1 else floor) + CUSHION)
+        qp.fill(tracked, load, state, u_prev, last_ok, qp_floor, command_floor)
         lowest = 0.0 if command_floor is None else command_floor  # commands are clipped into their bounds
         solver = self._solver
         if self._warm_x is not None:
