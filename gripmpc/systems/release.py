@@ -93,8 +93,9 @@ class ReleaseTrigger(LeafSystem):
             threshold [N] (0 until calibrated), calibrated (0/1)]. From state. For logging and plots.
 
     State (discrete, updated every 1/120 s, offset 0): group 0 the release flag (1), 1 the detection
-    statistics (3), 2 the calibration samples in G (n × 6), 3 the tare in G (6), 4 scalars (counters,
-    calibrated flag, threshold, persistence count). The design is in the module docstring.
+    statistics (3), 2 the memory, one vector (fewer Python-Drake crossings per tick): the calibration samples
+    in G (n × 6), the tare in G (6), the scalars (counters, calibrated flag, threshold, persistence count), in
+    this order. The design is in the module docstring.
 
     Args:
         config: settings (None = defaults).
@@ -118,9 +119,11 @@ class ReleaseTrigger(LeafSystem):
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self._release = self.DeclareDiscreteState(np.zeros(1))
         self._detection = self.DeclareDiscreteState(np.zeros(3))
-        self._samples = self.DeclareDiscreteState(np.zeros(self._n_cal * 6))
-        self._tare = self.DeclareDiscreteState(np.zeros(6))
-        self._scalars = self.DeclareDiscreteState(np.zeros(_N_SCALARS))
+        n_samples = self._n_cal * 6
+        self._m_samples = slice(0, n_samples)
+        self._m_tare = slice(n_samples, n_samples + 6)
+        self._m_scalars = slice(n_samples + 6, n_samples + 6 + _N_SCALARS)
+        self._memory = self.DeclareDiscreteState(np.zeros(n_samples + 6 + _N_SCALARS))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("release", self._release)
         self.DeclareStateOutputPort("detection", self._detection)
@@ -132,26 +135,27 @@ class ReleaseTrigger(LeafSystem):
 
     def threshold(self, context) -> float:
         """Calibrated threshold [N] on ‖f − f_tare‖ in ``context`` (inf until calibrated)."""
-        s = context.get_discrete_state(self._scalars).get_value()
+        s = context.get_discrete_state(self._memory).get_value()[self._m_scalars]
         return float(s[_THRESHOLD]) if s[_CALIBRATED] else math.inf
 
     def tare(self, context) -> np.ndarray:
         """(6,) the calibrated tare [N, N·m] in G (zeros until calibrated)."""
-        return context.get_discrete_state(self._tare).get_value().copy()
+        return context.get_discrete_state(self._memory).get_value()[self._m_tare].copy()
 
     def _update(self, context, discrete_state) -> None:
-        s = context.get_discrete_state(self._scalars).get_value().copy()
+        memory = context.get_discrete_state(self._memory).get_value().copy()  # the views below write into it
+        s = memory[self._m_scalars]
         w = np.asarray(self._wrench.Eval(context), dtype=float)
         if not np.isfinite(w).all():
             if s[_COUNT]:
                 s[_COUNT] = 0.0  # a dropout is no evidence of contact
-                discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+                discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
             return
         s[_N_VALID] += 1
         cfg = self._config
         if not s[_CALIBRATED]:
             if s[_N_VALID] > self._skip:
-                samples = context.get_discrete_state(self._samples).get_value().reshape(self._n_cal, 6).copy()
+                samples = memory[self._m_samples].reshape(self._n_cal, 6)
                 samples[int(s[_N_CAL])] = w
                 s[_N_CAL] += 1
                 if s[_N_CAL] >= self._n_cal:
@@ -159,7 +163,7 @@ class ReleaseTrigger(LeafSystem):
                     d_max = float(np.linalg.norm(samples[:, :3] - tare[:3], axis=1).max())
                     s[_THRESHOLD] = max(cfg.threshold_floor, cfg.k * d_max)
                     s[_CALIBRATED] = 1.0
-                    discrete_state.get_mutable_vector(self._tare).SetFromVector(tare)
+                    memory[self._m_tare] = tare
                     discrete_state.get_mutable_vector(self._detection).SetFromVector(
                         [0.0, s[_THRESHOLD], 1.0]
                     )
@@ -169,11 +173,11 @@ class ReleaseTrigger(LeafSystem):
                         s[_THRESHOLD],
                         d_max,
                     )
-                discrete_state.get_mutable_vector(self._samples).SetFromVector(samples.reshape(-1))
-            discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+            discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
             return
-        tare = context.get_discrete_state(self._tare).get_value()
-        deviation = float(np.linalg.norm(w[:3] - tare[:3]))
+        fx, fy, fz = w[:3].tolist()
+        tx, ty, tz = memory[self._m_tare][:3].tolist()
+        deviation = math.sqrt((fx - tx) ** 2 + (fy - ty) ** 2 + (fz - tz) ** 2)  # ||f - f_tare|| [N]
         latched = context.get_discrete_state(self._release).GetAtIndex(0) >= 0.5
         s[_COUNT] = s[_COUNT] + 1 if deviation > s[_THRESHOLD] else 0.0
         if s[_COUNT] >= cfg.persistence and not latched:
@@ -182,7 +186,7 @@ class ReleaseTrigger(LeafSystem):
                 "release: tared force %.3f N > %.3f N for %d samples", deviation, s[_THRESHOLD], s[_COUNT]
             )
         discrete_state.get_mutable_vector(self._detection).SetAtIndex(0, deviation)
-        discrete_state.get_mutable_vector(self._scalars).SetFromVector(s)
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
 
 
 __all__ = ["ReleaseTrigger", "ReleaseTriggerConfig"]
