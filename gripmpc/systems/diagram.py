@@ -10,7 +10,7 @@ Signal flow (every port connected by name; every loop closes through state, so t
     scripted_taker -> actuation, desired_state -> plant (taker)
     plant.contact_results, body_poses -> handover_monitor (ground truth for metrics)
 
-Rates: plant and taker script every ``plant_config.time_step`` (default 1/240 s, SAP); sensor, trigger,
+Rates: plant and taker script every ``plant_config.time_step`` (default 1/120 s, SAP); sensor, trigger,
 predictor, controller and actuator 1/120 s (the actuator at the MPC's own dt, so both use the same discrete
 actuator model); loggers ``scenario.log_period``.
 """

@@ -26,17 +26,19 @@ SCENARIOS = Path(__file__).parent / "scenarios"
 """Folder of the shipped scenario files (default.yaml, heavy_baton.yaml, taker_abort.yaml, ...)."""
 
 
-PLANT_TIME_STEP = 1.0 / 240.0
-"""Default plant step [s]: two steps per 120 Hz control tick, so plant steps and control events coincide."""
+PLANT_TIME_STEP = 1.0 / 120.0
+"""Default plant step [s]: one step per 120 Hz control tick (sensor, predictor and MPC all run at 120 Hz)."""
 
 
 def _plant_config() -> MultibodyPlantConfig:
     # Point contact + SAP with sphere-grid pads holds by friction (shared/research/drake-notes.md §2). The SAP
     # near-rigid regime is off (threshold 0): with it on (Drake's default 1.0) SAP softens these stiff pad
     # contacts and a held baton creeps at a rate that grows with the step (1.8 kg at 1.5x the no-slip grip:
-    # 0.07 mm/s at 1 ms, 0.28 mm/s at 1/240 s). With it off the baton settles by 0.06 mm at 1/240 s and
-    # stays, holds at 0.95x (the pads' tilted normals add 6.7 % friction) and falls at 0.9x, at 1 ms and
-    # 1/240 s alike. The plant alone then simulates 3 s in 0.26 s here (1.03 s at 1 ms).
+    # 0.07 mm/s at 1 ms, 0.28 mm/s at 1/240 s). With it off, a 1.8 kg baton held for 1 s at 1/120 s settles
+    # by 0.09 mm and stays (0.06 mm at 1 ms) at 0.95x, 1.05x, 1.5x and 3x the no-slip grip (the pads' tilted
+    # normals add 6.7 % friction) and falls at 0.9x, as at 1 ms: the friction threshold does not move with the
+    # step. The plant alone then simulates 3 s in about 0.13 s here (1.03 s at 1 ms); tests/systems/
+    # test_scene.py checks holding and dropping at both steps.
     return MultibodyPlantConfig(
         time_step=PLANT_TIME_STEP,
         discrete_contact_approximation="sap",
