@@ -22,41 +22,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 SAMPLE = ROOT / "tests" / "fixtures" / "handovers_rpl_sample" / "handover_sample"
 WARMUP = 20
-
-
-def machine_line() -> str:
-    from importlib.metadata import version
-
-    import osqp
-    import torch
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (
-        f"machine: {cpu}, {os.cpu_count()} cores, load avg {load:.2f}; torch {torch.__version__} threads "
-        f"{torch.get_num_threads()}; numpy {np.__version__}; osqp {osqp.__version__}; drake "
-        f"{version('drake')}; python {platform.python_version()}"
-    )
 
 
 def recorded_wrench() -> np.ndarray:

@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -28,23 +26,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+
 from gripmpc.models import DEFAULT_CHECKPOINT, GripForecaster, GripLSTM, Normalizer, load_forecaster  # noqa: E402
-
-
-def machine_line() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (
-        f"machine: {cpu}, {os.cpu_count()} cores, load avg {load:.2f}; torch {torch.__version__} "
-        f"threads {torch.get_num_threads()}; numpy {np.__version__}; python {platform.python_version()}"
-    )
 
 
 def timed(fn, inputs, warmup: int) -> np.ndarray:

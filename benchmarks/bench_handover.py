@@ -11,28 +11,11 @@ Targets (issue 4): real-time factor >= 5 on the 2-core machine, tick p99 <= 1 ms
 
 import argparse
 import json
-import os
-import platform
 import sys
 from pathlib import Path
 
 import numpy as np
-
-
-def machine_line() -> str:
-    from importlib.metadata import version
-
-    import control
-    import osqp
-    import torch
-
-    return (
-        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch threads "
-        f"{torch.get_num_threads()}, python {platform.python_version()}, numpy {np.__version__}, "
-        f"drake {version('drake')}, osqp {osqp.__version__}, "
-        f"control {control.__version__}, "
-        f"load average {os.getloadavg()[0]:.2f}"
-    )
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,8 +23,6 @@ resampled to 1 ms).
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -33,41 +31,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+
 from gripmpc.control import GripMPC, GripMPCConfig  # noqa: E402
 from gripmpc.control.mpc import CUSHION  # noqa: E402
 
 EPS = 1e-5
-
-
-def machine_line() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    versions = {"python": platform.python_version(), "numpy": np.__version__}
-    for name in ("osqp", "control", "cvxpy", "pydrake"):
-        try:
-            module = __import__(name)
-            versions[name] = getattr(module, "__version__", "?")
-        except ImportError:
-            versions[name] = "absent"
-    if versions.get("pydrake") not in ("absent", None):
-        try:
-            from importlib.metadata import version
-
-            versions["pydrake"] = version("drake")
-        except Exception:  # noqa: BLE001 - a version string only
-            pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    threads = os.environ.get("OMP_NUM_THREADS", "unset")
-    return (
-        f"# {cpu}, {os.cpu_count()} cores, load average {load:.2f}, OMP_NUM_THREADS={threads}; "
-        + ", ".join(f"{k} {v}" for k, v in versions.items())
-    )
 
 
 def scenario(t: float, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -16,8 +16,6 @@ from __future__ import annotations
 import argparse
 import dataclasses as dc
 import json
-import os
-import platform
 import sys
 import tempfile
 import time
@@ -28,25 +26,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+
 from gripmpc.models import GripLSTM, TrainConfig, train, window_bounds  # noqa: E402
 from gripmpc.models.normalizer import Normalizer  # noqa: E402
 from gripmpc.models.windows import cut_segments, draw_windows, gather  # noqa: E402
-
-
-def machine_line(threads: int) -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (
-        f"machine: {cpu}, {os.cpu_count()} cores, load avg {load:.2f}; torch {torch.__version__} "
-        f"threads {threads}; numpy {np.__version__}; python {platform.python_version()}"
-    )
 
 
 def packed_epochs(config: TrainConfig, handovers, test_pairs, epochs: int) -> float:
