@@ -7,16 +7,21 @@ import importlib
 
 _EXPORTS = {
     "GripForcePredictor": "predictor",
+    "PredictorConfig": "predictor",
     "ReleaseTrigger": "release",
+    "ReleaseTriggerConfig": "release",
     "GripController": "controller",
     "WristForceTorqueSensor": "sensors",
     "GripActuator": "actuator",
     "ScriptedTaker": "taker",
+    "TakerConfig": "taker",
     "HandoverScenario": "scenario",
     "load_scenario": "scenario",
     "build_handover_diagram": "diagram",
     "HandoverDiagram": "diagram",
     "configure_parser": "scene",
+    "simulate": "run",
+    "HandoverResult": "run",
 }
 
 __all__ = sorted(_EXPORTS)
