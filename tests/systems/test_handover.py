@@ -10,7 +10,6 @@ import torch
 
 from gripmpc.cli import main as cli_main
 from gripmpc.control import min_no_slip_grip
-from gripmpc.models.forecaster import DEFAULT_CHECKPOINT
 from gripmpc.systems.diagram import MONITOR_NAMES, build_handover_diagram
 from gripmpc.systems.run import compute_metrics, simulate
 from gripmpc.systems.scenario import load_scenario
@@ -18,9 +17,6 @@ from gripmpc.systems.scenario import load_scenario
 torch.set_num_threads(1)
 G = 9.81
 _I = {n: i for i, n in enumerate(MONITOR_NAMES)}
-needs_checkpoint = pytest.mark.skipif(
-    not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt is missing"
-)
 
 
 def sim(*overrides):
@@ -69,7 +65,6 @@ def dropouts():
     )
 
 
-@needs_checkpoint
 def test_diagram_is_named_and_wired_by_name():
     handles = build_handover_diagram(load_scenario(overrides=["replay=false"]))
     assert handles.diagram.get_name() == "handover"
@@ -106,14 +101,12 @@ def test_diagram_is_named_and_wired_by_name():
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
-@needs_checkpoint
 def test_scenario_mass_reaches_the_plant():
     handles = build_handover_diagram(load_scenario(overrides=["replay=false", "baton_mass=1.8"]))
     plant_context = handles.plant.GetMyContextFromRoot(handles.create_context())
     assert handles.scene.baton_body.get_mass(plant_context) == pytest.approx(1.8)
 
 
-@needs_checkpoint
 def test_nominal_handover_transfers_through_the_cli(nominal):
     code, metrics, out = nominal
     assert metrics["transferred"] and not metrics["dropped"]
@@ -125,12 +118,10 @@ def test_nominal_handover_transfers_through_the_cli(nominal):
     assert load_scenario(out / "scenario.yaml").baton_mass == 0.8  # the resolved scenario, loadable
 
 
-@needs_checkpoint
 def test_nominal_handover_slips_at_most_2_mm(nominal):
     assert nominal[1]["max_slip_mm"] <= 2.0
 
 
-@needs_checkpoint
 def test_no_slip_margin_stays_non_negative_along_the_whole_run(nominal_signals):
     """Recomputed here from the plant's contact forces (not the controller's estimate) at every sample."""
     s = nominal_signals
@@ -144,7 +135,6 @@ def test_no_slip_margin_stays_non_negative_along_the_whole_run(nominal_signals):
     assert s.metrics["min_no_slip_margin_n"] >= 0.0
 
 
-@needs_checkpoint
 def test_taker_abort_leaves_the_baton_in_the_givers_hand(abort):
     m, truth = abort.metrics, abort.signals["truth"][1]
     assert m["release_start_s"] is not None  # the giver had started to release: the abort is mid-transfer
@@ -156,17 +146,14 @@ def test_taker_abort_leaves_the_baton_in_the_givers_hand(abort):
     assert abort.signals["grip_force"][1][-1, 0] > 0.8 * G / (2 * 0.5)
 
 
-@needs_checkpoint
 def test_heavy_baton_transfers_without_a_drop(heavy):
     assert heavy.metrics["transferred"] and not heavy.metrics["dropped"]
 
 
-@needs_checkpoint
 def test_lower_friction_transfers_without_a_drop(slippery):
     assert slippery.metrics["transferred"] and not slippery.metrics["dropped"]
 
 
-@needs_checkpoint
 def test_dropped_wrench_samples_never_cause_a_release(dropouts):
     wrench = dropouts.signals["wrench"][1]
     assert np.isnan(wrench).any(axis=1).sum() > 20  # faults really happened
@@ -192,7 +179,6 @@ def test_metrics_flag_a_drop_from_the_signals():
     assert m["dropped"] and not m["transferred"] and m["release_duration_ms"] is None
 
 
-@needs_checkpoint
 def test_a_short_run_writes_a_self_contained_replay(tmp_path):
     """replay=true (the CLI default) records Meshcat into replay.html: one file, scripts inlined."""
     from gripmpc.systems.run import run

@@ -12,7 +12,6 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from gripmpc.data.handover import giver_hold_tare
-from gripmpc.models.forecaster import DEFAULT_CHECKPOINT, GripForecaster, load_forecaster
 from gripmpc.systems.frames import DEFAULT_R_IG, interaction_wrench, wrist_wrench
 from gripmpc.systems.predictor import GripForcePredictor, PredictorConfig
 
@@ -21,20 +20,6 @@ DT = 1 / 120
 HOLD = np.array([0.0, 0.0, 0.8 * 9.81, 0.0, 0.0, 0.0])  # wrist wrench of a static 0.8 kg hold, in G
 NAN = np.full(6, np.nan)
 SAMPLE = [Path(__file__).resolve().parents[1] / "fixtures" / "handovers_rpl_sample" / "handover_sample"]
-
-
-@pytest.fixture(scope="module")
-def forecaster() -> GripForecaster:
-    """The shipped forecaster; until it ships, a seeded untrained GripLSTM (equivalence needs no training)."""
-    if DEFAULT_CHECKPOINT.exists():
-        return load_forecaster()
-    from gripmpc.models.config import ForecasterConfig
-    from gripmpc.models.lstm import GripLSTM
-    from gripmpc.models.normalizer import Normalizer
-
-    torch.manual_seed(0)
-    norm = Normalizer(mean=np.zeros(6), std=np.full(6, 0.5), grip_mean=10.0, grip_std=5.0)
-    return GripForecaster(GripLSTM(ForecasterConfig()), norm)
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +90,6 @@ def test_ports_sizes_rate_and_no_feedthrough(forecaster):
     assert predictor.num_discrete_state_groups() == 3  # reference, forecast, memory
 
 
-@pytest.mark.skipif(not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt has not landed")
 def test_constructs_with_no_arguments_from_the_shipped_checkpoint():
     predictor = GripForcePredictor()
     context = predictor.CreateDefaultContext()

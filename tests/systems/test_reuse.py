@@ -17,7 +17,6 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from gripmpc.control import GripMPCConfig
 from gripmpc.data.handover import giver_hold_tare
-from gripmpc.models.forecaster import DEFAULT_CHECKPOINT, GripForecaster, load_forecaster
 from gripmpc.systems.controller import GripController
 from gripmpc.systems.frames import wrist_wrench
 from gripmpc.systems.predictor import GripForcePredictor
@@ -43,20 +42,6 @@ def handover():
     hold_end = int(np.argmax(taker[START:] > 1.0)) + START
     wrench = wrist_wrench(interaction[START:STOP] - giver_hold_tare(interaction, hold_end), HOLD)
     return wrench, hold_end - START, taker[START:STOP]
-
-
-@pytest.fixture(scope="module")
-def forecaster() -> GripForecaster:
-    """The shipped forecaster; until it ships, a seeded untrained GripLSTM (the checks need no training)."""
-    if DEFAULT_CHECKPOINT.exists():
-        return load_forecaster()
-    from gripmpc.models.config import ForecasterConfig
-    from gripmpc.models.lstm import GripLSTM
-    from gripmpc.models.normalizer import Normalizer
-
-    torch.manual_seed(0)
-    norm = Normalizer(mean=np.zeros(6), std=np.full(6, 0.5), grip_mean=10.0, grip_std=5.0)
-    return GripForecaster(GripLSTM(ForecasterConfig()), norm)
 
 
 def replay(wrench, forecaster):
@@ -141,7 +126,6 @@ def test_after_release_the_grip_falls_to_the_no_slip_floor_of_what_is_left(hando
     assert command[-1] < 0.5 * command[first]
 
 
-@pytest.mark.skipif(not DEFAULT_CHECKPOINT.exists(), reason="the shipped forecaster.pt has not landed")
 def test_the_shipped_forecaster_plans_a_human_like_fall(handover, nominal):
     """Giver grip in the data: 18-20 N held, below 1 N 0.2-0.5 s after the taker's grip passes 1 N."""
     _, contact, _ = handover
