@@ -63,6 +63,14 @@ def as_rotation(R_IG, name: str = "R_IG") -> np.ndarray:
     return R
 
 
+def _wrench_array(name: str, value) -> np.ndarray:
+    """``value`` as a float array whose last axis is a 6-D wrench, or a ValueError naming ``name``."""
+    w = np.asarray(value, dtype=float)
+    if w.ndim == 0 or w.shape[-1] != 6:
+        raise ValueError(f"{name}: expected shape (6,) or (..., 6), got {w.shape}")
+    return w
+
+
 def interaction_wrench(wrench_G, tare_G, R_IG=DEFAULT_R_IG) -> np.ndarray:
     """Tared interaction wrench in I from the wrist wrench in G: W_I = −blockdiag(R_IG, R_IG)(W_G − tare_G).
 
@@ -77,18 +85,10 @@ def interaction_wrench(wrench_G, tare_G, R_IG=DEFAULT_R_IG) -> np.ndarray:
     Raises:
         ValueError: if the last axis of ``wrench_G`` or ``tare_G`` is not 6, or ``R_IG`` is not a rotation.
     """
-    R = as_rotation(R_IG)
-    w = np.asarray(wrench_G, dtype=float)
-    tare = np.asarray(tare_G, dtype=float)
-    if w.ndim == 0 or w.shape[-1] != 6:
-        raise ValueError(f"wrench_G: expected shape (..., 6), got {w.shape}")
-    if tare.ndim == 0 or tare.shape[-1] != 6:
-        raise ValueError(f"tare_G: expected shape (6,) or (..., 6), got {tare.shape}")
-    d = w - tare  # (..., 6) in G
-    out = np.empty(np.broadcast_shapes(w.shape, tare.shape))
-    out[..., :3] = -d[..., :3] @ R.T  # f_I = −R_IG f_G
-    out[..., 3:] = -d[..., 3:] @ R.T  # t_I = −R_IG t_G
-    return out
+    M = interaction_matrix(R_IG)
+    w = _wrench_array("wrench_G", wrench_G)
+    tare = _wrench_array("tare_G", tare_G)
+    return (w - tare) @ M.T  # (..., 6): f_I = −R_IG f_G, t_I = −R_IG t_G
 
 
 def interaction_matrix(R_IG=DEFAULT_R_IG) -> np.ndarray:
@@ -123,17 +123,10 @@ def wrist_wrench(interaction_I, hold_G, R_IG=DEFAULT_R_IG) -> np.ndarray:
     Raises:
         ValueError: if a last axis is not 6 or ``R_IG`` is not a rotation.
     """
-    R = as_rotation(R_IG)
-    w = np.asarray(interaction_I, dtype=float)
-    hold = np.asarray(hold_G, dtype=float)
-    if w.ndim == 0 or w.shape[-1] != 6:
-        raise ValueError(f"interaction_I: expected shape (..., 6), got {w.shape}")
-    if hold.ndim == 0 or hold.shape[-1] != 6:
-        raise ValueError(f"hold_G: expected shape (6,) or (..., 6), got {hold.shape}")
-    out = np.empty(np.broadcast_shapes(w.shape, hold.shape))
-    out[..., :3] = hold[..., :3] - w[..., :3] @ R  # f_G = hold − R_IGᵀ f_I
-    out[..., 3:] = hold[..., 3:] - w[..., 3:] @ R
-    return out
+    M = interaction_matrix(R_IG)  # orthogonal: M⁻¹ = Mᵀ, and Mᵀ w is w @ M for row vectors
+    w = _wrench_array("interaction_I", interaction_I)
+    hold = _wrench_array("hold_G", hold_G)
+    return hold + w @ M  # (..., 6): f_G = hold − R_IGᵀ f_I, t_G likewise
 
 
 def load_from_wrench(wrench_G) -> np.ndarray:
