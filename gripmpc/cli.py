@@ -28,21 +28,41 @@ def _int_list(text: str) -> list[int]:
 
 def _add_data_options(parser: argparse.ArgumentParser) -> None:
     """Options every command that reads a data set shares."""
-    parser.add_argument("data", type=Path, help="Handovers@RPL tree or zip, one handover folder, or a long-form CSV")
-    parser.add_argument("--settings", type=_int_list, default=[1],
-                        help="Handovers@RPL settings to read, e.g. 1,2 (default: 1, the 0.8 kg baton)")
-    parser.add_argument("--directions", choices=["both", "forward", "reverse"], default="both",
-                        help="handovers (participant 1 gives), handovers_reverse (participant 2 gives), or both")
-    parser.add_argument("--exclude", action="append", default=[], metavar="GLOB",
-                        help="skip folders or files whose path matches GLOB (repeatable)")
+    parser.add_argument(
+        "data", type=Path, help="Handovers@RPL tree or zip, one handover folder, or a long-form CSV"
+    )
+    parser.add_argument(
+        "--settings",
+        type=_int_list,
+        default=[1],
+        help="Handovers@RPL settings to read, e.g. 1,2 (default: 1, the 0.8 kg baton)",
+    )
+    parser.add_argument(
+        "--directions",
+        choices=["both", "forward", "reverse"],
+        default="both",
+        help="handovers (participant 1 gives), handovers_reverse (participant 2 gives), or both",
+    )
+    parser.add_argument(
+        "--exclude",
+        action="append",
+        default=[],
+        metavar="GLOB",
+        help="skip folders or files whose path matches GLOB (repeatable)",
+    )
     parser.add_argument("--strict", action="store_true", help="stop at the first unusable handover")
 
 
 def _load(args: argparse.Namespace):
     from gripmpc.data import load_handovers
 
-    return load_handovers(args.data, settings=args.settings, directions=args.directions,
-                          exclude=args.exclude, strict=args.strict)
+    return load_handovers(
+        args.data,
+        settings=args.settings,
+        directions=args.directions,
+        exclude=args.exclude,
+        strict=args.strict,
+    )
 
 
 def _data_info(args: argparse.Namespace) -> int:
@@ -58,7 +78,9 @@ def _data_info(args: argparse.Namespace) -> int:
 def _data_synth(args: argparse.Namespace) -> int:
     from gripmpc.data import SynthConfig, write_synthetic
 
-    config = SynthConfig(pairs=args.pairs, per_set=args.per_set, settings=tuple(args.settings), seed=args.seed)
+    config = SynthConfig(
+        pairs=args.pairs, per_set=args.per_set, settings=tuple(args.settings), seed=args.seed
+    )
     written = write_synthetic(args.out, config, zipped=args.zip, progress=not args.quiet)
     print(f"wrote {written} handovers under {args.out}")
     return 0
@@ -67,9 +89,16 @@ def _data_synth(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from gripmpc.models import TrainConfig, train
 
-    config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
-                         hidden_size=args.hidden_size, num_layers=args.num_layers, threads=args.threads,
-                         test_pairs=tuple(args.test_pairs) if args.test_pairs else None)
+    config = TrainConfig(
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        seed=args.seed,
+        hidden_size=args.hidden_size,
+        num_layers=args.num_layers,
+        threads=args.threads,
+        test_pairs=tuple(args.test_pairs) if args.test_pairs else None,
+    )
     metrics = train(config, _load(args).handovers, args.out, progress=not args.quiet)
     print(json.dumps(metrics, indent=2))
     return 0
@@ -89,21 +118,33 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     from gripmpc.systems.run import run_from_args
 
-    return run_from_args(scenario_file=args.scenario, overrides=args.set, out_dir=args.out, meshcat=args.meshcat)
+    return run_from_args(
+        scenario_file=args.scenario, overrides=args.set, out_dir=args.out, meshcat=args.meshcat
+    )
 
 
 def add_simulate_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``gripmpc simulate`` and ``examples/handover_diagram.py``."""
-    parser.add_argument("--scenario", type=Path, help="HandoverScenario YAML file (default: built-in scenario)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override one scenario field, e.g. --set baton_mass=1.8 (repeatable)")
+    parser.add_argument(
+        "--scenario", type=Path, help="HandoverScenario YAML file (default: built-in scenario)"
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one scenario field, e.g. --set baton_mass=1.8 (repeatable)",
+    )
     parser.add_argument("--out", type=Path, default=Path("out/handover"), help="output folder")
-    parser.add_argument("--meshcat", action="store_true", help="also serve a live Meshcat view (opens a port)")
+    parser.add_argument(
+        "--meshcat", action="store_true", help="also serve a live Meshcat view (opens a port)"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gripmpc", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="gripmpc", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     commands = parser.add_subparsers(dest="command", required=True)
 
     data = commands.add_parser("data", help="inspect or generate handover data")
@@ -117,7 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("out", type=Path, help="output folder (gets dataset_pairwise/...)")
     synth.add_argument("--pairs", type=int, default=13, help="participant pairs (default 13)")
     synth.add_argument("--per-set", type=int, default=10, help="handovers per set and direction (default 10)")
-    synth.add_argument("--settings", type=_int_list, default=[1, 2], help="settings to generate (default 1,2)")
+    synth.add_argument(
+        "--settings", type=_int_list, default=[1, 2], help="settings to generate (default 1,2)"
+    )
     synth.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     synth.add_argument("--zip", action="store_true", help="write zips, as the published data set does")
     synth.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -126,7 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     train = commands.add_parser("train", help="train the LSTM grip-force forecaster (the paper's recipe)")
     _add_data_options(train)
     train.add_argument("--out", type=Path, required=True, help="output folder for checkpoint, metrics, plots")
-    train.add_argument("--test-pairs", type=_int_list, help="held-out pairs (default: the two highest-numbered)")
+    train.add_argument(
+        "--test-pairs", type=_int_list, help="held-out pairs (default: the two highest-numbered)"
+    )
     train.add_argument("--epochs", type=int, default=100, help="epochs (default 100)")
     train.add_argument("--batch-size", type=int, default=30, help="batch size (default 30)")
     train.add_argument("--lr", type=float, default=5e-4, help="Adam learning rate (default 5e-4)")
@@ -137,11 +182,15 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(run=_train)
 
-    evaluate = commands.add_parser("evaluate", help="compare the LSTM with the loadshare and constant baselines")
+    evaluate = commands.add_parser(
+        "evaluate", help="compare the LSTM with the loadshare and constant baselines"
+    )
     evaluate.add_argument("model", type=Path, help="forecaster checkpoint (.pt)")
     _add_data_options(evaluate)
     evaluate.add_argument("--test-pairs", type=_int_list, help="held-out pairs (default: the checkpoint's)")
-    evaluate.add_argument("--seed", type=int, default=0, help="seed of the fixed evaluation windows (default 0)")
+    evaluate.add_argument(
+        "--seed", type=int, default=0, help="seed of the fixed evaluation windows (default 0)"
+    )
     evaluate.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
     evaluate.set_defaults(run=_evaluate)
 

@@ -10,8 +10,10 @@ def _loaded(code: str) -> str:
 
 
 def test_pure_layers_load_neither_drake_nor_torch():
-    code = ("import sys, gripmpc.data, gripmpc.control; "
-            "print([m for m in ('pydrake', 'torch') if m in sys.modules])")
+    code = (
+        "import sys, gripmpc.data, gripmpc.control; "
+        "print([m for m in ('pydrake', 'torch') if m in sys.modules])"
+    )
     assert _loaded(code) == "[]"
 
 
@@ -21,9 +23,11 @@ def test_models_layer_does_not_load_drake():
 
 
 def test_cli_help_loads_neither_drake_nor_torch():
-    code = ("import sys, contextlib, io\n"
-            "from gripmpc.cli import main\n"
-            "with contextlib.redirect_stdout(io.StringIO()):\n"
-            "    try:\n        main(['--help'])\n    except SystemExit:\n        pass\n"
-            "print([m for m in ('pydrake', 'torch') if m in sys.modules])")
+    code = (
+        "import sys, contextlib, io\n"
+        "from gripmpc.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    try:\n        main(['--help'])\n    except SystemExit:\n        pass\n"
+        "print([m for m in ('pydrake', 'torch') if m in sys.modules])"
+    )
     assert _loaded(code) == "[]"

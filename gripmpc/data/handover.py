@@ -41,9 +41,10 @@ class Handover:
         grip_giver: (T,) giver's grip force [N].
         grip_taker: (T,) taker's grip force [N].
         zero_index: index of t = 0.
-        hold_end_index: first index at which the taker's grip exceeds GRIP_THRESHOLD before the crossing;
-            the giver-only hold ends here and the tare is taken just before it.
-        setting: Handovers@RPL setting (1: 0.8 kg, 2: 1.8 kg, 3: 0.8 kg, giver's vision impaired); 0 if unknown.
+        hold_end_index: start of the run of taker grip above GRIP_THRESHOLD that ends at the crossing (earlier
+            noise spikes do not count); the giver-only hold ends here and the tare is taken just before it.
+        setting: Handovers@RPL setting (1: 0.8 kg, 2: 1.8 kg, 3: 0.8 kg with the giver's vision impaired);
+            0 if unknown.
         reverse: True for the data set's ``handovers_reverse_*`` (participant 2 gives).
 
     The interaction frame I is that of the data set's middle sensor, read in the giver -> taker sense (the
@@ -105,5 +106,7 @@ def giver_hold_tare(wrench: np.ndarray, hold_end: int | None = None, rate_hz: fl
     n = max(1, round(TARE_WINDOW_S * rate_hz))
     start = max(0, end - n)
     if end <= start or end > len(wrench):
-        raise ValueError(f"hold_end: {hold_end} leaves no samples to tare on in a wrench of {len(wrench)} rows")
+        raise ValueError(
+            f"hold_end: {hold_end} leaves no samples to tare on in a wrench of {len(wrench)} rows"
+        )
     return wrench[start:end].mean(axis=0)
