@@ -19,7 +19,7 @@ transferred, 2 on a bad scenario or --set item.
 import argparse
 import sys
 
-from gripmpc.cli import add_simulate_options
+from gripmpc.cli import add_simulate_options, simulate_command
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,12 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     add_simulate_options(parser)
     args = parser.parse_args(argv)
-    from gripmpc.systems.run import run_from_args
-
     try:
-        return run_from_args(
-            scenario_file=args.scenario, overrides=args.set, out_dir=args.out, meshcat=args.meshcat
-        )
+        return simulate_command(args)
     except ValueError as e:  # our errors name the file, key or item
         print(f"handover_diagram: error: {e}", file=sys.stderr)
         return 2

@@ -115,12 +115,26 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate(args: argparse.Namespace) -> int:
-    from gripmpc.systems.run import run_from_args
+def simulate_command(args: argparse.Namespace) -> int:
+    """``gripmpc simulate`` and ``examples/handover_diagram.py``: load the scenario, run it, print the metrics
+    and the files written.
 
-    return run_from_args(
-        scenario_file=args.scenario, overrides=args.set, out_dir=args.out, meshcat=args.meshcat
-    )
+    Returns:
+        0 if the baton was transferred without a drop (or, with a taker abort, kept by the giver), else 1.
+
+    Raises:
+        ValueError: for a bad scenario file or ``--set`` item (exit status 2).
+    """
+    from gripmpc.systems.run import run
+    from gripmpc.systems.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, overrides=args.set)
+    metrics = run(scenario, args.out, meshcat=args.meshcat)
+    print(json.dumps({k: v for k, v in metrics.items() if k != "outputs"}, indent=2))
+    for name, path in metrics["outputs"].items():
+        print(f"wrote {name}: {path}")
+    kept = metrics["transferred"] or scenario.taker_abort_time is not None
+    return 0 if kept and not metrics["dropped"] else 1
 
 
 def add_simulate_options(parser: argparse.ArgumentParser) -> None:
@@ -196,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     simulate = commands.add_parser("simulate", help="simulate a robot-to-human handover in Drake")
     add_simulate_options(simulate)
-    simulate.set_defaults(run=_simulate)
+    simulate.set_defaults(run=simulate_command)
     return parser
 
 

@@ -1,6 +1,6 @@
 """Simulate one handover and write its outputs: metrics.json, handover.png, replay.html, scenario.yaml.
 
-Used by ``gripmpc simulate`` and ``examples/handover_diagram.py`` through :func:`run_from_args`.
+Used by ``gripmpc simulate`` and ``examples/handover_diagram.py`` through :func:`run`.
 
 Metrics (``metrics.json``; the giver "carries load" while the net force of its fingers on the baton, from
 the plant's contact results, exceeds 5 % of the baton's weight):
@@ -36,7 +36,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from gripmpc.control import no_slip_floor, parallel_jaw
 from gripmpc.data.handover import GRIP_THRESHOLD
 from gripmpc.systems.diagram import MONITOR_NAMES, HandoverDiagram, build_handover_diagram, controller_config
-from gripmpc.systems.scenario import HandoverScenario, dump_scenario, load_scenario
+from gripmpc.systems.scenario import HandoverScenario, dump_scenario
 
 log = logging.getLogger(__name__)
 
@@ -293,25 +293,3 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat: bool = False) -> 
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
     written["metrics"] = str(out_dir / "metrics.json")
     return metrics
-
-
-def run_from_args(*, scenario_file=None, overrides=None, out_dir=Path("out/handover"), meshcat=False) -> int:
-    """``gripmpc simulate``: load the scenario, run it, print the metrics and the files written.
-
-    Returns:
-        0 if the baton was transferred without a drop (or, in a run with a taker abort, kept in the giver's
-        hand), 1 otherwise.
-
-    Raises:
-        ValueError: for a bad scenario file or ``--set`` item (the CLI turns it into exit status 2).
-    """
-    scenario = load_scenario(scenario_file, overrides=overrides)
-    metrics = run(scenario, Path(out_dir), meshcat=meshcat)
-    print(json.dumps({k: v for k, v in metrics.items() if k != "outputs"}, indent=2))
-    for name, path in metrics["outputs"].items():
-        print(f"wrote {name}: {path}")
-    if metrics["dropped"]:
-        return 1
-    if scenario.taker_abort_time is None and not metrics["transferred"]:
-        return 1
-    return 0
