@@ -9,8 +9,8 @@ Every ``config.dt`` s (1/120 s by default) the controller
    predictor gain ``L``);
 3. advances the reference by ``reference_lead`` steps (see the constructor) and solves the MPC with the load
    the giver still carries, the wrist wrench's force in G (:func:`gripmpc.systems.frames.load_from_wrench`;
-   the MPC holds it over the horizon), the estimate ``x̂`` and ``last_command`` (so GripMPC's fallback
-   works);
+   the MPC holds it over the horizon; once ``release`` reads 1, without a taker's pull:
+   :func:`yield_to_pull`), the estimate ``x̂`` and ``last_command`` (so GripMPC's fallback works);
 4. applies ``command[0]`` clamped to ``[no-slip floor of the load, grip_max]``: GripMPC keeps the *predicted
    grip* above the floor, and may command below it for a tick while the lagging actuator is still above;
    the controller keeps the command itself above the floor too (a conservative choice: the grip never has
@@ -50,6 +50,24 @@ FAULT_REASONS = ("", "non-finite reference", "non-finite wrench", "non-finite me
 """Controller-level fault reasons, by code (0 = no fault); several at once keep the first."""
 
 
+def yield_to_pull(load: np.ndarray, pull_axis: np.ndarray) -> np.ndarray:
+    """The load without the taker's pull: what the giver must still hold once release has started.
+
+    A force that pulls the object out of the jaws along ``pull_axis`` (towards the taker) can only come from
+    a taker who grasps it, so a giver that has started to release lets it slide out instead of squeezing
+    against it (a tug of war); the rest of the load (weight not yet taken, a push) is still held.
+
+    Args:
+        load: (3,) force [N] the jaws supply to the object, in G (NaN passes through).
+        pull_axis: (3,) unit vector in G pointing from the giver towards the taker.
+
+    Returns:
+        (3,) ``load`` with its component along ``-pull_axis`` removed (unchanged if it has none).
+    """
+    pull = -float(load @ pull_axis)  # > 0: the jaws hold the object back against a pull
+    return load + pull * pull_axis if pull > 0 else load
+
+
 @dc.dataclass(frozen=True)
 class ControllerStatus:
     """What the ``plan`` output holds: the controller's last GripPlan, rebuilt from state, plus its fault.
@@ -78,6 +96,9 @@ class GripController(LeafSystem):
             wrench the gripper applies to the object; a static hold of mass m reads (0, 0, m·g, 0, 0, 0)).
             Its force part is the load the jaws must supply. NaN entries mark a dropped sample.
         input ``grip_force_measured``: (1,) applied grip force [N] (the actuator's output).
+        input ``release``: (1,) optional (may stay unconnected): 1 once release has started (e.g.
+            :class:`ReleaseTrigger`'s output). From then on a pull along ``pull_axis`` is not held against
+            (:func:`yield_to_pull`); the weight and any push still are.
         output ``grip_force_command``: (1,) grip command [N] for the actuator. From state (no direct
             feedthrough).
         output ``plan``: abstract :class:`ControllerStatus` (the last GripPlan, the fault, the load, the
@@ -98,6 +119,7 @@ class GripController(LeafSystem):
             rest there).
         process_noise: variance [N²] of the command disturbance in the observer model.
         measurement_noise: variance [N²] of the grip measurement noise in the observer model.
+        pull_axis: (3,) direction in G from the giver towards the taker (default +x_G, the scene's).
         reference_lead: steps [periods] by which the reference is advanced before it reaches GripMPC (the
             last element repeated at the end). GripMPC wants ``reference[k]`` at (k+1)·dt after this tick; a
             reference whose element 0 refers to the previous tick (the usual wiring: the predictor computed it
@@ -115,6 +137,7 @@ class GripController(LeafSystem):
         process_noise: float = 1.0,
         measurement_noise: float = 0.01,
         reference_lead: int = 2,
+        pull_axis=(1.0, 0.0, 0.0),
     ):
         super().__init__()
         from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
@@ -149,6 +172,10 @@ class GripController(LeafSystem):
         ):
             raise ValueError(f"reference_lead: expected an integer in [0, {N}), got {reference_lead!r}")
         self._lead = reference_lead
+        axis = np.asarray(pull_axis, dtype=float)
+        if axis.shape != (3,) or not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9:
+            raise ValueError(f"pull_axis: expected a finite non-zero (3,) vector in G, got {pull_axis!r}")
+        self._pull_axis = axis / np.linalg.norm(axis)
         self._plan_type = GripPlan
         self._contact_shape = (N, self._mpc.grasp.count, 3)
         self._mpc_log = logging.getLogger(type(self._mpc).__module__)
@@ -158,6 +185,7 @@ class GripController(LeafSystem):
         self._reference = self.DeclareVectorInputPort("grip_force_reference", N)
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self._measured = self.DeclareVectorInputPort("grip_force_measured", 1)
+        self._release = self.DeclareVectorInputPort("release", 1)  # optional: yields to a taker's pull
         self._command = self.DeclareDiscreteState(np.array([float(initial_grip)]))
         self._status = self.DeclareDiscreteState(np.zeros(6))
         plan0 = np.concatenate(
@@ -211,6 +239,8 @@ class GripController(LeafSystem):
         if not np.isfinite(reference).all():
             fault = 1
         load = load_from_wrench(wrench)
+        if self._release.HasValue(context) and self._release.Eval(context)[0] >= 0.5:
+            load = yield_to_pull(load, self._pull_axis)
         if np.isfinite(load).all():
             last_load = load
         elif not fault:

@@ -307,7 +307,8 @@ def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | Non
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
     for dst in (trigger, predictor, controller):
         connect(sensor, "wrench", dst, "wrench")
-    connect(trigger, "release", predictor, "release")
+    for dst in (predictor, controller):
+        connect(trigger, "release", dst, "release")
     connect(predictor, "grip_force_reference", controller, "grip_force_reference")
     connect(actuator, "grip_force", controller, "grip_force_measured")
     connect(controller, "grip_force_command", actuator, "grip_force_command")

@@ -27,9 +27,9 @@ class TakerConfig:
     load_duration: float = 0.4  # the taker's upward force rises to load_share x the baton weight in [s]
     load_share: float = 1.0  # fraction of the baton's weight the taker's arm carries once loaded
     push: float = 1.0  # while closing, the taker pushes the baton towards the giver (-x_W) with this [N]
-    # While taking the load, the taker may pull the baton away (+x_W) with up to `pull` [N]. Default 0: the
-    # giver's controller holds every force it feels as load (no-slip floor), so a steady pull during the
-    # transfer keeps it gripping (a tug of war) instead of letting go; the taker pulls away after lift_time.
+    # While taking the load, the taker may pull the baton away (+x_W) with up to `pull` [N] (scenario
+    # taker_pulls.yaml). Default 0. Once its release has started the giver's controller yields to a pull
+    # (GripController's `release` input); before that it holds against it. It pulls away after lift_time.
     pull: float = 0.0
     lift_time: float = 2.1  # the taker starts to lift and pull away [s]
     lift_height: float = 0.05  # rise of the hand during the lift [m]

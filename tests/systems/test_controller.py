@@ -11,7 +11,13 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 
 from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
-from gripmpc.systems.controller import FAULT_REASONS, STATUS_CODES, ControllerStatus, GripController
+from gripmpc.systems.controller import (
+    FAULT_REASONS,
+    STATUS_CODES,
+    ControllerStatus,
+    GripController,
+    yield_to_pull,
+)
 
 G = 9.81
 CFG = GripMPCConfig()
@@ -56,8 +62,8 @@ class Loop:
 
 def test_ports_sizes_rate_and_no_feedthrough(controller):
     names = [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())]
-    assert names == ["grip_force_reference", "wrench", "grip_force_measured"]
-    assert [controller.GetInputPort(n).size() for n in names] == [70, 6, 1]
+    assert names == ["grip_force_reference", "wrench", "grip_force_measured", "release"]
+    assert [controller.GetInputPort(n).size() for n in names] == [70, 6, 1, 1]
     assert controller.GetOutputPort("grip_force_command").size() == 1
     assert controller.GetOutputPort("status").size() == 6
     for name in ("grip_force_command", "plan", "status"):
@@ -228,6 +234,7 @@ def test_plan_port_holds_the_last_gripplan(controller):
         (dict(config="x"), "config"),
         (dict(config=GripMPCConfig(mu=-0.5)), "mu"),
         (dict(measurement_noise=0.0), "measurement_noise"),
+        (dict(pull_axis=(0.0, 0.0, 0.0)), "pull_axis"),
     ],
 )
 def test_bad_arguments_are_value_errors_naming_them(kwargs, name):
@@ -258,3 +265,31 @@ def test_in_a_diagram_with_a_drake_actuator_it_holds_and_tracks():
     simulator.AdvanceTo(0.5)
     grip = actuator.get_output_port().Eval(actuator_context)[0]
     assert grip == pytest.approx(17.0, abs=0.1)
+
+
+def first_command(wrench, release=None) -> float:
+    controller = GripController(initial_grip=0.0)
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("grip_force_reference").FixValue(context, np.zeros(CFG.horizon))
+    controller.GetInputPort("wrench").FixValue(context, wrench)
+    controller.GetInputPort("grip_force_measured").FixValue(context, [0.0])
+    if release is not None:
+        controller.GetInputPort("release").FixValue(context, [release])
+    return controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).GetAtIndex(0)
+
+
+def test_yield_to_pull_drops_only_the_pull_along_the_handover_axis():
+    x = np.array([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(yield_to_pull(np.array([-3.0, 0.5, 7.85]), x), [0.0, 0.5, 7.85])
+    np.testing.assert_allclose(yield_to_pull(np.array([2.0, 0.0, 7.85]), x), [2.0, 0.0, 7.85])  # a push stays
+
+
+def test_after_release_a_pull_is_not_held_against_but_the_weight_still_is():
+    """Before release the jaws resist the pull too: floor s·‖(P, m g)‖/(2μ), by hand; after release
+    starts only the weight: s·m g/(2μ). A pull must never lower the floor below the weight's."""
+    pull = np.array([-6.0, 0.0, 0.8 * G, 0.0, 0.0, 0.0])  # the taker pulls with 6 N towards +x_G
+    with_pull = CFG.safety_factor * np.hypot(6.0, 0.8 * G) / (2 * CFG.mu)
+    assert first_command(pull) >= with_pull - 1e-6  # release port unconnected: no yield
+    assert first_command(pull, release=0.0) >= with_pull - 1e-6
+    yielded = first_command(pull, release=1.0)
+    assert FLOOR_08 - 1e-6 <= yielded < with_pull - 1.0

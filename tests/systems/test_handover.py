@@ -47,6 +47,11 @@ def heavy():
 
 
 @pytest.fixture(scope="module")
+def pulling():
+    return simulate(load_scenario("taker_pulls", overrides=["replay=false"]), tick_timing=False)
+
+
+@pytest.fixture(scope="module")
 def slippery():
     return simulate(load_scenario("low_friction", overrides=["replay=false"]), tick_timing=False)
 
@@ -152,6 +157,14 @@ def test_heavy_baton_transfers_without_a_drop(heavy):
 
 def test_lower_friction_transfers_without_a_drop(slippery):
     assert slippery.metrics["transferred"] and not slippery.metrics["dropped"]
+
+
+def test_a_pulling_taker_gets_the_baton_without_a_tug_of_war(pulling):
+    """The giver yields to the taker's pull once release has started: the baton is handed over and slides
+    less than 2 mm in the giver's fingers (without the yield: not transferred, pulled 27 mm through them)."""
+    m = pulling.metrics
+    assert m["transferred"] and not m["dropped"]
+    assert m["max_slip_mm"] <= 2.0
 
 
 def test_dropped_wrench_samples_never_cause_a_release(dropouts):
