@@ -119,11 +119,11 @@ class GripController(LeafSystem):
             rest there).
         process_noise: variance [N²] of the command disturbance in the observer model.
         measurement_noise: variance [N²] of the grip measurement noise in the observer model.
-        pull_axis: (3,) direction in G from the giver towards the taker (default +x_G, the scene's).
         reference_lead: steps [periods] by which the reference is advanced before it reaches GripMPC (the
             last element repeated at the end). GripMPC wants ``reference[k]`` at (k+1)·dt after this tick; a
             reference whose element 0 refers to the previous tick (the usual wiring: the predictor computed it
             at the same rate, and simultaneous events see each other's state one tick late) needs 2.
+        pull_axis: (3,) direction in G from the giver towards the taker (default +x_G, the scene's).
 
     Raises:
         ValueError: on a bad config field (GripMPC names it) or a bad keyword argument (named).
