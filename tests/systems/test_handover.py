@@ -19,8 +19,9 @@ G = 9.81
 _I = {n: i for i, n in enumerate(MONITOR_NAMES)}
 
 
-def sim(*overrides):
-    return simulate(load_scenario(overrides=["replay=false", *overrides]), tick_timing=False)
+def sim(*overrides, scenario=None):
+    """Simulate a shipped scenario (None = the defaults) headless, with ``--set``-style overrides."""
+    return simulate(load_scenario(scenario, overrides=["replay=false", *overrides]), tick_timing=False)
 
 
 @pytest.fixture(scope="module")
@@ -38,22 +39,22 @@ def nominal_signals():
 
 @pytest.fixture(scope="module")
 def abort():
-    return simulate(load_scenario("taker_abort", overrides=["replay=false"]), tick_timing=False)
+    return sim(scenario="taker_abort")
 
 
 @pytest.fixture(scope="module")
 def heavy():
-    return simulate(load_scenario("heavy_baton", overrides=["replay=false"]), tick_timing=False)
+    return sim(scenario="heavy_baton")
 
 
 @pytest.fixture(scope="module")
 def pulling():
-    return simulate(load_scenario("taker_pulls", overrides=["replay=false"]), tick_timing=False)
+    return sim(scenario="taker_pulls")
 
 
 @pytest.fixture(scope="module")
 def slippery():
-    return simulate(load_scenario("low_friction", overrides=["replay=false"]), tick_timing=False)
+    return sim(scenario="low_friction")
 
 
 @pytest.fixture(scope="module")
