@@ -9,8 +9,9 @@ Every ``config.dt`` s (1/120 s by default) the controller
    predictor gain ``L``);
 3. advances the reference by ``reference_lead`` steps (see the constructor) and solves the MPC with the load
    the giver still carries, the wrist wrench's force in G (:func:`gripmpc.systems.frames.load_from_wrench`;
-   the MPC holds it over the horizon; once ``release`` reads 1, without a taker's pull:
-   :func:`yield_to_pull`), the estimate ``x̂`` and ``last_command`` (so GripMPC's fallback works);
+   the MPC holds it over the horizon; once ``release`` reads 1, without what the taker pulls or lifts:
+   :func:`yield_to_taker`; and none at all once the taker carries the object: :class:`LetGoConfig`), the
+   estimate ``x̂`` and ``last_command`` (so GripMPC's fallback works);
 4. applies ``command[0]`` clamped to ``[no-slip floor of the load, grip_max]``: GripMPC keeps the *predicted
    grip* above the floor, and may command below it for a tick while the lagging actuator is still above;
    the controller keeps the command itself above the floor too (a conservative choice: the grip never has
@@ -46,26 +47,55 @@ STATUS_CODES = {"optimal": 0, "saturated": 1, "fallback": 2}
 """Numeric form of GripPlan.status in the ``status`` output (any other status reads 3)."""
 _OTHER_STATUS = 3
 
+STATUS_SIZE = 8
+"""Length of the ``status`` output (see :class:`GripController`)."""
+
 FAULT_REASONS = ("", "non-finite reference", "non-finite wrench", "non-finite measured grip")
 """Controller-level fault reasons, by code (0 = no fault); several at once keep the first."""
 
 
-def yield_to_pull(load: np.ndarray, pull_axis: np.ndarray) -> np.ndarray:
-    """The load without the taker's pull: what the giver must still hold once release has started.
+def yield_to_taker(load: np.ndarray, pull_axis: np.ndarray, lift_axis: np.ndarray) -> np.ndarray:
+    """The load without what the taker pulls or lifts: what the giver must still hold once release started.
 
-    A force that pulls the object out of the jaws along ``pull_axis`` (towards the taker) can only come from
-    a taker who grasps it, so a giver that has started to release lets it slide out instead of squeezing
-    against it (a tug of war); the rest of the load (weight not yet taken, a push) is still held.
+    A force that pulls the object out of the jaws along ``pull_axis`` (towards the taker) or lifts it along
+    ``lift_axis`` (up, beyond its weight) can only come from a taker who grasps it, so a giver that has
+    started to release lets it go that way instead of squeezing against it (a tug of war); the rest of the
+    load (the weight not yet taken, a push towards the giver, a sideways load along the squeeze axis) is
+    still held.
 
     Args:
         load: (3,) force [N] the jaws supply to the object, in G (NaN passes through).
         pull_axis: (3,) unit vector in G pointing from the giver towards the taker.
+        lift_axis: (3,) unit vector in G pointing up (against gravity), orthogonal to ``pull_axis``.
 
     Returns:
-        (3,) ``load`` with its component along ``-pull_axis`` removed (unchanged if it has none).
+        (3,) ``load`` with its components along ``-pull_axis`` and ``-lift_axis`` removed (each unchanged
+        if it has none).
     """
-    pull = -float(load @ pull_axis)  # > 0: the jaws hold the object back against a pull
-    return load + pull * pull_axis if pull > 0 else load
+    for axis in (pull_axis, lift_axis):
+        held_back = -float(load @ axis)  # > 0: the jaws hold the object back against a pull or a lift
+        if held_back > 0:
+            load = load + held_back * axis
+    return load
+
+
+@dc.dataclass
+class LetGoConfig:
+    """When the giver lets go of an object the taker carries (builtins only, so a scenario can nest it).
+
+    Once release has started, the giver compares the load it still supplies with the load it held alone just
+    before release (the *held load*), as its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
+    with ``share_time_constant``. While ``σ <= share`` for ``dwell`` s in a row the taker demonstrably carries
+    the object, and the controller stops enforcing the no-slip floor: it commands the release policy's
+    reference alone, so a reference at 0 opens the fingers. A share above ``share`` restores the floor at
+    once (the taker let go again). This is what lets go of an object with a residual load left on the giver
+    (a taker carrying 90 % of it) or with a biased wrist sensor (a 0.8 N offset reads as load forever), and it
+    never lets go of an object the taker cannot carry (the share stays high).
+    """
+
+    share: float = 0.2  # [-] the giver lets go once it carries at most this share of the held load
+    dwell: float = 0.1  # [s] the share must stay at or below ``share`` this long
+    share_time_constant: float = 0.05  # [s] first-order low-pass of the share (sensor noise)
 
 
 @dc.dataclass(frozen=True)
@@ -97,15 +127,18 @@ class GripController(LeafSystem):
             Its force part is the load the jaws must supply. NaN entries mark a dropped sample.
         input ``grip_force_measured``: (1,) applied grip force [N] (the actuator's output).
         input ``release``: (1,) optional (may stay unconnected): 1 once release has started (e.g.
-            :class:`ReleaseTrigger`'s output). From then on a pull along ``pull_axis`` is not held against
-            (:func:`yield_to_pull`); the weight and any push still are.
+            :class:`ReleaseTrigger`'s output). From then on a pull along ``pull_axis`` or a lift along
+            ``lift_axis`` is not held against (:func:`yield_to_taker`); the weight and any push still are; and
+            once the taker carries the object (:class:`LetGoConfig`) the no-slip floor is no longer enforced.
+            Unconnected: the giver holds against everything and never lets go on its own.
         output ``grip_force_command``: (1,) grip command [N] for the actuator. From state (no direct
             feedthrough).
         output ``plan``: abstract :class:`ControllerStatus` (the last GripPlan, the fault, the load, the
             state estimate), rebuilt from state (no direct feedthrough).
-        output ``status``: (6,) [status code (:data:`STATUS_CODES`), no-slip floor of the first step [N],
+        output ``status``: (8,) [status code (:data:`STATUS_CODES`), no-slip floor of the first step [N],
             solve time [s], fault code (index in :data:`FAULT_REASONS`), magnitude of the last valid load [N],
-            OSQP iterations]. From state.
+            OSQP iterations, the giver's filtered share of the held load (1 before release), let go (0/1,
+            see :class:`LetGoConfig`)]. From state.
 
     State (discrete, updated every ``config.dt`` s, offset 0): group 0 the command (1), 1 the status vector
     (6), 2 the memory, one vector (fewer Python-Drake crossings per tick): the actuator-state prediction x̂⁻
@@ -124,6 +157,8 @@ class GripController(LeafSystem):
             reference whose element 0 refers to the previous tick (the usual wiring: the predictor computed it
             at the same rate, and simultaneous events see each other's state one tick late) needs 2.
         pull_axis: (3,) direction in G from the giver towards the taker (default +x_G, the scene's).
+        lift_axis: (3,) up in G (default +z_G), orthogonal to ``pull_axis``.
+        let_go: when the giver lets go of an object the taker carries (None = ``LetGoConfig()``).
 
     Raises:
         ValueError: on a bad config field (GripMPC names it) or a bad keyword argument (named).
@@ -138,6 +173,8 @@ class GripController(LeafSystem):
         measurement_noise: float = 0.01,
         reference_lead: int = 2,
         pull_axis=(1.0, 0.0, 0.0),
+        lift_axis=(0.0, 0.0, 1.0),
+        let_go: LetGoConfig | None = None,
     ):
         super().__init__()
         from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
@@ -172,10 +209,20 @@ class GripController(LeafSystem):
         ):
             raise ValueError(f"reference_lead: expected an integer in [0, {N}), got {reference_lead!r}")
         self._lead = reference_lead
-        axis = np.asarray(pull_axis, dtype=float)
-        if axis.shape != (3,) or not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9:
-            raise ValueError(f"pull_axis: expected a finite non-zero (3,) vector in G, got {pull_axis!r}")
-        self._pull_axis = axis / np.linalg.norm(axis)
+        self._pull_axis = _unit("pull_axis", pull_axis)
+        self._lift_axis = _unit("lift_axis", lift_axis)
+        if abs(float(self._pull_axis @ self._lift_axis)) > 1e-6:
+            raise ValueError(f"lift_axis: must be orthogonal to pull_axis, got {lift_axis!r} and {pull_axis!r}")
+        let_go = LetGoConfig() if let_go is None else dc.replace(let_go)
+        for name in ("share", "dwell", "share_time_constant"):
+            value = getattr(let_go, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (
+                math.isfinite(value) and value >= 0
+            ):
+                raise ValueError(f"let_go.{name}: expected a finite number >= 0, got {value!r}")
+        self._let_go = let_go
+        tau = float(let_go.share_time_constant)
+        self._share_gain = 1.0 if tau == 0 else 1.0 - math.exp(-float(config.dt) / tau)
         self._plan_type = GripPlan
         self._contact_shape = (N, self._mpc.grasp.count, 3)
         self._mpc_log = logging.getLogger(type(self._mpc).__module__)
@@ -187,23 +234,30 @@ class GripController(LeafSystem):
         self._measured = self.DeclareVectorInputPort("grip_force_measured", 1)
         self._release = self.DeclareVectorInputPort("release", 1)  # optional: yields to a taker's pull
         self._command = self.DeclareDiscreteState(np.array([float(initial_grip)]))
-        self._status = self.DeclareDiscreteState(np.zeros(6))
+        self._status = self.DeclareDiscreteState(np.zeros(STATUS_SIZE))
         plan0 = np.concatenate(
             [np.full(N, float(initial_grip)), np.full(N, float(initial_grip)), np.zeros(N)]
         )
-        # Slices of the memory group: x̂⁻, last valid load, x̂ used, plan (command, grip, floor), contacts.
+        # Slices of the memory group: x̂⁻, last valid load, x̂ used, plan (command, grip, floor), contacts,
+        # the held load, [filtered share, time at or below the let-go share].
         n_contacts = int(np.prod(self._contact_shape))
-        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts])
-        self._m_pred, self._m_load, self._m_used, self._m_plan, self._m_contacts = (
-            slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
-        )
-        memory0 = np.concatenate([x0, np.zeros(3), x0, plan0, np.zeros(n_contacts)])
+        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts, 3, 2])
+        (
+            self._m_pred,
+            self._m_load,
+            self._m_used,
+            self._m_plan,
+            self._m_contacts,
+            self._m_hold,
+            self._m_share,
+        ) = (slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+        memory0 = np.concatenate([x0, np.zeros(3), x0, plan0, np.zeros(n_contacts), np.zeros(3), [1.0, 0.0]])
         self._memory = self.DeclareDiscreteState(memory0)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_command", self._command)
         self.DeclareAbstractOutputPort(
             "plan",
-            lambda: AbstractValue.Make(self._status_from_vectors(np.zeros(6), plan0, None, np.zeros(3), x0)),
+            lambda: AbstractValue.Make(self._status_from_vectors(np.zeros(STATUS_SIZE), plan0, None, np.zeros(3), x0)),
             self._calc_plan,
             prerequisites_of_calc={self.xd_ticket()},
         )
@@ -239,12 +293,24 @@ class GripController(LeafSystem):
         if not np.isfinite(reference).all():
             fault = 1
         load = load_from_wrench(wrench)
-        if self._release.HasValue(context) and self._release.Eval(context)[0] >= 0.5:
-            load = yield_to_pull(load, self._pull_axis)
+        released = self._release.HasValue(context) and self._release.Eval(context)[0] >= 0.5
+        share = memory[self._m_share]  # view: [filtered share, time at or below the let-go share]
         if np.isfinite(load).all():
+            hold = memory[self._m_hold]
+            if not released:
+                hold[:] = load  # the load the giver holds alone, up to the tick release starts
+            else:
+                scale = float(hold @ hold)
+                raw = float(load @ hold) / scale if scale > 1e-12 else 1.0  # no held load seen: all still his
+                share[0] += self._share_gain * (raw - share[0])
+                share[1] = share[1] + self.period if share[0] <= self._let_go.share else 0.0
+                load = yield_to_taker(load, self._pull_axis, self._lift_axis)
             last_load = load
         elif not fault:
             fault = 2
+        let_go = released and share[1] >= self._let_go.dwell - 1e-9
+        if let_go:
+            load = np.zeros(3)  # the taker carries it: no floor to keep (a NaN wrench still falls back)
         if math.isfinite(measured):
             x_est = x_pred + self._M * (measured - self._C @ x_pred - self._D * u_prev)
         else:
@@ -270,7 +336,7 @@ class GripController(LeafSystem):
             command = -math.inf
         floor = float(plan.no_slip_floor[0]) if not fault else math.nan  # GripMPC's floor of this load
         if not math.isfinite(floor):
-            floor = float(self._mpc.no_slip_floor(last_load))
+            floor = 0.0 if let_go else float(self._mpc.no_slip_floor(last_load))
         # GripMPC keeps this already; held here from the context's own state (so a fault falls back to the
         # last valid load of *this* context, whatever the solver saw last).
         command = max(command, floor, u_prev) if fault else max(command, floor)
@@ -310,6 +376,8 @@ class GripController(LeafSystem):
             fault,
             math.sqrt(lx * lx + ly * ly + lz * lz),
             float(getattr(plan, "iterations", 0)),
+            float(share[0]),
+            float(let_go),
         ]
         discrete_state.get_mutable_vector(self._command).SetAtIndex(0, command)
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)
@@ -359,4 +427,12 @@ def _finite(values: np.ndarray, fill: float) -> np.ndarray:
     return np.where(np.isfinite(values), values, fill)
 
 
-__all__ = ["ControllerStatus", "GripController", "STATUS_CODES", "FAULT_REASONS"]
+def _unit(name: str, vector) -> np.ndarray:
+    """``vector`` normalised, or ValueError naming ``name`` if it is not a finite non-zero (3,) vector."""
+    axis = np.asarray(vector, dtype=float)
+    if axis.shape != (3,) or not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9:
+        raise ValueError(f"{name}: expected a finite non-zero (3,) vector in G, got {vector!r}")
+    return axis / np.linalg.norm(axis)
+
+
+__all__ = ["ControllerStatus", "GripController", "LetGoConfig", "STATUS_CODES", "STATUS_SIZE", "FAULT_REASONS"]

@@ -16,7 +16,7 @@ from gripmpc.systems.controller import (
     STATUS_CODES,
     ControllerStatus,
     GripController,
-    yield_to_pull,
+    yield_to_taker,
 )
 
 G = 9.81
@@ -65,7 +65,7 @@ def test_ports_sizes_rate_and_no_feedthrough(controller):
     assert names == ["grip_force_reference", "wrench", "grip_force_measured", "release"]
     assert [controller.GetInputPort(n).size() for n in names] == [70, 6, 1, 1]
     assert controller.GetOutputPort("grip_force_command").size() == 1
-    assert controller.GetOutputPort("status").size() == 6
+    assert controller.GetOutputPort("status").size() == 8
     for name in ("grip_force_command", "plan", "status"):
         port = controller.GetOutputPort(name)
         assert not controller.HasDirectFeedthrough(output_port=port.get_index()), name
@@ -278,10 +278,89 @@ def first_command(wrench, release=None) -> float:
     return controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).GetAtIndex(0)
 
 
-def test_yield_to_pull_drops_only_the_pull_along_the_handover_axis():
-    x = np.array([1.0, 0.0, 0.0])
-    np.testing.assert_allclose(yield_to_pull(np.array([-3.0, 0.5, 7.85]), x), [0.0, 0.5, 7.85])
-    np.testing.assert_allclose(yield_to_pull(np.array([2.0, 0.0, 7.85]), x), [2.0, 0.0, 7.85])  # a push stays
+def test_yield_to_taker_drops_only_what_the_taker_pulls_or_lifts():
+    x, z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(yield_to_taker(np.array([-3.0, 0.5, 7.85]), x, z), [0.0, 0.5, 7.85])
+    np.testing.assert_allclose(yield_to_taker(np.array([2.0, 0.0, 7.85]), x, z), [2.0, 0.0, 7.85])  # a push
+    # The taker lifts beyond the weight: the jaws would hold the object down (L_z < 0): not any more.
+    np.testing.assert_allclose(yield_to_taker(np.array([-1.0, 0.0, -2.0]), x, z), [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(yield_to_taker(np.array([0.0, 3.0, -2.0]), x, z), [0.0, 3.0, 0.0])
+
+
+def run_ticks(loads, releases, *, reference=0.0, let_go=None):
+    """Drive a default controller tick by tick with wrench forces ``loads`` (n, 3) and ``releases`` (n,);
+    returns the commands (n,) and the status vectors (n, 8)."""
+    controller = GripController(initial_grip=20.0, let_go=let_go)
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("grip_force_reference").FixValue(context, np.full(CFG.horizon, reference))
+    controller.GetInputPort("grip_force_measured").FixValue(context, [20.0])
+    commands, statuses = [], []
+    for load, release in zip(loads, releases, strict=True):
+        controller.GetInputPort("wrench").FixValue(context, [*load, 0.0, 0.0, 0.0])
+        controller.GetInputPort("release").FixValue(context, [release])
+        context.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(context))
+        commands.append(controller.GetOutputPort("grip_force_command").Eval(context)[0])
+        statuses.append(controller.GetOutputPort("status").Eval(context).copy())
+    return np.array(commands), np.array(statuses)
+
+
+def test_the_giver_lets_go_of_a_residual_load_once_the_taker_carries_the_object():
+    """A taker carrying 90 % of a 0.8 kg baton leaves 0.785 N on the giver: its no-slip floor (1.02 N) would
+    keep the fingers on the baton for ever. Once the filtered share stays <= 0.2 for 0.1 s the floor goes."""
+    w = 0.8 * G
+    n_hold, n_after = 30, 60
+    loads = np.array([[0.0, 0.0, w]] * n_hold + [[0.0, 0.0, 0.1 * w]] * n_after)
+    releases = np.r_[np.zeros(n_hold), np.ones(n_after)]
+    commands, status = run_ticks(loads, releases)
+    floor_residual = CFG.safety_factor * 0.1 * w / (2 * CFG.mu)
+    assert commands[n_hold + 2] >= floor_residual - 1e-6  # just after release: the floor still holds
+    # The share filter (tau 50 ms) falls below 0.2 after ~12 ticks, then 12 ticks of dwell (0.1 s).
+    share_below = int(np.argmax(status[n_hold:, 6] <= 0.2))
+    gain = 1 - np.exp(-(1 / 120) / 0.05)
+    assert share_below == int(np.ceil(np.log((0.2 - 0.1) / 0.9) / np.log(1 - gain))) - 1
+    let_go = int(np.argmax(status[:, 7] > 0.5))
+    assert let_go - n_hold - share_below == 11  # 12 ticks at or below, the first one included
+    assert np.all(commands[let_go:] == 0.0)  # reference 0, no floor: the fingers open
+    assert np.all(commands[:let_go] >= floor_residual - 1e-6)
+
+
+def test_the_giver_never_lets_go_of_a_load_the_taker_does_not_carry():
+    """A weak taker takes 60 % of the weight at most: the giver keeps its floor for 40 % for good."""
+    w = 0.8 * G
+    loads = np.array([[0.0, 0.0, w]] * 30 + [[0.0, 0.0, 0.4 * w]] * 120)
+    commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(120)])
+    assert not status[:, 7].any()
+    assert commands[-1] >= CFG.safety_factor * 0.4 * w / (2 * CFG.mu) - 1e-6
+
+
+def test_a_biased_wrist_sensor_does_not_keep_the_fingers_on_the_baton():
+    """A 0.8 N bias on every force axis reads as a 1.39 N load after the transfer (floor 1.8 N > 1 N, the
+    fingers would never open); its share of the held load is 0.11, so the giver lets go."""
+    w, b = 0.8 * G, np.full(3, 0.8)
+    loads = np.array([np.array([0.0, 0.0, w]) + b] * 30 + [b] * 60)
+    commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(60)])
+    assert status[-1, 6] == pytest.approx(b @ (b + [0, 0, w]) / np.sum((b + [0, 0, w]) ** 2), rel=1e-3)
+    assert status[-1, 7] == 1.0 and commands[-1] == 0.0
+
+
+def test_the_floor_returns_as_soon_as_the_taker_lets_go_again():
+    w = 0.8 * G
+    loads = np.array([[0.0, 0.0, w]] * 30 + [[0.0, 0.0, 0.0]] * 60 + [[0.0, 0.0, w]] * 30)
+    commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(90)])
+    assert status[89, 7] == 1.0 and commands[89] == 0.0
+    back = 90 + int(np.argmax(status[90:, 6] > 0.2))
+    assert status[back, 7] == 0.0
+    assert commands[back] >= CFG.safety_factor * status[back, 6] * w / (2 * CFG.mu) - 1e-6
+    assert commands[-1] >= CFG.safety_factor * w / (2 * CFG.mu) - 1e-6
+
+
+def test_a_hold_reference_is_still_tracked_after_letting_go():
+    """Letting go drops the floor, not the policy: a giver told to hold (reference 20 N) keeps 20 N."""
+    w = 0.8 * G
+    loads = np.array([[0.0, 0.0, w]] * 30 + [[0.0, 0.0, 0.0]] * 90)
+    commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(90)], reference=20.0)
+    assert status[-1, 7] == 1.0
+    assert commands[-1] == pytest.approx(20.0, abs=0.05)
 
 
 def test_after_release_a_pull_is_not_held_against_but_the_weight_still_is():
