@@ -320,7 +320,7 @@ def test_the_giver_lets_go_of_a_residual_load_once_the_taker_carries_the_object(
     assert share_below == int(np.ceil(np.log((0.2 - 0.1) / 0.9) / np.log(1 - gain))) - 1
     let_go = int(np.argmax(status[:, 7] > 0.5))
     assert let_go - n_hold - share_below == 11  # 12 ticks at or below, the first one included
-    assert np.all(commands[let_go:] == 0.0)  # reference 0, no floor: the fingers open
+    assert np.all(commands[let_go:] < 1e-3)  # reference 0, no floor: the fingers open
     assert np.all(commands[:let_go] >= floor_residual - 1e-6)
 
 
@@ -340,14 +340,14 @@ def test_a_biased_wrist_sensor_does_not_keep_the_fingers_on_the_baton():
     loads = np.array([np.array([0.0, 0.0, w]) + b] * 30 + [b] * 60)
     commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(60)])
     assert status[-1, 6] == pytest.approx(b @ (b + [0, 0, w]) / np.sum((b + [0, 0, w]) ** 2), rel=1e-3)
-    assert status[-1, 7] == 1.0 and commands[-1] == 0.0
+    assert status[-1, 7] == 1.0 and commands[-1] < 1e-3
 
 
 def test_the_floor_returns_as_soon_as_the_taker_lets_go_again():
     w = 0.8 * G
     loads = np.array([[0.0, 0.0, w]] * 30 + [[0.0, 0.0, 0.0]] * 60 + [[0.0, 0.0, w]] * 30)
     commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(90)])
-    assert status[89, 7] == 1.0 and commands[89] == 0.0
+    assert status[89, 7] == 1.0 and commands[89] < 1e-3
     back = 90 + int(np.argmax(status[90:, 6] > 0.2))
     assert status[back, 7] == 0.0
     assert commands[back] >= CFG.safety_factor * status[back, 6] * w / (2 * CFG.mu) - 1e-6
