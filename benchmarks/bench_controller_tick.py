@@ -1,7 +1,7 @@
 """Per-tick wall time of the 120 Hz grip-control systems: predictor update + controller update.
 
 Usage:
-    python benchmarks/bench_controller_tick.py [--checkpoint PT] [--repeats R] [--json OUT]
+    python benchmarks/bench_controller_tick.py [--checkpoint PT] [--repeats R] [--json OUT] [--check]
 
 The real Handovers@RPL sample handover (tests/fixtures) is replayed as the wrist wrench a robot giver would
 read (0.8 kg hold, frame G), R times with fresh contexts, through ReleaseTrigger -> GripForcePredictor ->
@@ -11,7 +11,7 @@ numpy. Warm-up ticks (the first 20 of each replay) are dropped. Rows (µs per ti
 
     predictor              GripForcePredictor update (two LSTM lanes before release, one after)
     controller             GripController update (observer + GripMPC.solve + state writes)
-    predictor + controller the tick the target is about (issue 4: p99 <= 1 ms)
+    predictor + controller the tick the target is about (p99 <= 1 ms; --check exits 1 when missed)
     trigger                ReleaseTrigger update (for completeness)
     GripMPC.solve alone    the solver call inside the controller, from GripPlan.solve_time_s
     ... CPU                the same tick in thread CPU time (time.thread_time): the tick's cost without the
@@ -28,12 +28,16 @@ from pathlib import Path
 
 import numpy as np
 from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 SAMPLE = ROOT / "tests" / "fixtures" / "handovers_rpl_sample" / "handover_sample"
 WARMUP = 20
+# The project's real-time requirement: the 120 Hz tick (predictor + controller updates) p99 <= 1 ms of its
+# 8.3 ms period, in wall time (what a real-time loop waits for; the CPU-time row is printed beside it).
+MAX_TICK_P99_US = 1000.0
 
 
 def recorded_wrench() -> np.ndarray:
@@ -106,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--json", type=Path, metavar="OUT", help="write the figures as one JSON object to OUT"
     )
+    add_check_option(parser)
     args = parser.parse_args(argv)
 
     import torch
@@ -138,12 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'update':<26}{'median µs':>11}{'p99 µs':>9}{'max µs':>9}")
     for name, v in rows:
         print(f"{name:<26}{np.median(v) * 1e6:11.0f}{np.percentile(v, 99) * 1e6:9.0f}{v.max() * 1e6:9.0f}")
-    p99 = float(np.percentile(t["predictor + controller"], 99))
-    p99_cpu = float(np.percentile(t["predictor + controller cpu"], 99))
-    print(
-        f"target p99 <= 1000 µs for predictor + controller: wall {'met' if p99 <= 1e-3 else 'NOT met'}, "
-        f"CPU {'met' if p99_cpu <= 1e-3 else 'NOT met'} (wall p99 includes waits for a loaded CPU)"
-    )
+    p99_us = float(np.percentile(t["predictor + controller"], 99) * 1e6)
+    targets = [Target("predictor + controller p99 (wall)", p99_us, "<=", MAX_TICK_P99_US, "µs")]
+    status = check_targets(targets, check=args.check)
     if args.json:
         result = {
             "machine": machine_line(),
@@ -156,14 +158,12 @@ def main(argv: list[str] | None = None) -> int:
                 }
                 for name, v in rows
             },
-            "target_p99_us": 1000.0,
-            "target_met": p99 <= 1e-3,
-            "target_met_cpu": p99_cpu <= 1e-3,
+            "targets": [target.as_dict() for target in targets],
         }
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2) + "\n")
         print(f"wrote {args.json}")
-    return 0
+    return status
 
 
 if __name__ == "__main__":

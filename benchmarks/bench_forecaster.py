@@ -1,7 +1,7 @@
 """Streaming latency of the grip forecaster: update() vs re-running the whole window vs plain LSTM steps.
 
 Usage:
-    python benchmarks/bench_forecaster.py [--checkpoint PT] [--samples N] [--json OUT]
+    python benchmarks/bench_forecaster.py [--checkpoint PT] [--samples N] [--json OUT] [--check]
 
 Rows (µs per 120 Hz sample, one torch thread, median and p99 after a warm-up):
     GripForecaster.update      the shipped O(1) streaming path (numpy, float64, normalisation folded in)
@@ -10,7 +10,8 @@ Rows (µs per 120 Hz sample, one torch thread, median and p99 after a warm-up):
     nn.LSTMCell step           torch, one LSTMCell call per layer, carried (h, c)
     nn.LSTM single step        torch, nn.LSTM on a (1, 1, 6) input, carried (h, c)
     whole window (150) torch   re-running nn.LSTM over the last 150 samples every sample (what O(1) avoids)
-Targets (issue 2): update median within 2x of the plain numpy step, update p99 under 200 µs.
+Targets: update median within 2x of the plain numpy step, update p99 under 200 µs; --check exits 1 when
+one is missed.
 """
 
 from __future__ import annotations
@@ -27,8 +28,13 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
 
 from gripmpc.models import DEFAULT_CHECKPOINT, GripForecaster, GripLSTM, Normalizer, load_forecaster  # noqa: E402
+
+# The project's streaming requirements for the forecaster (it runs inside the 1 ms controller tick):
+MAX_UPDATE_TO_NUMPY_RATIO = 2.0  # GripForecaster.update median <= 2x a textbook numpy LSTM step (no overhead)
+MAX_UPDATE_P99_US = 200.0  # GripForecaster.update p99 < 200 µs, a fifth of the tick's 1 ms budget
 
 
 def timed(fn, inputs, warmup: int) -> np.ndarray:
@@ -77,6 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=20000, help="timed samples per row (default 20000)")
     parser.add_argument("--warmup", type=int, default=500, help="untimed first samples per row (default 500)")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
+    add_check_option(parser)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     print(machine_line())
@@ -158,11 +165,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<28}{figures[name]['median_us']:>11.1f}{figures[name]['p99_us']:>9.1f}{t.size:>9}")
     upd, ref = figures["GripForecaster.update"], figures["plain numpy LSTM step"]
     ratio = upd["median_us"] / ref["median_us"]
-    ok_ratio, ok_p99 = ratio <= 2.0, upd["p99_us"] < 200.0
-    print(
-        f"target: update median / plain numpy median = {ratio:.2f} (<= 2): {'PASS' if ok_ratio else 'FAIL'}"
-    )
-    print(f"target: update p99 = {upd['p99_us']:.1f} µs (< 200): {'PASS' if ok_p99 else 'FAIL'}")
+    targets = [
+        Target("update median / plain numpy step median", ratio, "<=", MAX_UPDATE_TO_NUMPY_RATIO),
+        Target("update p99", upd["p99_us"], "<", MAX_UPDATE_P99_US, "µs"),
+    ]
+    status = check_targets(targets, check=args.check)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(
@@ -171,13 +178,13 @@ def main(argv: list[str] | None = None) -> int:
                     "machine": machine_line(),
                     "rows": figures,
                     "ratio_to_numpy": ratio,
-                    "targets_met": bool(ok_ratio and ok_p99),
+                    "targets": [t.as_dict() for t in targets],
                 },
                 indent=2,
             )
             + "\n"
         )
-    return 0
+    return status
 
 
 if __name__ == "__main__":

@@ -4,9 +4,10 @@ Runs the default scenario headless (no Meshcat) ``--runs`` times after one warm-
 real-time factor (simulated s per wall s, AdvanceTo only; also per CPU s of this process, which depends
 less on other load) and the controller tick (release trigger +
 predictor + MPC controller updates, replayed on each run's logged inputs) median and p99.
-Targets (issue 4): real-time factor >= 5 on the 2-core machine, tick p99 <= 1 ms.
+Targets (the project's real-time requirements): real-time factor >= 5 on the 2-core machine, tick p99 <=
+1 ms. ``--check`` exits 1 when one is missed.
 
-    python benchmarks/bench_handover.py [--runs 3] [--set key=value ...] [--json OUT]
+    python benchmarks/bench_handover.py [--runs 3] [--set key=value ...] [--json OUT] [--check]
 """
 
 import argparse
@@ -16,6 +17,11 @@ from pathlib import Path
 
 import numpy as np
 from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
+
+# The project's real-time requirements, on the 2-core development machine:
+MIN_REAL_TIME_FACTOR = 5.0  # the nominal 3 s handover simulates at >= 5x real time (campaigns of many runs)
+MAX_TICK_P99_US = 1000.0  # the 120 Hz controller tick (trigger + predictor + MPC) p99 <= 1 ms of its 8.3 ms
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,6 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=3, help="timed runs after one warm-up run (default 3)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
+    add_check_option(parser)
     args = parser.parse_args(argv)
 
     import torch
@@ -68,18 +75,28 @@ def main(argv: list[str] | None = None) -> int:
         "real_time_factor_cpu_median": float(np.median([r["real_time_factor_cpu"] for r in rows])),
         "tick_median_us": float(np.median([r["tick_median_us"] for r in rows])),
         "tick_p99_us": float(np.median([r["tick_p99_us"] for r in rows])),
-        "targets": {"real_time_factor": ">= 5", "tick_p99_us": "<= 1000"},
         "runs": rows,
     }
     print(
-        f"median RTF {summary['real_time_factor_median']:.2f} (target >= 5; per CPU second "
-        f"{summary['real_time_factor_cpu_median']:.2f}); tick median "
-        f"{summary['tick_median_us']:.0f} µs, p99 {summary['tick_p99_us']:.0f} µs (target <= 1000)"
+        f"median RTF {summary['real_time_factor_median']:.2f} (per CPU second "
+        f"{summary['real_time_factor_cpu_median']:.2f}); tick median {summary['tick_median_us']:.0f} µs"
     )
+    targets = [
+        Target(
+            "real-time factor (median of runs)",
+            summary["real_time_factor_median"],
+            ">=",
+            MIN_REAL_TIME_FACTOR,
+            "x real time",
+        ),
+        Target("controller tick p99 (median of runs)", summary["tick_p99_us"], "<=", MAX_TICK_P99_US, "µs"),
+    ]
+    status = check_targets(targets, check=args.check)
+    summary["targets"] = [t.as_dict() for t in targets]
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2))
-    return 0
+    return status
 
 
 if __name__ == "__main__":

@@ -16,9 +16,13 @@ Agreement: the first command and the cost of each plan, against GripMPC's.
     python benchmarks/bench_mpc.py                      # table on stdout
     python benchmarks/bench_mpc.py --json out/bench_mpc.json
     python benchmarks/bench_mpc.py --ticks 100 --skip-drake
+    python benchmarks/bench_mpc.py --skip-cvxpy --check     # exit 1 when a target is missed
 
-Rows: N = 70 at 120 Hz (the issue's problem), N = 20 at 120 Hz, and N = 70 at 1 kHz (the 120 Hz reference
-resampled to 1 ms).
+Rows: N = 70 at 120 Hz (the controller's problem), N = 20 at 120 Hz, and N = 70 at 1 kHz (the 120 Hz
+reference resampled to 1 ms).
+
+Targets: in every case the GripMPC solve p99 fits in 1 ms and its first commands agree with every baseline's
+to 1 mN; in the nominal case each baseline is slower than GripMPC (median).
 """
 
 import argparse
@@ -32,11 +36,20 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
 from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
 
 from gripmpc.control import GripMPC, GripMPCConfig  # noqa: E402
 from gripmpc.control.mpc import CUSHION  # noqa: E402
 
 EPS = 1e-5
+# The solve runs inside the 120 Hz controller tick, whose p99 must stay <= 1 ms (bench_controller_tick.py);
+# at 1 kHz the whole period is 1 ms. Either way a solve p99 above 1 ms cannot meet the rate.
+MAX_SOLVE_P99_US = 1000.0
+# Agreement with the baselines' solutions of the same QP: within GripMPCConfig.margin (1 mN), the tightening
+# that keeps OSQP's residuals inside the true limits; a larger gap means a different problem is solved.
+MAX_FIRST_COMMAND_DIFF_N = 1e-3
+# The reason GripMPC keeps its own OSQP workspace: each baseline is slower (median) on the nominal problem.
+MIN_BASELINE_SLOWDOWN = 1.0
 
 
 def scenario(t: float, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -241,6 +254,25 @@ def print_case(case: dict) -> None:
         )
 
 
+def case_targets(cases: list[dict]) -> list[Target]:
+    """The targets of the cases' figures (see the module docstring); the first row of a case is GripMPC's."""
+    targets = []
+    for case in cases:
+        ours, *others = case["rows"]
+        targets.append(
+            Target(f"{case['case']}: GripMPC solve p99", ours["p99_us"], "<=", MAX_SOLVE_P99_US, "µs")
+        )
+        for row in others:
+            diff = row.get("max_first_command_diff_n", float("nan"))
+            label = f"{case['case']}: {row['method']}"
+            targets.append(Target(f"{label} first-command gap", diff, "<=", MAX_FIRST_COMMAND_DIFF_N, "N"))
+            if case["case"] == "nominal":
+                targets.append(
+                    Target(f"{label} slowdown (median)", row["ratio_median"], ">", MIN_BASELINE_SLOWDOWN, "x")
+                )
+    return targets
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -252,6 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip-cvxpy", action="store_true", help="leave out the cvxpy baseline")
     parser.add_argument("--skip-drake", action="store_true", help="leave out the Drake baseline")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write all figures as one JSON object")
+    add_check_option(parser)
     args = parser.parse_args(argv)
     baselines = [name for name, skip in (("cvxpy", args.skip_cvxpy), ("drake", args.skip_drake)) if not skip]
     header = machine_line()
@@ -259,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# tolerance eps_abs = eps_rel = {EPS:g} for every solver, no polishing; wall clock per tick")
     cases = []
     for label, horizon, dt in (
-        ("issue problem", 70, 1 / 120),
+        ("nominal", 70, 1 / 120),
         ("short horizon", 20, 1 / 120),
         ("1 kHz, resampled reference", 70, 1e-3),
     ):
@@ -267,11 +300,15 @@ def main(argv: list[str] | None = None) -> int:
         print_case(case)
         cases.append(case)
         sys.stdout.flush()
+    print()
+    targets = case_targets(cases)
+    status = check_targets(targets, check=args.check)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"machine": header, "eps": EPS, "cases": cases}, indent=2))
+        figures = {"machine": header, "eps": EPS, "cases": cases, "targets": [t.as_dict() for t in targets]}
+        args.json.write_text(json.dumps(figures, indent=2))
         print(f"\nwrote {args.json}")
-    return 0
+    return status
 
 
 if __name__ == "__main__":

@@ -2,13 +2,15 @@
 
 Usage:
     python benchmarks/bench_training.py [--data DIR] [--per-set 28] [--epochs 100] [--threads 2]
-                                        [--packed-epochs 3] [--json OUT]
+                                        [--packed-epochs 3] [--json OUT] [--check]
 
 Without --data it writes a synthetic data set (gripmpc.data.write_synthetic, setting 1 only, 13 pairs x 2 sets
 x 2 directions x per-set; 28 -> 1456 handovers, 1232 from the 11 training pairs) to a temporary folder. It
 then times gripmpc.models.train with the defaults (the shipped recipe: right-padded batches, one nn.LSTM call
 per batch) and, for comparison, a few epochs of a plain packed-sequence loop (pack_padded_sequence each batch,
-same windows and model), extrapolated to the full epoch count. Target (issue 2): under 150 s for the recipe.
+same windows and model), extrapolated to the full epoch count. Target: under 150 s for the recipe (the
+training loop alone, 100 epochs); --check exits 1 when it is missed. With fewer --epochs the target scales
+to the same time per epoch (1.5 s), so a short run checks the same rate.
 """
 
 from __future__ import annotations
@@ -27,10 +29,16 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
 
 from gripmpc.models import GripLSTM, TrainConfig, train, window_bounds  # noqa: E402
 from gripmpc.models.normalizer import Normalizer  # noqa: E402
 from gripmpc.models.windows import cut_segments, draw_windows, gather  # noqa: E402
+
+# The project's training requirement: the paper's full recipe (100 epochs on ~1200 synthetic training
+# handovers, 2 threads) trains in under 150 s on the 2-core development machine, i.e. 1.5 s per epoch.
+MAX_TRAIN_TIME_S = 150.0
+RECIPE_EPOCHS = 100
 
 
 def packed_epochs(config: TrainConfig, handovers, test_pairs, epochs: int) -> float:
@@ -79,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     parser.add_argument("--packed-epochs", type=int, default=3, help="epochs of the packed loop (0: skip it)")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
+    add_check_option(parser)
     args = parser.parse_args(argv)
     from gripmpc.data import SynthConfig, load_handovers, write_synthetic
 
@@ -114,10 +123,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{f'packed sequences (x{args.epochs} from {args.packed_epochs})':<40}{packed:>9.1f}"
             f"{packed / args.epochs:>13.2f}"
         )
-    print(
-        f"final test RMSE {metrics['final_test_rmse_n']:.3f} N; target < 150 s: "
-        f"{'PASS' if metrics['train_time_s'] < 150 else 'FAIL'}"
-    )
+    print(f"final test RMSE {metrics['final_test_rmse_n']:.3f} N")
+    bound = MAX_TRAIN_TIME_S * args.epochs / RECIPE_EPOCHS
+    targets = [Target(f"training time, {args.epochs} epochs", metrics["train_time_s"], "<", bound, "s")]
+    status = check_targets(targets, check=args.check)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         out = {
@@ -131,9 +140,10 @@ def main(argv: list[str] | None = None) -> int:
             "final_test_rmse_n": metrics["final_test_rmse_n"],
             "torch": str(torch.__version__),
             "config": {k: v for k, v in dc.asdict(config).items() if k != "test_pairs"},
+            "targets": [t.as_dict() for t in targets],
         }
         args.json.write_text(json.dumps(out, indent=2) + "\n")
-    return 0
+    return status
 
 
 if __name__ == "__main__":
