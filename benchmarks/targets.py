@@ -7,7 +7,6 @@ when a target is missed (a CI job or a release script can rely on the figures, n
 
 import argparse
 import dataclasses as dc
-import math
 import sys
 from typing import TextIO
 
@@ -43,8 +42,8 @@ class Target:
 
     @property
     def met(self) -> bool:
-        """True if ``value op bound``; a NaN value (nothing measured) misses every target."""
-        return not math.isnan(self.value) and _COMPARE[self.op](self.value, self.bound)
+        """True if ``value op bound``; a NaN value (nothing measured) misses every target, as NaN compares false."""
+        return _COMPARE[self.op](self.value, self.bound)
 
     def line(self) -> str:
         unit = f" {self.unit}" if self.unit else ""

@@ -5,6 +5,7 @@ share is fed constructed figures, and each script's ``--help`` is read in a subp
 """
 
 import io
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -93,4 +94,6 @@ def test_every_benchmark_offers_check_and_json(script):
     out = subprocess.run(
         [sys.executable, str(script), "--help"], capture_output=True, text=True, check=True, timeout=120
     ).stdout
-    assert "--check" in out and "--json OUT" in out
+    # argparse's option list, not the docstring's usage lines: "  --check   exit with status 1 ..."
+    assert re.search(r"^\s+--check\s+exit with status 1", out, re.MULTILINE), out
+    assert re.search(r"^\s+--json OUT\s", out, re.MULTILINE), out
