@@ -42,7 +42,7 @@ class Target:
 
     @property
     def met(self) -> bool:
-        """True if ``value op bound``; a NaN value (nothing measured) misses every target, as NaN compares false."""
+        """True if ``value op bound``; a NaN (nothing measured) compares false: it misses."""
         return _COMPARE[self.op](self.value, self.bound)
 
     def line(self) -> str:
