@@ -54,7 +54,8 @@ def test_readme_block_runs(line, heading, code):
 def test_the_mpc_example_prints_a_plan_above_the_no_slip_floor():
     """The GripMPC block (README "Using the pieces"): the 7.85 N load held by two pads at mu = 0.5 with safety
     factor 1.3 needs a grip of at least s L / (2 mu) = 10.205 N per finger; starting from 15 N, the first
-    command and the planned grip at every step must stay above it. Must not pass by printing nothing: the printed line is parsed."""
+    command and the planned grip at every step must stay above it. Must not pass by printing nothing: the
+    printed line is parsed."""
     blocks = [(line, code) for line, _, code in BLOCKS if "GripMPC(" in code]
     assert blocks, "README.md no longer shows GripMPC in a ```python block"
     namespace, printed = run_block(*blocks[0])
