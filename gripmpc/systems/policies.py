@@ -95,7 +95,7 @@ def _validate(config: ReleasePolicyConfig) -> None:
 
 
 class _ReleasePolicy(LeafSystem):
-    """The shared ports, state and 120 Hz update; a policy says what its reference is (``_reference``).
+    """The shared ports, state and 120 Hz update; a policy says what its reference is (``_profile``).
 
     State (discrete, updated every 1/120 s, offset 0): group 0 the reference (horizon,), group 1 the memory,
     one vector: the release latch, the ticks since release started, then the policy's own slots
@@ -141,7 +141,7 @@ class _ReleasePolicy(LeafSystem):
     def _observe(self, memory: np.ndarray, wrench: np.ndarray, release_now: bool) -> None:
         """Take a valid wrench sample (6,) into ``memory`` (in place), before the latch is updated."""
 
-    def _reference(self, memory: np.ndarray) -> np.ndarray:
+    def _profile(self, memory: np.ndarray) -> np.ndarray:
         """(horizon,) the reference [N] for the updated ``memory`` (finite, >= 0)."""
         raise NotImplementedError
 
@@ -161,7 +161,7 @@ class _ReleasePolicy(LeafSystem):
             memory[_ELAPSED] += 1  # dropped sample: only the clock of a time-based profile moves
         else:
             return  # dropped sample: every state held
-        discrete_state.get_mutable_vector(self._reference).SetFromVector(self._reference(memory))
+        discrete_state.get_mutable_vector(self._reference).SetFromVector(self._profile(memory))
         discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
 
 
@@ -180,7 +180,7 @@ class HoldRelease(_ReleasePolicy):
     def __init__(self, config: ReleasePolicyConfig | None = None):
         super().__init__(config)
 
-    def _reference(self, memory: np.ndarray) -> np.ndarray:
+    def _profile(self, memory: np.ndarray) -> np.ndarray:
         return np.full(self._horizon, float(self._config.hold_grip))
 
 
@@ -200,7 +200,7 @@ class ThresholdRelease(_ReleasePolicy):
     def __init__(self, config: ReleasePolicyConfig | None = None):
         super().__init__(config)
 
-    def _reference(self, memory: np.ndarray) -> np.ndarray:
+    def _profile(self, memory: np.ndarray) -> np.ndarray:
         return np.full(self._horizon, 0.0 if memory[_RELEASED] else float(self._config.hold_grip))
 
 
@@ -226,7 +226,7 @@ class RampRelease(_ReleasePolicy):
         super().__init__(config)
         self._ticks = np.arange(self._horizon, dtype=float)  # j
 
-    def _reference(self, memory: np.ndarray) -> np.ndarray:
+    def _profile(self, memory: np.ndarray) -> np.ndarray:
         hold = float(self._config.hold_grip)
         if not memory[_RELEASED]:
             return np.full(self._horizon, hold)
@@ -314,7 +314,7 @@ class LoadShareRelease(_ReleasePolicy):
             norm2 = float(held @ held)
             memory[_SHARE] = float(wrench[:3] @ held) / norm2 if norm2 >= _HELD_LOAD_MIN**2 else 1.0
 
-    def _reference(self, memory: np.ndarray) -> np.ndarray:
+    def _profile(self, memory: np.ndarray) -> np.ndarray:
         cfg = self._config
         if not memory[_RELEASED]:
             return np.full(self._horizon, float(cfg.hold_grip))
