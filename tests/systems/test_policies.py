@@ -338,3 +338,13 @@ def test_policy_feeds_grip_controller_which_keeps_the_floor(name, after):
         for k in (62, 70, 76, 85, 90):
             e = k + 1 - 61
             assert direct[k] == pytest.approx(20.0 * max(0.0, 1 - e / 30), abs=1e-9)
+
+
+def test_config_loads_from_yaml_as_a_scenario_nests_it():
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    cfg = yaml_load_typed(schema=ReleasePolicyConfig, data="hold_grip: 15.5\nloadshare_offset: -1.0\n")
+    assert (cfg.hold_grip, cfg.loadshare_offset, cfg.ramp_duration) == (15.5, -1.0, 0.25)
+    assert yaml_load_typed(schema=ReleasePolicyConfig, data=yaml_dump_typed(cfg)) == cfg
+    with pytest.raises(RuntimeError, match="ramp_durration"):
+        yaml_load_typed(schema=ReleasePolicyConfig, data="ramp_durration: 1.0\n")
