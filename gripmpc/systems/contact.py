@@ -1,0 +1,74 @@
+"""Contact forces on the baton, by finger role, from the plant's ContactResults (point contact).
+
+:func:`baton_contact_forces` is the one per-contact loop of the package; :class:`TakerTouch` turns it into
+what the taker's fingers feel.
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults, MultibodyPlant
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from gripmpc.systems.scene import HandoverScene
+
+
+def baton_contact_forces(
+    results: ContactResults, baton_index: int, role_of: dict[int, int], n_roles: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Net point-contact force on the baton from each group ("role") of bodies, in W.
+
+    Args:
+        results: the plant's contact results (only point-pair contacts are read).
+        baton_index: body index of the baton.
+        role_of: body index -> role in [0, n_roles); contacts of the baton with bodies not in it are skipped.
+        n_roles: number of roles.
+
+    Returns:
+        forces: (n_roles, 3) net contact force [N] that each role's bodies apply ON the baton, in W.
+        counts: (n_roles,) number of contact points between the baton and each role's bodies.
+    """
+    forces = np.zeros((n_roles, 3))
+    counts = np.zeros(n_roles, dtype=int)
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        a, b = int(info.bodyA_index()), int(info.bodyB_index())
+        if b == baton_index:  # contact_force() is the force on body B, in W
+            role, sign = role_of.get(a), 1.0
+        elif a == baton_index:
+            role, sign = role_of.get(b), -1.0
+        else:
+            continue
+        if role is None:
+            continue
+        forces[role] += sign * info.contact_force()
+        counts[role] += 1
+    return forces, counts
+
+
+class TakerTouch(LeafSystem):
+    """What the taker's fingers feel: the force the baton exerts on them, from the plant's contact results.
+
+    Input ports:
+        contact_results: abstract ContactResults of the plant (point contact).
+    Output ports:
+        touch: (4,) [f_x, f_y, f_z] the net force [N] the baton exerts ON the taker's two fingers, in W (a
+            baton carried at rest reads (0, 0, -m g): its weight presses the fingers down), then the number of
+            finger-baton contact points.
+    """
+
+    def __init__(self, plant: MultibodyPlant, scene: HandoverScene):
+        """Make the adapter for the scene's baton and the taker's two finger bodies.
+
+        Args:
+            plant: the scene's plant (finalized or not).
+            scene: handles from :func:`gripmpc.systems.scene.add_handover_scene`.
+        """
+        super().__init__()
+        self._baton = int(scene.baton_body.index())
+        self._role = {int(plant.GetBodyByName(n, scene.taker).index()): 0 for n in ("left_finger", "right_finger")}
+        self._contacts = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclareVectorOutputPort("touch", 4, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        forces, counts = baton_contact_forces(self._contacts.Eval(context), self._baton, self._role, 1)
+        output.SetFromVector(np.concatenate([-forces[0], counts]))  # reaction: the force on the fingers

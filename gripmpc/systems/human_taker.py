@@ -1,0 +1,376 @@
+"""A reactive human taker: reaches, grips in human time, takes the load it feels, withdraws, tugs or aborts.
+
+Unlike :class:`gripmpc.systems.taker.ScriptedTaker` it does not know the baton's weight: it feels the load
+through its fingers (the ``touch`` port) and its own hand (``hand_state``), so the outcome depends on the
+giver's release. A giver that lets go before the taker's grip is firm lets the baton sink through its fingers
+or drop; one that holds on too long gets pulled (a tug), or the baton is dragged through its fingers.
+
+The numbers in :class:`HumanTakerConfig` come from the Handovers@RPL recording (the taker's grip passes 1 N
+0.21 s before the grip crossing and reaches 90 % of a 34.5 N plateau 0.5 s after first touch; the interaction
+force stays within a few N while both hold) and from the papers cited on each field.
+"""
+
+import dataclasses as dc
+import enum
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from gripmpc.systems.taker import _min_jerk
+
+
+class TakerPhase(enum.IntEnum):
+    """Codes of the ``phase`` output of :class:`HumanTaker`."""
+
+    WAITING = 0  # open, at start_x, until reach_start
+    REACHING = 1  # the hand moves in to the baton (minimum jerk), fingers open
+    CLOSING = 2  # fingers close with close_force; after first touch the grip rises until it is firm
+    TAKING = 3  # grip firm: lifts by lift_height and takes the load it feels, until it feels it carries it
+    WITHDRAWING = 4  # moves away by withdraw_distance, pulling with at most the current pull force
+    TUGGING = 5  # withdrawing, but the baton does not come: the pull force grows at tug_rate
+    ABORTING = 6  # lets go: grip and load to 0 over abort_release, fingers open, hand back to start_x
+    RETURNING = 7  # after an abort: reaches in again (then closes and takes the baton as before)
+    DONE = 8  # withdrawn and holding
+
+
+PHASES = {int(p): p.name.lower() for p in TakerPhase}
+"""Phase code -> name, as reported by the ``phase`` output."""
+
+
+@dc.dataclass
+class HumanTakerConfig:
+    """A human taker's style. Times are simulation times [s] or durations [s]; positions are of the hand's
+    grasp frame H in W [m]; forces are per finger for grips and on the hand for loads [N].
+
+    The default taker waits at ``start_x``, reaches in from 0.5 s for 0.5 s, touches at about 1.1 s, and with a
+    well-timed release has withdrawn with the baton before 3 s. Ranges in the comments are those of people
+    (where a source gives them) or the range in which the model behaves like one.
+    """
+
+    start_x: float = 0.25  # where the hand waits and withdraws to on an abort, along +x_W [m]
+    grasp_height: float = -0.15  # z of H while grasping [m] (the baton's lower half)
+    open_width: float = 0.045  # |y| of each open finger's pad face from H [m]
+    reach_start: float = 0.5  # the hand starts moving in [s]
+    # Duration of the minimum-jerk reach to the baton [s]; fast 0.3 ... slow 0.8 (handovers last ~0.5 s:
+    # Chan et al., "Grip forces and load forces in handovers", HRI 2012).
+    reach_duration: float = 0.5
+    # Endpoint stiffness of the arm [N/m] = the SAP PD gain of the carriage (see HumanTaker.pd_gains): a few
+    # hundred N/m relaxed, several-fold with co-contraction, 200-2000 ("Neural, mechanical, and geometric
+    # factors subserving arm posture in humans", Mussa-Ivaldi, Hogan & Bizzi 1985; "The central nervous system
+    # stabilizes unstable dynamics by learning optimal impedance", Burdet et al. 2001).
+    stiffness: float = 500.0
+    # Viscous damping of the arm [N s/m], the PD's d gain: an estimate, near critical for the hand's own
+    # ~1 kg at mid stiffness (2 sqrt(k m) = 45 N s/m at 500 N/m); 20-80.
+    damping: float = 40.0
+    open_force: float = 5.0  # force [N] that holds each finger open (or opens it)
+    close_force: float = 1.5  # squeeze [N] per finger while the fingers close, before they touch; 0.5-3
+    # Time [s] in which the grip covers 90 % of a step of its target (first-order lag, time constant
+    # rise_time / ln 10); 0.3-0.6 (Handovers@RPL: 1 N -> 90 % of the plateau in about 0.5 s, while the load
+    # moves over to the taker).
+    rise_time: float = 0.4
+    firm_fraction: float = 0.8  # the grip is "firm" at this fraction of its target, (0, 1]; 0.7-0.95
+    # grip = clip(grip_base + grip_gain * felt load, 0, grip_strength) [N] per finger: grip-load coupling
+    # with a safety margin (Chan et al. HRI 2012; Handovers@RPL fit: taker grip ~ -2.9 + 50.2 s with s its
+    # load share, 30-38 N at 0.8 kg).
+    grip_base: float = 20.0  # [N] grip with no load felt; 10-25
+    grip_gain: float = 1.8  # [N grip per N of felt vertical load]; 1-3 (0.8 kg -> 34 N)
+    grip_strength: float = 60.0  # most the fingers squeeze [N]; weak takers ~8, strong 60-100
+    # Time constant [s] of the felt-load filter and of its rate estimate: tactile afferents and the grip's
+    # automatic response act within ~0.1 s ("Roles of glabrous skin receptors and sensorimotor memory in
+    # automatic control of precision grip", Johansson & Westling 1984); 0.02-0.1.
+    felt_time_constant: float = 0.05
+    # Time constant [s] with which the upward feed-forward follows the felt vertical load (the hand does not
+    # sag under what it takes); 0.1-0.2.
+    load_time_constant: float = 0.15
+    carry_max: float = 20.0  # largest vertical load [N] its feed-forward takes up (~2 kg one-handed); 10-40
+    lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; "lift-first" takers 0.03-0.05
+    lift_duration: float = 0.3  # [s] of the minimum-jerk lift; 0.2-0.5
+    # It feels it carries the baton once the felt vertical load is >= carry_min [N] and |d load/dt| <=
+    # steady_rate [N/s] for dwell [s] (after the lift): it never knows the true weight.
+    carry_min: float = 2.0  # [N]; 1-4
+    steady_rate: float = 3.0  # [N/s]; 1-10
+    dwell: float = 0.2  # [s]; 0.1-0.4
+    withdraw_distance: float = 0.15  # the hand moves this far along +x_W with the baton [m]; 0.1-0.3
+    withdraw_duration: float = 0.6  # [s] of the minimum-jerk withdrawal (and of the withdrawal on an abort)
+    # While withdrawing, the spring's lead over the hand is capped so that stiffness * lead <= the pull force
+    # [N], which starts at pull_start; while the baton does not come (hand slower than stall_speed [m/s] with
+    # its lead capped) the pull grows at tug_rate [N/s] up to pull_max. Human-human pulls while both hold stay
+    # within a few N (Handovers@RPL: -2.55 ... +1.00 N along the handover axis at 0.8 kg).
+    pull_start: float = 2.0  # [N]; 1-5
+    tug_rate: float = 10.0  # [N/s]; 5-30
+    pull_max: float = 15.0  # [N]; 5-30
+    stall_speed: float = 0.02  # [m/s]; 0.01-0.05
+    abort_release: float = 0.1  # on abort, grip and load fall to 0 over this [s] (minimum jerk); 0.05-0.3
+    # After an abort the hand comes back this long [s] after the abort, reaches and takes the baton again;
+    # None (YAML null) = it does not come back.
+    return_after: float | None = None
+
+
+def validate_human_taker(config: HumanTakerConfig, abort_time: float | None) -> None:
+    """Check a human taker's style and abort time.
+
+    Args:
+        config: the style.
+        abort_time: time [s] after the taker's first contact at which it aborts, or None.
+
+    Raises:
+        ValueError: naming the field (``human_taker.<field>``) or ``abort_time`` that is out of range.
+    """
+    for f in dc.fields(config):
+        value = getattr(config, f.name)
+        if value is None and f.name == "return_after":
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise ValueError(f"human_taker.{f.name}: expected a finite number, got {value!r}")
+    positive = ("stiffness", "open_force", "rise_time", "felt_time_constant", "load_time_constant")
+    for name in positive:
+        if getattr(config, name) <= 0:
+            raise ValueError(f"human_taker.{name}: expected a value > 0, got {getattr(config, name)}")
+    for f in dc.fields(config):
+        value = getattr(config, f.name)
+        if f.name not in positive + ("start_x", "grasp_height") and value is not None and value < 0:
+            raise ValueError(f"human_taker.{f.name}: expected a value >= 0, got {value}")
+    if not 0 < config.firm_fraction <= 1:
+        raise ValueError(f"human_taker.firm_fraction: expected 0 < value <= 1, got {config.firm_fraction}")
+    if config.pull_max < config.pull_start:
+        raise ValueError(
+            f"human_taker.pull_max: expected >= pull_start ({config.pull_start} N), got {config.pull_max}"
+        )
+    if abort_time is not None and not (
+        isinstance(abort_time, int | float) and math.isfinite(abort_time) and abort_time >= 0
+    ):
+        raise ValueError(f"abort_time: expected None or a finite value >= 0 [s], got {abort_time!r}")
+
+
+# Entries of the behaviour memory (discrete state group); times are simulation times [s], NaN = not yet.
+_T0, _T, _P0X, _P0Z, _P1X, _P1Z = range(6)  # the plan's current minimum-jerk segment (x, z) of H in W [m]
+_FELT = 6  # filtered felt vertical load [N] (downward on the fingers)
+_RATE = 7  # filtered rate of the felt load [N/s]
+_STEADY_SINCE = 8  # time since which the felt load has been steady (NaN while not)
+_FF = 9  # upward feed-forward [N] on the z carriage, above the hand's own weight
+_PULL = 10  # current pull force [N]: cap of stiffness * lead while withdrawing
+_T_FIRST = 11  # first contact ever (the abort clock)
+_T_TOUCH = 12  # first contact of the current grasp (NaN while the fingers have not touched)
+_T_ABORT = 13  # time of the abort
+_GRIP0, _FF0 = 14, 15  # grip and feed-forward at the abort (they fall from there)
+_N_MEMORY = 16
+
+_GRASPING = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE)
+
+
+class HumanTaker(LeafSystem):
+    """A human taker's hand that reacts to what it feels; see :class:`HumanTakerConfig` and
+    :class:`TakerPhase`.
+
+    Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton (x = 0)
+    in reach_duration; close the fingers with close_force; from the first touch the grip follows
+    ``clip(grip_base + grip_gain * felt_load, 0, grip_strength)`` with a first-order lag (90 % in rise_time),
+    and an upward feed-forward follows the felt vertical load (time constant load_time_constant, capped at
+    carry_max). Once the grip is firm (firm_fraction of its target) it lifts by lift_height; once the felt load
+    is >= carry_min and steady for dwell (after the lift) it withdraws by withdraw_distance with its spring's
+    lead capped at pull_force / stiffness; if the hand stalls there the pull grows at tug_rate to pull_max.
+    With ``abort_time`` it lets go that long after its first contact (grip and load to 0 over abort_release,
+    fingers open, hand back to start_x) and, with ``config.return_after``, comes back and takes the baton again.
+
+    The arm's stiffness and damping are the SAP implicit PD gains of the plant's carriage actuators: set them
+    before Finalize with :attr:`pd_gains` (``add_handover_scene(..., taker_kp=kp, taker_kd=kd)``).
+
+    Input ports:
+        hand_state: (10,) the plant's taker-instance state (q: x, y, z, left, right finger; then v in that
+            order) [m, m/s]: proprioception.
+        touch: (4,) the force [N] the baton exerts on the hand's fingers, in W (3), then the number of
+            finger-baton contact points (see :class:`gripmpc.systems.contact.TakerTouch`).
+    Output ports (all state: no direct feedthrough):
+        desired_state: (10,) desired state [m, m/s] for the plant's taker ``desired_state`` input: carriage
+            (x, y, z) of H in W, two finger entries (ignored), then the five velocities.
+        actuation: (5,) [N] for the taker instance (x, y, z, left, right): the z carriage carries the hand's
+            weight plus the feed-forward; the fingers squeeze (left -f, right +f) or are held open (+-open_force).
+        grip_force: (1,) the commanded grip [N] per finger.
+        phase: (1,) a :class:`TakerPhase` code.
+    """
+
+    def __init__(
+        self,
+        config: HumanTakerConfig | None = None,
+        *,
+        hand_weight: float = 0.5 * 9.81,
+        abort_time: float | None = None,
+        period: float = 1.0 / 120.0,
+    ):
+        """Make the taker.
+
+        Args:
+            config: the style (default HumanTakerConfig()).
+            hand_weight: weight [N] of the hand the z carriage carries (palm and fingers), >= 0: a person
+                knows their own arm, not the object.
+            abort_time: time [s] after the taker's first contact at which it lets go; None = never.
+            period: update period [s] of the taker, > 0 (fixed: a finer plant step changes only the physics).
+
+        Raises:
+            ValueError: naming the field or argument that is out of range.
+        """
+        super().__init__()
+        self._config = dc.replace(config or HumanTakerConfig())
+        validate_human_taker(self._config, abort_time)
+        if not (np.isfinite(hand_weight) and hand_weight >= 0):
+            raise ValueError(f"hand_weight: expected a finite value >= 0 [N], got {hand_weight}")
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period: expected a finite value > 0 [s], got {period}")
+        self._hand_weight = float(hand_weight)
+        self._abort_time = None if abort_time is None else float(abort_time)
+        self._period = float(period)
+        c = self._config
+        self._hand_state = self.DeclareVectorInputPort("hand_state", 10)
+        self._touch = self.DeclareVectorInputPort("touch", 4)
+        start = np.array([c.start_x, c.grasp_height])
+        memory = np.full(_N_MEMORY, np.nan)
+        memory[[_T0, _T]] = 0.0
+        memory[[_P0X, _P0Z]] = memory[[_P1X, _P1Z]] = start
+        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0]] = 0.0
+        memory[_PULL] = c.pull_start
+        self._memory = self.DeclareDiscreteState(memory)
+        self._desired = self.DeclareDiscreteState(self._desired_state(start, np.zeros(2)))
+        self._actuation = self.DeclareDiscreteState(self._actuation_of(0.0, 0.0, squeeze=False))
+        self._grip = self.DeclareDiscreteState(1)
+        self._phase = self.DeclareDiscreteState(np.array([float(TakerPhase.WAITING)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareStateOutputPort("desired_state", self._desired)
+        self.DeclareStateOutputPort("actuation", self._actuation)
+        self.DeclareStateOutputPort("grip_force", self._grip)
+        self.DeclareStateOutputPort("phase", self._phase)
+
+    @property
+    def config(self) -> HumanTakerConfig:
+        """A copy of the style."""
+        return dc.replace(self._config)
+
+    @property
+    def pd_gains(self) -> tuple[float, float]:
+        """(kp [N/m], kd [N s/m]) to set on the taker's carriage actuators: the arm's stiffness and damping."""
+        return self._config.stiffness, self._config.damping
+
+    def _desired_state(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """(10,) desired state from the (x, z) position [m] and velocity [m/s] of H (y = 0, fingers ignored)."""
+        return np.array([p[0], 0.0, p[1], 0.0, 0.0, v[0], 0.0, v[1], 0.0, 0.0])
+
+    def _actuation_of(self, feed_forward: float, grip: float, *, squeeze: bool) -> np.ndarray:
+        """(5,) actuation: z carries the hand's weight + feed_forward [N]; fingers squeeze ``grip`` or open."""
+        f = grip if squeeze else -self._config.open_force
+        return np.array([0.0, 0.0, self._hand_weight + feed_forward, -f, f])
+
+    @staticmethod
+    def _plan(m: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's (x, z) position [m] and velocity [m/s] of H at time t on the current segment."""
+        s, ds = _min_jerk(t, m[_T0], m[_T])
+        delta = m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]
+        return m[[_P0X, _P0Z]] + delta * float(s), delta * float(ds)
+
+    @staticmethod
+    def _segment(m: np.ndarray, t0: float, duration: float, p0: np.ndarray, p1: np.ndarray) -> None:
+        m[[_T0, _T, _P0X, _P0Z, _P1X, _P1Z]] = [t0, duration, p0[0], p0[1], p1[0], p1[1]]
+
+    def _update(self, context, discrete_state):
+        c, dt = self._config, self._period
+        t = context.get_time()
+        q_v = self._hand_state.Eval(context)
+        hand, v_hand = q_v[[0, 2]], q_v[[5, 7]]
+        touch = self._touch.Eval(context)
+        m = context.get_discrete_state(self._memory).get_value().copy()
+        phase = TakerPhase(int(context.get_discrete_state(self._phase).GetAtIndex(0)))
+        grip = context.get_discrete_state(self._grip).GetAtIndex(0)
+
+        # What the fingers feel: the downward load, filtered, its rate, and whether it is steady.
+        a_felt = 1.0 - math.exp(-dt / c.felt_time_constant)
+        felt = m[_FELT] + a_felt * (-touch[2] - m[_FELT])
+        m[_RATE] += a_felt * ((felt - m[_FELT]) / dt - m[_RATE])
+        m[_FELT] = felt
+        if felt >= c.carry_min and abs(m[_RATE]) <= c.steady_rate:
+            m[_STEADY_SINCE] = t if np.isnan(m[_STEADY_SINCE]) else m[_STEADY_SINCE]
+        else:
+            m[_STEADY_SINCE] = np.nan
+        touching = touch[3] > 0
+        if touching and np.isnan(m[_T_FIRST]):
+            m[_T_FIRST] = t
+        if touching and np.isnan(m[_T_TOUCH]) and phase in (TakerPhase.CLOSING, *_GRASPING):
+            m[_T_TOUCH] = t
+        target = float(np.clip(c.grip_base + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
+        plan, _ = self._plan(m, t)
+        plan_done = t >= m[_T0] + m[_T]
+
+        # Phase transitions (at most one per tick, except the abort, which overrides).
+        if phase == TakerPhase.WAITING and t >= c.reach_start:
+            phase = TakerPhase.REACHING
+            self._segment(m, t, c.reach_duration, plan, np.array([0.0, c.grasp_height]))
+        elif phase in (TakerPhase.REACHING, TakerPhase.RETURNING) and plan_done:
+            phase = TakerPhase.CLOSING
+            self._segment(m, t, 0.0, plan, plan)
+        elif phase == TakerPhase.CLOSING and not np.isnan(m[_T_TOUCH]) and grip >= c.firm_fraction * target:
+            phase = TakerPhase.TAKING
+            self._segment(m, t, c.lift_duration, plan, plan + [0.0, c.lift_height])
+        elif (
+            phase == TakerPhase.TAKING
+            and plan_done
+            and not np.isnan(m[_STEADY_SINCE])
+            and t - m[_STEADY_SINCE] >= c.dwell
+        ):
+            phase = TakerPhase.WITHDRAWING
+            m[_PULL] = c.pull_start
+            self._segment(m, t, c.withdraw_duration, plan, plan + [c.withdraw_distance, 0.0])
+        elif phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING):
+            capped = abs(self._plan(m, t)[0][0] - hand[0]) * c.stiffness > m[_PULL]
+            if capped and abs(v_hand[0]) < c.stall_speed:
+                phase = TakerPhase.TUGGING
+                m[_PULL] = min(m[_PULL] + c.tug_rate * dt, c.pull_max)
+            elif capped or not plan_done:
+                phase = TakerPhase.WITHDRAWING
+            else:
+                phase = TakerPhase.DONE
+        elif (
+            phase == TakerPhase.ABORTING
+            and c.return_after is not None
+            and t >= m[_T_ABORT] + c.return_after
+        ):
+            phase = TakerPhase.RETURNING
+            m[[_T_TOUCH, _FF]] = np.nan, 0.0
+            grip = 0.0
+            self._segment(m, t, c.reach_duration, hand, np.array([0.0, c.grasp_height]))
+        if (
+            self._abort_time is not None
+            and np.isnan(m[_T_ABORT])
+            and not np.isnan(m[_T_FIRST])
+            and t >= m[_T_FIRST] + self._abort_time
+        ):
+            phase = TakerPhase.ABORTING
+            m[[_T_ABORT, _GRIP0, _FF0]] = t, grip, m[_FF]
+            self._segment(m, t + c.abort_release, c.withdraw_duration, plan, np.array([c.start_x, c.grasp_height]))
+
+        # Grip and feed-forward for the period that starts now.
+        squeeze = True
+        if phase == TakerPhase.ABORTING:
+            let_go = 1.0 - float(_min_jerk(t, m[_T_ABORT], c.abort_release)[0])
+            grip, m[_FF] = m[_GRIP0] * let_go, m[_FF0] * let_go
+            squeeze = let_go > 0
+        elif phase in (TakerPhase.CLOSING, *_GRASPING) and not np.isnan(m[_T_TOUCH]):
+            grip += (1.0 - math.exp(-dt * math.log(10.0) / c.rise_time)) * (target - grip)
+            a_load = 1.0 - math.exp(-dt / c.load_time_constant)
+            m[_FF] = float(np.clip(m[_FF] + a_load * (felt - m[_FF]), 0.0, c.carry_max))
+        elif phase == TakerPhase.CLOSING:
+            grip = c.close_force
+        else:  # waiting, reaching, returning: open
+            grip, squeeze = 0.0, False
+
+        # The spring's target: the plan, with its lead over the hand capped at the pull force while withdrawing.
+        p, v = self._plan(m, t)
+        if phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE):
+            cap = m[_PULL] / c.stiffness
+            if abs(p[0] - hand[0]) > cap:
+                p[0], v[0] = hand[0] + math.copysign(cap, p[0] - hand[0]), v_hand[0]
+
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(m)
+        discrete_state.get_mutable_vector(self._desired).SetFromVector(self._desired_state(p, v))
+        discrete_state.get_mutable_vector(self._actuation).SetFromVector(
+            self._actuation_of(m[_FF], grip, squeeze=squeeze)
+        )
+        discrete_state.get_mutable_vector(self._grip).SetAtIndex(0, grip)
+        discrete_state.get_mutable_vector(self._phase).SetAtIndex(0, float(phase))
