@@ -1,0 +1,658 @@
+"""gripmpc.outcome judges hand-built runs: each outcome class, each metric against a value computed by hand.
+
+The builder makes a physically consistent run at 120 Hz: the gripper static at the origin of W (G = W unless
+a test rotates it), the baton (B) hanging with its centre 7 cm below the grasp centre, the giver's pad points
+at the real pad layout, the taker's grasp frame H 5 cm below the baton's centre, and contact flags and forces
+per phase. Phases are given as sample indices so that expected times are exact multiples of dt.
+"""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gripmpc.outcome import (
+    CONSTANT_SIGNALS,
+    OUTCOMES,
+    SAMPLED_SIGNALS,
+    JudgeConfig,
+    giver_load_share,
+    judge,
+    taker_load_share,
+    validate_signals,
+)
+
+N, DT = 240, 1 / 120  # 2 s at the control rate
+MASS, GRAVITY, MU = 0.8, 9.81, 0.5
+WEIGHT = MASS * GRAVITY  # 7.848 N
+BATON_W = np.array([0.0, 0.0, -0.07])  # [m] baton centre at rest (grasp centre G at the origin)
+HAND_W = np.array([0.0, 0.0, -0.12])  # [m] the taker's H, 5 cm below the baton centre
+PAD_X, PAD_Z = 0.007, 0.015  # [m] pad sphere grid (gripper.sdf)
+PAD_Y = math.sqrt((0.02 + 0.002) ** 2 - PAD_X**2)  # [m] pad spheres touching a 20 mm baton (scene.py)
+PADS_G = np.array([[x, y, z] for y in (PAD_Y, -PAD_Y) for x in (PAD_X, -PAD_X) for z in (PAD_Z, -PAD_Z)])
+TOUCH, RELEASE, OFF = 60, 120, 144  # samples: taker touches, release fires, giver's last contact is OFF - 1
+REST = 227  # first sample of the default 0.1 s rest window: t >= t[-1] - 0.1 (t[-1] = 239 dt)
+SQUEEZE = 10.0  # [N] the giver's squeeze while it carries all the weight
+ARM = BATON_W[2] - HAND_W[2]  # [m] from H up to the baton centre
+
+
+def rot_x(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rot_y(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def make_signals(n: int = N, dt: float = DT) -> dict:
+    """Every schema key for a static hold by the giver alone (it carries the whole weight)."""
+    t = np.arange(n) * dt
+    s = {
+        "t": t,
+        "baton_position_W": np.tile(BATON_W, (n, 1)),
+        "baton_rotation_W": np.tile(np.eye(3), (n, 1, 1)),
+        "baton_velocity_W": np.zeros((n, 3)),
+        "gripper_position_W": np.zeros((n, 3)),
+        "gripper_rotation_W": np.tile(np.eye(3), (n, 1, 1)),
+        "taker_hand_position_W": np.tile(HAND_W, (n, 1)),
+        "giver_in_contact": np.ones(n, bool),
+        "taker_in_contact": np.zeros(n, bool),
+        "giver_force_on_baton_W": np.tile([0.0, 0.0, WEIGHT], (n, 1)),
+        "taker_force_on_baton_W": np.zeros((n, 3)),
+        "giver_squeeze": np.full(n, SQUEEZE),
+        "grip_command": np.full(n, SQUEEZE),
+        "grip_applied": np.full(n, SQUEEZE),
+        "taker_grip": np.zeros(n),
+        "wrench_G": np.tile([0.0, 0.0, WEIGHT, 0.0, 0.0, 0.0], (n, 1)),
+        "release": np.zeros(n),
+        "giver_pad_points_G": PADS_G.copy(),
+        "baton_mass": np.float64(MASS),
+        "mu": np.float64(MU),
+        "gravity": np.float64(GRAVITY),
+    }
+    assert set(s) == set(SAMPLED_SIGNALS) | set(CONSTANT_SIGNALS)  # the builder covers the schema
+    return s
+
+
+def hand_over(s: dict, touch: int = TOUCH, release: int | None = RELEASE, off: int | None = OFF) -> dict:
+    """The taker touches from sample ``touch``; the release fires at ``release``; the giver's share of the
+    weight falls linearly from 1 at ``release`` to 0 at ``off``, where its fingers leave the baton
+    (``off=None``: the giver never lets go and keeps all the weight)."""
+    k = np.arange(len(s["t"]))
+    share = np.ones(len(k)) if off is None else np.clip((off - k) / (off - release), 0.0, 1.0)
+    s["taker_in_contact"] = k >= touch
+    s["taker_grip"] = np.where(k >= touch, 8.0, 0.0)
+    s["giver_in_contact"] = np.ones(len(k), bool) if off is None else k < off
+    s["release"] = np.zeros(len(k)) if release is None else (k >= release).astype(float)
+    set_giver_share(s, share)
+    return s
+
+
+def set_giver_share(s: dict, share: np.ndarray) -> None:
+    """The giver carries ``share`` (n,) of the weight, the taker the rest; squeeze and grip scale with it."""
+    share = np.asarray(share, dtype=float)
+    s["giver_force_on_baton_W"] = share[:, None] * [0.0, 0.0, WEIGHT]
+    s["taker_force_on_baton_W"] = (1.0 - share)[:, None] * [0.0, 0.0, WEIGHT]
+    s["giver_squeeze"] = SQUEEZE * share
+    s["grip_command"] = s["grip_applied"] = SQUEEZE * share
+    s["wrench_G"][:, :3] = np.einsum("nji,nj->ni", s["gripper_rotation_W"], s["giver_force_on_baton_W"])
+
+
+def move_baton(s: dict, p_WB: np.ndarray, R_WB: np.ndarray | None = None) -> None:
+    """Set the baton's pose; its velocity follows from the positions."""
+    s["baton_position_W"] = p_WB
+    if R_WB is not None:
+        s["baton_rotation_W"] = R_WB
+    s["baton_velocity_W"] = np.gradient(p_WB, s["t"], axis=0)
+
+
+def turning(R_end: np.ndarray, start: int, stop: int, n: int = N) -> np.ndarray:
+    """(n, 3, 3) rotations from I (before ``start``) to ``R_end`` (from ``stop`` on) about R_end's axis."""
+    angle = math.acos(np.clip((np.trace(R_end) - 1) / 2, -1, 1))
+    axis = np.array([R_end[2, 1] - R_end[1, 2], R_end[0, 2] - R_end[2, 0], R_end[1, 0] - R_end[0, 1]])
+    K = np.cross(np.eye(3), axis / np.linalg.norm(axis))  # the cross-product matrix [axis]x
+    return np.array(
+        [np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K for a in angle * ramp(n, start, stop)]
+    )
+
+
+def ramp(n: int, start: int, stop: int) -> np.ndarray:
+    """(n,) 0 before ``start``, 1 from ``stop`` on, linear in between."""
+    return np.clip((np.arange(n) - start) / (stop - start), 0.0, 1.0)
+
+
+def free_fall(s: dict, start: int, accel: float = GRAVITY) -> None:
+    """From sample ``start`` the baton falls from rest with downward acceleration ``accel`` [m/s^2]."""
+    t = s["t"]
+    tau = np.maximum(t - t[start], 0.0)
+    p = s["baton_position_W"].copy()
+    p[:, 2] -= 0.5 * accel * tau**2
+    move_baton(s, p)
+
+
+# ---- runs, one per outcome class -------------------------------------------------------------------------
+
+
+def clean_transfer() -> dict:
+    """Taker touches at 0.5 s, the release fires at 1 s, the giver's fingers leave at 1.2 s; then the taker
+    carries the baton 0.2 m away along +x_W, rigidly (no slip anywhere)."""
+    s = hand_over(make_signals())
+    carry = 0.2 * ramp(N, 170, 210)[:, None] * [1.0, 0.0, 0.0]
+    s["taker_hand_position_W"] = HAND_W + carry
+    move_baton(s, BATON_W + carry)
+    return s
+
+
+def kept_after_abort() -> dict:
+    """The taker touches for 0.25 s and withdraws; the release never fires; the giver keeps the baton."""
+    s = make_signals()
+    k = np.arange(N)
+    s["taker_in_contact"] = (k >= TOUCH) & (k <= 90)
+    s["taker_grip"] = np.where(s["taker_in_contact"], 3.0, 0.0)
+    return s
+
+
+def free_fall_drop() -> dict:
+    """The giver lets go at 1 s with no taker: the baton falls freely for the last second (4.9 m)."""
+    s = make_signals()
+    k = np.arange(N)
+    s["release"] = (k >= 110).astype(float)
+    s["giver_in_contact"] = k < RELEASE
+    set_giver_share(s, (k < RELEASE).astype(float))
+    free_fall(s, RELEASE)
+    return s
+
+
+CATCH = RELEASE + 25  # the baton has fallen g/2 (25 dt)^2 = 0.213 m when the taker catches it
+
+
+def dip_and_catch() -> dict:
+    """The giver lets go at 1 s; the baton falls 0.213 m; the taker's hand, waiting below, catches it and
+    lifts it back to its starting height, where it rests in the taker's hand (clean at the last sample)."""
+    s = free_fall_drop()
+    k = np.arange(N)
+    p = s["baton_position_W"].copy()
+    low = p[CATCH, 2]
+    p[CATCH:, 2] = low + (BATON_W[2] - low) * ramp(N, CATCH, CATCH + 36)[CATCH:]
+    move_baton(s, p)
+    s["taker_hand_position_W"] = np.where(k[:, None] >= CATCH, p + (HAND_W - BATON_W), [0.3, 0.0, low - 0.05])
+    s["taker_in_contact"] = k >= CATCH
+    s["taker_force_on_baton_W"] = np.where(k[:, None] >= CATCH, [0.0, 0.0, WEIGHT], 0.0)
+    return s
+
+
+def falls_out_in_rest_window() -> dict:
+    """The giver lets go 14 samples before the end: the baton falls only 0.067 m (< 0.1 m) but touches
+    neither hand in the rest window."""
+    s = make_signals()
+    k = np.arange(N)
+    s["giver_in_contact"] = k < 226
+    set_giver_share(s, (k < 226).astype(float))
+    free_fall(s, 226)
+    return s
+
+
+def yank(drag: float = 0.003, R_WG: np.ndarray | None = None) -> dict:
+    """A transfer in which the taker, while the giver still touches, drags the baton and its own hand ``drag``
+    [m] along x_G (between samples 100 and 124); the giver then lets go as usual."""
+    s = make_signals()
+    if R_WG is not None:
+        s["gripper_rotation_W"] = np.tile(R_WG, (N, 1, 1))
+        s["wrench_G"][:, :3] = np.einsum("nji,nj->ni", s["gripper_rotation_W"], s["giver_force_on_baton_W"])
+    hand_over(s)
+    x_G = s["gripper_rotation_W"][0][:, 0]
+    shift = drag * ramp(N, 100, 124)[:, None] * x_G
+    move_baton(s, BATON_W + shift)
+    s["taker_hand_position_W"] = HAND_W + shift
+    return s
+
+
+def pivot(R_end: np.ndarray) -> dict:
+    """The giver holds alone; between samples 100 and 130 the baton turns about the grasp centre (the origin
+    of G, which stays fixed) to ``R_end``, and stays there (a kept baton, apart from the slip)."""
+    s = make_signals()
+    R = turning(R_end, 100, 130)
+    move_baton(s, R @ BATON_W, R)
+    return s
+
+
+def sink(slide: float = 0.012) -> dict:
+    """A clean hand-over; then the baton slides ``slide`` [m] down through the taker's static hand (samples
+    170-200) and rests."""
+    s = hand_over(make_signals())
+    move_baton(s, BATON_W - slide * ramp(N, 170, 200)[:, None] * [0.0, 0.0, 1.0])
+    return s
+
+
+def still_sliding(speed: float = 0.04) -> dict:
+    """A clean hand-over; from sample 220 to the end the baton slides down the taker's hand at ``speed``
+    [m/s] (6.3 mm at 0.04 m/s: below the sink threshold, but not at rest)."""
+    s = hand_over(make_signals())
+    t = s["t"]
+    move_baton(s, BATON_W - speed * np.maximum(t - t[220], 0.0)[:, None] * [0.0, 0.0, 1.0])
+    return s
+
+
+def both_hold_on() -> dict:
+    """The release fires but the giver never opens: both hands touch to the end, each carrying half."""
+    s = hand_over(make_signals(), off=None)
+    set_giver_share(s, np.where(np.arange(N) >= 100, 0.5, 1.0))
+    return s
+
+
+def looks_transferred_at_last_sample() -> dict:
+    """The giver lets go 16 samples before the end into the taker's hand, whose friction carries only 0.6
+    of the weight: the baton accelerates down at 0.4 g. The last sample reads taker touching, giver off, the
+    taker carrying 0.6 m g, the centre only 0.035 m below its start: a last-sample judge sees a transfer."""
+    s = make_signals()
+    k = np.arange(N)
+    s["giver_in_contact"] = k < 223
+    s["taker_in_contact"] = k >= 223
+    s["release"] = (k >= 215).astype(float)
+    set_giver_share(s, np.where(k < 223, 1.0, 0.4))  # taker: 0.6 m g from 223 on
+    s["giver_force_on_baton_W"][k >= 223] = 0.0
+    free_fall(s, 223, accel=0.4 * GRAVITY)
+    return s
+
+
+RUNS = {
+    "clean_transfer": (clean_transfer, "transferred"),
+    "kept_after_abort": (kept_after_abort, "kept"),
+    "free_fall_drop": (free_fall_drop, "dropped"),
+    "dip_and_catch": (dip_and_catch, "dropped"),
+    "falls_out_in_rest_window": (falls_out_in_rest_window, "dropped"),
+    "yank": (yank, "yanked"),
+    "pivot_about_x_G": (lambda: pivot(rot_x(0.1)), "yanked"),
+    "sink": (sink, "sunk"),
+    "still_sliding": (still_sliding, "sunk"),
+    "both_hold_on": (both_hold_on, "stuck"),
+}
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_each_constructed_run_gets_its_outcome(name):
+    make, expected = RUNS[name]
+    verdict = judge(make())
+    assert verdict.outcome == expected, verdict.reason
+    m = verdict.metrics
+    assert m["outcome"] == expected
+    assert m["transferred"] is (expected == "transferred")
+    assert m["dropped"] is (expected == "dropped")
+    json.dumps(m)  # JSON-ready
+    assert set(RUNS[n][1] for n in RUNS) <= set(OUTCOMES)
+
+
+def test_clean_transfer_metrics_by_hand():
+    m = judge(clean_transfer()).metrics
+    t = np.arange(N) * DT
+    assert m["release_start_s"] == pytest.approx(t[RELEASE])
+    assert m["first_taker_contact_s"] == pytest.approx(t[TOUCH])
+    assert m["last_giver_contact_s"] == pytest.approx(t[OFF - 1])
+    assert m["release_duration_ms"] == pytest.approx((OFF - 1 - RELEASE) * DT * 1e3)  # 191.7 ms
+    assert m["transfer_time_ms"] == pytest.approx((OFF - 1 - TOUCH) * DT * 1e3)
+    assert m["shared_hold_ms"] == pytest.approx((OFF - TOUCH) * DT * 1e3)  # samples 60..143, each dt
+    assert m["giver_load_share_final"] == pytest.approx(0.0)
+    assert m["taker_load_share_final"] == pytest.approx(1.0)
+    # Carried 0.2 m away rigidly after the giver let go: no slip in either hand.
+    assert m["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert m["taker_slip_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert m["final_relative_speed"] == pytest.approx(0.0, abs=1e-9)
+    assert m["final_baton_height_m"] == pytest.approx(BATON_W[2])
+    assert m["lowest_baton_drop_m"] == pytest.approx(0.0, abs=1e-12)
+    # Squeeze 10 share, floor share m g / (2 mu) = 7.848 share: the smallest margin is at the smallest
+    # share above the 5 % load threshold, 2/24 (sample 142).
+    assert m["min_no_slip_margin_n"] == pytest.approx((SQUEEZE - WEIGHT / (2 * MU)) * 2 / 24)
+    assert m["baton_mass"] == MASS and m["mu"] == MU
+
+
+def test_kept_after_abort_has_no_release_and_no_transfer():
+    verdict = judge(kept_after_abort())
+    m = verdict.metrics
+    assert m["release_start_s"] is None and m["release_duration_ms"] is None
+    assert m["transfer_time_ms"] is None  # the giver never let go
+    assert m["taker_slip_mm"] is not None  # the taker touched for 0.25 s > settle_time
+    assert m["shared_hold_ms"] == pytest.approx(31 * DT * 1e3)  # samples 60..90
+    assert m["giver_load_share_final"] == pytest.approx(1.0)
+    assert "giver" in verdict.reason
+
+
+def test_free_fall_drop_reports_the_fall():
+    verdict = judge(free_fall_drop())
+    fall = 0.5 * GRAVITY * ((N - 1 - RELEASE) * DT) ** 2  # 4.83 m by the last sample
+    assert verdict.metrics["lowest_baton_drop_m"] == pytest.approx(fall)
+    assert verdict.metrics["final_baton_height_m"] == pytest.approx(BATON_W[2] - fall)
+    assert verdict.metrics["release_duration_ms"] == pytest.approx((RELEASE - 1 - 110) * DT * 1e3)
+    assert "fell" in verdict.reason
+
+
+def test_a_baton_caught_after_a_dip_is_dropped_though_it_ends_in_the_takers_hand_at_rest():
+    """Must not pass by judging the last height: the baton ends at its starting height, at rest, in the
+    taker's hand carrying all its weight."""
+    verdict = judge(dip_and_catch())
+    dip = 0.5 * GRAVITY * (25 * DT) ** 2
+    assert verdict.metrics["lowest_baton_drop_m"] == pytest.approx(dip)  # 0.213 m
+    assert verdict.metrics["final_baton_height_m"] == pytest.approx(BATON_W[2])
+    assert verdict.metrics["taker_load_share_final"] == pytest.approx(1.0)
+    assert verdict.outcome == "dropped"
+    assert f"{dip:.3f}" in verdict.reason
+
+
+def test_a_baton_touching_neither_hand_at_the_end_is_dropped_before_it_fell_far():
+    verdict = judge(falls_out_in_rest_window())
+    assert verdict.metrics["lowest_baton_drop_m"] < 0.1
+    assert verdict.outcome == "dropped"
+    assert "neither hand" in verdict.reason
+
+
+@pytest.mark.parametrize("R_WG", [None, rot_z(math.pi / 2)], ids=["G=W", "G turned 90 deg about z"])
+def test_yank_slip_is_the_drag_through_the_givers_fingers(R_WG):
+    verdict = judge(yank(0.003, R_WG))
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(3.0)
+    assert verdict.metrics["taker_slip_mm"] == pytest.approx(0.0, abs=1e-9)  # the hand moved with it
+    assert verdict.outcome == "yanked"
+    assert "3.0 mm" in verdict.reason
+
+
+def test_a_drag_just_below_the_threshold_is_a_transfer():
+    verdict = judge(yank(0.0015))
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(1.5)
+    assert verdict.outcome == "transferred"
+
+
+def test_motion_along_the_squeeze_axis_is_compression_not_slip():
+    """3 mm along y_G (here the gripper is turned so that y_G = -x_W) is not slip; along x_G it would be."""
+    s = yank(0.0, rot_z(math.pi / 2))
+    shift = 0.003 * ramp(N, 100, 124)[:, None] * rot_z(math.pi / 2)[:, 1]
+    move_baton(s, BATON_W + shift)
+    s["taker_hand_position_W"] = HAND_W + shift
+    verdict = judge(s)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert verdict.outcome == "transferred"
+
+
+def test_pivot_about_x_G_slips_at_the_pads_though_the_grasp_centre_stays():
+    """Rotation 0.1 rad about x_G through G: pad (x, y, z) moves along z_G by y sin(a) + z (cos(a) - 1); the
+    worst pads (y, z) = (±PAD_Y, ∓PAD_Z) move PAD_Y sin(a) + PAD_Z (1 - cos(a)) = 2.157 mm. The material
+    point at G does not move at all, and the baton's centre only 0.35 mm along z."""
+    a = 0.1
+    verdict = judge(pivot(rot_x(a)))
+    expected = (PAD_Y * math.sin(a) + PAD_Z * (1 - math.cos(a))) * 1e3
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(expected)
+    assert verdict.outcome == "yanked"
+
+
+def test_pivot_about_the_squeeze_axis_slips_by_the_chord_of_the_pad_radius():
+    """Rotation a about y_G through G moves each pad point by the chord 2 sin(a/2) sqrt(x^2 + z^2) in x-z:
+    1.65 mm for 0.1 rad (below 2 mm: kept); 3.30 mm for 0.2 rad (yanked)."""
+    radius = math.hypot(PAD_X, PAD_Z)
+    for a, outcome in ((0.1, "kept"), (0.2, "yanked")):
+        verdict = judge(pivot(rot_y(a)))
+        assert verdict.metrics["max_slip_mm"] == pytest.approx(2 * math.sin(a / 2) * radius * 1e3)
+        assert verdict.outcome == outcome, verdict.reason
+
+
+def test_sink_slip_is_the_slide_in_the_takers_hand():
+    verdict = judge(sink(0.012))
+    assert verdict.metrics["taker_slip_mm"] == pytest.approx(12.0)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)  # the giver had let go
+    assert verdict.outcome == "sunk"
+    assert "12.0 mm" in verdict.reason
+
+
+def test_a_slide_below_the_sink_threshold_that_has_stopped_is_a_transfer():
+    verdict = judge(sink(0.008))
+    assert verdict.metrics["taker_slip_mm"] == pytest.approx(8.0)
+    assert verdict.outcome == "transferred"
+
+
+@pytest.mark.parametrize(
+    ("R_end", "expected"),
+    [
+        (rot_z(0.1), 0.0),  # about the baton's own axis, which passes through H: the point at H stays
+        (rot_x(0.1), ARM * (1 - math.cos(0.1))),  # swings ARM sin(a) along y_W (dropped), rises along z
+        (rot_y(0.1), ARM * math.hypot(math.sin(0.1), 1 - math.cos(0.1))),  # 4.99 mm along x, 0.25 mm along z
+    ],
+    ids=["about z", "about x", "about y"],
+)
+def test_taker_slip_includes_rotation_about_the_baton_centre(R_end, expected):
+    """The baton turns 0.1 rad about its own centre (which stays) in the taker's hand: the material point that
+    sat at H, ARM = 5 cm below the centre, moves with the rotation."""
+    s = hand_over(make_signals())
+    move_baton(s, np.tile(BATON_W, (N, 1)), turning(R_end, 170, 200))
+    assert judge(s).metrics["taker_slip_mm"] == pytest.approx(expected * 1e3, abs=1e-9)
+
+
+def test_a_baton_still_sliding_in_the_takers_hand_is_not_transferred():
+    verdict = judge(still_sliding(0.04))
+    m = verdict.metrics
+    assert m["taker_slip_mm"] == pytest.approx(0.04 * (N - 1 - 220) * DT * 1e3)  # 6.3 mm < 10 mm
+    assert m["final_relative_speed"] == pytest.approx(0.04)
+    assert verdict.outcome == "sunk"
+    assert "0.040 m/s" in verdict.reason
+
+
+def test_a_baton_still_moving_in_the_givers_hand_is_not_kept():
+    s = make_signals()
+    t = s["t"]
+    move_baton(s, BATON_W - 0.02 * np.maximum(t - t[233], 0.0)[:, None] * [0.0, 0.0, 1.0])  # 1 mm
+    verdict = judge(s)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(1.0)
+    assert verdict.metrics["final_relative_speed"] == pytest.approx(0.02)
+    assert verdict.outcome == "stuck"
+    assert verdict.reason.startswith("fallback")
+
+
+def test_both_hands_holding_on_is_stuck_and_says_it_is_the_fallback():
+    verdict = judge(both_hold_on())
+    assert verdict.metrics["release_duration_ms"] is None  # the giver never let go
+    assert verdict.metrics["transfer_time_ms"] is None
+    assert verdict.metrics["giver_load_share_final"] == pytest.approx(0.5)
+    assert verdict.reason.startswith("fallback") and "both hands" in verdict.reason
+
+
+def test_a_lone_holder_that_does_not_carry_the_weight_is_stuck():
+    s = hand_over(make_signals())
+    s["taker_force_on_baton_W"][REST:] = [0.0, 0.0, 0.3 * WEIGHT]
+    verdict = judge(s)
+    assert verdict.metrics["taker_load_share_final"] == pytest.approx(0.3)
+    assert verdict.outcome == "stuck"
+    assert "30%" in verdict.reason
+
+
+def test_a_run_that_looks_transferred_at_the_last_sample_but_is_still_falling_is_not_transferred():
+    s = looks_transferred_at_last_sample()
+    # What a last-sample judge sees: taker touching, giver off, taker carrying >= half, no 0.1 m drop.
+    assert s["taker_in_contact"][-1] and not s["giver_in_contact"][-1]
+    assert s["taker_force_on_baton_W"][-1, 2] >= 0.5 * WEIGHT
+    assert BATON_W[2] - s["baton_position_W"][:, 2].min() < 0.1
+    verdict = judge(s)
+    assert verdict.outcome in ("dropped", "sunk"), verdict.reason
+
+
+# ---- metrics -------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("R_WG", "F_W", "mu", "expected"),
+    [
+        (np.eye(3), [0.0, 0.0, WEIGHT], 0.5, 5.0 - WEIGHT),  # floor 7.848 / (2 * 0.5)
+        (np.eye(3), [0.0, 0.0, WEIGHT], 0.8, 5.0 - WEIGHT / 1.6),  # floor 4.905
+        # G turned 90 deg about z: x_W = -y_G, so a 2 N push along x_W presses into a jaw (no friction);
+        # read in W instead of G it would add to the floor: sqrt(2^2 + 7.848^2) / 1 = 8.10.
+        (rot_z(math.pi / 2), [2.0, 0.0, WEIGHT], 0.5, 5.0 - WEIGHT),
+        (np.eye(3), [0.0, 3.0, WEIGHT], 0.5, 5.0 - WEIGHT),  # the y_G part is carried by the jaws
+    ],
+)
+def test_no_slip_margin_from_the_plants_squeeze_and_force_in_G(R_WG, F_W, mu, expected):
+    s = make_signals()
+    s["gripper_rotation_W"] = np.tile(R_WG, (N, 1, 1))
+    s["giver_force_on_baton_W"] = np.tile(F_W, (N, 1))
+    s["giver_squeeze"] = np.full(N, 5.0)
+    s["grip_applied"] = np.full(N, 50.0)  # the actuator's model says otherwise: must not be used
+    s["mu"] = np.float64(mu)
+    assert judge(s).metrics["min_no_slip_margin_n"] == pytest.approx(expected)
+
+
+def test_no_slip_margin_counts_only_samples_where_the_giver_carries_load():
+    s = hand_over(make_signals())
+    s["giver_squeeze"][OFF:] = 0.0  # off the baton, no force: no margin there
+    s["giver_force_on_baton_W"][:] = [0.0, 0.0, 0.04 * WEIGHT]  # below 5 % of the weight everywhere
+    s["giver_force_on_baton_W"][50] = [0.0, 0.0, 0.06 * WEIGHT]
+    s["giver_squeeze"][50] = 0.1
+    assert judge(s).metrics["min_no_slip_margin_n"] == pytest.approx(0.1 - 0.06 * WEIGHT)
+    s["giver_force_on_baton_W"][50] = [0.0, 0.0, 0.04 * WEIGHT]
+    assert judge(s).metrics["min_no_slip_margin_n"] is None
+
+
+@pytest.mark.parametrize(
+    ("F_taker", "expected"),
+    [
+        ([3.0, 4.0, WEIGHT + 12.0], 13.0),  # horizontal (3, 4) and 12 N lifted beyond the weight
+        ([1.0, 0.0, 0.5 * WEIGHT], 1.0),  # carrying only half the weight adds nothing
+    ],
+)
+def test_taker_pull_peak_is_the_tug_beyond_the_weight_while_both_touch(F_taker, expected):
+    s = hand_over(make_signals())
+    s["taker_force_on_baton_W"][100] = F_taker
+    s["giver_force_on_baton_W"][100] = np.array([0.0, 0.0, WEIGHT]) - F_taker  # static: forces sum to m g
+    s["taker_force_on_baton_W"][200] = [0.0, 0.0, WEIGHT + 50.0]  # the taker alone lifts: not a tug
+    assert judge(s).metrics["taker_pull_peak_n"] == pytest.approx(expected)
+
+
+def test_taker_pull_peak_is_none_without_a_shared_hold():
+    assert judge(free_fall_drop()).metrics["taker_pull_peak_n"] is None
+
+
+def test_accel_and_jerk_peaks_of_an_analytic_velocity():
+    """v = A sin(w t) along x_W: peaks A w and A w^2 within 2 %, up to the run's ends (0 to 2 s)."""
+    A, w = 0.2, 2 * math.pi * 0.8
+    s = make_signals()
+    t = s["t"]
+    s["baton_velocity_W"] = np.c_[A * np.sin(w * t), np.zeros(N), np.zeros(N)]
+    s["baton_position_W"] = BATON_W + np.c_[A / w * (1 - np.cos(w * t)), np.zeros(N), np.zeros(N)]
+    s["giver_pad_points_G"] = PADS_G  # the gripper moves along: keep the grasp, judge only the peaks
+    s["gripper_position_W"] = s["baton_position_W"] - BATON_W
+    m = judge(s).metrics
+    assert m["baton_accel_peak"] == pytest.approx(A * w, rel=0.02)
+    assert m["baton_jerk_peak"] == pytest.approx(A * w**2, rel=0.02)
+    assert m["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_accel_peak_ignores_the_initial_settling():
+    s = make_signals()
+    s["baton_velocity_W"][:6] = [0.0, 0.0, -0.05]  # a 5 cm/s settle in the first 0.05 s
+    assert judge(s).metrics["baton_accel_peak"] == pytest.approx(0.0, abs=1e-12)
+    s["baton_velocity_W"][:6] = 0.0
+    s["baton_velocity_W"][100:106] = [0.0, 0.0, -0.05]
+    assert judge(s).metrics["baton_accel_peak"] > 1.0
+
+
+def test_load_shares_from_the_plant_forces():
+    s = hand_over(make_signals())
+    share = np.linspace(0.4, 0.8, N - REST)  # mean 0.6 over the rest window, 0.8 at the last sample
+    s["taker_force_on_baton_W"][REST:] = share[:, None] * [0.0, 0.0, WEIGHT]
+    s["giver_force_on_baton_W"][:RELEASE] = [0.0, 0.0, 0.25 * WEIGHT]
+    np.testing.assert_allclose(taker_load_share(s)[REST:], share)
+    np.testing.assert_allclose(giver_load_share(s)[:RELEASE], 0.25)
+    m = judge(s).metrics
+    assert m["taker_load_share_final"] == pytest.approx(0.6)
+    assert m["giver_load_share_final"] == pytest.approx(0.0)
+
+
+# ---- input -------------------------------------------------------------------------------------------
+
+
+def _without(key):
+    def change(s):
+        del s[key]
+
+    return change
+
+
+def _set(key, value):
+    def change(s):
+        s[key] = value(s) if callable(value) else value
+
+    return change
+
+
+def _nan_at(key, index):
+    def change(s):
+        s[key] = s[key].astype(float)
+        s[key][index] = np.nan
+
+    return change
+
+
+@pytest.mark.parametrize(
+    ("change", "key", "what"),
+    [
+        (_without("taker_grip"), "taker_grip", "missing"),
+        (
+            _set("baton_rotation_W", lambda s: s["baton_rotation_W"].reshape(N, 9)),
+            "baton_rotation_W",
+            "shape",
+        ),
+        (_set("giver_squeeze", lambda s: s["giver_squeeze"][:-1]), "giver_squeeze", "samples"),
+        (_nan_at("baton_position_W", (7, 2)), "baton_position_W", "NaN"),
+        (_set("t", lambda s: np.r_[s["t"][:10], s["t"][9], s["t"][11:]]), "t", "increase strictly"),
+        (_set("baton_mass", np.float64(0.0)), "baton_mass", "> 0"),
+        (_set("giver_pad_points_G", np.zeros((4, 2))), "giver_pad_points_G", "shape"),
+        (_set("taker_in_contact", lambda s: np.full(N, 0.5)), "taker_in_contact", "0/1"),
+        (_set("gripper_rotation_W", lambda s: 2 * s["gripper_rotation_W"]), "gripper_rotation_W", "rotation"),
+        (_set("wrench_G", lambda s: np.full((N, 6), np.inf)), "wrench_G", "inf"),
+    ],
+)
+def test_bad_signals_raise_naming_the_key(change, key, what):
+    s = make_signals()
+    change(s)
+    with pytest.raises(ValueError, match=key) as error:
+        validate_signals(s)
+    assert what in str(error.value)
+    with pytest.raises(ValueError, match=key):
+        judge(s)
+
+
+def test_nan_is_allowed_in_the_wrist_wrench_only():
+    s = clean_transfer()
+    s["wrench_G"][50:60] = np.nan  # dropped sensor samples
+    validate_signals(s)
+    assert judge(s).outcome == "transferred"
+
+
+def test_judge_reads_a_saved_signals_npz(tmp_path):
+    s = sink(0.012)
+    np.savez(tmp_path / "signals.npz", **s)
+    with np.load(tmp_path / "signals.npz") as loaded:
+        verdict = judge(loaded)
+    assert verdict == judge(s)
+    assert verdict.outcome == "sunk"
+
+
+def test_bad_config_raises_naming_the_field():
+    with pytest.raises(ValueError, match="rest_window"):
+        judge(clean_transfer(), JudgeConfig(rest_window=0.0))
+    with pytest.raises(ValueError, match="yank_slip_mm"):
+        judge(clean_transfer(), JudgeConfig(yank_slip_mm=-1.0))
+
+
+def test_thresholds_come_from_the_config():
+    assert judge(yank(0.003), JudgeConfig(yank_slip_mm=4.0)).outcome == "transferred"
+    assert judge(sink(0.012), JudgeConfig(sink_slip_mm=15.0)).outcome == "transferred"
+    assert judge(dip_and_catch(), JudgeConfig(drop_height=0.3)).outcome == "transferred"
+
+
+def test_import_loads_neither_drake_nor_torch():
+    code = "import sys, gripmpc.outcome; print([m for m in ('pydrake', 'torch') if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
