@@ -43,9 +43,10 @@ A baton still moving relative to its holder at the end is never ``transferred`` 
 Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless stated; None = not applicable):
     outcome; transferred, dropped (bools: outcome == "transferred" / "dropped").
     max_slip_mm: largest tangential (x_G, z_G) displacement in G, rotation included, of the baton's material
-        points that lay at the giver's pad points (``giver_pad_points_G``) at the reference sample (the first
-        sample at least settle_time after the first sample at which the giver touches), over the later samples
-        at which the giver touches [mm]. Motion along y_G is pad compression, not slip.
+        points that lay at the giver's pad points (``giver_pad_points_G``) at the reference sample, over the
+        later samples at which the giver touches [mm]; "touches" = contact flag set and ``giver_squeeze`` >=
+        slip_min_squeeze (any contact by default). The reference sample is the first such sample from
+        settle_time after the first sample on. Motion along y_G is pad compression, not slip.
     taker_slip_mm: the same in H for the material point at H's origin at the taker's reference sample (the
         first sample after the taker has touched without a break for settle_time), tangential to y_W, over the
         later samples at which the taker touches [mm].
@@ -141,6 +142,7 @@ class JudgeConfig:
     settle_time: float = 0.1  # [s] slip references are taken this long after contact starts (settling)
     filter_window: float = 0.025  # [s] moving-average width before each differentiation (accel, jerk)
     load_fraction: float = 0.05  # [-] the giver carries load while ||its force on the baton|| > this * m g
+    slip_min_squeeze: float = 0.0  # [N] giver slip counts only while giver_squeeze >= this (0: any contact)
 
 
 @dc.dataclass(frozen=True)
@@ -193,7 +195,7 @@ def taker_load_share(signals: Mapping) -> np.ndarray:
     return s["taker_force_on_baton_W"][:, 2] / (s["baton_mass"] * s["gravity"])
 
 
-def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:  # noqa: B008 (frozen)
+def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:
     """Judge one run: its outcome class, the reason and the metrics (see the module docstring).
 
     Args:
@@ -301,7 +303,7 @@ def _classify(
     if taker_holds and moving:
         return "sunk", (
             f"{window} the taker alone holds the baton but it still moves at {speed:.3f} m/s relative to the "
-            f"hand (> {c.rest_speed:g} m/s)"
+            f"hand (its centre or its point at the grasp; > {c.rest_speed:g} m/s)"
         )
     for holds, hand, share, outcome in (
         (taker_holds, "taker", m["taker_load_share_final"], "transferred"),
@@ -460,7 +462,8 @@ def _tangential_slip_mm(p_FB, R_FB, k: int, points_F: np.ndarray, touching: np.n
 
 def _giver_slip_mm(s: dict, c: JudgeConfig) -> float | None:
     """max_slip_mm (module docstring); None if the giver never touches from settle_time on."""
-    t, giver = s["t"], s["giver_in_contact"]
+    t = s["t"]
+    giver = s["giver_in_contact"] & (s["giver_squeeze"] >= c.slip_min_squeeze)
     candidates = np.flatnonzero(giver & (t >= t[0] + c.settle_time - _TIME_TOL))
     if candidates.size == 0:
         return None

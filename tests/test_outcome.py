@@ -369,6 +369,17 @@ def test_a_drag_just_below_the_threshold_is_a_transfer():
     assert verdict.outcome == "transferred"
 
 
+def test_slip_through_fingers_that_barely_squeeze_counts_unless_the_config_ignores_it():
+    """A 3 mm drag while the giver's opening fingers still touch with 0.2 N: a yank by default (any contact);
+    with slip_min_squeeze = 1 N the brush is ignored and the run is a transfer."""
+    s = yank(0.003)
+    s["giver_squeeze"][100:OFF] = 0.2
+    assert judge(s).outcome == "yanked"
+    verdict = judge(s, JudgeConfig(slip_min_squeeze=1.0))
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)  # squeezed only while still
+    assert verdict.outcome == "transferred"
+
+
 def test_motion_along_the_squeeze_axis_is_compression_not_slip():
     """3 mm along y_G (here the gripper is turned so that y_G = -x_W) is not slip; along x_G it would be."""
     s = yank(0.0, rot_z(math.pi / 2))
@@ -399,6 +410,28 @@ def test_pivot_about_the_squeeze_axis_slips_by_the_chord_of_the_pad_radius():
         verdict = judge(pivot(rot_y(a)))
         assert verdict.metrics["max_slip_mm"] == pytest.approx(2 * math.sin(a / 2) * radius * 1e3)
         assert verdict.outcome == outcome, verdict.reason
+
+
+def test_giver_slip_reference_is_taken_after_the_initial_settling():
+    """The baton settles 1.5 mm down in the giver's fingers in the first 0.05 s and slides 1.5 mm later: the
+    slip is 1.5 mm (kept), not 3 mm (which would be a yank)."""
+    s = make_signals()
+    move_baton(s, BATON_W - 0.0015 * (ramp(N, 0, 6) + ramp(N, 90, 100))[:, None] * [0.0, 0.0, 1.0])
+    verdict = judge(s)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(1.5)
+    assert verdict.outcome == "kept"
+
+
+def test_taker_slip_reference_is_taken_once_its_contact_has_settled():
+    """The taker's hand settles 1.5 mm up the baton within 0.05 s of its first contact; after the giver has
+    let go, the baton slides 1.5 mm down the hand: the taker's slip is 1.5 mm, not 3 mm."""
+    s = hand_over(make_signals())
+    s["taker_hand_position_W"] = HAND_W + 0.0015 * ramp(N, TOUCH, TOUCH + 6)[:, None] * [0.0, 0.0, 1.0]
+    move_baton(s, BATON_W - 0.0015 * ramp(N, 170, 180)[:, None] * [0.0, 0.0, 1.0])
+    verdict = judge(s)
+    assert verdict.metrics["taker_slip_mm"] == pytest.approx(1.5)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert verdict.outcome == "transferred"
 
 
 def test_sink_slip_is_the_slide_in_the_takers_hand():
