@@ -139,7 +139,7 @@ class JudgeConfig:
     rest_speed: float = 0.01  # [m/s] faster than this relative to the holding hand at the end = not at rest
     rest_window: float = 0.1  # [s] the end state is judged over the last this-many seconds, > 0
     carry_fraction: float = 0.5  # [-] at the end the lone holder carries at least this share of the weight
-    settle_time: float = 0.1  # [s] slip references are taken this long after contact starts (settling)
+    settle_time: float = 0.1  # [s] initial settling: giver slip from t[0] + this, taker's after this contact
     filter_window: float = 0.025  # [s] moving-average width before each differentiation (accel, jerk)
     load_fraction: float = 0.05  # [-] the giver carries load while ||its force on the baton|| > this * m g
     slip_min_squeeze: float = 0.0  # [N] giver slip counts only while giver_squeeze >= this (0: any contact)
