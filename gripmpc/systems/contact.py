@@ -65,8 +65,12 @@ class TakerTouch(LeafSystem):
         """
         super().__init__()
         self._baton = int(scene.baton_body.index())
-        self._role = {int(plant.GetBodyByName(n, scene.taker).index()): 0 for n in ("left_finger", "right_finger")}
-        self._contacts = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._role = {
+            int(plant.GetBodyByName(n, scene.taker).index()): 0 for n in ("left_finger", "right_finger")
+        }
+        self._contacts = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults())
+        )
         self.DeclareVectorOutputPort("touch", 4, self._calc)
 
     def _calc(self, context, output: BasicVector):

@@ -27,8 +27,9 @@ class TakerPhase(enum.IntEnum):
     REACHING = 1  # the hand moves in to the baton (minimum jerk), fingers open
     CLOSING = 2  # fingers close with close_force; after first touch the grip rises until it is firm
     TAKING = 3  # grip firm: lifts by lift_height and takes the load it feels, until it feels it carries it
+    # (or its lift is blocked)
     WITHDRAWING = 4  # moves away by withdraw_distance, pulling with at most the current pull force
-    TUGGING = 5  # withdrawing, but the baton does not come: the pull force grows at tug_rate
+    TUGGING = 5  # withdrawing, but the baton does not come (the hand stalls): the pull grows to pull_max
     ABORTING = 6  # lets go: grip and load to 0 over abort_release, fingers open, hand back to start_x
     RETURNING = 7  # after an abort: reaches in again (then closes and takes the baton as before)
     DONE = 8  # withdrawn and holding
@@ -43,8 +44,8 @@ class HumanTakerConfig:
     """A human taker's style. Times are simulation times [s] or durations [s]; positions are of the hand's
     grasp frame H in W [m]; forces are per finger for grips and on the hand for loads [N].
 
-    The default taker waits at ``start_x``, reaches in from 0.5 s for 0.5 s, touches at about 1.1 s, and with a
-    well-timed release has withdrawn with the baton before 3 s. Ranges in the comments are those of people
+    The default taker waits at ``start_x``, reaches in from 0.5 s for 0.5 s, touches at about 1.06 s, and with
+    a well-timed release has withdrawn with the baton before 3 s. Ranges in the comments are those of people
     (where a source gives them) or the range in which the model behaves like one.
     """
 
@@ -64,10 +65,11 @@ class HumanTakerConfig:
     # ~1 kg at mid stiffness (2 sqrt(k m) = 45 N s/m at 500 N/m); 20-80.
     damping: float = 40.0
     open_force: float = 5.0  # force [N] that holds each finger open (or opens it)
-    close_force: float = 1.5  # squeeze [N] per finger while the fingers close, before they touch; 0.5-3
-    # Time [s] in which the grip covers 90 % of a step of its target (first-order lag, time constant
-    # rise_time / ln 10); 0.3-0.6 (Handovers@RPL: 1 N -> 90 % of the plateau in about 0.5 s, while the load
-    # moves over to the taker).
+    close_force: float = 0.8  # squeeze [N] per finger while the fingers close, before they touch; 0.3-2
+    close_lead: float = 0.15  # the fingers start closing this long before the reach ends [s] (pre-shaping)
+    # Time [s] in which the grip covers 90 % of a step of its target: an S-shaped, critically damped
+    # second-order rise (natural frequency 3.89 / rise_time); 0.3-0.6 (Handovers@RPL: 1 N -> 90 % of the
+    # 34.5 N plateau in about 0.5 s, while the load moves over to the taker).
     rise_time: float = 0.4
     firm_fraction: float = 0.8  # the grip is "firm" at this fraction of its target, (0, 1]; 0.7-0.95
     # grip = clip(grip_base + grip_gain * felt load, 0, grip_strength) [N] per finger: grip-load coupling
@@ -87,15 +89,18 @@ class HumanTakerConfig:
     lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; "lift-first" takers 0.03-0.05
     lift_duration: float = 0.3  # [s] of the minimum-jerk lift; 0.2-0.5
     # It feels it carries the baton once the felt vertical load is >= carry_min [N] and |d load/dt| <=
-    # steady_rate [N/s] for dwell [s] (after the lift): it never knows the true weight.
+    # steady_rate [N/s] for dwell [s] (after the lift): it never knows the true weight. It also withdraws
+    # (and will tug) once its lift is blocked: after the lift the hand stays more than lift_height / 2 below
+    # its target, slower than stall_speed, for dwell (the giver still holds the baton).
     carry_min: float = 2.0  # [N]; 1-4
     steady_rate: float = 3.0  # [N/s]; 1-10
     dwell: float = 0.2  # [s]; 0.1-0.4
     withdraw_distance: float = 0.15  # the hand moves this far along +x_W with the baton [m]; 0.1-0.3
     withdraw_duration: float = 0.6  # [s] of the minimum-jerk withdrawal (and of the withdrawal on an abort)
     # While withdrawing, the spring's lead over the hand is capped so that stiffness * lead <= the pull force
-    # [N], which starts at pull_start; while the baton does not come (hand slower than stall_speed [m/s] with
-    # its lead capped) the pull grows at tug_rate [N/s] up to pull_max. Human-human pulls while both hold stay
+    # [N], which starts at pull_start; while the hand lags its plan by more than that the pull grows at
+    # tug_rate [N/s] up to pull_max. The hand is "tugging" while it lags so and moves slower than stall_speed
+    # [m/s]: the baton does not come. Human-human pulls while both hold stay
     # within a few N (Handovers@RPL: -2.55 ... +1.00 N along the handover axis at 0.8 kg).
     pull_start: float = 2.0  # [N]; 1-5
     tug_rate: float = 10.0  # [N/s]; 5-30
@@ -154,7 +159,11 @@ _T_FIRST = 11  # first contact ever (the abort clock)
 _T_TOUCH = 12  # first contact of the current grasp (NaN while the fingers have not touched)
 _T_ABORT = 13  # time of the abort
 _GRIP0, _FF0 = 14, 15  # grip and feed-forward at the abort (they fall from there)
-_N_MEMORY = 16
+_GRIP_RATE = 16  # d grip / dt [N/s] of the second-order grip rise
+_BLOCKED_SINCE = 17  # time since which the hand has stayed below its lifted target, stalled (NaN while not)
+_N_MEMORY = 18
+
+_RISE_90 = 3.8897  # x with (1 + x) exp(-x) = 0.1: a critically damped step reaches 90 % at omega t = x
 
 _GRASPING = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE)
 
@@ -163,15 +172,17 @@ class HumanTaker(LeafSystem):
     """A human taker's hand that reacts to what it feels; see :class:`HumanTakerConfig` and
     :class:`TakerPhase`.
 
-    Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton (x = 0)
-    in reach_duration; close the fingers with close_force; from the first touch the grip follows
-    ``clip(grip_base + grip_gain * felt_load, 0, grip_strength)`` with a first-order lag (90 % in rise_time),
-    and an upward feed-forward follows the felt vertical load (time constant load_time_constant, capped at
-    carry_max). Once the grip is firm (firm_fraction of its target) it lifts by lift_height; once the felt load
-    is >= carry_min and steady for dwell (after the lift) it withdraws by withdraw_distance with its spring's
-    lead capped at pull_force / stiffness; if the hand stalls there the pull grows at tug_rate to pull_max.
-    With ``abort_time`` it lets go that long after its first contact (grip and load to 0 over abort_release,
-    fingers open, hand back to start_x) and, with ``config.return_after``, comes back and takes the baton again.
+    Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton
+    (x = 0) in reach_duration; close the fingers with close_force from close_lead before the reach ends; from
+    the first touch the grip follows ``clip(grip_base + grip_gain * felt_load, 0, grip_strength)`` with an
+    S-shaped lag (90 % in rise_time), and an upward feed-forward follows the felt vertical load (time constant
+    load_time_constant, capped at carry_max). Once the grip is firm (firm_fraction of its target) it lifts by
+    lift_height; once the felt load is >= carry_min and steady for dwell after the lift (or the lift is
+    blocked for dwell) it withdraws by withdraw_distance with its spring's lead capped at pull_force /
+    stiffness; while the hand lags its plan so, the pull grows at tug_rate to pull_max (tugging while the hand
+    stalls). With ``abort_time`` it lets go that long after its first contact (grip and load to 0 over
+    abort_release, fingers open, hand back to start_x) and, with ``config.return_after``, comes back and
+    takes the baton again.
 
     The arm's stiffness and damping are the SAP implicit PD gains of the plant's carriage actuators: set them
     before Finalize with :attr:`pd_gains` (``add_handover_scene(..., taker_kp=kp, taker_kd=kd)``).
@@ -185,7 +196,8 @@ class HumanTaker(LeafSystem):
         desired_state: (10,) desired state [m, m/s] for the plant's taker ``desired_state`` input: carriage
             (x, y, z) of H in W, two finger entries (ignored), then the five velocities.
         actuation: (5,) [N] for the taker instance (x, y, z, left, right): the z carriage carries the hand's
-            weight plus the feed-forward; the fingers squeeze (left -f, right +f) or are held open (+-open_force).
+            weight plus the feed-forward; the fingers squeeze (left -f, right +f) or are held open
+            (+-open_force).
         grip_force: (1,) the commanded grip [N] per finger.
         phase: (1,) a :class:`TakerPhase` code.
     """
@@ -221,13 +233,17 @@ class HumanTaker(LeafSystem):
         self._abort_time = None if abort_time is None else float(abort_time)
         self._period = float(period)
         c = self._config
+        # Exact one-period transition of the grip's critically damped lag (error to the target, its rate),
+        # for a target held over the period: exp(A dt) with A = [[0, 1], [-w^2, -2 w]].
+        w, dt = _RISE_90 / c.rise_time, self._period
+        self._grip_step = math.exp(-w * dt) * np.array([[1 + w * dt, dt], [-(w**2) * dt, 1 - w * dt]])
         self._hand_state = self.DeclareVectorInputPort("hand_state", 10)
         self._touch = self.DeclareVectorInputPort("touch", 4)
         start = np.array([c.start_x, c.grasp_height])
         memory = np.full(_N_MEMORY, np.nan)
         memory[[_T0, _T]] = 0.0
         memory[[_P0X, _P0Z]] = memory[[_P1X, _P1Z]] = start
-        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0]] = 0.0
+        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE]] = 0.0
         memory[_PULL] = c.pull_start
         self._memory = self.DeclareDiscreteState(memory)
         self._desired = self.DeclareDiscreteState(self._desired_state(start, np.zeros(2)))
@@ -247,15 +263,15 @@ class HumanTaker(LeafSystem):
 
     @property
     def pd_gains(self) -> tuple[float, float]:
-        """(kp [N/m], kd [N s/m]) to set on the taker's carriage actuators: the arm's stiffness and damping."""
+        """(kp [N/m], kd [N s/m]) for the taker's carriage actuators: the arm's stiffness and damping."""
         return self._config.stiffness, self._config.damping
 
     def _desired_state(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """(10,) desired state from the (x, z) position [m] and velocity [m/s] of H (y = 0, fingers ignored)."""
+        """(10,) desired state from the (x, z) position [m] and velocity [m/s] of H (y = 0, no fingers)."""
         return np.array([p[0], 0.0, p[1], 0.0, 0.0, v[0], 0.0, v[1], 0.0, 0.0])
 
     def _actuation_of(self, feed_forward: float, grip: float, *, squeeze: bool) -> np.ndarray:
-        """(5,) actuation: z carries the hand's weight + feed_forward [N]; fingers squeeze ``grip`` or open."""
+        """(5,) actuation: z carries the hand's weight + feed_forward [N]; fingers squeeze ``grip`` or open"""
         f = grip if squeeze else -self._config.open_force
         return np.array([0.0, 0.0, self._hand_weight + feed_forward, -f, f])
 
@@ -297,42 +313,49 @@ class HumanTaker(LeafSystem):
         target = float(np.clip(c.grip_base + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
         plan, _ = self._plan(m, t)
         plan_done = t >= m[_T0] + m[_T]
+        blocked = (
+            phase == TakerPhase.TAKING
+            and plan_done
+            and plan[1] - hand[1] > 0.5 * c.lift_height
+            and abs(v_hand[1]) < c.stall_speed
+        )
+        if blocked:
+            m[_BLOCKED_SINCE] = t if np.isnan(m[_BLOCKED_SINCE]) else m[_BLOCKED_SINCE]
+        else:
+            m[_BLOCKED_SINCE] = np.nan
 
         # Phase transitions (at most one per tick, except the abort, which overrides).
         if phase == TakerPhase.WAITING and t >= c.reach_start:
             phase = TakerPhase.REACHING
             self._segment(m, t, c.reach_duration, plan, np.array([0.0, c.grasp_height]))
-        elif phase in (TakerPhase.REACHING, TakerPhase.RETURNING) and plan_done:
-            phase = TakerPhase.CLOSING
-            self._segment(m, t, 0.0, plan, plan)
+        elif phase in (TakerPhase.REACHING, TakerPhase.RETURNING) and t >= m[_T0] + m[_T] - c.close_lead:
+            phase = TakerPhase.CLOSING  # the reach goes on to its end and holds there
         elif phase == TakerPhase.CLOSING and not np.isnan(m[_T_TOUCH]) and grip >= c.firm_fraction * target:
             phase = TakerPhase.TAKING
             self._segment(m, t, c.lift_duration, plan, plan + [0.0, c.lift_height])
         elif (
             phase == TakerPhase.TAKING
             and plan_done
-            and not np.isnan(m[_STEADY_SINCE])
-            and t - m[_STEADY_SINCE] >= c.dwell
+            and (t - m[_STEADY_SINCE] >= c.dwell or t - m[_BLOCKED_SINCE] >= c.dwell)  # False while NaN
         ):
             phase = TakerPhase.WITHDRAWING
             m[_PULL] = c.pull_start
             self._segment(m, t, c.withdraw_duration, plan, plan + [c.withdraw_distance, 0.0])
         elif phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING):
-            capped = abs(self._plan(m, t)[0][0] - hand[0]) * c.stiffness > m[_PULL]
+            capped = abs(plan[0] - hand[0]) * c.stiffness > m[_PULL]
+            if capped:  # the hand lags its plan: it pulls harder the longer it lags
+                m[_PULL] = min(m[_PULL] + c.tug_rate * dt, c.pull_max)
             if capped and abs(v_hand[0]) < c.stall_speed:
                 phase = TakerPhase.TUGGING
-                m[_PULL] = min(m[_PULL] + c.tug_rate * dt, c.pull_max)
             elif capped or not plan_done:
                 phase = TakerPhase.WITHDRAWING
             else:
                 phase = TakerPhase.DONE
         elif (
-            phase == TakerPhase.ABORTING
-            and c.return_after is not None
-            and t >= m[_T_ABORT] + c.return_after
+            phase == TakerPhase.ABORTING and c.return_after is not None and t >= m[_T_ABORT] + c.return_after
         ):
             phase = TakerPhase.RETURNING
-            m[[_T_TOUCH, _FF]] = np.nan, 0.0
+            m[[_T_TOUCH, _FF, _GRIP_RATE]] = np.nan, 0.0, 0.0
             grip = 0.0
             self._segment(m, t, c.reach_duration, hand, np.array([0.0, c.grasp_height]))
         if (
@@ -343,7 +366,9 @@ class HumanTaker(LeafSystem):
         ):
             phase = TakerPhase.ABORTING
             m[[_T_ABORT, _GRIP0, _FF0]] = t, grip, m[_FF]
-            self._segment(m, t + c.abort_release, c.withdraw_duration, plan, np.array([c.start_x, c.grasp_height]))
+            self._segment(
+                m, t + c.abort_release, c.withdraw_duration, plan, np.array([c.start_x, c.grasp_height])
+            )
 
         # Grip and feed-forward for the period that starts now.
         squeeze = True
@@ -352,20 +377,25 @@ class HumanTaker(LeafSystem):
             grip, m[_FF] = m[_GRIP0] * let_go, m[_FF0] * let_go
             squeeze = let_go > 0
         elif phase in (TakerPhase.CLOSING, *_GRASPING) and not np.isnan(m[_T_TOUCH]):
-            grip += (1.0 - math.exp(-dt * math.log(10.0) / c.rise_time)) * (target - grip)
-            a_load = 1.0 - math.exp(-dt / c.load_time_constant)
-            m[_FF] = float(np.clip(m[_FF] + a_load * (felt - m[_FF]), 0.0, c.carry_max))
+            error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
+            grip = target + error
+            if phase != TakerPhase.TUGGING:  # while tugging it pulls; it takes up no more load
+                a_load = 1.0 - math.exp(-dt / c.load_time_constant)
+                m[_FF] = float(np.clip(m[_FF] + a_load * (felt - m[_FF]), 0.0, c.carry_max))
         elif phase == TakerPhase.CLOSING:
             grip = c.close_force
         else:  # waiting, reaching, returning: open
             grip, squeeze = 0.0, False
 
-        # The spring's target: the plan, with its lead over the hand capped at the pull force while withdrawing.
+        # The spring's target: the plan, its lead over the hand capped at the pull force while withdrawing;
+        # then the desired velocity lies between 0 and the hand's, so the damper brakes a hand that runs ahead
+        # of the plan but never adds to the pull on a baton that does not come.
         p, v = self._plan(m, t)
         if phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE):
             cap = m[_PULL] / c.stiffness
             if abs(p[0] - hand[0]) > cap:
-                p[0], v[0] = hand[0] + math.copysign(cap, p[0] - hand[0]), v_hand[0]
+                p[0] = hand[0] + math.copysign(cap, p[0] - hand[0])
+                v[0] = float(np.clip(v[0], min(0.0, v_hand[0]), max(0.0, v_hand[0])))
 
         discrete_state.get_mutable_vector(self._memory).SetFromVector(m)
         discrete_state.get_mutable_vector(self._desired).SetFromVector(self._desired_state(p, v))

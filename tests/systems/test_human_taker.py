@@ -117,3 +117,230 @@ def run(mass=0.8, config=None, giver=None, abort_time=None, duration=3.0):
     touching = out["touch"][:, 3] > 0
     out["t_touch"] = out["t"][np.argmax(touching)] if touching.any() else np.nan
     return out
+
+
+def first(mask) -> int:
+    """Index of the first True entry (fails the test if there is none)."""
+    mask = np.asarray(mask)
+    assert mask.any()
+    return int(np.argmax(mask))
+
+
+def felt_load(r) -> np.ndarray:
+    """The vertical load [N] pressing the taker's fingers down: minus the baton's force on them along z_W."""
+    return -r["touch"][:, 2]
+
+
+def feed_forward(r) -> np.ndarray:
+    """The taker's upward feed-forward [N] on the z carriage above its own hand's weight."""
+    return r["actuation"][:, 2] - 0.5 * G
+
+
+EARLY = dict(when="touch", release_duration=0.0)  # the giver lets go at the taker's first touch, at once
+
+
+@pytest.fixture(scope="module")
+def good():
+    """The well-timed release: the giver's 20 N grip falls to 0 over 0.3 s once the taker's grip is 15 N."""
+    return run(mass=0.8)
+
+
+@pytest.fixture(scope="module")
+def good_heavy():
+    return run(mass=1.8)
+
+
+@pytest.fixture(scope="module")
+def early():
+    return run(mass=0.8, giver=StandInGiver(**EARLY))
+
+
+def test_ports_sizes_no_feedthrough_and_defaults():
+    taker = HumanTaker()
+    inputs = {taker.get_input_port(i).get_name(): taker.get_input_port(i).size() for i in range(2)}
+    outputs = {taker.get_output_port(i).get_name(): taker.get_output_port(i).size() for i in range(4)}
+    assert inputs == {"hand_state": 10, "touch": 4}
+    assert outputs == {"desired_state": 10, "actuation": 5, "grip_force": 1, "phase": 1}
+    assert not any(taker.HasDirectFeedthrough(i, o) for i in range(2) for o in range(4))
+    assert taker.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == DT
+    c = HumanTakerConfig()
+    assert taker.pd_gains == (c.stiffness, c.damping)
+    context = taker.CreateDefaultContext()
+    np.testing.assert_array_equal(
+        taker.GetOutputPort("desired_state").Eval(context),
+        [c.start_x, 0, c.grasp_height, 0, 0, 0, 0, 0, 0, 0],
+    )
+    np.testing.assert_allclose(
+        taker.GetOutputPort("actuation").Eval(context), [0, 0, 0.5 * G, c.open_force, -c.open_force]
+    )
+    # One tick at reach_start with the hand where it waits and nothing felt: it starts to reach, still open.
+    taker.GetInputPort("hand_state").FixValue(context, [c.start_x, 0, c.grasp_height, 0, 0, 0, 0, 0, 0, 0])
+    taker.GetInputPort("touch").FixValue(context, np.zeros(4))
+    context.SetTime(c.reach_start)
+    context.SetDiscreteState(taker.EvalUniquePeriodicDiscreteUpdate(context))
+    assert taker.GetOutputPort("phase").Eval(context)[0] == TakerPhase.REACHING
+    assert taker.GetOutputPort("grip_force").Eval(context)[0] == 0.0
+
+
+def test_the_constructor_takes_no_baton_mass_or_weight():
+    import inspect
+
+    assert list(inspect.signature(HumanTaker).parameters) == ["config", "hand_weight", "abort_time", "period"]
+    assert not any("mass" in f.name or "weight" in f.name for f in dc.fields(HumanTakerConfig))
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("stiffness", -100.0),
+        ("rise_time", 0.0),
+        ("grip_gain", float("nan")),
+        ("grip_strength", -1.0),
+        ("reach_duration", float("inf")),
+        ("firm_fraction", 1.5),
+        ("return_after", -0.5),
+        ("pull_max", 1.0),  # below pull_start
+    ],
+)
+def test_bad_config_raises_naming_the_field(field, value):
+    config = dc.replace(HumanTakerConfig(), **{field: value})
+    with pytest.raises(ValueError, match=f"human_taker.{field}"):
+        validate_human_taker(config, None)
+    with pytest.raises(ValueError, match=f"human_taker.{field}"):
+        HumanTaker(config)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(abort_time=-0.1), "abort_time"),
+        (dict(hand_weight=-1.0), "hand_weight"),
+        (dict(period=0.0), "period"),
+    ],
+)
+def test_bad_arguments_raise_naming_them(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        HumanTaker(**kwargs)
+
+
+def test_grip_rises_in_human_time(early):
+    """With the load on its fingers from the first touch (the giver lets go at once), the grip passes 1 N at
+    the touch and reaches 90 % of its plateau within the documented 0.3-0.6 s: neither a step nor slow."""
+    r, c = early, HumanTakerConfig()
+    t, grip = r["t"], r["grip"][:, 0]
+    plateau = grip[-1]
+    assert plateau == pytest.approx(c.grip_base + c.grip_gain * 0.8 * G, rel=0.02)
+    t_1n = t[first(grip > 1.0)]
+    t_90 = t[first(grip >= 0.9 * plateau)]
+    assert 0.0 <= t_1n - r["t_touch"] <= 0.05
+    assert 0.3 <= t_90 - r["t_touch"] <= 0.6
+
+
+def test_grip_plateau_scales_with_the_felt_load(good, good_heavy):
+    c = HumanTakerConfig()
+    light, heavy = good["grip"][-1, 0], good_heavy["grip"][-1, 0]
+    assert light == pytest.approx(c.grip_base + c.grip_gain * 0.8 * G, rel=0.02)  # 34.1 N: 30-38 N as people
+    assert heavy == pytest.approx(c.grip_base + c.grip_gain * 1.8 * G, rel=0.02)
+    assert heavy - light == pytest.approx(c.grip_gain * 1.0 * G, rel=0.05)
+
+
+def test_feed_forward_follows_the_felt_load_not_the_true_weight(good, good_heavy):
+    """The logged feed-forward is reproduced, tick by tick, from the logged touch alone by the documented
+    filters (felt-load lag, then the load lag): the same law for both masses; it ends at each baton's m g."""
+    c = HumanTakerConfig()
+    a_felt = 1 - np.exp(-DT / c.felt_time_constant)
+    a_load = 1 - np.exp(-DT / c.load_time_constant)
+    for r in (good, good_heavy):
+        load, ff = felt_load(r), feed_forward(r)
+        felt = np.zeros(len(load))
+        for k in range(1, len(load)):
+            felt[k] = felt[k - 1] + a_felt * (load[k] - felt[k - 1])  # the tick at t_k reads touch at t_k
+        k0 = first(r["phase"][:, 0] == TakerPhase.TAKING)
+        replay = ff.copy()
+        for k in range(k0 + 1, len(load)):
+            replay[k] = np.clip(replay[k - 1] + a_load * (felt[k] - replay[k - 1]), 0, c.carry_max)
+        np.testing.assert_allclose(replay[k0:], ff[k0:], atol=1e-9)
+        assert ff[-1] == pytest.approx(r["mass"] * G, rel=0.01)
+    assert good_heavy["mass"] * G - feed_forward(good_heavy)[-1] < 0.2  # it took up the heavy baton as well
+
+
+def test_a_well_timed_release_transfers_cleanly(good):
+    r, c = good, HumanTakerConfig()
+    end = r["t"] > r["t"][-1] - 0.1
+    assert np.all(r["phase"][end, 0] == TakerPhase.DONE)
+    np.testing.assert_allclose(felt_load(r)[end], 0.8 * G, rtol=0.01)  # the taker carries the weight
+    np.testing.assert_allclose(r["touch"][end, :2], 0.0, atol=0.1)
+    np.testing.assert_allclose(r["giver"][end], [[2.0, -2.0]] * end.sum())  # the giver's fingers are open
+    np.testing.assert_allclose(r["hand_x"][end], c.withdraw_distance, atol=2e-3)  # withdrawn
+    np.testing.assert_allclose(r["baton"][end, 10:13], 0.0, atol=5e-3)  # the baton is at rest ...
+    k_touch = first(r["t"] >= r["t_touch"])
+    slip = r["rel_z"][k_touch:] - r["rel_z"][k_touch]
+    assert np.abs(slip).max() < 1e-3  # ... in the hand: it moved with the hand, < 1 mm slip
+    assert abs((r["baton_x"] - r["hand_x"])[-1] - (r["baton_x"] - r["hand_x"])[k_touch]) < 3e-3
+
+
+def test_a_release_at_first_touch_lets_the_baton_sink_in_the_hand(early, good):
+    k = first(early["t"] >= early["t_touch"])
+    sink = early["rel_z"][k] - early["rel_z"][k:].min()
+    assert sink > 0.010  # the baton slides down through the taker's fingers (measured: 70 mm) ...
+    assert early["touch"][-1, 3] > 0 and felt_load(early)[-1] == pytest.approx(
+        0.8 * G, rel=0.01
+    )  # ... caught
+    k = first(good["t"] >= good["t_touch"])
+    assert good["rel_z"][k] - good["rel_z"][k:].min() < 1e-3  # while a well-timed release does not
+
+
+def test_a_weak_taker_drops_the_baton_when_the_giver_lets_go_early():
+    """grip_strength 8 N: 2 mu 8 N = 8 N of friction against 7.85 N of weight is no margin for a baton already
+    moving; it slides out. The default taker, given the same early release, catches it (previous test)."""
+    r = run(mass=0.8, config=HumanTakerConfig(grip_strength=8.0), giver=StandInGiver(**EARLY))
+    assert r["grip"][:, 0].max() <= 8.0 + 1e-9
+    assert r["touch"][-1, 3] == 0  # nothing in the hand
+    assert r["baton_z"][-1] < r["hand_z"][-1] - 0.5  # fallen
+
+
+@pytest.fixture(scope="module")
+def never():
+    """The giver never lets go (30 N). The taker reaches at once (reach_start 0) so the tug fits in 3 s."""
+    return run(
+        mass=0.8, config=HumanTakerConfig(reach_start=0.0), giver=StandInGiver(hold=30.0, when="never")
+    )
+
+
+def test_a_giver_that_never_lets_go_gets_tugged(never):
+    """The pull is the taker's contact force on the baton along +x_W, averaged over 0.1 s (the baton creeps
+    in the giver's fingers by stick-slip, which makes the instantaneous force jump by a few N)."""
+    r, c = never, HumanTakerConfig()
+    t = r["t"]
+    pull = np.convolve(-r["touch"][:, 0], np.ones(12) / 12, mode="same")
+    k = first(r["phase"][:, 0] == TakerPhase.TUGGING)
+    at = [first(t >= t[k] + dt) for dt in (0.2, 0.6, 1.0)]
+    assert pull[at[0]] < pull[at[1]] < pull[at[2]]  # it pulls harder the longer it is held
+    late = (t > t[-1] - 0.4) & (t < t[-1] - 0.05)
+    assert 0.8 * c.pull_max <= pull[late].max() <= 1.05 * c.pull_max  # and saturates near pull_max
+    assert pull[: k - 6].max() < c.pull_start  # no yank before the tug
+    assert r["baton_x"][-1] < 0.03 and r["hand_x"][-1] < 0.06  # it does not get the baton (plan: 0.15 m)
+    assert r["phase"][-1, 0] in (TakerPhase.TUGGING, TakerPhase.WITHDRAWING)
+
+
+def test_abort_lets_go_and_withdraws():
+    c = HumanTakerConfig()
+    r = run(mass=0.8, abort_time=0.3, giver=StandInGiver(when="never"))
+    phase = r["phase"][:, 0]
+    k = first(phase == TakerPhase.ABORTING)
+    assert r["t"][k] == pytest.approx(r["t_touch"] + 0.3, abs=2 * DT)
+    assert r["grip"][-1, 0] == 0.0 and r["touch"][-1, 3] == 0  # let go: no contact at the end
+    assert r["hand_x"][-1] == pytest.approx(c.start_x, abs=2e-3)  # withdrawn to where it waited
+    assert r["baton_z"][-1] == pytest.approx(-0.07, abs=2e-3)  # the giver still holds the baton
+
+
+def test_abort_then_come_back_and_take_it():
+    config = HumanTakerConfig(reach_start=0.2, return_after=0.6)
+    r = run(mass=0.8, config=config, abort_time=0.15)
+    phase = r["phase"][:, 0]
+    k_abort, k_back = first(phase == TakerPhase.ABORTING), first(phase == TakerPhase.RETURNING)
+    assert r["t"][k_back] - r["t"][k_abort] == pytest.approx(0.6, abs=2 * DT)
+    assert (r["touch"][k_abort:k_back, 3] == 0).any()  # it had let go in between
+    end = r["t"] > r["t"][-1] - 0.1
+    np.testing.assert_allclose(felt_load(r)[end], 0.8 * G, rtol=0.02)  # it carries the baton at the end
+    np.testing.assert_allclose(r["giver"][end], [[2.0, -2.0]] * end.sum())  # which the giver has let go
