@@ -8,7 +8,8 @@ Examples:
     gripmpc evaluate out/model/forecaster.pt out/synth --json out/eval.json
     gripmpc simulate --out out/sim --set "baton_mass: 1.8"            # a simulated robot-to-human handover
 
-Exit status: 0 on success, 1 when a run fails its own check (the baton was dropped), 2 on bad usage or input.
+Exit status: 0 on success, 1 when a run fails its own check (a handover that does not end in its scenario's
+expected outcome), 2 on bad usage or input.
 """
 
 from __future__ import annotations
@@ -120,7 +121,8 @@ def simulate_command(args: argparse.Namespace) -> int:
     and the files written.
 
     Returns:
-        0 if the baton was transferred without a drop (or, with a taker abort, kept by the giver), else 1.
+        0 if the run ended in the scenario's expected outcome (``transferred``; ``kept`` when the taker aborts
+        and does not come back; or the scenario's ``expected_outcome``), else 1.
 
     Raises:
         ValueError: for a bad scenario file or ``--set`` item (exit status 2).
@@ -129,12 +131,13 @@ def simulate_command(args: argparse.Namespace) -> int:
     from gripmpc.systems.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, overrides=args.set)
-    metrics = run(scenario, args.out, meshcat=args.meshcat)
+    metrics = run(scenario, args.out, meshcat=args.meshcat, save_signals=args.save_signals)
     print(json.dumps({k: v for k, v in metrics.items() if k != "outputs"}, indent=2))
     for name, path in metrics["outputs"].items():
         print(f"wrote {name}: {path}")
-    kept = metrics["transferred"] or scenario.taker_abort_time is not None
-    return 0 if kept and not metrics["dropped"] else 1
+    verdict = "as expected" if metrics["ok"] else f"expected {metrics['expected_outcome']}"
+    print(f"outcome: {metrics['outcome']} ({verdict}): {metrics['reason']}", file=sys.stderr)
+    return 0 if metrics["ok"] else 1
 
 
 def add_simulate_options(parser: argparse.ArgumentParser) -> None:
@@ -152,6 +155,11 @@ def add_simulate_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out/handover"), help="output folder")
     parser.add_argument(
         "--meshcat", action="store_true", help="also serve a live Meshcat view (opens a port)"
+    )
+    parser.add_argument(
+        "--save-signals",
+        action="store_true",
+        help="also write signals.npz: the run's raw signals (poses, contacts, forces, grips, wrench)",
     )
 
 

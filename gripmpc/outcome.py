@@ -45,16 +45,22 @@ Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless state
     max_slip_mm: largest tangential (x_G, z_G) displacement in G, rotation included, of the baton's material
         points that lay at the giver's pad points (``giver_pad_points_G``) at the reference sample, over the
         later samples at which the giver touches [mm]; "touches" = contact flag set and ``giver_squeeze`` >=
-        slip_min_squeeze (any contact by default). The reference sample is the first such sample from
+        slip_min_squeeze (0.5 N: a pad that merely brushes the baton as the fingers open drags nothing). The reference sample is the first such sample from
         settle_time after the first sample on. Motion along y_G is pad compression, not slip.
-    taker_slip_mm: the same in H for the material point at H's origin at the taker's reference sample (the
-        first sample after the taker has touched without a break for settle_time), tangential to y_W, over the
-        later samples at which the taker touches [mm].
+    taker_slip_mm: the same in H for the material point at H's origin at the taker's reference sample, over
+        the later samples at which the taker touches while the giver no longer holds the baton (its squeeze
+        below slip_min_squeeze), tangential to y_W [mm]. The reference is the first such sample after the
+        taker has touched without a break for settle_time. A taker's fingers sliding along a baton the giver
+        still holds (a weak taker tugging) is not the baton sinking in the taker's hand.
     final_relative_speed: the largest speed [m/s] in the rest window relative to the lone holder (see "at
         rest"); None unless exactly one hand touches throughout and the other not at all.
     min_no_slip_margin_n: min of ``giver_squeeze - min_no_slip_grip(F_G, mu, 1)`` [N] over the samples at
         which the giver carries load (``||giver_force_on_baton_W|| > load_fraction m g``), F_G the giver's
-        force on the baton in G; the plant's own squeeze, not the actuator's model.
+        force on the baton in G; the plant's own squeeze, not the actuator's model. After release starts the
+        giver lowers its grip on purpose (it yields to the taker's pull or lift, and lets go once the taker
+        carries the baton), so the margin may then go negative by design;
+        min_no_slip_margin_before_release_n is the same over the samples before release starts, while the
+        giver must hold.
     release_start_s: time of the first sample with ``release >= 0.5``.
     release_duration_ms: from release_start_s to the last sample at which the giver touches (None if the giver
         touches at the last sample, or lost the baton before the release fired).
@@ -68,7 +74,9 @@ Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless state
     baton_accel_peak [m/s^2], baton_jerk_peak [m/s^3]: ``baton_velocity_W`` smoothed by a centred moving
         average over the odd number of samples nearest filter_window / dt (shrunk symmetrically at the ends,
         so it never lags), differentiated by ``np.gradient`` in t; the acceleration smoothed the same way
-        before the second difference. Peak of the norm over the samples from settle_time on.
+        before the second difference. Peak of the norm over the handover: the samples from settle_time on,
+        from the taker's first contact to ``aftermath`` after the giver's last contact (the whole run after
+        settle_time if the taker never touches), so the taker's own carrying motion afterwards does not count.
     giver_load_share_final, taker_load_share_final: share of the weight carried, mean over the rest window.
     final_baton_height_m: baton centre z_W at the last sample; lowest_baton_drop_m: its height at the first
         sample minus its lowest height [m].
@@ -142,7 +150,11 @@ class JudgeConfig:
     settle_time: float = 0.1  # [s] initial settling: giver slip from t[0] + this, taker's after this contact
     filter_window: float = 0.025  # [s] moving-average width before each differentiation (accel, jerk)
     load_fraction: float = 0.05  # [-] the giver carries load while ||its force on the baton|| > this * m g
-    slip_min_squeeze: float = 0.0  # [N] giver slip counts only while giver_squeeze >= this (0: any contact)
+    aftermath: float = 0.25  # [s] accel/jerk are judged up to this long after the giver's last contact
+    # [N] giver slip counts only while giver_squeeze >= this: a pad that brushes the baton with less (its
+    # fingers opening) can exert at most mu times as much friction, and drags nothing; taker slip (sinking)
+    # counts only while the giver squeezes less
+    slip_min_squeeze: float = 0.5
 
 
 @dc.dataclass(frozen=True)
@@ -238,6 +250,7 @@ def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:
         "taker_slip_mm": taker_slip,
         "final_relative_speed": speed,
         "min_no_slip_margin_n": _min_no_slip_margin(s, config),
+        "min_no_slip_margin_before_release_n": _min_no_slip_margin(s, config, before_release=True),
         **release,
         "shared_hold_ms": float(np.sum(np.diff(t)[both[:-1]]) * 1e3),
         "taker_pull_peak_n": float(pull[both].max()) if both.any() else None,
@@ -477,11 +490,12 @@ def _taker_slip_mm(s: dict, c: JudgeConfig) -> float | None:
     index = np.arange(len(t))
     starts = np.where(taker & ~np.r_[False, taker[:-1]], index, 0)
     run_start = np.maximum.accumulate(starts)  # (n,) start of the current contact run, where touching
-    candidates = np.flatnonzero(taker & (t - t[run_start] >= c.settle_time - _TIME_TOL))
+    alone = taker & (s["giver_squeeze"] < c.slip_min_squeeze)  # the giver no longer holds it
+    candidates = np.flatnonzero(alone & (t - t[run_start] >= c.settle_time - _TIME_TOL))
     if candidates.size == 0:
         return None
     p_HB, R_HB = _baton_in(s, "H")
-    return _tangential_slip_mm(p_HB, R_HB, int(candidates[0]), np.zeros((1, 3)), taker)
+    return _tangential_slip_mm(p_HB, R_HB, int(candidates[0]), np.zeros((1, 3)), alone)
 
 
 def _speed_relative_to(s: dict, frame: str, end: np.ndarray, c: JudgeConfig) -> float:
@@ -514,10 +528,14 @@ def _smooth(x: np.ndarray, t: np.ndarray, window: float) -> np.ndarray:
 
 def _accel_jerk_peaks(s: dict, c: JudgeConfig) -> tuple[float, float]:
     """baton_accel_peak [m/s^2] and baton_jerk_peak [m/s^3] (module docstring)."""
-    t = s["t"]
+    t, giver, taker = s["t"], s["giver_in_contact"], s["taker_in_contact"]
     accel = np.gradient(_smooth(s["baton_velocity_W"], t, c.filter_window), t, axis=0)
     jerk = np.gradient(_smooth(accel, t, c.filter_window), t, axis=0)
     judged = t >= t[0] + c.settle_time - _TIME_TOL
+    if taker.any():  # the handover: from the taker's first touch to the aftermath of the giver's last one
+        start = t[np.argmax(taker)]
+        end = t[len(giver) - 1 - np.argmax(giver[::-1])] if giver.any() else start
+        judged &= (t >= start - _TIME_TOL) & (t <= max(end, start) + c.aftermath + _TIME_TOL)
     if not judged.any():
         judged = t >= t[-1]
     return (
@@ -526,10 +544,13 @@ def _accel_jerk_peaks(s: dict, c: JudgeConfig) -> tuple[float, float]:
     )
 
 
-def _min_no_slip_margin(s: dict, c: JudgeConfig) -> float | None:
-    """min_no_slip_margin_n (module docstring); None if the giver never carries load."""
+def _min_no_slip_margin(s: dict, c: JudgeConfig, *, before_release: bool = False) -> float | None:
+    """min_no_slip_margin_n, or min_no_slip_margin_before_release_n (module docstring); None if the giver
+    never carries load (then)."""
     F_W = s["giver_force_on_baton_W"]
     carrying = np.linalg.norm(F_W, axis=1) > c.load_fraction * s["baton_mass"] * s["gravity"]
+    if before_release:
+        carrying &= s["release"] < 0.5
     if not carrying.any():
         return None
     F_G = np.einsum("nji,nj->ni", s["gripper_rotation_W"][carrying], F_W[carrying])  # R_WG^T F_W

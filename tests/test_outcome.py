@@ -320,7 +320,7 @@ def test_kept_after_abort_has_no_release_and_no_transfer():
     m = verdict.metrics
     assert m["release_start_s"] is None and m["release_duration_ms"] is None
     assert m["transfer_time_ms"] is None  # the giver never let go
-    assert m["taker_slip_mm"] is not None  # the taker touched for 0.25 s > settle_time
+    assert m["taker_slip_mm"] is None  # the taker touched for 0.25 s, but never without the giver holding
     assert m["shared_hold_ms"] == pytest.approx(31 * DT * 1e3)  # samples 60..90
     assert m["giver_load_share_final"] == pytest.approx(1.0)
     assert "giver" in verdict.reason
@@ -369,15 +369,18 @@ def test_a_drag_just_below_the_threshold_is_a_transfer():
     assert verdict.outcome == "transferred"
 
 
-def test_slip_through_fingers_that_barely_squeeze_counts_unless_the_config_ignores_it():
-    """A 3 mm drag while the giver's opening fingers still touch with 0.2 N: a yank by default (any contact);
-    with slip_min_squeeze = 1 N the brush is ignored and the run is a transfer."""
+def test_slip_through_fingers_that_barely_squeeze_is_not_a_yank_unless_the_config_counts_it():
+    """A 3 mm drag while the giver's opening fingers still touch with 0.2 N (< 0.5 N, the default
+    slip_min_squeeze) is a brush, not a yank: the run is a transfer; counting any contact makes it a yank, and
+    the same drag at 0.6 N is a yank by default."""
     s = yank(0.003)
     s["giver_squeeze"][100:OFF] = 0.2
-    assert judge(s).outcome == "yanked"
-    verdict = judge(s, JudgeConfig(slip_min_squeeze=1.0))
+    verdict = judge(s)
     assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)  # squeezed only while still
     assert verdict.outcome == "transferred"
+    assert judge(s, JudgeConfig(slip_min_squeeze=0.0)).outcome == "yanked"
+    s["giver_squeeze"][100:OFF] = 0.6
+    assert judge(s).outcome == "yanked"
 
 
 def test_motion_along_the_squeeze_axis_is_compression_not_slip():

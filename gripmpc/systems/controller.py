@@ -47,6 +47,9 @@ STATUS_CODES = {"optimal": 0, "saturated": 1, "fallback": 2}
 """Numeric form of GripPlan.status in the ``status`` output (any other status reads 3)."""
 _OTHER_STATUS = 3
 
+RELEASING_MARGIN = 0.5
+"""[N] a reference that falls this far below the hold grip within its horizon is releasing (see LetGoConfig)."""
+
 STATUS_SIZE = 8
 """Length of the ``status`` output (see :class:`GripController`)."""
 
@@ -79,23 +82,65 @@ def yield_to_taker(load: np.ndarray, pull_axis: np.ndarray, lift_axis: np.ndarra
     return load
 
 
+def with_torsion(load: np.ndarray, torque: float, radius: float, squeeze_axis: np.ndarray) -> np.ndarray:
+    """The load with the twist about the squeeze axis folded into its tangential part, for the no-slip floor.
+
+    A parallel jaw resists a torque ``τ`` about its squeeze axis by friction over its pads' contacts, at about
+    ``radius`` from the axis. With the ellipsoidal approximation of a pad's limit surface (the combinations of
+    tangential force and torsion at which it starts to slide), the pair holds the force ``f_t`` and the twist
+    while ``‖f_t‖² + (τ / radius)² <= (2 μ N / s)²``. This returns the load whose tangential part has the size
+    ``sqrt(‖f_t‖² + (τ / radius)²)`` (same direction; perpendicular to the squeeze axis if it had none), so
+    the floor ``s ‖f_t‖ / (2 μ)`` of :func:`gripmpc.control.min_no_slip_grip` covers the twist. A taker pulling
+    3 N at 15 cm below the giver's grasp twists it with 0.45 N·m: with pads 16.6 mm from the axis the pair
+    then needs ``s · 27 N / (2 μ)`` on top of nothing else — far more than the pull's own 3 N.
+
+    Args:
+        load: (3,) force [N] the jaws supply to the object, in G.
+        torque: the wrench's torque [N·m] about the squeeze axis (about G's origin).
+        radius: the pads' contact radius [m] about the squeeze axis, > 0.
+        squeeze_axis: (3,) unit squeeze axis in G.
+
+    Returns:
+        (3,) the equivalent load (unchanged along the squeeze axis).
+    """
+    if torque == 0.0:
+        return load
+    normal = float(load @ squeeze_axis) * squeeze_axis
+    tangential = load - normal
+    size = float(np.linalg.norm(tangential))
+    equivalent = math.hypot(size, torque / radius)
+    if size < 1e-12:  # any direction perpendicular to the squeeze axis will do
+        helper = np.eye(3)[int(np.argmin(np.abs(squeeze_axis)))]
+        tangential = np.cross(squeeze_axis, helper)
+        size = float(np.linalg.norm(tangential))
+    return normal + tangential * (equivalent / size)
+
+
 @dc.dataclass
 class LetGoConfig:
     """When the giver lets go of an object the taker carries (builtins only, so a scenario can nest it).
 
     Once release has started, the giver compares the load it still supplies with the load it held alone just
     before release (the *held load*), as its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
-    with ``share_time_constant``. While ``σ <= share`` for ``dwell`` s in a row the taker demonstrably carries
-    the object, and the controller stops enforcing the no-slip floor: it commands the release policy's
-    reference alone, so a reference at 0 opens the fingers. A share above ``share`` restores the floor at
-    once (the taker let go again). This is what lets go of an object with a residual load left on the giver
-    (a taker carrying 90 % of it) or with a biased wrist sensor (a 0.8 N offset reads as load forever), and it
-    never lets go of an object the taker cannot carry (the share stays high).
+    with ``share_time_constant``. While ``σ <= share`` the taker carries the object: the giver no longer holds
+    against what the taker pulls or lifts (:func:`yield_to_taker`). Once that has lasted ``dwell`` s the giver
+    lets go: it stops enforcing the no-slip floor, and if the release policy is releasing (its reference falls
+    more than :data:`RELEASING_MARGIN` below the hold grip within the horizon) it completes the release at
+    once (reference 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
+    share above ``regrip_share`` restores the floor at once (the taker let go again; the hysteresis keeps
+    sensor noise and the opening fingers' last touches from re-closing them). This lets go of an object with a residual
+    load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a 0.8 N offset reads
+    as load for ever); it never lets go of, and never yields a pull to, a taker who does not carry the
+    object (the share stays high), so a taker too weak to carry it cannot drag it out of the giver's hand.
+    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share``) is let go at once.
     """
 
     share: float = 0.2  # [-] the giver lets go once it carries at most this share of the held load
     dwell: float = 0.1  # [s] the share must stay at or below ``share`` this long
-    share_time_constant: float = 0.05  # [s] first-order low-pass of the share (sensor noise)
+    regrip_share: float = 0.5  # [-] once let go, the floor returns only when the share exceeds this
+    lifted_share: float = 0.0  # [-] an unfiltered share at or below this (the taker lifts the object out of
+    # the giver's hand: the jaws would have to hold it down) lets go at once
+    share_time_constant: float = 0.03  # [s] first-order low-pass of the share (sensor noise)
 
 
 @dc.dataclass(frozen=True)
@@ -159,6 +204,9 @@ class GripController(LeafSystem):
         pull_axis: (3,) direction in G from the giver towards the taker (default +x_G, the scene's).
         lift_axis: (3,) up in G (default +z_G), orthogonal to ``pull_axis``.
         let_go: when the giver lets go of an object the taker carries (None = ``LetGoConfig()``).
+        torsion_radius: radius [m] about the squeeze axis at which the pads' contacts resist a twist; the
+            wrench's torque about that axis then raises the floor (:func:`with_torsion`). None: the torque is
+            ignored (a gripper whose pad geometry is unknown).
 
     Raises:
         ValueError: on a bad config field (GripMPC names it) or a bad keyword argument (named).
@@ -175,6 +223,7 @@ class GripController(LeafSystem):
         pull_axis=(1.0, 0.0, 0.0),
         lift_axis=(0.0, 0.0, 1.0),
         let_go: LetGoConfig | None = None,
+        torsion_radius: float | None = None,
     ):
         super().__init__()
         from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
@@ -209,17 +258,25 @@ class GripController(LeafSystem):
         ):
             raise ValueError(f"reference_lead: expected an integer in [0, {N}), got {reference_lead!r}")
         self._lead = reference_lead
+        self._initial_grip = float(initial_grip)
         self._pull_axis = _unit("pull_axis", pull_axis)
         self._lift_axis = _unit("lift_axis", lift_axis)
+        self._squeeze_axis = np.cross(self._lift_axis, self._pull_axis)
+        if torsion_radius is not None and not (
+            isinstance(torsion_radius, int | float) and math.isfinite(torsion_radius) and torsion_radius > 0
+        ):
+            raise ValueError(f"torsion_radius: expected None or a finite radius > 0 [m], got {torsion_radius!r}")
+        self._torsion_radius = None if torsion_radius is None else float(torsion_radius)
         if abs(float(self._pull_axis @ self._lift_axis)) > 1e-6:
             raise ValueError(f"lift_axis: must be orthogonal to pull_axis, got {lift_axis!r} and {pull_axis!r}")
         let_go = LetGoConfig() if let_go is None else dc.replace(let_go)
-        for name in ("share", "dwell", "share_time_constant"):
+        for name in ("share", "dwell", "share_time_constant", "regrip_share", "lifted_share"):
             value = getattr(let_go, name)
+            low = -math.inf if name == "lifted_share" else 0.0
             if isinstance(value, bool) or not isinstance(value, int | float) or not (
-                math.isfinite(value) and value >= 0
+                math.isfinite(value) and value >= low
             ):
-                raise ValueError(f"let_go.{name}: expected a finite number >= 0, got {value!r}")
+                raise ValueError(f"let_go.{name}: expected a finite number >= {low}, got {value!r}")
         self._let_go = let_go
         tau = float(let_go.share_time_constant)
         self._share_gain = 1.0 if tau == 0 else 1.0 - math.exp(-float(config.dt) / tau)
@@ -297,20 +354,35 @@ class GripController(LeafSystem):
         share = memory[self._m_share]  # view: [filtered share, time at or below the let-go share]
         if np.isfinite(load).all():
             hold = memory[self._m_hold]
+            yielding = False  # the taker carries the object: do not fight its lift, pull or twist
             if not released:
                 hold[:] = load  # the load the giver holds alone, up to the tick release starts
             else:
                 scale = float(hold @ hold)
                 raw = float(load @ hold) / scale if scale > 1e-12 else 1.0  # no held load seen: all still his
                 share[0] += self._share_gain * (raw - share[0])
-                share[1] = share[1] + self.period if share[0] <= self._let_go.share else 0.0
+                if raw <= self._let_go.lifted_share:  # the taker lifts it out of the giver's hand: let go now
+                    share[1] = max(share[1], self._let_go.dwell)
+                    yielding = True
+                elif share[0] <= self._let_go.share:
+                    share[1] += self.period
+                    yielding = True
+                elif share[1] >= self._let_go.dwell - 1e-9 and share[0] <= self._let_go.regrip_share:
+                    yielding = True  # let go, and the share stays low enough (hysteresis)
+                else:
+                    share[1] = 0.0
+            if yielding:
                 load = yield_to_taker(load, self._pull_axis, self._lift_axis)
+            elif self._torsion_radius:
+                load = with_torsion(load, float(wrench[3:] @ self._squeeze_axis), self._torsion_radius, self._squeeze_axis)
             last_load = load
         elif not fault:
             fault = 2
         let_go = released and share[1] >= self._let_go.dwell - 1e-9
         if let_go:
             load = np.zeros(3)  # the taker carries it: no floor to keep (a NaN wrench still falls back)
+            if float(reference.min()) < self._initial_grip - RELEASING_MARGIN:
+                reference = np.zeros_like(reference)  # the policy is releasing: complete the release now
         if math.isfinite(measured):
             x_est = x_pred + self._M * (measured - self._C @ x_pred - self._D * u_prev)
         else:

@@ -1,144 +1,53 @@
 """build_handover_diagram: the simulated robot-to-human handover as one Drake Diagram.
 
+The builder calls one function per part, each usable in a diagram of your own (in the manner of
+``manipulation``'s ``MakeHardwareStation``):
+
+* :func:`add_handover_plant`: the MultibodyPlant with the giver gripper (welded at the wrist), the baton and
+  the taker's hand;
+* :func:`add_taker`: the taker (``scenario.taker_model``: a reacting ``human`` or the ``scripted`` one);
+* :func:`add_wrist_sensing`: the wrist force/torque sensor and the release trigger;
+* :func:`add_release_policy`: the grip reference (``scenario.release_policy``: the learned ``lstm`` forecast,
+  or ``threshold``, ``loadshare``, ``ramp``, ``hold``);
+* :func:`add_grip_control`: the controller (``scenario.controller``: the ``mpc``, or ``direct``, the reference
+  straight to the actuator) and the grip actuator driving the giver's fingers;
+* :func:`gripmpc.systems.recording.add_recorder`: the ground-truth monitor and the loggers.
+
 Signal flow (every port connected by name; every loop closes through state, so there is no algebraic loop)::
 
-    plant.reaction_forces -> wrist_sensor -> wrench -+-> release_trigger -> release -> grip_force_predictor
-                                                     +-> grip_force_predictor -> grip_force_reference -+
-                                                     +-> grip_controller <-----------------------------+
+    plant.reaction_forces -> wrist_sensor -> wrench -+-> release_trigger -> release -+-> release_policy
+                                                     +-> release_policy -> grip_force_reference -+
+                                                     +-> grip_controller <------------------------+ (+ release)
     grip_controller.grip_force_command -> grip_actuator -> finger_forces -> plant (giver actuation)
                                           grip_actuator.grip_force -> grip_controller.grip_force_measured
-    scripted_taker -> actuation, desired_state -> plant (taker)
-    plant.contact_results, body_poses -> handover_monitor (ground truth for metrics)
+    plant (taker state, contact results) -> taker -> desired_state, actuation -> plant (taker)
+    plant.contact_results, body_poses, body_spatial_velocities -> handover_monitor (ground truth, logged)
 
-Rates: plant and taker script every ``plant_config.time_step`` (default 1/120 s, SAP); sensor, trigger,
-predictor, controller and actuator 1/120 s (the actuator at the MPC's own dt, so both use the same discrete
-actuator model); loggers ``scenario.log_period``.
+Rates: plant every ``plant_config.time_step``; sensor, trigger, policy, controller and actuator 1/120 s (the
+actuator at the MPC's own dt, so both use the same discrete actuator model); the human taker 1/120 s, the
+scripted taker every plant step; loggers ``scenario.log_period``.
 """
 
 import dataclasses as dc
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
-from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlant, ContactResults, MultibodyPlant
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from gripmpc.systems.actuator import GripActuator
 from gripmpc.systems.controller import GripController
-from gripmpc.systems.predictor import GripForcePredictor
+from gripmpc.systems.recording import Recorder, add_recorder
 from gripmpc.systems.release import ReleaseTrigger
-from gripmpc.systems.scenario import HandoverScenario
+from gripmpc.systems.scenario import HandoverScenario, validate_scenario
 from gripmpc.systems.scene import (
+    PAD_TORSION_RADIUS,
     HandoverScene,
     add_handover_scene,
     set_baton_mass_properties,
     set_default_poses,
 )
 from gripmpc.systems.sensors import WristForceTorqueSensor
-from gripmpc.systems.taker import ScriptedTaker, validate_taker
-
-MONITOR_NAMES = (
-    "p_GB_x",
-    "p_GB_y",
-    "p_GB_z",  # baton centre in G [m]
-    *(f"R_GB_{i}{j}" for i in range(3) for j in range(3)),  # baton orientation in G (row-major)
-    "F_giver_x",
-    "F_giver_y",
-    "F_giver_z",  # net contact force of the giver's fingers on the baton, in G [N]
-    "F_taker_x",
-    "F_taker_y",
-    "F_taker_z",  # net contact force of the taker's fingers on the baton, in G [N]
-    "n_giver",
-    "n_taker",  # number of contact points baton-giver fingers, baton-taker fingers
-    "squeeze_giver",  # mean |y_G| normal force of the giver's two fingers on the baton [N]
-    "p_WB_z",  # baton centre height in W [m]
-)
-"""Entries of the ``handover_monitor`` output, in order."""
-
-
-class HandoverMonitor(LeafSystem):
-    """Ground truth of the handover from the plant, for metrics and plots (never fed back).
-
-    Input ports:
-        contact_results: abstract ContactResults of the plant (point contact).
-        body_poses: abstract std::vector<RigidTransform>, the plant's body poses in W.
-    Output ports:
-        truth: (len(MONITOR_NAMES),) see :data:`MONITOR_NAMES` (forces the fingers apply to the baton, in G).
-    """
-
-    def __init__(self, plant: MultibodyPlant, scene: HandoverScene):
-        super().__init__()
-        self._baton = int(scene.baton_body.index())
-        finger = {
-            (m, n): int(plant.GetBodyByName(n, m).index())
-            for m in (scene.giver, scene.taker)
-            for n in ("left_finger", "right_finger")
-        }
-        # body index -> (0: giver left, 1: giver right, 2: taker)
-        self._role = {
-            finger[(scene.giver, "left_finger")]: 0,
-            finger[(scene.giver, "right_finger")]: 1,
-            finger[(scene.taker, "left_finger")]: 2,
-            finger[(scene.taker, "right_finger")]: 2,
-        }
-        self._R_GW = scene.X_WG.rotation().inverse().matrix()
-        self._X_GW = scene.X_WG.inverse()
-        self._contacts = self.DeclareAbstractInputPort(
-            "contact_results", AbstractValue.Make(ContactResults())
-        )
-        self._poses = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()] * plant.num_bodies())
-        )
-        self.DeclareVectorOutputPort("truth", len(MONITOR_NAMES), self._calc)
-
-    def _calc(self, context, output: BasicVector):
-        results = self._contacts.Eval(context)
-        X_WB = self._poses.Eval(context)[self._baton]
-        X_GB = self._X_GW @ X_WB
-        # Per contact only the binding calls; the sums are one numpy expression over all contacts.
-        baton, role_of = self._baton, self._role.get
-        roles, signs, forces = [], [], []
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            a, b = int(info.bodyA_index()), int(info.bodyB_index())
-            if b == baton:  # contact_force() is the force on B, in W
-                role, sign = role_of(a), 1.0
-            elif a == baton:
-                role, sign = role_of(b), -1.0
-            else:
-                continue
-            if role is None:
-                continue
-            roles.append(role)
-            signs.append(sign)
-            forces.append(info.contact_force())
-        f_giver_G, f_taker_G = np.zeros(3), np.zeros(3)
-        n_giver = n_taker = 0
-        squeeze = 0.0
-        if roles:
-            roles_array = np.array(roles)
-            F_G = (
-                np.array(forces) * np.array(signs)[:, None]
-            ) @ self._R_GW.T  # (k, 3) forces on the baton, in G
-            giver = roles_array < 2
-            n_giver = int(giver.sum())
-            n_taker = len(roles) - n_giver
-            f_giver_G = F_G[giver].sum(axis=0)
-            f_taker_G = F_G[~giver].sum(axis=0)
-            squeeze = 0.5 * float(np.abs(F_G[giver, 1]).sum())  # mean of the two fingers' |y_G| sums
-        output.SetFromVector(
-            np.concatenate(
-                [
-                    X_GB.translation(),
-                    X_GB.rotation().matrix().ravel(),
-                    f_giver_G,
-                    f_taker_G,
-                    [n_giver, n_taker, squeeze, X_WB.translation()[2]],
-                ]
-            )
-        )
 
 
 @dc.dataclass
@@ -150,12 +59,10 @@ class HandoverDiagram:
         scenario: the scenario it was built from (a copy).
         plant, scene_graph: the MultibodyPlant (finalized) and its SceneGraph.
         scene: model handles (instances, wrist weld, joints, X_WG).
-        sensor, trigger, predictor, controller, actuator, taker, monitor: the named systems
-            ``wrist_sensor``, ``release_trigger``, ``grip_force_predictor``, ``grip_controller``,
-            ``grip_actuator``, ``scripted_taker``, ``handover_monitor``.
-        loggers: VectorLogSinks by signal name: ``wrench`` (6), ``release`` (1), ``grip_force_reference``
-            (70), ``grip_force_command`` (1), ``grip_force`` (1, applied), ``controller_status``,
-            ``taker_grip`` (1), ``truth`` (MONITOR_NAMES), all every ``scenario.log_period`` s.
+        sensor, trigger, policy, controller, actuator, taker: the named systems ``wrist_sensor``,
+            ``release_trigger``, ``release_policy``, ``grip_controller`` (a GripController or a
+            DirectGripCommand), ``grip_actuator``, ``taker``.
+        recorder: the ground-truth monitor and the loggers (:class:`gripmpc.systems.recording.Recorder`).
         visualizer: the MeshcatVisualizer, or None without meshcat.
     """
 
@@ -166,12 +73,11 @@ class HandoverDiagram:
     scene: HandoverScene
     sensor: WristForceTorqueSensor
     trigger: ReleaseTrigger
-    predictor: GripForcePredictor
-    controller: GripController
+    policy: LeafSystem
+    controller: LeafSystem
     actuator: GripActuator
-    taker: ScriptedTaker
-    monitor: HandoverMonitor
-    loggers: dict[str, VectorLogSink]
+    taker: LeafSystem
+    recorder: Recorder
     visualizer: MeshcatVisualizer | None = None
 
     def create_context(self):
@@ -188,12 +94,7 @@ class HandoverDiagram:
         s = self.scenario
         plant_context = self.plant.GetMyMutableContextFromRoot(context)
         set_baton_mass_properties(
-            self.plant,
-            plant_context,
-            self.scene,
-            mass=s.baton_mass,
-            radius=s.baton_radius,
-            length=s.baton_length,
+            self.plant, plant_context, self.scene, mass=s.baton_mass, radius=s.baton_radius, length=s.baton_length
         )
 
 
@@ -204,59 +105,101 @@ def controller_config(scenario: HandoverScenario):
     )
 
 
-def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | None = None) -> HandoverDiagram:
-    """Build the handover: plant (giver, baton, taker), wrist sensor, release trigger, LSTM predictor, MPC
-    controller, grip actuator, scripted taker, ground-truth monitor and loggers.
+def taker_gains(scenario: HandoverScenario) -> tuple[float, float]:
+    """Stiffness [N/m] and damping [N s/m] of the taker hand's carriage (its arm impedance)."""
+    if scenario.taker_model == "human":
+        return scenario.human_taker.stiffness, scenario.human_taker.damping
+    return scenario.taker_kp, scenario.taker_kd
 
-    Args:
-        scenario: the handover (see :class:`HandoverScenario`); not modified.
-        meshcat: if given, a MeshcatVisualizer publishing every ``scenario.replay_period`` s is added.
+
+def add_handover_plant(builder: DiagramBuilder, scenario: HandoverScenario):
+    """Add the plant (giver gripper welded at the wrist, baton, taker hand), set its default poses, finalize.
 
     Returns:
-        The diagram and its handles. Make contexts with :meth:`HandoverDiagram.create_context`.
+        (plant, scene_graph, scene).
 
     Raises:
-        ValueError: naming the scenario field that is out of range (here or in the systems it configures).
+        ValueError: if the plant config is not discrete, or a size, mu or gain is out of range (named).
     """
     s = scenario
-    for name in ("duration", "baton_mass", "log_period", "replay_period", "hold_grip"):
-        value = getattr(s, name)
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"scenario.{name}: expected a finite value > 0, got {value}")
-    if not (0.0 <= s.baton_grip_offset < s.baton_length / 2):
-        raise ValueError(
-            f"scenario.baton_grip_offset: expected 0 <= offset < baton_length/2, got {s.baton_grip_offset}"
-        )
-    validate_taker(s.taker, s.taker_abort_time)
-    builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(config=s.plant_config, builder=builder)
     if not plant.time_step() > 0:
         raise ValueError("scenario.plant_config.time_step: must be > 0 (a discrete plant)")
+    kp, kd = taker_gains(s)
     scene = add_handover_scene(
-        plant,
-        scene_graph,
-        baton_radius=s.baton_radius,
-        baton_length=s.baton_length,
-        mu=s.mu,
-        taker_kp=s.taker_kp,
-        taker_kd=s.taker_kd,
+        plant, scene_graph, baton_radius=s.baton_radius, baton_length=s.baton_length, mu=s.mu, taker_kp=kp,
+        taker_kd=kd,
+    )
+    start_x, grasp_height, open_width = (
+        (s.human_taker.start_x, s.human_taker.grasp_height, s.human_taker.open_width)
+        if s.taker_model == "human"
+        else (s.taker.start_x, s.taker.grasp_height, s.taker.open_width)
     )
     set_default_poses(
         plant,
         scene,
         baton_radius=s.baton_radius,
         baton_grip_offset=s.baton_grip_offset,
-        taker_start=(s.taker.start_x, 0.0, s.taker.grasp_height),
-        taker_open=s.taker.open_width,
+        taker_start=(start_x, 0.0, grasp_height),
+        taker_open=open_width,
     )
     plant.Finalize()
+    return plant, scene_graph, scene
+
+
+def _hand_weight(plant: MultibodyPlant, scene: HandoverScene) -> float:
+    """Weight [N] the taker's z carriage carries: its palm and fingers."""
     g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
-    default_context = plant.CreateDefaultContext()
-    hand_mass = sum(
-        plant.GetBodyByName(n, scene.taker).get_mass(default_context)
-        for n in ("palm", "left_finger", "right_finger")
+    context = plant.CreateDefaultContext()
+    return g * sum(
+        plant.GetBodyByName(n, scene.taker).get_mass(context) for n in ("palm", "left_finger", "right_finger")
     )
 
+
+def add_taker(builder: DiagramBuilder, plant: MultibodyPlant, scene: HandoverScene, scenario: HandoverScenario):
+    """Add the taker named ``taker`` and connect it to the plant's taker instance.
+
+    ``human``: :class:`gripmpc.systems.human_taker.HumanTaker`, which feels the baton only through its own
+    fingers' contacts (``touch``, from the plant's contact results) and its hand's state. ``scripted``:
+    :class:`gripmpc.systems.taker.ScriptedTaker`, an omniscient script that is told the baton's weight.
+    """
+    s = scenario
+    if s.taker_model == "human":
+        from gripmpc.systems.contact import TakerTouch
+        from gripmpc.systems.human_taker import HumanTaker
+
+        taker = builder.AddNamedSystem(
+            "taker",
+            HumanTaker(s.human_taker, hand_weight=_hand_weight(plant, scene), abort_time=s.taker_abort_time),
+        )
+        touch = builder.AddNamedSystem("taker_touch", TakerTouch(plant, scene))
+        builder.Connect(plant.get_contact_results_output_port(), touch.GetInputPort("contact_results"))
+        builder.Connect(touch.GetOutputPort("touch"), taker.GetInputPort("touch"))
+        builder.Connect(plant.get_state_output_port(scene.taker), taker.GetInputPort("hand_state"))
+    else:
+        from gripmpc.systems.taker import ScriptedTaker
+
+        g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
+        taker = builder.AddNamedSystem(
+            "taker",
+            ScriptedTaker(
+                s.taker,
+                baton_weight=s.baton_mass * g,
+                hand_weight=_hand_weight(plant, scene),
+                abort_time=s.taker_abort_time,
+                period=plant.time_step(),
+            ),
+        )
+    builder.Connect(taker.GetOutputPort("actuation"), plant.get_actuation_input_port(scene.taker))
+    builder.Connect(taker.GetOutputPort("desired_state"), plant.get_desired_state_input_port(scene.taker))
+    return taker
+
+
+def add_wrist_sensing(
+    builder: DiagramBuilder, plant: MultibodyPlant, scene: HandoverScene, scenario: HandoverScenario
+) -> tuple[WristForceTorqueSensor, ReleaseTrigger]:
+    """Add the wrist force/torque sensor (``wrist_sensor``) and the release trigger (``release_trigger``)."""
+    s = scenario
     sensor = builder.AddNamedSystem(
         "wrist_sensor",
         WristForceTorqueSensor(
@@ -265,18 +208,67 @@ def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | Non
             scene.giver,
             noise_std=s.sensor_noise_std,
             bias=s.sensor_bias,
+            drift_rate=s.sensor_drift_rate,
             quantization=s.sensor_quantization,
             dropout_probability=s.sensor_dropout_probability,
             torque_scale=s.sensor_torque_scale,
             seed=s.seed,
         ),
     )
+    builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
     trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger(s.trigger))
-    predictor = builder.AddNamedSystem(
-        "grip_force_predictor", GripForcePredictor(dc.replace(s.predictor, hold_grip=s.hold_grip))
+    builder.Connect(sensor.GetOutputPort("wrench"), trigger.GetInputPort("wrench"))
+    return sensor, trigger
+
+
+def add_release_policy(
+    builder: DiagramBuilder, scenario: HandoverScenario, sensor: LeafSystem, trigger: LeafSystem
+) -> LeafSystem:
+    """Add the release policy named ``release_policy`` (``scenario.release_policy``), fed by the wrench and
+    the release flag; its ``grip_force_reference`` output is the grip the giver should follow."""
+    from gripmpc.systems.policies import make_release_policy
+
+    s = scenario
+    policy = builder.AddNamedSystem(
+        "release_policy",
+        make_release_policy(
+            s.release_policy,
+            dc.replace(s.policy, hold_grip=s.hold_grip),
+            predictor_config=dc.replace(s.predictor, hold_grip=s.hold_grip),
+        ),
     )
+    builder.Connect(sensor.GetOutputPort("wrench"), policy.GetInputPort("wrench"))
+    builder.Connect(trigger.GetOutputPort("release"), policy.GetInputPort("release"))
+    return policy
+
+
+def add_grip_control(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    scene: HandoverScene,
+    scenario: HandoverScenario,
+    *,
+    sensor: LeafSystem,
+    trigger: LeafSystem,
+    policy: LeafSystem,
+) -> tuple[LeafSystem, GripActuator]:
+    """Add the grip controller (``grip_controller``: the MPC, or ``direct``) and the actuator
+    (``grip_actuator``) that drives the giver's fingers."""
+    s = scenario
     mpc = controller_config(s)
-    controller = builder.AddNamedSystem("grip_controller", GripController(mpc, initial_grip=s.hold_grip))
+    if s.controller == "mpc":
+        controller = builder.AddNamedSystem(
+            "grip_controller",
+            GripController(mpc, initial_grip=s.hold_grip, let_go=s.let_go, torsion_radius=PAD_TORSION_RADIUS),
+        )
+        builder.Connect(sensor.GetOutputPort("wrench"), controller.GetInputPort("wrench"))
+        builder.Connect(trigger.GetOutputPort("release"), controller.GetInputPort("release"))
+    else:
+        from gripmpc.systems.direct_command import DirectGripCommand
+
+        controller = builder.AddNamedSystem(
+            "grip_controller", DirectGripCommand(mpc, initial_grip=s.hold_grip)
+        )
     actuator = builder.AddNamedSystem(
         "grip_actuator",
         GripActuator(
@@ -289,51 +281,53 @@ def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | Non
             open_force=s.finger_open_force,
         ),
     )
-    taker = builder.AddNamedSystem(
-        "scripted_taker",
-        ScriptedTaker(
-            s.taker,
-            baton_weight=s.baton_mass * g,
-            hand_weight=hand_mass * g,
-            abort_time=s.taker_abort_time,
-            period=plant.time_step(),
-        ),
-    )
-    monitor = builder.AddNamedSystem("handover_monitor", HandoverMonitor(plant, scene))
-
-    def connect(src, src_port, dst, dst_port):
-        builder.Connect(src.GetOutputPort(src_port), dst.GetInputPort(dst_port))
-
-    builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
-    for dst in (trigger, predictor, controller):
-        connect(sensor, "wrench", dst, "wrench")
-    for dst in (predictor, controller):
-        connect(trigger, "release", dst, "release")
-    connect(predictor, "grip_force_reference", controller, "grip_force_reference")
-    connect(actuator, "grip_force", controller, "grip_force_measured")
-    connect(controller, "grip_force_command", actuator, "grip_force_command")
+    builder.Connect(policy.GetOutputPort("grip_force_reference"), controller.GetInputPort("grip_force_reference"))
+    if controller.HasInputPort("grip_force_measured"):
+        builder.Connect(actuator.GetOutputPort("grip_force"), controller.GetInputPort("grip_force_measured"))
+    builder.Connect(controller.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command"))
     builder.Connect(actuator.GetOutputPort("finger_forces"), plant.get_actuation_input_port(scene.giver))
-    builder.Connect(taker.GetOutputPort("actuation"), plant.get_actuation_input_port(scene.taker))
-    builder.Connect(taker.GetOutputPort("desired_state"), plant.get_desired_state_input_port(scene.taker))
-    builder.Connect(plant.get_contact_results_output_port(), monitor.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_poses_output_port(), monitor.GetInputPort("body_poses"))
+    return controller, actuator
 
-    loggers = {}
-    for name, system, port in (
-        ("wrench", sensor, "wrench"),
-        ("release", trigger, "release"),
-        ("grip_force_reference", predictor, "grip_force_reference"),
-        ("grip_force_command", controller, "grip_force_command"),
-        ("grip_force", actuator, "grip_force"),
-        ("controller_status", controller, "status"),
-        ("taker_grip", taker, "grip_force"),
-        ("truth", monitor, "truth"),
-    ):
-        out = system.GetOutputPort(port)
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(out.size(), s.log_period))
-        builder.Connect(out, sink.get_input_port())
-        loggers[name] = sink
 
+def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | None = None) -> HandoverDiagram:
+    """Build the handover: plant, taker, wrist sensing, release policy, grip control, recorder.
+
+    Args:
+        scenario: the handover (see :class:`HandoverScenario`); not modified.
+        meshcat: if given, a MeshcatVisualizer publishing every ``scenario.replay_period`` s is added.
+
+    Returns:
+        The diagram and its handles. Make contexts with :meth:`HandoverDiagram.create_context`.
+
+    Raises:
+        ValueError: naming the scenario field that is out of range (here or in the systems it configures).
+    """
+    s = scenario
+    validate_scenario(s)
+    builder = DiagramBuilder()
+    plant, scene_graph, scene = add_handover_plant(builder, s)
+    taker = add_taker(builder, plant, scene, s)
+    sensor, trigger = add_wrist_sensing(builder, plant, scene, s)
+    policy = add_release_policy(builder, s, sensor, trigger)
+    controller, actuator = add_grip_control(
+        builder, plant, scene, s, sensor=sensor, trigger=trigger, policy=policy
+    )
+    recorder = add_recorder(
+        builder,
+        plant,
+        scene_graph,
+        scene,
+        signals={
+            "wrench_G": sensor.GetOutputPort("wrench"),
+            "release": trigger.GetOutputPort("release"),
+            "grip_reference": policy.GetOutputPort("grip_force_reference"),
+            "grip_command": controller.GetOutputPort("grip_force_command"),
+            "grip_applied": actuator.GetOutputPort("grip_force"),
+            "taker_grip": taker.GetOutputPort("grip_force"),
+            **({"controller_status": controller.GetOutputPort("status")} if controller.HasOutputPort("status") else {}),
+        },
+        period=s.log_period,
+    )
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(
@@ -349,11 +343,10 @@ def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | Non
         scene=scene,
         sensor=sensor,
         trigger=trigger,
-        predictor=predictor,
+        policy=policy,
         controller=controller,
         actuator=actuator,
         taker=taker,
-        monitor=monitor,
-        loggers=loggers,
+        recorder=recorder,
         visualizer=visualizer,
     )

@@ -12,19 +12,31 @@ import dataclasses as dc
 import typing
 from pathlib import Path
 
+import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from gripmpc.control import GripMPCConfig
+from gripmpc.outcome import OUTCOMES
+from gripmpc.systems.controller import LetGoConfig
+from gripmpc.systems.human_taker import HumanTakerConfig, validate_human_taker
+from gripmpc.systems.policies import POLICIES, ReleasePolicyConfig
 from gripmpc.systems.predictor import PredictorConfig
 from gripmpc.systems.release import ReleaseTriggerConfig
-from gripmpc.systems.taker import TakerConfig
+from gripmpc.systems.taker import TakerConfig, validate_taker
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 """Folder of the shipped scenario files (default.yaml, heavy_baton.yaml, taker_abort.yaml, ...)."""
 
+
+TAKER_MODELS = ("human", "scripted")
+"""``taker_model`` values: a human taker that reacts to what it feels, or the omniscient script."""
+
+CONTROLLERS = ("mpc", "direct")
+"""``controller`` values: the grip MPC tracks the reference (no-slip floor), or the reference goes straight
+to the actuator (an ablation: what the MPC adds)."""
 
 PLANT_TIME_STEP = 1.0 / 120.0
 """Default plant step [s]: one step per 120 Hz control tick (sensor, predictor and MPC all run at 120 Hz)."""
@@ -53,8 +65,15 @@ class HandoverScenario:
 
     The true plant uses ``baton_mass`` and ``mu``; the controller believes ``mpc.mu`` unless
     ``controller_knows_mu`` (the default), in which case it is given the true ``mu``. ``hold_grip`` is the
-    giver's grip before release: it replaces ``predictor.hold_grip`` and sets the actuator's and controller's
-    initial grip.
+    giver's grip before release: it replaces ``predictor.hold_grip`` and ``policy.hold_grip`` and sets the
+    actuator's and controller's initial grip.
+
+    The taker is ``taker_model``: ``human`` (the default; :class:`HumanTakerConfig` ``human_taker``, which
+    feels the baton only through its fingers) or ``scripted`` (:class:`TakerConfig` ``taker``, told the
+    baton's weight). ``taker_abort_time`` applies to both. The giver's grip reference comes from
+    ``release_policy`` (``lstm``: the learned forecast, :class:`PredictorConfig` ``predictor``; ``threshold``,
+    ``loadshare``, ``ramp``, ``hold``: :class:`ReleasePolicyConfig` ``policy``), tracked by ``controller``
+    (``mpc`` or ``direct``).
     """
 
     seed: int = 0  # seed of the sensor's noise and dropout streams
@@ -66,27 +85,37 @@ class HandoverScenario:
     baton_grip_offset: float = 0.07  # height [m] of the giver's grasp centre above the baton's centre
     mu: float = 0.5  # Coulomb friction coefficient of every contact in the plant (static = dynamic)
 
+    taker_model: str = "human"  # "human" (reacts to what it feels) or "scripted" (knows the baton's weight)
     taker_abort_time: float | None = None  # [s] after the taker's contact at which it lets go; null = never
-    taker: TakerConfig = dc.field(default_factory=TakerConfig)  # the taker's script (times in sim time [s])
-    taker_kp: float = 2000.0  # stiffness [N/m] of the taker carriage's PD
-    taker_kd: float = 100.0  # damping [N s/m] of the taker carriage's PD
+    human_taker: HumanTakerConfig = dc.field(default_factory=HumanTakerConfig)  # the human taker's style
+    taker: TakerConfig = dc.field(default_factory=TakerConfig)  # the scripted taker (times in sim time [s])
+    taker_kp: float = 2000.0  # stiffness [N/m] of the scripted taker carriage's PD
+    taker_kd: float = 100.0  # damping [N s/m] of the scripted taker carriage's PD
+    # What the run must end in for its exit status to be 0 (one of gripmpc.outcome.OUTCOMES); null = derived:
+    # "kept" when the taker aborts and does not come back, else "transferred".
+    expected_outcome: str | None = None
 
     sensor_noise_std: float = (
         0.05  # wrist F/T white noise [N] per force entry (torques x sensor_torque_scale)
     )
     sensor_bias: float = 0.0  # wrist F/T constant offset [N] per force entry (torques x sensor_torque_scale)
+    sensor_drift_rate: float = 0.0  # [N/s] the offset drifts at this rate from sensor_bias (torques x scale)
     sensor_quantization: float = 0.0  # wrist F/T resolution [N]; 0 = none
     sensor_dropout_probability: float = 0.0  # chance that a wrist sample is dropped (NaN)
     sensor_torque_scale: float = 0.05  # [m]: torque noise/bias/quantum = this x the force figures
 
     hold_grip: float = 20.0  # the giver's grip [N] per finger before release
     controller_knows_mu: bool = True  # the controller's MPC uses the true mu (else mpc.mu)
-    finger_open_delay: float = 0.1  # [s] of command below GRIP_THRESHOLD after which the giver opens
+    finger_open_delay: float = 0.05  # [s] of command below GRIP_THRESHOLD after which the giver opens
     finger_regrip_threshold: float = 2.0  # command [N] at or above which the giver's fingers close again
     finger_open_force: float = 2.0  # force [N] per finger that opens the giver's fingers
 
-    mpc: GripMPCConfig = dc.field(default_factory=GripMPCConfig)  # the grip MPC (dt 1/120 s, horizon 70)
+    release_policy: str = "lstm"  # the grip reference: "lstm", "threshold", "loadshare", "ramp" or "hold"
+    policy: ReleasePolicyConfig = dc.field(default_factory=ReleasePolicyConfig)  # the hand-written policies
     predictor: PredictorConfig = dc.field(default_factory=PredictorConfig)  # the LSTM reference
+    controller: str = "mpc"  # "mpc" (tracks the reference above the no-slip floor) or "direct" (ablation)
+    mpc: GripMPCConfig = dc.field(default_factory=GripMPCConfig)  # the grip MPC (dt 1/120 s, horizon 70)
+    let_go: LetGoConfig = dc.field(default_factory=LetGoConfig)  # when the MPC giver stops holding on
     trigger: ReleaseTriggerConfig = dc.field(default_factory=ReleaseTriggerConfig)  # release detection
 
     replay: bool = True  # record a Meshcat replay (replay.html); starts a local Meshcat server
@@ -117,6 +146,48 @@ def _resolve_field_types(schema, seen: set | None = None) -> None:
             for inner in (arg, *typing.get_args(arg)):
                 if isinstance(inner, type) and dc.is_dataclass(inner):
                     _resolve_field_types(inner, seen)
+
+
+def _choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"scenario.{name}: expected one of {tuple(choices)}, got {value!r}")
+
+
+def validate_scenario(scenario: HandoverScenario) -> None:
+    """Check the scenario's own fields and the taker's (the systems check the rest when they are built).
+
+    Raises:
+        ValueError: naming the field (``scenario.<field>``, ``human_taker.<field>``, ``taker.<field>``).
+    """
+    s = scenario
+    for name in ("duration", "baton_mass", "log_period", "replay_period", "hold_grip"):
+        value = getattr(s, name)
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"scenario.{name}: expected a finite value > 0, got {value}")
+    if not (0.0 <= s.baton_grip_offset < s.baton_length / 2):
+        raise ValueError(
+            f"scenario.baton_grip_offset: expected 0 <= offset < baton_length/2, got {s.baton_grip_offset}"
+        )
+    _choice("taker_model", s.taker_model, TAKER_MODELS)
+    _choice("release_policy", s.release_policy, POLICIES)
+    _choice("controller", s.controller, CONTROLLERS)
+    if s.expected_outcome is not None:
+        _choice("expected_outcome", s.expected_outcome, OUTCOMES)
+    if s.taker_model == "human":
+        validate_human_taker(s.human_taker, s.taker_abort_time)
+    else:
+        validate_taker(s.taker, s.taker_abort_time)
+
+
+def expected_outcome(scenario: HandoverScenario) -> str:
+    """What the scenario should end in: ``expected_outcome`` if set, else ``kept`` when the taker aborts and
+    does not come back (a human taker with ``return_after`` comes back), else ``transferred``."""
+    if scenario.expected_outcome is not None:
+        return scenario.expected_outcome
+    if scenario.taker_abort_time is None:
+        return "transferred"
+    comes_back = scenario.taker_model == "human" and scenario.human_taker.return_after is not None
+    return "transferred" if comes_back else "kept"
 
 
 def scenario_path(name: str) -> Path:

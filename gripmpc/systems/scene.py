@@ -47,6 +47,13 @@ PAD_SPHERE_RADIUS = 0.002
 PAD_SPHERE_X = 0.007
 """|x| [m] of the pad spheres in the finger frame (grid +-7 mm along x, +-15 mm along z)."""
 
+PAD_SPHERE_Z = 0.015
+"""|z| [m] of the pad spheres in the finger frame."""
+
+PAD_TORSION_RADIUS = float(np.hypot(PAD_SPHERE_X, PAD_SPHERE_Z))
+"""[m] distance of every pad sphere from the pad's centre: the radius at which a pad resists a twist about
+the squeeze axis (16.6 mm)."""
+
 TAKER_CARRIAGE_JOINTS = ("x", "y", "z")
 FINGER_JOINTS = ("left_finger_slider", "right_finger_slider")
 

@@ -70,6 +70,7 @@ class WristForceTorqueSensor(LeafSystem):
         period: float = 1.0 / RATE_HZ,
         noise_std: float = 0.0,
         bias: float = 0.0,
+        drift_rate: float = 0.0,
         quantization: float = 0.0,
         dropout_probability: float = 0.0,
         torque_scale: float = 0.05,
@@ -84,6 +85,8 @@ class WristForceTorqueSensor(LeafSystem):
             period: sample period [s], > 0 (default 1/120 s).
             noise_std: standard deviation [N] of white noise on each force entry (torques: x torque_scale).
             bias: constant offset [N] on each force entry (torques: x torque_scale).
+            drift_rate: rate [N/s] at which the offset of each force entry drifts from ``bias``
+                (torques: x torque_scale): at time t the offset is ``bias + drift_rate * t``.
             quantization: resolution [N] of the force entries (torques: x torque_scale); 0 = none.
             dropout_probability: chance in [0, 1) that a sample is dropped (NaN in all six entries).
             torque_scale: length [m] that turns the force figures into torque figures [N m], > 0.
@@ -101,8 +104,9 @@ class WristForceTorqueSensor(LeafSystem):
                 raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period: expected a finite value > 0, got {period}")
-        if not np.isfinite(bias):
-            raise ValueError(f"bias: expected a finite value, got {bias}")
+        for name, value in (("bias", bias), ("drift_rate", drift_rate)):
+            if not np.isfinite(value):
+                raise ValueError(f"{name}: expected a finite value, got {value}")
         if not (0.0 <= dropout_probability < 1.0):
             raise ValueError(f"dropout_probability: expected a value in [0, 1), got {dropout_probability}")
         if not (np.isfinite(torque_scale) and torque_scale > 0):
@@ -116,6 +120,7 @@ class WristForceTorqueSensor(LeafSystem):
         scale = np.array([1.0, 1.0, 1.0, torque_scale, torque_scale, torque_scale])
         self._noise = noise_std * scale
         self._bias = bias * scale
+        self._drift = drift_rate * scale
         self._quantum = quantization * scale
         self._dropout = float(dropout_probability)
         self._seed = int(seed)
@@ -166,7 +171,7 @@ class WristForceTorqueSensor(LeafSystem):
 
     def _update(self, context, discrete_state):
         k = int(context.get_discrete_state(self._count).GetAtIndex(0))
-        wrench = self.true_wrench(context) + self._bias
+        wrench = self.true_wrench(context) + self._bias + self._drift * (k * self._period)
         if self._random:
             draws = self._draws(k)  # (7,): six standard normals and one uniform, fixed by (seed, k)
             wrench = wrench + self._noise * draws[:6]

@@ -103,6 +103,12 @@ def test_bias_noise_quantisation_and_dropout(plant_and_scene):
     )
     np.testing.assert_allclose(biased[:, 3:], 0.3 * 0.05, atol=1e-9)
 
+    drifting = series(n=240, bias=0.3, drift_rate=-0.5)  # sample k at k/120 s: offset 0.3 - 0.5 k/120 N
+    offset = 0.3 - 0.5 * np.arange(240) / 120
+    np.testing.assert_allclose(drifting[:, 0], offset, atol=1e-9)
+    np.testing.assert_allclose(drifting[:, 2], 0.8 * G + offset, atol=1e-9)
+    np.testing.assert_allclose(drifting[:, 5], 0.05 * offset, atol=1e-9)
+
     noisy = series(noise_std=0.2, seed=3)
     assert np.std(noisy[:, 0]) == pytest.approx(0.2, rel=0.2)
     assert np.std(noisy[:, 3]) == pytest.approx(0.2 * 0.05, rel=0.2)
@@ -126,6 +132,7 @@ def test_bias_noise_quantisation_and_dropout(plant_and_scene):
         dict(period=0.0),
         dict(torque_scale=0.0),
         dict(bias=float("nan")),
+        dict(drift_rate=float("inf")),
     ],
 )
 def test_bad_options_raise_naming_them(plant_and_scene, bad):

@@ -1,0 +1,137 @@
+"""Benchmark: does the default plant step give the same answers as a 1 ms reference?
+
+Runs every shipped scenario and ``--samples`` randomly drawn ones (seeded) twice: at the default plant step and
+at ``--reference-step`` (1 ms), and compares what the verdict depends on. A pair agrees when
+    the outcome is the same;
+    max_slip_mm differs by at most 0.3 mm;
+    release_duration_ms differs by at most 25 ms (or is None in both);
+    neither run has a negative true no-slip margin while the giver must hold (before release starts; from
+        then on the giver yields on purpose: to the taker's pull or lift, and it lets go once the taker
+        carries the baton, so the margin then counts the force it lets slide).
+Prints one row per scenario and the targets; ``--check`` exits 1 if any pair disagrees.
+
+    python benchmarks/bench_fidelity.py [--samples 20] [--seed 0] [--only default,heavy_baton] [--check]
+        [--json OUT]
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402
+
+REFERENCE_STEP = 1e-3  # [s] the reference plant step (the finest the notes validated for friction)
+SLIP_TOL_MM = 0.3  # [mm] max_slip_mm may differ by this much between the steps
+RELEASE_TOL_MS = 25.0  # [ms] release_duration_ms may differ by this much
+
+
+def sampled_overrides(rng: np.random.Generator) -> list[str]:
+    """One randomly drawn scenario as ``--set`` items: object, friction, sensor and the human taker's style."""
+    return [
+        f"baton_mass={rng.uniform(0.5, 1.8):.3f}",
+        f"mu={rng.uniform(0.35, 0.8):.3f}",
+        f"sensor_noise_std={rng.uniform(0.0, 0.2):.3f}",
+        f"sensor_bias={rng.uniform(-0.5, 0.5):.3f}",
+        f"seed={int(rng.integers(0, 10_000))}",
+        f"human_taker.stiffness={np.exp(rng.uniform(np.log(300.0), np.log(2000.0))):.0f}",
+        f"human_taker.reach_duration={rng.uniform(0.35, 0.75):.3f}",
+        f"human_taker.rise_time={rng.uniform(0.3, 0.6):.3f}",
+    ]
+
+
+def compare(a: dict, b: dict) -> dict:
+    """Agreement of two runs' metrics (see the module docstring)."""
+    slip = abs((a["max_slip_mm"] or 0.0) - (b["max_slip_mm"] or 0.0))
+    ra, rb = a["release_duration_ms"], b["release_duration_ms"]
+    release = 0.0 if ra is None and rb is None else (abs(ra - rb) if None not in (ra, rb) else np.inf)
+
+    def margin_ok(m: dict) -> bool:
+        margin = m["min_no_slip_margin_before_release_n"]
+        return margin is None or margin >= 0
+
+    agree = {
+        "outcome": a["outcome"] == b["outcome"],
+        "slip": slip <= SLIP_TOL_MM,
+        "release": release <= RELEASE_TOL_MS,
+        "margin": margin_ok(a) and margin_ok(b),
+    }
+    return {"slip_diff_mm": slip, "release_diff_ms": release, "agree": agree, "all": all(agree.values())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--samples", type=int, default=20, help="randomly drawn scenarios (default 20)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the drawn scenarios (default 0)")
+    parser.add_argument("--only", help="comma-separated shipped scenario names (default: all) ")
+    parser.add_argument("--reference-step", type=float, default=REFERENCE_STEP, help="reference step [s]")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for all runs")
+    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
+    add_check_option(parser)
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    from gripmpc.systems.run import simulate
+    from gripmpc.systems.scenario import SCENARIOS, load_scenario
+
+    names = args.only.split(",") if args.only else sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
+    rng = np.random.default_rng(args.seed)
+    cases = [(name, name, []) for name in names]
+    cases += [(f"sample_{i:02d}", None, sampled_overrides(rng)) for i in range(args.samples)]
+    print(machine_line())
+    header = (
+        f"{'scenario':<22}{'outcome (step / 1 ms)':<26}{'slip mm':>16}{'release ms':>16}"
+        f"{'hold margin N':>16}{'agree':>7}"
+    )
+    print(header)
+    rows = []
+    for label, name, overrides in cases:
+        base = ["replay=false", *overrides, *args.set]
+        runs = []
+        for step in (None, args.reference_step):
+            extra = [] if step is None else [f"plant_config.time_step={step}"]
+            scenario = load_scenario(name, overrides=base + extra)
+            runs.append(simulate(scenario, tick_timing=False).metrics)
+        a, b = runs
+        result = compare(a, b)
+        rows.append({"scenario": label, "overrides": overrides, "default": a, "reference": b, **result})
+        print(
+            f"{label:<22}{a['outcome'] + ' / ' + b['outcome']:<26}"
+            f"{_pair(a['max_slip_mm'], b['max_slip_mm'], '.2f'):>16}"
+            f"{_pair(a['release_duration_ms'], b['release_duration_ms'], '.0f'):>16}"
+            f"{_pair(a['min_no_slip_margin_before_release_n'], b['min_no_slip_margin_before_release_n'], '.2f'):>16}"
+            f"{'yes' if result['all'] else 'NO':>7}",
+            flush=True,
+        )
+    disagree = [r["scenario"] for r in rows if not r["all"]]
+    targets = [
+        Target("pairs that agree", len(rows) - len(disagree), ">=", len(rows), f"of {len(rows)}"),
+        Target("largest slip difference", max(r["slip_diff_mm"] for r in rows), "<=", SLIP_TOL_MM, "mm"),
+        Target(
+            "largest release-duration difference", max(r["release_diff_ms"] for r in rows), "<=", RELEASE_TOL_MS,
+            "ms",
+        ),
+    ]
+    if disagree:
+        print(f"disagree: {', '.join(disagree)}")
+    status = check_targets(targets)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        summary = {"machine": machine_line(), "rows": rows, "targets": [t.as_dict() for t in targets]}
+        args.json.write_text(json.dumps(summary, indent=2, default=float))
+    return status if args.check else 0
+
+
+def _pair(a, b, fmt: str) -> str:
+    def one(x):
+        return "—" if x is None else format(x, fmt)
+
+    return f"{one(a)} / {one(b)}"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,225 @@
+"""Recording a handover: the plant's ground truth and the systems' signals, as the ``signals.npz`` schema.
+
+:class:`HandoverMonitor` reads the plant (body poses and velocities, contact results) and outputs the truth
+vector :data:`TRUTH_LAYOUT`; :func:`add_recorder` logs it beside the systems' outputs; :func:`recorded_signals`
+turns the logs of a finished run into the named arrays that :func:`gripmpc.outcome.judge` reads and
+``gripmpc simulate --save-signals`` writes. Nothing here is fed back into the loop.
+
+The schema (n samples every ``scenario.log_period`` s; W world, G the giver's grasp frame, H the taker's):
+
+==========================  ========  ==============================================================
+``t``                       (n,)      time [s]
+``baton_position_W``        (n, 3)    baton centre (body origin = centre of mass) in W [m]
+``baton_rotation_W``        (n, 3, 3) R_WB
+``baton_velocity_W``        (n, 3)    baton centre velocity in W [m/s]
+``gripper_position_W``      (n, 3)    origin of G in W [m]
+``gripper_rotation_W``      (n, 3, 3) R_WG
+``taker_hand_position_W``   (n, 3)    origin of H in W [m] (the hand only translates)
+``giver_in_contact``        (n,)      bool: a giver pad touches the baton
+``taker_in_contact``        (n,)      bool: a taker pad touches the baton
+``giver_force_on_baton_W``  (n, 3)    net contact force of the giver's fingers on the baton, in W [N]
+``taker_force_on_baton_W``  (n, 3)    net contact force of the taker's fingers on the baton, in W [N]
+``giver_squeeze``           (n,)      mean |normal (y_G) force| of the giver's two fingers on the baton [N]
+``grip_command``            (n,)      the giver's grip command [N]
+``grip_applied``            (n,)      the giver actuator's applied grip [N]
+``taker_grip``              (n,)      the taker's commanded grip [N]
+``wrench_G``                (n, 6)    the wrist sensor's output [N, N·m] (NaN: a dropped sample)
+``release``                 (n,)      the release trigger's latched flag (0/1)
+``grip_reference``          (n,)      the release policy's reference for the current tick [N]
+``giver_load_share``        (n,)      share of the baton's weight the giver's fingers carry (plant)
+``controller_status``       (n, 8)    the MPC controller's ``status`` output (absent with ``controller: direct``)
+``giver_pad_points_G``      (k, 3)    constant: centres of the giver's pad contact spheres in G at t = 0 [m]
+``baton_mass``, ``mu``,     ()        the true baton mass [kg], friction coefficient, gravity [m/s²]
+``gravity``
+==========================  ========  ==============================================================
+"""
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.plant import ContactResults, MultibodyPlant
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, OutputPort
+from pydrake.systems.primitives import VectorLogSink
+
+from gripmpc.systems.contact import baton_contact_forces
+from gripmpc.systems.scene import HandoverScene
+
+TRUTH_LAYOUT = (
+    ("baton_position_W", 3),
+    ("baton_rotation_W", 9),
+    ("baton_velocity_W", 3),
+    ("gripper_position_W", 3),
+    ("gripper_rotation_W", 9),
+    ("taker_hand_position_W", 3),
+    ("giver_force_on_baton_W", 3),
+    ("taker_force_on_baton_W", 3),
+    ("giver_contacts", 1),
+    ("taker_contacts", 1),
+    ("giver_squeeze", 1),
+)
+"""Entries of the ``truth`` output of :class:`HandoverMonitor`, in order (name, size); rotations row-major."""
+
+TRUTH_SLICES = {}
+_start = 0
+for _name, _size in TRUTH_LAYOUT:
+    TRUTH_SLICES[_name] = slice(_start, _start + _size)
+    _start += _size
+TRUTH_SIZE = _start
+"""Length of the ``truth`` vector."""
+
+_FIRST_ELEMENT = ("grip_reference",)  # logged horizons of which the signals keep the current element
+
+GIVER_LEFT, GIVER_RIGHT, TAKER = 0, 1, 2
+"""Roles of the finger bodies that touch the baton (see :func:`gripmpc.systems.contact.baton_contact_forces`)."""
+
+
+def finger_roles(plant: MultibodyPlant, scene: HandoverScene) -> dict[int, int]:
+    """Body index -> role (:data:`GIVER_LEFT`, :data:`GIVER_RIGHT`, :data:`TAKER`) of every finger."""
+    roles = {}
+    for instance, names in ((scene.giver, (GIVER_LEFT, GIVER_RIGHT)), (scene.taker, (TAKER, TAKER))):
+        for body_name, role in zip(("left_finger", "right_finger"), names, strict=True):
+            roles[int(plant.GetBodyByName(body_name, instance).index())] = role
+    return roles
+
+
+class HandoverMonitor(LeafSystem):
+    """Ground truth of the handover from the plant, for metrics and plots (never fed back).
+
+    Input ports:
+        contact_results: abstract ContactResults of the plant (point contact).
+        body_poses: abstract std::vector<RigidTransform>, the plant's body poses in W.
+        body_spatial_velocities: abstract std::vector<SpatialVelocity>, the plant's body velocities in W.
+    Output ports:
+        truth: (:data:`TRUTH_SIZE`,) see :data:`TRUTH_LAYOUT` (forces the fingers apply ON the baton, in W;
+            the squeeze is the mean over the giver's two fingers of |force along y_G|).
+    """
+
+    def __init__(self, plant: MultibodyPlant, scene: HandoverScene):
+        super().__init__()
+        self._baton = int(scene.baton_body.index())
+        self._gripper = int(plant.GetBodyByName("palm", scene.giver).index())
+        self._hand = int(plant.GetBodyByName("palm", scene.taker).index())
+        self._roles = finger_roles(plant, scene)
+        self._contacts = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()] * plant.num_bodies())
+        )
+        self._velocities = self.DeclareAbstractInputPort(
+            "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()] * plant.num_bodies())
+        )
+        self.DeclareVectorOutputPort("truth", TRUTH_SIZE, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        poses = self._poses.Eval(context)
+        X_WB, X_WG, X_WH = poses[self._baton], poses[self._gripper], poses[self._hand]
+        v_WB = self._velocities.Eval(context)[self._baton].translational()
+        forces, counts = baton_contact_forces(self._contacts.Eval(context), self._baton, self._roles, 3)
+        y_G = X_WG.rotation().matrix()[:, 1]
+        squeeze = 0.5 * (abs(float(forces[GIVER_LEFT] @ y_G)) + abs(float(forces[GIVER_RIGHT] @ y_G)))
+        output.SetFromVector(
+            np.concatenate(
+                [
+                    X_WB.translation(),
+                    X_WB.rotation().matrix().ravel(),
+                    v_WB,
+                    X_WG.translation(),
+                    X_WG.rotation().matrix().ravel(),
+                    X_WH.translation(),
+                    forces[GIVER_LEFT] + forces[GIVER_RIGHT],
+                    forces[TAKER],
+                    [counts[GIVER_LEFT] + counts[GIVER_RIGHT], counts[TAKER], squeeze],
+                ]
+            )
+        )
+
+
+def giver_pad_points(plant: MultibodyPlant, scene_graph, scene: HandoverScene) -> np.ndarray:
+    """(k, 3) centres [m] of the giver's finger collision geometries (the pad spheres), in G, at the plant's
+    default state (fingers closed on the baton)."""
+    context = plant.CreateDefaultContext()
+    inspector = scene_graph.model_inspector()
+    X_GW = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("palm", scene.giver)).inverse()
+    points = []
+    for name in ("left_finger", "right_finger"):
+        body = plant.GetBodyByName(name, scene.giver)
+        X_GF = X_GW @ plant.EvalBodyPoseInWorld(context, body)
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            points.append((X_GF @ inspector.GetPoseInFrame(geometry)).translation())
+    return np.array(points)
+
+
+@dc.dataclass
+class Recorder:
+    """What :func:`add_recorder` added: the monitor and one VectorLogSink per signal name."""
+
+    monitor: HandoverMonitor
+    loggers: dict[str, VectorLogSink]
+    pad_points_G: np.ndarray
+
+
+def add_recorder(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    scene_graph,
+    scene: HandoverScene,
+    *,
+    signals: dict[str, OutputPort],
+    period: float,
+) -> Recorder:
+    """Add the ground-truth monitor and loggers of the monitor's truth and of ``signals`` (name -> port).
+
+    Args:
+        builder: the diagram builder holding ``plant``.
+        plant, scene_graph, scene: the handover plant and its handles (finalized).
+        signals: the system outputs to log by name, e.g. ``{"grip_command": controller.GetOutputPort(...)}``.
+        period: logging period [s].
+    """
+    monitor = builder.AddNamedSystem("handover_monitor", HandoverMonitor(plant, scene))
+    builder.Connect(plant.get_contact_results_output_port(), monitor.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(), monitor.GetInputPort("body_poses"))
+    builder.Connect(
+        plant.get_body_spatial_velocities_output_port(), monitor.GetInputPort("body_spatial_velocities")
+    )
+    loggers = {}
+    for name, port in {"truth": monitor.GetOutputPort("truth"), **signals}.items():
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
+        builder.Connect(port, sink.get_input_port())
+        loggers[name] = sink
+    return Recorder(monitor=monitor, loggers=loggers, pad_points_G=giver_pad_points(plant, scene_graph, scene))
+
+
+def recorded_signals(recorder: Recorder, context, *, baton_mass: float, mu: float, gravity: float) -> dict:
+    """The finished run's logs as the ``signals.npz`` schema (see the module docstring).
+
+    Every logged system signal is resampled (zero-order hold) at the truth's sample times. Expects the
+    loggers ``grip_command``, ``grip_applied``, ``taker_grip``, ``wrench_G``, ``release`` and
+    ``grip_reference`` (the first element of a reference horizon) besides ``truth``.
+    """
+    logs = {}
+    for name, sink in recorder.loggers.items():
+        entry = sink.FindLog(context)  # the root context
+        logs[name] = (entry.sample_times().copy(), entry.data().T.copy())
+    t, truth = logs.pop("truth")
+    unique = np.r_[np.diff(t) > 0, True]  # a forced publish at the final time may repeat the last sample
+    t, truth = t[unique], truth[unique]
+    n = len(t)
+    out = {"t": t}
+    for name, cut in TRUTH_SLICES.items():
+        out[name] = truth[:, cut]
+    for name in ("baton_rotation_W", "gripper_rotation_W"):
+        out[name] = out[name].reshape(n, 3, 3)
+    out["giver_in_contact"] = out.pop("giver_contacts")[:, 0] > 0
+    out["taker_in_contact"] = out.pop("taker_contacts")[:, 0] > 0
+    out["giver_squeeze"] = out["giver_squeeze"][:, 0]
+    for name, (t_log, values) in logs.items():
+        k = np.clip(np.searchsorted(t_log, t + 1e-9, side="right") - 1, 0, len(t_log) - 1)
+        held = values[k]
+        out[name] = held[:, 0] if name in _FIRST_ELEMENT or held.shape[1] == 1 else held
+    weight = baton_mass * gravity
+    out["giver_load_share"] = out["giver_force_on_baton_W"][:, 2] / weight
+    out["giver_pad_points_G"] = recorder.pad_points_G.copy()
+    out["baton_mass"], out["mu"], out["gravity"] = np.float64(baton_mass), np.float64(mu), np.float64(gravity)
+    return out
