@@ -65,6 +65,15 @@ def _load(args: argparse.Namespace):
     )
 
 
+def _usable_handovers(args: argparse.Namespace) -> list:
+    """The usable handovers of ``args.data``; ValueError naming the path when every one was skipped."""
+    report = _load(args)
+    if not report.handovers:
+        reasons = ", ".join(f"{n} {reason}" for reason, n in report.skipped_reasons.items())
+        raise ValueError(f"{args.data}: no usable handover (skipped: {reasons}); --strict shows the first")
+    return report.handovers
+
+
 def _data_info(args: argparse.Namespace) -> int:
     report = _load(args)
     summary = report.summary()
@@ -99,7 +108,7 @@ def _train(args: argparse.Namespace) -> int:
         threads=args.threads,
         test_pairs=tuple(args.test_pairs) if args.test_pairs else None,
     )
-    metrics = train(config, _load(args).handovers, args.out, progress=not args.quiet)
+    metrics = train(config, _usable_handovers(args), args.out, progress=not args.quiet)
     print(json.dumps(metrics, indent=2))
     return 0
 
@@ -107,7 +116,7 @@ def _train(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     from gripmpc.models import evaluate, format_evaluation
 
-    result = evaluate(args.model, _load(args).handovers, test_pairs=args.test_pairs, seed=args.seed)
+    result = evaluate(args.model, _usable_handovers(args), test_pairs=args.test_pairs, seed=args.seed)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
@@ -224,3 +233,6 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # stdout closed early (`gripmpc data info ... | head`): not an error
         sys.stdout = None
         return 0
+    except OSError as e:  # an output path that cannot be written (a file where a folder must go, no access)
+        print(f"gripmpc: error: {e}", file=sys.stderr)
+        return 2
