@@ -15,7 +15,6 @@ from gripmpc.systems.scene import (
     add_handover_scene,
     configure_parser,
     model_mass,
-    pad_contact_offset,
     set_baton_mass_properties,
     set_default_poses,
 )
@@ -130,6 +129,77 @@ def test_too_weak_a_grip_drops_the_heavy_baton(plant_config):
     np.testing.assert_allclose(wrench[:3], 0.0, atol=0.05)  # empty gripper reads zero
 
 
+def _giver_pads(simulator, plant, scene):
+    """(finger name, pad sphere centre in W (3,), radius [m]) of every giver pad, from SceneGraph's poses."""
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    query = plant.get_geometry_query_input_port().Eval(context)
+    pads = []
+    for joint in scene.giver_fingers:
+        for geometry_id in plant.GetCollisionGeometriesForBody(joint.child_body()):
+            shape = query.inspector().GetShape(geometry_id)
+            pads.append(
+                (joint.child_body().name(), query.GetPoseInWorld(geometry_id).translation(), shape.radius())
+            )
+    return pads
+
+
+def _distance_from_baton_axis(simulator, plant, scene, p_W: np.ndarray) -> float:
+    """Distance [m] of a point in W from the baton's axis (its body frame's z axis, through its centre)."""
+    X_WB = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(simulator.get_context()), scene.baton_body)
+    axis, d = X_WB.rotation().matrix()[:, 2], p_W - X_WB.translation()
+    return float(np.linalg.norm(d - (d @ axis) * axis))
+
+
+def _giver_forces_on_baton(simulator, plant, scene) -> dict[str, list]:
+    """Finger name -> [(contact point in W, force on the baton in W)] of the giver's pad contacts."""
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    results = plant.get_contact_results_output_port().Eval(context)
+    fingers = {joint.child_body().index(): joint.child_body().name() for joint in scene.giver_fingers}
+    baton = scene.baton_body.index()
+    out = {name: [] for name in fingers.values()}
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        a, b = info.bodyA_index(), info.bodyB_index()
+        if b == baton and a in fingers:  # contact_force() is the force on body B
+            out[fingers[a]].append((info.contact_point(), info.contact_force()))
+        elif a == baton and b in fingers:
+            out[fingers[b]].append((info.contact_point(), -info.contact_force()))
+    return out
+
+
 def test_pads_start_touching_the_baton():
-    # Spheres of r = 2 mm at x = +-7 mm just touch an r = 20 mm cylinder: sqrt(7^2 + q^2) = 22 mm.
-    assert pad_contact_offset(0.02) == pytest.approx(np.sqrt(0.022**2 - 0.007**2))
+    """At t = 0 every giver pad sphere touches the r = 20 mm baton: its centre lies r + 2 mm from the baton's
+    axis (read from SceneGraph, so a wrong finger offset, pad position or radius fails), and with no squeeze
+    no pad presses on it (a pad set inside the baton would push with the contact stiffness)."""
+    simulator, plant, scene, _ = build_hold(0.8, grip=0.0)
+    simulator.Initialize()
+    pads = _giver_pads(simulator, plant, scene)
+    assert len(pads) == 8 and {name for name, _, _ in pads} == {"left_finger", "right_finger"}
+    for _, centre, radius in pads:
+        assert radius == pytest.approx(0.002)  # the SDF's pad spheres
+        assert _distance_from_baton_axis(simulator, plant, scene, centre) == pytest.approx(0.022, abs=1e-9)
+    forces = _giver_forces_on_baton(simulator, plant, scene)
+    total = sum(np.linalg.norm(f) for contacts in forces.values() for _, f in contacts)
+    assert total < 1e-6
+
+
+@pytest.mark.parametrize("grip", [1.5 * 0.8 * G / (2 * 0.5), 25.0])
+def test_a_squeeze_reaches_the_baton_through_every_pad(grip):
+    """Held still with a constant grip F [N] per finger: force balance on each finger (its slider along y_G
+    carries only the actuator force) makes its pads push the baton with F along the squeeze axis y_G = y_W,
+    and their friction carries the 0.8 kg baton's weight m g along z. The contact points lie on the baton's
+    surface (within the sub-millimetre penetration) and every pad takes a share."""
+    simulator, plant, scene, _ = build_hold(0.8, grip)
+    simulator.AdvanceTo(0.3)
+    forces = _giver_forces_on_baton(simulator, plant, scene)
+    assert [len(forces[name]) for name in ("left_finger", "right_finger")] == [4, 4]
+    left = sum(f for _, f in forces["left_finger"])
+    right = sum(f for _, f in forces["right_finger"])
+    assert left[1] == pytest.approx(-grip, rel=1e-3)  # the left finger (+y) pushes the baton towards -y
+    assert right[1] == pytest.approx(grip, rel=1e-3)
+    assert (left + right)[2] == pytest.approx(0.8 * G, rel=1e-3)  # friction holds the weight
+    assert (left + right)[0] == pytest.approx(0.0, abs=1e-6)
+    for contacts in forces.values():
+        for point, f in contacts:
+            assert abs(_distance_from_baton_axis(simulator, plant, scene, point) - 0.02) < 2e-4
+            assert abs(f[1]) > 0.2 * grip / 4  # no pad idle
