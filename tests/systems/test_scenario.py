@@ -3,6 +3,7 @@
 import dataclasses as dc
 
 import pytest
+import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.common.yaml import yaml_dump_typed
@@ -30,9 +31,42 @@ def test_defaults_have_the_issue_field_names_and_the_shared_rates():
     assert isinstance(s.mpc, GripMPCConfig)
 
 
+def _flat(tree: dict, prefix: str = "") -> dict:
+    """Nested mapping -> {"dotted.key": leaf}."""
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _set(flat: dict) -> dict:
+    """The entries that are set: yaml_dump_typed writes no key for a None (null) value."""
+    return {k: v for k, v in flat.items() if v is not None}
+
+
+def _dumped(scenario: HandoverScenario) -> dict:
+    return _flat(yaml.safe_load(yaml_dump_typed(scenario)))
+
+
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_shipped_scenario_loads(path):
-    assert isinstance(load_scenario(path), HandoverScenario)
+def test_every_shipped_scenario_loads_its_values_over_the_defaults(path):
+    """Each value the file sets (parsed independently with pyyaml) reaches the loaded scenario, and every
+    field it does not set, nested ones too (heavy_baton sets only taker.grip of the taker), keeps its
+    default."""
+    in_file = _flat(yaml.safe_load(path.read_text()) or {})
+    loaded = load_scenario(path)
+    defaults = _dumped(HandoverScenario())
+    assert _dumped(loaded) == _set({**defaults, **in_file})
+    for key, value in in_file.items():  # the same, read through the attributes
+        node = loaded
+        for part in key.split("."):
+            node = getattr(node, part)
+        assert node == value, key
+    if path.stem != "default":  # a variant that changes nothing is a broken file
+        assert _set({**defaults, **in_file}) != _set(defaults)
 
 
 def test_shipped_scenarios_by_name_and_their_values():
