@@ -16,6 +16,8 @@ from gripmpc.systems.controller import (
     STATUS_CODES,
     ControllerStatus,
     GripController,
+    LetGoConfig,
+    with_torsion,
     yield_to_taker,
 )
 
@@ -314,9 +316,9 @@ def test_the_giver_lets_go_of_a_residual_load_once_the_taker_carries_the_object(
     commands, status = run_ticks(loads, releases)
     floor_residual = CFG.safety_factor * 0.1 * w / (2 * CFG.mu)
     assert commands[n_hold + 2] >= floor_residual - 1e-6  # just after release: the floor still holds
-    # The share filter (tau 50 ms) falls below 0.2 after ~12 ticks, then 12 ticks of dwell (0.1 s).
+    # The share filter (tau 30 ms) falls below 0.2 after a few ticks, then 12 ticks of dwell (0.1 s).
     share_below = int(np.argmax(status[n_hold:, 6] <= 0.2))
-    gain = 1 - np.exp(-(1 / 120) / 0.05)
+    gain = 1 - np.exp(-(1 / 120) / LetGoConfig().share_time_constant)
     assert share_below == int(np.ceil(np.log((0.2 - 0.1) / 0.9) / np.log(1 - gain))) - 1
     let_go = int(np.argmax(status[:, 7] > 0.5))
     assert let_go - n_hold - share_below == 11  # 12 ticks at or below, the first one included
@@ -348,7 +350,9 @@ def test_the_floor_returns_as_soon_as_the_taker_lets_go_again():
     loads = np.array([[0.0, 0.0, w]] * 30 + [[0.0, 0.0, 0.0]] * 60 + [[0.0, 0.0, w]] * 30)
     commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(90)])
     assert status[89, 7] == 1.0 and commands[89] < 1e-3
-    back = 90 + int(np.argmax(status[90:, 6] > 0.2))
+    # Hysteresis: once let go, the floor returns when the share passes 0.5 (not at 0.2: noise, last touches).
+    assert status[90 + int(np.argmax(status[90:, 6] > 0.2)), 7] == 1.0
+    back = 90 + int(np.argmax(status[90:, 6] > LetGoConfig().regrip_share))
     assert status[back, 7] == 0.0
     assert commands[back] >= CFG.safety_factor * status[back, 6] * w / (2 * CFG.mu) - 1e-6
     assert commands[-1] >= CFG.safety_factor * w / (2 * CFG.mu) - 1e-6
@@ -363,12 +367,36 @@ def test_a_hold_reference_is_still_tracked_after_letting_go():
     assert commands[-1] == pytest.approx(20.0, abs=0.05)
 
 
-def test_after_release_a_pull_is_not_held_against_but_the_weight_still_is():
-    """Before release the jaws resist the pull too: floor s·‖(P, m g)‖/(2μ), by hand; after release
-    starts only the weight: s·m g/(2μ). A pull must never lower the floor below the weight's."""
-    pull = np.array([-6.0, 0.0, 0.8 * G, 0.0, 0.0, 0.0])  # the taker pulls with 6 N towards +x_G
-    with_pull = CFG.safety_factor * np.hypot(6.0, 0.8 * G) / (2 * CFG.mu)
+def test_a_pull_is_held_against_until_the_taker_carries_the_object_then_yielded():
+    """Before release, and after it while the giver still carries most of the weight, the jaws resist a
+    6 N pull too: floor s·‖(P, m g)‖/(2μ), by hand. Once the taker carries 90 % of the weight the pull is
+    yielded: the floor is that of the weight left on the giver, s·0.1 m g/(2μ), and never below it."""
+    w = 0.8 * G
+    pull = np.array([-6.0, 0.0, w, 0.0, 0.0, 0.0])  # the taker pulls with 6 N towards +x_G
+    with_pull = CFG.safety_factor * np.hypot(6.0, w) / (2 * CFG.mu)
     assert first_command(pull) >= with_pull - 1e-6  # release port unconnected: no yield
     assert first_command(pull, release=0.0) >= with_pull - 1e-6
-    yielded = first_command(pull, release=1.0)
-    assert FLOOR_08 - 1e-6 <= yielded < with_pull - 1.0
+    assert first_command(pull, release=1.0) >= with_pull - 1e-6  # the giver still carries it all
+    loads = np.array([[0.0, 0.0, w]] * 30 + [[-6.0, 0.0, 0.1 * w]] * 20)
+    commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(20)], reference=0.0)
+    assert commands[30] >= CFG.safety_factor * np.hypot(6.0, 0.1 * w) / (2 * CFG.mu) - 1e-6  # share high
+    yielding = int(np.argmax(status[:, 6] <= LetGoConfig().share))
+    assert 30 < yielding < 45 and status[yielding, 7] == 0.0  # yielding, not yet let go
+    floor_weight = CFG.safety_factor * 0.1 * w / (2 * CFG.mu)
+    assert np.all(commands[yielding:] >= floor_weight - 1e-6)  # the MPC's rate limit brings it down
+    assert status[-1, 7] == 0.0 and commands[-1] < floor_weight + 0.05
+
+
+def test_a_twist_about_the_squeeze_axis_raises_the_floor_by_hand():
+    """A 0.3 N·m twist about y_G on pads 16.6 mm out adds 0.3/0.0166 N in quadrature to the load."""
+    controller = GripController(initial_grip=0.0, torsion_radius=0.0166)
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("grip_force_reference").FixValue(context, np.zeros(CFG.horizon))
+    controller.GetInputPort("wrench").FixValue(context, [0.0, 0.0, 0.8 * G, 0.0, 0.3, 0.0])
+    controller.GetInputPort("grip_force_measured").FixValue(context, [0.0])
+    command = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).GetAtIndex(0)
+    expected = CFG.safety_factor * np.hypot(0.8 * G, 0.3 / 0.0166) / (2 * CFG.mu)
+    assert command == pytest.approx(expected, rel=1e-4)
+    assert first_command([0.0, 0.0, 0.8 * G, 0.0, 0.3, 0.0]) == pytest.approx(FLOOR_08, rel=1e-4)  # ignored
+    alone = with_torsion(np.array([0.0, 2.0, 0.0]), 0.1, 0.02, np.array([0.0, 1.0, 0.0]))
+    assert alone[1] == 2.0 and np.hypot(alone[0], alone[2]) == pytest.approx(5.0)  # the twist alone, in x-z
