@@ -383,8 +383,10 @@ def test_a_pull_is_held_against_until_the_taker_carries_the_object_then_yielded(
     yielding = int(np.argmax(status[:, 6] <= LetGoConfig().share))
     assert 30 < yielding < 45 and status[yielding, 7] == 0.0  # yielding, not yet let go
     floor_weight = CFG.safety_factor * 0.1 * w / (2 * CFG.mu)
-    assert np.all(commands[yielding:] >= floor_weight - 1e-6)  # the MPC's rate limit brings it down
-    assert status[-1, 7] == 0.0 and commands[-1] < floor_weight + 0.05
+    let_go = int(np.argmax(status[:, 7] > 0.5))
+    assert let_go - yielding == 11  # 12 ticks (0.1 s) of dwell, then the floor goes
+    assert np.all(commands[yielding:let_go] >= floor_weight - 1e-6)  # the MPC's rate limit brings it down
+    np.testing.assert_allclose(commands[yielding + 2 : let_go], floor_weight, atol=1e-3)
 
 
 def test_a_twist_about_the_squeeze_axis_raises_the_floor_by_hand():
