@@ -132,14 +132,16 @@ class LetGoConfig:
     load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a 0.8 N offset reads
     as load for ever); it never lets go of, and never yields a pull to, a taker who does not carry the
     object (the share stays high), so a taker too weak to carry it cannot drag it out of the giver's hand.
-    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share``) is let go at once.
+    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share`` while the filtered one
+    is at most ``regrip_share``: a lone sample of contact chatter does not count) is let go at once.
     """
 
     share: float = 0.2  # [-] the giver lets go once it carries at most this share of the held load
     dwell: float = 0.1  # [s] the share must stay at or below ``share`` this long
     regrip_share: float = 0.5  # [-] once let go, the floor returns only when the share exceeds this
-    lifted_share: float = 0.0  # [-] an unfiltered share at or below this (the taker lifts the object out of
-    # the giver's hand: the jaws would have to hold it down) lets go at once
+    lifted_share: float = -0.1  # [-] an unfiltered share at or below this (the taker lifts the object out of
+    # the giver's hand: the jaws would have to hold it down), with the filtered one below regrip_share, lets go
+    # at once
     share_time_constant: float = 0.03  # [s] first-order low-pass of the share (sensor noise)
 
 
@@ -361,7 +363,8 @@ class GripController(LeafSystem):
                 scale = float(hold @ hold)
                 raw = float(load @ hold) / scale if scale > 1e-12 else 1.0  # no held load seen: all still his
                 share[0] += self._share_gain * (raw - share[0])
-                if raw <= self._let_go.lifted_share:  # the taker lifts it out of the giver's hand: let go now
+                if raw <= self._let_go.lifted_share and share[0] <= self._let_go.regrip_share:
+                    # the taker lifts it out of the giver's hand (and no lone sample says so): let go now
                     share[1] = max(share[1], self._let_go.dwell)
                     yielding = True
                 elif share[0] <= self._let_go.share:

@@ -38,8 +38,11 @@ CONTROLLERS = ("mpc", "direct")
 """``controller`` values: the grip MPC tracks the reference (no-slip floor), or the reference goes straight
 to the actuator (an ablation: what the MPC adds)."""
 
-PLANT_TIME_STEP = 1.0 / 120.0
-"""Default plant step [s]: one step per 120 Hz control tick (sensor, predictor and MPC all run at 120 Hz)."""
+PLANT_TIME_STEP = 1.0 / 480.0
+"""Default plant step [s]: four steps per 120 Hz control tick. ``benchmarks/bench_fidelity.py`` compares it
+with a 1 ms reference on every shipped scenario and 20 drawn ones; at 1/120 s the touch and the transfer come
+out too coarse (release times ~70 ms off the 1 ms reference), and the real-time factor barely changes down to
+1/480 s (the Python systems at 120 Hz dominate)."""
 
 
 def _plant_config() -> MultibodyPlantConfig:

@@ -1,4 +1,4 @@
-# The study's heavy setting: a 1.8 kg baton. The taker grips harder (a person does: ~14 N per extra kg).
+# The study's heavy setting: a 1.8 kg baton. The human taker grips harder because it feels more load, and the
+# transfer takes longer (heavier objects lengthen the transfer), so the run lasts 3.5 s.
 baton_mass: 1.8
-taker:
-  grip: 45.0
+duration: 3.5

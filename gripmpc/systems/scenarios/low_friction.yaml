@@ -1,4 +1,2 @@
 # A slippery baton: mu = 0.35 on every contact (the controller is told the true mu).
 mu: 0.35
-taker:
-  grip: 40.0
