@@ -222,10 +222,17 @@ def add_wrist_sensing(
 
 
 def add_release_policy(
-    builder: DiagramBuilder, scenario: HandoverScenario, sensor: LeafSystem, trigger: LeafSystem
+    builder: DiagramBuilder,
+    scenario: HandoverScenario,
+    sensor: LeafSystem,
+    trigger: LeafSystem,
+    *,
+    forecaster=None,
 ) -> LeafSystem:
     """Add the release policy named ``release_policy`` (``scenario.release_policy``), fed by the wrench and
-    the release flag; its ``grip_force_reference`` output is the grip the giver should follow."""
+    the release flag; its ``grip_force_reference`` output is the grip the giver should follow.
+
+    ``forecaster``: for ``lstm``, a loaded forecaster to use instead of ``scenario.predictor.checkpoint``."""
     from gripmpc.systems.policies import make_release_policy
 
     s = scenario
@@ -235,6 +242,7 @@ def add_release_policy(
             s.release_policy,
             dc.replace(s.policy, hold_grip=s.hold_grip),
             predictor_config=dc.replace(s.predictor, hold_grip=s.hold_grip),
+            forecaster=forecaster,
         ),
     )
     builder.Connect(sensor.GetOutputPort("wrench"), policy.GetInputPort("wrench"))
@@ -289,12 +297,15 @@ def add_grip_control(
     return controller, actuator
 
 
-def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | None = None) -> HandoverDiagram:
+def build_handover_diagram(
+    scenario: HandoverScenario, *, meshcat: Meshcat | None = None, forecaster=None
+) -> HandoverDiagram:
     """Build the handover: plant, taker, wrist sensing, release policy, grip control, recorder.
 
     Args:
         scenario: the handover (see :class:`HandoverScenario`); not modified.
         meshcat: if given, a MeshcatVisualizer publishing every ``scenario.replay_period`` s is added.
+        forecaster: for the ``lstm`` policy, an already loaded forecaster (None: ``scenario.predictor``'s).
 
     Returns:
         The diagram and its handles. Make contexts with :meth:`HandoverDiagram.create_context`.
@@ -308,7 +319,7 @@ def build_handover_diagram(scenario: HandoverScenario, *, meshcat: Meshcat | Non
     plant, scene_graph, scene = add_handover_plant(builder, s)
     taker = add_taker(builder, plant, scene, s)
     sensor, trigger = add_wrist_sensing(builder, plant, scene, s)
-    policy = add_release_policy(builder, s, sensor, trigger)
+    policy = add_release_policy(builder, s, sensor, trigger, forecaster=forecaster)
     controller, actuator = add_grip_control(
         builder, plant, scene, s, sensor=sensor, trigger=trigger, policy=policy
     )

@@ -79,15 +79,18 @@ def controller_tick_times(handles: HandoverDiagram, signals: dict) -> np.ndarray
     return times
 
 
-def simulate(scenario: HandoverScenario, *, meshcat=None, tick_timing: bool = True) -> HandoverResult:
+def simulate(
+    scenario: HandoverScenario, *, meshcat=None, tick_timing: bool = True, forecaster=None
+) -> HandoverResult:
     """Build the diagram, simulate ``scenario.duration`` s, record the signals and judge them.
 
     Args:
         scenario: the handover.
         meshcat: a Meshcat instance to draw (and record, if ``scenario.replay``) into; None = headless.
         tick_timing: also measure ``controller_tick_us`` (replays the run's ticks, ~0.5 s).
+        forecaster: for the ``lstm`` policy, an already loaded forecaster (None: the scenario's checkpoint).
     """
-    handles = build_handover_diagram(scenario, meshcat=meshcat)
+    handles = build_handover_diagram(scenario, meshcat=meshcat, forecaster=forecaster)
     context = handles.create_context()
     simulator = Simulator(handles.diagram, context)
     ApplySimulatorConfig(scenario.simulator_config, simulator)

@@ -9,6 +9,7 @@ Shipped scenario files live in ``gripmpc/systems/scenarios/`` (:func:`scenario_p
 """
 
 import dataclasses as dc
+import types
 import typing
 from pathlib import Path
 
@@ -206,20 +207,33 @@ def scenario_path(name: str) -> Path:
     return path
 
 
-def _check_keys(data: dict, schema, prefix: str) -> None:
-    """Raise ValueError naming the first dotted key of ``data`` that the dataclass ``schema`` lacks.
+def _check_keys(data, schema, prefix: str, where: str) -> None:
+    """Raise ValueError naming the first dotted key of ``data`` that the dataclass ``schema`` lacks, or a
+    group of fields (a nested config) given a plain value.
 
     Drake's own configs (plant_config, simulator_config) are left to yaml_load_typed, which rejects unknown
     keys itself.
+
+    Args:
+        data: the parsed YAML mapping.
+        schema: the dataclass it fills.
+        prefix: dotted path of ``schema`` in the scenario ("" at the top).
+        where: the file or ``--set`` the data came from, for the message.
     """
     if not dc.is_dataclass(schema):
         return
+    if not isinstance(data, dict):
+        what = f"'{prefix[:-1]}'" if prefix else "the scenario"
+        raise ValueError(f"{where}: {what} is a group of fields: expected a mapping, got {data!r}")
     hints = typing.get_type_hints(schema)
     for key, value in data.items():
         if key not in hints:
-            raise ValueError(f"--set {prefix}{key}: unknown scenario field '{prefix}{key}'")
-        if isinstance(value, dict):
-            _check_keys(value, hints[key], f"{prefix}{key}.")
+            raise ValueError(f"{where}: unknown scenario field '{prefix}{key}'")
+        hint = hints[key]
+        optional = typing.get_origin(hint) in (typing.Union, types.UnionType)  # X | None
+        inner = [t for t in (hint, *(typing.get_args(hint) if optional else ())) if dc.is_dataclass(t)]
+        if inner:
+            _check_keys(value, inner[0], f"{prefix}{key}.", where)
 
 
 def overrides_to_yaml(overrides: list[str]) -> str:
@@ -281,12 +295,18 @@ def load_scenario(
         if not path.exists() and path.parent == Path("."):
             path = scenario_path(str(filename))
         try:
+            data = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as e:
+            raise ValueError(f"scenario {path}: {e}") from e
+        if data is not None:
+            _check_keys(data, HandoverScenario, "", f"scenario {path}")
+        try:
             scenario = yaml_load_typed(schema=HandoverScenario, filename=str(path), defaults=scenario)
         except (OSError, KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:
             raise ValueError(f"scenario {path}: {e}") from e
     if overrides:
         text = overrides_to_yaml(list(overrides))
-        _check_keys(yaml.safe_load(text), HandoverScenario, "")
+        _check_keys(yaml.safe_load(text), HandoverScenario, "", f"--set {' '.join(overrides)}")
         try:
             scenario = yaml_load_typed(schema=HandoverScenario, data=text, defaults=scenario)
         except (KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:

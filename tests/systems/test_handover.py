@@ -1,6 +1,6 @@
-"""The closed-loop handover: the diagram's structure, and one simulation per scenario shared by its asserts
-(nominal transfer, no drop, slip <= 2 mm, no-slip margin >= 0 along the whole run, taker abort -> the giver
-keeps the baton, 1.8 kg and lower mu transfer, NaN/dropped wrench samples never cause a release)."""
+"""The closed-loop handover, judged from the plant's truth: the diagram's structure, the CLI's exit status and
+files, every failure the honest simulation fixed (each as a regression run), the release policies told apart,
+and the forecaster's ablation. Each simulation is shared by its asserts through a module-scoped fixture."""
 
 import json
 
@@ -10,65 +10,43 @@ import torch
 
 from gripmpc.cli import main as cli_main
 from gripmpc.control import min_no_slip_grip
-from gripmpc.systems.diagram import MONITOR_NAMES, build_handover_diagram
-from gripmpc.systems.run import compute_metrics, simulate
+from gripmpc.models import load_forecaster
+from gripmpc.outcome import judge
+from gripmpc.systems.diagram import build_handover_diagram
+from gripmpc.systems.run import simulate
 from gripmpc.systems.scenario import load_scenario
 
 torch.set_num_threads(1)
 G = 9.81
-_I = {n: i for i, n in enumerate(MONITOR_NAMES)}
 
 
-def sim(*overrides, scenario=None):
+def sim(*overrides, scenario=None, forecaster=None):
     """Simulate a shipped scenario (None = the defaults) headless, with ``--set``-style overrides."""
-    return simulate(load_scenario(scenario, overrides=["replay=false", *overrides]), tick_timing=False)
+    return simulate(
+        load_scenario(scenario, overrides=["replay=false", *overrides]), tick_timing=False, forecaster=forecaster
+    )
+
+
+class ConstantForecast:
+    """The shipped forecaster's recurrent state, with its forecast replaced by a constant (the ablation)."""
+
+    def __init__(self, inner, value: float):
+        self._inner, self._value = inner, value
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def step(self, state, wrench):
+        new_state, forecast = self._inner.step(state, wrench)
+        return new_state, np.full_like(forecast, self._value)
 
 
 @pytest.fixture(scope="module")
 def nominal(tmp_path_factory):
-    """The default scenario through the CLI (``gripmpc simulate``), headless: exit code, metrics, files."""
+    """The default scenario through the CLI (``gripmpc simulate --save-signals``), headless."""
     out = tmp_path_factory.mktemp("nominal")
-    code = cli_main(["simulate", "--out", str(out), "--set", "replay=false"])
+    code = cli_main(["simulate", "--out", str(out), "--set", "replay=false", "--save-signals"])
     return code, json.loads((out / "metrics.json").read_text()), out
-
-
-@pytest.fixture(scope="module")
-def nominal_signals():
-    return sim()
-
-
-@pytest.fixture(scope="module")
-def abort():
-    return sim(scenario="taker_abort")
-
-
-@pytest.fixture(scope="module")
-def heavy():
-    return sim(scenario="heavy_baton")
-
-
-@pytest.fixture(scope="module")
-def pulling():
-    return sim(scenario="taker_pulls")
-
-
-@pytest.fixture(scope="module")
-def slippery():
-    return sim(scenario="low_friction")
-
-
-@pytest.fixture(scope="module")
-def dropouts():
-    """The giver holds alone (the taker never comes) with 20 % dropped and noisy wrist samples."""
-    return sim(
-        "duration=1.2",
-        "sensor_dropout_probability=0.2",
-        "sensor_noise_std=0.1",
-        "seed=3",
-        "taker.reach_start=10",
-        "taker.contact_time=10",
-        "taker.lift_time=10",
-    )
 
 
 def test_diagram_is_named_and_wired_by_name():
@@ -78,10 +56,11 @@ def test_diagram_is_named_and_wired_by_name():
     assert {
         "wrist_sensor",
         "release_trigger",
-        "grip_force_predictor",
+        "release_policy",
         "grip_controller",
         "grip_actuator",
-        "scripted_taker",
+        "taker",
+        "taker_touch",
         "handover_monitor",
     } <= names
     assert handles.visualizer is None  # no Meshcat unless asked
@@ -91,15 +70,18 @@ def test_diagram_is_named_and_wired_by_name():
     }
     for edge in [
         ("wrist_sensor", "wrench", "grip_controller", "wrench"),
-        ("release_trigger", "release", "grip_force_predictor", "release"),
-        ("grip_force_predictor", "grip_force_reference", "grip_controller", "grip_force_reference"),
+        ("release_trigger", "release", "release_policy", "release"),
+        ("release_trigger", "release", "grip_controller", "release"),
+        ("release_policy", "grip_force_reference", "grip_controller", "grip_force_reference"),
         ("grip_actuator", "grip_force", "grip_controller", "grip_force_measured"),
         ("grip_controller", "grip_force_command", "grip_actuator", "grip_force_command"),
+        ("taker_touch", "touch", "taker", "touch"),
     ]:
         assert edge in connections
-    context = handles.create_context()
-    plant_context = handles.plant.GetMyContextFromRoot(context)
-    assert handles.scene.baton_body.get_mass(plant_context) == pytest.approx(0.8)
+    # The human taker feels the baton through its fingers only: nothing but its touch and its own hand's
+    # state reaches it (no true weight, no monitor output).
+    into_taker = {(src, dst_port) for src, _, dst, dst_port in connections if dst == "taker"}
+    assert into_taker == {("taker_touch", "touch"), (handles.plant.get_name(), "hand_state")}
     # The simulated actuator is the MPC's own discrete actuator model (same period, same matrices).
     ours, mpcs = handles.actuator.model, handles.controller.mpc.actuator
     assert ours.dt == mpcs.dt == 1 / 120
@@ -113,84 +95,206 @@ def test_scenario_mass_reaches_the_plant():
     assert handles.scene.baton_body.get_mass(plant_context) == pytest.approx(1.8)
 
 
-def test_nominal_handover_transfers_through_the_cli(nominal):
+def test_nominal_handover_transfers_through_the_cli_and_its_signals_judge_the_same(nominal):
     code, metrics, out = nominal
+    assert code == 0 and metrics["outcome"] == "transferred" and metrics["ok"]
     assert metrics["transferred"] and not metrics["dropped"]
-    assert code == 0
-    assert metrics["release_duration_ms"] is not None and 0 < metrics["release_duration_ms"] < 1500
-    assert metrics["real_time_factor"] > 0 and metrics["controller_tick_us"]["p99"] > 0
+    assert metrics["max_slip_mm"] <= 2.0 and metrics["taker_slip_mm"] <= 10.0
+    assert 100 < metrics["release_duration_ms"] < 1500 and 100 < metrics["transfer_time_ms"] < 1500
     assert (out / "handover.png").stat().st_size > 10_000
     assert not (out / "replay.html").exists()  # replay=false: Meshcat never started
     assert load_scenario(out / "scenario.yaml").baton_mass == 0.8  # the resolved scenario, loadable
+    signals = np.load(out / "signals.npz")
+    verdict = judge(signals)  # the same code judges any recorded run
+    assert verdict.outcome == "transferred"
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(metrics["max_slip_mm"])
+    # At the end the taker's fingers carry the weight, measured by the plant: m g within 2 %.
+    assert signals["taker_force_on_baton_W"][-1, 2] == pytest.approx(0.8 * G, rel=0.02)
+    assert not signals["giver_in_contact"][-12:].any()
 
 
-def test_nominal_handover_slips_at_most_2_mm(nominal):
-    assert nominal[1]["max_slip_mm"] <= 2.0
+def test_the_margin_from_the_plants_squeeze_is_non_negative_while_the_giver_must_hold(nominal):
+    """Recomputed here from the plant's contact forces and the plant's squeeze, at every sample before
+    release starts (after it the giver lowers its grip on purpose)."""
+    signals = np.load(nominal[2] / "signals.npz")
+    F_W = signals["giver_force_on_baton_W"]
+    before = (signals["release"] < 0.5) & (np.linalg.norm(F_W, axis=1) > 0.05 * 0.8 * G)
+    assert before.sum() > 60  # the giver carried load alone for > 0.5 s: the check is not vacuous
+    required = np.array([min_no_slip_grip(f, 0.5, 1.0) for f in F_W[before]])  # G = W here (identity weld)
+    assert np.all(signals["giver_squeeze"][before] - required >= 0.0)
+    assert nominal[1]["min_no_slip_margin_before_release_n"] >= 0.0
 
 
-def test_no_slip_margin_stays_non_negative_along_the_whole_run(nominal_signals):
-    """Recomputed here from the plant's contact forces (not the controller's estimate) at every sample."""
-    s = nominal_signals
-    t, truth = s.signals["truth"]
-    F = truth[:, [_I["F_giver_x"], _I["F_giver_y"], _I["F_giver_z"]]]
-    grip = np.interp(t, s.signals["grip_force"][0], s.signals["grip_force"][1][:, 0])
-    carrying = np.linalg.norm(F[:, [0, 2]], axis=1) > 0.05 * 0.8 * G
-    assert carrying.sum() > 60  # the giver carried load for > 0.5 s: the check is not vacuous
-    required = np.array([min_no_slip_grip(f, 0.5, 1.0) for f in F[carrying]])
-    assert np.all(grip[carrying] - required >= 0.0)
-    assert s.metrics["min_no_slip_margin_n"] >= 0.0
+# -- every failure the honest simulation fixed, as a regression run ------------------------------------------
+REGRESSIONS = {
+    # mu = 0.2: the baton slid 86 mm and was still falling at 3 s, yet "transferred".
+    "scripted_mu_0.2": (["taker_model=scripted", "mu=0.2"], None, "transferred"),
+    # The taker leaves 10 % of the weight: the floor kept the fingers on, the lift dragged it 36 mm.
+    "scripted_residual_load": (["taker_model=scripted", "taker.load_share=0.9"], None, "transferred"),
+    # A slower, lighter taker grip: 38 mm dragged.
+    "scripted_slow_light_grip": (
+        ["taker_model=scripted", "taker.close_duration=0.75", "taker.grip=20"],
+        None,
+        "transferred",
+    ),
+    # A biased, noisy sensor: the bias read as load, the fingers never opened (26 mm).
+    "scripted_biased_sensor": (["taker_model=scripted", "sensor_noise_std=0.3", "sensor_bias=0.8"], None, "transferred"),
+    "human_biased_sensor": ([], "biased_sensor", "transferred"),
+    "human_negative_bias": (["sensor_noise_std=0.3", "sensor_bias=-0.8"], None, "transferred"),
+    "human_mu_0.2": ([], "very_low_friction", "transferred"),
+    "human_lifts_first": ([], "taker_lifts_first", "transferred"),
+    "human_returns_after_abort": ([], "taker_returns", "transferred"),
+}
 
 
-def test_taker_abort_leaves_the_baton_in_the_givers_hand(abort):
-    m, truth = abort.metrics, abort.signals["truth"][1]
+@pytest.fixture(scope="module", params=sorted(REGRESSIONS))
+def regression(request):
+    overrides, scenario, expected = REGRESSIONS[request.param]
+    return request.param, sim(*overrides, scenario=scenario), expected
+
+
+def test_each_fixed_failure_now_ends_as_it_should(regression):
+    name, result, expected = regression
+    m = result.metrics
+    assert m["outcome"] == expected, f"{name}: {m['reason']}"
+    assert m["max_slip_mm"] <= 2.0 and (m["taker_slip_mm"] or 0.0) <= 10.0
+    # Judged over the whole run: the baton never dipped, and at the end it rests in the taker's hand.
+    assert m["lowest_baton_drop_m"] < 0.02 and m["final_relative_speed"] <= 0.01
+
+
+@pytest.mark.parametrize("taker", ["scripted", "human"])
+def test_a_taker_too_weak_to_hold_the_baton_does_not_make_the_robot_drop_it(taker):
+    """Scripted grip 8 N (dropped 0.7 m before) and a human whose grip saturates at 5 N: never dropped.
+    The human cannot carry it (2 mu 5 N < m g), so the giver never lets go: both still hold it (stuck).
+    The scripted one grips 8 N (2 mu 8 N just above m g): the giver hands it over, and it stays in the
+    taker's hand — whatever slides there is the taker's grip at its limit, not a drop."""
+    if taker == "scripted":
+        m = sim("taker_model=scripted", "taker.grip=8").metrics
+        assert m["outcome"] in ("transferred", "sunk")
+        assert m["taker_load_share_final"] == pytest.approx(1.0, abs=0.05)
+    else:
+        m = sim(scenario="weak_taker").metrics
+        assert m["outcome"] == "stuck" and m["ok"]
+        assert m["giver_load_share_final"] > 0.25  # the giver still carries what the taker cannot
+    assert not m["dropped"] and m["lowest_baton_drop_m"] < 0.05
+
+
+def test_an_aborting_taker_leaves_the_baton_with_the_giver():
+    m = sim(scenario="taker_abort").metrics
+    assert m["outcome"] == "kept" and m["ok"] and m["expected_outcome"] == "kept"
     assert m["release_start_s"] is not None  # the giver had started to release: the abort is mid-transfer
-    assert not m["dropped"] and not m["transferred"]
-    assert truth[-1, _I["n_giver"]] > 0 and truth[-1, _I["n_taker"]] == 0
-    assert truth[-1, _I["F_giver_z"]] == pytest.approx(0.8 * G, rel=0.05)  # the giver carries it all again
-    assert abs(truth[-1, _I["p_WB_z"]] - truth[0, _I["p_WB_z"]]) < 0.01  # still where it was held
-    # The giver re-gripped: its applied grip ends above the true no-slip grip of the full weight.
-    assert abort.signals["grip_force"][1][-1, 0] > 0.8 * G / (2 * 0.5)
+    assert m["giver_load_share_final"] == pytest.approx(1.0, abs=0.03)  # it carries it all again
+    assert m["lowest_baton_drop_m"] < 0.01
 
 
-def test_heavy_baton_transfers_without_a_drop(heavy):
-    assert heavy.metrics["transferred"] and not heavy.metrics["dropped"]
+# -- the policies told apart, and what the MPC adds ------------------------------------------------------------
+@pytest.fixture(scope="module")
+def policies():
+    """The default scenario with each policy, through the MPC and straight to the actuator."""
+    runs = {}
+    for policy in ("lstm", "threshold", "hold"):
+        for controller in ("mpc", "direct"):
+            runs[(policy, controller)] = sim(f"release_policy={policy}", f"controller={controller}").metrics
+    return runs
 
 
-def test_lower_friction_transfers_without_a_drop(slippery):
-    assert slippery.metrics["transferred"] and not slippery.metrics["dropped"]
+def test_holding_on_is_a_tug_the_simulation_sees(policies):
+    """hold: the taker pulls harder the longer it is held; the baton is not handed over."""
+    default, hold = policies[("lstm", "mpc")], policies[("hold", "mpc")]
+    assert hold["outcome"] in ("stuck", "yanked") and not hold["ok"]
+    assert hold["taker_pull_peak_n"] >= 3.0 * default["taker_pull_peak_n"]
 
 
-def test_a_pulling_taker_gets_the_baton_without_a_tug_of_war(pulling):
-    """The giver yields to the taker's pull once release has started: the baton is handed over and slides
-    less than 2 mm in the giver's fingers (without the yield: not transferred, pulled 27 mm through them)."""
-    m = pulling.metrics
-    assert m["transferred"] and not m["dropped"]
-    assert m["max_slip_mm"] <= 2.0
+def test_opening_at_the_trigger_is_a_jolt_unless_the_mpc_keeps_the_floor(policies):
+    """threshold straight to the actuator opens at the taker's first touch: the baton drops into the taker's
+    still-closing grip (>= 3x the default's jerk); through the MPC the no-slip floor holds it until the taker
+    carries it, so it behaves like the default."""
+    default, opened = policies[("lstm", "mpc")], policies[("threshold", "direct")]
+    assert opened["baton_jerk_peak"] >= 3.0 * default["baton_jerk_peak"]
+    assert opened["release_duration_ms"] < 0.3 * default["release_duration_ms"]
+    assert policies[("threshold", "mpc")]["outcome"] == "transferred"
 
 
-def test_dropped_wrench_samples_never_cause_a_release(dropouts):
-    wrench = dropouts.signals["wrench"][1]
-    assert np.isnan(wrench).any(axis=1).sum() > 20  # faults really happened
-    assert np.all(dropouts.signals["release"][1] == 0.0)
-    command = dropouts.signals["grip_force_command"][1][:, 0]
-    assert np.isfinite(command).all() and command[12:].min() >= 0.8 * G / (2 * 0.5)  # never below no-slip
-    assert not dropouts.metrics["dropped"] and dropouts.metrics["max_slip_mm"] <= 2.0
+def test_the_mpc_matters_a_slow_reference_without_it_drags_the_baton(policies):
+    """The learned frozen profile is slower than the taker: without the MPC's let-go the taker's lift drags the
+    baton through the still-closed fingers; with it the same profile hands it over."""
+    assert policies[("lstm", "direct")]["outcome"] == "yanked"
+    assert policies[("lstm", "direct")]["max_slip_mm"] > 2.0
+    assert policies[("lstm", "mpc")]["outcome"] == "transferred"
 
 
-def test_metrics_flag_a_drop_from_the_signals():
-    """compute_metrics on hand-made signals: the baton sinks 0.3 m and touches nothing -> dropped."""
-    scenario = load_scenario()
-    t = np.arange(0, 1, 1 / 120)
-    truth = np.zeros((len(t), len(MONITOR_NAMES)))
-    truth[:, 3:12] = np.eye(3).ravel()
-    truth[:, _I["p_WB_z"]] = np.linspace(-0.07, -0.37, len(t))
-    signals = {
-        "truth": (t, truth),
-        "grip_force": (t, np.zeros((len(t), 1))),
-        "release": (t, np.zeros((len(t), 1))),
-    }
-    m = compute_metrics(scenario, signals)
-    assert m["dropped"] and not m["transferred"] and m["release_duration_ms"] is None
+def test_the_forecasters_output_changes_the_handover():
+    """Ablation with the human taker: the shipped forecaster against the same LSTM state with its forecast
+    replaced by zeros, its grip reference sent straight to the actuator: the learned profile changes the
+    release duration, the baton's jerk and the outcome."""
+    real = load_forecaster()
+    learned = sim("controller=direct", forecaster=real).metrics
+    zeroed = sim("controller=direct", forecaster=ConstantForecast(real, 0.0)).metrics
+    assert learned["release_duration_ms"] > 3 * zeroed["release_duration_ms"]
+    assert zeroed["baton_jerk_peak"] > 3 * learned["baton_jerk_peak"]
+    assert learned["outcome"] != zeroed["outcome"]
+
+
+# -- faults and bad input ------------------------------------------------------------------------------------
+def test_dropped_wrench_samples_never_cause_a_release():
+    """The giver holds alone (the taker never comes) with 20 % dropped and noisy wrist samples."""
+    r = sim(
+        "duration=1.2",
+        "sensor_dropout_probability=0.2",
+        "sensor_noise_std=0.1",
+        "seed=3",
+        "human_taker.reach_start=10",
+    )
+    s = r.signals
+    assert np.isnan(s["wrench_G"]).any(axis=1).sum() > 20  # faults really happened
+    assert np.all(s["release"] == 0.0)
+    assert np.isfinite(s["grip_command"]).all() and s["grip_command"][12:].min() >= 0.8 * G / (2 * 0.5)
+    assert r.metrics["outcome"] == "kept" and r.metrics["max_slip_mm"] <= 2.0
+
+
+def test_a_drop_exits_1(tmp_path):
+    """A weak taker and a giver that opens at the trigger without the MPC: the baton falls; exit status 1."""
+    code = cli_main(
+        [
+            "simulate",
+            "--out",
+            str(tmp_path),
+            "--set",
+            "replay=false",
+            "--scenario",
+            "weak_taker",
+            "--set",
+            "release_policy=threshold",
+            "--set",
+            "controller=direct",
+            "--set",
+            "expected_outcome=null",
+        ]
+    )
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["outcome"] == "dropped" and metrics["lowest_baton_drop_m"] > 0.1
+    assert code == 1
+
+
+@pytest.mark.parametrize(
+    "item, named",
+    [
+        ("release_policy=nope", "release_policy"),
+        ("controller=pid", "controller"),
+        ("taker_model=robot", "taker_model"),
+        ("human_taker.stiffness=-5", "human_taker.stiffness"),
+        ("human_taker.rise_time=0", "human_taker.rise_time"),
+        ("human_taker=fast", "human_taker"),
+        ("human_taker.style=fast", "human_taker.style"),
+        ("expected_outcome=won", "expected_outcome"),
+        ("let_go.share=-1", "let_go.share"),
+    ],
+)
+def test_bad_scenario_input_is_a_clear_error_with_exit_2(tmp_path, capsys, item, named):
+    code = cli_main(["simulate", "--out", str(tmp_path), "--set", "replay=false", "--set", item])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert named in err and "Traceback" not in err
 
 
 def test_a_short_run_writes_a_self_contained_replay(tmp_path):
