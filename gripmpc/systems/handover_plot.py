@@ -1,5 +1,6 @@
 """handover.png: one run's grips, load shares (the paper's key variable) and slip, from its signals."""
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -67,8 +68,9 @@ def plot_handover(
                 a.axvline(when, color=color, lw=0.9, ls="--", label=label if a is axes[0] else None)
     axes[0].legend(fontsize=7, ncol=2)
     slip = m.get("max_slip_mm")
+    reason = "\n".join(textwrap.wrap(f"outcome: {verdict.outcome} — {verdict.reason}", 110))
     fig.suptitle(
-        f"{title}\noutcome: {verdict.outcome} — {verdict.reason}\n"
+        f"{title}\n{reason}\n"
         f"max slip in the giver's fingers {slip if slip is None else round(slip, 2)} mm, "
         f"taker pull peak {_fmt(m.get('taker_pull_peak_n'))} N, baton jerk peak {_fmt(m.get('baton_jerk_peak'))} m/s³",
         fontsize=9,
