@@ -4,7 +4,9 @@ Each tick, :meth:`GripMPC.solve` follows a grip reference (the forecaster's hori
 actuator allows while every contact force of the plan stays inside its friction cone scaled by the safety
 factor. The sparse QP (:mod:`gripmpc.control.qp`) and the OSQP workspace are built once in ``__init__``;
 each tick rewrites q, l, u in place, calls ``update`` and warm-starts from the previous solution shifted
-by one step (states re-simulated from the new initial state).
+by one step (states re-simulated from the new initial state). Without one (the first tick, or after a
+saturated or fallback tick) it starts from the unconstrained optimum of the tracking cost
+(:meth:`GripQP.cold_primal`): exact when no constraint binds, which a start from zero is not.
 
 The tracked reference is ``max(reference, floor + CUSHION)``: where the reference asks for less than the
 no-slip floor, the plan is not pushed against its own safety constraint. (Pushed, OSQP needs thousands of
@@ -189,7 +191,7 @@ class GripMPC:
         ext = getattr(self._solver, "_solver", None)
         needed = ("update_data_vec", "warm_start", "solve", "info", "solution")
         self._ext = ext if ext is not None and all(hasattr(ext, name) for name in needed) else None
-        self._zeros_x, self._zeros_y = np.zeros(qp.n), np.zeros(qp.m)
+        self._zeros_y = np.zeros(qp.m)
         try:
             self._dc_gain = dc_gain(self.actuator)
         except ValueError:  # an integrating actuator: any grip is reachable in steady state
@@ -334,7 +336,7 @@ class GripMPC:
             warm_x = qp.warm_primal(self._warm_x, state)
             warm_y = self._warm_y
         else:
-            warm_x, warm_y = self._zeros_x, self._zeros_y
+            warm_x, warm_y = qp.cold_primal(tracked, state, u_prev, lowest), self._zeros_y
         if self._ext is not None:  # the extension object: no argument copies, no result namespace
             ext = self._ext
             ext.update_data_vec(q=qp.q, l=qp.l, u=qp.u)

@@ -265,6 +265,22 @@ class GripQP:
                 gamma[k, j] = markov[k - j]
             gamma[k, k] += self.d
         self.phi, self.gamma = phi, gamma
+        # The cost's minimiser over the commands with every inequality row ignored, linear in the data:
+        # u = M (r - Phi x0) + m u_prev, M and m from the pseudo-inverse of the stacked least-squares form
+        # [sqrt(w_track) Gamma; sqrt(w_rate) D; sqrt(w_command) I] (conditioned like Gamma, not like its
+        # square). It is the plan itself when no constraint binds, and a cold solve starts there.
+        stack = np.vstack(
+            [
+                np.sqrt(settings.w_track) * gamma,
+                np.sqrt(settings.w_rate) * diff[:, :n_steps].toarray(),
+                np.sqrt(settings.w_command) * np.eye(n_steps),
+            ]
+        )
+        stack_pinv = np.linalg.pinv(stack)
+        self._free_from_reference = np.sqrt(settings.w_track) * stack_pinv[:, :n_steps]
+        self._free_from_x0 = -self._free_from_reference @ phi
+        self._free_from_last = np.sqrt(settings.w_rate) * stack_pinv[:, n_steps]
+        self._cold = np.zeros(self.n)
         self._gamma_positive_sum = np.clip(gamma, 0.0, None).sum(axis=1)  # best case reach per N of command
         self._reach_offset = settings.grip_max * self._gamma_positive_sum
         self._ramp_steps = np.arange(1, n_steps + 1) * min(self.rate_step, INFINITY / n_steps)
@@ -360,6 +376,31 @@ class GripQP:
         """
         shifted[self._x_slice] = self._states_from_x0 @ x0 + self._states_from_u @ shifted[: self.horizon]
         return shifted
+
+    def cold_primal(self, reference: np.ndarray, x0: np.ndarray, u_prev: float, lowest) -> np.ndarray:
+        """A start for OSQP without a previous solution: the unconstrained optimum, clipped into the bounds.
+
+        ADMM barely moves along the directions the tracking cost hardly sees (with a slow actuator: fast
+        command changes and the last commands of the horizon), and its stopping test scales with the
+        reference's size, so a solve started from zero keeps most of its start's error there: 10 mN of grip
+        for a 40 N reference at 5 Hz. Started here instead, a plan on which no constraint binds is exact.
+
+        Args:
+            reference: (N,) tracked grip reference [N].
+            x0: (nx,) actuator state now, user coordinates.
+            u_prev: the command applied in the previous period [N] (the rate penalty's reference).
+            lowest: lower bound(s) [N] on the commands, scalar or (N,).
+
+        Returns:
+            (n,) commands, states re-simulated from ``x0``, contact variables 0 (a buffer reused each call).
+        """
+        start = self._cold
+        command = start[: self.horizon]
+        np.dot(self._free_from_reference, reference, out=command)
+        command += self._free_from_x0 @ x0
+        command += u_prev * self._free_from_last
+        np.clip(command, lowest, self.settings.grip_max, out=command)
+        return self.warm_primal(start, x0)
 
     def reachable_grip(self, x0: np.ndarray) -> np.ndarray:
         """(N,) an upper bound [N] on the grip reachable at each step with commands in [0, grip_max]."""

@@ -115,8 +115,16 @@ def test_general_contact_plans_meet_true_cones_and_balance(layout, mu, s, facets
     direction=arrays(float, 3, elements=st.floats(-1.0, 1.0)),
     actuator=actuators(1 / 120),
 )
+@example(  # a steep rise to 39 N with a slow lag: a solve started from zero stopped 12.6 mN off
+    steps=np.ones(70), start=5.0, direction=np.zeros(3), actuator=("lag", 5.0, 0.5)
+)
 def test_with_slack_constraints_the_plan_tracks_a_reachable_reference(steps, start, direction, actuator):
-    """A reference the actuator can follow exactly (made from admissible commands) is followed exactly."""
+    """A reference the actuator can follow exactly (made from admissible commands) is followed exactly.
+
+    Only a reference that stays a grip: a lightly damped lag undershoots a fast fall of its commands to below
+    zero (-0.11 N from 8 N at 5 Hz, damping 0.5). Such a pull is no reachable grip: every plan holds
+    grip >= floor + margin >= 1 mN and tracks max(reference, floor + CUSHION).
+    """
     model, bandwidth, damping = make_actuator(actuator, 1 / 120)
     cfg = GripMPCConfig(w_rate=0.0, actuator_bandwidth_hz=bandwidth, actuator_damping=damping)
     mpc = GripMPC(cfg, actuator=model)
@@ -124,6 +132,7 @@ def test_with_slack_constraints_the_plan_tracks_a_reachable_reference(steps, sta
     command = np.clip(start + np.cumsum(rate * steps), 1.0, cfg.grip_max - 1.0)
     state = mpc.steady_state(start)
     reference = np.asarray(simulate_grip(mpc.actuator, state, command))
+    assume(reference.min() >= 1.0)
     # A load whose no-slip floor stays 1 N below the reference: every constraint is slack.
     norm = np.hypot(direction[0], direction[2])
     scale = 0.0 if norm < 1e-6 else max(reference.min() - 1.0, 0.0) * 2 * cfg.mu / (cfg.safety_factor * norm)

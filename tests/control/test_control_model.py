@@ -196,10 +196,14 @@ def test_the_qp_is_built_once_and_each_tick_only_updates_vectors():
 
 
 def test_warm_start_from_the_shifted_plan_saves_iterations():
-    """The same moving-reference closed loop, warm (shifted) vs cold each tick."""
+    """The same moving-reference closed loop, warm (shifted) vs cold each tick.
+
+    A cold solve starts from the unconstrained optimum, which at the default 30 Hz actuator already converges
+    by OSQP's first check (25 iterations, as warm); a 5 Hz actuator with the floor binding tells them apart.
+    """
 
     def loop(cold: bool) -> list[int]:
-        mpc = GripMPC(GripMPCConfig())
+        mpc = GripMPC(GripMPCConfig(actuator_bandwidth_hz=5.0))
         a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
         x, u, iterations = mpc.steady_state(12.0), 12.0, []
         for t in range(40):
