@@ -132,16 +132,16 @@ class LetGoConfig:
     load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a 0.8 N offset reads
     as load for ever); it never lets go of, and never yields a pull to, a taker who does not carry the
     object (the share stays high), so a taker too weak to carry it cannot drag it out of the giver's hand.
-    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share`` while the filtered one
-    is at most ``regrip_share``: a lone sample of contact chatter does not count) is let go at once.
+    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share`` for ``lifted_samples``
+    ticks in a row: a lone sample of contact chatter does not count) is let go at once, without dwell.
     """
 
     share: float = 0.2  # [-] the giver lets go once it carries at most this share of the held load
     dwell: float = 0.1  # [s] the share must stay at or below ``share`` this long
     regrip_share: float = 0.5  # [-] once let go, the floor returns only when the share exceeds this
     lifted_share: float = -0.1  # [-] an unfiltered share at or below this (the taker lifts the object out of
-    # the giver's hand: the jaws would have to hold it down), with the filtered one below regrip_share, lets go
-    # at once
+    # the giver's hand: the jaws would have to hold it down) for lifted_samples ticks in a row lets go at once
+    lifted_samples: int = 3
     share_time_constant: float = 0.03  # [s] first-order low-pass of the share (sensor noise)
 
 
@@ -272,6 +272,10 @@ class GripController(LeafSystem):
         if abs(float(self._pull_axis @ self._lift_axis)) > 1e-6:
             raise ValueError(f"lift_axis: must be orthogonal to pull_axis, got {lift_axis!r} and {pull_axis!r}")
         let_go = LetGoConfig() if let_go is None else dc.replace(let_go)
+        if isinstance(let_go.lifted_samples, bool) or not isinstance(let_go.lifted_samples, int) or (
+            let_go.lifted_samples < 1
+        ):
+            raise ValueError(f"let_go.lifted_samples: expected an integer >= 1, got {let_go.lifted_samples!r}")
         for name in ("share", "dwell", "share_time_constant", "regrip_share", "lifted_share"):
             value = getattr(let_go, name)
             low = -math.inf if name == "lifted_share" else 0.0
@@ -298,9 +302,9 @@ class GripController(LeafSystem):
             [np.full(N, float(initial_grip)), np.full(N, float(initial_grip)), np.zeros(N)]
         )
         # Slices of the memory group: x̂⁻, last valid load, x̂ used, plan (command, grip, floor), contacts,
-        # the held load, [filtered share, time at or below the let-go share].
+        # the held load, [filtered share, time at or below the let-go share, ticks in a row lifted].
         n_contacts = int(np.prod(self._contact_shape))
-        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts, 3, 2])
+        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts, 3, 3])
         (
             self._m_pred,
             self._m_load,
@@ -310,7 +314,7 @@ class GripController(LeafSystem):
             self._m_hold,
             self._m_share,
         ) = (slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
-        memory0 = np.concatenate([x0, np.zeros(3), x0, plan0, np.zeros(n_contacts), np.zeros(3), [1.0, 0.0]])
+        memory0 = np.concatenate([x0, np.zeros(3), x0, plan0, np.zeros(n_contacts), np.zeros(3), [1.0, 0.0, 0.0]])
         self._memory = self.DeclareDiscreteState(memory0)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_command", self._command)
@@ -353,7 +357,7 @@ class GripController(LeafSystem):
             fault = 1
         load = load_from_wrench(wrench)
         released = self._release.HasValue(context) and self._release.Eval(context)[0] >= 0.5
-        share = memory[self._m_share]  # view: [filtered share, time at or below the let-go share]
+        share = memory[self._m_share]  # view: [filtered share, time at or below the let-go share, lifted ticks]
         if np.isfinite(load).all():
             hold = memory[self._m_hold]
             yielding = False  # the taker carries the object: do not fight its lift, pull or twist
@@ -363,8 +367,9 @@ class GripController(LeafSystem):
                 scale = float(hold @ hold)
                 raw = float(load @ hold) / scale if scale > 1e-12 else 1.0  # no held load seen: all still his
                 share[0] += self._share_gain * (raw - share[0])
-                if raw <= self._let_go.lifted_share and share[0] <= self._let_go.regrip_share:
-                    # the taker lifts it out of the giver's hand (and no lone sample says so): let go now
+                share[2] = share[2] + 1 if raw <= self._let_go.lifted_share else 0.0
+                if share[2] >= self._let_go.lifted_samples:
+                    # the taker lifts it out of the giver's hand (not one sample of contact chatter): let go now
                     share[1] = max(share[1], self._let_go.dwell)
                     yielding = True
                 elif share[0] <= self._let_go.share:

@@ -68,8 +68,8 @@ class HumanTakerConfig:
     close_force: float = 0.8  # squeeze [N] per finger while the fingers close, before they touch; 0.3-2
     close_lead: float = 0.15  # the fingers start closing this long before the reach ends [s] (pre-shaping)
     # People bump what they grasp: the reach aims contact_push / stiffness past the baton's axis, so the hand
-    # presses the baton towards the giver with about this force [N] as it touches, and then settles on the
-    # baton's axis (x = 0) over rise_time while it grips. 0.5-2.5; the interaction force along the handover axis in the Handovers@RPL sample
+    # presses the baton towards the giver with about this force [N] as it touches, and then settles where it
+    # touched over rise_time while it grips (no force left along the handover axis). 0.5-2.5; the interaction force along the handover axis in the Handovers@RPL sample
     # spans -2.55 ... +1.00 N while both hold.
     contact_push: float = 1.0
     # Time [s] in which the grip covers 90 % of a step of its target: an S-shaped, critically damped
@@ -315,8 +315,8 @@ class HumanTaker(LeafSystem):
             m[_T_FIRST] = t
         if touching and np.isnan(m[_T_TOUCH]) and phase in (TakerPhase.CLOSING, *_GRASPING):
             m[_T_TOUCH] = t
-            if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles on the baton as it grips
-                self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([0.0, c.grasp_height]))
+            if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
+                self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([hand[0], c.grasp_height]))
         target = float(np.clip(c.grip_base + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
         plan, _ = self._plan(m, t)
         plan_done = t >= m[_T0] + m[_T]
@@ -339,7 +339,7 @@ class HumanTaker(LeafSystem):
             phase = TakerPhase.CLOSING  # the reach goes on to its end and holds there
         elif phase == TakerPhase.CLOSING and not np.isnan(m[_T_TOUCH]) and grip >= c.firm_fraction * target:
             phase = TakerPhase.TAKING
-            self._segment(m, t, c.lift_duration, plan, np.array([0.0, plan[1] + c.lift_height]))
+            self._segment(m, t, c.lift_duration, plan, plan + [0.0, c.lift_height])
         elif (
             phase == TakerPhase.TAKING
             and plan_done
