@@ -13,18 +13,18 @@ torch.set_num_threads(1)
 # name: (outcome, max slip in the giver's fingers [mm], release duration [ms] (None: never let go),
 #        taker pull peak [N]) — the README's table, measured with `gripmpc simulate --scenario NAME`.
 README_FIGURES = {
-    "biased_sensor": ("transferred", 0.03, 350, 3.1),
-    "default": ("transferred", 0.03, 567, 2.5),
-    "heavy_baton": ("transferred", 0.14, 917, 3.0),
-    "low_friction": ("transferred", 0.05, 600, 2.5),
-    "sensor_faults": ("transferred", 0.03, 592, 2.7),
-    "slow_taker": ("transferred", 0.04, 933, 1.9),
-    "taker_abort": ("kept", 0.05, None, 2.3),
-    "taker_lifts_first": ("transferred", 0.85, 508, 8.9),
-    "taker_pulls": ("transferred", 0.03, 567, 2.5),
-    "taker_returns": ("transferred", 0.07, 2033, 2.8),
-    "very_low_friction": ("transferred", 0.03, 408, 12.0),
-    "weak_taker": ("stuck", 0.43, None, 9.7),
+    "biased_sensor": ("transferred", 0.02, 192, 1.8),
+    "default": ("transferred", 0.05, 525, 1.8),
+    "heavy_baton": ("transferred", 1.37, 933, 4.4),
+    "low_friction": ("transferred", 0.74, 592, 1.5),
+    "sensor_faults": ("transferred", 0.02, 533, 1.8),
+    "slow_taker": ("transferred", 0.03, 933, 1.2),
+    "taker_abort": ("kept", 0.04, None, 1.8),
+    "taker_lifts_first": ("transferred", 0.20, 450, 2.7),
+    "taker_pulls": ("transferred", 0.05, 525, 1.8),
+    "taker_returns": ("transferred", 0.05, 1983, 2.5),
+    "very_low_friction": ("transferred", 0.15, 592, 5.8),
+    "weak_taker": ("stuck", 0.25, None, 7.8),
 }
 
 
