@@ -1,19 +1,23 @@
-"""A robot hands a baton to a simulated person the human way, in Drake, and never drops it.
+"""A robot hands a baton to a simulated person the human way, in Drake, judged by the plant's truth.
 
-The giver's wrist force/torque sensor detects the taker's interaction, the LSTM predicts a human-like grip
-release, and the MPC follows it without letting the baton slip. Headless by default; writes into --out:
-metrics.json, handover.png (grips, wrench, baton height), replay.html (a self-contained Meshcat replay,
-open it in a browser) and scenario.yaml (the resolved scenario).
+The giver's wrist force/torque sensor detects the taker's touch, the release policy (by default the LSTM's
+human-like grip forecast) gives the grip reference, and the MPC follows it above the no-slip grip of the load
+the giver still carries, letting go once the simulated person carries the baton. The person reacts to what its
+own fingers feel. Headless by default; writes into --out: metrics.json (the outcome — transferred, kept,
+dropped, yanked, stuck or sunk — its reason and the metrics), handover.png (grips, load shares, slip),
+replay.html (a self-contained Meshcat replay, open it in a browser), scenario.yaml (the resolved scenario) and,
+with --save-signals, signals.npz (the raw signals).
 
 Examples:
     python examples/handover_diagram.py                                   # the default 0.8 kg handover
-    python examples/handover_diagram.py --set baton_mass=1.8 --out out/heavy
-    python examples/handover_diagram.py --scenario gripmpc/systems/scenarios/taker_abort.yaml
-    python examples/handover_diagram.py --set replay=false                # no Meshcat at all (no port)
+    python examples/handover_diagram.py --scenario heavy_baton --out out/heavy
+    python examples/handover_diagram.py --scenario taker_abort            # the giver keeps the baton
+    python examples/handover_diagram.py --set release_policy=hold         # a giver that never lets go
+    python examples/handover_diagram.py --set replay=false --save-signals # no Meshcat at all (no port)
     python examples/handover_diagram.py --meshcat                         # also a live view (opens a port)
 
-Exit status: 0 when the baton was handed over (or, with a taker abort, kept), 1 when it was dropped or not
-transferred, 2 on a bad scenario or --set item.
+Exit status: 0 when the run ends in its scenario's expected outcome (the baton handed over, or kept when the
+taker aborts for good), 1 otherwise, 2 on a bad scenario or --set item.
 """
 
 import argparse

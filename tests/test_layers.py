@@ -1,4 +1,5 @@
-"""The import direction data -> models -> control -> systems -> cli holds, so each layer is usable alone."""
+"""The import direction data -> models -> control -> outcome -> systems -> cli holds, so each layer is usable
+alone."""
 
 import subprocess
 import sys
@@ -11,7 +12,7 @@ def _loaded(code: str) -> str:
 
 def test_pure_layers_load_neither_drake_nor_torch():
     code = (
-        "import sys, gripmpc.data, gripmpc.control; "
+        "import sys, gripmpc.data, gripmpc.control, gripmpc.outcome; "
         "print([m for m in ('pydrake', 'torch') if m in sys.modules])"
     )
     assert _loaded(code) == "[]"
