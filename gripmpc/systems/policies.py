@@ -104,7 +104,7 @@ class _ReleasePolicy(LeafSystem):
 
     _clocked = False  # True: a time-based profile, whose clock advances on a dropped wrench sample
 
-    def __init__(self, config: ReleasePolicyConfig | None):
+    def __init__(self, config: ReleasePolicyConfig | None = None):
         super().__init__()
         config = ReleasePolicyConfig() if config is None else config
         if not isinstance(config, ReleasePolicyConfig):
@@ -177,9 +177,6 @@ class HoldRelease(_ReleasePolicy):
         ValueError: on a bad config field (named ``policy.<field>``).
     """
 
-    def __init__(self, config: ReleasePolicyConfig | None = None):
-        super().__init__(config)
-
     def _profile(self, memory: np.ndarray) -> np.ndarray:
         return np.full(self._horizon, float(self._config.hold_grip))
 
@@ -196,9 +193,6 @@ class ThresholdRelease(_ReleasePolicy):
     Raises:
         ValueError: on a bad config field (named ``policy.<field>``).
     """
-
-    def __init__(self, config: ReleasePolicyConfig | None = None):
-        super().__init__(config)
 
     def _profile(self, memory: np.ndarray) -> np.ndarray:
         return np.full(self._horizon, 0.0 if memory[_RELEASED] else float(self._config.hold_grip))
