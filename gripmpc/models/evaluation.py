@@ -93,6 +93,8 @@ def evaluate(
     The baselines are fitted on the handovers of every other pair in ``handovers`` (the training pairs):
     ``loadshare`` = :class:`LoadShareBaseline` (driven by the actual future f_y), ``constant`` =
     :class:`ConstantBaseline` (the plain mean training trajectory, not aligned on t_e: see its docstring).
+    When the test pairs are all the data holds (a recording the checkpoint was never trained on, such as the
+    real Handovers@RPL sample, pair 0), there is nothing to fit the baselines on and only the LSTM is scored.
 
     Args:
         model_path: forecaster checkpoint (.pt).
@@ -103,11 +105,12 @@ def evaluate(
 
     Returns:
         ``{"test_pairs": [...], "n_test_samples": int, "models": {"lstm" | "loadshare" | "constant":
-        {"rmse_n", "nrmse", "release_time_error_ms": {"median", "p90", "n"}}}}`` (JSON-ready).
+        {"rmse_n", "nrmse", "release_time_error_ms": {"median", "p90", "n"}}}}`` (JSON-ready); ``models``
+        holds only ``"lstm"`` when no training pair is left.
 
     Raises:
-        ValueError: if the checkpoint is unusable (naming the file), no test pairs are known, a test pair has
-            no usable handover, or no training pair is left for the baselines.
+        ValueError: if the checkpoint is unusable (naming the file), no test pairs are known or a test pair
+            has no usable handover.
     """
     ckpt = load_checkpoint(model_path)
     if test_pairs is None:
@@ -130,11 +133,11 @@ def evaluate(
         )
     train, test = segments.select(~is_test), segments.select(is_test)
     if len(train) == 0:
-        raise ValueError(f"test_pairs: {test_pairs} leave no training pair to fit the baselines on")
+        log.info("test_pairs %s leave no training pair: the baselines are left out", test_pairs)
     index, e, o = draw_windows(len(test), bounds, np.random.default_rng(seed), windows_per_handover)
     _, _, actual = gather(test, index, e, o)
     preds = {"lstm": predict_segments(ckpt.model, ckpt.norm, test, index, e, o)}
-    for baseline in (LoadShareBaseline(), ConstantBaseline()):
+    for baseline in (LoadShareBaseline(), ConstantBaseline()) if len(train) else ():
         preds[baseline.name] = baseline.fit(train).predict_windows(test, index, e, o)
     rate = ckpt.model.config.rate_hz
     return {

@@ -145,10 +145,20 @@ def test_evaluation_errors(model, tmp_path):
     path, data = model
     with pytest.raises(ValueError, match="test_pairs.*9"):
         evaluate(path, data, test_pairs=[9])
-    with pytest.raises(ValueError, match="no training pair"):
-        evaluate(path, data, test_pairs=[1, 2, 3, 4, 5])
     with pytest.raises(ValueError, match="nothing.pt"):
         evaluate(tmp_path / "nothing.pt", data)
+
+
+def test_with_no_training_pair_left_only_the_lstm_is_scored_and_its_figures_do_not_change(model):
+    path, data = model
+    alone = evaluate(path, data, test_pairs=[1, 2, 3, 4, 5])
+    assert list(alone["models"]) == ["lstm"] and alone["n_test_samples"] == 5 * 6 * 5
+    with_baselines = evaluate(
+        path, data + make_handovers(range(6, 7), per_pair=6), test_pairs=[1, 2, 3, 4, 5]
+    )
+    assert list(with_baselines["models"]) == ["lstm", "loadshare", "constant"]
+    assert alone["models"]["lstm"] == with_baselines["models"]["lstm"]  # same windows, same forecasts
+    assert "lstm" in format_evaluation(alone)
 
 
 def test_format_evaluation_prints_every_model(model):
