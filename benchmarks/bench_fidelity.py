@@ -1,7 +1,8 @@
-"""Benchmark: does the default plant step give the same answers as a 1 ms reference?
+"""Benchmark: does the default plant step (1 ms) give the same answers as a finer reference (0.5 ms)?
 
 Runs every shipped scenario and ``--samples`` randomly drawn ones (seeded) twice: at the default plant step and
-at ``--reference-step`` (1 ms), and compares what the verdict depends on. A pair agrees when
+at ``--reference-step``, and compares what the verdict depends on (``--set plant_config.time_step=...``
+compares another step). A pair agrees when
     the outcome is the same;
     max_slip_mm differs by at most 0.3 mm;
     release_duration_ms differs by at most 25 ms (or is None in both);
@@ -23,7 +24,7 @@ import numpy as np
 from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
 from targets import Target, add_check_option, check_targets  # noqa: E402
 
-REFERENCE_STEP = 1e-3  # [s] the reference plant step (the finest the notes validated for friction)
+REFERENCE_STEP = 5e-4  # [s] the reference plant step, half the default
 SLIP_TOL_MM = 0.3  # [mm] max_slip_mm may differ by this much between the steps
 RELEASE_TOL_MS = 25.0  # [ms] release_duration_ms may differ by this much
 
@@ -84,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     cases += [(f"sample_{i:02d}", None, sampled_overrides(rng)) for i in range(args.samples)]
     print(machine_line())
     header = (
-        f"{'scenario':<22}{'outcome (step / 1 ms)':<26}{'slip mm':>16}{'release ms':>16}"
+        f"{'scenario':<22}{'outcome (step / ref)':<26}{'slip mm':>16}{'release ms':>16}"
         f"{'hold margin N':>16}{'agree':>7}"
     )
     print(header)

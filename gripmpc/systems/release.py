@@ -45,7 +45,7 @@ class ReleaseTriggerConfig:
     calibration_start: float = 0.1  # [s] of valid samples skipped before calibrating (the hold settles)
     calibration_duration: float = 0.3  # [s] of giver-only hold recorded for the tare and the threshold
     k: float = 3.0  # threshold = max(threshold_floor, k × largest tared-force deviation while calibrating)
-    threshold_floor: float = 0.5  # [N] smallest threshold on ‖f − f_tare‖
+    threshold_floor: float = 0.3  # [N] smallest threshold on ‖f − f_tare‖ (a taker's touch bumps by ~0.5 N)
     persistence: int = 3  # consecutive valid samples above the threshold before release starts
 
 

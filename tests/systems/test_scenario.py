@@ -24,10 +24,10 @@ def test_defaults_have_the_issue_field_names_and_the_shared_rates():
     names = {f.name for f in dc.fields(HandoverScenario)}
     assert {"baton_mass", "mu", "taker_abort_time", "sensor_noise_std", "sensor_bias", "seed"} <= names
     assert s.baton_mass == 0.8 and s.taker_abort_time is None
-    assert s.plant_config.time_step == 1 / 480 and s.plant_config.discrete_contact_approximation == "sap"
+    assert s.plant_config.time_step == 1e-3 and s.plant_config.discrete_contact_approximation == "sap"
     assert s.plant_config.contact_model == "point" and s.plant_config.sap_near_rigid_threshold == 0.0
     assert s.mpc.dt == 1 / 120 and s.mpc.horizon == 70
-    assert s.mpc.dt == 4 * s.plant_config.time_step  # four plant steps per control tick
+    assert s.mpc.dt > 8 * s.plant_config.time_step  # the plant steps more than 8 times per control tick
     assert isinstance(s.mpc, GripMPCConfig)
 
 
