@@ -6,8 +6,8 @@ folder holds ``Wrench_giver_saved.csv``, ``Wrench_taker_saved.csv``, ``Wrench_in
 (``Fx,Fy,Fz,Tx,Ty,Tz``) and ``baton_pose_saved.csv`` (``x,y,z,q0,q1,q2,q3``): 801 rows at 120 Hz with the grip
 crossing at about row 400, as in the data set.
 
-The model (times are relative to the onset of the load transfer; see docs/ and the sources in
-shared/research/handover-facts.md):
+The model (times are relative to the onset of the load transfer; the sources are cited where each figure is
+used):
 
 - The taker's load share s(t) rises smoothly (trapezoidal rate) from 0 to 1 over the transfer time, longer for
   the 1.8 kg baton. The taker touches the baton shortly before (a push along the handover axis, a lateral
