@@ -13,18 +13,18 @@ torch.set_num_threads(1)
 # name: (outcome, max slip in the giver's fingers [mm], release duration [ms] (None: never let go),
 #        taker pull peak [N]) — the README's table, measured with `gripmpc simulate --scenario NAME`.
 README_FIGURES = {
-    "biased_sensor": ("transferred", 0.02, 192, 1.8),
-    "default": ("transferred", 0.05, 525, 1.8),
-    "heavy_baton": ("transferred", 1.37, 933, 4.4),
-    "low_friction": ("transferred", 0.74, 592, 1.5),
-    "sensor_faults": ("transferred", 0.02, 533, 1.8),
-    "slow_taker": ("transferred", 0.03, 933, 1.2),
-    "taker_abort": ("kept", 0.04, None, 1.8),
-    "taker_lifts_first": ("transferred", 0.20, 450, 2.7),
-    "taker_pulls": ("transferred", 0.05, 525, 1.8),
-    "taker_returns": ("transferred", 0.05, 1983, 2.5),
-    "very_low_friction": ("transferred", 0.15, 592, 5.8),
-    "weak_taker": ("stuck", 0.25, None, 7.8),
+    "biased_sensor": ("transferred", 0.03, 208, 2.6),
+    "default": ("transferred", 0.02, 500, 2.6),
+    "heavy_baton": ("transferred", 0.10, 842, 4.4),
+    "low_friction": ("transferred", 0.02, 517, 2.3),
+    "sensor_faults": ("transferred", 0.02, 525, 2.6),
+    "slow_taker": ("transferred", 0.02, 900, 1.2),
+    "taker_abort": ("kept", 0.02, None, 2.6),
+    "taker_lifts_first": ("transferred", 0.06, 408, 3.6),
+    "taker_pulls": ("transferred", 0.02, 500, 2.6),
+    "taker_returns": ("transferred", 0.07, 1942, 2.6),
+    "very_low_friction": ("transferred", 0.20, 575, 27.9),
+    "weak_taker": ("stuck", 0.16, None, 9.4),
 }
 
 
