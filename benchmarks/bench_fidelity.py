@@ -1,8 +1,8 @@
 """Benchmark: does the default plant step (1 ms) give the same answers as a finer reference (0.5 ms)?
 
-Runs every shipped scenario and ``--samples`` randomly drawn ones (seeded) twice: at the default plant step and
-at ``--reference-step``, and compares what the verdict depends on (``--set plant_config.time_step=...``
-compares another step). A pair agrees when
+Runs every shipped scenario and ``--samples`` randomly drawn ones (seeded) twice: at the default plant
+step and at ``--reference-step``, and compares what the verdict depends on
+(``--set plant_config.time_step=...`` compares another step). A pair agrees when
     the outcome is the same;
     max_slip_mm differs by at most 0.3 mm;
     release_duration_ms differs by at most 25 ms (or is None in both);
@@ -30,7 +30,8 @@ RELEASE_TOL_MS = 25.0  # [ms] release_duration_ms may differ by this much
 
 
 def sampled_overrides(rng: np.random.Generator) -> list[str]:
-    """One randomly drawn scenario as ``--set`` items: object, friction, sensor and the human taker's style."""
+    """One randomly drawn scenario as ``--set`` items: object, friction, sensor and the human taker's
+    style."""
     return [
         f"baton_mass={rng.uniform(0.5, 1.8):.3f}",
         f"mu={rng.uniform(0.35, 0.8):.3f}",
@@ -63,12 +64,16 @@ def compare(a: dict, b: dict) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--samples", type=int, default=20, help="randomly drawn scenarios (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the drawn scenarios (default 0)")
     parser.add_argument("--only", help="comma-separated shipped scenario names (default: all) ")
     parser.add_argument("--reference-step", type=float, default=REFERENCE_STEP, help="reference step [s]")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for all runs")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override for all runs"
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
     add_check_option(parser)
     args = parser.parse_args(argv)
@@ -104,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{label:<22}{a['outcome'] + ' / ' + b['outcome']:<26}"
             f"{_pair(a['max_slip_mm'], b['max_slip_mm'], '.2f'):>16}"
             f"{_pair(a['release_duration_ms'], b['release_duration_ms'], '.0f'):>16}"
-            f"{_pair(a['min_no_slip_margin_before_release_n'], b['min_no_slip_margin_before_release_n'], '.2f'):>16}"
+            f"{_pair(a['min_no_slip_margin_before_release_n'], b['min_no_slip_margin_before_release_n'], '.2f'):>16}"  # noqa: E501
             f"{'yes' if result['all'] else 'NO':>7}",
             flush=True,
         )
@@ -113,7 +118,10 @@ def main(argv: list[str] | None = None) -> int:
         Target("pairs that agree", len(rows) - len(disagree), ">=", len(rows), f"of {len(rows)}"),
         Target("largest slip difference", max(r["slip_diff_mm"] for r in rows), "<=", SLIP_TOL_MM, "mm"),
         Target(
-            "largest release-duration difference", max(r["release_diff_ms"] for r in rows), "<=", RELEASE_TOL_MS,
+            "largest release-duration difference",
+            max(r["release_diff_ms"] for r in rows),
+            "<=",
+            RELEASE_TOL_MS,
             "ms",
         ),
     ]

@@ -2,8 +2,8 @@
 
 For each policy (``lstm``, ``threshold``, ``loadshare``, ``ramp``, ``hold``) and each shipped scenario it runs
 the handover through the grip MPC (and, with ``--direct``, also with the reference sent straight to the
-actuator) at the default plant step and, with ``--reference-step``, at 1 ms too, and prints outcome, slip in the
-giver's fingers, transfer time, the taker's pull peak and the baton's jerk peak. Then the discrimination
+actuator) at the default plant step and, with ``--reference-step``, at 1 ms too, and prints outcome, slip in
+the giver's fingers, transfer time, the taker's pull peak and the baton's jerk peak. Then the discrimination
 targets, judged against the default policy (``lstm`` through the MPC) at the default step:
     the default policy ends every shipped scenario in its expected outcome where the taker does not abort
         (and in ``kept`` where it aborts for good);
@@ -30,7 +30,9 @@ PULL_RATIO = 3.0  # hold vs the default policy: taker pull peak at least this ma
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--only", help="comma-separated shipped scenario names (default: all)")
     parser.add_argument("--direct", action="store_true", help="also run every policy with controller=direct")
     parser.add_argument("--reference-step", type=float, help="also run at this plant step [s], e.g. 0.001")
@@ -49,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     steps = (None, args.reference_step) if args.reference_step else (None,)
     print(machine_line())
     print(
-        f"{'scenario':<19}{'policy':<11}{'ctrl':<7}{'step':<7}{'outcome':<12}{'slip mm':>9}{'transfer ms':>13}"
+        f"{'scenario':<19}{'policy':<11}{'ctrl':<7}{'step':<7}{'outcome':<12}{'slip mm':>9}{'transfer ms':>13}"  # noqa: E501
         f"{'pull N':>8}{'jerk m/s³':>11}"
     )
     rows = []
@@ -83,8 +85,10 @@ def main(argv: list[str] | None = None) -> int:
                         },
                     }
                     rows.append(row)
-                    step_label = "1 ms" if step is not None and abs(step - 1e-3) < 1e-12 else (
-                        "dflt" if step is None else f"{step:g}"
+                    step_label = (
+                        "1 ms"
+                        if step is not None and abs(step - 1e-3) < 1e-12
+                        else ("dflt" if step is None else f"{step:g}")
                     )
                     print(
                         f"{name:<19}{policy:<11}{controller:<7}{step_label:<7}{m['outcome']:<12}"
@@ -103,24 +107,44 @@ def main(argv: list[str] | None = None) -> int:
 
 def discrimination_targets(rows: list[dict], controllers, *, default_step: float) -> list[Target]:
     """The targets of the module docstring, from the rows at the default plant step."""
-    at = {(r["scenario"], r["policy"], r["controller"]): r for r in rows if r["plant_time_step"] == default_step}
+    at = {
+        (r["scenario"], r["policy"], r["controller"]): r for r in rows if r["plant_time_step"] == default_step
+    }
     scenarios = sorted({r["scenario"] for r in rows})
-    default_ok = sum(at[(s, "lstm", "mpc")]["outcome"] == at[(s, "lstm", "mpc")]["expected_outcome"] for s in scenarios)
-    targets = [Target("default policy ends as expected", default_ok, ">=", len(scenarios), f"of {len(scenarios)}")]
+    default_ok = sum(
+        at[(s, "lstm", "mpc")]["outcome"] == at[(s, "lstm", "mpc")]["expected_outcome"] for s in scenarios
+    )
+    targets = [
+        Target("default policy ends as expected", default_ok, ">=", len(scenarios), f"of {len(scenarios)}")
+    ]
     for controller in controllers:
         told = 0
         for s in scenarios:
             base, r = at[(s, "lstm", "mpc")], at[(s, "threshold", controller)]
-            told += r["outcome"] in ("sunk", "dropped") or _ratio(r["baton_jerk_peak"], base["baton_jerk_peak"]) >= JERK_RATIO
+            told += (
+                r["outcome"] in ("sunk", "dropped")
+                or _ratio(r["baton_jerk_peak"], base["baton_jerk_peak"]) >= JERK_RATIO
+            )
         targets.append(
-            Target(f"threshold ({controller}) told apart by jerk or outcome", told, ">=", len(scenarios), f"of {len(scenarios)}")
+            Target(
+                f"threshold ({controller}) told apart by jerk or outcome",
+                told,
+                ">=",
+                len(scenarios),
+                f"of {len(scenarios)}",
+            )
         )
     staying = [s for s in scenarios if not at[(s, "lstm", "mpc")]["aborts_for_good"]]
     told = 0
     for s in staying:
         base, r = at[(s, "lstm", "mpc")], at[(s, "hold", "mpc")]
-        told += r["outcome"] in ("stuck", "yanked") or _ratio(r["taker_pull_peak_n"], base["taker_pull_peak_n"]) >= PULL_RATIO
-    targets.append(Target("hold (mpc) told apart by pull or outcome", told, ">=", len(staying), f"of {len(staying)}"))
+        told += (
+            r["outcome"] in ("stuck", "yanked")
+            or _ratio(r["taker_pull_peak_n"], base["taker_pull_peak_n"]) >= PULL_RATIO
+        )
+    targets.append(
+        Target("hold (mpc) told apart by pull or outcome", told, ">=", len(staying), f"of {len(staying)}")
+    )
     return targets
 
 

@@ -5,8 +5,8 @@ human-like grip forecast) gives the grip reference, and the MPC follows it above
 the giver still carries, letting go once the simulated person carries the baton. The person reacts to what its
 own fingers feel. Headless by default; writes into --out: metrics.json (the outcome — transferred, kept,
 dropped, yanked, stuck or sunk — its reason and the metrics), handover.png (grips, load shares, slip),
-replay.html (a self-contained Meshcat replay, open it in a browser), scenario.yaml (the resolved scenario) and,
-with --save-signals, signals.npz (the raw signals).
+replay.html (a self-contained Meshcat replay, open it in a browser), scenario.yaml (the resolved scenario)
+and, with --save-signals, signals.npz (the raw signals).
 
 Examples:
     python examples/handover_diagram.py                                   # the default 0.8 kg handover

@@ -45,7 +45,8 @@ Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless state
     max_slip_mm: largest tangential (x_G, z_G) displacement in G, rotation included, of the baton's material
         points that lay at the giver's pad points (``giver_pad_points_G``) at the reference sample, over the
         later samples at which the giver touches [mm]; "touches" = contact flag set and ``giver_squeeze`` >=
-        slip_min_squeeze (0.5 N: a pad that merely brushes the baton as the fingers open drags nothing). The reference sample is the first such sample from
+        slip_min_squeeze (0.5 N: a pad that merely brushes the baton as the fingers open drags nothing). The
+        reference sample is the first such sample from
         settle_time after the first sample on. Motion along y_G is pad compression, not slip.
     taker_slip_mm: the same in H for the material point at H's origin at the taker's reference sample, over
         the later samples at which the taker touches while the giver no longer holds the baton (its squeeze

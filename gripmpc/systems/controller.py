@@ -48,7 +48,8 @@ STATUS_CODES = {"optimal": 0, "saturated": 1, "fallback": 2}
 _OTHER_STATUS = 3
 
 RELEASING_MARGIN = 0.5
-"""[N] a reference that falls this far below the hold grip within its horizon is releasing (see LetGoConfig)."""
+"""[N] a reference that falls this far below the hold grip within its horizon is releasing (see
+LetGoConfig)."""
 
 STATUS_SIZE = 8
 """Length of the ``status`` output (see :class:`GripController`)."""
@@ -90,9 +91,9 @@ def with_torsion(load: np.ndarray, torque: float, radius: float, squeeze_axis: n
     tangential force and torsion at which it starts to slide), the pair holds the force ``f_t`` and the twist
     while ``‖f_t‖² + (τ / radius)² <= (2 μ N / s)²``. This returns the load whose tangential part has the size
     ``sqrt(‖f_t‖² + (τ / radius)²)`` (same direction; perpendicular to the squeeze axis if it had none), so
-    the floor ``s ‖f_t‖ / (2 μ)`` of :func:`gripmpc.control.min_no_slip_grip` covers the twist. A taker pulling
-    3 N at 15 cm below the giver's grasp twists it with 0.45 N·m: with pads 16.6 mm from the axis the pair
-    then needs ``s · 27 N / (2 μ)`` on top of nothing else — far more than the pull's own 3 N.
+    the floor ``s ‖f_t‖ / (2 μ)`` of :func:`gripmpc.control.min_no_slip_grip` covers the twist. A taker
+    pulling 3 N at 15 cm below the giver's grasp twists it with 0.45 N·m: with pads 16.6 mm from the axis
+    the pair then needs ``s · 27 N / (2 μ)`` — far more than the pull's own 3 N.
 
     Args:
         load: (3,) force [N] the jaws supply to the object, in G.
@@ -128,11 +129,13 @@ class LetGoConfig:
     more than :data:`RELEASING_MARGIN` below the hold grip within the horizon) it completes the release at
     once (reference 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
     share above ``regrip_share`` restores the floor at once (the taker let go again; the hysteresis keeps
-    sensor noise and the opening fingers' last touches from re-closing them). This lets go of an object with a residual
+    sensor noise and the opening fingers' last touches from re-closing them). This lets go of an object with
+    a residual
     load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a 0.8 N offset reads
     as load for ever); it never lets go of, and never yields a pull to, a taker who does not carry the
     object (the share stays high), so a taker too weak to carry it cannot drag it out of the giver's hand.
-    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share`` for ``lifted_samples``
+    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share`` for
+    ``lifted_samples``
     ticks in a row: a lone sample of contact chatter does not count) is let go at once, without dwell.
     """
 
@@ -267,20 +270,30 @@ class GripController(LeafSystem):
         if torsion_radius is not None and not (
             isinstance(torsion_radius, int | float) and math.isfinite(torsion_radius) and torsion_radius > 0
         ):
-            raise ValueError(f"torsion_radius: expected None or a finite radius > 0 [m], got {torsion_radius!r}")
+            raise ValueError(
+                f"torsion_radius: expected None or a finite radius > 0 [m], got {torsion_radius!r}"
+            )
         self._torsion_radius = None if torsion_radius is None else float(torsion_radius)
         if abs(float(self._pull_axis @ self._lift_axis)) > 1e-6:
-            raise ValueError(f"lift_axis: must be orthogonal to pull_axis, got {lift_axis!r} and {pull_axis!r}")
+            raise ValueError(
+                f"lift_axis: must be orthogonal to pull_axis, got {lift_axis!r} and {pull_axis!r}"
+            )
         let_go = LetGoConfig() if let_go is None else dc.replace(let_go)
-        if isinstance(let_go.lifted_samples, bool) or not isinstance(let_go.lifted_samples, int) or (
-            let_go.lifted_samples < 1
+        if (
+            isinstance(let_go.lifted_samples, bool)
+            or not isinstance(let_go.lifted_samples, int)
+            or (let_go.lifted_samples < 1)
         ):
-            raise ValueError(f"let_go.lifted_samples: expected an integer >= 1, got {let_go.lifted_samples!r}")
+            raise ValueError(
+                f"let_go.lifted_samples: expected an integer >= 1, got {let_go.lifted_samples!r}"
+            )
         for name in ("share", "dwell", "share_time_constant", "regrip_share", "lifted_share"):
             value = getattr(let_go, name)
             low = -math.inf if name == "lifted_share" else 0.0
-            if isinstance(value, bool) or not isinstance(value, int | float) or not (
-                math.isfinite(value) and value >= low
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not (math.isfinite(value) and value >= low)
             ):
                 raise ValueError(f"let_go.{name}: expected a finite number >= {low}, got {value!r}")
         self._let_go = let_go
@@ -314,13 +327,17 @@ class GripController(LeafSystem):
             self._m_hold,
             self._m_share,
         ) = (slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
-        memory0 = np.concatenate([x0, np.zeros(3), x0, plan0, np.zeros(n_contacts), np.zeros(3), [1.0, 0.0, 0.0]])
+        memory0 = np.concatenate(
+            [x0, np.zeros(3), x0, plan0, np.zeros(n_contacts), np.zeros(3), [1.0, 0.0, 0.0]]
+        )
         self._memory = self.DeclareDiscreteState(memory0)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_command", self._command)
         self.DeclareAbstractOutputPort(
             "plan",
-            lambda: AbstractValue.Make(self._status_from_vectors(np.zeros(STATUS_SIZE), plan0, None, np.zeros(3), x0)),
+            lambda: AbstractValue.Make(
+                self._status_from_vectors(np.zeros(STATUS_SIZE), plan0, None, np.zeros(3), x0)
+            ),
             self._calc_plan,
             prerequisites_of_calc={self.xd_ticket()},
         )
@@ -357,32 +374,17 @@ class GripController(LeafSystem):
             fault = 1
         load = load_from_wrench(wrench)
         released = self._release.HasValue(context) and self._release.Eval(context)[0] >= 0.5
-        share = memory[self._m_share]  # view: [filtered share, time at or below the let-go share, lifted ticks]
+        share = memory[
+            self._m_share
+        ]  # view: [filtered share, time at or below the let-go share, lifted ticks]
         if np.isfinite(load).all():
-            hold = memory[self._m_hold]
-            yielding = False  # the taker carries the object: do not fight its lift, pull or twist
             if not released:
-                hold[:] = load  # the load the giver holds alone, up to the tick release starts
-            else:
-                scale = float(hold @ hold)
-                raw = float(load @ hold) / scale if scale > 1e-12 else 1.0  # no held load seen: all still his
-                share[0] += self._share_gain * (raw - share[0])
-                share[2] = share[2] + 1 if raw <= self._let_go.lifted_share else 0.0
-                if share[2] >= self._let_go.lifted_samples:
-                    # the taker lifts it out of the giver's hand (not one sample of contact chatter): let go now
-                    share[1] = max(share[1], self._let_go.dwell)
-                    yielding = True
-                elif share[0] <= self._let_go.share:
-                    share[1] += self.period
-                    yielding = True
-                elif share[1] >= self._let_go.dwell - 1e-9 and share[0] <= self._let_go.regrip_share:
-                    yielding = True  # let go, and the share stays low enough (hysteresis)
-                else:
-                    share[1] = 0.0
-            if yielding:
+                memory[self._m_hold] = load  # the load the giver holds alone, up to the tick release starts
+            if released and self._taker_carries(load, memory[self._m_hold], share):
                 load = yield_to_taker(load, self._pull_axis, self._lift_axis)
             elif self._torsion_radius:
-                load = with_torsion(load, float(wrench[3:] @ self._squeeze_axis), self._torsion_radius, self._squeeze_axis)
+                torque = float(wrench[3:] @ self._squeeze_axis)
+                load = with_torsion(load, torque, self._torsion_radius, self._squeeze_axis)
             last_load = load
         elif not fault:
             fault = 2
@@ -463,6 +465,29 @@ class GripController(LeafSystem):
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)
         discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
 
+    def _taker_carries(self, load: np.ndarray, hold: np.ndarray, share: np.ndarray) -> bool:
+        """One tick of the let-go bookkeeping (:class:`LetGoConfig`) after release started; updates ``share``
+        in place ([filtered share, time at or below the let-go share, ticks in a row lifted]).
+
+        Returns:
+            Whether the taker carries the object now (the giver yields to its pull, lift and twist).
+        """
+        scale = float(hold @ hold)
+        raw = float(load @ hold) / scale if scale > 1e-12 else 1.0  # no held load seen: all still the giver's
+        share[0] += self._share_gain * (raw - share[0])
+        share[2] = share[2] + 1 if raw <= self._let_go.lifted_share else 0.0
+        if share[2] >= self._let_go.lifted_samples:
+            # the taker lifts it out of the giver's hand (not one sample of contact chatter): let go now
+            share[1] = max(share[1], self._let_go.dwell)
+            return True
+        if share[0] <= self._let_go.share:
+            share[1] += self.period
+            return True
+        if share[1] >= self._let_go.dwell - 1e-9 and share[0] <= self._let_go.regrip_share:
+            return True  # let go, and the share stays low enough (hysteresis)
+        share[1] = 0.0
+        return False
+
     # -- outputs -----------------------------------------------------------------------------------------
     def _calc_plan(self, context, value) -> None:
         xd = context.get_discrete_state()
@@ -515,4 +540,11 @@ def _unit(name: str, vector) -> np.ndarray:
     return axis / np.linalg.norm(axis)
 
 
-__all__ = ["ControllerStatus", "GripController", "LetGoConfig", "STATUS_CODES", "STATUS_SIZE", "FAULT_REASONS"]
+__all__ = [
+    "ControllerStatus",
+    "GripController",
+    "LetGoConfig",
+    "STATUS_CODES",
+    "STATUS_SIZE",
+    "FAULT_REASONS",
+]

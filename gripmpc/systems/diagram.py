@@ -17,7 +17,7 @@ Signal flow (every port connected by name; every loop closes through state, so t
 
     plant.reaction_forces -> wrist_sensor -> wrench -+-> release_trigger -> release -+-> release_policy
                                                      +-> release_policy -> grip_force_reference -+
-                                                     +-> grip_controller <------------------------+ (+ release)
+                                                     +-> grip_controller <-- reference, release
     grip_controller.grip_force_command -> grip_actuator -> finger_forces -> plant (giver actuation)
                                           grip_actuator.grip_force -> grip_controller.grip_force_measured
     plant (taker state, contact results) -> taker -> desired_state, actuation -> plant (taker)
@@ -94,7 +94,12 @@ class HandoverDiagram:
         s = self.scenario
         plant_context = self.plant.GetMyMutableContextFromRoot(context)
         set_baton_mass_properties(
-            self.plant, plant_context, self.scene, mass=s.baton_mass, radius=s.baton_radius, length=s.baton_length
+            self.plant,
+            plant_context,
+            self.scene,
+            mass=s.baton_mass,
+            radius=s.baton_radius,
+            length=s.baton_length,
         )
 
 
@@ -127,7 +132,12 @@ def add_handover_plant(builder: DiagramBuilder, scenario: HandoverScenario):
         raise ValueError("scenario.plant_config.time_step: must be > 0 (a discrete plant)")
     kp, kd = taker_gains(s)
     scene = add_handover_scene(
-        plant, scene_graph, baton_radius=s.baton_radius, baton_length=s.baton_length, mu=s.mu, taker_kp=kp,
+        plant,
+        scene_graph,
+        baton_radius=s.baton_radius,
+        baton_length=s.baton_length,
+        mu=s.mu,
+        taker_kp=kp,
         taker_kd=kd,
     )
     start_x, grasp_height, open_width = (
@@ -156,7 +166,9 @@ def _hand_weight(plant: MultibodyPlant, scene: HandoverScene) -> float:
     )
 
 
-def add_taker(builder: DiagramBuilder, plant: MultibodyPlant, scene: HandoverScene, scenario: HandoverScenario):
+def add_taker(
+    builder: DiagramBuilder, plant: MultibodyPlant, scene: HandoverScene, scenario: HandoverScenario
+):
     """Add the taker named ``taker`` and connect it to the plant's taker instance.
 
     ``human``: :class:`gripmpc.systems.human_taker.HumanTaker`, which feels the baton only through its own
@@ -289,10 +301,14 @@ def add_grip_control(
             open_force=s.finger_open_force,
         ),
     )
-    builder.Connect(policy.GetOutputPort("grip_force_reference"), controller.GetInputPort("grip_force_reference"))
+    builder.Connect(
+        policy.GetOutputPort("grip_force_reference"), controller.GetInputPort("grip_force_reference")
+    )
     if controller.HasInputPort("grip_force_measured"):
         builder.Connect(actuator.GetOutputPort("grip_force"), controller.GetInputPort("grip_force_measured"))
-    builder.Connect(controller.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command"))
+    builder.Connect(
+        controller.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command")
+    )
     builder.Connect(actuator.GetOutputPort("finger_forces"), plant.get_actuation_input_port(scene.giver))
     return controller, actuator
 
@@ -335,7 +351,11 @@ def build_handover_diagram(
             "grip_command": controller.GetOutputPort("grip_force_command"),
             "grip_applied": actuator.GetOutputPort("grip_force"),
             "taker_grip": taker.GetOutputPort("grip_force"),
-            **({"controller_status": controller.GetOutputPort("status")} if controller.HasOutputPort("status") else {}),
+            **(
+                {"controller_status": controller.GetOutputPort("status")}
+                if controller.HasOutputPort("status")
+                else {}
+            ),
         },
         period=s.log_period,
     )

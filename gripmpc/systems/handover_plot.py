@@ -72,7 +72,8 @@ def plot_handover(
     fig.suptitle(
         f"{title}\n{reason}\n"
         f"max slip in the giver's fingers {slip if slip is None else round(slip, 2)} mm, "
-        f"taker pull peak {_fmt(m.get('taker_pull_peak_n'))} N, baton jerk peak {_fmt(m.get('baton_jerk_peak'))} m/s³",
+        f"taker pull peak {_fmt(m.get('taker_pull_peak_n'))} N, "
+        f"baton jerk peak {_fmt(m.get('baton_jerk_peak'))} m/s³",
         fontsize=9,
     )
     fig.tight_layout()

@@ -69,7 +69,8 @@ class HumanTakerConfig:
     close_lead: float = 0.15  # the fingers start closing this long before the reach ends [s] (pre-shaping)
     # People bump what they grasp: the reach aims contact_push / stiffness past the baton's axis, so the hand
     # presses the baton towards the giver with about this force [N] as it touches, and then settles where it
-    # touched over rise_time while it grips (no force left along the handover axis). 0.5-2.5; the interaction force along the handover axis in the Handovers@RPL sample
+    # touched over rise_time while it grips (no force left along the handover axis). 0.5-2.5; the interaction
+    # force along the handover axis in the Handovers@RPL sample
     # spans -2.55 ... +1.00 N while both hold.
     contact_push: float = 1.0
     # Time [s] in which the grip covers 90 % of a step of its target: an S-shaped, critically damped
@@ -178,7 +179,8 @@ class HumanTaker(LeafSystem):
     :class:`TakerPhase`.
 
     Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton
-    (x = -contact_push / stiffness: it bumps the baton) in reach_duration; close the fingers with close_force from close_lead before the reach ends; from
+    (x = -contact_push / stiffness: it bumps the baton) in reach_duration; close the fingers with close_force
+    from close_lead before the reach ends; from
     the first touch the grip follows ``clip(grip_base + grip_gain * felt_load, 0, grip_strength)`` with an
     S-shaped lag (90 % in rise_time), and an upward feed-forward follows the felt vertical load (time constant
     load_time_constant, capped at carry_max). Once the grip is firm (firm_fraction of its target) it lifts by
@@ -334,7 +336,9 @@ class HumanTaker(LeafSystem):
         # Phase transitions (at most one per tick, except the abort, which overrides).
         if phase == TakerPhase.WAITING and t >= c.reach_start:
             phase = TakerPhase.REACHING
-            self._segment(m, t, c.reach_duration, plan, np.array([-c.contact_push / c.stiffness, c.grasp_height]))
+            self._segment(
+                m, t, c.reach_duration, plan, np.array([-c.contact_push / c.stiffness, c.grasp_height])
+            )
         elif phase in (TakerPhase.REACHING, TakerPhase.RETURNING) and t >= m[_T0] + m[_T] - c.close_lead:
             phase = TakerPhase.CLOSING  # the reach goes on to its end and holds there
         elif phase == TakerPhase.CLOSING and not np.isnan(m[_T_TOUCH]) and grip >= c.firm_fraction * target:
@@ -364,7 +368,9 @@ class HumanTaker(LeafSystem):
             phase = TakerPhase.RETURNING
             m[[_T_TOUCH, _FF, _GRIP_RATE]] = np.nan, 0.0, 0.0
             grip = 0.0
-            self._segment(m, t, c.reach_duration, hand, np.array([-c.contact_push / c.stiffness, c.grasp_height]))
+            self._segment(
+                m, t, c.reach_duration, hand, np.array([-c.contact_push / c.stiffness, c.grasp_height])
+            )
         if (
             self._abort_time is not None
             and np.isnan(m[_T_ABORT])

@@ -1,7 +1,8 @@
 """Recording a handover: the plant's ground truth and the systems' signals, as the ``signals.npz`` schema.
 
 :class:`HandoverMonitor` reads the plant (body poses and velocities, contact results) and outputs the truth
-vector :data:`TRUTH_LAYOUT`; :func:`add_recorder` logs it beside the systems' outputs; :func:`recorded_signals`
+vector :data:`TRUTH_LAYOUT`; :func:`add_recorder` logs it beside the systems' outputs;
+:func:`recorded_signals`
 turns the logs of a finished run into the named arrays that :func:`gripmpc.outcome.judge` reads and
 ``gripmpc simulate --save-signals`` writes. Nothing here is fed back into the loop.
 
@@ -27,7 +28,7 @@ The schema (n samples every ``scenario.log_period`` s; W world, G the giver's gr
 ``release``                 (n,)      the release trigger's latched flag (0/1)
 ``grip_reference``          (n,)      the release policy's reference for the current tick [N]
 ``giver_load_share``        (n,)      share of the baton's weight the giver's fingers carry (plant)
-``controller_status``       (n, 8)    the MPC controller's ``status`` output (absent with ``controller: direct``)
+``controller_status``       (n, 8)    the MPC controller's ``status`` output (absent with ``direct``)
 ``giver_pad_points_G``      (k, 3)    constant: centres of the giver's pad contact spheres in G at t = 0 [m]
 ``baton_mass``, ``mu``,     ()        the true baton mass [kg], friction coefficient, gravity [m/s²]
 ``gravity``
@@ -73,7 +74,8 @@ TRUTH_SIZE = _start
 _FIRST_ELEMENT = ("grip_reference",)  # logged horizons of which the signals keep the current element
 
 GIVER_LEFT, GIVER_RIGHT, TAKER = 0, 1, 2
-"""Roles of the finger bodies that touch the baton (see :func:`gripmpc.systems.contact.baton_contact_forces`)."""
+"""Roles of the finger bodies that touch the baton (see
+:func:`gripmpc.systems.contact.baton_contact_forces`)."""
 
 
 def finger_roles(plant: MultibodyPlant, scene: HandoverScene) -> dict[int, int]:
@@ -103,7 +105,9 @@ class HandoverMonitor(LeafSystem):
         self._gripper = int(plant.GetBodyByName("palm", scene.giver).index())
         self._hand = int(plant.GetBodyByName("palm", scene.taker).index())
         self._roles = finger_roles(plant, scene)
-        self._contacts = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._contacts = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults())
+        )
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()] * plant.num_bodies())
         )
@@ -188,7 +192,9 @@ def add_recorder(
         sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
         builder.Connect(port, sink.get_input_port())
         loggers[name] = sink
-    return Recorder(monitor=monitor, loggers=loggers, pad_points_G=giver_pad_points(plant, scene_graph, scene))
+    return Recorder(
+        monitor=monitor, loggers=loggers, pad_points_G=giver_pad_points(plant, scene_graph, scene)
+    )
 
 
 def recorded_signals(recorder: Recorder, context, *, baton_mass: float, mu: float, gravity: float) -> dict:

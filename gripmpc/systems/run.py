@@ -4,7 +4,8 @@ Used by ``gripmpc simulate`` and ``examples/handover_diagram.py`` through :func:
 
 The verdict comes from the recorded signals alone (:func:`gripmpc.outcome.judge`, which sees the plant's
 contacts and poses over the whole run); ``metrics.json`` holds its outcome, reason and metrics, plus:
-    expected_outcome: what this scenario should end in (:func:`expected_outcome`); ``ok``: outcome == expected.
+    expected_outcome: what this scenario should end in (:func:`expected_outcome`); ``ok``: outcome ==
+        expected.
     release_policy, controller, taker_model, taker_abort_time: what ran.
     sim_time_s, wall_time_s (of the simulation alone), real_time_factor (= sim / wall); also cpu_time_s and
         real_time_factor_cpu (= sim / this process's CPU time), a figure less sensitive to other load.
@@ -106,7 +107,9 @@ def simulate(
         handles.visualizer.StopRecording()
         handles.visualizer.PublishRecording()
     g = float(np.linalg.norm(handles.plant.gravity_field().gravity_vector()))
-    signals = recorded_signals(handles.recorder, context, baton_mass=scenario.baton_mass, mu=scenario.mu, gravity=g)
+    signals = recorded_signals(
+        handles.recorder, context, baton_mass=scenario.baton_mass, mu=scenario.mu, gravity=g
+    )
     verdict = judge(signals)
     sim_time = float(context.get_time())
     metrics = {
@@ -128,11 +131,16 @@ def simulate(
     }
     if tick_timing:
         ticks = controller_tick_times(handles, signals) * 1e6
-        metrics["controller_tick_us"] = {"median": float(np.median(ticks)), "p99": float(np.percentile(ticks, 99))}
+        metrics["controller_tick_us"] = {
+            "median": float(np.median(ticks)),
+            "p99": float(np.percentile(ticks, 99)),
+        }
     return HandoverResult(metrics=metrics, signals=signals, verdict=verdict, handles=handles)
 
 
-def run(scenario: HandoverScenario, out_dir: Path, *, meshcat: bool = False, save_signals: bool = False) -> dict:
+def run(
+    scenario: HandoverScenario, out_dir: Path, *, meshcat: bool = False, save_signals: bool = False
+) -> dict:
     """Simulate ``scenario`` and write metrics.json, handover.png, scenario.yaml, and if asked signals.npz
     and replay.html.
 
@@ -166,7 +174,9 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat: bool = False, sav
         scenario = dc.replace(scenario, simulator_config=simulator_config)
     result = simulate(scenario, meshcat=viewer)
     metrics = dict(result.metrics)
-    written["plot"] = str(plot_handover(result.signals, result.verdict, out_dir / "handover.png", title=_title(scenario)))
+    written["plot"] = str(
+        plot_handover(result.signals, result.verdict, out_dir / "handover.png", title=_title(scenario))
+    )
     if save_signals:
         path = out_dir / "signals.npz"
         np.savez_compressed(path, **result.signals)

@@ -41,13 +41,14 @@ to the actuator (an ablation: what the MPC adds)."""
 
 PLANT_TIME_STEP = 1e-3
 """Default plant step [s]. ``benchmarks/bench_fidelity.py`` runs every shipped scenario and 20 drawn ones at
-two steps: at 1 ms every outcome is the same as at 0.5 ms (32 of 32); at 1/480 s two drawn runs end differently
-from 1 ms, and at 1/120 s the touch and the transfer come out too coarse (release times ~70 ms off)."""
+two steps: at 1 ms every outcome is the same as at 0.5 ms (32 of 32); at 1/480 s two drawn runs end
+differently from 1 ms, and at 1/120 s the touch and the transfer come out too coarse (release times
+~70 ms off)."""
 
 
 def _plant_config() -> MultibodyPlantConfig:
-    # Point contact + SAP with sphere-grid pads holds by friction (a box pad's one contact point rocks). The SAP
-    # near-rigid regime is off (threshold 0): with it on (Drake's default 1.0) SAP softens these stiff pad
+    # Point contact + SAP with sphere-grid pads holds by friction (a box pad's one contact point rocks). The
+    # SAP near-rigid regime is off (threshold 0): with it on (Drake's default 1.0) SAP softens these stiff pad
     # contacts and a held baton creeps at a rate that grows with the step (1.8 kg at 1.5x the no-slip grip:
     # 0.07 mm/s at 1 ms, 0.28 mm/s at 1/240 s). With it off, a 1.8 kg baton held for 1 s at 1/120 s settles
     # by 0.09 mm and stays (0.06 mm at 1 ms) at 0.95x, 1.05x, 1.5x and 3x the no-slip grip (the pads' tilted

@@ -23,7 +23,9 @@ G = 9.81
 def sim(*overrides, scenario=None, forecaster=None):
     """Simulate a shipped scenario (None = the defaults) headless, with ``--set``-style overrides."""
     return simulate(
-        load_scenario(scenario, overrides=["replay=false", *overrides]), tick_timing=False, forecaster=forecaster
+        load_scenario(scenario, overrides=["replay=false", *overrides]),
+        tick_timing=False,
+        forecaster=forecaster,
     )
 
 
@@ -138,7 +140,11 @@ REGRESSIONS = {
         "transferred",
     ),
     # A biased, noisy sensor: the bias read as load, the fingers never opened (26 mm).
-    "scripted_biased_sensor": (["taker_model=scripted", "sensor_noise_std=0.3", "sensor_bias=0.8"], None, "transferred"),
+    "scripted_biased_sensor": (
+        ["taker_model=scripted", "sensor_noise_std=0.3", "sensor_bias=0.8"],
+        None,
+        "transferred",
+    ),
     "human_biased_sensor": ([], "biased_sensor", "transferred"),
     "human_negative_bias": (["sensor_noise_std=0.3", "sensor_bias=-0.8"], None, "transferred"),
     "human_mu_0.2": ([], "very_low_friction", "transferred"),
@@ -187,7 +193,8 @@ def test_an_aborting_taker_leaves_the_baton_with_the_giver():
     assert m["lowest_baton_drop_m"] < 0.01
 
 
-# -- the policies told apart, and what the MPC adds ------------------------------------------------------------
+# -- the policies told apart, and what the MPC adds
+# ------------------------------------------------------------
 @pytest.fixture(scope="module")
 def policies():
     """The default scenario with each policy, through the MPC and straight to the actuator."""
@@ -216,8 +223,8 @@ def test_opening_at_the_trigger_is_a_jolt_unless_the_mpc_keeps_the_floor(policie
 
 
 def test_the_mpc_matters_a_slow_reference_without_it_drags_the_baton(policies):
-    """The learned frozen profile is slower than the taker: without the MPC's let-go the taker's lift drags the
-    baton through the still-closed fingers; with it the same profile hands it over."""
+    """The learned frozen profile is slower than the taker: without the MPC's let-go the taker's lift drags
+    the baton through the still-closed fingers; with it the same profile hands it over."""
     assert policies[("lstm", "direct")]["outcome"] == "yanked"
     assert policies[("lstm", "direct")]["max_slip_mm"] > 2.0
     assert policies[("lstm", "mpc")]["outcome"] == "transferred"

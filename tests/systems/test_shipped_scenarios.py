@@ -1,4 +1,5 @@
-"""Every shipped scenario, simulated: it ends in its expected outcome, with the figures the README's closed-loop
+"""Every shipped scenario, simulated: it ends in its expected outcome, with the figures the README's
+closed-loop
 table gives for it (default policy, MPC, human taker, default plant step). Runs are deterministic (seeded), so
 the tolerances are those a regression would break, not noise."""
 
