@@ -144,7 +144,7 @@ class LetGoConfig:
     regrip_share: float = 0.5  # [-] once let go, the floor returns only when the share exceeds this
     lifted_share: float = -0.1  # [-] an unfiltered share at or below this (the taker lifts the object out of
     # the giver's hand: the jaws would have to hold it down) for lifted_samples ticks in a row lets go at once
-    lifted_samples: int = 3
+    lifted_samples: int = 6
     share_time_constant: float = 0.03  # [s] first-order low-pass of the share (sensor noise)
 
 
