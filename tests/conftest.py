@@ -1,4 +1,4 @@
-"""Test-wide settings: offline Drake, a deterministic hypothesis profile for CI."""
+"""Test-wide settings: offline Drake, deterministic hypothesis profiles for CI and for mutation testing."""
 
 import os
 
@@ -12,4 +12,6 @@ from hypothesis import settings  # noqa: E402
 
 settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
 settings.register_profile("dev", deadline=None)
+# Mutation testing (docs/mutation-testing.md): the CI profile's examples, capped so each mutant runs fast.
+settings.register_profile("mutation", parent=settings.get_profile("ci"), max_examples=15, database=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
