@@ -8,10 +8,17 @@ import os
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat:package_map")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from hypothesis import settings  # noqa: E402
+from hypothesis import Phase, settings  # noqa: E402
 
 settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
 settings.register_profile("dev", deadline=None)
-# Mutation testing (docs/mutation-testing.md): the CI profile's examples, capped so each mutant runs fast.
-settings.register_profile("mutation", parent=settings.get_profile("ci"), max_examples=15, database=None)
+# Mutation testing (docs/mutation-testing.md): deterministic like CI, no shrinking (a mutant is killed by its
+# first counterexample), no database; the control properties cap their examples too (control_checks).
+settings.register_profile(
+    "mutation",
+    parent=settings.get_profile("ci"),
+    max_examples=15,
+    database=None,
+    phases=[Phase.explicit, Phase.generate],
+)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))

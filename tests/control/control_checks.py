@@ -6,6 +6,8 @@ grip from python-control's own simulation of the actuator, the no-slip floor fro
 
 from __future__ import annotations
 
+import os
+
 import control as ct
 import numpy as np
 from hypothesis import strategies as st
@@ -13,6 +15,12 @@ from hypothesis import strategies as st
 from gripmpc.control import Contact
 
 TOL = 1e-6  # [N] the promised constraint accuracy
+MUTATION_EXAMPLES = 15  # examples per property under HYPOTHESIS_PROFILE=mutation (docs/mutation-testing.md)
+
+
+def examples(count: int) -> int:
+    """A property's ``max_examples``: ``count``, or at most MUTATION_EXAMPLES in a mutation-testing run."""
+    return min(count, MUTATION_EXAMPLES) if os.environ.get("HYPOTHESIS_PROFILE") == "mutation" else count
 
 
 def cone_excess(forces: np.ndarray, normals: np.ndarray, mu: np.ndarray, s: float) -> np.ndarray:

@@ -7,7 +7,16 @@ control's simulation, the physics floor), never the QP's own matrices.
 import control as ct
 import numpy as np
 import pytest
-from control_checks import LAYOUTS, TOL, actuators, cone_excess, jaw_floor, make_actuator, simulate_grip
+from control_checks import (
+    LAYOUTS,
+    TOL,
+    actuators,
+    cone_excess,
+    examples,
+    jaw_floor,
+    make_actuator,
+    simulate_grip,
+)
 from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -40,7 +49,7 @@ def _check_plan(mpc: GripMPC, plan, state, load, last_command, normals, mu, s):
     )
 
 
-@settings(max_examples=60)
+@settings(max_examples=examples(60))
 @given(
     mu=st.floats(0.3, 1.2),
     s=st.floats(1.0, 2.0),
@@ -81,7 +90,7 @@ def test_parallel_jaw_plans_meet_cones_balance_bounds_rates_and_model(
     assert np.all(plan.grip >= jaw_floor(np.broadcast_to(load, (70, 3)), mu, s) - TOL)
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(
     layout=st.sampled_from(sorted(LAYOUTS)),
     mu=st.floats(0.3, 1.2),
@@ -108,7 +117,7 @@ def test_general_contact_plans_meet_true_cones_and_balance(layout, mu, s, facets
     _check_plan(mpc, plan, state, load, start, normals, mus, s)
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(
     steps=arrays(float, 70, elements=st.floats(-1.0, 1.0)),
     start=st.floats(5.0, 35.0),
@@ -134,7 +143,7 @@ def test_with_slack_constraints_the_plan_tracks_a_reachable_reference(steps, sta
     assert np.abs(np.asarray(plan.grip) - np.asarray(reference)).max() < 1e-2
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(
     mu=st.floats(0.3, 1.2),
     s=st.floats(1.0, 2.0),
@@ -163,7 +172,7 @@ def _condensed_cost(mpc, state, reference, command, last):
     return cfg.w_track * np.sum((grip - reference) ** 2) + cfg.w_rate * np.sum(rate**2)
 
 
-@settings(max_examples=15)
+@settings(max_examples=examples(15))
 @given(
     reference=arrays(float, 12, elements=st.floats(0.0, 30.0)),
     load=LOAD3,

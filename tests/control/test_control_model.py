@@ -6,7 +6,7 @@ import math
 import control as ct
 import numpy as np
 import pytest
-from control_checks import TOL, jaw_floor
+from control_checks import TOL, examples, jaw_floor
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -97,7 +97,7 @@ def test_min_no_slip_grip_by_hand():
             min_no_slip_grip(*args)
 
 
-@settings(max_examples=30)
+@settings(max_examples=examples(30))
 @given(facets=st.integers(3, 24), t=arrays(float, 2, elements=st.floats(-3.0, 3.0)), f_n=st.floats(0.1, 20.0))
 def test_every_point_of_the_inner_pyramid_lies_in_the_true_cone(facets, t, f_n):
     directions, inner = pyramid_directions(facets)
@@ -111,7 +111,7 @@ def test_every_point_of_the_inner_pyramid_lies_in_the_true_cone(facets, t, f_n):
     assert np.all(vertices @ directions.T <= inner * mu * f_n / s + 1e-9)
 
 
-@settings(max_examples=20)
+@settings(max_examples=examples(20))
 @given(load=arrays(float, 3, elements=st.floats(-10.0, 10.0)), facets=st.sampled_from([4, 8, 16]))
 def test_pyramid_floor_of_a_parallel_jaw_lies_between_the_cone_floor_and_its_inner_bound(load, facets):
     jaw = parallel_jaw(mu=0.5)

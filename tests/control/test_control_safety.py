@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from control_checks import TOL, cone_excess, jaw_floor, simulate_grip
+from control_checks import TOL, cone_excess, examples, jaw_floor, simulate_grip
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -15,7 +15,7 @@ JAW_NORMALS = np.array([[0, -1, 0], [0, 1, 0]], float)
 BATON = np.array([0.0, 0.0, 7.848])  # 0.8 kg baton's weight [N] in G, carried by friction
 
 
-@settings(max_examples=20)
+@settings(max_examples=examples(20))
 @given(
     mu=st.floats(0.3, 1.0),
     s=st.floats(1.0, 2.0),
@@ -114,14 +114,29 @@ def test_non_finite_inputs_fall_back_to_the_safe_command_and_recover(bad, value)
 
 
 def test_solver_failure_falls_back_and_the_next_tick_recovers():
+    """A tick whose solve fails commands max(last command, floor); the next tick, once OSQP converges again,
+    is the plan a fresh controller makes from the same state: nothing of the failed tick leaks into it."""
     cfg = GripMPCConfig(max_iter=1)  # OSQP cannot converge in one iteration from a cold start
     mpc = GripMPC(cfg)
     floor = float(jaw_floor(BATON, cfg.mu, cfg.safety_factor))
-    plan = mpc.solve(np.full(70, 15.0), BATON, mpc.steady_state(11.0), last_command=11.0)
+    state = mpc.steady_state(11.0)
+    plan = mpc.solve(np.full(70, 15.0), BATON, state, last_command=11.0)
     assert plan.status == "fallback"
     assert "OSQP" in plan.reason
     np.testing.assert_allclose(plan.command, max(11.0, floor))
-    assert np.isfinite(plan.grip).all()
+    np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
+    # The next tick: the actuator has applied the fallback command for one period; OSQP may iterate again.
+    a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
+    state = a @ state + b * plan.command[0]
+    mpc._solver.update_settings(max_iter=GripMPCConfig().max_iter)  # noqa: SLF001 - the solver recovers
+    again = mpc.solve(np.full(70, 15.0), BATON, state, last_command=plan.command[0])
+    assert again.status == "optimal", again.reason
+    assert again.grip.min() >= floor - TOL
+    np.testing.assert_allclose(again.grip, simulate_grip(mpc.actuator, state, again.command), atol=1e-9)
+    assert abs(again.command[0] - plan.command[0]) <= cfg.grip_rate_max * cfg.dt + TOL
+    fresh = GripMPC(GripMPCConfig()).solve(np.full(70, 15.0), BATON, state, last_command=plan.command[0])
+    np.testing.assert_allclose(again.command, fresh.command, atol=1e-3)
+    np.testing.assert_allclose(again.grip[-10:], 15.0, atol=0.05)  # and it tracks the reference again
 
 
 def test_non_finite_solver_output_falls_back(monkeypatch):
@@ -148,7 +163,7 @@ def test_non_finite_solver_output_falls_back(monkeypatch):
     assert np.isfinite(plan.command).all() and plan.command[0] >= 12.0
 
 
-@settings(max_examples=30)
+@settings(max_examples=examples(30))
 @given(
     reference=arrays(float, 70, elements=st.floats(allow_nan=True, allow_infinity=True, width=32)),
     load=arrays(float, 3, elements=st.floats(allow_nan=True, allow_infinity=True, width=32)),
@@ -158,6 +173,8 @@ def test_never_nan_never_below_the_floor_whatever_comes_in(reference, load, last
     """Garbage in (NaN, inf, huge numbers): the plan is finite and, unless 'saturated', holds the floor of
     the last valid load."""
     mpc = GripMPC(GripMPCConfig())
+    held = mpc.solve(np.full(70, 12.0), BATON, mpc.steady_state(12.0), last_command=12.0)  # last valid load
+    assert held.status == "optimal"
     plan = mpc.solve(reference, load, None, last_command=last)
     for name in ("command", "grip", "contact_forces", "no_slip_floor"):
         assert np.isfinite(getattr(plan, name)).all(), name
@@ -165,7 +182,16 @@ def test_never_nan_never_below_the_floor_whatever_comes_in(reference, load, last
     if plan.status == "optimal":
         assert plan.grip.min() >= float(jaw_floor(load, 0.5, 1.3)) - TOL
     if plan.status == "fallback":
-        assert plan.command.min() >= 0.0 and plan.command.max() <= 40.0
+        # max(last command, no-slip floor of the last valid load), at most grip_max. By hand: with all inputs
+        # finite the last valid load is this one (the solve failed), otherwise the baton of the tick before.
+        finite = (
+            np.isfinite(reference).all() and np.isfinite(load).all() and (last is None or math.isfinite(last))
+        )
+        floor = float(jaw_floor(load if finite else BATON, 0.5, 1.3))
+        previous = last if last is not None and math.isfinite(last) else float(held.command[0])
+        np.testing.assert_allclose(plan.command, min(max(previous, floor), 40.0), rtol=1e-12)
+        assert plan.command.min() >= floor
+        np.testing.assert_allclose(plan.no_slip_floor, floor, rtol=1e-12)
 
 
 @pytest.mark.parametrize(

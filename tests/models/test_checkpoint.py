@@ -96,6 +96,13 @@ def _resave(saved, tmp_path, edit):
         (lambda b: b["norm"].update(mean=torch.zeros(5, dtype=torch.float64)), "norm.mean"),
         (lambda b: b["norm"].update(std=torch.full((6,), float("nan"), dtype=torch.float64)), "norm.std"),
         (lambda b: b["norm"].update(grip_std=torch.tensor(0.0, dtype=torch.float64)), "standard deviation"),
+        (lambda b: b["norm"].update(grip_std=torch.tensor(-6.0, dtype=torch.float64)), "standard deviation"),
+        (lambda b: b["norm"]["std"].__setitem__(2, 0.0), "standard deviation"),  # one channel's std zero
+        (lambda b: b["norm"]["std"].__setitem__(5, -1.5), "standard deviation"),  # one negative
+        (lambda b: b["config"].update(rate_hz=0.0), "rate_hz"),
+        (lambda b: b["config"].update(rate_hz=-120.0), "rate_hz"),
+        (lambda b: b["config"].update(rate_hz=float("nan")), "rate_hz"),
+        (lambda b: b["config"].update(rate_hz="120"), "rate_hz"),
         (lambda b: b["norm"].pop("grip_mean"), "grip_mean"),
         (lambda b: b["model"]["head.weight"].fill_(float("inf")), "non-finite"),
     ],

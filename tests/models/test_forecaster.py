@@ -160,14 +160,43 @@ def test_load_forecaster_missing_file_names_it(tmp_path):
         load_forecaster(tmp_path / "missing.pt")
 
 
-def test_shipped_default_checkpoint_loads_and_is_small():
+def test_shipped_default_checkpoint_is_the_documented_model_and_forecasts_like_plain_torch():
+    """The shipped file is the model card's recipe (2 layers x 40 units, horizon 70 at 120 Hz, trained with
+    its defaults on pairs 1-11), and the loaded forecaster gives what a plain ``torch.nn.LSTM`` + ``Linear``
+    built from the file's raw tensors gives, with the stored normalisation applied by hand."""
     assert DEFAULT_CHECKPOINT.is_file(), f"{DEFAULT_CHECKPOINT} is not shipped"
     assert DEFAULT_CHECKPOINT.stat().st_size < 1_000_000
+    blob = torch.load(DEFAULT_CHECKPOINT, map_location="cpu", weights_only=True)
+    recipe = {"input_size": 6, "hidden_size": 40, "num_layers": 2, "horizon": 70, "rate_hz": 120.0}
+    assert blob["config"] == recipe
+    train = blob["train"]
+    assert (train["test_pairs"], train["train_pairs"], train["seed"]) == ([12, 13], list(range(1, 12)), 0)
+    assert {
+        k: train["train_config"][k] for k in ("epochs", "batch_size", "lr", "hidden_size", "num_layers")
+    } == {
+        "epochs": 100,
+        "batch_size": 30,
+        "lr": 5e-4,
+        "hidden_size": 40,
+        "num_layers": 2,
+    }
     f = load_forecaster()
-    assert (f.horizon, f.hidden_size, f.num_layers, f.rate_hz) == (70, 40, 2, 120.0)
+    assert f.config == ForecasterConfig(**recipe)
+
+    lstm = torch.nn.LSTM(6, 40, num_layers=2, batch_first=True, dtype=torch.float64)
+    head = torch.nn.Linear(40, 70, dtype=torch.float64)
+    weights = blob["model"]
+    lstm.load_state_dict({k.removeprefix("lstm."): v for k, v in weights.items() if k.startswith("lstm.")})
+    head.load_state_dict({"weight": weights["head.weight"], "bias": weights["head.bias"]})
+    norm = {k: v.numpy() for k, v in blob["norm"].items()}
     h = make_handover(1, 0)
-    forecast = f.predict(h.tared_wrench[h.zero_index - 150 : h.zero_index - 29])  # t_e = -250 ms
-    assert np.isfinite(forecast).all()
+    window = h.tared_wrench[h.zero_index - 150 : h.zero_index - 29]  # t_o = -1250 ms .. t_e = -250 ms
+    with torch.no_grad():
+        out, _ = lstm(torch.from_numpy((window - norm["mean"]) / norm["std"])[None])
+        expected = head(out[0, -1]).numpy() * norm["grip_std"] + norm["grip_mean"]
+    forecast = f.predict(window)
+    np.testing.assert_allclose(forecast, expected, rtol=0, atol=1e-6)
+    assert np.ptp(expected) > 1.0  # a real forecast, not a constant: the comparison can fail
 
 
 def test_shipped_forecaster_on_the_real_sample():
