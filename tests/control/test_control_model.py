@@ -2,11 +2,12 @@
 
 import dataclasses as dc
 import math
+import re
 
 import control as ct
 import numpy as np
 import pytest
-from control_checks import TOL, examples, jaw_floor
+from control_checks import LAYOUTS, TOL, examples, jaw_floor
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -79,6 +80,45 @@ def test_observer_gain_makes_the_estimator_converge_and_state_from_grip_is_at_re
     assert GripMPC().observer_gain().shape == (2,)
 
 
+def test_observer_gain_is_the_kalman_predictor_gain_from_the_riccati_equation():
+    """L = A P Cᵀ (C P Cᵀ + R)⁻¹, P from scipy's discrete Riccati solver (process noise on the command)."""
+    from scipy.linalg import solve_discrete_are
+
+    model = grip_actuator(1 / 120)
+    a, b, c = (np.asarray(m, float) for m in (model.A, model.B, model.C))
+    mpc = GripMPC()
+    for args in ((), (2.0, 0.5)):
+        q, r = args or (1.0, 0.01)  # the documented defaults
+        p = solve_discrete_are(a.T, c.T, q * b @ b.T, np.array([[r]]))
+        expected = (a @ p @ c.T @ np.linalg.inv(c @ p @ c.T + r))[:, 0]
+        np.testing.assert_allclose(actuator_observer_gain(model, *args), expected, rtol=1e-9)
+        np.testing.assert_allclose(mpc.observer_gain(*args), expected, rtol=1e-9)
+    for args, message in (
+        ((0.0, 0.01), "process_noise: must be finite and > 0, got 0.0"),
+        ((math.inf, 0.01), "process_noise: must be finite and > 0, got inf"),
+        ((1.0, 0.0), "measurement_noise: must be finite and > 0, got 0.0"),
+        ((1.0, math.nan), "measurement_noise: must be finite and > 0, got nan"),
+    ):
+        with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+            actuator_observer_gain(model, *args)
+
+
+def test_state_from_grip_divides_by_the_dc_gain_and_refuses_a_zero_gain():
+    """A lag with DC gain 2: 12 N of grip at rest needs 6 N of command (x = A x + B 6, C x = 12)."""
+    dt = 1 / 120
+    model = grip_actuator(dt, model=ct.tf([2.0], [0.02, 1.0]))
+    a, b, c = np.asarray(model.A), np.asarray(model.B)[:, 0], np.asarray(model.C)[0]
+    mpc = GripMPC(GripMPCConfig(dt=dt), actuator=ct.tf([2.0], [0.02, 1.0]))
+    for x in (state_from_grip(model, 12.0), mpc.state_from_grip(12.0)):
+        assert float(c @ x) == pytest.approx(12.0, rel=1e-12)
+        np.testing.assert_allclose(a @ x + b * 6.0, x, rtol=1e-12)
+    washout = grip_actuator(dt, model=ct.tf([1.0, 0.0], [1.0, 30.0]))  # s / (s + 30): DC gain 0
+    with pytest.raises(ValueError, match=r"^actuator: DC gain is zero; a measured grip does not determine a"):
+        state_from_grip(washout, 12.0)
+    with pytest.raises(ValueError, match=r"^actuator: must be SISO, got 1 inputs and 2 outputs$"):
+        as_discrete_actuator(ct.rss(2, 2, 1), dt)  # the default name in messages is 'actuator'
+
+
 # ------------------------------------------------------------------------------------------------- grasp
 
 
@@ -121,6 +161,121 @@ def test_pyramid_floor_of_a_parallel_jaw_lies_between_the_cone_floor_and_its_inn
     assert float(no_slip_floor(2 * load, jaw, 1.3, cone_facets=facets)) == pytest.approx(
         2 * pyramid, abs=1e-7
     )
+
+
+@pytest.mark.parametrize(
+    "normal",
+    [
+        [0, 0, 1],
+        [0, 0, -1],
+        [0, 1, 0],
+        [1, 0, 0],
+        [0.3, 0.2, 0.93],
+        [1, 1, 1],
+        [0.5, -0.4, -0.2],
+        [0, 0.44, 0.9],
+    ],
+)
+def test_tangent_bases_are_orthonormal_and_right_handed_for_any_normal(normal):
+    """Including normals along and near z (where a z helper vector would be degenerate)."""
+    grasp = GripMPC(GripMPCConfig(contacts=[Contact(normal=normal)], formulation="general", horizon=2)).grasp
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    t1, t2 = grasp.tangent_bases()[0]
+    np.testing.assert_allclose([t1 @ t1, t2 @ t2, t1 @ t2, t1 @ n, t2 @ n], [1, 1, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(np.cross(t1, t2), n, atol=1e-12)
+
+
+@pytest.mark.parametrize("facets", [2, 0, True, 4.0, "8"])
+def test_pyramid_facets_must_be_an_integer_of_at_least_three(facets):
+    with pytest.raises(ValueError, match=r"^facets: must be an integer >= 3, got "):
+        pyramid_directions(facets)
+
+
+def test_min_no_slip_grip_uses_the_given_contacts_and_pyramids_by_hand():
+    # The contacts' own mu (0.8), not the argument's: 1.3 * 7.848 / (2 * 0.8).
+    jaw = parallel_jaw(mu=0.8)
+    assert min_no_slip_grip(np.array([0, 0, 7.848]), 0.5, 1.3, contacts=jaw) == pytest.approx(
+        6.3765, abs=1e-9
+    )
+    # Square pyramids (vertex on t1 = z for both pads): a load along z meets a vertex, the full cone: 3 N;
+    # (3, 0, 3) N splits (1.5, 1.5) per pad along a facet normal: 1.5 √2 <= cos(π/4) 0.5 g -> g = 6 N.
+    assert min_no_slip_grip(np.array([0.0, 0.0, 3.0]), 0.5, cone_facets=4) == pytest.approx(3.0, abs=1e-7)
+    assert min_no_slip_grip(np.array([3.0, 0.0, 3.0]), 0.5, cone_facets=4) == pytest.approx(6.0, abs=1e-7)
+    assert min_no_slip_grip([0, 0, 3], 1) == pytest.approx(1.5)  # integers are numbers too
+    for mu in (-1.0, 0.0, math.inf, "0.5", True):
+        with pytest.raises(ValueError, match=r"^mu: must be finite and > 0, got "):
+            min_no_slip_grip(np.zeros(3), mu, contacts=jaw)  # checked even when the contacts bring their own
+
+
+@settings(max_examples=examples(20), deadline=None)
+@given(
+    layout=st.sampled_from(["three_tilted_unequal", "four_fingers_tilted", "jaw_x_unequal_mu"]),
+    load=arrays(float, 3, elements=st.floats(-5.0, 5.0)),
+    facets=st.sampled_from([4, 6, 12]),
+    s=st.floats(1.0, 2.0),
+)
+def test_pyramid_floor_lies_between_two_cone_floors_of_a_second_solver(layout, load, facets, s):
+    """Circular-cone floors from Clarabel (via Drake), set up here from the contact geometry: min g with
+    Σ (σ_c g + p_c) n_c + f_c = L, f_c ⟂ n_c, ||f_c|| <= k μ_c σ_c g / s, p_c >= 0. The inner pyramid (m
+    facets) lies between the cones k = cos(π / m) and k = 1, so its floor lies between their floors."""
+    solvers = pytest.importorskip("pydrake.solvers")
+    if layout == "three_tilted_unequal":  # tilted ring, one finger with twice the normal force per N of grip
+        contacts = [
+            Contact(normal=[-np.cos(a), -np.sin(a), 0.3], mu=m, grip_ratio=r)
+            for a, m, r in zip(np.arange(3) * 2 * np.pi / 3, (0.4, 0.6, 0.9), (1.0, 2.0, 0.5), strict=True)
+        ]
+    else:
+        contacts = LAYOUTS[layout]
+    grasp = GripMPC(GripMPCConfig(contacts=contacts, formulation="general", horizon=2)).grasp
+    normals = np.array([c.normal for c in contacts], float)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    mus = np.array([0.5 if c.mu is None else c.mu for c in contacts])
+    ratios = np.array([c.grip_ratio for c in contacts])
+
+    def cone_floor(shrink: float) -> float:
+        """Clarabel's min g with circular cones of friction shrink * μ; inf if infeasible."""
+        prog = solvers.MathematicalProgram()
+        g = prog.NewContinuousVariables(1, "g")
+        columns, variables = [ratios @ normals], [g]  # balance A z = L over z = (g, p_c, f_c ...)
+        for c, n in enumerate(normals):
+            basis = np.linalg.svd(n[None, :])[2][1:]  # (2, 3) orthonormal, ⟂ n
+            p = prog.NewContinuousVariables(1, f"p{c}")
+            f = prog.NewContinuousVariables(2, f"f{c}")
+            prog.AddBoundingBoxConstraint(0.0, np.inf, p)
+            credit = np.diag([shrink * mus[c] * ratios[c] / s, 1.0, 1.0])  # (μ σ g / s, f): a Lorentz cone
+            prog.AddLorentzConeConstraint(credit, np.zeros(3), np.concatenate([g, f]))
+            columns += [n, *basis]
+            variables += [p, f]
+        prog.AddLinearEqualityConstraint(np.stack(columns, axis=1), load, np.concatenate(variables))
+        prog.AddLinearCost([1.0], g)
+        result = solvers.ClarabelSolver().Solve(prog)
+        return float(result.GetSolution(g)[0]) if result.is_success() else math.inf
+
+    pyramid = float(no_slip_floor(load, grasp, s, cone_facets=facets))
+    exact = cone_floor(1.0)
+    if math.isinf(exact):  # no grip balances this load (a pull the fingers cannot resist)
+        assert math.isinf(pyramid)
+        return
+    # The pyramid lies inside the cone and contains the cone shrunk by cos(π / m).
+    assert exact - 1e-5 <= pyramid <= cone_floor(math.cos(math.pi / facets)) + 1e-5
+
+
+def test_a_failing_floor_program_raises_naming_the_load(monkeypatch):
+    import scipy.optimize
+
+    monkeypatch.setattr(
+        scipy.optimize, "linprog", lambda *a, **k: type("R", (), {"status": 4, "message": "numerical"})()
+    )
+    with pytest.raises(ValueError, match=r"^load: the no-slip linear program failed \(numerical\)$"):
+        no_slip_floor(np.array([0.0, 0.0, 1.0]), parallel_jaw(), cone_facets=4)
+
+
+def test_the_controllers_floor_of_load_rows_is_the_physics_formula_per_row():
+    rows = np.array([[0.0, 0.0, 7.848], [3.0, -2.0, 4.0], [0.0, 6.0, 0.0], [-1.0, 0, 0]])
+    for mu, s in ((0.5, 1.3), (0.8, 1.0)):
+        mpc = GripMPC(GripMPCConfig(mu=mu, safety_factor=s))
+        np.testing.assert_allclose(mpc.no_slip_floor(rows), jaw_floor(rows, mu, s), rtol=1e-12)
+        assert float(mpc.no_slip_floor([3, -2, 4])) == pytest.approx(float(jaw_floor(rows[1], mu, s)))
 
 
 def test_contacts_are_validated_by_name():

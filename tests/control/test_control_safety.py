@@ -1,6 +1,8 @@
 """Safety rules of GripMPC: saturation, fallback, recovery, never NaN, never below the no-slip minimum."""
 
+import logging
 import math
+import time
 
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from gripmpc.control import GripMPC, GripMPCConfig
+from gripmpc.control import Contact, GripMPC, GripMPCConfig
 
 JAW_NORMALS = np.array([[0, -1, 0], [0, 1, 0]], float)
 BATON = np.array([0.0, 0.0, 7.848])  # 0.8 kg baton's weight [N] in G, carried by friction
@@ -122,7 +124,7 @@ def test_solver_failure_falls_back_and_the_next_tick_recovers():
     state = mpc.steady_state(11.0)
     plan = mpc.solve(np.full(70, 15.0), BATON, state, last_command=11.0)
     assert plan.status == "fallback"
-    assert "OSQP" in plan.reason
+    assert plan.reason == "OSQP status 'maximum iterations reached'" and plan.iterations == 1
     np.testing.assert_allclose(plan.command, max(11.0, floor))
     np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
     # The next tick: the actuator has applied the fallback command for one period; OSQP may iterate again.
@@ -213,3 +215,110 @@ def test_wrong_shapes_raise_value_error_naming_the_argument(kwargs, name):
     args = {"reference": np.zeros(70), "load": np.zeros(3), "state": None, "last_command": None} | kwargs
     with pytest.raises(ValueError, match=name):
         mpc.solve(args["reference"], args["load"], args["state"], last_command=args["last_command"])
+
+
+def test_saturated_and_fallback_plans_report_no_iterations_their_time_and_a_log_line(caplog):
+    """OSQP did not run: 0 iterations; solve_time_s is the call's own duration; one log line each."""
+    mpc = GripMPC(GripMPCConfig())
+    caplog.set_level(logging.DEBUG, logger="gripmpc.control.mpc")
+    before = time.perf_counter()
+    heavy = mpc.solve(np.full(70, 10.0), [0.0, 0.0, 60.0], mpc.steady_state(10.0), last_command=10.0)
+    elapsed = time.perf_counter() - before
+    assert heavy.status == "saturated" and heavy.iterations == 0
+    assert 0.0 < heavy.solve_time_s <= elapsed
+    assert [r.getMessage() for r in caplog.records] == [f"GripMPC saturated: {heavy.reason}"]
+    caplog.clear()
+    before = time.perf_counter()
+    fallback = mpc.solve(np.full(70, np.nan), BATON, None, last_command=-5.0)
+    elapsed = time.perf_counter() - before
+    # max(last command, floor of the last valid load (60 N along z: 78 N, beyond grip_max), 0) -> grip_max.
+    np.testing.assert_array_equal(fallback.command, 40.0)
+    assert fallback.status == "fallback" and fallback.iterations == 0
+    assert 0.0 < fallback.solve_time_s <= elapsed
+    assert [(r.levelname, r.getMessage()) for r in caplog.records] == [
+        ("WARNING", "GripMPC fallback: non-finite input (NaN or inf); commanding 40.000 N")
+    ]
+
+
+def test_a_fallback_never_commands_a_negative_grip_and_remembers_what_it_commanded():
+    mpc = GripMPC(GripMPCConfig())  # no valid load yet: floor 0
+    first = mpc.solve(np.full(70, np.nan), BATON, None, last_command=-5.0)
+    np.testing.assert_array_equal(first.command, 0.0)  # max(-5 N, floor 0 N, 0 N)
+    second = mpc.solve(np.full(70, np.nan), BATON, None, last_command=15.0)
+    np.testing.assert_array_equal(second.command, 15.0)
+    third = mpc.solve(np.full(70, np.nan), BATON, None, last_command=None)  # no last command: the last plan's
+    np.testing.assert_array_equal(third.command, 15.0)
+
+
+@pytest.mark.parametrize("formulation", ["auto", "general"])
+def test_after_a_saturated_tick_the_fallback_holds_its_first_command_and_the_next_tick_is_fresh(formulation):
+    """A saturated plan is applied too: a following fallback without a last command holds its command[0]
+    (not command[1]), and the next valid tick is the plan a fresh controller makes (no stale warm start)."""
+    cfg = GripMPCConfig(formulation=formulation, horizon=20)
+    mpc = GripMPC(cfg)
+    if formulation == "auto":  # too heavy: grip_max throughout
+        plan = mpc.solve(np.full(20, 10.0), [0.0, 0.0, 60.0], mpc.steady_state(10.0), last_command=10.0)
+        expected = 40.0
+    else:  # the general form, at rest at 8 N under the baton (floor 10.2 N): a rate-limited rise
+        plan = mpc.solve(np.zeros(20), BATON, mpc.steady_state(8.0), last_command=8.0)
+        assert plan.command[0] < plan.command[1]
+        expected = max(float(plan.command[0]), float(plan.no_slip_floor.max()))
+    assert plan.status == "saturated", plan.reason
+    fallback = mpc.solve(np.full(20, np.nan), BATON, None, last_command=None)
+    np.testing.assert_allclose(fallback.command, expected, rtol=1e-12)
+    state = mpc.steady_state(20.0)
+    again = mpc.solve(np.full(20, 15.0), BATON, state, last_command=20.0)
+    fresh = GripMPC(cfg).solve(np.full(20, 15.0), BATON, state, last_command=20.0)
+    assert again.status == fresh.status == "optimal", again.reason
+    np.testing.assert_allclose(again.command, fresh.command, atol=1e-6)
+
+
+def test_the_too_heavy_reason_names_the_worst_step_and_what_grip_max_holds():
+    """Actuator with DC gain 2: grip_max 40 N of command holds 80 N. The forecast's floor peaks at step 37."""
+    import control as ct
+
+    mpc = GripMPC(GripMPCConfig(), actuator=ct.tf([2.0], [0.02, 1.0]))
+    load = np.tile([0.0, 0.0, 10.0], (70, 1))
+    load[37, 2] = 70.0
+    load[50, 0] = 60.0  # the second largest
+    floor = float(jaw_floor(load[37], 0.5, 1.3))  # 91 N > 80 N
+    plan = mpc.solve(np.zeros(70), load, mpc.steady_state(5.0), last_command=5.0)
+    assert plan.status == "saturated"
+    assert plan.reason == (
+        f"load too heavy: no-slip floor {floor:.3f} N at step 37 exceeds the 80.000 N that grip_max 40.0 N "
+        "holds"
+    )
+    one_finger = GripMPC(GripMPCConfig(horizon=10, contacts=[Contact(normal=[0, 1, 0])]))
+    plan = one_finger.solve(np.zeros(10), [0.0, -1.0, 0.0])
+    assert plan.reason == "no-slip floor is infinite: the contacts cannot balance this load"
+
+
+@pytest.mark.parametrize("lead", [False, True])
+def test_the_too_fast_reason_names_the_steps_the_fastest_rise_cannot_reach(lead):
+    """From an open gripper the baton's floor is out of reach at first. The fastest admissible rise, by hand:
+    the rate limit (less the margin) from 0 N, never below the floor's holding grip (DC gain 1); its grip
+    from python-control's simulation. A lead actuator (instant gain 3) reaches the floor at once with that
+    first jump: then no step is short and the reason says the jump did it."""
+    import control as ct
+
+    cfg = GripMPCConfig()
+    mpc = GripMPC(cfg, actuator=ct.tf([0.03, 1.0], [0.01, 1.0]) if lead else None)
+    floor = float(jaw_floor(BATON, cfg.mu, cfg.safety_factor))
+    x0 = mpc.steady_state(0.0)
+    plan = mpc.solve(np.zeros(70), BATON, x0, last_command=0.0)
+    rate = cfg.grip_rate_max * cfg.dt - cfg.margin
+    rise = np.minimum(np.maximum(rate * np.arange(1, 71), floor), cfg.grip_max)
+    short = np.flatnonzero(simulate_grip(mpc.actuator, x0, rise) < floor + cfg.margin)
+    assert (short.size == 0) == lead
+    if lead:
+        expected = (
+            "no-slip floor unreachable in time at the rate limit: the first command jumps to the grip that "
+            "holds the floor (rate limit overridden)"
+        )
+    else:
+        expected = (
+            f"no-slip floor unreachable in time at {short.size} step(s) (first {short[0]}, last {short[-1]}) "
+            "even with the first command at the floor's holding grip: the plan rises as fast as the rate "
+            "limit and the actuator allow"
+        )
+    assert plan.status == "saturated" and plan.reason == expected

@@ -2,6 +2,7 @@
 
 import os
 import pickle
+import re
 import zipfile
 
 import numpy as np
@@ -74,6 +75,18 @@ def test_not_a_checkpoint(tmp_path):
     _expect_error(empty)
 
 
+def _why(reason: str) -> str:
+    """Regex for the loader's message ending in exactly ``reason``."""
+    return "checkpoint: " + re.escape(reason) + "$"
+
+
+_SD = _why("norm: standard deviations must be > 0")
+
+
+def _rate(got: str) -> str:
+    return _why(f"config.rate_hz: expected a positive number, got {got}")
+
+
 def _resave(saved, tmp_path, edit):
     blob = torch.load(saved[0], weights_only=True)
     edit(blob)
@@ -96,13 +109,22 @@ def _resave(saved, tmp_path, edit):
         (lambda b: b["norm"].update(mean=torch.zeros(5, dtype=torch.float64)), "norm.mean"),
         (lambda b: b["norm"].update(std=torch.full((6,), float("nan"), dtype=torch.float64)), "norm.std"),
         (lambda b: b["norm"].update(grip_std=torch.tensor(0.0, dtype=torch.float64)), "standard deviation"),
-        (lambda b: b["norm"].update(grip_std=torch.tensor(-6.0, dtype=torch.float64)), "standard deviation"),
-        (lambda b: b["norm"]["std"].__setitem__(2, 0.0), "standard deviation"),  # one channel's std zero
-        (lambda b: b["norm"]["std"].__setitem__(5, -1.5), "standard deviation"),  # one negative
-        (lambda b: b["config"].update(rate_hz=0.0), "rate_hz"),
-        (lambda b: b["config"].update(rate_hz=-120.0), "rate_hz"),
-        (lambda b: b["config"].update(rate_hz=float("nan")), "rate_hz"),
-        (lambda b: b["config"].update(rate_hz="120"), "rate_hz"),
+        # The reason after the file name, whole (the loader's message is what a user reads).
+        (lambda b: b["norm"].update(grip_std=torch.tensor(-6.0, dtype=torch.float64)), _SD),
+        (lambda b: b["norm"]["std"].__setitem__(2, 0.0), _SD),  # one channel's std zero
+        (lambda b: b["norm"]["std"].__setitem__(5, -1.5), _SD),  # one negative
+        (lambda b: b["config"].update(rate_hz=0.0), _rate("0.0")),
+        (lambda b: b["config"].update(rate_hz=-120.0), _rate("-120.0")),
+        (lambda b: b["config"].update(rate_hz=float("nan")), _rate("nan")),
+        (lambda b: b["config"].update(rate_hz="120"), _rate("'120'")),
+        (
+            lambda b: b.update(format="gripmpc-forecaster/0"),
+            _why("format: expected 'gripmpc-forecaster/1', got 'gripmpc-forecaster/0'"),
+        ),
+        (lambda b: b.update(config=[6, 40]), _why("config: expected a dict")),
+        (lambda b: b.update(norm=[0.0]), _why("norm: expected a dict")),
+        (lambda b: b.update(train=["x"]), _why("train: expected a dict")),
+        (lambda b: b["norm"].update(mean=[0.0] * 6), _why("norm.mean: expected a tensor, got list")),
         (lambda b: b["norm"].pop("grip_mean"), "grip_mean"),
         (lambda b: b["model"]["head.weight"].fill_(float("inf")), "non-finite"),
     ],
@@ -163,3 +185,104 @@ def test_metadata_must_be_plain(tmp_path):
     with pytest.raises(ValueError, match=r"train\.version"):
         save_checkpoint(tmp_path / "m.pt", GripLSTM(), _norm(), {"version": torch.__version__})
     assert not (tmp_path / "m.pt").exists()
+
+
+def test_not_a_dict_says_what_it_got(tmp_path):
+    path = tmp_path / "list.pt"
+    torch.save([1, 2, 3], path)
+    with pytest.raises(ValueError, match=_why("expected a dict, got list")):
+        load_checkpoint(path)
+
+
+def test_a_pickled_object_is_refused_with_one_short_line(tmp_path):
+    """A checkpoint holding an object (here the Normalizer itself, not its tensors): torch's page-long
+    refusal is cut to its informative line."""
+    path = tmp_path / "object.pt"
+    torch.save({"format": FORMAT, "norm": _norm()}, path)
+    with pytest.raises(ValueError) as info:
+        load_checkpoint(path)
+    message = str(info.value)
+    prefix = f"{path}: not a usable gripmpc forecaster checkpoint: "
+    assert message.startswith(
+        prefix + "refused to unpickle anything but tensors and builtins (weights_only): "
+    )
+    assert "WeightsUnpickler error" in message and "Normalizer" in message and "\n" not in message
+
+
+def test_error_text_is_one_line_cut_at_600_characters():
+    from gripmpc.models.checkpoint import _short
+
+    assert _short(ValueError("first line\n\n  second line  ")) == "first line second line"
+    assert _short(KeyError()) == "KeyError"  # no text: the error's type
+    assert _short(ValueError("x" * 600)) == "x" * 600
+    assert _short(ValueError("x" * 601)) == "x" * 600 + " ..."
+
+
+def test_optional_train_metadata_positive_rates_and_small_stds_load(saved, tmp_path):
+    """What the checks must let through: no train entry, any rate > 0, a grip std below 1 N, the path."""
+
+    def edit(blob):
+        blob.pop("train")
+        blob["config"]["rate_hz"] = 0.5
+        blob["norm"]["grip_std"] = torch.tensor(0.25, dtype=torch.float64)
+        blob["norm"]["std"][0] = 0.01
+
+    path = _resave(saved, tmp_path, edit)
+    ckpt = load_checkpoint(path)
+    assert ckpt.train == {} and ckpt.model.config.rate_hz == 0.5 and ckpt.path == path
+    assert ckpt.norm.grip_std == 0.25 and ckpt.norm.std[0] == 0.01
+
+
+def test_saved_normalisation_is_float64_whatever_came_in(tmp_path):
+    """The format stores float64 tensors: a float32 normaliser and a grip mean of 8.1 N survive exactly."""
+    norm = Normalizer(
+        mean=np.arange(6, dtype=np.float32),
+        std=np.linspace(1, 2, 6, dtype=np.float32),
+        grip_mean=8.1,
+        grip_std=6.3,
+    )
+    path = save_checkpoint(tmp_path / "m.pt", GripLSTM(ForecasterConfig(hidden_size=4, horizon=3)), norm)
+    blob = torch.load(path, weights_only=True)
+    assert all(blob["norm"][k].dtype == torch.float64 for k in ("mean", "std", "grip_mean", "grip_std"))
+    ckpt = load_checkpoint(path)
+    assert (ckpt.norm.grip_mean, ckpt.norm.grip_std) == (8.1, 6.3)
+    np.testing.assert_array_equal(ckpt.norm.std, np.linspace(1, 2, 6, dtype=np.float32))
+
+
+def test_save_creates_folders_writes_beside_the_target_with_the_usual_permissions(tmp_path, monkeypatch):
+    """Atomic: the temp file lives in the destination folder (``m.pt.<random>.tmp``), so the rename cannot
+    cross file systems; the result has mode 0o666 minus the umask, like any new file."""
+    renamed = []
+    replace = os.replace
+
+    def spy(src, dst):
+        renamed.append((os.fspath(src), os.fspath(dst)))
+        replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", spy)
+    target = tmp_path / "a" / "b" / "m.pt"
+    umask = os.umask(0o027)
+    try:
+        save_checkpoint(target, GripLSTM(ForecasterConfig(hidden_size=4, horizon=3)), _norm())
+    finally:
+        os.umask(umask)
+    assert target.is_file() and len(renamed) == 1
+    src, dst = renamed[0]
+    assert dst == str(target)
+    assert os.path.dirname(src) == str(target.parent)
+    assert os.path.basename(src).startswith("m.pt.") and src.endswith(".tmp")
+    assert (target.stat().st_mode & 0o777) == 0o640
+
+
+@pytest.mark.parametrize(
+    ("train", "where"),
+    [
+        ({"a": [1, torch.zeros(1)]}, r"^train\.a\[1\]: Tensor is not a plain type"),
+        ({"a": {"b": (1, {2: 3})}}, r"^train\.a\.b\[1\]: key 2 is not a str$"),
+    ],
+)
+def test_metadata_errors_name_the_entry(tmp_path, train, where):
+    with pytest.raises(ValueError, match=where):
+        save_checkpoint(
+            tmp_path / "m.pt", GripLSTM(ForecasterConfig(hidden_size=4, horizon=3)), _norm(), train
+        )
