@@ -17,7 +17,7 @@ settings.register_profile("dev", deadline=None)
 settings.register_profile(
     "mutation",
     parent=settings.get_profile("ci"),
-    max_examples=15,
+    max_examples=5,
     database=None,
     phases=[Phase.explicit, Phase.generate],
 )

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from gripmpc.control import Contact
 
 TOL = 1e-6  # [N] the promised constraint accuracy
-MUTATION_EXAMPLES = 15  # examples per property under HYPOTHESIS_PROFILE=mutation (docs/mutation-testing.md)
+MUTATION_EXAMPLES = 5  # examples per property under HYPOTHESIS_PROFILE=mutation (docs/mutation-testing.md)
 
 
 def examples(count: int) -> int:

@@ -119,6 +119,33 @@ def test_state_from_grip_divides_by_the_dc_gain_and_refuses_a_zero_gain():
         as_discrete_actuator(ct.rss(2, 2, 1), dt)  # the default name in messages is 'actuator'
 
 
+def _nan_in(label: str) -> ct.StateSpace:
+    matrices = {"A": [[0.5]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]]} | {label: [[np.nan]]}
+    return ct.ss(matrices["A"], matrices["B"], matrices["C"], matrices["D"], 1 / 120)
+
+
+@pytest.mark.parametrize(
+    ("model", "message"),
+    [
+        (ct.tf([[[1.0]], [[1.0]]], [[[1.0, 1.0]], [[1.0, 2.0]]]), "must be SISO, got 1 inputs and 2 outputs"),
+        (np.eye(2), "expected a control.StateSpace or control.TransferFunction, got ndarray"),
+        (ct.tf([2.0], [1.0]), "a static gain has no dynamics; give at least one state"),
+        *((_nan_in(label), f"matrix {label} is not finite") for label in "ABCD"),
+    ],
+)
+def test_unusable_actuator_models_are_refused_with_the_reason(model, message):
+    with pytest.raises(ValueError, match="^" + re.escape(f"actuator: {message}") + "$"):
+        as_discrete_actuator(model, 1 / 120)
+
+
+def test_a_discrete_model_without_a_timebase_takes_the_controller_period_as_is():
+    a, b, c, d = [[0.5, 0.1], [0.0, 0.7]], [[0.2], [0.3]], [[1.0, 0.5]], [[0.25]]
+    model = as_discrete_actuator(ct.ss(a, b, c, d, True), 1 / 120)
+    assert model.dt == 1 / 120
+    for got, want in zip((model.A, model.B, model.C, model.D), (a, b, c, d), strict=True):
+        np.testing.assert_array_equal(got, want)
+
+
 # ------------------------------------------------------------------------------------------------- grasp
 
 
@@ -278,6 +305,34 @@ def test_the_controllers_floor_of_load_rows_is_the_physics_formula_per_row():
         assert float(mpc.no_slip_floor([3, -2, 4])) == pytest.approx(float(jaw_floor(rows[1], mu, s)))
 
 
+def test_the_general_forms_floor_of_load_rows_is_the_floor_of_each_row():
+    """Five forecast rows (more rows than a load has components), each the pyramid floor of that row alone."""
+    contacts = LAYOUTS["three_fingers"]
+    mpc = GripMPC(GripMPCConfig(horizon=5, contacts=contacts, formulation="general"))
+    rows = np.array(
+        [[0.0, 0.0, 7.848], [1.0, -2.0, 4.0], [0.0, 0.0, 7.848], [0.5, 0.5, 0.0], [0.0, 0.0, 1.0]]
+    )
+    expected = [float(no_slip_floor(row, mpc.grasp, 1.3, cone_facets=8)) for row in rows]
+    np.testing.assert_allclose(mpc.no_slip_floor(rows), expected, rtol=1e-12)
+    assert expected[0] == expected[2] and expected[0] == pytest.approx(7.848 * expected[4], rel=1e-6)
+
+
+def test_no_slip_floor_defaults_to_no_safety_factor_and_refuses_bad_loads_by_name():
+    jaw = parallel_jaw(mu=0.5)
+    assert float(no_slip_floor(np.array([3.0, -2.0, 4.0]), jaw)) == pytest.approx(5.0)  # s = 1: 5 / (2 * 0.5)
+    for load, message in (
+        (np.zeros(2), "load: expected shape (3,) or (K, 3), got (2,)"),
+        (np.zeros((2, 2, 3)), "load: expected shape (3,) or (K, 3), got (2, 2, 3)"),
+        (np.array([0.0, np.inf, 0.0]), "load: contains NaN or inf"),
+    ):
+        with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+            no_slip_floor(load, jaw)
+    three = GripMPC(GripMPCConfig(contacts=LAYOUTS["three_fingers"], formulation="general", horizon=2)).grasp
+    message = "cone_facets: needed (an integer >= 3) for a layout other than a parallel jaw"
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+        no_slip_floor(np.zeros(3), three)
+
+
 def test_contacts_are_validated_by_name():
     with pytest.raises(ValueError, match=r"contacts\[1\]\.normal"):
         GripMPC(GripMPCConfig(contacts=[Contact(), Contact(normal=[0, 0, 0])]))
@@ -327,6 +382,64 @@ def test_a_single_contact_cannot_hold_a_pulling_load():
 def test_config_validation_names_the_field(field, value):
     with pytest.raises(ValueError, match=f"GripMPCConfig.{field}"):
         GripMPC(dc.replace(GripMPCConfig(), **{field: value}))
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"dt": 0.0}, "dt: must be > 0.0, got 0.0"),
+        ({"dt": True}, "dt: expected a number, got True"),
+        ({"dt": "0.01"}, "dt: expected a number, got '0.01'"),
+        ({"mu": math.nan}, "mu: must be finite, got nan"),
+        ({"mu": -0.5}, "mu: must be > 0.0, got -0.5"),
+        ({"grip_max": math.inf}, "grip_max: must be finite, got inf"),
+        ({"grip_rate_max": -math.inf}, "grip_rate_max: must be > 0.0, got -inf"),
+        ({"safety_factor": 0.99}, "safety_factor: must be >= 1.0, got 0.99"),
+        ({"w_command": -1e-9}, "w_command: must be >= 0.0, got -1e-09"),
+        ({"w_contact": -1.0}, "w_contact: must be >= 0.0, got -1.0"),
+        ({"rho": 0.0}, "rho: must be > 0.0, got 0.0"),
+        ({"horizon": True}, "horizon: must be an integer >= 1, got True"),
+        ({"cone_facets": 2}, "cone_facets: must be an integer >= 3, got 2"),
+        ({"max_iter": 0}, "max_iter: must be an integer >= 1, got 0"),
+        ({"polish": 1}, "polish: expected a bool, got 1"),
+        ({"formulation": "dense"}, "formulation: must be 'auto' or 'general', got 'dense'"),
+        ({"contacts": [Contact(), "finger"]}, "contacts: expected a list of Contact"),
+        ({"contacts": (Contact(),)}, "contacts: expected a list of Contact"),
+        ({"margin": 2.5}, "margin: must be smaller than grip_rate_max * dt"),  # = 300 N/s * (1/120) s
+        (
+            {"margin": 0.5, "grip_rate_max": 30.0, "dt": 0.01},
+            "margin: must be smaller than grip_rate_max * dt",
+        ),
+    ],
+)
+def test_config_errors_say_which_field_and_what_is_wrong(changes, message):
+    with pytest.raises(ValueError, match="^" + re.escape(f"GripMPCConfig.{message}") + "$"):
+        GripMPC(dc.replace(GripMPCConfig(), **changes))
+    with pytest.raises(ValueError, match=r"^config: expected a GripMPCConfig, got dict$"):
+        GripMPC({"mu": 0.5})
+
+
+def test_every_documented_boundary_value_is_accepted_and_plans():
+    """s = 1, zero weights and margin, no rate limit, the smallest horizon and pyramid (>= / inf allowed)."""
+    cfg = GripMPCConfig(
+        safety_factor=1.0,
+        w_rate=0.0,
+        w_command=0.0,
+        w_contact=0.0,
+        margin=0.0,
+        grip_rate_max=math.inf,
+        horizon=1,
+        cone_facets=3,
+        max_iter=1,
+    )
+    assert GripMPC(cfg).horizon == 1
+    cfg = dc.replace(cfg, max_iter=4000, horizon=5)
+    plan = GripMPC(cfg).solve(np.full(5, 3.0), [0.0, 0.0, 7.848], last_command=5.0)
+    assert plan.status == "optimal", plan.reason
+    assert plan.grip.min() >= float(jaw_floor([0.0, 0.0, 7.848], 0.5, 1.0)) - TOL  # 7.848 N: s = 1
+    general = dc.replace(cfg, formulation="general", contacts=LAYOUTS["three_fingers"])
+    plan = GripMPC(general).solve(np.full(5, 3.0), [0.0, 0.0, 1.0], last_command=5.0)
+    assert plan.status == "optimal", plan.reason
 
 
 def test_config_serialises_and_loads_from_yaml_typed():
