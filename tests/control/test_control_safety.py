@@ -3,6 +3,7 @@
 import logging
 import math
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -322,3 +323,109 @@ def test_the_too_fast_reason_names_the_steps_the_fastest_rise_cannot_reach(lead)
             "limit and the actuator allow"
         )
     assert plan.status == "saturated" and plan.reason == expected
+
+
+def test_verification_names_the_first_broken_limit_and_by_how_much():
+    """The last line of defence before a plan is called 'optimal', fed plans broken on purpose. Amounts by
+    hand: rate limit 300 N/s * (1/120) s = 2.5 N per step, tolerance 1e-6 N."""
+    mpc = GripMPC(GripMPCConfig(horizon=10))
+    state = mpc.steady_state(12.0)
+    floor = np.full(10, float(jaw_floor(BATON, 0.5, 1.3)))
+    forces = mpc.solve(np.full(10, 12.0), BATON, state, last_command=12.0).contact_forces
+
+    def verify(command, u_prev=12.0, floor=floor):
+        grip = simulate_grip(mpc.actuator, state, command)
+        return mpc._verify(command, grip, forces, BATON, floor, u_prev)  # noqa: SLF001
+
+    hold = np.full(10, 12.0)
+    assert verify(hold) == ""
+    assert verify(np.where(np.arange(10) < 5, 12.0, 15.0)) == "rate limit exceeded by 5.00e-01 N"  # +3 N
+    assert verify(np.where(np.arange(10) < 5, 12.0, 9.0)) == "rate limit exceeded by 5.00e-01 N"  # -3 N
+    assert verify(np.where(np.arange(10) < 5, 12.0, 14.5 + 0.5e-6)) == ""  # within the tolerance
+    assert verify(np.where(np.arange(10) < 5, 12.0, 14.5 + 3e-6)) == "rate limit exceeded by 3.00e-06 N"
+    assert verify(hold, u_prev=8.0) == "rate limit exceeded by 1.50e+00 N"  # the first step, from 8 N
+    assert verify(hold, u_prev=None) == ""
+    assert verify(hold, floor=np.full(10, 12.5)) == "grip below the no-slip floor by 5.00e-01 N"
+    assert verify(hold, floor=np.full(10, 12.0 + 0.5e-6)) == ""
+    single = GripMPC(GripMPCConfig(horizon=1))
+    one = single.steady_state(12.0)
+    assert single._verify(np.array([12.0]), np.array([12.0]), forces[:1], BATON, floor[:1], None) == ""  # noqa: SLF001
+    assert single._verify(np.array([12.0]), np.array([12.0]), forces[:1], BATON, floor[:1], 20.0) == (  # noqa: SLF001
+        "rate limit exceeded by 5.50e+00 N"
+    )
+    assert one.shape == (2,)
+
+
+def test_verification_of_the_general_form_checks_every_cone_and_the_balance():
+    contacts = [Contact(normal=[0, -1, 0]), Contact(normal=[0, 1, 0])]
+    mpc = GripMPC(GripMPCConfig(horizon=10, contacts=contacts, formulation="general"))
+    state = mpc.steady_state(14.0)
+    plan = mpc.solve(np.full(10, 14.0), BATON, state, last_command=14.0)
+    assert plan.status == "optimal", plan.reason
+
+    def verify(forces):
+        return mpc._verify(plan.command, plan.grip, forces, BATON, plan.no_slip_floor, 14.0)  # noqa: SLF001
+
+    assert verify(plan.contact_forces) == ""
+    shifted = plan.contact_forces.copy()
+    shifted[:, 0, 0] += (
+        4.0  # 4 N of tangential force moved from contact 1 to contact 0: balanced, out of cone
+    )
+    shifted[:, 1, 0] -= 4.0
+    excess = cone_excess(shifted, JAW_NORMALS, [0.5, 0.5], 1.3).max()
+    assert excess > 0.1
+    assert verify(shifted) == f"friction cone exceeded by {excess:.2e} N"
+    unbalanced = plan.contact_forces.copy()
+    unbalanced[:, 0, 1] -= 0.01  # 10 mN more push along contact 0's normal: inside its cone, not balanced
+    assert verify(unbalanced) == "contact forces do not balance the load"
+    unbalanced[:, 0, 1] += 0.01 - 0.5e-6
+    assert verify(unbalanced) == ""
+
+
+def _poison(mpc, monkeypatch, commands, *, refined_too):
+    """OSQP's solution, with its commands replaced; the tighter re-solve too if ``refined_too``."""
+    ext = mpc._ext if mpc._ext is not None else pytest.skip("osqp without the extension object")  # noqa: SLF001
+    n = mpc.horizon
+
+    def poisoned(solution):
+        x = np.array(solution.x)
+        x[:n] = commands
+        return SimpleNamespace(x=x, y=solution.y, info=getattr(solution, "info", None))  # info: re-solve only
+
+    class Poisoned:
+        def __getattr__(self, name):
+            return getattr(ext, name)
+
+        @property
+        def solution(self):
+            return poisoned(ext.solution)
+
+    monkeypatch.setattr(mpc, "_ext", Poisoned())
+    if refined_too:
+        solve = mpc._solver.solve  # noqa: SLF001
+        monkeypatch.setattr(mpc._solver, "solve", lambda **kwargs: poisoned(solve(**kwargs)))  # noqa: SLF001
+
+
+@pytest.mark.parametrize("refined_too", [False, True])
+def test_a_plan_that_fails_verification_is_refined_once_and_never_returned(monkeypatch, refined_too):
+    """Commands that sink below the floor within the rate limit (12 N down 2 N a step). If the tighter
+    re-solve is sound the plan is its plan ('optimal', on the floor); if it is broken too, a fallback holding
+    the last command, saying by how much the grip fell below the floor (python-control's simulation)."""
+    cfg = GripMPCConfig(horizon=10)
+    mpc = GripMPC(cfg)
+    state = mpc.steady_state(12.0)
+    floor = float(jaw_floor(BATON, 0.5, 1.3))
+    sinking = np.maximum(12.0 - 2.0 * np.arange(1, 11), 0.0)
+    _poison(mpc, monkeypatch, sinking, refined_too=refined_too)
+    plan = mpc.solve(np.zeros(10), BATON, state, last_command=12.0)
+    if refined_too:
+        below = float((floor - simulate_grip(mpc.actuator, state, sinking)).max())
+        assert plan.status == "fallback"
+        assert plan.reason == f"plan failed verification: grip below the no-slip floor by {below:.2e} N"
+        np.testing.assert_array_equal(plan.command, 12.0)
+        assert mpc._warm_x is None  # noqa: SLF001 - nothing of the broken plan is reused
+    else:
+        assert plan.status == "optimal", plan.reason
+        assert plan.grip.min() >= floor - TOL
+        np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
+    assert plan.iterations > 0
