@@ -429,3 +429,28 @@ def test_a_plan_that_fails_verification_is_refined_once_and_never_returned(monke
         assert plan.grip.min() >= floor - TOL
         np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
     assert plan.iterations > 0
+
+
+def test_a_solver_that_calls_the_qp_infeasible_makes_the_plan_rise_at_the_rate_limit(monkeypatch):
+    """Not expected (the ramp is a feasible plan), guarded anyway: the plan is the fastest admissible rise,
+    by hand from 12 N at 2.5 N a step less the 1 mN margin, up to grip_max; OSQP's iterations are reported."""
+    import osqp
+
+    mpc = GripMPC(GripMPCConfig(horizon=20))
+    ext = mpc._ext if mpc._ext is not None else pytest.skip("osqp without the extension object")  # noqa: SLF001
+    infeasible = SimpleNamespace(
+        status_val=osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, status="primal infeasible", iter=17
+    )
+
+    class Infeasible:
+        info = infeasible
+
+        def __getattr__(self, name):
+            return getattr(ext, name)
+
+    monkeypatch.setattr(mpc, "_ext", Infeasible())
+    plan = mpc.solve(np.full(20, 15.0), BATON, mpc.steady_state(12.0), last_command=12.0)
+    assert plan.status == "saturated" and plan.iterations == 17
+    assert plan.reason == "OSQP reports the QP infeasible ('primal infeasible'); rising at the rate limit"
+    np.testing.assert_allclose(plan.command, np.minimum(12.0 + 2.499 * np.arange(1, 21), 40.0), rtol=1e-12)
+    assert mpc._warm_x is None  # noqa: SLF001

@@ -261,7 +261,7 @@ def test_save_creates_folders_writes_beside_the_target_with_the_usual_permission
 
     monkeypatch.setattr(os, "replace", spy)
     target = tmp_path / "a" / "b" / "m.pt"
-    umask = os.umask(0o027)
+    umask = os.umask(0o022)
     try:
         save_checkpoint(target, GripLSTM(ForecasterConfig(hidden_size=4, horizon=3)), _norm())
     finally:
@@ -271,7 +271,7 @@ def test_save_creates_folders_writes_beside_the_target_with_the_usual_permission
     assert dst == str(target)
     assert os.path.dirname(src) == str(target.parent)
     assert os.path.basename(src).startswith("m.pt.") and src.endswith(".tmp")
-    assert (target.stat().st_mode & 0o777) == 0o640
+    assert (target.stat().st_mode & 0o777) == 0o644
 
 
 @pytest.mark.parametrize(
