@@ -21,7 +21,7 @@ from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from gripmpc.control import GripMPC, GripMPCConfig, dc_gain
+from gripmpc.control import Contact, GripMPC, GripMPCConfig, dc_gain
 from gripmpc.control.mpc import CUSHION
 
 FORCE = st.floats(-8.0, 8.0, allow_nan=False)
@@ -228,3 +228,36 @@ def test_a_user_discrete_actuator_with_feedthrough_keeps_grip_consistent():
     plan = mpc.solve(np.full(70, 15.0), [0.0, 0.0, 5.0], state, last_command=12.0)
     normals = np.array([[0, -1, 0], [0, 1, 0]], float)
     _check_plan(mpc, plan, state, np.array([0.0, 0.0, 5.0]), 12.0, normals, [0.5, 0.5], 1.3)
+
+
+@settings(max_examples=examples(25))
+@given(
+    load0=LOAD3,
+    load1=LOAD3,
+    forecast=st.booleans(),
+    mus=st.tuples(st.floats(0.3, 1.2), st.floats(0.3, 1.2)),
+    s=st.floats(1.0, 2.0),
+    extra=st.floats(0.0, 5.0),
+)
+def test_an_oblique_parallel_jaw_holds_its_floor_and_its_cones(load0, load1, forecast, mus, s, extra):
+    """A jaw whose squeeze axis is (1, 1, 1)/√3 (every component of the normal counts), pads with unequal μ:
+    the floor is s ||L - (L·n) n|| / (μ_0 + μ_1), by hand, and every contact force lies in its true cone."""
+    n = np.ones(3) / np.sqrt(3.0)
+    contacts = [Contact(normal=list(-n), mu=mus[0]), Contact(normal=list(n), mu=mus[1])]
+    cfg = GripMPCConfig(contacts=contacts, safety_factor=s)
+    mpc = GripMPC(cfg)
+    assert mpc.contact_forms_eliminated
+    ramp = np.linspace(0.0, 1.0, cfg.horizon)[:, None]
+    load = load0 + ramp * (load1 - load0) if forecast else load0
+    rows = np.broadcast_to(load, (cfg.horizon, 3))
+    tangential = rows - (rows @ n)[:, None] * n
+    floor = s * np.linalg.norm(tangential, axis=1) / (mus[0] + mus[1])
+    np.testing.assert_allclose(
+        mpc.no_slip_floor(load), floor if forecast else floor[0], rtol=1e-12, atol=1e-12
+    )
+    start = min(float(floor.max()) + extra, 0.95 * cfg.grip_max)
+    state = mpc.steady_state(start)
+    plan = mpc.solve(np.full(cfg.horizon, 5.0), load, state, last_command=start)
+    _check_plan(mpc, plan, state, load, start, np.array([-n, n]), list(mus), s)
+    np.testing.assert_allclose(plan.no_slip_floor, floor, rtol=1e-12, atol=1e-12)
+    assert np.all(plan.grip >= floor - TOL)

@@ -454,3 +454,48 @@ def test_a_solver_that_calls_the_qp_infeasible_makes_the_plan_rise_at_the_rate_l
     assert plan.reason == "OSQP reports the QP infeasible ('primal infeasible'); rising at the rate limit"
     np.testing.assert_allclose(plan.command, np.minimum(12.0 + 2.499 * np.arange(1, 21), 40.0), rtol=1e-12)
     assert mpc._warm_x is None  # noqa: SLF001
+
+
+def test_after_a_transient_the_next_ticks_are_the_plans_of_a_fresh_controller():
+    """A transient tick raises the commands' lower bounds for that tick only. Later: the baton gone and the
+    reference 0, the plan falls to 0 N at the rate limit exactly as a fresh controller's would (w_rate = 0, so
+    the history of commands does not enter the cost); likewise a tick without a last command."""
+    cfg = GripMPCConfig(w_rate=0.0)
+    mpc = GripMPC(cfg)
+    first = mpc.solve(np.zeros(70), BATON, mpc.steady_state(0.0), last_command=0.0)
+    assert first.status == "saturated" and "unreachable in time" in first.reason
+    state = mpc.steady_state(12.0)
+    empty = np.zeros(3)
+    for last in (12.0, None, 12.0):
+        plan = mpc.solve(np.zeros(70), empty, state, last_command=last)
+        fresh = GripMPC(cfg).solve(np.zeros(70), empty, state, last_command=last)
+        assert plan.status == fresh.status == "optimal", plan.reason
+        np.testing.assert_allclose(plan.command, fresh.command, atol=1e-4)
+        assert plan.command[-1] < 0.01  # down to 0 N, below the transient's 10.2 N lower bound
+    rate = cfg.grip_rate_max * cfg.dt
+    assert plan.command[0] >= 12.0 - rate - TOL  # with a last command, the first step is rate-limited
+
+
+def test_a_transient_first_command_jumps_only_to_the_floor_of_its_own_step():
+    """Forecast: the floor is the baton's (10.2 N) at step 0 and twice that from step 1 on; the reference asks
+    for grip_max. The first command may jump over the rate limit to what holds step 0's floor, no further."""
+    cfg = GripMPCConfig()
+    mpc = GripMPC(cfg)
+    load = np.tile(2 * BATON, (70, 1))
+    load[0] = BATON
+    floor0 = float(jaw_floor(BATON, cfg.mu, cfg.safety_factor))
+    plan = mpc.solve(np.full(70, 40.0), load, mpc.steady_state(0.0), last_command=0.0)
+    assert plan.status == "saturated", plan.reason
+    assert floor0 - TOL <= plan.command[0] <= floor0 + TOL  # DC gain 1: the command that holds floor0
+
+
+def test_the_general_forms_transient_plan_is_the_fastest_admissible_rise_by_hand():
+    """From an open gripper (0 N): rise at 2.5 N a step less the 1 mN margin, never below the command that
+    holds the pyramid floor at rest (DC gain 1), at most grip_max."""
+    cfg = GripMPCConfig(formulation="general", horizon=20)
+    mpc = GripMPC(cfg)
+    floor = float(mpc.no_slip_floor(BATON))
+    plan = mpc.solve(np.zeros(20), BATON, mpc.steady_state(0.0), last_command=0.0)
+    assert plan.status == "saturated", plan.reason
+    rise = np.minimum(np.maximum((2.5 - cfg.margin) * np.arange(1, 21), floor), cfg.grip_max)
+    np.testing.assert_allclose(plan.command, rise, rtol=1e-12)
