@@ -2,6 +2,7 @@
 
 import logging
 import math
+import re
 import time
 from types import SimpleNamespace
 
@@ -198,23 +199,25 @@ def test_never_nan_never_below_the_floor_whatever_comes_in(reference, load, last
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("kwargs", "message"),
     [
-        ({"reference": np.zeros(69)}, "reference"),
-        ({"reference": np.zeros((70, 1))}, "reference"),
-        ({"reference": "fast"}, "reference"),
-        ({"load": np.zeros(2)}, "load"),
-        ({"load": np.zeros((69, 3))}, "load"),
-        ({"load": np.zeros((70, 6))}, "load"),
-        ({"state": np.zeros(3)}, "state"),
-        ({"last_command": "12"}, "last_command"),
-        ({"last_command": np.zeros(2)}, "last_command"),
+        ({"reference": np.zeros(69)}, "reference: expected shape (70,), got (69,)"),
+        ({"reference": np.zeros((70, 1))}, "reference: expected shape (70,), got (70, 1)"),
+        ({"reference": "fast"}, "reference: expected numbers, got str"),
+        ({"reference": None}, "reference: is required"),
+        ({"load": np.zeros(2)}, "load: expected shape (3,) or (70, 3), got (2,)"),
+        ({"load": np.zeros((69, 3))}, "load: expected shape (3,) or (70, 3), got (69, 3)"),
+        ({"load": np.zeros((70, 6))}, "load: expected shape (3,) or (70, 3), got (70, 6)"),
+        ({"state": np.zeros(3)}, "state: expected shape (2,), got (3,)"),
+        ({"last_command": "12"}, "last_command: expected a number [N] or None, got str"),
+        ({"last_command": np.zeros(2)}, "last_command: expected a number [N] or None, got ndarray"),
+        ({"last_command": True}, "last_command: expected a number [N] or None, got bool"),
     ],
 )
-def test_wrong_shapes_raise_value_error_naming_the_argument(kwargs, name):
+def test_wrong_shapes_raise_value_error_naming_the_argument(kwargs, message):
     mpc = GripMPC(GripMPCConfig())
     args = {"reference": np.zeros(70), "load": np.zeros(3), "state": None, "last_command": None} | kwargs
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
         mpc.solve(args["reference"], args["load"], args["state"], last_command=args["last_command"])
 
 
@@ -417,7 +420,19 @@ def test_a_plan_that_fails_verification_is_refined_once_and_never_returned(monke
     floor = float(jaw_floor(BATON, 0.5, 1.3))
     sinking = np.maximum(12.0 - 2.0 * np.arange(1, 11), 0.0)
     _poison(mpc, monkeypatch, sinking, refined_too=refined_too)
+    settings, warm = [], []
+    update_settings, warm_start = mpc._solver.update_settings, mpc._solver.warm_start  # noqa: SLF001
+    monkeypatch.setattr(
+        mpc._solver, "update_settings", lambda **k: settings.append(k) or update_settings(**k)
+    )  # noqa: SLF001
+    monkeypatch.setattr(mpc._solver, "warm_start", lambda **k: warm.append(k) or warm_start(**k))  # noqa: SLF001
     plan = mpc.solve(np.zeros(10), BATON, state, last_command=12.0)
+    # One re-solve at 100x tighter tolerances, warm-started from the rejected solution, then back to eps.
+    tight = cfg.eps * 1e-2
+    assert settings == [{"eps_abs": tight, "eps_rel": tight}, {"eps_abs": cfg.eps, "eps_rel": cfg.eps}]
+    assert mpc._solver.settings.eps_abs == mpc._solver.settings.eps_rel == cfg.eps  # noqa: SLF001
+    assert len(warm) == 1 and warm[0]["x"].shape == (mpc._qp.n,) and warm[0]["y"].shape == (mpc._qp.m,)  # noqa: SLF001
+    np.testing.assert_array_equal(warm[0]["x"][:10], sinking)
     if refined_too:
         below = float((floor - simulate_grip(mpc.actuator, state, sinking)).max())
         assert plan.status == "fallback"
@@ -499,3 +514,86 @@ def test_the_general_forms_transient_plan_is_the_fastest_admissible_rise_by_hand
     assert plan.status == "saturated", plan.reason
     rise = np.minimum(np.maximum((2.5 - cfg.margin) * np.arange(1, 21), floor), cfg.grip_max)
     np.testing.assert_allclose(plan.command, rise, rtol=1e-12)
+
+
+def test_without_the_extension_object_the_public_osqp_api_gives_the_same_plans(monkeypatch):
+    """Older osqp versions lack the extension object; the public API path must plan the same closed loop."""
+    plans = []
+    for public in (False, True):
+        mpc = GripMPC(GripMPCConfig())
+        if public:
+            monkeypatch.setattr(mpc, "_ext", None)
+        a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
+        x, u, run = mpc.steady_state(12.0), 12.0, []
+        for t in range(8):
+            load = [0.2, 0.0, 7.848 + 0.5 * np.sin(0.3 * t)]
+            plan = mpc.solve(13 + 4 * np.sin(0.2 * (t + np.arange(70))), load, x, last_command=u)
+            assert plan.status == "optimal", plan.reason
+            run.append(plan.command)
+            u = float(plan.command[0])
+            x = a @ x + b * u
+        plans.append(np.array(run))
+    np.testing.assert_allclose(plans[1], plans[0], atol=1e-6)
+
+
+def test_the_plans_grip_starts_from_the_state_it_was_given_or_from_rest():
+    """A fallback with a finite state predicts from that state; no state and no last command: from rest at
+    0 N (python-control's simulation of the actuator either way)."""
+    mpc = GripMPC(GripMPCConfig())
+    state = mpc.steady_state(7.0)
+    plan = mpc.solve(np.full(70, np.nan), BATON, state, last_command=9.0)
+    assert plan.status == "fallback"
+    np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
+    plan = mpc.solve(np.full(70, 3.0), [0.0, 0.0, 1.0], None, last_command=None)
+    assert plan.status == "optimal", plan.reason
+    np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, np.zeros(2), plan.command), atol=1e-9)
+
+
+def test_too_heavy_means_beyond_what_grip_max_holds_at_rest_less_the_margin():
+    """DC gain 2: grip_max 40 N of command holds 80 N. A 50 N floor is not too heavy (it rises to it); a floor
+    within the 1 mN margin of 80 N is."""
+    import control as ct
+
+    cfg = GripMPCConfig()
+    mpc = GripMPC(cfg, actuator=ct.tf([2.0], [0.02, 1.0]))
+
+    def load_with_floor(floor):
+        return np.array([0.0, 0.0, floor * 2 * cfg.mu / cfg.safety_factor])
+
+    plan = mpc.solve(np.zeros(70), load_with_floor(50.0), mpc.steady_state(25.0), last_command=25.0)
+    assert plan.status == "optimal", plan.reason
+    assert plan.grip.min() >= 50.0 - TOL
+    plan = mpc.solve(
+        np.zeros(70), load_with_floor(80.0 - cfg.margin / 2), mpc.steady_state(39.0), last_command=39.0
+    )
+    assert plan.status == "saturated" and plan.reason.startswith("load too heavy"), plan.reason
+
+
+def test_a_solved_inaccurate_plan_is_used_only_verified_and_says_so(monkeypatch):
+    import osqp
+
+    mpc = GripMPC(GripMPCConfig())
+    ext = mpc._ext if mpc._ext is not None else pytest.skip("osqp without the extension object")  # noqa: SLF001
+
+    class Inaccurate:
+        def __getattr__(self, name):
+            return getattr(ext, name)
+
+        @property
+        def info(self):
+            real = ext.info
+            return SimpleNamespace(
+                status_val=osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+                status="solved inaccurate",
+                iter=real.iter,
+            )
+
+    monkeypatch.setattr(mpc, "_ext", Inaccurate())
+    floor = float(jaw_floor(BATON, 0.5, 1.3))
+    plan = mpc.solve(np.full(70, 12.0), BATON, mpc.steady_state(12.0), last_command=12.0)
+    assert plan.status == "optimal" and plan.reason == "OSQP solved inaccurate (plan verified)"
+    assert plan.grip.min() >= floor - TOL
+    transient = mpc.solve(np.zeros(70), BATON, mpc.steady_state(0.0), last_command=0.0)
+    assert transient.status == "saturated"
+    assert transient.reason.startswith("no-slip floor unreachable in time at ")
+    assert transient.reason.endswith("the actuator allow; OSQP solved inaccurate (plan verified)")
