@@ -385,10 +385,14 @@ def test_verification_of_the_general_form_checks_every_cone_and_the_balance():
     assert verify(unbalanced) == ""
 
 
-def _poison(mpc, monkeypatch, commands, *, refined_too):
-    """OSQP's solution, with its commands replaced; the tighter re-solve too if ``refined_too``."""
+def _poison(mpc, monkeypatch, commands, *, refined):
+    """OSQP's solution with its commands replaced. The tighter re-solve: 'sound' (OSQP's own), 'broken' (its
+    commands replaced too) or 'unsolved' (OSQP's own solution, but reported as not converged).
+    Returns the iteration counts seen: [first solve, re-solve]."""
+    import osqp
+
     ext = mpc._ext if mpc._ext is not None else pytest.skip("osqp without the extension object")  # noqa: SLF001
-    n = mpc.horizon
+    n, seen = mpc.horizon, []
 
     def poisoned(solution):
         x = np.array(solution.x)
@@ -401,25 +405,45 @@ def _poison(mpc, monkeypatch, commands, *, refined_too):
 
         @property
         def solution(self):
+            seen.append(int(ext.info.iter))
             return poisoned(ext.solution)
 
+    def resolve(**kwargs):
+        result = solve(**kwargs)
+        seen.append(int(result.info.iter))
+        if refined == "broken":
+            return poisoned(result)
+        if refined == "unsolved":
+            info = SimpleNamespace(status_val=osqp.SolverStatus.OSQP_MAX_ITER_REACHED, iter=result.info.iter)
+            return SimpleNamespace(x=result.x, y=result.y, info=info)
+        return result
+
+    solve = mpc._solver.solve  # noqa: SLF001
     monkeypatch.setattr(mpc, "_ext", Poisoned())
-    if refined_too:
-        solve = mpc._solver.solve  # noqa: SLF001
-        monkeypatch.setattr(mpc._solver, "solve", lambda **kwargs: poisoned(solve(**kwargs)))  # noqa: SLF001
+    monkeypatch.setattr(mpc._solver, "solve", resolve)  # noqa: SLF001
+    return seen
 
 
-@pytest.mark.parametrize("refined_too", [False, True])
-def test_a_plan_that_fails_verification_is_refined_once_and_never_returned(monkeypatch, refined_too):
-    """Commands that sink below the floor within the rate limit (12 N down 2 N a step). If the tighter
-    re-solve is sound the plan is its plan ('optimal', on the floor); if it is broken too, a fallback holding
-    the last command, saying by how much the grip fell below the floor (python-control's simulation)."""
+_SINKING = np.maximum(12.0 - 2.0 * np.arange(1, 11), 0.0)  # 12 N down 2 N a step: within the rate limit
+_JUMP = np.full(10, 16.0)  # from 12 N: a 4 N first step, 1.5 N over the 2.5 N rate limit
+
+
+@pytest.mark.parametrize(
+    ("commands", "refined"),
+    [(_SINKING, "sound"), (_SINKING, "broken"), (_SINKING, "unsolved"), (_JUMP, "sound"), (_JUMP, "broken")],
+)
+def test_a_plan_that_fails_verification_is_refined_once_and_never_returned(
+    monkeypatch, caplog, commands, refined
+):
+    """OSQP's commands replaced by ones that break a limit: sinking below the floor, or jumping over the rate
+    limit at the first step. If the one tighter re-solve is sound, the plan is its plan ('optimal'); if it is
+    broken too or did not converge, a fallback holding the last command that says what failed and by how
+    much (the grip from python-control's simulation, the rate limit by hand)."""
     cfg = GripMPCConfig(horizon=10)
     mpc = GripMPC(cfg)
     state = mpc.steady_state(12.0)
     floor = float(jaw_floor(BATON, 0.5, 1.3))
-    sinking = np.maximum(12.0 - 2.0 * np.arange(1, 11), 0.0)
-    _poison(mpc, monkeypatch, sinking, refined_too=refined_too)
+    seen = _poison(mpc, monkeypatch, commands, refined=refined)
     settings, warm = [], []
     update_settings, warm_start = mpc._solver.update_settings, mpc._solver.warm_start  # noqa: SLF001
     monkeypatch.setattr(
@@ -432,18 +456,28 @@ def test_a_plan_that_fails_verification_is_refined_once_and_never_returned(monke
     assert settings == [{"eps_abs": tight, "eps_rel": tight}, {"eps_abs": cfg.eps, "eps_rel": cfg.eps}]
     assert mpc._solver.settings.eps_abs == mpc._solver.settings.eps_rel == cfg.eps  # noqa: SLF001
     assert len(warm) == 1 and warm[0]["x"].shape == (mpc._qp.n,) and warm[0]["y"].shape == (mpc._qp.m,)  # noqa: SLF001
-    np.testing.assert_array_equal(warm[0]["x"][:10], sinking)
-    if refined_too:
-        below = float((floor - simulate_grip(mpc.actuator, state, sinking)).max())
-        assert plan.status == "fallback"
-        assert plan.reason == f"plan failed verification: grip below the no-slip floor by {below:.2e} N"
-        np.testing.assert_array_equal(plan.command, 12.0)
-        assert mpc._warm_x is None  # noqa: SLF001 - nothing of the broken plan is reused
-    else:
+    np.testing.assert_array_equal(warm[0]["x"][:10], commands)
+    assert len(seen) == 2 and plan.iterations == seen[0] + seen[1]
+    if refined == "sound":
         assert plan.status == "optimal", plan.reason
         assert plan.grip.min() >= floor - TOL
         np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
-    assert plan.iterations > 0
+        assert abs(plan.command[0] - 12.0) <= 2.5 + TOL
+        np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(BATON, (10, 3)), atol=TOL)
+        return
+    if commands is _JUMP:
+        problem = "rate limit exceeded by 1.50e+00 N"
+    else:
+        below = float((floor - simulate_grip(mpc.actuator, state, commands)).max())
+        problem = f"grip below the no-slip floor by {below:.2e} N"
+    assert plan.status == "fallback"
+    assert plan.reason == f"plan failed verification: {problem}"
+    np.testing.assert_array_equal(plan.command, 12.0)
+    assert mpc._warm_x is None  # noqa: SLF001 - nothing of the broken plan is reused
+    assert [r.getMessage() for r in caplog.records if r.levelname == "WARNING"] == [
+        f"GripMPC: plan rejected by verification: {problem}",
+        f"GripMPC fallback: plan failed verification: {problem}; commanding 12.000 N",
+    ]
 
 
 def test_a_solver_that_calls_the_qp_infeasible_makes_the_plan_rise_at_the_rate_limit(monkeypatch):
@@ -502,6 +536,12 @@ def test_a_transient_first_command_jumps_only_to_the_floor_of_its_own_step():
     plan = mpc.solve(np.full(70, 40.0), load, mpc.steady_state(0.0), last_command=0.0)
     assert plan.status == "saturated", plan.reason
     assert floor0 - TOL <= plan.command[0] <= floor0 + TOL  # DC gain 1: the command that holds floor0
+    import control as ct
+
+    doubled = GripMPC(cfg, actuator=ct.tf([2.0], [0.02, 1.0]))  # DC gain 2: half the command holds it
+    plan = doubled.solve(np.full(70, 40.0), load, doubled.steady_state(0.0), last_command=0.0)
+    assert plan.status == "saturated", plan.reason
+    assert floor0 / 2 - TOL <= plan.command[0] <= floor0 / 2 + TOL
 
 
 def test_the_general_forms_transient_plan_is_the_fastest_admissible_rise_by_hand():
@@ -514,6 +554,11 @@ def test_the_general_forms_transient_plan_is_the_fastest_admissible_rise_by_hand
     assert plan.status == "saturated", plan.reason
     rise = np.minimum(np.maximum((2.5 - cfg.margin) * np.arange(1, 21), floor), cfg.grip_max)
     np.testing.assert_allclose(plan.command, rise, rtol=1e-12)
+    assert plan.reason.startswith("no-slip floor unreachable in time at ")
+    np.testing.assert_allclose(plan.no_slip_floor, floor, rtol=1e-12)
+    # The plan does not lie: the forces the load needs (they sum to it), from the grip really applied.
+    np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(BATON, (20, 3)), atol=1e-9)
+    np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, mpc.steady_state(0.0), rise), atol=1e-9)
 
 
 def test_without_the_extension_object_the_public_osqp_api_gives_the_same_plans(monkeypatch):
@@ -597,3 +642,30 @@ def test_a_solved_inaccurate_plan_is_used_only_verified_and_says_so(monkeypatch)
     assert transient.status == "saturated"
     assert transient.reason.startswith("no-slip floor unreachable in time at ")
     assert transient.reason.endswith("the actuator allow; OSQP solved inaccurate (plan verified)")
+
+
+def test_the_plan_tracks_the_floor_of_each_step_plus_the_cushion_where_the_reference_is_lower():
+    """Reference 0: the tracked reference is the floor + CUSHION (2 mN) at each step of the forecast, so the
+    grip follows the floor down (5.1 N for the first 40 steps, then 10.2 N), not the forecast's largest."""
+    from gripmpc.control.mpc import CUSHION
+
+    mpc = GripMPC(GripMPCConfig())
+    load = np.tile(BATON, (70, 1))
+    load[:40] = BATON / 2
+    low, high = (float(jaw_floor(BATON / k, 0.5, 1.3)) for k in (2, 1))
+    plan = mpc.solve(np.zeros(70), load, mpc.steady_state(high), last_command=high)
+    assert plan.status == "optimal", plan.reason
+    np.testing.assert_allclose(plan.grip[15:30], low + CUSHION, atol=3e-4)  # before it rises for step 40
+    np.testing.assert_allclose(plan.grip[55:], high + CUSHION, atol=3e-4)
+    held = mpc.solve(np.zeros(70), BATON, mpc.steady_state(high), last_command=high)
+    np.testing.assert_allclose(held.grip[5:], high + CUSHION, atol=3e-4)
+    assert held.reason == ""
+
+
+def test_after_an_infinite_floor_a_fallback_holds_grip_max_and_reports_it_as_the_floor():
+    mpc = GripMPC(GripMPCConfig(horizon=10, contacts=[Contact(normal=[0, 1, 0])]))
+    assert mpc.solve(np.zeros(10), [0.0, -1.0, 0.0]).status == "saturated"  # a pull one finger cannot resist
+    plan = mpc.solve(np.full(10, np.nan), [0.0, -1.0, 0.0], None, last_command=5.0)
+    assert plan.status == "fallback"
+    np.testing.assert_array_equal(plan.command, 40.0)
+    np.testing.assert_array_equal(plan.no_slip_floor, 40.0)
