@@ -239,6 +239,18 @@ def test_a_user_discrete_actuator_with_feedthrough_keeps_grip_consistent():
     s=st.floats(1.0, 2.0),
     extra=st.floats(0.0, 5.0),
 )
+@example(  # a held load pressed into pad 0 (L·n < 0), and a forecast pressed into pad 1
+    load0=np.array([1.0, -3.0, 0.5]), load1=np.zeros(3), forecast=False, mus=(0.4, 0.9), s=1.3, extra=0.5
+)
+@example(
+    load0=np.array([2.0, 3.0, 1.0]),
+    load1=np.array([-1.0, 4.0, 2.0]),
+    forecast=True,
+    mus=(0.9, 0.4),
+    s=1.1,
+    extra=1.0,
+)
+@example(load0=np.array([2.0, 3.0, 1.0]), load1=np.zeros(3), forecast=False, mus=(0.5, 0.5), s=1.3, extra=0.0)
 def test_an_oblique_parallel_jaw_holds_its_floor_and_its_cones(load0, load1, forecast, mus, s, extra):
     """A jaw whose squeeze axis is (1, 1, 1)/√3 (every component of the normal counts), pads with unequal μ:
     the floor is s ||L - (L·n) n|| / (μ_0 + μ_1), by hand, and every contact force lies in its true cone."""
@@ -263,7 +275,7 @@ def test_an_oblique_parallel_jaw_holds_its_floor_and_its_cones(load0, load1, for
     assert np.all(plan.grip >= floor - TOL)
 
 
-def test_general_form_unequal_friction_sits_on_its_floor_with_every_force_in_its_cone():
+def test_general_form_unequal_friction_sits_on_its_floor_with_every_force_in_its_cone(caplog):
     """Pads with μ 0.4 and 0.9 along x: at the floor the weaker pad must take less of the load than half
     (an even split would leave its cone), and the plan's forces still balance the load exactly."""
     contacts = LAYOUTS["jaw_x_unequal_mu"]
@@ -277,3 +289,4 @@ def test_general_form_unequal_friction_sits_on_its_floor_with_every_force_in_its
     normals = np.array([c.normal for c in contacts], float)
     _check_plan(mpc, plan, state, load, floor + 0.5, normals, [0.4, 0.9], cfg.safety_factor)
     assert plan.grip[-1] < floor + 0.05  # it does sit near the floor, where the split matters
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]  # verified at once, no re-solve

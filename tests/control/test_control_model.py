@@ -333,6 +333,27 @@ def test_no_slip_floor_defaults_to_no_safety_factor_and_refuses_bad_loads_by_nam
         no_slip_floor(np.zeros(3), three)
 
 
+def test_the_parallel_jaw_is_two_opposed_pads_at_half_the_width_with_their_friction():
+    jaw = parallel_jaw(width=0.06, mu=0.7)
+    np.testing.assert_array_equal(jaw.positions, [[0.0, 0.03, 0.0], [0.0, -0.03, 0.0]])
+    np.testing.assert_array_equal(jaw.normals, [[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+    np.testing.assert_array_equal(jaw.mu, [0.7, 0.7])
+    np.testing.assert_array_equal(jaw.grip_ratio, [1.0, 1.0])
+    assert jaw.is_parallel_jaw and jaw.count == 2
+    default = parallel_jaw()  # 40 mm, mu 0.5
+    np.testing.assert_array_equal(default.positions[:, 1], [0.02, -0.02])
+    np.testing.assert_array_equal(default.mu, [0.5, 0.5])
+    for kwargs, message in (
+        ({"width": 0.0}, "width: must be finite and > 0 [m], got 0.0"),
+        ({"width": math.inf}, "width: must be finite and > 0 [m], got inf"),
+        ({"width": -0.01}, "width: must be finite and > 0 [m], got -0.01"),
+        ({"mu": 0.0}, "mu: must be finite and > 0, got 0.0"),
+        ({"mu": math.nan}, "mu: must be finite and > 0, got nan"),
+    ):
+        with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+            parallel_jaw(**kwargs)
+
+
 def test_contacts_are_validated_by_name():
     with pytest.raises(ValueError, match=r"contacts\[1\]\.normal"):
         GripMPC(GripMPCConfig(contacts=[Contact(), Contact(normal=[0, 0, 0])]))

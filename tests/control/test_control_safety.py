@@ -357,6 +357,12 @@ def test_verification_names_the_first_broken_limit_and_by_how_much():
         "rate limit exceeded by 5.50e+00 N"
     )
     assert one.shape == (2,)
+    two = GripMPC(GripMPCConfig(horizon=2))
+    assert two._verify(np.array([12.0, 15.0]), np.full(2, 12.0), forces[:2], BATON, floor[:2], None) == (  # noqa: SLF001
+        "rate limit exceeded by 5.00e-01 N"
+    )
+    slow = GripMPC(GripMPCConfig(horizon=1, grip_rate_max=60.0))  # 0.5 N a step; no previous command
+    assert slow._verify(np.array([12.0]), np.array([12.0]), forces[:1], BATON, floor[:1], None) == ""  # noqa: SLF001
 
 
 def test_verification_of_the_general_form_checks_every_cone_and_the_balance():
@@ -501,6 +507,7 @@ def test_a_solver_that_calls_the_qp_infeasible_makes_the_plan_rise_at_the_rate_l
     plan = mpc.solve(np.full(20, 15.0), BATON, mpc.steady_state(12.0), last_command=12.0)
     assert plan.status == "saturated" and plan.iterations == 17
     assert plan.reason == "OSQP reports the QP infeasible ('primal infeasible'); rising at the rate limit"
+    np.testing.assert_allclose(plan.no_slip_floor, float(jaw_floor(BATON, 0.5, 1.3)), rtol=1e-12)
     np.testing.assert_allclose(plan.command, np.minimum(12.0 + 2.499 * np.arange(1, 21), 40.0), rtol=1e-12)
     assert mpc._warm_x is None  # noqa: SLF001
 
