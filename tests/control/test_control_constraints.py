@@ -275,7 +275,7 @@ def test_an_oblique_parallel_jaw_holds_its_floor_and_its_cones(load0, load1, for
     assert np.all(plan.grip >= floor - TOL)
 
 
-def test_general_form_unequal_friction_sits_on_its_floor_with_every_force_in_its_cone(caplog):
+def test_general_form_unequal_friction_sits_on_its_floor_with_every_force_in_its_cone(monkeypatch):
     """Pads with μ 0.4 and 0.9 along x: at the floor the weaker pad must take less of the load than half
     (an even split would leave its cone), and the plan's forces still balance the load exactly."""
     contacts = LAYOUTS["jaw_x_unequal_mu"]
@@ -285,8 +285,12 @@ def test_general_form_unequal_friction_sits_on_its_floor_with_every_force_in_its
     floor = float(mpc.no_slip_floor(load))
     assert floor == pytest.approx(1.3 * 7.848 / 1.3, rel=0.1)  # near s L / (μ0 + μ1), the cone floor
     state = mpc.steady_state(floor + 0.5)
+    if mpc._ext is None:  # noqa: SLF001
+        pytest.skip("osqp without the extension object: the public solve is the first solve too")
+    resolves = []
+    monkeypatch.setattr(mpc._solver, "solve", lambda **k: resolves.append(k))  # noqa: SLF001 - re-solve only
     plan = mpc.solve(np.zeros(15), load, state, last_command=floor + 0.5)
     normals = np.array([c.normal for c in contacts], float)
     _check_plan(mpc, plan, state, load, floor + 0.5, normals, [0.4, 0.9], cfg.safety_factor)
     assert plan.grip[-1] < floor + 0.05  # it does sit near the floor, where the split matters
-    assert not [r for r in caplog.records if r.levelname == "WARNING"]  # verified at once, no re-solve
+    assert resolves == []  # the first solution's own contact forces pass verification: no re-solve

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from control_checks import TOL, cone_excess, examples, jaw_floor, simulate_grip
+from control_checks import LAYOUTS, TOL, cone_excess, examples, jaw_floor, simulate_grip
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -676,3 +676,22 @@ def test_after_an_infinite_floor_a_fallback_holds_grip_max_and_reports_it_as_the
     assert plan.status == "fallback"
     np.testing.assert_array_equal(plan.command, 40.0)
     np.testing.assert_array_equal(plan.no_slip_floor, 40.0)
+
+
+def test_the_general_forms_re_solve_is_verified_with_its_own_contact_forces(monkeypatch):
+    """Pads with μ 0.4 and 0.9 (an even split of the load would leave the weaker cone near the floor): after
+    a rejected first solution, the re-solve's plan sits near the floor with every force in its true cone."""
+    contacts = LAYOUTS["jaw_x_unequal_mu"]
+    cfg = GripMPCConfig(horizon=10, contacts=contacts, formulation="general")
+    mpc = GripMPC(cfg)
+    floor = float(mpc.no_slip_floor(BATON))
+    start = floor + 0.5
+    seen = _poison(mpc, monkeypatch, np.maximum(start - 2.0 * np.arange(1, 11), 0.0), refined="sound")
+    state = mpc.steady_state(start)
+    plan = mpc.solve(np.zeros(10), BATON, state, last_command=start)
+    assert plan.status == "optimal", plan.reason
+    assert len(seen) == 2  # the first solution was rejected, the re-solve accepted
+    normals = np.array([c.normal for c in contacts], float)
+    assert cone_excess(plan.contact_forces, normals, [0.4, 0.9], cfg.safety_factor).max() <= TOL
+    np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(BATON, (10, 3)), atol=TOL)
+    assert plan.grip[-1] < floor + 0.05
