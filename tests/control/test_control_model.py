@@ -521,3 +521,15 @@ def test_defaults_hold_the_baton_from_rest_at_the_last_command():
     plan = mpc.solve(np.zeros(70), [0.0, 0.0, 7.848], last_command=12.0)
     assert plan.status == "optimal"
     assert plan.grip.min() >= 1.3 * 7.848 / (2 * 0.5) - TOL
+
+
+def test_an_integrating_actuator_has_no_steady_state_but_can_be_controlled():
+    integrator = grip_actuator(1 / 120, model=ct.tf([50.0], [1.0, 0.0]))  # 50 N/s per N: pole at z = 1
+    message = "actuator: has a pole at z = 1 (integrator); no steady state exists"
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+        state_from_grip(integrator, 5.0)
+    mpc = GripMPC(GripMPCConfig(), actuator=ct.tf([50.0], [1.0, 0.0]))
+    state = np.array([12.0 / float(np.asarray(mpc.actuator.C)[0, 0])])  # grip 12 N now
+    plan = mpc.solve(np.full(70, 12.0), [0.0, 0.0, 7.848], state, last_command=0.0)
+    assert plan.status == "optimal", plan.reason
+    assert plan.grip.min() >= float(jaw_floor([0.0, 0.0, 7.848], 0.5, 1.3)) - TOL

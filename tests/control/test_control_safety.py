@@ -224,6 +224,10 @@ def test_wrong_shapes_raise_value_error_naming_the_argument(kwargs, message):
 def test_saturated_and_fallback_plans_report_no_iterations_their_time_and_a_log_line(caplog):
     """OSQP did not run: 0 iterations; solve_time_s is the call's own duration; one log line each."""
     mpc = GripMPC(GripMPCConfig())
+    before = time.perf_counter()
+    optimal = mpc.solve(np.full(70, 12.0), BATON, mpc.steady_state(12.0), last_command=12.0)
+    assert optimal.status == "optimal" and 0.0 < optimal.solve_time_s <= time.perf_counter() - before
+    mpc = GripMPC(GripMPCConfig())
     caplog.set_level(logging.DEBUG, logger="gripmpc.control.mpc")
     before = time.perf_counter()
     heavy = mpc.solve(np.full(70, 10.0), [0.0, 0.0, 60.0], mpc.steady_state(10.0), last_command=10.0)
