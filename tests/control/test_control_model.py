@@ -14,6 +14,7 @@ from hypothesis.extra.numpy import arrays
 
 from gripmpc.control import (
     Contact,
+    GraspContacts,
     GripMPC,
     GripMPCConfig,
     actuator_observer_gain,
@@ -533,3 +534,63 @@ def test_an_integrating_actuator_has_no_steady_state_but_can_be_controlled():
     plan = mpc.solve(np.full(70, 12.0), [0.0, 0.0, 7.848], state, last_command=0.0)
     assert plan.status == "optimal", plan.reason
     assert plan.grip.min() >= float(jaw_floor([0.0, 0.0, 7.848], 0.5, 1.3)) - TOL
+
+
+def test_contact_layouts_are_converted_read_only_and_refused_by_field():
+    grasp = GraspContacts.from_contacts(
+        [
+            Contact(position=[0.01, 0.02, 0.03], normal=[0, 2, 0], grip_ratio=2),
+            Contact(normal=[0, -1, 0], mu=0.9),
+        ],
+        0.4,
+    )
+    np.testing.assert_array_equal(grasp.positions, [[0.01, 0.02, 0.03], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(grasp.normals, [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])  # normalised
+    np.testing.assert_array_equal(grasp.mu, [0.4, 0.9])  # None: the default mu
+    np.testing.assert_array_equal(grasp.grip_ratio, [2.0, 1.0])
+    assert not grasp.is_parallel_jaw  # opposed, but one pad gets twice the grip
+    with pytest.raises(ValueError, match="read-only"):
+        grasp.normals[0, 0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        grasp.positions[0, 0] = 1.0
+    skew = GraspContacts.from_contacts([Contact(normal=[0, 1, 0]), Contact(normal=[1e-10, -1, 0])], 0.5)
+    assert not skew.is_parallel_jaw  # opposed to 1e-12 only
+    assert GraspContacts.from_contacts(
+        [Contact(normal=[0, 1, 0]), Contact(normal=[0, -1, 0])], 0.5
+    ).is_parallel_jaw
+    for contacts, message in (
+        ([], "contacts: needs at least one contact"),
+        (
+            [Contact(), Contact(position=[0, 0])],
+            "contacts[1].position: expected 3 finite numbers, got [0, 0]",
+        ),
+        ([Contact(position="abc")], "contacts[0].position: expected 3 numbers, got 'abc'"),
+        ([Contact(normal=[0, np.nan, 1])], "contacts[0].normal: expected 3 finite numbers, got [0, nan, 1]"),
+        ([Contact(mu=0.0)], "contacts[0].mu: must be finite and > 0, got 0.0"),
+        ([Contact(mu=True)], "contacts[0].mu: must be finite and > 0, got True"),
+        ([Contact(mu=math.inf)], "contacts[0].mu: must be finite and > 0, got inf"),
+        ([Contact(grip_ratio=0.0)], "contacts[0].grip_ratio: must be finite and > 0, got 0.0"),
+        ([Contact(grip_ratio=math.inf)], "contacts[0].grip_ratio: must be finite and > 0, got inf"),
+        ([Contact(grip_ratio="1")], "contacts[0].grip_ratio: must be finite and > 0, got '1'"),
+    ):
+        with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+            GraspContacts.from_contacts(contacts, 0.5)
+    with pytest.raises(ValueError, match=r"^contacts\[0\]\.normal: must be a nonzero vector, got \["):
+        GraspContacts.from_contacts([Contact(normal=[0, 0, 0])], 0.5)
+
+
+def test_the_default_actuator_lag_accepts_any_positive_bandwidth_and_names_bad_arguments():
+    slow = grip_actuator(1 / 120, bandwidth_hz=0.5, damping=0.5)  # below 1 Hz and 1: still valid
+    assert ct.dcgain(slow) == pytest.approx(1.0, rel=1e-9)
+    for kwargs, message in (
+        ({"bandwidth_hz": 0.0}, "bandwidth_hz: must be finite and > 0, got 0.0"),
+        ({"bandwidth_hz": math.inf}, "bandwidth_hz: must be finite and > 0, got inf"),
+        ({"damping": 0.0}, "damping: must be finite and > 0, got 0.0"),
+        (
+            {"model": np.eye(2)},
+            "model: expected a control.StateSpace or control.TransferFunction, got ndarray",
+        ),
+        ({"dt": True}, "dt: must be a finite period > 0 [s], got True"),
+    ):
+        with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+            grip_actuator(**({"dt": 1 / 120} | kwargs))
