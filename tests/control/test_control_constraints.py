@@ -321,3 +321,4 @@ def test_general_form_plans_of_fixed_layouts_meet_their_cones(layout):
     plan = mpc.solve(np.zeros(15), load, state, last_command=start)
     normals = np.array([c.normal for c in contacts], float)
     _check_plan(mpc, plan, state, load, start, normals, [0.5] * len(contacts), cfg.safety_factor)
+    assert plan.grip[-1] < start - 0.9  # reference 0: it comes down to (near) the floor, no more grip

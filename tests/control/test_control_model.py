@@ -582,6 +582,13 @@ def test_contact_layouts_are_converted_read_only_and_refused_by_field():
 def test_the_default_actuator_lag_accepts_any_positive_bandwidth_and_names_bad_arguments():
     slow = grip_actuator(1 / 120, bandwidth_hz=0.5, damping=0.5)  # below 1 Hz and 1: still valid
     assert ct.dcgain(slow) == pytest.approx(1.0, rel=1e-9)
+    for model in (slow, grip_actuator(1 / 120, model=ct.tf([1.0], [0.02, 1.0]))):  # documented signal names
+        assert (model.input_labels, model.output_labels, model.name) == (
+            ["command"],
+            ["grip"],
+            "grip_actuator",
+        )
+        assert model.dt == 1 / 120
     for kwargs, message in (
         ({"bandwidth_hz": 0.0}, "bandwidth_hz: must be finite and > 0, got 0.0"),
         ({"bandwidth_hz": math.inf}, "bandwidth_hz: must be finite and > 0, got inf"),
