@@ -7,12 +7,21 @@ control's simulation, the physics floor), never the QP's own matrices.
 import control as ct
 import numpy as np
 import pytest
-from control_checks import LAYOUTS, TOL, actuators, cone_excess, jaw_floor, make_actuator, simulate_grip
+from control_checks import (
+    LAYOUTS,
+    TOL,
+    actuators,
+    cone_excess,
+    examples,
+    jaw_floor,
+    make_actuator,
+    simulate_grip,
+)
 from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from gripmpc.control import GripMPC, GripMPCConfig, dc_gain
+from gripmpc.control import Contact, GripMPC, GripMPCConfig, dc_gain
 from gripmpc.control.mpc import CUSHION
 
 FORCE = st.floats(-8.0, 8.0, allow_nan=False)
@@ -40,7 +49,7 @@ def _check_plan(mpc: GripMPC, plan, state, load, last_command, normals, mu, s):
     )
 
 
-@settings(max_examples=60)
+@settings(max_examples=examples(60))
 @given(
     mu=st.floats(0.3, 1.2),
     s=st.floats(1.0, 2.0),
@@ -81,7 +90,7 @@ def test_parallel_jaw_plans_meet_cones_balance_bounds_rates_and_model(
     assert np.all(plan.grip >= jaw_floor(np.broadcast_to(load, (70, 3)), mu, s) - TOL)
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(
     layout=st.sampled_from(sorted(LAYOUTS)),
     mu=st.floats(0.3, 1.2),
@@ -108,7 +117,7 @@ def test_general_contact_plans_meet_true_cones_and_balance(layout, mu, s, facets
     _check_plan(mpc, plan, state, load, start, normals, mus, s)
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(
     steps=arrays(float, 70, elements=st.floats(-1.0, 1.0)),
     start=st.floats(5.0, 35.0),
@@ -143,7 +152,7 @@ def test_with_slack_constraints_the_plan_tracks_a_reachable_reference(steps, sta
     assert np.abs(np.asarray(plan.grip) - np.asarray(reference)).max() < 1e-2
 
 
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 @given(
     mu=st.floats(0.3, 1.2),
     s=st.floats(1.0, 2.0),
@@ -172,7 +181,7 @@ def _condensed_cost(mpc, state, reference, command, last):
     return cfg.w_track * np.sum((grip - reference) ** 2) + cfg.w_rate * np.sum(rate**2)
 
 
-@settings(max_examples=15)
+@settings(max_examples=examples(15))
 @given(
     reference=arrays(float, 12, elements=st.floats(0.0, 30.0)),
     load=LOAD3,
@@ -228,3 +237,97 @@ def test_a_user_discrete_actuator_with_feedthrough_keeps_grip_consistent():
     plan = mpc.solve(np.full(70, 15.0), [0.0, 0.0, 5.0], state, last_command=12.0)
     normals = np.array([[0, -1, 0], [0, 1, 0]], float)
     _check_plan(mpc, plan, state, np.array([0.0, 0.0, 5.0]), 12.0, normals, [0.5, 0.5], 1.3)
+
+
+@settings(max_examples=examples(25))
+@given(
+    load0=LOAD3,
+    load1=LOAD3,
+    forecast=st.booleans(),
+    mus=st.tuples(st.floats(0.3, 1.2), st.floats(0.3, 1.2)),
+    s=st.floats(1.0, 2.0),
+    extra=st.floats(0.0, 5.0),
+)
+@example(  # a held load pressed into pad 0 (L·n < 0), and a forecast pressed into pad 1
+    load0=np.array([1.0, -3.0, 0.5]), load1=np.zeros(3), forecast=False, mus=(0.4, 0.9), s=1.3, extra=0.5
+)
+@example(
+    load0=np.array([2.0, 3.0, 1.0]),
+    load1=np.array([-1.0, 4.0, 2.0]),
+    forecast=True,
+    mus=(0.9, 0.4),
+    s=1.1,
+    extra=1.0,
+)
+@example(load0=np.array([2.0, 3.0, 1.0]), load1=np.zeros(3), forecast=False, mus=(0.5, 0.5), s=1.3, extra=0.0)
+def test_an_oblique_parallel_jaw_holds_its_floor_and_its_cones(load0, load1, forecast, mus, s, extra):
+    """A jaw whose squeeze axis is (1, 1, 1)/√3 (every component of the normal counts), pads with unequal μ:
+    the floor is s ||L - (L·n) n|| / (μ_0 + μ_1), by hand, and every contact force lies in its true cone."""
+    n = np.ones(3) / np.sqrt(3.0)
+    contacts = [Contact(normal=list(-n), mu=mus[0]), Contact(normal=list(n), mu=mus[1])]
+    cfg = GripMPCConfig(contacts=contacts, safety_factor=s)
+    mpc = GripMPC(cfg)
+    assert mpc.contact_forms_eliminated
+    ramp = np.linspace(0.0, 1.0, cfg.horizon)[:, None]
+    load = load0 + ramp * (load1 - load0) if forecast else load0
+    rows = np.broadcast_to(load, (cfg.horizon, 3))
+    tangential = rows - (rows @ n)[:, None] * n
+    floor = s * np.linalg.norm(tangential, axis=1) / (mus[0] + mus[1])
+    np.testing.assert_allclose(
+        mpc.no_slip_floor(load), floor if forecast else floor[0], rtol=1e-12, atol=1e-12
+    )
+    start = min(float(floor.max()) + extra, 0.95 * cfg.grip_max)
+    state = mpc.steady_state(start)
+    plan = mpc.solve(np.full(cfg.horizon, 5.0), load, state, last_command=start)
+    _check_plan(mpc, plan, state, load, start, np.array([-n, n]), list(mus), s)
+    np.testing.assert_allclose(plan.no_slip_floor, floor, rtol=1e-12, atol=1e-12)
+    assert np.all(plan.grip >= floor - TOL)
+
+
+def test_general_form_unequal_friction_sits_on_its_floor_with_every_force_in_its_cone(monkeypatch):
+    """Pads with μ 0.4 and 0.9 along x: at the floor the weaker pad must take less of the load than half
+    (an even split would leave its cone), and the plan's forces still balance the load exactly."""
+    contacts = LAYOUTS["jaw_x_unequal_mu"]
+    cfg = GripMPCConfig(horizon=15, contacts=contacts, formulation="general")
+    mpc = GripMPC(cfg)
+    load = np.array([0.0, 0.0, 7.848])
+    floor = float(mpc.no_slip_floor(load))
+    assert floor == pytest.approx(1.3 * 7.848 / 1.3, rel=0.1)  # near s L / (μ0 + μ1), the cone floor
+    state = mpc.steady_state(floor + 0.5)
+    if mpc._ext is None:  # noqa: SLF001
+        pytest.skip("osqp without the extension object: the public solve is the first solve too")
+    resolves = []
+    monkeypatch.setattr(mpc._solver, "solve", lambda **k: resolves.append(k))  # noqa: SLF001 - re-solve only
+    plan = mpc.solve(np.zeros(15), load, state, last_command=floor + 0.5)
+    normals = np.array([c.normal for c in contacts], float)
+    _check_plan(mpc, plan, state, load, floor + 0.5, normals, [0.4, 0.9], cfg.safety_factor)
+    assert plan.grip[-1] < floor + 0.05  # it does sit near the floor, where the split matters
+    assert resolves == []  # the first solution's own contact forces pass verification: no re-solve
+
+
+def test_a_feedthrough_actuator_tracks_a_reachable_reference():
+    """D != 0 (a discretised lead-lag): a reference made from admissible commands is followed."""
+    dt = 1 / 120
+    model = ct.c2d(ct.tf([0.02, 1.0], [0.03, 1.0]), dt)
+    mpc = GripMPC(GripMPCConfig(w_rate=0.0), actuator=model)
+    state = mpc.steady_state(15.0)
+    command = 15.0 + np.cumsum(0.8 * np.sin(0.2 * np.arange(70)))
+    reference = simulate_grip(mpc.actuator, state, command)
+    plan = mpc.solve(reference, [0.0, 0.0, 2.0], state, last_command=15.0)
+    assert plan.status == "optimal", plan.reason
+    assert np.abs(plan.grip - reference).max() < 1e-2
+
+
+@pytest.mark.parametrize("layout", ["four_fingers_tilted", "three_fingers"])
+def test_general_form_plans_of_fixed_layouts_meet_their_cones(layout):
+    """Tilted fingers push the object up with the grip itself (Σ σ n ≠ 0): that push is in the balance."""
+    contacts = LAYOUTS[layout]
+    cfg = GripMPCConfig(horizon=15, contacts=contacts, formulation="general")
+    mpc = GripMPC(cfg)
+    load = np.array([0.5, -0.3, 4.0])
+    start = float(mpc.no_slip_floor(load)) + 1.0
+    state = mpc.steady_state(start)
+    plan = mpc.solve(np.zeros(15), load, state, last_command=start)
+    normals = np.array([c.normal for c in contacts], float)
+    _check_plan(mpc, plan, state, load, start, normals, [0.5] * len(contacts), cfg.safety_factor)
+    assert plan.grip[-1] < start - 0.9  # reference 0: it comes down to (near) the floor, no more grip
