@@ -41,7 +41,7 @@ to the actuator (an ablation: what the MPC adds)."""
 
 PLANT_TIME_STEP = 1e-3
 """Default plant step [s]. ``benchmarks/bench_fidelity.py`` runs every shipped scenario and 20 drawn ones at
-two steps: at 1 ms every outcome is the same as at 0.5 ms (32 of 32); at 1/480 s two drawn runs end
+two steps: at 1 ms every outcome is the same as at 0.5 ms (32 of 32); at 1/480 s three drawn runs end
 differently from 1 ms, and at 1/120 s the touch and the transfer come out too coarse (release times
 ~70 ms off)."""
 
