@@ -1,0 +1,363 @@
+"""A campaign spec: a base scenario and a distribution per sampled field, loaded from YAML.
+
+A spec file::
+
+    base: default                # a shipped scenario name or a scenario file (optional; relative to the spec)
+    scenario:                    # fields on top of the base, nested or dotted as in ``--set`` (optional)
+      duration: 3.0
+    seed: 0                      # the campaign seed (``--seed`` replaces it)
+    sample:                      # dotted scenario field -> one distribution
+      baton_mass: {uniform: [0.3, 2.0]}                       # [lo, hi]
+      sensor_noise_std: {loguniform: [0.01, 0.3]}             # [lo, hi], 0 < lo
+      human_taker.stiffness: {normal: {mean: 500, std: 150, min: 200, max: 2000}}   # truncated normal
+      release_policy: {choice: [lstm, threshold]}             # one of the values, each equally likely
+      taker_abort_time: {uniform: [0.1, 0.5], probability: 0.2}   # set in 20 % of runs, else the base value
+
+Run ``i`` draws from ``numpy.random.default_rng([seed, i])``: first the run's scenario ``seed`` (the sensor's
+noise and dropout streams), then, in the order of ``sample``, for each field one uniform number that decides
+whether it is set (``probability``) and one value (drawn whether or not it is used, so a field's probability
+never shifts another field's value). Run ``i``'s scenario therefore follows from the campaign seed and ``i``
+alone, and any run is reproduced by itself.
+"""
+
+import dataclasses as dc
+import json
+import math
+import typing
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from gripmpc.systems.scenario import HandoverScenario, load_scenario, validate_scenario
+
+KINDS = ("uniform", "loguniform", "normal", "choice")
+"""The distribution kinds a sampled field can have."""
+
+SPEC_KEYS = ("base", "scenario", "seed", "sample")
+"""The top-level keys of a spec file."""
+
+_NORMAL_KEYS = ("mean", "std", "min", "max")
+_NORMAL_TRIES = 1000  # draws of a truncated normal before it gives up (only if [min, max] lies far out)
+
+
+@dc.dataclass(frozen=True)
+class FieldDistribution:
+    """How one scenario field is drawn.
+
+    Attributes:
+        key: dotted scenario field, e.g. ``human_taker.grip_strength``.
+        kind: one of :data:`KINDS`.
+        params: ``(lo, hi)`` for uniform and loguniform, ``(mean, std, min, max)`` for normal, the values for
+            choice.
+        probability: chance [0, 1] that the field is set at all (else it keeps the base scenario's value).
+    """
+
+    key: str
+    kind: str
+    params: tuple
+    probability: float = 1.0
+
+    def draw(self, rng: np.random.Generator) -> tuple[bool, object]:
+        """One draw: (whether the field is set, its value as a plain Python value)."""
+        use = bool(rng.random() < self.probability)
+        if self.kind == "uniform":
+            value = float(rng.uniform(*self.params))
+        elif self.kind == "loguniform":
+            lo, hi = self.params
+            value = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        elif self.kind == "normal":
+            mean, std, lo, hi = self.params
+            for _ in range(_NORMAL_TRIES):
+                value = float(rng.normal(mean, std))
+                if lo <= value <= hi:
+                    break
+            else:
+                value = float(min(max(value, lo), hi))
+        else:
+            value = self.params[int(rng.integers(len(self.params)))]
+        return use, value
+
+
+@dc.dataclass(frozen=True)
+class CampaignSpec:
+    """A base scenario and the distributions of the sampled fields; see the module docstring.
+
+    Attributes:
+        base: scenario file or shipped name, or None (the defaults).
+        scenario: dotted field -> value set on top of the base in every run.
+        distributions: the sampled fields, in draw order.
+        seed: the campaign seed.
+        source: where the spec came from (for messages).
+        forced: dotted field -> value set over the drawn ones (:meth:`with_forced`).
+    """
+
+    base: str | None = None
+    scenario: dict = dc.field(default_factory=dict)
+    distributions: tuple[FieldDistribution, ...] = ()
+    seed: int = 0
+    source: str = "spec"
+    forced: dict = dc.field(default_factory=dict)
+
+    @property
+    def sampled_keys(self) -> tuple[str, ...]:
+        """The dotted fields this spec draws, ``seed`` first."""
+        return ("seed", *(d.key for d in self.distributions))
+
+    def with_seed(self, seed: int) -> "CampaignSpec":
+        return dc.replace(self, seed=int(seed))
+
+    def with_forced(self, fields: dict) -> "CampaignSpec":
+        """The same population (the same draws) with ``fields`` (dotted -> value) set over them, e.g. the
+        release policy of a benchmark."""
+        return dc.replace(self, forced={**self.forced, **fields})
+
+    def draw(self, index: int) -> dict:
+        """The fields run ``index`` sets: ``seed`` and every sampled field that is set (dotted -> value)."""
+        if not (isinstance(index, int | np.integer) and index >= 0):
+            raise ValueError(f"run index: expected an integer >= 0, got {index!r}")
+        rng = np.random.default_rng([self.seed, int(index)])
+        drawn = {"seed": int(rng.integers(0, 2**31 - 1))}
+        for dist in self.distributions:
+            use, value = dist.draw(rng)
+            if use:
+                drawn[dist.key] = value
+        return drawn
+
+    def overrides(self, index: int) -> list[str]:
+        """Run ``index``'s ``--set`` items: inline fields, drawn ones, then forced ones (later win)."""
+        fields = {**self.scenario, **self.draw(index), **self.forced}
+        return [f"{k}={json.dumps(v)}" for k, v in fields.items()]
+
+    def scenario_for(self, index: int) -> HandoverScenario:
+        """Run ``index``'s resolved scenario.
+
+        Raises:
+            ValueError: naming the field when a drawn value is one the scenario rejects.
+        """
+        return load_scenario(self.base, overrides=self.overrides(index))
+
+    def values(self, scenario: HandoverScenario) -> dict:
+        """The sampled fields' values in a resolved scenario (dotted -> value; unset: the base's)."""
+        return {key: _get(scenario, key) for key in self.sampled_keys}
+
+
+def _get(obj, dotted: str):
+    for part in dotted.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _flatten(data: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in data.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{dotted}."))
+        else:
+            out[dotted] = value
+    return out
+
+
+def _check_field(key: str, where: str) -> None:
+    """Raise ValueError unless ``key`` is a dotted field of HandoverScenario (leaves of Drake configs are left
+    to the probe load)."""
+    schema = HandoverScenario
+    parts = key.split(".")
+    for n, part in enumerate(parts):
+        if not dc.is_dataclass(schema):
+            return  # inside a Drake config (plant_config, simulator_config): yaml_load_typed checks it
+        hints = typing.get_type_hints(schema)
+        if part not in hints:
+            raise ValueError(f"{where}: unknown scenario field {key!r}")
+        hint = hints[part]
+        inner = [t for t in (hint, *typing.get_args(hint)) if isinstance(t, type)]
+        schema = inner[0] if inner else None
+        if n == len(parts) - 1 and dc.is_dataclass(schema):
+            raise ValueError(f"{where}: {key!r} is a group of fields; sample its fields one by one")
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{where}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def parse_distribution(key: str, entry, where: str) -> FieldDistribution:
+    """One ``sample`` entry -> :class:`FieldDistribution`.
+
+    Raises:
+        ValueError: naming ``where`` and the key for an unknown kind, none or two kinds, bad parameters or a
+            probability outside [0, 1].
+    """
+    where = f"{where}: sample.{key}"
+    if not isinstance(entry, dict):
+        raise ValueError(f"{where}: expected a mapping such as {{uniform: [lo, hi]}}, got {entry!r}")
+    unknown = [k for k in entry if k not in (*KINDS, "probability")]
+    if unknown:
+        raise ValueError(f"{where}: unknown key {unknown[0]!r} (expected one of {KINDS} and 'probability')")
+    kinds = [k for k in entry if k in KINDS]
+    if len(kinds) != 1:
+        raise ValueError(f"{where}: expected exactly one of {KINDS}, got {kinds or 'none'}")
+    kind, raw = kinds[0], entry[kinds[0]]
+    probability = _number(entry.get("probability", 1.0), f"{where}.probability")
+    if not 0.0 <= probability <= 1.0:
+        raise ValueError(f"{where}.probability: expected a value in [0, 1], got {probability}")
+    if kind in ("uniform", "loguniform"):
+        if not (isinstance(raw, list) and len(raw) == 2):
+            raise ValueError(f"{where}.{kind}: expected [lo, hi], got {raw!r}")
+        lo, hi = (_number(v, f"{where}.{kind}") for v in raw)
+        if not lo <= hi:
+            raise ValueError(f"{where}.{kind}: expected lo <= hi, got [{lo}, {hi}]")
+        if kind == "loguniform" and lo <= 0:
+            raise ValueError(f"{where}.loguniform: expected 0 < lo, got {lo}")
+        params = (lo, hi)
+    elif kind == "normal":
+        if not isinstance(raw, dict) or sorted(raw) != sorted(_NORMAL_KEYS):
+            raise ValueError(f"{where}.normal: expected {{mean, std, min, max}}, got {raw!r}")
+        mean, std, lo, hi = (_number(raw[k], f"{where}.normal.{k}") for k in _NORMAL_KEYS)
+        if std <= 0 or not lo <= mean <= hi:
+            raise ValueError(f"{where}.normal: expected std > 0 and min <= mean <= max, got {raw!r}")
+        params = (mean, std, lo, hi)
+    else:
+        if not (isinstance(raw, list) and raw):
+            raise ValueError(f"{where}.choice: expected a non-empty list, got {raw!r}")
+        params = tuple(raw)
+    return FieldDistribution(key=key, kind=kind, params=params, probability=probability)
+
+
+def parse_spec(data, *, source: str = "spec", root: Path | None = None) -> CampaignSpec:
+    """A parsed YAML mapping -> :class:`CampaignSpec`, every field and value checked.
+
+    Each sampled value a distribution can give at its ends (lo, hi, min, max, every choice) is loaded once
+    into the base scenario and validated (:func:`validate_scenario`), so a field of the wrong type or range
+    fails here, not in run 517. (Values only a system checks when it is built fail in their run, which is
+    recorded with its traceback.)
+
+    Args:
+        data: the mapping (see the module docstring).
+        source: the file name, for messages.
+        root: folder a relative ``base`` file is looked up in first (the spec file's).
+
+    Raises:
+        ValueError: naming ``source`` and the key: an unknown top-level key or scenario field, ``seed`` among
+            the sampled fields, a bad distribution, or a value the scenario rejects.
+    """
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: expected a mapping with keys {SPEC_KEYS}, got {data!r}")
+    unknown = [k for k in data if k not in SPEC_KEYS]
+    if unknown:
+        raise ValueError(f"{source}: unknown key {unknown[0]!r} (expected some of {SPEC_KEYS})")
+    base = data.get("base")
+    if base is not None:
+        if not isinstance(base, str):
+            raise ValueError(f"{source}: base: expected a scenario file or shipped name, got {base!r}")
+        if root is not None and (root / base).is_file():
+            base = str(root / base)
+    inline = data.get("scenario") or {}
+    if not isinstance(inline, dict):
+        raise ValueError(f"{source}: scenario: expected a mapping of scenario fields, got {inline!r}")
+    inline = _flatten(inline)
+    for key in inline:
+        _check_field(key, f"{source}: scenario")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"{source}: seed: expected an integer >= 0, got {seed!r}")
+    sample = data.get("sample") or {}
+    if not isinstance(sample, dict):
+        raise ValueError(f"{source}: sample: expected a mapping of field -> distribution, got {sample!r}")
+    distributions = []
+    for key, entry in _flatten_sample(sample).items():
+        if key == "seed":
+            raise ValueError(f"{source}: sample.seed: each run's seed is drawn from the campaign seed")
+        _check_field(key, f"{source}: sample")
+        distributions.append(parse_distribution(key, entry, source))
+    spec = CampaignSpec(
+        base=base, scenario=inline, distributions=tuple(distributions), seed=seed, source=source
+    )
+    _probe(spec)
+    return spec
+
+
+def _flatten_sample(sample: dict, prefix: str = "") -> dict:
+    """Nested groups in ``sample`` (``human_taker: {stiffness: {uniform: ...}}``) -> dotted keys."""
+    out = {}
+    for key, value in sample.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict) and value and not any(k in value for k in (*KINDS, "probability")):
+            out.update(_flatten_sample(value, f"{dotted}."))
+        else:
+            out[dotted] = value
+    return out
+
+
+def _probe(spec: CampaignSpec) -> None:
+    """Load and validate the base with the inline fields, then with each end value of each distribution."""
+    fixed = [f"{k}={json.dumps(v)}" for k, v in spec.scenario.items()]
+    try:
+        validate_scenario(load_scenario(spec.base, overrides=fixed))
+    except ValueError as e:
+        raise ValueError(f"{spec.source}: base/scenario: {e}") from e
+    for dist in spec.distributions:
+        ends = dist.params if dist.kind in ("uniform", "loguniform", "choice") else dist.params[2:]
+        for value in ends:
+            try:
+                validate_scenario(
+                    load_scenario(spec.base, overrides=[*fixed, f"{dist.key}={json.dumps(value)}"])
+                )
+            except ValueError as e:
+                raise ValueError(f"{spec.source}: sample.{dist.key}: value {value!r}: {e}") from e
+
+
+def load_spec(path: str | Path, *, seed: int | None = None) -> CampaignSpec:
+    """Read a spec file (a path, or the name of a shipped spec such as ``robustness``).
+
+    Args:
+        path: the YAML file, or a shipped spec's name (``gripmpc/campaigns/<name>.yaml``).
+        seed: replaces the file's ``seed`` (``--seed``).
+
+    Raises:
+        ValueError: naming the file and the key for anything :func:`parse_spec` rejects, or if unreadable.
+    """
+    path = Path(path)
+    shipped = SPECS / (path.name if path.suffix == ".yaml" else f"{path.name}.yaml")
+    if not path.exists() and path.parent == Path(".") and shipped.is_file():
+        path = shipped
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise ValueError(f"spec {path}: {e}") from e
+    spec = parse_spec(data, source=f"spec {path}", root=path.parent)
+    return spec if seed is None else spec.with_seed(seed)
+
+
+SPECS = Path(__file__).parent
+"""Folder of the shipped specs (robustness.yaml, population.yaml)."""
+
+
+TAKER_GRIP_MARGIN = 1.05
+"""The taker's fingers must hold the baton with this much friction to spare to count as able to (the pads'
+tilted normals add about 6.7 % friction, so 1.05 errs on the side of calling a run feasible)."""
+
+
+def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None:
+    """Why a run cannot end well whatever the giver does, or None if it is physically feasible.
+
+    A run is feasible when both hands can hold the baton alone by friction, two fingers each:
+    the taker (human model): ``2 mu grip_strength * TAKER_GRIP_MARGIN >= m g``;
+    the giver: ``2 mu grip_max / safety_factor >= m g`` (the most the MPC may squeeze, at its safety factor).
+    Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped.
+
+    Args:
+        scenario: the resolved scenario (``mu`` and ``baton_mass`` are the plant's true values).
+        gravity: [m/s^2].
+    """
+    weight = scenario.baton_mass * gravity
+    if scenario.taker_model == "human":
+        taker = 2 * scenario.mu * scenario.human_taker.grip_strength * TAKER_GRIP_MARGIN
+        if taker < weight:
+            return f"taker's grip holds {taker:.1f} N < weight {weight:.1f} N"
+    giver = 2 * scenario.mu * scenario.mpc.grip_max / scenario.mpc.safety_factor
+    if giver < weight:
+        return f"giver's grip_max holds {giver:.1f} N < weight {weight:.1f} N"
+    return None
