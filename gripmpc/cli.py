@@ -7,6 +7,9 @@ Examples:
     gripmpc train out/synth --out out/model                          # the paper's LSTM recipe
     gripmpc evaluate out/model/forecaster.pt out/synth --json out/eval.json
     gripmpc simulate --out out/sim --set "baton_mass: 1.8"            # a simulated robot-to-human handover
+    gripmpc campaign robustness --runs 1000 --out out/robustness     # randomized handovers, 2 processes
+    gripmpc campaign robustness --runs 1000 --out out/r --engine ray --address auto   # on a Ray cluster
+    gripmpc benchmark population --runs 200 --out out/bench          # the five release policies, paired
 
 Exit status: 0 on success, 1 when a run fails its own check (a handover that does not end in its scenario's
 expected outcome), 2 on bad usage or input.
@@ -172,6 +175,89 @@ def add_simulate_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _campaign(args: argparse.Namespace) -> int:
+    from gripmpc.campaigns.engine import run_campaign
+    from gripmpc.campaigns.report import write_report
+    from gripmpc.campaigns.spec import load_spec
+
+    spec = load_spec(args.spec, seed=args.seed)
+    campaign = run_campaign(
+        spec,
+        args.runs,
+        args.out,
+        workers=args.workers,
+        engine=args.engine,
+        address=args.address,
+        resume=args.resume,
+        progress=not args.quiet,
+    )
+    written = write_report(spec, campaign, args.out)
+    summary = json.loads(written["summary"].read_text())
+    print(json.dumps(summary, indent=2))
+    print(f"wrote runs: {args.out / 'runs.jsonl'}")
+    for name, path in written.items():
+        print(f"wrote {name}: {path}")
+    return 0
+
+
+def _benchmark(args: argparse.Namespace) -> int:
+    from gripmpc.campaigns.benchmark import format_benchmark, run_benchmark
+    from gripmpc.campaigns.spec import load_spec
+
+    spec = load_spec(args.spec, seed=args.seed)
+    policies = [p.strip() for p in args.policies.split(",") if p.strip()]
+    result = run_benchmark(
+        spec,
+        policies,
+        args.runs,
+        args.out,
+        workers=args.workers,
+        engine=args.engine,
+        address=args.address,
+        resume=args.resume,
+        default_policy=args.default_policy,
+        progress=not args.quiet,
+    )
+    print(format_benchmark(result))
+    for name in ("benchmark.json", "benchmark.md", "benchmark.png"):
+        print(f"wrote {name}: {args.out / name}")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _add_campaign_options(parser: argparse.ArgumentParser) -> None:
+    """Options ``gripmpc campaign`` and ``gripmpc benchmark`` share."""
+    parser.add_argument(
+        "spec", type=Path, help="campaign spec YAML, or a shipped spec's name (robustness, population)"
+    )
+    parser.add_argument("--runs", type=_positive_int, required=True, help="number of runs (per policy)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=2,
+        help="processes, or CPUs of a local Ray instance (default 2)",
+    )
+    parser.add_argument(
+        "--engine", choices=["local", "ray"], default="local", help="process pool (default) or Ray"
+    )
+    parser.add_argument(
+        "--address", help="with --engine ray: a running Ray cluster (e.g. auto, ray://host:10001)"
+    )
+    parser.add_argument("--resume", action="store_true", help="keep the runs already in --out, run the rest")
+    parser.add_argument("--seed", type=int, help="campaign seed (default: the spec's)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gripmpc", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -228,6 +314,26 @@ def build_parser() -> argparse.ArgumentParser:
     simulate = commands.add_parser("simulate", help="simulate a robot-to-human handover in Drake")
     add_simulate_options(simulate)
     simulate.set_defaults(run=simulate_command)
+
+    campaign = commands.add_parser(
+        "campaign", help="many randomized handovers of one spec: runs.jsonl, summary.json, report.html"
+    )
+    _add_campaign_options(campaign)
+    campaign.set_defaults(run=_campaign)
+
+    benchmark = commands.add_parser(
+        "benchmark", help="release policies on the same sampled population: benchmark.json/.md/.png"
+    )
+    _add_campaign_options(benchmark)
+    benchmark.add_argument(
+        "--policies",
+        default="lstm,threshold,loadshare,ramp,hold",
+        help="comma-separated release policies (default: all five)",
+    )
+    benchmark.add_argument(
+        "--default-policy", default="lstm", help="the policy the others are paired against (default lstm)"
+    )
+    benchmark.set_defaults(run=_benchmark)
     return parser
 
 

@@ -1,0 +1,221 @@
+"""Release policies on one sampled population: benchmark.json, benchmark.md and benchmark.png.
+
+Every policy runs the same draws (the spec's runs 0 .. N-1, seeds included) with only ``release_policy``
+forced, each as a campaign of its own under ``DIR/<policy>/`` (runs.jsonl, summary.json, report.html, cases/).
+benchmark.json::
+
+    {"spec": ..., "seed": ..., "runs": N, "default_policy": "lstm",
+     "policies": {name: summary.json of that policy},
+     "paired": {metric: {policy: {"median": m, "ci95": [lo, hi], "pairs": n}}}}
+
+``paired`` holds, for each other policy, the median over runs of (its metric - the default policy's metric in
+the same run), with a 95 % percentile-bootstrap interval (:data:`BOOTSTRAP` resamples of the runs), over the
+runs where both have the metric.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from gripmpc.campaigns.engine import run_campaign
+from gripmpc.campaigns.report import write_report
+from gripmpc.campaigns.spec import CampaignSpec
+
+PAIRED_METRICS = (
+    "taker_pull_peak_n",
+    "baton_jerk_peak",
+    "max_slip_mm",
+    "transfer_time_ms",
+    "release_duration_ms",
+    "shared_hold_ms",
+    "min_no_slip_margin_n",
+)
+"""The metrics compared run by run against the default policy."""
+
+BOOTSTRAP = 2000
+"""Bootstrap resamples of the paired differences."""
+
+
+def paired_difference(a: list, b: list, *, seed: int = 0) -> dict:
+    """Median of ``a[i] - b[i]`` over the pairs where both are numbers, with a 95 % bootstrap interval.
+
+    Returns:
+        ``{"median", "ci95": [lo, hi], "pairs"}``; median and interval None when there is no pair.
+    """
+    pairs = [
+        (x, y)
+        for x, y in zip(a, b, strict=True)
+        if isinstance(x, int | float) and isinstance(y, int | float) and np.isfinite(x) and np.isfinite(y)
+    ]
+    if not pairs:
+        return {"median": None, "ci95": [None, None], "pairs": 0}
+    diff = np.array([x - y for x, y in pairs])
+    rng = np.random.default_rng(seed)
+    medians = np.median(diff[rng.integers(0, len(diff), size=(BOOTSTRAP, len(diff)))], axis=1)
+    lo, hi = np.percentile(medians, [2.5, 97.5])
+    return {"median": float(np.median(diff)), "ci95": [float(lo), float(hi)], "pairs": len(diff)}
+
+
+def _metric_by_index(records: list[dict], name: str, runs: int) -> list:
+    by_index = {r["index"]: (r["metrics"] or {}).get(name) for r in records}
+    return [by_index.get(i) for i in range(runs)]
+
+
+def run_benchmark(
+    spec: CampaignSpec,
+    policies: list[str],
+    runs: int,
+    out: Path,
+    *,
+    workers: int = 2,
+    engine: str = "local",
+    address: str | None = None,
+    resume: bool = False,
+    default_policy: str = "lstm",
+    progress: bool = True,
+) -> dict:
+    """Run ``spec``'s first ``runs`` draws once per policy and compare them; writes DIR's files.
+
+    Args:
+        spec: the population.
+        policies: release policies (``lstm``, ``threshold``, ``loadshare``, ``ramp``, ``hold``).
+        runs: runs per policy.
+        out: output folder.
+        workers, engine, address, resume: as for :func:`run_campaign` (each policy resumes on its own).
+        default_policy: the policy the others are paired against (it must be among ``policies``).
+        progress: tqdm bars on stderr.
+
+    Returns:
+        The benchmark.json contents.
+
+    Raises:
+        ValueError: naming the policy that is unknown or repeated, or a default policy not among them.
+    """
+    from gripmpc.systems.policies import POLICIES
+
+    for name in policies:
+        if name not in POLICIES:
+            raise ValueError(f"--policies: unknown policy {name!r}; expected some of {tuple(POLICIES)}")
+    if len(set(policies)) != len(policies) or not policies:
+        raise ValueError(f"--policies: expected distinct policy names, got {policies}")
+    if default_policy not in policies:
+        raise ValueError(f"--policies: the default policy {default_policy!r} must be among {policies}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries, records = {}, {}
+    for name in policies:
+        policy_spec = spec.with_forced({"release_policy": name})
+        campaign = run_campaign(
+            policy_spec,
+            runs,
+            out / name,
+            workers=workers,
+            engine=engine,
+            address=address,
+            resume=resume,
+            progress=progress,
+        )
+        write_report(policy_spec, campaign, out / name, title=f"gripmpc benchmark: policy {name}")
+        summaries[name] = json.loads((out / name / "summary.json").read_text())
+        records[name] = campaign.records
+    paired = {
+        metric: {
+            name: paired_difference(
+                _metric_by_index(records[name], metric, runs),
+                _metric_by_index(records[default_policy], metric, runs),
+            )
+            for name in policies
+            if name != default_policy
+        }
+        for metric in PAIRED_METRICS
+    }
+    result = {
+        "spec": spec.source,
+        "seed": spec.seed,
+        "runs": runs,
+        "default_policy": default_policy,
+        "policies": summaries,
+        "paired": paired,
+    }
+    (out / "benchmark.json").write_text(json.dumps(result, indent=2))
+    (out / "benchmark.md").write_text(format_benchmark(result))
+    _plot(result, out / "benchmark.png")
+    return result
+
+
+def _fmt(value, digits: int = 3) -> str:
+    return "" if value is None else f"{value:.{digits}g}"
+
+
+def format_benchmark(result: dict) -> str:
+    """benchmark.md: one table of the policies' outcomes and medians, one of the paired differences."""
+    policies = result["policies"]
+    outcomes = sorted({o for s in policies.values() for o in s["outcomes"]})
+    lines = [
+        f"# Release-policy benchmark: {result['spec']}, seed {result['seed']}, "
+        f"{result['runs']} runs per policy",
+        "",
+        "Failures: runs not ending in their expected outcome (Wilson 95 % interval). Medians over the runs.",
+        "",
+        "| policy | failures | failure rate [95 %] | "
+        + " | ".join(outcomes)
+        + " | "
+        + " | ".join(f"{m} median" for m in PAIRED_METRICS)
+        + " |",
+        "|---" * (3 + len(outcomes) + len(PAIRED_METRICS)) + "|",
+    ]
+    for name, s in policies.items():
+        lo, hi = s["failure_rate_ci95"]
+        medians = [_fmt(s["metrics"].get(m, {}).get("median")) for m in PAIRED_METRICS]
+        lines.append(
+            f"| {name} | {s['failures']} | {s['failure_rate']:.1%} [{lo:.1%}, {hi:.1%}] | "
+            + " | ".join(str(s["outcomes"].get(o, 0)) for o in outcomes)
+            + " | "
+            + " | ".join(medians)
+            + " |"
+        )
+    others = [p for p in policies if p != result["default_policy"]]
+    lines += [
+        "",
+        f"Paired: median over runs of (policy - {result['default_policy']}) in the same run, bootstrap 95 %.",
+        "",
+        "| metric | " + " | ".join(others) + " |",
+        "|---" * (1 + len(others)) + "|",
+    ]
+    for metric, by_policy in result["paired"].items():
+        cells = []
+        for name in others:
+            d = by_policy[name]
+            lo, hi = d["ci95"]
+            cells.append(f"{_fmt(d['median'])} [{_fmt(lo)}, {_fmt(hi)}]" if d["pairs"] else "")
+        lines.append(f"| {metric} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    policies = list(result["policies"])
+    others = [p for p in policies if p != result["default_policy"]]
+    metrics = list(result["paired"])
+    fig, axes = plt.subplots(1, 1 + len(metrics[:3]), figsize=(4 * (1 + len(metrics[:3])), 3.5))
+    rates = [result["policies"][p]["failure_rate"] for p in policies]
+    ci = np.array([result["policies"][p]["failure_rate_ci95"] for p in policies])
+    axes[0].bar(policies, rates, yerr=[np.subtract(rates, ci[:, 0]), ci[:, 1] - rates], capsize=3)
+    axes[0].set_title("failure rate (Wilson 95 %)")
+    axes[0].set_ylim(0, 1)
+    for ax, metric in zip(axes[1:], metrics[:3], strict=True):
+        d = [result["paired"][metric][p] for p in others]
+        med = [x["median"] if x["median"] is not None else np.nan for x in d]
+        lo = [x["ci95"][0] if x["median"] is not None else np.nan for x in d]
+        hi = [x["ci95"][1] if x["median"] is not None else np.nan for x in d]
+        ax.errorbar(others, med, yerr=[np.subtract(med, lo), np.subtract(hi, med)], fmt="o", capsize=3)
+        ax.axhline(0.0, color="grey", lw=0.8)
+        ax.set_title(f"{metric}: paired vs {result['default_policy']}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
