@@ -193,6 +193,12 @@ def format_benchmark(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _error_bars(value, lo, hi) -> np.ndarray:
+    """(2, n) non-negative error bar lengths of ``value`` within [lo, hi] (rounding can cross by 1 ulp)."""
+    value = np.asarray(value, dtype=float)
+    return np.maximum(np.array([value - np.asarray(lo, float), np.asarray(hi, float) - value]), 0.0)
+
+
 def _plot(result: dict, path: Path) -> None:
     import matplotlib
 
@@ -205,7 +211,7 @@ def _plot(result: dict, path: Path) -> None:
     fig, axes = plt.subplots(1, 1 + len(metrics[:3]), figsize=(4 * (1 + len(metrics[:3])), 3.5))
     rates = [result["policies"][p]["failure_rate"] for p in policies]
     ci = np.array([result["policies"][p]["failure_rate_ci95"] for p in policies])
-    axes[0].bar(policies, rates, yerr=[np.subtract(rates, ci[:, 0]), ci[:, 1] - rates], capsize=3)
+    axes[0].bar(policies, rates, yerr=_error_bars(rates, ci[:, 0], ci[:, 1]), capsize=3)
     axes[0].set_title("failure rate (Wilson 95 %)")
     axes[0].set_ylim(0, 1)
     for ax, metric in zip(axes[1:], metrics[:3], strict=True):
@@ -213,7 +219,7 @@ def _plot(result: dict, path: Path) -> None:
         med = [x["median"] if x["median"] is not None else np.nan for x in d]
         lo = [x["ci95"][0] if x["median"] is not None else np.nan for x in d]
         hi = [x["ci95"][1] if x["median"] is not None else np.nan for x in d]
-        ax.errorbar(others, med, yerr=[np.subtract(med, lo), np.subtract(hi, med)], fmt="o", capsize=3)
+        ax.errorbar(others, med, yerr=_error_bars(med, lo, hi), fmt="o", capsize=3)
         ax.axhline(0.0, color="grey", lw=0.8)
         ax.set_title(f"{metric}: paired vs {result['default_policy']}", fontsize=9)
     fig.tight_layout()

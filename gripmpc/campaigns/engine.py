@@ -135,13 +135,20 @@ def _local(spec: CampaignSpec, indices: list[int], workers: int, recycle: int) -
             ) from e
 
 
-def _ray(
-    spec: CampaignSpec, indices: list[int], workers: int, recycle: int, address: str | None
-) -> Iterator[dict]:
+def import_ray():
+    """The ``ray`` module.
+
+    Raises:
+        ValueError: if Ray is not installed (the message names the install command).
+    """
     try:
         import ray
     except ImportError:
         raise ValueError(f"--engine ray needs Ray, which is not installed: {RAY_INSTALL}") from None
+    return ray
+
+
+def _ray(ray, spec: CampaignSpec, indices: list[int], workers: int, recycle: int, address: str | None):
     started = not ray.is_initialized()
     if started:
         if address:
@@ -185,11 +192,12 @@ def iterate_runs(
         raise ValueError(f"recycle: expected an integer >= 1, got {recycle!r}")
     if address and engine != "ray":
         raise ValueError(f"address: only --engine ray connects to a cluster, got engine {engine!r}")
+    ray = import_ray() if engine == "ray" else None
     indices = list(indices)
     if not indices:
         return iter(())
     if engine == "ray":
-        return _ray(spec, indices, workers, recycle, address)
+        return _ray(ray, spec, indices, workers, recycle, address)
     return _local(spec, indices, workers, recycle)
 
 
@@ -272,6 +280,8 @@ def run_campaign(
 
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ValueError(f"runs: expected an integer >= 1, got {runs!r}")
+    if engine == "ray":
+        import_ray()  # before any file is touched
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path, meta = out / "runs.jsonl", out / "campaign.json"

@@ -237,7 +237,7 @@ def _outcome_figure(groups: dict[str, list[dict]]) -> str:
             ]
         )
         x = np.arange(len(names)) + k * width
-        ax.bar(x, rates, width, yerr=err, capsize=3, label=f"{label} ({n} runs)")
+        ax.bar(x, rates, width, yerr=np.maximum(err, 0.0), capsize=3, label=f"{label} ({n} runs)")
     ax.set_xticks(np.arange(len(names)) + width * (len(groups) - 1) / 2, names)
     ax.set_ylabel("share of runs (Wilson 95 %)")
     ax.set_ylim(0, 1)
@@ -296,7 +296,7 @@ def _failure_vs(records: list[dict], keys: tuple[str, ...]) -> str:
             rates.append(rate)
             lows.append(rate - lo)
             highs.append(hi - rate)
-        ax.errorbar(range(len(groups)), rates, yerr=[lows, highs], fmt="o", capsize=3)
+        ax.errorbar(range(len(groups)), rates, yerr=np.maximum([lows, highs], 0.0), fmt="o", capsize=3)
         ax.set_xticks(range(len(groups)), list(groups), rotation=45, fontsize=7)
         ax.set_ylim(-0.02, 1.02)
         ax.set_title(f"failure rate vs {key}", fontsize=9)

@@ -159,6 +159,17 @@ def _flatten(data: dict, prefix: str = "") -> dict:
     return out
 
 
+def _is_group(key: str) -> bool:
+    """True if ``key`` names a nested config of HandoverScenario (human_taker, mpc, ...)."""
+    schema = HandoverScenario
+    for part in key.split("."):
+        hints = typing.get_type_hints(schema) if dc.is_dataclass(schema) else {}
+        if part not in hints:
+            return False
+        schema = next((t for t in (hints[part], *typing.get_args(hints[part])) if isinstance(t, type)), None)
+    return dc.is_dataclass(schema)
+
+
 def _check_field(key: str, where: str) -> None:
     """Raise ValueError unless ``key`` is a dotted field of HandoverScenario (leaves of Drake configs are left
     to the probe load)."""
@@ -284,7 +295,7 @@ def _flatten_sample(sample: dict, prefix: str = "") -> dict:
     out = {}
     for key, value in sample.items():
         dotted = f"{prefix}{key}"
-        if isinstance(value, dict) and value and not any(k in value for k in (*KINDS, "probability")):
+        if isinstance(value, dict) and _is_group(dotted):
             out.update(_flatten_sample(value, f"{dotted}."))
         else:
             out[dotted] = value

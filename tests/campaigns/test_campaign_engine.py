@@ -1,0 +1,187 @@
+"""Campaign engine: a real 4-run local campaign on 2 worker processes (one run crashes on purpose), its files,
+its case files re-run by ``gripmpc simulate --scenario``, resume, and the same campaign on a local Ray
+instance."""
+
+import json
+import subprocess
+import sys
+import types
+
+import pytest
+
+from gripmpc import cli
+from gripmpc.campaigns import engine
+from gripmpc.campaigns.engine import RECORD_KEYS, RUN_DEPENDENT_METRICS, run_campaign
+from gripmpc.campaigns.report import SUMMARY_KEYS, case_path, write_report
+from gripmpc.campaigns.spec import parse_spec
+
+RUNS = 4
+BAD_GRIP_MAX = -5.0  # GripMPCConfig rejects it when the diagram is built (the spec's probe cannot see it)
+
+
+def _crash_spec():
+    """A short-duration spec whose first RUNS draws give exactly one run with a grip_max the builder
+    rejects."""
+    data = {
+        "scenario": {"duration": 1.2},
+        "sample": {
+            "baton_mass": {"uniform": [0.6, 1.2]},
+            "mu": {"uniform": [0.4, 0.8]},
+            "mpc.grip_max": {"choice": [40.0, 40.0, 40.0, BAD_GRIP_MAX]},
+        },
+    }
+    spec = parse_spec(data, source="crash.yaml")
+    for seed in range(100):
+        draws = [spec.with_seed(seed).draw(i)["mpc.grip_max"] for i in range(RUNS)]
+        if draws.count(BAD_GRIP_MAX) == 1:
+            return spec.with_seed(seed), draws.index(BAD_GRIP_MAX)
+    raise AssertionError("no seed below 100 gives exactly one bad run")
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory):
+    spec, bad = _crash_spec()
+    out = tmp_path_factory.mktemp("local")
+    campaign = run_campaign(spec, RUNS, out, workers=2, progress=False)
+    written = write_report(spec, campaign, out)
+    return types.SimpleNamespace(spec=spec, bad=bad, out=out, campaign=campaign, written=written)
+
+
+def _comparable(record):
+    metrics = record["metrics"]
+    if metrics is not None:
+        metrics = {k: v for k, v in metrics.items() if k not in RUN_DEPENDENT_METRICS}
+    error = record["error"].strip().splitlines()[-1] if record["error"] else None
+    return record["index"], record["values"], metrics, record["outcome"], error
+
+
+def test_runs_jsonl_has_one_record_per_run_with_exact_keys(local):
+    lines = (local.out / "runs.jsonl").read_text().splitlines()
+    records = sorted((json.loads(line) for line in lines), key=lambda r: r["index"])
+    assert [r["index"] for r in records] == list(range(RUNS))
+    for r in records:
+        assert tuple(r) == RECORD_KEYS
+        assert r["values"]["seed"] == local.spec.draw(r["index"])["seed"]
+        assert r["values"]["baton_mass"] == local.spec.draw(r["index"])["baton_mass"]
+    good = [r for r in records if r["index"] != local.bad]
+    for r in good:
+        assert r["error"] is None and r["outcome"] == r["metrics"]["outcome"]
+        assert r["metrics"]["baton_mass"] == r["values"]["baton_mass"]  # the plant ran the drawn baton
+        assert 0 < r["metrics"]["worker_peak_rss_mb"] < 1536
+    assert len({r["metrics"]["worker_pid"] for r in good}) >= 1
+
+
+def test_a_crashing_run_is_recorded_with_its_traceback_and_the_others_finish(local):
+    bad = next(r for r in local.campaign.records if r["index"] == local.bad)
+    assert bad["outcome"] is None and bad["metrics"] is None
+    assert bad["values"]["mpc.grip_max"] == BAD_GRIP_MAX
+    assert bad["error"].startswith("Traceback") and "GripMPCConfig.grip_max" in bad["error"]
+    others = [r for r in local.campaign.records if r["index"] != local.bad]
+    assert len(others) == RUNS - 1 and all(r["error"] is None for r in others)
+
+
+def test_summary_has_exactly_the_keys_and_counts_the_error(local):
+    summary = json.loads((local.out / "summary.json").read_text())
+    assert tuple(summary) == SUMMARY_KEYS
+    assert summary["runs"] == RUNS and summary["outcomes"]["error"] == 1
+    assert sum(summary["outcomes"].values()) == RUNS
+    not_ok = sum(1 for r in local.campaign.records if r["error"] or not r["metrics"]["ok"])
+    assert summary["failures"] == not_ok and summary["engine"] == "local" and summary["workers"] == 2
+    feasibility = json.loads((local.out / "feasibility.json").read_text())
+    assert feasibility["feasible"]["runs"] + feasibility["infeasible"]["runs"] == RUNS
+    page = (local.out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == 3 and "cases/run_" in page
+
+
+def test_a_case_file_reproduces_its_run_through_gripmpc_simulate(local, tmp_path, capsys):
+    record = next(r for r in local.campaign.records if r["error"] is None)
+    case = case_path(local.out, record["index"])
+    assert case.is_file()  # at 1.2 s no handover is over: every run failed, so every run has a case
+    status = cli.main(["simulate", "--scenario", str(case), "--out", str(tmp_path)])
+    assert status == (0 if record["metrics"]["ok"] else 1)
+    again = json.loads((tmp_path / "metrics.json").read_text())
+    shared = [k for k in again if k in record["metrics"] and k not in RUN_DEPENDENT_METRICS]
+    assert len(shared) > 20
+    assert {k: again[k] for k in shared} == {k: record["metrics"][k] for k in shared}
+    # The crashed run's case fails the same way: a bad value, exit status 2.
+    assert (
+        cli.main(["simulate", "--scenario", str(case_path(local.out, local.bad)), "--out", str(tmp_path)])
+        == 2
+    )
+    assert "GripMPCConfig.grip_max" in capsys.readouterr().err
+
+
+def test_resume_of_a_finished_campaign_runs_nothing(local):
+    before = (local.out / "runs.jsonl").read_text()
+    again = run_campaign(local.spec, RUNS, local.out, workers=2, resume=True, progress=False)
+    assert again.ran == 0 and (local.out / "runs.jsonl").read_text() == before
+    assert [_comparable(r) for r in again.records] == [_comparable(r) for r in local.campaign.records]
+
+
+def test_local_ray_instance_gives_the_same_results(local, tmp_path):
+    pytest.importorskip("ray", reason='Ray is not installed: pip install "gripmpc[cluster]"')
+    campaign = run_campaign(local.spec, RUNS, tmp_path, workers=2, engine="ray", progress=False)
+    assert [_comparable(r) for r in campaign.records] == [_comparable(r) for r in local.campaign.records]
+    assert campaign.engine == "ray"
+
+
+def _stand_in(monkeypatch):
+    """Run records in this process with a stand-in simulation; returns the list of simulated indices."""
+    calls = []
+
+    def fake_simulate(scenario, tick_timing=False):
+        calls.append(scenario.seed)
+        return types.SimpleNamespace(metrics={"outcome": "transferred", "ok": True})
+
+    monkeypatch.setattr("gripmpc.systems.run.simulate", fake_simulate)
+    monkeypatch.setattr(
+        engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
+    )
+    return calls
+
+
+def test_resume_runs_only_the_missing_indices(tmp_path, monkeypatch):
+    calls = _stand_in(monkeypatch)
+    spec = parse_spec({"sample": {"baton_mass": {"uniform": [0.5, 1.5]}}}, source="t")
+    run_campaign(spec, 5, tmp_path, progress=False)
+    assert len(calls) == 5
+    lines = (tmp_path / "runs.jsonl").read_text().splitlines()
+    kept = [json.loads(line)["index"] for line in lines[:3]]
+    (tmp_path / "runs.jsonl").write_text("\n".join(lines[:3]) + "\n" + lines[3][:20])  # killed mid-line
+    calls.clear()
+    campaign = run_campaign(spec, 5, tmp_path, resume=True, progress=False)
+    missing = sorted(set(range(5)) - set(kept))
+    assert sorted(calls) == sorted(spec.draw(i)["seed"] for i in missing)
+    assert campaign.ran == 2 and [r["index"] for r in campaign.records] == list(range(5))
+    with pytest.raises(ValueError, match="another campaign"):
+        run_campaign(spec.with_seed(9), 5, tmp_path, resume=True, progress=False)
+    calls.clear()
+    run_campaign(spec, 5, tmp_path, progress=False)  # without --resume: all again
+    assert len(calls) == 5
+
+
+def test_cli_bad_spec_and_missing_ray_exit_2_naming_them(tmp_path, monkeypatch, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("sample:\n  baton_mas: {uniform: [0.5, 1.5]}\n")
+    assert cli.main(["campaign", str(bad), "--runs", "2", "--out", str(tmp_path / "o")]) == 2
+    assert "unknown scenario field 'baton_mas'" in capsys.readouterr().err
+    good = tmp_path / "good.yaml"
+    good.write_text("sample:\n  baton_mass: {uniform: [0.5, 1.5]}\n")
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    status = cli.main(["campaign", str(good), "--runs", "2", "--out", str(tmp_path / "r"), "--engine", "ray"])
+    assert status == 2 and 'pip install "gripmpc[cluster]"' in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+    assert (
+        cli.main(["benchmark", str(good), "--runs", "2", "--out", str(tmp_path / "b"), "--policies", "x"])
+        == 2
+    )
+    assert "unknown policy 'x'" in capsys.readouterr().err
+
+
+def test_systems_do_not_import_campaigns_and_cli_help_loads_neither_ray_nor_campaigns():
+    code = (
+        "import sys, gripmpc.systems.run, gripmpc.cli; "
+        "print([m for m in ('gripmpc.campaigns', 'ray') if m in sys.modules])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

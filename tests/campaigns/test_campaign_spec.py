@@ -1,0 +1,193 @@
+"""Campaign specs: parsing, every error naming its key, and run i's draws from (campaign seed, i) alone."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from gripmpc.campaigns.spec import SPECS, feasibility, load_spec, parse_spec
+
+SPEC = """
+base: default
+scenario:
+  duration: 1.2
+  human_taker: {dwell: 0.15}
+seed: 7
+sample:
+  baton_mass: {uniform: [0.5, 1.5]}
+  sensor_noise_std: {loguniform: [0.01, 0.3]}
+  human_taker:
+    stiffness: {normal: {mean: 500, std: 400, min: 300, max: 700}}
+  release_policy: {choice: [lstm, threshold]}
+  taker_abort_time: {uniform: [0.1, 0.3], probability: 0.2}
+"""
+
+
+def _spec(text=SPEC, **changes):
+    data = yaml.safe_load(text)
+    data.update(changes)
+    return parse_spec(data, source="test.yaml")
+
+
+def test_parses_base_inline_fields_and_every_kind():
+    spec = _spec()
+    assert spec.base == "default" and spec.seed == 7
+    assert spec.scenario == {"duration": 1.2, "human_taker.dwell": 0.15}
+    assert [(d.key, d.kind) for d in spec.distributions] == [
+        ("baton_mass", "uniform"),
+        ("sensor_noise_std", "loguniform"),
+        ("human_taker.stiffness", "normal"),
+        ("release_policy", "choice"),
+        ("taker_abort_time", "uniform"),
+    ]
+    assert spec.distributions[2].params == (500.0, 400.0, 300.0, 700.0)
+    assert spec.distributions[4].probability == 0.2
+    scenario = spec.scenario_for(3)
+    assert scenario.duration == 1.2 and scenario.human_taker.dwell == 0.15
+
+
+def test_run_draws_follow_from_the_campaign_seed_and_index_alone():
+    spec = _spec()
+    # By hand, in the documented order: the run seed, then per field a use-draw and a value-draw.
+    rng = np.random.default_rng([7, 5])
+    seed = int(rng.integers(0, 2**31 - 1))
+    use_mass, mass = rng.random() < 1.0, rng.uniform(0.5, 1.5)
+    assert spec.draw(5)["seed"] == seed and use_mass
+    assert spec.draw(5)["baton_mass"] == mass
+    # Order of evaluation does not matter, a fresh spec gives the same, another seed or index does not.
+    later = [spec.draw(i) for i in reversed(range(6))][::-1]
+    assert later == [_spec().draw(i) for i in range(6)]
+    assert spec.draw(5) != spec.draw(4) and spec.draw(5) != spec.with_seed(8).draw(5)
+    overrides = spec.overrides(5)
+    assert overrides[:2] == ["duration=1.2", "human_taker.dwell=0.15"]
+    assert f"seed={seed}" in overrides and f"baton_mass={mass!r}" in overrides
+    assert spec.scenario_for(5).seed == seed and spec.scenario_for(5).baton_mass == mass
+
+
+def test_draws_stay_in_range_and_probability_is_the_share_of_runs_set():
+    spec = _spec()
+    draws = [spec.draw(i) for i in range(2000)]
+    mass = np.array([d["baton_mass"] for d in draws])
+    noise = np.array([d["sensor_noise_std"] for d in draws])
+    stiffness = np.array([d["human_taker.stiffness"] for d in draws])
+    assert mass.min() >= 0.5 and mass.max() <= 1.5
+    assert noise.min() >= 0.01 and noise.max() <= 0.3
+    # loguniform: log is uniform, so its median is the geometric mean sqrt(0.01 * 0.3) = 0.0548
+    assert np.median(noise) == pytest.approx(math.sqrt(0.01 * 0.3), rel=0.1)
+    # truncated (not clipped) normal: inside the bounds, no mass piled up at them
+    assert stiffness.min() >= 300 and stiffness.max() <= 700 and np.mean(stiffness == 700) < 0.01
+    share = np.mean(["taker_abort_time" in d for d in draws])
+    assert abs(share - 0.2) < 3 * math.sqrt(0.2 * 0.8 / 2000)  # 3 sigma of a binomial share
+    assert {d["release_policy"] for d in draws} == {"lstm", "threshold"}
+
+
+def test_a_fields_probability_does_not_shift_the_other_fields_draws():
+    never = _spec()
+    always = parse_spec(
+        {
+            **yaml.safe_load(SPEC),
+            "sample": {**yaml.safe_load(SPEC)["sample"], "taker_abort_time": {"uniform": [0.1, 0.3]}},
+        },
+        source="t",
+    )
+    for i in range(20):
+        a, b = never.draw(i), always.draw(i)
+        assert a["baton_mass"] == b["baton_mass"] and a["human_taker.stiffness"] == b["human_taker.stiffness"]
+
+
+def test_values_report_unset_fields_at_their_base_value():
+    spec = _spec()
+    index = next(i for i in range(50) if "taker_abort_time" not in spec.draw(i))
+    values = spec.values(spec.scenario_for(index))
+    assert values["taker_abort_time"] is None  # the default scenario's: never aborts
+    assert list(values) == ["seed", *(d.key for d in spec.distributions)]
+
+
+def test_forced_fields_win_over_drawn_ones_and_keep_the_draws():
+    spec = _spec()
+    forced = spec.with_forced({"release_policy": "hold"})
+    for i in range(5):
+        assert forced.scenario_for(i).release_policy == "hold"
+        assert forced.draw(i) == spec.draw(i)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"bogus": 1}, "unknown key 'bogus'"),
+        ({"sample": {"baton_mas": {"uniform": [0, 1]}}}, "unknown scenario field 'baton_mas'"),
+        ({"sample": {"human_taker.nope": {"uniform": [0, 1]}}}, "unknown scenario field 'human_taker.nope'"),
+        ({"sample": {"human_taker": {"uniform": [0, 1]}}}, "unknown scenario field 'human_taker.uniform'"),
+        ({"sample": {"human_taker": 3}}, "'human_taker' is a group of fields"),
+        ({"sample": {"mu": {"gaussian": [0, 1]}}}, "sample.mu: unknown key 'gaussian'"),
+        ({"sample": {"mu": {"uniform": [0.4, 0.8], "choice": [0.5]}}}, "sample.mu: expected exactly one of"),
+        ({"sample": {"mu": {"probability": 0.5}}}, "sample.mu: expected exactly one of"),
+        ({"sample": {"mu": {"uniform": [0.8, 0.4]}}}, "sample.mu.uniform: expected lo <= hi"),
+        ({"sample": {"mu": {"uniform": [0.4]}}}, "sample.mu.uniform: expected [lo, hi]"),
+        ({"sample": {"mu": {"uniform": ["a", 1]}}}, "sample.mu.uniform: expected a finite number"),
+        ({"sample": {"mu": {"loguniform": [0.0, 1.0]}}}, "sample.mu.loguniform: expected 0 < lo"),
+        (
+            {"sample": {"mu": {"normal": {"mean": 0.5, "std": 0.1}}}},
+            "sample.mu.normal: expected {mean, std, min, max}",
+        ),
+        (
+            {"sample": {"mu": {"normal": {"mean": 0.5, "std": 0, "min": 0.1, "max": 1}}}},
+            "sample.mu.normal: expected std > 0",
+        ),
+        ({"sample": {"mu": {"choice": []}}}, "sample.mu.choice: expected a non-empty list"),
+        ({"sample": {"mu": {"uniform": [0.4, 0.8], "probability": 1.5}}}, "sample.mu.probability"),
+        ({"sample": {"mu": 0.5}}, "sample.mu: expected a mapping"),
+        ({"sample": {"seed": {"choice": [1, 2]}}}, "sample.seed: each run's seed"),
+        ({"sample": {"release_policy": {"choice": ["lstm", "grab"]}}}, "sample.release_policy: value 'grab'"),
+        ({"sample": {"baton_mass": {"uniform": [-1.0, 1.0]}}}, "sample.baton_mass: value -1.0"),
+        ({"sample": {"baton_mass": {"choice": ["heavy"]}}}, "sample.baton_mass: value 'heavy'"),
+        ({"scenario": {"duratoin": 3}}, "scenario: unknown scenario field 'duratoin'"),
+        ({"scenario": 3}, "scenario: expected a mapping"),
+        ({"seed": -1}, "seed: expected an integer >= 0"),
+        ({"base": "no_such_scenario"}, "no_such_scenario"),
+    ],
+)
+def test_bad_specs_raise_naming_the_key(changes, message):
+    with pytest.raises(ValueError, match=None) as info:
+        _spec(**changes)
+    assert message in str(info.value) and "test.yaml" in str(info.value)
+
+
+def test_bad_run_index_and_unreadable_file(tmp_path):
+    with pytest.raises(ValueError, match="run index"):
+        _spec().draw(-1)
+    with pytest.raises(ValueError, match="missing.yaml"):
+        load_spec(tmp_path / "missing.yaml")
+    (tmp_path / "bad.yaml").write_text("sample: [1, 2")
+    with pytest.raises(ValueError, match="bad.yaml"):
+        load_spec(tmp_path / "bad.yaml")
+
+
+def test_shipped_specs_load_by_name_and_base_relative_to_the_spec(tmp_path):
+    for name in ("robustness", "population"):
+        spec = load_spec(name)
+        assert spec.source.endswith(f"{name}.yaml") and (SPECS / f"{name}.yaml").is_file()
+        assert spec.draw(0) == load_spec(SPECS / f"{name}.yaml").draw(0)
+    (tmp_path / "mine.yaml").write_text("baton_mass: 1.7\n")
+    (tmp_path / "spec.yaml").write_text("base: mine.yaml\nsample: {mu: {uniform: [0.4, 0.6]}}\n")
+    spec = load_spec(tmp_path / "spec.yaml", seed=3)
+    assert spec.seed == 3 and spec.scenario_for(0).baton_mass == 1.7
+
+
+def test_feasibility_by_hand():
+    spec = _spec()
+    scenario = spec.scenario_for(0)
+    g = 9.81
+    # taker: 2 mu grip_strength 1.05 >= m g; at mu 0.5 and 1.0 kg the taker needs >= 9.34 N
+    weak = scenario.__class__(mu=0.5, baton_mass=1.0)
+    weak.human_taker.grip_strength = 9.0
+    assert "taker" in feasibility(weak, g)
+    weak.human_taker.grip_strength = 9.5
+    assert feasibility(weak, g) is None
+    # giver: 2 mu grip_max / 1.3 >= m g; grip_max 40 N at mu 0.35 holds 21.5 N, i.e. 2.19 kg
+    heavy = scenario.__class__(mu=0.35, baton_mass=2.3)
+    heavy.human_taker.grip_strength = 100.0
+    assert "giver" in feasibility(heavy, g)
+    heavy.baton_mass = 2.1
+    assert feasibility(heavy, g) is None
