@@ -68,10 +68,14 @@ def _peak_rss_mb() -> float:
 
 
 def _worker_setup() -> None:
-    """One thread per worker process (the workers are the parallelism)."""
+    """One thread per worker process (the workers are the parallelism); the simulation's own warnings (a
+    fallback tick on every dropped wrist sample) stay out of the campaign's stderr: the records hold each
+    run's outcome and metrics, and ``gripmpc simulate --scenario`` on its case file shows them again."""
     import torch
 
     torch.set_num_threads(1)
+    logging.getLogger("gripmpc.systems").setLevel(logging.ERROR)
+    logging.getLogger("gripmpc.control").setLevel(logging.ERROR)
 
 
 def run_one(spec: CampaignSpec, index: int) -> dict:

@@ -221,6 +221,7 @@ def _outcome_figure(groups: dict[str, list[dict]]) -> str:
     import matplotlib.pyplot as plt
 
     names = sorted({(r["outcome"] if r["error"] is None else "error") for rs in groups.values() for r in rs})
+    groups = {label: rs for label, rs in groups.items() if rs}  # an empty group has no rates to show
     fig, ax = plt.subplots(figsize=(8, 3.5))
     width = 0.8 / max(len(groups), 1)
     for k, (label, rs) in enumerate(groups.items()):
@@ -261,6 +262,29 @@ def _histograms(records: list[dict]) -> str:
     return _png(fig)
 
 
+def _bins(raw: list) -> tuple[list[str], list[str]]:
+    """A label per value and the labels in order: quantile bins of a numeric parameter with many values
+    (labelled by their centre), else one label per value; ``None`` (a field left unset at None) is "unset"."""
+    numbers = [v for v in raw if v is not None]
+    numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in numbers)
+    unset = ["unset"] if None in raw else []
+    if numeric and len(set(numbers)) > _BINS:
+        edges = np.unique(np.quantile(numbers, np.linspace(0, 1, _BINS + 1)))
+        names = [f"{(lo + hi) / 2:.3g}" for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+        last = len(names) - 1
+        labels = [
+            "unset"
+            if v is None
+            else names[int(np.clip(np.searchsorted(edges, v, side="right") - 1, 0, last))]
+            for v in raw
+        ]
+        return labels, unset + list(dict.fromkeys(names))
+    if numeric:
+        values = sorted(set(numbers))
+        return ["unset" if v is None else f"{v:.3g}" for v in raw], unset + [f"{v:.3g}" for v in values]
+    return [str(v) for v in raw], sorted({str(v) for v in raw})
+
+
 def _failure_vs(records: list[dict], keys: tuple[str, ...]) -> str:
     """Failure rate (Wilson 95 %) per bin of each sampled parameter (per value for a non-numeric one)."""
     import matplotlib.pyplot as plt
@@ -272,32 +296,18 @@ def _failure_vs(records: list[dict], keys: tuple[str, ...]) -> str:
     for ax, key in zip(axes.flat, keys, strict=False):
         rs = [r for r in records if r["values"] is not None]
         raw = [r["values"].get(key) for r in rs]
-        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in raw if v is not None)
-        numbers = [v for v in raw if v is not None]
-        if numeric and len(set(numbers)) > _BINS:
-            edges = np.quantile(numbers, np.linspace(0, 1, _BINS + 1))
-            labels = [f"{(lo + hi) / 2:.3g}" for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
-            bins = [
-                None if v is None else int(np.clip(np.searchsorted(edges, v, side="right") - 1, 0, _BINS - 1))
-                for v in raw
-            ]
-            groups = {**({"unset": None} if None in raw else {}), **{lab: b for b, lab in enumerate(labels)}}
-        else:
-            groups = {str(v): v for v in sorted(set(map(str, raw)))}
-            bins = [str(v) for v in raw]
+        labels, order = _bins(raw)
         rates, lows, highs = [], [], []
-        for value in groups.values():
-            members = [
-                r for r, b in zip(rs, bins, strict=True) if (b == value if value is not None else b is None)
-            ]
+        for label in order:
+            members = [r for r, b in zip(rs, labels, strict=True) if b == label]
             k, n = sum(failed(r) for r in members), len(members)
             lo, hi = wilson_interval(k, n)
             rate = k / n if n else 0.0
             rates.append(rate)
             lows.append(rate - lo)
             highs.append(hi - rate)
-        ax.errorbar(range(len(groups)), rates, yerr=np.maximum([lows, highs], 0.0), fmt="o", capsize=3)
-        ax.set_xticks(range(len(groups)), list(groups), rotation=45, fontsize=7)
+        ax.errorbar(range(len(order)), rates, yerr=np.maximum([lows, highs], 0.0), fmt="o", capsize=3)
+        ax.set_xticks(range(len(order)), order, rotation=45, fontsize=7)
         ax.set_ylim(-0.02, 1.02)
         ax.set_title(f"failure rate vs {key}", fontsize=9)
     for ax in axes.flat[len(keys) :]:
