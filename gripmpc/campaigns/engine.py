@@ -14,8 +14,9 @@ None and its traceback in ``error``; the campaign goes on.
 
 Engines:
     local: ``concurrent.futures.ProcessPoolExecutor`` (``forkserver``: no worker inherits the parent's
-        threads or Drake objects), each worker replaced after ``recycle`` runs (``max_tasks_per_child``), so
-        memory a run leaves behind (Python LeafSystems can leak) cannot pile up.
+        threads or Drake objects), the workers replaced after about ``recycle`` runs each (a fresh pool for
+        every ``workers * recycle`` runs), so memory a run leaves behind (Python LeafSystems can leak, about
+        3 MB per run here) cannot pile up.
     ray: one remote task per run (``max_calls=recycle``), on the cluster at ``address`` or on a local Ray
         instance with ``workers`` CPUs. Every node needs gripmpc installed (the same version).
 Both give the same records for the same spec and seed (up to the timing and worker fields, see
@@ -123,20 +124,24 @@ def _local(spec: CampaignSpec, indices: list[int], workers: int, recycle: int) -
         context = multiprocessing.get_context("forkserver")
         # The fork server imports Drake and torch once; each (recycled) worker forks from it ready to run.
         context.set_forkserver_preload(["gripmpc.systems.run"])
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context, max_tasks_per_child=recycle) as pool:
-        pending = {pool.submit(run_one, spec, i): i for i in indices}
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    pending.pop(future)
-                    yield future.result()
-        except BrokenProcessPool as e:
-            for future in pending:
-                future.cancel()
-            raise RuntimeError(
-                f"a worker process died ({e}); the finished runs are in runs.jsonl: rerun with --resume"
-            ) from e
+    # Workers are recycled by giving each pool workers * recycle runs and starting a fresh pool for the next
+    # ones. (ProcessPoolExecutor's own max_tasks_per_child hangs on Python 3.11 once the workers reach it: the
+    # pool stops replacing them and the campaign waits forever.)
+    chunk = workers * recycle
+    for start in range(0, len(indices), chunk):
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            pending = {pool.submit(run_one, spec, i) for i in indices[start : start + chunk]}
+            try:
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        yield future.result()
+            except BrokenProcessPool as e:
+                for future in pending:
+                    future.cancel()
+                raise RuntimeError(
+                    f"a worker process died ({e}); the finished runs are in runs.jsonl: rerun with --resume"
+                ) from e
 
 
 def import_ray():
@@ -235,10 +240,6 @@ class Campaign:
     ran: int
     engine: str
     workers: int
-
-    @property
-    def runs_per_s(self) -> float:
-        return self.ran / self.wall_s if self.wall_s > 0 else float("nan")
 
 
 def _campaign_id(spec: CampaignSpec) -> dict:

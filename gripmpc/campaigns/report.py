@@ -57,6 +57,12 @@ HISTOGRAM_METRICS = (
     "min_no_slip_margin_n",
     "worker_peak_rss_mb",
 )
+WORST_ROWS = 60
+"""Rows of the report's worst-runs table (every case file is written)."""
+
+SEVERITY = ("error", "dropped", "yanked", "sunk", "stuck", "kept", "transferred")
+"""Outcomes from worst to best, for ordering the worst runs."""
+
 _SKIPPED_METRICS = ("worker_pid",)  # numbers that are no measurement
 _BINS = 6  # bins of a sampled parameter in the failure-rate plots
 _Z95 = 1.959963984540054  # two-sided 95 % normal quantile
@@ -188,6 +194,20 @@ def case_indices(records: list[dict]) -> list[int]:
         ranked.sort(key=lambda r: r["metrics"][name], reverse=True)
         chosen.update(r["index"] for r in ranked[:EXTREMES_PER_METRIC])
     return sorted(chosen)
+
+
+def _severity(record: dict) -> tuple:
+    """Sort key: failures before the rest, by outcome (SEVERITY), feasible first, largest slip first."""
+    m = record["metrics"] or {}
+    outcome = "error" if record["error"] else record["outcome"]
+    slip = m.get("max_slip_mm")
+    return (
+        not failed(record),
+        SEVERITY.index(outcome) if outcome in SEVERITY else len(SEVERITY),
+        not m.get("feasible", True),
+        -(slip if isinstance(slip, int | float) else 0.0),
+        record["index"],
+    )
 
 
 def case_path(out: Path, index: int) -> Path:
@@ -354,7 +374,8 @@ def write_report(
     feasible, infeasible = feasibility_split(records)
     by_index = {r["index"]: r for r in records}
     worst = []
-    for index in sorted(cases, key=lambda i: (not failed(by_index[i]), i)):
+    ranked = sorted(cases, key=lambda i: _severity(by_index[i]))
+    for index in ranked[:WORST_ROWS]:
         r = by_index[index]
         m = r["metrics"] or {}
         reason = r["error"].strip().splitlines()[-1] if r["error"] else m.get("reason", "")
@@ -395,7 +416,9 @@ def write_report(
         "<h2>Failure rate against each sampled parameter</h2>",
         f'<img src="data:image/png;base64,{_failure_vs(records, spec.sampled_keys)}">',
         "<h2>Worst runs</h2>",
-        "<p>Failed runs first, then the largest of each extreme metric. "
+        f"<p>{len(cases)} case files; the {min(len(cases), WORST_ROWS)} worst: errors, then dropped, yanked, "
+        "sunk, stuck and other failures (feasible first, largest slip first), then the largest of each "
+        "extreme metric. "
         "<code>gripmpc simulate --scenario CASE</code> runs one again, alone.</p>",
         _table(worst, ["run", "outcome", "feasible", *EXTREME_METRICS, "reason", "case file"]),
     ]

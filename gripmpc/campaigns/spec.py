@@ -105,6 +105,13 @@ class CampaignSpec:
         return ("seed", *(d.key for d in self.distributions))
 
     def with_seed(self, seed: int) -> "CampaignSpec":
+        """The same spec with another campaign seed.
+
+        Raises:
+            ValueError: if ``seed`` is not an integer >= 0.
+        """
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"--seed: expected an integer >= 0, got {seed!r}")
         return dc.replace(self, seed=int(seed))
 
     def with_forced(self, fields: dict) -> "CampaignSpec":
