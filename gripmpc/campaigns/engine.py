@@ -79,6 +79,12 @@ def _worker_setup() -> None:
     logging.getLogger("gripmpc.control").setLevel(logging.ERROR)
 
 
+def _run_in_ray_worker(spec: CampaignSpec, index: int) -> dict:
+    """:func:`run_one` in a Ray worker process, set up as the local engine's workers are."""
+    _worker_setup()
+    return run_one(spec, index)
+
+
 def run_one(spec: CampaignSpec, index: int) -> dict:
     """Simulate run ``index`` of ``spec`` and return its record (plain data; see the module docstring).
 
@@ -87,7 +93,6 @@ def run_one(spec: CampaignSpec, index: int) -> dict:
     """
     values = None
     try:
-        _worker_setup()
         from gripmpc.systems.run import simulate
 
         scenario = dc.replace(spec.scenario_for(index), replay=False)
@@ -129,7 +134,7 @@ def _local(spec: CampaignSpec, indices: list[int], workers: int, recycle: int) -
     # pool stops replacing them and the campaign waits forever.)
     chunk = workers * recycle
     for start in range(0, len(indices), chunk):
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_setup) as pool:
             pending = {pool.submit(run_one, spec, i) for i in indices[start : start + chunk]}
             try:
                 while pending:
@@ -166,7 +171,7 @@ def _ray(ray, spec: CampaignSpec, indices: list[int], workers: int, recycle: int
             # A local instance; the workers inherit this environment (PYTHONPATH included).
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     try:
-        task = ray.remote(num_cpus=1, max_calls=recycle)(run_one)
+        task = ray.remote(num_cpus=1, max_calls=recycle)(_run_in_ray_worker)
         spec_ref = ray.put(spec)
         pending = [task.remote(spec_ref, i) for i in indices]
         while pending:
