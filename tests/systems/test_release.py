@@ -149,3 +149,66 @@ def test_the_config_loads_from_yaml_with_drakes_typed_loader():
     assert config.persistence == 4 and config.k == 2.5
     assert yaml_load_typed(schema=ReleaseTriggerConfig, data=yaml_dump_typed(config)) == config
     ReleaseTrigger(config)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("calibration_start", -1.0, "expected a finite number >= 0.0, got -1.0"),
+        ("calibration_duration", 0.0, "expected a finite number > 0.0, got 0.0"),
+        ("k", 0.0, "expected a finite number > 0.0, got 0.0"),
+        ("threshold_floor", 0.0, "expected a finite number > 0.0, got 0.0"),
+        ("calibration_duration", 0.004, "0.004 s is under one sample at 120.0 Hz"),
+    ],
+)
+def test_bad_config_messages_say_the_bound(field, value, message):
+    with pytest.raises(ValueError) as error:
+        ReleaseTrigger(ReleaseTriggerConfig(**{field: value}))
+    assert str(error.value) == f"ReleaseTriggerConfig.{field}: {message}"
+
+
+def test_calibration_may_start_at_once():
+    """calibration_start = 0 (the bound, inclusive) records from the first valid sample on."""
+    samples = [HOLD + [0.0, 0.0, 0.01 * k, 0.0, 0.0, 0.0] for k in range(36)]
+    trigger = ReleaseTrigger(ReleaseTriggerConfig(calibration_start=0.0))
+    _, context = run(trigger, samples)
+    # tare: the mean of samples 24..35 (the last 100 ms of the first 0.3 s), by hand
+    assert trigger.tare(context)[2] == pytest.approx(HOLD[2] + 0.01 * 29.5, abs=1e-12)
+
+
+def test_detection_output_and_the_log_lines_by_hand(caplog):
+    """A noise-free hold with a horizontal part: tare (0.5, -0.4, 7.84812) N, threshold = the floor. Then the
+    taker takes 0.2 N (below), pulls 0.4 N along x (above, three times: release) and keeps pulling."""
+    hold = np.array([0.5, -0.4, 7.84812, 0.01, 0.0, 0.0])
+    cfg = ReleaseTriggerConfig()
+    n_cal = round((cfg.calibration_start + cfg.calibration_duration) * 120)
+    trigger = ReleaseTrigger()
+    detection = trigger.GetOutputPort("detection")
+    caplog.set_level("INFO", logger="gripmpc.systems.release")
+    _, context = run(trigger, [hold] * n_cal)
+    np.testing.assert_array_equal(detection.Eval(context), [0.0, 0.3, 1.0])
+    assert caplog.messages == [
+        "release trigger calibrated: tare [0.5, -0.4, 7.848, 0.01, 0.0, 0.0], threshold 0.300 N "
+        "(max deviation 0.000 N)"
+    ]
+    flags, context = run(trigger, [hold] * n_cal + [hold - [0.0, 0.0, 0.2, 0.0, 0.0, 0.0]])
+    assert flags[-1] == 0.0  # ||f - f_tare|| = 0.2 N with the tare's x and y subtracted, not added
+    assert detection.Eval(context) == pytest.approx([0.2, 0.3, 1.0], abs=1e-12)
+    caplog.clear()
+    pull = hold + [0.4, 0.0, 0.0, 0.0, 0.0, 0.0]
+    flags, context = run(trigger, [hold] * n_cal + [pull] * 6)
+    assert flags.tolist() == [0.0] * (n_cal + 2) + [1.0] * 4
+    assert detection.Eval(context) == pytest.approx([0.4, 0.3, 1.0], abs=1e-12)
+    release_lines = [m for m in caplog.messages if m.startswith("release:")]
+    assert release_lines == ["release: tared force 0.400 N > 0.300 N for 3 samples"]  # logged once
+
+
+def test_a_deviation_exactly_at_the_threshold_does_not_count():
+    """Release needs ||f - f_tare|| > threshold: 8 N held, 7.75 N seen is 0.25 N exactly, the floor."""
+    hold = np.array([0.0, 0.0, 8.0, 0.0, 0.0, 0.0])
+    cfg = ReleaseTriggerConfig(threshold_floor=0.25)
+    n_cal = round((cfg.calibration_start + cfg.calibration_duration) * 120)
+    trigger = ReleaseTrigger(cfg)
+    flags, context = run(trigger, [hold] * n_cal + [hold - [0, 0, 0.25, 0, 0, 0]] * 10)
+    assert trigger.GetOutputPort("detection").Eval(context)[0] == 0.25
+    assert not flags.any()
