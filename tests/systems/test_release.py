@@ -212,3 +212,27 @@ def test_a_deviation_exactly_at_the_threshold_does_not_count():
     flags, context = run(trigger, [hold] * n_cal + [hold - [0, 0, 0.25, 0, 0, 0]] * 10)
     assert trigger.GetOutputPort("detection").Eval(context)[0] == 0.25
     assert not flags.any()
+
+
+def test_the_smallest_settings_are_accepted():
+    """The bounds are inclusive where documented: k just above 0 (here 0.5 < 1), persistence 1 (release on
+    the first sample above), a calibration of one sample (its tare is that sample)."""
+    cfg = ReleaseTriggerConfig(calibration_start=0.0, calibration_duration=1 / 120, k=0.5, persistence=1)
+    trigger = ReleaseTrigger(cfg)
+    assert trigger.config == cfg
+    flags, context = run(trigger, [HOLD, HOLD, HOLD - [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(trigger.tare(context), HOLD)
+    assert trigger.threshold(context) == cfg.threshold_floor  # 0.5 x 0 N deviation: the floor
+    assert flags.tolist() == [0.0, 0.0, 1.0]
+
+
+def test_a_config_of_the_wrong_type_is_named():
+    with pytest.raises(ValueError) as error:
+        ReleaseTrigger({"k": 3.0})
+    assert str(error.value) == "config: expected a ReleaseTriggerConfig, got dict"
+
+
+def test_the_memory_state_holds_samples_tare_and_five_scalars():
+    """The documented layout: n x 6 calibration samples (36 at 0.3 s), the tare (6), 5 scalars."""
+    context = ReleaseTrigger().CreateDefaultContext()
+    assert [context.get_discrete_state(i).size() for i in range(3)] == [1, 3, 36 * 6 + 6 + 5]
