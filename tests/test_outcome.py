@@ -692,3 +692,346 @@ def test_import_loads_neither_drake_nor_torch():
     code = "import sys, gripmpc.outcome; print([m for m in ('pydrake', 'torch') if m in sys.modules])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+# ---- boundaries, reasons and windows, each against values by hand ---------------------------------------
+
+
+def test_each_threshold_is_exclusive_a_metric_equal_to_it_does_not_trip_it():
+    """ "More than" in the module docstring: a threshold set to exactly the run's metric does not trip, the
+    next float below it does (drop, yank, sink, rest speed; carry_fraction is "at least")."""
+    s = dip_and_catch()
+    z = s["baton_position_W"][:, 2]
+    drop = float(z[0] - z.min())  # 0.213 m, the metric by hand
+    assert judge(s, JudgeConfig(drop_height=drop)).outcome == "transferred"
+    assert judge(s, JudgeConfig(drop_height=np.nextafter(drop, 0.0))).outcome == "dropped"
+    for run, field, metric, tripped in (
+        (yank(0.003), "yank_slip_mm", "max_slip_mm", "yanked"),
+        (sink(0.012), "sink_slip_mm", "taker_slip_mm", "sunk"),
+        (still_sliding(0.04), "rest_speed", "final_relative_speed", "sunk"),
+    ):
+        value = judge(run).metrics[metric]
+        assert judge(run, JudgeConfig(**{field: value})).outcome == "transferred", field
+        assert judge(run, JudgeConfig(**{field: np.nextafter(value, 0.0)})).outcome == tripped, field
+    assert judge(clean_transfer(), JudgeConfig(carry_fraction=1.0)).outcome == "transferred"  # share 1.0
+
+
+def test_reasons_word_for_word():
+    assert judge(falls_out_in_rest_window()).reason == "in the last 0.1 s the baton touches neither hand"
+    s = hand_over(make_signals())
+    s["taker_force_on_baton_W"][REST:] = [0.0, 0.0, 0.3 * WEIGHT]
+    assert judge(s).reason == (
+        "fallback: in the last 0.1 s the taker alone touches the baton but carries 30% of its weight (< 50%)"
+    )
+    s = make_signals()
+    t = s["t"]
+    move_baton(s, BATON_W - 0.02 * np.maximum(t - t[233], 0.0)[:, None] * [0.0, 0.0, 1.0])
+    assert judge(s).reason == (
+        "fallback: in the last 0.1 s the giver alone holds the baton but it still moves at 0.020 m/s "
+        "relative to the hand (> 0.01 m/s)"
+    )
+    assert judge(make_signals()).reason == (
+        "in the last 0.1 s the giver alone holds the baton, carries 100% of its weight (>= 50%), at rest "
+        "(0.0000 m/s <= 0.01 m/s)"
+    )
+    s = make_signals()
+    s["giver_in_contact"][230] = False  # one sample without contact in the rest window
+    verdict = judge(s)
+    assert verdict.outcome == "stuck"
+    assert verdict.reason == (
+        "fallback: in the last 0.1 s the hands' contacts with the baton come and go (no single holder)"
+    )
+
+
+def test_giver_slip_reference_is_the_sample_at_exactly_settle_time():
+    """The baton slips 1 mm down between samples 12 (t = 0.1 s = settle_time: the reference) and 13."""
+    s = make_signals()
+    move_baton(s, BATON_W - 0.001 * ramp(N, 12, 13)[:, None] * [0.0, 0.0, 1.0])
+    assert judge(s).metrics["max_slip_mm"] == pytest.approx(1.0)
+
+
+def test_giver_slip_counts_a_squeeze_of_exactly_slip_min_squeeze():
+    s = yank(0.003)
+    s["giver_squeeze"][100:OFF] = 0.5  # = slip_min_squeeze: still a grip that drags
+    assert judge(s).metrics["max_slip_mm"] == pytest.approx(3.0)
+
+
+def test_giver_slip_of_a_single_squeezed_sample_and_of_none():
+    """Squeezed at sample 12 (the reference) and never after: no later sample, slip 0. Never squeezed from
+    settle_time on: None."""
+    s = make_signals()
+    s["giver_squeeze"][13:] = 0.1
+    move_baton(s, BATON_W - 0.003 * ramp(N, 20, 30)[:, None] * [0.0, 0.0, 1.0])
+    assert judge(s).metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
+    s["giver_squeeze"][12] = 0.1
+    assert judge(s).metrics["max_slip_mm"] is None
+
+
+def taker_holds_from_the_start() -> dict:
+    """The taker holds the baton alone for the whole run (the giver never touches it)."""
+    s = make_signals()
+    s["giver_in_contact"][:] = False
+    s["taker_in_contact"][:] = True
+    set_giver_share(s, np.zeros(N))
+    return s
+
+
+def test_taker_slip_reference_settles_from_the_first_sample_of_a_run_that_starts_at_once():
+    """Contact from sample 0: the reference is sample 12 (settle_time after it); a 1 mm slide 12 -> 13."""
+    s = taker_holds_from_the_start()
+    move_baton(s, BATON_W - 0.001 * ramp(N, 12, 13)[:, None] * [0.0, 0.0, 1.0])
+    assert judge(s).metrics["taker_slip_mm"] == pytest.approx(1.0)
+    s["giver_squeeze"][:] = 0.5  # the giver squeezes exactly slip_min_squeeze: it still holds, no sinking
+    assert judge(s).metrics["taker_slip_mm"] is None
+
+
+def test_taker_slip_reference_settles_after_the_start_of_the_current_contact_run():
+    """The taker touches 60-100, lets go, touches again from 140; the giver lets go at 144. The new contact
+    settles 1.5 mm (144-150), the baton slides 1.5 mm later (170-180): the slip is 1.5 mm, measured from
+    sample 152 (140 + settle_time), not 3 mm from the first sample without the giver."""
+    s = hand_over(make_signals())
+    k = np.arange(N)
+    s["taker_in_contact"] = ((k >= TOUCH) & (k <= 100)) | (k >= 140)
+    s["giver_squeeze"] = np.where(k < OFF, SQUEEZE, 0.0)
+    down = (ramp(N, 144, 150) + ramp(N, 170, 180))[:, None] * [0.0, 0.0, 1.0]
+    move_baton(s, BATON_W - 0.0015 * down)
+    assert judge(s).metrics["taker_slip_mm"] == pytest.approx(1.5)
+
+
+def test_no_slip_margin_load_threshold_is_exclusive_and_before_release_by_hand():
+    s = make_signals()
+    s["giver_force_on_baton_W"][:] = [0.0, 0.0, 0.05 * MASS * GRAVITY]  # exactly load_fraction m g
+    assert judge(s).metrics["min_no_slip_margin_n"] is None  # "carries load" is ">"
+    s = hand_over(make_signals())
+    s["giver_force_on_baton_W"][30] = 0.0  # no load, no squeeze before release: not a sample of the margin
+    s["giver_squeeze"][30] = 0.0
+    m = judge(s).metrics
+    assert m["min_no_slip_margin_before_release_n"] == pytest.approx(SQUEEZE - WEIGHT / (2 * MU))  # 2.152 N
+    assert m["min_no_slip_margin_n"] == pytest.approx((SQUEEZE - WEIGHT / (2 * MU)) * 2 / 24)
+
+
+def test_speed_at_rest_is_taken_at_the_givers_pads():
+    """The baton turns about y_W through its centre at 0.13 rad/s in the rest window: the centre stays, the
+    point at G's origin (7 cm above) moves at 0.07 w, the worst pad point (x = 7 mm, z = 7 cm + 15 mm above
+    the centre) at w sqrt(0.007^2 + 0.085^2)."""
+    w = 0.13
+    s = make_signals()
+    t = s["t"]
+    angle = w * np.maximum(t - t[200], 0.0)
+    R = np.array([rot_y(a) for a in angle])
+    move_baton(s, np.tile(BATON_W, (N, 1)), R)  # the centre stays, the baton turns about it
+    expected = w * math.hypot(PAD_X, PAD_Z - BATON_W[2])
+    assert judge(s).metrics["final_relative_speed"] == pytest.approx(expected, rel=1e-3)
+
+
+def test_speed_at_rest_is_taken_at_h_at_the_start_of_the_rest_window():
+    """The taker's hand comes from 0.3 m away before it touches; the baton then spins about its own
+    vertical axis (through its centre and H) at 1 rad/s: the centre and the point at H stay, so the baton
+    is at rest relative to H (the point that was at H at sample 0 would move at 0.3 m/s)."""
+    s = hand_over(make_signals())
+    t = s["t"]
+    s["taker_hand_position_W"] = np.where(t[:, None] < t[TOUCH], HAND_W + [0.3, 0.0, 0.0], HAND_W)
+    move_baton(s, np.tile(BATON_W, (N, 1)), np.array([rot_z(a) for a in np.maximum(t - t[200], 0.0)]))
+    verdict = judge(s)
+    assert verdict.metrics["final_relative_speed"] == pytest.approx(0.0, abs=1e-9)
+    assert verdict.outcome == "transferred"
+
+
+def peaks_by_hand(v: np.ndarray, half: int, judged: np.ndarray) -> tuple[float, float]:
+    """Brute force of the accel/jerk peaks: a centred mean over 2 half + 1 samples shrunk at the ends, central
+    differences at dt (one-sided at the ends), peaks of the norms over the sample indices ``judged``."""
+
+    def smooth(x):
+        n = len(x)
+        return np.array(
+            [x[i - w : i + w + 1].mean(axis=0) for i in range(n) for w in [min(half, i, n - 1 - i)]]
+        )
+
+    def diff(x):
+        d = np.empty_like(x)
+        d[1:-1] = (x[2:] - x[:-2]) / (2 * DT)
+        d[0], d[-1] = (x[1] - x[0]) / DT, (x[-1] - x[-2]) / DT
+        return d
+
+    accel = diff(smooth(v))
+    jerk = diff(smooth(accel))
+    return float(np.linalg.norm(accel[judged], axis=1).max()), float(
+        np.linalg.norm(jerk[judged], axis=1).max()
+    )
+
+
+def bumps(*spec: tuple[int, float]) -> np.ndarray:
+    """(N, 3) velocity zero but for v_z = h at the given samples (b, h): smoothed over 3 samples, a bump at
+    b reads |a| = h / (6 dt) = 20 h at samples b ± 1 and b ± 2, nothing further away."""
+    v = np.zeros((N, 3))
+    for b, h in spec:
+        v[b, 2] = h
+    return v
+
+
+def test_accel_peak_starts_at_exactly_settle_time():
+    """1 m/s down for the first 0.1 s (samples 0-11), then still: at sample 12 (t = settle_time, judged)
+    a = (0 - 2/3) / (2 dt) = -40 m/s^2, at 13 only -20. No smoothing: (0 - 1) / (2 dt) = -60 at 12."""
+    s = make_signals()
+    s["baton_velocity_W"][:12] = [0.0, 0.0, -1.0]
+    m = judge(s).metrics
+    assert m["baton_accel_peak"] == pytest.approx(40.0)
+    assert (m["baton_accel_peak"], m["baton_jerk_peak"]) == pytest.approx(
+        peaks_by_hand(s["baton_velocity_W"], 1, np.arange(12, N))
+    )
+    assert judge(s, JudgeConfig(filter_window=0.0)).metrics["baton_accel_peak"] == pytest.approx(60.0)
+    m = judge(s, JudgeConfig(filter_window=0.05)).metrics  # 6 samples: 7, half 3
+    assert (m["baton_accel_peak"], m["baton_jerk_peak"]) == pytest.approx(
+        peaks_by_hand(s["baton_velocity_W"], 3, np.arange(12, N))
+    )
+
+
+def test_accel_peak_at_the_last_sample_is_smoothed_symmetrically():
+    """v_z = 1 at the last sample only: smoothed, the last sample keeps 1 (no room), the one before reads 1/3;
+    a at the last sample = (1 - 1/3) / dt = 80 m/s^2."""
+    s = make_signals()
+    s["baton_velocity_W"][-1] = [0.0, 0.0, 1.0]
+    m = judge(s).metrics
+    assert m["baton_accel_peak"] == pytest.approx(80.0)
+    assert m["baton_jerk_peak"] == pytest.approx(peaks_by_hand(s["baton_velocity_W"], 1, np.arange(12, N))[1])
+
+
+@pytest.mark.parametrize(
+    ("edge", "expected"),
+    [((58, 1.0), 20.0), ((175, 1.0), 20.0), ((57, 1.0), 10.0), ((176, 1.0), 10.0)],
+    ids=["seen at the first sample", "seen at the last sample", "just before", "just after"],
+)
+def test_accel_peak_window_is_the_handover_plus_the_aftermath(edge, expected):
+    """Taker's first touch at 60, the giver's last at 143, aftermath 0.25 s = 30 samples: samples 60-173 are
+    judged. A bump inside (sample 100, 0.5 m/s: 10 m/s^2), bumps well outside (40 and 210, 4 m/s: 80), and
+    one at an edge (1 m/s: 20 m/s^2 if its reach b ± 2 touches the window)."""
+    s = hand_over(make_signals())
+    s["baton_velocity_W"] = bumps((100, 0.5), (40, 4.0), (210, 4.0), edge)
+    m = judge(s).metrics
+    assert m["baton_accel_peak"] == pytest.approx(expected)
+    assert m["baton_jerk_peak"] == pytest.approx(
+        peaks_by_hand(s["baton_velocity_W"], 1, np.arange(60, 174))[1]
+    )
+
+
+def test_accel_peak_window_starts_at_settle_time_though_the_taker_touched_earlier():
+    s = hand_over(make_signals(), touch=5)
+    s["baton_velocity_W"] = bumps((100, 0.5), (3, 4.0))  # the early bump reaches only samples 1-5
+    assert judge(s).metrics["baton_accel_peak"] == pytest.approx(10.0)
+
+
+def test_accel_peak_of_a_handover_done_while_settling_is_the_last_sample():
+    """Taker 0-4, giver 0-4, no aftermath: no judged sample after settle_time, so only the last one counts."""
+    s = make_signals()
+    k = np.arange(N)
+    s["taker_in_contact"] = s["giver_in_contact"] = k < 5
+    s["baton_velocity_W"] = np.random.default_rng(7).normal(0.0, 1.0, (N, 3))
+    m = judge(s, JudgeConfig(aftermath=0.0)).metrics
+    assert (m["baton_accel_peak"], m["baton_jerk_peak"]) == pytest.approx(
+        peaks_by_hand(s["baton_velocity_W"], 1, np.array([N - 1]))
+    )
+
+
+def test_accel_peak_window_when_the_giver_never_touches():
+    """The taker holds from the start: the window is settle_time to its first touch + aftermath (0.25 s),
+    i.e. samples 12-30; a bump at 40 lies outside."""
+    s = taker_holds_from_the_start()
+    s["baton_velocity_W"] = bumps((20, 0.5), (40, 4.0))
+    assert judge(s).metrics["baton_accel_peak"] == pytest.approx(10.0)
+
+
+def test_metrics_keys_are_the_documented_ones():
+    assert list(judge(clean_transfer()).metrics) == [
+        "outcome",
+        "transferred",
+        "dropped",
+        "max_slip_mm",
+        "taker_slip_mm",
+        "final_relative_speed",
+        "min_no_slip_margin_n",
+        "min_no_slip_margin_before_release_n",
+        "release_start_s",
+        "release_duration_ms",
+        "first_taker_contact_s",
+        "last_giver_contact_s",
+        "transfer_time_ms",
+        "shared_hold_ms",
+        "taker_pull_peak_n",
+        "baton_accel_peak",
+        "baton_jerk_peak",
+        "giver_load_share_final",
+        "taker_load_share_final",
+        "final_baton_height_m",
+        "lowest_baton_drop_m",
+        "baton_mass",
+        "mu",
+    ]
+
+
+def test_drop_is_measured_from_the_first_sample():
+    s = make_signals()
+    s["baton_position_W"][0, 2] += 0.001  # 1 mm higher at the first sample only
+    assert judge(s).metrics["lowest_baton_drop_m"] == pytest.approx(0.001)
+
+
+def test_release_and_contact_times_at_their_edges():
+    """release = 0.5 counts as set; a giver letting go at the release sample (duration 0) or at the first
+    taker contact (transfer 0), or only at the last sample; no taker / no giver contact reads None."""
+    t = np.arange(N) * DT
+    s = make_signals()
+    m = judge(s).metrics
+    assert m["first_taker_contact_s"] is None and m["release_start_s"] is None
+    s = hand_over(make_signals(), touch=100, release=100, off=101)  # last giver contact 100 = both
+    s["release"] = np.where(np.arange(N) >= 100, 0.5, 0.0)
+    m = judge(s).metrics
+    assert m["release_start_s"] == pytest.approx(t[100])
+    assert m["last_giver_contact_s"] == pytest.approx(t[100])
+    assert m["release_duration_ms"] == 0.0 and m["transfer_time_ms"] == 0.0
+    s = hand_over(make_signals(), off=N - 1)  # the giver's fingers leave at the last sample
+    m = judge(s).metrics
+    assert m["release_duration_ms"] == pytest.approx((N - 2 - RELEASE) * DT * 1e3)
+    m = judge(taker_holds_from_the_start()).metrics
+    assert m["last_giver_contact_s"] is None and m["first_taker_contact_s"] == 0.0
+
+
+def test_input_errors_word_for_word():
+    def message(change):
+        s = make_signals()
+        change(s)
+        with pytest.raises(ValueError) as error:
+            validate_signals(s)
+        return str(error.value)
+
+    assert message(_set("t", lambda s: s["t"][:, None])) == "t: expected shape (n,) with n >= 2, got (240, 1)"
+    assert message(_nan_at("t", 3)) == "t: contains NaN or inf (first at index (3,))"
+    t9 = repr(np.float64(9 * DT))  # numpy 2 prints np.float64(0.075)
+    assert message(_set("t", lambda s: np.r_[s["t"][:10], s["t"][9], s["t"][11:]])) == (
+        f"t: must increase strictly, but t[10] = {t9} <= t[9] = {t9}"
+    )
+    assert message(_set("giver_pad_points_G", np.zeros((0, 3)))) == "giver_pad_points_G: is empty"
+    assert message(_set("mu", np.float64(0.0))) == "mu: must be > 0, got 0.0"
+    assert message(_set("gravity", np.float64(-9.81))) == "gravity: must be > 0, got -9.81"
+    assert message(_set("baton_mass", np.array("one"))) == "baton_mass: not numeric (dtype <U3)"
+    assert message(_set("wrench_G", lambda s: np.full((N, 6), np.inf))) == (
+        "wrench_G: contains inf (first at index (0, 0))"
+    )
+    values = np.r_[np.zeros(N - 6), [0.5, 1.0, 2.0, 3.0, 4.0, 5.0]]
+    assert message(_set("taker_in_contact", values)) == (
+        "taker_in_contact: must be boolean (0/1), got values [0.  0.5 1.  2.  3. ]"
+    )
+    shear = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # det 1, not orthogonal
+    flip = np.diag([1.0, 1.0, -1.0])  # orthogonal, det -1
+    for bad, text in ((shear, "|R^T R - I| = 0.1, det 1"), (flip, "|R^T R - I| = 0, det -1")):
+        R = np.tile(np.eye(3), (N, 1, 1))
+        R[5] = bad
+        assert message(_set("gripper_rotation_W", R)) == (
+            f"gripper_rotation_W: sample 5 is not a rotation matrix ({text})"
+        )
+
+
+def test_two_samples_and_float_flags_are_valid():
+    validate_signals(make_signals(n=2))
+    s = clean_transfer()
+    for key in ("giver_in_contact", "taker_in_contact"):
+        s[key] = s[key].astype(float)  # 0.0 / 1.0, as a float32 recording stores them
+    assert judge(s) == judge(clean_transfer())
