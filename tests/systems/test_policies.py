@@ -348,3 +348,112 @@ def test_config_loads_from_yaml_as_a_scenario_nests_it():
     assert yaml_load_typed(schema=ReleasePolicyConfig, data=yaml_dump_typed(cfg)) == cfg
     with pytest.raises(RuntimeError, match="ramp_durration"):
         yaml_load_typed(schema=ReleasePolicyConfig, data="ramp_durration: 1.0\n")
+
+
+# -- bounds, messages, state layout and logs, each against values by hand ---------------------------------
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("hold_grip", -1.0, "expected a finite number >= 0.0, got -1.0"),
+        ("ramp_duration", 0.0, "expected a finite number > 0.0, got 0.0"),
+        ("loadshare_offset", math.inf, "expected a finite number, got inf"),
+        ("horizon", 0, "expected an integer >= 1, got 0"),
+    ],
+)
+def test_bad_config_messages_say_the_bound(field, value, message):
+    with pytest.raises(ValueError) as error:
+        RampRelease(ReleasePolicyConfig(**{field: value}))
+    assert str(error.value) == f"policy.{field}: {message}"
+
+
+def test_zero_hold_grip_and_an_immediate_calibration_are_accepted():
+    """The inclusive bounds: hold_grip 0 (a giver that holds nothing) and loadshare_calibration_start 0."""
+    cfg = ReleasePolicyConfig(hold_grip=0.0, loadshare_calibration_start=0.0)
+    refs, _ = run(HoldRelease(cfg), [HOLD], [0.0])
+    np.testing.assert_array_equal(refs[0], np.zeros(70))
+    policy = LoadShareRelease(cfg)
+    _, context = run(policy, [HOLD] * 36, np.zeros(36))  # on time after 36 samples: no skipped ones
+    np.testing.assert_allclose(policy.held_load(context), HOLD[:3], atol=1e-12)
+
+
+def test_a_short_calibration_window_averages_only_its_own_samples():
+    """0.05 s = 6 samples after the 12 skipped: the held load is the mean of samples 12-17 (the window is
+    shorter than the 100 ms tare window, so only its own samples count)."""
+    ramp_up = [HOLD + [0.0, 0.0, 0.01 * k, 0.0, 0.0, 0.0] for k in range(30)]
+    policy = LoadShareRelease(ReleasePolicyConfig(loadshare_calibration_duration=0.05))
+    _, context = run(policy, ramp_up, np.zeros(30))
+    np.testing.assert_allclose(policy.held_load(context), [0.0, 0.0, HOLD[2] + 0.01 * 14.5], atol=1e-12)
+
+
+def test_release_input_of_exactly_one_half_is_set():
+    refs, context = run(ThresholdRelease(), [HOLD] * 2, [0.0, 0.5])
+    np.testing.assert_array_equal(refs[1], np.zeros(70))
+
+
+@pytest.mark.parametrize(
+    ("cls", "size"),
+    [(HoldRelease, 2), (ThresholdRelease, 2), (RampRelease, 2), (LoadShareRelease, 2 + 6 + 6 * 12)],
+)
+def test_initial_state_is_the_documented_layout(cls, size):
+    """Reference (70) at hold_grip; memory: latch 0, elapsed 0, then (load share) count 0, calibrated 0,
+    share 1, held load 0 (3) and a 100 ms buffer of 12 wrench samples, all 0."""
+    context = cls().CreateDefaultContext()
+    np.testing.assert_array_equal(context.get_discrete_state(0).get_value(), np.full(70, 20.0))
+    expected = np.zeros(size)
+    if cls is LoadShareRelease:
+        expected[4] = 1.0
+    np.testing.assert_array_equal(context.get_discrete_state(1).get_value(), expected)
+
+
+@pytest.mark.parametrize("cls", (ThresholdRelease, LoadShareRelease))
+def test_a_dropped_sample_after_release_changes_no_state_of_an_unclocked_policy(cls):
+    policy = cls()
+    _, context = run(policy, [HOLD] * 60 + [HOLD * 0.5] * 2, step(60, 2))
+    before = [context.get_discrete_state(i).get_value().copy() for i in range(2)]
+    _, context = run(policy, [NAN], [1.0], context)
+    for i in range(2):
+        np.testing.assert_array_equal(context.get_discrete_state(i).get_value(), before[i])
+
+
+def test_the_log_lines_of_release_and_calibration(caplog):
+    caplog.set_level("INFO", logger="gripmpc.systems.policies")
+    hold = np.array([0.0, 0.0, 7.84812, 0.0, 0.0, 0.0])
+    run(ThresholdRelease(), [hold] * 4, step(1, 3))
+    assert caplog.messages == ["ThresholdRelease: release starts"]  # once: latched
+    caplog.clear()
+    run(LoadShareRelease(), [hold] * CAL_END, np.zeros(CAL_END))
+    assert caplog.messages == ["load share calibrated: held load [0.0, 0.0, 7.848] N"]
+    caplog.clear()
+    run(LoadShareRelease(), [hold] * 3, step(2, 1))
+    assert caplog.messages == [
+        "load share calibrated early, at release: held load [0.0, 0.0, 7.848] N",
+        "LoadShareRelease: release starts",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("held", "share"),
+    [(1e-6, 0.5), (1e-7, 1.0), (0.0, 1.0)],
+    ids=["|L_hold| = 1e-6 N: a load", "1e-7 N: nothing held", "0: nothing held"],
+)
+def test_load_share_of_a_tiny_held_load(held, share):
+    """|L_hold| >= 1e-6 N is a load; below, the share reads 1 (the giver keeps holding). Released at once, the
+    policy calibrates on the first sample; the next one carries half of it. Gain 0.25: 20 N x 0.25 x share."""
+    policy = LoadShareRelease(ReleasePolicyConfig(loadshare_gain=0.25))
+    w = np.array([0.0, 0.0, held, 0.0, 0.0, 0.0])
+    refs, context = run(policy, [w, w * 0.5], [1.0, 1.0])
+    assert policy.held_load(context)[2] == held
+    assert refs[1, 0] == pytest.approx(20.0 * 0.25 * share, abs=1e-12)
+
+
+def test_factory_passes_the_lstm_its_config_and_forecaster(forecaster):
+    from gripmpc.systems.predictor import PredictorConfig
+
+    lstm = make_release_policy(
+        "lstm", predictor_config=PredictorConfig(hold_grip=12.0), forecaster=forecaster
+    )
+    assert lstm.config.hold_grip == 12.0
+    with pytest.raises(ValueError, match="^forecaster: object has no "):
+        make_release_policy("lstm", forecaster=object())
