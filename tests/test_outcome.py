@@ -1035,3 +1035,30 @@ def test_two_samples_and_float_flags_are_valid():
     for key in ("giver_in_contact", "taker_in_contact"):
         s[key] = s[key].astype(float)  # 0.0 / 1.0, as a float32 recording stores them
     assert judge(s) == judge(clean_transfer())
+
+
+def test_more_reasons_word_for_word():
+    s = make_signals()
+    s["taker_in_contact"][REST:] = np.arange(N - REST) % 2 == 0  # the taker's touch flickers
+    assert judge(s).reason == (
+        "fallback: in the last 0.1 s the hands' contacts with the baton come and go (no single holder)"
+    )
+    fall = 0.5 * GRAVITY * ((N - 1 - RELEASE) * DT) ** 2  # lowest at the last sample, t = 239 dt
+    assert judge(free_fall_drop()).reason == (
+        f"baton centre fell {fall:.3f} m below its starting height (lowest at t = 1.992 s; > 0.1 m)"
+    )
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("rest_speed", math.nan, "must be a finite number >= 0, got nan"),
+        ("drop_height", True, "must be a finite number >= 0, got True"),
+        ("yank_slip_mm", "2", "must be a finite number >= 0, got '2'"),
+        ("carry_fraction", 1.5, "must be <= 1, got 1.5"),
+    ],
+)
+def test_bad_config_messages_word_for_word(field, value, message):
+    with pytest.raises(ValueError) as error:
+        judge(clean_transfer(), JudgeConfig(**{field: value}))
+    assert str(error.value) == f"JudgeConfig.{field}: {message}"

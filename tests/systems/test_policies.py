@@ -457,3 +457,22 @@ def test_factory_passes_the_lstm_its_config_and_forecaster(forecaster):
     assert lstm.config.hold_grip == 12.0
     with pytest.raises(ValueError, match="^forecaster: object has no "):
         make_release_policy("lstm", forecaster=object())
+
+
+def test_more_bounds_and_messages():
+    with pytest.raises(ValueError) as error:
+        LoadShareRelease(ReleasePolicyConfig(loadshare_calibration_duration=0.0))
+    assert (
+        str(error.value) == "policy.loadshare_calibration_duration: expected a finite number > 0.0, got 0.0"
+    )
+    with pytest.raises(ValueError) as error:
+        HoldRelease(GripMPCConfig())
+    assert str(error.value) == "config: expected a ReleasePolicyConfig, got GripMPCConfig"
+    # the smallest accepted: one calibration sample (its held load is that sample), a horizon of 1
+    cfg = ReleasePolicyConfig(loadshare_calibration_duration=1 / 120, horizon=1)
+    policy = LoadShareRelease(cfg)
+    refs, context = run(policy, [HOLD * 0.9] * 12 + [HOLD, HOLD * 0.5], step(13, 1))
+    np.testing.assert_allclose(policy.held_load(context), HOLD[:3], atol=1e-12)
+    assert refs.shape == (14, 1) and refs[-1, 0] == pytest.approx(10.0, abs=1e-12)
+    refs, _ = run(RampRelease(cfg), [HOLD] * 16, step(1, 15))
+    assert refs[:, 0] == pytest.approx([20.0] + [20.0 * (1 - e / 30) for e in range(15)], abs=1e-12)
