@@ -805,6 +805,7 @@ def test_no_slip_margin_load_threshold_is_exclusive_and_before_release_by_hand()
     s = hand_over(make_signals())
     s["giver_force_on_baton_W"][30] = 0.0  # no load, no squeeze before release: not a sample of the margin
     s["giver_squeeze"][30] = 0.0
+    s["release"] = 0.5 * s["release"]  # 0.5 reads as set: those samples are after the release started
     m = judge(s).metrics
     assert m["min_no_slip_margin_before_release_n"] == pytest.approx(SQUEEZE - WEIGHT / (2 * MU))  # 2.152 N
     assert m["min_no_slip_margin_n"] == pytest.approx((SQUEEZE - WEIGHT / (2 * MU)) * 2 / 24)
@@ -827,11 +828,13 @@ def test_speed_at_rest_is_taken_at_the_givers_pads():
 def test_speed_at_rest_is_taken_at_h_at_the_start_of_the_rest_window():
     """The taker's hand comes from 0.3 m away before it touches; the baton then spins about its own
     vertical axis (through its centre and H) at 1 rad/s: the centre and the point at H stay, so the baton
-    is at rest relative to H (the point that was at H at sample 0 would move at 0.3 m/s)."""
+    is at rest relative to H (the point that was at H at sample 0 would move at 0.3 m/s, the one at the
+    withdrawn gripper's G at 0.2 m/s)."""
     s = hand_over(make_signals())
     t = s["t"]
     s["taker_hand_position_W"] = np.where(t[:, None] < t[TOUCH], HAND_W + [0.3, 0.0, 0.0], HAND_W)
     move_baton(s, np.tile(BATON_W, (N, 1)), np.array([rot_z(a) for a in np.maximum(t - t[200], 0.0)]))
+    s["gripper_position_W"][OFF + 10 :] = [-0.2, 0.0, 0.0]  # the giver withdraws: G is off the spin axis
     verdict = judge(s)
     assert verdict.metrics["final_relative_speed"] == pytest.approx(0.0, abs=1e-9)
     assert verdict.outcome == "transferred"
