@@ -3,8 +3,8 @@
 For each policy (``lstm``, ``threshold``, ``loadshare``, ``ramp``, ``hold``) and each shipped scenario it runs
 the handover through the grip MPC (and, with ``--direct``, also with the reference sent straight to the
 actuator) at the default plant step and, with ``--reference-step``, at a finer step too, and prints outcome,
-slip in the giver's fingers, transfer time, the taker's pull peak and the baton's jerk peak. Then the discrimination
-targets, judged against the default policy (``lstm`` through the MPC) at the default step:
+slip in the giver's fingers, transfer time, the taker's pull peak and the baton's jerk peak. Then the
+discrimination targets, judged against the default policy (``lstm`` through the MPC) at the default step:
     the default policy ends every shipped scenario in its expected outcome where the taker does not abort
         (and in ``kept`` where it aborts for good);
     ``threshold`` gives at least 3x the default policy's baton jerk peak, or a sunk/dropped outcome, in every
