@@ -159,7 +159,6 @@ class GripQP:
                         if a_s[i, j] != 0.0:
                             dyn[r, self.ix[k - 1, j]] = -a_s[i, j]
         add(dyn, np.zeros(n_steps * nx), np.zeros(n_steps * nx), np.repeat(np.arange(n_steps), nx))
-        self.rows_dyn0 = slice(0, nx)
         offset += n_steps * nx
         # 2. command bounds
         eye_u = sp.csc_matrix((np.ones(n_steps), (np.arange(n_steps), self.iu)), shape=(n_steps, self.n))
@@ -281,8 +280,6 @@ class GripQP:
         self._free_from_x0 = -self._free_from_reference @ phi
         self._free_from_last = np.sqrt(settings.w_rate) * stack_pinv[:, n_steps]
         self._cold = np.zeros(self.n)
-        self._gamma_positive_sum = np.clip(gamma, 0.0, None).sum(axis=1)  # best case reach per N of command
-        self._reach_offset = settings.grip_max * self._gamma_positive_sum
         self._ramp_steps = np.arange(1, n_steps + 1) * min(self.rate_step, INFINITY / n_steps)
 
         # Views into q for the in-place fill; x0 -> A x̃0 (scaled); stacked state prediction (scaled).
@@ -401,10 +398,6 @@ class GripQP:
         command += u_prev * self._free_from_last
         np.clip(command, lowest, self.settings.grip_max, out=command)
         return self.warm_primal(start, x0)
-
-    def reachable_grip(self, x0: np.ndarray) -> np.ndarray:
-        """(N,) an upper bound [N] on the grip reachable at each step with commands in [0, grip_max]."""
-        return self.phi @ x0 + self._reach_offset
 
     def ramp_command(self, u_prev: float, rate_from_last: bool) -> np.ndarray:
         """(N,) the fastest admissible rise: from ``u_prev`` at the rate limit up to grip_max."""
