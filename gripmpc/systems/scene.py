@@ -1,6 +1,6 @@
 """The handover scene: giver gripper on a wrist weld, baton, taker hand, as one MultibodyPlant.
 
-Frames (shared with the systems engineer's modules):
+Frames (shared by the Drake systems):
     W: world, z up, gravity -z.
     G: the giver's grasp frame, origin at the grasp centre between the finger pads, x_G towards the taker
        (+x_W), y_G the squeeze axis, z_G up. The gripper's ``palm`` body frame is G; it is welded to the world
