@@ -63,12 +63,12 @@ TRUTH_LAYOUT = (
 )
 """Entries of the ``truth`` output of :class:`HandoverMonitor`, in order (name, size); rotations row-major."""
 
-TRUTH_SLICES = {}
-_start = 0
-for _name, _size in TRUTH_LAYOUT:
-    TRUTH_SLICES[_name] = slice(_start, _start + _size)
-    _start += _size
-TRUTH_SIZE = _start
+_ENDS = np.cumsum([size for _, size in TRUTH_LAYOUT])
+TRUTH_SLICES = {
+    name: slice(int(end - size), int(end)) for (name, size), end in zip(TRUTH_LAYOUT, _ENDS, strict=True)
+}
+"""Slice of each entry in the ``truth`` vector, by name."""
+TRUTH_SIZE = int(_ENDS[-1])
 """Length of the ``truth`` vector."""
 
 _FIRST_ELEMENT = ("grip_reference",)  # logged horizons of which the signals keep the current element
