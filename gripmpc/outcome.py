@@ -44,9 +44,10 @@ Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless state
     outcome; transferred, dropped (bools: outcome == "transferred" / "dropped").
     max_slip_mm: largest tangential (x_G, z_G) displacement in G, rotation included, of the baton's material
         points that lay at the giver's pad points (``giver_pad_points_G``) at the reference sample, over the
-        later samples at which the giver touches [mm]; "touches" = contact flag set and ``giver_squeeze`` >=
-        slip_min_squeeze (0.5 N: a pad that merely brushes the baton as the fingers open drags nothing). The
-        reference sample is the first such sample from
+        later samples at which the giver holds it [mm]; "holds" = contact flag set, ``giver_squeeze`` >=
+        slip_min_squeeze (0.5 N: a pad that merely brushes the baton as the fingers open drags nothing) and
+        ``grip_command`` >= slip_min_squeeze (once the giver commands less, its fingers are opening: the baton
+        leaving them is the release, not a drag). The reference sample is the first such sample from
         settle_time after the first sample on. Motion along y_G is pad compression, not slip.
     taker_slip_mm: the same in H for the material point at H's origin at the taker's reference sample, over
         the later samples at which the taker touches while the giver no longer holds the baton (its squeeze
@@ -152,9 +153,9 @@ class JudgeConfig:
     filter_window: float = 0.025  # [s] moving-average width before each differentiation (accel, jerk)
     load_fraction: float = 0.05  # [-] the giver carries load while ||its force on the baton|| > this * m g
     aftermath: float = 0.25  # [s] accel/jerk are judged up to this long after the giver's last contact
-    # [N] giver slip counts only while giver_squeeze >= this: a pad that brushes the baton with less (its
-    # fingers opening) can exert at most mu times as much friction, and drags nothing; taker slip (sinking)
-    # counts only while the giver squeezes less
+    # [N] giver slip counts only while giver_squeeze and grip_command are >= this: a pad that brushes the
+    # baton with less (its fingers opening) can exert at most mu times as much friction, and drags nothing;
+    # taker slip (sinking) counts only while the giver squeezes less
     slip_min_squeeze: float = 0.5
 
 
@@ -477,7 +478,11 @@ def _tangential_slip_mm(p_FB, R_FB, k: int, points_F: np.ndarray, touching: np.n
 def _giver_slip_mm(s: dict, c: JudgeConfig) -> float | None:
     """max_slip_mm (module docstring); None if the giver never touches from settle_time on."""
     t = s["t"]
-    giver = s["giver_in_contact"] & (s["giver_squeeze"] >= c.slip_min_squeeze)
+    giver = (
+        s["giver_in_contact"]
+        & (s["giver_squeeze"] >= c.slip_min_squeeze)
+        & (s["grip_command"] >= c.slip_min_squeeze)
+    )
     candidates = np.flatnonzero(giver & (t >= t[0] + c.settle_time - _TIME_TOL))
     if candidates.size == 0:
         return None

@@ -383,6 +383,22 @@ def test_slip_through_fingers_that_barely_squeeze_is_not_a_yank_unless_the_confi
     assert judge(s).outcome == "yanked"
 
 
+def test_a_drag_after_the_giver_commanded_its_fingers_open_is_the_release_not_a_yank():
+    """The same 3 mm drag while the fingers still squeeze 10 N but the giver already commands 0.2 N (< 0.5 N:
+    they are opening, the actuator lags) is the baton leaving them: a transfer. Commanding 0.6 N, it is a
+    drag through a grip the giver means to keep: a yank."""
+    s = yank(0.003)
+    s["giver_squeeze"][100:OFF] = SQUEEZE
+    s["grip_command"][100:OFF] = 0.2
+    verdict = judge(s)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert verdict.outcome == "transferred"
+    s["grip_command"][100:OFF] = 0.6
+    verdict = judge(s)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(3.0)
+    assert verdict.outcome == "yanked"
+
+
 def test_motion_along_the_squeeze_axis_is_compression_not_slip():
     """3 mm along y_G (here the gripper is turned so that y_G = -x_W) is not slip; along x_G it would be."""
     s = yank(0.0, rot_z(math.pi / 2))

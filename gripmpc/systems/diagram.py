@@ -218,6 +218,7 @@ def add_wrist_sensing(
             plant,
             scene.wrist_weld,
             scene.giver,
+            internal_period=plant.time_step() or None,  # a continuous plant: point samples
             noise_std=s.sensor_noise_std,
             bias=s.sensor_bias,
             drift_rate=s.sensor_drift_rate,

@@ -45,7 +45,10 @@ class ReleaseTriggerConfig:
     calibration_start: float = 0.1  # [s] of valid samples skipped before calibrating (the hold settles)
     calibration_duration: float = 0.3  # [s] of giver-only hold recorded for the tare and the threshold
     k: float = 3.0  # threshold = max(threshold_floor, k × largest tared-force deviation while calibrating)
-    threshold_floor: float = 0.3  # [N] smallest threshold on ‖f − f_tare‖ (a taker's touch bumps by ~0.5 N)
+    # [N] smallest threshold on ‖f − f_tare‖: above the push a taker's touch leaves while it closes its grip
+    # (0.3-0.5 N in the simulated handovers, as sensed), so release starts on the load the taker takes, not on
+    # a touch whose size is a matter of chance
+    threshold_floor: float = 0.8
     persistence: int = 3  # consecutive valid samples above the threshold before release starts
 
 

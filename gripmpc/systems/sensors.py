@@ -1,4 +1,12 @@
-"""The giver's wrist force/torque sensor: the wrist weld's reaction at 120 Hz, zeroed, with faults."""
+"""The giver's wrist force/torque sensor: the wrist weld's reaction at 120 Hz, zeroed, with faults.
+
+A real F/T sensor samples its strain gauges far faster than it reports and low-pass filters at that internal
+rate (the ATI Axia manual, "Sample Rate" and "Low-Pass Filter": 0.5–8 kHz internally; its filters run at the
+internal rate, so a report at a slower data rate does not alias higher frequencies). The sensor here does the
+same with a box-car: each report is the mean of the internal samples taken since the previous one. Without
+it, a 120 Hz report of the instantaneous reaction catches or misses a contact transient of a few ms by
+chance (a taker's touch), and what the release trigger sees changes with the plant's time step.
+"""
 
 from __future__ import annotations
 
@@ -53,12 +61,15 @@ class WristForceTorqueSensor(LeafSystem):
             gripper with the plant's gripper mass and centre of mass. Held (zero-order hold) between samples;
             it is state, so it never feeds through. A dropped sample is NaN in all six entries.
 
-    Each sample k (at t = k * period) is the true wrench + bias + N(0, noise_std^2) noise, then quantised;
+    Each sample k (at t = k * period) is the true wrench (the mean of the internal samples taken in
+    ``[(k-1) * period, k * period)`` when ``internal_period`` is set, else the wrench at that instant)
+    + bias + N(0, noise_std^2) noise, then quantised;
     torque entries use ``torque_scale`` [m] times the force figures. The noise and dropout of sample k come
     from ``numpy.random.default_rng([seed, k // 1024])`` (row k % 1024), with k a state counter, so cloned
     contexts and replays give identical samples.
 
-    State: the held sample (6) and the sample counter (1), both discrete.
+    State (discrete): the held sample (6), the sample counter (1); with ``internal_period``, the running sum
+    of the internal samples and their count (7), and that sum and count at the last report (7).
     """
 
     def __init__(
@@ -68,6 +79,7 @@ class WristForceTorqueSensor(LeafSystem):
         gripper: ModelInstanceIndex,
         *,
         period: float = 1.0 / RATE_HZ,
+        internal_period: float | None = None,
         noise_std: float = 0.0,
         bias: float = 0.0,
         drift_rate: float = 0.0,
@@ -83,6 +95,9 @@ class WristForceTorqueSensor(LeafSystem):
             weld: the wrist weld (parent: world, child: the gripper palm, child frame = G).
             gripper: the gripper's model instance; its mass and centre of mass (default context) are zeroed.
             period: sample period [s], > 0 (default 1/120 s).
+            internal_period: internal sampling period [s] (0 < internal_period <= period), e.g. the plant's
+                time step; each report is the mean of the internal samples since the previous report. None:
+                each report samples the wrench at its own instant.
             noise_std: standard deviation [N] of white noise on each force entry (torques: x torque_scale).
             bias: constant offset [N] on each force entry (torques: x torque_scale).
             drift_rate: rate [N/s] at which the offset of each force entry drifts from ``bias``
@@ -104,6 +119,12 @@ class WristForceTorqueSensor(LeafSystem):
                 raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period: expected a finite value > 0, got {period}")
+        if internal_period is not None and not (
+            np.isfinite(internal_period) and 0 < internal_period <= period
+        ):
+            raise ValueError(
+                f"internal_period: expected None or a value in (0, period = {period}], got {internal_period}"
+            )
         for name, value in (("bias", bias), ("drift_rate", drift_rate)):
             if not np.isfinite(value):
                 raise ValueError(f"{name}: expected a finite value, got {value}")
@@ -144,6 +165,13 @@ class WristForceTorqueSensor(LeafSystem):
         )
         self._sample = self.DeclareDiscreteState(6)
         self._count = self.DeclareDiscreteState(1)
+        self._internal_period = None if internal_period is None else float(internal_period)
+        if self._internal_period is not None:
+            # Two events write disjoint groups, so their order at a common instant does not matter: the
+            # internal one adds to the running sum, the report takes the difference since its last report.
+            self._running = self.DeclareDiscreteState(7)  # [sum of the raw reactions (6), their count]
+            self._reported = self.DeclareDiscreteState(7)  # the running sum and count at the last report
+            self.DeclarePeriodicDiscreteUpdateEvent(self._internal_period, 0.0, self._accumulate)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.DeclareStateOutputPort("wrench", self._sample)
 
@@ -151,6 +179,11 @@ class WristForceTorqueSensor(LeafSystem):
     def period(self) -> float:
         """Sample period [s]."""
         return self._period
+
+    @property
+    def internal_period(self) -> float | None:
+        """Internal sampling period [s] of the box-car filter (None: none)."""
+        return self._internal_period
 
     def true_wrench(self, context) -> np.ndarray:
         """(6,) the fault-free wrench [N, N m] in G that the current input gives (no state change)."""
@@ -169,9 +202,32 @@ class WristForceTorqueSensor(LeafSystem):
             self._block_index = block
         return self._block[k % _BLOCK]
 
+    def _accumulate(self, context, discrete_state):
+        # The raw reaction coefficients are summed: the map to the wrist wrench is affine, so the mean of the
+        # mapped samples is the map of their mean (one map per report, not per internal sample).
+        coeffs = self._reaction.Eval(context)[self._weld_index].get_coeffs()
+        running = discrete_state.get_mutable_vector(self._running).get_mutable_value()  # starts as the state
+        running[:6] += coeffs
+        running[6] += 1.0
+
+    def _measured_wrench(self, context, discrete_state) -> np.ndarray:
+        """(6,) the fault-free wrench of this report: the box-car mean, or the wrench at this instant."""
+        if self._internal_period is None:
+            return self.true_wrench(context)
+        running = context.get_discrete_state(self._running).get_value()
+        reported = context.get_discrete_state(self._reported).get_value()
+        count = running[6] - reported[6]
+        mean = (running[:6] - reported[:6]) / count if count > 0.5 else None
+        discrete_state.get_mutable_vector(self._reported).SetFromVector(running)
+        if mean is None:  # no internal sample yet (the first report, at t = 0)
+            return self.true_wrench(context)
+        return reaction_to_wrist_wrench(mean, self._weight_G, self._p_GScm)
+
     def _update(self, context, discrete_state):
         k = int(context.get_discrete_state(self._count).GetAtIndex(0))
-        wrench = self.true_wrench(context) + self._bias + self._drift * (k * self._period)
+        wrench = (
+            self._measured_wrench(context, discrete_state) + self._bias + self._drift * (k * self._period)
+        )
         if self._random:
             draws = self._draws(k)  # (7,): six standard normals and one uniform, fixed by (seed, k)
             wrench = wrench + self._noise * draws[:6]

@@ -151,3 +151,67 @@ def test_adapter_is_newton_euler_in_gripmpc_order(coeffs, weight, p):
     out = reaction_to_wrist_wrench(coeffs, weight, p)
     np.testing.assert_allclose(out[:3], coeffs[3:] + weight, atol=1e-12)
     np.testing.assert_allclose(out[3:], coeffs[:3] + np.cross(p, weight), atol=1e-9)
+
+
+def _spike_source(plant, scene, spike: float, start: float, end: float):
+    """A reaction-forces source: a static 0.8 kg hold, plus ``spike`` N along z_G at t in [start, end)."""
+    from pydrake.systems.framework import LeafSystem
+
+    m_G = model_mass(plant, scene.giver)
+    p = plant.CalcCenterOfMassPositionInWorld(plant.CreateDefaultContext(), [scene.giver])
+    tau_world = -np.cross(p, [0.0, 0.0, -m_G * G])
+    weld, n_joints = int(scene.wrist_weld.index()), plant.num_joints()
+
+    def calc(context, value):
+        fz = (m_G + 0.8) * G + (spike if start <= context.get_time() < end else 0.0)
+        forces = [SpatialForce(np.zeros(3), np.zeros(3)) for _ in range(n_joints)]
+        forces[weld] = SpatialForce(tau_world, np.array([0.0, 0.0, fz]))
+        value.set_value(forces)
+
+    source = LeafSystem()
+    zero = [SpatialForce(np.zeros(3), np.zeros(3)) for _ in range(n_joints)]
+    source.DeclareAbstractOutputPort("reaction_forces", lambda: AbstractValue.Make(zero), calc)
+    return source
+
+
+def _reports(plant_and_scene, spike_start: float, **kwargs) -> dict[int, float]:
+    """The z force [N] of reports 1..4 of a sensor fed a 0.5 ms, 8 N spike at ``spike_start``."""
+    from pydrake.systems.analysis import Simulator
+
+    plant, scene = plant_and_scene
+    builder = DiagramBuilder()
+    source = builder.AddSystem(_spike_source(plant, scene, 8.0, spike_start, spike_start + 5e-4))
+    sensor = builder.AddSystem(WristForceTorqueSensor(plant, scene.wrist_weld, scene.giver, **kwargs))
+    builder.Connect(source.get_output_port(), sensor.GetInputPort("reaction_forces"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    reports = {}
+    for k in range(1, 5):
+        simulator.AdvanceTo(k / 120 + 1e-6)  # just after report k (at k/120 s)
+        context = sensor.GetMyContextFromRoot(simulator.get_context())
+        reports[k] = float(sensor.GetOutputPort("wrench").Eval(context)[2])
+    return reports
+
+
+def test_internal_sampling_averages_a_transient_the_report_instant_misses(plant_and_scene):
+    """A spike at 10 ms, between reports (8.3 and 16.7 ms): a point-sampled report never sees it; with 1 ms
+    internal samples, report 2 (the mean of the 8 samples at 9..16 ms) carries 1/8 of it, the others none."""
+    hold = 0.8 * G
+    point = _reports(plant_and_scene, 0.0098)
+    assert point == pytest.approx({k: hold for k in range(1, 5)}, abs=1e-9)
+    boxcar = _reports(plant_and_scene, 0.0098, internal_period=1e-3)
+    assert boxcar == pytest.approx({1: hold, 2: hold + 8.0 / 8, 3: hold, 4: hold}, abs=1e-9)
+
+
+def test_an_internal_sample_at_a_report_instant_belongs_to_the_next_report(plant_and_scene):
+    """25 ms is both an internal (1 ms) and a report (3/120 s) instant: report 3 averages the samples at
+    17..24 ms, report 4 the nine at 25..33 ms, so a spike sampled at 25 ms shows as 8/9 N in report 4 only."""
+    hold = 0.8 * G
+    boxcar = _reports(plant_and_scene, 0.0248, internal_period=1e-3)
+    assert boxcar == pytest.approx({1: hold, 2: hold, 3: hold, 4: hold + 8.0 / 9}, abs=1e-9)
+
+
+@pytest.mark.parametrize("internal_period", [0.0, -1e-3, 0.01, float("nan")])
+def test_internal_period_out_of_range_is_named(plant_and_scene, internal_period):
+    with pytest.raises(ValueError, match=r"internal_period: expected None or a value in \(0, period"):
+        make(plant_and_scene, internal_period=internal_period)
