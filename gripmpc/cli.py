@@ -140,9 +140,10 @@ def simulate_command(args: argparse.Namespace) -> int:
         ValueError: for a bad scenario file or ``--set`` item (exit status 2).
     """
     from gripmpc.systems.run import run
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.systems.scenario import load_scenario, validate_scenario
 
     scenario = load_scenario(args.scenario, overrides=args.set)
+    validate_scenario(scenario)  # before anything is written or served
     metrics = run(scenario, args.out, meshcat=args.meshcat, save_signals=args.save_signals)
     print(json.dumps({k: v for k, v in metrics.items() if k != "outputs"}, indent=2))
     for name, path in metrics["outputs"].items():

@@ -9,6 +9,8 @@ Shipped scenario files live in ``gripmpc/systems/scenarios/`` (:func:`scenario_p
 """
 
 import dataclasses as dc
+import functools
+import math
 import types
 import typing
 from pathlib import Path
@@ -20,6 +22,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from gripmpc.control import GripMPCConfig
+from gripmpc.data.handover import RATE_HZ
 from gripmpc.outcome import OUTCOMES
 from gripmpc.systems.controller import LetGoConfig
 from gripmpc.systems.human_taker import HumanTakerConfig, validate_human_taker
@@ -160,8 +163,12 @@ def _choice(name: str, value, choices) -> None:
 def validate_scenario(scenario: HandoverScenario) -> None:
     """Check the scenario's own fields and the taker's (the systems check the rest when they are built).
 
+    Also that the grip controller ticks at the release policy's period and over its reference horizon
+    (``mpc.dt``, ``mpc.horizon``; for the ``lstm`` policy this loads the forecaster checkpoint once).
+
     Raises:
-        ValueError: naming the field (``scenario.<field>``, ``human_taker.<field>``, ``taker.<field>``).
+        ValueError: naming the field (``scenario.<field>``, ``human_taker.<field>``, ``taker.<field>``); for a
+            timing mismatch, both fields.
     """
     s = scenario
     for name in ("duration", "baton_mass", "log_period", "replay_period", "hold_grip"):
@@ -181,6 +188,37 @@ def validate_scenario(scenario: HandoverScenario) -> None:
         validate_human_taker(s.human_taker, s.taker_abort_time)
     else:
         validate_taker(s.taker, s.taker_abort_time)
+    _check_reference_timing(s)
+
+
+@functools.cache
+def _forecast_horizon(checkpoint: str | None) -> int:
+    """Forecast horizon [samples] of a forecaster checkpoint (None = the shipped one); loaded once."""
+    from gripmpc.models.forecaster import load_forecaster
+
+    return int(load_forecaster(checkpoint).horizon)
+
+
+def _check_reference_timing(s: HandoverScenario) -> None:
+    """The grip controller (``mpc``) must tick at the release policy's period and over its horizon: the
+    reference it tracks is one sample per tick."""
+    if not math.isclose(s.mpc.dt, 1.0 / RATE_HZ, rel_tol=1e-9):
+        raise ValueError(
+            f"scenario.mpc.dt = {s.mpc.dt!r} s does not match the release policy's period 1/{RATE_HZ:g} s "
+            f"(scenario.release_policy = {s.release_policy!r} updates its reference at {RATE_HZ:g} Hz): "
+            f"set mpc.dt to {1.0 / RATE_HZ!r}"
+        )
+    if s.release_policy == "lstm":
+        source = "the forecast horizon of scenario.predictor.checkpoint"
+        source += f" ({s.predictor.checkpoint})" if s.predictor.checkpoint else " (the shipped forecaster)"
+        horizon = _forecast_horizon(s.predictor.checkpoint)
+    else:
+        source, horizon = "scenario.policy.horizon", s.policy.horizon
+    if s.mpc.horizon != horizon:
+        raise ValueError(
+            f"scenario.mpc.horizon = {s.mpc.horizon!r} does not match {source} = {horizon!r}: the controller "
+            f"tracks the release policy's reference, one sample per tick"
+        )
 
 
 def expected_outcome(scenario: HandoverScenario) -> str:
@@ -207,33 +245,99 @@ def scenario_path(name: str) -> Path:
     return path
 
 
-def _check_keys(data, schema, prefix: str, where: str) -> None:
-    """Raise ValueError naming the first dotted key of ``data`` that the dataclass ``schema`` lacks, or a
-    group of fields (a nested config) given a plain value.
+def _fields(schema) -> dict | None:
+    """Field name -> type of a config class (a dataclass or a pydrake config's ``__fields__``), else None."""
+    if dc.is_dataclass(schema) and isinstance(schema, type):
+        return typing.get_type_hints(schema)
+    fields = getattr(schema, "__fields__", None) if isinstance(schema, type) else None
+    return None if fields is None else {f.name: f.type for f in fields}
 
-    Drake's own configs (plant_config, simulator_config) are left to yaml_load_typed, which rejects unknown
-    keys itself.
+
+def _key_lines(node, path: tuple = ()) -> dict:
+    """(key, ...) path -> line (1-based, as an editor counts) of each value in a composed YAML node tree."""
+    lines = {path: node.start_mark.line + 1}
+    if isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            lines.update(_key_lines(value, (*path, key.value)))
+    elif isinstance(node, yaml.SequenceNode):
+        for i, value in enumerate(node.value):
+            lines.update(_key_lines(value, (*path, i)))
+    return lines
+
+
+def _dotted(path: tuple) -> str:
+    """("mpc", "contacts", 0, "mu") -> "mpc.contacts[0].mu"."""
+    return "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in path).lstrip(".")
+
+
+def _is_number_text(value: str, kind: type) -> bool:
+    """True if pydrake's YAML loader reads ``value`` (a string, e.g. ``1e3``) as a ``kind`` (float or int)."""
+    try:
+        kind(value)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_value(value, hint, path: tuple, where, lines: dict) -> None:
+    """Raise ValueError if ``value`` (parsed YAML) does not fit the type ``hint`` of the field at ``path``.
+
+    The message names the source (``where``: the file or the ``--set`` item), the line in a file, the field
+    (``scenario.mu``), what was expected and what was given.
 
     Args:
-        data: the parsed YAML mapping.
-        schema: the dataclass it fills.
-        prefix: dotted path of ``schema`` in the scenario ("" at the top).
-        where: the file or ``--set`` the data came from, for the message.
+        value: the parsed YAML value.
+        hint: the field's type: a config class (dataclass or pydrake config), ``X | None``, ``list[X]``,
+            float, int, bool or str (other types are left to yaml_load_typed).
+        path: keys (and list indices) from the scenario's top to the field; () = the scenario itself.
+        where: the file or ``--set`` item the value came from, for the message.
+        lines: path -> line of the value in the file ({} for ``--set``).
     """
-    if not dc.is_dataclass(schema):
-        return
+
+    def fail(expected: str) -> typing.NoReturn:
+        line = f", line {lines[path]}" if path in lines else ""
+        raise ValueError(f"{where}{line}: scenario.{_dotted(path)}: expected {expected}, got {value!r}")
+
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):  # X | None
+        if value is None and type(None) in args:
+            return
+        hint = next(arg for arg in args if arg is not type(None))
+        args = typing.get_args(hint)
+    fields = _fields(hint)
+    if fields is not None:
+        if not isinstance(value, dict):
+            fail("a group of fields ('key: value' lines under it)")
+        for key, item in value.items():
+            if key not in fields:
+                line = f", line {lines[(*path, key)]}" if (*path, key) in lines else ""
+                raise ValueError(f"{where}{line}: unknown scenario field '{_dotted((*path, key))}'")
+            _check_value(item, fields[key], (*path, key), where, lines)
+    elif typing.get_origin(hint) is list:
+        if not isinstance(value, list):
+            fail("a list")
+        for i, item in enumerate(value):
+            _check_value(item, args[0], (*path, i), where, lines)
+    elif hint is bool:
+        if not (isinstance(value, bool) or str(value).lower() in ("true", "false")):
+            fail("true or false")
+    elif hint is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        if not (ok or (isinstance(value, str) and _is_number_text(value, float))):
+            fail("a number")
+    elif hint is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+        if not (ok or (isinstance(value, str) and _is_number_text(value, int))):
+            fail("an integer")
+    elif hint is str and not isinstance(value, str):
+        fail("a string")
+
+
+def _set_paths(data, path: tuple = ()) -> set:
+    """Dotted paths (``"mpc.mu"``) of the leaves a parsed, checked YAML mapping sets."""
     if not isinstance(data, dict):
-        what = f"'{prefix[:-1]}'" if prefix else "the scenario"
-        raise ValueError(f"{where}: {what} is a group of fields: expected a mapping, got {data!r}")
-    hints = typing.get_type_hints(schema)
-    for key, value in data.items():
-        if key not in hints:
-            raise ValueError(f"{where}: unknown scenario field '{prefix}{key}'")
-        hint = hints[key]
-        optional = typing.get_origin(hint) in (typing.Union, types.UnionType)  # X | None
-        inner = [t for t in (hint, *(typing.get_args(hint) if optional else ())) if dc.is_dataclass(t)]
-        if inner:
-            _check_keys(value, inner[0], f"{prefix}{key}.", where)
+        return {_dotted(path)}
+    return set().union(*(_set_paths(value, (*path, key)) for key, value in data.items()))
 
 
 def overrides_to_yaml(overrides: list[str]) -> str:
@@ -271,10 +375,64 @@ def overrides_to_yaml(overrides: list[str]) -> str:
     return yaml.safe_dump(merged, default_flow_style=False, sort_keys=False)
 
 
+DUPLICATED_FIELDS = {
+    "predictor.hold_grip": "hold_grip",
+    "policy.hold_grip": "hold_grip",
+    "mpc.mu": "mu",
+}
+"""Nested fields a run takes from a top-level one instead: nested path -> the top-level field that replaces it
+(``mpc.mu`` only while ``controller_knows_mu``). :func:`load_scenario` refuses a file or ``--set`` that gives
+one a value other than the field that replaces it, and sets them equal; :func:`dump_scenario` leaves them out.
+"""
+
+
+def _replaced(scenario: HandoverScenario) -> dict:
+    """The :data:`DUPLICATED_FIELDS` this scenario's run does not read: nested path -> the value it uses."""
+    replaced = {path: getattr(scenario, top) for path, top in DUPLICATED_FIELDS.items()}
+    if not scenario.controller_knows_mu:
+        del replaced["mpc.mu"]
+    return replaced
+
+
+def _resolve_duplicates(scenario: HandoverScenario, given: dict) -> HandoverScenario:
+    """Check the duplicated fields set in the sources and give the unread ones the values the run uses.
+
+    Args:
+        scenario: the loaded scenario.
+        given: dotted path -> the source (file or ``--set`` item) that set it last.
+
+    Raises:
+        ValueError: naming the source and both fields if a source set a duplicated field the run does not
+            read to a value other than the one it uses.
+    """
+    replaced = _replaced(scenario)
+    for path, used in replaced.items():
+        group, name = path.split(".")
+        value = getattr(getattr(scenario, group), name)
+        if path in given and value != used:
+            top = DUPLICATED_FIELDS[path]
+            why = " while scenario.controller_knows_mu is true" if top == "mu" else ""
+            hint = ", or controller_knows_mu=false for a controller that believes another mu" if why else ""
+            raise ValueError(
+                f"{given[path]}: scenario.{path} = {value!r} is not used{why}: the run uses scenario.{top} = "
+                f"{used!r}; set {top} instead{hint}"
+            )
+    nested = {}
+    for path, used in replaced.items():
+        group, name = path.split(".")
+        nested.setdefault(group, {})[name] = used
+    return dc.replace(
+        scenario, **{group: dc.replace(getattr(scenario, group), **kw) for group, kw in nested.items()}
+    )
+
+
 def load_scenario(
     filename: str | Path | None = None, *, overrides: list[str] | None = None
 ) -> HandoverScenario:
     """Load a scenario: the defaults, then ``filename`` (YAML) on top, then the ``--set`` ``overrides``.
+
+    Every value is checked against its field's type before it is loaded. The nested fields the run takes
+    from a top-level one (:data:`DUPLICATED_FIELDS`) are given that value.
 
     Args:
         filename: a YAML file with any subset of :class:`HandoverScenario`'s fields (None: defaults only).
@@ -282,42 +440,70 @@ def load_scenario(
         overrides: ``--set`` items, ``key=value`` or ``"key: value"`` (see :func:`overrides_to_yaml`).
 
     Returns:
-        The resolved scenario.
+        The resolved scenario (not yet checked by :func:`validate_scenario`).
 
     Raises:
-        ValueError: naming the file or ``--set`` item and the key when a key is unknown, a value has the
-            wrong type, or the file cannot be read.
+        ValueError: naming the file (and line) or the ``--set`` item, and the field, when the file cannot be
+            read, is empty or not a mapping, a key is unknown, a value has the wrong type, or a duplicated
+            field is set to a value the run would not use.
     """
     _resolve_field_types(HandoverScenario)
     scenario = HandoverScenario()
+    given: dict = {}  # dotted path -> the source that set it last
     if filename is not None:
         path = Path(filename)
         if not path.exists() and path.parent == Path("."):
             path = scenario_path(str(filename))
+        where = f"scenario {path}"
         try:
-            data = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as e:
-            raise ValueError(f"scenario {path}: {e}") from e
-        if data is not None:
-            _check_keys(data, HandoverScenario, "", f"scenario {path}")
+            text = path.read_text()
+            data = yaml.safe_load(text)
+            lines = _key_lines(yaml.compose(text)) if data is not None else {}
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+            raise ValueError(f"{where}: {e}") from e
+        if data is None:
+            raise ValueError(f"{where}: the file is empty: expected scenario fields, e.g. 'baton_mass: 1.8'")
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"{where}: expected a mapping of scenario fields ('key: value' lines), got {data!r}"
+            )
+        _check_value(data, HandoverScenario, (), where, lines)
+        given.update(dict.fromkeys(_set_paths(data), where))
         try:
-            scenario = yaml_load_typed(schema=HandoverScenario, filename=str(path), defaults=scenario)
-        except (OSError, KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:
-            raise ValueError(f"scenario {path}: {e}") from e
+            scenario = yaml_load_typed(schema=HandoverScenario, data=text, defaults=scenario)
+        except (KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:
+            raise ValueError(f"{where}: {e}") from e
     if overrides:
+        for item in overrides:
+            data = yaml.safe_load(overrides_to_yaml([item]))
+            _check_value(data, HandoverScenario, (), f"--set {item!r}", {})
+            given.update(dict.fromkeys(_set_paths(data), f"--set {item!r}"))
         text = overrides_to_yaml(list(overrides))
-        _check_keys(yaml.safe_load(text), HandoverScenario, "", f"--set {' '.join(overrides)}")
         try:
             scenario = yaml_load_typed(schema=HandoverScenario, data=text, defaults=scenario)
         except (KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:
             raise ValueError(f"scenario --set {' '.join(overrides)}: {e}") from e
-    return scenario
+    return _resolve_duplicates(scenario, given)
 
 
 def dump_scenario(scenario: HandoverScenario, path: str | Path) -> Path:
-    """Write the resolved scenario as YAML (``yaml_dump_typed``), loadable again by :func:`load_scenario`."""
+    """Write the scenario as YAML (``yaml_dump_typed``), loadable again by :func:`load_scenario` to a scenario
+    that runs the same.
+
+    The nested fields this run does not read (:data:`DUPLICATED_FIELDS`: it uses the top-level field instead)
+    are left out, so the file holds exactly what ran and a changed top-level field (``--set mu=0.8``) cannot
+    conflict with a stale copy.
+    """
     _resolve_field_types(HandoverScenario)
+    root = yaml.compose(yaml_dump_typed(scenario))  # nodes, so any YAML tags pass through untouched
+    for dotted in _replaced(scenario):
+        group, name = dotted.split(".")
+        for key, value in root.value:
+            if key.value == group:
+                value.value = [(k, v) for k, v in value.value if k.value != name]
+    left_out = ", ".join(f"{p} (= {DUPLICATED_FIELDS[p]})" for p in _replaced(scenario))
+    header = f"# The scenario as run. Left out, as the run used the field after '=': {left_out}\n"
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml_dump_typed(scenario))
+    path.write_text(header + yaml.serialize(root))
     return path

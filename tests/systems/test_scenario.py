@@ -59,7 +59,12 @@ def test_every_shipped_scenario_loads_its_values_over_the_defaults(path):
     in_file = _flat(yaml.safe_load(path.read_text()) or {})
     loaded = load_scenario(path)
     defaults = _dumped(HandoverScenario())
-    assert _dumped(loaded) == _set({**defaults, **in_file})
+    expected = {**defaults, **in_file}
+    # the nested copies the run does not read take the top-level value it uses (DUPLICATED_FIELDS)
+    expected["predictor.hold_grip"] = expected["policy.hold_grip"] = expected["hold_grip"]
+    if expected["controller_knows_mu"]:
+        expected["mpc.mu"] = expected["mu"]
+    assert _dumped(loaded) == _set(expected)
     for key, value in in_file.items():  # the same, read through the attributes
         node = loaded
         for part in key.split("."):
@@ -80,14 +85,15 @@ def test_overrides_nest_dotted_keys_and_accept_yaml_items():
     s = load_scenario(
         overrides=[
             "baton_mass=1.8",
+            "controller_knows_mu=false",
             "mpc.mu=0.4",
             "taker_abort_time: 0.2",
             "taker.grip=35",
-            "predictor.hold_grip=15",
+            "hold_grip=15",
         ]
     )
     assert (s.baton_mass, s.mpc.mu, s.taker_abort_time, s.taker.grip) == (1.8, 0.4, 0.2, 35.0)
-    assert s.predictor.hold_grip == 15.0
+    assert s.hold_grip == s.predictor.hold_grip == 15.0
     assert s.mpc.horizon == 70  # the rest of a nested config keeps its defaults
     assert load_scenario(overrides=["taker_abort_time=0.3", "taker_abort_time=null"]).taker_abort_time is None
     assert overrides_to_yaml(["a.b=1", "a.c=x"]) == "a:\n  b: 1\n  c: x\n"
@@ -133,7 +139,9 @@ def test_missing_file_raises_naming_it(tmp_path):
 
 
 def test_dumped_scenario_loads_back_to_the_same_values(tmp_path):
-    s = load_scenario(overrides=["baton_mass=1.8", "mpc.mu=0.4", "taker_abort_time=0.2"])
+    s = load_scenario(
+        overrides=["baton_mass=1.8", "controller_knows_mu=false", "mpc.mu=0.4", "taker_abort_time=0.2"]
+    )
     again = load_scenario(dump_scenario(s, tmp_path / "scenario.yaml"))
     assert yaml_dump_typed(again) == yaml_dump_typed(s)
     assert again.baton_mass == 1.8 and again.taker_abort_time == 0.2
@@ -144,6 +152,7 @@ def test_dumped_scenario_loads_back_to_the_same_values(tmp_path):
 def test_any_set_values_land_in_their_fields(mass, mu, abort):
     items = [
         f"baton_mass={mass!r}",
+        "controller_knows_mu=false",
         f"mpc.mu={mu!r}",
         f"taker_abort_time={'null' if abort is None else repr(abort)}",
     ]

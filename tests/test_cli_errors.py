@@ -1,0 +1,169 @@
+"""``gripmpc simulate`` with a bad scenario: exit 2 and one line naming the source, the field and the value.
+
+Exit 1 means a failed handover, so a configuration error must never produce it, nor a traceback; and nothing
+is written or served before the scenario is known to be good. A setting the run does not read (a nested copy
+of a top-level field) is refused rather than silently ignored, and the written ``scenario.yaml`` reloads to
+the very scenario that ran.
+"""
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_dump_typed
+
+from gripmpc.cli import main
+from gripmpc.systems.run import simulate
+from gripmpc.systems.scenario import DUPLICATED_FIELDS, dump_scenario, load_scenario, validate_scenario
+
+
+def simulate_error(argv: list[str], tmp_path, capsys) -> str:
+    """Run ``gripmpc simulate ARGV`` into tmp_path/out; assert exit 2, nothing written; return the error."""
+    out = tmp_path / "out"
+    status = main(["simulate", *argv, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert "Traceback" not in err
+    assert not out.exists()  # refused before anything was written
+    lines = [line for line in err.splitlines() if line.startswith("gripmpc: error: ")]
+    assert len(lines) == 1, err
+    return lines[0].removeprefix("gripmpc: error: ")
+
+
+@pytest.mark.parametrize(
+    ("item", "message"),
+    [
+        (
+            "taker=1",
+            "--set 'taker=1': scenario.taker: expected a group of fields ('key: value' lines under it)",
+        ),
+        ("mu=abc", "--set 'mu=abc': scenario.mu: expected a number, got 'abc'"),
+        ("replay=maybe", "--set 'replay=maybe': scenario.replay: expected true or false, got 'maybe'"),
+        ("seed=1.5", "--set 'seed=1.5': scenario.seed: expected an integer, got 1.5"),
+        ("taker_model=1", "--set 'taker_model=1': scenario.taker_model: expected a string, got 1"),
+        (
+            "taker_abort_time=soon",
+            "--set 'taker_abort_time=soon': scenario.taker_abort_time: expected a number",
+        ),
+        ("taker.grip=[1]", "--set 'taker.grip=[1]': scenario.taker.grip: expected a number, got [1]"),
+        ("predictor.R_IG=3", "--set 'predictor.R_IG=3': scenario.predictor.R_IG: expected a list, got 3"),
+        (
+            "plant_config.time_step=abc",
+            "--set 'plant_config.time_step=abc': "
+            "scenario.plant_config.time_step: expected a number, got 'abc'",
+        ),
+        ("simulator_config.bogus=1", "--set 'simulator_config.bogus=1': unknown scenario field"),
+    ],
+)
+def test_a_bad_set_value_names_the_item_and_the_field(item, message, tmp_path, capsys):
+    """Only the offending item is quoted (with two items, not the other one)."""
+    error = simulate_error(["--set", "duration=0.5", "--set", item], tmp_path, capsys)
+    assert error.startswith(message), error
+    assert "duration" not in error
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("taker: 1\n", ", line 1: scenario.taker: expected a group of fields"),
+        (
+            "# heavy\nmu: 0.4\nbaton_mass: heavy\n",
+            ", line 3: scenario.baton_mass: expected a number, got 'heavy'",
+        ),
+        (
+            "mpc:\n  horizon: 70\n  contacts:\n    - {mu: abc}\n",
+            ", line 4: scenario.mpc.contacts[0].mu: expected",
+        ),
+        ("taker:\n  bogus: 1\n", ", line 2: unknown scenario field 'taker.bogus'"),
+        ("", ": the file is empty: expected scenario fields"),
+        ("# only a comment\n", ": the file is empty"),
+        ("- baton_mass: 1.8\n", ": expected a mapping of scenario fields"),
+    ],
+)
+def test_a_bad_scenario_file_names_the_file_the_line_and_the_field(text, message, tmp_path, capsys):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    error = simulate_error(["--scenario", str(path)], tmp_path, capsys)
+    assert error.startswith(f"scenario {path}{message}"), error
+
+
+@pytest.mark.parametrize(
+    ("items", "fields"),
+    [
+        (["mpc.horizon=30"], ("scenario.mpc.horizon = 30", "scenario.predictor.checkpoint", "= 70")),
+        (["mpc.dt=0.004"], ("scenario.mpc.dt = 0.004", "scenario.release_policy", "1/120 s")),
+        (
+            ["release_policy=ramp", "mpc.horizon=30"],
+            ("scenario.mpc.horizon = 30", "scenario.policy.horizon = 70"),
+        ),
+        (
+            ["release_policy=hold", "policy.horizon=50"],
+            ("scenario.mpc.horizon = 70", "scenario.policy.horizon = 50"),
+        ),
+        (["controller=direct", "mpc.dt=0.01"], ("scenario.mpc.dt = 0.01",)),
+    ],
+)
+def test_a_horizon_or_period_mismatch_names_both_fields(items, fields, tmp_path, capsys):
+    """Caught by scenario validation, not by Drake's Connect ("Mismatched vector sizes") at build time."""
+    argv = [arg for item in items for arg in ("--set", item)]
+    error = simulate_error(argv, tmp_path, capsys)
+    for field in fields:
+        assert field in error, error
+    with pytest.raises(ValueError, match=r"scenario\.mpc\."):
+        validate_scenario(load_scenario(overrides=items))
+
+
+def test_matching_horizons_and_periods_pass_validation():
+    """The check is not a blanket refusal: a hand-written policy with a 30-sample horizon on both sides."""
+    validate_scenario(load_scenario(overrides=["release_policy=ramp", "mpc.horizon=30", "policy.horizon=30"]))
+    validate_scenario(load_scenario(overrides=[f"mpc.dt={1 / 120!r}"]))
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        (["mpc.mu=0.3"], "scenario.mpc.mu = 0.3 is not used while scenario.controller_knows_mu is true"),
+        (["predictor.hold_grip=10"], "scenario.predictor.hold_grip = 10.0 is not used: the run uses "),
+        (
+            ["policy.hold_grip=10"],
+            "scenario.policy.hold_grip = 10.0 is not used: the run uses scenario.hold_grip",
+        ),
+        (["mpc.mu=0.3", "controller_knows_mu=false", "controller_knows_mu=true"], "scenario.mpc.mu = 0.3"),
+    ],
+)
+def test_a_setting_the_run_would_ignore_is_an_error(items, message, tmp_path, capsys):
+    argv = [arg for item in items for arg in ("--set", item)]
+    error = simulate_error(argv, tmp_path, capsys)
+    assert error.startswith(f"--set {items[0]!r}: {message}"), error
+
+
+def test_a_copy_equal_to_what_runs_and_an_own_controller_mu_are_accepted():
+    """Setting a nested copy to the value the run uses is harmless (older scenario.yaml files do), and with
+    controller_knows_mu false mpc.mu is the controller's belief."""
+    s = load_scenario(overrides=["hold_grip=15", "predictor.hold_grip=15", "mu=0.7", "mpc.mu=0.7"])
+    assert (s.predictor.hold_grip, s.policy.hold_grip, s.mpc.mu) == (15.0, 15.0, 0.7)
+    s = load_scenario(overrides=["controller_knows_mu=false", "mpc.mu=0.3", "mu=0.7"])
+    assert (s.mpc.mu, s.mu) == (0.3, 0.7)
+
+
+def test_the_written_scenario_is_what_ran_and_reruns_the_same(tmp_path):
+    """hold_grip and mu set at the top: the loaded scenario carries them into the nested copies (what the
+    run uses); the written file leaves those copies out (so a later --set mu=... cannot clash with a stale
+    copy), reloads to the same scenario, and reruns to the same signals sample for sample."""
+    items = ["hold_grip=15", "mu=0.7", "baton_mass=1.2", "duration=0.6", "replay=false"]
+    s = load_scenario(overrides=items)
+    assert (s.predictor.hold_grip, s.policy.hold_grip, s.mpc.mu) == (15.0, 15.0, 0.7)
+    path = dump_scenario(s, tmp_path / "scenario.yaml")
+    text = path.read_text()
+    for dotted in DUPLICATED_FIELDS:
+        group, name = dotted.split(".")
+        section = text[text.index(f"\n{group}:\n") :].split("\n\n")[0].split("\n")[2:]
+        nested = [line for line in section if line.startswith("  ")]  # the group's own lines
+        assert nested and not any(line.strip().startswith(f"{name}:") for line in nested), dotted
+    again = load_scenario(path)
+    assert yaml_dump_typed(again) == yaml_dump_typed(s)
+    assert load_scenario(path, overrides=["mu=0.4"]).mpc.mu == 0.4  # no stale copy to clash with
+    first, second = (simulate(x, tick_timing=False).signals for x in (s, again))
+    assert first.keys() == second.keys()
+    first["controller_status"][:, 2] = second["controller_status"][:, 2] = 0.0  # the solver's wall time [s]
+    for key in first:
+        np.testing.assert_array_equal(first[key], second[key], err_msg=key)
+    assert first["grip_command"][0] == pytest.approx(15.0, abs=0.5)  # the giver held with hold_grip = 15 N
