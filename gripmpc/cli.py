@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -129,28 +130,58 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def simulate_command(args: argparse.Namespace) -> int:
-    """``gripmpc simulate`` and ``examples/handover_diagram.py``: load the scenario, run it, print the metrics
-    and the files written.
+    """``gripmpc simulate`` and ``examples/handover_diagram.py``: load and check the scenario, run it, print
+    the metrics and the files written; with ``--meshcat``, keep the live view up afterwards.
 
     Returns:
         0 if the run ended in the scenario's expected outcome (``transferred``; ``kept`` when the taker aborts
         and does not come back; or the scenario's ``expected_outcome``), else 1.
 
     Raises:
-        ValueError: for a bad scenario file or ``--set`` item (exit status 2).
+        ValueError: for a bad scenario file, ``--set`` item or viewer option (exit status 2).
     """
     from gripmpc.systems.run import run
     from gripmpc.systems.scenario import load_scenario, validate_scenario
 
+    viewer_options = {
+        "--linger": args.linger,
+        "--meshcat-host": args.meshcat_host,
+        "--meshcat-port": args.meshcat_port,
+    }
+    given = [name for name, value in viewer_options.items() if value is not None]
+    if given and not args.meshcat:
+        raise ValueError(f"{', '.join(given)}: only with --meshcat")
     scenario = load_scenario(args.scenario, overrides=args.set)
     validate_scenario(scenario)  # before anything is written or served
-    metrics = run(scenario, args.out, meshcat=args.meshcat, save_signals=args.save_signals)
+    live = None
+    if args.meshcat:
+        from gripmpc.systems.viewer import LOCAL_HOST, start_meshcat
+
+        live = start_meshcat(args.meshcat_host or LOCAL_HOST, args.meshcat_port)
+        print(f"Meshcat live view: {live.web_url()}", file=sys.stderr)
+    metrics = run(scenario, args.out, meshcat=live, save_signals=args.save_signals)
     print(json.dumps({k: v for k, v in metrics.items() if k != "outputs"}, indent=2))
     for name, path in metrics["outputs"].items():
         print(f"wrote {name}: {path}")
     verdict = "as expected" if metrics["ok"] else f"expected {metrics['expected_outcome']}"
     print(f"outcome: {metrics['outcome']} ({verdict}): {metrics['reason']}", file=sys.stderr)
+    if live is not None:
+        from gripmpc.systems.viewer import linger
+
+        until = "Ctrl-C" if args.linger is None else f"{args.linger:g} s"
+        print(f"Meshcat replays the run at {live.web_url()} until {until}", file=sys.stderr, flush=True)
+        linger(live, args.linger)
     return 0 if metrics["ok"] else 1
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
+    return value
 
 
 def add_simulate_options(parser: argparse.ArgumentParser) -> None:
@@ -165,9 +196,36 @@ def add_simulate_options(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="override one scenario field, e.g. --set baton_mass=1.8 (repeatable)",
     )
-    parser.add_argument("--out", type=Path, default=Path("out/handover"), help="output folder")
     parser.add_argument(
-        "--meshcat", action="store_true", help="also serve a live Meshcat view (opens a port)"
+        "--out",
+        type=Path,
+        default=Path("out/handover"),
+        help="output folder for metrics.json, handover.png, replay.html, scenario.yaml (and signals.npz); "
+        "default: out/handover under the current directory, overwritten by the next run",
+    )
+    parser.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="also serve a live Meshcat view on localhost; after the run it replays the run until Ctrl-C "
+        "(or --linger)",
+    )
+    parser.add_argument(
+        "--meshcat-host",
+        metavar="HOST",
+        help="with --meshcat: the interface to listen on (default localhost, this machine alone; 0.0.0.0 = "
+        "every interface, so other machines can watch)",
+    )
+    parser.add_argument(
+        "--meshcat-port",
+        type=int,
+        metavar="PORT",
+        help="with --meshcat: TCP port (default: first free from 7000)",
+    )
+    parser.add_argument(
+        "--linger",
+        type=_seconds,
+        metavar="SECONDS",
+        help="with --meshcat: keep the view up this long after the run, then exit (default: until Ctrl-C)",
     )
     parser.add_argument(
         "--save-signals",
@@ -312,7 +370,13 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
     evaluate.set_defaults(run=_evaluate)
 
-    simulate = commands.add_parser("simulate", help="simulate a robot-to-human handover in Drake")
+    simulate = commands.add_parser(
+        "simulate",
+        help="simulate a robot-to-human handover in Drake",
+        description="Simulate one robot-to-human handover in Drake and judge it from the plant's truth. "
+        "Writes metrics.json, handover.png, replay.html and scenario.yaml (with --save-signals also "
+        "signals.npz) into --out, by default out/handover under the current directory.",
+    )
     add_simulate_options(simulate)
     simulate.set_defaults(run=simulate_command)
 

@@ -17,7 +17,6 @@ contacts and poses over the whole run); ``metrics.json`` holds its outcome, reas
 import copy
 import dataclasses as dc
 import json
-import logging
 import math
 import time
 from pathlib import Path
@@ -29,8 +28,6 @@ from gripmpc.outcome import Verdict, judge
 from gripmpc.systems.diagram import HandoverDiagram, build_handover_diagram
 from gripmpc.systems.recording import recorded_signals
 from gripmpc.systems.scenario import HandoverScenario, dump_scenario, expected_outcome
-
-log = logging.getLogger(__name__)
 
 
 @dc.dataclass
@@ -87,7 +84,8 @@ def simulate(
 
     Args:
         scenario: the handover.
-        meshcat: a Meshcat instance to draw (and record, if ``scenario.replay``) into; None = headless.
+        meshcat: a Meshcat instance to draw into, recording the run and publishing the recording (a replay in
+            the browser); None = headless.
         tick_timing: also measure ``controller_tick_us`` (replays the run's ticks, ~0.5 s).
         forecaster: for the ``lstm`` policy, an already loaded forecaster (None: the scenario's checkpoint).
     """
@@ -95,7 +93,7 @@ def simulate(
     context = handles.create_context()
     simulator = Simulator(handles.diagram, context)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
-    if handles.visualizer is not None and scenario.replay:
+    if handles.visualizer is not None:
         handles.visualizer.StartRecording(set_transforms_while_recording=True)
     simulator.Initialize()
     start, start_cpu = time.perf_counter(), time.process_time()
@@ -103,7 +101,7 @@ def simulate(
     wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     # AdvanceTo(T) leaves the events due exactly at T unrun; publish once so the loggers hold the last sample.
     handles.diagram.ForcedPublish(context)
-    if handles.visualizer is not None and scenario.replay:
+    if handles.visualizer is not None:
         handles.visualizer.StopRecording()
         handles.visualizer.PublishRecording()
     g = float(np.linalg.norm(handles.plant.gravity_field().gravity_vector()))
@@ -138,36 +136,54 @@ def simulate(
     return HandoverResult(metrics=metrics, signals=signals, verdict=verdict, handles=handles)
 
 
-def run(
-    scenario: HandoverScenario, out_dir: Path, *, meshcat: bool = False, save_signals: bool = False
-) -> dict:
+def taker_abort_s(result: HandoverResult) -> float | None:
+    """Time [s] of the taker's abort in the run, or None (no abort, or none within the run).
+
+    The scripted taker aborts at its own ``abort_time``; the human taker ``taker_abort_time`` after it first
+    touches the baton (the first logged sample with ``taker_in_contact``; it felt the touch within one log
+    period of that).
+    """
+    s = result.handles.scenario
+    if s.taker_abort_time is None:
+        return None
+    if s.taker_model == "scripted":
+        when = result.handles.taker.abort_time
+    else:
+        touching = result.signals["taker_in_contact"]
+        if not touching.any():
+            return None
+        when = float(result.signals["t"][np.argmax(touching)]) + s.taker_abort_time
+    return when if when <= result.signals["t"][-1] else None
+
+
+LIVE_REPETITIONS = 1000
+"""Times a live view replays the run while ``gripmpc simulate --meshcat`` lingers (replay.html plays once)."""
+
+
+def run(scenario: HandoverScenario, out_dir: Path, *, meshcat=None, save_signals: bool = False) -> dict:
     """Simulate ``scenario`` and write metrics.json, handover.png, scenario.yaml, and if asked signals.npz
     and replay.html.
 
-    Meshcat starts only if ``scenario.replay`` (the default: replay.html, a server on localhost only) or
-    ``meshcat`` (a live view on all interfaces) is asked for; ``scenario.replay = False`` opens no port.
+    Args:
+        scenario: the handover.
+        out_dir: the folder written (created).
+        meshcat: a live view (:func:`gripmpc.systems.viewer.start_meshcat`) to draw into: the run goes at real
+            time and the view is left replaying it. None: if ``scenario.replay`` (the default, replay.html),
+            a private server on localhost only, closed when the run returns; ``scenario.replay = False``
+            opens no port.
+        save_signals: also write signals.npz.
 
     Returns:
         The metrics, plus ``outputs`` (paths written).
     """
     from gripmpc.systems.handover_plot import plot_handover
+    from gripmpc.systems.viewer import frame_handover, start_meshcat
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = {"scenario": str(dump_scenario(scenario, out_dir / "scenario.yaml"))}
-    viewer = None
-    if scenario.replay or meshcat:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
-        # Recording a replay needs a Meshcat instance, i.e. a local server; without --meshcat it listens on
-        # localhost only and is closed when the run returns. ``--set replay=false`` opens no port at all.
-        params = MeshcatParams()
-        if not meshcat:
-            params.host = "localhost"
-        viewer = Meshcat(params)
-        if meshcat:
-            log.warning("Meshcat is serving the live view at %s", viewer.web_url())
-    if meshcat and scenario.simulator_config.target_realtime_rate == 0:
+    viewer = meshcat if meshcat is not None or not scenario.replay else start_meshcat()
+    if meshcat is not None and scenario.simulator_config.target_realtime_rate == 0:
         # A live view is for watching: run it at real time (the replay and the metrics are unaffected).
         simulator_config = copy.copy(scenario.simulator_config)  # a Drake config, not a dataclass
         simulator_config.target_realtime_rate = 1.0
@@ -175,16 +191,27 @@ def run(
     result = simulate(scenario, meshcat=viewer)
     metrics = dict(result.metrics)
     written["plot"] = str(
-        plot_handover(result.signals, result.verdict, out_dir / "handover.png", title=_title(scenario))
+        plot_handover(
+            result.signals,
+            result.verdict,
+            out_dir / "handover.png",
+            title=_title(scenario),
+            abort_s=taker_abort_s(result),
+        )
     )
     if save_signals:
         path = out_dir / "signals.npz"
         np.savez_compressed(path, **result.signals)
         written["signals"] = str(path)
+    if viewer is not None:
+        frame_handover(viewer, result.signals)
     if viewer is not None and scenario.replay:
         path = out_dir / "replay.html"
         path.write_text(viewer.StaticHtml())
         written["replay"] = str(path)
+    if meshcat is not None:  # the live view replays the run over and over while the command lingers
+        result.handles.visualizer.get_mutable_recording().set_repetitions(LIVE_REPETITIONS)
+        result.handles.visualizer.PublishRecording()
     written["metrics"] = str(out_dir / "metrics.json")
     metrics["outputs"] = written
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
