@@ -28,8 +28,9 @@ CAMERA_DIRECTION_W = (0.55, -1.0, 0.45)
 """From the target towards the camera, in W: from the squeeze side (-y_W), a little towards the taker (+x_W)
 and from above, so neither the gripper nor the hand hides the baton (a three-quarter view)."""
 
-CAMERA_DISTANCE = 0.6
-"""Camera-to-target distance [m]: gripper, 0.30 m baton and hand fill Meshcat's 75 degree view."""
+CAMERA_DISTANCE = 0.42
+"""Camera-to-target distance [m]: gripper, 0.30 m baton and hand fill Meshcat's 75 degree view (in an
+800 x 600 screenshot of the default run's replay.html they span about 360 x 370 px)."""
 
 
 def start_meshcat(host: str = LOCAL_HOST, port: int | None = None) -> Meshcat:
