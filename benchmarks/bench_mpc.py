@@ -13,7 +13,7 @@ max(reference, floor + CUSHION) with the rate penalty, 0 <= u <= grip_max, |Δu|
 grip >= floor + margin at every step (the grip condensed through python-control's actuator model).
 Agreement: the first command and the cost of each plan, against GripMPC's.
 
-    python benchmarks/bench_mpc.py                      # table on stdout
+    python benchmarks/bench_mpc.py                      # table on stdout (no cvxpy column without cvxpy)
     python benchmarks/bench_mpc.py --json out/bench_mpc.json
     python benchmarks/bench_mpc.py --ticks 100 --skip-drake
     python benchmarks/bench_mpc.py --skip-cvxpy --check     # exit 1 when a target is missed
@@ -105,6 +105,14 @@ class CondensedQP:
         free, tracked = self.tick_data(x0, reference, floor)
         rate = np.diff(np.concatenate([[u_prev], u]))
         return self.w_track * np.sum((free + self.gamma @ u - tracked) ** 2) + self.w_rate * np.sum(rate**2)
+
+
+def _cvxpy_installed() -> bool:
+    try:
+        import cvxpy  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 class CvxpyOsqp:
@@ -290,6 +298,9 @@ def main(argv: list[str] | None = None) -> int:
     header = machine_line()
     print(header)
     print(f"# tolerance eps_abs = eps_rel = {EPS:g} for every solver, no polishing; wall clock per tick")
+    if "cvxpy" in baselines and not _cvxpy_installed():
+        print('# cvxpy is not installed: its column is left out (pip install -e ".[bench]" adds it)')
+        baselines.remove("cvxpy")
     cases = []
     for label, horizon, dt in (
         ("nominal", 70, 1 / 120),
