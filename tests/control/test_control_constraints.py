@@ -1,7 +1,7 @@
 """Property tests: every 'optimal' GripMPC plan meets its cones, balance, bounds, rates and actuator model.
 
-The user asked for these by name (issue 3). All checks use control_checks.py (geometry chosen here, python-
-control's simulation, the physics floor), never the QP's own matrices.
+Each constraint the MPC promises has its own property. All checks use control_checks.py (geometry chosen
+here, python-control's simulation, the physics floor), never the QP's own matrices.
 """
 
 import control as ct

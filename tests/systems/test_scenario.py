@@ -19,7 +19,7 @@ from gripmpc.systems.scenario import (
 )
 
 
-def test_defaults_have_the_issue_field_names_and_the_shared_rates():
+def test_defaults_have_the_documented_field_names_and_the_shared_rates():
     s = load_scenario()
     names = {f.name for f in dc.fields(HandoverScenario)}
     assert {"baton_mass", "mu", "taker_abort_time", "sensor_noise_std", "sensor_bias", "seed"} <= names
