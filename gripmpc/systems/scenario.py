@@ -279,7 +279,7 @@ def _is_number_text(value: str, kind: type) -> bool:
     return True
 
 
-def _check_value(value, hint, path: tuple, where, lines: dict) -> None:
+def _check_value(value, hint, path: tuple, where: str, lines: dict) -> None:
     """Raise ValueError if ``value`` (parsed YAML) does not fit the type ``hint`` of the field at ``path``.
 
     The message names the source (``where``: the file or the ``--set`` item), the line in a file, the field
@@ -299,10 +299,13 @@ def _check_value(value, hint, path: tuple, where, lines: dict) -> None:
         raise ValueError(f"{where}{line}: scenario.{_dotted(path)}: expected {expected}, got {value!r}")
 
     args = typing.get_args(hint)
-    if typing.get_origin(hint) in (typing.Union, types.UnionType):  # X | None
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return
-        hint = next(arg for arg in args if arg is not type(None))
+        variants = [arg for arg in args if arg is not type(None)]
+        if len(variants) > 1:  # a choice of configs (picked by YAML tag): left to yaml_load_typed
+            return
+        hint = variants[0]  # X | None
         args = typing.get_args(hint)
     fields = _fields(hint)
     if fields is not None:
