@@ -178,7 +178,7 @@ def test_calibration_may_start_at_once():
 
 def test_detection_output_and_the_log_lines_by_hand(caplog):
     """A noise-free hold with a horizontal part: tare (0.5, -0.4, 7.84812) N, threshold = the floor. Then the
-    taker takes 0.2 N (below), pulls 0.4 N along x (above, three times: release) and keeps pulling."""
+    taker takes 0.6 N (below), pulls 1.0 N along x (above, three times: release) and keeps pulling."""
     hold = np.array([0.5, -0.4, 7.84812, 0.01, 0.0, 0.0])
     cfg = ReleaseTriggerConfig()
     n_cal = round((cfg.calibration_start + cfg.calibration_duration) * 120)
@@ -186,21 +186,21 @@ def test_detection_output_and_the_log_lines_by_hand(caplog):
     detection = trigger.GetOutputPort("detection")
     caplog.set_level("INFO", logger="gripmpc.systems.release")
     _, context = run(trigger, [hold] * n_cal)
-    np.testing.assert_array_equal(detection.Eval(context), [0.0, 0.3, 1.0])
+    np.testing.assert_array_equal(detection.Eval(context), [0.0, 0.8, 1.0])
     assert caplog.messages == [
-        "release trigger calibrated: tare [0.5, -0.4, 7.848, 0.01, 0.0, 0.0], threshold 0.300 N "
+        "release trigger calibrated: tare [0.5, -0.4, 7.848, 0.01, 0.0, 0.0], threshold 0.800 N "
         "(max deviation 0.000 N)"
     ]
-    flags, context = run(trigger, [hold] * n_cal + [hold - [0.0, 0.0, 0.2, 0.0, 0.0, 0.0]])
-    assert flags[-1] == 0.0  # ||f - f_tare|| = 0.2 N with the tare's x and y subtracted, not added
-    assert detection.Eval(context) == pytest.approx([0.2, 0.3, 1.0], abs=1e-12)
+    flags, context = run(trigger, [hold] * n_cal + [hold - [0.0, 0.0, 0.6, 0.0, 0.0, 0.0]])
+    assert flags[-1] == 0.0  # ||f - f_tare|| = 0.6 N with the tare's x and y subtracted, not added
+    assert detection.Eval(context) == pytest.approx([0.6, 0.8, 1.0], abs=1e-12)
     caplog.clear()
-    pull = hold + [0.4, 0.0, 0.0, 0.0, 0.0, 0.0]
+    pull = hold + [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     flags, context = run(trigger, [hold] * n_cal + [pull] * 6)
     assert flags.tolist() == [0.0] * (n_cal + 2) + [1.0] * 4
-    assert detection.Eval(context) == pytest.approx([0.4, 0.3, 1.0], abs=1e-12)
+    assert detection.Eval(context) == pytest.approx([1.0, 0.8, 1.0], abs=1e-12)
     release_lines = [m for m in caplog.messages if m.startswith("release:")]
-    assert release_lines == ["release: tared force 0.400 N > 0.300 N for 3 samples"]  # logged once
+    assert release_lines == ["release: tared force 1.000 N > 0.800 N for 3 samples"]  # logged once
 
 
 def test_a_deviation_exactly_at_the_threshold_does_not_count():

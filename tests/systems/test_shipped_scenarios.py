@@ -14,18 +14,18 @@ torch.set_num_threads(1)
 # name: (outcome, max slip in the giver's fingers [mm], release duration [ms] (None: never let go),
 #        taker pull peak [N]) — the README's table, measured with `gripmpc simulate --scenario NAME`.
 README_FIGURES = {
-    "biased_sensor": ("transferred", 0.07, 225, 2.6),
-    "default": ("transferred", 0.02, 500, 2.6),
-    "heavy_baton": ("transferred", 0.10, 842, 4.4),
-    "low_friction": ("transferred", 0.05, 533, 2.3),
-    "sensor_faults": ("transferred", 0.26, 550, 2.6),
-    "slow_taker": ("transferred", 0.02, 900, 1.2),
+    "biased_sensor": ("transferred", 0.01, 225, 2.7),
+    "default": ("transferred", 0.02, 525, 2.6),
+    "heavy_baton": ("transferred", 0.10, 867, 4.4),
+    "low_friction": ("transferred", 0.03, 533, 2.3),
+    "sensor_faults": ("transferred", 0.07, 575, 2.6),
+    "slow_taker": ("transferred", 0.02, 933, 1.2),
     "taker_abort": ("kept", 0.02, None, 2.6),
-    "taker_lifts_first": ("transferred", 0.32, 417, 3.7),
-    "taker_pulls": ("transferred", 0.02, 500, 2.6),
-    "taker_returns": ("transferred", 0.07, 1942, 2.6),
-    "very_low_friction": ("transferred", 0.20, 575, 27.9),
-    "weak_taker": ("stuck", 0.16, None, 9.4),
+    "taker_lifts_first": ("transferred", 0.73, 450, 3.9),
+    "taker_pulls": ("transferred", 0.02, 525, 2.6),
+    "taker_returns": ("transferred", 0.07, 1967, 2.6),
+    "very_low_friction": ("transferred", 0.13, 550, 5.3),
+    "weak_taker": ("stuck", 0.23, None, 9.1),
 }
 
 
