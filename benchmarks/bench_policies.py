@@ -24,7 +24,7 @@ from pathlib import Path
 from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
 from targets import Target, add_check_option, check_targets  # noqa: E402
 
-POLICIES = ("lstm", "threshold", "loadshare", "ramp", "hold")
+POLICIES = ("lstm", "lstm_frozen", "threshold", "loadshare", "ramp", "hold")
 JERK_RATIO = 3.0  # threshold vs the default policy: baton jerk peak at least this many times larger
 PULL_RATIO = 3.0  # hold vs the default policy: taker pull peak at least this many times larger
 

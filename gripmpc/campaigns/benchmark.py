@@ -79,7 +79,7 @@ def run_benchmark(
 
     Args:
         spec: the population.
-        policies: release policies (``lstm``, ``threshold``, ``loadshare``, ``ramp``, ``hold``).
+        policies: release policies (names in :data:`gripmpc.systems.policies.POLICIES`).
         runs: runs per policy.
         out: output folder.
         workers, engine, address, resume: as for :func:`run_campaign` (each policy resumes on its own).

@@ -13,7 +13,10 @@ same :class:`~gripmpc.systems.controller.GripController` (the scenario picks one
   handovers: implications for designing human-robot handover controllers" (Chan et al., HRI 2012) and of the
   PR2 handover controller built on it ("A human-inspired object handover controller", Chan et al., IJRR
   2013): the giver's grip proportional to the share of the load it still carries.
-* ``lstm``: :class:`~gripmpc.systems.predictor.GripForcePredictor`, the learned forecast.
+* ``lstm``: :class:`~gripmpc.systems.predictor.GripForcePredictor`, the learned forecast, streamed through
+  the transfer (each tick the latest forecast: a receding reference).
+* ``lstm_frozen``: the same forecaster, its forecast at the tick release starts played out (the paper's
+  variation, computed once at release onset).
 
 **Interface.** Input ``wrench`` (6,) is the *untared* wrist wrench in G (the same signal the predictor and
 the controller read; a static hold of mass m reads (0, 0, m·g, 0, 0, 0)); input ``release`` (1,) reads as set
@@ -39,7 +42,7 @@ from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S, giver_hold_tare
 
 log = logging.getLogger(__name__)
 
-POLICIES = ("lstm", "threshold", "loadshare", "ramp", "hold")
+POLICIES = ("lstm", "lstm_frozen", "threshold", "loadshare", "ramp", "hold")
 """The release policies by their scenario name (``release_policy:``)."""
 
 # Indices into the memory state group shared by every policy (a policy appends its own slots after them).
@@ -339,10 +342,11 @@ def make_release_policy(
     Raises:
         ValueError: ``release_policy: ...`` for an unknown name; the policy's own errors for bad settings.
     """
-    if name == "lstm":
+    if name in ("lstm", "lstm_frozen"):
         from gripmpc.systems.predictor import GripForcePredictor
 
-        return GripForcePredictor(predictor_config, forecaster=forecaster)
+        mode = "streaming" if name == "lstm" else "frozen"
+        return GripForcePredictor(predictor_config, forecaster=forecaster, after_release=mode)
     policies = {
         "threshold": ThresholdRelease,
         "loadshare": LoadShareRelease,

@@ -23,17 +23,19 @@ so the human-like profile keeps its shape and still falls to 0; the reference is
 release the robot tracks ``hold_grip``, so that is its current grip; the controller keeps the no-slip floor
 on top of any reference.) A release that arrives before any lane is armed arms lane A on the spot.
 
-Which forecast, ``after_release``:
+Which forecast, ``after_release`` (a constructor argument; the ``lstm`` release policy streams,
+``lstm_frozen`` plays out the paper's frozen profile):
 
-* ``"frozen"`` (default): the profile forecast at the tick release starts is *played out*, as the paper
+* ``"frozen"``: the profile forecast at the tick release starts is *played out*, as the paper
   proposes (the giver computes its grip variation beforehand): ``j`` ticks later the reference is
   ``scale · profile[j:]`` followed by zeros (past the forecast horizon the release is complete). A forecaster
   trained on windows ending 0–250 ms before the crossing does not know how far into the release it already
   is: streamed on, it keeps forecasting "the fall starts now" (measured on the real sample with a checkpoint
   trained on synthetic data: forecast[0] stays at 14–17 N from 125 ms before to 330 ms after the crossing
   while the giver's grip went to 0), so a receding reference built from it would never fall.
-* ``"streaming"``: the latest forecast of the active lane every tick, scaled (the receding-horizon variant,
-  for forecasters that track the release phase).
+* ``"streaming"`` (default): the latest forecast of the active lane every tick, scaled (the receding-horizon
+  variant, for forecasters trained on windows that also end during the transfer, so that they track the
+  release phase).
 
 The active lane keeps streaming after release either way (the ``forecast`` output, for logs and plots).
 
@@ -80,7 +82,6 @@ class PredictorConfig:
     window_max: float = 1.0  # [s] a lane re-arms when its window reaches this (window at release: (w/2, w])
     min_forecast_start: float = 1.0  # [N] floor on forecast[0] in the release scale hold_grip / forecast[0]
     max_scale: float = 3.0  # upper bound on that scale (a forecast starting near 0 must not blow up)
-    after_release: str = "frozen"  # 'frozen': play out the release-start forecast; 'streaming': latest one
     R_IG: list[list[float]] = dc.field(default_factory=lambda: DEFAULT_R_IG.tolist())  # G -> I rotation
 
 
@@ -107,10 +108,6 @@ def _validate(config: PredictorConfig) -> None:
             f"PredictorConfig.window_max: {config.window_max} s is under two samples at {RATE_HZ} Hz"
         )
     as_rotation(config.R_IG, "PredictorConfig.R_IG")
-    if config.after_release not in _AFTER_RELEASE:
-        raise ValueError(
-            f"PredictorConfig.after_release: expected one of {_AFTER_RELEASE}, got {config.after_release!r}"
-        )
 
 
 class GripForcePredictor(LeafSystem):
@@ -139,19 +136,26 @@ class GripForcePredictor(LeafSystem):
         config: settings (None = defaults, shipped checkpoint).
         forecaster: an already loaded :class:`~gripmpc.models.forecaster.GripForecaster` to use instead of
             loading ``config.checkpoint`` (its weights are read, never its streaming state).
+        after_release: ``"streaming"`` (the latest forecast every tick) or ``"frozen"`` (the forecast at the
+            tick release starts, played out); see the module docstring.
 
     Raises:
         ValueError: on a bad config field (named), an unusable checkpoint (file named), or a forecaster whose
             horizon or rate does not match 120 Hz.
     """
 
-    def __init__(self, config: PredictorConfig | None = None, *, forecaster=None):
+    def __init__(
+        self, config: PredictorConfig | None = None, *, forecaster=None, after_release: str = "streaming"
+    ):
         super().__init__()
         config = PredictorConfig() if config is None else config
         if not isinstance(config, PredictorConfig):
             raise ValueError(f"config: expected a PredictorConfig, got {type(config).__name__}")
         self._config = config = copy.deepcopy(config)  # later edits of the caller's object do not leak in
         _validate(config)
+        if after_release not in _AFTER_RELEASE:
+            raise ValueError(f"after_release: expected one of {_AFTER_RELEASE}, got {after_release!r}")
+        self._frozen = after_release == "frozen"
         if forecaster is None:
             from gripmpc.models.forecaster import load_forecaster
 
@@ -196,6 +200,11 @@ class GripForcePredictor(LeafSystem):
         return dc.replace(self._config)
 
     @property
+    def after_release(self) -> str:
+        """``"frozen"`` or ``"streaming"``: which forecast the reference follows after release starts."""
+        return "frozen" if self._frozen else "streaming"
+
+    @property
     def forecaster(self):
         """The forecaster whose weights are used (its own streaming state is never touched)."""
         return self._forecaster
@@ -230,7 +239,7 @@ class GripForcePredictor(LeafSystem):
         w = np.asarray(self._wrench.Eval(context), dtype=float)
         if not np.isfinite(w).all():  # dropped sample: hold every state but the clock of a frozen profile
             memory = context.get_discrete_state(self._memory).get_value()
-            if memory[self._m_scalars][_RELEASED] and self._config.after_release == "frozen":
+            if memory[self._m_scalars][_RELEASED] and self._frozen:
                 memory = memory.copy()
                 s = memory[self._m_scalars]
                 s[_ELAPSED] += 1
@@ -308,7 +317,7 @@ class GripForcePredictor(LeafSystem):
 
         if released:
             s[_ELAPSED] += 1
-            if self._config.after_release == "frozen":
+            if self._frozen:
                 profile = memory[self._m_profile]
                 reference = self._played(profile, s)
             else:

@@ -117,7 +117,7 @@ class HandoverScenario:
     finger_regrip_threshold: float = 2.0  # command [N] at or above which the giver's fingers close again
     finger_open_force: float = 2.0  # force [N] per finger that opens the giver's fingers
 
-    release_policy: str = "lstm"  # the grip reference: "lstm", "threshold", "loadshare", "ramp" or "hold"
+    release_policy: str = "lstm"  # the grip reference: one of policies.POLICIES ("lstm", "lstm_frozen", ...)
     policy: ReleasePolicyConfig = dc.field(default_factory=ReleasePolicyConfig)  # the hand-written policies
     predictor: PredictorConfig = dc.field(default_factory=PredictorConfig)  # the LSTM reference
     controller: str = "mpc"  # "mpc" (tracks the reference above the no-slip floor) or "direct" (ablation)
@@ -208,7 +208,7 @@ def _check_reference_timing(s: HandoverScenario) -> None:
             f"(scenario.release_policy = {s.release_policy!r} updates its reference at {RATE_HZ:g} Hz): "
             f"set mpc.dt to {1.0 / RATE_HZ!r}"
         )
-    if s.release_policy == "lstm":
+    if s.release_policy in ("lstm", "lstm_frozen"):
         source = "the forecast horizon of scenario.predictor.checkpoint"
         source += f" ({s.predictor.checkpoint})" if s.predictor.checkpoint else " (the shipped forecaster)"
         horizon = _forecast_horizon(s.predictor.checkpoint)

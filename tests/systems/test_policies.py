@@ -259,16 +259,20 @@ def test_config_type_and_copy():
 def test_factory_names_types_and_errors(forecaster):
     expected = {"threshold": ThresholdRelease, "loadshare": LoadShareRelease, "ramp": RampRelease}
     expected["hold"] = HoldRelease
-    assert set(POLICIES) == {"lstm", *expected}
+    assert set(POLICIES) == {"lstm", "lstm_frozen", *expected}
     for name, cls in expected.items():
         assert type(make_release_policy(name, ReleasePolicyConfig())) is cls
     lstm = make_release_policy("lstm", ReleasePolicyConfig(hold_grip=1.0), forecaster=forecaster)
     assert isinstance(lstm, GripForcePredictor)
     assert lstm.config.hold_grip == 20.0  # the LSTM reads PredictorConfig, not the policy config
+    assert lstm.after_release == "streaming"
+    frozen = make_release_policy("lstm_frozen", forecaster=forecaster)
+    assert isinstance(frozen, GripForcePredictor) and frozen.after_release == "frozen"
     with pytest.raises(ValueError) as e:
         make_release_policy("nope", ReleasePolicyConfig())
     assert str(e.value) == (
-        "release_policy: expected one of ('lstm', 'threshold', 'loadshare', 'ramp', 'hold'), got 'nope'"
+        "release_policy: expected one of ('lstm', 'lstm_frozen', 'threshold', 'loadshare', 'ramp', 'hold'), "
+        "got 'nope'"
     )
     with pytest.raises(ValueError, match=r"^policy\.ramp_duration: "):
         make_release_policy("ramp", ReleasePolicyConfig(ramp_duration=-1.0))

@@ -133,7 +133,8 @@ def played(profile, j):
 
 def test_frozen_release_plays_out_the_release_start_forecast(forecaster, recorded):
     config = PredictorConfig(hold_grip=15.0)
-    predictor = GripForcePredictor(config, forecaster=forecaster)
+    predictor = GripForcePredictor(config, forecaster=forecaster, after_release="frozen")
+    assert predictor.after_release == "frozen"
     release_at = 150
     release = (np.arange(len(recorded)) >= release_at).astype(float)
     refs, fcs, context = run(predictor, recorded, release)
@@ -154,8 +155,9 @@ def test_frozen_release_plays_out_the_release_start_forecast(forecaster, recorde
 
 
 def test_streaming_release_scales_the_latest_forecast(forecaster, recorded):
-    config = PredictorConfig(hold_grip=15.0, after_release="streaming")
-    predictor = GripForcePredictor(config, forecaster=forecaster)
+    config = PredictorConfig(hold_grip=15.0)
+    predictor = GripForcePredictor(config, forecaster=forecaster)  # streaming: the default
+    assert predictor.after_release == "streaming"
     release_at = 150
     release = (np.arange(len(recorded)) >= release_at).astype(float)
     refs, fcs, context = run(predictor, recorded, release)
@@ -185,7 +187,7 @@ def test_release_before_arming_arms_on_the_spot(forecaster):
 
 @pytest.mark.parametrize("after_release", ["streaming", "frozen"])
 def test_nan_samples_are_skipped_and_never_reach_the_output(forecaster, recorded, after_release):
-    predictor = GripForcePredictor(PredictorConfig(after_release=after_release), forecaster=forecaster)
+    predictor = GripForcePredictor(forecaster=forecaster, after_release=after_release)
     drop = np.zeros(len(recorded), bool)
     drop[[5, 40, 41, 42, 130, 200, 201] + ([250] if after_release == "streaming" else [])] = True
     with_nan = np.where(drop[:, None], NAN, recorded)
@@ -234,13 +236,19 @@ def test_the_rotation_parameter_maps_a_turned_gripper_to_the_same_forecast(forec
         ("window_max", 0.004),
         ("min_forecast_start", 0.0),
         ("max_scale", float("inf")),
-        ("after_release", "later"),
         ("R_IG", np.diag([1.0, 1.0, -1.0]).tolist()),
     ],
 )
 def test_bad_config_names_the_field(forecaster, field, value):
     with pytest.raises(ValueError, match=f"PredictorConfig.{field}"):
         GripForcePredictor(PredictorConfig(**{field: value}), forecaster=forecaster)
+
+
+def test_bad_after_release_is_named(forecaster):
+    with pytest.raises(
+        ValueError, match=r"after_release: expected one of \('frozen', 'streaming'\), got 'later'"
+    ):
+        GripForcePredictor(forecaster=forecaster, after_release="later")
 
 
 def test_a_bad_checkpoint_names_the_file(tmp_path):

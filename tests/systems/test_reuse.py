@@ -52,7 +52,9 @@ def replay(wrench, forecaster):
         "replay", TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, wrench.T))
     )
     trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger())
-    predictor = builder.AddNamedSystem("predictor", GripForcePredictor(forecaster=forecaster))
+    predictor = builder.AddNamedSystem(
+        "predictor", GripForcePredictor(forecaster=forecaster, after_release="frozen")
+    )
     controller = builder.AddNamedSystem("grip_controller", GripController(initial_grip=20.0))
     act = controller.mpc.actuator
     actuator = builder.AddNamedSystem(
