@@ -1,0 +1,414 @@
+"""The hardware-facing controller: the simulation's trigger, release policy and MPC behind LCM messages.
+
+:func:`build_controller_diagram` builds, from the same functions and Systems as
+:func:`gripmpc.systems.diagram.build_handover_diagram`, a diagram without a plant::
+
+    wrench_messages -> wrench_receiver -> wrench -+-> release_trigger -> release -+-> release_policy
+                                                  +-> release_policy -> grip_force_reference -+
+                                                  +-> grip_controller <-- reference, release -+
+    grip_controller.grip_force_command -> grip_actuator (the MPC's actuator model) -> grip_force_measured
+    grip_controller.grip_force_command, grip_actuator.finger_forces -> wsg_command_sender -> wsg_command
+    status_messages -> wsg_status_monitor <- grip_actuator.grip_force, finger_forces   (reports only)
+
+Every system ticks every ``scenario.mpc.dt`` s (1/120 s) at offset 0. :class:`ControllerStation` owns the
+LCM handle: it collects the messages that arrive between ticks, hands them to the diagram as the tick's
+input lists, advances the diagram by one tick, publishes the command that tick computed, and records what
+the controller saw and sent. Its :meth:`ControllerStation.tick` is driven by
+:func:`gripmpc.hardware.loop.run_controller` (real time, locked onto the wrench stream) or by
+:func:`gripmpc.hardware.loop.run_lockstep` (with the stand-in, one tick each in turn).
+
+The grip the MPC's observer measures is the actuator model's (as in the simulation): a WSG reports its force
+at ~20 Hz only, so the status is checked against the model (:class:`WsgStatusMonitor`) instead.
+"""
+
+import dataclasses as dc
+import logging
+import math
+import time
+import types
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from drake import lcmt_force_torque, lcmt_schunk_wsg_command, lcmt_schunk_wsg_status
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+
+from gripmpc.hardware.config import HardwareConfig, validate_hardware_config
+from gripmpc.hardware.lcmlog import LcmLogWriter
+from gripmpc.systems.lcm_interface import WRENCH_COUNTS, WrenchReceiver, WsgCommandSender, WsgStatusMonitor
+
+log = logging.getLogger(__name__)
+
+_DECODERS = {"wrench": lcmt_force_torque, "status": lcmt_schunk_wsg_status}
+
+
+@dc.dataclass
+class ControllerDiagram:
+    """Handles of :func:`build_controller_diagram`'s diagram (named ``grip_controller_station``)."""
+
+    diagram: Diagram
+    period: float
+    wrench_receiver: WrenchReceiver
+    status_monitor: WsgStatusMonitor
+    trigger: LeafSystem
+    policy: LeafSystem
+    controller: LeafSystem
+    actuator: LeafSystem
+    sender: WsgCommandSender
+
+
+class _CommandSink:
+    """Stands in for the plant in :func:`gripmpc.systems.diagram.add_grip_control`: the actuator model's
+    finger forces go to the WSG command sender instead of the giver's finger joints."""
+
+    def __init__(self, sender: WsgCommandSender):
+        self._port = sender.GetInputPort("finger_forces")
+
+    def get_actuation_input_port(self, _instance):
+        return self._port
+
+
+def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=None) -> ControllerDiagram:
+    """The controller half of a handover as a diagram with LCM message inputs and a WSG command output.
+
+    Args:
+        scenario: the :class:`gripmpc.systems.scenario.HandoverScenario` whose controller settings to use
+            (release policy, trigger, MPC, hold grip, let-go, finger open logic); its plant is not built.
+        config: the LCM boundary (watchdog, frames, WSG mapping).
+        forecaster: for the ``lstm`` policy, an already loaded forecaster (None: the scenario's checkpoint).
+
+    Returns:
+        The diagram and its handles. Exported ports: inputs ``wrench_messages``, ``status_messages``;
+        outputs ``wsg_command`` and, for recording, ``wrench``, ``wrench_valid``, ``wrench_counts``,
+        ``release``, ``grip_force_reference``, ``grip_force_command``, ``grip_force_expected``,
+        ``controller_status``, ``gripper``, ``monitor``.
+
+    Raises:
+        ValueError: naming the scenario or hardware field that is out of range.
+    """
+    from gripmpc.systems.diagram import add_grip_control, add_release_policy, controller_config
+    from gripmpc.systems.release import ReleaseTrigger
+    from gripmpc.systems.scenario import validate_scenario
+
+    s, c = scenario, config
+    validate_scenario(s)
+    validate_hardware_config(c)
+    if s.controller != "mpc":
+        raise ValueError(f"scenario.controller: the hardware station runs the MPC, got {s.controller!r}")
+    period = float(controller_config(s).dt)
+    builder = DiagramBuilder()
+    receiver = builder.AddNamedSystem(
+        "wrench_receiver",
+        WrenchReceiver(
+            period=period,
+            stale_after=c.stale_after,
+            max_force=c.max_force,
+            max_torque=c.max_torque,
+            clock_drift=c.clock_drift,
+            R_GS=c.sensor_rotation,
+            p_GS=c.sensor_position,
+            sign=c.sensor_sign,
+            tare=c.tare,
+        ),
+    )
+    trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger(s.trigger))
+    builder.Connect(receiver.GetOutputPort("wrench"), trigger.GetInputPort("wrench"))
+    policy = add_release_policy(builder, s, receiver, trigger, forecaster=forecaster)
+    sender = builder.AddNamedSystem(
+        "wsg_command_sender",
+        WsgCommandSender(
+            force_per_grip=c.force_per_grip,
+            closed_position_mm=c.closed_position_mm,
+            open_position_mm=c.open_position_mm,
+            open_force=s.finger_open_force,
+        ),
+    )
+    giver = types.SimpleNamespace(giver=None)  # add_grip_control connects to scene.giver's actuation
+    controller, actuator = add_grip_control(
+        builder, _CommandSink(sender), giver, s, sensor=receiver, trigger=trigger, policy=policy
+    )
+    builder.Connect(controller.GetOutputPort("grip_force_command"), sender.GetInputPort("grip_force_command"))
+    monitor = builder.AddNamedSystem(
+        "wsg_status_monitor",
+        WsgStatusMonitor(
+            period=period,
+            stale_after=c.status_stale_after,
+            force_per_grip=c.force_per_grip,
+            force_tolerance=c.force_tolerance,
+            settle_time=c.force_settle_time,
+            slip_speed=c.slip_speed,
+        ),
+    )
+    builder.Connect(actuator.GetOutputPort("grip_force"), monitor.GetInputPort("expected_grip"))
+    builder.Connect(actuator.GetOutputPort("finger_forces"), monitor.GetInputPort("finger_forces"))
+
+    builder.ExportInput(receiver.GetInputPort("wrench_messages"), "wrench_messages")
+    builder.ExportInput(monitor.GetInputPort("status_messages"), "status_messages")
+    for name, port in {
+        "wsg_command": sender.GetOutputPort("wsg_command"),
+        "wrench": receiver.GetOutputPort("wrench"),
+        "wrench_valid": receiver.GetOutputPort("wrench_valid"),
+        "wrench_counts": receiver.GetOutputPort("counts"),
+        "release": trigger.GetOutputPort("release"),
+        "grip_force_reference": policy.GetOutputPort("grip_force_reference"),
+        "grip_force_command": controller.GetOutputPort("grip_force_command"),
+        "grip_force_expected": actuator.GetOutputPort("grip_force"),
+        "controller_status": controller.GetOutputPort("status"),
+        "gripper": monitor.GetOutputPort("gripper"),
+        "monitor": monitor.GetOutputPort("monitor"),
+    }.items():
+        builder.ExportOutput(port, name)
+    diagram = builder.Build()
+    diagram.set_name("grip_controller_station")
+    return ControllerDiagram(
+        diagram=diagram,
+        period=period,
+        wrench_receiver=receiver,
+        status_monitor=monitor,
+        trigger=trigger,
+        policy=policy,
+        controller=controller,
+        actuator=actuator,
+        sender=sender,
+    )
+
+
+_SEEN = ("wrench_G", "wrench_valid", "release", "grip_reference", "grip_applied")
+_SENT = ("grip_command", "controller_status", "gripper", "monitor")
+
+
+class ControllerStation:
+    """The controller diagram at the LCM boundary: collects messages, ticks, publishes, records.
+
+    Args:
+        scenario: the controller settings (see :func:`build_controller_diagram`).
+        config: the LCM boundary.
+        lcm: a ``DrakeLcmInterface`` (``DrakeLcm(config.lcm_url)``; ``memq://`` in one process). Its
+            subscriptions are handled by whoever drives :meth:`tick` (``lcm.HandleSubscriptions``).
+        forecaster: for the ``lstm`` policy, an already loaded forecaster.
+        log_path: if given, an LCM log of every message the controller used and sent, stamped with the
+            tick's time [us] (replayable with :func:`gripmpc.hardware.replay_log`).
+        clock: wall clock [s] for arrival and publish times (``time.perf_counter``).
+    """
+
+    def __init__(
+        self,
+        scenario,
+        config: HardwareConfig,
+        lcm,
+        *,
+        forecaster=None,
+        log_path: str | Path | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ):
+        self.handles = build_controller_diagram(scenario, config, forecaster=forecaster)
+        self.config = config
+        self.scenario = scenario
+        self.period = self.handles.period
+        self._lcm = lcm
+        self._clock = clock
+        d = self.handles.diagram
+        self.simulator = Simulator(d)
+        self.context = self.simulator.get_mutable_context()
+        self.simulator.Initialize()
+        self._ports = {name: d.GetOutputPort(name) for name in (*_SEEN_PORTS.values(), *_SENT_PORTS.values())}
+        self._inputs = {
+            "wrench": d.GetInputPort("wrench_messages"),
+            "status": d.GetInputPort("status_messages"),
+        }
+        self._channels = {"wrench": config.wrench_channel, "status": config.status_channel}
+        self._pending: dict[str, list] = {"wrench": [], "status": []}
+        for kind, channel in self._channels.items():
+            lcm.Subscribe(channel, lambda data, kind=kind: self._pending[kind].append((self._clock(), data)))
+        self._receiver_context = self.handles.wrench_receiver.GetMyContextFromRoot(self.context)
+        self._log = LcmLogWriter(log_path) if log_path is not None else None
+        self.ticks = 0
+        self.deadline_misses = 0
+        self.malformed = 0
+        self.new_wrench_message = False  # whether the last tick received a wrench message
+        self._records: dict[str, list] = {k: [] for k in ("t", *_SEEN, *_SENT, "latency_us", "late")}
+        self._set_inputs({"wrench": [], "status": []})
+        self._accepted = 0.0  # wrench messages accepted up to the last tick
+        self.last_command: lcmt_schunk_wsg_command | None = None
+
+    # -- one tick ----------------------------------------------------------------------------------------
+    def has_new_wrench(self) -> bool:
+        """Whether a wrench message arrived since the last tick (the real-time loop ticks on it)."""
+        return bool(self._pending["wrench"])
+
+    def tick(self, *, deadline: float | None = None, catch_up: int = 0) -> lcmt_schunk_wsg_command:
+        """Run one control tick on the messages that arrived since the last one; publish its command.
+
+        Args:
+            deadline: wall time [s] by which the command must be out; a later publish counts a deadline miss.
+            catch_up: further ticks (without new messages) to run at once because their time has passed (each
+                counts a deadline miss; the controller still enforces its no-slip floor on every one).
+
+        Returns:
+            The command published.
+        """
+        k = self.ticks
+        taken = {kind: self._pending[kind] for kind in self._pending}
+        self._pending = {"wrench": [], "status": []}
+        decoded = {kind: self._decode(kind, items) for kind, items in taken.items()}
+        self._set_inputs({kind: [m for _, m in items] for kind, items in decoded.items()})
+        self.new_wrench_message = bool(decoded["wrench"])
+        seen = {
+            name: np.array(self._ports[_SEEN_PORTS[name]].Eval(self.context), dtype=float) for name in _SEEN
+        }
+        seen_counts = np.array(self._ports["wrench_counts"].Eval(self.context))  # after this tick's messages
+        if self._log is not None:
+            for kind, items in taken.items():
+                for _, data in items:
+                    self._log.write(round(k * self.period * 1e6), self._channels[kind], data)
+        self.simulator.AdvanceTo((k + 1) * self.period)
+        self._set_inputs({"wrench": [], "status": []})
+        msg = self._ports["wsg_command"].Eval(self.context)
+        data = msg.encode()
+        self._lcm.Publish(self.config.command_channel, data)
+        published = self._clock()
+        if self._log is not None:
+            self._log.write(round(k * self.period * 1e6), self.config.command_channel, data)
+        late = deadline is not None and published > deadline
+        self.deadline_misses += int(late)
+        latency = math.nan
+        if seen_counts[0] > self._accepted:  # this tick took a new wrench: the newest one it received
+            newest = self.handles.wrench_receiver.newest_timestamp(self._receiver_context)
+            arrivals = [t for t, m in decoded["wrench"] if m.timestamp == newest]
+            latency = (published - arrivals[-1]) * 1e6 if arrivals else math.nan
+        self._accepted = seen_counts[0]
+        self._record(k, seen, latency=latency, late=late)
+        self.ticks = k + 1
+        self.last_command = msg
+        for _ in range(catch_up):
+            self.tick(deadline=-math.inf)
+        return msg
+
+    def _decode(self, kind: str, items: list) -> list:
+        out = []
+        for arrival, data in items:
+            try:
+                out.append((arrival, _DECODERS[kind].decode(data)))
+            except (ValueError, RuntimeError, OSError, IndexError) as e:
+                self.malformed += 1
+                log.warning("%s: malformed %s message ignored: %s", self._channels[kind], kind, e)
+        return out
+
+    def _set_inputs(self, messages: dict[str, list]) -> None:
+        for kind, port in self._inputs.items():
+            port.FixValue(self.context, messages[kind])
+
+    def _record(self, k: int, seen: dict, *, latency: float, late: bool) -> None:
+        r = self._records
+        r["t"].append(k * self.period)
+        for name in _SEEN:
+            value = seen[name]
+            r[name].append(
+                value[0] if name in ("wrench_valid", "release", "grip_reference", "grip_applied") else value
+            )
+        for name in _SENT:
+            value = np.array(self._ports[_SENT_PORTS[name]].Eval(self.context), dtype=float)
+            r[name].append(value[0] if name == "grip_command" else value)
+        r["latency_us"].append(latency)
+        r["late"].append(late)
+
+    # -- results -----------------------------------------------------------------------------------------
+    def counts(self) -> dict[str, int]:
+        """The wrench receiver's running counts (:data:`WRENCH_COUNTS`) after the last tick."""
+        values = self._ports["wrench_counts"].Eval(self.context)
+        return {name: int(v) for name, v in zip(WRENCH_COUNTS, values, strict=True)}
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """What the controller saw and sent, one row per tick (``signals.npz`` of a hardware run).
+
+        Keys: ``t`` (n,) tick time [s]; ``wrench_G`` (n, 6) the wrench the tick used (NaN: stale or none);
+        ``wrench_valid``, ``release``, ``grip_reference`` (the policy's current element), ``grip_applied``
+        (the actuator model's grip), ``grip_command`` (n,) [N]; ``controller_status`` (n, 8) (see
+        :class:`gripmpc.systems.controller.GripController`); ``gripper`` (n, 3) the WSG status [m, N, m/s];
+        ``monitor`` (n, 5) (:data:`gripmpc.systems.lcm_interface.MONITOR_FLAGS`); ``latency_us`` (n,) from
+        the arrival of the wrench message the tick used to the publish of its command (NaN: no new one);
+        ``late`` (n,) bool, a missed deadline.
+        """
+        return {k: np.asarray(v) for k, v in self._records.items()}
+
+    def metrics(self) -> dict:
+        """Summary of the run (``metrics.json`` of ``gripmpc hardware``)."""
+        s = self.signals()
+        latency = s["latency_us"][np.isfinite(s["latency_us"])] if self.ticks else np.array([])
+        status = s["controller_status"] if self.ticks else np.zeros((0, 8))
+        before = (s["release"] < 0.5) if self.ticks else np.zeros(0, bool)
+        margin = (s["grip_command"] - status[:, 1])[before] if self.ticks else np.array([])
+        fired = np.flatnonzero(s["release"] >= 0.5) if self.ticks else np.array([], int)
+        monitor = s["monitor"][-1] if self.ticks else np.zeros(5)
+        counts = self.counts()
+        return {
+            "ticks": self.ticks,
+            "duration_s": self.ticks * self.period,
+            "wrench_to_command_latency_us": {
+                "median": float(np.median(latency)) if latency.size else None,
+                "p99": float(np.percentile(latency, 99)) if latency.size else None,
+                "samples": int(latency.size),
+            },
+            "deadline_misses": int(self.deadline_misses),
+            "stale_wrench_events": counts["stale_events"],
+            "wrench_messages": counts,
+            "malformed_messages": int(self.malformed),
+            "stale_ticks": int(np.sum(s["wrench_valid"] < 0.5)) if self.ticks else 0,
+            "force_not_reached_events": int(monitor[3]),
+            "slip_events": int(monitor[4]),
+            "release_start_s": float(s["t"][fired[0]]) if fired.size else None,
+            "min_grip_over_floor_before_release_n": float(margin.min()) if margin.size else None,
+            "final_grip_command_n": float(s["grip_command"][-1]) if self.ticks else None,
+            "faulted": self.faulted(),
+        }
+
+    def faulted(self) -> bool:
+        """Whether the run ends in a fault: the wrench is stale or the controller reports a fault."""
+        if not self.ticks:
+            return True
+        return bool(self._records["wrench_valid"][-1] < 0.5 or self._records["controller_status"][-1][3] != 0)
+
+    def status_line(self) -> str:
+        """One line: time, state, grip, load share, deadline misses, stale events (the status line)."""
+        if not self.ticks:
+            return "t=0.00 s waiting"
+        r = self._records
+        status = r["controller_status"][-1]
+        state = (
+            "STALE"
+            if r["wrench_valid"][-1] < 0.5
+            else ("let go" if status[7] else ("release" if r["release"][-1] else "hold"))
+        )
+        return (
+            f"t={r['t'][-1]:7.2f} s  {state:<8} grip {r['grip_command'][-1]:6.2f} N  "
+            f"floor {status[1]:5.2f} N  share {status[6]:4.2f}  misses {self.deadline_misses}  "
+            f"stale {self.counts()['stale_events']}"
+        )
+
+    def hold_and_close(self) -> lcmt_schunk_wsg_command | None:
+        """Publish the last command once more (the gripper keeps holding as it did) and close the log."""
+        msg = self.last_command
+        if msg is not None:
+            self._lcm.Publish(self.config.command_channel, msg.encode())
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        return msg
+
+
+_SEEN_PORTS = {
+    "wrench_G": "wrench",
+    "wrench_valid": "wrench_valid",
+    "release": "release",
+    "grip_reference": "grip_force_reference",
+    "grip_applied": "grip_force_expected",
+}
+_SENT_PORTS = {
+    "grip_command": "grip_force_command",
+    "controller_status": "controller_status",
+    "gripper": "gripper",
+    "monitor": "monitor",
+    "wsg_command": "wsg_command",
+    "wrench_counts": "wrench_counts",
+}

@@ -1,0 +1,577 @@
+"""LeafSystems at the LCM boundary: Drake's gripper and force/torque messages <-> gripmpc's signals.
+
+Controller side (:func:`gripmpc.hardware.build_controller_diagram`):
+
+* :class:`WrenchReceiver`: ``lcmt_force_torque`` messages -> ``wrench`` (6) in G, with a staleness watchdog
+  and the rejection of old, repeated, non-finite and absurd samples;
+* :class:`WsgStatusMonitor`: ``lcmt_schunk_wsg_status`` messages -> the gripper's state, checked against the
+  grip the actuator model expects (force not reached, fingers moving while they hold);
+* :class:`WsgCommandSender`: grip command -> ``lcmt_schunk_wsg_command`` (:ref:`the WSG mapping <wsg>`).
+
+Robot side (the simulated stand-in, :func:`gripmpc.hardware.build_standin_diagram`):
+
+* :class:`WsgCommandReceiver`: ``lcmt_schunk_wsg_command`` messages -> grip command for the stand-in's
+  :class:`gripmpc.systems.actuator.GripActuator`;
+* :class:`WrenchSender` and :class:`WsgStatusSender`: the simulated sensor and gripper as messages.
+
+Message inputs are abstract ports holding a ``list`` of the decoded messages that arrived since the last tick
+(in arrival order; the runner that owns the LCM handle fills it), so every message is seen, duplicates and
+reordering included, and a recorded log fed tick by tick reproduces a run exactly.
+
+**Frames and signs of the wrench.** ``lcmt_force_torque`` carries ``(fx, fy, fz, tx, ty, tz)`` of the sensor
+in its own frame S. The ``wrench`` output is the wrench the gripper applies to what it holds, in G, about
+G's origin (a static hold of mass m reads ``(0, 0, +m g, 0, 0, 0)``, z_G up)::
+
+    f_G = sign · R_GS f_S,    tau_G = sign · (R_GS tau_S + p_GS × R_GS f_S),    wrench = [f_G, tau_G] − tare
+
+``R_GS`` (row-major 9 list), ``p_GS`` [m] (S's origin in G), ``sign`` (+1: the sensor reports the wrench the
+tool side applies to what it holds; −1: the wrench applied to the sensor by the tool, the usual F/T
+convention) and ``tare`` (6) [N, N·m] (the empty gripper's reading, in G) are
+:class:`gripmpc.hardware.HardwareConfig` fields. The stand-in publishes G directly (identity, sign +1).
+
+.. _wsg:
+
+**Grip force <-> WSG position-with-force-limit.** A Schunk WSG 50 takes a target finger separation and a
+force limit and moves its fingers towards the target until the force limit stops them (Drake's
+``SchunkWsgPositionController``: ``grip_force = force_limit``, i.e. the sum of the two fingers' normal
+forces, twice gripmpc's per-finger grip). gripmpc therefore commands a force-limited squeeze:
+
+* fingers closed (the actuator model holds or squeezes): ``target_position_mm = closed_position_mm`` (by
+  default 0 mm, beyond any held object, so the fingers stop on the object and press with the limit) and
+  ``force = force_per_grip × grip command`` (default 2: the sum of both fingers' forces);
+* fingers open (the model has opened them: the command stayed below ``GRIP_THRESHOLD`` for the open delay):
+  ``target_position_mm = open_position_mm`` and ``force = force_per_grip × open_force`` (the force that
+  drives them open).
+
+The MPC's actuator model (the second-order lag of :func:`gripmpc.control.actuator.grip_actuator`, with the
+:class:`~gripmpc.systems.actuator.GripActuator`'s open/regrip logic) is then what the gripper does with that
+command: the force limit reached through the gripper's force loop, and the opening. The stand-in applies
+exactly that model to the commands it receives; on a real WSG, fit ``mpc.actuator_bandwidth_hz`` and
+``mpc.actuator_damping`` to a force step, and :class:`WsgStatusMonitor` reports when the status disagrees.
+"""
+
+import logging
+import math
+
+import numpy as np
+from drake import (
+    lcmt_force_torque,
+    lcmt_schunk_wsg_command,
+    lcmt_schunk_wsg_status,
+)
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from gripmpc.data.handover import RATE_HZ
+
+log = logging.getLogger(__name__)
+
+WRENCH_COUNTS = ("accepted", "duplicated", "out_of_order", "late", "rejected", "stale_events")
+"""Entries of :class:`WrenchReceiver`'s ``counts`` output, in order."""
+
+MONITOR_FLAGS = ("status_fresh", "force_short", "fingers_moving", "force_short_events", "slip_events")
+"""Entries of :class:`WsgStatusMonitor`'s ``monitor`` output, in order."""
+
+# WrenchReceiver state: held wrench (6), last utime [us], sample time of the held wrench [s] (its arrival
+# time on this clock), clock offset estimate [s], stale flag, then the counts.
+_W_HELD = slice(0, 6)
+_W_UTIME, _W_SAMPLE, _W_OFFSET, _W_STALE = 6, 7, 8, 9
+_W_COUNTS = slice(10, 10 + len(WRENCH_COUNTS))
+_W_SIZE = 10 + len(WRENCH_COUNTS)
+
+
+def _messages(port, context) -> list:
+    """The list of messages on an abstract ``*_messages`` input (an unconnected/unfixed port = none)."""
+    return list(port.Eval(context)) if port.HasValue(context) else []
+
+
+def _positive(name: str, value) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not (math.isfinite(value) and value > 0)
+    ):
+        raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def message_wrench(msg: lcmt_force_torque) -> np.ndarray:
+    """(6,) ``[fx, fy, fz, tx, ty, tz]`` of a message, in the sensor frame S."""
+    return np.array([msg.fx, msg.fy, msg.fz, msg.tx, msg.ty, msg.tz], dtype=float)
+
+
+class WrenchReceiver(LeafSystem):
+    """``lcmt_force_torque`` messages -> the wrist ``wrench`` in G, never from old or broken data.
+
+    Every ``period`` s the messages that arrived since the last tick are taken in arrival order. A message
+    is ignored and counted when its ``timestamp`` [us] is not newer than the newest one taken
+    (``duplicated`` if equal, ``out_of_order`` if older), when it is ``late`` (its age on arrival exceeds
+    ``stale_after``; the age is this clock's time minus the timestamp minus the smallest such difference seen,
+    which estimates the clocks' offset plus the shortest transport delay, relaxed by ``clock_drift`` s per s
+    so that drifting clocks do not age every message), or ``rejected`` when it is non-finite or absurd (a
+    force beyond ``max_force`` N or a torque beyond ``max_torque`` N·m). The newest message taken is held
+    until it is ``stale_after`` s old; after that the output is NaN (the simulation's dropped-sample
+    convention: the release trigger skips it, the controller holds the grip of the last valid load) and
+    ``wrench_valid`` reads 0. Each fresh->stale transition counts a ``stale_events`` and logs a warning; the
+    return of fresh data logs once.
+
+    Ports:
+        input ``wrench_messages``: abstract ``list[lcmt_force_torque]`` that arrived since the last tick.
+        output ``wrench``: (6,) [N, N·m] in G (see the module docstring for R_GS, p_GS, sign and tare), or
+            NaN while stale. Computed from the input and the state, so the tick that receives a message
+            acts on it (the controller's ticks at the same time read it); it does not depend on any output
+            of the controller, so no loop is closed through it.
+        output ``wrench_valid``: (1,) 1 while the held wrench is fresh, else 0.
+        output ``wrench_age``: (1,) [s] the held wrench's age on this clock (NaN before the first).
+        output ``counts``: (6,) :data:`WRENCH_COUNTS`, running totals.
+
+    State (one discrete group, updated every ``period`` s at offset 0): the held wrench (6), the newest
+    timestamp [us], the held sample's time [s], the clock offset [s], the stale flag, the counts (6).
+    """
+
+    def __init__(
+        self,
+        *,
+        period: float = 1.0 / RATE_HZ,
+        stale_after: float = 0.05,
+        max_force: float = 200.0,
+        max_torque: float = 20.0,
+        clock_drift: float = 1e-4,
+        R_GS=(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        p_GS=(0.0, 0.0, 0.0),
+        sign: float = 1.0,
+        tare=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    ):
+        """Make the receiver.
+
+        Args:
+            period: tick period [s] (the controller's).
+            stale_after: age [s] beyond which a wrench is not used (> 0).
+            max_force, max_torque: largest plausible |force| [N] and |torque| [N·m] in S (> 0).
+            clock_drift: [s/s] by which the clock offset estimate relaxes (>= 0).
+            R_GS: 9 floats, row-major rotation from S to G (v_G = R_GS v_S).
+            p_GS: (3,) [m] the sensor origin in G.
+            sign: +1 or -1 (see the module docstring).
+            tare: (6,) [N, N·m] subtracted in G.
+
+        Raises:
+            ValueError: naming the argument that is out of range.
+        """
+        super().__init__()
+        from gripmpc.systems.frames import as_rotation
+
+        self._period = _positive("period", period)
+        self._stale_after = _positive("stale_after", stale_after)
+        self._max_force = _positive("max_force", max_force)
+        self._max_torque = _positive("max_torque", max_torque)
+        if not (math.isfinite(clock_drift) and clock_drift >= 0):
+            raise ValueError(f"clock_drift: expected a finite number >= 0, got {clock_drift!r}")
+        self._drift = float(clock_drift)
+        self._R = as_rotation(np.reshape(np.asarray(R_GS, dtype=float), (3, 3)), "R_GS")
+        self._p = np.asarray(p_GS, dtype=float)
+        if self._p.shape != (3,) or not np.isfinite(self._p).all():
+            raise ValueError(f"p_GS: expected a finite (3,) position [m], got {p_GS!r}")
+        if sign not in (1, -1, 1.0, -1.0):
+            raise ValueError(f"sign: expected +1 or -1, got {sign!r}")
+        self._sign = float(sign)
+        self._tare = np.asarray(tare, dtype=float)
+        if self._tare.shape != (6,) or not np.isfinite(self._tare).all():
+            raise ValueError(f"tare: expected a finite (6,) wrench [N, N·m], got {tare!r}")
+
+        self._input = self.DeclareAbstractInputPort("wrench_messages", AbstractValue.Make([]))
+        state0 = np.zeros(_W_SIZE)
+        state0[_W_HELD] = np.nan
+        state0[_W_UTIME] = -math.inf
+        state0[_W_SAMPLE] = -math.inf
+        state0[_W_OFFSET] = math.inf
+        state0[_W_STALE] = 1.0
+        self._state = self.DeclareDiscreteState(state0)
+        self._next = self.DeclareCacheEntry(
+            "next_state",
+            ValueProducer(allocate=lambda: AbstractValue.Make(state0.copy()), calc=self._calc_next),
+            prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()},
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        after = {self._next.ticket()}
+        self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench, prerequisites_of_calc=after)
+        self.DeclareVectorOutputPort("wrench_valid", 1, self._calc_valid, prerequisites_of_calc=after)
+        self.DeclareVectorOutputPort("wrench_age", 1, self._calc_age, prerequisites_of_calc=after)
+        self.DeclareVectorOutputPort(
+            "counts", len(WRENCH_COUNTS), self._calc_counts, prerequisites_of_calc=after
+        )
+
+    @property
+    def stale_after(self) -> float:
+        """Age [s] beyond which a wrench is not used."""
+        return self._stale_after
+
+    def newest_timestamp(self, context) -> float:
+        """The newest ``timestamp`` [us] taken (accepted or late) in this system's context; -inf: none."""
+        return float(context.get_discrete_state(self._state).GetAtIndex(_W_UTIME))
+
+    def to_gripper_frame(self, w_S: np.ndarray) -> np.ndarray:
+        """(6,) sensor wrench [N, N·m] in S -> the wrench the gripper applies, in G about G, tared."""
+        f = self._R @ w_S[:3]
+        tau = self._R @ w_S[3:] + np.cross(self._p, f)
+        return self._sign * np.concatenate([f, tau]) - self._tare
+
+    def _calc_next(self, context, value) -> None:
+        """The state after this tick (pure: the update stores it, the outputs read it)."""
+        s = context.get_discrete_state(self._state).get_value().copy()
+        t = context.get_time()
+        counts = s[_W_COUNTS]  # view
+        s[_W_OFFSET] += self._drift * self._period  # relax the offset estimate (see the class docstring)
+        for msg in _messages(self._input, context):
+            utime = float(msg.timestamp)
+            w_S = message_wrench(msg)
+            if not (
+                np.isfinite(w_S).all()
+                and math.isfinite(utime)
+                and np.linalg.norm(w_S[:3]) <= self._max_force
+                and np.linalg.norm(w_S[3:]) <= self._max_torque
+            ):
+                counts[4] += 1  # rejected
+                continue
+            if utime <= s[_W_UTIME]:
+                counts[1 if utime == s[_W_UTIME] else 2] += 1  # duplicated / out of order
+                continue
+            s[_W_UTIME] = utime
+            s[_W_OFFSET] = min(s[_W_OFFSET], t - utime * 1e-6)
+            sample_time = utime * 1e-6 + s[_W_OFFSET]  # when it was taken, on this clock
+            if t - sample_time > self._stale_after:
+                counts[3] += 1  # late
+                continue
+            counts[0] += 1
+            s[_W_HELD] = self.to_gripper_frame(w_S)
+            s[_W_SAMPLE] = sample_time
+        stale = not (t - s[_W_SAMPLE] <= self._stale_after)
+        if stale and not s[_W_STALE] and counts[0] > 0:
+            counts[5] += 1
+        s[_W_STALE] = float(stale)
+        value.set_value(s)
+
+    def _update(self, context, discrete_state) -> None:
+        old = context.get_discrete_state(self._state).get_value()
+        new = self._next.Eval(context)
+        if new[_W_STALE] and not old[_W_STALE]:
+            log.warning(
+                "wrist wrench stale (no usable message for more than %.0f ms): holding the grip, no release",
+                self._stale_after * 1e3,
+            )
+        elif old[_W_STALE] and not new[_W_STALE] and old[_W_COUNTS][0] > 0:
+            log.info("wrist wrench fresh again after %.0f ms", (context.get_time() - old[_W_SAMPLE]) * 1e3)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+
+    def _calc_wrench(self, context, output) -> None:
+        s = self._next.Eval(context)
+        output.SetFromVector(np.full(6, np.nan) if s[_W_STALE] else s[_W_HELD])
+
+    def _calc_valid(self, context, output) -> None:
+        output.SetAtIndex(0, 0.0 if self._next.Eval(context)[_W_STALE] else 1.0)
+
+    def _calc_age(self, context, output) -> None:
+        s = self._next.Eval(context)
+        age = context.get_time() - s[_W_SAMPLE]
+        output.SetAtIndex(0, age if math.isfinite(age) else math.nan)
+
+    def _calc_counts(self, context, output) -> None:
+        output.SetFromVector(self._next.Eval(context)[_W_COUNTS])
+
+
+# WsgStatusMonitor state: width [m], force [N], speed [m/s], newest utime [us], arrival time [s], time the
+# force has been short [s], force-short flag, moving flag, force-short events, slip events.
+_S_WIDTH, _S_FORCE, _S_SPEED, _S_UTIME, _S_ARRIVAL = 0, 1, 2, 3, 4
+_S_SHORT_TIME, _S_SHORT, _S_MOVING, _S_SHORT_EVENTS, _S_SLIP_EVENTS = 5, 6, 7, 8, 9
+_S_SIZE = 10
+
+
+class WsgStatusMonitor(LeafSystem):
+    """``lcmt_schunk_wsg_status`` messages -> the gripper's state, checked against the expected grip.
+
+    The newest status (by ``utime``; older or repeated ones are ignored) is held. While the actuator model's
+    fingers are closed and the status is fresh (younger than ``stale_after`` s on arrival order; a status
+    taken at 20 Hz is fresh for 0.25 s by default):
+
+    * **force not reached**: ``actual_force`` stays below ``(1 - force_tolerance) × force_per_grip ×
+      expected_grip`` for longer than ``settle_time`` s (the gripper does not squeeze as the model says);
+    * **fingers moving**: ``|actual_speed_mm_per_s|`` exceeds ``slip_speed`` mm/s (fingers that hold still on
+      an object do not move: the object slips, deforms, or is being pulled out).
+
+    Each start of either condition counts an event and logs a warning. Nothing here changes the grip: the
+    report is for the operator (status line, metrics). The monitor is not in the control loop.
+
+    Ports:
+        input ``status_messages``: abstract ``list[lcmt_schunk_wsg_status]`` since the last tick.
+        input ``expected_grip``: (1,) [N] per-finger grip of the actuator model.
+        input ``finger_forces``: (2,) the actuator model's finger forces; ``finger_forces[0] > 0`` = open.
+        output ``gripper``: (3,) [finger separation [m], actual force [N] (the WSG's sum), speed [m/s]] of
+            the newest status (NaN before the first).
+        output ``monitor``: (5,) :data:`MONITOR_FLAGS` (0/1 flags, then running event counts).
+
+    State: one discrete group, updated every ``period`` s at offset 0.
+    """
+
+    def __init__(
+        self,
+        *,
+        period: float = 1.0 / RATE_HZ,
+        stale_after: float = 0.25,
+        force_per_grip: float = 2.0,
+        force_tolerance: float = 0.2,
+        settle_time: float = 0.15,
+        slip_speed: float = 5.0,
+    ):
+        """Make the monitor (arguments: see the class docstring; all > 0, force_tolerance < 1).
+
+        Raises:
+            ValueError: naming the argument that is out of range.
+        """
+        super().__init__()
+        self._period = _positive("period", period)
+        self._stale_after = _positive("stale_after", stale_after)
+        self._ratio = _positive("force_per_grip", force_per_grip)
+        self._tolerance = _positive("force_tolerance", force_tolerance)
+        if self._tolerance >= 1:
+            raise ValueError(f"force_tolerance: expected a fraction in (0, 1), got {force_tolerance!r}")
+        self._settle = _positive("settle_time", settle_time)
+        self._slip_speed = _positive("slip_speed", slip_speed)
+        self._input = self.DeclareAbstractInputPort("status_messages", AbstractValue.Make([]))
+        self._expected = self.DeclareVectorInputPort("expected_grip", 1)
+        self._fingers = self.DeclareVectorInputPort("finger_forces", 2)
+        state0 = np.zeros(_S_SIZE)
+        state0[[_S_WIDTH, _S_FORCE, _S_SPEED]] = np.nan
+        state0[[_S_UTIME, _S_ARRIVAL]] = -math.inf
+        self._state = self.DeclareDiscreteState(state0)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        state_only = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("gripper", 3, self._calc_gripper, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort(
+            "monitor", len(MONITOR_FLAGS), self._calc_monitor, prerequisites_of_calc=state_only
+        )
+
+    def _update(self, context, discrete_state) -> None:
+        s = context.get_discrete_state(self._state).get_value().copy()
+        t = context.get_time()
+        for msg in _messages(self._input, context):
+            if msg.utime <= s[_S_UTIME]:
+                continue
+            s[_S_UTIME] = float(msg.utime)
+            s[_S_ARRIVAL] = t
+            s[_S_WIDTH] = 1e-3 * msg.actual_position_mm
+            s[_S_FORCE] = msg.actual_force
+            s[_S_SPEED] = 1e-3 * msg.actual_speed_mm_per_s
+        closed = self._fingers.Eval(context)[0] <= 0.0
+        fresh = t - s[_S_ARRIVAL] <= self._stale_after and np.isfinite(s[[_S_FORCE, _S_SPEED]]).all()
+        want = self._ratio * float(self._expected.Eval(context)[0])
+        short_now = bool(closed and fresh and s[_S_FORCE] < (1.0 - self._tolerance) * want)
+        s[_S_SHORT_TIME] = s[_S_SHORT_TIME] + self._period if short_now else 0.0
+        short = s[_S_SHORT_TIME] > self._settle + 1e-9
+        moving = bool(closed and fresh and abs(s[_S_SPEED]) * 1e3 > self._slip_speed)
+        if short and not s[_S_SHORT]:
+            s[_S_SHORT_EVENTS] += 1
+            log.warning(
+                "gripper force not reached: %.2f N of %.2f N for %.2f s", s[_S_FORCE], want, self._settle
+            )
+        if moving and not s[_S_MOVING]:
+            s[_S_SLIP_EVENTS] += 1
+            log.warning(
+                "gripper fingers moving at %.1f mm/s while holding: the object may slip", s[_S_SPEED] * 1e3
+            )
+        s[_S_SHORT], s[_S_MOVING] = float(short), float(moving)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(s)
+
+    def _calc_gripper(self, context, output) -> None:
+        s = context.get_discrete_state(self._state).get_value()
+        output.SetFromVector(s[[_S_WIDTH, _S_FORCE, _S_SPEED]])
+
+    def _calc_monitor(self, context, output) -> None:
+        s = context.get_discrete_state(self._state).get_value()
+        fresh = context.get_time() - s[_S_ARRIVAL] <= self._stale_after
+        output.SetFromVector([float(fresh), s[_S_SHORT], s[_S_MOVING], s[_S_SHORT_EVENTS], s[_S_SLIP_EVENTS]])
+
+
+class WsgCommandSender(LeafSystem):
+    """Grip command -> ``lcmt_schunk_wsg_command`` (position with force limit; module docstring).
+
+    Ports:
+        input ``grip_force_command``: (1,) per-finger grip command [N] (the controller's).
+        input ``finger_forces``: (2,) the actuator model's finger forces: ``[0] > 0`` means the model has
+            opened the fingers.
+        output ``wsg_command``: abstract ``lcmt_schunk_wsg_command``; ``utime`` is this clock's time [us].
+            Both inputs come from state, so this output changes only at ticks.
+    """
+
+    def __init__(
+        self,
+        *,
+        force_per_grip: float = 2.0,
+        closed_position_mm: float = 0.0,
+        open_position_mm: float = 110.0,
+        open_force: float = 2.0,
+    ):
+        """Make the sender.
+
+        Args:
+            force_per_grip: WSG ``force`` [N] per N of per-finger grip (> 0; 2 = the sum of both fingers).
+            closed_position_mm: target separation [mm] while holding (below the object's width).
+            open_position_mm: target separation [mm] when open (above closed_position_mm).
+            open_force: per-finger force [N] that drives the fingers open (> 0).
+
+        Raises:
+            ValueError: naming the argument that is out of range.
+        """
+        super().__init__()
+        self._ratio = _positive("force_per_grip", force_per_grip)
+        self._open_force = _positive("open_force", open_force)
+        if not (math.isfinite(closed_position_mm) and math.isfinite(open_position_mm)) or (
+            open_position_mm <= closed_position_mm
+        ):
+            raise ValueError(
+                f"open_position_mm: expected a finite target above closed_position_mm = "
+                f"{closed_position_mm}, "
+                f"got {open_position_mm!r}"
+            )
+        self._closed, self._open = float(closed_position_mm), float(open_position_mm)
+        self._command = self.DeclareVectorInputPort("grip_force_command", 1)
+        self._fingers = self.DeclareVectorInputPort("finger_forces", 2)
+        self.DeclareAbstractOutputPort(
+            "wsg_command", lambda: AbstractValue.Make(lcmt_schunk_wsg_command()), self._calc
+        )
+
+    def _calc(self, context, value) -> None:
+        msg = lcmt_schunk_wsg_command()
+        msg.utime = round(context.get_time() * 1e6)
+        if self._fingers.Eval(context)[0] > 0.0:
+            msg.target_position_mm, msg.force = self._open, self._ratio * self._open_force
+        else:
+            msg.target_position_mm = self._closed
+            msg.force = self._ratio * max(float(self._command.Eval(context)[0]), 0.0)
+        value.set_value(msg)
+
+
+class WsgCommandReceiver(LeafSystem):
+    """The simulated WSG's command intake: ``lcmt_schunk_wsg_command`` -> per-finger grip command.
+
+    The newest command (by ``utime``) is held. A closing target (below ``open_position_mm``) asks for a
+    squeeze limited by ``force``: grip command ``force_scale × force / force_per_grip``; an opening target
+    asks for 0 (the stand-in's GripActuator then opens the fingers after its open delay, as the controller's
+    actuator model did). Before the first command the output is ``initial_grip``.
+
+    Ports:
+        input ``command_messages``: abstract ``list[lcmt_schunk_wsg_command]`` since the last tick.
+        output ``grip_force_command``: (1,) [N], from state.
+        output ``commands_received``: (1,) running count of commands taken, from state.
+
+    Args:
+        period: tick period [s]. force_per_grip: as :class:`WsgCommandSender`. open_position_mm: targets at
+        or above this open. force_scale: fraction of the commanded force the gripper achieves (1 = all; a
+        fault to inject). initial_grip: [N] held before the first command.
+    """
+
+    def __init__(
+        self,
+        *,
+        period: float = 1.0 / RATE_HZ,
+        force_per_grip: float = 2.0,
+        open_position_mm: float = 110.0,
+        force_scale: float = 1.0,
+        initial_grip: float = 0.0,
+    ):
+        super().__init__()
+        self._period = _positive("period", period)
+        self._ratio = _positive("force_per_grip", force_per_grip)
+        self._scale = _positive("force_scale", force_scale)
+        self._open = float(open_position_mm)
+        self._input = self.DeclareAbstractInputPort("command_messages", AbstractValue.Make([]))
+        self._state = self.DeclareDiscreteState(np.array([float(initial_grip), -math.inf, 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "grip_force_command",
+            1,
+            lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state).GetAtIndex(0)),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "commands_received",
+            1,
+            lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state).GetAtIndex(2)),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    def _update(self, context, discrete_state) -> None:
+        grip, utime, count = context.get_discrete_state(self._state).get_value()
+        for msg in _messages(self._input, context):
+            if msg.utime <= utime or not (math.isfinite(msg.force) and math.isfinite(msg.target_position_mm)):
+                continue
+            utime, count = float(msg.utime), count + 1
+            closing = msg.target_position_mm < self._open
+            grip = self._scale * max(msg.force, 0.0) / self._ratio if closing else 0.0
+        discrete_state.get_mutable_vector(self._state).SetFromVector([grip, utime, count])
+
+
+class WrenchSender(LeafSystem):
+    """The simulated wrist sensor's ``wrench`` (6, in G) -> ``lcmt_force_torque`` stamped with this clock.
+
+    Ports:
+        input ``wrench``: (6,) [fx, fy, fz, tx, ty, tz] [N, N·m].
+        output ``force_torque``: abstract ``lcmt_force_torque``, ``timestamp`` = time [us].
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        self.DeclareAbstractOutputPort(
+            "force_torque", lambda: AbstractValue.Make(lcmt_force_torque()), self._calc
+        )
+
+    def _calc(self, context, value) -> None:
+        msg = lcmt_force_torque()
+        msg.timestamp = round(context.get_time() * 1e6)
+        msg.fx, msg.fy, msg.fz, msg.tx, msg.ty, msg.tz = (float(x) for x in self._wrench.Eval(context))
+        value.set_value(msg)
+
+
+class WsgStatusSender(LeafSystem):
+    """The simulated gripper's state -> ``lcmt_schunk_wsg_status``.
+
+    Ports:
+        input ``grip_force``: (1,) applied per-finger grip [N] (the stand-in's actuator).
+        input ``finger_state``: (4,) the giver's finger joints [q_left, q_right, v_left, v_right] [m, m/s]
+            (q = y_G of each pad face: the separation is q_left - q_right).
+        output ``wsg_status``: abstract ``lcmt_schunk_wsg_status``: ``actual_position_mm`` the separation,
+            ``actual_force`` = force_per_grip × grip, ``actual_speed_mm_per_s`` its rate, ``utime`` time [us].
+
+    Args:
+        force_per_grip: as :class:`WsgCommandSender`.
+    """
+
+    def __init__(self, *, force_per_grip: float = 2.0):
+        super().__init__()
+        self._ratio = _positive("force_per_grip", force_per_grip)
+        self._grip = self.DeclareVectorInputPort("grip_force", 1)
+        self._fingers = self.DeclareVectorInputPort("finger_state", 4)
+        self.DeclareAbstractOutputPort(
+            "wsg_status", lambda: AbstractValue.Make(lcmt_schunk_wsg_status()), self._calc
+        )
+
+    def _calc(self, context, value) -> None:
+        q_left, q_right, v_left, v_right = self._fingers.Eval(context)
+        msg = lcmt_schunk_wsg_status()
+        msg.utime = round(context.get_time() * 1e6)
+        msg.actual_position_mm = 1e3 * (q_left - q_right)
+        msg.actual_speed_mm_per_s = 1e3 * (v_left - v_right)
+        msg.actual_force = self._ratio * float(self._grip.Eval(context)[0])
+        value.set_value(msg)
+
+
+__all__ = [
+    "MONITOR_FLAGS",
+    "WRENCH_COUNTS",
+    "WrenchReceiver",
+    "WrenchSender",
+    "WsgCommandReceiver",
+    "WsgCommandSender",
+    "WsgStatusMonitor",
+    "WsgStatusSender",
+    "message_wrench",
+]
