@@ -227,7 +227,9 @@ class ControllerStation:
         self.deadline_misses = 0
         self.malformed = 0
         self.new_wrench_message = False  # whether the last tick received a wrench message
-        self._records: dict[str, list] = {k: [] for k in ("t", *_SEEN, *_SENT, "latency_us", "late")}
+        self._records: dict[str, list] = {
+            k: [] for k in ("t", *_SEEN, *_SENT, "wrench_timestamp_us", "latency_us", "late")
+        }
         self._set_inputs({"wrench": [], "status": []})
         self._accepted = 0.0  # wrench messages accepted up to the last tick
         self.last_command: lcmt_schunk_wsg_command | None = None
@@ -273,8 +275,9 @@ class ControllerStation:
         late = deadline is not None and published > deadline
         self.deadline_misses += int(late)
         latency = math.nan
+        newest = self.handles.wrench_receiver.newest_timestamp(self._receiver_context)
+        self._records["wrench_timestamp_us"].append(newest)
         if seen_counts[0] > self._accepted:  # this tick took a new wrench: the newest one it received
-            newest = self.handles.wrench_receiver.newest_timestamp(self._receiver_context)
             arrivals = [t for t, m in decoded["wrench"] if m.timestamp == newest]
             latency = (published - arrivals[-1]) * 1e6 if arrivals else math.nan
         self._accepted = seen_counts[0]
@@ -328,6 +331,7 @@ class ControllerStation:
         :class:`gripmpc.systems.controller.GripController`); ``gripper`` (n, 3) the WSG status [m, N, m/s];
         ``monitor`` (n, 5) (:data:`gripmpc.systems.lcm_interface.MONITOR_FLAGS`); ``latency_us`` (n,) from
         the arrival of the wrench message the tick used to the publish of its command (NaN: no new one);
+        ``wrench_timestamp_us`` (n,) the newest wrench timestamp taken up to this tick (-inf: none);
         ``late`` (n,) bool, a missed deadline.
         """
         return {k: np.asarray(v) for k, v in self._records.items()}
