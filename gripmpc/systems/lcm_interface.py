@@ -279,18 +279,20 @@ class WrenchReceiver(LeafSystem):
 
 
 # WsgStatusMonitor state: width [m], force [N], speed [m/s], newest utime [us], arrival time [s], time the
-# force has been short [s], force-short flag, moving flag, force-short events, slip events.
+# force has been short [s], force-short flag, moving flag, force-short events, slip events, time the model's
+# fingers closed [s] (inf while open).
 _S_WIDTH, _S_FORCE, _S_SPEED, _S_UTIME, _S_ARRIVAL = 0, 1, 2, 3, 4
-_S_SHORT_TIME, _S_SHORT, _S_MOVING, _S_SHORT_EVENTS, _S_SLIP_EVENTS = 5, 6, 7, 8, 9
-_S_SIZE = 10
+_S_SHORT_TIME, _S_SHORT, _S_MOVING, _S_SHORT_EVENTS, _S_SLIP_EVENTS, _S_CLOSED = 5, 6, 7, 8, 9, 10
+_S_SIZE = 11
 
 
 class WsgStatusMonitor(LeafSystem):
     """``lcmt_schunk_wsg_status`` messages -> the gripper's state, checked against the expected grip.
 
-    The newest status (by ``utime``; older or repeated ones are ignored) is held. While the actuator model's
-    fingers are closed and the status is fresh (younger than ``stale_after`` s on arrival order; a status
-    taken at 20 Hz is fresh for 0.25 s by default):
+    The newest status (by ``utime``; older or repeated ones are ignored) is held. Once the actuator model's
+    fingers have been closed for ``settle_time`` s, and for a status that is fresh (arrived less than
+    ``stale_after`` s ago; a WSG reporting at 20 Hz is fresh for 0.25 s by default) and arrived after that
+    (so the fingers' own closing and opening are not taken for a slip):
 
     * **force not reached**: ``actual_force`` stays below ``(1 - force_tolerance) × force_per_grip ×
       expected_grip`` for longer than ``settle_time`` s (the gripper does not squeeze as the model says);
@@ -341,6 +343,7 @@ class WsgStatusMonitor(LeafSystem):
         state0 = np.zeros(_S_SIZE)
         state0[[_S_WIDTH, _S_FORCE, _S_SPEED]] = np.nan
         state0[[_S_UTIME, _S_ARRIVAL]] = -math.inf
+        state0[_S_CLOSED] = math.inf
         self._state = self.DeclareDiscreteState(state0)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         state_only = {self.xd_ticket()}
@@ -360,13 +363,20 @@ class WsgStatusMonitor(LeafSystem):
             s[_S_WIDTH] = 1e-3 * msg.actual_position_mm
             s[_S_FORCE] = msg.actual_force
             s[_S_SPEED] = 1e-3 * msg.actual_speed_mm_per_s
-        closed = self._fingers.Eval(context)[0] <= 0.0
-        fresh = t - s[_S_ARRIVAL] <= self._stale_after and np.isfinite(s[[_S_FORCE, _S_SPEED]]).all()
+        if self._fingers.Eval(context)[0] > 0.0:
+            s[_S_CLOSED] = math.inf  # open
+        elif s[_S_CLOSED] == math.inf:
+            s[_S_CLOSED] = t
+        checked = (
+            s[_S_ARRIVAL] >= s[_S_CLOSED] + self._settle - 1e-9
+            and t - s[_S_ARRIVAL] <= self._stale_after
+            and np.isfinite(s[[_S_FORCE, _S_SPEED]]).all()
+        )
         want = self._ratio * float(self._expected.Eval(context)[0])
-        short_now = bool(closed and fresh and s[_S_FORCE] < (1.0 - self._tolerance) * want)
+        short_now = bool(checked and s[_S_FORCE] < (1.0 - self._tolerance) * want)
         s[_S_SHORT_TIME] = s[_S_SHORT_TIME] + self._period if short_now else 0.0
         short = s[_S_SHORT_TIME] > self._settle + 1e-9
-        moving = bool(closed and fresh and abs(s[_S_SPEED]) * 1e3 > self._slip_speed)
+        moving = bool(checked and abs(s[_S_SPEED]) * 1e3 > self._slip_speed)
         if short and not s[_S_SHORT]:
             s[_S_SHORT_EVENTS] += 1
             log.warning(

@@ -160,13 +160,14 @@ def test_status_monitor_reports_force_not_reached_after_the_settle_time_and_movi
     monitor.GetInputPort("expected_grip").FixValue(t.context, [10.0])  # the WSG should read 20 N
     monitor.GetInputPort("finger_forces").FixValue(t.context, [-10.0, 10.0])
     flags = []
-    for k in range(40):  # 17 N > 16 N (20 % short allowed) for 0.1 s, then 15 N; fingers moving once
+    for k in range(45):  # 17 N > 16 N (20 % short allowed) for 0.1 s, then 15 N; fingers moving once
         out = t.tick([status(k + 1, 17.0 if k < 12 else 15.0, speed=20.0 if k == 25 else 0.0)])
         flags.append(dict(zip(MONITOR_FLAGS, out["monitor"], strict=True)))
-    # Outputs read the state before the tick's update. Short from update 12 on: more than 0.15 s (18
-    # periods) after update 30, read at tick 31.
+    # Outputs read the state before the tick's update. Checked from t = 0.15 s (closed at t = 0 for the
+    # settle time: update 18); short from then on for more than 0.15 s (18 periods): after update 36, read
+    # at tick 37.
     first_short = next(k for k, f in enumerate(flags) if f["force_short"])
-    assert first_short == 31
+    assert first_short == 37
     assert flags[26]["fingers_moving"] == 1 and flags[27]["fingers_moving"] == 0
     assert (flags[-1]["force_short_events"], flags[-1]["slip_events"]) == (1, 1)
     assert all(f["status_fresh"] == 1 for f in flags[1:])

@@ -1,0 +1,155 @@
+"""Faults at the LCM boundary, injected into the link between the stand-in and the controller (memq://).
+
+Each test runs a handover in lock step with one kind of fault and asserts what the controller did with it:
+what it counted, which data it used, and the grip it kept.
+"""
+
+import numpy as np
+import pytest
+from drake import lcmt_force_torque, lcmt_schunk_wsg_status
+
+from gripmpc.hardware import HardwareConfig, StandInConfig
+
+STALE_AFTER = 0.05
+DT = 1.0 / 120.0
+
+
+class WrenchFault:
+    """A link fault on the wrench channel, by message index; keeps every sample the stand-in sent."""
+
+    def __init__(self, channel: str, plan):
+        self.channel, self.plan = channel, plan
+        self.sent: dict[int, np.ndarray] = {}  # timestamp [us] -> (6,) wrench as sent
+        self.held: list[bytes] = []
+        self.i = -1
+
+    def __call__(self, channel: str, data: bytes) -> list:
+        if channel != self.channel:
+            return [data]
+        self.i += 1
+        msg = lcmt_force_torque.decode(data)
+        self.sent[msg.timestamp] = np.array([msg.fx, msg.fy, msg.fz, msg.tx, msg.ty, msg.tz])
+        return self.plan(self, self.i, msg, data)
+
+
+def used_timestamps(signals, sent):
+    """The timestamp of the sample each valid tick used (matched by value: noisy samples are unique)."""
+    by_value = {tuple(v): ts for ts, v in sent.items()}
+    valid = signals["wrench_valid"] > 0.5
+    return signals["t"][valid], np.array([by_value[tuple(w)] for w in signals["wrench_G"][valid]])
+
+
+def test_a_wrench_that_stops_holds_the_grip_never_releases_further_says_so_and_resumes(make_pair):
+    """The wrench stops for 0.3 s just after release started: the grip may not fall while it is stale."""
+    fault = WrenchFault(
+        "WRIST_FORCE_TORQUE", lambda f, i, msg, data: [] if 1.15e6 <= msg.timestamp < 1.45e6 else [data]
+    )
+    pair = make_pair(["duration=2.0"], up_fault=fault)
+    pair.run()
+    m, s = pair.station.metrics(), pair.station.signals()
+    assert m["stale_wrench_events"] == 1
+    stale = s["wrench_valid"] < 0.5
+    ticks = np.flatnonzero(stale[1:]) + 1  # tick 0 has had no message yet
+    last_before = max(ts for ts in fault.sent if ts < 1.15e6) * 1e-6
+    first_after = min(ts for ts in fault.sent if ts >= 1.45e6) * 1e-6
+    assert s["t"][ticks[0]] - last_before == pytest.approx(STALE_AFTER, abs=DT)  # stale after 50 ms
+    assert s["t"][ticks[-1]] < first_after  # fresh with the first message back
+    assert s["release"][ticks[0]] == 1.0  # release had started
+    grip = s["grip_command"]
+    held = grip[ticks[0] - 1 : ticks[-1] + 1]
+    assert np.all(np.diff(held) >= -1e-12)  # never lower while stale: it holds
+    assert held.min() > 1.0  # still gripping: the stall did not let go
+    assert np.all(s["controller_status"][ticks, 3] == 2)  # the controller's fault: non-finite wrench
+    assert s["wrench_valid"][ticks[-1] + 1 :].min() == 1.0  # fresh again once messages return
+    assert not m["faulted"]
+
+
+def _mixed_plan(f: WrenchFault, i: int, msg, data: bytes) -> list:
+    """Duplicates, swapped pairs, NaN and absurd samples, and a burst of delayed ones (disjoint indices)."""
+    if 100 <= i < 110:  # held back, then delivered in order with message 110: a burst of old samples
+        f.held.append(data)
+        return []
+    if i == 110:
+        burst, f.held = [*f.held, data], []
+        return burst
+    if i % 20 == 2:
+        return [data, data]  # duplicated
+    if i % 20 == 6:
+        f.held.append(data)  # delivered after the next one: out of order
+        return []
+    if i % 20 == 7:
+        late, f.held = f.held, []
+        return [data, *late]
+    if i % 20 in (11, 15):
+        bad = lcmt_force_torque.decode(data)
+        bad.fz = float("nan") if i % 20 == 11 else 5000.0  # non-finite / absurd
+        return [bad.encode()]
+    return [data]
+
+
+def test_late_reordered_duplicated_nan_and_absurd_samples_are_counted_and_never_used(make_pair):
+    fault = WrenchFault("WRIST_FORCE_TORQUE", _mixed_plan)
+    pair = make_pair(["duration=2.0"], up_fault=fault)
+    pair.run()
+    n = fault.i + 1
+    outside = [i for i in range(n) if not 100 <= i <= 110]
+    counts = pair.station.metrics()["wrench_messages"]
+    assert counts["duplicated"] == sum(i % 20 == 2 for i in outside)
+    assert counts["out_of_order"] == sum(i % 20 == 6 for i in outside if i + 1 < n)
+    assert counts["rejected"] == sum(i % 20 in (11, 15) for i in outside)
+    assert counts["late"] >= 3  # the burst's samples older than stale_after on arrival
+    s = pair.station.signals()
+    t, used = used_timestamps(s, fault.sent)
+    assert np.all(np.diff(used) >= 0)  # never an older sample after a newer one
+    assert np.all(t - used * 1e-6 <= STALE_AFTER + 1e-6)  # never one older than stale_after (us stamps)
+    assert np.all(np.abs(s["wrench_G"][s["wrench_valid"] > 0.5, :3]) < 200.0)
+    before = s["release"] < 0.5
+    assert np.all(s["grip_command"][before] >= s["controller_status"][before, 1] - 1e-9)
+
+
+def test_a_gripper_short_of_force_and_fingers_that_move_are_reported(make_pair):
+    """The simulated WSG squeezes with 60 % of the commanded force; two status messages report 30 mm/s."""
+
+    def moving(channel, data):
+        if channel != "SCHUNK_WSG_STATUS":
+            return [data]
+        msg = lcmt_schunk_wsg_status.decode(data)
+        if 0.5e6 <= msg.utime < 0.6e6:
+            msg.actual_speed_mm_per_s = 30.0
+        return [msg.encode()]
+
+    config = HardwareConfig(lcm_url="memq://", stand_in=StandInConfig(force_scale=0.6))
+    pair = make_pair(["duration=1.0"], config, up_fault=moving)
+    pair.run()
+    m, s = pair.station.metrics(), pair.station.signals()
+    assert (m["force_not_reached_events"], m["slip_events"]) == (1, 1)
+    hold = (s["t"] > 0.5) & (s["t"] < 0.9)  # steady hold: the status reads 60 % of what the model expects
+    ratio = s["gripper"][hold, 1] / (2.0 * s["grip_applied"][hold])
+    np.testing.assert_allclose(ratio, 0.6, atol=0.02)
+
+
+def test_missed_deadlines_are_counted_and_the_grip_never_drops_below_the_floor(make_pair):
+    """Every 40th tick the controller stalls for three periods: the robot runs on, the controller catches
+    up with the newest sample, and every tick (the caught-up ones too) keeps the no-slip floor."""
+    pair = make_pair(["duration=1.6"])
+    station, standin = pair.station, pair.standin
+    stalls = 0
+    while not standin.done():
+        stall = station.ticks > 0 and station.ticks % 40 == 0
+        pair.lcm_controller.HandleSubscriptions(0)
+        station.tick(deadline=float("-inf") if stall else None, catch_up=2 if stall else 0)
+        stalls += stall
+        pair.lcm_controller.HandleSubscriptions(0)
+        pair.down.relay()
+        for _ in range(3 if stall else 1):
+            pair.lcm_robot.HandleSubscriptions(0)
+            standin.tick()
+            pair.lcm_robot.HandleSubscriptions(0)
+        pair.up.relay()
+    station.hold_and_close()
+    m, s = station.metrics(), station.signals()
+    assert stalls >= 4 and m["deadline_misses"] == 3 * stalls
+    assert int(s["late"].sum()) == 3 * stalls
+    before = s["release"] < 0.5
+    assert np.all(s["grip_command"][before] >= s["controller_status"][before, 1] - 1e-9)
+    assert m["stale_wrench_events"] == 0  # a stall of 25 ms is within stale_after
