@@ -10,6 +10,8 @@ Examples:
     gripmpc campaign robustness --runs 1000 --out out/robustness     # randomized handovers, 2 processes
     gripmpc campaign robustness --runs 1000 --out out/r --engine ray --address auto   # on a Ray cluster
     gripmpc benchmark population --runs 200 --out out/bench          # the five release policies, paired
+    gripmpc simulate --as-hardware "udpm://239.255.76.67:7667?ttl=0"  # the simulated robot, over LCM
+    gripmpc hardware --lcm "udpm://239.255.76.67:7667?ttl=0" --duration 4 --out out/hw   # the controller
 
 Exit status: 0 on success, 1 when a run fails its own check (a handover that does not end in its scenario's
 expected outcome), 2 on bad usage or input.
@@ -139,6 +141,8 @@ def simulate_command(args: argparse.Namespace) -> int:
     Raises:
         ValueError: for a bad scenario file or ``--set`` item (exit status 2).
     """
+    if getattr(args, "as_hardware", None):
+        return _simulate_as_hardware(args)
     from gripmpc.systems.run import run
     from gripmpc.systems.scenario import load_scenario
 
@@ -172,6 +176,127 @@ def add_simulate_options(parser: argparse.ArgumentParser) -> None:
         "--save-signals",
         action="store_true",
         help="also write signals.npz: the run's raw signals (poses, contacts, forces, grips, wrench)",
+    )
+
+
+def _scenario_and_hardware(args: argparse.Namespace):
+    """The scenario and the hardware config of ``simulate --as-hardware`` and ``hardware``: ``--set`` items
+    named ``hardware.<field>`` go to the :class:`gripmpc.hardware.HardwareConfig`, the others to the
+    scenario."""
+    from gripmpc.hardware import load_hardware_config
+    from gripmpc.systems.scenario import load_scenario
+
+    mine = [item[len("hardware.") :] for item in args.set if item.startswith("hardware.")]
+    rest = [item for item in args.set if not item.startswith("hardware.")]
+    return load_scenario(args.scenario, overrides=rest), load_hardware_config(
+        args.hardware_config, overrides=mine
+    )
+
+
+def _simulate_as_hardware(args: argparse.Namespace) -> int:
+    """``gripmpc simulate --as-hardware URL``: the simulated robot over LCM, in real time; judged as a plain
+    simulation (metrics.json with its outcome). Exit 0 if the outcome is the scenario's expected one."""
+    import dataclasses as dc
+
+    from pydrake.lcm import DrakeLcm
+
+    from gripmpc.hardware import StandIn
+    from gripmpc.hardware.loop import run_standin
+
+    scenario, config = _scenario_and_hardware(args)
+    config = dc.replace(config, lcm_url=args.as_hardware)
+    lcm = DrakeLcm(config.lcm_url)
+    standin = StandIn(scenario, config, lcm)
+    print(
+        f"stand-in: waiting for the first command on {config.command_channel} ({config.lcm_url})",
+        file=sys.stderr,
+    )
+    run_standin(standin, lcm)
+    metrics = standin.write(args.out)
+    print(json.dumps({k: v for k, v in metrics.items() if k != "outputs"}, indent=2))
+    for name, path in metrics["outputs"].items():
+        print(f"wrote {name}: {path}")
+    verdict = "as expected" if metrics["ok"] else f"expected {metrics['expected_outcome']}"
+    print(f"outcome: {metrics['outcome']} ({verdict}): {metrics['reason']}", file=sys.stderr)
+    return 0 if metrics["ok"] else 1
+
+
+def _hardware(args: argparse.Namespace) -> int:
+    """``gripmpc hardware``: the controller over LCM in real time, or ``--replay`` of a recorded run.
+
+    Returns:
+        0 on a clean stop (Ctrl-C, SIGTERM or ``--duration``); 1 if the run ends faulted (stale wrench or a
+        controller fault) or a replay differs.
+    """
+    import dataclasses as dc
+    import signal
+
+    import numpy as np
+
+    from gripmpc.hardware.config import dump_hardware_config
+
+    if args.replay is not None:
+        return _hardware_replay(args)
+    scenario, config = _scenario_and_hardware(args)
+    if args.lcm:
+        config = dc.replace(config, lcm_url=args.lcm)
+    from pydrake.lcm import DrakeLcm
+
+    from gripmpc.hardware import ControllerStation
+    from gripmpc.hardware.loop import run_controller
+    from gripmpc.systems.scenario import dump_scenario
+
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    written = {
+        "scenario": str(dump_scenario(scenario, out / "scenario.yaml")),
+        "hardware": str(dump_hardware_config(config, out / "hardware.yaml")),
+    }
+    lcm = DrakeLcm(config.lcm_url)
+    station = ControllerStation(scenario, config, lcm, log_path=out / "controller.lcmlog")
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(True))  # a clean stop, as Ctrl-C
+    print(f"controller: {config.lcm_url}, commands on {config.command_channel}", file=sys.stderr)
+    run_controller(
+        station,
+        lcm,
+        duration=args.duration,
+        should_stop=lambda: bool(stop),
+        status_stream=None if args.quiet else sys.stderr,
+    )
+    np.savez_compressed(out / "signals.npz", **station.signals())
+    written["signals"] = str(out / "signals.npz")
+    written["log"] = str(out / "controller.lcmlog")
+    written["metrics"] = str(out / "metrics.json")
+    metrics = {**station.metrics(), "outputs": written}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    print(json.dumps({k: v for k, v in metrics.items() if k != "outputs"}, indent=2))
+    for name, path in written.items():
+        print(f"wrote {name}: {path}")
+    print(f"controller: stopped after {metrics['duration_s']:.2f} s, gripper left holding", file=sys.stderr)
+    return 1 if metrics["faulted"] else 0
+
+
+def _hardware_replay(args: argparse.Namespace) -> int:
+    """``gripmpc hardware --replay DIR``: DIR's controller.lcmlog through a fresh controller with DIR's
+    scenario.yaml and hardware.yaml; exit 0 if every command is reproduced exactly."""
+    from gripmpc.hardware import load_hardware_config, replay_log
+    from gripmpc.systems.scenario import load_scenario
+
+    run_dir = args.replay
+    scenario = load_scenario(run_dir / "scenario.yaml")
+    config = load_hardware_config(run_dir / "hardware.yaml")
+    result = replay_log(run_dir / "controller.lcmlog", scenario, config)
+    print(json.dumps(result, indent=2))
+    return 0 if result["identical"] == result["ticks"] else 1
+
+
+def _add_hardware_options(parser: argparse.ArgumentParser) -> None:
+    """``--hardware-config``, shared by ``hardware`` and ``simulate --as-hardware``."""
+    parser.add_argument(
+        "--hardware-config",
+        type=Path,
+        help="HardwareConfig YAML (channels, watchdog, WSG mapping); --set hardware.<field>=... on top",
     )
 
 
@@ -313,7 +438,38 @@ def build_parser() -> argparse.ArgumentParser:
 
     simulate = commands.add_parser("simulate", help="simulate a robot-to-human handover in Drake")
     add_simulate_options(simulate)
+    simulate.add_argument(
+        "--as-hardware",
+        metavar="URL",
+        help="be the robot for `gripmpc hardware`: speak its LCM messages at URL in real time (the clock "
+        "starts with the first command)",
+    )
+    _add_hardware_options(simulate)
     simulate.set_defaults(run=simulate_command)
+
+    hardware = commands.add_parser(
+        "hardware", help="run the grip controller on a robot over LCM (WSG 50 and F/T messages), in real time"
+    )
+    hardware.add_argument("--lcm", metavar="URL", help="LCM URL (default: the hardware config's lcm_url)")
+    hardware.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    hardware.add_argument("--out", type=Path, default=Path("out/hardware"), help="output folder")
+    hardware.add_argument("--scenario", type=Path, help="scenario YAML with the controller's settings")
+    hardware.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario field, or hardware.<field> of the hardware config (repeatable)",
+    )
+    _add_hardware_options(hardware)
+    hardware.add_argument(
+        "--replay",
+        type=Path,
+        metavar="DIR",
+        help="replay DIR/controller.lcmlog through a fresh controller and check its commands (offline)",
+    )
+    hardware.add_argument("--quiet", action="store_true", help="no status line")
+    hardware.set_defaults(run=_hardware)
 
     campaign = commands.add_parser(
         "campaign", help="many randomized handovers of one spec: runs.jsonl, summary.json, report.html"

@@ -262,8 +262,7 @@ class StandIn:
         return {"metrics": metrics, "signals": signals, "verdict": verdict}
 
     def write(self, out_dir: str | Path) -> dict:
-        """Write metrics.json, signals.npz, handover.png and scenario.yaml under ``out_dir``; the metrics."""
-        from gripmpc.systems.handover_plot import plot_handover
+        """Write metrics.json, signals.npz and scenario.yaml under ``out_dir``; return the metrics."""
         from gripmpc.systems.scenario import dump_scenario
 
         out = Path(out_dir)
@@ -271,7 +270,6 @@ class StandIn:
         result = self.result()
         metrics = dict(result["metrics"])
         written = {"scenario": str(dump_scenario(self.scenario, out / "scenario.yaml"))}
-        written["plot"] = str(plot_handover(result["signals"], result["verdict"], out / "handover.png"))
         np.savez_compressed(out / "signals.npz", **result["signals"])
         written["signals"] = str(out / "signals.npz")
         written["metrics"] = str(out / "metrics.json")

@@ -228,7 +228,7 @@ class ControllerStation:
         self.malformed = 0
         self.new_wrench_message = False  # whether the last tick received a wrench message
         self._records: dict[str, list] = {
-            k: [] for k in ("t", *_SEEN, *_SENT, "wrench_timestamp_us", "latency_us", "late")
+            k: [] for k in ("t", *_SEEN, *_SENT, "wrench_timestamp_us", "tick_us", "latency_us", "late")
         }
         self._set_inputs({"wrench": [], "status": []})
         self._accepted = 0.0  # wrench messages accepted up to the last tick
@@ -251,6 +251,7 @@ class ControllerStation:
             The command published.
         """
         k = self.ticks
+        start = self._clock()
         taken = {kind: self._pending[kind] for kind in self._pending}
         self._pending = {"wrench": [], "status": []}
         decoded = {kind: self._decode(kind, items) for kind, items in taken.items()}
@@ -277,6 +278,7 @@ class ControllerStation:
         latency = math.nan
         newest = self.handles.wrench_receiver.newest_timestamp(self._receiver_context)
         self._records["wrench_timestamp_us"].append(newest)
+        self._records["tick_us"].append((published - start) * 1e6)
         if seen_counts[0] > self._accepted:  # this tick took a new wrench: the newest one it received
             arrivals = [t for t, m in decoded["wrench"] if m.timestamp == newest]
             latency = (published - arrivals[-1]) * 1e6 if arrivals else math.nan
@@ -332,6 +334,7 @@ class ControllerStation:
         ``monitor`` (n, 5) (:data:`gripmpc.systems.lcm_interface.MONITOR_FLAGS`); ``latency_us`` (n,) from
         the arrival of the wrench message the tick used to the publish of its command (NaN: no new one);
         ``wrench_timestamp_us`` (n,) the newest wrench timestamp taken up to this tick (-inf: none);
+        ``tick_us`` (n,) wall time of the tick, from taking its messages to publishing its command;
         ``late`` (n,) bool, a missed deadline.
         """
         return {k: np.asarray(v) for k, v in self._records.items()}
