@@ -132,6 +132,7 @@ def run_standin(standin, lcm, *, should_stop: Callable[[], bool] = lambda: False
                 f"hardware.command_channel {standin.config.command_channel!r}: no command within {timeout} s"
             )
         lcm.HandleSubscriptions(10)
+    standin.clock = time.perf_counter  # stamps: wall time since the first command, as a real sensor's
     standin.simulator.set_target_realtime_rate(1.0)
     standin.simulator.ResetStatistics()  # real time from now: the scenario clock starts with the command
     while not standin.done() and not should_stop():

@@ -11,10 +11,12 @@ and replaces the controller by the WSG's command intake::
 
 :class:`StandIn` owns its LCM handle like :class:`gripmpc.hardware.station.ControllerStation`: it takes the
 commands that arrived since its last tick, advances one tick (1/120 s of plant time), and publishes. Its
-clock (the scenario's) starts at the first command. At the end it judges the run from the plant's ground
-truth exactly as ``gripmpc simulate`` does and writes the same ``metrics.json``. The ``release`` signal it
-records is that of a release trigger with the scenario's settings on the sensor's own samples (the robot
-does not see the controller's flag; the controller records its own).
+clock (the scenario's) starts at the first command; messages are stamped with it, or, in real time, with
+the wall time since the first command (as a real sensor stamps its samples: a stand-in that falls behind
+real time then sends fresh samples less often, not old ones). At the end it judges the run from the
+plant's ground truth exactly as ``gripmpc simulate`` does and writes the same ``metrics.json``. The
+``release`` signal it records is that of a release trigger with the scenario's settings on the sensor's
+own samples (the robot does not see the controller's flag; the controller records its own).
 """
 
 import dataclasses as dc
@@ -185,6 +187,7 @@ class StandIn:
         self.started = False
         self.wall_time = 0.0
         self.n_ticks = math.ceil(scenario.duration / self.period - 1e-9)
+        self.clock = None  # set (e.g. time.perf_counter): stamp messages with wall time since the start
 
     def has_command(self) -> bool:
         """Whether a command arrived since the last tick (the scenario clock waits for the first)."""
@@ -211,7 +214,7 @@ class StandIn:
             return False
         if not self.started:
             self.started = True
-            self._start_wall = time.perf_counter()
+            self._start_wall = (self.clock or time.perf_counter)()
         self.commands += len(messages)
         self._input.FixValue(self.context, messages)
         self.simulator.AdvanceTo((self.ticks + 1) * self.period)
@@ -225,7 +228,7 @@ class StandIn:
             self._lcm.Publish(
                 self.config.status_channel, self._outputs["wsg_status"].Eval(self.context).encode()
             )
-        self.wall_time = time.perf_counter() - self._start_wall
+        self.wall_time = (self.clock or time.perf_counter)() - self._start_wall
         return True
 
     def result(self) -> dict:

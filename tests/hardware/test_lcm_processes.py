@@ -1,0 +1,87 @@
+"""The two commands as separate processes, over UDP multicast inside a network namespace of their own.
+
+``gripmpc simulate --as-hardware URL`` (the robot) and ``gripmpc hardware --lcm URL`` (the controller) run in
+a fresh namespace whose only interface is its loopback (up, with a multicast route, ``ttl=0``): nothing
+reaches the machine's network. Skipped where namespaces cannot be made (not root, no ``ip``).
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import pytest
+
+from gripmpc.hardware import load_hardware_config, replay_log
+from gripmpc.systems.scenario import load_scenario
+
+URL = "udpm://239.255.76.67:7667?ttl=0"
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _ip(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
+
+
+@pytest.fixture
+def netns():
+    """A fresh network namespace with its loopback up and a multicast route on it; deleted afterwards."""
+    if shutil.which("ip") is None:
+        pytest.skip("no `ip` command: network namespaces unavailable")
+    name = f"gripmpc-{uuid.uuid4().hex[:8]}"
+    made = _ip("netns", "add", name)
+    if made.returncode != 0:
+        pytest.skip(f"cannot create a network namespace (needs root): {made.stderr.strip()}")
+    try:
+        for cmd in (("link", "set", "lo", "up"), ("route", "add", "224.0.0.0/4", "dev", "lo")):
+            step = _ip("netns", "exec", name, "ip", *cmd)
+            if step.returncode != 0:
+                pytest.skip(f"cannot set up the namespace's loopback: {step.stderr.strip()}")
+        yield name
+    finally:
+        _ip("netns", "del", name)
+
+
+def _gripmpc(netns: str, *args: str) -> list[str]:
+    return ["ip", "netns", "exec", netns, "nice", "-n", "10", sys.executable, "-m", "gripmpc", *args]
+
+
+def test_the_two_commands_hand_over_in_their_own_namespace_and_the_log_replays(netns, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(REPO), "DRAKE_ALLOW_NETWORK": "lcm:package_map"}
+    robot_out, controller_out = tmp_path / "robot", tmp_path / "controller"
+    robot = subprocess.Popen(
+        _gripmpc(netns, "simulate", "--as-hardware", URL, "--out", str(robot_out), "--set", "replay=false"),
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        controller = subprocess.run(
+            _gripmpc(
+                netns, "hardware", "--lcm", URL, "--duration", "2.9", "--out", str(controller_out), "--quiet"
+            ),
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
+        _, robot_stderr = robot.communicate(timeout=180)
+    finally:
+        robot.kill()
+    assert robot.returncode == 0, robot_stderr[-2000:]
+    robot_metrics = json.loads((robot_out / "metrics.json").read_text())
+    controller_metrics = json.loads((controller_out / "metrics.json").read_text())
+    assert robot_metrics["outcome"] == "transferred"
+    assert robot_metrics["commands_received"] > 0
+    assert controller.returncode == (1 if controller_metrics["faulted"] else 0), controller.stderr[-2000:]
+    assert controller_metrics["ticks"] == round(2.9 * 120)
+    assert controller_metrics["wrench_messages"]["accepted"] > 0.5 * controller_metrics["ticks"]
+    assert controller_metrics["release_start_s"] is not None
+    scenario = load_scenario(controller_out / "scenario.yaml")
+    config = load_hardware_config(controller_out / "hardware.yaml")
+    replay = replay_log(controller_out / "controller.lcmlog", scenario, config)
+    assert replay["identical"] == replay["ticks"] == controller_metrics["ticks"]
