@@ -4,9 +4,10 @@
   soon as a fresh wrench message has arrived within ``tick_slack`` periods before that time (so the command
   follows the sensor sample by the tick's compute time, not by up to a period), or ``tick_grace`` periods
   after it without one (the watchdog keeps ticking when the wrench stops). The schedule locks onto the
-  wrench stream (``phase_gain``). A command published more than one period after its nominal time is a
+  wrench stream's phase (``phase_gain``). A command published more than one period after its nominal time is a
   deadline miss; ticks whose time has passed entirely are run at once, without new messages, each counted
-  as a miss. Real time rate 1: controller time advances one period per period of wall time.
+  as a miss. Real time rate 1: controller time advances one period per period of wall time (the phase
+  lock moves the grid by at most half a period, so controller time never drifts from the wall clock).
 * :func:`run_standin`: the stand-in in real time (the Simulator's ``target_realtime_rate`` 1), its clock
   started by the first command.
 * :func:`run_lockstep`: both in one process, one tick each in turn, joined by :class:`Link` (two ``memq://``
@@ -93,14 +94,17 @@ def run_controller(
     c = station.config
     dt = station.period
     slack, grace = c.tick_slack * dt, c.tick_grace * dt
-    nominal = clock()
-    next_status = nominal
+    start = clock()
+    phase = 0.0  # [s] of the tick grid, kept within half a period: the grid's rate stays 1/dt of wall time
+    slot = 0  # ticks scheduled so far (the station's, catch-ups included)
+    next_status = start
     try:
         while not should_stop() and (duration is None or station.ticks * dt < duration - 1e-9):
+            nominal = start + slot * dt + phase
             while True:
                 now = clock()
                 if station.has_new_wrench() and now >= nominal - slack:
-                    nominal += c.phase_gain * (now - nominal)  # lock onto the sensor's phase
+                    phase = min(max(phase + c.phase_gain * (now - nominal), -dt / 2), dt / 2)
                     break
                 if now >= nominal + grace:
                     break
@@ -108,7 +112,7 @@ def run_controller(
                 lcm.HandleSubscriptions(max(0, math.ceil((wake - now) * 1e3)))
             behind = max(0, math.floor((clock() - nominal) / dt))  # whole periods already past
             station.tick(deadline=nominal + dt, catch_up=behind)
-            nominal += (1 + behind) * dt
+            slot += 1 + behind
             if status_stream is not None and c.status_line_period > 0 and clock() >= next_status:
                 print(station.status_line(), file=status_stream, flush=True)
                 next_status += c.status_line_period

@@ -1,0 +1,187 @@
+"""The controller over LCM: the memq:// handover against the in-process one, then latency and deadlines.
+
+Usage:
+    python benchmarks/bench_lcm.py [--duration S] [--scenario F] [--json OUT] [--check]
+
+1. **Agreement.** The scenario (default: the built-in one) runs twice: in process (``gripmpc simulate``'s
+   diagram) and over LCM, the controller station and the stand-in in one process on two ``memq://`` handles,
+   one tick each in turn. Printed: both outcomes and the metrics side by side. Tolerance (stated, checked):
+   same outcome; event times (release start, first taker / last giver contact) and the transfer time within
+   one control tick (8.3 ms); max slip within 0.05 mm; no-slip margin within 0.2 N.
+2. **Real time.** ``gripmpc simulate --as-hardware`` and ``gripmpc hardware`` as two processes over UDP
+   multicast in a network namespace of their own (``ip netns``; loopback only, ``ttl=0``), for ``--duration``
+   s of controller time (default 60; the stand-in simulates that long plus 1 s). Printed from the
+   controller's metrics: wrench-to-command latency (a wrench message's arrival to the publish of the
+   command that used it) median and p99, the tick's own wall time, deadline misses, stale wrench events.
+   Skipped (with the reason) where namespaces cannot be made. Targets: p99 latency <= 2 ms, 0 deadline
+   misses.
+"""
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import uuid
+from pathlib import Path
+
+import numpy as np
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+URL = "udpm://239.255.76.67:7667?ttl=0"
+TICK_S = 1.0 / 120.0
+TOLERANCES = {  # metric -> allowed |LCM - in process| (same units)
+    "release_start_s": TICK_S,
+    "first_taker_contact_s": TICK_S,
+    "last_giver_contact_s": TICK_S,
+    "transfer_time_ms": TICK_S * 1e3,
+    "max_slip_mm": 0.05,
+    "min_no_slip_margin_n": 0.2,
+}
+
+
+def agreement(scenario_file) -> dict:
+    """Run the scenario in process and over memq://; the two metrics dicts and the comparison rows."""
+    from pydrake.lcm import DrakeLcm
+
+    from gripmpc.hardware import ControllerStation, HardwareConfig, StandIn
+    from gripmpc.hardware.loop import Link, run_lockstep
+    from gripmpc.models import load_forecaster
+    from gripmpc.systems.run import simulate
+    from gripmpc.systems.scenario import load_scenario
+
+    scenario = load_scenario(scenario_file, overrides=["replay=false"])
+    forecaster = load_forecaster()
+    in_process = simulate(scenario, tick_timing=False, forecaster=forecaster).metrics
+    config = HardwareConfig(lcm_url="memq://")
+    lc, lr = DrakeLcm("memq://"), DrakeLcm("memq://")
+    station = ControllerStation(scenario, config, lc, forecaster=forecaster)
+    standin = StandIn(scenario, config, lr)
+    run_lockstep(
+        station,
+        standin,
+        up=Link(lr, lc, [config.wrench_channel, config.status_channel]),
+        down=Link(lc, lr, [config.command_channel]),
+        lcm_controller=lc,
+        lcm_robot=lr,
+    )
+    over_lcm = standin.result()["metrics"]
+    rows = []
+    for key, tol in TOLERANCES.items():
+        a, b = in_process.get(key), over_lcm.get(key)
+        diff = None if a is None or b is None else abs(b - a)
+        rows.append(
+            (key, a, b, diff, tol, (a is None and b is None) or (diff is not None and diff <= tol + 1e-9))
+        )
+    return {"in_process": in_process, "over_lcm": over_lcm, "rows": rows}
+
+
+def _ip(*args) -> subprocess.CompletedProcess:
+    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
+
+
+def real_time(duration: float, scenario_file) -> dict | str:
+    """The two commands in a fresh network namespace; the controller's metrics and signals, or why not."""
+    if shutil.which("ip") is None:
+        return "no `ip` command"
+    ns = f"gripmpc-bench-{uuid.uuid4().hex[:6]}"
+    made = _ip("netns", "add", ns)
+    if made.returncode != 0:
+        return f"cannot create a network namespace: {made.stderr.strip()}"
+    try:
+        _ip("netns", "exec", ns, "ip", "link", "set", "lo", "up")
+        _ip("netns", "exec", ns, "ip", "route", "add", "224.0.0.0/4", "dev", "lo")
+        env = {**os.environ, "PYTHONPATH": str(REPO), "DRAKE_ALLOW_NETWORK": "lcm:package_map"}
+        out = Path(tempfile.mkdtemp(prefix="bench_lcm_"))
+        base = ["ip", "netns", "exec", ns, sys.executable, "-m", "gripmpc"]
+        scenario = ["--scenario", str(scenario_file)] if scenario_file else []
+        robot = subprocess.Popen(
+            [*base, "simulate", "--as-hardware", URL, "--out", str(out / "robot"), *scenario]
+            + ["--set", "replay=false", "--set", f"duration={duration + 1.0}"],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        controller = subprocess.run(
+            [*base, "hardware", "--lcm", URL, "--duration", str(duration), "--out", str(out / "controller")]
+            + [*scenario, "--quiet"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=duration * 5 + 120,
+        )
+        robot.communicate(timeout=duration * 5 + 120)
+        if controller.returncode not in (0, 1):
+            return f"gripmpc hardware failed: {controller.stderr[-1000:]}"
+        metrics = json.loads((out / "controller" / "metrics.json").read_text())
+        signals = dict(np.load(out / "controller" / "signals.npz"))
+        robot_metrics = json.loads((out / "robot" / "metrics.json").read_text())
+        return {"metrics": metrics, "signals": signals, "robot": robot_metrics, "out": str(out)}
+    finally:
+        _ip("netns", "del", ns)
+
+
+def _cell(value, width: int) -> str:
+    return f"{value:{width}.4f}" if value is not None else f"{'-':>{width}}"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--duration", type=float, default=60.0, help="real-time run length [s] (default 60)")
+    parser.add_argument("--scenario", type=Path, help="scenario YAML (default: the built-in one)")
+    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
+    add_check_option(parser)
+    args = parser.parse_args(argv)
+    print(machine_line())
+
+    a = agreement(args.scenario)
+    outcomes = a["in_process"]["outcome"], a["over_lcm"]["outcome"]
+    print(f"\n1. agreement: outcome in process {outcomes[0]!r}, over memq {outcomes[1]!r}")
+    print(f"{'metric':<24}{'in process':>12}{'over LCM':>12}{'|diff|':>10}{'tolerance':>11}  ok")
+    for key, x, y, diff, tol, ok in a["rows"]:
+        print(f"{key:<24}{_cell(x, 12)}{_cell(y, 12)}{_cell(diff, 10)}{tol:11.4f}  {ok}")
+    targets = [
+        Target("same outcome", float(a["in_process"]["outcome"] == a["over_lcm"]["outcome"]), ">=", 1.0),
+        Target("metrics within tolerance", float(sum(r[-1] for r in a["rows"])), ">=", len(a["rows"])),
+    ]
+    report = {
+        "agreement": {"rows": a["rows"], "outcomes": [a["in_process"]["outcome"], a["over_lcm"]["outcome"]]}
+    }
+
+    rt = real_time(args.duration, args.scenario)
+    if isinstance(rt, str):
+        print(f"\n2. real time: skipped ({rt})")
+    else:
+        m, s = rt["metrics"], rt["signals"]
+        tick = s["tick_us"]
+        lat = m["wrench_to_command_latency_us"]
+        print(f"\n2. real time, two processes over udpm in a network namespace, {m['duration_s']:.1f} s:")
+        print(f"   stand-in outcome {rt['robot']['outcome']!r} ({rt['robot']['reason']})")
+        print(f"{'figure':<44}{'median':>10}{'p99':>10}")
+        print(f"{'wrench -> command latency [µs]':<44}{lat['median']:10.0f}{lat['p99']:10.0f}")
+        print(f"{'tick wall time [µs]':<44}{np.median(tick):10.0f}{np.percentile(tick, 99):10.0f}")
+        print(f"deadline misses: {m['deadline_misses']} of {m['ticks']} ticks")
+        print(f"stale wrench events: {m['stale_wrench_events']}; wrench messages: {m['wrench_messages']}")
+        targets += [
+            Target("latency p99", lat["p99"], "<=", 2000.0, "µs"),
+            Target("deadline misses", float(m["deadline_misses"]), "<=", 0.0),
+        ]
+        report["real_time"] = {k: v for k, v in m.items() if k != "outputs"} | {
+            "robot_outcome": rt["robot"]["outcome"]
+        }
+    status = check_targets(targets, check=args.check)
+    if args.json:
+        report["targets"] = [t.as_dict() for t in targets]
+        args.json.write_text(json.dumps(report, indent=2, default=str))
+    return status
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
