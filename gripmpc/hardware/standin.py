@@ -32,7 +32,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from gripmpc.hardware.config import HardwareConfig, validate_hardware_config
-from gripmpc.systems.lcm_interface import WrenchSender, WsgCommandReceiver, WsgStatusSender
+from gripmpc.systems.lcm_interface import WrenchSender, WsgCommandReceiver, WsgStatusSender, command_rows
 
 log = logging.getLogger(__name__)
 
@@ -177,7 +177,7 @@ class StandIn:
         )
         self.simulator.Initialize()
         self._input = h.diagram.GetInputPort("command_messages")
-        self._input.FixValue(self.context, [])
+        self._input.FixValue(self.context, command_rows([]))
         self._outputs = {n: h.diagram.GetOutputPort(n) for n in ("force_torque", "wsg_status", "wrench")}
         self._pending: list[bytes] = []
         lcm.Subscribe(config.command_channel, self._pending.append)
@@ -216,9 +216,9 @@ class StandIn:
             self.started = True
             self._start_wall = (self.clock or time.perf_counter)()
         self.commands += len(messages)
-        self._input.FixValue(self.context, messages)
+        self._input.FixValue(self.context, command_rows(messages))
         self.simulator.AdvanceTo((self.ticks + 1) * self.period)
-        self._input.FixValue(self.context, [])
+        self._input.FixValue(self.context, command_rows([]))
         self.ticks += 1
         if np.isfinite(self._outputs["wrench"].Eval(self.context)).all():  # a dropped sample sends nothing
             self._lcm.Publish(

@@ -36,11 +36,19 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from gripmpc.hardware.config import HardwareConfig, validate_hardware_config
 from gripmpc.hardware.lcmlog import LcmLogWriter
-from gripmpc.systems.lcm_interface import WRENCH_COUNTS, WrenchReceiver, WsgCommandSender, WsgStatusMonitor
+from gripmpc.systems.lcm_interface import (
+    WRENCH_COUNTS,
+    WrenchReceiver,
+    WsgCommandSender,
+    WsgStatusMonitor,
+    force_torque_rows,
+    status_rows,
+)
 
 log = logging.getLogger(__name__)
 
 _DECODERS = {"wrench": lcmt_force_torque, "status": lcmt_schunk_wsg_status}
+_ROWS = {"wrench": force_torque_rows, "status": status_rows}
 
 
 @dc.dataclass
@@ -232,6 +240,7 @@ class ControllerStation:
         }
         self._set_inputs({"wrench": [], "status": []})
         self._accepted = 0.0  # wrench messages accepted up to the last tick
+        self._counts = np.zeros(len(WRENCH_COUNTS))  # the receiver's counts after the last tick
         self.last_command: lcmt_schunk_wsg_command | None = None
 
     # -- one tick ----------------------------------------------------------------------------------------
@@ -256,6 +265,7 @@ class ControllerStation:
         self._pending = {"wrench": [], "status": []}
         decoded = {kind: self._decode(kind, items) for kind, items in taken.items()}
         self._set_inputs({kind: [m for _, m in items] for kind, items in decoded.items()})
+
         self.new_wrench_message = bool(decoded["wrench"])
         seen = {
             name: np.array(self._ports[_SEEN_PORTS[name]].Eval(self.context), dtype=float) for name in _SEEN
@@ -265,8 +275,9 @@ class ControllerStation:
             for kind, items in taken.items():
                 for _, data in items:
                     self._log.write(round(k * self.period * 1e6), self._channels[kind], data)
+        # The inputs keep this tick's messages until the next tick replaces them: only the wrench receiver's
+        # direct outputs would read them again (as repeats), and nothing reads those between ticks.
         self.simulator.AdvanceTo((k + 1) * self.period)
-        self._set_inputs({"wrench": [], "status": []})
         msg = self._ports["wsg_command"].Eval(self.context)
         data = msg.encode()
         self._lcm.Publish(self.config.command_channel, data)
@@ -283,6 +294,7 @@ class ControllerStation:
             arrivals = [t for t, m in decoded["wrench"] if m.timestamp == newest]
             latency = (published - arrivals[-1]) * 1e6 if arrivals else math.nan
         self._accepted = seen_counts[0]
+        self._counts = seen_counts
         self._record(k, seen, latency=latency, late=late)
         self.ticks = k + 1
         self.last_command = msg
@@ -302,7 +314,7 @@ class ControllerStation:
 
     def _set_inputs(self, messages: dict[str, list]) -> None:
         for kind, port in self._inputs.items():
-            port.FixValue(self.context, messages[kind])
+            port.FixValue(self.context, _ROWS[kind](messages[kind]))
 
     def _record(self, k: int, seen: dict, *, latency: float, late: bool) -> None:
         r = self._records
@@ -321,8 +333,7 @@ class ControllerStation:
     # -- results -----------------------------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
         """The wrench receiver's running counts (:data:`WRENCH_COUNTS`) after the last tick."""
-        values = self._ports["wrench_counts"].Eval(self.context)
-        return {name: int(v) for name, v in zip(WRENCH_COUNTS, values, strict=True)}
+        return {name: int(v) for name, v in zip(WRENCH_COUNTS, self._counts, strict=True)}
 
     def signals(self) -> dict[str, np.ndarray]:
         """What the controller saw and sent, one row per tick (``signals.npz`` of a hardware run).

@@ -14,9 +14,11 @@ Robot side (the simulated stand-in, :func:`gripmpc.hardware.build_standin_diagra
   :class:`gripmpc.systems.actuator.GripActuator`;
 * :class:`WrenchSender` and :class:`WsgStatusSender`: the simulated sensor and gripper as messages.
 
-Message inputs are abstract ports holding a ``list`` of the decoded messages that arrived since the last tick
-(in arrival order; the runner that owns the LCM handle fills it), so every message is seen, duplicates and
-reordering included, and a recorded log fed tick by tick reproduces a run exactly.
+Message inputs are abstract ports holding the messages that arrived since the last tick, one row per message
+in arrival order (:func:`force_torque_rows`, :func:`status_rows`, :func:`command_rows` make the rows from
+decoded messages; the runner that owns the LCM handle fills the ports), so every message is seen, duplicates
+and reordering included, and a recorded log fed tick by tick reproduces a run exactly. (Rows, not message
+objects: an abstract input value is deep-copied when it is fixed, and a float array copies in microseconds.)
 
 **Frames and signs of the wrench.** ``lcmt_force_torque`` carries ``(fx, fy, fz, tx, ty, tz)`` of the sensor
 in its own frame S. The ``wrench`` output is the wrench the gripper applies to what it holds, in G, about
@@ -80,9 +82,30 @@ _W_COUNTS = slice(10, 10 + len(WRENCH_COUNTS))
 _W_SIZE = 10 + len(WRENCH_COUNTS)
 
 
-def _messages(port, context) -> list:
-    """The list of messages on an abstract ``*_messages`` input (an unconnected/unfixed port = none)."""
-    return list(port.Eval(context)) if port.HasValue(context) else []
+def _rows(port, context, width: int) -> np.ndarray:
+    """The (n, width) message rows on an abstract ``*_messages`` input (an unfixed port = none)."""
+    if not port.HasValue(context):
+        return np.zeros((0, width))
+    return np.asarray(port.Eval(context), dtype=float).reshape(-1, width)
+
+
+def force_torque_rows(messages) -> np.ndarray:
+    """(n, 7) rows ``[timestamp_us, fx, fy, fz, tx, ty, tz]`` of ``lcmt_force_torque`` messages."""
+    return np.array([[m.timestamp, m.fx, m.fy, m.fz, m.tx, m.ty, m.tz] for m in messages], float).reshape(
+        -1, 7
+    )
+
+
+def status_rows(messages) -> np.ndarray:
+    """(n, 4) rows ``[utime, actual_position_mm, actual_force, actual_speed_mm_per_s]`` of WSG statuses."""
+    return np.array(
+        [[m.utime, m.actual_position_mm, m.actual_force, m.actual_speed_mm_per_s] for m in messages], float
+    ).reshape(-1, 4)
+
+
+def command_rows(messages) -> np.ndarray:
+    """(n, 3) rows ``[utime, target_position_mm, force]`` of ``lcmt_schunk_wsg_command`` messages."""
+    return np.array([[m.utime, m.target_position_mm, m.force] for m in messages], float).reshape(-1, 3)
 
 
 def _positive(name: str, value) -> float:
@@ -93,11 +116,6 @@ def _positive(name: str, value) -> float:
     ):
         raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
     return float(value)
-
-
-def message_wrench(msg: lcmt_force_torque) -> np.ndarray:
-    """(6,) ``[fx, fy, fz, tx, ty, tz]`` of a message, in the sensor frame S."""
-    return np.array([msg.fx, msg.fy, msg.fz, msg.tx, msg.ty, msg.tz], dtype=float)
 
 
 class WrenchReceiver(LeafSystem):
@@ -116,7 +134,7 @@ class WrenchReceiver(LeafSystem):
     return of fresh data logs once.
 
     Ports:
-        input ``wrench_messages``: abstract ``list[lcmt_force_torque]`` that arrived since the last tick.
+        input ``wrench_messages``: abstract (n, 7) :func:`force_torque_rows` that arrived since the last tick.
         output ``wrench``: (6,) [N, N·m] in G (see the module docstring for R_GS, p_GS, sign and tare), or
             NaN while stale. Computed from the input and the state, so the tick that receives a message
             acts on it (the controller's ticks at the same time read it); it does not depend on any output
@@ -174,11 +192,14 @@ class WrenchReceiver(LeafSystem):
         if sign not in (1, -1, 1.0, -1.0):
             raise ValueError(f"sign: expected +1 or -1, got {sign!r}")
         self._sign = float(sign)
+        px, py, pz = self._p
+        p_cross = np.array([[0.0, -pz, py], [pz, 0.0, -px], [-py, px, 0.0]])
+        self._X = self._sign * np.block([[self._R, np.zeros((3, 3))], [p_cross @ self._R, self._R]])  # (6, 6)
         self._tare = np.asarray(tare, dtype=float)
         if self._tare.shape != (6,) or not np.isfinite(self._tare).all():
             raise ValueError(f"tare: expected a finite (6,) wrench [N, N·m], got {tare!r}")
 
-        self._input = self.DeclareAbstractInputPort("wrench_messages", AbstractValue.Make([]))
+        self._input = self.DeclareAbstractInputPort("wrench_messages", AbstractValue.Make(np.zeros((0, 7))))
         state0 = np.zeros(_W_SIZE)
         state0[_W_HELD] = np.nan
         state0[_W_UTIME] = -math.inf
@@ -211,9 +232,7 @@ class WrenchReceiver(LeafSystem):
 
     def to_gripper_frame(self, w_S: np.ndarray) -> np.ndarray:
         """(6,) sensor wrench [N, N·m] in S -> the wrench the gripper applies, in G about G, tared."""
-        f = self._R @ w_S[:3]
-        tau = self._R @ w_S[3:] + np.cross(self._p, f)
-        return self._sign * np.concatenate([f, tau]) - self._tare
+        return self._X @ w_S - self._tare
 
     def _calc_next(self, context, value) -> None:
         """The state after this tick (pure: the update stores it, the outputs read it)."""
@@ -221,9 +240,8 @@ class WrenchReceiver(LeafSystem):
         t = context.get_time()
         counts = s[_W_COUNTS]  # view
         s[_W_OFFSET] += self._drift * self._period  # relax the offset estimate (see the class docstring)
-        for msg in _messages(self._input, context):
-            utime = float(msg.timestamp)
-            w_S = message_wrench(msg)
+        for row in _rows(self._input, context, 7):
+            utime, w_S = row[0], row[1:]
             if not (
                 np.isfinite(w_S).all()
                 and math.isfinite(utime)
@@ -303,7 +321,7 @@ class WsgStatusMonitor(LeafSystem):
     report is for the operator (status line, metrics). The monitor is not in the control loop.
 
     Ports:
-        input ``status_messages``: abstract ``list[lcmt_schunk_wsg_status]`` since the last tick.
+        input ``status_messages``: abstract (n, 4) :func:`status_rows` since the last tick.
         input ``expected_grip``: (1,) [N] per-finger grip of the actuator model.
         input ``finger_forces``: (2,) the actuator model's finger forces; ``finger_forces[0] > 0`` = open.
         output ``gripper``: (3,) [finger separation [m], actual force [N] (the WSG's sum), speed [m/s]] of
@@ -337,7 +355,7 @@ class WsgStatusMonitor(LeafSystem):
             raise ValueError(f"force_tolerance: expected a fraction in (0, 1), got {force_tolerance!r}")
         self._settle = _positive("settle_time", settle_time)
         self._slip_speed = _positive("slip_speed", slip_speed)
-        self._input = self.DeclareAbstractInputPort("status_messages", AbstractValue.Make([]))
+        self._input = self.DeclareAbstractInputPort("status_messages", AbstractValue.Make(np.zeros((0, 4))))
         self._expected = self.DeclareVectorInputPort("expected_grip", 1)
         self._fingers = self.DeclareVectorInputPort("finger_forces", 2)
         state0 = np.zeros(_S_SIZE)
@@ -355,14 +373,14 @@ class WsgStatusMonitor(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         s = context.get_discrete_state(self._state).get_value().copy()
         t = context.get_time()
-        for msg in _messages(self._input, context):
-            if msg.utime <= s[_S_UTIME]:
+        for utime, position_mm, force, speed_mm_per_s in _rows(self._input, context, 4):
+            if not utime > s[_S_UTIME]:
                 continue
-            s[_S_UTIME] = float(msg.utime)
+            s[_S_UTIME] = utime
             s[_S_ARRIVAL] = t
-            s[_S_WIDTH] = 1e-3 * msg.actual_position_mm
-            s[_S_FORCE] = msg.actual_force
-            s[_S_SPEED] = 1e-3 * msg.actual_speed_mm_per_s
+            s[_S_WIDTH] = 1e-3 * position_mm
+            s[_S_FORCE] = force
+            s[_S_SPEED] = 1e-3 * speed_mm_per_s
         if self._fingers.Eval(context)[0] > 0.0:
             s[_S_CLOSED] = math.inf  # open
         elif s[_S_CLOSED] == math.inf:
@@ -468,7 +486,7 @@ class WsgCommandReceiver(LeafSystem):
     actuator model did). Before the first command the output is ``initial_grip``.
 
     Ports:
-        input ``command_messages``: abstract ``list[lcmt_schunk_wsg_command]`` since the last tick.
+        input ``command_messages``: abstract (n, 3) :func:`command_rows` since the last tick.
         output ``grip_force_command``: (1,) [N], from state.
         output ``commands_received``: (1,) running count of commands taken, from state.
 
@@ -492,7 +510,7 @@ class WsgCommandReceiver(LeafSystem):
         self._ratio = _positive("force_per_grip", force_per_grip)
         self._scale = _positive("force_scale", force_scale)
         self._open = float(open_position_mm)
-        self._input = self.DeclareAbstractInputPort("command_messages", AbstractValue.Make([]))
+        self._input = self.DeclareAbstractInputPort("command_messages", AbstractValue.Make(np.zeros((0, 3))))
         self._state = self.DeclareDiscreteState(np.array([float(initial_grip), -math.inf, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.DeclareVectorOutputPort(
@@ -510,12 +528,11 @@ class WsgCommandReceiver(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         grip, utime, count = context.get_discrete_state(self._state).get_value()
-        for msg in _messages(self._input, context):
-            if msg.utime <= utime or not (math.isfinite(msg.force) and math.isfinite(msg.target_position_mm)):
+        for stamp, target_mm, force in _rows(self._input, context, 3):
+            if not stamp > utime or not (math.isfinite(force) and math.isfinite(target_mm)):
                 continue
-            utime, count = float(msg.utime), count + 1
-            closing = msg.target_position_mm < self._open
-            grip = self._scale * max(msg.force, 0.0) / self._ratio if closing else 0.0
+            utime, count = stamp, count + 1
+            grip = self._scale * max(force, 0.0) / self._ratio if target_mm < self._open else 0.0
         discrete_state.get_mutable_vector(self._state).SetFromVector([grip, utime, count])
 
 
@@ -583,5 +600,7 @@ __all__ = [
     "WsgCommandSender",
     "WsgStatusMonitor",
     "WsgStatusSender",
-    "message_wrench",
+    "command_rows",
+    "force_torque_rows",
+    "status_rows",
 ]

@@ -15,6 +15,9 @@ from gripmpc.systems.lcm_interface import (
     WsgCommandReceiver,
     WsgCommandSender,
     WsgStatusMonitor,
+    command_rows,
+    force_torque_rows,
+    status_rows,
 )
 
 DT = 1.0 / 120.0
@@ -31,14 +34,14 @@ def ft(timestamp_us: int, f=(0.0, 0.0, 7.85), tau=(0.0, 0.0, 0.0)) -> lcmt_force
 class Ticker:
     """Steps one system tick by tick: fix the tick's message list, read the outputs, store the update."""
 
-    def __init__(self, system, port="wrench_messages"):
+    def __init__(self, system, port="wrench_messages", rows=force_torque_rows):
         self.system, self.context = system, system.CreateDefaultContext()
-        self.port = system.GetInputPort(port)
+        self.port, self.rows = system.GetInputPort(port), rows
         self.k = 0
 
     def tick(self, messages=()):
         self.context.SetTime(self.k * DT)
-        self.port.FixValue(self.context, list(messages))
+        self.port.FixValue(self.context, self.rows(list(messages)))
         outputs = {
             p.get_name(): np.array(p.Eval(self.context), dtype=float)
             for p in (self.system.get_output_port(i) for i in range(self.system.num_output_ports()))
@@ -140,7 +143,9 @@ def command(utime, target, force):
 
 
 def test_wsg_command_receiver_inverts_the_mapping_and_ignores_old_commands():
-    t = Ticker(WsgCommandReceiver(force_per_grip=2.0, initial_grip=20.0), port="command_messages")
+    t = Ticker(
+        WsgCommandReceiver(force_per_grip=2.0, initial_grip=20.0), port="command_messages", rows=command_rows
+    )
     assert t.tick()["grip_force_command"][0] == 20.0  # before the first command
     t.tick([command(10, 0.0, 15.0)])
     assert t.tick([command(5, 0.0, 40.0)])["grip_force_command"][0] == 7.5  # older: ignored
@@ -156,7 +161,7 @@ def status(utime, force, speed=0.0):
 
 def test_status_monitor_reports_force_not_reached_after_the_settle_time_and_moving_fingers():
     monitor = WsgStatusMonitor(force_per_grip=2.0, force_tolerance=0.2, settle_time=0.15, slip_speed=5.0)
-    t = Ticker(monitor, port="status_messages")
+    t = Ticker(monitor, port="status_messages", rows=status_rows)
     monitor.GetInputPort("expected_grip").FixValue(t.context, [10.0])  # the WSG should read 20 N
     monitor.GetInputPort("finger_forces").FixValue(t.context, [-10.0, 10.0])
     flags = []

@@ -1,0 +1,38 @@
+"""``gripmpc hardware`` alone: a robot that never answers, and bad hardware settings."""
+
+import json
+
+import numpy as np
+
+from gripmpc.cli import main
+
+
+def test_hardware_without_a_robot_holds_the_hold_grip_reports_stale_and_exits_1(tmp_path, capsys):
+    out = tmp_path / "hw"
+    status = main(["hardware", "--lcm", "memq://", "--duration", "0.25", "--out", str(out), "--quiet"])
+    assert status == 1  # it ends faulted: no wrench ever came
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["ticks"] == 30 and metrics["stale_ticks"] == 30 and metrics["faulted"] is True
+    assert metrics["wrench_to_command_latency_us"]["samples"] == 0
+    signals = np.load(out / "signals.npz")
+    np.testing.assert_array_equal(signals["grip_command"], np.full(30, 20.0))  # the scenario's hold_grip
+    assert signals["release"].max() == 0.0
+    assert {p.name for p in out.iterdir()} >= {"scenario.yaml", "hardware.yaml", "controller.lcmlog"}
+    printed = json.loads(capsys.readouterr().out.split("wrote")[0])
+    assert printed["stale_wrench_events"] == 0  # never fresh, so it never went stale: no event
+
+
+def test_an_unknown_hardware_setting_exits_2_naming_it(tmp_path, capsys):
+    status = main(
+        ["hardware", "--lcm", "memq://", "--out", str(tmp_path), "--set", "hardware.stale_aftr=0.1"]
+    )
+    assert status == 2
+    assert "stale_aftr" in capsys.readouterr().err
+
+
+def test_a_bad_watchdog_setting_exits_2_naming_the_field(tmp_path, capsys):
+    status = main(
+        ["hardware", "--lcm", "memq://", "--out", str(tmp_path), "--set", "hardware.stale_after=-1"]
+    )
+    assert status == 2
+    assert "stale_after" in capsys.readouterr().err
