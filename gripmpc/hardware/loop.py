@@ -3,11 +3,13 @@
 * :func:`run_controller`: the controller in real time. Tick k is due at a nominal wall time; it runs as
   soon as a fresh wrench message has arrived within ``tick_slack`` periods before that time (so the command
   follows the sensor sample by the tick's compute time, not by up to a period), or ``tick_grace`` periods
-  after it without one (the watchdog keeps ticking when the wrench stops). The schedule locks onto the
-  wrench stream's phase (``phase_gain``). A command published more than one period after its nominal time is a
-  deadline miss; ticks whose time has passed entirely are run at once, without new messages, each counted
-  as a miss. Real time rate 1: controller time advances one period per period of wall time (the phase
-  lock moves the grid by at most half a period, so controller time never drifts from the wall clock).
+  after it without one (the watchdog keeps ticking when the wrench stops). The grid locks onto the wrench
+  stream's phase: the first message (and any that arrives more than ``tick_slack`` periods off the grid)
+  moves it at once, later ones by ``phase_gain`` of their offset. A command published more than one
+  period after its nominal time is a deadline miss; ticks whose time has passed entirely are run at once,
+  without new messages, each counted as a miss. Real time rate 1: controller time advances one period per
+  tick, and ticks follow the wall clock (shifted by the grid's phase, constant for a sensor at the control
+  rate).
 * :func:`run_standin`: the stand-in in real time (the Simulator's ``target_realtime_rate`` 1), its clock
   started by the first command.
 * :func:`run_lockstep`: both in one process, one tick each in turn, joined by :class:`Link` (two ``memq://``
@@ -95,7 +97,8 @@ def run_controller(
     dt = station.period
     slack, grace = c.tick_slack * dt, c.tick_grace * dt
     start = clock()
-    phase = 0.0  # [s] of the tick grid, kept within half a period: the grid's rate stays 1/dt of wall time
+    phase = 0.0  # [s] offset of the tick grid from start + k dt; set by the first wrench, then tracked
+    locked = False
     slot = 0  # ticks scheduled so far (the station's, catch-ups included)
     next_status = start
     try:
@@ -103,12 +106,18 @@ def run_controller(
             nominal = start + slot * dt + phase
             while True:
                 now = clock()
-                if station.has_new_wrench() and now >= nominal - slack:
-                    phase = min(max(phase + c.phase_gain * (now - nominal), -dt / 2), dt / 2)
-                    break
+                arrival = station.newest_wrench_arrival()
+                if arrival is not None:
+                    # phase error of the sensor stream, wrapped to the nearest tick: [-dt/2, dt/2)
+                    error = (arrival - nominal + dt / 2) % dt - dt / 2
+                    if not locked or abs(error) > slack:
+                        phase, nominal, locked = phase + error, nominal + error, True  # (re)lock at once
+                    if now >= nominal - slack:
+                        phase += c.phase_gain * error if abs(error) <= slack else 0.0
+                        break
                 if now >= nominal + grace:
                     break
-                wake = nominal - slack if station.has_new_wrench() else nominal + grace
+                wake = nominal - slack if arrival is not None else nominal + grace
                 lcm.HandleSubscriptions(max(0, math.ceil((wake - now) * 1e3)))
             behind = max(0, math.floor((clock() - nominal) / dt))  # whole periods already past
             station.tick(deadline=nominal + dt, catch_up=behind)

@@ -244,9 +244,10 @@ class ControllerStation:
         self.last_command: lcmt_schunk_wsg_command | None = None
 
     # -- one tick ----------------------------------------------------------------------------------------
-    def has_new_wrench(self) -> bool:
-        """Whether a wrench message arrived since the last tick (the real-time loop ticks on it)."""
-        return bool(self._pending["wrench"])
+    def newest_wrench_arrival(self) -> float | None:
+        """Wall time [s] at which the newest wrench message since the last tick arrived (None: none)."""
+        pending = self._pending["wrench"]
+        return pending[-1][0] if pending else None
 
     def tick(self, *, deadline: float | None = None, catch_up: int = 0) -> lcmt_schunk_wsg_command:
         """Run one control tick on the messages that arrived since the last one; publish its command.
