@@ -4,12 +4,11 @@
   soon as a fresh wrench message has arrived within ``tick_slack`` periods before that time (so the command
   follows the sensor sample by the tick's compute time, not by up to a period), or ``tick_grace`` periods
   after it without one (the watchdog keeps ticking when the wrench stops). The grid locks onto the wrench
-  stream's phase: the first message (and any that arrives more than ``tick_slack`` periods off the grid)
-  moves it at once, later ones by ``phase_gain`` of their offset. A command published more than one
+  stream's phase: the first message moves it at once, later ones by ``phase_gain`` of their offset from the
+  nearest tick, and it stays within half a period of the first lock. A command published more than one
   period after its nominal time is a deadline miss; ticks whose time has passed entirely are run at once,
   without new messages, each counted as a miss. Real time rate 1: controller time advances one period per
-  tick, and ticks follow the wall clock (shifted by the grid's phase, constant for a sensor at the control
-  rate).
+  tick, and ticks follow the wall clock (within half a period, so the watchdog's ages stay true).
 * :func:`run_standin`: the stand-in in real time (the Simulator's ``target_realtime_rate`` 1), its clock
   started by the first command.
 * :func:`run_lockstep`: both in one process, one tick each in turn, joined by :class:`Link` (two ``memq://``
@@ -97,10 +96,14 @@ def run_controller(
     dt = station.period
     slack, grace = c.tick_slack * dt, c.tick_grace * dt
     start = clock()
-    phase = 0.0  # [s] offset of the tick grid from start + k dt; set by the first wrench, then tracked
-    locked = False
+    phase = 0.0  # [s] offset of the tick grid from start + k dt: set by the first wrench, then tracked
+    phase0 = None  # the first lock; the phase stays within half a period of it (no drift from the wall)
     slot = 0  # ticks scheduled so far (the station's, catch-ups included)
     next_status = start
+
+    def wrap(x: float) -> float:  # to [-dt/2, dt/2): the offset from the nearest tick
+        return (x + dt / 2) % dt - dt / 2
+
     try:
         while not should_stop() and (duration is None or station.ticks * dt < duration - 1e-9):
             nominal = start + slot * dt + phase
@@ -108,12 +111,11 @@ def run_controller(
                 now = clock()
                 arrival = station.newest_wrench_arrival()
                 if arrival is not None:
-                    # phase error of the sensor stream, wrapped to the nearest tick: [-dt/2, dt/2)
-                    error = (arrival - nominal + dt / 2) % dt - dt / 2
-                    if not locked or abs(error) > slack:
-                        phase, nominal, locked = phase + error, nominal + error, True  # (re)lock at once
+                    error = wrap(arrival - nominal)  # the sensor stream's phase error
+                    if phase0 is None:
+                        phase, nominal, phase0 = phase + error, nominal + error, phase + error  # lock at once
                     if now >= nominal - slack:
-                        phase += c.phase_gain * error if abs(error) <= slack else 0.0
+                        phase = phase0 + wrap(phase + c.phase_gain * error - phase0)
                         break
                 if now >= nominal + grace:
                     break
