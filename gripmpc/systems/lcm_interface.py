@@ -64,7 +64,7 @@ from drake import (
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from gripmpc.data.handover import RATE_HZ
+from gripmpc.data.handover import GRIP_THRESHOLD, RATE_HZ
 
 log = logging.getLogger(__name__)
 
@@ -314,8 +314,10 @@ class WsgStatusMonitor(LeafSystem):
 
     * **force not reached**: ``actual_force`` stays below ``(1 - force_tolerance) × force_per_grip ×
       expected_grip`` for longer than ``settle_time`` s (the gripper does not squeeze as the model says);
-    * **fingers moving**: ``|actual_speed_mm_per_s|`` exceeds ``slip_speed`` mm/s (fingers that hold still on
-      an object do not move: the object slips, deforms, or is being pulled out).
+    * **fingers moving**: ``|actual_speed_mm_per_s|`` exceeds ``slip_speed`` mm/s while the gripper holds (the
+      model expects at least :data:`~gripmpc.data.handover.GRIP_THRESHOLD` per finger and the status reports
+      a positive force): fingers that hold still on an object do not move, so the object slips, deforms, or
+      is being pulled out.
 
     Each start of either condition counts an event and logs a warning. Nothing here changes the grip: the
     report is for the operator (status line, metrics). The monitor is not in the control loop.
@@ -394,7 +396,11 @@ class WsgStatusMonitor(LeafSystem):
         short_now = bool(checked and s[_S_FORCE] < (1.0 - self._tolerance) * want)
         s[_S_SHORT_TIME] = s[_S_SHORT_TIME] + self._period if short_now else 0.0
         short = s[_S_SHORT_TIME] > self._settle + 1e-9
-        moving = bool(checked and abs(s[_S_SPEED]) * 1e3 > self._slip_speed)
+        # Holding: the model expects a grip (at least the data set's 1 N contact threshold) and the gripper
+        # reports a squeeze; fingers that open after a release, or pads that relax as the grip falls to 0,
+        # move without anything slipping.
+        holding = want >= self._ratio * GRIP_THRESHOLD and s[_S_FORCE] > 0.0
+        moving = bool(checked and holding and abs(s[_S_SPEED]) * 1e3 > self._slip_speed)
         if short and not s[_S_SHORT]:
             s[_S_SHORT_EVENTS] += 1
             log.warning(
