@@ -71,8 +71,13 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
     Raises:
         ValueError: naming the scenario or hardware field that is out of range.
     """
-    from gripmpc.systems.actuator import GripActuator
-    from gripmpc.systems.diagram import add_handover_plant, add_taker, add_wrist_sensing, controller_config
+    from gripmpc.systems.diagram import (
+        add_handover_plant,
+        add_taker,
+        add_wrist_sensing,
+        controller_config,
+        make_grip_actuator,
+    )
     from gripmpc.systems.recording import add_recorder
     from gripmpc.systems.scenario import validate_scenario
 
@@ -94,19 +99,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
             initial_grip=s.hold_grip,
         ),
     )
-    # The simulation's grip actuator, as gripmpc.systems.diagram.add_grip_control makes it.
-    actuator = builder.AddNamedSystem(
-        "grip_actuator",
-        GripActuator(
-            dt=mpc.dt,
-            bandwidth_hz=mpc.actuator_bandwidth_hz,
-            damping=mpc.actuator_damping,
-            initial_grip=s.hold_grip,
-            open_delay=s.finger_open_delay,
-            regrip_threshold=s.finger_regrip_threshold,
-            open_force=s.finger_open_force,
-        ),
-    )
+    actuator = builder.AddNamedSystem("grip_actuator", make_grip_actuator(s))  # the simulation's own
     builder.Connect(receiver.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command"))
     builder.Connect(actuator.GetOutputPort("finger_forces"), plant.get_actuation_input_port(scene.giver))
     wrench_tx = builder.AddNamedSystem("wrench_sender", WrenchSender())

@@ -263,6 +263,22 @@ def add_release_policy(
     return policy
 
 
+def make_grip_actuator(scenario: HandoverScenario) -> GripActuator:
+    """The giver's grip actuator (the MPC's own actuator model, the scenario's finger settings), unconnected:
+    the one the simulated gripper uses, wherever its command comes from (the controller, or LCM)."""
+    s = scenario
+    mpc = controller_config(s)
+    return GripActuator(
+        dt=mpc.dt,
+        bandwidth_hz=mpc.actuator_bandwidth_hz,
+        damping=mpc.actuator_damping,
+        initial_grip=s.hold_grip,
+        open_delay=s.finger_open_delay,
+        regrip_threshold=s.finger_regrip_threshold,
+        open_force=s.finger_open_force,
+    )
+
+
 def add_grip_control(
     builder: DiagramBuilder,
     plant: MultibodyPlant,
@@ -290,18 +306,7 @@ def add_grip_control(
         controller = builder.AddNamedSystem(
             "grip_controller", DirectGripCommand(mpc, initial_grip=s.hold_grip)
         )
-    actuator = builder.AddNamedSystem(
-        "grip_actuator",
-        GripActuator(
-            dt=mpc.dt,
-            bandwidth_hz=mpc.actuator_bandwidth_hz,
-            damping=mpc.actuator_damping,
-            initial_grip=s.hold_grip,
-            open_delay=s.finger_open_delay,
-            regrip_threshold=s.finger_regrip_threshold,
-            open_force=s.finger_open_force,
-        ),
-    )
+    actuator = builder.AddNamedSystem("grip_actuator", make_grip_actuator(s))
     builder.Connect(
         policy.GetOutputPort("grip_force_reference"), controller.GetInputPort("grip_force_reference")
     )
