@@ -159,6 +159,7 @@ def make_handover(
     source: str = "",
     setting: int = 0,
     reverse: bool = False,
+    mass_kg: float = 0.0,
     threshold: float = GRIP_THRESHOLD,
 ) -> Handover:
     """Centre raw uniformly sampled signals on the grip crossing and resample them to :data:`RATE_HZ`.
@@ -172,7 +173,7 @@ def make_handover(
         grip_giver: (T,) giver's grip force [N].
         grip_taker: (T,) taker's grip force [N].
         rate_hz: sample rate [Hz] of the inputs.
-        pair, source, setting, reverse: copied into the Handover.
+        pair, source, setting, reverse, mass_kg: copied into the Handover.
         threshold: grip [N] both hands must exceed at the crossing.
 
     Returns:
@@ -231,4 +232,5 @@ def make_handover(
         hold_end_index=hold_end,
         setting=int(setting),
         reverse=bool(reverse),
+        mass_kg=float(mass_kg),
     )

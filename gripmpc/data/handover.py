@@ -46,6 +46,8 @@ class Handover:
         setting: Handovers@RPL setting (1: 0.8 kg, 2: 1.8 kg, 3: 0.8 kg with the giver's vision impaired);
             0 if unknown.
         reverse: True for the data set's ``handovers_reverse_*`` (participant 2 gives).
+        mass_kg: mass of the handed-over object [kg] (setting 1 and 3: 0.8, setting 2: 1.8; a synthetic
+            weight-class folder ``Mass1.4kg`` says its own); 0 if unknown.
 
     The interaction frame I is that of the data set's middle sensor, read in the giver -> taker sense (the
     data set sign-transforms its ``handovers_reverse`` recordings to the same sense):
@@ -68,6 +70,7 @@ class Handover:
     hold_end_index: int
     setting: int = 0
     reverse: bool = False
+    mass_kg: float = 0.0
 
     @property
     def tare(self) -> np.ndarray:

@@ -7,6 +7,9 @@ Layout (see tests/fixtures/handovers_rpl_sample/README.md)::
     dataset_pairwise/PairN/SettingK/SetM/handovers_reverse_PN_SM.zip   participant 2 gives
 
 ``Pair13_part1`` and ``Pair13_part2`` are pair 13; zips may also be extracted into folders of the same name.
+Weight classes beyond the published settings (the synthetic generator's 1.0-2.0 kg batons) sit in a
+``MassX.Ykg`` folder in place of ``SettingK`` (``dataset_pairwise/PairN/Mass1.4kg/SetM/...``); their
+setting is 0 (none of the published ones) and their mass is read from the folder name.
 A *handover folder* is any folder (on disk or inside a zip) holding ``Wrench_interaction_saved.csv``; its
 pair, setting and direction come from the names along its path. Grip force is −Fz of the giver's and taker's
 handle sensors; the wrench is the interaction sensor's, already in the giver→taker sense.
@@ -39,9 +42,16 @@ POSE_HEADER = ("x", "y", "z", "q0", "q1", "q2", "q3")
 SETTING_MASS_KG = {1: 0.8, 2: 1.8, 3: 0.8}
 """Baton mass [kg] of each Handovers@RPL setting (3: 0.8 kg with the giver's vision impaired)."""
 
+
+def mass_folder(mass_kg: float) -> str:
+    """Folder name of a weight class outside the published settings: ``Mass1.4kg``, ``Mass2.0kg``."""
+    return f"Mass{mass_kg:.1f}kg" if round(mass_kg, 1) == mass_kg else f"Mass{mass_kg:g}kg"
+
+
 _PAIR = re.compile(r"^pair[_ ]?(\d+)(?:_part\d+)?$", re.IGNORECASE)
 _SETTING = re.compile(r"^setting[_ ]?(\d+)$", re.IGNORECASE)
 _SET = re.compile(r"^set[_ ]?(\d+)$", re.IGNORECASE)
+_MASS = re.compile(r"^mass[_ ]?(\d+(?:\.\d+)?)kg$", re.IGNORECASE)
 _ZIPNAME = re.compile(r"^handovers_(reverse_)?p(\d+)_s(\d+)(?:_\w+)?$", re.IGNORECASE)
 
 
@@ -54,6 +64,8 @@ class HandoverSource:
         pair: pair number (0 if the path does not say).
         setting: setting number (0 if unknown).
         reverse: True below a ``handovers_reverse_*`` zip or folder.
+        mass_kg: object mass [kg]: the setting's (:data:`SETTING_MASS_KG`) or a ``MassX.Ykg`` folder's;
+            0 if unknown.
         read: returns the text of a file of the folder by base name (KeyError if absent).
     """
 
@@ -62,6 +74,7 @@ class HandoverSource:
     setting: int
     reverse: bool
     read: Callable[[str], str]
+    mass_kg: float = 0.0
 
 
 def path_info(parts: Sequence[str]) -> tuple[int, int, bool]:
@@ -86,9 +99,17 @@ def path_info(parts: Sequence[str]) -> tuple[int, int, bool]:
             set_number = set_number or int(m.group(3))
         elif stem.lower().startswith("handovers_reverse"):
             reverse = True
-    if not setting and set_number:
+    if not setting and set_number and path_mass(parts) == 0.0:
         setting = (set_number + 1) // 2
     return pair, setting, reverse
+
+
+def path_mass(parts: Sequence[str], setting: int = 0) -> float:
+    """Object mass [kg] a path says: a ``MassX.Ykg`` component, else the setting's mass, else 0 (unknown)."""
+    for part in parts:
+        if m := _MASS.match(part):
+            return float(m.group(1))
+    return SETTING_MASS_KG.get(setting, 0.0)
 
 
 def _matches(path: str, exclude: Sequence[str]) -> bool:
@@ -149,7 +170,9 @@ def _zip_members(
             where = f"{path}:{folder}" if inner else str(path)
             if _matches(str(path) + "/" + folder, exclude):
                 continue
-            pair, setting, reverse = path_info([*outer, path.name, *inner])
+            parts = [*outer, path.name, *inner]
+            pair, setting, reverse = path_info(parts)
+            mass = path_mass(parts, setting)
 
             def read(name: str, members=members) -> str:
                 if name not in members:
@@ -159,7 +182,7 @@ def _zip_members(
                 except (zipfile.BadZipFile, OSError, UnicodeDecodeError, ValueError) as e:  # e.g. CRC error
                     raise DataError(f"{path}:{members[name]}: cannot read: {e}") from e
 
-            yield HandoverSource(where, pair, setting, reverse, read)
+            yield HandoverSource(where, pair, setting, reverse, read, mass)
 
 
 def iter_sources(
@@ -182,8 +205,9 @@ def iter_sources(
         dirnames[:] = sorted(d for d in dirnames if not _matches(str(here / d), exclude))
         if INTERACTION_FILE in filenames:
             pair, setting, reverse = path_info(here.resolve().parts)
+            mass = path_mass(here.resolve().parts, setting)
             dirnames[:] = []
-            yield HandoverSource(str(here), pair, setting, reverse, _folder_reader(here))
+            yield HandoverSource(str(here), pair, setting, reverse, _folder_reader(here), mass)
             continue
         for f in sorted(filenames):
             if not f.lower().endswith(".zip") or _matches(str(here / f), exclude):

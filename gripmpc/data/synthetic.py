@@ -9,8 +9,14 @@ crossing at about row 400, as in the data set.
 The model (times are relative to the onset of the load transfer; the sources are cited where each figure is
 used):
 
+- Weight classes: the published settings' batons (0.8 kg: setting 1, 1.8 kg: setting 2) and, with
+  ``SynthConfig.masses``, any others (the follow-up study's 1.0-2.0 kg batons, written as ``MassX.Ykg``
+  folders). The weight enters through physics and the grip-load coupling only: the hold grips grow with m·g,
+  the sensor readings with m·(g + a), and heavier batons transfer more slowly and are reached with a slower
+  motion ("Impact of Object Weight in Handovers": heavier objects lengthen transfer and grip-release times
+  and slow the motion; Hansen et al. 2017: mass mainly affects the duration).
 - The taker's load share s(t) rises smoothly (trapezoidal rate) from 0 to 1 over the transfer time, longer for
-  the 1.8 kg baton. The taker touches the baton shortly before (a push along the handover axis, a lateral
+  heavier batons. The taker touches the baton shortly before (a push along the handover axis, a lateral
   knock and a small contact grip show in the interaction wrench before the giver's grip falls).
 - The giver's grip is a - b·s(t + anticipation), a = hold grip (grows with the weight and with the inertial
   load of the reach: grip-load coupling), b = a / s0 with s0 the share at which this giver has let go; a
@@ -39,7 +45,6 @@ import dataclasses as dc
 import io
 import logging
 import math
-import sys
 import zipfile
 from pathlib import Path
 
@@ -54,6 +59,7 @@ from gripmpc.data.rpl import (
     SETTING_MASS_KG,
     TAKER_FILE,
     WRENCH_HEADER,
+    mass_folder,
 )
 from gripmpc.data.tables import format_table
 
@@ -80,6 +86,9 @@ class SynthConfig:
     pairs: int = 13  # participant pairs (Pair1..PairN; pair 13 is written as Pair13_part1/_part2)
     per_set: int = 10  # handovers per set and direction
     settings: tuple[int, ...] = (1, 2)  # Handovers@RPL settings (1, 3: 0.8 kg, 2: 1.8 kg); 2 sets each
+    # Weight classes [kg]; when not empty they replace ``settings``: 0.8 kg is written as setting 1, 1.8 kg as
+    # setting 2 (the published batons), any other mass as a ``MassX.Ykg`` folder with sets 1 and 2.
+    masses: tuple[float, ...] = ()
     seed: int = 0  # everything is a deterministic function of the seed
     rate_hz: float = RATE_HZ  # sample rate of the written CSVs [Hz]
     trial_spread: float = 0.08  # relative trial-to-trial variation of the style parameters [-]
@@ -92,6 +101,7 @@ class SynthConfig:
     # The transfer (taker's load share 0 -> 1 at a trapezoidal rate).
     transfer_time: float = 0.80  # at 0.8 kg [s] (sample: ≈0.7 s from the first load to the full load)
     transfer_time_per_kg: float = 0.25  # extra transfer time per kg above 0.8 kg [s/kg]
+    reach_time_per_kg: float = 0.15  # extra reach time per kg above 0.8 kg [s/kg] (slower motion; estimate)
     transfer_speed: tuple[float, float] = (0.8, 1.25)  # taker's multiplier on the transfer time [-]
     release_share: tuple[float, float] = (0.55, 0.8)  # giver's share s0 at which the grip reaches 0 [-]
     anticipation: tuple[float, float] = (0.02, 0.14)  # giver's lead of the release over the share [s]
@@ -135,11 +145,15 @@ def _validate(config: SynthConfig) -> None:
     bad = [s for s in config.settings if s not in SETTING_MASS_KG]
     if bad or not config.settings:
         raise ValueError(f"settings: expected some of {sorted(SETTING_MASS_KG)}, got {list(config.settings)}")
+    if not all(isinstance(m, int | float) and 0.2 <= m <= 5.0 for m in config.masses):
+        raise ValueError(f"masses: expected masses in [0.2, 5] kg, got {list(config.masses)}")
+    if len({round(m, 6) for m in config.masses}) != len(config.masses):
+        raise ValueError(f"masses: repeated weight class in {list(config.masses)}")
     if not config.rate_hz > 0:
         raise ValueError(f"rate_hz: must be > 0, got {config.rate_hz}")
     for f in dc.fields(config):
         v = getattr(config, f.name)
-        if isinstance(v, tuple) and f.name != "settings" and (len(v) != 2 or v[0] > v[1]):
+        if isinstance(v, tuple) and f.name not in ("settings", "masses") and (len(v) != 2 or v[0] > v[1]):
             raise ValueError(f"{f.name}: expected (low, high) with low <= high, got {v}")
 
 
@@ -315,7 +329,7 @@ def _draw_trial(
         held_moment=np.array([0.009, 0.0, 0.0, 0.0145, 0.0, 0.0046]) * rng.uniform(0.6, 1.4, 6)
         + rng.normal(0, 1, 6) * np.array([0.005, 0.0, 0.0, 0.002, 0.001, 0.002]),
         reach_end=reach_end,
-        reach_time=_jit(rng, giver["reach_time"], sp),
+        reach_time=_jit(rng, giver["reach_time"] + c.reach_time_per_kg * extra_kg, sp),
         reach=np.array(
             [
                 0.03 * rng.standard_normal(),
@@ -483,26 +497,37 @@ def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[s
 
 
 def synthesize_handover(
-    config: SynthConfig, pair: int, set_number: int, reverse: bool, index: int
+    config: SynthConfig,
+    pair: int,
+    set_number: int,
+    reverse: bool,
+    index: int,
+    mass_kg: float | None = None,
 ) -> dict[str, np.ndarray]:
     """The four CSV tables (name -> (801, 6 or 7) array) of one synthetic handover, deterministically.
 
     Args:
         config: the generator's configuration.
         pair: pair number (1-based).
-        set_number: Handovers@RPL set (setting k has sets 2k-1 and 2k); sets the baton mass.
+        set_number: Handovers@RPL set (setting k has sets 2k-1 and 2k; a weight class has sets 1 and 2).
         reverse: participant 2 gives (the data set's ``handovers_reverse``).
         index: the handover's index within its set and direction (0-based).
+        mass_kg: baton mass [kg] of a weight class outside the published settings; None = the setting's
+            (from ``set_number``). A weight class draws its own random stream (its mass in grams is part
+            of the seed), so 0.8 kg as ``mass_kg`` differs from setting 1.
 
     Returns:
         {file name: table}: ``Wrench_interaction_saved.csv`` etc.; grip = −Fz of the handle tables.
     """
-    setting = (set_number + 1) // 2
-    mass = SETTING_MASS_KG[setting]
+    setting = (set_number + 1) // 2 if mass_kg is None else 0
+    mass = SETTING_MASS_KG[setting] if mass_kg is None else float(mass_kg)
     giver_p, taker_p = (2, 1) if reverse else (1, 2)
     giver = _participant_style(config, pair, giver_p)
     taker = _participant_style(config, pair, taker_p)
-    rng = np.random.default_rng([config.seed, pair, set_number, int(reverse), index])
+    key = [config.seed, pair, set_number, int(reverse), index]
+    if mass_kg is not None:
+        key.append(round(mass * 1000))
+    rng = np.random.default_rng(key)
     trial = _draw_trial(config, rng, giver, taker, mass)
     if setting == 3:  # giver's vision impaired: later, less anticipatory release
         trial.anticipation -= 0.05
@@ -516,18 +541,33 @@ def synthesize_handover(
     return _render(config, trial, rng)
 
 
-def _layout(config: SynthConfig) -> list[tuple[int, str, int, int, bool, str]]:
-    """(pair, pair folder, setting, set, reverse, zip stem) of every set file to write."""
+_PUBLISHED = {0.8: 1, 1.8: 2}  # weight class [kg] -> the published setting that holds it
+
+
+def _classes(config: SynthConfig) -> list[tuple[str, int, float | None]]:
+    """(class folder, setting, mass_kg or None for a setting's own) of every weight class to write."""
+    if not config.masses:
+        return [(f"Setting{k}", k, None) for k in sorted(set(config.settings))]
+    out = []
+    for m in sorted(config.masses):
+        setting = _PUBLISHED.get(round(m, 6))
+        out.append((f"Setting{setting}", setting, None) if setting else (mass_folder(m), 0, float(m)))
+    return out
+
+
+def _layout(config: SynthConfig) -> list[tuple[int, str, str, int, bool, str, float | None]]:
+    """(pair, pair folder, class folder, set, reverse, zip stem, mass_kg or None) of every set file."""
     out = []
     for pair in range(1, config.pairs + 1):
-        for setting in sorted(set(config.settings)):
-            for k, set_number in enumerate((2 * setting - 1, 2 * setting)):
+        for class_folder, setting, mass in _classes(config):
+            sets = (2 * setting - 1, 2 * setting) if setting else (1, 2)
+            for k, set_number in enumerate(sets):
                 folder = f"Pair{pair}" if pair != 13 else f"Pair13_part{k + 1}"
                 for reverse in (False, True):
                     stem = f"handovers_{'reverse_' if reverse else ''}P{pair}_S{set_number}"
-                    if pair == 1 and set_number == 1 and not reverse:
+                    if pair == 1 and set_number == 1 and not reverse and setting == 1:
                         stem += "_new"  # as in the published data set
-                    out.append((pair, folder, setting, set_number, reverse, stem))
+                    out.append((pair, folder, class_folder, set_number, reverse, stem, mass))
     return out
 
 
@@ -556,17 +596,19 @@ def write_synthetic(
         out: output folder (created); gets ``dataset_pairwise/PairN/...`` and ``config.json``.
         config: what to generate (default: SynthConfig()).
         zipped: write ``handovers_*.zip`` files (as published) instead of extracted folders.
-        progress: show a tqdm progress bar on stderr.
+        progress: report progress on stderr (:class:`gripmpc.data.progress.Progress`: a bar on a terminal,
+            a line every few seconds otherwise).
 
     Returns:
-        Number of handovers written: pairs × len(settings) × 2 sets × 2 directions × per_set.
+        Number of handovers written: pairs × weight classes (``masses``, else ``settings``) × 2 sets ×
+        2 directions × per_set.
 
     Raises:
         ValueError: an invalid config field (named).
     """
     import json
 
-    from tqdm import tqdm
+    from gripmpc.data.progress import Progress
 
     config = config or SynthConfig()
     _validate(config)
@@ -575,24 +617,18 @@ def write_synthetic(
     (Path(out) / "config.json").write_text(json.dumps(dc.asdict(config), indent=2) + "\n")
     layout = _layout(config)
     written = 0
-    bar = tqdm(
-        total=len(layout) * config.per_set,
-        desc="synth",
-        unit="handover",
-        file=sys.stderr,
-        disable=not progress,
-    )
+    bar = Progress(len(layout) * config.per_set, "synth", "handover", enabled=progress)
     try:
         for pair in range(1, config.pairs + 1):
             for folder in sorted({f for p, f, *_ in layout if p == pair}):
                 (root / folder).mkdir(exist_ok=True)
                 (root / folder / "metadata.txt").write_text(_metadata(config, pair))
-        for pair, folder, setting, set_number, reverse, stem in layout:
-            set_dir = root / folder / f"Setting{setting}" / f"Set{set_number}"
+        for pair, folder, class_folder, set_number, reverse, stem, mass in layout:
+            set_dir = root / folder / class_folder / f"Set{set_number}"
             set_dir.mkdir(parents=True, exist_ok=True)
             files = {}
             for i in range(config.per_set):
-                tables = synthesize_handover(config, pair, set_number, reverse, i)
+                tables = synthesize_handover(config, pair, set_number, reverse, i, mass)
                 for name, table in tables.items():
                     header = POSE_HEADER if name == POSE_FILE else WRENCH_HEADER
                     fmt = "%.9f" if name == POSE_FILE else "%.6f"

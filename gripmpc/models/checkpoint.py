@@ -6,8 +6,12 @@ Layout (``FORMAT``)::
     {"format": "gripmpc-forecaster/1",
      "config": dataclasses.asdict(ForecasterConfig),          # the architecture: rebuilt from here on load
      "model": GripLSTM.state_dict(),                          # loaded strictly
-     "norm": {"mean": (6,), "std": (6,), "grip_mean": (), "grip_std": ()},   # float64 tensors
+     "norm": {"mean": (6,), "std": (6,), "grip_mean": (), "grip_std": (),   # float64 tensors
+              "mass_mean": (), "mass_std": ()},                # held-mass normalisation [kg]
      "train": {...}}                                          # metadata: test_pairs, data, command, ...
+
+Checkpoints written before the held-mass input existed (no ``config.mass_input``, no ``norm.mass_*``) load as
+models without it.
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ from gripmpc.models.lstm import GripLSTM
 from gripmpc.models.normalizer import Normalizer
 
 FORMAT = "gripmpc-forecaster/1"
+
+_LATER_FIELDS = {"mass_input": False}  # ForecasterConfig fields added after format 1: value of older files
 
 
 @dc.dataclass
@@ -78,6 +84,8 @@ def save_checkpoint(
             "std": torch.as_tensor(np.asarray(norm.std, dtype=np.float64)),
             "grip_mean": torch.tensor(float(norm.grip_mean), dtype=torch.float64),
             "grip_std": torch.tensor(float(norm.grip_std), dtype=torch.float64),
+            "mass_mean": torch.tensor(float(norm.mass_mean), dtype=torch.float64),
+            "mass_std": torch.tensor(float(norm.mass_std), dtype=torch.float64),
         },
         "train": dict(train or {}),
     }
@@ -163,8 +171,11 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         if not isinstance(config, dict):
             raise TypeError("config: expected a dict")
         fields = {f.name: f.type for f in dc.fields(ForecasterConfig)}
+        config = {**_LATER_FIELDS, **config}  # written before these fields existed: their old meaning
         if set(config) != set(fields):
             raise ValueError(f"config: expected keys {sorted(fields)}, got {sorted(config)}")
+        if not isinstance(config["mass_input"], bool):
+            raise TypeError(f"config.mass_input: expected a bool, got {config['mass_input']!r}")
         for key in ("input_size", "hidden_size", "num_layers", "horizon"):
             if not isinstance(config[key], int) or isinstance(config[key], bool):
                 raise TypeError(f"config.{key}: expected an int, got {config[key]!r}")
@@ -176,13 +187,17 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         if not isinstance(norm, dict):
             raise TypeError("norm: expected a dict")
         n_in = model.config.input_size
+        mass = {k: float(_vector(norm, k, ())) for k in ("mass_mean", "mass_std") if k in norm}
+        if model.config.mass_input and len(mass) != 2:
+            raise KeyError("norm.mass_mean/mass_std (the model reads the held mass)")
         normalizer = Normalizer(
             mean=_vector(norm, "mean", (n_in,)),
             std=_vector(norm, "std", (n_in,)),
             grip_mean=float(_vector(norm, "grip_mean", ())),
             grip_std=float(_vector(norm, "grip_std", ())),
+            **mass,
         )
-        if not (normalizer.std > 0).all() or not normalizer.grip_std > 0:
+        if not (normalizer.std > 0).all() or not normalizer.grip_std > 0 or not normalizer.mass_std > 0:
             raise ValueError("norm: standard deviations must be > 0")
         for name, p in model.state_dict().items():
             if not torch.isfinite(p).all():

@@ -18,6 +18,9 @@ class ForecasterConfig:
         num_layers: stacked LSTM layers.
         horizon: forecast steps of giver grip force [samples at rate_hz]; 70 = 583.33 ms at 120 Hz.
         rate_hz: sample rate of inputs and outputs [Hz].
+        mass_input: the held object's mass [kg] is one more input channel, the same at every step of the
+            window (the LSTM then reads input_size + 1 channels). A robot measures it with its wrist sensor
+            while it holds the object alone (:func:`gripmpc.data.sensor_map.held_mass_kg`).
     """
 
     input_size: int = 6
@@ -25,6 +28,7 @@ class ForecasterConfig:
     num_layers: int = 2
     horizon: int = 70
     rate_hz: float = RATE_HZ
+    mass_input: bool = False
 
 
 @dc.dataclass
@@ -52,6 +56,12 @@ class TrainConfig:
         windows_per_handover: fresh windows drawn per training handover and epoch.
         eval_windows_per_handover: fixed windows per test handover for the per-epoch test loss.
         plot_samples: typical test samples drawn in predictions.png.
+        mass_input: condition the model on the held object's mass (:attr:`ForecasterConfig.mass_input`);
+            every handover must then know its mass (``Handover.mass_kg`` > 0).
+
+    The paper's recipe is the default (``recipe("paper")``); ``recipe("extended")`` trains windows that also
+    end during the transfer (t_e up to +300 ms, so a forecast streamed through the transfer knows how far
+    the release has gone) and conditions on the held mass (training across weight classes).
     """
 
     epochs: int = 100
@@ -70,6 +80,29 @@ class TrainConfig:
     windows_per_handover: int = 1
     eval_windows_per_handover: int = 4
     plot_samples: int = 4
+    mass_input: bool = False
+
+
+RECIPES = {
+    "paper": {},
+    "extended": {"t_e_max_ms": 300.0, "mass_input": True, "windows_per_handover": 2},
+}
+"""Named training recipes: the TrainConfig fields each sets on top of the defaults."""
+
+
+def recipe(name: str, **overrides) -> TrainConfig:
+    """The TrainConfig of a named recipe (:data:`RECIPES`), with ``overrides`` (field=value) on top.
+
+    Raises:
+        ValueError: naming ``recipe`` for an unknown name, or the field for an unknown override.
+    """
+    if name not in RECIPES:
+        raise ValueError(f"recipe: expected one of {sorted(RECIPES)}, got {name!r}")
+    fields = {f.name for f in dc.fields(TrainConfig)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise ValueError(f"TrainConfig: unknown field(s) {unknown}")
+    return TrainConfig(**{**RECIPES[name], **overrides})
 
 
 @dc.dataclass(frozen=True)

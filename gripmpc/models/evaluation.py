@@ -10,6 +10,10 @@ ranges by default). Figures:
   < 1 N (``GRIP_RELEASE_N``). Windows whose actual grip never drops below 1 N in the horizon are left out of
   this figure only (``n`` says how many were used); a forecast that never drops below 1 N counts as releasing
   at the end of the horizon (``horizon / rate_hz``).
+
+The figures are given over all test windows (``models``) and per weight class (``by_mass``: the same figures
+over the windows of each held mass, keys like ``"1.4"`` [kg], with ``held_out`` true for a class the
+checkpoint was never trained on).
 """
 
 from __future__ import annotations
@@ -67,13 +71,26 @@ def score(pred: np.ndarray, actual: np.ndarray, rate_hz: float) -> dict:
 
 @torch.no_grad()
 def predict_segments(model: GripLSTM, norm: Normalizer, segments: Segments, index, e, o, chunk: int = 1024):
-    """(B, horizon) LSTM forecasts [N] for windows (index, e, o) of ``segments``, in padded chunks."""
+    """(B, horizon) LSTM forecasts [N] for windows (index, e, o) of ``segments``, in padded chunks.
+
+    Raises:
+        ValueError: if the model reads the held mass and a handover's mass is unknown.
+    """
     model.eval()
     wrench = norm.wrench(segments.wrench).astype(np.float32)
+    mass = None
+    if model.config.mass_input:
+        if not (segments.masses > 0).all():
+            unknown = [s for s, m in zip(segments.sources, segments.masses, strict=True) if not m > 0]
+            raise ValueError(
+                f"handovers: the model reads the held mass, and {len(unknown)} handover(s) have none (e.g. "
+                f"{unknown[0]}); give it (gripmpc: --mass-kg, e.g. 0.8 for the real sample)"
+            )
+        mass = norm.mass(segments.masses)
     out = []
     for s in range(0, len(index), chunk):
         x, lengths, _ = gather(
-            segments, index[s : s + chunk], e[s : s + chunk], o[s : s + chunk], wrench=wrench
+            segments, index[s : s + chunk], e[s : s + chunk], o[s : s + chunk], wrench=wrench, mass=mass
         )
         y = model(torch.from_numpy(x), torch.from_numpy(lengths))
         out.append(norm.grip_to_newton(y.numpy().astype(np.float64)))
@@ -87,31 +104,38 @@ def evaluate(
     test_pairs: Sequence[int] | None = None,
     seed: int = 0,
     windows_per_handover: int = EVAL_WINDOWS_PER_HANDOVER,
+    baseline_handovers: Sequence | None = None,
 ) -> dict:
     """Compare the checkpoint's LSTM with the loadshare and constant baselines on held-out pairs.
 
-    The baselines are fitted on the handovers of every other pair in ``handovers`` (the training pairs):
+    The baselines are fitted on the handovers of every other pair in ``handovers`` (the training pairs), or
+    on ``baseline_handovers`` when given (a training data set, e.g. the synthetic one the checkpoint was
+    trained on, for a test recording that holds nothing else, such as the real Handovers@RPL sample):
     ``loadshare`` = :class:`LoadShareBaseline` (driven by the actual future f_y), ``constant`` =
     :class:`ConstantBaseline` (the plain mean training trajectory, not aligned on t_e: see its docstring).
-    When the test pairs are all the data holds (a recording the checkpoint was never trained on, such as the
-    real Handovers@RPL sample, pair 0), there is nothing to fit the baselines on and only the LSTM is scored.
+    When there is nothing to fit the baselines on, only the LSTM is scored.
 
     Args:
-        model_path: forecaster checkpoint (.pt).
+        model_path: forecaster checkpoint (.pt), or the folder ``gripmpc train --out`` wrote.
         handovers: :class:`gripmpc.data.Handover` records (all pairs; test pairs are selected here).
         test_pairs: held-out pairs; None = the checkpoint's ``test_pairs``.
         seed: seed of the fixed evaluation windows.
         windows_per_handover: windows per test handover.
+        baseline_handovers: handovers to fit the baselines on (all of them) instead of the non-test pairs
+            of ``handovers``.
 
     Returns:
-        ``{"test_pairs": [...], "n_test_samples": int, "models": {"lstm" | "loadshare" | "constant":
-        {"rmse_n", "nrmse", "release_time_error_ms": {"median", "p90", "n"}}}}`` (JSON-ready); ``models``
-        holds only ``"lstm"`` when no training pair is left.
+        ``{"checkpoint", "test_pairs": [...], "n_test_samples": int, "baselines_fitted_on": str,
+        "models": {"lstm" | "loadshare" | "constant": {"rmse_n", "nrmse", "release_time_error_ms":
+        {"median", "p90", "n"}}}, "by_mass": {"0.8": {"n_test_samples", "held_out", "models": {...}}},
+        "train_masses_kg": [...]}`` (JSON-ready); ``models`` holds only ``"lstm"`` when there is no
+        baseline data.
 
     Raises:
         ValueError: if the checkpoint is unusable (naming the file), no test pairs are known or a test pair
             has no usable handover.
     """
+    model_path = resolve_checkpoint(model_path)
     ckpt = load_checkpoint(model_path)
     if test_pairs is None:
         test_pairs = ckpt.train.get("test_pairs")
@@ -132,19 +156,56 @@ def evaluate(
             f"(pairs present: {sorted(set(segments.pairs.tolist()))})"
         )
     train, test = segments.select(~is_test), segments.select(is_test)
+    fitted_on = "the other pairs of the data"
+    if baseline_handovers is not None:
+        train = cut_segments(baseline_handovers, bounds)
+        fitted_on = f"{len(train)} handovers of another data set"
     if len(train) == 0:
-        log.info("test_pairs %s leave no training pair: the baselines are left out", test_pairs)
+        log.info("no handover to fit the baselines on (test_pairs %s): they are left out", test_pairs)
+        fitted_on = ""
     index, e, o = draw_windows(len(test), bounds, np.random.default_rng(seed), windows_per_handover)
     _, _, actual = gather(test, index, e, o)
     preds = {"lstm": predict_segments(ckpt.model, ckpt.norm, test, index, e, o)}
     for baseline in (LoadShareBaseline(), ConstantBaseline()) if len(train) else ():
         preds[baseline.name] = baseline.fit(train).predict_windows(test, index, e, o)
     rate = ckpt.model.config.rate_hz
+    train_masses = ckpt.train.get("train_masses_kg") or ckpt.train.get("data", {}).get("masses_kg")
+    window_mass = np.round(test.masses[index], 6)
+    by_mass = {}
+    for m in sorted(set(window_mass.tolist())):
+        sel = window_mass == m
+        by_mass[f"{m:g}"] = {
+            "n_test_samples": int(sel.sum()),
+            "held_out": bool(train_masses is not None and m not in train_masses),
+            "models": {name: score(p[sel], actual[sel], rate) for name, p in preds.items()},
+        }
     return {
+        "checkpoint": str(model_path),
         "test_pairs": test_pairs,
         "n_test_samples": int(len(index)),
+        "baselines_fitted_on": fitted_on,
+        "train_masses_kg": train_masses,
+        "window": {k: v for k, v in ckpt.train.get("window", {}).items()},
         "models": {name: score(p, actual, rate) for name, p in preds.items()},
+        "by_mass": by_mass,
     }
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, or the ``forecaster.pt`` inside a folder ``gripmpc train --out`` wrote.
+
+    Raises:
+        ValueError: naming ``path`` if it is a folder without ``forecaster.pt``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        inner = path / "forecaster.pt"
+        if not inner.is_file():
+            raise ValueError(
+                f"{path}: a folder without forecaster.pt (expected what gripmpc train --out writes)"
+            )
+        return inner
+    return path
 
 
 def format_evaluation(result: dict) -> str:
@@ -153,14 +214,31 @@ def format_evaluation(result: dict) -> str:
     def fmt(v, spec):
         return "-" if v is None else format(v, spec)
 
+    def rows(models: dict, prefix: str = "") -> list[str]:
+        out = []
+        for name, m in models.items():
+            r = m["release_time_error_ms"]
+            out.append(
+                f"{prefix + name:<17}{m['rmse_n']:>10.3f}{m['nrmse']:>8.3f}{fmt(r['median'], '.1f'):>25}"
+                f"{fmt(r['p90'], '.1f'):>10}{r['n']:>6}"
+            )
+        return out
+
+    header = (
+        f"{'model':<17}{'RMSE [N]':>10}{'NRMSE':>8}{'release err median [ms]':>25}{'p90 [ms]':>10}{'n':>6}"
+    )
     lines = [
         f"test pairs: {', '.join(map(str, result['test_pairs']))}; {result['n_test_samples']} windows",
-        f"{'model':<11}{'RMSE [N]':>10}{'NRMSE':>8}{'release err median [ms]':>25}{'p90 [ms]':>10}{'n':>6}",
+        header,
+        *rows(result["models"]),
     ]
-    for name, m in result["models"].items():
-        r = m["release_time_error_ms"]
-        lines.append(
-            f"{name:<11}{m['rmse_n']:>10.3f}{m['nrmse']:>8.3f}{fmt(r['median'], '.1f'):>25}"
-            f"{fmt(r['p90'], '.1f'):>10}{r['n']:>6}"
-        )
+    if result.get("baselines_fitted_on"):
+        lines.append(f"baselines fitted on {result['baselines_fitted_on']}")
+    by_mass = result.get("by_mass", {})
+    if len(by_mass) > 1 or any(c["held_out"] for c in by_mass.values()):
+        lines += ["", "per weight class", header]
+        for kg, c in by_mass.items():
+            tag = " (held out of training)" if c["held_out"] else ""
+            lines.append(f"{kg} kg{tag}: {c['n_test_samples']} windows")
+            lines += rows(c["models"], "  ")
     return "\n".join(lines)

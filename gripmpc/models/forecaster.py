@@ -11,10 +11,17 @@ Recurrent state layout (a flat float vector of size ``2 * num_layers * hidden_si
 
 i.e. torch's ``(h_n, c_n)``, each ``(num_layers, 1, hidden_size)``, flattened and concatenated. The zero
 vector is the state after :meth:`GripForecaster.reset` (torch's default initial state).
+
+**Held mass.** A model trained with ``mass_input`` (the extended recipe) also reads the held object's mass
+[kg] at every step: pass ``held_mass_kg`` to :meth:`GripForecaster.step`, :meth:`~GripForecaster.update` and
+:meth:`~GripForecaster.predict` (a robot measures it while it holds the object alone:
+:func:`gripmpc.data.sensor_map.held_mass_kg` of the hold tare). Left out (None), it is
+:data:`DEFAULT_HELD_MASS_KG`, the data set's 0.8 kg baton. A model without mass input ignores the argument.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +33,18 @@ from gripmpc.models.normalizer import Normalizer
 
 _ONE = np.ones(1)
 
+DEFAULT_HELD_MASS_KG = 0.8
+"""Held mass [kg] assumed when a caller of a mass-conditioned model passes none (the data set's baton)."""
+
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "forecaster.pt"
 """The shipped forecaster, trained on the synthetic data set (see checkpoints/MODEL_CARD.md)."""
+
+
+def _as_mass(held_mass_kg) -> float:
+    m = DEFAULT_HELD_MASS_KG if held_mass_kg is None else held_mass_kg
+    if not (isinstance(m, int | float | np.floating) and math.isfinite(m) and m > 0):
+        raise ValueError(f"held_mass_kg: expected a positive finite mass [kg], got {held_mass_kg!r}")
+    return float(m)
 
 
 def _as_wrench(name: str, value, n: int) -> np.ndarray:
@@ -73,9 +90,12 @@ class GripForecaster:
         for layer in range(L):
             w_ih, w_hh = sd[f"lstm.weight_ih_l{layer}"], sd[f"lstm.weight_hh_l{layer}"]
             b = sd[f"lstm.bias_ih_l{layer}"] + sd[f"lstm.bias_hh_l{layer}"]
-            if layer == 0:  # fold x_n = (x - mean) / std into the input weights
-                b = b - w_ih @ (mean / std)
-                w_ih = w_ih / std
+            if layer == 0:  # fold x_n = (x - mean) / std (and the mass's m_n likewise) into the input weights
+                m_mean = [norm.mass_mean] if c.mass_input else []
+                m_std = [norm.mass_std] if c.mass_input else []
+                mean_all, std_all = np.r_[mean, m_mean], np.r_[std, m_std]
+                b = b - w_ih @ (mean_all / std_all)
+                w_ih = w_ih / std_all
             self._w.append(np.ascontiguousarray(np.column_stack([w_ih, w_hh, b]) * scale[:, None]))
         # Fold y = (W h + b) * grip_std + grip_mean into the head.
         self._w_head = np.ascontiguousarray(sd["head.weight"] * norm.grip_std)
@@ -85,6 +105,7 @@ class GripForecaster:
         self._torch.eval()
         self._mean_t = torch.from_numpy(mean.copy())
         self._std_t = torch.from_numpy(std.copy())
+        self._mass_input = bool(c.mass_input)
         self._state = np.zeros(self.state_size)
 
     # -- properties the Drake GripForcePredictor needs -------------------------------------------------------
@@ -92,6 +113,11 @@ class GripForecaster:
     def horizon(self) -> int:
         """Forecast length [samples]."""
         return self.config.horizon
+
+    @property
+    def mass_input(self) -> bool:
+        """True if the model reads the held mass (pass ``held_mass_kg``; see the module docstring)."""
+        return self._mass_input
 
     @property
     def hidden_size(self) -> int:
@@ -135,12 +161,14 @@ class GripForecaster:
         """Forget the past: start a new window at the next :meth:`update`."""
         self._state = np.zeros(self.state_size)
 
-    def step(self, state, wrench) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, state, wrench, held_mass_kg: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Pure LSTM step: no attribute of ``self`` changes.
 
         Args:
             state: (state_size,) recurrent state (layout in the module docstring).
-            wrench: (6,) tared interaction wrench [N, N·m] in frame I.
+            wrench: (6,) tared interaction wrench [N, N·m] in frame I (the middle sensor's: map a wrist wrench
+                with :func:`gripmpc.data.sensor_map.wrist_to_middle_sensor`).
+            held_mass_kg: held object's mass [kg] (used by a ``mass_input`` model; None = 0.8 kg).
 
         Returns:
             (new_state (state_size,), forecast (horizon,) giver grip [N] from this sample on).
@@ -150,7 +178,13 @@ class GripForecaster:
         """
         state = _as_wrench("state", state, self.state_size)
         x = _as_wrench("wrench", wrench, self.config.input_size)
-        return self._step(state, x)
+        return self._step(state, self._with_mass(x, held_mass_kg))
+
+    def _with_mass(self, x: np.ndarray, held_mass_kg) -> np.ndarray:
+        """The LSTM's input vector: the wrench, plus the held mass [kg] for a mass-conditioned model."""
+        if not self._mass_input:
+            return x
+        return np.append(x, _as_mass(held_mass_kg))
 
     def _step(self, state: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         H, L = self.config.hidden_size, self.config.num_layers
@@ -165,11 +199,12 @@ class GripForecaster:
             cs.append(c)
         return np.concatenate(hs + cs), self._w_head @ x + self._b_head
 
-    def update(self, wrench) -> np.ndarray:
+    def update(self, wrench, held_mass_kg: float | None = None) -> np.ndarray:
         """Feed one 120 Hz sample and return the forecast from it on; O(1) work (one LSTM step).
 
         Args:
             wrench: (6,) tared interaction wrench [N, N·m] in frame I.
+            held_mass_kg: held object's mass [kg] (used by a ``mass_input`` model; None = 0.8 kg).
 
         Returns:
             (horizon,) giver grip forecast [N]; element k is the grip k samples after this one.
@@ -178,17 +213,18 @@ class GripForecaster:
             ValueError: naming ``wrench`` if its shape is wrong or a value is not finite (the state is then
                 left unchanged).
         """
-        x = _as_wrench("wrench", wrench, self.config.input_size)
+        x = self._with_mass(_as_wrench("wrench", wrench, self.config.input_size), held_mass_kg)
         self._state, forecast = self._step(self._state, x)
         return forecast
 
     # -- whole windows ---------------------------------------------------------------------------------------
-    def predict(self, window) -> np.ndarray:
+    def predict(self, window, held_mass_kg: float | None = None) -> np.ndarray:
         """Forecast from a whole window, independent of the streaming state (which is left unchanged).
 
         Args:
             window: (T, 6) tared interaction wrench [N, N·m] in frame I, oldest first, T >= 1 (numpy array or
                 torch tensor). The forecast starts at the window's last sample.
+            held_mass_kg: held object's mass [kg] (used by a ``mass_input`` model; None = 0.8 kg).
 
         Returns:
             (horizon,) giver grip forecast [N] (float64; the same as streaming the window from :meth:`reset`).
@@ -205,6 +241,9 @@ class GripForecaster:
             raise ValueError("window: non-finite values")
         with torch.no_grad():
             x = (torch.from_numpy(w) - self._mean_t) / self._std_t
+            if self._mass_input:
+                m = float(self.norm.mass(_as_mass(held_mass_kg)))
+                x = torch.cat([x, torch.full((len(x), 1), m, dtype=x.dtype)], dim=1)
             y = self._torch(x[None])[0].numpy()
         return self.norm.grip_to_newton(y)
 

@@ -21,16 +21,19 @@ class GripLSTM(nn.Module):
         c = self.config
         if c.input_size < 1 or c.hidden_size < 1 or c.num_layers < 1 or c.horizon < 1:
             raise ValueError(f"config: sizes must be >= 1, got {c}")
-        self.lstm = nn.LSTM(c.input_size, c.hidden_size, num_layers=c.num_layers, batch_first=True)
+        self.lstm = nn.LSTM(
+            c.input_size + int(c.mass_input), c.hidden_size, num_layers=c.num_layers, batch_first=True
+        )
         self.head = nn.Linear(c.hidden_size, c.horizon)
 
     def forward(self, x: torch.Tensor, lengths: torch.Tensor | None = None) -> torch.Tensor:
         """Forecast from a batch of windows.
 
         Args:
-            x: (B, T, input_size) normalised wrench windows, right-padded where ``lengths`` is given. The
-                LSTM is causal, so its output at step k ignores the padding after k: reading each window at
-                its own last valid step is exact (no packing needed).
+            x: (B, T, input_size (+ 1 with ``mass_input``: the normalised mass last)) normalised windows,
+                right-padded where ``lengths`` is given. The LSTM is causal, so its output at step k
+                ignores the padding after k: reading each window at its own last valid step is exact (no
+                packing needed).
             lengths: (B,) valid steps per window, 1 <= length <= T; None = all T.
 
         Returns:

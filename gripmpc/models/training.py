@@ -66,6 +66,8 @@ def split_pairs(pairs: Sequence[int], test_pairs: Sequence[int] | None = None) -
 
 
 def _validate(config: TrainConfig) -> None:
+    if not isinstance(config.mass_input, bool):
+        raise ValueError(f"mass_input: expected a bool, got {config.mass_input!r}")
     for name in (
         "epochs",
         "batch_size",
@@ -85,7 +87,9 @@ def _validate(config: TrainConfig) -> None:
 def _data_description(handovers: Sequence, segments: Segments) -> dict:
     sources = [str(h.source) for h in handovers]
     settings = sorted({int(getattr(h, "setting", 0)) for h in handovers})
+    masses = sorted({round(float(m), 6) for m in segments.masses})
     return {
+        "masses_kg": masses,
         "n_handovers": len(handovers),
         "n_usable": len(segments),
         "skipped_too_short": len(segments.skipped),
@@ -114,7 +118,8 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
         config: the recipe.
         handovers: :class:`gripmpc.data.Handover` records at 120 Hz, all pairs.
         out_dir: output folder (created).
-        progress: show a tqdm bar on stderr.
+        progress: report progress on stderr (:class:`gripmpc.data.progress.Progress`: a bar on a terminal,
+            a line every few seconds otherwise, with the epoch's train and test MSE [N²]).
 
     Returns:
         Summary metrics: pairs, handover counts, final train/test MSE [N²], test RMSE [N], wall time [s],
@@ -124,24 +129,33 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
         ValueError: naming the field for a bad config or split, or if no usable training/test handover is
         left.
     """
-    from tqdm.auto import tqdm
+    from gripmpc.data.progress import Progress
 
     _validate(config)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     model_config = ForecasterConfig(
-        hidden_size=config.hidden_size, num_layers=config.num_layers, horizon=config.horizon
+        hidden_size=config.hidden_size,
+        num_layers=config.num_layers,
+        horizon=config.horizon,
+        mass_input=config.mass_input,
     )
     bounds = window_bounds(config, model_config.rate_hz)
     segments = cut_segments(handovers, bounds)
     if len(segments) == 0:
         raise ValueError(f"handovers: none of {len(handovers)} is long enough for the windows")
+    if config.mass_input and not (segments.masses > 0).all():
+        unknown = [s for s, m in zip(segments.sources, segments.masses, strict=True) if not m > 0]
+        raise ValueError(
+            f"mass_input: {len(unknown)} handover(s) of unknown mass (e.g. {unknown[0]}); give the mass of "
+            "data whose path names no setting or weight class (gripmpc: --mass-kg)"
+        )
     train_pairs, test_pairs = split_pairs(segments.pairs.tolist(), config.test_pairs)
+    bar = Progress(config.epochs, "train", "epoch", enabled=progress)
     if config.test_pairs is None:
         message = f"test pairs (default: the two highest-numbered): {test_pairs}"
         log.info(message)
-        if progress:
-            tqdm.write(message, file=sys.stderr)
+        bar.write(message)
     is_test = np.isin(segments.pairs, test_pairs)
     train_seg, test_seg = segments.select(~is_test), segments.select(is_test)
 
@@ -150,9 +164,12 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
     norm = Normalizer.fit(
         train_seg.wrench[:, : bounds.e_max - o0 + 1].reshape(-1, 6),
         train_seg.grip[:, bounds.e_min - o0 :].ravel(),
+        train_seg.masses if config.mass_input else None,
     )
     w_train = norm.wrench(train_seg.wrench).astype(np.float32)  # (N, S, 6)
     w_test = norm.wrench(test_seg.wrench).astype(np.float32)
+    m_train = norm.mass(train_seg.masses) if config.mass_input else None  # (N,) normalised mass
+    m_test = norm.mass(test_seg.masses) if config.mass_input else None
     g_std2 = norm.grip_std**2
 
     threads_before = torch.get_num_threads()
@@ -168,7 +185,7 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
         t_index, t_e, t_o = draw_windows(
             len(test_seg), bounds, np.random.default_rng([config.seed, 1]), config.eval_windows_per_handover
         )
-        tx, tlen, ty = gather(test_seg, t_index, t_e, t_o, wrench=w_test)
+        tx, tlen, ty = gather(test_seg, t_index, t_e, t_o, wrench=w_test, mass=m_test)
         tx, tlen, ty = (
             torch.from_numpy(tx),
             torch.from_numpy(tlen),
@@ -177,21 +194,14 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
 
         history = {"train_mse_n2": [], "test_mse_n2": []}
         start = time.perf_counter()
-        bar = tqdm(
-            range(config.epochs),
-            desc="train",
-            unit="epoch",
-            disable=None if progress else True,
-            file=sys.stderr,
-        )
-        for _ in bar:
+        for _ in range(config.epochs):
             model.train()
             index, e, o = draw_windows(len(train_seg), bounds, rng, config.windows_per_handover)
             order = rng.permutation(len(index))
             total, count = 0.0, 0
             for s in range(0, len(order), config.batch_size):
                 b = order[s : s + config.batch_size]
-                x, lengths, y = gather(train_seg, index[b], e[b], o[b], wrench=w_train)
+                x, lengths, y = gather(train_seg, index[b], e[b], o[b], wrench=w_train, mass=m_train)
                 pred = model(torch.from_numpy(x), torch.from_numpy(lengths))
                 loss = loss_fn(pred, torch.from_numpy(norm.grip(y).astype(np.float32)))
                 optimizer.zero_grad(set_to_none=True)
@@ -204,15 +214,17 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
                 test_mse = loss_fn(model(tx, tlen), ty).item() * g_std2
             history["train_mse_n2"].append(total / count * g_std2)
             history["test_mse_n2"].append(test_mse)
-            bar.set_postfix(train=f"{history['train_mse_n2'][-1]:.3f}", test=f"{test_mse:.3f}")
+            bar.update(postfix=f"train MSE {history['train_mse_n2'][-1]:.3f} N², test MSE {test_mse:.3f} N²")
         wall = time.perf_counter() - start
     finally:
+        bar.close()
         torch.set_num_threads(threads_before)
 
     window = {k: getattr(config, k) for k in WINDOW_FIELDS}
     meta = {
         "test_pairs": test_pairs,
         "train_pairs": train_pairs,
+        "train_masses_kg": sorted({round(float(m), 6) for m in train_seg.masses}),
         "seed": config.seed,
         "window": window,
         "train_config": _jsonable(dc.asdict(config)),

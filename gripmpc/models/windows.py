@@ -30,6 +30,7 @@ class Segments:
         sources: N source names, for messages.
         bounds: the window bounds the segments were cut for.
         skipped: (source, reason) of handovers too short for the windows.
+        masses: (N,) held object mass [kg] of each handover (``Handover.mass_kg``; 0 = unknown).
     """
 
     wrench: np.ndarray
@@ -38,6 +39,7 @@ class Segments:
     sources: list[str]
     bounds: WindowBounds
     skipped: list[tuple[str, str]] = dc.field(default_factory=list)
+    masses: np.ndarray = dc.field(default_factory=lambda: np.zeros(0))
 
     def __len__(self) -> int:
         return len(self.pairs)
@@ -52,6 +54,7 @@ class Segments:
             [s for s, m in zip(self.sources, mask, strict=True) if m],
             self.bounds,
             list(self.skipped),
+            self.masses[mask],
         )
 
 
@@ -67,7 +70,7 @@ def cut_segments(handovers: Sequence, bounds: WindowBounds) -> Segments:
         ``bounds.after`` samples from t = 0 on.
     """
     size = bounds.after - bounds.o_min
-    wrench, grip, pairs, sources, skipped = [], [], [], [], []
+    wrench, grip, pairs, sources, skipped, masses = [], [], [], [], [], []
     for h in handovers:
         start, stop = h.zero_index + bounds.o_min, h.zero_index + bounds.after
         if start < 0 or stop > len(h.t):
@@ -82,11 +85,14 @@ def cut_segments(handovers: Sequence, bounds: WindowBounds) -> Segments:
         grip.append(np.asarray(h.grip_giver[start:stop], dtype=float))
         pairs.append(int(h.pair))
         sources.append(str(h.source))
+        masses.append(float(getattr(h, "mass_kg", 0.0)))
     if wrench:
         w, g = np.stack(wrench), np.stack(grip)
     else:
         w, g = np.zeros((0, size, 6)), np.zeros((0, size))
-    return Segments(w, g, np.asarray(pairs, dtype=int), sources, bounds, skipped)
+    return Segments(
+        w, g, np.asarray(pairs, dtype=int), sources, bounds, skipped, np.asarray(masses, dtype=float)
+    )
 
 
 def draw_windows(n_handovers: int, bounds: WindowBounds, rng: np.random.Generator, per_handover: int = 1):
@@ -109,7 +115,12 @@ def draw_windows(n_handovers: int, bounds: WindowBounds, rng: np.random.Generato
 
 
 def gather(
-    segments: Segments, index: np.ndarray, e: np.ndarray, o: np.ndarray, wrench: np.ndarray | None = None
+    segments: Segments,
+    index: np.ndarray,
+    e: np.ndarray,
+    o: np.ndarray,
+    wrench: np.ndarray | None = None,
+    mass: np.ndarray | None = None,
 ):
     """Build one right-padded batch.
 
@@ -118,11 +129,13 @@ def gather(
         index, e, o: (B,) handover index and end/start offsets of each window.
         wrench: optional (N, S, 6) array to read inputs from instead of ``segments.wrench`` (e.g. the
             normalised float32 copy used in training).
+        mass: optional (N,) per-handover value (the normalised held mass) appended to every step as a 7th
+            input channel.
 
     Returns:
-        (x (B, L, 6), lengths (B,), y (B, horizon)): inputs from o to e inclusive, padded after each window's
-        end by repeating its last sample (ignored by a causal model read at ``lengths - 1``), L = max length;
-        y = giver grip [N] at offsets e .. e + horizon - 1.
+        (x (B, L, 6 or 7), lengths (B,), y (B, horizon)): inputs from o to e inclusive, padded after each
+        window's end by repeating its last sample (ignored by a causal model read at ``lengths - 1``), L = max
+        length; y = giver grip [N] at offsets e .. e + horizon - 1.
     """
     b = segments.bounds
     source = segments.wrench if wrench is None else wrench
@@ -130,6 +143,9 @@ def gather(
     first, last = o - b.o_min, e - b.o_min  # segment columns of t_o and t_e
     cols = np.minimum(first[:, None] + np.arange(int(lengths.max())), last[:, None])  # (B, L)
     x = source[index[:, None], cols]  # (B, L, 6)
+    if mass is not None:
+        m = np.broadcast_to(np.asarray(mass, dtype=x.dtype)[index][:, None, None], (*x.shape[:2], 1))
+        x = np.concatenate([x, m], axis=2)  # (B, L, 7)
     y = segments.grip[index[:, None], last[:, None] + np.arange(b.horizon)]  # (B, horizon)
     return x, lengths, y
 
