@@ -4,8 +4,11 @@ Examples:
     gripmpc data info ../handovers_dataset/dataset_pairwise          # what a data set holds
     gripmpc data info recording.csv --json                           # the same, one JSON object
     gripmpc data synth out/synth --pairs 13 --per-set 10 --seed 0    # Handovers@RPL-layout synthetic data
+    gripmpc data synth out/w --masses 0.8 1.0 1.2 1.4 1.6 1.8 2.0    # seven weight classes
     gripmpc train out/synth --out out/model                          # the paper's LSTM recipe
-    gripmpc evaluate out/model/forecaster.pt out/synth --json out/eval.json
+    gripmpc train out/w --recipe extended --masses 0.8 1.0 1.2 1.6 1.8 2.0 --out out/mw   # 1.4 kg held out
+    gripmpc evaluate out/model out/synth --json out/eval.json        # the folder train --out wrote
+    gripmpc evaluate out/mw out/w --masses 0.8 1.0 1.2 1.4 1.6 1.8 2.0    # per weight class
     gripmpc simulate --out out/sim --set "baton_mass: 1.8"            # a simulated robot-to-human handover
     gripmpc campaign robustness --runs 1000 --out out/robustness     # randomized handovers, 2 processes
     gripmpc campaign robustness --runs 1000 --out out/r --engine ray --address auto   # on a Ray cluster
@@ -30,6 +33,15 @@ def _int_list(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
 
 
+def _masses(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected masses in kg, e.g. 0.8 or 0.8,1.4, got {text!r}"
+        ) from None
+
+
 def _add_data_options(parser: argparse.ArgumentParser) -> None:
     """Options every command that reads a data set shares."""
     parser.add_argument(
@@ -38,8 +50,23 @@ def _add_data_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--settings",
         type=_int_list,
-        default=[1],
-        help="Handovers@RPL settings to read, e.g. 1,2 (default: 1, the 0.8 kg baton)",
+        default=None,
+        help="Handovers@RPL settings to read, e.g. 1,2 (default: 1, the 0.8 kg baton; 1,2 with --masses)",
+    )
+    parser.add_argument(
+        "--masses",
+        type=_masses,
+        nargs="+",
+        metavar="KG",
+        help="weight classes to read [kg], e.g. --masses 0.8 1.0 1.4: the settings' batons of these masses "
+        "and the MassX.Ykg folders of synthetic data (default: the settings only)",
+    )
+    parser.add_argument(
+        "--mass-kg",
+        type=float,
+        default=0.0,
+        help="object mass [kg] of handovers whose path names no setting or weight class (the real sample: "
+        "0.8); needed by a model that reads the held mass",
     )
     parser.add_argument(
         "--directions",
@@ -57,24 +84,32 @@ def _add_data_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strict", action="store_true", help="stop at the first unusable handover")
 
 
-def _load(args: argparse.Namespace):
+def _load(args: argparse.Namespace, data: Path | None = None):
     from gripmpc.data import load_handovers
 
+    masses = [m for group in args.masses for m in group] if args.masses else None
+    settings = args.settings if args.settings is not None else ([1, 2] if masses else [1])
     return load_handovers(
-        args.data,
-        settings=args.settings,
+        args.data if data is None else data,
+        settings=settings,
+        masses=masses,
         directions=args.directions,
         exclude=args.exclude,
         strict=args.strict,
+        unknown_mass_kg=args.mass_kg,
     )
 
 
-def _usable_handovers(args: argparse.Namespace) -> list:
-    """The usable handovers of ``args.data``; ValueError naming the path when every one was skipped."""
-    report = _load(args)
+def _usable_handovers(args: argparse.Namespace, data: Path | None = None) -> list:
+    """The usable handovers of ``data`` (default ``args.data``); ValueError naming the path when none is."""
+    data = args.data if data is None else data
+    report = _load(args, data)
     if not report.handovers:
         reasons = ", ".join(f"{n} {reason}" for reason, n in report.skipped_reasons.items())
-        raise ValueError(f"{args.data}: no usable handover (skipped: {reasons}); --strict shows the first")
+        hint = f"; {report.include_hint} reads the handovers left out" if report.include_hint else ""
+        raise ValueError(
+            f"{data}: no usable handover (skipped: {reasons or 'none'}){hint}; --strict shows the first"
+        )
     return report.handovers
 
 
@@ -91,27 +126,39 @@ def _data_info(args: argparse.Namespace) -> int:
 def _data_synth(args: argparse.Namespace) -> int:
     from gripmpc.data import SynthConfig, write_synthetic
 
+    masses = tuple(m for group in args.masses for m in group) if args.masses else ()
     config = SynthConfig(
-        pairs=args.pairs, per_set=args.per_set, settings=tuple(args.settings), seed=args.seed
+        pairs=args.pairs, per_set=args.per_set, settings=tuple(args.settings), seed=args.seed, masses=masses
     )
     written = write_synthetic(args.out, config, zipped=args.zip, progress=not args.quiet)
     print(f"wrote {written} handovers under {args.out}")
+    if masses:
+        every = " ".join(f"{m:g}" for m in sorted(masses))
+        print(f"read them all with: gripmpc data info {args.out} --masses {every}")
+    elif len(config.settings) > 1:
+        print(
+            "gripmpc reads setting 1 by default; all of them: --settings "
+            + ",".join(map(str, config.settings))
+        )
     return 0
 
 
 def _train(args: argparse.Namespace) -> int:
-    from gripmpc.models import TrainConfig, train
+    from gripmpc.models import recipe, train
 
-    config = TrainConfig(
-        epochs=args.epochs,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        seed=args.seed,
-        hidden_size=args.hidden_size,
-        num_layers=args.num_layers,
-        threads=args.threads,
-        test_pairs=tuple(args.test_pairs) if args.test_pairs else None,
-    )
+    overrides = {
+        "batch_size": args.batch_size,
+        "lr": args.lr,
+        "seed": args.seed,
+        "hidden_size": args.hidden_size,
+        "num_layers": args.num_layers,
+        "threads": args.threads,
+        "test_pairs": tuple(args.test_pairs) if args.test_pairs else None,
+    }
+    for name in ("epochs", "t_e_max_ms", "windows_per_handover"):
+        if getattr(args, name) is not None:
+            overrides[name] = getattr(args, name)
+    config = recipe(args.recipe, **overrides)
     metrics = train(config, _usable_handovers(args), args.out, progress=not args.quiet)
     print(json.dumps(metrics, indent=2))
     return 0
@@ -120,12 +167,43 @@ def _train(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     from gripmpc.models import evaluate, format_evaluation
 
-    result = evaluate(args.model, _usable_handovers(args), test_pairs=args.test_pairs, seed=args.seed)
+    baselines = _usable_handovers(args, args.baselines_from) if args.baselines_from else None
+    result = evaluate(
+        args.model,
+        _usable_handovers(args),
+        test_pairs=args.test_pairs,
+        seed=args.seed,
+        baseline_handovers=baselines,
+    )
+    result["command"] = "gripmpc " + " ".join(_evaluate_argv(args))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
     print(format_evaluation(result))
+    print(f"reproduce: {result['command']}")
     return 0
+
+
+def _evaluate_argv(args: argparse.Namespace) -> list[str]:
+    """The ``gripmpc evaluate`` arguments that give the same figures (no --json)."""
+    argv = ["evaluate", str(args.model), str(args.data)]
+    if args.settings is not None:
+        argv += ["--settings", ",".join(map(str, args.settings))]
+    if args.mass_kg:
+        argv += ["--mass-kg", f"{args.mass_kg:g}"]
+    if args.directions != "both":
+        argv += ["--directions", args.directions]
+    for pattern in args.exclude:
+        argv += ["--exclude", pattern]
+    if args.test_pairs:
+        argv += ["--test-pairs", ",".join(map(str, args.test_pairs))]
+    if args.baselines_from:
+        argv += ["--baselines-from", str(args.baselines_from)]
+    if args.seed:
+        argv += ["--seed", str(args.seed)]
+    if args.masses:  # last: it takes every value that follows
+        argv += ["--masses", *(f"{m:g}" for group in args.masses for m in group)]
+    return argv
 
 
 def simulate_command(args: argparse.Namespace) -> int:
@@ -278,6 +356,14 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument(
         "--settings", type=_int_list, default=[1, 2], help="settings to generate (default 1,2)"
     )
+    synth.add_argument(
+        "--masses",
+        type=_masses,
+        nargs="+",
+        metavar="KG",
+        help="weight classes [kg] in place of --settings, e.g. --masses 0.8 1.0 1.2 1.4 1.6 1.8 2.0 (0.8 and "
+        "1.8 are written as settings 1 and 2, the others as MassX.Ykg folders)",
+    )
     synth.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     synth.add_argument("--zip", action="store_true", help="write zips, as the published data set does")
     synth.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -289,7 +375,24 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--test-pairs", type=_int_list, help="held-out pairs (default: the two highest-numbered)"
     )
-    train.add_argument("--epochs", type=int, default=100, help="epochs (default 100)")
+    train.add_argument(
+        "--recipe",
+        choices=["paper", "extended"],
+        default="paper",
+        help="paper (default): windows end 250-0 ms before the grip crossing; extended: they also end during "
+        "the transfer (up to +300 ms) and the model reads the held mass (train across weight classes)",
+    )
+    train.add_argument(
+        "--t-e-max-ms",
+        type=float,
+        help="latest window end t_e [ms] relative to the grip crossing (default: the recipe's, 0 or 300)",
+    )
+    train.add_argument(
+        "--windows-per-handover",
+        type=int,
+        help="fresh windows per handover and epoch (default: the recipe's)",
+    )
+    train.add_argument("--epochs", type=int, help="epochs (default 100)")
     train.add_argument("--batch-size", type=int, default=30, help="batch size (default 30)")
     train.add_argument("--lr", type=float, default=5e-4, help="Adam learning rate (default 5e-4)")
     train.add_argument("--hidden-size", type=int, default=40, help="LSTM hidden units (default 40)")
@@ -302,9 +405,18 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser(
         "evaluate", help="compare the LSTM with the loadshare and constant baselines"
     )
-    evaluate.add_argument("model", type=Path, help="forecaster checkpoint (.pt)")
+    evaluate.add_argument(
+        "model", type=Path, help="forecaster checkpoint (.pt), or the folder gripmpc train --out wrote"
+    )
     _add_data_options(evaluate)
     evaluate.add_argument("--test-pairs", type=_int_list, help="held-out pairs (default: the checkpoint's)")
+    evaluate.add_argument(
+        "--baselines-from",
+        type=Path,
+        metavar="TRAIN_DATA",
+        help="fit the baselines on this data set (all of it, read with the same options) instead of the "
+        "other pairs of DATA: for a test recording that holds nothing else, e.g. the real sample",
+    )
     evaluate.add_argument(
         "--seed", type=int, default=0, help="seed of the fixed evaluation windows (default 0)"
     )

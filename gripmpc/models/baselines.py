@@ -93,16 +93,20 @@ class LoadShareBaseline:
         self.a, self.b = float(self.a), float(self.b)
         return self
 
-    def predict_load(self, load: np.ndarray) -> np.ndarray:
-        """Giver grip [N] for the load [N] the giver still carries (middle-sensor units; any shape)."""
+    def predict_load(self, fy: np.ndarray, mass_kg: np.ndarray | float = 0.0) -> np.ndarray:
+        """Giver grip [N] for tared vertical interaction forces ``fy`` [N] (any shape) of an object of
+        ``mass_kg`` [kg] (broadcast against ``fy``; 0 = unknown: the intercept holds the hold load)."""
         _check_fitted(self.a, self.name)
-        return np.maximum(0.0, self.a + self.b * np.asarray(load, dtype=float))
+        load = MiddleSensorMap().vertical_share * GRAVITY * np.asarray(mass_kg, dtype=float) - np.asarray(fy)
+        return np.maximum(0.0, self.a + self.b * load)
 
     def predict_windows(
         self, segments: Segments, index: np.ndarray, e: np.ndarray, o: np.ndarray
     ) -> np.ndarray:
         """(B, horizon) grip [N] from the actual f_y at offsets e .. e + horizon - 1 (``o`` is not used)."""
-        return self.predict_load(_giver_load(segments, index, horizon_wrench(segments, index, e)[..., FY]))
+        fy = horizon_wrench(segments, index, e)[..., FY]  # (B, horizon)
+        masses = segments.masses[index] if len(segments.masses) else np.zeros(len(index))
+        return self.predict_load(fy, masses[:, None])
 
 
 @dc.dataclass

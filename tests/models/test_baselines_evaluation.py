@@ -93,7 +93,16 @@ def model(tmp_path_factory):
 def test_evaluation_json_and_hand_computed_rmse(model):
     path, data = model
     result = evaluate(path, data, seed=5)
-    assert list(result) == ["test_pairs", "n_test_samples", "models"]
+    assert list(result) == [
+        "checkpoint",
+        "test_pairs",
+        "n_test_samples",
+        "baselines_fitted_on",
+        "train_masses_kg",
+        "window",
+        "models",
+        "by_mass",
+    ]
     assert result["test_pairs"] == [4, 5] and result["n_test_samples"] == 12 * 5
     assert list(result["models"]) == ["lstm", "loadshare", "constant"]
     for m in result["models"].values():
