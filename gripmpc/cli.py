@@ -148,14 +148,13 @@ def _train(args: argparse.Namespace) -> int:
 
     overrides = {
         "batch_size": args.batch_size,
-        "lr": args.lr,
         "seed": args.seed,
         "hidden_size": args.hidden_size,
         "num_layers": args.num_layers,
         "threads": args.threads,
         "test_pairs": tuple(args.test_pairs) if args.test_pairs else None,
     }
-    for name in ("epochs", "t_e_max_ms", "windows_per_handover"):
+    for name in ("epochs", "lr", "t_e_max_ms", "windows_per_handover"):
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
     config = recipe(args.recipe, **overrides)
@@ -392,9 +391,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help="fresh windows per handover and epoch (default: the recipe's)",
     )
-    train.add_argument("--epochs", type=int, help="epochs (default 100)")
+    train.add_argument("--epochs", type=int, help="epochs (default: the recipe's, 100 or 40)")
     train.add_argument("--batch-size", type=int, default=30, help="batch size (default 30)")
-    train.add_argument("--lr", type=float, default=5e-4, help="Adam learning rate (default 5e-4)")
+    train.add_argument("--lr", type=float, help="Adam learning rate (default: the recipe's, 5e-4 or 2e-3)")
     train.add_argument("--hidden-size", type=int, default=40, help="LSTM hidden units (default 40)")
     train.add_argument("--num-layers", type=int, default=2, help="LSTM layers (default 2)")
     train.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")

@@ -58,6 +58,12 @@ class TrainConfig:
         plot_samples: typical test samples drawn in predictions.png.
         mass_input: condition the model on the held object's mass (:attr:`ForecasterConfig.mass_input`);
             every handover must then know its mass (``Handover.mass_kg`` > 0).
+        loss: ``"mse"`` (the paper's: the forecast is the conditional mean) or ``"l1"`` (the per-step
+            conditional median: when the release time is uncertain the mean trajectory falls slowly and
+            reaches 1 N late, while the median of falling trajectories reaches it at the median release
+            time). The history and metrics report MSE [N²] either way.
+        lr_decay: lower the learning rate from ``lr`` to ``lr / 20`` over the epochs (cosine), so that a
+            short run with a large ``lr`` still ends on a settled model.
 
     The paper's recipe is the default (``recipe("paper")``); ``recipe("extended")`` trains windows that also
     end during the transfer (t_e up to +300 ms, so a forecast streamed through the transfer knows how far
@@ -81,11 +87,21 @@ class TrainConfig:
     eval_windows_per_handover: int = 4
     plot_samples: int = 4
     mass_input: bool = False
+    loss: str = "mse"
+    lr_decay: bool = False
 
 
 RECIPES = {
     "paper": {},
-    "extended": {"t_e_max_ms": 300.0, "mass_input": True, "windows_per_handover": 2},
+    "extended": {
+        "t_e_max_ms": 300.0,
+        "mass_input": True,
+        "windows_per_handover": 1,
+        "epochs": 40,
+        "lr": 2e-3,
+        "lr_decay": True,
+        "loss": "l1",
+    },
 }
 """Named training recipes: the TrainConfig fields each sets on top of the defaults."""
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses as dc
 import json
 import logging
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -66,8 +67,9 @@ def split_pairs(pairs: Sequence[int], test_pairs: Sequence[int] | None = None) -
 
 
 def _validate(config: TrainConfig) -> None:
-    if not isinstance(config.mass_input, bool):
-        raise ValueError(f"mass_input: expected a bool, got {config.mass_input!r}")
+    for name in ("mass_input", "lr_decay"):
+        if not isinstance(getattr(config, name), bool):
+            raise ValueError(f"{name}: expected a bool, got {getattr(config, name)!r}")
     for name in (
         "epochs",
         "batch_size",
@@ -80,6 +82,8 @@ def _validate(config: TrainConfig) -> None:
         value = getattr(config, name)
         if not isinstance(value, int) or value < 1:
             raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+    if config.loss not in ("mse", "l1"):
+        raise ValueError(f"loss: expected 'mse' or 'l1', got {config.loss!r}")
     if not config.lr > 0:
         raise ValueError(f"lr: expected > 0, got {config.lr}")
 
@@ -179,7 +183,8 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
         rng = np.random.default_rng(config.seed)
         model = GripLSTM(model_config)
         optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-        loss_fn = torch.nn.MSELoss()
+        mse = torch.nn.MSELoss()
+        loss_fn = mse if config.loss == "mse" else torch.nn.L1Loss()
         # Fixed test windows for the per-epoch test loss (a separate stream, so they do not shift training
         # draws).
         t_index, t_e, t_o = draw_windows(
@@ -194,7 +199,11 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
 
         history = {"train_mse_n2": [], "test_mse_n2": []}
         start = time.perf_counter()
-        for _ in range(config.epochs):
+        for epoch in range(config.epochs):
+            if config.lr_decay:  # cosine from lr to lr / 20
+                cos = 0.5 * (1.0 + math.cos(math.pi * epoch / max(1, config.epochs - 1)))
+                for group in optimizer.param_groups:
+                    group["lr"] = config.lr * (0.05 + 0.95 * cos)
             model.train()
             index, e, o = draw_windows(len(train_seg), bounds, rng, config.windows_per_handover)
             order = rng.permutation(len(index))
@@ -203,15 +212,16 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
                 b = order[s : s + config.batch_size]
                 x, lengths, y = gather(train_seg, index[b], e[b], o[b], wrench=w_train, mass=m_train)
                 pred = model(torch.from_numpy(x), torch.from_numpy(lengths))
-                loss = loss_fn(pred, torch.from_numpy(norm.grip(y).astype(np.float32)))
+                target = torch.from_numpy(norm.grip(y).astype(np.float32))
+                loss = loss_fn(pred, target)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
-                total += loss.item() * len(b)
+                total += mse(pred.detach(), target).item() * len(b)
                 count += len(b)
             model.eval()
             with torch.no_grad():
-                test_mse = loss_fn(model(tx, tlen), ty).item() * g_std2
+                test_mse = mse(model(tx, tlen), ty).item() * g_std2
             history["train_mse_n2"].append(total / count * g_std2)
             history["test_mse_n2"].append(test_mse)
             bar.update(postfix=f"train MSE {history['train_mse_n2'][-1]:.3f} N², test MSE {test_mse:.3f} N²")
