@@ -202,7 +202,8 @@ def resolve_checkpoint(path: str | Path) -> Path:
         inner = path / "forecaster.pt"
         if not inner.is_file():
             raise ValueError(
-                f"{path}: a folder without forecaster.pt (expected what gripmpc train --out writes)"
+                f"{path}: not a checkpoint: a folder without forecaster.pt (expected a checkpoint file or "
+                "the folder gripmpc train --out writes)"
             )
         return inner
     return path

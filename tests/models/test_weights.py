@@ -56,7 +56,8 @@ def run(tmp_path_factory):
 def test_recipes():
     assert recipe("paper") == TrainConfig()
     ext = recipe("extended")
-    assert (ext.t_e_max_ms, ext.mass_input, ext.windows_per_handover) == (300.0, True, 2)
+    assert (ext.t_e_max_ms, ext.mass_input, ext.loss, ext.lr_decay) == (300.0, True, "l1", True)
+    assert (ext.epochs, ext.lr, ext.windows_per_handover) == (40, 2e-3, 1)
     b = window_bounds(ext)
     assert (b.e_min, b.e_max, b.after) == (-30, 36, 36 + 70)  # +300 ms = 36 samples at 120 Hz
     with pytest.raises(ValueError, match="recipe"):
