@@ -161,29 +161,37 @@ def test_load_forecaster_missing_file_names_it(tmp_path):
 
 
 def test_shipped_default_checkpoint_is_the_documented_model_and_forecasts_like_plain_torch():
-    """The shipped file is the model card's recipe (2 layers x 40 units, horizon 70 at 120 Hz, trained with
-    its defaults on pairs 1-11), and the loaded forecaster gives what a plain ``torch.nn.LSTM`` + ``Linear``
-    built from the file's raw tensors gives, with the stored normalisation applied by hand."""
+    """The shipped file is the model card's recipe (2 layers x 40 units, horizon 70 at 120 Hz, the held mass as
+    a 7th input; the extended recipe on pairs 1-11), and the loaded forecaster gives what a plain
+    ``torch.nn.LSTM`` + ``Linear`` built from the file's raw tensors gives, with the stored normalisation
+    (wrench, grip and mass) applied by hand."""
     assert DEFAULT_CHECKPOINT.is_file(), f"{DEFAULT_CHECKPOINT} is not shipped"
     assert DEFAULT_CHECKPOINT.stat().st_size < 1_000_000
     blob = torch.load(DEFAULT_CHECKPOINT, map_location="cpu", weights_only=True)
-    recipe = {"input_size": 6, "hidden_size": 40, "num_layers": 2, "horizon": 70, "rate_hz": 120.0}
+    recipe = {
+        "input_size": 6,
+        "hidden_size": 40,
+        "num_layers": 2,
+        "horizon": 70,
+        "rate_hz": 120.0,
+        "mass_input": True,
+    }
     assert blob["config"] == recipe
     train = blob["train"]
     assert (train["test_pairs"], train["train_pairs"], train["seed"]) == ([12, 13], list(range(1, 12)), 0)
     assert {
         k: train["train_config"][k] for k in ("epochs", "batch_size", "lr", "hidden_size", "num_layers")
     } == {
-        "epochs": 100,
+        "epochs": 40,
         "batch_size": 30,
-        "lr": 5e-4,
+        "lr": 2e-3,
         "hidden_size": 40,
         "num_layers": 2,
     }
     f = load_forecaster()
     assert f.config == ForecasterConfig(**recipe)
 
-    lstm = torch.nn.LSTM(6, 40, num_layers=2, batch_first=True, dtype=torch.float64)
+    lstm = torch.nn.LSTM(7, 40, num_layers=2, batch_first=True, dtype=torch.float64)
     head = torch.nn.Linear(40, 70, dtype=torch.float64)
     weights = blob["model"]
     lstm.load_state_dict({k.removeprefix("lstm."): v for k, v in weights.items() if k.startswith("lstm.")})
@@ -191,10 +199,11 @@ def test_shipped_default_checkpoint_is_the_documented_model_and_forecasts_like_p
     norm = {k: v.numpy() for k, v in blob["norm"].items()}
     h = make_handover(1, 0)
     window = h.tared_wrench[h.zero_index - 150 : h.zero_index - 29]  # t_o = -1250 ms .. t_e = -250 ms
+    mass = np.full((len(window), 1), (1.2 - norm["mass_mean"]) / norm["mass_std"])  # a 1.2 kg object
     with torch.no_grad():
-        out, _ = lstm(torch.from_numpy((window - norm["mean"]) / norm["std"])[None])
+        out, _ = lstm(torch.from_numpy(np.hstack([(window - norm["mean"]) / norm["std"], mass]))[None])
         expected = head(out[0, -1]).numpy() * norm["grip_std"] + norm["grip_mean"]
-    forecast = f.predict(window)
+    forecast = f.predict(window, held_mass_kg=1.2)
     np.testing.assert_allclose(forecast, expected, rtol=0, atol=1e-6)
     assert np.ptp(expected) > 1.0  # a real forecast, not a constant: the comparison can fail
 
