@@ -1,5 +1,5 @@
-"""Weight classes: the synthetic generator's 0.8-2.0 kg batons, the reader's masses, and what ``data info`` says
-it left out.
+"""Weight classes: the synthetic generator's 0.8-2.0 kg batons, the reader's masses, and what ``data info``
+says it left out.
 
 Expected values come from the generator's physics (hold grip = (8.6 + 1.33 m g) x margin, the middle sensor's
 tared f_y at the full transfer = (0.28 + 0.55) m g) or from counting the layout by hand.

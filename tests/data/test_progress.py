@@ -1,4 +1,4 @@
-"""One progress rule: a tqdm bar on a terminal, a plain line every few seconds otherwise, nothing when quiet."""
+"""One progress rule: a tqdm bar on a terminal, a plain line every few seconds otherwise, nothing if quiet."""
 
 import io
 

@@ -161,8 +161,8 @@ def test_load_forecaster_missing_file_names_it(tmp_path):
 
 
 def test_shipped_default_checkpoint_is_the_documented_model_and_forecasts_like_plain_torch():
-    """The shipped file is the model card's recipe (2 layers x 40 units, horizon 70 at 120 Hz, the held mass as
-    a 7th input; the extended recipe on pairs 1-11), and the loaded forecaster gives what a plain
+    """The shipped file is the model card's recipe (2 layers x 40 units, horizon 70 at 120 Hz, the held mass
+    as a 7th input; the extended recipe on pairs 1-11), and the loaded forecaster gives what a plain
     ``torch.nn.LSTM`` + ``Linear`` built from the file's raw tensors gives, with the stored normalisation
     (wrench, grip and mass) applied by hand."""
     assert DEFAULT_CHECKPOINT.is_file(), f"{DEFAULT_CHECKPOINT} is not shipped"

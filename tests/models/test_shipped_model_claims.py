@@ -33,10 +33,10 @@ MODELS = ("lstm", "loadshare", "constant")
 README_TABLE = {
     "lstm": (2.24, 50, 125),
     "loadshare": (3.76, 150, 292),
-    "constant": (4.67, 192, 392),
+    "constant": (4.66, 192, 392),
 }
 README_HELD_OUT_RMSE = {"lstm": 1.93, "loadshare": 3.23, "constant": 4.43}
-README_REAL = {"lstm": (1.03, 17), "loadshare": (1.03, 100), "constant": (2.37, 158)}
+README_REAL = {"lstm": (1.02, 17), "loadshare": (1.03, 100), "constant": (2.37, 158)}
 README_DECIMALS = (2, 0, 0)
 
 

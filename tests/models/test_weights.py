@@ -1,5 +1,6 @@
-"""Training across object weights: the held-mass input, the extended recipe, per-weight evaluation with a held-out
-class, the mass-aware baselines and the evaluate command's loose ends (a train folder, --baselines-from).
+"""Training across object weights: the held-mass input, the extended recipe, per-weight evaluation with a
+held-out class, the mass-aware baselines and the evaluate command's loose ends (a train folder,
+--baselines-from).
 
 Handovers come from ``models_fixtures`` with a mass per pair; training runs are tiny (a few epochs, 8 units).
 """
