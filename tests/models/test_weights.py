@@ -84,17 +84,17 @@ def test_streaming_whole_window_and_batch_agree_and_the_mass_matters(run):
     out, data, _ = run
     f = load_forecaster(out / "forecaster.pt")
     assert f.mass_input
-    h = data[-1]  # pair 7, 1.4 kg
+    h = dc.replace(data[-1], mass_kg=1.1)  # pair 7, as if 1.1 kg: away from the mean 1.4 kg (normalised 0)
     z, w = h.zero_index, h.tared_wrench
     window = w[z - 120 : z + 21]  # offsets -120 .. +20 inclusive
     f.reset()
     for x in window:
-        streamed = f.update(x, held_mass_kg=1.4)
-    whole = f.predict(window, held_mass_kg=1.4)
+        streamed = f.update(x, held_mass_kg=1.1)
+    whole = f.predict(window, held_mass_kg=1.1)
     np.testing.assert_allclose(streamed, whole, atol=1e-9)
     state = f.initial_state()
     for x in window:
-        state, stepped = f.step(state, x, held_mass_kg=1.4)
+        state, stepped = f.step(state, x, held_mass_kg=1.1)
     np.testing.assert_allclose(stepped, whole, atol=1e-9)
     ckpt = load_checkpoint(out / "forecaster.pt")
     seg = cut_segments([h], window_bounds(TINY))
