@@ -1,9 +1,14 @@
 """GripForcePredictor: the learned giver-grip forecast as a 120 Hz Drake system.
 
-The system streams the wrist wrench, mapped into the interaction frame and tare the forecaster was trained on
-(:mod:`gripmpc.systems.frames`, :func:`gripmpc.data.handover.giver_hold_tare`), through the forecaster's pure
-LSTM step (:meth:`gripmpc.models.forecaster.GripForecaster.step`, numpy, O(1) per tick), keeping the recurrent
-state, the tares and the trailing tare buffer as Drake discrete state: contexts clone, simulations replay.
+The system streams the wrist wrench, tared as the forecaster's training data were
+(:func:`gripmpc.data.handover.giver_hold_tare`), turned into the interaction frame
+(:mod:`gripmpc.systems.frames`) and into what the baton's middle sensor of the training data would read
+(:func:`gripmpc.data.sensor_map.middle_sensor_matrix`: it sees 0.80 of a load passed between the hands, with
+torques about its own centre), through the forecaster's pure LSTM step
+(:meth:`gripmpc.models.forecaster.GripForecaster.step`, numpy, O(1) per tick); a forecaster that reads the
+held mass gets the mass of the hold the lane tared on (:func:`gripmpc.data.sensor_map.held_mass_kg`). The
+recurrent state, the tares and the trailing tare buffer are Drake discrete state: contexts clone, simulations
+replay.
 
 **When it arms.** The forecaster was trained on windows that start 260–1250 ms before the grip crossing and
 end 0–250 ms before it, tared on the giver-only hold. A deployed window therefore has to start a few hundred
@@ -54,6 +59,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S, giver_hold_tare
+from gripmpc.data.sensor_map import held_mass_kg, middle_sensor_matrix
 from gripmpc.systems.frames import DEFAULT_R_IG, as_rotation, interaction_matrix
 
 log = logging.getLogger(__name__)
@@ -70,6 +76,7 @@ _WINDOW = 9  # window length [samples] of the active lane when release started
 _ELAPSED = 10  # ticks since release started (the position in a frozen profile)
 _N_SCALARS = 11
 _AFTER_RELEASE = ("frozen", "streaming")
+_MIN_HELD_MASS_KG = 0.05  # [kg] floor on the held mass read from a tare (an empty or badly zeroed gripper)
 
 
 @dc.dataclass
@@ -168,7 +175,10 @@ class GripForcePredictor(LeafSystem):
         if abs(float(forecaster.rate_hz) - RATE_HZ) > 1e-9:
             raise ValueError(f"forecaster: rate {forecaster.rate_hz} Hz, the predictor runs at {RATE_HZ} Hz")
         self._forecaster = forecaster  # weights: a plain attribute, not state
-        self._to_I = interaction_matrix(as_rotation(config.R_IG, "PredictorConfig.R_IG"))  # (6, 6)
+        # Wrist wrench in G -> the baton's middle sensor in I: the forecaster's input (data.sensor_map).
+        to_I = interaction_matrix(as_rotation(config.R_IG, "PredictorConfig.R_IG"))  # (6, 6)
+        self._to_input = middle_sensor_matrix() @ to_I
+        self._mass_input = bool(getattr(forecaster, "mass_input", False))
         self._horizon = H = int(forecaster.horizon)
         self._state_size = int(forecaster.state_size)
         self._n_tare = round(TARE_WINDOW_S * RATE_HZ)
@@ -285,8 +295,13 @@ class GripForcePredictor(LeafSystem):
                 s[_AGE[lane]] = 0.0
             if not s[_ARMED[lane]]:
                 continue
-            x = self._to_I @ (w - tare[6 * lane : 6 * lane + 6])  # tared, in I (frames.interaction_wrench)
-            new_state, f = self._forecaster.step(lstm[lane * S : (lane + 1) * S], x)
+            lane_tare = tare[6 * lane : 6 * lane + 6]
+            x = self._to_input @ (w - lane_tare)  # tared, as the middle sensor would read it, in I
+            if self._mass_input:  # the mass it holds, from the hold it tared on
+                mass = max(held_mass_kg(lane_tare), _MIN_HELD_MASS_KG)
+                new_state, f = self._forecaster.step(lstm[lane * S : (lane + 1) * S], x, held_mass_kg=mass)
+            else:
+                new_state, f = self._forecaster.step(lstm[lane * S : (lane + 1) * S], x)
             lstm[lane * S : (lane + 1) * S] = new_state
             s[_AGE[lane]] += 1.0
             lane_forecast[lane] = np.asarray(f, dtype=float)

@@ -38,8 +38,8 @@ class ConstantForecast:
     def __getattr__(self, name):
         return getattr(self._inner, name)
 
-    def step(self, state, wrench):
-        new_state, forecast = self._inner.step(state, wrench)
+    def step(self, state, wrench, **mass):
+        new_state, forecast = self._inner.step(state, wrench, **mass)
         return new_state, np.full_like(forecast, self._value)
 
 

@@ -12,6 +12,7 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from gripmpc.data.handover import giver_hold_tare
+from gripmpc.data.sensor_map import held_mass_kg, wrist_to_middle_sensor
 from gripmpc.systems.frames import DEFAULT_R_IG, interaction_wrench, wrist_wrench
 from gripmpc.systems.predictor import GripForcePredictor, PredictorConfig
 
@@ -55,7 +56,8 @@ def run(predictor, wrenches, release=None, context=None):
 
 
 def plain_forecasts(forecaster, wrenches, config):
-    """The documented two-lane schedule run with the plain GripForecaster's own reset()/update().
+    """The documented two-lane schedule run with the plain GripForecaster's own reset()/update(), fed the
+    middle sensor's wrench (gripmpc.data.sensor_map) and the held mass of each lane's tare.
 
     Returns (T, 70) the forecast of the older armed lane at each sample (NaN before any lane is armed), and
     the window start of that lane.
@@ -71,7 +73,8 @@ def plain_forecasts(forecaster, wrenches, config):
                 armed_at, tare = k, giver_hold_tare(wrenches[max(0, k - 11) : k + 1])
                 forecaster.reset()
             if armed_at is not None:
-                out[k, lane] = forecaster.update(interaction_wrench(w, tare, DEFAULT_R_IG))
+                x = wrist_to_middle_sensor(interaction_wrench(w, tare, DEFAULT_R_IG))
+                out[k, lane] = forecaster.update(x, held_mass_kg=held_mass_kg(tare))
                 start[k, lane] = armed_at
     older = np.where((start[:, 1] < 0) | ((start[:, 0] >= 0) & (start[:, 0] < start[:, 1])), 0, 1)
     return out[np.arange(len(wrenches)), older], start[np.arange(len(wrenches)), older]
@@ -109,8 +112,38 @@ def test_same_numbers_as_the_plain_forecaster_on_the_recorded_handover(forecaste
     # and the whole-window path (torch, float64) agrees at the last sample
     k = len(recorded) - 1
     tare = giver_hold_tare(recorded[max(0, start[k] - 11) : start[k] + 1])
-    window = interaction_wrench(recorded[start[k] : k + 1], tare)
-    np.testing.assert_allclose(fcs[k], forecaster.predict(window), atol=1e-6)
+    window = wrist_to_middle_sensor(interaction_wrench(recorded[start[k] : k + 1], tare))
+    np.testing.assert_allclose(fcs[k], forecaster.predict(window, held_mass_kg(tare)), atol=1e-6)
+
+
+class _MassSpy:
+    """The shipped forecaster, recording the held mass [kg] and input wrench of every step."""
+
+    def __init__(self, inner):
+        self._inner, self.masses, self.inputs = inner, [], []
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def step(self, state, wrench, held_mass_kg=None):
+        self.masses.append(held_mass_kg)
+        self.inputs.append(np.array(wrench))
+        return self._inner.step(state, wrench, held_mass_kg=held_mass_kg)
+
+
+def test_the_forecaster_reads_the_mass_held_and_the_middle_sensors_share_of_a_load(forecaster):
+    """A 1.4 kg hold: every step gets 1.4 kg (|f| / g of the tare). Then the taker takes 2 N of weight: the
+    wrist reads f_z 2 N lower in G; the middle sensor the model was trained on sees 0.80 of it, along y_I."""
+    g = 9.81
+    hold = np.array([0.0, 0.0, 1.4 * g, 0.0, 0.0, 0.0])
+    spy = _MassSpy(forecaster)
+    predictor = GripForcePredictor(forecaster=spy)
+    run(predictor, [hold] * 60 + [hold - [0.0, 0.0, 2.0, 0.0, 0.0, 0.0]] * 5)
+    assert spy.masses and np.allclose(spy.masses, 1.4, atol=1e-12)
+    np.testing.assert_allclose(spy.inputs[0], 0.0, atol=1e-12)  # tared on the hold itself
+    f_I = spy.inputs[-1][:3]
+    assert abs(f_I[1]) == pytest.approx(0.80 * 2.0, abs=1e-9)  # kappa = 0.28 + 0.52 of the 2 N
+    assert np.abs(f_I[[0, 2]]).max() < 1e-9
 
 
 def test_the_window_at_release_lies_in_the_stagger_range(forecaster):
