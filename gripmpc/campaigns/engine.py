@@ -122,6 +122,11 @@ def run_one(spec: CampaignSpec, index: int) -> dict:
         }
 
 
+def _failed(record: dict) -> bool:
+    """A run that raised, or did not end in its scenario's expected outcome."""
+    return bool(record["error"]) or not record["metrics"]["ok"]
+
+
 def _local(spec: CampaignSpec, indices: list[int], workers: int, recycle: int) -> Iterator[dict]:
     if sys.platform == "win32":
         context = multiprocessing.get_context("spawn")
@@ -280,13 +285,14 @@ def run_campaign(
         resume: keep the records already in ``out/runs.jsonl`` and run only the missing indices (the folder
             must hold the same spec and seed); False starts ``runs.jsonl`` afresh.
         recycle: runs per worker process before it is replaced.
-        progress: a tqdm bar on stderr.
+        progress: progress on stderr (:class:`gripmpc.progress.Progress`: a bar on a terminal, a line every
+            few seconds otherwise).
 
     Raises:
         ValueError: for bad arguments (see :func:`iterate_runs`), ``runs`` < 1, or ``resume`` into a folder of
             another campaign.
     """
-    from tqdm import tqdm
+    from gripmpc.progress import Progress
 
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ValueError(f"runs: expected an integer >= 1, got {runs!r}")
@@ -308,15 +314,9 @@ def run_campaign(
     if not resume:
         path.write_text("")
     todo = [i for i in range(runs) if i not in done]
-    bar = tqdm(
-        total=runs,
-        initial=len(done),
-        desc="campaign",
-        unit="run",
-        file=sys.stderr,
-        disable=None if progress else True,
-        mininterval=0.5 if sys.stderr.isatty() else 5.0,
-    )
+    bar = Progress(runs, "campaign", "run", enabled=progress)
+    failed = sum(1 for r in done.values() if _failed(r))
+    bar.update(len(done), postfix=f"{failed} not as expected")
     start = time.perf_counter()
     with path.open("a") as stream:
         for record in iterate_runs(
@@ -325,7 +325,8 @@ def run_campaign(
             stream.write(json.dumps(record) + "\n")
             stream.flush()
             done[record["index"]] = record
-            bar.update(1)
+            failed += _failed(record)
+            bar.update(1, postfix=f"{failed} not as expected")
             if record["error"]:
                 log.warning("run %d failed: %s", record["index"], record["error"].strip().splitlines()[-1])
     wall = time.perf_counter() - start

@@ -596,7 +596,7 @@ def write_synthetic(
         out: output folder (created); gets ``dataset_pairwise/PairN/...`` and ``config.json``.
         config: what to generate (default: SynthConfig()).
         zipped: write ``handovers_*.zip`` files (as published) instead of extracted folders.
-        progress: report progress on stderr (:class:`gripmpc.data.progress.Progress`: a bar on a terminal,
+        progress: report progress on stderr (:class:`gripmpc.progress.Progress`: a bar on a terminal,
             a line every few seconds otherwise).
 
     Returns:
@@ -608,7 +608,7 @@ def write_synthetic(
     """
     import json
 
-    from gripmpc.data.progress import Progress
+    from gripmpc.progress import Progress
 
     config = config or SynthConfig()
     _validate(config)

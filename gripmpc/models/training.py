@@ -122,7 +122,7 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
         config: the recipe.
         handovers: :class:`gripmpc.data.Handover` records at 120 Hz, all pairs.
         out_dir: output folder (created).
-        progress: report progress on stderr (:class:`gripmpc.data.progress.Progress`: a bar on a terminal,
+        progress: report progress on stderr (:class:`gripmpc.progress.Progress`: a bar on a terminal,
             a line every few seconds otherwise, with the epoch's train and test MSE [N²]).
 
     Returns:
@@ -133,7 +133,7 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
         ValueError: naming the field for a bad config or split, or if no usable training/test handover is
         left.
     """
-    from gripmpc.data.progress import Progress
+    from gripmpc.progress import Progress
 
     _validate(config)
     out_dir = Path(out_dir)

@@ -140,6 +140,30 @@ def _stand_in(monkeypatch):
     return calls
 
 
+def test_progress_off_a_terminal_is_plain_lines_with_the_runs_not_as_expected(tmp_path, monkeypatch, capsys):
+    """stderr is not a terminal here (a CI log): one line at the end (the 5 s interval is not reached), no
+    carriage-return redraws; the count of runs that did not end as expected is in it (here the odd seeds)."""
+    import types
+
+    def simulate(scenario, tick_timing=False):
+        ok = scenario.seed % 2 == 0
+        return types.SimpleNamespace(metrics={"outcome": "transferred" if ok else "dropped", "ok": ok})
+
+    monkeypatch.setattr("gripmpc.systems.run.simulate", simulate)
+    monkeypatch.setattr(
+        engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
+    )
+    spec = parse_spec({"sample": {"baton_mass": {"uniform": [0.5, 1.5]}}}, source="t")
+    run_campaign(spec, 5, tmp_path, progress=True)
+    odd = sum(spec.draw(i)["seed"] % 2 for i in range(5))
+    assert 0 < odd < 5  # both kinds of run
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    lines = [line for line in err.splitlines() if line.startswith("campaign:")]
+    assert len(lines) == 1 and lines[0].startswith("campaign: 5/5 runs (100 %)")
+    assert lines[0].endswith(f", {odd} not as expected")
+
+
 def test_resume_runs_only_the_missing_indices(tmp_path, monkeypatch):
     calls = _stand_in(monkeypatch)
     spec = parse_spec({"sample": {"baton_mass": {"uniform": [0.5, 1.5]}}}, source="t")

@@ -5,7 +5,7 @@ import io
 import pytest
 
 from gripmpc.cli import main
-from gripmpc.data.progress import Progress
+from gripmpc.progress import Progress
 
 
 class FakeClock:

@@ -1,4 +1,4 @@
-"""Progress on stderr with one rule for every long command (``gripmpc data synth``, ``gripmpc train``).
+"""Progress on stderr with one rule for every long command (``data synth``, ``train``, ``campaign``).
 
 On a terminal: a tqdm bar. Otherwise (a CI log, a file, a pipe): a plain line every ``interval_s`` seconds and
 one at the end, never a ``\\r`` redraw. Disabled: nothing at all.
