@@ -199,7 +199,7 @@ def test_an_aborting_taker_leaves_the_baton_with_the_giver():
 def policies():
     """The default scenario with each policy, through the MPC and straight to the actuator."""
     runs = {}
-    for policy in ("lstm", "threshold", "hold"):
+    for policy in ("lstm", "lstm_frozen", "threshold", "hold"):
         for controller in ("mpc", "direct"):
             runs[(policy, controller)] = sim(f"release_policy={policy}", f"controller={controller}").metrics
     return runs
@@ -223,23 +223,31 @@ def test_opening_at_the_trigger_is_a_jolt_unless_the_mpc_keeps_the_floor(policie
 
 
 def test_the_mpc_matters_a_slow_reference_without_it_drags_the_baton(policies):
-    """The learned frozen profile is slower than the taker: without the MPC's let-go the taker's lift drags
+    """The paper's frozen profile is slower than this taker: without the MPC's let-go the taker's lift drags
     the baton through the still-closed fingers; with it the same profile hands it over."""
-    assert policies[("lstm", "direct")]["outcome"] == "yanked"
-    assert policies[("lstm", "direct")]["max_slip_mm"] > 2.0
-    assert policies[("lstm", "mpc")]["outcome"] == "transferred"
+    assert policies[("lstm_frozen", "direct")]["outcome"] == "yanked"
+    assert policies[("lstm_frozen", "direct")]["max_slip_mm"] > 2.0
+    assert policies[("lstm_frozen", "mpc")]["outcome"] == "transferred"
+
+
+def test_the_streamed_forecast_hands_over_without_the_mpc(policies):
+    """Streamed through the transfer, the learned forecast falls as the taker takes the load: straight to the
+    actuator it transfers, as smoothly as through the MPC (the frozen profile is yanked, above)."""
+    streamed, default = policies[("lstm", "direct")], policies[("lstm", "mpc")]
+    assert streamed["outcome"] == "transferred" and streamed["max_slip_mm"] < 0.5
+    assert streamed["baton_jerk_peak"] <= 1.5 * default["baton_jerk_peak"]
 
 
 def test_the_forecasters_output_changes_the_handover():
     """Ablation with the human taker: the shipped forecaster against the same LSTM state with its forecast
-    replaced by zeros, its grip reference sent straight to the actuator: the learned profile changes the
-    release duration, the baton's jerk and the outcome."""
+    replaced by zeros, its grip reference sent straight to the actuator: the learned profile stretches the
+    release over the transfer and cuts the baton's jerk peak; with zeros the fingers open at the trigger."""
     real = load_forecaster()
     learned = sim("controller=direct", forecaster=real).metrics
     zeroed = sim("controller=direct", forecaster=ConstantForecast(real, 0.0)).metrics
+    assert learned["outcome"] == "transferred"
     assert learned["release_duration_ms"] > 3 * zeroed["release_duration_ms"]
     assert zeroed["baton_jerk_peak"] > 3 * learned["baton_jerk_peak"]
-    assert learned["outcome"] != zeroed["outcome"]
 
 
 # -- faults and bad input ------------------------------------------------------------------------------------
