@@ -51,6 +51,11 @@ RELEASING_MARGIN = 0.5
 """[N] a reference that falls this far below the hold grip within its horizon is releasing (see
 LetGoConfig)."""
 
+HELD_LOAD_LEAD = 0.1
+"""[s] the held load (the load the giver carried alone, against which its share is measured once release
+starts) is the mean load from 2 × this to this long before release starts: a taker who takes or lifts the
+load while the trigger waits for its persistence (or a noisy sample) does not move it."""
+
 STATUS_SIZE = 8
 """Length of the ``status`` output (see :class:`GripController`)."""
 
@@ -121,8 +126,9 @@ def with_torsion(load: np.ndarray, torque: float, radius: float, squeeze_axis: n
 class LetGoConfig:
     """When the giver lets go of an object the taker carries (builtins only, so a scenario can nest it).
 
-    Once release has started, the giver compares the load it still supplies with the load it held alone just
-    before release (the *held load*), as its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
+    Once release has started, the giver compares the load it still supplies with the load it held alone before
+    release (the *held load*: the mean load 0.2 to 0.1 s before release starts, :data:`HELD_LOAD_LEAD`), as
+    its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
     with ``share_time_constant``. While ``σ <= share`` the taker carries the object: the giver no longer holds
     against what the taker pulls or lifts (:func:`yield_to_taker`). Once that has lasted ``dwell`` s the giver
     lets go: it stops enforcing the no-slip floor, and if the release policy is releasing (its reference falls
@@ -194,7 +200,8 @@ class GripController(LeafSystem):
     (6), 2 the memory, one vector (fewer Python-Drake crossings per tick): the actuator-state prediction x̂⁻
     for the next tick (nx), the last valid load in G (3), the state estimate used by the last solve (nx), the
     last plan's command, grip and no-slip floor (3 × horizon) and its contact forces in G
-    (horizon × n_contacts × 3), in this order.
+    (horizon × n_contacts × 3), the held load (3), the let-go bookkeeping (3), the recent valid loads in G
+    (2 × HELD_LOAD_LEAD / dt × 3, oldest first) and how many are filled (1), in this order.
 
     Args:
         config: the MPC settings (None = ``GripMPCConfig()``).
@@ -315,9 +322,11 @@ class GripController(LeafSystem):
             [np.full(N, float(initial_grip)), np.full(N, float(initial_grip)), np.zeros(N)]
         )
         # Slices of the memory group: x̂⁻, last valid load, x̂ used, plan (command, grip, floor), contacts,
-        # the held load, [filtered share, time at or below the let-go share, ticks in a row lifted].
+        # the held load, [filtered share, time at or below the let-go share, ticks in a row lifted], the
+        # recent valid loads (oldest first) and how many of them are filled.
         n_contacts = int(np.prod(self._contact_shape))
-        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts, 3, 3])
+        self._n_recent = 2 * round(HELD_LOAD_LEAD / config.dt)
+        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts, 3, 3, 3 * self._n_recent, 1])
         (
             self._m_pred,
             self._m_load,
@@ -326,9 +335,21 @@ class GripController(LeafSystem):
             self._m_contacts,
             self._m_hold,
             self._m_share,
+            self._m_recent,
+            self._m_filled,
         ) = (slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
         memory0 = np.concatenate(
-            [x0, np.zeros(3), x0, plan0, np.zeros(n_contacts), np.zeros(3), [1.0, 0.0, 0.0]]
+            [
+                x0,
+                np.zeros(3),
+                x0,
+                plan0,
+                np.zeros(n_contacts),
+                np.zeros(3),
+                [1.0, 0.0, 0.0],
+                np.zeros(3 * self._n_recent),
+                [0.0],
+            ]
         )
         self._memory = self.DeclareDiscreteState(memory0)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
@@ -379,7 +400,7 @@ class GripController(LeafSystem):
         ]  # view: [filtered share, time at or below the let-go share, lifted ticks]
         if np.isfinite(load).all():
             if not released:
-                memory[self._m_hold] = load  # the load the giver holds alone, up to the tick release starts
+                memory[self._m_hold] = self._held_load(memory, load)
             if released and self._taker_carries(load, memory[self._m_hold], share):
                 load = yield_to_taker(load, self._pull_axis, self._lift_axis)
             elif self._torsion_radius:
@@ -464,6 +485,17 @@ class GripController(LeafSystem):
         discrete_state.get_mutable_vector(self._command).SetAtIndex(0, command)
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)
         discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
+
+    def _held_load(self, memory: np.ndarray, load: np.ndarray) -> np.ndarray:
+        """Record ``load`` among the recent valid loads; return the held load as of this tick: the mean of the
+        older half of them (from 2 × :data:`HELD_LOAD_LEAD` to HELD_LOAD_LEAD s ago; fewer at the start)."""
+        recent = memory[self._m_recent].reshape(self._n_recent, 3)
+        recent[:-1] = recent[1:]
+        recent[-1] = load
+        filled = min(int(memory[self._m_filled][0]) + 1, self._n_recent)
+        memory[self._m_filled] = filled
+        valid = recent[self._n_recent - filled :]
+        return valid[: max(1, len(valid) // 2)].mean(axis=0) if filled > 1 else load
 
     def _taker_carries(self, load: np.ndarray, hold: np.ndarray, share: np.ndarray) -> bool:
         """One tick of the let-go bookkeeping (:class:`LetGoConfig`) after release started; updates ``share``

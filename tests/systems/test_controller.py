@@ -326,6 +326,28 @@ def test_the_giver_lets_go_of_a_residual_load_once_the_taker_carries_the_object(
     assert np.all(commands[:let_go] >= floor_residual - 1e-6)
 
 
+def test_the_held_load_is_the_load_before_the_trigger_not_at_it():
+    """A taker who lifts the 0.8 kg baton beyond its weight while the trigger waits (the wrench goes from
+    +7.85 N to -1 N over the 6 ticks before release starts) must be let go at once, its lift seen as one: the
+    held load is the mean load 0.2-0.1 s before release (+7.85 N), so the share reads -0.13, a lift. Taken at
+    the release tick (-1 N) the share of the -12 N the giver then holds the baton down with would read +12:
+    a load the giver must keep."""
+    w = 0.8 * G
+    n_hold = 40
+    ramp = np.linspace(w, -1.0, 7)[1:]  # the last 6 ticks before release
+    loads = np.array(
+        [[0.0, 0.0, w]] * (n_hold - 6) + [[0.0, 0.0, z] for z in ramp] + [[0.0, 0.0, -12.0]] * 30
+    )
+    releases = np.r_[np.zeros(n_hold), np.ones(30)]
+    commands, status = run_ticks(loads, releases)
+    held = w  # 0.2 .. 0.1 s before release: all samples at the hold
+    assert status[n_hold + 3, 6] < 0  # the filtered share heads from 1 towards -12 / held (tau 30 ms)
+    lifted = LetGoConfig().lifted_samples
+    assert status[n_hold + lifted - 1, 7] == 1.0 and not status[: n_hold + lifted - 1, 7].any()
+    assert np.all(commands[n_hold + lifted + 1 :] < 1e-3)  # let go: no floor, the fingers open
+    assert -12.0 / held <= LetGoConfig().lifted_share
+
+
 def test_the_giver_never_lets_go_of_a_load_the_taker_does_not_carry():
     """A weak taker takes 60 % of the weight at most: the giver keeps its floor for 40 % for good."""
     w = 0.8 * G
