@@ -8,6 +8,13 @@ by one step (states re-simulated from the new initial state). Without one (the f
 saturated or fallback tick) it starts from the unconstrained optimum of the tracking cost
 (:meth:`GripQP.cold_primal`): exact when no constraint binds, which a start from zero is not.
 
+With ``solver='daqp'`` (parallel jaw only) the same QP is condensed to the N commands
+(:class:`~gripmpc.control.qp.DenseJawQP`: states substituted by ``g = Φ x0 + Γ u``) and solved by DAQP, a
+dual active-set method, from the previous tick's active set. Its plans are exact (no ADMM tolerance), and a
+change of the active set costs a few rank-one updates instead of hundreds of ADMM iterations: on the
+closed loops of ``benchmarks/bench_mpc.py`` it is several times faster than OSQP at the median and far
+faster at the p99, where OSQP needs 150-300 iterations once a rate limit starts or stops binding.
+
 The tracked reference is ``max(reference, floor + CUSHION)``: where the reference asks for less than the
 no-slip floor, the plan is not pushed against its own safety constraint. (Pushed, OSQP needs thousands of
 iterations once many consecutive floor rows are active with a slow actuator or fast sampling: the active
@@ -51,7 +58,7 @@ from gripmpc.control.actuator import (
     steady_state,
 )
 from gripmpc.control.grasp import Contact, GraspContacts, no_slip_floor, parallel_jaw
-from gripmpc.control.qp import GripQP, QpSettings
+from gripmpc.control.qp import DenseJawQP, GripQP, QpSettings
 
 __all__ = ["GripMPCConfig", "GripPlan", "GripMPC"]
 
@@ -62,6 +69,7 @@ CUSHION = 0.002  # [N] the tracked reference is max(reference, floor + CUSHION) 
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
 _SOLVED_INACCURATE = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
 _INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
+_DAQP_INFEASIBLE = -1  # DAQP's exit flag for a primal infeasible QP (> 0: solved)
 
 
 @dc.dataclass
@@ -93,6 +101,8 @@ class GripMPCConfig:
     # termination check, 25 iterations, where OSQP's default 0.1 needs 50 on about 45 % of the ticks)
     margin: float = 1e-3  # constraint tightening [N] so that OSQP's residuals stay inside the true limits
     polish: bool = False  # OSQP solution polishing (active-set refinement; exact but about 100 µs a tick)
+    solver: str = "osqp"  # 'osqp': sparse ADMM, any contact layout; 'daqp': dense dual active set, exact,
+    # parallel jaw with eliminated contact forces only (the condensed QP over the N commands; bench_mpc.py)
 
 
 @dc.dataclass(frozen=True)
@@ -118,6 +128,22 @@ class GripPlan:
     reason: str
     solve_time_s: float
     iterations: int = 0
+
+
+@dc.dataclass
+class _Tick:
+    """What one tick's steps hand on: the resolved state and last command, and the tick's bounds."""
+
+    state: np.ndarray  # (nx,) actuator state now
+    last_command: float | None  # [N] as given (finite), or None
+    u_prev: float  # [N] the rate penalty's (and, with last_ok, the rate limit's) previous command
+    last_ok: bool  # whether command[0] is rate-limited against u_prev
+    ramp: np.ndarray | None = None  # (N,) the fastest admissible rise [N]
+    transient: bool = False  # the ramp falls short of the floor somewhere: the plan is 'saturated'
+    command_floor: np.ndarray | None = None  # (N,) lower bounds on the commands [N] (transient), else None
+    lowest: float | np.ndarray = 0.0  # [N] lower bound(s) the commands are clipped to
+    qp_floor: np.ndarray | None = None  # (N,) the floor rows' bound [N] (relaxed where the ramp falls short)
+    reason: str = ""  # why the plan is saturated ('' when optimal)
 
 
 class GripMPC:
@@ -150,6 +176,11 @@ class GripMPC:
         else:
             self.grasp = parallel_jaw(config.jaw_width, config.mu)
         eliminate = config.formulation == "auto" and self.grasp.is_parallel_jaw
+        if config.solver == "daqp" and not eliminate:
+            raise ValueError(
+                "GripMPCConfig.solver: 'daqp' needs the parallel jaw's eliminated form (formulation 'auto' "
+                f"and a parallel jaw), got {config.formulation!r} and {self.grasp.count} contacts"
+            )
         self._eliminated = eliminate
         self._jaw_normal = tuple(float(v) for v in self.grasp.normals[0])
         self._jaw_floor_gain = config.safety_factor / float(self.grasp.mu.sum())
@@ -169,6 +200,24 @@ class GripMPC:
             eliminate_contacts=eliminate,
         )
         self._qp = qp = GripQP(a, b, c, d, self.grasp, settings)
+        self._setup_osqp(qp, config)
+        self._dense = self._daqp = None
+        if config.solver == "daqp":
+            self._setup_daqp(qp, config)
+        try:
+            self._dc_gain = dc_gain(self.actuator)
+        except ValueError:  # an integrating actuator: any grip is reachable in steady state
+            self._dc_gain = math.inf
+        self._warm_x: np.ndarray | None = None
+        self._warm_y: np.ndarray | None = None
+        self._floor_cache: dict[bytes, float] = {}
+        self._last_valid_floor = 0.0  # [N] floor of the last valid load (fallback)
+        self._last_valid_load = np.zeros(3)  # [N] in G, (3,) held or (N, 3)
+        self._last_command = 0.0  # [N] command[0] of the last plan returned
+        self._last_state = np.zeros(qp.nx)  # actuator state of the last valid tick
+
+    def _setup_osqp(self, qp: GripQP, config: GripMPCConfig) -> None:
+        """The OSQP workspace of the sparse QP (also the tighter re-solve of an 'osqp' plan)."""
         self._solver = osqp.OSQP()
         self._solver.setup(
             qp.P,
@@ -192,17 +241,16 @@ class GripMPC:
         needed = ("update_data_vec", "warm_start", "solve", "info", "solution")
         self._ext = ext if ext is not None and all(hasattr(ext, name) for name in needed) else None
         self._zeros_y = np.zeros(qp.m)
-        try:
-            self._dc_gain = dc_gain(self.actuator)
-        except ValueError:  # an integrating actuator: any grip is reachable in steady state
-            self._dc_gain = math.inf
-        self._warm_x: np.ndarray | None = None
-        self._warm_y: np.ndarray | None = None
-        self._floor_cache: dict[bytes, float] = {}
-        self._last_valid_floor = 0.0  # [N] floor of the last valid load (fallback)
-        self._last_valid_load = np.zeros(3)  # [N] in G, (3,) held or (N, 3)
-        self._last_command = 0.0  # [N] command[0] of the last plan returned
-        self._last_state = np.zeros(qp.nx)  # actuator state of the last valid tick
+
+    def _setup_daqp(self, qp: GripQP, config: GripMPCConfig) -> None:
+        """DAQP's workspace of the dense condensed QP: H and rows set up once, bounds updated per tick."""
+        import daqp
+
+        self._dense = dense = DenseJawQP(qp)
+        self._daqp = daqp.Model()
+        self._daqp.setup(dense.H, dense.f, dense.A, dense.upper, dense.lower)
+        self._daqp.settings = {"iter_limit": config.max_iter}
+        self._daqp_cold = np.zeros(dense.upper.size, dtype=np.int32)  # sense: no constraint active
 
     # ------------------------------------------------------------------------------------------------------
     # Helpers for users and for the Drake wrapper.
@@ -245,6 +293,10 @@ class GripMPC:
     def solve(self, reference, load, state=None, *, last_command: float | None = None) -> GripPlan:
         """Plan the grip commands for the next ``horizon`` periods.
 
+        Each tick: check the inputs, find the no-slip floor of the load, the tick's bounds (too heavy, too
+        fast), then update and solve the QP (OSQP or DAQP), verify the plan against the true limits, and fall
+        back where any step fails.
+
         Args:
             reference: (N,) grip-force reference [N]; ``reference[k]`` is the wanted grip at time (k+1) dt.
             load: (N, 3) load forecast or (3,) the latest measured load [N] in G (held over the horizon):
@@ -261,152 +313,196 @@ class GripMPC:
             ValueError: naming ``reference``, ``load``, ``state`` or ``last_command`` (wrong shape or type).
         """
         start = time.perf_counter()
-        qp = self._qp
-        n_steps = self.config.horizon
-        reference = _as_array("reference", reference, (n_steps,))
-        load = _as_array("load", load, ((3,), (n_steps, 3)))
+        reference, load, state, last_command = self._checked_inputs(reference, load, state, last_command)
+        if not _finite_inputs(reference, load, state, last_command):
+            return self._fallback("non-finite input (NaN or inf)", last_command, state, start)
+        floor, floor_value = self._floor_of(load)
+        tick = self._begin_tick(load, floor_value, state, last_command)
+        state = tick.state
+        if not floor_value + self.config.margin <= self.config.grip_max * self._dc_gain:  # also infinite
+            return self._saturated(self._why_too_heavy(floor), load, floor, state, start)
+        self._bound_tick(tick, floor, floor_value, load)
+        if tick.transient and not self._eliminated:  # the general form has no floor row to relax
+            return self._saturated(tick.reason, load, floor, state, start, command=tick.ramp)
+        tracked = np.maximum(reference, (floor_value if load.ndim == 1 else floor) + CUSHION)
+        if self._daqp is not None:
+            return self._plan_daqp(tracked, load, floor, tick, start)
+        return self._plan_osqp(tracked, load, floor, tick, start)
+
+    # -- the steps of a tick ---------------------------------------------------------------------------------
+
+    def _checked_inputs(self, reference, load, state, last_command):
+        """The inputs as float arrays of the documented shapes (ValueError naming the argument)."""
+        reference = _as_array("reference", reference, (self.config.horizon,))
+        load = _as_array("load", load, ((3,), (self.config.horizon, 3)))
         if state is not None:
-            state = _as_array("state", state, (qp.nx,))
+            state = _as_array("state", state, (self._qp.nx,))
         if last_command is not None:
             if isinstance(last_command, bool) or not isinstance(last_command, int | float | np.floating):
                 raise ValueError(
                     f"last_command: expected a number [N] or None, got {type(last_command).__name__}"
                 )
             last_command = float(last_command)
+        return reference, load, state, last_command
 
-        last_ok = last_command is not None and math.isfinite(last_command)
-        # One reduction per input: a NaN or inf anywhere (or an overflow) makes the square sum non-finite.
-        inputs_finite = (
-            math.isfinite(float(reference @ reference))
-            and math.isfinite(float(load.ravel() @ load.ravel()))
-            and (state is None or math.isfinite(float(state @ state)))
-            and (last_command is None or last_ok)
-        )
-        if not inputs_finite:
-            return self._fallback("non-finite input (NaN or inf)", last_command, state, start)
-
-        # load stays (3,) when one measured load is held over the horizon (cheaper below), else (N, 3).
+    def _floor_of(self, load: np.ndarray) -> tuple[np.ndarray, float]:
+        """(N,) no-slip floor [N] of the load and its largest value; a held (3,) load is one constant."""
         if load.ndim == 1:
             floor_value = self._held_floor(load)
-            floor = np.full(n_steps, floor_value)
-        else:
-            floor = self._floor_rows(load)  # (N,)
-            floor_value = float(floor.max())
+            return np.full(self.config.horizon, floor_value), floor_value
+        floor = self._floor_rows(load)  # (N,)
+        return floor, float(floor.max())
+
+    def _begin_tick(self, load, floor_value: float, state, last_command) -> "_Tick":
+        """Remember this valid tick's load, floor and state (for a later fallback); resolve the defaults."""
+        last_ok = last_command is not None
         self._last_valid_floor = floor_value if math.isfinite(floor_value) else self.config.grip_max
         self._last_valid_load = load
         if state is None:
             state = self.steady_state(last_command if last_ok else 0.0)
         self._last_state = state
         u_prev = last_command if last_ok else self._last_command
+        return _Tick(state=state, last_command=last_command, u_prev=u_prev, last_ok=last_ok)
 
-        margin = self.config.margin
-        # Too heavy: no grip within grip_max holds the load, even at rest. Command grip_max.
-        if not floor_value + margin <= self.config.grip_max * self._dc_gain:  # also an infinite floor
-            return self._saturated(self._why_too_heavy(floor), load, floor, state, start)
-        # Too fast: the fastest admissible rise (rate limit, then grip_max) cannot reach the floor in time at
-        # some steps. The plan then has to rise at that limit there: the QP keeps those steps at least at the
-        # ramp's grip (a plan that exists), holds the true floor at all other steps, and reports 'saturated'.
-        ramp = qp.ramp_command(u_prev, last_ok)
-        ramp_grip = qp.predict_grip(state, ramp)
+    def _bound_tick(self, tick: "_Tick", floor: np.ndarray, floor_value: float, load: np.ndarray) -> None:
+        """Too fast? The fastest admissible rise (rate limit, then grip_max) may not reach the floor in time.
+
+        The plan then has to rise at that limit there: the QP keeps those steps at least at the ramp's grip (a
+        plan that exists), holds the true floor at all other steps, and reports 'saturated'.
+        """
+        qp, margin = self._qp, self.config.margin
+        tick.ramp = qp.ramp_command(tick.u_prev, tick.last_ok)
+        ramp_grip = qp.predict_grip(tick.state, tick.ramp)
         if load.ndim == 1:  # a constant floor: one reduction instead of a comparison and a reduction
-            transient = floor_value + margin > float(ramp_grip.min())
+            tick.transient = floor_value + margin > float(ramp_grip.min())
         else:
-            transient = bool((floor + margin > ramp_grip).any())
-        command_floor, qp_floor, reason = None, floor, ""
-        if transient:
-            # Never command less than what holds the floor at rest: the first command may jump up to it,
-            # over the rate limit (safety first), then the ramp continues at the rate limit.
-            command_floor = np.minimum(floor / self._dc_gain, self.config.grip_max)
-            ramp = np.maximum(ramp, command_floor)
-            ramp_grip = qp.predict_grip(state, ramp)
-            short = floor + margin > ramp_grip
-            reason = self._why_too_fast(short)
-            # At the steps still unreachable the bound sits 2 % below the ramp's grip (binding exactly on the
-            # ramp would make the active set as ill-conditioned as the actuator's inverse); the tracked
-            # reference still asks for the true floor there, so the plan rises as fast as it can.
-            qp_floor = np.where(short, 0.98 * ramp_grip - margin, floor)
-        if transient and not self._eliminated:  # the general form has no floor row to relax: rise at the ramp
-            return self._saturated(reason, load, floor, state, start, command=ramp)
+            tick.transient = bool((floor + margin > ramp_grip).any())
+        tick.qp_floor = floor
+        if not tick.transient:
+            return
+        # Never command less than what holds the floor at rest: the first command may jump up to it, over the
+        # rate limit (safety first), then the ramp continues at the rate limit.
+        tick.command_floor = np.minimum(floor / self._dc_gain, self.config.grip_max)
+        tick.lowest = tick.command_floor
+        tick.ramp = np.maximum(tick.ramp, tick.command_floor)
+        ramp_grip = qp.predict_grip(tick.state, tick.ramp)
+        short = floor + margin > ramp_grip
+        tick.reason = self._why_too_fast(short)
+        # At the steps still unreachable the bound sits 2 % below the ramp's grip (binding exactly on the ramp
+        # would make the active set as ill-conditioned as the actuator's inverse); the tracked reference still
+        # asks for the true floor there, so the plan rises as fast as it can.
+        tick.qp_floor = np.where(short, 0.98 * ramp_grip - margin, floor)
 
-        tracked = np.maximum(reference, (floor_value if load.ndim == 1 else floor) + CUSHION)
-        qp.fill(tracked, load, state, u_prev, last_ok, qp_floor, command_floor)
-        lowest = 0.0 if command_floor is None else command_floor  # commands are clipped into their bounds
-        solver = self._solver
+    def _plan_osqp(self, tracked, load, floor, tick: "_Tick", start: float) -> GripPlan:
+        """Update the sparse QP, solve it warm-started, verify (one tighter re-solve), or fall back."""
+        qp, state = self._qp, tick.state
+        qp.fill(tracked, load, state, tick.u_prev, tick.last_ok, tick.qp_floor, tick.command_floor)
         if self._warm_x is not None:
-            warm_x = qp.warm_primal(self._warm_x, state)
-            warm_y = self._warm_y
+            warm_x, warm_y = qp.warm_primal(self._warm_x, state), self._warm_y
         else:
-            warm_x, warm_y = qp.cold_primal(tracked, state, u_prev, lowest), self._zeros_y
+            warm_x, warm_y = qp.cold_primal(tracked, state, tick.u_prev, tick.lowest), self._zeros_y
+        info, solution = self._osqp_solve(warm_x, warm_y)
+        status, iterations = info.status_val, int(info.iter)
+        if status in _INFEASIBLE:  # not expected (the ramp is a feasible plan); guard: rise at the ramp
+            self._warm_x = self._warm_y = None
+            why = f"OSQP reports the QP infeasible ({info.status!r}); rising at the rate limit"
+            return self._saturated(why, load, floor, state, start, iterations, command=tick.ramp)
+        # 'solved inaccurate' (OSQP stopped at max_iter close to the tolerance) is used only if the plan then
+        # passes the same verification against the true limits; its reason says so.
+        x = solution.x if status in (_SOLVED, _SOLVED_INACCURATE) else None
+        if status == _SOLVED_INACCURATE:
+            tick.reason = (
+                tick.reason + "; " if tick.reason else ""
+            ) + "OSQP solved inaccurate (plan verified)"
+        if x is None or not math.isfinite(float(x @ x)):
+            self._warm_x = self._warm_y = None
+            return self._fallback(f"OSQP status {info.status!r}", tick.last_command, state, start, iterations)
+        command, grip, forces, problem = self._checked_plan(x, load, tick)
+        if problem:  # rare: OSQP's residual crossed the margin. Refine once at 100x tighter tolerance.
+            refined = self._osqp_refine(solution)
+            iterations += int(refined.info.iter)
+            if refined.info.status_val == _SOLVED and math.isfinite(float(refined.x @ refined.x)):
+                solution = refined
+                command, grip, forces, problem = self._checked_plan(refined.x, load, tick)
+        if problem:
+            self._warm_x = self._warm_y = None
+            return self._rejected(problem, tick, start, iterations)
+        self._warm_x = solution.x[qp.col_shift]
+        self._warm_y = solution.y[qp.row_shift]
+        return self._accepted(command, grip, forces, floor, tick, start, iterations)
+
+    def _osqp_solve(self, warm_x: np.ndarray, warm_y: np.ndarray):
+        """Push q, l, u and the warm start into OSQP and solve; returns (info, solution)."""
+        qp = self._qp
         if self._ext is not None:  # the extension object: no argument copies, no result namespace
             ext = self._ext
             ext.update_data_vec(q=qp.q, l=qp.l, u=qp.u)
             ext.warm_start(warm_x, warm_y)
             ext.solve()
-            info, solution = ext.info, ext.solution
-        else:
-            solver.update(q=qp.q, l=qp.l, u=qp.u)
-            solver.warm_start(x=warm_x, y=warm_y)
-            info = solution = solver.solve(raise_error=False)
-            info = solution.info
-        status = info.status_val
-        iterations = int(info.iter)
-        if status in _INFEASIBLE:  # not expected (the ramp is a feasible plan); guard: rise at the ramp
-            self._warm_x = self._warm_y = None
-            return self._saturated(
-                f"OSQP reports the QP infeasible ({info.status!r}); rising at the rate limit",
-                load,
-                floor,
-                state,
-                start,
-                iterations,
-                command=ramp,
-            )
-        # 'solved inaccurate' (OSQP stopped at max_iter close to the tolerance) is used only if the plan then
-        # passes the same verification against the true limits; its reason says so.
-        x = solution.x if status in (_SOLVED, _SOLVED_INACCURATE) else None
-        if status == _SOLVED_INACCURATE:
-            reason = (reason + "; " if reason else "") + "OSQP solved inaccurate (plan verified)"
-        if x is None or not math.isfinite(float(x @ x)):
-            self._warm_x = self._warm_y = None
-            return self._fallback(f"OSQP status {info.status!r}", last_command, state, start, iterations)
+            return ext.info, ext.solution
+        solver = self._solver
+        solver.update(q=qp.q, l=qp.l, u=qp.u)
+        solver.warm_start(x=warm_x, y=warm_y)
+        solution = solver.solve(raise_error=False)
+        return solution.info, solution
 
-        command = np.minimum(np.maximum(x[:n_steps], lowest), self.config.grip_max)
-        grip = qp.predict_grip(state, command)
-        forces = qp.contact_forces(grip, load, x)
-        rate_reference = u_prev if last_ok and not transient else None  # a transient may jump at step 0
-        problem = self._verify(command, grip, forces, load, qp_floor, rate_reference)
-        if problem:  # rare: OSQP's residual crossed the margin. Refine once at 100x tighter tolerance.
-            solver.update_settings(eps_abs=self.config.eps * 1e-2, eps_rel=self.config.eps * 1e-2)
-            solver.warm_start(x=solution.x, y=solution.y)
-            refined = solver.solve(raise_error=False)
-            solver.update_settings(eps_abs=self.config.eps, eps_rel=self.config.eps)
-            iterations += int(refined.info.iter)
-            if refined.info.status_val == _SOLVED and math.isfinite(float(refined.x @ refined.x)):
-                solution = refined
-                x = refined.x
-                command = np.minimum(np.maximum(x[:n_steps], lowest), self.config.grip_max)
-                grip = qp.predict_grip(state, command)
-                forces = qp.contact_forces(grip, load, x)
-                problem = self._verify(command, grip, forces, load, qp_floor, rate_reference)
+    def _osqp_refine(self, solution):
+        """One re-solve at 100x tighter tolerance, warm-started from ``solution``; tolerance then restored."""
+        solver, eps = self._solver, self.config.eps
+        solver.update_settings(eps_abs=eps * 1e-2, eps_rel=eps * 1e-2)
+        solver.warm_start(x=solution.x, y=solution.y)
+        refined = solver.solve(raise_error=False)
+        solver.update_settings(eps_abs=eps, eps_rel=eps)
+        return refined
+
+    def _plan_daqp(self, tracked, load, floor, tick: "_Tick", start: float) -> GripPlan:
+        """Update the dense QP, solve from the last active set (cold once on failure), verify or fall back."""
+        dense, model = self._dense, self._daqp
+        dense.fill(tracked, tick.state, tick.u_prev, tick.last_ok, tick.qp_floor, tick.command_floor)
+        model.update(f=dense.f, bupper=dense.upper, blower=dense.lower)
+        x, _, flag, info = model.solve()
+        iterations = int(info["iterations"])
+        if flag < 1 and flag != _DAQP_INFEASIBLE:  # e.g. cycling from the old active set: once more, cold
+            model.update(f=dense.f, bupper=dense.upper, blower=dense.lower, sense=self._daqp_cold)
+            x, _, flag, info = model.solve()
+            iterations += int(info["iterations"])
+        if flag == _DAQP_INFEASIBLE:  # not expected (the ramp is a feasible plan); guard: rise at the ramp
+            why = "DAQP reports the QP infeasible; rising at the rate limit"
+            return self._saturated(why, load, floor, tick.state, start, iterations, command=tick.ramp)
+        if flag < 1 or not math.isfinite(float(x @ x)):
+            return self._fallback(f"DAQP exit flag {flag}", tick.last_command, tick.state, start, iterations)
+        command, grip, forces, problem = self._checked_plan(x, load, tick)
         if problem:
-            _log.warning("GripMPC: plan rejected by verification: %s", problem)
-            self._warm_x = self._warm_y = None
-            return self._fallback(
-                f"plan failed verification: {problem}", last_command, state, start, iterations
-            )
-        self._warm_x = x[qp.col_shift]
-        self._warm_y = solution.y[qp.row_shift]
+            return self._rejected(problem, tick, start, iterations)
+        return self._accepted(command, grip, forces, floor, tick, start, iterations)
+
+    def _checked_plan(self, x: np.ndarray, load, tick: "_Tick"):
+        """Commands of a solution (clipped into their bounds), the actuator's grip, forces, verification."""
+        command = np.minimum(np.maximum(x[: self.config.horizon], tick.lowest), self.config.grip_max)
+        grip = self._qp.predict_grip(tick.state, command)
+        forces = self._qp.contact_forces(grip, load, x)
+        rate_reference = tick.u_prev if tick.last_ok and not tick.transient else None  # a transient may jump
+        return command, grip, forces, self._verify(command, grip, forces, load, tick.qp_floor, rate_reference)
+
+    def _accepted(
+        self, command, grip, forces, floor, tick: "_Tick", start: float, iterations: int
+    ) -> GripPlan:
         self._last_command = float(command[0])
         return GripPlan(
             command=command,
             grip=grip,
             contact_forces=forces,
             no_slip_floor=floor,
-            status="saturated" if transient else "optimal",
-            reason=reason,
+            status="saturated" if tick.transient else "optimal",
+            reason=tick.reason,
             solve_time_s=time.perf_counter() - start,
             iterations=iterations,
         )
+
+    def _rejected(self, problem: str, tick: "_Tick", start: float, iterations: int) -> GripPlan:
+        _log.warning("GripMPC: plan rejected by verification: %s", problem)
+        why = f"plan failed verification: {problem}"
+        return self._fallback(why, tick.last_command, tick.state, start, iterations)
 
     def _why_too_heavy(self, floor) -> str:
         k = int(np.argmax(np.where(np.isnan(floor), np.inf, floor)))
@@ -573,6 +669,8 @@ def _validate(config: GripMPCConfig) -> None:
     number("margin", 0.0, strict=False)
     if not isinstance(config.polish, bool):
         raise ValueError(f"GripMPCConfig.polish: expected a bool, got {config.polish!r}")
+    if config.solver not in ("osqp", "daqp"):
+        raise ValueError(f"GripMPCConfig.solver: must be 'osqp' or 'daqp', got {config.solver!r}")
     if config.formulation not in ("auto", "general"):
         raise ValueError(
             f"GripMPCConfig.formulation: must be 'auto' or 'general', got {config.formulation!r}"
@@ -581,6 +679,16 @@ def _validate(config: GripMPCConfig) -> None:
         raise ValueError("GripMPCConfig.contacts: expected a list of Contact")
     if config.margin >= config.grip_rate_max * config.dt:
         raise ValueError("GripMPCConfig.margin: must be smaller than grip_rate_max * dt")
+
+
+def _finite_inputs(reference, load, state, last_command) -> bool:
+    """One reduction per input: a NaN or inf anywhere (or an overflow) makes the square sum non-finite."""
+    return (
+        math.isfinite(float(reference @ reference))
+        and math.isfinite(float(load.ravel() @ load.ravel()))
+        and (state is None or math.isfinite(float(state @ state)))
+        and (last_command is None or math.isfinite(last_command))
+    )
 
 
 def _as_array(name: str, value, shapes) -> np.ndarray:

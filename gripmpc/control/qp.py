@@ -37,7 +37,7 @@ from gripmpc.control.grasp import GraspContacts, pyramid_directions
 
 INFINITY = 1e30  # OSQP's infinity (OSQP_INFTY): bounds beyond it are treated as absent
 
-__all__ = ["QpSettings", "GripQP"]
+__all__ = ["QpSettings", "GripQP", "DenseJawQP"]
 
 
 @dc.dataclass(frozen=True)
@@ -61,6 +61,9 @@ class QpSettings:
 class GripQP:
     """Sparse QP data (P, A fixed; q, l, u rewritten in place by :meth:`fill`).
 
+    Built in named steps: state scaling, variable layout, cost, then the constraint rows block by block
+    (dynamics, command bounds, rate, cones), then the condensed prediction the tick uses to check plans.
+
     Args:
         a, b, c, d: discrete actuator matrices (nx, nx), (nx,), (nx,), () in the user's coordinates.
         grasp: the contact layout.
@@ -70,29 +73,53 @@ class GripQP:
     def __init__(self, a, b, c, d, grasp: GraspContacts, settings: QpSettings):
         self.settings = settings
         self.grasp = grasp
-        n_steps = settings.horizon
-        nx = a.shape[0]
-        self.nx, self.horizon = nx, n_steps
+        self.nx, self.horizon = a.shape[0], settings.horizon
         self.eliminate = settings.eliminate_contacts
-        nc = 0 if self.eliminate else grasp.count
-        self.nc = nc
+        self.nc = 0 if self.eliminate else grasp.count
+        self._scale_states(a, b, c, d)
+        self._lay_out_variables()
+        self.grip_map = self._grip_rows()
+        diff = _difference_rows(self.horizon, self.n, self.iu)
+        self._build_cost(diff)
+        rows = _RowBlocks()
+        self._add_dynamics_rows(rows)
+        self._add_command_rows(rows)
+        self._add_rate_rows(rows, diff)
+        if self.eliminate:
+            self._add_floor_rows(rows)
+        else:
+            self._add_cone_rows(rows)
+        self.A, self.l, self.u, step_of_row = rows.stack()
+        self.m = self.A.shape[0]
+        # Shift permutations: step k <- step k+1 (the last step repeats itself).
+        self.col_shift = _shift_permutation(self._step_of_columns())
+        self.row_shift = _shift_permutation(step_of_row)
+        self._build_prediction(a, b, c)
+        self._build_cold_start(diff)
+        self._build_fill_views()
 
-        # State scaling: S = diag(scale), x = S x̃, with scale from the finite-horizon controllability Gramian.
+    # -- build steps -----------------------------------------------------------------------------------------
+
+    def _scale_states(self, a, b, c, d) -> None:
+        """S = diag(scale), x = S x̃, scale from the finite-horizon controllability Gramian (output std 1)."""
+        nx = self.nx
         gram = np.zeros((nx, nx))
         power = np.eye(nx)
-        for _ in range(n_steps):
+        for _ in range(self.horizon):
             v = power @ b
             gram += np.outer(v, v)
             power = a @ power
         out_std = float(np.sqrt(max(c @ gram @ c + d * d, 1e-30)))
         scale = np.sqrt(np.maximum(np.diag(gram), 1e-30)) / out_std
         self.scale = scale
-        a_s = a * (1.0 / scale)[:, None] * scale[None, :]
-        b_s = b / scale
-        c_s = c * scale
-        self.a_scaled, self.b_scaled, self.c_scaled, self.d = a_s, b_s, c_s, float(d)
+        self.a_scaled = a * (1.0 / scale)[:, None] * scale[None, :]
+        self.b_scaled = b / scale
+        self.c_scaled = c * scale
+        self.d = float(d)
 
-        # Variable layout.
+    def _lay_out_variables(self) -> None:
+        """Column indices: commands u (N,), states x (N, nx), pushes p (N, nc), friction t (N, nc, 2)."""
+        n_steps, nx, nc = self.horizon, self.nx, self.nc
         self.iu = np.arange(n_steps)
         self.ix = n_steps + np.arange(n_steps * nx).reshape(n_steps, nx)
         base = n_steps * (1 + nx)
@@ -100,210 +127,180 @@ class GripQP:
         self.it = base + n_steps * nc + np.arange(n_steps * nc * 2).reshape(n_steps, nc, 2)
         self.n = base + 3 * n_steps * nc
 
-        # Grip map G (N x n): g = G z.
-        rows, cols, vals = [], [], []
-        for k in range(n_steps):
-            for i in range(nx):
-                rows.append(k)
-                cols.append(self.ix[k, i])
-                vals.append(c_s[i])
-            if self.d != 0.0:
-                rows.append(k)
-                cols.append(self.iu[k])
-                vals.append(self.d)
-        grip_map = sp.csc_matrix((vals, (rows, cols)), shape=(n_steps, self.n))
-        self.grip_map = grip_map
+    def _grip_rows(self, weight: float | np.ndarray = 1.0) -> sp.csc_matrix:
+        """(N, n) map z -> weight * g: row k holds ``weight (C x_{k+1} + D u_k)``."""
+        n_steps, nx = self.horizon, self.nx
+        rows = np.repeat(np.arange(n_steps), nx)
+        cols = self.ix.ravel()
+        vals = np.tile(self.c_scaled, n_steps) * weight
+        if self.d != 0.0:
+            rows = np.concatenate([rows, np.arange(n_steps)])
+            cols = np.concatenate([cols, self.iu])
+            vals = np.concatenate([vals, np.full(n_steps, self.d * weight)])
+        return sp.csc_matrix((vals, (rows, cols)), shape=(n_steps, self.n))
 
-        # Cost.
-        diff = sp.lil_matrix((n_steps, self.n))
-        for k in range(n_steps):
-            diff[k, self.iu[k]] = 1.0
-            if k > 0:
-                diff[k, self.iu[k - 1]] = -1.0
-        diff = diff.tocsc()
+    def _build_cost(self, diff: sp.csc_matrix) -> None:
+        """P = 2 (w_track GᵀG + w_rate DᵀD + diag(reg)) (upper triangle); q's per-step tracking factors."""
+        s = self.settings
         reg = np.zeros(self.n)
-        reg[self.iu] = settings.w_command
-        if nc:
-            reg[self.ip.ravel()] = settings.w_contact
-            reg[self.it.ravel()] = settings.w_contact
-        p_full = 2.0 * (
-            settings.w_track * (grip_map.T @ grip_map) + settings.w_rate * (diff.T @ diff) + sp.diags(reg)
-        )
+        reg[self.iu] = s.w_command
+        if self.nc:
+            reg[self.ip.ravel()] = s.w_contact
+            reg[self.it.ravel()] = s.w_contact
+        grip_map = self.grip_map
+        p_full = 2.0 * (s.w_track * (grip_map.T @ grip_map) + s.w_rate * (diff.T @ diff) + sp.diags(reg))
         self.P = sp.triu(sp.csc_matrix(p_full), format="csc")
         self.q = np.zeros(self.n)
-        self._q_track_x = -2.0 * settings.w_track * c_s  # per step, times r_k
-        self._q_track_u = -2.0 * settings.w_track * self.d
+        self._q_track_x = -2.0 * s.w_track * self.c_scaled  # per step, times r_k
+        self._q_track_u = -2.0 * s.w_track * self.d
 
-        # Constraints, block by block.
-        blocks: list[sp.spmatrix] = []
-        lower: list[np.ndarray] = []
-        upper: list[np.ndarray] = []
-        step_of_row: list[np.ndarray] = []
+    def _add_dynamics_rows(self, rows: _RowBlocks) -> None:
+        """``x̃_{k+1} - Ã x̃_k - b̃ u_k = 0`` (the k = 0 rows' right-hand side ``Ã x̃_0`` is set each tick)."""
+        n_steps, nx = self.horizon, self.nx
+        r = np.arange(n_steps * nx).reshape(n_steps, nx)  # row of (step k, state i)
+        lag_rows = np.broadcast_to(r[1:, :, None], (n_steps - 1, nx, nx))
+        lag_cols = np.broadcast_to(self.ix[:-1, None, :], (n_steps - 1, nx, nx))
+        coupled = np.broadcast_to(
+            self.a_scaled != 0.0, (n_steps - 1, nx, nx)
+        )  # structural zeros of Ã left out
+        row = np.concatenate([r.ravel(), r.ravel(), lag_rows[coupled]])
+        col = np.concatenate([self.ix.ravel(), np.repeat(self.iu, nx), lag_cols[coupled]])
+        lag = np.broadcast_to(-self.a_scaled, (n_steps - 1, nx, nx))
+        val = np.concatenate([np.ones(n_steps * nx), np.tile(-self.b_scaled, n_steps), lag[coupled]])
+        dyn = sp.csc_matrix((val, (row, col)), shape=(n_steps * nx, self.n))
+        zeros = np.zeros(n_steps * nx)
+        rows.add(dyn, zeros, zeros, np.repeat(np.arange(n_steps), nx))
 
-        def add(matrix, lo, hi, steps):
-            blocks.append(sp.csc_matrix(matrix))
-            lower.append(np.asarray(lo, float))
-            upper.append(np.asarray(hi, float))
-            step_of_row.append(np.asarray(steps))
-
-        offset = 0
-        # 1. dynamics
-        dyn = sp.lil_matrix((n_steps * nx, self.n))
-        for k in range(n_steps):
-            for i in range(nx):
-                r = k * nx + i
-                dyn[r, self.ix[k, i]] = 1.0
-                dyn[r, self.iu[k]] = -b_s[i]
-                if k > 0:
-                    for j in range(nx):
-                        if a_s[i, j] != 0.0:
-                            dyn[r, self.ix[k - 1, j]] = -a_s[i, j]
-        add(dyn, np.zeros(n_steps * nx), np.zeros(n_steps * nx), np.repeat(np.arange(n_steps), nx))
-        offset += n_steps * nx
-        # 2. command bounds
+    def _add_command_rows(self, rows: _RowBlocks) -> None:
+        """``0 <= u_k <= grip_max`` (the lower bounds rise for a transient tick: :meth:`fill`)."""
+        n_steps = self.horizon
         eye_u = sp.csc_matrix((np.ones(n_steps), (np.arange(n_steps), self.iu)), shape=(n_steps, self.n))
-        add(eye_u, np.zeros(n_steps), np.full(n_steps, settings.grip_max), np.arange(n_steps))
-        self._command_rows = slice(offset, offset + n_steps)
+        self._command_rows = rows.add(
+            eye_u, np.zeros(n_steps), np.full(n_steps, self.settings.grip_max), np.arange(n_steps)
+        )
         self._command_floor_set = False
-        offset += n_steps
-        # 3. rate
-        step = min(settings.grip_rate_max * settings.dt - settings.margin, INFINITY)
-        lo = np.full(n_steps, -step)
-        hi = np.full(n_steps, step)
+
+    def _add_rate_rows(self, rows: _RowBlocks, diff: sp.csc_matrix) -> None:
+        """``|u_k - u_{k-1}| <= grip_rate_max dt - margin``; row 0 (against the last command) set per tick."""
+        s = self.settings
+        step = min(s.grip_rate_max * s.dt - s.margin, INFINITY)
+        lo = np.full(self.horizon, -step)
+        hi = np.full(self.horizon, step)
         lo[0], hi[0] = -INFINITY, INFINITY
-        add(diff, lo, hi, np.arange(n_steps))
-        self.row_rate0 = offset
+        self.row_rate0 = rows.add(diff, lo, hi, np.arange(self.horizon)).start
         self.rate_step = step
-        offset += n_steps
-        # 4. no-slip
-        if self.eliminate:
-            add(grip_map, np.zeros(n_steps), np.full(n_steps, INFINITY), np.arange(n_steps))
-            self.rows_floor = slice(offset, offset + n_steps)
-            offset += n_steps
-        else:
-            directions, inner = pyramid_directions(settings.cone_facets)
-            bases = grasp.tangent_bases()  # (nc, 2, 3)
-            m = settings.cone_facets
-            bal = sp.lil_matrix((3 * n_steps, self.n))
-            pyr = sp.lil_matrix((n_steps * nc * m, self.n))
-            push_sum = (grasp.grip_ratio[:, None] * grasp.normals).sum(axis=0)  # (3,)
-            for k in range(n_steps):
-                for axis in range(3):
-                    r = 3 * k + axis
-                    if push_sum[axis] != 0.0:
-                        for i in range(nx):
-                            bal[r, self.ix[k, i]] = push_sum[axis] * c_s[i]
-                        if self.d != 0.0:
-                            bal[r, self.iu[k]] = push_sum[axis] * self.d
-                    for cc in range(nc):
-                        if grasp.normals[cc, axis] != 0.0:
-                            bal[r, self.ip[k, cc]] = grasp.normals[cc, axis]
-                        for j in range(2):
-                            if bases[cc, j, axis] != 0.0:
-                                bal[r, self.it[k, cc, j]] = bases[cc, j, axis]
-                for cc in range(nc):
-                    credit = inner * grasp.mu[cc] * grasp.grip_ratio[cc] / settings.safety_factor
-                    for f in range(m):
-                        r = (k * nc + cc) * m + f
-                        for i in range(nx):
-                            pyr[r, self.ix[k, i]] = -credit * c_s[i]
-                        if self.d != 0.0:
-                            pyr[r, self.iu[k]] = -credit * self.d
-                        for j in range(2):
-                            pyr[r, self.it[k, cc, j]] = directions[f, j]
-            add(bal, np.zeros(3 * n_steps), np.zeros(3 * n_steps), np.repeat(np.arange(n_steps), 3))
-            self.rows_balance = slice(offset, offset + 3 * n_steps)
-            offset += 3 * n_steps
-            npyr = n_steps * nc * m
-            add(
-                pyr,
-                np.full(npyr, -INFINITY),
-                np.full(npyr, -settings.margin),
-                np.repeat(np.arange(n_steps), nc * m),
-            )
-            offset += npyr
-            eye_p = sp.csc_matrix(
-                (np.ones(n_steps * nc), (np.arange(n_steps * nc), self.ip.ravel())),
-                shape=(n_steps * nc, self.n),
-            )
-            add(
-                eye_p,
-                np.zeros(n_steps * nc),
-                np.full(n_steps * nc, INFINITY),
-                np.repeat(np.arange(n_steps), nc),
-            )
-            offset += n_steps * nc
-            # Least-norm balance correction (3 x 3nc) over (p, t) of one step, used by unpack.
-            e = np.zeros((3, 3 * nc))
-            e[:, :nc] = grasp.normals.T
+
+    def _add_floor_rows(self, rows: _RowBlocks) -> None:
+        """Parallel jaw, contact forces eliminated: ``g_k >= floor_k + margin`` (set each tick)."""
+        n_steps = self.horizon
+        self.rows_floor = rows.add(
+            self.grip_map, np.zeros(n_steps), np.full(n_steps, INFINITY), np.arange(n_steps)
+        )
+        self._floor_start = self.rows_floor.start
+
+    def _add_cone_rows(self, rows: _RowBlocks) -> None:
+        """General contacts: load balance (3 rows a step), inner friction pyramids, pushes ``p >= 0``."""
+        s, grasp = self.settings, self.grasp
+        n_steps, nc, m = self.horizon, self.nc, s.cone_facets
+        directions, inner = pyramid_directions(m)
+        bases = grasp.tangent_bases()  # (nc, 2, 3)
+        push_sum = (grasp.grip_ratio[:, None] * grasp.normals).sum(axis=0)  # (3,)
+        steps = np.arange(n_steps)
+        # Balance: Σ_c (σ_c g_k + p_c) n_c + T_c t_c = L_k, one row per step and axis.
+        bal = sp.lil_matrix((3 * n_steps, self.n))
+        for axis in range(3):
+            axis_rows = 3 * steps + axis
+            if push_sum[axis] != 0.0:
+                bal[axis_rows, :] = self._grip_rows(push_sum[axis])
             for cc in range(nc):
-                e[:, nc + 2 * cc : nc + 2 * cc + 2] = bases[cc].T
-            self._balance_pinv = np.linalg.pinv(e)
-            self.bases = bases
+                if grasp.normals[cc, axis] != 0.0:
+                    bal[axis_rows, self.ip[:, cc]] = grasp.normals[cc, axis]
+                for j in range(2):
+                    if bases[cc, j, axis] != 0.0:
+                        bal[axis_rows, self.it[:, cc, j]] = bases[cc, j, axis]
+        self.rows_balance = rows.add(bal, np.zeros(3 * n_steps), np.zeros(3 * n_steps), np.repeat(steps, 3))
+        # Pyramids: d_f · t_c - cos(π/m) μ_c σ_c g_k / s <= -margin, facet f of contact c at step k.
+        pyr = sp.lil_matrix((n_steps * nc * m, self.n))
+        for cc in range(nc):
+            credit = inner * grasp.mu[cc] * grasp.grip_ratio[cc] / s.safety_factor
+            for f in range(m):
+                facet_rows = (steps * nc + cc) * m + f
+                pyr[facet_rows, :] = self._grip_rows(-credit)
+                for j in range(2):
+                    pyr[facet_rows, self.it[:, cc, j]] = directions[f, j]
+        npyr = n_steps * nc * m
+        rows.add(pyr, np.full(npyr, -INFINITY), np.full(npyr, -s.margin), np.repeat(steps, nc * m))
+        eye_p = sp.csc_matrix(
+            (np.ones(n_steps * nc), (np.arange(n_steps * nc), self.ip.ravel())), shape=(n_steps * nc, self.n)
+        )
+        rows.add(eye_p, np.zeros(n_steps * nc), np.full(n_steps * nc, INFINITY), np.repeat(steps, nc))
+        # Least-norm balance correction (3 x 3nc) over (p, t) of one step, used by contact_forces.
+        e = np.zeros((3, 3 * nc))
+        e[:, :nc] = grasp.normals.T
+        for cc in range(nc):
+            e[:, nc + 2 * cc : nc + 2 * cc + 2] = bases[cc].T
+        self._balance_pinv = np.linalg.pinv(e)
+        self.bases = bases
 
-        self.A = sp.vstack(blocks, format="csc")
-        self.l = np.concatenate(lower)
-        self.u = np.concatenate(upper)
-        self.m = self.A.shape[0]
-
-        # Shift permutations: step k <- step k+1 (the last step repeats itself).
-        self.col_shift = _shift_permutation(self._step_of_columns())
-        self.row_shift = _shift_permutation(np.concatenate(step_of_row))
-
-        # Condensed prediction for exact grips: g = Phi x0 + Gamma u (user coordinates).
+    def _build_prediction(self, a, b, c) -> None:
+        """Condensed prediction (user coordinates): grips ``g = Φ x0 + Γ u`` and scaled states from x0, u."""
+        n_steps, nx = self.horizon, self.nx
         phi = np.zeros((n_steps, nx))
         gamma = np.zeros((n_steps, n_steps))
-        power = np.eye(nx)
-        markov = []  # C A^j B
-        for _k in range(n_steps):
-            markov.append(c @ power @ b)
-            power = a @ power
-            phi[_k] = c @ power  # C A^{k+1}
-        for k in range(n_steps):
-            for j in range(k + 1):
-                gamma[k, j] = markov[k - j]
-            gamma[k, k] += self.d
-        self.phi, self.gamma = phi, gamma
-        # The cost's minimiser over the commands with every inequality row ignored, linear in the data:
-        # u = M (r - Phi x0) + m u_prev, M and m from the pseudo-inverse of the stacked least-squares form
-        # [sqrt(w_track) Gamma; sqrt(w_rate) D; sqrt(w_command) I] (conditioned like Gamma, not like its
-        # square). It is the plan itself when no constraint binds, and a cold solve starts there.
-        stack = np.vstack(
-            [
-                np.sqrt(settings.w_track) * gamma,
-                np.sqrt(settings.w_rate) * diff[:, :n_steps].toarray(),
-                np.sqrt(settings.w_command) * np.eye(n_steps),
-            ]
-        )
-        stack_pinv = np.linalg.pinv(stack)
-        self._free_from_reference = np.sqrt(settings.w_track) * stack_pinv[:, :n_steps]
-        self._free_from_x0 = -self._free_from_reference @ phi
-        self._free_from_last = np.sqrt(settings.w_rate) * stack_pinv[:, n_steps]
-        self._cold = np.zeros(self.n)
-        self._ramp_steps = np.arange(1, n_steps + 1) * min(self.rate_step, INFINITY / n_steps)
-
-        # Views into q for the in-place fill; x0 -> A x̃0 (scaled); stacked state prediction (scaled).
-        self._q_u = self.q[:n_steps]
-        self._q_x = self.q[n_steps : n_steps * (1 + nx)].reshape(n_steps, nx)
-        self._a_x0 = a_s @ np.diag(1.0 / scale)
-        self._x_slice = slice(n_steps, n_steps * (1 + nx))
         states_x0 = np.zeros((n_steps * nx, nx))
         states_u = np.zeros((n_steps * nx, n_steps))
         power = np.eye(nx)
-        impulse = [b]
+        markov = []  # C A^j B
+        impulse = [b]  # A^j B
         for k in range(n_steps):
-            power = a @ power
-            states_x0[k * nx : (k + 1) * nx] = power / scale[:, None]
+            markov.append(c @ power @ b)
+            power = a @ power  # A^{k+1}
+            phi[k] = c @ power
+            states_x0[k * nx : (k + 1) * nx] = power / self.scale[:, None]
             for j in range(k + 1):
-                states_u[k * nx : (k + 1) * nx, j] = impulse[k - j] / scale
+                gamma[k, j] = markov[k - j]
+                states_u[k * nx : (k + 1) * nx, j] = impulse[k - j] / self.scale
+            gamma[k, k] += self.d
             impulse.append(a @ impulse[-1])
+        self.phi, self.gamma = phi, gamma
         self._states_from_x0, self._states_from_u = states_x0, states_u
+
+    def _build_cold_start(self, diff: sp.csc_matrix) -> None:
+        """The cost's minimiser over the commands with every inequality row ignored, linear in the data.
+
+        ``u = M (r - Φ x0) + m u_prev``, M and m from the pseudo-inverse of the stacked least-squares form
+        [sqrt(w_track) Γ; sqrt(w_rate) D; sqrt(w_command) I] (conditioned like Γ, not like its square). It
+        is the plan itself when no constraint binds, and a cold solve starts there.
+        """
+        s, n_steps = self.settings, self.horizon
+        stack = np.vstack(
+            [
+                np.sqrt(s.w_track) * self.gamma,
+                np.sqrt(s.w_rate) * diff[:, :n_steps].toarray(),
+                np.sqrt(s.w_command) * np.eye(n_steps),
+            ]
+        )
+        stack_pinv = np.linalg.pinv(stack)
+        self._free_from_reference = np.sqrt(s.w_track) * stack_pinv[:, :n_steps]
+        self._free_from_x0 = -self._free_from_reference @ self.phi
+        self._free_from_last = np.sqrt(s.w_rate) * stack_pinv[:, n_steps]
+        self._cold = np.zeros(self.n)
+        self._ramp_steps = np.arange(1, n_steps + 1) * min(self.rate_step, INFINITY / n_steps)
+
+    def _build_fill_views(self) -> None:
+        """Views into q for the in-place fill, x0 -> Ã x̃0, and the parallel jaw's force split as floats."""
+        n_steps, nx, grasp = self.horizon, self.nx, self.grasp
+        self._q_u = self.q[:n_steps]
+        self._q_x = self.q[n_steps : n_steps * (1 + nx)].reshape(n_steps, nx)
+        self._a_x0 = self.a_scaled @ np.diag(1.0 / self.scale)
+        self._x_slice = slice(n_steps, n_steps * (1 + nx))
         if self.eliminate:
-            self._floor_start = self.rows_floor.start
             self._jaw_share = grasp.mu / grasp.mu.sum()
             self._jaw_share_floats = tuple(float(v) for v in self._jaw_share)
             self._jaw_normals = tuple(tuple(float(v) for v in n) for n in grasp.normals)
         self._normals_row = grasp.normals[None]  # (1, n_contacts, 3)
+
+    # -- each tick -----------------------------------------------------------------------------------------
 
     def _step_of_columns(self) -> np.ndarray:
         steps = np.empty(self.n, dtype=int)
@@ -467,6 +464,71 @@ class GripQP:
         )
 
 
+class DenseJawQP:
+    """The parallel jaw's QP condensed to the commands alone, dense, for an active-set solver (DAQP).
+
+    ``min ½ uᵀHu + fᵀu`` subject to ``lower <= [u; D u; Γ u] <= upper``: the first N rows are the command
+    bounds (simple bounds), then the rate rows (``D``: first differences, row 0 ``u_0`` against the last
+    command), then the floor rows (``Γ u >= floor + margin - Φ x0``). The same problem as :class:`GripQP`'s
+    eliminated form, with the states substituted by the prediction ``g = Φ x0 + Γ u``; H and the rows are
+    fixed, f and the bounds are rewritten in place by :meth:`fill`.
+
+    Args:
+        qp: the sparse QP of the same settings (eliminated parallel-jaw form), whose Φ and Γ are used.
+    """
+
+    def __init__(self, qp: GripQP):
+        if not qp.eliminate:
+            raise ValueError("qp: the dense form needs the parallel jaw with contact forces eliminated")
+        s, n_steps = qp.settings, qp.horizon
+        diff = np.eye(n_steps) - np.eye(n_steps, k=-1)
+        self.phi, self.gamma, self.horizon = qp.phi, qp.gamma, n_steps
+        self.H = 2.0 * (
+            s.w_track * qp.gamma.T @ qp.gamma + s.w_rate * diff.T @ diff + s.w_command * np.eye(n_steps)
+        )
+        self.A = np.ascontiguousarray(np.vstack([diff, qp.gamma]))  # (2N, N): rate rows, floor rows
+        self.f = np.zeros(n_steps)
+        step = qp.rate_step
+        self.upper = np.concatenate(
+            [np.full(n_steps, s.grip_max), np.full(n_steps, step), np.full(n_steps, INFINITY)]
+        )
+        self.lower = np.concatenate([np.zeros(n_steps), np.full(n_steps, -step), np.zeros(n_steps)])
+        self.upper[n_steps], self.lower[n_steps] = INFINITY, -INFINITY
+        self._track = 2.0 * s.w_track * qp.gamma.T  # f = 2 w_track Γᵀ (Φ x0 - r) - 2 w_rate u_prev e_0
+        self._rate0 = 2.0 * s.w_rate
+        self._step, self._margin = step, s.margin
+        self._commands = self.lower[:n_steps]
+        self._rate0_row = n_steps
+        self._floors = self.lower[2 * n_steps :]
+
+    def fill(
+        self,
+        reference: np.ndarray,
+        x0: np.ndarray,
+        u_prev: float,
+        rate_from_last: bool,
+        floor: np.ndarray,
+        command_floor: np.ndarray | None = None,
+    ) -> None:
+        """Rewrite f and the bounds in place for one tick (arguments as :meth:`GripQP.fill`)."""
+        free = self.phi @ x0  # (N,) the grips with every command 0
+        np.dot(self._track, free - reference, out=self.f)
+        self.f[0] -= self._rate0 * u_prev
+        if command_floor is None:
+            self._commands[:] = 0.0
+        else:
+            self._commands[:] = command_floor
+        row = self._rate0_row
+        if rate_from_last:
+            self.lower[row] = u_prev - self._step
+            self.upper[row] = u_prev + self._step
+            if command_floor is not None:
+                self.upper[row] = max(u_prev + self._step, float(command_floor[0]))
+        else:
+            self.lower[row], self.upper[row] = -INFINITY, INFINITY
+        np.subtract(floor + self._margin, free, out=self._floors)
+
+
 def _shift_permutation(steps: np.ndarray) -> np.ndarray:
     """Index array s with new[i] = old[s[i]]: entry of step k takes the same entry of step k+1."""
     horizon = int(steps.max()) + 1
@@ -493,3 +555,39 @@ def _blocks(steps: np.ndarray):
             yield start, i
             start = i
     yield start, steps.size
+
+
+class _RowBlocks:
+    """Constraint rows collected block by block; each block is step-major (see the module docstring)."""
+
+    def __init__(self):
+        self._blocks: list[sp.csc_matrix] = []
+        self._lower: list[np.ndarray] = []
+        self._upper: list[np.ndarray] = []
+        self._steps: list[np.ndarray] = []
+        self._count = 0
+
+    def add(self, matrix, lower, upper, steps) -> slice:
+        """Append rows ``lower <= matrix z <= upper`` of the given steps; returns their slice of A's rows."""
+        block = sp.csc_matrix(matrix)
+        self._blocks.append(block)
+        self._lower.append(np.asarray(lower, float))
+        self._upper.append(np.asarray(upper, float))
+        self._steps.append(np.asarray(steps))
+        rows = slice(self._count, self._count + block.shape[0])
+        self._count = rows.stop
+        return rows
+
+    def stack(self) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray, np.ndarray]:
+        """A (m, n), l (m,), u (m,) and the step of each row (m,)."""
+        a = sp.vstack(self._blocks, format="csc")
+        a.sort_indices()
+        return a, np.concatenate(self._lower), np.concatenate(self._upper), np.concatenate(self._steps)
+
+
+def _difference_rows(n_steps: int, n: int, iu: np.ndarray) -> sp.csc_matrix:
+    """(N, n) first differences of the commands: row k is ``u_k - u_{k-1}`` (row 0: ``u_0`` alone)."""
+    rows = np.concatenate([np.arange(n_steps), np.arange(1, n_steps)])
+    cols = np.concatenate([iu, iu[:-1]])
+    vals = np.concatenate([np.ones(n_steps), -np.ones(n_steps - 1)])
+    return sp.csc_matrix((vals, (rows, cols)), shape=(n_steps, n))
