@@ -1,34 +1,51 @@
-"""Grip MPC solve time: gripmpc.control.GripMPC vs cvxpy + OSQP vs Drake MathematicalProgram + OsqpSolver.
+"""Grip MPC solve time over closed loops: GripMPC (DAQP and OSQP) vs cvxpy (+ OSQP, + Clarabel) vs Drake.
 
-One closed loop of 200 ticks (after 20 warm-up ticks) with a moving grip reference and a moving load (a
-0.8 kg baton that the taker gradually unloads and loads again), parallel jaw, N = 70 at 120 Hz. GripMPC
-drives the loop; at every tick the very same QP (same state, last command, reference and no-slip floor) is
-also solved by
+Each problem family is one closed loop of ``--ticks`` ticks (after ``--warmup`` untimed ones), run
+``--repeats`` times with fresh solvers; GripMPC with ``solver='daqp'`` drives the loop (the actuator
+model in numpy applies its first command) and at every tick the very same QP (same state, last command,
+reference and no-slip floor) is also solved by
 
+- GripMPC with ``solver='osqp'`` (the sparse QP, its own OSQP workspace, shifted warm start);
 - cvxpy + OSQP: the problem written once with cvxpy Parameters (DPP), compiled once, warm-started;
+- cvxpy + Clarabel (interior point, gaps and feasibility to 1e-10): the reference solution the plans are
+  compared with;
 - Drake MathematicalProgram + OsqpSolver, rebuilt every tick (Drake's OSQP starts cold each solve).
 
-All three at OSQP eps_abs = eps_rel = 1e-5, no polishing. The QP is GripMPC's documented problem: track
-max(reference, floor + CUSHION) with the rate penalty, 0 <= u <= grip_max, |Δu| <= rate dt - margin, and
-grip >= floor + margin at every step (the grip condensed through python-control's actuator model).
-Agreement: the first command and the cost of each plan, against GripMPC's.
+The OSQP solvers run at eps_abs = eps_rel = 1e-5, no polishing. The QP is GripMPC's documented problem:
+track max(reference, floor + CUSHION) with the rate penalty, 0 <= u <= grip_max, |Δu| <= rate dt - margin,
+and grip >= floor + margin at every step (the grip condensed through python-control's actuator model).
+Agreement: the largest difference of any command of a plan from cvxpy + Clarabel's (ticks whose plan is
+'optimal'; a 'saturated' tick relaxes its own bounds, which the baselines do not know).
+
+Families (N = 70 at 120 Hz unless named):
+
+    nominal            a swelling grip reference and a load the taker unloads and loads again (300 N/s)
+    binding rate       the hand-over: grip_rate_max 24 N/s, μ 0.6, s 1.2; a 10 N hold falls (half cosine,
+                       peak 31 N/s) over 0.5 s while the 4.9 N load is handed over in 0.6 s (half cosine)
+    binding floor      the reference 2 N below a floor that follows a forecast load (N, 3) swelling 0.6-1.0
+                       of 7.85 N: the floor rows bind over most of the horizon
+    saturation         the baton (7.85 N) appears while the gripper is open, is put down, and once weighs
+                       more than grip_max holds: 'saturated' ticks, then the floor binding while rising
+    short horizon      nominal with N = 20
+    1 kHz              nominal with N = 70 at 1 ms (the 120 Hz reference resampled)
 
     python benchmarks/bench_mpc.py                      # table on stdout
     python benchmarks/bench_mpc.py --json out/bench_mpc.json
-    python benchmarks/bench_mpc.py --ticks 100 --skip-drake
-    python benchmarks/bench_mpc.py --skip-cvxpy --check     # exit 1 when a target is missed
+    python benchmarks/bench_mpc.py --ticks 100 --repeats 1 --skip-drake
+    python benchmarks/bench_mpc.py --check              # exit 1 when a target is missed
 
-Rows: N = 70 at 120 Hz (the controller's problem), N = 20 at 120 Hz, and N = 70 at 1 kHz (the 120 Hz
-reference resampled to 1 ms).
-
-Targets: in every case the GripMPC solve p99 fits in 1 ms and its first commands agree with every baseline's
-to 1 mN; in the nominal case each baseline is slower than GripMPC (median).
+Targets, for GripMPC with DAQP in every family: solve median <= 120 µs and p99 <= 1 ms (wall clock,
+pooled over the repeats), >= 30x faster than cvxpy + OSQP (medians, same run), every command of every
+'optimal' plan within 1e-4 N of cvxpy + Clarabel's. The OSQP rows are printed beside it for comparison.
 """
 
 import argparse
+import dataclasses as dc
 import json
+import logging
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -45,14 +62,20 @@ EPS = 1e-5
 # The solve runs inside the 120 Hz controller tick, whose p99 must stay <= 1 ms (bench_controller_tick.py);
 # at 1 kHz the whole period is 1 ms. Either way a solve p99 above 1 ms cannot meet the rate.
 MAX_SOLVE_P99_US = 1000.0
-# Agreement with the baselines' solutions of the same QP: within GripMPCConfig.margin (1 mN), the tightening
-# that keeps OSQP's residuals inside the true limits; a larger gap means a different problem is solved.
-MAX_FIRST_COMMAND_DIFF_N = 1e-3
-# The reason GripMPC keeps its own OSQP workspace: each baseline is slower (median) on the nominal problem.
-MIN_BASELINE_SLOWDOWN = 1.0
+MAX_SOLVE_MEDIAN_US = 120.0  # GripMPC (DAQP) median per family
+MIN_CVXPY_SLOWDOWN = 30.0  # cvxpy + OSQP median / GripMPC (DAQP) median, same run
+MAX_PLAN_DIFF_N = 1e-4  # every command of an 'optimal' plan against cvxpy + Clarabel's
+OURS, OURS_OSQP = "GripMPC (DAQP, condensed, active set)", "GripMPC (OSQP workspace, shifted warm start)"
+CVXPY_OSQP, CVXPY_CLARABEL = "cvxpy + OSQP (DPP, compiled once)", "cvxpy + Clarabel (DPP, reference)"
+BINDING_RATE = {"grip_rate_max": 24.0, "mu": 0.6, "safety_factor": 1.2}
 
 
-def scenario(t: float, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def half_cosine(t, start: float, length: float):
+    """1 before ``start``, 0 after ``start + length`` [s], a half cosine between (peak slope π / 2 length)."""
+    return 0.5 * (1.0 + np.cos(np.pi * np.clip((np.asarray(t) - start) / length, 0.0, 1.0)))
+
+
+def nominal(t: float, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Grip reference (horizon,) [N] and measured load (3,) [N] in G at time t [s].
 
     The reference is the 120 Hz forecast shape (a slow swell and release), resampled to dt for other rates.
@@ -68,6 +91,52 @@ def scenario(t: float, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]
     unloaded = 0.35 * (1.0 + np.sin(2 * np.pi * 0.4 * t))  # the taker's share, 0..70 %
     load = np.array([0.4 * np.sin(2 * np.pi * 0.9 * t), 0.2, 7.848 * (1.0 - unloaded)])
     return reference, load
+
+
+def hand_over(t: float, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The binding-rate case: a 10 N hold falling over 0.5 s, the 4.9 N load handed over in 0.6 s (t >= 0)."""
+    times = t + (np.arange(horizon) + 1) * dt
+    return 10.0 * half_cosine(times, 0.0, 0.5), np.array([0.0, 0.0, 4.9 * half_cosine(t, 0.0, 0.6)])
+
+
+def floor_bound(t: float, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """A 2 N reference below the floor of a forecast load (horizon, 3) swelling from 60 to 100 % of 7.85 N."""
+    times = t + (np.arange(horizon) + 1) * dt
+    share = 0.8 + 0.2 * np.sin(2 * np.pi * 0.8 * times)
+    load = np.stack([0.3 * np.sin(2 * np.pi * 0.5 * times), np.zeros(horizon), 7.848 * share], axis=1)
+    return np.full(horizon, 2.0) + 0.5 * np.sin(2 * np.pi * 0.3 * times), load
+
+
+def saturation(t: float, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The baton appears while the gripper is open (t 0.05 s), is put down (0.8 s), picked up again (1.0 s)
+    and weighs 60 N for 50 ms (1.3 s): more than grip_max holds."""
+    period = (t % 1.6) if t >= 0 else t
+    held = (0.05 <= period < 0.8) or period >= 1.0
+    weight = 60.0 if 1.3 <= period < 1.35 else 7.848
+    return np.full(horizon, 3.0), np.array([0.2, 0.0, weight if held else 0.0])
+
+
+@dc.dataclass(frozen=True)
+class Family:
+    """One closed loop: inputs at time t, N, dt [s], MPC settings, first time [s] and first command [N]."""
+
+    label: str
+    inputs: Callable[[float, int, float], tuple[np.ndarray, np.ndarray]]
+    horizon: int = 70
+    dt: float = 1 / 120
+    settings: dict = dc.field(default_factory=dict)
+    t0: float = 0.0
+    start: float = 11.0
+
+
+FAMILIES = (
+    Family("nominal", nominal),
+    Family("binding rate", hand_over, settings=BINDING_RATE, t0=-0.25, start=10.0),
+    Family("binding floor", floor_bound, start=12.0),
+    Family("saturation", saturation, t0=-0.2, start=0.0),
+    Family("short horizon", nominal, horizon=20),
+    Family("1 kHz", nominal, dt=1e-3),
+)
 
 
 class CondensedQP:
@@ -107,13 +176,19 @@ class CondensedQP:
         return self.w_track * np.sum((free + self.gamma @ u - tracked) ** 2) + self.w_rate * np.sum(rate**2)
 
 
-class CvxpyOsqp:
-    name = "cvxpy + OSQP (DPP, compiled once)"
+class Cvxpy:
+    """The condensed QP written once in cvxpy with Parameters (DPP), compiled once, re-solved each tick."""
 
-    def __init__(self, qp: CondensedQP):
+    def __init__(self, qp: CondensedQP, solver: str):
         import cvxpy as cp
 
         self.cp, self.qp = cp, qp
+        self.name = CVXPY_OSQP if solver == "OSQP" else CVXPY_CLARABEL
+        if solver == "OSQP":
+            self.options = {"eps_abs": EPS, "eps_rel": EPS, "max_iter": 4000, "polishing": False}
+        else:
+            self.options = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+        self.solver = getattr(cp, solver)
         n = qp.n
         self.u = cp.Variable(n)
         self.free = cp.Parameter(n)
@@ -136,10 +211,10 @@ class CvxpyOsqp:
         free, tracked = self.qp.tick_data(x0, reference, floor)
         start = time.perf_counter()
         self.free.value, self.tracked.value, self.floor.value, self.prev.value = free, tracked, floor, u_prev
-        self.problem.solve(
-            solver=self.cp.OSQP, warm_start=True, eps_abs=EPS, eps_rel=EPS, max_iter=4000, polishing=False
-        )
+        self.problem.solve(solver=self.solver, warm_start=True, **self.options)
         elapsed = time.perf_counter() - start
+        if self.u.value is None:
+            return np.full(self.qp.n, np.nan), elapsed
         return np.asarray(self.u.value, float), elapsed
 
 
@@ -176,43 +251,47 @@ class DrakeOsqp:
         return np.asarray(result.GetSolution(u), float), elapsed
 
 
-def run_case(label: str, horizon: int, dt: float, ticks: int, warmup: int, baselines: list[str]) -> dict:
-    cfg = GripMPCConfig(horizon=horizon, dt=dt)
-    mpc = GripMPC(cfg)
-    qp = CondensedQP(mpc)
-    others = []
-    if "cvxpy" in baselines:
-        others.append(CvxpyOsqp(qp))
-    if "drake" in baselines:
-        others.append(DrakeOsqp(qp))
-    a, b = np.asarray(mpc.actuator.A, float), np.asarray(mpc.actuator.B, float)[:, 0]
-    x = mpc.steady_state(11.0)
-    u_prev = 11.0
-    times = {"GripMPC (osqp workspace, shifted warm start)": []}
-    iterations, statuses = [], []
-    agreement = {other.name: {"first_command": [], "cost_rel": []} for other in others}
-    for other in others:
-        times[other.name] = []
-    for tick in range(ticks + warmup):
-        t = tick * dt
-        reference, load = scenario(t, horizon, dt)
-        plan = mpc.solve(reference, load, x, last_command=u_prev)
-        floor = plan.no_slip_floor
-        ours_cost = qp.cost(plan.command, x, reference, floor, u_prev)
-        results = [(other, *other.solve(x, reference, floor, u_prev)) for other in others]
-        if tick >= warmup:
-            times["GripMPC (osqp workspace, shifted warm start)"].append(plan.solve_time_s)
-            iterations.append(plan.iterations)
-            statuses.append(plan.status)
-            for other, command, elapsed in results:
-                times[other.name].append(elapsed)
-                if plan.status == "optimal" and np.isfinite(command).all():
-                    theirs = qp.cost(command, x, reference, floor, u_prev)
-                    agreement[other.name]["first_command"].append(abs(command[0] - plan.command[0]))
-                    agreement[other.name]["cost_rel"].append((ours_cost - theirs) / max(abs(theirs), 1e-9))
-        u_prev = float(plan.command[0])
-        x = a @ x + b * u_prev
-    ours = np.asarray(times["GripMPC (osqp workspace, shifted warm start)"])
+def run_case(family: Family, ticks: int, warmup: int, repeats: int, baselines: list[str]) -> dict:
+    """Closed loops of one family: per-solver tick times, GripMPC iterations and statuses, agreements."""
+    cfg = GripMPCConfig(horizon=family.horizon, dt=family.dt, **family.settings)
+    times: dict[str, list[float]] = {}
+    cpu_times: dict[str, list[float]] = {}  # thread CPU time of GripMPC's solves [s]
+    iterations: dict[str, list[int]] = {OURS: [], OURS_OSQP: []}
+    diffs: dict[str, list[float]] = {}
+    statuses: list[str] = []
+    for _ in range(repeats):
+        ours, ours_osqp = GripMPC(dc.replace(cfg, solver="daqp")), GripMPC(cfg)
+        qp = CondensedQP(ours)
+        others = [Cvxpy(qp, "OSQP"), Cvxpy(qp, "CLARABEL")] if "cvxpy" in baselines else []
+        if "drake" in baselines:
+            others.append(DrakeOsqp(qp))
+        a, b = np.asarray(ours.actuator.A, float), np.asarray(ours.actuator.B, float)[:, 0]
+        x, u_prev = ours.steady_state(family.start), family.start
+        for tick in range(ticks + warmup):
+            reference, load = family.inputs(family.t0 + tick * family.dt, family.horizon, family.dt)
+            plans, cpu = {}, {}
+            for name, mpc in ((OURS, ours), (OURS_OSQP, ours_osqp)):
+                c0 = time.thread_time()
+                plans[name] = mpc.solve(reference, load, x, last_command=u_prev)
+                cpu[name] = time.thread_time() - c0
+            floor = plans[OURS].no_slip_floor
+            solved = {other.name: other.solve(x, reference, floor, u_prev) for other in others}
+            if tick >= warmup:
+                statuses.append(plans[OURS].status)
+                for name, plan in plans.items():
+                    times.setdefault(name, []).append(plan.solve_time_s)
+                    cpu_times.setdefault(name, []).append(cpu[name])
+                    iterations[name].append(plan.iterations)
+                for name, (_, elapsed) in solved.items():
+                    times.setdefault(name, []).append(elapsed)
+                if CVXPY_CLARABEL in solved and plans[OURS].status == "optimal":
+                    best = solved[CVXPY_CLARABEL][0]
+                    commands = {**{n: p.command for n, p in plans.items()}, CVXPY_OSQP: solved[CVXPY_OSQP][0]}
+                    for name, command in commands.items():
+                        diffs.setdefault(name, []).append(float(np.max(np.abs(command - best))))
+            u_prev = float(plans[OURS].command[0])
+            x = a @ x + b * u_prev
+    fastest = float(np.median(times[OURS]))
     rows = []
     for name, values in times.items():
         values = np.asarray(values)
@@ -220,56 +299,69 @@ def run_case(label: str, horizon: int, dt: float, ticks: int, warmup: int, basel
             "method": name,
             "median_us": float(np.median(values) * 1e6),
             "p99_us": float(np.percentile(values, 99) * 1e6),
-            "ratio_median": float(np.median(values) / np.median(ours)),
+            "ratio_median": float(np.median(values) / fastest),
         }
-        if name in agreement and agreement[name]["first_command"]:
-            row["max_first_command_diff_n"] = float(np.max(agreement[name]["first_command"]))
-            row["median_cost_rel_diff"] = float(np.median(agreement[name]["cost_rel"]))
-            row["max_abs_cost_rel_diff"] = float(np.max(np.abs(agreement[name]["cost_rel"])))
+        if name in cpu_times:
+            row["cpu_median_us"] = float(np.median(cpu_times[name]) * 1e6)
+            row["cpu_p99_us"] = float(np.percentile(cpu_times[name], 99) * 1e6)
+        if name in iterations:
+            row["iterations_median"] = float(np.median(iterations[name]))
+            row["iterations_max"] = int(np.max(iterations[name]))
+        if diffs.get(name):
+            row["max_plan_diff_n"] = float(np.max(diffs[name]))
         rows.append(row)
     return {
-        "case": label,
-        "horizon": horizon,
-        "dt": dt,
+        "case": family.label,
+        "horizon": family.horizon,
+        "dt": family.dt,
+        "settings": family.settings,
         "ticks": ticks,
-        "gripmpc_iterations_median": float(np.median(iterations)),
+        "repeats": repeats,
+        "compared_ticks": len(diffs.get(OURS, [])),
         "gripmpc_status_counts": {s: statuses.count(s) for s in sorted(set(statuses))},
         "rows": rows,
     }
 
 
 def print_case(case: dict) -> None:
+    settings = ", ".join(f"{k} {v:g}" for k, v in case["settings"].items())
     print(
-        f"\n{case['case']}: N = {case['horizon']}, dt = {case['dt'] * 1e3:.3f} ms, {case['ticks']} ticks; "
-        f"GripMPC iterations (median) {case['gripmpc_iterations_median']:.0f}, "
-        f"statuses {case['gripmpc_status_counts']}"
+        f"\n{case['case']}: N = {case['horizon']}, dt = {case['dt'] * 1e3:.3f} ms"
+        f"{', ' + settings if settings else ''}; {case['ticks']} ticks x {case['repeats']}; "
+        f"statuses {case['gripmpc_status_counts']}, {case['compared_ticks']} optimal ticks compared"
     )
-    print(f"{'method':<50}{'median µs':>11}{'p99 µs':>10}{'× GripMPC':>11}{'Δu0 max N':>11}{'Δcost rel':>11}")
+    print(
+        f"{'method':<46}{'median µs':>10}{'p99 µs':>8}{'CPU med':>8}{'CPU p99':>8}{'× DAQP':>7}"
+        f"{'iter med':>9}{'iter max':>9}{'max |Δu| N':>11}"
+    )
     for row in case["rows"]:
-        du = f"{row['max_first_command_diff_n']:.1e}" if "max_first_command_diff_n" in row else "-"
-        dc = f"{row['median_cost_rel_diff']:+.1e}" if "median_cost_rel_diff" in row else "-"
+        du = f"{row['max_plan_diff_n']:.1e}" if "max_plan_diff_n" in row else "-"
+        med = f"{row['iterations_median']:.0f}" if "iterations_median" in row else "-"
+        top = f"{row['iterations_max']}" if "iterations_max" in row else "-"
+        cpu = (
+            f"{row['cpu_median_us']:8.0f}{row['cpu_p99_us']:8.0f}"
+            if "cpu_median_us" in row
+            else f"{'-':>8}" * 2
+        )
         print(
-            f"{row['method']:<50}{row['median_us']:11.0f}{row['p99_us']:10.0f}{row['ratio_median']:11.1f}"
-            f"{du:>11}{dc:>11}"
+            f"{row['method']:<46}{row['median_us']:10.0f}{row['p99_us']:8.0f}{cpu}{row['ratio_median']:7.1f}"
+            f"{med:>9}{top:>9}{du:>11}"
         )
 
 
 def case_targets(cases: list[dict]) -> list[Target]:
-    """The targets of the cases' figures (see the module docstring); the first row of a case is GripMPC's."""
+    """The targets of the families' figures (see the module docstring), on GripMPC with DAQP."""
     targets = []
     for case in cases:
-        ours, *others = case["rows"]
-        targets.append(
-            Target(f"{case['case']}: GripMPC solve p99", ours["p99_us"], "<=", MAX_SOLVE_P99_US, "µs")
-        )
-        for row in others:
-            diff = row.get("max_first_command_diff_n", float("nan"))
-            label = f"{case['case']}: {row['method']}"
-            targets.append(Target(f"{label} first-command gap", diff, "<=", MAX_FIRST_COMMAND_DIFF_N, "N"))
-            if case["case"] == "nominal":
-                targets.append(
-                    Target(f"{label} slowdown (median)", row["ratio_median"], ">", MIN_BASELINE_SLOWDOWN, "x")
-                )
+        rows = {row["method"]: row for row in case["rows"]}
+        ours, label = rows[OURS], case["case"]
+        targets.append(Target(f"{label}: median", ours["median_us"], "<=", MAX_SOLVE_MEDIAN_US, "µs"))
+        targets.append(Target(f"{label}: p99", ours["p99_us"], "<=", MAX_SOLVE_P99_US, "µs"))
+        if CVXPY_OSQP in rows:
+            slower = rows[CVXPY_OSQP]["ratio_median"]
+            targets.append(Target(f"{label}: cvxpy + OSQP slowdown", slower, ">=", MIN_CVXPY_SLOWDOWN, "x"))
+            diff = ours.get("max_plan_diff_n", float("nan"))
+            targets.append(Target(f"{label}: plans vs cvxpy + Clarabel", diff, "<=", MAX_PLAN_DIFF_N, "N"))
     return targets
 
 
@@ -278,34 +370,46 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
-        "--ticks", type=int, default=200, help="timed closed-loop ticks per case (default 200)"
+        "--ticks", type=int, default=200, help="timed closed-loop ticks per family and repeat (default 200)"
     )
     parser.add_argument("--warmup", type=int, default=20, help="untimed ticks before them (default 20)")
-    parser.add_argument("--skip-cvxpy", action="store_true", help="leave out the cvxpy baseline")
+    parser.add_argument("--repeats", type=int, default=3, help="closed loops per family (default 3)")
+    parser.add_argument(
+        "--families", default=",".join(f.label for f in FAMILIES), help="comma-separated subset to run"
+    )
+    parser.add_argument("--skip-cvxpy", action="store_true", help="leave out the cvxpy baselines")
     parser.add_argument("--skip-drake", action="store_true", help="leave out the Drake baseline")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write all figures as one JSON object")
     add_check_option(parser)
     args = parser.parse_args(argv)
+    logging.getLogger("gripmpc").setLevel(logging.ERROR)  # saturated ticks are expected here, not news
     baselines = [name for name, skip in (("cvxpy", args.skip_cvxpy), ("drake", args.skip_drake)) if not skip]
+    chosen = [f for f in FAMILIES if f.label in args.families.split(",")]
     header = machine_line()
     print(header)
-    print(f"# tolerance eps_abs = eps_rel = {EPS:g} for every solver, no polishing; wall clock per tick")
+    print(
+        f"# OSQP at eps_abs = eps_rel = {EPS:g}, no polishing; wall clock per tick pooled over repeats (CPU:"
+        " thread CPU time of GripMPC's solves, what other load on the machine adds to wall time left out)"
+    )
     cases = []
-    for label, horizon, dt in (
-        ("nominal", 70, 1 / 120),
-        ("short horizon", 20, 1 / 120),
-        ("1 kHz, resampled reference", 70, 1e-3),
-    ):
-        case = run_case(label, horizon, dt, args.ticks, args.warmup, baselines)
+    for family in chosen:
+        case = run_case(family, args.ticks, args.warmup, args.repeats, baselines)
         print_case(case)
         cases.append(case)
         sys.stdout.flush()
-    print()
+    footer = machine_line()
+    print(f"\n{footer}")
     targets = case_targets(cases)
     status = check_targets(targets, check=args.check)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        figures = {"machine": header, "eps": EPS, "cases": cases, "targets": [t.as_dict() for t in targets]}
+        figures = {
+            "machine": header,
+            "machine_after": footer,
+            "eps": EPS,
+            "cases": cases,
+            "targets": [t.as_dict() for t in targets],
+        }
         args.json.write_text(json.dumps(figures, indent=2))
         print(f"\nwrote {args.json}")
     return status
