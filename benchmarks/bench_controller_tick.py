@@ -1,7 +1,8 @@
 """Per-tick wall time of the 120 Hz grip-control systems: predictor update + controller update.
 
 Usage:
-    python benchmarks/bench_controller_tick.py [--checkpoint PT] [--repeats R] [--json OUT] [--check]
+    python benchmarks/bench_controller_tick.py [--checkpoint PT] [--repeats R] [--solver daqp|osqp]
+                                               [--json OUT] [--check]
 
 The real Handovers@RPL sample handover (tests/fixtures) is replayed as the wrist wrench a robot giver would
 read (0.8 kg hold, frame G), R times with fresh contexts, through ReleaseTrigger -> GripForcePredictor ->
@@ -108,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", help="forecaster checkpoint (default: the shipped forecaster.pt)")
     parser.add_argument("--repeats", type=int, default=3, help="replays of the sample handover (default 3)")
     parser.add_argument(
+        "--solver", choices=("osqp", "daqp"), default="osqp", help="GripMPCConfig.solver (default osqp)"
+    )
+    parser.add_argument(
         "--json", type=Path, metavar="OUT", help="write the figures as one JSON object to OUT"
     )
     add_check_option(parser)
@@ -116,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
+    from gripmpc.control import GripMPCConfig
     from gripmpc.systems.controller import GripController
     from gripmpc.systems.predictor import GripForcePredictor, PredictorConfig
     from gripmpc.systems.release import ReleaseTrigger
@@ -125,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     trigger, predictor, controller = (
         ReleaseTrigger(),
         GripForcePredictor(PredictorConfig(checkpoint=args.checkpoint)),
-        GripController(initial_grip=20.0),
+        GripController(GripMPCConfig(solver=args.solver), initial_grip=20.0),
     )
     runs = [replay(wrench, trigger, predictor, controller) for _ in range(args.repeats)]
     t = {k: np.concatenate([r[k] for r in runs]) for k in runs[0]}
@@ -139,7 +144,10 @@ def main(argv: list[str] | None = None) -> int:
         ("GripMPC.solve alone", t["solve"]),
         ("predictor + controller CPU", t["predictor + controller cpu"]),
     ]
-    print(f"{len(wrench)} ticks per replay x {args.repeats} replays, first {WARMUP} of each dropped")
+    print(
+        f"{len(wrench)} ticks per replay x {args.repeats} replays, first {WARMUP} of each dropped; "
+        f"MPC solver {args.solver}"
+    )
     print(f"{'update':<26}{'median µs':>11}{'p99 µs':>9}{'max µs':>9}")
     for name, v in rows:
         print(f"{name:<26}{np.median(v) * 1e6:11.0f}{np.percentile(v, 99) * 1e6:9.0f}{v.max() * 1e6:9.0f}")
@@ -149,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         result = {
             "machine": machine_line(),
+            "solver": args.solver,
             "ticks": int(len(t["predictor"])),
             "us": {
                 name: {

@@ -7,12 +7,26 @@ predictor + MPC controller updates, replayed on each run's logged inputs) median
 Targets (the project's real-time requirements): real-time factor >= 5 on the 2-core machine, tick p99 <=
 1 ms. ``--check`` exits 1 when one is missed.
 
-    python benchmarks/bench_handover.py [--runs 3] [--set key=value ...] [--json OUT] [--check]
+``--profile`` adds where the time of one run's AdvanceTo goes, by cProfile's own time per function grouped
+by where it lives: the plant (Drake's C++ under AdvanceTo: the SAP contact solve, contact detection, the
+framework's event dispatch and the loggers, which cProfile cannot tell apart), each Python system's module,
+the MPC, the forecaster, and the C++ that the Python systems call (port Eval, state access). cProfile slows
+Python calls more than C++, so the Python shares are upper bounds; for the native split (SAP vs contact
+pairs vs framework) sample with py-spy and pass its raw output to ``--split-py-spy``:
+
+    python benchmarks/bench_handover.py [--runs 3] [--set key=value ...] [--json OUT] [--check] [--profile]
+    py-spy record --native -r 500 -f raw -o out/spy.txt -- python benchmarks/bench_handover.py --runs 3
+    python benchmarks/bench_handover.py --split-py-spy out/spy.txt
 """
 
 import argparse
+import collections
+import cProfile
 import json
+import pstats
+import re
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +38,76 @@ MIN_REAL_TIME_FACTOR = 5.0  # the nominal 3 s handover simulates at >= 5x real t
 MAX_TICK_P99_US = 1000.0  # the 120 Hz controller tick (trigger + predictor + MPC) p99 <= 1 ms of its 8.3 ms
 
 
+def _where(filename: str, function: str) -> str:
+    """The group of one profiled function (see the module docstring)."""
+    if function == "<built-in method pydrake.systems.analysis.AdvanceTo>":
+        return "plant + framework + loggers (Drake C++ under AdvanceTo)"
+    if "pydrake" in function:
+        return "Drake C++ called from Python systems (Eval, state access)"
+    match = re.search(r"gripmpc/(systems|control|models)/(\w+)\.py", filename)
+    if match:
+        package, module = match.groups()
+        if package == "systems":
+            return f"Python system: systems/{module}.py"
+        return "MPC (gripmpc.control)" if package == "control" else "forecaster (gripmpc.models)"
+    if "osqp" in function or "daqp" in function or "/osqp/" in filename:
+        return "MPC (gripmpc.control)"
+    if "torch" in filename or "torch" in function:
+        return "forecaster (gripmpc.models)"
+    return "numpy, scipy and Python built-ins (called by the systems)"
+
+
+def profile_run(scenario) -> tuple[list[tuple[str, float]], float]:
+    """(group, seconds) of one run's AdvanceTo under cProfile, largest first; and its total [s]."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from gripmpc.systems.diagram import build_handover_diagram
+
+    handles = build_handover_diagram(scenario)
+    simulator = Simulator(handles.diagram, handles.create_context())
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator.Initialize()
+    profiler = cProfile.Profile()
+    start = time.perf_counter()
+    profiler.runcall(simulator.AdvanceTo, scenario.duration)
+    total = time.perf_counter() - start
+    groups: dict[str, float] = collections.defaultdict(float)
+    for (filename, _, function), (_, _, own, _, _) in pstats.Stats(profiler).stats.items():
+        groups[_where(filename, function)] += own
+    return sorted(groups.items(), key=lambda item: -item[1]), total
+
+
+def split_py_spy(path: Path) -> list[tuple[str, float]]:
+    """(group, share) of the samples under AdvanceTo in a ``py-spy record --native -f raw`` file."""
+    groups: dict[str, int] = collections.defaultdict(int)
+    for line in path.read_text().splitlines():
+        stack, _, count = line.rpartition(" ")
+        frames = stack.split(";")
+        inside = [i for i, frame in enumerate(frames) if "AdvanceTo" in frame]
+        if not inside:
+            continue
+        below = frames[inside[0] + 1 :]
+        module = next((m.group(1) for f in below if (m := re.search(r"\((gripmpc/[\w/]+)\.py:", f))), None)
+        text = ";".join(below)
+        if module is not None:
+            group = f"Python: {module.removeprefix('gripmpc/')}.py (with what it calls)"
+        elif "EvalDiscreteContactPairs" in text:
+            group = "plant: contact detection and pairs"
+        elif "SapSolver<double>::" in text or "SapModel<double>::" in text:
+            group = "plant: SAP solve"
+        elif "SapDriver" in text or "DiscreteUpdateManager" in text or "multibody" in text:
+            group = "plant: SAP problem set-up (free motion, mass matrix, constraints)"
+        elif "VectorLogSink" in text:
+            group = "loggers"
+        else:
+            group = "framework (events, witness queries, caching)"
+        groups[group] += int(count)
+    total = sum(groups.values())
+    if not total:
+        raise ValueError(f"{path}: no samples under AdvanceTo (record with py-spy --native -f raw)")
+    return sorted(((g, n / total) for g, n in groups.items()), key=lambda item: -item[1])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -31,8 +115,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=3, help="timed runs after one warm-up run (default 3)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
+    parser.add_argument("--profile", action="store_true", help="also profile one run (see above)")
+    parser.add_argument(
+        "--split-py-spy", type=Path, metavar="RAW", help="only print the split of a py-spy raw profile"
+    )
     add_check_option(parser)
     args = parser.parse_args(argv)
+    if args.split_py_spy:
+        print(f"{'where (py-spy samples under AdvanceTo)':<70}{'share':>7}")
+        for group, share in split_py_spy(args.split_py_spy):
+            print(f"{group:<70}{share * 100:6.1f} %")
+        return 0
 
     import torch
 
@@ -93,6 +186,13 @@ def main(argv: list[str] | None = None) -> int:
     ]
     status = check_targets(targets, check=args.check)
     summary["targets"] = [t.as_dict() for t in targets]
+    if args.profile:
+        groups, total = profile_run(scenario)
+        print(f"\nprofile of one run's AdvanceTo: {total:.2f} s under cProfile ({machine_line()})")
+        print(f"{'where':<62}{'own s':>8}{'share':>8}")
+        for group, seconds in groups:
+            print(f"{group:<62}{seconds:8.3f}{seconds / total * 100:7.1f} %")
+        summary["profile_s"] = dict(groups)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2))

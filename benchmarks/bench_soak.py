@@ -1,0 +1,152 @@
+"""Benchmark: does one worker's memory or time per run grow over a long campaign? (RSS and time slopes)
+
+Runs ``--runs`` handovers one after another in this one process, as a campaign worker that is never
+recycled would: by default the same scenario each time (identical work, so any growth is the process's
+own, not the runs'), with ``--spec NAME`` the runs of a campaign spec in order
+(``gripmpc.campaigns.engine.run_one``). After each run (and a ``gc.collect()``) it reads the resident
+memory now (``/proc/self/statm``, not the peak) and the run's wall and CPU time, and fits straight lines
+over the runs after the first ``--warmup``:
+
+    RSS slope       MB per run (x 1000: what a 1000-run campaign in one worker would add)
+    time slope      CPU s per run per run, as % of the mean run per 1000 runs
+
+Targets: RSS slope <= 0.1 MB/run (under 100 MB over 1000 runs) and CPU-time growth <= 10 % per 1000 runs.
+``--check`` exits 1 when one is missed.
+
+    python benchmarks/bench_soak.py --runs 1000            # the campaign-length soak (about 30 min)
+    python benchmarks/bench_soak.py --runs 40              # a quick check
+    python benchmarks/bench_soak.py --runs 200 --spec population --json out/soak.json
+"""
+
+import argparse
+import gc
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
+
+MAX_RSS_SLOPE_MB_PER_RUN = 0.1
+MAX_TIME_GROWTH_PERCENT_PER_1000 = 10.0
+
+
+def resident_mb() -> float:
+    """Resident memory of this process now [MB] (Linux ``/proc/self/statm``)."""
+    pages = int(Path("/proc/self/statm").read_text().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def slope(y: np.ndarray) -> float:
+    """Least-squares slope of ``y`` against its index (per run)."""
+    x = np.arange(len(y), dtype=float)
+    return float(np.polyfit(x, y, 1)[0]) if len(y) > 1 else float("nan")
+
+
+def make_runner(spec_name: str | None, scenario_overrides: list[str]):
+    """A function of the run index that simulates one handover and returns its outcome."""
+    if spec_name is not None:
+        from gripmpc.campaigns.engine import run_one
+        from gripmpc.campaigns.spec import load_spec
+
+        spec = load_spec(spec_name)
+
+        def run(index: int) -> str:
+            record = run_one(spec, index)
+            if record["error"]:
+                raise RuntimeError(f"run {index} failed:\n{record['error']}")
+            return str(record["outcome"])
+
+        return run
+    from gripmpc.systems.run import simulate
+    from gripmpc.systems.scenario import load_scenario
+
+    scenario = load_scenario(overrides=["replay=false", *scenario_overrides])
+
+    def run(index: int) -> str:
+        return str(simulate(scenario, tick_timing=False).verdict.outcome)
+
+    return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--runs", type=int, default=200, help="runs in this one process (default 200)")
+    parser.add_argument("--warmup", type=int, default=5, help="first runs left out of the fits (default 5)")
+    parser.add_argument("--spec", help="a campaign spec's runs in order (default: one scenario repeated)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
+    parser.add_argument("--every", type=int, default=10, help="print a row every this many runs (default 10)")
+    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
+    add_check_option(parser)
+    args = parser.parse_args(argv)
+    if args.runs <= args.warmup + 1:
+        parser.error(f"--runs must exceed --warmup + 1 ({args.warmup + 1}) to fit a slope")
+
+    import torch
+
+    torch.set_num_threads(1)
+    header = machine_line(threads=1)
+    print(header)
+    run = make_runner(args.spec, args.set)
+    rss, wall, cpu, outcomes = [], [], [], {}
+    print(f"{'run':>6}{'RSS MB':>9}{'wall s':>9}{'CPU s':>8}  outcome")
+    for index in range(args.runs):
+        t0, c0 = time.perf_counter(), time.process_time()
+        outcome = run(index)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+        gc.collect()
+        rss.append(resident_mb())
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+        if index % args.every == 0 or index == args.runs - 1:
+            print(f"{index:>6}{rss[-1]:9.1f}{wall[-1]:9.2f}{cpu[-1]:8.2f}  {outcome}", flush=True)
+    fitted = slice(args.warmup, None)
+    rss_slope = slope(np.asarray(rss[fitted]))
+    cpu_fit = np.asarray(cpu[fitted])
+    growth = slope(cpu_fit) * 1000 / float(cpu_fit.mean()) * 100
+    footer = machine_line(threads=1)
+    print(footer)
+    print(
+        f"RSS {rss[args.warmup]:.1f} MB after run {args.warmup}, {rss[-1]:.1f} MB after run {args.runs - 1}: "
+        f"slope {rss_slope * 1e3:.1f} kB/run ({rss_slope * 1000:.1f} MB per 1000 runs)"
+    )
+    print(
+        f"CPU time per run {cpu_fit.mean():.3f} s mean, slope {slope(cpu_fit) * 1e3:.3f} ms/run "
+        f"({growth:+.1f} % per 1000 runs); wall {np.mean(wall[fitted]):.3f} s mean; outcomes {outcomes}"
+    )
+    targets = [
+        Target("RSS slope", rss_slope, "<=", MAX_RSS_SLOPE_MB_PER_RUN, "MB/run"),
+        Target("CPU time growth", growth, "<=", MAX_TIME_GROWTH_PERCENT_PER_1000, "% per 1000 runs"),
+    ]
+    status = check_targets(targets, check=args.check)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        result = {
+            "machine": header,
+            "machine_after": footer,
+            "runs": args.runs,
+            "warmup": args.warmup,
+            "spec": args.spec,
+            "scenario_overrides": args.set,
+            "rss_mb": rss,
+            "wall_s": wall,
+            "cpu_s": cpu,
+            "rss_slope_mb_per_run": rss_slope,
+            "cpu_growth_percent_per_1000_runs": growth,
+            "outcomes": outcomes,
+            "targets": [t.as_dict() for t in targets],
+        }
+        args.json.write_text(json.dumps(result, indent=2))
+        print(f"wrote {args.json}")
+    return status
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
