@@ -130,7 +130,7 @@ class GripPlan:
     iterations: int = 0
 
 
-@dc.dataclass
+@dc.dataclass(slots=True)
 class _Tick:
     """What one tick's steps hand on: the resolved state and last command, and the tick's bounds."""
 

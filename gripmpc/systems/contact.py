@@ -27,8 +27,10 @@ def baton_contact_forces(
         forces: (n_roles, 3) net contact force [N] that each role's bodies apply ON the baton, in W.
         counts: (n_roles,) number of contact points between the baton and each role's bodies.
     """
-    forces = np.zeros((n_roles, 3))
-    counts = np.zeros(n_roles, dtype=int)
+    # Summed in Python floats, contact by contact in the results' order: the same IEEE operations as numpy's
+    # row updates (so the same bits), without a numpy call per contact (about 4 µs each).
+    sums = [[0.0, 0.0, 0.0] for _ in range(n_roles)]
+    counts = [0] * n_roles
     for i in range(results.num_point_pair_contacts()):
         info = results.point_pair_contact_info(i)
         a, b = int(info.bodyA_index()), int(info.bodyB_index())
@@ -40,8 +42,14 @@ def baton_contact_forces(
             continue
         if role is None:
             continue
-        forces[role] += sign * info.contact_force()
+        fx, fy, fz = info.contact_force().tolist()
+        total = sums[role]
+        total[0] += sign * fx
+        total[1] += sign * fy
+        total[2] += sign * fz
         counts[role] += 1
+    forces = np.array(sums)
+    counts = np.array(counts, dtype=int)
     return forces, counts
 
 
