@@ -2,8 +2,8 @@
 
 Each problem family is one closed loop of ``--ticks`` ticks (after ``--warmup`` untimed ones), run
 ``--repeats`` times with fresh solvers; GripMPC with ``solver='daqp'`` drives the loop (the actuator
-model in numpy applies its first command) and at every tick the very same QP (same state, last command,
-reference and no-slip floor) is also solved by
+model in numpy applies its first command) and the very same QPs (same state, last command, reference and
+no-slip floor, tick by tick in order) are then also solved, one solver after the other, by
 
 - GripMPC with ``solver='osqp'`` (the sparse QP, its own OSQP workspace, shifted warm start);
 - cvxpy + OSQP: the problem written once with cvxpy Parameters (DPP), compiled once, warm-started;
@@ -209,13 +209,13 @@ class Cvxpy:
 
     def solve(self, x0, reference, floor, u_prev):
         free, tracked = self.qp.tick_data(x0, reference, floor)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         self.free.value, self.tracked.value, self.floor.value, self.prev.value = free, tracked, floor, u_prev
         self.problem.solve(solver=self.solver, warm_start=True, **self.options)
-        elapsed = time.perf_counter() - start
+        elapsed, cpu = time.perf_counter() - start, time.thread_time() - start_cpu
         if self.u.value is None:
-            return np.full(self.qp.n, np.nan), elapsed
-        return np.asarray(self.u.value, float), elapsed
+            return np.full(self.qp.n, np.nan), elapsed, cpu
+        return np.asarray(self.u.value, float), elapsed, cpu
 
 
 class DrakeOsqp:
@@ -234,7 +234,7 @@ class DrakeOsqp:
     def solve(self, x0, reference, floor, u_prev):
         qp = self.qp
         free, tracked = qp.tick_data(x0, reference, floor)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         prog = self.program()
         u = prog.NewContinuousVariables(qp.n, "u")
         prev = np.zeros(qp.n)
@@ -245,17 +245,22 @@ class DrakeOsqp:
         prog.AddLinearConstraint(qp.diff, prev - qp.rate, prev + qp.rate, u)
         prog.AddLinearConstraint(qp.gamma, floor + qp.margin - free, np.full(qp.n, np.inf), u)
         result = self.solver.Solve(prog, None, self.options)
-        elapsed = time.perf_counter() - start
+        elapsed, cpu = time.perf_counter() - start, time.thread_time() - start_cpu
         if not result.is_success():
-            return np.full(qp.n, np.nan), elapsed
-        return np.asarray(result.GetSolution(u), float), elapsed
+            return np.full(qp.n, np.nan), elapsed, cpu
+        return np.asarray(result.GetSolution(u), float), elapsed, cpu
 
 
 def run_case(family: Family, ticks: int, warmup: int, repeats: int, baselines: list[str]) -> dict:
-    """Closed loops of one family: per-solver tick times, GripMPC iterations and statuses, agreements."""
+    """Closed loops of one family: per-solver tick times, GripMPC iterations and statuses, agreements.
+
+    Each repeat first runs the closed loop with GripMPC (DAQP) and records every tick's QP data, then lets
+    each other solver solve the recorded ticks in order, one solver at a time: every solver is timed with
+    its own data in the caches (interleaved, each would be timed cold after the others' solves).
+    """
     cfg = GripMPCConfig(horizon=family.horizon, dt=family.dt, **family.settings)
     times: dict[str, list[float]] = {}
-    cpu_times: dict[str, list[float]] = {}  # thread CPU time of GripMPC's solves [s]
+    cpu_times: dict[str, list[float]] = {}  # thread CPU time of each solve [s]
     iterations: dict[str, list[int]] = {OURS: [], OURS_OSQP: []}
     diffs: dict[str, list[float]] = {}
     statuses: list[str] = []
@@ -267,31 +272,44 @@ def run_case(family: Family, ticks: int, warmup: int, repeats: int, baselines: l
             others.append(DrakeOsqp(qp))
         a, b = np.asarray(ours.actuator.A, float), np.asarray(ours.actuator.B, float)[:, 0]
         x, u_prev = ours.steady_state(family.start), family.start
+        recorded, commands = [], {}  # (reference, load, state, last command, floor) per tick; plans by solver
         for tick in range(ticks + warmup):
             reference, load = family.inputs(family.t0 + tick * family.dt, family.horizon, family.dt)
-            plans, cpu = {}, {}
-            for name, mpc in ((OURS, ours), (OURS_OSQP, ours_osqp)):
-                c0 = time.thread_time()
-                plans[name] = mpc.solve(reference, load, x, last_command=u_prev)
-                cpu[name] = time.thread_time() - c0
-            floor = plans[OURS].no_slip_floor
-            solved = {other.name: other.solve(x, reference, floor, u_prev) for other in others}
+            c0 = time.thread_time()
+            plan = ours.solve(reference, load, x, last_command=u_prev)
+            cpu = time.thread_time() - c0
+            recorded.append((reference, load, x, u_prev, plan.no_slip_floor))
             if tick >= warmup:
-                statuses.append(plans[OURS].status)
-                for name, plan in plans.items():
-                    times.setdefault(name, []).append(plan.solve_time_s)
-                    cpu_times.setdefault(name, []).append(cpu[name])
-                    iterations[name].append(plan.iterations)
-                for name, (_, elapsed) in solved.items():
-                    times.setdefault(name, []).append(elapsed)
-                if CVXPY_CLARABEL in solved and plans[OURS].status == "optimal":
-                    best = solved[CVXPY_CLARABEL][0]
-                    commands = {**{n: p.command for n, p in plans.items()}, CVXPY_OSQP: solved[CVXPY_OSQP][0]}
-                    for name, command in commands.items():
-                        diffs.setdefault(name, []).append(float(np.max(np.abs(command - best))))
-            u_prev = float(plans[OURS].command[0])
+                statuses.append(plan.status)
+                times.setdefault(OURS, []).append(plan.solve_time_s)
+                cpu_times.setdefault(OURS, []).append(cpu)
+                iterations[OURS].append(plan.iterations)
+                commands.setdefault(OURS, []).append(plan.command)
+            u_prev = float(plan.command[0])
             x = a @ x + b * u_prev
-    fastest = float(np.median(times[OURS]))
+        for tick, (reference, load, x, u_prev, _) in enumerate(recorded):
+            c0 = time.thread_time()
+            plan = ours_osqp.solve(reference, load, x, last_command=u_prev)
+            cpu = time.thread_time() - c0
+            if tick >= warmup:
+                times.setdefault(OURS_OSQP, []).append(plan.solve_time_s)
+                cpu_times.setdefault(OURS_OSQP, []).append(cpu)
+                iterations[OURS_OSQP].append(plan.iterations)
+                commands.setdefault(OURS_OSQP, []).append(plan.command)
+        for other in others:
+            for tick, (reference, _, x, u_prev, floor) in enumerate(recorded):
+                command, elapsed, cpu = other.solve(x, reference, floor, u_prev)
+                if tick >= warmup:
+                    times.setdefault(other.name, []).append(elapsed)
+                    cpu_times.setdefault(other.name, []).append(cpu)
+                    commands.setdefault(other.name, []).append(command)
+        if CVXPY_CLARABEL in commands:
+            optimal = [k for k, s in enumerate(statuses[-ticks:]) if s == "optimal"]
+            for name in (OURS, OURS_OSQP, CVXPY_OSQP):
+                for k in optimal:
+                    gap = float(np.max(np.abs(commands[name][k] - commands[CVXPY_CLARABEL][k])))
+                    diffs.setdefault(name, []).append(gap)
+    fastest, fastest_cpu = float(np.median(times[OURS])), float(np.median(cpu_times[OURS]))
     rows = []
     for name, values in times.items():
         values = np.asarray(values)
@@ -301,9 +319,9 @@ def run_case(family: Family, ticks: int, warmup: int, repeats: int, baselines: l
             "p99_us": float(np.percentile(values, 99) * 1e6),
             "ratio_median": float(np.median(values) / fastest),
         }
-        if name in cpu_times:
-            row["cpu_median_us"] = float(np.median(cpu_times[name]) * 1e6)
-            row["cpu_p99_us"] = float(np.percentile(cpu_times[name], 99) * 1e6)
+        row["cpu_median_us"] = float(np.median(cpu_times[name]) * 1e6)
+        row["cpu_p99_us"] = float(np.percentile(cpu_times[name], 99) * 1e6)
+        row["ratio_cpu_median"] = float(np.median(cpu_times[name]) / fastest_cpu)
         if name in iterations:
             row["iterations_median"] = float(np.median(iterations[name]))
             row["iterations_max"] = int(np.max(iterations[name]))
@@ -332,20 +350,16 @@ def print_case(case: dict) -> None:
     )
     print(
         f"{'method':<46}{'median µs':>10}{'p99 µs':>8}{'CPU med':>8}{'CPU p99':>8}{'× DAQP':>7}"
-        f"{'iter med':>9}{'iter max':>9}{'max |Δu| N':>11}"
+        f"{'× CPU':>7}{'iter med':>9}{'iter max':>9}{'max |Δu| N':>11}"
     )
     for row in case["rows"]:
         du = f"{row['max_plan_diff_n']:.1e}" if "max_plan_diff_n" in row else "-"
         med = f"{row['iterations_median']:.0f}" if "iterations_median" in row else "-"
         top = f"{row['iterations_max']}" if "iterations_max" in row else "-"
-        cpu = (
-            f"{row['cpu_median_us']:8.0f}{row['cpu_p99_us']:8.0f}"
-            if "cpu_median_us" in row
-            else f"{'-':>8}" * 2
-        )
         print(
-            f"{row['method']:<46}{row['median_us']:10.0f}{row['p99_us']:8.0f}{cpu}{row['ratio_median']:7.1f}"
-            f"{med:>9}{top:>9}{du:>11}"
+            f"{row['method']:<46}{row['median_us']:10.0f}{row['p99_us']:8.0f}{row['cpu_median_us']:8.0f}"
+            f"{row['cpu_p99_us']:8.0f}{row['ratio_median']:7.1f}{row['ratio_cpu_median']:7.1f}{med:>9}{top:>9}"
+            f"{du:>11}"
         )
 
 
@@ -389,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     print(header)
     print(
         f"# OSQP at eps_abs = eps_rel = {EPS:g}, no polishing; wall clock per tick pooled over repeats (CPU:"
-        " thread CPU time of GripMPC's solves, what other load on the machine adds to wall time left out)"
+        " thread CPU time of each solve, what other load on the machine adds to wall time left out)"
     )
     cases = []
     for family in chosen:
