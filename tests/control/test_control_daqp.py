@@ -248,3 +248,30 @@ def test_a_too_heavy_load_saturates_without_a_solve():
     plan = mpc.solve(np.zeros(70), [0.0, 0.0, 40.0], mpc.steady_state(39.0), last_command=39.0)
     assert plan.status == "saturated" and plan.reason.startswith("load too heavy")
     np.testing.assert_array_equal(plan.command, 40.0)
+
+
+_FADING = np.tile(BATON, (70, 1)) * np.linspace(0.5, 1.0, 70)[:, None]  # a forecast load, rising to the baton
+
+
+@pytest.mark.parametrize(
+    ("last_command", "start", "load", "status"),
+    [
+        (None, 12.0, BATON, "optimal"),  # no last command: the first command is free of the rate limit
+        (0.0, 0.0, _FADING, "saturated"),  # from an open gripper: a transient, raised command bounds
+        (12.0, 12.0, np.zeros(3), "optimal"),  # nothing held: the floor is 0 and the plan may fall to 0 N
+    ],
+    ids=["no-last-command", "transient-forecast", "empty"],
+)
+def test_daqp_plans_equal_osqps_polished_plans_with_and_without_the_rate_row(
+    last_command, start, load, status
+):
+    """The same QP in both forms: the dense one's first rate row and raised command bounds must be the sparse
+    one's (saturated ticks included, whose bounds are raised for the transient)."""
+    reference = 8.0 + 4.0 * np.sin(np.arange(70) / 9.0)
+    tight = GripMPCConfig(eps=1e-9, polish=True, max_iter=100000)
+    ours, theirs = _daqp(), GripMPC(tight)
+    state = ours.steady_state(start)
+    plan = ours.solve(reference, load, state, last_command=last_command)
+    check = theirs.solve(reference, load, state, last_command=last_command)
+    assert plan.status == check.status == status and plan.reason == check.reason
+    np.testing.assert_allclose(plan.command, check.command, atol=1e-5, rtol=0)
