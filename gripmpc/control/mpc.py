@@ -183,6 +183,7 @@ class GripMPC:
             )
         self._eliminated = eliminate
         self._jaw_normal = tuple(float(v) for v in self.grasp.normals[0])
+        self._jaw_normal_row = self.grasp.normals[0]
         self._jaw_floor_gain = config.safety_factor / float(self.grasp.mu.sum())
         self._floor_facets = None if eliminate else config.cone_facets
         settings = QpSettings(
@@ -350,7 +351,12 @@ class GripMPC:
         if load.ndim == 1:
             floor_value = self._held_floor(load)
             return np.full(self.config.horizon, floor_value), floor_value
-        floor = self._floor_rows(load)  # (N,)
+        if self._floor_facets is None:  # parallel jaw, rows known finite: no_slip_floor's formula, unchecked
+            n = self._jaw_normal_row
+            tangential = load - (load @ n)[:, None] * n[None, :]
+            floor = self._jaw_floor_gain * np.sqrt(np.einsum("ij,ij->i", tangential, tangential))
+        else:
+            floor = self._floor_rows(load)  # (N,)
         return floor, float(floor.max())
 
     def _begin_tick(self, load, floor_value: float, state, last_command) -> "_Tick":
