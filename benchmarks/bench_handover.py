@@ -37,11 +37,13 @@ from targets import Target, add_check_option, check_targets  # noqa: E402  (benc
 MIN_REAL_TIME_FACTOR = 5.0  # the nominal 3 s handover simulates at >= 5x real time (campaigns of many runs)
 MAX_TICK_P99_US = 1000.0  # the 120 Hz controller tick (trigger + predictor + MPC) p99 <= 1 ms of its 8.3 ms
 
+_PLANT = "plant + framework + loggers (Drake C++ under AdvanceTo)"
+
 
 def _where(filename: str, function: str) -> str:
     """The group of one profiled function (see the module docstring)."""
-    if function == "<built-in method pydrake.systems.analysis.AdvanceTo>":
-        return "plant + framework + loggers (Drake C++ under AdvanceTo)"
+    if "AdvanceTo" in function:
+        return _PLANT
     if "pydrake" in function:
         return "Drake C++ called from Python systems (Eval, state access)"
     match = re.search(r"gripmpc/(systems|control|models)/(\w+)\.py", filename)
@@ -74,6 +76,9 @@ def profile_run(scenario) -> tuple[list[tuple[str, float]], float]:
     groups: dict[str, float] = collections.defaultdict(float)
     for (filename, _, function), (_, _, own, _, _) in pstats.Stats(profiler).stats.items():
         groups[_where(filename, function)] += own
+    # AdvanceTo itself is called from C (runcall), so cProfile records no entry for it: its own time is the
+    # rest of the wall time, the C++ that no Python function called.
+    groups[_PLANT] += max(total - sum(groups.values()), 0.0)
     return sorted(groups.items(), key=lambda item: -item[1]), total
 
 
