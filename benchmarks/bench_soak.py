@@ -11,10 +11,13 @@ over the runs after the first ``--warmup``:
     time slope      CPU s per run per run, as % of the mean run per 1000 runs
 
 Targets: RSS slope <= 0.1 MB/run (under 100 MB over 1000 runs) and CPU-time growth <= 10 % per 1000 runs.
-``--check`` exits 1 when one is missed.
+``--check`` exits 1 when one is missed. pydrake 1.51 keeps every diagram with a Python system alive; with
+``--release`` each run's diagram is let go by :func:`gripmpc.systems.lifetime.release_diagram` (what is then
+left is kept by the systems whose output-port callbacks still hold them: see that module).
 
     python benchmarks/bench_soak.py --runs 1000            # the campaign-length soak (about 30 min)
     python benchmarks/bench_soak.py --runs 40              # a quick check
+    python benchmarks/bench_soak.py --runs 40 --release    # each run's diagram released after it
     python benchmarks/bench_soak.py --runs 200 --spec population --json out/soak.json
 """
 
@@ -48,7 +51,7 @@ def slope(y: np.ndarray) -> float:
     return float(np.polyfit(x, y, 1)[0]) if len(y) > 1 else float("nan")
 
 
-def make_runner(spec_name: str | None, scenario_overrides: list[str]):
+def make_runner(spec_name: str | None, scenario_overrides: list[str], release: bool):
     """A function of the run index that simulates one handover and returns its outcome."""
     if spec_name is not None:
         from gripmpc.campaigns.engine import run_one
@@ -68,8 +71,15 @@ def make_runner(spec_name: str | None, scenario_overrides: list[str]):
 
     scenario = load_scenario(overrides=["replay=false", *scenario_overrides])
 
+    from gripmpc.systems.lifetime import release_diagram
+
     def run(index: int) -> str:
-        return str(simulate(scenario, tick_timing=False).verdict.outcome)
+        result = simulate(scenario, tick_timing=False)
+        outcome, diagram = str(result.verdict.outcome), result.handles.diagram
+        del result  # the handles go first: nothing will use the diagram again
+        if release:
+            release_diagram(diagram)
+        return outcome
 
     return run
 
@@ -82,19 +92,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--warmup", type=int, default=5, help="first runs left out of the fits (default 5)")
     parser.add_argument("--spec", help="a campaign spec's runs in order (default: one scenario repeated)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
+    parser.add_argument(
+        "--release", action="store_true", help="release each run's diagram (release_diagram) after the run"
+    )
     parser.add_argument("--every", type=int, default=10, help="print a row every this many runs (default 10)")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
     add_check_option(parser)
     args = parser.parse_args(argv)
     if args.runs <= args.warmup + 1:
         parser.error(f"--runs must exceed --warmup + 1 ({args.warmup + 1}) to fit a slope")
+    if args.release and args.spec:
+        parser.error("--release: only with one scenario repeated (a spec's runs build their diagrams inside)")
 
     import torch
 
     torch.set_num_threads(1)
     header = machine_line(threads=1)
     print(header)
-    run = make_runner(args.spec, args.set)
+    run = make_runner(args.spec, args.set, args.release)
     rss, wall, cpu, outcomes = [], [], [], {}
     print(f"{'run':>6}{'RSS MB':>9}{'wall s':>9}{'CPU s':>8}  outcome")
     for index in range(args.runs):
@@ -135,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             "warmup": args.warmup,
             "spec": args.spec,
             "scenario_overrides": args.set,
+            "release": args.release,
             "rss_mb": rss,
             "wall_s": wall,
             "cpu_s": cpu,

@@ -9,6 +9,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from gripmpc.systems.lifetime import weak_callback
 from gripmpc.systems.scene import HandoverScene
 
 
@@ -79,7 +80,7 @@ class TakerTouch(LeafSystem):
         self._contacts = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(ContactResults())
         )
-        self.DeclareVectorOutputPort("touch", 4, self._calc)
+        self.DeclareVectorOutputPort("touch", 4, weak_callback(self._calc))  # see lifetime.py
 
     def _calc(self, context, output: BasicVector):
         forces, counts = baton_contact_forces(self._contacts.Eval(context), self._baton, self._role, 1)

@@ -46,6 +46,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, O
 from pydrake.systems.primitives import VectorLogSink
 
 from gripmpc.systems.contact import baton_contact_forces
+from gripmpc.systems.lifetime import weak_callback
 from gripmpc.systems.scene import HandoverScene
 
 TRUTH_LAYOUT = (
@@ -114,7 +115,7 @@ class HandoverMonitor(LeafSystem):
         self._velocities = self.DeclareAbstractInputPort(
             "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()] * plant.num_bodies())
         )
-        self.DeclareVectorOutputPort("truth", TRUTH_SIZE, self._calc)
+        self.DeclareVectorOutputPort("truth", TRUTH_SIZE, weak_callback(self._calc))  # see lifetime.py
 
     def _calc(self, context, output: BasicVector):
         poses = self._poses.Eval(context)
