@@ -1,11 +1,12 @@
-"""Grip-force control: actuator models, grasp contacts and friction cones, and the OSQP grip MPC.
+"""Grip-force control: actuator models, grasp contacts and friction cones, and the grip MPC (OSQP or DAQP).
 
-Pure numpy/scipy/osqp/python-control: this package imports neither pydrake nor torch.
+Pure numpy/scipy/osqp/daqp/python-control: this package imports neither pydrake nor torch.
 
     from gripmpc.control import GripMPC, GripMPCConfig
     mpc = GripMPC(GripMPCConfig())                       # sparse QP and OSQP workspace built once
     plan = mpc.solve(reference, load=[0, 0, 7.85], last_command=u)   # reference (70,) [N], load in G [N]
     u = plan.command[0]
+    fast = GripMPC(GripMPCConfig(solver="daqp"))         # parallel jaw: condensed QP, exact active set
 """
 
 from gripmpc.control.actuator import (
