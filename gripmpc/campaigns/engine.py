@@ -97,7 +97,9 @@ def run_one(spec: CampaignSpec, index: int) -> dict:
 
         scenario = dc.replace(spec.scenario_for(index), replay=False)
         values = spec.values(scenario)
-        metrics = dict(simulate(scenario, tick_timing=False).metrics)
+        result = simulate(scenario, tick_timing=False)
+        metrics = dict(result.metrics)
+        _let_go_of(result)
         reason = feasibility(scenario)
         metrics.update(
             feasible=reason is None,
@@ -120,6 +122,15 @@ def run_one(spec: CampaignSpec, index: int) -> dict:
             "outcome": None,
             "error": traceback.format_exc(),
         }
+
+
+def _let_go_of(result) -> None:
+    """Free a finished run's diagram now (pydrake keeps it otherwise: a worker would grow ~3 MB a run)."""
+    handles = getattr(result, "handles", None)
+    if handles is not None:
+        from gripmpc.systems.lifetime import release_diagram
+
+        release_diagram(handles.diagram)
 
 
 def _failed(record: dict) -> bool:

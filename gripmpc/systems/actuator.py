@@ -7,6 +7,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from gripmpc.control.actuator import dc_gain, grip_actuator, state_from_grip
 from gripmpc.data.handover import GRIP_THRESHOLD, RATE_HZ
+from gripmpc.systems.lifetime import weak_callback
 
 
 class GripActuator(LeafSystem):
@@ -101,8 +102,10 @@ class GripActuator(LeafSystem):
         self._i_last, self._i_below = nx, nx + 1
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         state_only = {self.xd_ticket()}
-        self.DeclareVectorOutputPort("grip_force", 1, self._calc_grip, prerequisites_of_calc=state_only)
-        self.DeclareVectorOutputPort("finger_forces", 2, self._calc_fingers, prerequisites_of_calc=state_only)
+        # weak callbacks: the ports hold no reference to self, so a finished diagram can be freed
+        grip, fingers = weak_callback(self._calc_grip), weak_callback(self._calc_fingers)
+        self.DeclareVectorOutputPort("grip_force", 1, grip, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("finger_forces", 2, fingers, prerequisites_of_calc=state_only)
 
     @property
     def model(self):

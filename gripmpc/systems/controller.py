@@ -40,6 +40,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from gripmpc.systems.frames import load_from_wrench
+from gripmpc.systems.lifetime import weak_callback
 
 log = logging.getLogger(__name__)
 
@@ -354,12 +355,15 @@ class GripController(LeafSystem):
         self._memory = self.DeclareDiscreteState(memory0)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_command", self._command)
+        # The allocator and the calc hold no reference to self (lifetime.weak_callback): a finished diagram
+        # can be freed.
+        model_plan = AbstractValue.Make(
+            self._status_from_vectors(np.zeros(STATUS_SIZE), plan0, None, np.zeros(3), x0)
+        )
         self.DeclareAbstractOutputPort(
             "plan",
-            lambda: AbstractValue.Make(
-                self._status_from_vectors(np.zeros(STATUS_SIZE), plan0, None, np.zeros(3), x0)
-            ),
-            self._calc_plan,
+            model_plan.Clone,
+            weak_callback(self._calc_plan),
             prerequisites_of_calc={self.xd_ticket()},
         )
         self.DeclareStateOutputPort("status", self._status)
