@@ -19,6 +19,7 @@ def test_bench_mpc_leaves_out_the_cvxpy_column_with_a_note():
     lines = done.stdout.splitlines()
     note = '# cvxpy is not installed: its column is left out (pip install -e ".[bench]" adds it)'
     assert note in lines
-    table = [line for line in lines[1:] if line != note]  # lines[0] names the machine and versions
+    # the machine lines (header and footer) name the installed versions, cvxpy's among them
+    table = [line for line in lines if line != note and not line.startswith("machine:")]
     assert not any("cvxpy" in line for line in table)  # no cvxpy row, column or target
     assert any("GripMPC" in line for line in table)  # the rest still runs
