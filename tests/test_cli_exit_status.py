@@ -8,6 +8,7 @@ tests/models/test_cli.py; this file covers the rest of the contract.
 import contextlib
 import io
 import json
+import sys
 
 import pytest
 
@@ -149,3 +150,18 @@ def test_data_synth_into_a_file_exits_2_naming_it(tmp_path, capsys):
 def test_data_synth_bad_values_exit_2_naming_the_field(option, value, tmp_path, capsys):
     assert main(["data", "synth", str(tmp_path / "s"), option, value, "--quiet"]) == 2
     assert option.lstrip("-") in error_line(capsys)
+
+
+class _ClosedPipe(io.StringIO):
+    """stdout of ``gripmpc ... | head`` once head has exited."""
+
+    def write(self, text):
+        raise BrokenPipeError
+
+
+def test_a_closed_stdout_pipe_is_not_an_error(synth, monkeypatch):
+    """``gripmpc data info DATA | head``: the reader went away; exit 0, and stdout is dropped (None) so the
+    interpreter's final flush cannot raise again."""
+    monkeypatch.setattr("sys.stdout", _ClosedPipe())
+    assert main(["data", "info", str(synth[0])]) == 0
+    assert sys.stdout is None

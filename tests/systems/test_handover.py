@@ -2,6 +2,8 @@
 files, every failure the honest simulation fixed (each as a regression run), the release policies told apart,
 and the forecaster's ablation. Each simulation is shared by its asserts through a module-scoped fixture."""
 
+import contextlib
+import io
 import json
 
 import numpy as np
@@ -47,8 +49,10 @@ class ConstantForecast:
 def nominal(tmp_path_factory):
     """The default scenario through the CLI (``gripmpc simulate --save-signals``), headless."""
     out = tmp_path_factory.mktemp("nominal")
-    code = cli_main(["simulate", "--out", str(out), "--set", "replay=false", "--save-signals"])
-    return code, json.loads((out / "metrics.json").read_text()), out
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):  # capsys is per test
+        code = cli_main(["simulate", "--out", str(out), "--set", "replay=false", "--save-signals"])
+    return code, json.loads((out / "metrics.json").read_text()), out, stdout.getvalue(), stderr.getvalue()
 
 
 def test_diagram_is_named_and_wired_by_name():
@@ -98,7 +102,7 @@ def test_scenario_mass_reaches_the_plant():
 
 
 def test_nominal_handover_transfers_through_the_cli_and_its_signals_judge_the_same(nominal):
-    code, metrics, out = nominal
+    code, metrics, out = nominal[:3]
     assert code == 0 and metrics["outcome"] == "transferred" and metrics["ok"]
     assert metrics["transferred"] and not metrics["dropped"]
     assert metrics["max_slip_mm"] <= 2.0 and metrics["taker_slip_mm"] <= 10.0
@@ -113,6 +117,22 @@ def test_nominal_handover_transfers_through_the_cli_and_its_signals_judge_the_sa
     # At the end the taker's fingers carry the weight, measured by the plant: m g within 2 %.
     assert signals["taker_force_on_baton_W"][-1, 2] == pytest.approx(0.8 * G, rel=0.02)
     assert not signals["giver_in_contact"][-12:].any()
+
+
+def test_simulate_prints_the_metrics_where_it_wrote_them_and_the_verdict(nominal):
+    """stdout: metrics.json's figures (its ``outputs`` left out), indented, then one line per file written;
+    stderr: the outcome with the verdict's reason."""
+    _, metrics, out, stdout, stderr = nominal
+    printed, end = json.JSONDecoder().raw_decode(stdout)
+    assert printed == {k: v for k, v in metrics.items() if k != "outputs"} and "outputs" in metrics
+    assert stdout.splitlines()[1].startswith('  "')  # indent=2
+    wrote = stdout[end:].split()
+    for name in ("metrics", "plot", "signals"):
+        assert any(line.startswith(f"wrote {name}: {out}") for line in stdout[end:].strip().splitlines()), (
+            name
+        )
+    assert len(wrote) >= 9  # "wrote NAME: PATH" three times at least
+    assert stderr.strip().splitlines()[-1] == f"outcome: transferred (as expected): {metrics['reason']}"
 
 
 def test_the_margin_from_the_plants_squeeze_is_non_negative_while_the_giver_must_hold(nominal):
