@@ -165,3 +165,21 @@ def test_a_closed_stdout_pipe_is_not_an_error(synth, monkeypatch):
     monkeypatch.setattr("sys.stdout", _ClosedPipe())
     assert main(["data", "info", str(synth[0])]) == 0
     assert sys.stdout is None
+
+
+def test_evaluate_prints_the_command_that_reproduces_it_with_every_option(synth, tmp_path, capsys):
+    """Every option that changes the figures is in the printed ``reproduce:`` line, spelled as given (the
+    masses last: they take every value that follows); re-running that line gives the same JSON."""
+    data = synth[0]
+    argv = [
+        "evaluate", str(DEFAULT_CHECKPOINT), str(data), "--settings", "1", "--mass-kg", "0.8",
+        "--directions", "forward", "--exclude", "*nothing*", "--exclude", "*none*", "--test-pairs", "3",
+        "--baselines-from", str(data), "--seed", "4", "--masses", "0.8",
+    ]  # fmt: skip
+    first, second = tmp_path / "a.json", tmp_path / "b.json"
+    assert main([*argv, "--json", str(first)]) == 0
+    printed = capsys.readouterr().out.strip().splitlines()[-1]
+    assert printed == "reproduce: gripmpc " + " ".join(argv)
+    assert main([*printed.split()[2:], "--json", str(second)]) == 0
+    assert json.loads(first.read_text()) == json.loads(second.read_text())
+    assert first.read_text().splitlines()[1].startswith('  "')  # indented JSON
