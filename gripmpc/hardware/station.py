@@ -25,7 +25,6 @@ import dataclasses as dc
 import logging
 import math
 import time
-import types
 from collections.abc import Callable
 from pathlib import Path
 
@@ -64,17 +63,6 @@ class ControllerDiagram:
     controller: LeafSystem
     actuator: LeafSystem
     sender: WsgCommandSender
-
-
-class _CommandSink:
-    """Stands in for the plant in :func:`gripmpc.systems.diagram.add_grip_control`: the actuator model's
-    finger forces go to the WSG command sender instead of the giver's finger joints."""
-
-    def __init__(self, sender: WsgCommandSender):
-        self._port = sender.GetInputPort("finger_forces")
-
-    def get_actuation_input_port(self, _instance):
-        return self._port
 
 
 def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=None) -> ControllerDiagram:
@@ -132,9 +120,8 @@ def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=Non
             open_force=s.finger_open_force,
         ),
     )
-    giver = types.SimpleNamespace(giver=None)  # add_grip_control connects to scene.giver's actuation
     controller, actuator = add_grip_control(
-        builder, _CommandSink(sender), giver, s, sensor=receiver, trigger=trigger, policy=policy
+        builder, sender.GetInputPort("finger_forces"), s, sensor=receiver, trigger=trigger, policy=policy
     )
     builder.Connect(controller.GetOutputPort("grip_force_command"), sender.GetInputPort("grip_force_command"))
     monitor = builder.AddNamedSystem(

@@ -33,7 +33,7 @@ import dataclasses as dc
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, LeafSystem
 
 from gripmpc.systems.actuator import GripActuator
 from gripmpc.systems.controller import GripController
@@ -281,8 +281,7 @@ def make_grip_actuator(scenario: HandoverScenario) -> GripActuator:
 
 def add_grip_control(
     builder: DiagramBuilder,
-    plant: MultibodyPlant,
-    scene: HandoverScene,
+    actuation: InputPort,
     scenario: HandoverScenario,
     *,
     sensor: LeafSystem,
@@ -290,7 +289,8 @@ def add_grip_control(
     policy: LeafSystem,
 ) -> tuple[LeafSystem, GripActuator]:
     """Add the grip controller (``grip_controller``: the MPC, or ``direct``) and the actuator
-    (``grip_actuator``) that drives the giver's fingers."""
+    (``grip_actuator``) whose finger forces drive ``actuation`` (the plant's giver actuation input, or what
+    stands for the gripper: the LCM command sender)."""
     s = scenario
     mpc = controller_config(s)
     if s.controller == "mpc":
@@ -315,7 +315,7 @@ def add_grip_control(
     builder.Connect(
         controller.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command")
     )
-    builder.Connect(actuator.GetOutputPort("finger_forces"), plant.get_actuation_input_port(scene.giver))
+    builder.Connect(actuator.GetOutputPort("finger_forces"), actuation)
     return controller, actuator
 
 
@@ -343,7 +343,12 @@ def build_handover_diagram(
     sensor, trigger = add_wrist_sensing(builder, plant, scene, s)
     policy = add_release_policy(builder, s, sensor, trigger, forecaster=forecaster)
     controller, actuator = add_grip_control(
-        builder, plant, scene, s, sensor=sensor, trigger=trigger, policy=policy
+        builder,
+        plant.get_actuation_input_port(scene.giver),
+        s,
+        sensor=sensor,
+        trigger=trigger,
+        policy=policy,
     )
     recorder = add_recorder(
         builder,
