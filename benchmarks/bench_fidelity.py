@@ -31,8 +31,9 @@ RELEASE_TOL_MS = 25.0  # [ms] release_duration_ms may differ by this much
 
 def sampled_overrides(rng: np.random.Generator) -> list[str]:
     """One randomly drawn scenario as ``--set`` items: object, friction, sensor and the human taker's
-    style."""
+    style. Each lasts 4 s (as in the robustness campaign), so a heavy baton and a slow taker end at rest."""
     return [
+        "duration=4.0",
         f"baton_mass={rng.uniform(0.5, 1.8):.3f}",
         f"mu={rng.uniform(0.35, 0.8):.3f}",
         f"sensor_noise_std={rng.uniform(0.0, 0.2):.3f}",
@@ -49,6 +50,7 @@ def compare(a: dict, b: dict) -> dict:
     slip = abs((a["max_slip_mm"] or 0.0) - (b["max_slip_mm"] or 0.0))
     ra, rb = a["release_duration_ms"], b["release_duration_ms"]
     release = 0.0 if ra is None and rb is None else (abs(ra - rb) if None not in (ra, rb) else np.inf)
+    release = round(release, 6)  # [ms] both are whole log periods: 3 of 1/120 s is 25 ms, not 25.0000001
 
     def margin_ok(m: dict) -> bool:
         margin = m["min_no_slip_margin_before_release_n"]

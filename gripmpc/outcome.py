@@ -45,9 +45,11 @@ Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless state
     max_slip_mm: largest tangential (x_G, z_G) displacement in G, rotation included, of the baton's material
         points that lay at the giver's pad points (``giver_pad_points_G``) at the reference sample, over the
         later samples at which the giver holds it [mm]; "holds" = contact flag set, ``giver_squeeze`` >=
-        slip_min_squeeze (0.5 N: a pad that merely brushes the baton as the fingers open drags nothing) and
-        ``grip_command`` >= slip_min_squeeze (once the giver commands less, its fingers are opening: the baton
-        leaving them is the release, not a drag). The reference sample is the first such sample from
+        slip_min_squeeze (0.5 N: a pad that merely brushes the baton as the fingers open drags nothing), and
+        ``grip_command`` and ``grip_applied`` >= slip_min_squeeze (once the giver commands less, its fingers
+        are opening: the baton leaving them is the release, not a drag; once its fingers apply less, a larger
+        pad force is the baton pressing into an open finger as the taker lifts or turns it, not the giver's
+        grip). The reference sample is the first such sample from
         settle_time after the first sample on. Motion along y_G is pad compression, not slip.
     taker_slip_mm: the same in H for the material point at H's origin at the taker's reference sample, over
         the later samples at which the taker touches while the giver no longer holds the baton (its squeeze
@@ -482,6 +484,7 @@ def _giver_slip_mm(s: dict, c: JudgeConfig) -> float | None:
         s["giver_in_contact"]
         & (s["giver_squeeze"] >= c.slip_min_squeeze)
         & (s["grip_command"] >= c.slip_min_squeeze)
+        & (s["grip_applied"] >= c.slip_min_squeeze)
     )
     candidates = np.flatnonzero(giver & (t >= t[0] + c.settle_time - _TIME_TOL))
     if candidates.size == 0:

@@ -399,6 +399,23 @@ def test_a_drag_after_the_giver_commanded_its_fingers_open_is_the_release_not_a_
     assert verdict.outcome == "yanked"
 
 
+def test_a_drag_against_fingers_that_apply_no_grip_is_the_baton_pressing_an_open_finger_not_a_yank():
+    """The same 3 mm drag while the giver commands 0.6 N and a pad reads 10 N, but its fingers apply 0.3 N
+    (< 0.5 N: the taker lifts the baton into an open finger) is no drag by the giver: a transfer. With the
+    fingers applying 0.6 N it is a yank."""
+    s = yank(0.003)
+    s["giver_squeeze"][100:OFF] = SQUEEZE
+    s["grip_command"][100:OFF] = 0.6
+    s["grip_applied"][100:OFF] = 0.3
+    verdict = judge(s)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert verdict.outcome == "transferred"
+    s["grip_applied"][100:OFF] = 0.6
+    verdict = judge(s)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(3.0)
+    assert verdict.outcome == "yanked"
+
+
 def test_motion_along_the_squeeze_axis_is_compression_not_slip():
     """3 mm along y_G (here the gripper is turned so that y_G = -x_W) is not slip; along x_G it would be."""
     s = yank(0.0, rot_z(math.pi / 2))

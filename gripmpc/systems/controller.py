@@ -9,8 +9,9 @@ Every ``config.dt`` s (1/120 s by default) the controller
    predictor gain ``L``);
 3. advances the reference by ``reference_lead`` steps (see the constructor) and solves the MPC with the load
    the giver still carries, the wrist wrench's force in G (:func:`gripmpc.systems.frames.load_from_wrench`;
-   the MPC holds it over the horizon; once ``release`` reads 1, without what the taker pulls or lifts:
-   :func:`yield_to_taker`; and none at all once the taker carries the object: :class:`LetGoConfig`), the
+   the MPC holds it over the horizon; once ``release`` reads 1, never held down against a lift, and only
+   the weight not yet taken once the taker carries the object: :func:`yield_to_taker`; and none at all once
+   the taker has carried it for a while: :class:`LetGoConfig`), the
    estimate ``x̂`` and ``last_command`` (so GripMPC's fallback works);
 4. applies ``command[0]`` clamped to ``[no-slip floor of the load, grip_max]``: GripMPC keeps the *predicted
    grip* above the floor, and may command below it for a tick while the lagging actuator is still above;
@@ -64,25 +65,25 @@ FAULT_REASONS = ("", "non-finite reference", "non-finite wrench", "non-finite me
 """Controller-level fault reasons, by code (0 = no fault); several at once keep the first."""
 
 
-def yield_to_taker(load: np.ndarray, pull_axis: np.ndarray, lift_axis: np.ndarray) -> np.ndarray:
+def yield_to_taker(load: np.ndarray, *axes: np.ndarray) -> np.ndarray:
     """The load without what the taker pulls or lifts: what the giver must still hold once release started.
 
-    A force that pulls the object out of the jaws along ``pull_axis`` (towards the taker) or lifts it along
-    ``lift_axis`` (up, beyond its weight) can only come from a taker who grasps it, so a giver that has
-    started to release lets it go that way instead of squeezing against it (a tug of war); the rest of the
-    load (the weight not yet taken, a push towards the giver, a sideways load along the squeeze axis) is
-    still held.
+    A force that pulls the object out of the jaws along the pull axis (towards the taker) or lifts it along
+    the lift axis (up, beyond its weight) can only come from a taker who grasps it, so a giver that has
+    started to release lets it go that way instead of squeezing against it (a tug of war). Once the taker
+    carries the object, the giver also yields to a push along the handover axis (pass minus the pull axis):
+    only the weight not yet taken is still held.
 
     Args:
         load: (3,) force [N] the jaws supply to the object, in G (NaN passes through).
-        pull_axis: (3,) unit vector in G pointing from the giver towards the taker.
-        lift_axis: (3,) unit vector in G pointing up (against gravity), orthogonal to ``pull_axis``.
+        axes: (3,) unit vectors in G, orthogonal or opposite to each other, along which the giver yields: the
+            load's component along minus each is removed.
 
     Returns:
-        (3,) ``load`` with its components along ``-pull_axis`` and ``-lift_axis`` removed (each unchanged
-        if it has none).
+        (3,) ``load`` with its component along minus each axis removed (unchanged along an axis where it
+        has none).
     """
-    for axis in (pull_axis, lift_axis):
+    for axis in axes:
         held_back = -float(load @ axis)  # > 0: the jaws hold the object back against a pull or a lift
         if held_back > 0:
             load = load + held_back * axis
@@ -130,11 +131,12 @@ class LetGoConfig:
     Once release has started, the giver compares the load it still supplies with the load it held alone before
     release (the *held load*: the mean load 0.2 to 0.1 s before release starts, :data:`HELD_LOAD_LEAD`), as
     its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
-    with ``share_time_constant``. While ``σ <= share`` the taker carries the object: the giver no longer holds
-    against what the taker pulls or lifts (:func:`yield_to_taker`). Once that has lasted ``dwell`` s the giver
+    with ``share_time_constant``. While ``σ <= share`` the taker carries the object: the giver holds only the
+    weight not yet taken, not what the taker pulls, pushes or lifts (:func:`yield_to_taker`; a lift is never
+    held against once release started). Once that has lasted ``dwell`` s the giver
     lets go: it stops enforcing the no-slip floor, and if the release policy is releasing (its reference falls
     more than :data:`RELEASING_MARGIN` below the hold grip within the horizon) it completes the release at
-    once (reference 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
+    once (command 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
     share above ``regrip_share`` restores the floor at once (the taker let go again; the hysteresis keeps
     sensor noise and the opening fingers' last touches from re-closing them). This lets go of an object with
     a residual
@@ -184,9 +186,10 @@ class GripController(LeafSystem):
             Its force part is the load the jaws must supply. NaN entries mark a dropped sample.
         input ``grip_force_measured``: (1,) applied grip force [N] (the actuator's output).
         input ``release``: (1,) optional (may stay unconnected): 1 once release has started (e.g.
-            :class:`ReleaseTrigger`'s output). From then on a pull along ``pull_axis`` or a lift along
-            ``lift_axis`` is not held against (:func:`yield_to_taker`); the weight and any push still are; and
-            once the taker carries the object (:class:`LetGoConfig`) the no-slip floor is no longer enforced.
+            :class:`ReleaseTrigger`'s output). From then on a lift along ``lift_axis`` is not held against,
+            and once the taker carries the object (:class:`LetGoConfig`) only the weight not yet taken is
+            (:func:`yield_to_taker`: no pull or push along ``pull_axis``); once the taker has carried it for
+            ``let_go.dwell`` the no-slip floor is no longer enforced.
             Unconnected: the giver holds against everything and never lets go on its own.
         output ``grip_force_command``: (1,) grip command [N] for the actuator. From state (no direct
             feedthrough).
@@ -406,18 +409,23 @@ class GripController(LeafSystem):
             if not released:
                 memory[self._m_hold] = self._held_load(memory, load)
             if released and self._taker_carries(load, memory[self._m_hold], share):
-                load = yield_to_taker(load, self._pull_axis, self._lift_axis)
-            elif self._torsion_radius:
-                torque = float(wrench[3:] @ self._squeeze_axis)
-                load = with_torsion(load, torque, self._torsion_radius, self._squeeze_axis)
+                load = yield_to_taker(load, self._pull_axis, -self._pull_axis, self._lift_axis)
+            else:
+                if released:  # jaws holding the object down: the taker bears all its weight and lifts
+                    load = yield_to_taker(load, self._lift_axis)
+                if self._torsion_radius:
+                    torque = float(wrench[3:] @ self._squeeze_axis)
+                    load = with_torsion(load, torque, self._torsion_radius, self._squeeze_axis)
             last_load = load
         elif not fault:
             fault = 2
         let_go = released and share[1] >= self._let_go.dwell - 1e-9
+        # The policy is releasing: complete the release now (the fingers open; no grip to track)
+        opening = let_go and float(reference.min()) < self._initial_grip - RELEASING_MARGIN
         if let_go:
             load = np.zeros(3)  # the taker carries it: no floor to keep (a NaN wrench still falls back)
-            if float(reference.min()) < self._initial_grip - RELEASING_MARGIN:
-                reference = np.zeros_like(reference)  # the policy is releasing: complete the release now
+            if opening:
+                reference = np.zeros_like(reference)
         if math.isfinite(measured):
             x_est = x_pred + self._M * (measured - self._C @ x_pred - self._D * u_prev)
         else:
@@ -448,6 +456,10 @@ class GripController(LeafSystem):
         # last valid load of *this* context, whatever the solver saw last).
         command = max(command, floor, u_prev) if fault else max(command, floor)
         command = min(command, float(self._config.grip_max))  # saturated: the most the gripper can give
+        if opening:
+            # 0, not the MPC's first move: it keeps the lagging actuator's predicted grip >= 0, and so squeezes
+            # the opening fingers again for a tick or two whenever the model undershoots
+            command = 0.0
         if fault and not was_fault:
             log.warning(
                 "grip controller fault: %s; fallback command %.3f N (GripMPC %s: %s)",

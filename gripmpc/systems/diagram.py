@@ -157,12 +157,24 @@ def add_handover_plant(builder: DiagramBuilder, scenario: HandoverScenario):
     return plant, scene_graph, scene
 
 
+_HAND_BODIES = ("palm", "left_finger", "right_finger")
+"""The taker-hand bodies the z carriage carries (the x carriage also moves the carriages beneath)."""
+
+
 def _hand_weight(plant: MultibodyPlant, scene: HandoverScene) -> float:
     """Weight [N] the taker's z carriage carries: its palm and fingers."""
     g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
+    return g * _taker_moving_mass(plant, scene)[1]
+
+
+def _taker_moving_mass(plant: MultibodyPlant, scene: HandoverScene) -> tuple[float, float]:
+    """(x, z) masses [kg] the taker's x and z carriages accelerate: every body of the hand instance, and its
+    palm and fingers."""
     context = plant.CreateDefaultContext()
-    return g * sum(
-        plant.GetBodyByName(n, scene.taker).get_mass(context) for n in ("palm", "left_finger", "right_finger")
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(scene.taker)]
+    return (
+        sum(b.get_mass(context) for b in bodies),
+        sum(b.get_mass(context) for b in bodies if b.name() in _HAND_BODIES),
     )
 
 
@@ -182,7 +194,12 @@ def add_taker(
 
         taker = builder.AddNamedSystem(
             "taker",
-            HumanTaker(s.human_taker, hand_weight=_hand_weight(plant, scene), abort_time=s.taker_abort_time),
+            HumanTaker(
+                s.human_taker,
+                hand_weight=_hand_weight(plant, scene),
+                moving_mass=_taker_moving_mass(plant, scene),
+                abort_time=s.taker_abort_time,
+            ),
         )
         touch = builder.AddNamedSystem("taker_touch", TakerTouch(plant, scene))
         builder.Connect(plant.get_contact_results_output_port(), touch.GetInputPort("contact_results"))

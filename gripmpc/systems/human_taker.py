@@ -17,7 +17,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from gripmpc.systems.taker import _min_jerk
+from gripmpc.systems.taker import _min_jerk, _min_jerk_acceleration
 
 
 class TakerPhase(enum.IntEnum):
@@ -192,7 +192,13 @@ class HumanTaker(LeafSystem):
     takes the baton again.
 
     The arm's stiffness and damping are the SAP implicit PD gains of the plant's carriage actuators: set them
-    before Finalize with :attr:`pd_gains` (``add_handover_scene(..., taker_kp=kp, taker_kd=kd)``).
+    before Finalize with :attr:`pd_gains` (``add_handover_scene(..., taker_kp=kp, taker_kd=kd)``). The
+    impedance acts on deviations from the plan only: like a person, who knows the inertia of their own arm
+    ("Adaptive representation of dynamics during learning of a motor task", Shadmehr & Mussa-Ivaldi 1994),
+    the taker feeds the plan's acceleration times ``moving_mass`` forward (reach, lift, abort and return; not
+    the withdrawal, whose pull is capped), so its hand follows the reach and meets the baton where it aims
+    instead of overshooting by up to ``m a / stiffness`` (about 10 mm for the default reach) and dragging it
+    back.
 
     Input ports:
         hand_state: (10,) the plant's taker-instance state (q: x, y, z, left, right finger; then v in that
@@ -202,9 +208,9 @@ class HumanTaker(LeafSystem):
     Output ports (all state: no direct feedthrough):
         desired_state: (10,) desired state [m, m/s] for the plant's taker ``desired_state`` input: carriage
             (x, y, z) of H in W, two finger entries (ignored), then the five velocities.
-        actuation: (5,) [N] for the taker instance (x, y, z, left, right): the z carriage carries the hand's
-            weight plus the feed-forward; the fingers squeeze (left -f, right +f) or are held open
-            (+-open_force).
+        actuation: (5,) [N] for the taker instance (x, y, z, left, right): the x and z carriages carry the
+            plan's inertial force, the z carriage also the hand's weight plus the load feed-forward; the
+            fingers squeeze (left -f, right +f) or are held open (+-open_force).
         grip_force: (1,) the commanded grip [N] per finger.
         phase: (1,) a :class:`TakerPhase` code.
     """
@@ -214,6 +220,7 @@ class HumanTaker(LeafSystem):
         config: HumanTakerConfig | None = None,
         *,
         hand_weight: float = 0.5 * 9.81,
+        moving_mass: tuple[float, float] = (0.9, 0.5),
         abort_time: float | None = None,
         period: float = 1.0 / 120.0,
     ):
@@ -223,6 +230,9 @@ class HumanTaker(LeafSystem):
             config: the style (default HumanTakerConfig()).
             hand_weight: weight [N] of the hand the z carriage carries (palm and fingers), >= 0: a person
                 knows their own arm, not the object.
+            moving_mass: (2,) masses [kg] the x and the z carriage accelerate (the hand with the carriages
+                beneath it), >= 0: the arm's model of its own inertia, for the feed-forward of the plan's
+                acceleration.
             abort_time: time [s] after the taker's first contact at which it lets go; None = never.
             period: update period [s] of the taker, > 0 (fixed: a finer plant step changes only the physics).
 
@@ -236,7 +246,11 @@ class HumanTaker(LeafSystem):
             raise ValueError(f"hand_weight: expected a finite value >= 0 [N], got {hand_weight}")
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period: expected a finite value > 0 [s], got {period}")
+        mass = np.asarray(moving_mass, dtype=float)
+        if mass.shape != (2,) or not (np.isfinite(mass).all() and (mass >= 0).all()):
+            raise ValueError(f"moving_mass: expected two finite masses >= 0 [kg] (x, z), got {moving_mass!r}")
         self._hand_weight = float(hand_weight)
+        self._moving_mass = mass
         self._abort_time = None if abort_time is None else float(abort_time)
         self._period = float(period)
         c = self._config
@@ -404,7 +418,11 @@ class HumanTaker(LeafSystem):
         # then the desired velocity lies between 0 and the hand's, so the damper brakes a hand that runs ahead
         # of the plan but never adds to the pull on a baton that does not come.
         p, v = self._plan(m, t)
+        # The plan's inertial force, fed forward; not while withdrawing, where the arm pulls the baton with
+        # at most the pull force (a feed-forward would add to it while the giver still holds)
+        a = self._moving_mass * (m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]) * _min_jerk_acceleration(t, m[_T0], m[_T])
         if phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE):
+            a[:] = 0.0
             cap = m[_PULL] / c.stiffness
             if abs(p[0] - hand[0]) > cap:
                 p[0] = hand[0] + math.copysign(cap, p[0] - hand[0])
@@ -412,8 +430,8 @@ class HumanTaker(LeafSystem):
 
         discrete_state.get_mutable_vector(self._memory).SetFromVector(m)
         discrete_state.get_mutable_vector(self._desired).SetFromVector(self._desired_state(p, v))
-        discrete_state.get_mutable_vector(self._actuation).SetFromVector(
-            self._actuation_of(m[_FF], grip, squeeze=squeeze)
-        )
+        actuation = self._actuation_of(m[_FF], grip, squeeze=squeeze)
+        actuation[[0, 2]] += a
+        discrete_state.get_mutable_vector(self._actuation).SetFromVector(actuation)
         discrete_state.get_mutable_vector(self._grip).SetAtIndex(0, grip)
         discrete_state.get_mutable_vector(self._phase).SetAtIndex(0, float(phase))

@@ -56,6 +56,14 @@ def _min_jerk(t, start: float, duration: float):
     return s, ds
 
 
+def _min_jerk_acceleration(t: float, start: float, duration: float) -> float:
+    """d²s/dt² [1/s²] of :func:`_min_jerk`'s blend at time ``t`` (0 outside the blend)."""
+    if duration <= 0 or not start < t < start + duration:
+        return 0.0
+    tau = (t - start) / duration
+    return 60 * tau * (1 - tau) * (1 - 2 * tau) / duration**2
+
+
 def validate_taker(config: TakerConfig, abort_time: float | None) -> None:
     """Check a taker script.
 

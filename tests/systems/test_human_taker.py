@@ -58,14 +58,15 @@ class StandInGiver(LeafSystem):
         state.get_mutable_vector(self._forces).SetFromVector([-g, g] if g >= 1.0 else [2.0, -2.0])
 
 
-def run(mass=0.8, config=None, giver=None, abort_time=None, duration=3.0):
-    """Simulate the scene with a HumanTaker and a StandInGiver; return logged signals as a dict of arrays."""
+def run(mass=0.8, config=None, giver=None, abort_time=None, duration=3.0, moving_mass=(0.9, 0.5)):
+    """Simulate the scene with a HumanTaker and a StandInGiver; return logged signals as a dict of arrays.
+    ``moving_mass`` is the scene's (every taker body along x, the hand along z)."""
     config = config or HumanTakerConfig()
     builder = DiagramBuilder()
     plant_config = _plant_config()
     plant_config.time_step = 1 / 120  # one plant step per taker update: the logged touch is what it read
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    taker = HumanTaker(config, hand_weight=0.5 * G, abort_time=abort_time)
+    taker = HumanTaker(config, hand_weight=0.5 * G, moving_mass=moving_mass, abort_time=abort_time)
     kp, kd = taker.pd_gains
     scene = add_handover_scene(plant, scene_graph, taker_kp=kp, taker_kd=kd)
     set_default_poses(
@@ -189,7 +190,13 @@ def test_ports_sizes_no_feedthrough_and_defaults():
 def test_the_constructor_takes_no_baton_mass_or_weight():
     import inspect
 
-    assert list(inspect.signature(HumanTaker).parameters) == ["config", "hand_weight", "abort_time", "period"]
+    assert list(inspect.signature(HumanTaker).parameters) == [
+        "config",
+        "hand_weight",
+        "moving_mass",
+        "abort_time",
+        "period",
+    ]
     assert not any("mass" in f.name or "weight" in f.name for f in dc.fields(HumanTakerConfig))
 
 
@@ -220,6 +227,8 @@ def test_bad_config_raises_naming_the_field(field, value):
         (dict(abort_time=-0.1), "abort_time"),
         (dict(hand_weight=-1.0), "hand_weight"),
         (dict(period=0.0), "period"),
+        (dict(moving_mass=(0.9, -0.5)), "moving_mass"),
+        (dict(moving_mass=(0.9,)), "moving_mass"),
     ],
 )
 def test_bad_arguments_raise_naming_them(kwargs, name):
@@ -263,7 +272,9 @@ def test_feed_forward_follows_the_felt_load_not_the_true_weight(good, good_heavy
         replay = ff.copy()
         for k in range(k0 + 1, len(load)):
             replay[k] = np.clip(replay[k - 1] + a_load * (felt[k] - replay[k - 1]), 0, c.carry_max)
-        np.testing.assert_allclose(replay[k0:], ff[k0:], atol=1e-9)
+        # the z actuation also feeds the lift's inertial force forward: compare outside the lift
+        lifting = (r["t"] > r["t"][k0]) & (r["t"] < r["t"][k0] + c.lift_duration)
+        np.testing.assert_allclose(replay[k0:][~lifting[k0:]], ff[k0:][~lifting[k0:]], atol=1e-9)
         assert ff[-1] == pytest.approx(r["mass"] * G, rel=0.01)
     assert good_heavy["mass"] * G - feed_forward(good_heavy)[-1] < 0.2  # it took up the heavy baton as well
 
@@ -354,3 +365,24 @@ def test_abort_then_come_back_and_take_it():
     end = r["t"] > r["t"][-1] - 0.1
     np.testing.assert_allclose(felt_load(r)[end], 0.8 * G, rtol=0.02)  # it carries the baton at the end
     np.testing.assert_allclose(r["giver"][end], [[2.0, -2.0]] * end.sum())  # which the giver has let go
+
+
+def test_the_reach_feeds_the_arms_inertia_forward_so_the_hand_meets_the_baton_where_it_aims():
+    """The reach (0.25 m in 0.5 s, minimum jerk: peak acceleration 5.77 * 0.25 / 0.5**2 = 5.8 m/s^2) through
+    a 500 N/m arm moving 0.9 kg lags its plan by up to m a / k = 10 mm without feed-forward: the hand then
+    arrives past its aim (-contact_push / stiffness = -2 mm) and springs back, dragging the baton by friction
+    as its fingers close. With the plan's acceleration fed forward it touches within 1 mm of its aim and,
+    after the fingers' impact, presses the baton along x by less than 0.5 N while it closes."""
+    config = HumanTakerConfig()
+    aim = -config.contact_push / config.stiffness
+    for moving_mass, near in (((0.9, 0.5), True), ((0.0, 0.0), False)):
+        out = run(config=config, giver=StandInGiver(when="never"), duration=1.3, moving_mass=moving_mass)
+        touching = out["touch"][:, 3] > 0
+        first = int(np.argmax(touching))
+        assert touching.any()
+        after = (out["t"] > out["t"][first]) & (out["t"] < out["t"][first] + 0.1)
+        if near:
+            assert abs(out["hand_x"][first] - aim) < 1e-3
+            assert np.abs(out["touch"][after, 0]).max() < 0.5
+        else:
+            assert out["hand_x"][first] < aim - 3e-3  # overshot by more than 3 mm (measured 4.0 mm)

@@ -76,7 +76,7 @@ def test_every_shipped_scenario_loads_its_values_over_the_defaults(path):
 
 def test_shipped_scenarios_by_name_and_their_values():
     assert load_scenario("heavy_baton").baton_mass == 1.8
-    assert load_scenario("taker_abort.yaml").taker_abort_time == pytest.approx(0.3)
+    assert load_scenario("taker_abort.yaml").taker_abort_time == pytest.approx(0.45)
     with pytest.raises(ValueError, match="no_such_scenario"):
         scenario_path("no_such_scenario")
 
