@@ -73,8 +73,10 @@ Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless state
         first touched).
     shared_hold_ms: total time both hands touch (each sample counts until the next one).
     taker_pull_peak_n: over the samples at which both hands touch, the largest
-        ``||(F_x, F_y, max(F_z - m g, 0))||`` [N] of F = taker_force_on_baton_W: the taker's tug beyond
-        carrying the weight (horizontal pull, plus any lift beyond m g).
+        ``||(F_x, F_y, max(F_z - m g, 0))||`` [N] of F = taker_force_on_baton_W smoothed by the moving
+        average described under ``baton_accel_peak``: the taker's tug beyond carrying the weight (horizontal
+        pull, plus any lift beyond m g). A tug lasts; the few-millisecond impact of a finger that closes on
+        the baton, which a sample may or may not catch, is not one.
     baton_accel_peak [m/s^2], baton_jerk_peak [m/s^3]: ``baton_velocity_W`` smoothed by a centred moving
         average over the odd number of samples nearest filter_window / dt (shrunk symmetrically at the ends,
         so it never lags), differentiated by ``np.gradient`` in t; the acceleration smoothed the same way
@@ -235,7 +237,7 @@ def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:
     release = _release_and_transfer(s)
     accel, jerk = _accel_jerk_peaks(s, config)
     both = giver & taker
-    F_t = s["taker_force_on_baton_W"]
+    F_t = _smooth(s["taker_force_on_baton_W"], t, config.filter_window)
     pull = np.linalg.norm(np.c_[F_t[:, :2], np.maximum(F_t[:, 2] - weight, 0.0)], axis=1)  # (n,)
 
     giver_holds = bool(giver[end].all() and not taker[end].any())

@@ -592,10 +592,22 @@ def test_no_slip_margin_counts_only_samples_where_the_giver_carries_load():
 )
 def test_taker_pull_peak_is_the_tug_beyond_the_weight_while_both_touch(F_taker, expected):
     s = hand_over(make_signals())
-    s["taker_force_on_baton_W"][100] = F_taker
-    s["giver_force_on_baton_W"][100] = np.array([0.0, 0.0, WEIGHT]) - F_taker  # static: forces sum to m g
-    s["taker_force_on_baton_W"][200] = [0.0, 0.0, WEIGHT + 50.0]  # the taker alone lifts: not a tug
+    tug = slice(95, 106)  # 11 samples, longer than the 25 ms smoothing window
+    s["taker_force_on_baton_W"][tug] = F_taker
+    s["giver_force_on_baton_W"][tug] = np.array([0.0, 0.0, WEIGHT]) - F_taker  # static: forces sum to m g
+    s["taker_force_on_baton_W"][195:206] = [0.0, 0.0, WEIGHT + 50.0]  # the taker alone lifts: not a tug
     assert judge(s).metrics["taker_pull_peak_n"] == pytest.approx(expected)
+
+
+def test_a_one_sample_impact_is_not_a_tug():
+    """A 9 N horizontal force on one sample (a finger's impact as it closes) counts as the mean over the
+    three samples of the 25 ms window at 120 Hz: 3 N; held for the whole window it is the full 9 N."""
+    s = hand_over(make_signals())
+    assert round(JudgeConfig().filter_window * 120) == 3
+    s["taker_force_on_baton_W"][100] = [9.0, 0.0, 0.0]
+    assert judge(s).metrics["taker_pull_peak_n"] == pytest.approx(3.0)
+    s["taker_force_on_baton_W"][99:102] = [9.0, 0.0, 0.0]
+    assert judge(s).metrics["taker_pull_peak_n"] == pytest.approx(9.0)
 
 
 def test_taker_pull_peak_is_none_without_a_shared_hold():

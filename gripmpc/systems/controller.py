@@ -457,8 +457,8 @@ class GripController(LeafSystem):
         command = max(command, floor, u_prev) if fault else max(command, floor)
         command = min(command, float(self._config.grip_max))  # saturated: the most the gripper can give
         if opening:
-            # 0, not the MPC's first move: it keeps the lagging actuator's predicted grip >= 0, and so squeezes
-            # the opening fingers again for a tick or two whenever the model undershoots
+            # 0, not the MPC's first move: it keeps the lagging actuator's predicted grip >= 0, and so
+            # squeezes the opening fingers again for a tick or two whenever the model undershoots
             command = 0.0
         if fault and not was_fault:
             log.warning(

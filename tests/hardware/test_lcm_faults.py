@@ -42,7 +42,7 @@ def used_timestamps(signals, sent):
 def test_a_wrench_that_stops_holds_the_grip_never_releases_further_says_so_and_resumes(make_pair):
     """The wrench stops for 0.3 s just after release started: the grip may not fall while it is stale."""
     fault = WrenchFault(
-        "WRIST_FORCE_TORQUE", lambda f, i, msg, data: [] if 1.15e6 <= msg.timestamp < 1.45e6 else [data]
+        "WRIST_FORCE_TORQUE", lambda f, i, msg, data: [] if 1.45e6 <= msg.timestamp < 1.75e6 else [data]
     )
     pair = make_pair(["duration=2.0"], up_fault=fault)
     pair.run()
@@ -50,8 +50,8 @@ def test_a_wrench_that_stops_holds_the_grip_never_releases_further_says_so_and_r
     assert m["stale_wrench_events"] == 1
     stale = s["wrench_valid"] < 0.5
     ticks = np.flatnonzero(stale[1:]) + 1  # tick 0 has had no message yet
-    last_before = max(ts for ts in fault.sent if ts < 1.15e6) * 1e-6
-    first_after = min(ts for ts in fault.sent if ts >= 1.45e6) * 1e-6
+    last_before = max(ts for ts in fault.sent if ts < 1.45e6) * 1e-6
+    first_after = min(ts for ts in fault.sent if ts >= 1.75e6) * 1e-6
     assert s["t"][ticks[0]] - last_before == pytest.approx(STALE_AFTER, abs=DT)  # stale after 50 ms
     assert s["t"][ticks[-1]] < first_after  # fresh with the first message back
     assert s["release"][ticks[0]] == 1.0  # release had started

@@ -69,7 +69,7 @@ def test_a_replay_with_one_wrench_changed_differs_from_that_tick_on(clean, forec
             if (
                 event.channel == pair.station.config.wrench_channel
                 and changed_at is None
-                and event.utime > 1.2e6
+                and event.utime > 1.5e6
             ):
                 msg = lcmt_force_torque.decode(data)
                 msg.fz += 2.0

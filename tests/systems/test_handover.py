@@ -219,9 +219,14 @@ def test_an_aborting_taker_leaves_the_baton_with_the_giver():
 def policies():
     """The default scenario with each policy, through the MPC and straight to the actuator."""
     runs = {}
-    for policy in ("lstm", "lstm_frozen", "threshold", "hold"):
-        for controller in ("mpc", "direct"):
-            runs[(policy, controller)] = sim(f"release_policy={policy}", f"controller={controller}").metrics
+    for policy, controller in (
+        ("lstm", "mpc"),
+        ("lstm", "direct"),
+        ("threshold", "mpc"),
+        ("threshold", "direct"),
+        ("hold", "mpc"),
+    ):
+        runs[(policy, controller)] = sim(f"release_policy={policy}", f"controller={controller}").metrics
     return runs
 
 
@@ -233,21 +238,23 @@ def test_holding_on_is_a_tug_the_simulation_sees(policies):
 
 
 def test_opening_at_the_trigger_is_a_jolt_unless_the_mpc_keeps_the_floor(policies):
-    """threshold straight to the actuator opens at the taker's first touch: the baton drops into the taker's
-    still-closing grip (>= 3x the default's jerk); through the MPC the no-slip floor holds it until the taker
-    carries it, so it behaves like the default."""
+    """threshold straight to the actuator opens at the trigger, once the taker has taken the first 0.8 N of
+    the load: the rest of the weight steps onto the taker's compliant hand (>= 3x the default's jerk); through
+    the MPC the no-slip floor holds it until the taker carries it, so it behaves like the default."""
     default, opened = policies[("lstm", "mpc")], policies[("threshold", "direct")]
     assert opened["baton_jerk_peak"] >= 3.0 * default["baton_jerk_peak"]
     assert opened["release_duration_ms"] < 0.3 * default["release_duration_ms"]
     assert policies[("threshold", "mpc")]["outcome"] == "transferred"
 
 
-def test_the_mpc_matters_a_slow_reference_without_it_drags_the_baton(policies):
-    """The paper's frozen profile is slower than this taker: without the MPC's let-go the taker's lift drags
-    the baton through the still-closed fingers; with it the same profile hands it over."""
-    assert policies[("lstm_frozen", "direct")]["outcome"] == "yanked"
-    assert policies[("lstm_frozen", "direct")]["max_slip_mm"] > 2.0
-    assert policies[("lstm_frozen", "mpc")]["outcome"] == "transferred"
+def test_the_mpc_matters_a_taker_who_aborts_mid_transfer_gets_the_baton_dropped_without_it():
+    """The taker lets go mid-transfer (taker_abort): the learned release, sent straight to the actuator, goes
+    on opening and the baton falls; through the MPC the no-slip floor of the load the giver feels again
+    re-grips it and the giver keeps it."""
+    direct = sim("controller=direct", scenario="taker_abort").metrics
+    mpc = sim("controller=mpc", scenario="taker_abort").metrics
+    assert direct["outcome"] == "dropped" and direct["lowest_baton_drop_m"] > 0.1
+    assert mpc["outcome"] == "kept" and mpc["lowest_baton_drop_m"] < 0.01
 
 
 def test_the_streamed_forecast_hands_over_without_the_mpc(policies):

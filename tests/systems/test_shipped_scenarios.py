@@ -14,18 +14,18 @@ torch.set_num_threads(1)
 # name: (outcome, max slip in the giver's fingers [mm], release duration [ms] (None: never let go),
 #        taker pull peak [N]) — the README's table, measured with `gripmpc simulate --scenario NAME`.
 README_FIGURES = {
-    "biased_sensor": ("transferred", 0.04, 200, 2.6),
-    "default": ("transferred", 0.01, 517, 2.6),
-    "heavy_baton": ("transferred", 0.10, 867, 4.4),
-    "low_friction": ("transferred", 0.03, 533, 2.3),
-    "sensor_faults": ("transferred", 0.07, 575, 2.6),
-    "slow_taker": ("transferred", 0.02, 933, 1.2),
-    "taker_abort": ("kept", 0.02, None, 2.6),
-    "taker_lifts_first": ("transferred", 0.85, 450, 4.1),
-    "taker_pulls": ("transferred", 0.01, 517, 2.6),
-    "taker_returns": ("transferred", 0.02, 1975, 2.6),
-    "very_low_friction": ("transferred", 0.15, 475, 5.6),
-    "weak_taker": ("stuck", 0.23, None, 9.1),
+    "biased_sensor": ("transferred", 0.01, 150, 1.9),
+    "default": ("transferred", 0.01, 175, 1.9),
+    "heavy_baton": ("transferred", 0.14, 542, 2.5),
+    "low_friction": ("transferred", 0.01, 167, 1.7),
+    "sensor_faults": ("transferred", 0.01, 175, 1.9),
+    "slow_taker": ("transferred", 0.01, 425, 0.1),
+    "taker_abort": ("kept", 0.07, None, 1.9),
+    "taker_lifts_first": ("transferred", 0.01, 83, 2.4),
+    "taker_pulls": ("transferred", 0.01, 175, 1.9),
+    "taker_returns": ("transferred", 0.07, 1767, 1.9),
+    "very_low_friction": ("transferred", 0.01, 450, 3.6),
+    "weak_taker": ("stuck", 0.16, None, 7.3),
 }
 
 
