@@ -142,14 +142,13 @@ class LetGoConfig:
     once (command 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
     share above ``regrip_share`` restores the floor at once, unless the taker still applies at least
     ``regrip_share`` × ``taker_force`` × ``|L_hold|`` (the taker let go again; the hysteresis keeps sensor
-    noise, the opening fingers' last touches and their lag from re-closing them). This lets go of an object with
-    a residual
-    load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a 0.8 N offset reads
-    as load for ever); it never lets go of, and never yields a pull to, a taker who does not carry the
-    object (the share stays high), so a taker too weak to carry it cannot drag it out of the giver's hand.
-    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share`` for
-    ``lifted_samples``
-    ticks in a row: a lone sample of contact chatter does not count) is let go at once, without dwell.
+    noise, the opening fingers' last touches and their lag from re-closing them). This lets go of an object
+    with a residual load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a
+    0.8 N offset reads as load for ever); it never lets go of, and never yields a pull to, a taker who does
+    not carry the object (the share stays high and its grip slides before it applies the weight's force), so
+    a taker too weak to carry it cannot drag it out of the giver's hand. A taker who lifts the object beyond
+    its weight (unfiltered share <= ``lifted_share`` for ``lifted_samples`` ticks in a row: a lone sample of
+    contact chatter does not count) is let go at once, without dwell.
     """
 
     share: float = 0.2  # [-] the giver lets go once it carries at most this share of the held load
