@@ -205,6 +205,16 @@ def test_a_taker_too_weak_to_hold_the_baton_does_not_make_the_robot_drop_it(take
     assert not m["dropped"] and m["lowest_baton_drop_m"] < 0.05
 
 
+def test_a_weak_taker_is_never_given_the_baton_however_long_it_tries():
+    """The weak taker carries up to 64 % while it tugs, so the giver's share dips towards the let-go share
+    (0.2) and back: over 4.5 s (1.5 s more than the shipped scenario) the giver must still never let go to
+    it. A let-go hysteresis from 0.2 up to the regrip share (0.5) drops the baton here at 3.0 s."""
+    m = sim("duration=4.5", scenario="weak_taker").metrics
+    assert m["outcome"] in ("stuck", "kept"), m["reason"]
+    assert m["last_giver_contact_s"] == pytest.approx(4.5)  # the giver's fingers never left it
+    assert m["lowest_baton_drop_m"] < 0.01
+
+
 def test_an_aborting_taker_leaves_the_baton_with_the_giver():
     m = sim(scenario="taker_abort").metrics
     assert m["outcome"] == "kept" and m["ok"] and m["expected_outcome"] == "kept"
