@@ -80,11 +80,9 @@ class HumanTakerConfig:
     firm_fraction: float = 0.8  # the grip is "firm" at this fraction of its target, (0, 1]; 0.7-0.95
     # grip = clip(grip_base + grip_gain * felt load, 0, grip_strength) [N] per finger: grip-load coupling
     # with a safety margin (Chan et al. HRI 2012; Handovers@RPL fit: taker grip ~ -2.9 + 50.2 s with s its
-    # load share, 30-38 N at 0.8 kg). The felt load is the size of the force across the fingers' squeeze
-    # axis, its weight and any pull together: grip follows the load force in whatever direction it acts
-    # ("Modulation of grip force with load force during point-to-point arm movements", Flanagan & Wing 1993).
+    # load share, 30-38 N at 0.8 kg).
     grip_base: float = 20.0  # [N] grip with no load felt; 10-25
-    grip_gain: float = 1.8  # [N grip per N of felt load]; 1-3 (0.8 kg -> 34 N)
+    grip_gain: float = 1.8  # [N grip per N of felt vertical load]; 1-3 (0.8 kg -> 34 N)
     grip_strength: float = 60.0  # most the fingers squeeze [N]; weak takers ~8, strong 60-100
     # Time constant [s] of the felt-load filter and of its rate estimate: tactile afferents and the grip's
     # automatic response act within ~0.1 s ("Roles of glabrous skin receptors and sensorimotor memory in
@@ -169,8 +167,7 @@ _T_ABORT = 13  # time of the abort
 _GRIP0, _FF0 = 14, 15  # grip and feed-forward at the abort (they fall from there)
 _GRIP_RATE = 16  # d grip / dt [N/s] of the second-order grip rise
 _BLOCKED_SINCE = 17  # time since which the hand has stayed below its lifted target, stalled (NaN while not)
-_FELT_LOAD = 18  # filtered size [N] of the force on the fingers across their squeeze axis (the grip's load)
-_N_MEMORY = 19
+_N_MEMORY = 18
 
 _RISE_90 = 3.8897  # x with (1 + x) exp(-x) = 0.1: a critically damped step reaches 90 % at omega t = x
 
@@ -184,8 +181,7 @@ class HumanTaker(LeafSystem):
     Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton
     (x = -contact_push / stiffness: it bumps the baton) in reach_duration; close the fingers with close_force
     from close_lead before the reach ends; from
-    the first touch the grip follows ``clip(grip_base + grip_gain * felt_load, 0, grip_strength)`` (felt_load:
-    the filtered size of the force across its fingers' squeeze axis, weight and pull together) with an
+    the first touch the grip follows ``clip(grip_base + grip_gain * felt_load, 0, grip_strength)`` with an
     S-shaped lag (90 % in rise_time), and an upward feed-forward follows the felt vertical load (time constant
     load_time_constant, capped at carry_max). Once the grip is firm (firm_fraction of its target) it lifts by
     lift_height; once the felt load is >= carry_min and steady for dwell after the lift (or the lift is
@@ -268,7 +264,7 @@ class HumanTaker(LeafSystem):
         memory = np.full(_N_MEMORY, np.nan)
         memory[[_T0, _T]] = 0.0
         memory[[_P0X, _P0Z]] = memory[[_P1X, _P1Z]] = start
-        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE, _FELT_LOAD]] = 0.0
+        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE]] = 0.0
         memory[_PULL] = c.pull_start
         self._memory = self.DeclareDiscreteState(memory)
         self._desired = self.DeclareDiscreteState(self._desired_state(start, np.zeros(2)))
@@ -326,7 +322,6 @@ class HumanTaker(LeafSystem):
         felt = m[_FELT] + a_felt * (-touch[2] - m[_FELT])
         m[_RATE] += a_felt * ((felt - m[_FELT]) / dt - m[_RATE])
         m[_FELT] = felt
-        m[_FELT_LOAD] += a_felt * (math.hypot(touch[0], touch[2]) - m[_FELT_LOAD])  # squeeze axis: y_W
         if felt >= c.carry_min and abs(m[_RATE]) <= c.steady_rate:
             m[_STEADY_SINCE] = t if np.isnan(m[_STEADY_SINCE]) else m[_STEADY_SINCE]
         else:
@@ -338,7 +333,7 @@ class HumanTaker(LeafSystem):
             m[_T_TOUCH] = t
             if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
                 self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([hand[0], c.grasp_height]))
-        target = float(np.clip(c.grip_base + c.grip_gain * m[_FELT_LOAD], 0.0, c.grip_strength))
+        target = float(np.clip(c.grip_base + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
         plan, _ = self._plan(m, t)
         plan_done = t >= m[_T0] + m[_T]
         blocked = (
