@@ -540,7 +540,9 @@ class GripController(LeafSystem):
             return True
         if share[0] <= self._let_go.share or strong:
             share[1] += self.period
-            return True
+            # a strong taker is yielded to once it has been strong for the whole dwell (then let go): a lone
+            # tick of a force transient does not change the floor
+            return share[0] <= self._let_go.share or share[1] >= self._let_go.dwell - 1e-9
         holding_on = pull >= (self._let_go.regrip_share * self._let_go.taker_force) ** 2
         if share[1] >= self._let_go.dwell - 1e-9 and (share[0] <= self._let_go.regrip_share or holding_on):
             return True  # let go, and the share stays low enough or the taker still holds on (hysteresis)
