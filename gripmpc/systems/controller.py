@@ -131,12 +131,12 @@ class LetGoConfig:
     Once release has started, the giver compares the load it still supplies with the load it held alone before
     release (the *held load*: the mean load 0.2 to 0.1 s before release starts, :data:`HELD_LOAD_LEAD`), as
     its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
-    with ``share_time_constant``. While ``σ <= share``, or while the force the taker applies to the object,
-    ``|L_hold − L|``, is at least ``taker_force`` × ``|L_hold|`` (a taker that carries half the weight and
-    pulls: its grip sustains as much friction as the whole weight needs), the taker carries the object: the
-    giver holds only the
+    with ``share_time_constant``. While ``σ <= share`` the taker carries the object: the giver holds only the
     weight not yet taken, not what the taker pulls, pushes or lifts (:func:`yield_to_taker`; a lift is never
-    held against once release started). Once that has lasted ``dwell`` s the giver
+    held against once release started). A taker that applies at least ``taker_force`` × ``|L_hold|`` to the
+    object, ``|L_hold − L|`` (one that carries half the weight and pulls: its grip sustains as much friction
+    as the whole weight needs), carries it too once it has done so for ``dwell`` s without a break (a lone
+    tick of a force transient changes nothing). Once the taker has carried it for ``dwell`` s the giver
     lets go: it stops enforcing the no-slip floor, and if the release policy is releasing (its reference falls
     more than :data:`RELEASING_MARGIN` below the hold grip within the horizon) it completes the release at
     once (command 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
