@@ -133,29 +133,22 @@ class LetGoConfig:
     its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
     with ``share_time_constant``. While ``σ <= share`` the taker carries the object: the giver holds only the
     weight not yet taken, not what the taker pulls, pushes or lifts (:func:`yield_to_taker`; a lift is never
-    held against once release started). A taker that applies at least ``taker_force`` × ``|L_hold|`` to the
-    object, ``|L_hold − L|`` (one that carries half the weight and pulls: its grip sustains as much friction
-    as the whole weight needs), carries it too once it has done so for ``dwell`` s without a break (a lone
-    tick of a force transient changes nothing). Once the taker has carried it for ``dwell`` s the giver
+    held against once release started). Once that has lasted ``dwell`` s the giver
     lets go: it stops enforcing the no-slip floor, and if the release policy is releasing (its reference falls
     more than :data:`RELEASING_MARGIN` below the hold grip within the horizon) it completes the release at
     once (command 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
-    share above ``regrip_share`` restores the floor at once, unless the taker still applies at least
-    ``regrip_share`` × ``taker_force`` × ``|L_hold|`` (the taker let go again; the hysteresis keeps sensor
-    noise, the opening fingers' last touches and their lag from re-closing them). This lets go of an object
-    with a residual load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a
-    0.8 N offset reads as load for ever); it never lets go of, and never yields a pull to, a taker who does
-    not carry the object (the share stays high and its grip slides before it applies the weight's force), so
-    a taker too weak to carry it cannot drag it out of the giver's hand. A taker who lifts the object beyond
-    its weight (unfiltered share <= ``lifted_share`` for ``lifted_samples`` ticks in a row: a lone sample of
-    contact chatter does not count) is let go at once, without dwell.
+    share above ``regrip_share`` restores the floor at once (the taker let go again; the hysteresis keeps
+    sensor noise and the opening fingers' last touches from re-closing them). This lets go of an object with
+    a residual
+    load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a 0.8 N offset reads
+    as load for ever); it never lets go of, and never yields a pull to, a taker who does not carry the
+    object (the share stays high), so a taker too weak to carry it cannot drag it out of the giver's hand.
+    A taker who lifts the object beyond its weight (unfiltered share <= ``lifted_share`` for
+    ``lifted_samples``
+    ticks in a row: a lone sample of contact chatter does not count) is let go at once, without dwell.
     """
 
     share: float = 0.2  # [-] the giver lets go once it carries at most this share of the held load
-    # [-] ... or once the force the taker applies to the object (the held load minus the giver's load) is at
-    # least this many times the held load: the taker's grip then already sustains as much friction as the
-    # whole weight needs (a weak taker, whose grip slides first, never gets there)
-    taker_force: float = 1.0
     dwell: float = 0.1  # [s] the share must stay at or below ``share`` this long
     regrip_share: float = 0.5  # [-] once let go, the floor returns only when the share exceeds this
     lifted_share: float = -0.1  # [-] an unfiltered share at or below this (the taker lifts the object out of
@@ -305,7 +298,7 @@ class GripController(LeafSystem):
             raise ValueError(
                 f"let_go.lifted_samples: expected an integer >= 1, got {let_go.lifted_samples!r}"
             )
-        for name in ("share", "dwell", "share_time_constant", "regrip_share", "lifted_share", "taker_force"):
+        for name in ("share", "dwell", "share_time_constant", "regrip_share", "lifted_share"):
             value = getattr(let_go, name)
             low = -math.inf if name == "lifted_share" else 0.0
             if (
@@ -529,23 +522,17 @@ class GripController(LeafSystem):
         """
         scale = float(hold @ hold)
         raw = float(load @ hold) / scale if scale > 1e-12 else 1.0  # no held load seen: all still the giver's
-        taker = hold - load  # what the taker applies, quasi-statically (a constant sensor bias cancels)
-        pull = float(taker @ taker) / scale if scale > 1e-12 else 0.0  # (|L_hold - L| / |L_hold|)^2
-        strong = pull >= self._let_go.taker_force**2
         share[0] += self._share_gain * (raw - share[0])
         share[2] = share[2] + 1 if raw <= self._let_go.lifted_share else 0.0
         if share[2] >= self._let_go.lifted_samples:
             # the taker lifts it out of the giver's hand (not one sample of contact chatter): let go now
             share[1] = max(share[1], self._let_go.dwell)
             return True
-        if share[0] <= self._let_go.share or strong:
+        if share[0] <= self._let_go.share:
             share[1] += self.period
-            # a strong taker is yielded to once it has been strong for the whole dwell (then let go): a lone
-            # tick of a force transient does not change the floor
-            return share[0] <= self._let_go.share or share[1] >= self._let_go.dwell - 1e-9
-        holding_on = pull >= (self._let_go.regrip_share * self._let_go.taker_force) ** 2
-        if share[1] >= self._let_go.dwell - 1e-9 and (share[0] <= self._let_go.regrip_share or holding_on):
-            return True  # let go, and the share stays low enough or the taker still holds on (hysteresis)
+            return True
+        if share[1] >= self._let_go.dwell - 1e-9 and share[0] <= self._let_go.regrip_share:
+            return True  # let go, and the share stays low enough (hysteresis)
         share[1] = 0.0
         return False
 

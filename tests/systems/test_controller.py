@@ -399,10 +399,9 @@ def test_a_pull_is_held_against_until_the_taker_carries_the_object_then_yielded(
     assert first_command(pull) >= with_pull - 1e-6  # release port unconnected: no yield
     assert first_command(pull, release=0.0) >= with_pull - 1e-6
     assert first_command(pull, release=1.0) >= with_pull - 1e-6  # the giver still carries it all
-    # 3 N with 90 % of the weight: the taker applies ||(3, 0.9 m g)|| = 7.67 N < m g (the taker_force test)
-    loads = np.array([[0.0, 0.0, w]] * 30 + [[-3.0, 0.0, 0.1 * w]] * 20)
+    loads = np.array([[0.0, 0.0, w]] * 30 + [[-6.0, 0.0, 0.1 * w]] * 20)
     commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(20)], reference=0.0)
-    assert commands[30] >= CFG.safety_factor * np.hypot(3.0, 0.1 * w) / (2 * CFG.mu) - 1e-6  # share high
+    assert commands[30] >= CFG.safety_factor * np.hypot(6.0, 0.1 * w) / (2 * CFG.mu) - 1e-6  # share high
     yielding = int(np.argmax(status[:, 6] <= LetGoConfig().share))
     assert 30 < yielding < 45 and status[yielding, 7] == 0.0  # yielding, not yet let go
     floor_weight = CFG.safety_factor * 0.1 * w / (2 * CFG.mu)
@@ -438,41 +437,3 @@ def test_once_release_started_a_lift_is_never_held_down():
     assert status[-1, 1] == pytest.approx(0.0, abs=1e-9)
     _, held = run_ticks(np.array([[0.0, 0.0, w]] * 30 + [lifted]), np.zeros(31))
     assert held[-1, 1] == pytest.approx(CFG.safety_factor * 3.0 / (2 * CFG.mu), rel=1e-6)
-
-
-@pytest.mark.parametrize(("pull", "let_go"), [(0.9, True), (0.8, False)])
-def test_a_taker_that_pulls_with_the_force_of_the_whole_weight_is_let_go(pull, let_go):
-    """The taker carries half the weight and pulls with P: it applies ||(P, m g / 2)|| to the baton. With
-    P = 0.9 m g that is 1.03 m g: its grip already sustains the friction the whole weight needs, so after the
-    0.1 s dwell the giver lets go, though it still carries half the weight. With P = 0.8 m g (0.94 m g) it
-    keeps holding: a taker whose grip might slide first."""
-    w = 0.8 * G
-    loads = np.array([[0.0, 0.0, w]] * 30 + [[-pull * w, 0.0, 0.5 * w]] * 40)
-    commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(40)])
-    assert np.all(status[30:, 6] > 0.45)  # the share stays near 0.5 throughout
-    if let_go:
-        first = int(np.argmax(status[:, 7] > 0.5))
-        assert first == 30 + 11  # strong from the first tick after release: 12 ticks of dwell
-        assert np.all(status[first:, 7] == 1.0) and np.all(commands[first:] == 0.0)
-    else:
-        assert not status[:, 7].any()
-        assert commands[-1] >= CFG.safety_factor * np.hypot(pull * w, 0.5 * w) / (2 * CFG.mu) - 1e-6
-
-
-def test_once_let_go_the_floor_stays_away_while_the_taker_still_holds_on():
-    """Let go to a strong pull, the giver's lagging fingers still carry 60 % of the weight (share 0.6 >
-    regrip_share) while the taker applies ||(0.6, 0.4)|| m g = 0.72 m g (>= regrip_share x taker_force x
-    m g): no regrip. When the taker lets go (the giver feels the whole weight again) the floor returns."""
-    w = 0.8 * G
-    loads = np.array(
-        [[0.0, 0.0, w]] * 30
-        + [[-0.9 * w, 0.0, 0.5 * w]] * 15
-        + [[-0.6 * w, 0.0, 0.6 * w]] * 15
-        + [[0.0, 0.0, w]] * 15
-    )
-    commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(45)])
-    assert status[44, 7] == 1.0
-    assert np.all(status[50:60, 6] > LetGoConfig().regrip_share)  # the share passes 0.5 ...
-    assert np.all(status[45:60, 7] == 1.0) and np.all(commands[45:60] == 0.0)  # ... still let go
-    back = 60 + int(np.argmax(status[60:, 6] > LetGoConfig().regrip_share))
-    assert status[back, 7] == 0.0 and commands[-1] >= CFG.safety_factor * w / (2 * CFG.mu) - 1e-6
