@@ -259,15 +259,23 @@ _FADING = np.tile(BATON, (70, 1)) * np.linspace(0.5, 1.0, 70)[:, None]  # a fore
         (None, 12.0, BATON, "optimal"),  # no last command: the first command is free of the rate limit
         (0.0, 0.0, _FADING, "saturated"),  # from an open gripper: a transient, raised command bounds
         (12.0, 12.0, np.zeros(3), "optimal"),  # nothing held: the floor is 0 and the plan may fall to 0 N
+        (
+            20.0,
+            20.0,
+            np.zeros(3),
+            "optimal",
+        ),  # let go to a zero reference: the commands sit on their 0 N bound
+        (10.0, 0.0, BATON, "saturated"),  # 10 N commanded, grip still 0 N: the first step may rise to 12.5 N,
+        # above the floor's holding grip (10.2 N), which is then only the commands' lower bound
     ],
-    ids=["no-last-command", "transient-forecast", "empty"],
+    ids=["no-last-command", "transient-forecast", "empty", "release-to-zero", "transient-lagging-grip"],
 )
 def test_daqp_plans_equal_osqps_polished_plans_with_and_without_the_rate_row(
     last_command, start, load, status
 ):
     """The same QP in both forms: the dense one's first rate row and raised command bounds must be the sparse
     one's (saturated ticks included, whose bounds are raised for the transient)."""
-    reference = 8.0 + 4.0 * np.sin(np.arange(70) / 9.0)
+    reference = np.zeros(70) if start == 20.0 else 8.0 + 4.0 * np.sin(np.arange(70) / 9.0)
     tight = GripMPCConfig(eps=1e-9, polish=True, max_iter=100000)
     ours, theirs = _daqp(), GripMPC(tight)
     state = ours.steady_state(start)

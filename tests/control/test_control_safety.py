@@ -4,6 +4,7 @@ import logging
 import math
 import re
 import time
+import warnings
 from types import SimpleNamespace
 
 import numpy as np
@@ -488,6 +489,28 @@ def test_a_plan_that_fails_verification_is_refined_once_and_never_returned(
         f"GripMPC: plan rejected by verification: {problem}",
         f"GripMPC fallback: plan failed verification: {problem}; commanding 12.000 N",
     ]
+
+
+def test_a_re_solve_that_osqp_stops_unconverged_falls_back_without_raising_or_warning(monkeypatch):
+    """OSQP itself stops the tighter re-solve unconverged (a 1 ns time limit for it here: status 'run time
+    limit reached'): the plan is the fallback holding the last command, and osqp is asked not to raise on
+    that (nor to warn that its default for raise_error will change)."""
+    cfg = GripMPCConfig(horizon=10)
+    mpc = GripMPC(cfg)
+    seen = _poison(mpc, monkeypatch, _JUMP, refined="sound")
+    update_settings = mpc._solver.update_settings  # noqa: SLF001
+
+    def tight_and_short(**changes):
+        update_settings(**changes, **({"time_limit": 1e-9} if changes["eps_abs"] < cfg.eps else {}))
+
+    monkeypatch.setattr(mpc._solver, "update_settings", tight_and_short)  # noqa: SLF001
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plan = mpc.solve(np.zeros(10), BATON, mpc.steady_state(12.0), last_command=12.0)
+    assert seen == [seen[0], 0]  # the re-solve was called, and stopped before its first iteration
+    assert plan.status == "fallback"
+    assert plan.reason == "plan failed verification: rate limit exceeded by 1.50e+00 N"
+    np.testing.assert_array_equal(plan.command, 12.0)
 
 
 def test_a_solver_that_calls_the_qp_infeasible_makes_the_plan_rise_at_the_rate_limit(monkeypatch):
