@@ -1,0 +1,72 @@
+"""The general contact form (:mod:`gripmpc.control.qp`, ``_add_cone_rows``) against physics by hand.
+
+Each layout here is one whose plan follows from the contact model of :mod:`gripmpc.control.grasp` on paper:
+``f_c = (σ_c g + p_c) n_c + T_c t_c`` with ``p_c >= 0`` and ``||t_c|| <= μ_c σ_c g / s`` (inner pyramids of
+``cone_facets`` facets in between ``cos(π/m)`` of that and all of it).
+"""
+
+import numpy as np
+import pytest
+from control_checks import TOL, cone_excess, simulate_grip
+
+from gripmpc.control import Contact, GripMPC, GripMPCConfig
+
+N = 20  # horizon: enough steps to come down to the floor at the rate limit
+
+
+def test_a_palm_under_the_jaw_pushes_with_the_grip_and_the_pads_pull_the_excess_down():
+    """Two pads squeezing along y and a palm below pushing up (+z), all three with grip ratio 1: the grip's
+    own push on the palm (g up) carries the 4 N load and more, so no structural push is needed (p = 0) and
+    the pads' friction pulls the excess g - 4 N down, half each. At rest at a 10 N reference the plan holds
+    10 N, and its forces are, by hand: palm (0, 0, 10), pads (0, -/+10, -3) N."""
+    contacts = [
+        Contact(position=[0.0, 0.02, 0.0], normal=[0.0, -1.0, 0.0]),
+        Contact(position=[0.0, -0.02, 0.0], normal=[0.0, 1.0, 0.0]),
+        Contact(position=[0.0, 0.0, -0.02], normal=[0.0, 0.0, 1.0]),
+    ]
+    mpc = GripMPC(GripMPCConfig(horizon=N, contacts=contacts))
+    load = np.array([0.0, 0.0, 4.0])
+    plan = mpc.solve(np.full(N, 10.0), load, mpc.steady_state(10.0), last_command=10.0)
+    assert plan.status == "optimal", plan.reason
+    np.testing.assert_allclose(plan.grip, 10.0, atol=1e-3)
+    g = plan.grip[:, None]
+    expected = np.stack(
+        [
+            np.hstack([0 * g, -g, -(g - 4.0) / 2]),
+            np.hstack([0 * g, g, -(g - 4.0) / 2]),
+            np.hstack([0 * g, 0 * g, g]),
+        ],
+        axis=1,
+    )  # (N, 3, 3)
+    np.testing.assert_allclose(plan.contact_forces, expected, atol=1e-3)
+    normals = np.array([c.normal for c in contacts], float)
+    assert cone_excess(plan.contact_forces, normals, [0.5] * 3, 1.3).max() <= TOL
+
+
+@pytest.mark.parametrize("ratio", [2.0, 3.0])
+def test_pads_with_a_grip_ratio_come_down_to_the_floor_of_their_larger_normal_force(ratio):
+    """Two opposed pads whose normal force is ``ratio`` times the grip (a linkage; the general form, as the
+    ratio is not 1): a load of 7.848 N along z, tangential to both pads, needs 2 μ σ g / s >= 7.848 N, so
+    with a zero reference the plan comes down to g = s 7.848 / (2 μ σ), by hand (the load along the pads'
+    first tangent is a vertex of their pyramids, so the inner pyramid reaches the full cone there; at most
+    1 / cos(π/8) above it for another orientation)."""
+    contacts = [
+        Contact(position=[0.0, 0.02, 0.0], normal=[0.0, -1.0, 0.0], grip_ratio=ratio),
+        Contact(position=[0.0, -0.02, 0.0], normal=[0.0, 1.0, 0.0], grip_ratio=ratio),
+    ]
+    cfg = GripMPCConfig(horizon=N, contacts=contacts)
+    mpc = GripMPC(cfg)
+    load = np.array([0.0, 0.0, 7.848])
+    floor = cfg.safety_factor * 7.848 / (2 * cfg.mu * ratio)
+    state = mpc.steady_state(floor + 6.0)
+    plan = mpc.solve(np.zeros(N), load, state, last_command=floor + 6.0)
+    assert plan.status == "optimal", plan.reason
+    np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
+    assert floor - TOL <= plan.grip.min()
+    assert plan.grip[-1] <= floor / np.cos(np.pi / cfg.cone_facets) + 0.01
+    normals = np.array([c.normal for c in contacts], float)
+    # The true cones with the pads' normal force σ g (+ p): μ (σ g) / s, recomputed from the geometry.
+    f_n = np.einsum("kcj,cj->kc", plan.contact_forces, normals)
+    assert np.all(f_n >= ratio * plan.grip[:, None] - TOL)
+    assert cone_excess(plan.contact_forces, normals, [cfg.mu] * 2, cfg.safety_factor).max() <= TOL
+    np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(load, (N, 3)), atol=TOL)
