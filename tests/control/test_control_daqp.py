@@ -197,6 +197,7 @@ def test_an_infeasible_report_makes_the_plan_rise_at_the_rate_limit():
     plan = mpc.solve(np.full(20, 15.0), BATON, mpc.steady_state(12.0), last_command=12.0)
     assert plan.status == "saturated" and plan.iterations == 7
     assert plan.reason == "DAQP reports the QP infeasible; rising at the rate limit"
+    np.testing.assert_allclose(plan.no_slip_floor, float(jaw_floor(BATON, 0.5, 1.3)), rtol=1e-12)
     np.testing.assert_allclose(plan.command, np.minimum(12.0 + 2.499 * np.arange(1, 21), 40.0), rtol=1e-12)
 
 
@@ -214,6 +215,7 @@ def test_a_solution_that_is_not_finite_or_breaks_a_limit_is_never_returned(poiso
     mpc._daqp = _Reporting(mpc._daqp, [(1, poison)])  # noqa: SLF001
     plan = mpc.solve(np.zeros(10), BATON, mpc.steady_state(12.0), last_command=12.0)
     assert plan.status == "fallback" and plan.reason == reason
+    assert plan.iterations == 7  # what the solver reported
     np.testing.assert_array_equal(plan.command, 12.0)
 
 
@@ -283,3 +285,4 @@ def test_daqp_plans_equal_osqps_polished_plans_with_and_without_the_rate_row(
     check = theirs.solve(reference, load, state, last_command=last_command)
     assert plan.status == check.status == status and plan.reason == check.reason
     np.testing.assert_allclose(plan.command, check.command, atol=1e-5, rtol=0)
+    np.testing.assert_allclose(plan.no_slip_floor, jaw_floor(load, 0.5, 1.3) * np.ones(70), rtol=1e-12)

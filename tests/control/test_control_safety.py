@@ -596,23 +596,43 @@ def test_the_general_forms_transient_plan_is_the_fastest_admissible_rise_by_hand
 
 
 def test_without_the_extension_object_the_public_osqp_api_gives_the_same_plans(monkeypatch):
-    """Older osqp versions lack the extension object; the public API path must plan the same closed loop."""
-    plans = []
+    """Older osqp versions lack the extension object; the public API path must plan the same closed loop, in
+    the same iterations (its warm start carries the duals too: a 5 Hz actuator needs them to converge by the
+    first check), without a warning from osqp."""
+    plans, iterations = [], []
     for public in (False, True):
-        mpc = GripMPC(GripMPCConfig())
+        mpc = GripMPC(GripMPCConfig(actuator_bandwidth_hz=5.0))
         if public:
             monkeypatch.setattr(mpc, "_ext", None)
         a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
-        x, u, run = mpc.steady_state(12.0), 12.0, []
-        for t in range(8):
-            load = [0.2, 0.0, 7.848 + 0.5 * np.sin(0.3 * t)]
-            plan = mpc.solve(13 + 4 * np.sin(0.2 * (t + np.arange(70))), load, x, last_command=u)
-            assert plan.status == "optimal", plan.reason
-            run.append(plan.command)
-            u = float(plan.command[0])
-            x = a @ x + b * u
+        x, u, run, counts = mpc.steady_state(12.0), 12.0, [], []
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            for t in range(15):
+                load = [0.2, 0.0, 7.848 + 0.5 * np.sin(0.03 * t)]
+                plan = mpc.solve(13 + 4 * np.sin(0.05 * (t + np.arange(70))), load, x, last_command=u)
+                assert plan.status == "optimal", plan.reason
+                run.append(plan.command)
+                counts.append(plan.iterations)
+                u = float(plan.command[0])
+                x = a @ x + b * u
         plans.append(np.array(run))
+        iterations.append(counts)
     np.testing.assert_allclose(plans[1], plans[0], atol=1e-6)
+    assert iterations[1] == iterations[0]
+
+
+def test_without_the_extension_object_a_solve_that_does_not_converge_falls_back(monkeypatch):
+    """The public API path with OSQP stopped at max_iter = 1: the fallback, as on the extension path; osqp
+    is asked not to raise (nor to warn about its default)."""
+    mpc = GripMPC(GripMPCConfig(max_iter=1))
+    monkeypatch.setattr(mpc, "_ext", None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plan = mpc.solve(np.full(70, 15.0), BATON, mpc.steady_state(11.0), last_command=11.0)
+    assert plan.status == "fallback"
+    assert plan.reason == "OSQP status 'maximum iterations reached'" and plan.iterations == 1
+    np.testing.assert_allclose(plan.command, max(11.0, float(jaw_floor(BATON, 0.5, 1.3))))
 
 
 def test_the_plans_grip_starts_from_the_state_it_was_given_or_from_rest():
