@@ -5,11 +5,12 @@ Oracles: the unconstrained least-squares optimum from python-control's responses
 polished plan of the same config, DAQP's own reports, messages written out here.
 """
 
+import control as ct
 import numpy as np
 import pytest
 from control_checks import simulate_grip
 
-from gripmpc.control import GripMPC, GripMPCConfig
+from gripmpc.control import Contact, GripMPC, GripMPCConfig
 from gripmpc.control.qp import DenseJawQP
 
 BATON = np.array([0.0, 0.0, 7.848])  # 0.8 kg held, in G [N]
@@ -90,3 +91,110 @@ def test_the_dense_form_refuses_the_general_contact_form():
     with pytest.raises(ValueError) as error:
         DenseJawQP(qp)
     assert str(error.value) == "qp: the dense form needs the parallel jaw with contact forces eliminated"
+
+
+def _first_order(a: float, b: float, c: float, d: float) -> ct.StateSpace:
+    """The discrete first-order actuator x+ = a x + b u, grip = c x+ + d u, at 120 Hz (python-control)."""
+    return ct.ss(a, b, c, d, 1.0 / 120.0)
+
+
+@pytest.mark.parametrize("w_track", [1.0, 2.0])
+def test_an_actuator_whose_feedthrough_is_one_tracks_a_reachable_reference(w_track):
+    """D = 1 exactly (x+ = x/2 + u/2, grip = x/2 + u): a reference made of admissible commands' grips
+    (python-control's simulation) is followed, with the tracking weight 1 or 2."""
+    mpc = GripMPC(GripMPCConfig(w_rate=0.0, w_track=w_track), actuator=_first_order(0.5, 0.5, 0.5, 1.0))
+    state = mpc.steady_state(10.0)
+    command = 10.0 + np.cumsum(0.8 * np.sin(0.2 * np.arange(70)))
+    reference = simulate_grip(mpc.actuator, state, command)
+    plan = mpc.solve(reference, [0.0, 0.0, 2.0], state, last_command=10.0)
+    assert plan.status == "optimal", plan.reason
+    assert np.abs(plan.grip - reference).max() < 1e-2
+
+
+def test_a_floor_of_exactly_what_grip_max_holds_is_not_too_heavy():
+    """DC gain exactly 1 (x+ = x/2 + u/2, grip = x+), margin 0, s 1, μ 0.5: a 40 N tangential load has the
+    floor 40 N = grip_max * DC gain exactly, which grip_max holds: a plan at 40 N, not 'too heavy'."""
+    cfg = GripMPCConfig(margin=0.0, safety_factor=1.0)
+    mpc = GripMPC(cfg, actuator=_first_order(0.5, 0.5, 1.0, 0.0))
+    load = np.array([0.0, 0.0, 40.0])
+    assert float(mpc.no_slip_floor(load)) == 40.0 == cfg.grip_max
+    plan = mpc.solve(np.full(70, 40.0), load, mpc.steady_state(40.0), last_command=40.0)
+    assert not plan.reason.startswith("load too heavy"), plan.reason
+    np.testing.assert_allclose(plan.command, 40.0, atol=1e-4)
+    heavier = mpc.solve(np.full(70, 40.0), load + [0, 0, 1e-9], mpc.steady_state(40.0), last_command=40.0)
+    assert heavier.reason.startswith("load too heavy")
+
+
+def test_a_rising_forecast_the_ramp_reaches_in_time_is_not_a_transient():
+    """From 5 N at rest, a forecast load rising from 1.5 N to 7.848 N over the horizon: its floor (s L_z / 2μ,
+    1.95 N to 10.2 N) stays below the fastest rise (2.5 N a step, python-control's grip) at every step, so
+    the plan is optimal, though the largest floor is above the rise's first grip."""
+    cfg = GripMPCConfig()
+    mpc = GripMPC(cfg)
+    load = np.zeros((70, 3))
+    load[:, 2] = np.linspace(1.5, 7.848, 70)
+    floor = 1.3 * load[:, 2] / (2 * 0.5)
+    state = mpc.steady_state(5.0)
+    rise = np.minimum(5.0 + 2.499 * np.arange(1, 71), 40.0)
+    rise_grip = simulate_grip(mpc.actuator, state, rise)
+    assert np.all(floor + cfg.margin < rise_grip) and floor.max() > rise_grip.min()
+    plan = mpc.solve(np.full(70, 12.0), load, state, last_command=5.0)
+    assert plan.status == "optimal", plan.reason
+    assert np.all(plan.grip >= floor - 1e-6)
+
+
+def test_without_a_last_command_the_rate_penalty_and_the_fallback_use_the_last_plan_s_first_command():
+    """The previous plan's command[0] (not command[1]): a NaN tick without last_command then holds it."""
+    mpc = GripMPC(GripMPCConfig())
+    plan = mpc.solve(np.full(70, 20.0), BATON, mpc.steady_state(12.0), last_command=12.0)
+    assert plan.command[0] != pytest.approx(plan.command[1], abs=1e-3)
+    held = mpc.solve(np.full(70, np.nan), BATON)
+    assert held.status == "fallback"
+    np.testing.assert_allclose(held.command, plan.command[0], rtol=1e-12)
+
+
+def test_verify_lets_through_what_is_exactly_at_its_tolerance():
+    """1e-6 N, the promised accuracy, is allowed: a rate step of exactly the limit + 1e-6 N, a grip exactly
+    1e-6 N below the floor, a friction force exactly 1e-6 N outside its cone, a balance off by exactly 1e-6 N;
+    a little more is refused."""
+    jaw = GripMPC(GripMPCConfig(horizon=2))
+    limit = jaw.config.grip_rate_max * jaw.config.dt
+    zeros, forces = np.zeros(2), np.zeros((2, 2, 3))
+    verify = jaw._verify  # noqa: SLF001
+    assert verify(np.array([0.0, limit + 1e-6]), zeros, forces, np.zeros(3), zeros, None) == ""
+    assert verify(np.array([0.0, limit + 2e-6]), zeros, forces, np.zeros(3), zeros, None).startswith("rate")
+    assert verify(zeros, zeros, forces, np.zeros(3), np.array([1e-6, 0.0]), None) == ""
+    assert verify(zeros, zeros, forces, np.zeros(3), np.array([2e-6, 0.0]), None).startswith("grip below")
+    general = GripMPC(GripMPCConfig(horizon=2, formulation="general"))
+    verify = general._verify  # noqa: SLF001
+    sliding = np.zeros((2, 2, 3))
+    sliding[:, 0, 0], sliding[:, 1, 0] = 1e-6, -1e-6  # along x, tangential to both pads, no normal force
+    assert verify(zeros, zeros, sliding, np.zeros(3), zeros, None) == ""
+    assert verify(zeros, zeros, 2 * sliding, np.zeros(3), zeros, None).startswith("friction cone")
+    pushing = np.zeros((2, 2, 3))
+    pushing[:, 0, 1] = -1e-6  # pad 0 pushes along its normal -y: in its cone, 1e-6 N off the zero load
+    assert verify(zeros, zeros, pushing, np.zeros(3), zeros, None) == ""
+    assert (
+        verify(zeros, zeros, 2 * pushing, np.zeros(3), zeros, None)
+        == "contact forces do not balance the load"
+    )
+
+
+def test_an_oblique_jaw_holding_a_load_splits_it_by_friction_and_presses_its_axial_part_into_one_pad():
+    """A held load on a jaw squeezing along (1, 1, 1)/√3 with μ 0.4 and 0.9: each pad carries μ_c / Σμ of
+    the load's tangential part L - (L·n) n, by hand, and the part along n is pressed into one pad."""
+    n = np.ones(3) / np.sqrt(3.0)
+    contacts = [Contact(normal=list(-n), mu=0.4), Contact(normal=list(n), mu=0.9)]
+    mpc = GripMPC(GripMPCConfig(contacts=contacts))
+    load = np.array([1.0, -3.0, 0.5])
+    start = float(mpc.no_slip_floor(load)) + 1.0
+    plan = mpc.solve(np.full(70, start), load, mpc.steady_state(start), last_command=start)
+    tangential = load - (load @ n) * n
+    for c, share in enumerate((0.4 / 1.3, 0.9 / 1.3)):
+        pad = plan.contact_forces[:, c]
+        np.testing.assert_allclose(pad - (pad @ n)[:, None] * n, np.broadcast_to(share * tangential, (70, 3)))
+    # Along the squeeze axis: L·n0 = 1.5/√3 N > 0 is pressed into pad 0 (normal n0 = -n) on top of the grip.
+    pressed = float(load @ -n)
+    np.testing.assert_allclose(plan.contact_forces[:, 0] @ -n, plan.grip + pressed, atol=1e-9)
+    np.testing.assert_allclose(plan.contact_forces[:, 1] @ n, plan.grip, atol=1e-9)
+    np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(load, (70, 3)), atol=1e-9)
