@@ -5,6 +5,7 @@ Each layout here is one whose plan follows from the contact model of :mod:`gripm
 ``cone_facets`` facets in between ``cos(π/m)`` of that and all of it).
 """
 
+import control as ct
 import numpy as np
 import pytest
 from control_checks import TOL, cone_excess, simulate_grip
@@ -43,19 +44,23 @@ def test_a_palm_under_the_jaw_pushes_with_the_grip_and_the_pads_pull_the_excess_
     assert cone_excess(plan.contact_forces, normals, [0.5] * 3, 1.3).max() <= TOL
 
 
-@pytest.mark.parametrize("ratio", [2.0, 3.0])
-def test_pads_with_a_grip_ratio_come_down_to_the_floor_of_their_larger_normal_force(ratio):
+FEEDTHROUGH = ct.ss(0.5, 0.5, 0.5, 0.5, 1.0 / 120.0)  # x+ = x/2 + u/2, grip = x+/2 + u/2: DC gain 1
+
+
+@pytest.mark.parametrize(("ratio", "actuator"), [(2.0, None), (3.0, None), (2.0, FEEDTHROUGH)])
+def test_pads_with_a_grip_ratio_come_down_to_the_floor_of_their_larger_normal_force(ratio, actuator):
     """Two opposed pads whose normal force is ``ratio`` times the grip (a linkage; the general form, as the
     ratio is not 1): a load of 7.848 N along z, tangential to both pads, needs 2 μ σ g / s >= 7.848 N, so
     with a zero reference the plan comes down to g = s 7.848 / (2 μ σ), by hand (the load along the pads'
     first tangent is a vertex of their pyramids, so the inner pyramid reaches the full cone there; at most
-    1 / cos(π/8) above it for another orientation)."""
+    1 / cos(π/8) above it for another orientation). Also with an actuator whose grip feeds the command
+    through (D = 1/2), which then enters every pyramid row."""
     contacts = [
         Contact(position=[0.0, 0.02, 0.0], normal=[0.0, -1.0, 0.0], grip_ratio=ratio),
         Contact(position=[0.0, -0.02, 0.0], normal=[0.0, 1.0, 0.0], grip_ratio=ratio),
     ]
     cfg = GripMPCConfig(horizon=N, contacts=contacts)
-    mpc = GripMPC(cfg)
+    mpc = GripMPC(cfg, actuator=actuator)
     load = np.array([0.0, 0.0, 7.848])
     floor = cfg.safety_factor * 7.848 / (2 * cfg.mu * ratio)
     state = mpc.steady_state(floor + 6.0)
@@ -70,3 +75,20 @@ def test_pads_with_a_grip_ratio_come_down_to_the_floor_of_their_larger_normal_fo
     assert np.all(f_n >= ratio * plan.grip[:, None] - TOL)
     assert cone_excess(plan.contact_forces, normals, [cfg.mu] * 2, cfg.safety_factor).max() <= TOL
     np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(load, (N, 3)), atol=TOL)
+
+
+def test_a_forecast_on_the_general_form_has_the_floor_of_each_row_at_a_facet():
+    """The jaw's pads (normals -/+y) in the general form: tangent bases (z, -/+x) and facets at (2j+1)π/8
+    from the first tangent, so a load in the x-z plane at π/8 from z points at a facet, where the inner
+    pyramid is cos(π/8) of the cone: each forecast row's floor is s ||L|| / (2 μ cos(π/8)), by hand."""
+    cfg = GripMPCConfig(formulation="general")
+    mpc = GripMPC(cfg)
+    np.testing.assert_allclose(mpc.grasp.tangent_bases()[:, 0], [[0, 0, 1], [0, 0, 1]], atol=1e-15)
+    size = np.linspace(2.0, 6.0, cfg.horizon)
+    load = size[:, None] * np.array([np.sin(np.pi / 8), 0.0, np.cos(np.pi / 8)])
+    floor = cfg.safety_factor * size / (2 * cfg.mu * np.cos(np.pi / 8))
+    start = float(floor.max()) + 1.0
+    plan = mpc.solve(np.full(cfg.horizon, start), load, mpc.steady_state(start), last_command=start)
+    np.testing.assert_allclose(plan.no_slip_floor, floor, rtol=1e-6)
+    assert plan.status == "optimal", plan.reason
+    assert np.all(plan.grip >= floor - TOL)
