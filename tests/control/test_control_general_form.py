@@ -8,7 +8,7 @@ Each layout here is one whose plan follows from the contact model of :mod:`gripm
 import control as ct
 import numpy as np
 import pytest
-from control_checks import TOL, cone_excess, simulate_grip
+from control_checks import LAYOUTS, TOL, cone_excess, simulate_grip
 
 from gripmpc.control import Contact, GripMPC, GripMPCConfig
 
@@ -92,3 +92,23 @@ def test_a_forecast_on_the_general_form_has_the_floor_of_each_row_at_a_facet():
     np.testing.assert_allclose(plan.no_slip_floor, floor, rtol=1e-6)
     assert plan.status == "optimal", plan.reason
     assert np.all(plan.grip >= floor - TOL)
+
+
+def test_a_closed_loop_of_the_general_form_stays_optimal_tick_after_tick():
+    """Three fingers, a load that wobbles, the grip coming down towards a low reference over 12 ticks, each
+    warm-started from the shifted solution (primal and dual): every plan is optimal, holds its floor and
+    keeps every force in its true cone (recomputed from the geometry)."""
+    contacts = LAYOUTS["three_fingers"]
+    cfg = GripMPCConfig(horizon=15, contacts=contacts, formulation="general")
+    mpc = GripMPC(cfg)
+    normals = np.array([c.normal for c in contacts], float)
+    a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
+    x, u = mpc.steady_state(8.0), 8.0
+    for t in range(12):
+        load = np.array([0.5, -0.3, 4.0 + 0.3 * np.sin(0.2 * t)])
+        plan = mpc.solve(np.full(15, 3.0), load, x, last_command=u)
+        assert plan.status == "optimal", (t, plan.reason)
+        assert cone_excess(plan.contact_forces, normals, [cfg.mu] * 3, cfg.safety_factor).max() <= TOL
+        np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, x, plan.command), atol=1e-9)
+        u = float(plan.command[0])
+        x = a @ x + b * u
