@@ -198,3 +198,28 @@ def test_an_oblique_jaw_holding_a_load_splits_it_by_friction_and_presses_its_axi
     np.testing.assert_allclose(plan.contact_forces[:, 0] @ -n, plan.grip + pressed, atol=1e-9)
     np.testing.assert_allclose(plan.contact_forces[:, 1] @ n, plan.grip, atol=1e-9)
     np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(load, (70, 3)), atol=1e-9)
+
+
+@pytest.mark.parametrize("forecast", [False, True])
+def test_a_floor_half_a_margin_below_the_fastest_rise_is_a_transient(forecast):
+    """The floor rows need grip >= floor + 1 mN. From 10 N at rest, the fastest admissible rise (2.499 N a
+    step, grip by python-control) ends its first period 0.5 mN above the floor chosen here: step 0 cannot
+    meet floor + margin, so the tick is a transient at exactly one step (step 0), not an infeasible QP. The
+    floor is held over the horizon, or a forecast 1 N below the rise after step 0."""
+    cfg = GripMPCConfig()
+    mpc = GripMPC(cfg)
+    state = mpc.steady_state(10.0)
+    rise = np.minimum(10.0 + 2.499 * np.arange(1, 71), cfg.grip_max)
+    rise_grip = simulate_grip(mpc.actuator, state, rise)
+    assert int(np.argmin(rise_grip)) == 0
+    floor = rise_grip - 1.0
+    floor[0] = rise_grip[0] - 0.5 * cfg.margin
+    to_load = 2 * cfg.mu / cfg.safety_factor  # the jaw's floor is s L_z / (2 mu)
+    load = np.zeros((70, 3))
+    load[:, 2] = floor * to_load
+    plan = mpc.solve(np.zeros(70), load if forecast else load[0], state, last_command=10.0)
+    assert plan.status == "saturated"
+    assert plan.reason == (
+        "no-slip floor unreachable in time at 1 step(s) (first 0, last 0) even with the first command at the "
+        "floor's holding grip: the plan rises as fast as the rate limit and the actuator allow"
+    )
