@@ -1,8 +1,10 @@
-"""The solver paths of GripMPC that the plan checks elsewhere do not see: the cold start's exactness, DAQP's
-own iteration limit and cost weights, the iterations a DAQP plan reports, the dense form's refusal.
+"""What the plan checks elsewhere do not see: the solver paths and settings of GripMPC, and its exact edges.
 
-Oracles: the unconstrained least-squares optimum from python-control's responses (numpy lstsq), OSQP's
-polished plan of the same config, DAQP's own reports, messages written out here.
+The cold start's exactness, DAQP's iteration limit, weights and reports, the public OSQP path, polishing and
+silence, the default actuator's damping, boundaries at exactly the documented values (what grip_max holds,
+the 1 mN margin, the 1e-6 N verification tolerance, positive limits), and an oblique jaw's force split.
+Oracles: the unconstrained least-squares optimum and the grips from python-control's responses (numpy lstsq),
+OSQP's polished plan, DAQP's own reports, physics and messages written out here.
 """
 
 import control as ct
@@ -222,4 +224,63 @@ def test_a_floor_half_a_margin_below_the_fastest_rise_is_a_transient(forecast):
     assert plan.reason == (
         "no-slip floor unreachable in time at 1 step(s) (first 0, last 0) even with the first command at the "
         "floor's holding grip: the plan rises as fast as the rate limit and the actuator allow"
+    )
+
+
+def test_polishing_when_asked_puts_the_rate_limited_steps_exactly_on_the_limit():
+    """A jump of the reference from 12 N to 30 N: the first steps rise at the rate limit, 300 N/s * dt less
+    the 1 mN margin = 2.499 N, by hand. OSQP's polished solution is exact there (1e-9 N); unpolished, ADMM
+    stops about 0.1 mN short of it."""
+    steps = {}
+    for polish in (True, False):
+        mpc = GripMPC(GripMPCConfig(polish=polish))
+        plan = mpc.solve(np.full(70, 30.0), BATON, mpc.steady_state(12.0), last_command=12.0)
+        assert plan.status == "optimal", plan.reason
+        steps[polish] = np.diff(np.r_[12.0, plan.command[:5]])
+    np.testing.assert_allclose(steps[True], 2.499, atol=1e-9)
+    assert np.abs(steps[False] - 2.499).max() > 1e-6
+
+
+def test_building_and_solving_print_nothing(capfd):
+    """OSQP prints its banner and iteration log to stdout unless told not to (verbose): the controller must
+    keep stdout for the commands' results."""
+    for solver in ("osqp", "daqp"):
+        mpc = GripMPC(GripMPCConfig(solver=solver))
+        mpc.solve(np.full(70, 15.0), BATON, mpc.steady_state(12.0), last_command=12.0)
+    assert capfd.readouterr() == ("", "")
+
+
+def test_the_default_actuator_uses_the_configured_damping():
+    """actuator_damping 1.2 (overdamped): the controller's actuator is python-control's ZOH discretisation of
+    wn² / (s² + 2 ζ wn s + wn²) with ζ = 1.2, wn = 2π 30 Hz (step responses compared)."""
+    cfg = GripMPCConfig(actuator_damping=1.2)
+    wn = 2 * np.pi * cfg.actuator_bandwidth_hz
+    expected = ct.c2d(ct.tf([wn**2], [1.0, 2 * 1.2 * wn, wn**2]), cfg.dt, method="zoh")
+    t = np.arange(40) * cfg.dt
+    ours = ct.step_response(GripMPC(cfg).actuator, T=t).outputs
+    np.testing.assert_allclose(
+        np.squeeze(ours), np.squeeze(ct.step_response(expected, T=t).outputs), atol=1e-12
+    )
+
+
+def test_a_fresh_controller_s_fallback_without_a_last_command_commands_zero_for_no_load():
+    """Nothing commanded yet, no load seen: a NaN reference falls back to max(0 N, floor 0 N) = 0 N."""
+    plan = GripMPC(GripMPCConfig()).solve(np.full(70, np.nan), np.zeros(3))
+    assert plan.status == "fallback"
+    np.testing.assert_array_equal(plan.command, 0.0)
+
+
+def test_small_positive_limits_are_valid_settings():
+    """grip_max and actuator_bandwidth_hz must be > 0, nothing more: 0.5 N and 0.5 Hz are accepted."""
+    mpc = GripMPC(GripMPCConfig(grip_max=0.5, actuator_bandwidth_hz=0.5))
+    plan = mpc.solve(np.full(70, 0.2), np.zeros(3), mpc.steady_state(0.2), last_command=0.2)
+    assert plan.status == "optimal" and plan.command.max() <= 0.5
+
+
+def test_daqp_s_refusal_of_the_general_form_says_what_it_needs_and_what_it_got():
+    with pytest.raises(ValueError) as error:
+        GripMPC(GripMPCConfig(solver="daqp", formulation="general"))
+    assert str(error.value) == (
+        "GripMPCConfig.solver: 'daqp' needs the parallel jaw's eliminated form (formulation 'auto' and a "
+        "parallel jaw), got 'general' and 2 contacts"
     )
