@@ -772,6 +772,16 @@ def test_giver_slip_counts_a_squeeze_of_exactly_slip_min_squeeze():
     assert judge(s).metrics["max_slip_mm"] == pytest.approx(3.0)
 
 
+def test_giver_slip_counts_a_grip_command_of_exactly_slip_min_squeeze():
+    """The giver commands exactly slip_min_squeeze (0.5 N) while the baton is dragged 3 mm: still a grip it
+    means to keep, so the drag counts (a command below it is the fingers opening, tested above)."""
+    s = yank(0.003)
+    s["grip_command"][100:OFF] = 0.5
+    verdict = judge(s)
+    assert verdict.metrics["max_slip_mm"] == pytest.approx(3.0)
+    assert verdict.outcome == "yanked"
+
+
 def test_giver_slip_of_a_single_squeezed_sample_and_of_none():
     """Squeezed at sample 12 (the reference) and never after: no later sample, slip 0. Never squeezed from
     settle_time on: None."""

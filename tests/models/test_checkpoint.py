@@ -286,3 +286,48 @@ def test_metadata_errors_name_the_entry(tmp_path, train, where):
         save_checkpoint(
             tmp_path / "m.pt", GripLSTM(ForecasterConfig(hidden_size=4, horizon=3)), _norm(), train
         )
+
+
+def _mass_model_saved(tmp_path, mass_mean=1.2345678901234567, mass_std=0.4321098765432109):
+    """A model that reads the held mass, saved with a held-mass normalisation that float32 cannot hold."""
+    torch.manual_seed(2)
+    model = GripLSTM(ForecasterConfig(hidden_size=4, num_layers=1, horizon=3, mass_input=True))
+    norm = Normalizer(
+        mean=np.arange(6.0),
+        std=np.ones(6),
+        grip_mean=8.0,
+        grip_std=6.0,
+        mass_mean=mass_mean,
+        mass_std=mass_std,
+    )
+    return save_checkpoint(tmp_path / "mass.pt", model, norm), model
+
+
+def test_the_held_mass_normalisation_round_trips_exactly_as_float64(tmp_path):
+    path, model = _mass_model_saved(tmp_path)
+    blob = torch.load(path, weights_only=True)
+    assert blob["norm"]["mass_mean"].dtype == blob["norm"]["mass_std"].dtype == torch.float64
+    ckpt = load_checkpoint(path)
+    assert ckpt.model.config.mass_input is True
+    assert (ckpt.norm.mass_mean, ckpt.norm.mass_std) == (1.2345678901234567, 0.4321098765432109)
+
+
+@pytest.mark.parametrize(
+    "edit, reason",
+    [
+        (lambda b: b["config"].update(mass_input="yes"), "config.mass_input: expected a bool, got 'yes'"),
+        (lambda b: b["config"].update(mass_input=1), "config.mass_input: expected a bool, got 1"),
+        (lambda b: b["norm"].pop("mass_std"), "'norm.mass_mean/mass_std (the model reads the held mass)'"),
+        (
+            lambda b: b["norm"].update(mass_std=torch.tensor(0.0, dtype=torch.float64)),
+            "norm: standard deviations must be > 0",
+        ),
+    ],
+    ids=["mass_input-str", "mass_input-int", "no-mass-std", "mass-std-zero"],
+)
+def test_a_held_mass_model_s_refusals_name_the_field(tmp_path, edit, reason):
+    """The whole message: file, then the reason (KeyError's text is quoted by Python)."""
+    path = _resave((_mass_model_saved(tmp_path)[0],), tmp_path, edit)
+    with pytest.raises(ValueError) as info:
+        load_checkpoint(path)
+    assert str(info.value) == f"{path}: not a usable gripmpc forecaster checkpoint: {reason}"
