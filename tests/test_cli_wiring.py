@@ -102,6 +102,21 @@ def test_a_run_that_misses_its_outcome_prints_the_metrics_the_files_and_what_was
     assert err.splitlines()[-1] == "outcome: dropped (expected transferred): the baton fell 0.41 m"
 
 
+def test_a_run_as_expected_says_so_and_prints_the_metrics_indented_by_two(monkeypatch, tmp_path, capsys):
+    fake = FakeRun(
+        outcome="transferred", reason="the taker holds it", ok=True, expected_outcome="transferred"
+    )
+    monkeypatch.setattr(gripmpc.systems.run, "run", fake)
+    assert main(["simulate", "--out", str(tmp_path)]) == 0
+    out, err = capsys.readouterr()
+    assert out == (
+        '{\n  "outcome": "transferred",\n  "reason": "the taker holds it",\n  "ok": true,\n'
+        '  "expected_outcome": "transferred"\n}\n'
+        f"wrote metrics: {tmp_path / 'metrics.json'}\n"
+    )
+    assert err.splitlines()[-1] == "outcome: transferred (as expected): the taker holds it"
+
+
 def test_the_live_view_goes_to_the_run_and_stays_up_until_ctrl_c_flushed_first(
     fake_run, fake_viewer, tmp_path, monkeypatch
 ):
