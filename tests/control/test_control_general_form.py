@@ -112,3 +112,18 @@ def test_a_closed_loop_of_the_general_form_stays_optimal_tick_after_tick():
         np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, x, plan.command), atol=1e-9)
         u = float(plan.command[0])
         x = a @ x + b * u
+
+
+@pytest.mark.parametrize("formulation", ["auto", "general"])
+def test_the_qp_has_exactly_the_documented_variables(formulation):
+    """The module docstring's layout of z: per step the command, the actuator's nx states and, in the general
+    form, per contact one push and two friction components: N (1 + nx + 3 nc) columns (nc = 0 for the
+    parallel jaw's eliminated form), every one of them in P and A."""
+    cfg = GripMPCConfig(horizon=N, formulation=formulation)
+    mpc = GripMPC(cfg)
+    qp = mpc._qp  # noqa: SLF001
+    nx, nc = mpc.actuator.nstates, 0 if formulation == "auto" else 2
+    assert qp.n == N * (1 + nx + 3 * nc)
+    assert qp.P.shape == (qp.n, qp.n) and qp.A.shape[1] == qp.n
+    used = (abs(qp.A).sum(axis=0).A1 > 0) | (abs(qp.P).sum(axis=0).A1 > 0)
+    assert used.all()  # no column that no cost and no row sees
