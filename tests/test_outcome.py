@@ -404,6 +404,7 @@ def test_a_drag_against_fingers_that_apply_no_grip_is_the_baton_pressing_an_open
     (< 0.5 N: the taker lifts the baton into an open finger) is no drag by the giver: a transfer. With the
     fingers applying 0.6 N it is a yank."""
     s = yank(0.003)
+    s["grip_applied"] = s["grip_applied"].copy()  # its own array, not grip_command's
     s["giver_squeeze"][100:OFF] = SQUEEZE
     s["grip_command"][100:OFF] = 0.6
     s["grip_applied"][100:OFF] = 0.3
