@@ -105,7 +105,7 @@ def as_discrete_actuator(
     elif not math.isclose(float(model.dt), dt, rel_tol=1e-9, abs_tol=0.0):
         raise ValueError(f"{name}: discrete with period {model.dt} s, but the controller period dt is {dt} s")
     for label, matrix in (("A", model.A), ("B", model.B), ("C", model.C), ("D", model.D)):
-        if not np.isfinite(np.asarray(matrix, dtype=float)).all():
+        if not np.isfinite(matrix).all():  # python-control keeps float64 arrays
             raise ValueError(f"{name}: matrix {label} is not finite")
     return _named(model, dt)
 
@@ -116,7 +116,7 @@ def steady_state(actuator: ct.StateSpace, command: float) -> np.ndarray:
     Raises:
         ValueError: naming ``actuator`` if it has an integrator (I - A singular).
     """
-    a, b = np.asarray(actuator.A, float), np.asarray(actuator.B, float)[:, 0]
+    a, b = actuator.A, actuator.B[:, 0]  # python-control's matrices are float64 arrays
     try:
         return np.linalg.solve(np.eye(a.shape[0]) - a, b * float(command))
     except np.linalg.LinAlgError as e:
@@ -126,7 +126,7 @@ def steady_state(actuator: ct.StateSpace, command: float) -> np.ndarray:
 def dc_gain(actuator: ct.StateSpace) -> float:
     """Steady-state grip [N] per N of constant command."""
     x = steady_state(actuator, 1.0)
-    return float(np.asarray(actuator.C, float)[0] @ x + np.asarray(actuator.D, float)[0, 0])
+    return float(actuator.C[0] @ x + actuator.D[0, 0])
 
 
 def state_from_grip(actuator: ct.StateSpace, grip: float) -> np.ndarray:
@@ -158,11 +158,10 @@ def actuator_observer_gain(
     for label, value in (("process_noise", process_noise), ("measurement_noise", measurement_noise)):
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"{label}: must be finite and > 0, got {value!r}")
-    a = np.asarray(actuator.A, float)
-    b = np.asarray(actuator.B, float)
-    c = np.asarray(actuator.C, float)
-    gain, _, _ = ct.dlqe(a, b, c, np.array([[process_noise]]), np.array([[measurement_noise]]))
-    return np.asarray(gain, float)[:, 0]
+    gain, _, _ = ct.dlqe(
+        actuator.A, actuator.B, actuator.C, np.array([[process_noise]]), np.array([[measurement_noise]])
+    )
+    return gain[:, 0]
 
 
 def _check_dt(dt: float) -> None:
@@ -172,10 +171,10 @@ def _check_dt(dt: float) -> None:
 
 def _named(model: ct.StateSpace, dt: float) -> ct.StateSpace:
     return ct.ss(
-        np.asarray(model.A, float),
-        np.asarray(model.B, float),
-        np.asarray(model.C, float),
-        np.asarray(model.D, float),
+        model.A,
+        model.B,
+        model.C,
+        model.D,
         dt,
         inputs=["command"],
         outputs=["grip"],
