@@ -383,35 +383,21 @@ def test_slip_through_fingers_that_barely_squeeze_is_not_a_yank_unless_the_confi
     assert judge(s).outcome == "yanked"
 
 
-def test_a_drag_after_the_giver_commanded_its_fingers_open_is_the_release_not_a_yank():
-    """The same 3 mm drag while the fingers still squeeze 10 N but the giver already commands 0.2 N (< 0.5 N:
-    they are opening, the actuator lags) is the baton leaving them: a transfer. Commanding 0.6 N, it is a
-    drag through a grip the giver means to keep: a yank."""
+@pytest.mark.parametrize("signal", ["grip_command", "grip_applied"])
+def test_a_drag_while_the_giver_commands_or_applies_no_grip_is_the_release_not_a_yank(signal):
+    """The same 3 mm drag while a pad reads 10 N, but the giver already commands 0.2 N (< 0.5 N: its fingers
+    are opening, the actuator lags) or its fingers apply 0.2 N (the taker presses the baton into an open
+    finger): no drag by the giver, a transfer. With 0.6 N commanded and applied it is a drag through a grip
+    the giver means to keep: a yank. (The two signals get arrays of their own: hand_over shares one.)"""
     s = yank(0.003)
+    s["grip_command"], s["grip_applied"] = s["grip_command"].copy(), s["grip_applied"].copy()
     s["giver_squeeze"][100:OFF] = SQUEEZE
-    s["grip_command"][100:OFF] = 0.2
+    s["grip_command"][100:OFF] = s["grip_applied"][100:OFF] = 0.6
+    s[signal][100:OFF] = 0.2
     verdict = judge(s)
     assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
     assert verdict.outcome == "transferred"
-    s["grip_command"][100:OFF] = 0.6
-    verdict = judge(s)
-    assert verdict.metrics["max_slip_mm"] == pytest.approx(3.0)
-    assert verdict.outcome == "yanked"
-
-
-def test_a_drag_against_fingers_that_apply_no_grip_is_the_baton_pressing_an_open_finger_not_a_yank():
-    """The same 3 mm drag while the giver commands 0.6 N and a pad reads 10 N, but its fingers apply 0.3 N
-    (< 0.5 N: the taker lifts the baton into an open finger) is no drag by the giver: a transfer. With the
-    fingers applying 0.6 N it is a yank."""
-    s = yank(0.003)
-    s["grip_applied"] = s["grip_applied"].copy()  # its own array, not grip_command's
-    s["giver_squeeze"][100:OFF] = SQUEEZE
-    s["grip_command"][100:OFF] = 0.6
-    s["grip_applied"][100:OFF] = 0.3
-    verdict = judge(s)
-    assert verdict.metrics["max_slip_mm"] == pytest.approx(0.0, abs=1e-9)
-    assert verdict.outcome == "transferred"
-    s["grip_applied"][100:OFF] = 0.6
+    s[signal][100:OFF] = 0.6
     verdict = judge(s)
     assert verdict.metrics["max_slip_mm"] == pytest.approx(3.0)
     assert verdict.outcome == "yanked"
