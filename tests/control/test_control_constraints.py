@@ -305,19 +305,6 @@ def test_general_form_unequal_friction_sits_on_its_floor_with_every_force_in_its
     assert resolves == []  # the first solution's own contact forces pass verification: no re-solve
 
 
-def test_a_feedthrough_actuator_tracks_a_reachable_reference():
-    """D != 0 (a discretised lead-lag): a reference made from admissible commands is followed."""
-    dt = 1 / 120
-    model = ct.c2d(ct.tf([0.02, 1.0], [0.03, 1.0]), dt)
-    mpc = GripMPC(GripMPCConfig(w_rate=0.0), actuator=model)
-    state = mpc.steady_state(15.0)
-    command = 15.0 + np.cumsum(0.8 * np.sin(0.2 * np.arange(70)))
-    reference = simulate_grip(mpc.actuator, state, command)
-    plan = mpc.solve(reference, [0.0, 0.0, 2.0], state, last_command=15.0)
-    assert plan.status == "optimal", plan.reason
-    assert np.abs(plan.grip - reference).max() < 1e-2
-
-
 @pytest.mark.parametrize("layout", ["four_fingers_tilted", "three_fingers"])
 def test_general_form_plans_of_fixed_layouts_meet_their_cones(layout):
     """Tilted fingers push the object up with the grip itself (Σ σ n ≠ 0): that push is in the balance."""

@@ -100,15 +100,22 @@ def _first_order(a: float, b: float, c: float, d: float) -> ct.StateSpace:
     return ct.ss(a, b, c, d, 1.0 / 120.0)
 
 
-@pytest.mark.parametrize("w_track", [1.0, 2.0])
-def test_an_actuator_whose_feedthrough_is_one_tracks_a_reachable_reference(w_track):
-    """D = 1 exactly (x+ = x/2 + u/2, grip = x/2 + u): a reference made of admissible commands' grips
-    (python-control's simulation) is followed, with the tracking weight 1 or 2."""
-    mpc = GripMPC(GripMPCConfig(w_rate=0.0, w_track=w_track), actuator=_first_order(0.5, 0.5, 0.5, 1.0))
-    state = mpc.steady_state(10.0)
-    command = 10.0 + np.cumsum(0.8 * np.sin(0.2 * np.arange(70)))
+@pytest.mark.parametrize(
+    ("actuator", "w_track", "hold"),
+    [
+        (ct.c2d(ct.tf([0.02, 1.0], [0.03, 1.0]), 1 / 120), 1.0, 15.0),  # a discretised lead-lag, D != 0
+        (_first_order(0.5, 0.5, 0.5, 1.0), 1.0, 10.0),  # D = 1 exactly: x+ = x/2 + u/2, grip = x/2 + u
+        (_first_order(0.5, 0.5, 0.5, 1.0), 2.0, 10.0),
+    ],
+)
+def test_a_feedthrough_actuator_tracks_a_reachable_reference(actuator, w_track, hold):
+    """A reference made of admissible commands' grips (python-control's simulation) is followed, with the
+    tracking weight 1 or 2."""
+    mpc = GripMPC(GripMPCConfig(w_rate=0.0, w_track=w_track), actuator=actuator)
+    state = mpc.steady_state(hold)
+    command = hold + np.cumsum(0.8 * np.sin(0.2 * np.arange(70)))
     reference = simulate_grip(mpc.actuator, state, command)
-    plan = mpc.solve(reference, [0.0, 0.0, 2.0], state, last_command=10.0)
+    plan = mpc.solve(reference, [0.0, 0.0, 2.0], state, last_command=hold)
     assert plan.status == "optimal", plan.reason
     assert np.abs(plan.grip - reference).max() < 1e-2
 
