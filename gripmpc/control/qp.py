@@ -568,12 +568,23 @@ class _RowBlocks:
         self._count = 0
 
     def add(self, matrix, lower, upper, steps) -> slice:
-        """Append rows ``lower <= matrix z <= upper`` of the given steps; returns their slice of A's rows."""
+        """Append rows ``lower <= matrix z <= upper`` of the given steps; returns their slice of A's rows.
+
+        Raises:
+            ValueError: if ``lower``, ``upper`` or ``steps`` does not have one entry per row of ``matrix`` (a
+                short step list would give the solver a warm start of the wrong length, which it accepts).
+        """
         block = sp.csc_matrix(matrix)
+        lower, upper, steps = np.asarray(lower, float), np.asarray(upper, float), np.asarray(steps)
+        for name, values in (("lower", lower), ("upper", upper), ("steps", steps)):
+            if values.shape != (block.shape[0],):
+                raise ValueError(
+                    f"constraint block: {name} has shape {values.shape}, expected ({block.shape[0]},)"
+                )
         self._blocks.append(block)
-        self._lower.append(np.asarray(lower, float))
-        self._upper.append(np.asarray(upper, float))
-        self._steps.append(np.asarray(steps))
+        self._lower.append(lower)
+        self._upper.append(upper)
+        self._steps.append(steps)
         rows = slice(self._count, self._count + block.shape[0])
         self._count = rows.stop
         return rows

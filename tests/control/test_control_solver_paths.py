@@ -291,3 +291,14 @@ def test_daqp_s_refusal_of_the_general_form_says_what_it_needs_and_what_it_got()
         "GripMPCConfig.solver: 'daqp' needs the parallel jaw's eliminated form (formulation 'auto' and a "
         "parallel jaw), got 'general' and 2 contacts"
     )
+
+
+@pytest.mark.parametrize("short", ["lower", "upper", "steps"])
+def test_a_constraint_block_whose_bounds_or_steps_do_not_match_its_rows_is_refused(short):
+    """Two rows need two lower bounds, two upper bounds and two step labels; one of them gets one entry."""
+    from gripmpc.control.qp import _RowBlocks
+
+    args = {"lower": [0.0, 0.0], "upper": [1.0, 1.0], "steps": [0, 1]}
+    args[short] = args[short][:1]
+    with pytest.raises(ValueError, match=f"constraint block: {short} has shape \\(1,\\), expected \\(2,\\)"):
+        _RowBlocks().add(np.eye(2), **args)
