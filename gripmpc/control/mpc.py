@@ -410,7 +410,6 @@ class GripMPC:
         info, solution = self._osqp_solve(warm_x, warm_y)
         status, iterations = info.status_val, int(info.iter)
         if status in _INFEASIBLE:  # not expected (the ramp is a feasible plan); guard: rise at the ramp
-            self._warm_x = self._warm_y = None
             why = f"OSQP reports the QP infeasible ({info.status!r}); rising at the rate limit"
             return self._saturated(why, load, floor, state, start, iterations, command=tick.ramp)
         # 'solved inaccurate' (OSQP stopped at max_iter close to the tolerance) is used only if the plan then
