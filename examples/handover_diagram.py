@@ -1,6 +1,6 @@
 """A robot hands a baton to a simulated person the human way, in Drake, judged by the plant's truth.
 
-The giver's wrist force/torque sensor detects the taker's touch, the release policy (by default the LSTM's
+The giver's wrist force/torque sensor detects the load the taker takes, the release policy (by default the LSTM's
 human-like grip forecast) gives the grip reference, and the MPC follows it above the no-slip grip of the load
 the giver still carries, letting go once the simulated person carries the baton. The person reacts to what its
 own fingers feel. Headless by default; writes into --out (default out/handover): metrics.json (the outcome —
