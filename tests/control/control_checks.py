@@ -42,6 +42,47 @@ def simulate_grip(actuator: ct.StateSpace, x0: np.ndarray, command: np.ndarray) 
     return np.asarray(c @ np.asarray(states)[:, 1:] + d * np.asarray(command), dtype=float)
 
 
+def clarabel_plan(mpc, state, tracked, floor, last: float, *, margin: float = 0.0, tol: float | None = None):
+    """The documented condensed problem solved by Clarabel (interior point, via Drake), built from
+    python-control's responses, not from the MPC's matrices: the commands u (N,) minimising
+    ``w_track ||free + Γu - tracked||² + w_rate ||D u - prev||²`` with ``0 <= u <= grip_max``,
+    ``|Δu| <= grip_rate_max dt - margin`` (the first step against ``last``) and grip ``>= floor + margin`` at
+    every step. ``tol`` tightens Clarabel's gap and feasibility tolerances (None: its defaults).
+
+    Returns:
+        (u, free, gamma): the optimal commands, the grips with every command 0 and the impulse responses.
+    """
+    import pytest
+
+    solvers = pytest.importorskip("pydrake.solvers")
+    cfg = mpc.config
+    n = cfg.horizon
+    free = simulate_grip(mpc.actuator, state, np.zeros(n))
+    gamma = np.stack(
+        [simulate_grip(mpc.actuator, np.zeros(mpc.actuator.nstates), np.eye(n)[j]) for j in range(n)], axis=1
+    )
+    diff = np.eye(n) - np.eye(n, k=-1)
+    prev = np.zeros(n)
+    prev[0] = last
+    rate = cfg.grip_rate_max * cfg.dt - margin
+    prog = solvers.MathematicalProgram()
+    u = prog.NewContinuousVariables(n, "u")
+    # w_track ||free + Γu - r||² + w_rate ||D u - prev||² as ½ uᵀQu + bᵀu.
+    quad = 2 * (cfg.w_track * gamma.T @ gamma + cfg.w_rate * diff.T @ diff)
+    lin = 2 * (cfg.w_track * gamma.T @ (free - tracked) - cfg.w_rate * diff.T @ prev)
+    prog.AddQuadraticCost(quad, lin, u, is_convex=True)
+    prog.AddBoundingBoxConstraint(0.0, cfg.grip_max, u)
+    prog.AddLinearConstraint(diff, prev - rate, prev + rate, u)
+    prog.AddLinearConstraint(gamma, np.broadcast_to(floor, (n,)) + margin - free, np.full(n, np.inf), u)
+    options = solvers.SolverOptions()
+    if tol is not None:
+        for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+            options.SetOption(solvers.ClarabelSolver.id(), key, tol)
+    result = solvers.ClarabelSolver().Solve(prog, None, options)
+    assert result.is_success()
+    return result.GetSolution(u), free, gamma
+
+
 def jaw_floor(load: np.ndarray, mu: float, s: float) -> np.ndarray:
     """Parallel jaw along y: s ||(L_x, L_z)|| / (2 mu), per row of load (..., 3)."""
     load = np.asarray(load, float)

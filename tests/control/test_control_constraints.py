@@ -11,6 +11,7 @@ from control_checks import (
     LAYOUTS,
     TOL,
     actuators,
+    clarabel_plan,
     cone_excess,
     examples,
     jaw_floor,
@@ -191,7 +192,6 @@ def test_plan_is_optimal_against_a_second_solver(reference, load, start):
     """Clarabel (interior point, via Drake) on the condensed problem, built from python-control's impulse
     response and the physics floor, finds the same optimum. The documented objective tracks
     max(reference, floor + CUSHION): below the floor the plan is not pushed against its own constraint."""
-    solvers = pytest.importorskip("pydrake.solvers")
     cfg = GripMPCConfig(horizon=12)
     mpc = GripMPC(cfg)
     floor = float(jaw_floor(load, cfg.mu, cfg.safety_factor))
@@ -200,27 +200,7 @@ def test_plan_is_optimal_against_a_second_solver(reference, load, start):
     plan = mpc.solve(reference, load, state, last_command=start)
     assert plan.status == "optimal", plan.reason
     reference = np.maximum(reference, floor + CUSHION)
-    n = cfg.horizon
-    free = simulate_grip(mpc.actuator, state, np.zeros(n))
-    gamma = np.stack(
-        [simulate_grip(mpc.actuator, np.zeros(mpc.actuator.nstates), np.eye(n)[j]) for j in range(n)], axis=1
-    )
-    diff = np.eye(n) - np.eye(n, k=-1)
-    prev = np.zeros(n)
-    prev[0] = start
-    rate = cfg.grip_rate_max * cfg.dt
-    prog = solvers.MathematicalProgram()
-    u = prog.NewContinuousVariables(n, "u")
-    # w_track ||free + Γu - r||² + w_rate ||D u - prev||² as ½ uᵀQu + bᵀu.
-    quad = 2 * (cfg.w_track * gamma.T @ gamma + cfg.w_rate * diff.T @ diff)
-    lin = 2 * (cfg.w_track * gamma.T @ (free - reference) - cfg.w_rate * diff.T @ prev)
-    prog.AddQuadraticCost(quad, lin, u, is_convex=True)
-    prog.AddBoundingBoxConstraint(0.0, cfg.grip_max, u)
-    prog.AddLinearConstraint(diff, prev - rate, prev + rate, u)
-    prog.AddLinearConstraint(gamma, np.full(n, floor) - free, np.full(n, np.inf), u)
-    result = solvers.ClarabelSolver().Solve(prog)
-    assert result.is_success()
-    best = result.GetSolution(u)
+    best, free, gamma = clarabel_plan(mpc, state, reference, floor, start)
     ours = _condensed_cost(mpc, state, reference, plan.command, start)
     theirs = _condensed_cost(mpc, state, reference, best, start)
     # Ours is tightened by the 1 mN margin and stops at eps 1e-5: a little worse, never better.

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from control_checks import TOL, cone_excess, examples, jaw_floor, simulate_grip
+from control_checks import TOL, clarabel_plan, cone_excess, examples, jaw_floor, simulate_grip
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -23,40 +23,6 @@ JAW_NORMALS = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])  # the default jaw's
 
 def _daqp(**fields) -> GripMPC:
     return GripMPC(GripMPCConfig(solver="daqp", **fields))
-
-
-def _second_solver_plan(mpc: GripMPC, state, reference, floor, last):
-    """The documented problem on the condensed commands, by Clarabel, from python-control's responses.
-
-    Tracks max(reference, floor + CUSHION); bounds 0..grip_max; |Δu| <= rate dt - margin (the first step
-    against ``last``); grip >= floor + margin at every step.
-    """
-    solvers = pytest.importorskip("pydrake.solvers")
-    cfg = mpc.config
-    n = cfg.horizon
-    free = simulate_grip(mpc.actuator, state, np.zeros(n))
-    gamma = np.stack(
-        [simulate_grip(mpc.actuator, np.zeros(mpc.actuator.nstates), np.eye(n)[j]) for j in range(n)], axis=1
-    )
-    tracked = np.maximum(reference, floor + CUSHION)
-    diff = np.eye(n) - np.eye(n, k=-1)
-    prev = np.zeros(n)
-    prev[0] = last
-    rate = cfg.grip_rate_max * cfg.dt - cfg.margin
-    prog = solvers.MathematicalProgram()
-    u = prog.NewContinuousVariables(n, "u")
-    quad = 2 * (cfg.w_track * gamma.T @ gamma + cfg.w_rate * diff.T @ diff)
-    lin = 2 * (cfg.w_track * gamma.T @ (free - tracked) - cfg.w_rate * diff.T @ prev)
-    prog.AddQuadraticCost(quad, lin, u, is_convex=True)
-    prog.AddBoundingBoxConstraint(0.0, cfg.grip_max, u)
-    prog.AddLinearConstraint(diff, prev - rate, prev + rate, u)
-    prog.AddLinearConstraint(gamma, floor + cfg.margin - free, np.full(n, np.inf), u)
-    options = solvers.SolverOptions()
-    for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
-        options.SetOption(solvers.ClarabelSolver.id(), key, 1e-10)
-    result = solvers.ClarabelSolver().Solve(prog, None, options)
-    assert result.is_success()
-    return result.GetSolution(u)
 
 
 @settings(max_examples=examples(40))
@@ -120,7 +86,8 @@ def test_daqp_finds_the_optimum_of_a_second_solver_to_a_tenth_of_a_millinewton(r
     state = mpc.steady_state(start)
     plan = mpc.solve(reference, load, state, last_command=start)
     assert plan.status == "optimal", plan.reason
-    best = _second_solver_plan(mpc, state, reference, np.full(70, floor), start)
+    tracked = np.maximum(reference, floor + CUSHION)
+    best, _, _ = clarabel_plan(mpc, state, tracked, floor, start, margin=mpc.config.margin, tol=1e-10)
     np.testing.assert_allclose(plan.command, best, atol=1e-4, rtol=0)
 
 
