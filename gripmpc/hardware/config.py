@@ -61,7 +61,7 @@ class HardwareConfig:
 
     tick_slack: float = 0.25  # fraction of a period before its nominal time at which a fresh wrench ticks
     tick_grace: float = 0.25  # fraction of a period after its nominal time a tick waits for a wrench
-    phase_gain: float = 0.1  # how fast the tick grid locks onto the wrench stream's phase (0 = never)
+    phase_gain: float = 0.1  # how fast the tick grid follows the wrench stream's phase (see loop.TickGrid)
     status_line_period: float = 0.5  # [s] between status lines on stderr (0 = none)
     stand_in: StandInConfig = dc.field(default_factory=StandInConfig)
 

@@ -1,25 +1,21 @@
 """Driving the two halves: in real time (two commands, two processes) or in lock step (one process, memq).
 
-* :func:`run_controller`: the controller in real time. Tick k is due at a nominal wall time; it runs as
-  soon as a fresh wrench message has arrived within ``tick_slack`` periods before that time (so the command
-  follows the sensor sample by the tick's compute time, not by up to a period), or ``tick_grace`` periods
-  after it without one (the watchdog keeps ticking when the wrench stops). The grid locks onto the wrench
-  stream's phase: the first message moves it at once, later ones by ``phase_gain`` of their offset from the
-  nearest tick, and it stays within half a period of the first lock. A command published more than one
-  period after its nominal time is a deadline miss; ticks whose time has passed entirely are run at once,
-  without new messages, each counted as a miss. Real time rate 1: controller time advances one period per
-  tick, and ticks follow the wall clock (within half a period, so the watchdog's ages stay true).
+* :func:`run_controller`: the controller in real time, its ticks on a :class:`TickGrid` locked onto the
+  wrench stream (a tick runs on a fresh sample's arrival, or ``tick_grace`` periods late without one).
+  Real time rate 1: controller time advances one period per tick, one tick per period of the wall clock.
 * :func:`run_standin`: the stand-in in real time (the Simulator's ``target_realtime_rate`` 1), its clock
   started by the first command.
 * :func:`run_lockstep`: both in one process, one tick each in turn, joined by :class:`Link` (two ``memq://``
   handles; the link is the network, where a test injects faults). Deterministic and as fast as the CPU.
 """
 
+import contextlib
+import gc
 import logging
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +66,115 @@ def run_lockstep(station, standin, *, up: Link, down: Link, lcm_controller, lcm_
         up.relay()
 
 
+class TickGrid:
+    """When the real-time controller ticks: a grid of nominal wall times one period apart, locked onto the
+    wrench stream by the sender's timestamps, so that each command follows its sensor sample by the tick's
+    compute time.
+
+    Each wrench sample's *expected* arrival is its sender timestamp plus the smallest (arrival - timestamp)
+    seen (the clocks' offset plus the shortest transport delay; relaxed by ``clock_drift`` s per s, so a
+    drifting sender clock is followed). A sample that comes later than expected was delayed on its way; the
+    grid is set by the expected arrivals, so a delayed sample does not move it.
+
+    Tick k is due at :attr:`nominal`. It runs as soon as a sample *for it* is pending (expected at most half
+    a period before ``nominal``; an older, delayed sample is used, but does not start the tick) and the time
+    is at most ``slack`` s before ``nominal``, or at ``nominal + grace`` without one (the watchdog keeps
+    ticking when the wrench stops). The first sample puts the grid on the stream; later ones move it by
+    ``gain`` of their expected arrival's offset from the nearest tick, or at once when that offset exceeds
+    ``slack`` (the stream's phase stepped). A sender faster than the tick (samples under half a period
+    apart) says nothing about the phase: the grid then stays on the wall clock.
+
+    Args:
+        start: wall time [s] of tick 0 before the first sample.
+        period: the tick period [s].
+        slack, grace: [s], as above (each under a period).
+        gain: in [0, 1): how fast the phase follows the stream.
+        clock_drift: [s/s] relaxation of the offset estimate.
+    """
+
+    def __init__(
+        self, start: float, period: float, *, slack: float, grace: float, gain: float, clock_drift: float
+    ):
+        self.period, self.slack, self.grace, self.gain, self.clock_drift = (
+            period,
+            slack,
+            grace,
+            gain,
+            clock_drift,
+        )
+        self._origin = start
+        self._slot = 0  # ticks scheduled so far (catch-ups included)
+        self.phase = 0.0  # [s] offset of the grid from start + k period
+        self.delay: float | None = None  # [s] smallest arrival - stamp seen (relaxed)
+        self._last: tuple[float, float] | None = None  # (arrival, stamp) of the newest sample observed
+
+    @property
+    def nominal(self) -> float:
+        """Wall time [s] at which the next tick is due."""
+        return self._origin + self._slot * self.period + self.phase
+
+    def expected_arrival(self, stamp: float) -> float:
+        """Wall time [s] at which a sample stamped ``stamp`` [s] arrives when nothing delays it."""
+        return stamp + self.delay
+
+    def _observe(self, arrival: float, stamp: float) -> None:
+        last = self._last
+        if last is not None and stamp <= last[1]:
+            return  # seen already, a duplicate, or out of order: says nothing new about the stream
+        relaxed = self.delay + self.clock_drift * (arrival - last[0]) if last is not None else math.inf
+        self.delay = min(relaxed, arrival - stamp)
+        self._last = (arrival, stamp)
+        if last is not None and stamp - last[1] < self.period / 2:
+            return  # a sender faster than the tick: the grid stays on the wall
+        offset = self.expected_arrival(stamp) - self.nominal
+        if last is None:
+            self.phase += offset  # the next tick is this first sample's
+            return
+        p = self.period
+        offset = (offset + p / 2) % p - p / 2  # from the nearest tick
+        self.phase += offset if abs(offset) > self.slack else self.gain * offset
+
+    def ready(self, now: float, samples: list[tuple[float, float]]) -> bool:
+        """Whether the next tick runs at wall time ``now``, given the ``(arrival, stamp)`` [s] of the wrench
+        samples pending since the last tick (which also move the grid)."""
+        for arrival, stamp in samples:
+            self._observe(arrival, stamp)
+        fresh = any(self.expected_arrival(stamp) >= self.nominal - self.period / 2 for _, stamp in samples)
+        if fresh and now >= self.nominal - self.slack:
+            return True
+        return now >= self.nominal + self.grace
+
+    def wake_time(self, samples: list[tuple[float, float]]) -> float:
+        """Wall time [s] at which :meth:`ready` can next turn true without a new message."""
+        fresh = any(self.expected_arrival(stamp) >= self.nominal - self.period / 2 for _, stamp in samples)
+        return self.nominal - self.slack if fresh else self.nominal + self.grace
+
+    def periods_past(self, now: float) -> int:
+        """Whole periods since the next tick's nominal time (ticks whose time has passed entirely)."""
+        return max(0, math.floor((now - self.nominal) / self.period))
+
+    def advance(self, ticks: int = 1) -> None:
+        """Move past ``ticks`` ticks."""
+        self._slot += ticks
+
+
+@contextlib.contextmanager
+def frozen_heap() -> Iterator[None]:
+    """Keep the garbage collector's full passes off the real-time path.
+
+    A process that has loaded Drake and torch holds about 300 000 objects the collector tracks; a full
+    (generation 2) pass over them takes about 100 ms here, and one falls due every so often as a loop
+    allocates, stalling a 120 Hz loop for a dozen periods. ``gc.freeze()`` moves everything alive at the
+    start into a permanent generation that the passes skip, so they only scan what the loop made since.
+    """
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def run_controller(
     station,
     lcm,
@@ -81,8 +186,10 @@ def run_controller(
 ) -> None:
     """Run ``station`` in real time until ``duration`` s of ticks, ``should_stop()``, or Ctrl-C.
 
-    On return the last command has been published once more (the gripper keeps holding as it was) and the
-    station's log is closed. KeyboardInterrupt is a clean stop, not an error.
+    The ticks follow a :class:`TickGrid`. A command published more than one period after its nominal time
+    is a deadline miss; ticks whose time has passed entirely are run at once, without new messages, each
+    counted as a miss. On return the last command has been published once more (the gripper keeps holding
+    as it was) and the station's log is closed. KeyboardInterrupt is a clean stop, not an error.
 
     Args:
         station: the controller station.
@@ -94,43 +201,30 @@ def run_controller(
     """
     c = station.config
     dt = station.period
-    slack, grace = c.tick_slack * dt, c.tick_grace * dt
-    start = clock()
-    phase = 0.0  # [s] offset of the tick grid from start + k dt: set by the first wrench, then tracked
-    phase0 = None  # the first lock; the phase stays within half a period of it (no drift from the wall)
-    slot = 0  # ticks scheduled so far (the station's, catch-ups included)
-    next_status = start
-
-    def wrap(x: float) -> float:  # to [-dt/2, dt/2): the offset from the nearest tick
-        return (x + dt / 2) % dt - dt / 2
-
-    try:
-        while not should_stop() and (duration is None or station.ticks * dt < duration - 1e-9):
-            nominal = start + slot * dt + phase
-            while True:
-                now = clock()
-                arrival = station.newest_wrench_arrival()
-                if arrival is not None:
-                    error = wrap(arrival - nominal)  # the sensor stream's phase error
-                    if phase0 is None:
-                        phase, nominal, phase0 = phase + error, nominal + error, phase + error  # lock at once
-                    if now >= nominal - slack:
-                        phase = phase0 + wrap(phase + c.phase_gain * error - phase0)
-                        break
-                if now >= nominal + grace:
-                    break
-                wake = nominal - slack if arrival is not None else nominal + grace
-                lcm.HandleSubscriptions(max(0, math.ceil((wake - now) * 1e3)))
-            behind = max(0, math.floor((clock() - nominal) / dt))  # whole periods already past
-            station.tick(deadline=nominal + dt, catch_up=behind)
-            slot += 1 + behind
-            if status_stream is not None and c.status_line_period > 0 and clock() >= next_status:
-                print(station.status_line(), file=status_stream, flush=True)
-                next_status += c.status_line_period
-    except KeyboardInterrupt:
-        log.info("stopped by Ctrl-C")
-    finally:
-        station.hold_and_close()
+    with frozen_heap():  # before the clock starts: the first collection takes about 100 ms
+        grid = TickGrid(
+            clock(),
+            dt,
+            slack=c.tick_slack * dt,
+            grace=c.tick_grace * dt,
+            gain=c.phase_gain,
+            clock_drift=c.clock_drift,
+        )
+        next_status = clock()
+        try:
+            while not should_stop() and (duration is None or station.ticks * dt < duration - 1e-9):
+                while not grid.ready(now := clock(), samples := station.pending_wrench_samples()):
+                    lcm.HandleSubscriptions(max(0, math.ceil((grid.wake_time(samples) - now) * 1e3)))
+                behind = grid.periods_past(clock())
+                station.tick(deadline=grid.nominal + dt, catch_up=behind)
+                grid.advance(1 + behind)
+                if status_stream is not None and c.status_line_period > 0 and clock() >= next_status:
+                    print(station.status_line(), file=status_stream, flush=True)
+                    next_status += c.status_line_period
+        except KeyboardInterrupt:
+            log.info("stopped by Ctrl-C")
+        finally:
+            station.hold_and_close()
 
 
 def run_standin(standin, lcm, *, should_stop: Callable[[], bool] = lambda: False) -> None:
@@ -147,9 +241,10 @@ def run_standin(standin, lcm, *, should_stop: Callable[[], bool] = lambda: False
                 f"hardware.command_channel {standin.config.command_channel!r}: no command within {timeout} s"
             )
         lcm.HandleSubscriptions(10)
-    standin.clock = time.perf_counter  # stamps: wall time since the first command, as a real sensor's
-    standin.simulator.set_target_realtime_rate(1.0)
-    standin.simulator.ResetStatistics()  # real time from now: the scenario clock starts with the command
-    while not standin.done() and not should_stop():
-        lcm.HandleSubscriptions(0)
-        standin.tick()
+    with frozen_heap():
+        standin.clock = time.perf_counter  # stamps: wall time since the first command, as a real sensor's
+        standin.simulator.set_target_realtime_rate(1.0)
+        standin.simulator.ResetStatistics()  # real time from now: the scenario clock starts with the command
+        while not standin.done() and not should_stop():
+            lcm.HandleSubscriptions(0)
+            standin.tick()

@@ -231,10 +231,16 @@ class ControllerStation:
         self.last_command: lcmt_schunk_wsg_command | None = None
 
     # -- one tick ----------------------------------------------------------------------------------------
-    def newest_wrench_arrival(self) -> float | None:
-        """Wall time [s] at which the newest wrench message since the last tick arrived (None: none)."""
-        pending = self._pending["wrench"]
-        return pending[-1][0] if pending else None
+    def pending_wrench_samples(self) -> list[tuple[float, float]]:
+        """``(arrival, stamp)`` [s] of the wrench messages since the last tick, oldest first: the wall time
+        each arrived and its sender's ``timestamp`` (malformed messages are left out)."""
+        samples = []
+        for arrival, data in self._pending["wrench"]:
+            try:
+                samples.append((arrival, lcmt_force_torque.decode(data).timestamp * 1e-6))
+            except (ValueError, RuntimeError, OSError, IndexError):
+                pass  # counted and reported by the tick that takes it
+        return samples
 
     def tick(self, *, deadline: float | None = None, catch_up: int = 0) -> lcmt_schunk_wsg_command:
         """Run one control tick on the messages that arrived since the last one; publish its command.

@@ -1,0 +1,104 @@
+"""The real-time controller's tick schedule (:class:`gripmpc.hardware.loop.TickGrid`) against scripted wrench
+streams: each command follows its sample by the compute time, whatever the sender's phase does, and the
+ticks stay one period apart on the wall clock.
+
+The streams are lists of ``(arrival, stamp)`` [s]; a driver polls the grid every 50 us, as the loop does
+between LCM waits, and records each tick's time and the newest sample it took.
+"""
+
+import numpy as np
+import pytest
+
+from gripmpc.hardware.loop import TickGrid
+
+DT = 1.0 / 120.0
+POLL = 50e-6  # [s] how often the driver asks the grid
+
+
+def drive(stream, seconds, *, start=0.0):
+    """Run a grid over ``stream`` for ``seconds``; (tick times, newest arrival each tick took or NaN)."""
+    grid = TickGrid(start, DT, slack=0.25 * DT, grace=0.25 * DT, gain=0.1, clock_drift=1e-4)
+    stream = sorted(stream)
+    pending, i, ticks, took = [], 0, [], []
+    for now in np.arange(start, start + seconds, POLL):
+        while i < len(stream) and stream[i][0] <= now:
+            pending.append(stream[i])
+            i += 1
+        if grid.ready(now, pending):
+            ticks.append(now)
+            took.append(max(a for a, _ in pending) if pending else np.nan)
+            pending = []
+            grid.advance(1 + grid.periods_past(now))
+    return np.array(ticks), np.array(took)
+
+
+def steady(n, *, offset=0.003, delay=2e-4, period=DT):
+    """n samples stamped k * period, arriving ``offset + delay`` s after their stamp."""
+    return [(k * period + offset + delay, k * period) for k in range(n)]
+
+
+def latency(ticks, took):
+    lat = ticks - took
+    return lat[np.isfinite(lat)]
+
+
+def test_a_sender_that_starts_late_and_catches_up_is_followed_and_no_sample_waits_a_period():
+    # The first samples come 8 ms late and the lag shrinks to nothing over 30 samples (a simulated robot
+    # still starting up): the grid set by the first sample would leave every later one waiting most of a
+    # period for its tick.
+    stream = [(a + max(0.0, 0.008 * (1 - k / 30)), u) for k, (a, u) in enumerate(steady(600))]
+    ticks, took = drive(stream, 5.0)
+    lat = latency(ticks, took)
+    assert lat.size > 580
+    assert np.percentile(lat, 99) <= 2 * POLL  # every sample ticks on its arrival
+    assert lat.max() <= 0.25 * DT + POLL  # at worst, while catching up, the slack before a tick
+    assert np.allclose(np.diff(ticks)[40:], DT, atol=1.5 * POLL)
+
+
+def test_a_delayed_sample_does_not_move_the_grid_and_the_next_one_ticks_on_arrival():
+    stream = steady(240)
+    k = 100
+    stream[k] = (stream[k][0] + 0.005, stream[k][1])  # 5 ms late: after its tick's grace
+    ticks, took = drive(stream, 2.0)
+    arrivals = np.array([a for a, _ in sorted(stream)])
+    after = np.searchsorted(ticks, arrivals[k + 1])  # the tick that took sample k + 1
+    assert ticks[after] - arrivals[k + 1] <= 2 * POLL
+    assert took[after] == pytest.approx(arrivals[k + 1])
+    on_time = np.delete(np.arange(240), k)
+    lat = ticks[np.searchsorted(ticks, arrivals[on_time])] - arrivals[on_time]
+    assert lat.max() <= 2 * POLL  # no other sample waited: the late one did not move the grid
+
+
+def test_without_samples_the_watchdog_ticks_once_a_period_after_the_grace():
+    ticks, took = drive(steady(120), 2.0)
+    last = 119 * DT + 0.0032  # the last sample's arrival, on which the grid was set
+    silent = ticks > last + POLL
+    assert np.all(np.isnan(took[silent]))
+    assert np.allclose(np.diff(ticks[silent]), DT, atol=1.5 * POLL)
+    assert ticks[silent][0] - last == pytest.approx(DT + 0.25 * DT, abs=1.5 * POLL)
+
+
+def test_a_sender_faster_than_the_tick_leaves_the_grid_on_the_wall_clock():
+    ticks, _ = drive(steady(3000, period=1e-3, offset=0.0013), 3.0)
+    assert len(ticks) == pytest.approx(3.0 / DT, abs=2)
+    drift = ticks - ticks[0] - np.arange(len(ticks)) * DT
+    assert np.abs(drift).max() <= 0.25 * DT + 1.5 * POLL  # no more than the slack: it never walks away
+
+
+def test_a_sender_clock_slower_by_100_ppm_is_followed_for_a_minute():
+    slow = DT * (1 + 1e-4)
+    ticks, took = drive(steady(7200, period=slow), 60.0)
+    lat = latency(ticks, took)
+    assert lat.size > 7150
+    assert np.percentile(lat, 99) <= 2 * POLL
+
+
+def test_the_real_time_loops_heap_is_frozen_so_full_collections_skip_it():
+    import gc
+
+    from gripmpc.hardware.loop import frozen_heap
+
+    junk = [object() for _ in range(1000)]
+    with frozen_heap():
+        assert gc.get_freeze_count() >= len(junk)
+    assert gc.get_freeze_count() == 0
