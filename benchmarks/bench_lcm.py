@@ -10,7 +10,8 @@ Usage:
    one control tick (8.3 ms); max slip within 0.05 mm; no-slip margin within 0.2 N.
 2. **Real time.** ``gripmpc simulate --as-hardware`` and ``gripmpc hardware`` as two processes over UDP
    multicast in a network namespace of their own (``ip netns``; loopback only, ``ttl=0``), for ``--duration``
-   s of controller time (default 60; the stand-in simulates that long plus 1 s). Printed from the
+   s of controller time (default 60; the stand-in simulates that long plus 1 s), each pinned to a core of
+   its own (`hardware.cpus`) where there are two. Printed from the
    controller's metrics: wrench-to-command latency (a wrench message's arrival to the publish of the
    command that used it) median and p99, the tick's own wall time, deadline misses, stale wrench events.
    Skipped (with the reason) where namespaces cannot be made. Targets: p99 latency <= 2 ms, 0 deadline
@@ -84,6 +85,13 @@ def _ip(*args) -> subprocess.CompletedProcess:
     return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
 
 
+def _cores() -> tuple[list[int], list[int]]:
+    """CPUs for the stand-in and the controller: a core each, as on a robot whose control loop has its own
+    (both may use all when there is only one)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return ([cpus[0]], [cpus[1]]) if len(cpus) >= 2 else (cpus, cpus)
+
+
 def real_time(duration: float, scenario_file) -> dict | str:
     """The two commands in a fresh network namespace; the controller's metrics and signals, or why not."""
     if shutil.which("ip") is None:
@@ -99,9 +107,11 @@ def real_time(duration: float, scenario_file) -> dict | str:
         out = Path(tempfile.mkdtemp(prefix="bench_lcm_"))
         base = ["ip", "netns", "exec", ns, sys.executable, "-m", "gripmpc"]
         scenario = ["--scenario", str(scenario_file)] if scenario_file else []
+        robot_cpus, controller_cpus = _cores()
         robot = subprocess.Popen(
             [*base, "simulate", "--as-hardware", URL, "--out", str(out / "robot"), *scenario]
-            + ["--set", "replay=false", "--set", f"duration={duration + 1.0}"],
+            + ["--set", "replay=false", "--set", f"duration={duration + 1.0}"]
+            + ["--set", f"hardware.cpus={robot_cpus}"],
             env=env,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
@@ -109,7 +119,7 @@ def real_time(duration: float, scenario_file) -> dict | str:
         )
         controller = subprocess.run(
             [*base, "hardware", "--lcm", URL, "--duration", str(duration), "--out", str(out / "controller")]
-            + [*scenario, "--quiet"],
+            + [*scenario, "--quiet", "--set", f"hardware.cpus={controller_cpus}"],
             env=env,
             capture_output=True,
             text=True,

@@ -7,6 +7,7 @@ Examples:
 
 import dataclasses as dc
 import math
+import os
 from pathlib import Path
 
 import yaml
@@ -63,6 +64,10 @@ class HardwareConfig:
     tick_grace: float = 0.25  # fraction of a period after its nominal time a tick waits for a wrench
     phase_gain: float = 0.1  # how fast the tick grid follows the wrench stream's phase (see loop.TickGrid)
     status_line_period: float = 0.5  # [s] between status lines on stderr (0 = none)
+    # CPUs the process's real-time loop runs on (os.sched_setaffinity; [] = any): on a robot, a core of its
+    # own, away from the sensor drivers and the stand-in's physics.
+    cpus: list[int] = dc.field(default_factory=list)
+    lock_memory: bool = True  # mlockall the process while its real-time loop runs (see loop.locked_memory)
     stand_in: StandInConfig = dc.field(default_factory=StandInConfig)
 
 
@@ -88,6 +93,12 @@ def validate_hardware_config(config: HardwareConfig) -> None:
             raise ValueError(f"hardware.stand_in.{name}: expected a finite value > 0, got {value!r}")
     if not (math.isfinite(config.status_line_period) and config.status_line_period >= 0):
         raise ValueError(f"hardware.status_line_period: expected >= 0, got {config.status_line_period!r}")
+    available = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set()
+    for cpu in config.cpus:
+        if isinstance(cpu, bool) or not isinstance(cpu, int) or cpu not in available:
+            raise ValueError(
+                f"hardware.cpus: {cpu!r} is not a CPU this process may run on ({sorted(available)})"
+            )
 
 
 def load_hardware_config(

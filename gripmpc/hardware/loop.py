@@ -13,6 +13,7 @@ import contextlib
 import gc
 import logging
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -175,6 +176,57 @@ def frozen_heap() -> Iterator[None]:
         gc.unfreeze()
 
 
+_MCL_CURRENT, _MCL_FUTURE = 1, 2  # <sys/mman.h> on Linux
+
+
+@contextlib.contextmanager
+def locked_memory(enabled: bool = True) -> Iterator[None]:
+    """Keep this process's pages in RAM while inside (``mlockall``; ``hardware.lock_memory``).
+
+    Drake's and torch's shared libraries are file-backed: a kernel that reclaims cold pages (here a DAMON
+    ``pageout`` scheme) drops the code of rarely taken paths, and the next tick that runs one waits for the
+    disk (ticks of 10-70 ms were seen). Locked pages stay. Pages mapped later are locked too when the process
+    may lock without limit (root, or an unlimited ``ulimit -l``); otherwise only those mapped now. Where
+    locking is not permitted the loop runs unlocked and says so.
+    """
+    if not enabled or not sys.platform.startswith("linux"):
+        yield
+        return
+    import ctypes
+    import resource
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+    flags = _MCL_CURRENT | (_MCL_FUTURE if os.geteuid() == 0 or soft == resource.RLIM_INFINITY else 0)
+    if libc.mlockall(flags) != 0:
+        log.warning(
+            "memory not locked (mlockall: %s; needs CAP_IPC_LOCK or a larger `ulimit -l`): a tick may wait "
+            "for pages the kernel reclaimed",
+            os.strerror(ctypes.get_errno()),
+        )
+        yield
+        return
+    try:
+        yield
+    finally:
+        libc.munlockall()
+
+
+@contextlib.contextmanager
+def pinned(cpus: list[int]) -> Iterator[None]:
+    """Run this process on ``cpus`` only (``hardware.cpus``) while inside; an empty list leaves it be."""
+    if not cpus:
+        yield
+        return
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, cpus)
+    log.info("real-time loop pinned to CPUs %s", cpus)
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, before)
+
+
 def run_controller(
     station,
     lcm,
@@ -201,7 +253,8 @@ def run_controller(
     """
     c = station.config
     dt = station.period
-    with frozen_heap():  # before the clock starts: the first collection takes about 100 ms
+    # Before the clock starts: locking takes about 0.2 s, the first collection about 0.1 s.
+    with pinned(c.cpus), locked_memory(c.lock_memory), frozen_heap():
         grid = TickGrid(
             clock(),
             dt,
@@ -233,15 +286,16 @@ def run_standin(standin, lcm, *, should_stop: Callable[[], bool] = lambda: False
     Raises:
         ValueError: if no command arrives within ``stand_in.start_timeout`` s (names the channel).
     """
-    timeout = standin.config.stand_in.start_timeout
-    start = time.perf_counter()
-    while not standin.has_command():
-        if time.perf_counter() - start > timeout or should_stop():
-            raise ValueError(
-                f"hardware.command_channel {standin.config.command_channel!r}: no command within {timeout} s"
-            )
-        lcm.HandleSubscriptions(10)
-    with frozen_heap():
+    c = standin.config
+    with pinned(c.cpus), locked_memory(c.lock_memory), frozen_heap():  # before the first command
+        timeout = c.stand_in.start_timeout
+        start = time.perf_counter()
+        while not standin.has_command():
+            if time.perf_counter() - start > timeout or should_stop():
+                raise ValueError(
+                    f"hardware.command_channel {c.command_channel!r}: no command within {timeout} s"
+                )
+            lcm.HandleSubscriptions(10)
         standin.clock = time.perf_counter  # stamps: wall time since the first command, as a real sensor's
         standin.simulator.set_target_realtime_rate(1.0)
         standin.simulator.ResetStatistics()  # real time from now: the scenario clock starts with the command

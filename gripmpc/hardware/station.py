@@ -259,16 +259,10 @@ class ControllerStation:
         self._pending = {"wrench": [], "status": []}
         decoded = {kind: self._decode(kind, items) for kind, items in taken.items()}
         self._set_inputs({kind: [m for _, m in items] for kind, items in decoded.items()})
-
-        self.new_wrench_message = bool(decoded["wrench"])
         seen = {
             name: np.array(self._ports[_SEEN_PORTS[name]].Eval(self.context), dtype=float) for name in _SEEN
         }
         seen_counts = np.array(self._ports["wrench_counts"].Eval(self.context))  # after this tick's messages
-        if self._log is not None:
-            for kind, items in taken.items():
-                for _, data in items:
-                    self._log.write(round(k * self.period * 1e6), self._channels[kind], data)
         # The inputs keep this tick's messages until the next tick replaces them: only the wrench receiver's
         # direct outputs would read them again (as repeats), and nothing reads those between ticks.
         self.simulator.AdvanceTo((k + 1) * self.period)
@@ -276,8 +270,14 @@ class ControllerStation:
         data = msg.encode()
         self._lcm.Publish(self.config.command_channel, data)
         published = self._clock()
+        # The command is out: the bookkeeping below is off the sample-to-command path.
         if self._log is not None:
-            self._log.write(round(k * self.period * 1e6), self.config.command_channel, data)
+            stamp = round(k * self.period * 1e6)
+            for kind, items in taken.items():
+                for _, item in items:
+                    self._log.write(stamp, self._channels[kind], item)
+            self._log.write(stamp, self.config.command_channel, data)
+        self.new_wrench_message = bool(decoded["wrench"])
         late = deadline is not None and published > deadline
         self.deadline_misses += int(late)
         latency = math.nan

@@ -36,3 +36,29 @@ def test_a_bad_watchdog_setting_exits_2_naming_the_field(tmp_path, capsys):
     )
     assert status == 2
     assert "stale_after" in capsys.readouterr().err
+
+
+def test_a_cpu_the_process_may_not_run_on_exits_2_naming_the_field(tmp_path, capsys):
+    status = main(["hardware", "--lcm", "memq://", "--out", str(tmp_path), "--set", "hardware.cpus=[4096]"])
+    assert status == 2
+    assert "hardware.cpus: 4096 is not a CPU" in capsys.readouterr().err
+
+
+def test_the_real_time_loop_runs_on_the_cpus_it_is_given_and_gives_them_back():
+    import os
+
+    from pydrake.lcm import DrakeLcm
+
+    from gripmpc.hardware import ControllerStation, HardwareConfig
+    from gripmpc.hardware.loop import run_controller
+    from gripmpc.systems.scenario import load_scenario
+
+    before = os.sched_getaffinity(0)
+    cpu = min(before)
+    lcm = DrakeLcm("memq://")
+    config = HardwareConfig(lcm_url="memq://", cpus=[cpu])
+    station = ControllerStation(load_scenario(None, overrides=["release_policy=hold"]), config, lcm)
+    seen = []
+    run_controller(station, lcm, should_stop=lambda: seen.append(os.sched_getaffinity(0)) or len(seen) > 3)
+    assert seen and all(s == {cpu} for s in seen)
+    assert os.sched_getaffinity(0) == before

@@ -102,3 +102,26 @@ def test_the_real_time_loops_heap_is_frozen_so_full_collections_skip_it():
     with frozen_heap():
         assert gc.get_freeze_count() >= len(junk)
     assert gc.get_freeze_count() == 0
+
+
+def _locked_kb() -> int:
+    from pathlib import Path
+
+    status = Path("/proc/self/status").read_text()
+    return int(status.split("VmLck:")[1].split()[0])
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="mlockall is Linux's")
+def test_the_real_time_loops_memory_is_locked_or_it_says_why_not(caplog):
+    from gripmpc.hardware.loop import locked_memory
+
+    with caplog.at_level("WARNING", logger="gripmpc.hardware.loop"), locked_memory():
+        locked = _locked_kb()
+    if locked == 0:  # not permitted here: the loop runs unlocked and says so
+        assert "memory not locked (mlockall" in caplog.text
+    else:
+        assert locked > 50_000  # Drake's and torch's libraries are in: tens of MB at least
+        assert not caplog.text
+    assert _locked_kb() == 0
+    with locked_memory(False):
+        assert _locked_kb() == 0
