@@ -186,6 +186,16 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fit_constant(args: argparse.Namespace) -> int:
+    from gripmpc.models.constant import fit_constant_forecaster
+
+    constant = fit_constant_forecaster(args.model, _usable_handovers(args), test_pairs=args.test_pairs)
+    path = constant.save(args.out)
+    print(f"constant-mean forecaster: {constant.horizon} samples, {constant.fitted_on}")
+    print(f"wrote {path}")
+    return 0
+
+
 def _evaluate_argv(args: argparse.Namespace) -> list[str]:
     """The ``gripmpc evaluate`` arguments that give the same figures (no --json)."""
     argv = ["evaluate", str(args.model), str(args.data)]
@@ -605,6 +615,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     evaluate.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
     evaluate.set_defaults(run=_evaluate)
+
+    fit_constant = commands.add_parser(
+        "fit-constant",
+        help="fit the constant-mean forecaster of a trained model's data (release_policy constant_forecast)",
+        description="Fit the mean training grip trajectory (the constant baseline) on the training pairs of "
+        "DATA, cut into MODEL's windows, and write it as a forecaster file (.npz) the constant_forecast "
+        "release policy runs in place of the trained model. Read DATA with the options MODEL was trained "
+        "with (--masses).",
+    )
+    fit_constant.add_argument(
+        "model", type=Path, help="forecaster checkpoint (.pt), or the folder gripmpc train --out wrote"
+    )
+    _add_data_options(fit_constant)
+    fit_constant.add_argument("--test-pairs", type=_int_list, help="held-out pairs (default: the checkpoint's)")
+    fit_constant.add_argument("--out", type=Path, required=True, help="the .npz file to write")
+    fit_constant.set_defaults(run=_fit_constant)
 
     simulate = commands.add_parser(
         "simulate",

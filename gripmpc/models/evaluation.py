@@ -18,6 +18,7 @@ checkpoint was never trained on).
 
 from __future__ import annotations
 
+import dataclasses as dc
 import logging
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,8 +27,8 @@ import numpy as np
 import torch
 
 from gripmpc.models.baselines import ConstantBaseline, LoadShareBaseline
-from gripmpc.models.checkpoint import load_checkpoint
-from gripmpc.models.config import TrainConfig, window_bounds
+from gripmpc.models.checkpoint import Checkpoint, load_checkpoint
+from gripmpc.models.config import TrainConfig, WindowBounds, window_bounds
 from gripmpc.models.lstm import GripLSTM
 from gripmpc.models.normalizer import Normalizer
 from gripmpc.models.windows import Segments, cut_segments, draw_windows, gather
@@ -97,6 +98,61 @@ def predict_segments(model: GripLSTM, norm: Normalizer, segments: Segments, inde
     return np.concatenate(out) if out else np.zeros((0, model.config.horizon))
 
 
+@dc.dataclass(frozen=True)
+class TrainingSplit:
+    """A trained model's data cut into its windows and split by pair (:func:`training_split`)."""
+
+    checkpoint: Path  # the checkpoint file
+    ckpt: Checkpoint
+    test_pairs: list[int]
+    bounds: WindowBounds  # the checkpoint's windows
+    train: Segments  # the handovers of every other pair
+    test: Segments  # the handovers of the test pairs
+
+    @property
+    def rate_hz(self) -> float:
+        return float(self.ckpt.model.config.rate_hz)
+
+
+def training_split(
+    model_path: str | Path, handovers: Sequence, *, test_pairs: Sequence[int] | None = None
+) -> TrainingSplit:
+    """Cut ``handovers`` into the checkpoint's windows and split them into test pairs and the rest.
+
+    Raises:
+        ValueError: if the checkpoint is unusable (naming the file), no test pairs are known or a test pair
+            has no usable handover.
+    """
+    model_path = resolve_checkpoint(model_path)
+    ckpt = load_checkpoint(model_path)
+    if test_pairs is None:
+        test_pairs = ckpt.train.get("test_pairs")
+        if not test_pairs:
+            raise ValueError(f"test_pairs: {model_path} stores none; pass --test-pairs")
+    test_pairs = sorted(int(p) for p in test_pairs)
+    tc = TrainConfig(
+        **{k: v for k, v in ckpt.train.get("window", {}).items() if k in TrainConfig.__dataclass_fields__}
+    )
+    tc.horizon = ckpt.model.config.horizon
+    bounds = window_bounds(tc, ckpt.model.config.rate_hz)
+    segments = cut_segments(handovers, bounds)
+    is_test = np.isin(segments.pairs, test_pairs)
+    missing = sorted(set(test_pairs) - set(segments.pairs[is_test].tolist()))
+    if missing:
+        raise ValueError(
+            f"test_pairs: no usable handover of pair(s) {missing} in the data "
+            f"(pairs present: {sorted(set(segments.pairs.tolist()))})"
+        )
+    return TrainingSplit(
+        checkpoint=model_path,
+        ckpt=ckpt,
+        test_pairs=test_pairs,
+        bounds=bounds,
+        train=segments.select(~is_test),
+        test=segments.select(is_test),
+    )
+
+
 def evaluate(
     model_path: str | Path,
     handovers: Sequence,
@@ -135,27 +191,9 @@ def evaluate(
         ValueError: if the checkpoint is unusable (naming the file), no test pairs are known or a test pair
             has no usable handover.
     """
-    model_path = resolve_checkpoint(model_path)
-    ckpt = load_checkpoint(model_path)
-    if test_pairs is None:
-        test_pairs = ckpt.train.get("test_pairs")
-        if not test_pairs:
-            raise ValueError(f"test_pairs: {model_path} stores none; pass --test-pairs")
-    test_pairs = sorted(int(p) for p in test_pairs)
-    tc = TrainConfig(
-        **{k: v for k, v in ckpt.train.get("window", {}).items() if k in TrainConfig.__dataclass_fields__}
-    )
-    tc.horizon = ckpt.model.config.horizon
-    bounds = window_bounds(tc, ckpt.model.config.rate_hz)
-    segments = cut_segments(handovers, bounds)
-    is_test = np.isin(segments.pairs, test_pairs)
-    missing = sorted(set(test_pairs) - set(segments.pairs[is_test].tolist()))
-    if missing:
-        raise ValueError(
-            f"test_pairs: no usable handover of pair(s) {missing} in the data "
-            f"(pairs present: {sorted(set(segments.pairs.tolist()))})"
-        )
-    train, test = segments.select(~is_test), segments.select(is_test)
+    split = training_split(model_path, handovers, test_pairs=test_pairs)
+    model_path, ckpt, test_pairs, bounds = split.checkpoint, split.ckpt, split.test_pairs, split.bounds
+    train, test = split.train, split.test
     fitted_on = "the other pairs of the data"
     if baseline_handovers is not None:
         train = cut_segments(baseline_handovers, bounds)

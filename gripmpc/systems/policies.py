@@ -17,6 +17,9 @@ same :class:`~gripmpc.systems.controller.GripController` (the scenario picks one
   the transfer (each tick the latest forecast: a receding reference).
 * ``lstm_frozen``: the same forecaster, its forecast at the tick release starts played out (the paper's
   variation, computed once at release onset).
+* ``constant_forecast``: the same predictor with the trained model replaced by the constant-mean forecaster
+  (:class:`~gripmpc.models.constant.ConstantMeanForecaster`: the mean training grip trajectory, whatever
+  the wrench says), streamed as ``lstm``: the closed-loop ablation of the learned model.
 
 **Interface.** Input ``wrench`` (6,) is the *untared* wrist wrench in G (the same signal the predictor and
 the controller read; a static hold of mass m reads (0, 0, m·g, 0, 0, 0)); input ``release`` (1,) reads as set
@@ -42,8 +45,11 @@ from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S, giver_hold_tare
 
 log = logging.getLogger(__name__)
 
-POLICIES = ("lstm", "lstm_frozen", "threshold", "loadshare", "ramp", "hold")
+POLICIES = ("lstm", "lstm_frozen", "constant_forecast", "threshold", "loadshare", "ramp", "hold")
 """The release policies by their scenario name (``release_policy:``)."""
+
+FORECASTING_POLICIES = ("lstm", "lstm_frozen", "constant_forecast")
+"""The policies that run :class:`~gripmpc.systems.predictor.GripForcePredictor` (its config, its horizon)."""
 
 # Indices into the memory state group shared by every policy (a policy appends its own slots after them).
 _RELEASED = 0  # release has started (latched, 0/1)
@@ -334,7 +340,7 @@ def make_release_policy(
         predictor_config: :class:`~gripmpc.systems.predictor.PredictorConfig` for ``"lstm"`` (None =
             defaults; its ``hold_grip`` is the LSTM policy's hold grip); unused otherwise.
         forecaster: an already loaded forecaster for ``"lstm"`` (None = load ``predictor_config.checkpoint``);
-            unused otherwise.
+            unused otherwise (``"constant_forecast"`` loads the shipped constant-mean forecaster).
 
     Returns:
         A LeafSystem with inputs ``wrench`` (6) and ``release`` (1) and output ``grip_force_reference``.
@@ -342,10 +348,14 @@ def make_release_policy(
     Raises:
         ValueError: ``release_policy: ...`` for an unknown name; the policy's own errors for bad settings.
     """
-    if name in ("lstm", "lstm_frozen"):
+    if name in FORECASTING_POLICIES:
         from gripmpc.systems.predictor import GripForcePredictor
 
-        mode = "streaming" if name == "lstm" else "frozen"
+        if name == "constant_forecast":
+            from gripmpc.models.constant import ConstantMeanForecaster
+
+            forecaster = ConstantMeanForecaster.load()
+        mode = "frozen" if name == "lstm_frozen" else "streaming"
         return GripForcePredictor(predictor_config, forecaster=forecaster, after_release=mode)
     policies = {
         "threshold": ThresholdRelease,
@@ -359,6 +369,7 @@ def make_release_policy(
 
 
 __all__ = [
+    "FORECASTING_POLICIES",
     "POLICIES",
     "HoldRelease",
     "LoadShareRelease",

@@ -26,7 +26,7 @@ from gripmpc.data.handover import RATE_HZ
 from gripmpc.outcome import OUTCOMES
 from gripmpc.systems.controller import LetGoConfig
 from gripmpc.systems.human_taker import HumanTakerConfig, validate_human_taker
-from gripmpc.systems.policies import POLICIES, ReleasePolicyConfig
+from gripmpc.systems.policies import FORECASTING_POLICIES, POLICIES, ReleasePolicyConfig
 from gripmpc.systems.predictor import PredictorConfig
 from gripmpc.systems.release import ReleaseTriggerConfig
 from gripmpc.systems.taker import TakerConfig, validate_taker
@@ -208,7 +208,7 @@ def _check_reference_timing(s: HandoverScenario) -> None:
             f"(scenario.release_policy = {s.release_policy!r} updates its reference at {RATE_HZ:g} Hz): "
             f"set mpc.dt to {1.0 / RATE_HZ!r}"
         )
-    if s.release_policy in ("lstm", "lstm_frozen"):
+    if s.release_policy in FORECASTING_POLICIES:
         source = "the forecast horizon of scenario.predictor.checkpoint"
         source += f" ({s.predictor.checkpoint})" if s.predictor.checkpoint else " (the shipped forecaster)"
         horizon = _forecast_horizon(s.predictor.checkpoint)

@@ -178,3 +178,23 @@ def test_format_evaluation_prints_every_model(model):
         line = next(line for line in table.splitlines() if line.startswith(name))
         assert f"{m['rmse_n']:.3f}" in line
     assert "4, 5" in table
+
+
+def test_the_constant_mean_forecaster_streams_the_constant_baselines_forecast(model):
+    """Fitted on the training pairs with the checkpoint's windows, it forecasts the constant baseline's mean
+    trajectory at every step, whatever the wrench (the closed-loop ablation of the learned model)."""
+    from gripmpc.models.constant import fit_constant_forecaster
+    from gripmpc.models.evaluation import training_split
+
+    path, data = model
+    split = training_split(path, data)
+    assert split.test_pairs == [4, 5] and set(split.train.pairs.tolist()) == {1, 2, 3}
+    baseline = ConstantBaseline().fit(split.train)
+    constant = fit_constant_forecaster(path, data)
+    expected = baseline.table[0] + (0.0 if baseline.mass_slope is None else 0.8 * baseline.mass_slope[0])
+    assert constant.horizon == baseline.table.shape[1] and constant.state_size == 0
+    for wrench in (np.zeros(6), np.full(6, 50.0)):
+        state, forecast = constant.step(constant.initial_state(), wrench, held_mass_kg=0.8)
+        assert state.size == 0
+        np.testing.assert_allclose(forecast, expected)
+    assert not np.allclose(fit_constant_forecaster(path, data, test_pairs=[1]).profile, constant.profile)

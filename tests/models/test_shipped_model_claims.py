@@ -142,3 +142,16 @@ def test_cli_evaluates_the_real_sample_with_baselines_from_the_synthetic_data(he
         assert result["models"][name]["rmse_n"] == pytest.approx(card["rmse_n"], abs=1e-5), name
         assert result["models"][name]["release_time_error_ms"] == card["release_time_error_ms"], name
     assert f"{lstm['rmse_n']:.3f}" in printed
+
+
+def test_the_shipped_constant_mean_forecaster_is_fitted_on_the_checkpoints_training_data(held_out, tmp_path):
+    """``gripmpc fit-constant`` (the model card's command) on the training classes gives the shipped file."""
+    from gripmpc.models.constant import DEFAULT_CONSTANT, ConstantMeanForecaster
+
+    out = tmp_path / "constant.npz"
+    argv = ["fit-constant", str(DEFAULT_CHECKPOINT.parent), str(held_out[0]), "--out", str(out)]
+    assert main([*argv, "--masses", *map(str, TRAIN_MASSES)]) == 0
+    fitted, shipped = ConstantMeanForecaster.load(out), ConstantMeanForecaster.load(DEFAULT_CONSTANT)
+    np.testing.assert_allclose(fitted.profile, shipped.profile, atol=1e-9)
+    np.testing.assert_allclose(fitted.mass_slope, shipped.mass_slope, atol=1e-9)
+    assert "1584 training handovers (pairs [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11])" in shipped.fitted_on

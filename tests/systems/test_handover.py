@@ -235,6 +235,7 @@ def policies():
         ("threshold", "mpc"),
         ("threshold", "direct"),
         ("hold", "mpc"),
+        ("constant_forecast", "mpc"),
     ):
         runs[(policy, controller)] = sim(f"release_policy={policy}", f"controller={controller}").metrics
     return runs
@@ -285,6 +286,18 @@ def test_the_forecasters_output_changes_the_handover():
     assert learned["outcome"] == "transferred"
     assert learned["release_duration_ms"] > 3 * zeroed["release_duration_ms"]
     assert zeroed["baton_jerk_peak"] > 3 * learned["baton_jerk_peak"]
+
+
+def test_in_closed_loop_the_trained_model_beats_the_constant_mean_forecaster(policies):
+    """Ablation of the learned model in the default closed loop (same predictor, MPC and taker): the constant-
+    mean forecaster's receding reference always shows the mean fall one horizon ahead and never at the
+    current tick, so the release waits for the controller's let-go; the trained model's forecast falls as
+    the taker takes the load. Measured: jerk peak 40.9 vs 12.1 m/s^3, transfer 625 vs 567 ms."""
+    learned, constant = policies[("lstm", "mpc")], policies[("constant_forecast", "mpc")]
+    assert learned["outcome"] == constant["outcome"] == "transferred"
+    assert constant["baton_jerk_peak"] > 2.5 * learned["baton_jerk_peak"]
+    assert constant["transfer_time_ms"] >= learned["transfer_time_ms"] + 40.0
+    assert constant["release_duration_ms"] >= learned["release_duration_ms"] + 40.0
 
 
 # -- faults and bad input ------------------------------------------------------------------------------------

@@ -14,6 +14,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from gripmpc.control import GripMPCConfig
 from gripmpc.systems.controller import GripController
 from gripmpc.systems.direct_command import DirectGripCommand
+from gripmpc.models.constant import ConstantMeanForecaster
 from gripmpc.systems.policies import (
     POLICIES,
     HoldRelease,
@@ -259,7 +260,7 @@ def test_config_type_and_copy():
 def test_factory_names_types_and_errors(forecaster):
     expected = {"threshold": ThresholdRelease, "loadshare": LoadShareRelease, "ramp": RampRelease}
     expected["hold"] = HoldRelease
-    assert set(POLICIES) == {"lstm", "lstm_frozen", *expected}
+    assert set(POLICIES) == {"lstm", "lstm_frozen", "constant_forecast", *expected}
     for name, cls in expected.items():
         assert type(make_release_policy(name, ReleasePolicyConfig())) is cls
     lstm = make_release_policy("lstm", ReleasePolicyConfig(hold_grip=1.0), forecaster=forecaster)
@@ -268,11 +269,14 @@ def test_factory_names_types_and_errors(forecaster):
     assert lstm.after_release == "streaming"
     frozen = make_release_policy("lstm_frozen", forecaster=forecaster)
     assert isinstance(frozen, GripForcePredictor) and frozen.after_release == "frozen"
+    constant = make_release_policy("constant_forecast", forecaster=forecaster)  # the trained one is not used
+    assert isinstance(constant, GripForcePredictor) and constant.after_release == "streaming"
+    assert isinstance(constant.forecaster, ConstantMeanForecaster)
     with pytest.raises(ValueError) as e:
         make_release_policy("nope", ReleasePolicyConfig())
     assert str(e.value) == (
-        "release_policy: expected one of ('lstm', 'lstm_frozen', 'threshold', 'loadshare', 'ramp', 'hold'), "
-        "got 'nope'"
+        "release_policy: expected one of ('lstm', 'lstm_frozen', 'constant_forecast', 'threshold', "
+        "'loadshare', 'ramp', 'hold'), got 'nope'"
     )
     with pytest.raises(ValueError, match=r"^policy\.ramp_duration: "):
         make_release_policy("ramp", ReleasePolicyConfig(ramp_duration=-1.0))
