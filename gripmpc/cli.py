@@ -628,7 +628,9 @@ def build_parser() -> argparse.ArgumentParser:
         "model", type=Path, help="forecaster checkpoint (.pt), or the folder gripmpc train --out wrote"
     )
     _add_data_options(fit_constant)
-    fit_constant.add_argument("--test-pairs", type=_int_list, help="held-out pairs (default: the checkpoint's)")
+    fit_constant.add_argument(
+        "--test-pairs", type=_int_list, help="held-out pairs (default: the checkpoint's)"
+    )
     fit_constant.add_argument("--out", type=Path, required=True, help="the .npz file to write")
     fit_constant.set_defaults(run=_fit_constant)
 

@@ -12,6 +12,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import gripmpc.cli as cli
@@ -238,3 +239,17 @@ def test_evaluate_hands_seed_pairs_and_baseline_data_to_the_evaluation(synth, tm
 def test_the_reproduce_line_joins_several_settings_and_pairs_with_commas():
     args = build_parser().parse_args(["evaluate", "m.pt", "d", "--settings", "1,2", "--test-pairs", "2,3,5"])
     assert cli._evaluate_argv(args) == ["evaluate", "m.pt", "d", "--settings", "1,2", "--test-pairs", "2,3,5"]
+
+
+def test_fit_constant_writes_a_forecaster_the_policy_can_load_and_names_a_bad_model(synth, tmp_path, capsys):
+    from gripmpc.models.constant import ConstantMeanForecaster
+
+    out = tmp_path / "c" / "constant.npz"
+    argv = ["fit-constant", str(DEFAULT_CHECKPOINT), str(synth), "--test-pairs", "3", "--out", str(out)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert f"wrote {out}" in printed and "(pairs [1, 2])" in printed
+    constant = ConstantMeanForecaster.load(out)
+    assert constant.horizon == 70 and np.isfinite(constant.forecast(0.8)).all()
+    assert main(["fit-constant", str(tmp_path / "none.pt"), str(synth), "--out", str(out)]) == 2
+    assert "none.pt" in capsys.readouterr().err

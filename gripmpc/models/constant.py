@@ -51,7 +51,9 @@ class ConstantMeanForecaster:
         if self.mass_slope is not None:
             slope = np.asarray(self.mass_slope, dtype=float)
             if slope.shape != profile.shape or not np.isfinite(slope).all():
-                raise ValueError(f"mass_slope: expected a finite {profile.shape} array, got shape {slope.shape}")
+                raise ValueError(
+                    f"mass_slope: expected a finite {profile.shape} array, got shape {slope.shape}"
+                )
             object.__setattr__(self, "mass_slope", slope)
         object.__setattr__(self, "profile", profile)
 

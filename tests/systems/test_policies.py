@@ -12,9 +12,9 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from gripmpc.control import GripMPCConfig
+from gripmpc.models.constant import ConstantMeanForecaster
 from gripmpc.systems.controller import GripController
 from gripmpc.systems.direct_command import DirectGripCommand
-from gripmpc.models.constant import ConstantMeanForecaster
 from gripmpc.systems.policies import (
     POLICIES,
     HoldRelease,
