@@ -1,7 +1,8 @@
 """Driving the two halves: in real time (two commands, two processes) or in lock step (one process, memq).
 
 * :func:`run_controller`: the controller in real time, its ticks on a :class:`TickGrid` locked onto the
-  wrench stream (a tick runs on a fresh sample's arrival, or ``tick_grace`` periods late without one).
+  wrench stream (a tick runs on its sample's arrival; without one, ``tick_grace`` periods late while the
+  stream is live, on time when it is not).
   Real time rate 1: controller time advances one period per tick, one tick per period of the wall clock.
 * :func:`run_standin`: the stand-in in real time (the Simulator's ``target_realtime_rate`` 1), its clock
   started by the first command.
@@ -79,8 +80,10 @@ class TickGrid:
 
     Tick k is due at :attr:`nominal`. It runs as soon as a sample *for it* is pending (expected at most half
     a period before ``nominal``; an older, delayed sample is used, but does not start the tick) and the time
-    is at most ``slack`` s before ``nominal``, or at ``nominal + grace`` without one (the watchdog keeps
-    ticking when the wrench stops). The first sample puts the grid on the stream; later ones move it by
+    is at most ``slack`` s before ``nominal``; without one it waits until ``nominal + grace`` while the
+    stream is live (a sample was expected within the last 2.5 periods: this one may be late), and at
+    ``nominal`` when it is not (no sample yet, or the wrench has stopped: the watchdog keeps ticking, on
+    time, with nothing to wait for). The first sample puts the grid on the stream; later ones move it by
     ``gain`` of their expected arrival's offset from the nearest tick, or at once when that offset exceeds
     ``slack`` (the stream's phase stepped). A sender faster than the tick (samples under half a period
     apart) says nothing about the phase: the grid then stays on the wall clock.
@@ -140,15 +143,24 @@ class TickGrid:
         samples pending since the last tick (which also move the grid)."""
         for arrival, stamp in samples:
             self._observe(arrival, stamp)
-        fresh = any(self.expected_arrival(stamp) >= self.nominal - self.period / 2 for _, stamp in samples)
-        if fresh and now >= self.nominal - self.slack:
+        if self._fresh(samples) and now >= self.nominal - self.slack:
             return True
-        return now >= self.nominal + self.grace
+        return now >= self._deadline_without_sample()
 
     def wake_time(self, samples: list[tuple[float, float]]) -> float:
         """Wall time [s] at which :meth:`ready` can next turn true without a new message."""
-        fresh = any(self.expected_arrival(stamp) >= self.nominal - self.period / 2 for _, stamp in samples)
-        return self.nominal - self.slack if fresh else self.nominal + self.grace
+        return self.nominal - self.slack if self._fresh(samples) else self._deadline_without_sample()
+
+    def _fresh(self, samples: list[tuple[float, float]]) -> bool:
+        """Whether a pending sample is this tick's (expected at most half a period before it)."""
+        return any(self.expected_arrival(stamp) >= self.nominal - self.period / 2 for _, stamp in samples)
+
+    def _deadline_without_sample(self) -> float:
+        """When the tick runs if its sample does not come: after the grace while the stream is live."""
+        live = (
+            self._last is not None and self.nominal - self.expected_arrival(self._last[1]) < 2 * self.period
+        )
+        return self.nominal + (self.grace if live else 0.0)
 
     def periods_past(self, now: float) -> int:
         """Whole periods since the next tick's nominal time (ticks whose time has passed entirely)."""

@@ -69,18 +69,28 @@ def test_a_delayed_sample_does_not_move_the_grid_and_the_next_one_ticks_on_arriv
     assert lat.max() <= 2 * POLL  # no other sample waited: the late one did not move the grid
 
 
-def test_without_samples_the_watchdog_ticks_once_a_period_after_the_grace():
+def test_when_the_wrench_stops_the_watchdog_waits_the_grace_once_then_ticks_on_time():
     ticks, took = drive(steady(120), 2.0)
     last = 119 * DT + 0.0032  # the last sample's arrival, on which the grid was set
-    silent = ticks > last + POLL
-    assert np.all(np.isnan(took[silent]))
-    assert np.allclose(np.diff(ticks[silent]), DT, atol=1.5 * POLL)
-    assert ticks[silent][0] - last == pytest.approx(DT + 0.25 * DT, abs=1.5 * POLL)
+    silent = ticks[ticks > last + POLL]
+    assert np.all(np.isnan(took[ticks > last + POLL]))
+    assert silent[0] - last == pytest.approx(DT + 0.25 * DT, abs=1.5 * POLL)  # the next sample may be late
+    assert silent[1] - last == pytest.approx(2 * DT + 0.25 * DT, abs=1.5 * POLL)  # one missing: still waits
+    assert silent[2] - last == pytest.approx(3 * DT, abs=1.5 * POLL)  # two missing: the stream has stopped
+    assert np.allclose(np.diff(silent[2:]), DT, atol=1.5 * POLL)
+
+
+def test_before_the_first_sample_the_watchdog_ticks_on_time():
+    ticks, took = drive(steady(60, offset=0.5), 1.0)  # the sensor starts streaming at 0.5 s
+    before = ticks < 0.5
+    assert np.all(np.isnan(took[before]))
+    np.testing.assert_allclose(ticks[before], np.arange(before.sum()) * DT, atol=1.5 * POLL)
 
 
 def test_a_sender_faster_than_the_tick_leaves_the_grid_on_the_wall_clock():
     ticks, _ = drive(steady(3000, period=1e-3, offset=0.0013), 3.0)
     assert len(ticks) == pytest.approx(3.0 / DT, abs=2)
+    ticks = ticks[1:]  # from the tick the first sample set on
     drift = ticks - ticks[0] - np.arange(len(ticks)) * DT
     assert np.abs(drift).max() <= 0.25 * DT + 1.5 * POLL  # no more than the slack: it never walks away
 
