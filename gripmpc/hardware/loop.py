@@ -99,13 +99,8 @@ class TickGrid:
     def __init__(
         self, start: float, period: float, *, slack: float, grace: float, gain: float, clock_drift: float
     ):
-        self.period, self.slack, self.grace, self.gain, self.clock_drift = (
-            period,
-            slack,
-            grace,
-            gain,
-            clock_drift,
-        )
+        self.period, self.slack, self.grace = period, slack, grace
+        self.gain, self.clock_drift = gain, clock_drift
         self._origin = start
         self._slot = 0  # ticks scheduled so far (catch-ups included)
         self.phase = 0.0  # [s] offset of the grid from start + k period
@@ -157,9 +152,8 @@ class TickGrid:
 
     def _deadline_without_sample(self) -> float:
         """When the tick runs if its sample does not come: after the grace while the stream is live."""
-        live = (
-            self._last is not None and self.nominal - self.expected_arrival(self._last[1]) < 2 * self.period
-        )
+        last = self._last
+        live = last is not None and self.nominal - self.expected_arrival(last[1]) < 2.5 * self.period
         return self.nominal + (self.grace if live else 0.0)
 
     def periods_past(self, now: float) -> int:
