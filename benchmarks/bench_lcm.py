@@ -1,7 +1,7 @@
 """The controller over LCM: the memq:// handover against the in-process one, then latency and deadlines.
 
 Usage:
-    python benchmarks/bench_lcm.py [--duration S] [--scenario F] [--json OUT] [--check]
+    python benchmarks/bench_lcm.py [--duration S] [--scenario F] [--set KEY=VALUE ...] [--json OUT] [--check]
 
 1. **Agreement.** The scenario (default: the built-in one) runs twice: in process (``gripmpc simulate``'s
    diagram) and over LCM, the controller station and the stand-in in one process on two ``memq://`` handles,
@@ -45,7 +45,7 @@ TOLERANCES = {  # metric -> allowed |LCM - in process| (same units)
 }
 
 
-def agreement(scenario_file) -> dict:
+def agreement(scenario_file, overrides: list[str]) -> dict:
     """Run the scenario in process and over memq://; the two metrics dicts and the comparison rows."""
     from pydrake.lcm import DrakeLcm
 
@@ -55,7 +55,7 @@ def agreement(scenario_file) -> dict:
     from gripmpc.systems.run import simulate
     from gripmpc.systems.scenario import load_scenario
 
-    scenario = load_scenario(scenario_file, overrides=["replay=false"])
+    scenario = load_scenario(scenario_file, overrides=["replay=false", *overrides])
     forecaster = load_forecaster()
     in_process = simulate(scenario, tick_timing=False, forecaster=forecaster).metrics
     config = HardwareConfig(lcm_url="memq://")
@@ -92,7 +92,7 @@ def _cores() -> tuple[list[int], list[int]]:
     return ([cpus[0]], [cpus[1]]) if len(cpus) >= 2 else (cpus, cpus)
 
 
-def real_time(duration: float, scenario_file) -> dict | str:
+def real_time(duration: float, scenario_file, overrides: list[str]) -> dict | str:
     """The two commands in a fresh network namespace; the controller's metrics and signals, or why not."""
     if shutil.which("ip") is None:
         return "no `ip` command"
@@ -107,6 +107,7 @@ def real_time(duration: float, scenario_file) -> dict | str:
         out = Path(tempfile.mkdtemp(prefix="bench_lcm_"))
         base = ["ip", "netns", "exec", ns, sys.executable, "-m", "gripmpc"]
         scenario = ["--scenario", str(scenario_file)] if scenario_file else []
+        scenario += [arg for item in overrides for arg in ("--set", item)]
         robot_cpus, controller_cpus = _cores()
         robot = subprocess.Popen(
             [*base, "simulate", "--as-hardware", URL, "--out", str(out / "robot"), *scenario]
@@ -146,12 +147,19 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--duration", type=float, default=60.0, help="real-time run length [s] (default 60)")
     parser.add_argument("--scenario", type=Path, help="scenario YAML (default: the built-in one)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override for both halves and the in-process run, e.g. mpc.solver=daqp",
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
     add_check_option(parser)
     args = parser.parse_args(argv)
     print(machine_line())
 
-    a = agreement(args.scenario)
+    a = agreement(args.scenario, args.set)
     outcomes = a["in_process"]["outcome"], a["over_lcm"]["outcome"]
     print(f"\n1. agreement: outcome in process {outcomes[0]!r}, over memq {outcomes[1]!r}")
     print(f"{'metric':<24}{'in process':>12}{'over LCM':>12}{'|diff|':>10}{'tolerance':>11}  ok")
@@ -165,7 +173,7 @@ def main(argv=None) -> int:
         "agreement": {"rows": a["rows"], "outcomes": [a["in_process"]["outcome"], a["over_lcm"]["outcome"]]}
     }
 
-    rt = real_time(args.duration, args.scenario)
+    rt = real_time(args.duration, args.scenario, args.set)
     if isinstance(rt, str):
         print(f"\n2. real time: skipped ({rt})")
     else:
