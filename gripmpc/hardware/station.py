@@ -215,7 +215,7 @@ class ControllerStation:
         self._channels = {"wrench": config.wrench_channel, "status": config.status_channel}
         self._pending: dict[str, list] = {"wrench": [], "status": []}
         for kind, channel in self._channels.items():
-            lcm.Subscribe(channel, lambda data, kind=kind: self._pending[kind].append((self._clock(), data)))
+            lcm.Subscribe(channel, lambda data, kind=kind: self._receive(kind, data))
         self._receiver_context = self.handles.wrench_receiver.GetMyContextFromRoot(self.context)
         self._log = LcmLogWriter(log_path) if log_path is not None else None
         self.ticks = 0
@@ -234,13 +234,20 @@ class ControllerStation:
     def pending_wrench_samples(self) -> list[tuple[float, float]]:
         """``(arrival, stamp)`` [s] of the wrench messages since the last tick, oldest first: the wall time
         each arrived and its sender's ``timestamp`` (malformed messages are left out)."""
-        samples = []
-        for arrival, data in self._pending["wrench"]:
-            try:
-                samples.append((arrival, lcmt_force_torque.decode(data).timestamp * 1e-6))
-            except (ValueError, RuntimeError, OSError, IndexError):
-                pass  # counted and reported by the tick that takes it
-        return samples
+        return [
+            (arrival, message.timestamp * 1e-6)
+            for arrival, _, message in self._pending["wrench"]
+            if not isinstance(message, Exception)  # counted and reported by the tick that takes it
+        ]
+
+    def _receive(self, kind: str, data: bytes) -> None:
+        """The LCM handler: stamp the arrival, decode once (a malformed message keeps its error)."""
+        arrival = self._clock()
+        try:
+            message = _DECODERS[kind].decode(data)
+        except (ValueError, RuntimeError, OSError, IndexError) as e:
+            message = e
+        self._pending[kind].append((arrival, data, message))
 
     def tick(self, *, deadline: float | None = None, catch_up: int = 0) -> lcmt_schunk_wsg_command:
         """Run one control tick on the messages that arrived since the last one; publish its command.
@@ -274,8 +281,8 @@ class ControllerStation:
         if self._log is not None:
             stamp = round(k * self.period * 1e6)
             for kind, items in taken.items():
-                for _, item in items:
-                    self._log.write(stamp, self._channels[kind], item)
+                for _, data_in, _ in items:
+                    self._log.write(stamp, self._channels[kind], data_in)
             self._log.write(stamp, self.config.command_channel, data)
         self.new_wrench_message = bool(decoded["wrench"])
         late = deadline is not None and published > deadline
@@ -297,13 +304,14 @@ class ControllerStation:
         return msg
 
     def _decode(self, kind: str, items: list) -> list:
+        """``(arrival, message)`` of the well-formed items; each malformed one is counted and logged."""
         out = []
-        for arrival, data in items:
-            try:
-                out.append((arrival, _DECODERS[kind].decode(data)))
-            except (ValueError, RuntimeError, OSError, IndexError) as e:
+        for arrival, _, message in items:
+            if isinstance(message, Exception):
                 self.malformed += 1
-                log.warning("%s: malformed %s message ignored: %s", self._channels[kind], kind, e)
+                log.warning("%s: malformed %s message ignored: %s", self._channels[kind], kind, message)
+            else:
+                out.append((arrival, message))
         return out
 
     def _set_inputs(self, messages: dict[str, list]) -> None:
