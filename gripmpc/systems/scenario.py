@@ -122,8 +122,8 @@ class HandoverScenario:
     predictor: PredictorConfig = dc.field(default_factory=PredictorConfig)  # the LSTM reference
     controller: str = "mpc"  # "mpc" (tracks the reference above the no-slip floor) or "direct" (ablation)
     # The grip MPC (dt 1/120 s, horizon 70). The parallel jaw's QP is solved exactly by DAQP (the control
-    # layer's default, OSQP, is the one for general contact layouts): 3.5x faster at the median and 10x at the
-    # p99 of ticks whose active set changes (benchmarks/bench_mpc.py), which is what the robot's latency needs.
+    # layer's default, OSQP, is the one for general contact layouts): 3.5x faster at the median and 14x at the
+    # p99 of the binding-rate loop, whose active set changes (benchmarks/bench_mpc.py): what the robot needs.
     mpc: GripMPCConfig = dc.field(default_factory=lambda: GripMPCConfig(solver="daqp"))
     let_go: LetGoConfig = dc.field(default_factory=LetGoConfig)  # when the MPC giver stops holding on
     trigger: ReleaseTriggerConfig = dc.field(default_factory=ReleaseTriggerConfig)  # release detection
