@@ -233,6 +233,15 @@ def pinned(cpus: list[int]) -> Iterator[None]:
         os.sched_setaffinity(0, before)
 
 
+@contextlib.contextmanager
+def real_time_process(config) -> Iterator[None]:
+    """A real-time loop's process set-up (``hardware.cpus``, ``hardware.lock_memory``): :func:`pinned`,
+    :func:`locked_memory` and :func:`frozen_heap`, entered before the loop's clock starts (locking takes about
+    0.2 s, the first collection about 0.1 s)."""
+    with pinned(config.cpus), locked_memory(config.lock_memory), frozen_heap():
+        yield
+
+
 def run_controller(
     station,
     lcm,
@@ -259,8 +268,7 @@ def run_controller(
     """
     c = station.config
     dt = station.period
-    # Before the clock starts: locking takes about 0.2 s, the first collection about 0.1 s.
-    with pinned(c.cpus), locked_memory(c.lock_memory), frozen_heap():
+    with real_time_process(c):
         grid = TickGrid(
             clock(),
             dt,
@@ -293,7 +301,7 @@ def run_standin(standin, lcm, *, should_stop: Callable[[], bool] = lambda: False
         ValueError: if no command arrives within ``stand_in.start_timeout`` s (names the channel).
     """
     c = standin.config
-    with pinned(c.cpus), locked_memory(c.lock_memory), frozen_heap():  # before the first command
+    with real_time_process(c):  # before the first command
         timeout = c.stand_in.start_timeout
         start = time.perf_counter()
         while not standin.has_command():
