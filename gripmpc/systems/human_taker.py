@@ -103,10 +103,12 @@ class HumanTakerConfig:
     dwell: float = 0.2  # [s]; 0.1-0.4
     withdraw_distance: float = 0.15  # the hand moves this far along +x_W with the baton [m]; 0.1-0.3
     withdraw_duration: float = 0.6  # [s] of the minimum-jerk withdrawal (and of the withdrawal on an abort)
-    # While withdrawing, the spring's lead over the hand is capped so that stiffness * lead <= the pull force
-    # [N], which starts at pull_start; while the hand lags its plan by more than that the pull grows at
-    # tug_rate [N/s] up to pull_max. The hand is "tugging" while it lags so and moves slower than stall_speed
-    # [m/s]: the baton does not come. Human-human pulls while both hold stay
+    # While withdrawing, the arm pulls the hand along +x_W with at most the pull force [N], which starts at
+    # pull_start; while the hand lags its plan by more than that force's spring lead (pull / stiffness) the
+    # pull grows at tug_rate [N/s] up to pull_max, and the plan waits for the hand (it leads it by that lead,
+    # no more), so a hand that is let go moves on from where it was held. The hand is "tugging" while it
+    # lags so and moves slower than stall_speed [m/s]: the baton does not come. Human-human pulls while both
+    # hold stay
     # within a few N (Handovers@RPL: -2.55 ... +1.00 N along the handover axis at 0.8 kg).
     pull_start: float = 2.0  # [N]; 1-5
     tug_rate: float = 10.0  # [N/s]; 5-30
@@ -185,11 +187,11 @@ class HumanTaker(LeafSystem):
     S-shaped lag (90 % in rise_time), and an upward feed-forward follows the felt vertical load (time constant
     load_time_constant, capped at carry_max). Once the grip is firm (firm_fraction of its target) it lifts by
     lift_height; once the felt load is >= carry_min and steady for dwell after the lift (or the lift is
-    blocked for dwell) it withdraws by withdraw_distance with its spring's lead capped at pull_force /
-    stiffness; while the hand lags its plan so, the pull grows at tug_rate to pull_max (tugging while the hand
-    stalls). With ``abort_time`` it lets go that long after its first contact (grip and load to 0 over
-    abort_release, fingers open, hand back to start_x) and, with ``config.return_after``, comes back and
-    takes the baton again.
+    blocked for dwell) it withdraws by withdraw_distance, pulling with at most the pull force; while the hand
+    lags its plan by more than that force's spring lead, the pull grows at tug_rate to pull_max and the plan
+    waits for the hand (tugging while the hand stalls). With ``abort_time`` it lets go that long after its
+    first contact (grip and load to 0 over abort_release, fingers open, hand back to start_x) and, with
+    ``config.return_after``, comes back and takes the baton again.
 
     The arm's stiffness and damping are the SAP implicit PD gains of the plant's carriage actuators: set them
     before Finalize with :attr:`pd_gains` (``add_handover_scene(..., taker_kp=kp, taker_kd=kd)``). The
@@ -303,6 +305,25 @@ class HumanTaker(LeafSystem):
         delta = m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]
         return m[[_P0X, _P0Z]] + delta * float(s), delta * float(ds)
 
+    def _plan_pull(self, m: np.ndarray, t: float, x: float, v_x: float) -> float:
+        """Force [N] along x_W with which the arm's impedance would pull the hand at x [m], v_x [m/s] towards
+        its plan at time t."""
+        p, v = self._plan(m, t)
+        return self._config.stiffness * (p[0] - x) + self._config.damping * (v[0] - v_x)
+
+    @staticmethod
+    def _wait_for_hand(m: np.ndarray, t: float, x: float) -> None:
+        """Re-time the current segment (later only) so that its x at time t is ``x`` [m]."""
+        span = m[_P1X] - m[_P0X]
+        if span <= 0 or m[_T] <= 0:
+            return
+        fraction = float(np.clip((x - m[_P0X]) / span, 0.0, 1.0))
+        lo, hi = 0.0, 1.0  # the blend rises monotonically over the segment: bisect for its phase
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if _min_jerk(mid, 0.0, 1.0)[0] < fraction else (lo, mid)
+        m[_T0] = max(m[_T0], t - lo * m[_T])
+
     @staticmethod
     def _segment(m: np.ndarray, t0: float, duration: float, p0: np.ndarray, p1: np.ndarray) -> None:
         m[[_T0, _T, _P0X, _P0Z, _P1X, _P1Z]] = [t0, duration, p0[0], p0[1], p1[0], p1[1]]
@@ -367,9 +388,13 @@ class HumanTaker(LeafSystem):
             m[_PULL] = c.pull_start
             self._segment(m, t, c.withdraw_duration, plan, plan + [c.withdraw_distance, 0.0])
         elif phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING):
-            capped = abs(plan[0] - hand[0]) * c.stiffness > m[_PULL]
-            if capped:  # the hand lags its plan: it pulls harder the longer it lags
+            # The hand is held back once the spring would pull it harder than the pull force (a hand that
+            # the plan waits for, below, leads by exactly that: it is still held back).
+            capped = (plan[0] - hand[0]) * c.stiffness >= m[_PULL] * (1.0 - 1e-9)
+            if capped:  # it pulls harder the longer it is held, and the plan waits for the hand: it leads
+                # the hand by the pull's spring lead, no more (a person does not plan ahead of a held hand)
                 m[_PULL] = min(m[_PULL] + c.tug_rate * dt, c.pull_max)
+                self._wait_for_hand(m, t, hand[0] + m[_PULL] / c.stiffness)
             if capped and abs(v_hand[0]) < c.stall_speed:
                 phase = TakerPhase.TUGGING
             elif capped or not plan_done:
@@ -414,19 +439,18 @@ class HumanTaker(LeafSystem):
         else:  # waiting, reaching, returning: open
             grip, squeeze = 0.0, False
 
-        # The spring's target: the plan, its lead over the hand capped at the pull force while withdrawing;
-        # then the desired velocity lies between 0 and the hand's, so the damper brakes a hand that runs ahead
-        # of the plan but never adds to the pull on a baton that does not come.
+        # The impedance's target: the plan; while withdrawing, where the plan would pull the hand (along +x_W)
+        # harder than the pull force, the spring's lead is that force and the damper follows the hand: the
+        # pull force exactly, continuous as the hand catches up with its plan; a hand that runs ahead of the
+        # plan is braked by the whole impedance.
         p, v = self._plan(m, t)
         # The plan's inertial force, fed forward; not while withdrawing, where the arm pulls the baton with
         # at most the pull force (a feed-forward would add to it while the giver still holds)
         a = self._moving_mass * (m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]) * _min_jerk_acceleration(t, m[_T0], m[_T])
         if phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE):
             a[:] = 0.0
-            cap = m[_PULL] / c.stiffness
-            if abs(p[0] - hand[0]) > cap:
-                p[0] = hand[0] + math.copysign(cap, p[0] - hand[0])
-                v[0] = float(np.clip(v[0], min(0.0, v_hand[0]), max(0.0, v_hand[0])))
+            if self._plan_pull(m, t, hand[0], v_hand[0]) > m[_PULL]:
+                p[0], v[0] = hand[0] + m[_PULL] / c.stiffness, v_hand[0]
 
         discrete_state.get_mutable_vector(self._memory).SetFromVector(m)
         discrete_state.get_mutable_vector(self._desired).SetFromVector(self._desired_state(p, v))

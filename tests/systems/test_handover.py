@@ -258,6 +258,18 @@ def test_opening_at_the_trigger_is_a_jolt_unless_the_mpc_keeps_the_floor(policie
     assert policies[("threshold", "mpc")]["outcome"] == "transferred"
 
 
+@pytest.mark.parametrize("scenario", ["heavy_baton", "slow_taker"])
+def test_a_taker_who_withdraws_while_held_does_not_lunge_when_let_go(scenario):
+    """Heavy baton and slow taker: the default giver lets go late, after the taker has begun to withdraw and
+    pull. The taker's plan waits for a held hand, so once let go it moves on from there instead of catching
+    up with a plan that ran ahead: the baton's jerk peak stays that of the let-go, and opening at the trigger
+    (the weight stepped onto the taker's compliant hand) still gives >= 3x it."""
+    default = sim(scenario=scenario).metrics
+    opened = sim("release_policy=threshold", "controller=direct", scenario=scenario).metrics
+    assert default["outcome"] == opened["outcome"] == "transferred"
+    assert opened["baton_jerk_peak"] >= 3.0 * default["baton_jerk_peak"]
+
+
 def test_the_mpc_matters_a_taker_who_aborts_mid_transfer_gets_the_baton_dropped_without_it():
     """The taker lets go mid-transfer (taker_abort): the learned release, sent straight to the actuator, goes
     on opening and the baton falls; through the MPC the no-slip floor of the load the giver feels again
