@@ -89,7 +89,8 @@ class HumanTakerConfig:
     # automatic control of precision grip", Johansson & Westling 1984); 0.02-0.1.
     felt_time_constant: float = 0.05
     # Time constant [s] with which the upward feed-forward follows the felt vertical load (the hand does not
-    # sag under what it takes); 0.1-0.2.
+    # sag under what it takes), from the first touch on, tugs included (a person who pulls still holds up what
+    # it feels); 0.1-0.2.
     load_time_constant: float = 0.15
     carry_max: float = 20.0  # largest vertical load [N] its feed-forward takes up (~2 kg one-handed); 10-40
     lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; "lift-first" takers 0.03-0.05
@@ -431,9 +432,8 @@ class HumanTaker(LeafSystem):
         elif phase in (TakerPhase.CLOSING, *_GRASPING) and not np.isnan(m[_T_TOUCH]):
             error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
             grip = target + error
-            if phase != TakerPhase.TUGGING:  # while tugging it pulls; it takes up no more load
-                a_load = 1.0 - math.exp(-dt / c.load_time_constant)
-                m[_FF] = float(np.clip(m[_FF] + a_load * (felt - m[_FF]), 0.0, c.carry_max))
+            a_load = 1.0 - math.exp(-dt / c.load_time_constant)
+            m[_FF] = float(np.clip(m[_FF] + a_load * (felt - m[_FF]), 0.0, c.carry_max))
         elif phase == TakerPhase.CLOSING:
             grip = c.close_force
         else:  # waiting, reaching, returning: open

@@ -170,6 +170,13 @@ REGRESSIONS = {
     "human_mu_0.2": ([], "very_low_friction", "transferred"),
     "human_lifts_first": ([], "taker_lifts_first", "transferred"),
     "human_returns_after_abort": ([], "taker_returns", "transferred"),
+    # A compliant arm with a small lift tugs while the giver still carries half of a 1.08 kg baton: it used
+    # to stop holding up the load while it pulled, and dragged the baton 7.9 mm through the giver's fingers.
+    "human_tugs_while_holding_up": (
+        ["baton_mass=1.08", "human_taker.stiffness=275", "human_taker.lift_height=0.0045"],
+        None,
+        "transferred",
+    ),
 }
 
 
