@@ -16,7 +16,7 @@ torch.set_num_threads(1)
 README_FIGURES = {
     "biased_sensor": ("transferred", 0.01, 150, 1.9),
     "default": ("transferred", 0.01, 175, 1.9),
-    "heavy_baton": ("transferred", 0.05, 533, 2.0),
+    "heavy_baton": ("transferred", 0.05, 542, 2.0),
     "low_friction": ("transferred", 0.01, 167, 1.7),
     "sensor_faults": ("transferred", 0.01, 175, 1.9),
     "slow_taker": ("transferred", 0.01, 425, 0.1),
