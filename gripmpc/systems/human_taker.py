@@ -109,8 +109,7 @@ class HumanTakerConfig:
     # pull grows at tug_rate [N/s] up to pull_max, and the plan waits for the hand (it leads it by that lead,
     # no more), so a hand that is let go moves on from where it was held. The hand is "tugging" while it
     # lags so and moves slower than stall_speed [m/s]: the baton does not come. Human-human pulls while both
-    # hold stay
-    # within a few N (Handovers@RPL: -2.55 ... +1.00 N along the handover axis at 0.8 kg).
+    # hold stay within a few N (Handovers@RPL: -2.55 ... +1.00 N along the handover axis at 0.8 kg).
     pull_start: float = 2.0  # [N]; 1-5
     tug_rate: float = 10.0  # [N/s]; 5-30
     pull_max: float = 15.0  # [N]; 5-30
