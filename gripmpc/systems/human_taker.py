@@ -305,12 +305,6 @@ class HumanTaker(LeafSystem):
         delta = m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]
         return m[[_P0X, _P0Z]] + delta * float(s), delta * float(ds)
 
-    def _plan_pull(self, m: np.ndarray, t: float, x: float, v_x: float) -> float:
-        """Force [N] along x_W with which the arm's impedance would pull the hand at x [m], v_x [m/s] towards
-        its plan at time t."""
-        p, v = self._plan(m, t)
-        return self._config.stiffness * (p[0] - x) + self._config.damping * (v[0] - v_x)
-
     @staticmethod
     def _wait_for_hand(m: np.ndarray, t: float, x: float) -> None:
         """Re-time the current segment (later only) so that its x at time t is ``x`` [m]."""
@@ -448,7 +442,7 @@ class HumanTaker(LeafSystem):
         a = self._moving_mass * (m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]) * _min_jerk_acceleration(t, m[_T0], m[_T])
         if phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE):
             a[:] = 0.0
-            if self._plan_pull(m, t, hand[0], v_hand[0]) > m[_PULL]:
+            if c.stiffness * (p[0] - hand[0]) + c.damping * (v[0] - v_hand[0]) > m[_PULL]:
                 p[0], v[0] = hand[0] + m[_PULL] / c.stiffness, v_hand[0]
 
         discrete_state.get_mutable_vector(self._memory).SetFromVector(m)
