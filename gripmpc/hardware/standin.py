@@ -78,7 +78,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
         controller_config,
         make_grip_actuator,
     )
-    from gripmpc.systems.recording import add_recorder
+    from gripmpc.systems.recording import add_recorder, taker_signals
     from gripmpc.systems.scenario import validate_scenario
 
     s, c = scenario, config
@@ -117,7 +117,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
             "release": trigger.GetOutputPort("release"),
             "grip_command": receiver.GetOutputPort("grip_force_command"),
             "grip_applied": actuator.GetOutputPort("grip_force"),
-            "taker_grip": taker.GetOutputPort("grip_force"),
+            **taker_signals(taker),
         },
         period=s.log_period,
     )
@@ -239,12 +239,13 @@ class StandIn:
         g = float(np.linalg.norm(h.plant.gravity_field().gravity_vector()))
         signals = recorded_signals(h.recorder, self.context, baton_mass=s.baton_mass, mu=s.mu, gravity=g)
         verdict = judge(signals)
+        expected = expected_outcome(s, signals)
         sim_time = float(self.context.get_time())
         metrics = {
             **verdict.metrics,
             "reason": verdict.reason,
-            "expected_outcome": expected_outcome(s),
-            "ok": verdict.outcome == expected_outcome(s),
+            "expected_outcome": expected,
+            "ok": verdict.outcome == expected,
             "release_policy": s.release_policy,
             "controller": "lcm",
             "taker_model": s.taker_model,

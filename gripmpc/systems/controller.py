@@ -40,6 +40,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from gripmpc.data.handover import GRIP_THRESHOLD
 from gripmpc.systems.frames import load_from_wrench
 from gripmpc.systems.lifetime import weak_callback
 
@@ -146,6 +147,12 @@ class LetGoConfig:
     and never yields it a pull that the jaws can hold against, so a taker too weak to carry it cannot drag
     it out of the giver's hand.
 
+    The dwell is cut short once the release has run its course: while the taker carries the object, a
+    command below ``opened_grip`` (the actuator's open threshold: the fingers no longer press on it) lets go
+    at once. Otherwise a biased wrist sensor's offset, read as a last bit of load, would make the no-slip
+    floor close the opening fingers again for the rest of the dwell, onto an object the taker is already
+    lifting away (a 0.8 N bias asks for about 1.5 N: enough to drag it through the fingers).
+
     Two takers are let go at once, without dwell. One lifts the object beyond its weight (unfiltered share
     <= ``lifted_share`` for ``lifted_samples`` ticks in a row: a lone sample of contact chatter does not
     count). The other pulls it out of the giver's hand harder than the jaws can hold against, and already
@@ -164,6 +171,7 @@ class LetGoConfig:
     # the giver's hand: the jaws would have to hold it down) for lifted_samples ticks in a row lets go at once
     lifted_samples: int = 6
     overpowered_samples: int = 3  # ticks in a row the taker pulls harder than the gripper can hold against
+    opened_grip: float = GRIP_THRESHOLD  # [N] while the taker carries it, a command below this lets go now
     share_time_constant: float = 0.03  # [s] first-order low-pass of the share (sensor noise)
 
 
@@ -304,7 +312,7 @@ class GripController(LeafSystem):
             value = getattr(let_go, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"let_go.{name}: expected an integer >= 1, got {value!r}")
-        for name in ("share", "dwell", "share_time_constant", "regrip_share", "lifted_share"):
+        for name in ("share", "dwell", "share_time_constant", "regrip_share", "lifted_share", "opened_grip"):
             value = getattr(let_go, name)
             low = -math.inf if name == "lifted_share" else 0.0
             if (
@@ -416,7 +424,7 @@ class GripController(LeafSystem):
             if not released:
                 memory[self._m_hold] = self._held_load(memory, load)
             measured_load = load
-            if released and self._taker_carries(load, memory[self._m_hold], share):
+            if released and self._taker_carries(load, memory[self._m_hold], share, u_prev):
                 load = yield_to_taker(load, self._pull_axis, -self._pull_axis, self._lift_axis)
             else:
                 if released:  # jaws holding the object down: the taker bears all its weight and lifts
@@ -523,9 +531,10 @@ class GripController(LeafSystem):
         valid = recent[self._n_recent - filled :]
         return valid[: max(1, len(valid) // 2)].mean(axis=0) if filled > 1 else load
 
-    def _taker_carries(self, load: np.ndarray, hold: np.ndarray, share: np.ndarray) -> bool:
+    def _taker_carries(self, load: np.ndarray, hold: np.ndarray, share: np.ndarray, command: float) -> bool:
         """One tick of the let-go bookkeeping (:class:`LetGoConfig`) after release started; updates ``share``
-        in place ([filtered share, time at or below the let-go share, ticks in a row lifted, ...]).
+        in place ([filtered share, time at or below the let-go share, ticks in a row lifted, ...]);
+        ``command`` is the last grip command [N].
 
         Returns:
             Whether the taker carries the object now (the giver yields to its pull, lift and twist).
@@ -542,6 +551,8 @@ class GripController(LeafSystem):
             return True
         if share[0] <= self._let_go.share:
             share[1] += self.period
+            if command < self._let_go.opened_grip:  # the release has run its course: let go now
+                share[1] = max(share[1], self._let_go.dwell)
             return True
         rise = self._let_go.regrip_share - self._let_go.share
         if let_go and share[0] <= max(self._let_go.regrip_share, share[4] + rise):

@@ -37,7 +37,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, LeafSy
 
 from gripmpc.systems.actuator import GripActuator
 from gripmpc.systems.controller import GripController
-from gripmpc.systems.recording import Recorder, add_recorder
+from gripmpc.systems.recording import Recorder, add_recorder, taker_signals
 from gripmpc.systems.release import ReleaseTrigger
 from gripmpc.systems.scenario import HandoverScenario, validate_scenario
 from gripmpc.systems.scene import (
@@ -378,7 +378,7 @@ def build_handover_diagram(
             "grip_reference": policy.GetOutputPort("grip_force_reference"),
             "grip_command": controller.GetOutputPort("grip_force_command"),
             "grip_applied": actuator.GetOutputPort("grip_force"),
-            "taker_grip": taker.GetOutputPort("grip_force"),
+            **taker_signals(taker),
             **(
                 {"controller_status": controller.GetOutputPort("status")}
                 if controller.HasOutputPort("status")

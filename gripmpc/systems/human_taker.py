@@ -30,7 +30,9 @@ class TakerPhase(enum.IntEnum):
     # (or its lift is blocked)
     WITHDRAWING = 4  # moves away by withdraw_distance, pulling with at most the current pull force
     TUGGING = 5  # withdrawing, but the baton does not come (the hand stalls): the pull grows to pull_max
-    ABORTING = 6  # lets go: grip and load to 0 over abort_release, fingers open, hand back to start_x
+    ABORTING = 6  # hands the baton back: its support falls to 0 over abort_release; once the giver has the
+    # load again (felt < carry_min / 2) its grip falls to 0 over abort_release, the fingers open and the hand
+    # goes back to start_x; if nobody takes the load, it holds on (TAKING again: it takes the baton after all)
     RETURNING = 7  # after an abort: reaches in again (then closes and takes the baton as before)
     DONE = 8  # withdrawn and holding
 
@@ -114,10 +116,24 @@ class HumanTakerConfig:
     tug_rate: float = 10.0  # [N/s]; 5-30
     pull_max: float = 15.0  # [N]; 5-30
     stall_speed: float = 0.02  # [m/s]; 0.01-0.05
-    abort_release: float = 0.1  # on abort, grip and load fall to 0 over this [s] (minimum jerk); 0.05-0.3
+    # On abort the upward support falls to 0 over this [s] (minimum jerk), and so does the grip, once the felt
+    # load shows that the giver has the baton again (below carry_min / 2): like putting an object down, the
+    # grip is released only once the load has gone from the fingers (grip and load force fall together;
+    # Johansson & Westling 1984, above). A taker who still feels the load once its support is gone (the
+    # giver has let go) does not open its hand: it holds on and takes the baton. 0.05-0.3
+    abort_release: float = 0.1
     # After an abort the hand comes back this long [s] after the abort, reaches and takes the baton again;
     # None (YAML null) = it does not come back.
     return_after: float | None = None
+
+
+def held_on_after_abort(phase) -> bool:
+    """Whether a logged ``phase`` series (:class:`TakerPhase` codes, (n,)) shows an abort that the taker
+    could not complete: it went from aborting back to taking (nobody took the load back; it kept the baton).
+    """
+    codes = np.rint(np.asarray(phase, dtype=float)).astype(int)
+    after = codes[1:][codes[:-1] == TakerPhase.ABORTING]
+    return bool(np.any(after == TakerPhase.TAKING))
 
 
 def validate_human_taker(config: HumanTakerConfig, abort_time: float | None) -> None:
@@ -169,7 +185,8 @@ _T_ABORT = 13  # time of the abort
 _GRIP0, _FF0 = 14, 15  # grip and feed-forward at the abort (they fall from there)
 _GRIP_RATE = 16  # d grip / dt [N/s] of the second-order grip rise
 _BLOCKED_SINCE = 17  # time since which the hand has stayed below its lifted target, stalled (NaN while not)
-_N_MEMORY = 18
+_T_GIVEN = 18  # time at which the aborting taker felt the giver take the load back (NaN until then)
+_N_MEMORY = 19
 
 _RISE_90 = 3.8897  # x with (1 + x) exp(-x) = 0.1: a critically damped step reaches 90 % at omega t = x
 
@@ -190,7 +207,8 @@ class HumanTaker(LeafSystem):
     blocked for dwell) it withdraws by withdraw_distance, pulling with at most the pull force; while the hand
     lags its plan by more than that force's spring lead, the pull grows at tug_rate to pull_max and the plan
     waits for the hand (tugging while the hand stalls). With ``abort_time`` it lets go that long after its
-    first contact (grip and load to 0 over abort_release, fingers open, hand back to start_x) and, with
+    first contact (its support to 0 over abort_release, then, once the giver has the load, its grip, the
+    fingers open and the hand goes back to start_x; a taker still carrying the load holds on) and, with
     ``config.return_after``, comes back and takes the baton again.
 
     The arm's stiffness and damping are the SAP implicit PD gains of the plant's carriage actuators: set them
@@ -396,7 +414,18 @@ class HumanTaker(LeafSystem):
             else:
                 phase = TakerPhase.DONE
         elif (
-            phase == TakerPhase.ABORTING and c.return_after is not None and t >= m[_T_ABORT] + c.return_after
+            phase == TakerPhase.ABORTING
+            and np.isnan(m[_T_GIVEN])
+            and t >= m[_T_ABORT] + c.abort_release + 3.0 * c.felt_time_constant
+        ):
+            # Its support is gone, the felt load has settled, and it still feels the load: nobody holds the
+            # baton but its fingers. It holds on where the hand is (its abort is spent) and takes the baton.
+            phase = TakerPhase.TAKING
+            self._segment(m, t, c.lift_duration, hand, hand)
+        elif (
+            phase == TakerPhase.ABORTING
+            and c.return_after is not None
+            and t >= max(m[_T_ABORT] + c.return_after, m[_T_GIVEN] + c.abort_release)  # False while NaN
         ):
             phase = TakerPhase.RETURNING
             m[[_T_TOUCH, _FF, _GRIP_RATE]] = np.nan, 0.0, 0.0
@@ -412,15 +441,22 @@ class HumanTaker(LeafSystem):
         ):
             phase = TakerPhase.ABORTING
             m[[_T_ABORT, _GRIP0, _FF0]] = t, grip, m[_FF]
-            self._segment(
-                m, t + c.abort_release, c.withdraw_duration, plan, np.array([c.start_x, c.grasp_height])
-            )
+            # The plan comes to the hand (a lift or pull held back by the giver relaxes with the support),
+            # and the hand stays there while it hands the load back.
+            self._segment(m, t, c.abort_release, plan, hand)
+        if phase == TakerPhase.ABORTING and np.isnan(m[_T_GIVEN]) and m[_FELT] < 0.5 * c.carry_min:
+            m[_T_GIVEN] = t  # the giver has the load: let go of the baton, then withdraw
+            back = np.array([c.start_x, c.grasp_height])
+            self._segment(m, t + c.abort_release, c.withdraw_duration, self._plan(m, t)[0], back)
 
         # Grip and feed-forward for the period that starts now.
         squeeze = True
         if phase == TakerPhase.ABORTING:
-            let_go = 1.0 - float(_min_jerk(t, m[_T_ABORT], c.abort_release)[0])
-            grip, m[_FF] = m[_GRIP0] * let_go, m[_FF0] * let_go
+            m[_FF] = m[_FF0] * (1.0 - float(_min_jerk(t, m[_T_ABORT], c.abort_release)[0]))
+            let_go = (
+                1.0 if np.isnan(m[_T_GIVEN]) else 1.0 - float(_min_jerk(t, m[_T_GIVEN], c.abort_release)[0])
+            )
+            grip = m[_GRIP0] * let_go
             squeeze = let_go > 0
         elif phase in (TakerPhase.CLOSING, *_GRASPING) and not np.isnan(m[_T_TOUCH]):
             error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]

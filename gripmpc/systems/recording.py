@@ -24,6 +24,7 @@ The schema (n samples every ``scenario.log_period`` s; W world, G the giver's gr
 ``grip_command``            (n,)      the giver's grip command [N]
 ``grip_applied``            (n,)      the giver actuator's applied grip [N]
 ``taker_grip``              (n,)      the taker's commanded grip [N]
+``taker_phase``             (n,)      the human taker's TakerPhase code (absent with the scripted taker)
 ``wrench_G``                (n, 6)    the wrist sensor's output [N, N·m] (NaN: a dropped sample)
 ``release``                 (n,)      the release trigger's latched flag (0/1)
 ``grip_reference``          (n,)      the release policy's reference for the current tick [N]
@@ -196,6 +197,14 @@ def add_recorder(
     return Recorder(
         monitor=monitor, loggers=loggers, pad_points_G=giver_pad_points(plant, scene_graph, scene)
     )
+
+
+def taker_signals(taker) -> dict:
+    """The taker's ports that :func:`add_recorder` logs: ``taker_grip``, and ``taker_phase`` if it has one."""
+    ports = {"taker_grip": taker.GetOutputPort("grip_force")}
+    if taker.HasOutputPort("phase"):
+        ports["taker_phase"] = taker.GetOutputPort("phase")
+    return ports
 
 
 def recorded_signals(recorder: Recorder, context, *, baton_mass: float, mu: float, gravity: float) -> dict:

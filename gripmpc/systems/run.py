@@ -109,12 +109,13 @@ def simulate(
         handles.recorder, context, baton_mass=scenario.baton_mass, mu=scenario.mu, gravity=g
     )
     verdict = judge(signals)
+    expected = expected_outcome(scenario, signals)
     sim_time = float(context.get_time())
     metrics = {
         **verdict.metrics,
         "reason": verdict.reason,
-        "expected_outcome": expected_outcome(scenario),
-        "ok": verdict.outcome == expected_outcome(scenario),
+        "expected_outcome": expected,
+        "ok": verdict.outcome == expected,
         "release_policy": scenario.release_policy,
         "controller": scenario.controller,
         "taker_model": scenario.taker_model,

@@ -25,7 +25,7 @@ from gripmpc.control import GripMPCConfig
 from gripmpc.data.handover import RATE_HZ
 from gripmpc.outcome import OUTCOMES
 from gripmpc.systems.controller import LetGoConfig
-from gripmpc.systems.human_taker import HumanTakerConfig, validate_human_taker
+from gripmpc.systems.human_taker import HumanTakerConfig, held_on_after_abort, validate_human_taker
 from gripmpc.systems.policies import FORECASTING_POLICIES, POLICIES, ReleasePolicyConfig
 from gripmpc.systems.predictor import PredictorConfig
 from gripmpc.systems.release import ReleaseTriggerConfig
@@ -224,12 +224,19 @@ def _check_reference_timing(s: HandoverScenario) -> None:
         )
 
 
-def expected_outcome(scenario: HandoverScenario) -> str:
+def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) -> str:
     """What the scenario should end in: ``expected_outcome`` if set, else ``kept`` when the taker aborts and
-    does not come back (a human taker with ``return_after`` comes back), else ``transferred``."""
+    does not come back (a human taker with ``return_after`` comes back), else ``transferred``.
+
+    With the run's ``signals``, a human taker who aborted but held on (its ``taker_phase`` went from aborting
+    back to taking: nobody took the load back, :func:`gripmpc.systems.human_taker.held_on_after_abort`) took
+    the baton: ``transferred``.
+    """
     if scenario.expected_outcome is not None:
         return scenario.expected_outcome
     if scenario.taker_abort_time is None:
+        return "transferred"
+    if signals is not None and "taker_phase" in signals and held_on_after_abort(signals["taker_phase"]):
         return "transferred"
     comes_back = scenario.taker_model == "human" and scenario.human_taker.return_after is not None
     return "transferred" if comes_back else "kept"

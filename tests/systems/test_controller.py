@@ -348,8 +348,11 @@ def test_the_held_load_is_the_load_before_the_trigger_not_at_it():
     commands, status = run_ticks(loads, releases)
     held = w  # 0.2 .. 0.1 s before release: all samples at the hold
     assert status[n_hold + 3, 6] < 0  # the filtered share heads from 1 towards -12 / held (tau 30 ms)
+    # Let go after release starts, by the lift's ticks at the latest (here sooner: the command had already
+    # fallen below the fingers' open threshold while the wrench fell, so the release has run its course).
     lifted = LetGoConfig().lifted_samples
-    assert status[n_hold + lifted - 1, 7] == 1.0 and not status[: n_hold + lifted - 1, 7].any()
+    first = int(np.argmax(status[:, 7] > 0.5))
+    assert status[first, 7] == 1.0 and n_hold <= first <= n_hold + lifted - 1
     assert np.all(commands[n_hold + lifted + 1 :] < 1e-3)  # let go: no floor, the fingers open
     assert -12.0 / held <= LetGoConfig().lifted_share
 
@@ -371,6 +374,24 @@ def test_a_biased_wrist_sensor_does_not_keep_the_fingers_on_the_baton():
     commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(60)])
     assert status[-1, 6] == pytest.approx(b @ (b + [0, 0, w]) / np.sum((b + [0, 0, w]) ** 2), rel=1e-3)
     assert status[-1, 7] == 1.0 and commands[-1] < 1e-3
+
+
+def test_a_release_that_has_run_its_course_is_not_undone_by_a_biased_sensor():
+    """The taker lifts the 0.8 kg baton out of the fingers for 5 ticks (fewer than the lift's 6): its lift
+    is yielded, the command falls to 0. Then the fingers lose contact and a 0.8 N bias on every force axis
+    reads as a last bit of load (share 0.1 <= 0.2) whose floor, 1.04 N, would close the fingers again for
+    the rest of the dwell onto a baton being lifted away. Below the open threshold the giver lets go at once
+    instead; with the rule off (``opened_grip=0``) the command rises back for 9 ticks."""
+    w, b = 0.8 * G, np.full(3, 0.8)
+    n = 30
+    loads = np.array([np.array([0.0, 0.0, w]) + b] * n + [b + [0.0, 0.0, -3.0]] * 5 + [b] * 30)
+    releases = np.r_[np.zeros(n), np.ones(len(loads) - n)]
+    commands, status = run_ticks(loads, releases)
+    opened = n + int(np.argmax(commands[n:] < LetGoConfig().opened_grip))
+    assert status[opened + 1, 7] == 1.0 and not status[:opened, 7].any()
+    assert np.all(commands[opened:] < 1e-3)  # the fingers stay open
+    ablated, _ = run_ticks(loads, releases, let_go=LetGoConfig(opened_grip=0.0))
+    assert np.count_nonzero(ablated[opened:] > LetGoConfig().opened_grip) == 9
 
 
 def test_the_floor_returns_as_soon_as_the_taker_lets_go_again():

@@ -16,6 +16,7 @@ from gripmpc.control import min_no_slip_grip
 from gripmpc.models import load_forecaster
 from gripmpc.outcome import judge
 from gripmpc.systems.diagram import build_handover_diagram
+from gripmpc.systems.human_taker import held_on_after_abort
 from gripmpc.systems.run import simulate
 from gripmpc.systems.scenario import load_scenario
 
@@ -209,6 +210,36 @@ def test_a_taker_who_pulls_harder_than_the_jaws_can_hold_is_given_the_baton_not_
     assert m["max_slip_mm"] <= 2.0 and m["lowest_baton_drop_m"] < 0.02
     held_on = sim("let_go.overpowered_samples=1000000", scenario=str(PULLED_OUT)).metrics
     assert held_on["outcome"] == "yanked" and held_on["max_slip_mm"] > 5.0, held_on["reason"]
+
+
+LIFTED_AWAY = Path(__file__).parents[1] / "fixtures" / "cases" / "lifted_away_past_a_biased_sensor.yaml"
+
+
+def test_a_biased_sensor_does_not_close_the_opening_fingers_on_a_baton_being_lifted_away():
+    """A campaign run: the taker lifts the baton out of the fingers; once contact is lost the sensor's 0.92 N
+    offset reads as a last bit of load, whose floor would close the opening fingers again (command 0 -> 2 N)
+    for the rest of the let-go's dwell. Below the open threshold the giver lets go at once: transferred. The
+    ablation (``let_go.opened_grip=0``) drags the baton more than 2 mm through the fingers: yanked."""
+    m = sim(scenario=str(LIFTED_AWAY)).metrics
+    assert m["outcome"] == "transferred" and m["ok"], m["reason"]
+    assert m["max_slip_mm"] <= 0.5
+    ablated = sim("let_go.opened_grip=0", scenario=str(LIFTED_AWAY)).metrics
+    assert ablated["outcome"] == "yanked" and ablated["max_slip_mm"] > 4.0, ablated["reason"]
+
+
+ABORTED_LATE = Path(__file__).parents[1] / "fixtures" / "cases" / "aborted_after_the_giver_let_go.yaml"
+
+
+def test_a_taker_who_aborts_once_it_alone_holds_the_baton_keeps_it_instead_of_dropping_it():
+    """A campaign run: the taker aborts just after the giver let go (before: it opened its hand, the baton
+    fell 31 m). It hands the load back as a person puts an object down, releasing its grip only once the
+    load has left its fingers; nobody takes it, so it holds on and takes the baton, and the run is judged
+    against that: transferred, as expected."""
+    result = sim(scenario=str(ABORTED_LATE))
+    m = result.metrics
+    assert held_on_after_abort(result.signals["taker_phase"])
+    assert m["outcome"] == "transferred" and m["expected_outcome"] == "transferred" and m["ok"], m["reason"]
+    assert m["lowest_baton_drop_m"] < 0.05 and (m["taker_slip_mm"] or 0.0) <= 10.0
 
 
 @pytest.mark.parametrize("taker", ["scripted", "human"])

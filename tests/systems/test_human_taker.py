@@ -21,6 +21,7 @@ from gripmpc.systems.human_taker import (
     HumanTaker,
     HumanTakerConfig,
     TakerPhase,
+    held_on_after_abort,
     validate_human_taker,
 )
 from gripmpc.systems.scenario import _plant_config
@@ -353,6 +354,29 @@ def test_abort_lets_go_and_withdraws():
     assert r["grip"][-1, 0] == 0.0 and r["touch"][-1, 3] == 0  # let go: no contact at the end
     assert r["hand_x"][-1] == pytest.approx(c.start_x, abs=2e-3)  # withdrawn to where it waited
     assert r["baton_z"][-1] == pytest.approx(-0.07, abs=2e-3)  # the giver still holds the baton
+    assert not held_on_after_abort(phase)
+
+
+def test_an_abort_after_the_giver_has_let_go_holds_on_to_the_baton_instead_of_dropping_it():
+    """The giver lets go once the taker grips 15 N; the taker aborts 0.6 s after its first touch, when it
+    alone holds the baton. Its support falls (the hand sags 10-30 mm under the weight), the load stays in its
+    fingers, so it does not open them: it goes back to taking, withdraws with the baton and holds it at the
+    end. Against a giver who holds on (the test above) the same abort lets go: what it does follows what it
+    feels."""
+    c = HumanTakerConfig()
+    r = run(mass=0.8, abort_time=0.6, duration=3.5)
+    phase = r["phase"][:, 0]
+    k = first(phase == TakerPhase.ABORTING)
+    assert (r["giver"][k] == [2.0, -2.0]).all()  # the giver's fingers are open when it aborts
+    back = k + first(phase[k:] == TakerPhase.TAKING)
+    held = r["t"][back] - r["t"][k]
+    assert held == pytest.approx(c.abort_release + 3 * c.felt_time_constant, abs=2 * DT)
+    assert r["grip"][k:back, 0].min() >= r["grip"][k, 0] - 1e-9  # it never loosened its grip
+    assert 0.010 <= r["hand_z"][k] - r["hand_z"][k:].min() <= 0.030
+    assert held_on_after_abort(phase) and phase[-1] == TakerPhase.DONE
+    end = r["t"] > r["t"][-1] - 0.1
+    np.testing.assert_allclose(felt_load(r)[end], 0.8 * G, rtol=0.02)  # it carries the baton at the end
+    assert r["hand_x"][-1] == pytest.approx(c.withdraw_distance, abs=0.01)
 
 
 def test_abort_then_come_back_and_take_it():

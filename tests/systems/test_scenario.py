@@ -2,6 +2,7 @@
 
 import dataclasses as dc
 
+import numpy as np
 import pytest
 import yaml
 from hypothesis import given, settings
@@ -13,6 +14,7 @@ from gripmpc.systems.scenario import (
     SCENARIOS,
     HandoverScenario,
     dump_scenario,
+    expected_outcome,
     load_scenario,
     overrides_to_yaml,
     scenario_path,
@@ -158,3 +160,18 @@ def test_any_set_values_land_in_their_fields(mass, mu, abort):
     ]
     s = load_scenario(overrides=items)
     assert (s.baton_mass, s.mpc.mu, s.taker_abort_time) == (mass, mu, abort)
+
+
+@pytest.mark.parametrize(
+    "phases, expected",
+    [
+        ([1, 2, 3, 6, 6, 6], "kept"),  # the abort completed (it let go)
+        ([1, 2, 3, 6, 6, 7, 2, 3, 4, 8], "kept"),  # it let go and came back (no return_after here: by hand)
+        ([1, 2, 3, 6, 6, 3, 4, 8], "transferred"),  # it held on: nobody took the load back
+    ],
+)
+def test_an_aborting_taker_who_held_on_is_expected_to_end_with_the_baton(phases, expected):
+    scenario = load_scenario(overrides=["taker_abort_time=0.3"])
+    assert expected_outcome(scenario) == "kept"
+    assert expected_outcome(scenario, {"taker_phase": np.array(phases, float)}) == expected
+    assert expected_outcome(scenario, {}) == "kept"  # no phase log (a scripted taker): the scenario's rule
