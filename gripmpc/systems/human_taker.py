@@ -421,7 +421,7 @@ class HumanTaker(LeafSystem):
             # Its support is gone, the felt load has settled, and it still feels the load: nobody holds the
             # baton but its fingers. It holds on where the hand is (its abort is spent) and takes the baton.
             phase = TakerPhase.TAKING
-            self._segment(m, t, c.lift_duration, hand, hand)
+            self._segment(m, t, c.lift_duration, plan, plan)
         elif (
             phase == TakerPhase.ABORTING
             and c.return_after is not None
@@ -441,8 +441,9 @@ class HumanTaker(LeafSystem):
         ):
             phase = TakerPhase.ABORTING
             m[[_T_ABORT, _GRIP0, _FF0]] = t, grip, m[_FF]
-            # The plan comes to the hand (a lift or pull held back by the giver relaxes with the support),
-            # and the hand stays there while it hands the load back.
+            # The arm relaxes while it hands the load back: its target comes to where the hand is (a lift or a
+            # pull that the giver held back lets go with the support), still (no velocity: the damper only
+            # brakes the hand).
             self._segment(m, t, c.abort_release, plan, hand)
         if phase == TakerPhase.ABORTING and np.isnan(m[_T_GIVEN]) and m[_FELT] < 0.5 * c.carry_min:
             m[_T_GIVEN] = t  # the giver has the load: let go of the baton, then withdraw
@@ -476,6 +477,8 @@ class HumanTaker(LeafSystem):
         # The plan's inertial force, fed forward; not while withdrawing, where the arm pulls the baton with
         # at most the pull force (a feed-forward would add to it while the giver still holds)
         a = self._moving_mass * (m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]) * _min_jerk_acceleration(t, m[_T0], m[_T])
+        if phase == TakerPhase.ABORTING and np.isnan(m[_T_GIVEN]):
+            a[:], v[:] = 0.0, 0.0
         if phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE):
             a[:] = 0.0
             if c.stiffness * (p[0] - hand[0]) + c.damping * (v[0] - v_hand[0]) > m[_PULL]:

@@ -324,14 +324,15 @@ def test_a_taker_who_withdraws_while_held_does_not_lunge_when_let_go(scenario):
     assert opened["baton_jerk_peak"] >= 3.0 * default["baton_jerk_peak"]
 
 
-def test_the_mpc_matters_a_taker_who_aborts_mid_transfer_gets_the_baton_dropped_without_it():
-    """The taker lets go mid-transfer (taker_abort): the learned release, sent straight to the actuator, goes
-    on opening and the baton falls; through the MPC the no-slip floor of the load the giver feels again
-    re-grips it and the giver keeps it."""
+def test_the_mpc_matters_a_taker_who_aborts_mid_transfer_is_left_with_a_sinking_baton_without_it():
+    """The taker hands the load back mid-transfer (taker_abort): the learned release, sent straight to the
+    actuator, goes on opening, so nobody takes the load back; the taker holds on and the baton sinks with its
+    sagging hand, dragged through the giver's opening fingers (yanked). Through the MPC the no-slip floor of
+    the load the giver feels again re-grips it and the giver keeps it."""
     direct = sim("controller=direct", scenario="taker_abort").metrics
     mpc = sim("controller=mpc", scenario="taker_abort").metrics
-    assert direct["outcome"] == "dropped" and direct["lowest_baton_drop_m"] > 0.1
-    assert mpc["outcome"] == "kept" and mpc["lowest_baton_drop_m"] < 0.01
+    assert direct["outcome"] == "yanked" and not direct["ok"] and direct["max_slip_mm"] > 5.0
+    assert mpc["outcome"] == "kept" and mpc["ok"] and mpc["lowest_baton_drop_m"] < 0.01
 
 
 def test_the_streamed_forecast_hands_over_without_the_mpc(policies):

@@ -359,7 +359,7 @@ def test_abort_lets_go_and_withdraws():
 
 def test_an_abort_after_the_giver_has_let_go_holds_on_to_the_baton_instead_of_dropping_it():
     """The giver lets go once the taker grips 15 N; the taker aborts 0.6 s after its first touch, when it
-    alone holds the baton. Its support falls (the hand sags 10-30 mm under the weight), the load stays in its
+    alone holds the baton. Its support falls (the hand sags 5-25 mm under the weight), the load stays in its
     fingers, so it does not open them: it goes back to taking, withdraws with the baton and holds it at the
     end. Against a giver who holds on (the test above) the same abort lets go: what it does follows what it
     feels."""
@@ -372,7 +372,7 @@ def test_an_abort_after_the_giver_has_let_go_holds_on_to_the_baton_instead_of_dr
     held = r["t"][back] - r["t"][k]
     assert held == pytest.approx(c.abort_release + 3 * c.felt_time_constant, abs=2 * DT)
     assert r["grip"][k:back, 0].min() >= r["grip"][k, 0] - 1e-9  # it never loosened its grip
-    assert 0.010 <= r["hand_z"][k] - r["hand_z"][k:].min() <= 0.030
+    assert 0.005 <= r["hand_z"][k] - r["hand_z"][k:].min() <= 0.025
     assert held_on_after_abort(phase) and phase[-1] == TakerPhase.DONE
     end = r["t"] > r["t"][-1] - 0.1
     np.testing.assert_allclose(felt_load(r)[end], 0.8 * G, rtol=0.02)  # it carries the baton at the end
