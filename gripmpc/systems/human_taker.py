@@ -26,8 +26,8 @@ class TakerPhase(enum.IntEnum):
     WAITING = 0  # open, at start_x, until reach_start
     REACHING = 1  # the hand moves in to the baton (minimum jerk), fingers open
     CLOSING = 2  # fingers close with close_force; after first touch the grip rises until it is firm
-    TAKING = 3  # grip firm: lifts by lift_height and takes the load it feels, until it feels it carries it
-    # (or its lift is blocked)
+    TAKING = 3  # grip firm: lifts by lift_height and takes the load (what it feels, and at load_rate until the
+    # baton comes up with the hand), until it feels it carries it (or its lift is blocked)
     WITHDRAWING = 4  # moves away by withdraw_distance, pulling with at most the current pull force
     TUGGING = 5  # withdrawing, but the baton does not come (the hand stalls): the pull grows to pull_max
     ABORTING = 6  # hands the baton back: its support falls to 0 over abort_release; once the giver has the
@@ -95,6 +95,14 @@ class HumanTakerConfig:
     # it feels); 0.1-0.2.
     load_time_constant: float = 0.15
     carry_max: float = 20.0  # largest vertical load [N] its feed-forward takes up (~2 kg one-handed); 10-40
+    # People take an object's load actively: the taker's load force rises while the giver's falls (Mason &
+    # MacKenzie 2005, "Grip forces when passing an object to a partner"), at a rate of their own, not only as
+    # much as a lift presses the arm's spring. From a firm grip until the baton comes up with the hand (the
+    # hand first rises at >= stall_speed), while it takes, withdraws or tugs, its feed-forward rises at least
+    # at load_rate [N/s]. Without it a compliant arm with a small lift takes the load only through the lift's
+    # spring (stiffness * lift / load_time_constant: 1.5 N/s at 220 N/m and 1 mm) and never carries it. The
+    # sample's taker takes 0.8 kg in about 0.43 s of shared hold (~18 N/s); 8-40; 0 = through the lift only.
+    load_rate: float = 15.0
     lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; "lift-first" takers 0.03-0.05
     lift_duration: float = 0.3  # [s] of the minimum-jerk lift; 0.2-0.5
     # It feels it carries the baton once the felt vertical load is >= carry_min [N] and |d load/dt| <=
@@ -186,11 +194,13 @@ _GRIP0, _FF0 = 14, 15  # grip and feed-forward at the abort (they fall from ther
 _GRIP_RATE = 16  # d grip / dt [N/s] of the second-order grip rise
 _BLOCKED_SINCE = 17  # time since which the hand has stayed below its lifted target, stalled (NaN while not)
 _T_GIVEN = 18  # time at which the aborting taker felt the giver take the load back (NaN until then)
-_N_MEMORY = 19
+_T_CAME = 19  # time at which the baton first came up with the grasping hand (NaN until then)
+_N_MEMORY = 20
 
 _RISE_90 = 3.8897  # x with (1 + x) exp(-x) = 0.1: a critically damped step reaches 90 % at omega t = x
 
 _GRASPING = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE)
+_LOADING = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING)  # its load rises at load_rate
 
 
 class HumanTaker(LeafSystem):
@@ -203,7 +213,8 @@ class HumanTaker(LeafSystem):
     the first touch the grip follows ``clip(grip_base + grip_gain * felt_load, 0, grip_strength)`` with an
     S-shaped lag (90 % in rise_time), and an upward feed-forward follows the felt vertical load (time constant
     load_time_constant, capped at carry_max). Once the grip is firm (firm_fraction of its target) it lifts by
-    lift_height; once the felt load is >= carry_min and steady for dwell after the lift (or the lift is
+    lift_height, and until the baton comes up with the hand its feed-forward rises at least at load_rate
+    (it takes the load actively); once the felt load is >= carry_min and steady for dwell after the lift (or the lift is
     blocked for dwell) it withdraws by withdraw_distance, pulling with at most the pull force; while the hand
     lags its plan by more than that force's spring lead, the pull grows at tug_rate to pull_max and the plan
     waits for the hand (tugging while the hand stalls). With ``abort_time`` it lets go that long after its
@@ -362,6 +373,8 @@ class HumanTaker(LeafSystem):
         touching = touch[3] > 0
         if touching and np.isnan(m[_T_FIRST]):
             m[_T_FIRST] = t
+        if phase in _GRASPING and np.isnan(m[_T_CAME]) and v_hand[1] >= c.stall_speed:
+            m[_T_CAME] = t  # the baton comes up with the hand: the giver has let go of it
         if touching and np.isnan(m[_T_TOUCH]) and phase in (TakerPhase.CLOSING, *_GRASPING):
             m[_T_TOUCH] = t
             if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
@@ -428,7 +441,7 @@ class HumanTaker(LeafSystem):
             and t >= max(m[_T_ABORT] + c.return_after, m[_T_GIVEN] + c.abort_release)  # False while NaN
         ):
             phase = TakerPhase.RETURNING
-            m[[_T_TOUCH, _FF, _GRIP_RATE]] = np.nan, 0.0, 0.0
+            m[[_T_TOUCH, _T_CAME, _FF, _GRIP_RATE]] = np.nan, np.nan, 0.0, 0.0
             grip = 0.0
             self._segment(
                 m, t, c.reach_duration, hand, np.array([-c.contact_push / c.stiffness, c.grasp_height])
@@ -463,7 +476,10 @@ class HumanTaker(LeafSystem):
             error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
             grip = target + error
             a_load = 1.0 - math.exp(-dt / c.load_time_constant)
-            m[_FF] = float(np.clip(m[_FF] + a_load * (felt - m[_FF]), 0.0, c.carry_max))
+            ff = m[_FF] + a_load * (felt - m[_FF])
+            if phase in _LOADING and np.isnan(m[_T_CAME]):  # it takes the load until the baton comes
+                ff = max(ff, m[_FF] + c.load_rate * dt)
+            m[_FF] = float(np.clip(ff, 0.0, c.carry_max))
         elif phase == TakerPhase.CLOSING:
             grip = c.close_force
         else:  # waiting, reaching, returning: open

@@ -147,8 +147,9 @@ EARLY = dict(when="touch", release_duration=0.0)  # the giver lets go at the tak
 
 @pytest.fixture(scope="module")
 def good():
-    """The well-timed release: the giver's 20 N grip falls to 0 over 0.3 s once the taker's grip is 15 N."""
-    return run(mass=0.8)
+    """The well-timed release: the giver's 20 N grip falls to 0 over 0.3 s once the taker's grip is 15 N; 3.5 s,
+    so the withdrawn hand has come to rest."""
+    return run(mass=0.8, duration=3.5)
 
 
 @pytest.fixture(scope="module")
@@ -259,20 +260,26 @@ def test_grip_plateau_scales_with_the_felt_load(good, good_heavy):
 
 
 def test_feed_forward_follows_the_felt_load_not_the_true_weight(good, good_heavy):
-    """The logged feed-forward is reproduced, tick by tick, from the logged touch alone by the documented
-    filters (felt-load lag, then the load lag): the same law for both masses; it ends at each baton's m g."""
+    """The logged feed-forward is reproduced, tick by tick, from the logged touch and hand alone by the
+    documented law (felt-load lag, then the load lag; at least load_rate until the baton comes up with the
+    hand): the same law for both masses; it ends at each baton's m g."""
     c = HumanTakerConfig()
     a_felt = 1 - np.exp(-DT / c.felt_time_constant)
     a_load = 1 - np.exp(-DT / c.load_time_constant)
+    loading = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING)
     for r in (good, good_heavy):
-        load, ff = felt_load(r), feed_forward(r)
+        load, ff, phase = felt_load(r), feed_forward(r), r["phase"][:, 0]
         felt = np.zeros(len(load))
         for k in range(1, len(load)):
             felt[k] = felt[k - 1] + a_felt * (load[k] - felt[k - 1])  # the tick at t_k reads touch at t_k
-        k0 = first(r["phase"][:, 0] == TakerPhase.TAKING)
+        k0 = first(phase == TakerPhase.TAKING)
+        came = k0 + first(r["hand"][k0:, 7] >= c.stall_speed)  # the tick that sees the baton come up
         replay = ff.copy()
         for k in range(k0 + 1, len(load)):
-            replay[k] = np.clip(replay[k - 1] + a_load * (felt[k] - replay[k - 1]), 0, c.carry_max)
+            step = replay[k - 1] + a_load * (felt[k] - replay[k - 1])
+            if phase[k] in loading and k < came:
+                step = max(step, replay[k - 1] + c.load_rate * DT)
+            replay[k] = np.clip(step, 0, c.carry_max)
         # the z actuation also feeds the lift's inertial force forward: compare outside the lift
         lifting = (r["t"] > r["t"][k0]) & (r["t"] < r["t"][k0] + c.lift_duration)
         np.testing.assert_allclose(replay[k0:][~lifting[k0:]], ff[k0:][~lifting[k0:]], atol=1e-9)
@@ -343,6 +350,23 @@ def test_a_giver_that_never_lets_go_gets_tugged(never):
     # It does not get the baton (plan: 0.15 m): the baton only creeps and pivots in the giver's fingers.
     assert r["baton_x"][-1] < 0.5 * c.withdraw_distance
     assert r["phase"][-1, 0] in (TakerPhase.TUGGING, TakerPhase.WITHDRAWING)
+
+
+def test_a_compliant_taker_who_does_not_lift_takes_the_load_at_its_own_rate():
+    """A relaxed arm (220 N/m) that does not lift presses no spring: it takes the load actively, its
+    feed-forward rising at load_rate from a firm grip while the giver holds the baton (it does not come up
+    with the hand), past the baton's weight. With load_rate 0 (the ablation) only what it feels feeds its
+    support, and the giver carries the baton for ever: the feed-forward stays below 2 N."""
+    c = HumanTakerConfig(reach_start=0.0, stiffness=220.0, damping=22.0, lift_height=0.0)
+    r = run(mass=0.8, config=c, giver=StandInGiver(hold=30.0, when="never"))
+    t, ff = r["t"], feed_forward(r)
+    k0 = first(r["phase"][:, 0] == TakerPhase.TAKING)
+    k1 = first(t >= t[k0] + 0.5)
+    assert np.all(r["hand"][k0:k1, 7] < c.stall_speed)  # the baton does not come up ...
+    assert (ff[k1] - ff[k0]) / (t[k1] - t[k0]) == pytest.approx(c.load_rate, rel=0.05)  # ... it takes load
+    assert ff[: first(r["phase"][:, 0] == TakerPhase.TUGGING)].max() > 0.8 * G  # more than the weight
+    passive = run(mass=0.8, config=dc.replace(c, load_rate=0.0), giver=StandInGiver(hold=30.0, when="never"))
+    assert feed_forward(passive).max() < 2.0
 
 
 def test_abort_lets_go_and_withdraws():
