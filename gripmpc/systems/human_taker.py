@@ -26,8 +26,8 @@ class TakerPhase(enum.IntEnum):
     WAITING = 0  # open, at start_x, until reach_start
     REACHING = 1  # the hand moves in to the baton (minimum jerk), fingers open
     CLOSING = 2  # fingers close with close_force; after first touch the grip rises until it is firm
-    TAKING = 3  # grip firm: lifts by lift_height and takes the load (what it feels, and at load_rate until the
-    # baton comes up with the hand), until it feels it carries it (or its lift is blocked)
+    TAKING = 3  # grip firm: lifts by lift_height and takes the load (what it feels, and at load_rate until
+    # the baton comes up with the hand), until it feels it carries it (or its lift is blocked)
     WITHDRAWING = 4  # moves away by withdraw_distance, pulling with at most the current pull force
     TUGGING = 5  # withdrawing, but the baton does not come (the hand stalls): the pull grows to pull_max
     ABORTING = 6  # hands the baton back: its support falls to 0 over abort_release; once the giver has the
@@ -207,20 +207,19 @@ class HumanTaker(LeafSystem):
     """A human taker's hand that reacts to what it feels; see :class:`HumanTakerConfig` and
     :class:`TakerPhase`.
 
-    Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton
-    (x = -contact_push / stiffness: it bumps the baton) in reach_duration; close the fingers with close_force
-    from close_lead before the reach ends; from
-    the first touch the grip follows ``clip(grip_base + grip_gain * felt_load, 0, grip_strength)`` with an
-    S-shaped lag (90 % in rise_time), and an upward feed-forward follows the felt vertical load (time constant
-    load_time_constant, capped at carry_max). Once the grip is firm (firm_fraction of its target) it lifts by
-    lift_height, and until the baton comes up with the hand its feed-forward rises at least at load_rate
-    (it takes the load actively); once the felt load is >= carry_min and steady for dwell after the lift (or the lift is
-    blocked for dwell) it withdraws by withdraw_distance, pulling with at most the pull force; while the hand
-    lags its plan by more than that force's spring lead, the pull grows at tug_rate to pull_max and the plan
-    waits for the hand (tugging while the hand stalls). With ``abort_time`` it lets go that long after its
-    first contact (its support to 0 over abort_release, then, once the giver has the load, its grip, the
-    fingers open and the hand goes back to start_x; a taker still carrying the load holds on) and, with
-    ``config.return_after``, comes back and takes the baton again.
+    Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton (x =
+    -contact_push / stiffness: it bumps the baton) in reach_duration; close the fingers with close_force from
+    close_lead before the reach ends; from the first touch the grip follows ``clip(grip_base + grip_gain *
+    felt_load, 0, grip_strength)`` with an S-shaped lag (90 % in rise_time), and an upward feed-forward
+    follows the felt vertical load (time constant load_time_constant, capped at carry_max). Once the grip is
+    firm (firm_fraction of its target) it lifts by lift_height, and until the baton comes up with the hand its
+    feed-forward rises at least at load_rate (it takes the load actively); once the felt load is >= carry_min
+    and steady for dwell after the lift (or the lift is blocked for dwell) it withdraws by withdraw_distance,
+    pulling with at most the pull force; while the hand lags its plan by more than that force's spring lead,
+    the pull grows at tug_rate to pull_max and the plan waits for the hand (tugging while the hand stalls).
+    With ``abort_time`` it lets go that long after its first contact (its support to 0 over abort_release,
+    then, once the giver has the load, its grip, the fingers open and the hand goes back to start_x; a taker
+    still carrying the load holds on) and, with ``config.return_after``, comes back and takes the baton again.
 
     The arm's stiffness and damping are the SAP implicit PD gains of the plant's carriage actuators: set them
     before Finalize with :attr:`pd_gains` (``add_handover_scene(..., taker_kp=kp, taker_kd=kd)``). The

@@ -147,8 +147,8 @@ EARLY = dict(when="touch", release_duration=0.0)  # the giver lets go at the tak
 
 @pytest.fixture(scope="module")
 def good():
-    """The well-timed release: the giver's 20 N grip falls to 0 over 0.3 s once the taker's grip is 15 N; 3.5 s,
-    so the withdrawn hand has come to rest."""
+    """The well-timed release: the giver's 20 N grip falls to 0 over 0.3 s once the taker's grip is 15 N
+    (3.5 s, so the withdrawn hand has come to rest)."""
     return run(mass=0.8, duration=3.5)
 
 
