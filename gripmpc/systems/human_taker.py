@@ -108,7 +108,8 @@ class HumanTakerConfig:
     # It feels it carries the baton once the felt vertical load is >= carry_min [N] and |d load/dt| <=
     # steady_rate [N/s] for dwell [s] (after the lift): it never knows the true weight. It also withdraws
     # (and will tug) once its lift is blocked: after the lift the hand stays more than lift_height / 2 below
-    # its target, slower than stall_speed, for dwell (the giver still holds the baton).
+    # its target, slower than stall_speed, with the felt load no longer rising (|d load/dt| <= steady_rate:
+    # it takes no more of the load), for dwell (the giver still holds the baton).
     carry_min: float = 2.0  # [N]; 1-4
     steady_rate: float = 3.0  # [N/s]; 1-10
     dwell: float = 0.2  # [s]; 0.1-0.4
@@ -386,6 +387,7 @@ class HumanTaker(LeafSystem):
             and plan_done
             and plan[1] - hand[1] > 0.5 * c.lift_height
             and abs(v_hand[1]) < c.stall_speed
+            and abs(m[_RATE]) <= c.steady_rate  # it no longer takes load: the giver holds the baton back
         )
         if blocked:
             m[_BLOCKED_SINCE] = t if np.isnan(m[_BLOCKED_SINCE]) else m[_BLOCKED_SINCE]

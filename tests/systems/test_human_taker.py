@@ -325,9 +325,13 @@ def test_a_weak_taker_drops_the_baton_when_the_giver_lets_go_early():
 
 @pytest.fixture(scope="module")
 def never():
-    """The giver never lets go (30 N). The taker reaches at once (reach_start 0) so the tug fits in 3 s."""
+    """The giver never lets go (30 N). The taker reaches at once (reach_start 0), takes up to carry_max of
+    load, finds its lift blocked, and tugs: 4 s, so the tug's 1 s fits."""
     return run(
-        mass=0.8, config=HumanTakerConfig(reach_start=0.0), giver=StandInGiver(hold=30.0, when="never")
+        mass=0.8,
+        config=HumanTakerConfig(reach_start=0.0),
+        giver=StandInGiver(hold=30.0, when="never"),
+        duration=4.0,
     )
 
 
