@@ -1,12 +1,13 @@
 # Robustness campaign: the default giver (the learned release forecast tracked by the grip MPC) against
 # randomized batons, friction, wrist-sensor faults and human-taker styles, including takers that abort (with
-# and without coming back), pull and lift. Every run lasts 4 s so a taker that comes back can finish.
+# and without coming back), pull and lift. Every run lasts 5 s so a slow taker that aborts late and comes
+# back has taken the baton by the end (at 4 s some were still taking it).
 #   gripmpc campaign robustness --runs 1000 --out out/robustness
 # Runs in which a hand cannot hold the baton alone by friction (a weak taker with a heavy, slippery baton)
 # are physically infeasible: they are reported apart (feasibility.json, report.html), never dropped.
 base: default
 scenario:
-  duration: 4.0
+  duration: 5.0
 seed: 0
 sample:
   baton_mass: {uniform: [0.3, 2.0]}                  # [kg]
