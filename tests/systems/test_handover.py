@@ -204,11 +204,14 @@ def test_a_taker_who_pulls_harder_than_the_jaws_can_hold_is_given_the_baton_not_
     """A campaign run: the taker pulls the baton away while the giver still carries most of it, and the
     pull's twist raises the no-slip floor past grip_max. The giver lets go (LetGoConfig) and the taker
     holds it: transferred. The ablation, the same run with that let-go switched off, drags it more than
-    2 mm through the giver's fingers: yanked."""
-    m = sim(scenario=str(PULLED_OUT)).metrics
+    2 mm through the giver's fingers: yanked. The taker takes the load only through its lift's spring
+    (``load_rate=0``, as when the campaign found it): one who takes it actively is given it before it pulls
+    (the previous test)."""
+    passive = "human_taker.load_rate=0"
+    m = sim(passive, scenario=str(PULLED_OUT)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 2.0 and m["lowest_baton_drop_m"] < 0.02
-    held_on = sim("let_go.overpowered_samples=1000000", scenario=str(PULLED_OUT)).metrics
+    held_on = sim(passive, "let_go.overpowered_samples=1000000", scenario=str(PULLED_OUT)).metrics
     assert held_on["outcome"] == "yanked" and held_on["max_slip_mm"] > 5.0, held_on["reason"]
 
 
@@ -219,11 +222,13 @@ def test_a_biased_sensor_does_not_close_the_opening_fingers_on_a_baton_being_lif
     """A campaign run: the taker lifts the baton out of the fingers; once contact is lost the sensor's 0.92 N
     offset reads as a last bit of load, whose floor would close the opening fingers again (command 0 -> 2 N)
     for the rest of the let-go's dwell. Below the open threshold the giver lets go at once: transferred. The
-    ablation (``let_go.opened_grip=0``) drags the baton more than 2 mm through the fingers: yanked."""
-    m = sim(scenario=str(LIFTED_AWAY)).metrics
+    ablation (``let_go.opened_grip=0``) drags the baton more than 2 mm through the fingers: yanked. The
+    taker takes the load only through its lift's spring (``load_rate=0``, as when the campaign found it)."""
+    passive = "human_taker.load_rate=0"
+    m = sim(passive, scenario=str(LIFTED_AWAY)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 0.5
-    ablated = sim("let_go.opened_grip=0", scenario=str(LIFTED_AWAY)).metrics
+    ablated = sim(passive, "let_go.opened_grip=0", scenario=str(LIFTED_AWAY)).metrics
     assert ablated["outcome"] == "yanked" and ablated["max_slip_mm"] > 4.0, ablated["reason"]
 
 
@@ -240,6 +245,21 @@ def test_a_taker_who_aborts_once_it_alone_holds_the_baton_keeps_it_instead_of_dr
     assert held_on_after_abort(result.signals["taker_phase"])
     assert m["outcome"] == "transferred" and m["expected_outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["lowest_baton_drop_m"] < 0.05 and (m["taker_slip_mm"] or 0.0) <= 10.0
+
+
+RELAXED_ARM = Path(__file__).parents[1] / "fixtures" / "cases" / "took_the_load_with_a_relaxed_arm.yaml"
+
+
+def test_a_relaxed_arm_that_does_not_lift_takes_the_load_instead_of_tugging_it_through_the_fingers():
+    """A campaign run: a relaxed arm (220 N/m) that does not lift presses no spring on a 1.39 kg baton. It
+    takes the load actively (human_taker.load_rate) and the giver yields it: transferred, without a tug. The
+    ablation (``load_rate=0``: the load only through the lift's spring) never carries it, tugs with 18 N, and
+    the twist drags the baton through the giver's fingers."""
+    m = sim(scenario=str(RELAXED_ARM)).metrics
+    assert m["outcome"] == "transferred" and m["ok"], m["reason"]
+    assert m["max_slip_mm"] <= 0.5 and m["taker_pull_peak_n"] < 3.0
+    ablated = sim("human_taker.load_rate=0", scenario=str(RELAXED_ARM)).metrics
+    assert ablated["outcome"] != "transferred" and ablated["taker_pull_peak_n"] > 10.0, ablated["reason"]
 
 
 @pytest.mark.parametrize("taker", ["scripted", "human"])
@@ -327,11 +347,11 @@ def test_a_taker_who_withdraws_while_held_does_not_lunge_when_let_go(scenario):
 def test_the_mpc_matters_a_taker_who_aborts_mid_transfer_is_left_with_a_sinking_baton_without_it():
     """The taker hands the load back mid-transfer (taker_abort): the learned release, sent straight to the
     actuator, goes on opening, so nobody takes the load back; the taker holds on and the baton sinks with its
-    sagging hand, dragged through the giver's opening fingers (yanked). Through the MPC the no-slip floor of
-    the load the giver feels again re-grips it and the giver keeps it."""
+    sagging hand, dragged through the giver's opening fingers (yanked: 2.3 mm). Through the MPC the no-slip
+    floor of the load the giver feels again re-grips it and the giver keeps it."""
     direct = sim("controller=direct", scenario="taker_abort").metrics
     mpc = sim("controller=mpc", scenario="taker_abort").metrics
-    assert direct["outcome"] == "yanked" and not direct["ok"] and direct["max_slip_mm"] > 5.0
+    assert direct["outcome"] == "yanked" and not direct["ok"] and direct["max_slip_mm"] > 2.0
     assert mpc["outcome"] == "kept" and mpc["ok"] and mpc["lowest_baton_drop_m"] < 0.01
 
 
