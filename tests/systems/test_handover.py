@@ -198,6 +198,8 @@ def test_each_fixed_failure_now_ends_as_it_should(regression):
 
 
 PULLED_OUT = Path(__file__).parents[1] / "fixtures" / "cases" / "pulled_out_harder_than_held.yaml"
+PASSIVE_TAKER = "human_taker.load_rate=0"  # takes the load only through its lift's spring, as the campaign's
+# takers did when the earlier cases were found
 
 
 def test_a_taker_who_pulls_harder_than_the_jaws_can_hold_is_given_the_baton_not_dragged_through_them():
@@ -205,13 +207,12 @@ def test_a_taker_who_pulls_harder_than_the_jaws_can_hold_is_given_the_baton_not_
     pull's twist raises the no-slip floor past grip_max. The giver lets go (LetGoConfig) and the taker
     holds it: transferred. The ablation, the same run with that let-go switched off, drags it more than
     2 mm through the giver's fingers: yanked. The taker takes the load only through its lift's spring
-    (``load_rate=0``, as when the campaign found it): one who takes it actively is given it before it pulls
-    (the previous test)."""
-    passive = "human_taker.load_rate=0"
-    m = sim(passive, scenario=str(PULLED_OUT)).metrics
+    (:data:`PASSIVE_TAKER`): one who takes it actively is given the baton before it pulls
+    (``test_a_relaxed_arm_that_does_not_lift_takes_the_load_instead_of_tugging_it_through_the_fingers``)."""
+    m = sim(PASSIVE_TAKER, scenario=str(PULLED_OUT)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 2.0 and m["lowest_baton_drop_m"] < 0.02
-    held_on = sim(passive, "let_go.overpowered_samples=1000000", scenario=str(PULLED_OUT)).metrics
+    held_on = sim(PASSIVE_TAKER, "let_go.overpowered_samples=1000000", scenario=str(PULLED_OUT)).metrics
     assert held_on["outcome"] == "yanked" and held_on["max_slip_mm"] > 5.0, held_on["reason"]
 
 
@@ -223,12 +224,11 @@ def test_a_biased_sensor_does_not_close_the_opening_fingers_on_a_baton_being_lif
     offset reads as a last bit of load, whose floor would close the opening fingers again (command 0 -> 2 N)
     for the rest of the let-go's dwell. Below the open threshold the giver lets go at once: transferred. The
     ablation (``let_go.opened_grip=0``) drags the baton more than 2 mm through the fingers: yanked. The
-    taker takes the load only through its lift's spring (``load_rate=0``, as when the campaign found it)."""
-    passive = "human_taker.load_rate=0"
-    m = sim(passive, scenario=str(LIFTED_AWAY)).metrics
+    taker takes the load only through its lift's spring (:data:`PASSIVE_TAKER`)."""
+    m = sim(PASSIVE_TAKER, scenario=str(LIFTED_AWAY)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 0.5
-    ablated = sim(passive, "let_go.opened_grip=0", scenario=str(LIFTED_AWAY)).metrics
+    ablated = sim(PASSIVE_TAKER, "let_go.opened_grip=0", scenario=str(LIFTED_AWAY)).metrics
     assert ablated["outcome"] == "yanked" and ablated["max_slip_mm"] > 4.0, ablated["reason"]
 
 
@@ -258,7 +258,7 @@ def test_a_relaxed_arm_that_does_not_lift_takes_the_load_instead_of_tugging_it_t
     m = sim(scenario=str(RELAXED_ARM)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 0.5 and m["taker_pull_peak_n"] < 3.0
-    ablated = sim("human_taker.load_rate=0", scenario=str(RELAXED_ARM)).metrics
+    ablated = sim(PASSIVE_TAKER, scenario=str(RELAXED_ARM)).metrics
     assert ablated["outcome"] != "transferred" and ablated["taker_pull_peak_n"] > 10.0, ablated["reason"]
 
 
