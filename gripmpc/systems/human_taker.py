@@ -26,8 +26,8 @@ class TakerPhase(enum.IntEnum):
     WAITING = 0  # open, at start_x, until reach_start
     REACHING = 1  # the hand moves in to the baton (minimum jerk), fingers open
     CLOSING = 2  # fingers close with close_force; after first touch the grip rises until it is firm
-    TAKING = 3  # grip firm: lifts by lift_height and takes the load (what it feels, and at load_rate until
-    # the baton comes up with the hand), until it feels it carries it (or its lift is blocked)
+    TAKING = 3  # grip firm: lifts by lift_height and takes the load (what it feels, and after the lift at
+    # load_rate until the baton comes up with the hand), until it feels it carries it (or its lift is blocked)
     WITHDRAWING = 4  # moves away by withdraw_distance, pulling with at most the current pull force
     TUGGING = 5  # withdrawing, but the baton does not come (the hand stalls): the pull grows to pull_max
     ABORTING = 6  # hands the baton back: its support falls to 0 over abort_release; once the giver has the
@@ -97,12 +97,16 @@ class HumanTakerConfig:
     carry_max: float = 20.0  # largest vertical load [N] its feed-forward takes up (~2 kg one-handed); 10-40
     # People take an object's load actively: the taker's load force rises while the giver's falls (Mason &
     # MacKenzie 2005, "Grip forces when passing an object to a partner"), at a rate of their own, not only as
-    # much as a lift presses the arm's spring. From a firm grip until the baton comes up with the hand (the
-    # hand first rises at >= stall_speed), while it takes, withdraws or tugs, its feed-forward rises at least
-    # at load_rate [N/s]. Without it a compliant arm with a small lift takes the load only through the lift's
-    # spring (stiffness * lift / load_time_constant: 1.5 N/s at 220 N/m and 1 mm) and never carries it. The
+    # much as a lift presses the arm's spring. From the end of its lift (the lift takes load through the
+    # spring) until the baton comes up with the hand (below), while it takes, withdraws or tugs, its
+    # feed-forward rises at least at load_rate [N/s]. Without it a compliant arm with a small lift takes the
+    # load only through the lift's spring (stiffness * lift / load_time_constant: 1.5 N/s at 220 N/m and 1 mm)
+    # and never carries it. The
     # sample's taker takes 0.8 kg in about 0.43 s of shared hold (~18 N/s); 8-40; 0 = through the lift only.
     load_rate: float = 15.0
+    # The baton has come up with the hand once the hand rises at >= stall_speed or stands came_rise [m] above
+    # its plan (a stiff arm rises slowly: its support then exceeds the load); 0.0005-0.003.
+    came_rise: float = 0.001
     lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; "lift-first" takers 0.03-0.05
     lift_duration: float = 0.3  # [s] of the minimum-jerk lift; 0.2-0.5
     # It feels it carries the baton once the felt vertical load is >= carry_min [N] and |d load/dt| <=
@@ -161,7 +165,14 @@ def validate_human_taker(config: HumanTakerConfig, abort_time: float | None) -> 
             continue
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise ValueError(f"human_taker.{f.name}: expected a finite number, got {value!r}")
-    positive = ("stiffness", "open_force", "rise_time", "felt_time_constant", "load_time_constant")
+    positive = (
+        "stiffness",
+        "open_force",
+        "rise_time",
+        "felt_time_constant",
+        "load_time_constant",
+        "came_rise",
+    )
     for name in positive:
         if getattr(config, name) <= 0:
             raise ValueError(f"human_taker.{name}: expected a value > 0, got {getattr(config, name)}")
@@ -213,11 +224,12 @@ class HumanTaker(LeafSystem):
     close_lead before the reach ends; from the first touch the grip follows ``clip(grip_base + grip_gain *
     felt_load, 0, grip_strength)`` with an S-shaped lag (90 % in rise_time), and an upward feed-forward
     follows the felt vertical load (time constant load_time_constant, capped at carry_max). Once the grip is
-    firm (firm_fraction of its target) it lifts by lift_height, and until the baton comes up with the hand its
-    feed-forward rises at least at load_rate (it takes the load actively); once the felt load is >= carry_min
-    and steady for dwell after the lift (or the lift is blocked for dwell) it withdraws by withdraw_distance,
-    pulling with at most the pull force; while the hand lags its plan by more than that force's spring lead,
-    the pull grows at tug_rate to pull_max and the plan waits for the hand (tugging while the hand stalls).
+    firm (firm_fraction of its target) it lifts by lift_height, and from the lift's end until the baton comes
+    up with the hand its feed-forward rises at least at load_rate (it takes the load actively); once the felt
+    load is >= carry_min and steady for dwell after the lift (or the lift is blocked for dwell) it withdraws
+    by withdraw_distance, pulling with at most the pull force; while the hand lags its plan by more than that
+    force's spring lead, the pull grows at tug_rate to pull_max and the plan waits for the hand (tugging while
+    the hand stalls).
     With ``abort_time`` it lets go that long after its first contact (its support to 0 over abort_release,
     then, once the giver has the load, its grip, the fingers open and the hand goes back to start_x; a taker
     still carrying the load holds on) and, with ``config.return_after``, comes back and takes the baton again.
@@ -373,8 +385,6 @@ class HumanTaker(LeafSystem):
         touching = touch[3] > 0
         if touching and np.isnan(m[_T_FIRST]):
             m[_T_FIRST] = t
-        if phase in _GRASPING and np.isnan(m[_T_CAME]) and v_hand[1] >= c.stall_speed:
-            m[_T_CAME] = t  # the baton comes up with the hand: the giver has let go of it
         if touching and np.isnan(m[_T_TOUCH]) and phase in (TakerPhase.CLOSING, *_GRASPING):
             m[_T_TOUCH] = t
             if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
@@ -382,6 +392,9 @@ class HumanTaker(LeafSystem):
         target = float(np.clip(c.grip_base + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
         plan, _ = self._plan(m, t)
         plan_done = t >= m[_T0] + m[_T]
+        came = v_hand[1] >= c.stall_speed or hand[1] - plan[1] >= c.came_rise  # it carries more than the load
+        if phase in _GRASPING and np.isnan(m[_T_CAME]) and came:
+            m[_T_CAME] = t  # the baton comes up with the hand: the giver has let go of it
         blocked = (
             phase == TakerPhase.TAKING
             and plan_done
@@ -478,8 +491,9 @@ class HumanTaker(LeafSystem):
             grip = target + error
             a_load = 1.0 - math.exp(-dt / c.load_time_constant)
             ff = m[_FF] + a_load * (felt - m[_FF])
-            if phase in _LOADING and np.isnan(m[_T_CAME]):  # it takes the load until the baton comes
-                ff = max(ff, m[_FF] + c.load_rate * dt)
+            lifting = phase == TakerPhase.TAKING and not plan_done  # the lift itself takes load
+            if phase in _LOADING and not lifting and np.isnan(m[_T_CAME]):  # then it takes the load
+                ff = max(ff, m[_FF] + c.load_rate * dt)  # actively until the baton comes
             m[_FF] = float(np.clip(ff, 0.0, c.carry_max))
         elif phase == TakerPhase.CLOSING:
             grip = c.close_force

@@ -261,8 +261,8 @@ def test_grip_plateau_scales_with_the_felt_load(good, good_heavy):
 
 def test_feed_forward_follows_the_felt_load_not_the_true_weight(good, good_heavy):
     """The logged feed-forward is reproduced, tick by tick, from the logged touch and hand alone by the
-    documented law (felt-load lag, then the load lag; at least load_rate until the baton comes up with the
-    hand): the same law for both masses; it ends at each baton's m g."""
+    documented law (felt-load lag, then the load lag; from the lift's end at least load_rate until the baton
+    comes up with the hand): the same law for both masses; it ends at each baton's m g."""
     c = HumanTakerConfig()
     a_felt = 1 - np.exp(-DT / c.felt_time_constant)
     a_load = 1 - np.exp(-DT / c.load_time_constant)
@@ -273,15 +273,15 @@ def test_feed_forward_follows_the_felt_load_not_the_true_weight(good, good_heavy
         for k in range(1, len(load)):
             felt[k] = felt[k - 1] + a_felt * (load[k] - felt[k - 1])  # the tick at t_k reads touch at t_k
         k0 = first(phase == TakerPhase.TAKING)
+        lifting = (r["t"] > r["t"][k0]) & (r["t"] < r["t"][k0] + c.lift_duration)
         came = k0 + first(r["hand"][k0:, 7] >= c.stall_speed)  # the tick that sees the baton come up
         replay = ff.copy()
         for k in range(k0 + 1, len(load)):
             step = replay[k - 1] + a_load * (felt[k] - replay[k - 1])
-            if phase[k] in loading and k < came:
+            if phase[k] in loading and not lifting[k] and k < came:
                 step = max(step, replay[k - 1] + c.load_rate * DT)
             replay[k] = np.clip(step, 0, c.carry_max)
         # the z actuation also feeds the lift's inertial force forward: compare outside the lift
-        lifting = (r["t"] > r["t"][k0]) & (r["t"] < r["t"][k0] + c.lift_duration)
         np.testing.assert_allclose(replay[k0:][~lifting[k0:]], ff[k0:][~lifting[k0:]], atol=1e-9)
         assert ff[-1] == pytest.approx(r["mass"] * G, rel=0.01)
     assert good_heavy["mass"] * G - feed_forward(good_heavy)[-1] < 0.2  # it took up the heavy baton as well
@@ -358,19 +358,42 @@ def test_a_giver_that_never_lets_go_gets_tugged(never):
 
 def test_a_compliant_taker_who_does_not_lift_takes_the_load_at_its_own_rate():
     """A relaxed arm (220 N/m) that does not lift presses no spring: it takes the load actively, its
-    feed-forward rising at load_rate from a firm grip while the giver holds the baton (it does not come up
-    with the hand), past the baton's weight. With load_rate 0 (the ablation) only what it feels feeds its
-    support, and the giver carries the baton for ever: the feed-forward stays below 2 N."""
+    feed-forward rising at load_rate from the end of its (still) lift while the giver holds the baton (it
+    does not come up with the hand), past the baton's weight. With load_rate 0 (the ablation) only what it
+    feels feeds its support, and the giver carries the baton for ever: the feed-forward stays below 2 N."""
     c = HumanTakerConfig(reach_start=0.0, stiffness=220.0, damping=22.0, lift_height=0.0)
     r = run(mass=0.8, config=c, giver=StandInGiver(hold=30.0, when="never"))
     t, ff = r["t"], feed_forward(r)
-    k0 = first(r["phase"][:, 0] == TakerPhase.TAKING)
+    k0 = first(t >= t[first(r["phase"][:, 0] == TakerPhase.TAKING)] + c.lift_duration + DT)
     k1 = first(t >= t[k0] + 0.5)
     assert np.all(r["hand"][k0:k1, 7] < c.stall_speed)  # the baton does not come up ...
     assert (ff[k1] - ff[k0]) / (t[k1] - t[k0]) == pytest.approx(c.load_rate, rel=0.05)  # ... it takes load
     assert ff[: first(r["phase"][:, 0] == TakerPhase.TUGGING)].max() > 0.8 * G  # more than the weight
     passive = run(mass=0.8, config=dc.replace(c, load_rate=0.0), giver=StandInGiver(hold=30.0, when="never"))
     assert feed_forward(passive).max() < 2.0
+
+
+def test_a_stiff_taker_stops_taking_load_once_the_baton_rises_above_its_plan():
+    """A stiff arm (1800 N/m) that does not lift, against a giver who lets go slowly (0.8 s): the 15 N/s of
+    its load rate move the hand at 8 mm/s, below stall_speed, so the baton "comes" only by the hand standing
+    came_rise above its plan. It then follows what it feels: the feed-forward peaks near the weight and ends
+    at it, the hand back on its plan. Without that test (came_rise 1 m: the ablation) its support climbs to
+    carry_max and lifts the hand several mm above the plan."""
+    c = HumanTakerConfig(reach_start=0.0, stiffness=1800.0, damping=80.0, lift_height=0.0)
+    results = {}
+    for rise in (c.came_rise, 1.0):
+        r = run(
+            mass=0.8,
+            config=dc.replace(c, came_rise=rise),
+            giver=StandInGiver(hold=30.0, release_duration=0.8),
+        )
+        assert r["hand"][:, 7].max() < c.stall_speed and r["phase"][-1, 0] == TakerPhase.DONE
+        results[rise] = feed_forward(r), r["hand_z"] - r["desired"][:, 2]
+    ff, above = results[c.came_rise]
+    assert ff.max() < 0.8 * G + 3.0 and ff[-1] == pytest.approx(0.8 * G, rel=0.01)  # measured: 10.3, 7.85 N
+    assert above.max() < 2 * c.came_rise and abs(above[-1]) < 2e-4  # measured: 1.2 mm, then 0
+    ff, above = results[1.0]
+    assert ff.max() == pytest.approx(c.carry_max) and above.max() > 0.005  # measured: 20 N, 6.8 mm
 
 
 def test_abort_lets_go_and_withdraws():
