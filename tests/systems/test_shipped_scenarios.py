@@ -14,18 +14,18 @@ torch.set_num_threads(1)
 # name: (outcome, max slip in the giver's fingers [mm], release duration [ms] (None: never let go),
 #        taker pull peak [N]) — the README's table, measured with `gripmpc simulate --scenario NAME`.
 README_FIGURES = {
-    "biased_sensor": ("transferred", 0.01, 108, 2.1),
-    "default": ("transferred", 0.01, 125, 2.1),
-    "heavy_baton": ("transferred", 0.02, 517, 2.1),
-    "low_friction": ("transferred", 0.01, 125, 1.9),
-    "sensor_faults": ("transferred", 0.01, 133, 2.1),
-    "slow_taker": ("transferred", 0.01, 292, 0.1),
-    "taker_abort": ("kept", 1.19, None, 2.1),
-    "taker_lifts_first": ("transferred", 0.01, 83, 2.6),
-    "taker_pulls": ("transferred", 0.01, 125, 2.1),
-    "taker_returns": ("transferred", 1.19, 1725, 2.1),
-    "very_low_friction": ("transferred", 0.01, 358, 3.7),
-    "weak_taker": ("stuck", 0.14, None, 11.9),
+    "biased_sensor": ("transferred", 0.01, 125, 2.1),
+    "default": ("transferred", 0.01, 142, 2.1),
+    "heavy_baton": ("transferred", 0.02, 550, 2.1),
+    "low_friction": ("transferred", 0.01, 150, 1.9),
+    "sensor_faults": ("transferred", 0.01, 150, 2.1),
+    "slow_taker": ("transferred", 0.01, 375, 0.1),
+    "taker_abort": ("kept", 0.07, None, 2.1),
+    "taker_lifts_first": ("transferred", 0.01, 75, 2.1),
+    "taker_pulls": ("transferred", 0.01, 142, 2.1),
+    "taker_returns": ("transferred", 0.07, 1750, 2.1),
+    "very_low_friction": ("transferred", 0.01, 400, 3.7),
+    "weak_taker": ("stuck", 0.15, None, 11.2),
 }
 
 
