@@ -21,12 +21,20 @@ inside the trained range), and its tare was taken at least ``window_max / 2`` s 
 giver-only hold before the taker's first touch. When ``release`` first reads 1 the older lane becomes the
 *active* lane: it stops re-arming and keeps streaming; the other lane stops.
 
-**What it outputs.** Before release starts: ``hold_grip`` over the whole horizon. From the tick release
-starts: the active lane's forecast scaled to start from the robot's current hold grip. The scale
-``hold_grip / max(forecast[0], min_forecast_start)`` (clipped to ``[0, max_scale]``) is frozen at that tick,
-so the human-like profile keeps its shape and still falls to 0; the reference is clipped at >= 0. (Before
-release the robot tracks ``hold_grip``, so that is its current grip; the controller keeps the no-slip floor
-on top of any reference.) A release that arrives before any lane is armed arms lane A on the spot.
+**What it outputs.** Before release starts: ``hold_grip`` over the whole horizon, except that the streaming
+predictor (below) with ``follow_before_release`` follows the learned grip level of the older lane: ``hold_grip
+· min(1, forecast[0] / f_hold)``, ``f_hold`` the forecast's own level on the hold (an exponential average of
+``forecast[0]`` since the first lane armed, time constant ``hold_level_time_constant``; while ``f_hold <
+min_forecast_start`` there is no level to follow: hold). So when the taker starts to take the load, the grip
+falls with the learned giver's as soon as the wrench shows it, before the release trigger has confirmed the
+release (in the recorded Handovers@RPL sample the human giver's grip has already fallen from 18.1 to 15.3 N
+when the interaction force has changed by the trigger's 0.8 N); on a quiet hold it stays within the forecast's
+own jitter below ``hold_grip``. From the tick release starts: the active lane's forecast scaled to start from
+the robot's current grip reference. The scale ``hold_grip / max(f, min_forecast_start)`` (clipped to ``[0,
+max_scale]``), with ``f = f_hold`` when following and ``f = forecast[0]`` of that tick otherwise, is frozen at
+that tick, so the human-like profile keeps its shape and still falls to 0, and the reference goes on from
+where it was; it is clipped at >= 0. The controller keeps the no-slip floor on top of any reference, before
+release too. A release that arrives before any lane is armed arms lane A on the spot.
 
 Which forecast, ``after_release`` (a constructor argument; the ``lstm`` release policy streams,
 ``lstm_frozen`` plays out the paper's frozen profile):
@@ -74,7 +82,8 @@ _ACTIVE = 7  # the lane followed after release starts (0/1), -1 before
 _SCALE = 8  # frozen reference scale hold_grip / forecast[0] (0 before release)
 _WINDOW = 9  # window length [samples] of the active lane when release started
 _ELAPSED = 10  # ticks since release started (the position in a frozen profile)
-_N_SCALARS = 11
+_HOLD_LEVEL = 11  # f_hold: the forecast's level on the hold [N] (0 before any lane is armed)
+_N_SCALARS = 12
 _AFTER_RELEASE = ("frozen", "streaming")
 _MIN_HELD_MASS_KG = 0.05  # [kg] floor on the held mass read from a tare (an empty or badly zeroed gripper)
 
@@ -89,6 +98,10 @@ class PredictorConfig:
     window_max: float = 1.0  # [s] a lane re-arms when its window reaches this (window at release: (w/2, w])
     min_forecast_start: float = 1.0  # [N] floor on forecast[0] in the release scale hold_grip / forecast[0]
     max_scale: float = 3.0  # upper bound on that scale (a forecast starting near 0 must not blow up)
+    # Streaming only: before release, follow the learned grip level, hold_grip * min(1, forecast[0] / f_hold)
+    # (module docstring); False holds hold_grip until release (the ablation).
+    follow_before_release: bool = True
+    hold_level_time_constant: float = 0.25  # [s] of the exponential average f_hold of forecast[0] on the hold
     R_IG: list[list[float]] = dc.field(default_factory=lambda: DEFAULT_R_IG.tolist())  # G -> I rotation
 
 
@@ -110,6 +123,10 @@ def _validate(config: PredictorConfig) -> None:
     positive("window_max", config.window_max)
     positive("min_forecast_start", config.min_forecast_start)
     positive("max_scale", config.max_scale)
+    positive("hold_level_time_constant", config.hold_level_time_constant)
+    if not isinstance(config.follow_before_release, bool):
+        got = config.follow_before_release
+        raise ValueError(f"PredictorConfig.follow_before_release: expected true or false, got {got!r}")
     if round(config.window_max * RATE_HZ) < 2:
         raise ValueError(
             f"PredictorConfig.window_max: {config.window_max} s is under two samples at {RATE_HZ} Hz"
@@ -127,8 +144,8 @@ class GripForcePredictor(LeafSystem):
         input ``release``: (1,) 1.0 once the taker's interaction is detected (e.g. :class:`ReleaseTrigger`);
             >= 0.5 counts as set, NaN as 0. Latched inside.
         output ``grip_force_reference``: (70,) giver grip reference [N] at this tick and the next 69 ticks
-            (1/120 s apart): ``hold_grip`` before release, the scaled forecast after. From state (no
-            direct feedthrough).
+            (1/120 s apart): before release ``hold_grip`` (following: the learned grip level, at most
+            ``hold_grip``), the scaled forecast after. From state (no direct feedthrough).
         output ``forecast``: (70,) raw forecast [N] of the older (after release: the active) lane, unscaled;
             zeros before any lane is armed. From state. For logging and plots.
 
@@ -163,6 +180,8 @@ class GripForcePredictor(LeafSystem):
         if after_release not in _AFTER_RELEASE:
             raise ValueError(f"after_release: expected one of {_AFTER_RELEASE}, got {after_release!r}")
         self._frozen = after_release == "frozen"
+        self._follows = config.follow_before_release and not self._frozen
+        self._hold_gain = 1.0 - math.exp(-1.0 / (RATE_HZ * config.hold_level_time_constant))
         if forecaster is None:
             from gripmpc.models.forecaster import load_forecaster
 
@@ -236,6 +255,7 @@ class GripForcePredictor(LeafSystem):
             scale=float(s[_SCALE]),
             release_window=int(s[_WINDOW]),
             elapsed=int(s[_ELAPSED]),
+            hold_level=float(s[_HOLD_LEVEL]),
         )
 
     def tare(self, context, lane: int) -> np.ndarray:
@@ -317,11 +337,20 @@ class GripForcePredictor(LeafSystem):
         if lead >= 0:
             forecast = lane_forecast[lead]
 
+        following = self._follows and lead >= 0
+        if following and not released:  # f_hold: the forecast's own level on the hold
+            f0 = float(forecast[0])
+            s[_HOLD_LEVEL] = (
+                f0 if s[_HOLD_LEVEL] <= 0.0 else s[_HOLD_LEVEL] + self._hold_gain * (f0 - s[_HOLD_LEVEL])
+            )
+        # a forecaster whose own hold level is below min_forecast_start gives no level to follow
+        following = following and s[_HOLD_LEVEL] >= self._config.min_forecast_start
         if release_now and not released and lead >= 0:
             s[_RELEASED] = 1.0
             s[_ACTIVE] = float(lead)
             s[_WINDOW] = s[_AGE[lead]]
-            start = max(float(forecast[0]), self._config.min_forecast_start)
+            level = float(s[_HOLD_LEVEL]) if following else float(forecast[0])
+            start = max(level, self._config.min_forecast_start)
             s[_SCALE] = min(max(self._config.hold_grip / start, 0.0), self._config.max_scale)
             s[_ELAPSED] = -1.0  # +1 below: 0 on the release tick
             memory[self._m_profile] = forecast
@@ -337,6 +366,9 @@ class GripForcePredictor(LeafSystem):
                 reference = self._played(profile, s)
             else:
                 reference = np.maximum(s[_SCALE] * forecast, 0.0)
+        elif following:  # the learned grip level, never above the hold grip
+            level = max(float(forecast[0]), 0.0) / float(s[_HOLD_LEVEL])
+            reference = np.full(self._horizon, self._config.hold_grip * min(1.0, level))
         else:
             reference = np.full(self._horizon, self._config.hold_grip)
 

@@ -200,6 +200,8 @@ def test_each_fixed_failure_now_ends_as_it_should(regression):
 PULLED_OUT = Path(__file__).parents[1] / "fixtures" / "cases" / "pulled_out_harder_than_held.yaml"
 PASSIVE_TAKER = "human_taker.load_rate=0"  # takes the load only through its lift's spring, as the campaign's
 # takers did when the earlier cases were found
+HELD_UNTIL_RELEASE = "predictor.follow_before_release=false"  # the grip held until release, as when the
+# earlier cases were found (a grip that already falls with a fast lift before the trigger avoids some of them)
 
 
 def test_a_taker_who_pulls_harder_than_the_jaws_can_hold_is_given_the_baton_not_dragged_through_them():
@@ -224,11 +226,14 @@ def test_a_biased_sensor_does_not_close_the_opening_fingers_on_a_baton_being_lif
     offset reads as a last bit of load, whose floor would close the opening fingers again (command 0 -> 2 N)
     for the rest of the let-go's dwell. Below the open threshold the giver lets go at once: transferred. The
     ablation (``let_go.opened_grip=0``) drags the baton more than 2 mm through the fingers: yanked. The
-    taker takes the load only through its lift's spring (:data:`PASSIVE_TAKER`)."""
-    m = sim(PASSIVE_TAKER, scenario=str(LIFTED_AWAY)).metrics
+    taker takes the load only through its lift's spring (:data:`PASSIVE_TAKER`) and the giver holds its
+    grip until release (:data:`HELD_UNTIL_RELEASE`)."""
+    m = sim(PASSIVE_TAKER, HELD_UNTIL_RELEASE, scenario=str(LIFTED_AWAY)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 0.5
-    ablated = sim(PASSIVE_TAKER, "let_go.opened_grip=0", scenario=str(LIFTED_AWAY)).metrics
+    ablated = sim(
+        PASSIVE_TAKER, HELD_UNTIL_RELEASE, "let_go.opened_grip=0", scenario=str(LIFTED_AWAY)
+    ).metrics
     assert ablated["outcome"] == "yanked" and ablated["max_slip_mm"] > 4.0, ablated["reason"]
 
 
@@ -260,6 +265,30 @@ def test_a_relaxed_arm_that_does_not_lift_takes_the_load_instead_of_tugging_it_t
     assert m["max_slip_mm"] <= 0.5 and m["taker_pull_peak_n"] < 3.0
     ablated = sim(PASSIVE_TAKER, scenario=str(RELAXED_ARM)).metrics
     assert ablated["outcome"] != "transferred" and ablated["taker_pull_peak_n"] > 10.0, ablated["reason"]
+
+
+LIFTED_FAST = Path(__file__).parents[1] / "fixtures" / "cases" / "lifted_fast_as_the_trigger_fired.yaml"
+
+
+def test_the_learned_grip_falls_with_a_fast_lift_before_the_trigger_confirms_the_release():
+    """A benchmark run: the taker's lift takes the whole weight in about 60 ms. Streamed before release, the
+    learned forecast follows the load down as soon as the wrench shows it (PredictorConfig.
+    follow_before_release), so the giver's grip is already falling when the trigger fires and the fingers
+    have opened when the lift would carry the baton up: less than 0.6x the taker's pull and 0.85x the
+    baton's jerk of the same forecaster held at the hold grip until release (the ablation), and of
+    ``threshold`` and ``loadshare``, which start at the trigger."""
+    m = sim(scenario=str(LIFTED_FAST)).metrics
+    assert m["outcome"] == "transferred" and m["ok"], m["reason"]
+    assert m["max_slip_mm"] <= 0.5 and m["min_no_slip_margin_before_release_n"] >= 0.0
+    for other in (
+        "predictor.follow_before_release=false",
+        "release_policy=threshold",
+        "release_policy=loadshare",
+    ):
+        o = sim(other, scenario=str(LIFTED_FAST)).metrics
+        assert o["outcome"] == "transferred", (other, o["reason"])
+        assert m["taker_pull_peak_n"] < 0.6 * o["taker_pull_peak_n"], (other, m["taker_pull_peak_n"], o)
+        assert m["baton_jerk_peak"] < 0.85 * o["baton_jerk_peak"], (other, m["baton_jerk_peak"], o)
 
 
 @pytest.mark.parametrize("taker", ["scripted", "human"])

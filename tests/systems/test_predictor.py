@@ -1,6 +1,7 @@
 """GripForcePredictor: ports and rate, the same numbers as the plain GripForecaster on a recorded handover,
 arming schedule, release scaling, NaN samples, context cloning, the rotation parameter, a small Diagram."""
 
+import dataclasses as dc
 from pathlib import Path
 
 import numpy as np
@@ -108,7 +109,12 @@ def test_same_numbers_as_the_plain_forecaster_on_the_recorded_handover(forecaste
     assert armed.sum() == len(recorded) - round(config.arm_delay * 120) + 1
     np.testing.assert_allclose(fcs[armed], expected[armed], atol=1e-6)
     np.testing.assert_array_equal(fcs[~armed], 0.0)
-    np.testing.assert_array_equal(refs, config.hold_grip)  # no release: the hold grip throughout
+    # no release: the learned grip level of the older lane, hold_grip * min(1, forecast[0] / f_hold)
+    np.testing.assert_allclose(
+        refs, np.repeat(followed(fcs[:, 0], armed, config)[:, None], 70, axis=1), atol=1e-9
+    )
+    held = GripForcePredictor(dc.replace(config, follow_before_release=False), forecaster=forecaster)
+    np.testing.assert_array_equal(run(held, recorded)[0], config.hold_grip)  # the ablation: hold throughout
     # and the whole-window path (torch, float64) agrees at the last sample
     k = len(recorded) - 1
     tare = giver_hold_tare(recorded[max(0, start[k] - 11) : start[k] + 1])
@@ -159,6 +165,25 @@ def test_the_window_at_release_lies_in_the_stagger_range(forecaster):
         assert 60 < window <= 120, (release_at, window)  # (window_max / 2, window_max] at 120 Hz
 
 
+def hold_levels(f0, armed, config):
+    """f_hold by hand: the exponential average of forecast[0] since the first armed sample (0 before)."""
+    gain = 1.0 - np.exp(-1.0 / (120.0 * config.hold_level_time_constant))
+    level, out = 0.0, np.zeros(len(f0))
+    for k, (f, on) in enumerate(zip(f0, armed, strict=True)):
+        if on:
+            level = f if level <= 0.0 else level + gain * (f - level)
+        out[k] = level
+    return out
+
+
+def followed(f0, armed, config):
+    """The documented reference before release, by hand: hold_grip * min(1, forecast[0] / f_hold)."""
+    level = hold_levels(f0, armed, config)
+    ratio = np.maximum(f0, 0.0) / np.maximum(level, 1e-12)
+    follows = armed & (level >= config.min_forecast_start)
+    return np.where(follows, config.hold_grip * np.minimum(1.0, ratio), config.hold_grip)
+
+
 def played(profile, j):
     """The frozen profile j ticks in, zeros past its end (by hand)."""
     return np.concatenate([profile[j:], np.zeros(min(j, len(profile)))])[: len(profile)]
@@ -194,20 +219,59 @@ def test_streaming_release_scales_the_latest_forecast(forecaster, recorded):
     release_at = 150
     release = (np.arange(len(recorded)) >= release_at).astype(float)
     refs, fcs, context = run(predictor, recorded, release)
-    np.testing.assert_array_equal(refs[:release_at], 15.0)
-    scale = 15.0 / max(fcs[release_at, 0], config.min_forecast_start)
-    scale = min(scale, config.max_scale)
+    armed = np.arange(len(recorded)) >= round(config.arm_delay * 120) - 1
+    np.testing.assert_allclose(
+        refs[:release_at],
+        np.repeat(followed(fcs[:release_at, 0], armed[:release_at], config)[:, None], 70, axis=1),
+    )
+    level = hold_levels(fcs[:, 0], armed, config)[release_at]  # f_hold as of the release tick
+    scale = min(15.0 / max(level, config.min_forecast_start), config.max_scale)
+    assert predictor.scalars(context)["hold_level"] == pytest.approx(level)
     assert predictor.scalars(context)["scale"] == pytest.approx(scale)
     np.testing.assert_allclose(refs[release_at:], np.maximum(scale * fcs[release_at:], 0.0), atol=1e-12)
-    if fcs[release_at, 0] >= config.min_forecast_start and scale < config.max_scale:
-        assert refs[release_at, 0] == pytest.approx(15.0)
-    assert (refs >= 0).all()
+    # the reference goes on from the followed level: no step at the release tick
+    assert abs(refs[release_at, 0] - refs[release_at - 1, 0]) < 1.0
+    assert (refs >= 0).all() and (refs <= 15.0 + 1e-9).all()
     # after release only the active lane streams: it never re-arms, its window keeps growing
     s = predictor.scalars(context)
     assert (
         s["released"]
         and s["window"][s["active_lane"]] == s["release_window"] + len(recorded) - 1 - release_at
     )
+
+
+def test_before_release_the_grip_follows_the_learned_level_down_as_the_load_goes(forecaster):
+    """On a quiet 0.8 kg hold the streaming reference stays within 10 % below hold_grip; when the taker takes
+    load (the wrist reads 0.25 N less weight per tick, 3 N in all) it falls with the learned grip, before any
+    release; the paper's frozen mode and the ablation hold hold_grip until release."""
+    rng = np.random.default_rng(0)
+    quiet = HOLD + rng.normal(0.0, 0.05, (240, 6)) * [1, 1, 1, 0.05, 0.05, 0.05]
+    taking = HOLD - np.outer(np.minimum(np.arange(1, 25), 12) * 0.25, [0, 0, 1, 0, 0, 0])
+    wrenches = np.vstack([quiet, taking])
+    refs = run(GripForcePredictor(forecaster=forecaster), wrenches)[0][:, 0]
+    hold = PredictorConfig().hold_grip
+    assert refs[60:240].min() >= 0.9 * hold and refs.max() <= hold
+    assert refs[240 + 12] < 0.8 * hold  # 3 N taken: the grip has fallen, release not yet started
+    for predictor in (
+        GripForcePredictor(forecaster=forecaster, after_release="frozen"),
+        GripForcePredictor(PredictorConfig(follow_before_release=False), forecaster=forecaster),
+        GripForcePredictor(forecaster=_ZeroForecast(forecaster)),  # no hold level: nothing to follow
+    ):
+        np.testing.assert_array_equal(run(predictor, wrenches)[0], hold)
+
+
+class _ZeroForecast:
+    """The shipped forecaster's recurrent state with an all-zero forecast."""
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def step(self, state, wrench, held_mass_kg=None):
+        new_state, f = self._inner.step(state, wrench, held_mass_kg=held_mass_kg)
+        return new_state, np.zeros_like(f)
 
 
 def test_release_before_arming_arms_on_the_spot(forecaster):
@@ -269,6 +333,8 @@ def test_the_rotation_parameter_maps_a_turned_gripper_to_the_same_forecast(forec
         ("window_max", 0.004),
         ("min_forecast_start", 0.0),
         ("max_scale", float("inf")),
+        ("hold_level_time_constant", 0.0),
+        ("follow_before_release", "yes"),
         ("R_IG", np.diag([1.0, 1.0, -1.0]).tolist()),
     ],
 )
