@@ -101,8 +101,8 @@ class HumanTakerConfig:
     # spring) until the baton comes up with the hand (below), while it takes, withdraws or tugs, its
     # feed-forward rises at least at load_rate [N/s]. Without it a compliant arm with a small lift takes the
     # load only through the lift's spring (stiffness * lift / load_time_constant: 1.5 N/s at 220 N/m and 1 mm)
-    # and never carries it. The
-    # sample's taker takes 0.8 kg in about 0.43 s of shared hold (~18 N/s); 8-40; 0 = through the lift only.
+    # and never carries it. The sample's taker takes 0.8 kg in about 0.43 s of shared hold (~18 N/s); 8-40;
+    # 0 = through the lift only.
     load_rate: float = 15.0
     # The baton has come up with the hand once the hand rises at >= stall_speed or stands came_rise [m] above
     # its plan (a stiff arm rises slowly: its support then exceeds the load); 0.0005-0.003.
