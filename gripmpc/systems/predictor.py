@@ -153,8 +153,8 @@ class GripForcePredictor(LeafSystem):
     2 the memory, one vector (fewer Python-Drake crossings per tick), in this order: the LSTM states of lanes
     A and B (2 × state_size), their tares in G (2 × 6), the trailing tare buffer of wrist wrench samples in G
     (n × 6, oldest first; n = 100 ms), the scalars (counters, armed flags, window ages, release latch, active
-    lane, frozen scale, ticks since release), the forecast frozen when release started (70, unscaled). See
-    the module docstring for the design.
+    lane, frozen scale, ticks since release, hold level f_hold), the forecast frozen when release started
+    (70, unscaled). See the module docstring for the design.
 
     Args:
         config: settings (None = defaults, shipped checkpoint).
