@@ -134,7 +134,11 @@ class LetGoConfig:
     its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
     with ``share_time_constant``. While ``σ <= share`` the taker carries the object: the giver holds only the
     weight not yet taken, not what the taker pulls, pushes or lifts (:func:`yield_to_taker`; a lift is never
-    held against once release started). Once that has lasted ``dwell`` s the giver
+    held against once release started). It yields so on any tick whose own, unfiltered share is at most
+    ``share`` too: as a lift takes the object out of the fingers of a giver whose grip already fell, the
+    filtered share lags, and one sample's push and twist, read as the fingers lose and regain contact, would
+    otherwise close them again on an object the taker is lifting away. Once ``σ <= share`` has lasted
+    ``dwell`` s the giver
     lets go: it stops enforcing the no-slip floor, and if the release policy is releasing (its reference falls
     more than :data:`RELEASING_MARGIN` below the hold grip within the horizon) it completes the release at
     once (command 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
@@ -558,7 +562,9 @@ class GripController(LeafSystem):
         if let_go and share[0] <= max(self._let_go.regrip_share, share[4] + rise):
             return True  # let go, and the share has not risen again (hysteresis)
         share[1] = 0.0
-        return False
+        # This tick's own sample says the taker carries it (the filtered share lags an object that leaves
+        # the fingers fast): yield now, without counting the dwell.
+        return raw <= self._let_go.share
 
     def _count_overpowered(
         self, load: np.ndarray, measured: np.ndarray, hold: np.ndarray, share: np.ndarray

@@ -419,7 +419,8 @@ def test_a_hold_reference_is_still_tracked_after_letting_go():
 def test_a_pull_is_held_against_until_the_taker_carries_the_object_then_yielded():
     """Before release, and after it while the giver still carries most of the weight, the jaws resist a
     6 N pull too: floor s·‖(P, m g)‖/(2μ), by hand. Once the taker carries 90 % of the weight the pull is
-    yielded: the floor is that of the weight left on the giver, s·0.1 m g/(2μ), and never below it."""
+    yielded — from the first sample that says so, before the filtered share follows: the command falls at the
+    rate limit at once — to the floor of the weight left on the giver, s·0.1 m g/(2μ), and never below it."""
     w = 0.8 * G
     pull = np.array([-6.0, 0.0, w, 0.0, 0.0, 0.0])  # the taker pulls with 6 N towards +x_G
     with_pull = CFG.safety_factor * np.hypot(6.0, w) / (2 * CFG.mu)
@@ -428,7 +429,9 @@ def test_a_pull_is_held_against_until_the_taker_carries_the_object_then_yielded(
     assert first_command(pull, release=1.0) >= with_pull - 1e-6  # the giver still carries it all
     loads = np.array([[0.0, 0.0, w]] * 30 + [[-6.0, 0.0, 0.1 * w]] * 20)
     commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(20)], reference=0.0)
-    assert commands[30] >= CFG.safety_factor * np.hypot(6.0, 0.1 * w) / (2 * CFG.mu) - 1e-6  # share high
+    step = CFG.grip_rate_max * CFG.dt - CFG.margin
+    assert commands[30] == pytest.approx(commands[29] - step, abs=1e-4)  # the sample's 10 %: yielded at once
+    assert commands[30] < CFG.safety_factor * np.hypot(6.0, 0.1 * w) / (2 * CFG.mu)  # not held against
     yielding = int(np.argmax(status[:, 6] <= LetGoConfig().share))
     assert 30 < yielding < 45 and status[yielding, 7] == 0.0  # yielding, not yet let go
     floor_weight = CFG.safety_factor * 0.1 * w / (2 * CFG.mu)

@@ -291,6 +291,22 @@ def test_the_learned_grip_falls_with_a_fast_lift_before_the_trigger_confirms_the
         assert m["baton_jerk_peak"] < 0.85 * o["baton_jerk_peak"], (other, m["baton_jerk_peak"], o)
 
 
+LIFTED_OUT = Path(__file__).parents[1] / "fixtures" / "cases" / "lifted_out_of_falling_fingers.yaml"
+
+
+def test_a_baton_lifted_out_of_the_falling_fingers_is_not_gripped_again_on_one_samples_twist():
+    """A campaign run: a stiff arm lifts a 1.52 kg baton out of the fingers of a giver whose grip already
+    follows the load down. As the fingers lose and regain contact one wrist sample reads a push and a twist
+    while the filtered share still lags above the let-go share; on that sample's own share (the taker carries
+    it) the giver yields instead of closing the fingers to the floor of that load (6.8 -> 20.1 N in one tick
+    before), which held the baton while the lift dragged the taker's hand 15 mm along it (sunk). The
+    mechanism alone, with the old behaviour as the failing case: ``test_a_pull_is_held_against_until_the_
+    taker_carries_the_object_then_yielded`` in tests/systems/test_controller.py."""
+    m = sim(scenario=str(LIFTED_OUT)).metrics
+    assert m["outcome"] == "transferred" and m["ok"], m["reason"]
+    assert m["max_slip_mm"] <= 0.5 and m["taker_slip_mm"] < 10.0
+
+
 @pytest.mark.parametrize("taker", ["scripted", "human"])
 def test_a_taker_too_weak_to_hold_the_baton_does_not_make_the_robot_drop_it(taker):
     """Scripted grip 8 N (dropped 0.7 m before) and a human whose grip saturates at 5 N: never dropped.
