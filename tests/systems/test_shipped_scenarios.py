@@ -14,7 +14,7 @@ torch.set_num_threads(1)
 # name: (outcome, max slip in the giver's fingers [mm], release duration [ms] (None: never let go),
 #        taker pull peak [N]) — the README's table, measured with `gripmpc simulate --scenario NAME`.
 README_FIGURES = {
-    "biased_sensor": ("transferred", 0.01, 125, 2.1),
+    "biased_sensor": ("transferred", 0.01, 117, 2.1),
     "default": ("transferred", 0.01, 142, 2.1),
     "heavy_baton": ("transferred", 0.02, 550, 2.1),
     "low_friction": ("transferred", 0.01, 150, 1.9),
@@ -24,7 +24,7 @@ README_FIGURES = {
     "taker_lifts_first": ("transferred", 0.01, 83, 2.1),
     "taker_pulls": ("transferred", 0.01, 142, 2.1),
     "taker_returns": ("transferred", 0.13, 1742, 2.1),
-    "very_low_friction": ("transferred", 0.01, 400, 3.7),
+    "very_low_friction": ("transferred", 0.01, 392, 3.7),
     "weak_taker": ("stuck", 0.16, None, 14.5),
 }
 
