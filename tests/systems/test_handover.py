@@ -424,7 +424,7 @@ def test_in_closed_loop_the_trained_model_beats_the_constant_mean_forecaster(pol
     """Ablation of the learned model in the default closed loop (same predictor, MPC and taker): the constant-
     mean forecaster's receding reference always shows the mean fall one horizon ahead and never at the
     current tick, so the release waits for the controller's let-go; the trained model's forecast falls as
-    the taker takes the load. Measured: jerk peak 40.9 vs 10.7 m/s^3, transfer 625 vs 533 ms."""
+    the taker takes the load. Measured: jerk peak 40.9 vs 10.6 m/s^3, transfer 625 vs 533 ms."""
     learned, constant = policies[("lstm", "mpc")], policies[("constant_forecast", "mpc")]
     assert learned["outcome"] == constant["outcome"] == "transferred"
     assert constant["baton_jerk_peak"] > 1.8 * learned["baton_jerk_peak"]
