@@ -79,7 +79,7 @@ _ARMED = (2, 3)  # lane A / lane B armed (0/1)
 _AGE = (4, 5)  # samples in each lane's window (since its last arming, this sample included)
 _RELEASED = 6  # release has started (latched, 0/1)
 _ACTIVE = 7  # the lane followed after release starts (0/1), -1 before
-_SCALE = 8  # frozen reference scale hold_grip / forecast[0] (0 before release)
+_SCALE = 8  # frozen reference scale hold_grip / forecast[0], or / f_hold when following (0 before release)
 _WINDOW = 9  # window length [samples] of the active lane when release started
 _ELAPSED = 10  # ticks since release started (the position in a frozen profile)
 _HOLD_LEVEL = 11  # f_hold: the forecast's level on the hold [N] (0 before any lane is armed)
@@ -96,7 +96,7 @@ class PredictorConfig:
     hold_grip: float = 20.0  # [N] grip reference before release starts (a human giver holds 18-20 N)
     arm_delay: float = 0.25  # [s] of valid wrist samples before lane A first arms (tare + LSTM reset)
     window_max: float = 1.0  # [s] a lane re-arms when its window reaches this (window at release: (w/2, w])
-    min_forecast_start: float = 1.0  # [N] floor on forecast[0] in the release scale hold_grip / forecast[0]
+    min_forecast_start: float = 1.0  # [N] floor on forecast[0] (f_hold when following) in the release scale
     max_scale: float = 3.0  # upper bound on that scale (a forecast starting near 0 must not blow up)
     # Streaming only: before release, follow the learned grip level, hold_grip * min(1, forecast[0] / f_hold)
     # (module docstring); False holds hold_grip until release (the ablation).
