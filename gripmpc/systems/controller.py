@@ -91,6 +91,27 @@ def yield_to_taker(load: np.ndarray, *axes: np.ndarray) -> np.ndarray:
     return load
 
 
+def anticipated_load(
+    load: np.ndarray, measured: np.ndarray, previous: np.ndarray, held: np.ndarray, lead_ticks: float
+) -> np.ndarray:
+    """The load to hold [N] (3,) in G, scaled up for a measured load that rises: by the rise of its magnitude
+    over the last tick times ``lead_ticks``, at most to the held load's magnitude (or the measured one's, if
+    larger), so a returning load finds its grip already there and a pull is not extrapolated beyond it.
+
+    Args:
+        load: the load the floor is of (after :func:`yield_to_taker` / :func:`with_torsion`).
+        measured, previous: this tick's and the last tick's measured load (the wrench's force in G).
+        held: the held load (zero: not known yet, then nothing is anticipated).
+        lead_ticks: the lead in ticks (>= 0).
+    """
+    now = math.sqrt(float(measured @ measured))
+    rise = now - math.sqrt(float(previous @ previous))
+    if rise <= 0.0 or now <= 0.0:
+        return load
+    cap = max(math.sqrt(float(held @ held)), now)
+    return load * (min(now + lead_ticks * rise, cap) / now)
+
+
 def with_torsion(load: np.ndarray, torque: float, radius: float, squeeze_axis: np.ndarray) -> np.ndarray:
     """The load with the twist about the squeeze axis folded into its tangential part, for the no-slip floor.
 
@@ -245,6 +266,11 @@ class GripController(LeafSystem):
         torsion_radius: radius [m] about the squeeze axis at which the pads' contacts resist a twist; the
             wrench's torque about that axis then raises the floor (:func:`with_torsion`). None: the torque is
             ignored (a gripper whose pad geometry is unknown).
+        load_lead: [s] >= 0, under the horizon: the no-slip floor of a rising load anticipates its rise
+            over this long (:func:`anticipated_load`), the loop's latency from a load to the grip that
+            holds it (the sensor's averaging, the tick, the actuator's lag). A load handed back (a taker
+            who aborts while the giver's grip has fallen with the release) otherwise outruns the floor that
+            follows it. 0: the floor of the load as sensed.
 
     Raises:
         ValueError: on a bad config field (GripMPC names it) or a bad keyword argument (named).
@@ -262,6 +288,7 @@ class GripController(LeafSystem):
         lift_axis=(0.0, 0.0, 1.0),
         let_go: LetGoConfig | None = None,
         torsion_radius: float | None = None,
+        load_lead: float = 0.0,
     ):
         super().__init__()
         from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
@@ -311,6 +338,16 @@ class GripController(LeafSystem):
             raise ValueError(
                 f"lift_axis: must be orthogonal to pull_axis, got {lift_axis!r} and {pull_axis!r}"
             )
+        if (
+            isinstance(load_lead, bool)
+            or not isinstance(load_lead, int | float)
+            or not (math.isfinite(load_lead) and 0 <= load_lead < N * self.period)
+        ):
+            raise ValueError(
+                f"load_lead: expected a finite time in [0, {N * self.period:.3f}) [s] (under the horizon), "
+                f"got {load_lead!r}"
+            )
+        self._load_lead_ticks = float(load_lead) / self.period
         let_go = LetGoConfig() if let_go is None else dc.replace(let_go)
         for name in ("lifted_samples", "overpowered_samples"):
             value = getattr(let_go, name)
@@ -345,11 +382,11 @@ class GripController(LeafSystem):
         )
         # Slices of the memory group: x̂⁻, last valid load, x̂ used, plan (command, grip, floor), contacts,
         # the held load, [filtered share, time at or below the let-go share, ticks in a row lifted, ticks in a
-        # row overpowered, lowest share since the let-go], the recent valid loads (oldest first) and how many
-        # of them are filled.
+        # row overpowered, lowest share since the let-go], the recent valid loads (oldest first), how many
+        # of them are filled, and the last valid load as measured.
         n_contacts = int(np.prod(self._contact_shape))
         self._n_recent = 2 * round(HELD_LOAD_LEAD / config.dt)
-        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts, 3, 5, 3 * self._n_recent, 1])
+        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts, 3, 5, 3 * self._n_recent, 1, 3])
         (
             self._m_pred,
             self._m_load,
@@ -360,6 +397,7 @@ class GripController(LeafSystem):
             self._m_share,
             self._m_recent,
             self._m_filled,
+            self._m_measured,
         ) = (slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
         memory0 = np.concatenate(
             [
@@ -372,6 +410,7 @@ class GripController(LeafSystem):
                 [1.0, 0.0, 0.0, 0.0, 1.0],
                 np.zeros(3 * self._n_recent),
                 [0.0],
+                np.zeros(3),
             ]
         )
         self._memory = self.DeclareDiscreteState(memory0)
@@ -438,6 +477,11 @@ class GripController(LeafSystem):
                     load = with_torsion(load, torque, self._torsion_radius, self._squeeze_axis)
                 if released:
                     self._count_overpowered(load, measured_load, memory[self._m_hold], share)
+            if self._load_lead_ticks:
+                load = anticipated_load(
+                    load, measured_load, memory[self._m_measured], memory[self._m_hold], self._load_lead_ticks
+                )
+            memory[self._m_measured] = measured_load
             last_load = load
         elif not fault:
             fault = 2

@@ -313,7 +313,13 @@ def add_grip_control(
     if s.controller == "mpc":
         controller = builder.AddNamedSystem(
             "grip_controller",
-            GripController(mpc, initial_grip=s.hold_grip, let_go=s.let_go, torsion_radius=PAD_TORSION_RADIUS),
+            GripController(
+                mpc,
+                initial_grip=s.hold_grip,
+                let_go=s.let_go,
+                torsion_radius=PAD_TORSION_RADIUS,
+                load_lead=s.load_lead,
+            ),
         )
         builder.Connect(sensor.GetOutputPort("wrench"), controller.GetInputPort("wrench"))
         builder.Connect(trigger.GetOutputPort("release"), controller.GetInputPort("release"))

@@ -207,7 +207,8 @@ _GRIP_RATE = 16  # d grip / dt [N/s] of the second-order grip rise
 _BLOCKED_SINCE = 17  # time since which the hand has stayed below its lifted target, stalled (NaN while not)
 _T_GIVEN = 18  # time at which the aborting taker felt the giver take the load back (NaN until then)
 _T_CAME = 19  # time at which the baton first came up with the grasping hand (NaN until then)
-_N_MEMORY = 20
+_V0X, _V0Z, _A0X, _A0Z = 20, 21, 22, 23  # the plan's (x, z) velocity [m/s], inertial force [N] at the abort
+_N_MEMORY = 24
 
 _RISE_90 = 3.8897  # x with (1 + x) exp(-x) = 0.1: a critically damped step reaches 90 % at omega t = x
 
@@ -307,7 +308,7 @@ class HumanTaker(LeafSystem):
         memory = np.full(_N_MEMORY, np.nan)
         memory[[_T0, _T]] = 0.0
         memory[[_P0X, _P0Z]] = memory[[_P1X, _P1Z]] = start
-        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE]] = 0.0
+        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE, _V0X, _V0Z, _A0X, _A0Z]] = 0.0
         memory[_PULL] = c.pull_start
         self._memory = self.DeclareDiscreteState(memory)
         self._desired = self.DeclareDiscreteState(self._desired_state(start, np.zeros(2)))
@@ -345,6 +346,11 @@ class HumanTaker(LeafSystem):
         s, ds = _min_jerk(t, m[_T0], m[_T])
         delta = m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]
         return m[[_P0X, _P0Z]] + delta * float(s), delta * float(ds)
+
+    def _plan_inertial_force(self, m: np.ndarray, t: float) -> np.ndarray:
+        """The (x, z) inertial force [N] of the plan's acceleration at time t (fed forward): moving_mass a."""
+        delta = m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]
+        return self._moving_mass * delta * _min_jerk_acceleration(t, m[_T0], m[_T])
 
     @staticmethod
     def _wait_for_hand(m: np.ndarray, t: float, x: float) -> None:
@@ -468,9 +474,11 @@ class HumanTaker(LeafSystem):
         ):
             phase = TakerPhase.ABORTING
             m[[_T_ABORT, _GRIP0, _FF0]] = t, grip, m[_FF]
+            m[[_V0X, _V0Z]] = self._plan(m, t)[1]
+            m[[_A0X, _A0Z]] = self._plan_inertial_force(m, t)
             # The arm relaxes while it hands the load back: its target comes to where the hand is (a lift or a
-            # pull that the giver held back lets go with the support), still (no velocity: the damper only
-            # brakes the hand).
+            # pull that the giver held back lets go with the support), and the plan's velocity and inertial
+            # force at the abort fall to 0 with the support (below): the hand's force stays continuous.
             self._segment(m, t, c.abort_release, plan, hand)
         if phase == TakerPhase.ABORTING and np.isnan(m[_T_GIVEN]) and m[_FELT] < 0.5 * c.carry_min:
             m[_T_GIVEN] = t  # the giver has the load: let go of the baton, then withdraw
@@ -507,9 +515,10 @@ class HumanTaker(LeafSystem):
         p, v = self._plan(m, t)
         # The plan's inertial force, fed forward; not while withdrawing, where the arm pulls the baton with
         # at most the pull force (a feed-forward would add to it while the giver still holds)
-        a = self._moving_mass * (m[[_P1X, _P1Z]] - m[[_P0X, _P0Z]]) * _min_jerk_acceleration(t, m[_T0], m[_T])
-        if phase == TakerPhase.ABORTING and np.isnan(m[_T_GIVEN]):
-            a[:], v[:] = 0.0, 0.0
+        a = self._plan_inertial_force(m, t)
+        if phase == TakerPhase.ABORTING and np.isnan(m[_T_GIVEN]):  # the motion at the abort dies away
+            still = 1.0 - float(_min_jerk(t, m[_T_ABORT], c.abort_release)[0])
+            v, a = m[[_V0X, _V0Z]] * still, m[[_A0X, _A0Z]] * still
         if phase in (TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE):
             a[:] = 0.0
             if c.stiffness * (p[0] - hand[0]) + c.damping * (v[0] - v_hand[0]) > m[_PULL]:

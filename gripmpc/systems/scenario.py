@@ -126,6 +126,10 @@ class HandoverScenario:
     # p99 of the binding-rate loop, whose active set changes (benchmarks/bench_mpc.py): what the robot needs.
     mpc: GripMPCConfig = dc.field(default_factory=lambda: GripMPCConfig(solver="daqp"))
     let_go: LetGoConfig = dc.field(default_factory=LetGoConfig)  # when the MPC giver stops holding on
+    # [s] the MPC giver's no-slip floor of a rising load anticipates its rise over this long: the loop's
+    # latency from a load to the grip that holds it (the wrist sensor's mean over its 8.3 ms period, the
+    # tick, the actuator's lag: about three ticks); 0 = the floor of the load as sensed. In [0, 0.1].
+    load_lead: float = 0.025
     trigger: ReleaseTriggerConfig = dc.field(default_factory=ReleaseTriggerConfig)  # release detection
 
     replay: bool = True  # record a Meshcat replay (replay.html); starts a local Meshcat server
@@ -182,6 +186,8 @@ def validate_scenario(scenario: HandoverScenario) -> None:
         raise ValueError(
             f"scenario.baton_grip_offset: expected 0 <= offset < baton_length/2, got {s.baton_grip_offset}"
         )
+    if not (isinstance(s.load_lead, int | float) and math.isfinite(s.load_lead) and 0 <= s.load_lead <= 0.1):
+        raise ValueError(f"scenario.load_lead: expected a finite time in [0, 0.1] [s], got {s.load_lead!r}")
     _choice("taker_model", s.taker_model, TAKER_MODELS)
     _choice("release_policy", s.release_policy, POLICIES)
     _choice("controller", s.controller, CONTROLLERS)

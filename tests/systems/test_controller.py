@@ -17,6 +17,7 @@ from gripmpc.systems.controller import (
     ControllerStatus,
     GripController,
     LetGoConfig,
+    anticipated_load,
     with_torsion,
     yield_to_taker,
 )
@@ -237,6 +238,9 @@ def test_plan_port_holds_the_last_gripplan(controller):
         (dict(config=GripMPCConfig(mu=-0.5)), "mu"),
         (dict(measurement_noise=0.0), "measurement_noise"),
         (dict(pull_axis=(0.0, 0.0, 0.0)), "pull_axis"),
+        (dict(load_lead=-0.01), "load_lead"),
+        (dict(load_lead=0.6), "load_lead"),  # not under the 70-tick horizon (0.583 s)
+        (dict(load_lead=float("nan")), "load_lead"),
     ],
 )
 def test_bad_arguments_are_value_errors_naming_them(kwargs, name):
@@ -289,10 +293,12 @@ def test_yield_to_taker_drops_only_what_the_taker_pulls_or_lifts():
     np.testing.assert_allclose(yield_to_taker(np.array([0.0, 3.0, -2.0]), x, z), [0.0, 3.0, 0.0])
 
 
-def run_wrenches(wrenches, releases, *, reference=0.0, let_go=None, torsion_radius=None):
+def run_wrenches(wrenches, releases, *, reference=0.0, let_go=None, torsion_radius=None, load_lead=0.0):
     """Drive a default controller tick by tick with wrist wrenches (n, 6) and ``releases`` (n,); returns the
     commands (n,) and the status vectors (n, 8)."""
-    controller = GripController(initial_grip=20.0, let_go=let_go, torsion_radius=torsion_radius)
+    controller = GripController(
+        initial_grip=20.0, let_go=let_go, torsion_radius=torsion_radius, load_lead=load_lead
+    )
     context = controller.CreateDefaultContext()
     controller.GetInputPort("grip_force_reference").FixValue(context, np.full(CFG.horizon, reference))
     controller.GetInputPort("grip_force_measured").FixValue(context, [20.0])
@@ -306,10 +312,47 @@ def run_wrenches(wrenches, releases, *, reference=0.0, let_go=None, torsion_radi
     return np.array(commands), np.array(statuses)
 
 
-def run_ticks(loads, releases, *, reference=0.0, let_go=None):
+def run_ticks(loads, releases, *, reference=0.0, let_go=None, load_lead=0.0):
     """:func:`run_wrenches` with wrench forces ``loads`` (n, 3) and no torque."""
     wrenches = np.hstack([np.asarray(loads, float), np.zeros((len(loads), 3))])
-    return run_wrenches(wrenches, releases, reference=reference, let_go=let_go)
+    return run_wrenches(wrenches, releases, reference=reference, let_go=let_go, load_lead=load_lead)
+
+
+def test_anticipated_load_leads_a_rising_load_up_to_the_held_one_and_leaves_a_falling_one():
+    held = np.array([0.0, 0.0, 7.85])
+    up = anticipated_load(
+        np.array([0.0, 0.0, 4.0]), np.array([0.0, 0.0, 4.0]), np.array([0.0, 0.0, 3.0]), held, 3
+    )
+    np.testing.assert_allclose(up, [0.0, 0.0, 7.0])  # 4 N rising 1 N a tick, 3 ticks ahead
+    near = anticipated_load(
+        np.array([1.0, 0.0, 6.0]), np.array([0.0, 0.0, 6.0]), np.array([0.0, 0.0, 5.0]), held, 3
+    )
+    np.testing.assert_allclose(near, np.array([1.0, 0.0, 6.0]) * 7.85 / 6.0)  # capped at the held load
+    down = np.array([0.0, 0.0, 3.0])
+    np.testing.assert_array_equal(anticipated_load(down, down, np.array([0.0, 0.0, 4.0]), held, 3), down)
+    unknown = anticipated_load(down, down, np.zeros(3), np.zeros(3), 3)  # no held load yet: as measured
+    np.testing.assert_array_equal(unknown, down)
+
+
+def test_the_floor_of_a_load_handed_back_leads_its_rise_by_load_lead():
+    """After release the giver's grip sits on the floor of the 30 % it still carries; the taker then hands
+    the load back (30 % to 100 % of 0.8 kg in 0.1 s). With a 25 ms lead (three ticks) each rising tick's
+    command holds the load extrapolated three ticks on its last rise (at most the held load), and so the
+    next tick's load; without it the command holds only the load it has sensed, below the next tick's."""
+    w = 0.8 * G
+    rise = 0.3 + 0.7 * (1 - np.cos(np.linspace(0.0, np.pi, 13))) / 2  # over 12 ticks, smooth
+    share = np.r_[np.ones(30), np.full(40, 0.3), rise, np.ones(20)]
+    loads = np.c_[np.zeros((share.size, 2)), share * w]
+    releases = np.r_[np.zeros(30), np.ones(share.size - 30)]
+    floor_of = lambda s: CFG.safety_factor * s * w / (2 * CFG.mu)  # noqa: E731
+    rising = np.arange(71, 82)  # the ticks whose load rose since the last one
+    extrapolated = np.minimum(share[rising] + 3 * (share[rising] - share[rising - 1]), 1.0)
+    led, _ = run_ticks(loads, releases, load_lead=0.025)
+    sensed, _ = run_ticks(loads, releases, load_lead=0.0)
+    np.testing.assert_allclose(led[rising], np.maximum(floor_of(extrapolated), sensed[rising]), atol=1e-6)
+    assert (led[rising] >= floor_of(share[rising + 1]) - 1e-6).all()
+    assert (sensed[rising] < floor_of(share[rising + 1]) - 0.05).all()
+    np.testing.assert_allclose(led[:71], sensed[:71])  # no rise, no lead: the same commands
 
 
 def test_the_giver_lets_go_of_a_residual_load_once_the_taker_carries_the_object():

@@ -342,6 +342,19 @@ def test_an_aborting_taker_leaves_the_baton_with_the_giver():
     assert m["lowest_baton_drop_m"] < 0.01
 
 
+def test_a_load_handed_back_mid_release_is_regripped_without_slip_when_the_floor_leads_it():
+    """taker_abort: the learned grip has fallen with the release to the floor of the third of the weight
+    the giver still carries when the taker hands the load back (its support falls over 0.1 s). With the
+    floor leading the rising load by the loop's latency (``load_lead``, 25 ms) the giver re-grips without
+    slip (measured: 0.03 mm, jerk 1.7 m/s³); with the floor of the load as sensed (``load_lead=0``) the
+    load outruns the grip and the baton slips (0.70 mm, jerk 36.6 m/s³)."""
+    led = sim(scenario="taker_abort").metrics
+    sensed = sim("load_lead=0", scenario="taker_abort").metrics
+    assert led["outcome"] == sensed["outcome"] == "kept"
+    assert led["max_slip_mm"] < 0.1 and led["baton_jerk_peak"] < 5.0
+    assert sensed["max_slip_mm"] > 0.4 and sensed["baton_jerk_peak"] > 20.0
+
+
 # -- the policies told apart, and what the MPC adds
 # ------------------------------------------------------------
 @pytest.fixture(scope="module")
@@ -389,14 +402,20 @@ def test_a_taker_who_withdraws_while_held_does_not_lunge_when_let_go(scenario):
     assert opened["baton_jerk_peak"] >= 3.0 * default["baton_jerk_peak"]
 
 
-def test_the_mpc_matters_a_taker_who_aborts_mid_transfer_is_left_with_a_sinking_baton_without_it():
-    """The taker hands the load back mid-transfer (taker_abort): the learned release, sent straight to the
-    actuator, goes on opening, so nobody takes the load back; the taker holds on and the baton sinks with its
-    sagging hand, dragged through the giver's opening fingers (yanked: 2.3 mm). Through the MPC the no-slip
-    floor of the load the giver feels again re-grips it and the giver keeps it."""
+def test_the_mpc_matters_the_learned_release_without_it_drags_the_baton_through_the_fingers_at_low_friction():
+    """At μ 0.2 (very_low_friction) the learned release, sent straight to the actuator, lowers the grip
+    below what the load the giver still carries needs: the baton slides through the fingers (yanked: 8.0 mm).
+    Through the MPC the no-slip floor of that load holds it until the taker carries it (0.01 mm). And when
+    the taker aborts mid-transfer (taker_abort), the release without the MPC goes on opening, so the baton
+    is left in the hand of a taker who wanted to give it back; through the MPC the giver re-grips and keeps
+    it."""
+    direct = sim("controller=direct", scenario="very_low_friction").metrics
+    mpc = sim("controller=mpc", scenario="very_low_friction").metrics
+    assert direct["outcome"] == "yanked" and not direct["ok"] and direct["max_slip_mm"] > 2.0
+    assert mpc["outcome"] == "transferred" and mpc["ok"] and mpc["max_slip_mm"] < 0.1
     direct = sim("controller=direct", scenario="taker_abort").metrics
     mpc = sim("controller=mpc", scenario="taker_abort").metrics
-    assert direct["outcome"] == "yanked" and not direct["ok"] and direct["max_slip_mm"] > 2.0
+    assert direct["outcome"] == "transferred" and direct["expected_outcome"] == "transferred"  # it held on
     assert mpc["outcome"] == "kept" and mpc["ok"] and mpc["lowest_baton_drop_m"] < 0.01
 
 

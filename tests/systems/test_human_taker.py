@@ -461,3 +461,25 @@ def test_the_reach_feeds_the_arms_inertia_forward_so_the_hand_meets_the_baton_wh
             assert np.abs(out["touch"][after, 0]).max() < 0.5
         else:
             assert out["hand_x"][first] < aim - 3e-3  # overshot by more than 3 mm (measured 4.0 mm)
+
+
+def test_an_abort_mid_lift_hands_the_load_back_without_a_step_in_the_arms_force():
+    """An abort while the hand still follows its lift: the plan's velocity and inertial force at the abort
+    die away with the support (minimum jerk over abort_release), so the arm's force on the hand (spring,
+    damper and feed-forward along z) changes by no more in the abort's tick than in the ticks around it.
+    Dropping them at once stepped it by the damper's ``damping * v_lift`` (2.3 N at 40 N s/m)."""
+    c = HumanTakerConfig()
+    r = run(mass=0.8, abort_time=0.45, giver=StandInGiver(when="never"), duration=2.0)
+    phase = r["phase"][:, 0]
+    k = first(phase == TakerPhase.ABORTING)
+    assert phase[k - 1] == TakerPhase.TAKING and abs(r["desired"][k - 1, 7]) > 0.02  # mid-lift, > 2 cm/s
+    arm_z = (
+        r["actuation"][:, 2]
+        + c.stiffness * (r["desired"][:, 2] - r["hand_z"])
+        + c.damping * (r["desired"][:, 7] - r["hand"][:, 7])
+    )
+    steps = np.abs(np.diff(arm_z))
+    fall = steps[k - 1 : k + round(c.abort_release / DT)]
+    assert steps[k - 1] < 0.5  # the abort's own tick (measured: 0.26 N; 2.3 N without the blend)
+    assert fall.max() < 1.2  # no tick of the fall (measured: 0.85 N, the minimum-jerk fall's steepest)
+    assert r["desired"][k + round(c.abort_release / DT), 7] == pytest.approx(0.0, abs=1e-9)  # then still
