@@ -20,12 +20,12 @@ README_FIGURES = {
     "low_friction": ("transferred", 0.01, 150, 1.9),
     "sensor_faults": ("transferred", 0.01, 150, 2.1),
     "slow_taker": ("transferred", 0.01, 375, 0.1),
-    "taker_abort": ("kept", 0.13, None, 2.1),
+    "taker_abort": ("kept", 0.03, None, 2.1),
     "taker_lifts_first": ("transferred", 0.01, 83, 2.1),
     "taker_pulls": ("transferred", 0.01, 142, 2.1),
-    "taker_returns": ("transferred", 0.13, 1742, 2.1),
+    "taker_returns": ("transferred", 0.03, 1742, 2.1),
     "very_low_friction": ("transferred", 0.01, 392, 3.7),
-    "weak_taker": ("stuck", 0.16, None, 14.5),
+    "weak_taker": ("stuck", 0.13, None, 5.2),
 }
 
 
