@@ -114,7 +114,7 @@ class GripPlan:
         grip: (N,) applied grip [N] at the end of each period, predicted by the actuator model.
         contact_forces: (N, n_contacts, 3) forces [N] the contacts apply to the object, in G.
         no_slip_floor: (N,) minimum no-slip grip [N] for the load forecast (safety factor included).
-        status: 'optimal', 'saturated' or 'fallback'.
+        status: 'optimal', 'saturated', 'fallback', or 'open' (:meth:`GripMPC.open_plan`: no QP was solved).
         reason: why the plan is saturated or a fallback ('' when optimal).
         solve_time_s: wall time of :meth:`GripMPC.solve` [s].
         iterations: OSQP iterations (0 when OSQP did not run).
@@ -329,6 +329,36 @@ class GripMPC:
         if self._daqp is not None:
             return self._plan_daqp(tracked, load, floor, tick, start)
         return self._plan_osqp(tracked, load, floor, tick, start)
+
+    def open_plan(self, state) -> GripPlan:
+        """The plan of a gripper that opens: command 0 over the horizon and no load to hold, with the actuator
+        model's grip from ``state``. Nothing is left to optimise, so no QP is solved (a controller that has
+        let go calls this instead of :meth:`solve`); a later fallback holds 0 N of no load.
+
+        Args:
+            state: (nx,) finite actuator state in ``self.actuator``'s coordinates.
+
+        Raises:
+            ValueError: naming ``state`` (wrong shape, or not finite).
+        """
+        start = time.perf_counter()
+        state = _as_array("state", state, (self._qp.nx,))
+        if not np.isfinite(state).all():
+            raise ValueError("state: expected finite values")
+        command = np.zeros(self.config.horizon)
+        self._begin_tick(np.zeros(3), 0.0, state, 0.0)
+        self._last_command = 0.0
+        self._warm_x = self._warm_y = None
+        grip = self._qp.predict_grip(state, command)
+        return GripPlan(
+            command=command,
+            grip=grip,
+            contact_forces=self._qp.contact_forces(grip, np.zeros(3), None),
+            no_slip_floor=np.zeros(self.config.horizon),
+            status="open",
+            reason="open: no load to hold",
+            solve_time_s=time.perf_counter() - start,
+        )
 
     # -- the steps of a tick ---------------------------------------------------------------------------------
 

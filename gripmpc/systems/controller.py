@@ -12,7 +12,8 @@ Every ``config.dt`` s (1/120 s by default) the controller
    the MPC holds it over the horizon; once ``release`` reads 1, never held down against a lift, and only
    the weight not yet taken once the taker carries the object: :func:`yield_to_taker`; and none at all once
    the taker has carried it for a while: :class:`LetGoConfig`), the
-   estimate ``x̂`` and ``last_command`` (so GripMPC's fallback works);
+   estimate ``x̂`` and ``last_command`` (so GripMPC's fallback works); once let go with a policy that is
+   releasing, the command is 0 and the plan that of an opening gripper (:meth:`GripMPC.open_plan`: no QP);
 4. applies ``command[0]`` clamped to ``[no-slip floor of the load, grip_max]``: GripMPC keeps the *predicted
    grip* above the floor, and may command below it for a tick while the lagging actuator is still above;
    the controller keeps the command itself above the floor too (a conservative choice: the grip never has
@@ -46,7 +47,7 @@ from gripmpc.systems.lifetime import weak_callback
 
 log = logging.getLogger(__name__)
 
-STATUS_CODES = {"optimal": 0, "saturated": 1, "fallback": 2}
+STATUS_CODES = {"optimal": 0, "saturated": 1, "fallback": 2, "open": 4}
 """Numeric form of GripPlan.status in the ``status`` output (any other status reads 3)."""
 _OTHER_STATUS = 3
 
@@ -508,7 +509,10 @@ class GripController(LeafSystem):
             self._mpc_log.addFilter(quiet)
         try:
             state = np.full_like(x_est, np.nan) if fault == 3 else x_est
-            plan = self._mpc.solve(reference, load, state, last_command=u_prev)
+            if opening and not fault:  # the command is 0 whatever a QP would plan
+                plan = self._mpc.open_plan(state)
+            else:
+                plan = self._mpc.solve(reference, load, state, last_command=u_prev)
         finally:
             if quiet:
                 self._mpc_log.removeFilter(quiet)

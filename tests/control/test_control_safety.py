@@ -742,3 +742,31 @@ def test_the_general_forms_re_solve_is_verified_with_its_own_contact_forces(monk
     assert cone_excess(plan.contact_forces, normals, [0.4, 0.9], cfg.safety_factor).max() <= TOL
     np.testing.assert_allclose(plan.contact_forces.sum(axis=1), np.broadcast_to(BATON, (10, 3)), atol=TOL)
     assert plan.grip[-1] < floor + 0.05
+
+
+@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+def test_an_open_plan_commands_zero_from_the_actuators_state_and_the_next_solve_is_fresh(solver):
+    """open_plan: the plan of a gripper that opens (command 0, no load, no QP); a fallback after it holds 0 N,
+    and a solve after it plans what a fresh GripMPC plans."""
+    mpc, fresh = GripMPC(GripMPCConfig(solver=solver)), GripMPC(GripMPCConfig(solver=solver))
+    reference = np.full(mpc.config.horizon, 12.0)
+    mpc.solve(reference, BATON, mpc.steady_state(20.0), last_command=20.0)  # a solve before it
+    state = mpc.steady_state(6.0)
+    plan = mpc.open_plan(state)
+    assert plan.status == "open" and plan.iterations == 0
+    np.testing.assert_array_equal(plan.command, 0.0)
+    np.testing.assert_array_equal(plan.no_slip_floor, 0.0)
+    np.testing.assert_allclose(plan.grip, simulate_grip(mpc.actuator, state, plan.command), atol=1e-9)
+    assert plan.grip[0] < 6.0 and plan.grip[-1] < 0.1  # the fingers open along the actuator's response
+    np.testing.assert_allclose(plan.contact_forces.sum(axis=1), 0.0, atol=1e-9)  # no load to hold
+    assert mpc.solve(reference, np.full(3, np.nan), state).command[0] == 0.0  # a fallback holds 0 N
+    state = mpc.steady_state(0.0)
+    np.testing.assert_allclose(
+        mpc.solve(reference, BATON, state, last_command=0.0).command,
+        fresh.solve(reference, BATON, state, last_command=0.0).command,
+        atol=1e-6,
+    )
+    with pytest.raises(ValueError, match="state"):
+        mpc.open_plan(np.full(state.shape, np.nan))
+    with pytest.raises(ValueError, match="state"):
+        mpc.open_plan(np.zeros(state.size + 1))

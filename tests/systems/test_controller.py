@@ -373,6 +373,9 @@ def test_the_giver_lets_go_of_a_residual_load_once_the_taker_carries_the_object(
     assert let_go - n_hold - share_below == 11  # 12 ticks at or below, the first one included
     assert np.all(commands[let_go:] < 1e-3)  # reference 0, no floor: the fingers open
     assert np.all(commands[:let_go] >= floor_residual - 1e-6)
+    # From the let-go on the plan is that of an opening gripper (no QP); before it, every tick was solved.
+    assert (status[let_go:, 0] == STATUS_CODES["open"]).all() and (status[let_go:, 5] == 0).all()
+    assert (status[:let_go, 0] == STATUS_CODES["optimal"]).all()
 
 
 def test_the_held_load_is_the_load_before_the_trigger_not_at_it():
@@ -457,6 +460,7 @@ def test_a_hold_reference_is_still_tracked_after_letting_go():
     commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(90)], reference=20.0)
     assert status[-1, 7] == 1.0
     assert commands[-1] == pytest.approx(20.0, abs=0.05)
+    assert status[-1, 0] == STATUS_CODES["optimal"]  # still solved: the policy holds
 
 
 def test_a_pull_is_held_against_until_the_taker_carries_the_object_then_yielded():
