@@ -170,6 +170,9 @@ def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=Non
 
 
 _SEEN = ("wrench_G", "wrench_valid", "release", "grip_reference", "grip_applied")
+# Of these, the outputs of state alone: what a tick sees of them is what the last tick left, so they are read
+# after the last tick's publish, off the sample-to-command path (the others read this tick's messages).
+_SEEN_STATE = ("release", "grip_reference", "grip_applied")
 _SENT = ("grip_command", "controller_status", "gripper", "monitor")
 
 
@@ -225,7 +228,9 @@ class ControllerStation:
         self._records: dict[str, list] = {
             k: [] for k in ("t", *_SEEN, *_SENT, "wrench_timestamp_us", "tick_us", "latency_us", "late")
         }
+        self._empty: dict[str, bool] = {}  # input port kind -> its fixed value is an empty list
         self._set_inputs({"wrench": [], "status": []})
+        self._seen_state = self._eval_seen(_SEEN_STATE)
         self._accepted = 0.0  # wrench messages accepted up to the last tick
         self._counts = np.zeros(len(WRENCH_COUNTS))  # the receiver's counts after the last tick
         self.last_command: lcmt_schunk_wsg_command | None = None
@@ -266,9 +271,7 @@ class ControllerStation:
         self._pending = {"wrench": [], "status": []}
         decoded = {kind: self._decode(kind, items) for kind, items in taken.items()}
         self._set_inputs({kind: [m for _, m in items] for kind, items in decoded.items()})
-        seen = {
-            name: np.array(self._ports[_SEEN_PORTS[name]].Eval(self.context), dtype=float) for name in _SEEN
-        }
+        seen = self._eval_seen(("wrench_G", "wrench_valid"))
         seen_counts = np.array(self._ports["wrench_counts"].Eval(self.context))  # after this tick's messages
         # The inputs keep this tick's messages until the next tick replaces them: only the wrench receiver's
         # direct outputs would read them again (as repeats), and nothing reads those between ticks.
@@ -284,6 +287,8 @@ class ControllerStation:
                 for _, data_in, _ in items:
                     self._log.write(stamp, self._channels[kind], data_in)
             self._log.write(stamp, self.config.command_channel, data)
+        seen.update(self._seen_state)
+        self._seen_state = self._eval_seen(_SEEN_STATE)  # what the next tick sees of them
         self.new_wrench_message = bool(decoded["wrench"])
         late = deadline is not None and published > deadline
         self.deadline_misses += int(late)
@@ -303,6 +308,11 @@ class ControllerStation:
             self.tick(deadline=-math.inf)
         return msg
 
+    def _eval_seen(self, names) -> dict[str, np.ndarray]:
+        """The named ``_SEEN`` outputs as they are now."""
+        ports, context = self._ports, self.context
+        return {name: np.array(ports[_SEEN_PORTS[name]].Eval(context), dtype=float) for name in names}
+
     def _decode(self, kind: str, items: list) -> list:
         """``(arrival, message)`` of the well-formed items; each malformed one is counted and logged."""
         out = []
@@ -315,8 +325,13 @@ class ControllerStation:
         return out
 
     def _set_inputs(self, messages: dict[str, list]) -> None:
+        """Fix each input port to this tick's messages; a port whose last messages and these are none is
+        left as it is (the same empty list: the gripper's status comes on one tick in six)."""
         for kind, port in self._inputs.items():
+            if not messages[kind] and self._empty.get(kind):
+                continue
             port.FixValue(self.context, _ROWS[kind](messages[kind]))
+            self._empty[kind] = not messages[kind]
 
     def _record(self, k: int, seen: dict, *, latency: float, late: bool) -> None:
         r = self._records
