@@ -249,7 +249,8 @@ class GripController(LeafSystem):
     for the next tick (nx), the last valid load in G (3), the state estimate used by the last solve (nx), the
     last plan's command, grip and no-slip floor (3 × horizon) and its contact forces in G
     (horizon × n_contacts × 3), the held load (3), the let-go bookkeeping (5), the recent valid loads in G
-    (2 × HELD_LOAD_LEAD / dt × 3, oldest first) and how many are filled (1), in this order.
+    (2 × HELD_LOAD_LEAD / dt × 3, oldest first), how many are filled (1) and the last valid load as
+    measured, in G (3), in this order.
 
     Args:
         config: the MPC settings (None = ``GripMPCConfig()``).
