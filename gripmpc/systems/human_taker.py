@@ -30,9 +30,10 @@ class TakerPhase(enum.IntEnum):
     # load_rate until the baton comes up with the hand), until it feels it carries it (or its lift is blocked)
     WITHDRAWING = 4  # moves away by withdraw_distance, pulling with at most the current pull force
     TUGGING = 5  # withdrawing, but the baton does not come (the hand stalls): the pull grows to pull_max
-    ABORTING = 6  # hands the baton back: its support falls to 0 over abort_release; once the giver has the
-    # load again (felt < carry_min / 2) its grip falls to 0 over abort_release, the fingers open and the hand
-    # goes back to start_x; if nobody takes the load, it holds on (TAKING again: it takes the baton after all)
+    ABORTING = 6  # hands the baton back: its support falls to 0 over abort_release while its grip follows the
+    # load it feels; once the giver has the load again (felt < carry_min / 2) its grip falls to 0 over
+    # abort_release, the fingers open and the hand goes back to start_x; if nobody takes the load, it holds
+    # on (TAKING again: it takes the baton after all)
     RETURNING = 7  # after an abort: reaches in again (then closes and takes the baton as before)
     DONE = 8  # withdrawn and holding
 
@@ -131,9 +132,10 @@ class HumanTakerConfig:
     stall_speed: float = 0.02  # [m/s]; 0.01-0.05
     # On abort the upward support falls to 0 over this [s] (minimum jerk), and so does the grip, once the felt
     # load shows that the giver has the baton again (below carry_min / 2): like putting an object down, the
-    # grip is released only once the load has gone from the fingers (grip and load force fall together;
-    # Johansson & Westling 1984, above). A taker who still feels the load once its support is gone (the
-    # giver has let go) does not open its hand: it holds on and takes the baton. 0.05-0.3
+    # grip is released only once the load has gone from the fingers, and until then it follows the load it
+    # feels (grip and load force fall together; Johansson & Westling 1984, above). A taker who still feels the
+    # load once its support is gone (the giver has let go) does not open its hand: it holds on and takes the
+    # baton. 0.05-0.3
     abort_release: float = 0.1
     # After an abort the hand comes back this long [s] after the abort, reaches and takes the baton again;
     # None (YAML null) = it does not come back.
@@ -202,7 +204,7 @@ _PULL = 10  # current pull force [N]: cap of stiffness * lead while withdrawing
 _T_FIRST = 11  # first contact ever (the abort clock)
 _T_TOUCH = 12  # first contact of the current grasp (NaN while the fingers have not touched)
 _T_ABORT = 13  # time of the abort
-_GRIP0, _FF0 = 14, 15  # grip and feed-forward at the abort (they fall from there)
+_GRIP0, _FF0 = 14, 15  # grip once the giver took the load back, feed-forward at the abort (fall from there)
 _GRIP_RATE = 16  # d grip / dt [N/s] of the second-order grip rise
 _BLOCKED_SINCE = 17  # time since which the hand has stayed below its lifted target, stalled (NaN while not)
 _T_GIVEN = 18  # time at which the aborting taker felt the giver take the load back (NaN until then)
@@ -481,7 +483,7 @@ class HumanTaker(LeafSystem):
             # force at the abort fall to 0 with the support (below): the hand's force stays continuous.
             self._segment(m, t, c.abort_release, plan, hand)
         if phase == TakerPhase.ABORTING and np.isnan(m[_T_GIVEN]) and m[_FELT] < 0.5 * c.carry_min:
-            m[_T_GIVEN] = t  # the giver has the load: let go of the baton, then withdraw
+            m[[_T_GIVEN, _GRIP0]] = t, grip  # the giver has the load: let go of the baton, then withdraw
             back = np.array([c.start_x, c.grasp_height])
             self._segment(m, t + c.abort_release, c.withdraw_duration, self._plan(m, t)[0], back)
 
@@ -489,11 +491,12 @@ class HumanTaker(LeafSystem):
         squeeze = True
         if phase == TakerPhase.ABORTING:
             m[_FF] = m[_FF0] * (1.0 - float(_min_jerk(t, m[_T_ABORT], c.abort_release)[0]))
-            let_go = (
-                1.0 if np.isnan(m[_T_GIVEN]) else 1.0 - float(_min_jerk(t, m[_T_GIVEN], c.abort_release)[0])
-            )
-            grip = m[_GRIP0] * let_go
-            squeeze = let_go > 0
+            if np.isnan(m[_T_GIVEN]):  # the load is still in its fingers: the grip follows it, as in a grasp
+                error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
+                grip = target + error
+            else:  # the giver has it: the fingers let go
+                grip = m[_GRIP0] * (1.0 - float(_min_jerk(t, m[_T_GIVEN], c.abort_release)[0]))
+                squeeze = grip > 0
         elif phase in (TakerPhase.CLOSING, *_GRASPING) and not np.isnan(m[_T_TOUCH]):
             error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
             grip = target + error

@@ -292,6 +292,17 @@ def test_the_learned_grip_falls_with_a_fast_lift_before_the_trigger_confirms_the
 
 
 LIFTED_OUT = Path(__file__).parents[1] / "fixtures" / "cases" / "lifted_out_of_falling_fingers.yaml"
+ABORTED_LIFTED = Path(__file__).parents[1] / "fixtures" / "cases" / "aborted_as_the_lift_took_it.yaml"
+
+
+def test_a_taker_who_aborts_as_its_lift_takes_the_baton_grips_the_load_it_feels_and_keeps_it():
+    """A campaign run: a stiff arm lifts a 1.68 kg baton out of the giver's fingers (the giver lets go of the
+    lift) just as its abort starts. It holds the baton alone, its support falling: its grip follows the load
+    it feels until it holds on and takes the baton (0.07 mm), where a grip held at its 14.5 N of the abort
+    (2 μ 14.5 = 16.4 N of friction for 16.5 N of weight) let the baton slide 13.5 mm in its fingers (sunk)."""
+    m = sim(scenario=str(ABORTED_LIFTED)).metrics
+    assert m["outcome"] == "transferred" and m["ok"], m["reason"]
+    assert m["taker_slip_mm"] < 5.0
 
 
 def test_a_baton_lifted_out_of_the_falling_fingers_is_not_gripped_again_on_one_samples_twist():
