@@ -475,7 +475,7 @@ class HumanTaker(LeafSystem):
             and t >= m[_T_FIRST] + self._abort_time
         ):
             phase = TakerPhase.ABORTING
-            m[[_T_ABORT, _GRIP0, _FF0]] = t, grip, m[_FF]
+            m[[_T_ABORT, _FF0]] = t, m[_FF]
             m[[_V0X, _V0Z]] = self._plan(m, t)[1]
             m[[_A0X, _A0Z]] = self._plan_inertial_force(m, t)
             # The arm relaxes while it hands the load back: its target comes to where the hand is (a lift or a

@@ -515,6 +515,8 @@ def test_a_drop_exits_1(tmp_path):
         ("human_taker.style=fast", "human_taker.style"),
         ("expected_outcome=won", "expected_outcome"),
         ("let_go.share=-1", "let_go.share"),
+        ("load_lead=-0.01", "scenario.load_lead"),
+        ("load_lead=0.5", "scenario.load_lead"),
     ],
 )
 def test_bad_scenario_input_is_a_clear_error_with_exit_2(tmp_path, capsys, item, named):
