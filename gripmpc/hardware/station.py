@@ -173,6 +173,7 @@ _SEEN = ("wrench_G", "wrench_valid", "release", "grip_reference", "grip_applied"
 # Of these, the outputs of state alone: what a tick sees of them is what the last tick left, so they are read
 # after the last tick's publish, off the sample-to-command path (the others read this tick's messages).
 _SEEN_STATE = ("release", "grip_reference", "grip_applied")
+_SEEN_MESSAGES = tuple(name for name in _SEEN if name not in _SEEN_STATE)
 _SENT = ("grip_command", "controller_status", "gripper", "monitor")
 
 
@@ -271,7 +272,7 @@ class ControllerStation:
         self._pending = {"wrench": [], "status": []}
         decoded = {kind: self._decode(kind, items) for kind, items in taken.items()}
         self._set_inputs({kind: [m for _, m in items] for kind, items in decoded.items()})
-        seen = self._eval_seen(("wrench_G", "wrench_valid"))
+        seen = self._eval_seen(_SEEN_MESSAGES)
         seen_counts = np.array(self._ports["wrench_counts"].Eval(self.context))  # after this tick's messages
         # The inputs keep this tick's messages until the next tick replaces them: only the wrench receiver's
         # direct outputs would read them again (as repeats), and nothing reads those between ticks.

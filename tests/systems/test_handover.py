@@ -358,7 +358,7 @@ def test_a_load_handed_back_mid_release_is_regripped_without_slip_when_the_floor
     the giver still carries when the taker hands the load back (its support falls over 0.1 s). With the
     floor leading the rising load by the loop's latency (``load_lead``, 25 ms) the giver re-grips without
     slip (measured: 0.03 mm, jerk 1.7 m/s³); with the floor of the load as sensed (``load_lead=0``) the
-    load outruns the grip and the baton slips (0.70 mm, jerk 36.6 m/s³)."""
+    load outruns the grip and the baton slips (0.70 mm, jerk 36.5 m/s³)."""
     led = sim(scenario="taker_abort").metrics
     sensed = sim("load_lead=0", scenario="taker_abort").metrics
     assert led["outcome"] == sensed["outcome"] == "kept"
