@@ -7,6 +7,11 @@ predictor + MPC controller updates, replayed on each run's logged inputs) median
 Targets (the project's real-time requirements): real-time factor >= 5 on the 2-core machine, tick p99 <=
 1 ms. ``--check`` exits 1 when one is missed.
 
+Every run also times the plant alone: the same plant at the same step, its inputs from C++ constant
+sources (the giver's fingers squeezing ``hold_grip``, the taker's hand held at its start), no Python
+system, so the baton stays held by the giver's eight pad contacts. That is the ceiling of the closed
+loop's real-time factor at this plant step, whatever the Python systems cost.
+
 ``--profile`` adds where the time of one run's AdvanceTo goes, by cProfile's own time per function grouped
 by where it lives: the plant (Drake's C++ under AdvanceTo: the SAP contact solve, contact detection, the
 framework's event dispatch and the loggers, which cProfile cannot tell apart), each Python system's module,
@@ -80,6 +85,45 @@ def profile_run(scenario) -> tuple[list[tuple[str, float]], float]:
     # rest of the wall time, the C++ that no Python function called.
     groups[_PLANT] += max(total - sum(groups.values()), 0.0)
     return sorted(groups.items(), key=lambda item: -item[1]), total
+
+
+def plant_alone_wall_s(scenario) -> float:
+    """Wall time [s] of ``scenario.duration`` s of the scenario's plant alone (see the module docstring)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from gripmpc.systems.diagram import add_handover_plant
+    from gripmpc.systems.scene import set_baton_mass_properties
+
+    builder = DiagramBuilder()
+    plant, _, scene = add_handover_plant(builder, scenario)
+    grip = scenario.hold_grip
+    ports = {
+        plant.get_actuation_input_port(scene.giver): [-grip, grip],
+        plant.get_actuation_input_port(scene.taker): np.zeros(plant.num_actuated_dofs(scene.taker)),
+        plant.get_desired_state_input_port(scene.taker): plant.GetPositionsAndVelocities(
+            plant.CreateDefaultContext(), scene.taker
+        ),
+    }
+    for port, value in ports.items():
+        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
+        builder.Connect(source.get_output_port(), port)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    set_baton_mass_properties(
+        plant,
+        plant.GetMyMutableContextFromRoot(context),
+        scene,
+        mass=scenario.baton_mass,
+        radius=scenario.baton_radius,
+        length=scenario.baton_length,
+    )
+    simulator = Simulator(diagram, context)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    return time.perf_counter() - start
 
 
 def split_py_spy(path: Path) -> list[tuple[str, float]]:
@@ -165,6 +209,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{i:<5}{scenario.duration:7.2f}{r['wall_time_s']:9.3f}{r['real_time_factor']:7.2f}"
             f"{r['real_time_factor_cpu']:9.2f}{r['tick_median_us']:16.0f}{r['tick_p99_us']:13.0f}{r['transferred']!s:>13}"
         )
+    plant_alone = [plant_alone_wall_s(scenario) for _ in range(args.runs)]
+    plant_rtf = float(np.median([scenario.duration / w for w in plant_alone]))
     summary = {
         "machine": machine_line(),
         "scenario_overrides": args.set,
@@ -173,11 +219,17 @@ def main(argv: list[str] | None = None) -> int:
         "real_time_factor_cpu_median": float(np.median([r["real_time_factor_cpu"] for r in rows])),
         "tick_median_us": float(np.median([r["tick_median_us"] for r in rows])),
         "tick_p99_us": float(np.median([r["tick_p99_us"] for r in rows])),
+        "plant_alone_real_time_factor_median": plant_rtf,
+        "plant_alone_wall_s": plant_alone,
         "runs": rows,
     }
     print(
         f"median RTF {summary['real_time_factor_median']:.2f} (per CPU second "
         f"{summary['real_time_factor_cpu_median']:.2f}); tick median {summary['tick_median_us']:.0f} µs"
+    )
+    print(
+        f"plant alone (same plant and step, C++ constant inputs, no Python system): median RTF "
+        f"{plant_rtf:.2f} over {args.runs} runs: the ceiling of the closed loop's real-time factor here"
     )
     targets = [
         Target(

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from gripmpc.campaigns.engine import Campaign
-from gripmpc.campaigns.spec import TAKER_GRIP_MARGIN, CampaignSpec
+from gripmpc.campaigns.spec import CARRY_CHECK_BELOW, TAKER_GRIP_MARGIN, CampaignSpec
 
 SUMMARY_KEYS = (
     "runs",
@@ -175,8 +175,10 @@ def feasibility_report(records: list[dict], campaign: Campaign) -> dict:
     return {
         "rule": (
             "feasible: the taker's grip holds the baton alone "
-            f"(2 mu grip_strength x {TAKER_GRIP_MARGIN} >= m g) "
-            "and the giver's grip_max does (2 mu grip_max / safety_factor >= m g)"
+            f"(2 mu grip_strength x {TAKER_GRIP_MARGIN} >= m g), the giver's grip_max does "
+            "(2 mu grip_max / safety_factor >= m g), and, where the taker's grip for the weight gives less "
+            f"than {CARRY_CHECK_BELOW:g} m g of friction, its hand alone carries the baton through its "
+            "withdrawal (gripmpc.systems.carry_check)"
         ),
         "feasible": summarize(feasible, **args),
         "infeasible": summarize(infeasible, **args),

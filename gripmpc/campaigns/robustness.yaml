@@ -3,7 +3,8 @@
 # and without coming back), pull and lift. Every run lasts 5 s so a slow taker that aborts late and comes
 # back has taken the baton by the end (at 4 s some were still taking it).
 #   gripmpc campaign robustness --runs 1000 --out out/robustness
-# Runs in which a hand cannot hold the baton alone by friction (a weak taker with a heavy, slippery baton)
+# Runs in which a hand cannot hold the baton alone by friction (a weak taker with a heavy, slippery baton), or
+# the taker's hand alone cannot carry it through its withdrawal (a weak pinch below a heavy baton's centre)
 # are physically infeasible: they are reported apart (feasibility.json, report.html), never dropped.
 base: default
 scenario:

@@ -357,12 +357,23 @@ TAKER_GRIP_MARGIN = 1.05
 """The taker's fingers must hold the baton with this much friction to spare to count as able to (the pads'
 tilted normals add about 6.7 % friction, so 1.05 errs on the side of calling a run feasible)."""
 
+CARRY_CHECK_BELOW = 2.0
+"""The hand-alone carry check (:func:`gripmpc.systems.carry_check.check_taker_carry`) runs when the taker's
+grip for the baton's weight gives less than this multiple of the weight in friction (``2 mu grip < 2 m g``).
+Over the 1000 runs of the shipped robustness campaign the check's slip never passed 2.5 mm (886 runs) with
+more to spare, against the 10 mm at which a baton has sunk; it let the baton go only below 1.2x."""
+
 
 def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None:
     """Why a run cannot end well whatever the giver does, or None if it is physically feasible.
 
-    A run is feasible when both hands can hold the baton alone by friction, two fingers each:
-    the taker (human model): ``2 mu grip_strength * TAKER_GRIP_MARGIN >= m g``;
+    A run is feasible when both hands can hold the baton alone by friction, two fingers each, and the taker
+    can carry it away alone:
+    the taker (human model): ``2 mu grip_strength * TAKER_GRIP_MARGIN >= m g``, and, where its grip for the
+    baton's weight gives less than :data:`CARRY_CHECK_BELOW` times the weight in friction, its hand alone,
+    holding the baton where its reach aims, keeps it through its withdrawal
+    (:func:`gripmpc.systems.carry_check.check_taker_carry`: a weak pinch below the centre of mass of a heavy
+    baton can let it tip out of the hand);
     the giver: ``2 mu grip_max / safety_factor >= m g`` (the most the MPC may squeeze, at its safety factor).
     Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped.
 
@@ -378,4 +389,9 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
     giver = 2 * scenario.mu * scenario.mpc.grip_max / scenario.mpc.safety_factor
     if giver < weight:
         return f"giver's grip_max holds {giver:.1f} N < weight {weight:.1f} N"
+    if scenario.taker_model == "human":
+        from gripmpc.systems.carry_check import check_taker_carry, taker_grip
+
+        if 2 * scenario.mu * taker_grip(scenario, gravity) < CARRY_CHECK_BELOW * weight:
+            return check_taker_carry(scenario).reason
     return None

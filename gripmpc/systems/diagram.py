@@ -161,13 +161,13 @@ _HAND_BODIES = ("palm", "left_finger", "right_finger")
 """The taker-hand bodies the z carriage carries (the x carriage also moves the carriages beneath)."""
 
 
-def _hand_weight(plant: MultibodyPlant, scene: HandoverScene) -> float:
+def taker_hand_weight(plant: MultibodyPlant, scene: HandoverScene) -> float:
     """Weight [N] the taker's z carriage carries: its palm and fingers."""
     g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
-    return g * _taker_moving_mass(plant, scene)[1]
+    return g * taker_moving_mass(plant, scene)[1]
 
 
-def _taker_moving_mass(plant: MultibodyPlant, scene: HandoverScene) -> tuple[float, float]:
+def taker_moving_mass(plant: MultibodyPlant, scene: HandoverScene) -> tuple[float, float]:
     """(x, z) masses [kg] the taker's x and z carriages accelerate: every body of the hand instance, and its
     palm and fingers."""
     context = plant.CreateDefaultContext()
@@ -196,8 +196,8 @@ def add_taker(
             "taker",
             HumanTaker(
                 s.human_taker,
-                hand_weight=_hand_weight(plant, scene),
-                moving_mass=_taker_moving_mass(plant, scene),
+                hand_weight=taker_hand_weight(plant, scene),
+                moving_mass=taker_moving_mass(plant, scene),
                 abort_time=s.taker_abort_time,
             ),
         )
@@ -214,7 +214,7 @@ def add_taker(
             ScriptedTaker(
                 s.taker,
                 baton_weight=s.baton_mass * g,
-                hand_weight=_hand_weight(plant, scene),
+                hand_weight=taker_hand_weight(plant, scene),
                 abort_time=s.taker_abort_time,
                 period=plant.time_step(),
             ),

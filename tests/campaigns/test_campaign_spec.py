@@ -1,6 +1,7 @@
 """Campaign specs: parsing, every error naming its key, and run i's draws from (campaign seed, i) alone."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -191,3 +192,23 @@ def test_feasibility_by_hand():
     assert "giver" in feasibility(heavy, g)
     heavy.baton_mass = 2.1
     assert feasibility(heavy, g) is None
+
+
+def test_a_taker_that_holds_the_weight_but_cannot_carry_it_away_alone_is_not_feasible(monkeypatch):
+    from gripmpc.systems import carry_check
+    from gripmpc.systems.scenario import load_scenario
+
+    # Run 734 of the robustness campaign: the static count passes (15 % to spare), the hand-alone check not.
+    cases = Path(__file__).parents[1] / "fixtures" / "cases"
+    tipped = load_scenario(cases / "tipped_out_of_a_weak_pinch.yaml")
+    assert 2 * tipped.mu * tipped.human_taker.grip_strength > 1.1 * tipped.baton_mass * 9.81
+    assert "withdrawal" in feasibility(tipped)
+
+    # With twice the weight in friction the check does not run (it never let a baton slide there).
+    def fail(scenario):
+        raise AssertionError("the carry check ran")
+
+    monkeypatch.setattr(carry_check, "check_taker_carry", fail)
+    assert feasibility(load_scenario()) is None
+    with pytest.raises(AssertionError, match="carry check ran"):
+        feasibility(tipped)
