@@ -1,0 +1,210 @@
+"""How well can ANY forecaster that reads only the wrench time the giver's release on the synthetic data?
+
+The release-time error of ``gripmpc evaluate`` (release = first horizon step with giver grip < 1 N) depends
+on two traits of the synthetic giver that the interaction wrench never shows (``gripmpc.data.synthetic``):
+its anticipation (how far its release leads the load share, 20-140 ms per participant, +-20 ms per trial; the
+start of a human giver's release is anticipatory, vision driven: Mason & MacKenzie 2005) and the load share
+at which its grip reaches zero (0.55-0.8 per participant, +-0.04 per trial). The wrench follows the share
+the taker has taken, the motion and the pushes; the giver's grip enters no wrench channel.
+
+This script computes the error of an oracle that knows everything else about each held-out handover
+exactly (its every other parameter, the recording's noise and offsets, the time of the window's end on the
+share's timeline) and forecasts, for each window, the median release step over the giver traits the
+generator could have drawn (``--draws`` from their priors, kept only where the window's end lies inside the
+evaluation's t_e range of that draw's crossing, as the windows are drawn). That is the best any
+wrench-only forecaster of these windows can do under the absolute-error median, so its figure is a lower
+bound on the LSTM's.
+
+Handovers: the held-out pairs (``--test-pairs``, default 12 and 13) of the shipped checkpoint's data
+(``gripmpc data synth DIR --per-set 6 --masses 0.8 1.0 1.2 1.4 1.6 1.8 2.0 --seed 0``), regenerated here
+in memory; ``--windows`` per handover with t_e uniform over whole samples in [``--te-min``, ``--te-max``]
+ms (the extended recipe's [-250, +300]) and t_o in [``--to-min``, ``--to-max``] ms, as ``gripmpc evaluate``
+draws them.
+
+    python benchmarks/bench_release_bound.py [--draws 200] [--windows 5] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses as dc
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+
+from gripmpc.data import synthetic as syn  # noqa: E402
+from gripmpc.data.crossing import crossing_position  # noqa: E402
+from gripmpc.data.rpl import GIVER_FILE, SETTING_MASS_KG, TAKER_FILE  # noqa: E402
+from gripmpc.models.evaluation import GRIP_RELEASE_N, release_steps  # noqa: E402
+from gripmpc.progress import Progress  # noqa: E402
+
+HORIZON = 70  # forecast steps (583 ms at 120 Hz)
+
+
+@dc.dataclass
+class Recording:
+    """One regenerated handover: its trial, the random state its rendering starts from, and its truth."""
+
+    trial: object  # gripmpc.data.synthetic._Trial
+    state: dict  # the bit generator's state before _render
+    giver_style: dict
+    tau_zero: float  # the share's timeline [s] at the recording's grip crossing (t = 0)
+    grip: np.ndarray  # (rows,) recorded giver grip [N]
+    tau: np.ndarray  # (rows,) the share's timeline [s] of each row
+
+
+def _render_giver(config, trial, state: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tau, giver grip, taker grip) of ``trial`` rendered from ``state`` (the same noise for any trial)."""
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state
+    shift = np.random.default_rng()
+    shift.bit_generator.state = state
+    tables = syn._render(config, copy.deepcopy(trial), rng)
+    tau = (
+        syn._crossing_time(trial) + (np.arange(syn._ROWS) - syn._CROSSING_ROW + shift.uniform(-1, 1)) / 120.0
+    )
+    return tau, -tables[GIVER_FILE][:, 2], -tables[TAKER_FILE][:, 2]
+
+
+def regenerate(config, pair: int, set_number: int, reverse: bool, index: int, mass_kg) -> Recording:
+    """The handover ``synthesize_handover`` writes for these arguments, with what the oracle needs."""
+    setting = (set_number + 1) // 2 if mass_kg is None else 0
+    mass = SETTING_MASS_KG[setting] if mass_kg is None else float(mass_kg)
+    giver_p, taker_p = (2, 1) if reverse else (1, 2)
+    giver = syn._participant_style(config, pair, giver_p)
+    taker = syn._participant_style(config, pair, taker_p)
+    key = [config.seed, pair, set_number, int(reverse), index]
+    if mass_kg is not None:
+        key.append(round(mass * 1000))
+    rng = np.random.default_rng(key)
+    trial = syn._draw_trial(config, rng, giver, taker, mass)
+    if setting == 3:
+        trial.anticipation -= 0.05
+    trial.heading = giver["heading"] + (math.pi if reverse else 0.0)
+    if reverse:
+        trial.shear_giver, trial.shear_taker = trial.shear_taker, trial.shear_giver
+    state = copy.deepcopy(rng.bit_generator.state)
+    tau, grip_giver, grip_taker = _render_giver(config, trial, state)
+    p = crossing_position(grip_giver, grip_taker)
+    tau_zero = float(np.interp(p, np.arange(tau.size), tau))
+    return Recording(trial, state, giver, tau_zero, grip_giver, tau)
+
+
+def oracle_release_steps(
+    config, rec: Recording, tau_e, tau_o, draws: int, te_range, to_range, rng
+) -> np.ndarray:
+    """(W,) the oracle's release step for windows from ``tau_o`` to ``tau_e`` [s] on the share's timeline (see
+    the module docstring): the median over the drawn giver traits under which both ends lie in their ranges
+    [s] relative to that draw's crossing."""
+    c, tr = config, rec.trial
+    steps = np.full((draws, tau_e.size), np.nan)
+    inside = np.zeros((draws, tau_e.size), dtype=bool)
+    for d in range(draws):
+        trial = copy.deepcopy(tr)
+        anticipation = syn._uniform(rng, c.anticipation) + 0.02 * float(rng.standard_normal())
+        trial.anticipation = min(anticipation, -tr.touch - c.reaction)
+        share = syn._uniform(rng, c.release_share) + 0.04 * float(rng.standard_normal())
+        trial.release_share = float(np.clip(share, 0.4, 0.95))
+        try:
+            tau, grip_giver, grip_taker = _render_giver(config, trial, rec.state)
+        except ValueError:  # the grips of this draw never cross: the generator would not have written it
+            continue
+        p = crossing_position(grip_giver, grip_taker)
+        if p is None:
+            continue
+        tau_zero = float(np.interp(p, np.arange(tau.size), tau))
+        t_e, t_o = tau_e - tau_zero, tau_o - tau_zero
+        inside[d] = (
+            (t_e >= te_range[0] - 1e-9)
+            & (t_e <= te_range[1] + 1e-9)
+            & (t_o >= to_range[0] - 1e-9)
+            & (t_o <= to_range[1] + 1e-9)
+        )
+        horizon = tau_e[:, None] + np.arange(HORIZON)[None, :] / 120.0
+        steps[d] = release_steps(np.interp(horizon, tau, grip_giver))
+    # The median over the draws that could have given this window; over every draw where none could (rare).
+    possible = inside.any(axis=0)
+    kept = np.where(possible[None, :], np.where(inside, steps, np.nan), steps)
+    return np.nanmedian(kept, axis=0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--draws", type=int, default=200, help="giver traits drawn per handover (default 200)"
+    )
+    parser.add_argument("--windows", type=int, default=5, help="windows per handover (default 5)")
+    parser.add_argument("--test-pairs", default="12,13", help="held-out pairs (default 12,13)")
+    parser.add_argument("--te-min", type=float, default=-250.0, help="t_e range start [ms] (default -250)")
+    parser.add_argument("--te-max", type=float, default=300.0, help="t_e range end [ms] (default +300)")
+    parser.add_argument("--to-min", type=float, default=-1250.0, help="t_o range start [ms] (default -1250)")
+    parser.add_argument("--to-max", type=float, default=-260.0, help="t_o range end [ms] (default -260)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the windows and draws (default 0)")
+    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
+    args = parser.parse_args(argv)
+    pairs = {int(p) for p in args.test_pairs.split(",")}
+    config = syn.SynthConfig(per_set=6, masses=(0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0), seed=0)
+    layout = [row for row in syn._layout(config) if row[0] in pairs]
+    jobs = [(pair, s, rev, i, mass) for pair, _, _, s, rev, _, mass in layout for i in range(config.per_set)]
+    rng = np.random.default_rng(args.seed)
+    e_min, e_max = math.ceil(args.te_min * 0.12 - 1e-9), math.floor(args.te_max * 0.12 + 1e-9)
+    o_min, o_max = math.ceil(args.to_min * 0.12 - 1e-9), math.floor(args.to_max * 0.12 + 1e-9)
+    te_range, to_range = (e_min / 120.0, e_max / 120.0), (o_min / 120.0, o_max / 120.0)
+    print(machine_line())
+    errors, by_mass = [], {}
+    start = time.perf_counter()
+    bar = Progress(len(jobs), "bound", "handover")
+    for pair, set_number, reverse, index, mass_kg in jobs:
+        rec = regenerate(config, pair, set_number, reverse, index, mass_kg)
+        e = rng.integers(e_min, e_max + 1, size=args.windows)
+        o = rng.integers(o_min, o_max + 1, size=args.windows)
+        tau_e, tau_o = rec.tau_zero + e / 120.0, rec.tau_zero + o / 120.0
+        horizon = tau_e[:, None] + np.arange(HORIZON)[None, :] / 120.0
+        actual = release_steps(np.interp(horizon, rec.tau, rec.grip))
+        predicted = oracle_release_steps(config, rec, tau_e, tau_o, args.draws, te_range, to_range, rng)
+        used = actual < HORIZON
+        err = np.abs(np.rint(predicted[used]) - actual[used]) * 1000.0 / 120.0
+        errors.extend(err.tolist())
+        mass = rec.trial.mass
+        by_mass.setdefault(f"{mass:.1f}", []).extend(err.tolist())
+        bar.update(postfix=f"median so far {np.median(errors):.1f} ms" if errors else "")
+    bar.close()
+    errors = np.array(errors)
+    summary = {
+        "machine": machine_line(),
+        "windows": int(errors.size),
+        "release_time_error_ms": {
+            "median": float(np.median(errors)),
+            "p90": float(np.percentile(errors, 90)),
+        },
+        "by_mass": {m: float(np.median(v)) for m, v in sorted(by_mass.items())},
+        "draws": args.draws,
+        "grip_release_n": GRIP_RELEASE_N,
+        "wall_s": time.perf_counter() - start,
+    }
+    print(
+        f"wrench-only oracle on pairs {args.test_pairs} ({errors.size} windows whose grip falls below "
+        f"{GRIP_RELEASE_N:g} N in the horizon): release-time error median "
+        f"{summary['release_time_error_ms']['median']:.1f} ms, "
+        f"p90 {summary['release_time_error_ms']['p90']:.1f} ms"
+    )
+    print("by weight class [kg]: " + ", ".join(f"{m} {v:.1f} ms" for m, v in summary["by_mass"].items()))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
