@@ -21,7 +21,10 @@ in memory; ``--windows`` per handover with t_e uniform over whole samples in [``
 ms (the extended recipe's [-250, +300]) and t_o in [``--to-min``, ``--to-max``] ms, as ``gripmpc evaluate``
 draws them.
 
-    python benchmarks/bench_release_bound.py [--draws 200] [--windows 5] [--json OUT]
+    python benchmarks/bench_release_bound.py [--draws 200] [--windows 5] [--json OUT] [--check]
+
+``--check`` exits 1 when even the oracle misses the forecaster's target (release-time error median <=
+25 ms): then no wrench-only forecaster can meet it on these handovers.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
 
 from gripmpc.data import synthetic as syn  # noqa: E402
 from gripmpc.data.crossing import crossing_position  # noqa: E402
@@ -48,6 +52,7 @@ from gripmpc.models.evaluation import GRIP_RELEASE_N, release_steps  # noqa: E40
 from gripmpc.progress import Progress  # noqa: E402
 
 HORIZON = 70  # forecast steps (583 ms at 120 Hz)
+MAX_RELEASE_ERROR_MS = 25.0  # the forecaster's target on held-out pairs: release-time error median <= 25 ms
 
 
 @dc.dataclass
@@ -99,21 +104,26 @@ def regenerate(config, pair: int, set_number: int, reverse: bool, index: int, ma
     return Recording(trial, state, giver, tau_zero, grip_giver, tau)
 
 
+def prior_traits(config, trial, rng) -> tuple[float, float]:
+    """One draw of the giver traits the wrench does not show, (anticipation [s], release share), from the
+    generator's priors: a participant's trait plus the per-trial spread (``synthetic._draw_trial``)."""
+    anticipation = syn._uniform(rng, config.anticipation) + 0.02 * float(rng.standard_normal())
+    share = syn._uniform(rng, config.release_share) + 0.04 * float(rng.standard_normal())
+    return min(anticipation, -trial.touch - config.reaction), float(np.clip(share, 0.4, 0.95))
+
+
 def oracle_release_steps(
-    config, rec: Recording, tau_e, tau_o, draws: int, te_range, to_range, rng
+    config, rec: Recording, tau_e, tau_o, draws: int, te_range, to_range, rng, traits=prior_traits
 ) -> np.ndarray:
     """(W,) the oracle's release step for windows from ``tau_o`` to ``tau_e`` [s] on the share's timeline (see
-    the module docstring): the median over the drawn giver traits under which both ends lie in their ranges
-    [s] relative to that draw's crossing."""
-    c, tr = config, rec.trial
+    the module docstring): the median over ``draws`` giver traits (``traits(config, trial, rng)``) under
+    which both ends lie in their ranges [s] relative to that draw's crossing."""
+    tr = rec.trial
     steps = np.full((draws, tau_e.size), np.nan)
     inside = np.zeros((draws, tau_e.size), dtype=bool)
     for d in range(draws):
         trial = copy.deepcopy(tr)
-        anticipation = syn._uniform(rng, c.anticipation) + 0.02 * float(rng.standard_normal())
-        trial.anticipation = min(anticipation, -tr.touch - c.reaction)
-        share = syn._uniform(rng, c.release_share) + 0.04 * float(rng.standard_normal())
-        trial.release_share = float(np.clip(share, 0.4, 0.95))
+        trial.anticipation, trial.release_share = traits(config, tr, rng)
         try:
             tau, grip_giver, grip_taker = _render_giver(config, trial, rec.state)
         except ValueError:  # the grips of this draw never cross: the generator would not have written it
@@ -152,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--to-max", type=float, default=-260.0, help="t_o range end [ms] (default -260)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the windows and draws (default 0)")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
+    add_check_option(parser)
     args = parser.parse_args(argv)
     pairs = {int(p) for p in args.test_pairs.split(",")}
     config = syn.SynthConfig(per_set=6, masses=(0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0), seed=0)
@@ -200,10 +211,22 @@ def main(argv: list[str] | None = None) -> int:
         f"p90 {summary['release_time_error_ms']['p90']:.1f} ms"
     )
     print("by weight class [kg]: " + ", ".join(f"{m} {v:.1f} ms" for m, v in summary["by_mass"].items()))
+    # The target a wrench-only forecaster is held to can only be reached if this oracle reaches it.
+    targets = [
+        Target(
+            "wrench-only oracle's release-time error median (bound on any wrench-only forecaster)",
+            summary["release_time_error_ms"]["median"],
+            "<=",
+            MAX_RELEASE_ERROR_MS,
+            "ms",
+        )
+    ]
+    status = check_targets(targets, check=args.check)
+    summary["targets"] = [t.as_dict() for t in targets]
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2))
-    return 0
+    return status
 
 
 if __name__ == "__main__":

@@ -97,3 +97,32 @@ def test_every_benchmark_offers_check_and_json(script):
     # argparse's option list, not the docstring's usage lines: "  --check   exit with status 1 ..."
     assert re.search(r"^\s+--check\s+exit with status 1", out, re.MULTILINE), out
     assert re.search(r"^\s+--json OUT\s", out, re.MULTILINE), out
+
+
+def test_the_release_bound_regenerates_the_handovers_and_with_the_true_traits_times_each_release_exactly():
+    import bench_release_bound as bound
+    import numpy as np
+
+    from gripmpc.data import synthetic
+    from gripmpc.data.rpl import GIVER_FILE
+
+    config = synthetic.SynthConfig(per_set=6, masses=(0.8, 1.4), seed=0)
+    rng = np.random.default_rng(0)
+    for args in ((12, 1, False, 0, None), (13, 2, True, 3, 1.4)):
+        rec = bound.regenerate(config, *args)
+        written = synthetic.synthesize_handover(config, *args)[GIVER_FILE]
+        np.testing.assert_array_equal(rec.grip, -written[:, 2])
+        e = np.arange(-30, 37, 6)
+        tau_e, tau_o = rec.tau_zero + e / 120.0, rec.tau_zero + np.full(e.size, -60) / 120.0
+        horizon = tau_e[:, None] + np.arange(bound.HORIZON)[None, :] / 120.0
+        actual = bound.release_steps(np.interp(horizon, rec.tau, rec.grip))
+        ranges = ((-30 / 120, 36 / 120), (-150 / 120, -32 / 120))
+
+        def true_traits(config, trial, rng, rec=rec):
+            return rec.trial.anticipation, rec.trial.release_share
+
+        exact = bound.oracle_release_steps(config, rec, tau_e, tau_o, 2, *ranges, rng, traits=true_traits)
+        np.testing.assert_array_equal(exact, actual)
+        # Blind to the two traits, the oracle errs (the figure the benchmark reports is over many windows).
+        blind = bound.oracle_release_steps(config, rec, tau_e, tau_o, 50, *ranges, rng)
+        assert np.all(np.isfinite(blind)) and np.any(np.abs(blind - actual) >= 2)
