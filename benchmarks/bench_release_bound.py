@@ -112,12 +112,13 @@ def prior_traits(config, trial, rng) -> tuple[float, float]:
     return min(anticipation, -trial.touch - config.reaction), float(np.clip(share, 0.4, 0.95))
 
 
-def oracle_release_steps(
+def posterior_release_steps(
     config, rec: Recording, tau_e, tau_o, draws: int, te_range, to_range, rng, traits=prior_traits
 ) -> np.ndarray:
-    """(W,) the oracle's release step for windows from ``tau_o`` to ``tau_e`` [s] on the share's timeline (see
-    the module docstring): the median over ``draws`` giver traits (``traits(config, trial, rng)``) under
-    which both ends lie in their ranges [s] relative to that draw's crossing."""
+    """(draws, W) release steps of windows from ``tau_o`` to ``tau_e`` [s] on the share's timeline under
+    ``draws`` giver traits (``traits(config, trial, rng)``); NaN for a draw under which a window's ends do not
+    both lie in their ranges [s] relative to that draw's crossing (it could not have given that window),
+    unless no draw could (rare: then every draw counts)."""
     tr = rec.trial
     steps = np.full((draws, tau_e.size), np.nan)
     inside = np.zeros((draws, tau_e.size), dtype=bool)
@@ -141,10 +142,38 @@ def oracle_release_steps(
         )
         horizon = tau_e[:, None] + np.arange(HORIZON)[None, :] / 120.0
         steps[d] = release_steps(np.interp(horizon, tau, grip_giver))
-    # The median over the draws that could have given this window; over every draw where none could (rare).
     possible = inside.any(axis=0)
-    kept = np.where(possible[None, :], np.where(inside, steps, np.nan), steps)
-    return np.nanmedian(kept, axis=0)
+    return np.where(possible[None, :], np.where(inside, steps, np.nan), steps)
+
+
+def oracle_release_steps(*args, **kwargs) -> np.ndarray:
+    """(W,) the point oracle: the median of :func:`posterior_release_steps` (same arguments) per window."""
+    return np.nanmedian(posterior_release_steps(*args, **kwargs), axis=0)
+
+
+def coverage_bound_steps(posterior: np.ndarray, horizon: int = HORIZON) -> tuple[int, list[float]]:
+    """The smallest error d [steps] that any forecaster with the oracle's knowledge can keep half of the
+    scored windows within, and the best expected share of windows within d for d = 0, 1, ...
+
+    A window is scored when its actual release lies in the horizon, so each window's draws are those
+    (``posterior`` (draws, W), NaN = not possible) with a release step < ``horizon``. On a window, no
+    forecast is within d of the truth with a larger probability than the densest interval of 2 d + 1 steps
+    of those draws holds; so the share of windows within d has an expected value at most the mean of those
+    densest intervals, and a median error of d needs that mean to reach one half.
+    """
+    scored = np.where(posterior < horizon, posterior, np.nan)
+    valid = np.isfinite(scored)
+    keep = valid.any(axis=0)
+    scored, valid = scored[:, keep], valid[:, keep]
+    n = valid.sum(axis=0)
+    centres = np.arange(horizon)
+    shares = []
+    for d in range(horizon):
+        near = np.abs(scored[:, :, None] - centres[None, None, :]) <= d  # NaN compares False
+        shares.append(float(np.mean(near.sum(axis=0).max(axis=1) / n)))
+        if shares[-1] >= 0.5:
+            return d, shares
+    return horizon, shares
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -173,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     o_min, o_max = math.ceil(args.to_min * 0.12 - 1e-9), math.floor(args.to_max * 0.12 + 1e-9)
     te_range, to_range = (e_min / 120.0, e_max / 120.0), (o_min / 120.0, o_max / 120.0)
     print(machine_line())
-    errors, by_mass = [], {}
+    errors, posteriors, masses = [], [], []
     start = time.perf_counter()
     bar = Progress(len(jobs), "bound", "handover")
     for pair, set_number, reverse, index, mass_kg in jobs:
@@ -183,39 +212,58 @@ def main(argv: list[str] | None = None) -> int:
         tau_e, tau_o = rec.tau_zero + e / 120.0, rec.tau_zero + o / 120.0
         horizon = tau_e[:, None] + np.arange(HORIZON)[None, :] / 120.0
         actual = release_steps(np.interp(horizon, rec.tau, rec.grip))
-        predicted = oracle_release_steps(config, rec, tau_e, tau_o, args.draws, te_range, to_range, rng)
+        posterior = posterior_release_steps(config, rec, tau_e, tau_o, args.draws, te_range, to_range, rng)
         used = actual < HORIZON
-        err = np.abs(np.rint(predicted[used]) - actual[used]) * 1000.0 / 120.0
-        errors.extend(err.tolist())
-        mass = rec.trial.mass
-        by_mass.setdefault(f"{mass:.1f}", []).extend(err.tolist())
-        bar.update(postfix=f"median so far {np.median(errors):.1f} ms" if errors else "")
+        point = np.rint(np.nanmedian(posterior, axis=0))
+        errors.extend((np.abs(point[used] - actual[used]) * 1000.0 / 120.0).tolist())
+        posteriors.append(posterior[:, used])
+        masses.extend([rec.trial.mass] * int(used.sum()))
+        bar.update(postfix=f"point oracle median so far {np.median(errors):.1f} ms" if errors else "")
     bar.close()
-    errors = np.array(errors)
+    errors, masses = np.array(errors), np.array(masses)
+    posterior = np.concatenate(posteriors, axis=1)
+    bound, shares = coverage_bound_steps(posterior)
+    step_ms = 1000.0 / 120.0
+    by_mass = {}
+    for m in sorted(set(masses.round(1))):
+        here = masses.round(1) == m
+        by_mass[f"{m:.1f}"] = {
+            "point_oracle_median_ms": float(np.median(errors[here])),
+            "bound_ms": coverage_bound_steps(posterior[:, here])[0] * step_ms,
+        }
     summary = {
         "machine": machine_line(),
         "windows": int(errors.size),
-        "release_time_error_ms": {
-            "median": float(np.median(errors)),
-            "p90": float(np.percentile(errors, 90)),
-        },
-        "by_mass": {m: float(np.median(v)) for m, v in sorted(by_mass.items())},
+        "bound_ms": bound * step_ms,
+        "best_share_within_steps": shares,
+        "point_oracle_ms": {"median": float(np.median(errors)), "p90": float(np.percentile(errors, 90))},
+        "by_mass": by_mass,
         "draws": args.draws,
         "grip_release_n": GRIP_RELEASE_N,
         "wall_s": time.perf_counter() - start,
     }
     print(
-        f"wrench-only oracle on pairs {args.test_pairs} ({errors.size} windows whose grip falls below "
-        f"{GRIP_RELEASE_N:g} N in the horizon): release-time error median "
-        f"{summary['release_time_error_ms']['median']:.1f} ms, "
-        f"p90 {summary['release_time_error_ms']['p90']:.1f} ms"
+        f"pairs {args.test_pairs}, {errors.size} windows whose grip falls below {GRIP_RELEASE_N:g} N in the "
+        f"horizon, {args.draws} draws of the giver's hidden traits each:"
     )
-    print("by weight class [kg]: " + ", ".join(f"{m} {v:.1f} ms" for m, v in summary["by_mass"].items()))
-    # The target a wrench-only forecaster is held to can only be reached if this oracle reaches it.
+    print(
+        "  bound: no wrench-only forecaster keeps half of the windows within "
+        f"{(bound - 1) * step_ms:.1f} ms (the best expected share within d steps, d = 0 ..: "
+        + ", ".join(f"{x:.2f}" for x in shares)
+        + f"); its release-time error median is at least {bound * step_ms:.1f} ms"
+    )
+    print(
+        f"  point oracle (the median step over the draws): median {summary['point_oracle_ms']['median']:.1f} "
+        f"ms, p90 {summary['point_oracle_ms']['p90']:.1f} ms"
+    )
+    for m, row in by_mass.items():
+        point = row["point_oracle_median_ms"]
+        print(f"  {m} kg: bound {row['bound_ms']:.1f} ms, point oracle {point:.1f} ms")
+    # The forecaster's target can only be reached if the bound allows it.
     targets = [
         Target(
-            "wrench-only oracle's release-time error median (bound on any wrench-only forecaster)",
-            summary["release_time_error_ms"]["median"],
+            "release-time error median that a wrench-only forecaster can reach at best",
+            summary["bound_ms"],
             "<=",
             MAX_RELEASE_ERROR_MS,
             "ms",

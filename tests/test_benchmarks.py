@@ -126,3 +126,18 @@ def test_the_release_bound_regenerates_the_handovers_and_with_the_true_traits_ti
         # Blind to the two traits, the oracle errs (the figure the benchmark reports is over many windows).
         blind = bound.oracle_release_steps(config, rec, tau_e, tau_o, 50, *ranges, rng)
         assert np.all(np.isfinite(blind)) and np.any(np.abs(blind - actual) >= 2)
+
+
+def test_the_release_bound_by_hand():
+    import bench_release_bound as bound
+    import numpy as np
+
+    # Every draw agrees on each window: a forecaster with that knowledge hits every release exactly.
+    assert bound.coverage_bound_steps(np.array([[5.0, 9.0], [5.0, 9.0]]))[0] == 0
+    # Draws spread evenly over ten steps: an interval of 2 d + 1 steps holds half of them from d = 2 on.
+    spread = np.repeat(np.arange(10.0), 3)[:, None]
+    d, shares = bound.coverage_bound_steps(spread)
+    assert d == 2 and shares == [0.1, 0.3, 0.5]
+    # Draws that could not have given the window (NaN) and releases beyond the horizon do not count.
+    mixed = np.array([[3.0], [np.nan], [70.0], [3.0]])
+    assert bound.coverage_bound_steps(mixed) == (0, [1.0])
