@@ -87,8 +87,9 @@ def profile_run(scenario) -> tuple[list[tuple[str, float]], float]:
     return sorted(groups.items(), key=lambda item: -item[1]), total
 
 
-def plant_alone_wall_s(scenario) -> float:
-    """Wall time [s] of ``scenario.duration`` s of the scenario's plant alone (see the module docstring)."""
+def plant_alone(scenario) -> tuple[float, float]:
+    """Wall time [s] of ``scenario.duration`` s of the scenario's plant alone (see the module docstring), and
+    how far [mm] the held baton sank in the giver's fingers meanwhile."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
@@ -119,11 +120,15 @@ def plant_alone_wall_s(scenario) -> float:
         radius=scenario.baton_radius,
         length=scenario.baton_length,
     )
+    plant_context = plant.GetMyContextFromRoot(context)
+    height = plant.EvalBodyPoseInWorld(plant_context, scene.baton_body).translation()[2]
     simulator = Simulator(diagram, context)
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(scenario.duration)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    sunk = height - plant.EvalBodyPoseInWorld(plant_context, scene.baton_body).translation()[2]
+    return wall, 1e3 * float(sunk)
 
 
 def split_py_spy(path: Path) -> list[tuple[str, float]]:
@@ -209,8 +214,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{i:<5}{scenario.duration:7.2f}{r['wall_time_s']:9.3f}{r['real_time_factor']:7.2f}"
             f"{r['real_time_factor_cpu']:9.2f}{r['tick_median_us']:16.0f}{r['tick_p99_us']:13.0f}{r['transferred']!s:>13}"
         )
-    plant_alone = [plant_alone_wall_s(scenario) for _ in range(args.runs)]
-    plant_rtf = float(np.median([scenario.duration / w for w in plant_alone]))
+    alone = [plant_alone(scenario) for _ in range(args.runs)]
+    plant_rtf = float(np.median([scenario.duration / wall for wall, _ in alone]))
+    plant_sunk_mm = alone[-1][1]
     summary = {
         "machine": machine_line(),
         "scenario_overrides": args.set,
@@ -220,7 +226,8 @@ def main(argv: list[str] | None = None) -> int:
         "tick_median_us": float(np.median([r["tick_median_us"] for r in rows])),
         "tick_p99_us": float(np.median([r["tick_p99_us"] for r in rows])),
         "plant_alone_real_time_factor_median": plant_rtf,
-        "plant_alone_wall_s": plant_alone,
+        "plant_alone_wall_s": [wall for wall, _ in alone],
+        "plant_alone_baton_sunk_mm": plant_sunk_mm,
         "runs": rows,
     }
     print(
@@ -229,7 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"plant alone (same plant and step, C++ constant inputs, no Python system): median RTF "
-        f"{plant_rtf:.2f} over {args.runs} runs: the ceiling of the closed loop's real-time factor here"
+        f"{plant_rtf:.2f} over {args.runs} runs: the ceiling of the closed loop's real-time factor here "
+        f"(the baton sank {plant_sunk_mm:.3f} mm in the fingers in {scenario.duration:g} s)"
     )
     targets = [
         Target(
