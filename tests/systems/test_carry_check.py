@@ -20,7 +20,7 @@ def test_the_default_taker_carries_the_baton_away_where_its_reach_aims():
 
 def test_a_weak_pinch_off_the_axis_lets_a_heavy_baton_tip_out_of_the_hand_as_it_withdraws():
     # Run 734 of the robustness campaign: 12.7 N per finger at mu 0.62 holds the 1.41 kg baton's weight with
-    # 15 % to spare, but the reach's bump leaves the pinch 4.7 mm off the axis, 80 mm below the centre.
+    # 15 % to spare, but its reach aims the pinch 4.7 mm off the axis (its bump), 80 mm below the centre.
     scenario = load_scenario(CASES / "tipped_out_of_a_weak_pinch.yaml")
     check = check_taker_carry(scenario)
     assert check.grip_n == pytest.approx(scenario.human_taker.grip_strength)  # at its strength
