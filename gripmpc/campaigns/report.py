@@ -391,6 +391,10 @@ def write_report(
                 f'<a href="cases/{cases[index].name}">cases/{cases[index].name}</a>',
             ]
         )
+    why_not_feasible = [
+        [r["index"], html.escape(str(r["outcome"])), html.escape(str(r["metrics"]["infeasible_reason"]))]
+        for r in infeasible
+    ]
     stats = summary["metrics"]
     metric_rows = [
         [html.escape(k), *(f"{v[q]:.4g}" for q in ("median", "p90", "p99", "max"))] for k, v in stats.items()
@@ -411,6 +415,7 @@ def write_report(
         _table(_outcome_rows(feasibility["feasible"]), ["outcome", "runs", "share", "95 % interval"]),
         "<h3>Not feasible runs (reported apart)</h3>",
         _table(_outcome_rows(feasibility["infeasible"]), ["outcome", "runs", "share", "95 % interval"]),
+        _table(why_not_feasible, ["run", "outcome", "why it is not feasible"]),
         f'<img src="data:image/png;base64,{outcome_png}">',
         "<h2>Metrics</h2>",
         _table(metric_rows, ["metric", "median", "p90", "p99", "max"]),

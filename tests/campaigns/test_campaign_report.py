@@ -96,6 +96,24 @@ def test_feasible_split_keeps_every_run_and_cases_cover_failures_and_extremes():
     assert case_indices(records) == sorted({2, *range(10 - EXTREMES_PER_METRIC, 10)})
 
 
+def test_the_report_says_why_each_run_is_not_feasible(tmp_path):
+    from gripmpc.campaigns.report import write_report
+
+    records = [_record(i, "transferred", max_slip_mm=0.01 * i) for i in range(4)]
+    records[1] = _record(1, "dropped", ok=False, feasible=False, max_slip_mm=0.0)
+    records[1]["metrics"]["infeasible_reason"] = "its hand alone <dropped it> during its withdrawal"
+    records[3] = _record(3, "transferred", feasible=False, max_slip_mm=0.0)
+    campaign = engine.Campaign(records=records, wall_s=1.0, ran=4, engine="local", workers=1)
+    write_report(parse_spec({}, source="t"), campaign, tmp_path)
+    page = (tmp_path / "report.html").read_text()
+    start = page.index("why it is not feasible")
+    table = page[start : page.index("</table>", start)]
+    reason = "its hand alone &lt;dropped it&gt; during its withdrawal"
+    assert f"<td>1</td><td>dropped</td><td>{reason}</td>" in table
+    assert "<td>3</td><td>transferred</td><td>weak</td>" in table
+    assert "<td>0</td><td>transferred</td>" not in table  # a feasible run is not listed
+
+
 def test_paired_difference_median_and_bootstrap_interval():
     a = [10.0, 12.0, None, 15.0, 11.0]
     b = [9.0, 9.0, 3.0, 14.0, None]
