@@ -45,17 +45,23 @@ _LOG_PERIOD = 1.0 / 120.0  # [s] the baton and hand poses are judged at the logg
 class CarryCheck:
     """What the taker's hand alone did with the baton (see the module docstring)."""
 
-    carried: bool  # it kept the baton: no drop, slip within the sink threshold
+    dropped: bool  # the baton's centre fell more than the judge's drop height
+    sunk: bool  # the baton slid more than the judge's sink slip in the hand
     grip_n: float  # the taker's grip per finger [N]: its style's grip for the baton's weight
     drop_m: float  # largest fall of the baton's centre below its start [m]
     slip_mm: float  # largest tangential slip of the baton's point at the grasp, in H [mm]
+
+    @property
+    def carried(self) -> bool:
+        """It kept the baton: no drop, slip within the sink threshold."""
+        return not (self.dropped or self.sunk)
 
     @property
     def reason(self) -> str | None:
         """Why it cannot carry the baton (None if it can)."""
         if self.carried:
             return None
-        what = f"dropped it (centre {self.drop_m:.2f} m down)" if self.drop_m > 0.05 else "let it slide"
+        what = f"dropped it (centre {self.drop_m:.2f} m down)" if self.dropped else "let it slide"
         return (
             f"the taker's hand alone, gripping {self.grip_n:.1f} N per finger, {what} during its withdrawal: "
             f"{self.slip_mm:.1f} mm slip in its hand"
@@ -163,8 +169,13 @@ def _judge(plant, scene, log, grip: float, hold: float, judge: JudgeConfig) -> C
     moved = [X_WH[k].inverse() @ (X_WB[k] @ p_BP) for k in range(reference, t.size)]  # in H
     slip = max(float(np.linalg.norm(p_HP[[0, 2]])) for p_HP in moved)
     slip_mm = 1e3 * slip
-    carried = drop <= judge.drop_height and slip_mm <= judge.sink_slip_mm
-    return CarryCheck(carried=carried, grip_n=grip, drop_m=drop, slip_mm=slip_mm)
+    return CarryCheck(
+        dropped=drop > judge.drop_height,
+        sunk=slip_mm > judge.sink_slip_mm,
+        grip_n=grip,
+        drop_m=drop,
+        slip_mm=slip_mm,
+    )
 
 
 __all__ = ["CarryCheck", "check_taker_carry", "taker_grip"]

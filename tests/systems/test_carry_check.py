@@ -24,7 +24,7 @@ def test_a_weak_pinch_off_the_axis_lets_a_heavy_baton_tip_out_of_the_hand_as_it_
     scenario = load_scenario(CASES / "tipped_out_of_a_weak_pinch.yaml")
     check = check_taker_carry(scenario)
     assert check.grip_n == pytest.approx(scenario.human_taker.grip_strength)  # at its strength
-    assert not check.carried and check.drop_m > 0.5
+    assert not check.carried and check.dropped and check.drop_m > 0.5
     assert "dropped it" in check.reason and "withdrawal" in check.reason
     # What tips it: the same pinch on the baton's axis keeps it, and so does twice the grip off the axis.
     on_axis = dc.replace(scenario, human_taker=dc.replace(scenario.human_taker, contact_push=0.0))
