@@ -47,7 +47,7 @@ from targets import Target, add_check_option, check_targets  # noqa: E402  (benc
 
 from gripmpc.data import synthetic as syn  # noqa: E402
 from gripmpc.data.crossing import crossing_position  # noqa: E402
-from gripmpc.data.rpl import GIVER_FILE, SETTING_MASS_KG, TAKER_FILE  # noqa: E402
+from gripmpc.data.rpl import GIVER_FILE, TAKER_FILE  # noqa: E402
 from gripmpc.models.evaluation import GRIP_RELEASE_N, release_steps  # noqa: E402
 from gripmpc.progress import Progress  # noqa: E402
 
@@ -61,7 +61,6 @@ class Recording:
 
     trial: object  # gripmpc.data.synthetic._Trial
     state: dict  # the bit generator's state before _render
-    giver_style: dict
     tau_zero: float  # the share's timeline [s] at the recording's grip crossing (t = 0)
     grip: np.ndarray  # (rows,) recorded giver grip [N]
     tau: np.ndarray  # (rows,) the share's timeline [s] of each row
@@ -82,26 +81,12 @@ def _render_giver(config, trial, state: dict) -> tuple[np.ndarray, np.ndarray, n
 
 def regenerate(config, pair: int, set_number: int, reverse: bool, index: int, mass_kg) -> Recording:
     """The handover ``synthesize_handover`` writes for these arguments, with what the oracle needs."""
-    setting = (set_number + 1) // 2 if mass_kg is None else 0
-    mass = SETTING_MASS_KG[setting] if mass_kg is None else float(mass_kg)
-    giver_p, taker_p = (2, 1) if reverse else (1, 2)
-    giver = syn._participant_style(config, pair, giver_p)
-    taker = syn._participant_style(config, pair, taker_p)
-    key = [config.seed, pair, set_number, int(reverse), index]
-    if mass_kg is not None:
-        key.append(round(mass * 1000))
-    rng = np.random.default_rng(key)
-    trial = syn._draw_trial(config, rng, giver, taker, mass)
-    if setting == 3:
-        trial.anticipation -= 0.05
-    trial.heading = giver["heading"] + (math.pi if reverse else 0.0)
-    if reverse:
-        trial.shear_giver, trial.shear_taker = trial.shear_taker, trial.shear_giver
+    trial, rng = syn.draw_handover_trial(config, pair, set_number, reverse, index, mass_kg)
     state = copy.deepcopy(rng.bit_generator.state)
     tau, grip_giver, grip_taker = _render_giver(config, trial, state)
     p = crossing_position(grip_giver, grip_taker)
     tau_zero = float(np.interp(p, np.arange(tau.size), tau))
-    return Recording(trial, state, giver, tau_zero, grip_giver, tau)
+    return Recording(trial, state, tau_zero, grip_giver, tau)
 
 
 def prior_traits(config, trial, rng) -> tuple[float, float]:

@@ -496,6 +496,33 @@ def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[s
     return {INTERACTION_FILE: wrench, GIVER_FILE: giver, TAKER_FILE: taker, POSE_FILE: pose}
 
 
+def draw_handover_trial(
+    config: SynthConfig, pair: int, set_number: int, reverse: bool, index: int, mass_kg: float | None = None
+) -> tuple[_Trial, np.random.Generator]:
+    """Every scalar of the handover :func:`synthesize_handover` writes for these arguments, and the random
+    stream its rendering goes on to draw from (the recording's noise, offsets and events)."""
+    setting = (set_number + 1) // 2 if mass_kg is None else 0
+    mass = SETTING_MASS_KG[setting] if mass_kg is None else float(mass_kg)
+    giver_p, taker_p = (2, 1) if reverse else (1, 2)
+    giver = _participant_style(config, pair, giver_p)
+    taker = _participant_style(config, pair, taker_p)
+    key = [config.seed, pair, set_number, int(reverse), index]
+    if mass_kg is not None:
+        key.append(round(mass * 1000))
+    rng = np.random.default_rng(key)
+    trial = _draw_trial(config, rng, giver, taker, mass)
+    if setting == 3:  # giver's vision impaired: later, less anticipatory release
+        trial.anticipation -= 0.05
+    trial.heading = giver["heading"] + (math.pi if reverse else 0.0)
+    if reverse:
+        # The sensor's shear asymmetry belongs to the baton's halves, not to the roles: participant 2 now
+        # holds the half whose hold reads +0.55·m·g forward. The data set sign-transforms reverse recordings
+        # (all six components) into the giver->taker sense, so the giver-only hold reads -0.55·m·g and the
+        # taker-only hold +0.28·m·g there; the tared rise is the same.
+        trial.shear_giver, trial.shear_taker = trial.shear_taker, trial.shear_giver
+    return trial, rng
+
+
 def synthesize_handover(
     config: SynthConfig,
     pair: int,
@@ -519,25 +546,7 @@ def synthesize_handover(
     Returns:
         {file name: table}: ``Wrench_interaction_saved.csv`` etc.; grip = −Fz of the handle tables.
     """
-    setting = (set_number + 1) // 2 if mass_kg is None else 0
-    mass = SETTING_MASS_KG[setting] if mass_kg is None else float(mass_kg)
-    giver_p, taker_p = (2, 1) if reverse else (1, 2)
-    giver = _participant_style(config, pair, giver_p)
-    taker = _participant_style(config, pair, taker_p)
-    key = [config.seed, pair, set_number, int(reverse), index]
-    if mass_kg is not None:
-        key.append(round(mass * 1000))
-    rng = np.random.default_rng(key)
-    trial = _draw_trial(config, rng, giver, taker, mass)
-    if setting == 3:  # giver's vision impaired: later, less anticipatory release
-        trial.anticipation -= 0.05
-    trial.heading = giver["heading"] + (math.pi if reverse else 0.0)
-    if reverse:
-        # The sensor's shear asymmetry belongs to the baton's halves, not to the roles: participant 2 now
-        # holds the half whose hold reads +0.55·m·g forward. The data set sign-transforms reverse recordings
-        # (all six components) into the giver->taker sense, so the giver-only hold reads -0.55·m·g and the
-        # taker-only hold +0.28·m·g there; the tared rise is the same.
-        trial.shear_giver, trial.shear_taker = trial.shear_taker, trial.shear_giver
+    trial, rng = draw_handover_trial(config, pair, set_number, reverse, index, mass_kg)
     return _render(config, trial, rng)
 
 

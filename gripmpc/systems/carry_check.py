@@ -33,6 +33,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from gripmpc.outcome import JudgeConfig
 from gripmpc.systems.diagram import add_handover_plant, taker_hand_weight, taker_moving_mass
+from gripmpc.systems.human_taker import grip_for_load
 from gripmpc.systems.scenario import HandoverScenario
 from gripmpc.systems.scene import pad_contact_offset, set_baton_mass_properties
 from gripmpc.systems.taker import _min_jerk, _min_jerk_acceleration
@@ -71,8 +72,7 @@ class CarryCheck:
 def taker_grip(scenario: HandoverScenario, gravity: float = 9.81) -> float:
     """The human taker's grip [N per finger] once it carries the baton: its grip-load coupling at the
     baton's weight, within its strength."""
-    c = scenario.human_taker
-    return float(np.clip(c.grip_base + c.grip_gain * scenario.baton_mass * gravity, 0.0, c.grip_strength))
+    return grip_for_load(scenario.human_taker, scenario.baton_mass * gravity)
 
 
 def check_taker_carry(

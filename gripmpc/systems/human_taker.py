@@ -142,6 +142,13 @@ class HumanTakerConfig:
     return_after: float | None = None
 
 
+def grip_for_load(config: HumanTakerConfig, felt_load: float) -> float:
+    """The grip [N per finger] the taker's grip-load coupling aims for at a felt vertical load [N]:
+    ``clip(grip_base + grip_gain * max(felt_load, 0), 0, grip_strength)``."""
+    c = config
+    return float(np.clip(c.grip_base + c.grip_gain * max(felt_load, 0.0), 0.0, c.grip_strength))
+
+
 def held_on_after_abort(phase) -> bool:
     """Whether a logged ``phase`` series (:class:`TakerPhase` codes, (n,)) shows an abort that the taker
     could not complete: it went from aborting back to taking (nobody took the load back; it kept the baton).
@@ -397,7 +404,7 @@ class HumanTaker(LeafSystem):
             m[_T_TOUCH] = t
             if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
                 self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([hand[0], c.grasp_height]))
-        target = float(np.clip(c.grip_base + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
+        target = grip_for_load(c, felt)
         plan, _ = self._plan(m, t)
         plan_done = t >= m[_T0] + m[_T]
         came = v_hand[1] >= c.stall_speed or hand[1] - plan[1] >= c.came_rise  # it carries more than the load
