@@ -65,7 +65,7 @@ class FieldDoc:
 
 
 def documented_range(doc: str) -> tuple[str, tuple[float, float] | None]:
-    """The first ``a-b`` / ``a ... b`` range in a field's comment: (as written, (low, high)), or ("", None)."""
+    """The first ``a-b`` / ``a ... b`` range in a comment: (as written, (low, high)), or ("", None)."""
     match = _RANGE.search(doc)
     if match is None:
         return "", None
