@@ -3,10 +3,10 @@
 Pure numpy/scipy/osqp/daqp/python-control: this package imports neither pydrake nor torch.
 
     from gripmpc.control import GripMPC, GripMPCConfig
-    mpc = GripMPC(GripMPCConfig())                       # sparse QP and OSQP workspace built once
+    mpc = GripMPC(GripMPCConfig())       # QP built once; the parallel jaw's condensed QP on DAQP ('auto')
     plan = mpc.solve(reference, load=[0, 0, 7.85], last_command=u)   # reference (70,) [N], load in G [N]
     u = plan.command[0]
-    fast = GripMPC(GripMPCConfig(solver="daqp"))         # parallel jaw: condensed QP, exact active set
+    sparse = GripMPC(GripMPCConfig(solver="osqp"))     # the sparse QP on OSQP (any contact layout)
 """
 
 from gripmpc.control.actuator import (

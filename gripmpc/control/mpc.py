@@ -8,7 +8,7 @@ by one step (states re-simulated from the new initial state). Without one (the f
 saturated or fallback tick) it starts from the unconstrained optimum of the tracking cost
 (:meth:`GripQP.cold_primal`): exact when no constraint binds, which a start from zero is not.
 
-With ``solver='daqp'`` (parallel jaw only) the same QP is condensed to the N commands
+With ``solver='daqp'`` (parallel jaw only; what the default ``'auto'`` picks for it) the same QP is condensed to the N commands
 (:class:`~gripmpc.control.qp.DenseJawQP`: states substituted by ``g = Φ x0 + Γ u``) and solved by DAQP, a
 dual active-set method, from the previous tick's active set. Its plans are exact (no ADMM tolerance), and a
 change of the active set costs a few rank-one updates instead of hundreds of ADMM iterations: on the
@@ -101,8 +101,10 @@ class GripMPCConfig:
     # termination check, 25 iterations, where OSQP's default 0.1 needs 50 on about 45 % of the ticks)
     margin: float = 1e-3  # constraint tightening [N] so that OSQP's residuals stay inside the true limits
     polish: bool = False  # OSQP solution polishing (active-set refinement; exact but about 100 µs a tick)
-    solver: str = "osqp"  # 'osqp': sparse ADMM, any contact layout; 'daqp': dense dual active set, exact,
-    # parallel jaw with eliminated contact forces only (the condensed QP over the N commands; bench_mpc.py)
+    # 'auto': DAQP where it applies (the parallel jaw with contact forces eliminated), else OSQP; 'osqp':
+    # sparse ADMM, any contact layout; 'daqp': dense dual active set, exact, the parallel jaw's eliminated form
+    # only (the condensed QP over the N commands; benchmarks/bench_mpc.py compares them).
+    solver: str = "auto"
 
 
 @dc.dataclass(frozen=True)
@@ -176,7 +178,9 @@ class GripMPC:
         else:
             self.grasp = parallel_jaw(config.jaw_width, config.mu)
         eliminate = config.formulation == "auto" and self.grasp.is_parallel_jaw
-        if config.solver == "daqp" and not eliminate:
+        self.solver = ("daqp" if eliminate else "osqp") if config.solver == "auto" else config.solver
+        """The QP solver in use, 'osqp' or 'daqp' (``config.solver`` with 'auto' resolved)."""
+        if self.solver == "daqp" and not eliminate:
             raise ValueError(
                 "GripMPCConfig.solver: 'daqp' needs the parallel jaw's eliminated form (formulation 'auto' "
                 f"and a parallel jaw), got {config.formulation!r} and {self.grasp.count} contacts"
@@ -203,7 +207,7 @@ class GripMPC:
         self._qp = qp = GripQP(a, b, c, d, self.grasp, settings)
         self._setup_osqp(qp, config)
         self._dense = self._daqp = None
-        if config.solver == "daqp":
+        if self.solver == "daqp":
             self._setup_daqp(qp, config)
         try:
             self._dc_gain = dc_gain(self.actuator)
@@ -704,8 +708,8 @@ def _validate(config: GripMPCConfig) -> None:
     number("margin", 0.0, strict=False)
     if not isinstance(config.polish, bool):
         raise ValueError(f"GripMPCConfig.polish: expected a bool, got {config.polish!r}")
-    if config.solver not in ("osqp", "daqp"):
-        raise ValueError(f"GripMPCConfig.solver: must be 'osqp' or 'daqp', got {config.solver!r}")
+    if config.solver not in ("auto", "osqp", "daqp"):
+        raise ValueError(f"GripMPCConfig.solver: must be 'auto', 'osqp' or 'daqp', got {config.solver!r}")
     if config.formulation not in ("auto", "general"):
         raise ValueError(
             f"GripMPCConfig.formulation: must be 'auto' or 'general', got {config.formulation!r}"

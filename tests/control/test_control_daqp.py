@@ -207,7 +207,9 @@ def test_daqp_needs_the_parallel_jaw_and_the_solver_must_be_known():
     three = [Contact(normal=[np.cos(a), np.sin(a), 0.0]) for a in (0.0, 2.1, 4.2)]
     with pytest.raises(ValueError, match=r"GripMPCConfig\.solver"):
         GripMPC(GripMPCConfig(solver="daqp", contacts=three))
-    with pytest.raises(ValueError, match=r"GripMPCConfig\.solver: must be 'osqp' or 'daqp', got 'cplex'"):
+    with pytest.raises(
+        ValueError, match=r"GripMPCConfig\.solver: must be 'auto', 'osqp' or 'daqp', got 'cplex'"
+    ):
         GripMPC(GripMPCConfig(solver="cplex"))
 
 
@@ -253,3 +255,21 @@ def test_daqp_plans_equal_osqps_polished_plans_with_and_without_the_rate_row(
     assert plan.status == check.status == status and plan.reason == check.reason
     np.testing.assert_allclose(plan.command, check.command, atol=1e-5, rtol=0)
     np.testing.assert_allclose(plan.no_slip_floor, jaw_floor(load, 0.5, 1.3) * np.ones(70), rtol=1e-12)
+
+
+def test_the_default_solver_is_daqp_for_the_parallel_jaw_and_osqp_for_other_layouts():
+    """'auto' picks the exact active-set solver where the condensed QP exists, else the sparse one; the
+    default's plans are DAQP's own (same commands), and naming a solver still wins."""
+    assert GripMPCConfig().solver == "auto"
+    jaw = GripMPC(GripMPCConfig(horizon=10))
+    assert jaw.solver == "daqp"
+    three = [Contact(normal=[np.cos(a), np.sin(a), 0.0]) for a in (0.0, 2.1, 4.2)]
+    assert GripMPC(GripMPCConfig(horizon=10, contacts=three)).solver == "osqp"
+    assert GripMPC(GripMPCConfig(horizon=10, formulation="general")).solver == "osqp"
+    assert GripMPC(GripMPCConfig(horizon=10, solver="osqp")).solver == "osqp"
+    daqp = GripMPC(GripMPCConfig(horizon=10, solver="daqp"))
+    reference, load = np.linspace(20.0, 0.0, 10), np.array([0.0, 0.0, 7.85])
+    a = jaw.solve(reference, load, jaw.steady_state(20.0), last_command=20.0)
+    b = daqp.solve(reference, load, daqp.steady_state(20.0), last_command=20.0)
+    assert a.status == b.status == "optimal"
+    np.testing.assert_array_equal(a.command, b.command)

@@ -493,7 +493,7 @@ def test_warm_start_from_the_shifted_plan_saves_iterations():
     """
 
     def loop(cold: bool) -> list[int]:
-        mpc = GripMPC(GripMPCConfig(actuator_bandwidth_hz=5.0))
+        mpc = GripMPC(GripMPCConfig(solver="osqp", actuator_bandwidth_hz=5.0))
         a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
         x, u, iterations = mpc.steady_state(12.0), 12.0, []
         for t in range(40):

@@ -121,7 +121,7 @@ def test_non_finite_inputs_fall_back_to_the_safe_command_and_recover(bad, value)
 def test_solver_failure_falls_back_and_the_next_tick_recovers():
     """A tick whose solve fails commands max(last command, floor); the next tick, once OSQP converges again,
     is the plan a fresh controller makes from the same state: nothing of the failed tick leaks into it."""
-    cfg = GripMPCConfig(max_iter=1)  # OSQP cannot converge in one iteration from a cold start
+    cfg = GripMPCConfig(solver="osqp", max_iter=1)  # OSQP cannot converge in one iteration from a cold start
     mpc = GripMPC(cfg)
     floor = float(jaw_floor(BATON, cfg.mu, cfg.safety_factor))
     state = mpc.steady_state(11.0)
@@ -133,20 +133,22 @@ def test_solver_failure_falls_back_and_the_next_tick_recovers():
     # The next tick: the actuator has applied the fallback command for one period; OSQP may iterate again.
     a, b = np.asarray(mpc.actuator.A), np.asarray(mpc.actuator.B)[:, 0]
     state = a @ state + b * plan.command[0]
-    mpc._solver.update_settings(max_iter=GripMPCConfig().max_iter)  # noqa: SLF001 - the solver recovers
+    mpc._solver.update_settings(max_iter=GripMPCConfig(solver="osqp").max_iter)  # noqa: SLF001 - the solver recovers
     again = mpc.solve(np.full(70, 15.0), BATON, state, last_command=plan.command[0])
     assert again.status == "optimal", again.reason
     assert again.grip.min() >= floor - TOL
     np.testing.assert_allclose(again.grip, simulate_grip(mpc.actuator, state, again.command), atol=1e-9)
     assert abs(again.command[0] - plan.command[0]) <= cfg.grip_rate_max * cfg.dt + TOL
-    fresh = GripMPC(GripMPCConfig()).solve(np.full(70, 15.0), BATON, state, last_command=plan.command[0])
+    fresh = GripMPC(GripMPCConfig(solver="osqp")).solve(
+        np.full(70, 15.0), BATON, state, last_command=plan.command[0]
+    )
     np.testing.assert_allclose(again.command, fresh.command, atol=1e-3)
     np.testing.assert_allclose(again.grip[-10:], 15.0, atol=0.05)  # and it tracks the reference again
 
 
 def test_non_finite_solver_output_falls_back(monkeypatch):
     """A solution with a NaN must never reach the plan."""
-    mpc = GripMPC(GripMPCConfig())
+    mpc = GripMPC(GripMPCConfig(solver="osqp"))
     ext = mpc._ext if mpc._ext is not None else pytest.skip("osqp without the extension object")
 
     class Poisoned:
@@ -450,7 +452,7 @@ def test_a_plan_that_fails_verification_is_refined_once_and_never_returned(
     limit at the first step. If the one tighter re-solve is sound, the plan is its plan ('optimal'); if it is
     broken too or did not converge, a fallback holding the last command that says what failed and by how
     much (the grip from python-control's simulation, the rate limit by hand)."""
-    cfg = GripMPCConfig(horizon=10)
+    cfg = GripMPCConfig(solver="osqp", horizon=10)
     mpc = GripMPC(cfg)
     state = mpc.steady_state(12.0)
     floor = float(jaw_floor(BATON, 0.5, 1.3))
@@ -495,7 +497,7 @@ def test_a_re_solve_that_osqp_stops_unconverged_falls_back_without_raising_or_wa
     """OSQP itself stops the tighter re-solve unconverged (a 1 ns time limit for it here: status 'run time
     limit reached'): the plan is the fallback holding the last command, and osqp is asked not to raise on
     that (nor to warn that its default for raise_error will change)."""
-    cfg = GripMPCConfig(horizon=10)
+    cfg = GripMPCConfig(solver="osqp", horizon=10)
     mpc = GripMPC(cfg)
     seen = _poison(mpc, monkeypatch, _JUMP, refined="sound")
     update_settings = mpc._solver.update_settings  # noqa: SLF001
@@ -518,7 +520,7 @@ def test_a_solver_that_calls_the_qp_infeasible_makes_the_plan_rise_at_the_rate_l
     by hand from 12 N at 2.5 N a step less the 1 mN margin, up to grip_max; OSQP's iterations are reported."""
     import osqp
 
-    mpc = GripMPC(GripMPCConfig(horizon=20))
+    mpc = GripMPC(GripMPCConfig(solver="osqp", horizon=20))
     ext = mpc._ext if mpc._ext is not None else pytest.skip("osqp without the extension object")  # noqa: SLF001
     infeasible = SimpleNamespace(
         status_val=osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, status="primal infeasible", iter=17
@@ -625,7 +627,7 @@ def test_without_the_extension_object_the_public_osqp_api_gives_the_same_plans(m
 def test_without_the_extension_object_a_solve_that_does_not_converge_falls_back(monkeypatch):
     """The public API path with OSQP stopped at max_iter = 1: the fallback, as on the extension path; osqp
     is asked not to raise (nor to warn about its default)."""
-    mpc = GripMPC(GripMPCConfig(max_iter=1))
+    mpc = GripMPC(GripMPCConfig(solver="osqp", max_iter=1))
     monkeypatch.setattr(mpc, "_ext", None)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -671,7 +673,7 @@ def test_too_heavy_means_beyond_what_grip_max_holds_at_rest_less_the_margin():
 def test_a_solved_inaccurate_plan_is_used_only_verified_and_says_so(monkeypatch):
     import osqp
 
-    mpc = GripMPC(GripMPCConfig())
+    mpc = GripMPC(GripMPCConfig(solver="osqp"))
     ext = mpc._ext if mpc._ext is not None else pytest.skip("osqp without the extension object")  # noqa: SLF001
 
     class Inaccurate:

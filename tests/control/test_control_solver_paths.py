@@ -240,7 +240,7 @@ def test_polishing_when_asked_puts_the_rate_limited_steps_exactly_on_the_limit()
     stops about 0.1 mN short of it."""
     steps = {}
     for polish in (True, False):
-        mpc = GripMPC(GripMPCConfig(polish=polish))
+        mpc = GripMPC(GripMPCConfig(solver="osqp", polish=polish))
         plan = mpc.solve(np.full(70, 30.0), BATON, mpc.steady_state(12.0), last_command=12.0)
         assert plan.status == "optimal", plan.reason
         steps[polish] = np.diff(np.r_[12.0, plan.command[:5]])
