@@ -8,8 +8,9 @@ by one step (states re-simulated from the new initial state). Without one (the f
 saturated or fallback tick) it starts from the unconstrained optimum of the tracking cost
 (:meth:`GripQP.cold_primal`): exact when no constraint binds, which a start from zero is not.
 
-With ``solver='daqp'`` (parallel jaw only; what the default ``'auto'`` picks for it) the same QP is condensed to the N commands
-(:class:`~gripmpc.control.qp.DenseJawQP`: states substituted by ``g = Φ x0 + Γ u``) and solved by DAQP, a
+With ``solver='daqp'`` (parallel jaw only; what the default ``'auto'`` picks for it) the same QP is
+condensed to the N commands (:class:`~gripmpc.control.qp.DenseJawQP`: states substituted by
+``g = Φ x0 + Γ u``) and solved by DAQP, a
 dual active-set method, from the previous tick's active set. Its plans are exact (no ADMM tolerance), and a
 change of the active set costs a few rank-one updates instead of hundreds of ADMM iterations: on the
 closed loops of ``benchmarks/bench_mpc.py`` it is several times faster than OSQP at the median and far
@@ -102,8 +103,8 @@ class GripMPCConfig:
     margin: float = 1e-3  # constraint tightening [N] so that OSQP's residuals stay inside the true limits
     polish: bool = False  # OSQP solution polishing (active-set refinement; exact but about 100 µs a tick)
     # 'auto': DAQP where it applies (the parallel jaw with contact forces eliminated), else OSQP; 'osqp':
-    # sparse ADMM, any contact layout; 'daqp': dense dual active set, exact, the parallel jaw's eliminated form
-    # only (the condensed QP over the N commands; benchmarks/bench_mpc.py compares them).
+    # sparse ADMM, any contact layout; 'daqp': dense dual active set, exact, the parallel jaw's eliminated
+    # form only (the condensed QP over the N commands; benchmarks/bench_mpc.py compares them).
     solver: str = "auto"
 
 
