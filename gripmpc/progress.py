@@ -2,17 +2,36 @@
 
 On a terminal: a tqdm bar. Otherwise (a CI log, a file, a pipe): a plain line every ``interval_s`` seconds and
 one at the end, never a ``\\r`` redraw. Disabled: nothing at all.
+
+Inside ``with progress_context("policy lstm, 1 of 5"):`` every bar and line started names that context after
+its description (``campaign (policy lstm, 1 of 5): 3/8 runs ...``): a command that runs several campaigns
+(``gripmpc benchmark``) says which one is running.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import TextIO
 
 LOG_INTERVAL_S = 5.0
 """Seconds between two plain progress lines when stderr is not a terminal."""
+
+_CONTEXT: contextvars.ContextVar[str] = contextvars.ContextVar("gripmpc_progress_context", default="")
+
+
+@contextlib.contextmanager
+def progress_context(label: str) -> Iterator[None]:
+    """Name ``label`` in the description of every :class:`Progress` started inside (nested ones joined)."""
+    outer = _CONTEXT.get()
+    token = _CONTEXT.set(f"{outer}, {label}" if outer else label)
+    try:
+        yield
+    finally:
+        _CONTEXT.reset(token)
 
 
 class Progress:
@@ -20,7 +39,8 @@ class Progress:
 
     Args:
         total: steps expected.
-        desc: what is counted, first word of each line (``"train"``).
+        desc: what is counted, first word of each line (``"train"``); inside :func:`progress_context` the
+            context follows in parentheses.
         unit: one step's name (``"epoch"``).
         enabled: False = report nothing (``--quiet``).
         stream: where to write (default ``sys.stderr``); a bar if ``stream.isatty()``, lines otherwise.
@@ -46,6 +66,8 @@ class Progress:
             raise ValueError(f"total: expected >= 0, got {total}")
         if not interval_s >= 0:
             raise ValueError(f"interval_s: expected >= 0, got {interval_s}")
+        context = _CONTEXT.get()
+        desc = f"{desc} ({context})" if context else desc
         self.total, self.desc, self.unit = int(total), desc, unit
         self.done = 0
         self.postfix = ""

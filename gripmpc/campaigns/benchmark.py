@@ -5,8 +5,14 @@ forced, each as a campaign of its own under ``DIR/<policy>/`` (runs.jsonl, summa
 benchmark.json::
 
     {"spec": ..., "seed": ..., "runs": N, "default_policy": "lstm",
-     "policies": {name: summary.json of that policy},
+     "policies": {name: summary.json of that policy (all its runs)},
+     "feasible": {name: the summary of its feasible runs (feasibility.json's "feasible")},
+     "infeasible": {name: {"runs": n, "outcomes": {...}, "reasons": {reason without numbers: n}}},
      "paired": {metric: {policy: {"median": m, "ci95": [lo, hi], "pairs": n}}}}
+
+Failures are counted among the feasible runs (:func:`gripmpc.campaigns.spec.feasibility`: whether a run can
+end well does not depend on the policy, so every policy has the same feasible runs); the runs that are not
+feasible are reported apart, as each policy's campaign does.
 
 ``paired`` holds, for each other policy, the median over runs of (its metric - the default policy's metric in
 the same run), with a 95 % percentile-bootstrap interval (:data:`BOOTSTRAP` resamples of the runs), over the
@@ -19,8 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from gripmpc.campaigns.engine import run_campaign
-from gripmpc.campaigns.report import write_report
+from gripmpc.campaigns.report import reason_class, write_report
 from gripmpc.campaigns.spec import CampaignSpec
+from gripmpc.progress import progress_context
 
 PAIRED_METRICS = (
     "taker_pull_peak_n",
@@ -84,7 +91,8 @@ def run_benchmark(
         out: output folder.
         workers, engine, address, resume: as for :func:`run_campaign` (each policy resumes on its own).
         default_policy: the policy the others are paired against (it must be among ``policies``).
-        progress: tqdm bars on stderr.
+        progress: progress on stderr, each line naming the policy that runs (``campaign (policy ramp, 4 of
+            5): ...``).
 
     Returns:
         The benchmark.json contents.
@@ -103,21 +111,32 @@ def run_benchmark(
         raise ValueError(f"--policies: the default policy {default_policy!r} must be among {policies}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    summaries, records = {}, {}
-    for name in policies:
+    summaries, feasible, infeasible, records = {}, {}, {}, {}
+    for k, name in enumerate(policies, start=1):
         policy_spec = spec.with_forced({"release_policy": name})
-        campaign = run_campaign(
-            policy_spec,
-            runs,
-            out / name,
-            workers=workers,
-            engine=engine,
-            address=address,
-            resume=resume,
-            progress=progress,
-        )
-        write_report(policy_spec, campaign, out / name, title=f"gripmpc benchmark: policy {name}")
-        summaries[name] = json.loads((out / name / "summary.json").read_text())
+        with progress_context(f"policy {name}, {k} of {len(policies)}"):
+            campaign = run_campaign(
+                policy_spec,
+                runs,
+                out / name,
+                workers=workers,
+                engine=engine,
+                address=address,
+                resume=resume,
+                progress=progress,
+            )
+        written = write_report(policy_spec, campaign, out / name, title=f"gripmpc benchmark: policy {name}")
+        summaries[name] = json.loads(written["summary"].read_text())
+        split = json.loads(written["feasibility"].read_text())
+        feasible[name] = split["feasible"]
+        reasons: dict[str, int] = {}
+        for reason in split["infeasible_reasons"].values():
+            reasons[reason_class(reason)] = reasons.get(reason_class(reason), 0) + 1
+        infeasible[name] = {
+            "runs": split["infeasible"]["runs"],
+            "outcomes": split["infeasible"]["outcomes"],
+            "reasons": dict(sorted(reasons.items(), key=lambda item: -item[1])),
+        }
         records[name] = campaign.records
     paired = {
         metric: {
@@ -136,6 +155,8 @@ def run_benchmark(
         "runs": runs,
         "default_policy": default_policy,
         "policies": summaries,
+        "feasible": feasible,
+        "infeasible": infeasible,
         "paired": paired,
     }
     (out / "benchmark.json").write_text(json.dumps(result, indent=2))
@@ -149,32 +170,38 @@ def _fmt(value, digits: int = 3) -> str:
 
 
 def format_benchmark(result: dict) -> str:
-    """benchmark.md: one table of the policies' outcomes and medians, one of the paired differences."""
-    policies = result["policies"]
+    """benchmark.md: the policies' outcomes among the feasible runs (failures with Wilson 95 % intervals, the
+    runs that are not feasible apart) and medians, then the paired differences."""
+    policies = result["feasible"]
     outcomes = sorted({o for s in policies.values() for o in s["outcomes"]})
     lines = [
         f"# Release-policy benchmark: {result['spec']}, seed {result['seed']}, "
         f"{result['runs']} runs per policy",
         "",
-        "Failures: runs not ending in their expected outcome (Wilson 95 % interval). Medians over the runs.",
+        "Failures: feasible runs not ending in their expected outcome (Wilson 95 % interval); the outcomes "
+        "are those of the feasible runs, and the runs that are not feasible (no giver could end them well) "
+        "are counted apart. Medians over all runs.",
         "",
-        "| policy | failures | failure rate [95 %] | "
-        + " | ".join(outcomes)
-        + " | "
+        "| policy | feasible runs | failures | failure rate [95 %] | "
+        + "".join(f"{o} | " for o in outcomes)
+        + "not feasible | "
         + " | ".join(f"{m} median" for m in PAIRED_METRICS)
         + " |",
-        "|---" * (3 + len(outcomes) + len(PAIRED_METRICS)) + "|",
+        "|---" * (5 + len(outcomes) + len(PAIRED_METRICS)) + "|",
     ]
     for name, s in policies.items():
         lo, hi = s["failure_rate_ci95"]
-        medians = [_fmt(s["metrics"].get(m, {}).get("median")) for m in PAIRED_METRICS]
+        medians = [_fmt(result["policies"][name]["metrics"].get(m, {}).get("median")) for m in PAIRED_METRICS]
         lines.append(
-            f"| {name} | {s['failures']} | {s['failure_rate']:.1%} [{lo:.1%}, {hi:.1%}] | "
-            + " | ".join(str(s["outcomes"].get(o, 0)) for o in outcomes)
-            + " | "
+            f"| {name} | {s['runs']} | {s['failures']} | {s['failure_rate']:.1%} [{lo:.1%}, {hi:.1%}] | "
+            + "".join(f"{s['outcomes'].get(o, 0)} | " for o in outcomes)
+            + f"{result['infeasible'][name]['runs']} | "
             + " | ".join(medians)
             + " |"
         )
+    reasons: dict[str, int] = next(iter(result["infeasible"].values()), {}).get("reasons", {})
+    if reasons:
+        lines += ["", "Not feasible, why: " + "; ".join(f"{n} {why}" for why, n in reasons.items()) + "."]
     others = [p for p in policies if p != result["default_policy"]]
     lines += [
         "",
@@ -209,17 +236,29 @@ def _plot(result: dict, path: Path) -> None:
     others = [p for p in policies if p != result["default_policy"]]
     metrics = list(result["paired"])
     fig, axes = plt.subplots(1, 1 + len(metrics[:3]), figsize=(4 * (1 + len(metrics[:3])), 3.5))
-    rates = [result["policies"][p]["failure_rate"] for p in policies]
-    ci = np.array([result["policies"][p]["failure_rate_ci95"] for p in policies])
-    axes[0].bar(policies, rates, yerr=_error_bars(rates, ci[:, 0], ci[:, 1]), capsize=3)
-    axes[0].set_title("failure rate (Wilson 95 %)")
-    axes[0].set_ylim(0, 1)
+    feasible = result["feasible"]
+    rates = np.array([feasible[p]["failure_rate"] for p in policies])
+    ci = np.array([feasible[p]["failure_rate_ci95"] for p in policies])
+    x = np.arange(len(policies))
+    axes[0].bar(x, 100 * rates, color="tab:red", alpha=0.8)
+    axes[0].errorbar(x, 100 * rates, yerr=100 * _error_bars(rates, ci[:, 0], ci[:, 1]), fmt="none",
+                     ecolor="black", elinewidth=1, capsize=4)  # fmt: skip
+    for xi, p, hi in zip(x, policies, ci[:, 1], strict=True):  # the count over each bar: legible at 0 too
+        k, n = feasible[p]["failures"], feasible[p]["runs"]
+        axes[0].annotate(f"{k}/{n}", (xi, 100 * hi), ha="center", va="bottom", fontsize=8,
+                         xytext=(0, 2), textcoords="offset points")  # fmt: skip
+    axes[0].set_xticks(x, policies, rotation=30, ha="right", fontsize=8)
+    axes[0].set_ylim(0, min(100.0, max(5.0, 100 * float(ci[:, 1].max()) * 1.25)))
+    axes[0].set_ylabel("failures among feasible runs [%]", fontsize=8)
+    infeasible = next(iter(result["infeasible"].values()), {}).get("runs", 0)
+    axes[0].set_title(f"failure rate (Wilson 95 %); {infeasible} runs not feasible, apart", fontsize=9)
     for ax, metric in zip(axes[1:], metrics[:3], strict=True):
         d = [result["paired"][metric][p] for p in others]
         med = [x["median"] if x["median"] is not None else np.nan for x in d]
         lo = [x["ci95"][0] if x["median"] is not None else np.nan for x in d]
         hi = [x["ci95"][1] if x["median"] is not None else np.nan for x in d]
         ax.errorbar(others, med, yerr=_error_bars(med, lo, hi), fmt="o", capsize=3)
+        ax.tick_params(axis="x", labelrotation=30, labelsize=8)
         ax.axhline(0.0, color="grey", lw=0.8)
         ax.set_title(f"{metric}: paired vs {result['default_policy']}", fontsize=9)
     fig.tight_layout()

@@ -12,6 +12,12 @@ for the feasible runs and one for the others, which are reported apart, never dr
 Every failed run and the most extreme runs (largest :data:`EXTREME_METRICS`) get their resolved scenario in
 ``cases/run_NNNNN.yaml``: ``gripmpc simulate --scenario cases/run_00017.yaml`` runs it again, alone, to the
 same outcome and metrics.
+
+report.html reads the same at 8 runs and at 1000: the outcomes' shares and Wilson intervals are over the
+feasible runs (those that are not are counted apart, with why), the worst runs are the failures ranked by
+what makes each bad (:data:`WORST_BY`), the failure rate and the rate of runs that are not feasible per
+decile of each drawn field show where the dangerous styles are, and a section with nothing in it says so
+in one line.
 """
 
 import base64
@@ -20,6 +26,7 @@ import html
 import io
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -198,20 +205,6 @@ def case_indices(records: list[dict]) -> list[int]:
     return sorted(chosen)
 
 
-def _severity(record: dict) -> tuple:
-    """Sort key: failures before the rest, by outcome (SEVERITY), feasible first, largest slip first."""
-    m = record["metrics"] or {}
-    outcome = "error" if record["error"] else record["outcome"]
-    slip = m.get("max_slip_mm")
-    return (
-        not failed(record),
-        SEVERITY.index(outcome) if outcome in SEVERITY else len(SEVERITY),
-        not m.get("feasible", True),
-        -(slip if isinstance(slip, int | float) else 0.0),
-        record["index"],
-    )
-
-
 def case_path(out: Path, index: int) -> Path:
     return Path(out) / "cases" / f"run_{index:05d}.yaml"
 
@@ -230,6 +223,128 @@ def write_cases(spec: CampaignSpec, records: list[dict], out: Path) -> dict[int,
     return written
 
 
+WORST_BY = {
+    "dropped": ("lowest_baton_drop_m", "fell {:.3g} m"),
+    "yanked": ("max_slip_mm", "slid {:.3g} mm through the giver's fingers"),
+    "sunk": ("taker_slip_mm", "slid {:.3g} mm in the taker's hand"),
+    "stuck": ("shared_hold_ms", "both hands held it {:.0f} ms"),
+    "kept": ("giver_load_share_final", "the giver carries {:.0%} of the weight at the end"),
+    "transferred": ("taker_load_share_final", "the taker carries {:.0%} of the weight at the end"),
+}
+"""Outcome of a failed run -> (the metric whose larger value makes it worse, how that reads)."""
+
+DECILES = 10
+"""Bins of a drawn numeric field in the report's failure and feasibility rates (its deciles)."""
+
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
+def reason_class(reason: str) -> str:
+    """A reason with its numbers left out, so runs that fail a check the same way count together:
+    ``"taker's grip holds 7.9 N < weight 9.8 N"`` -> ``"taker's grip holds … N < weight … N"``."""
+    return _NUMBER.sub("…", str(reason))
+
+
+def outcome_of(record: dict) -> str:
+    """The run's outcome, ``error`` for a run that raised."""
+    return "error" if record["error"] is not None else str(record["outcome"])
+
+
+def worst_measure(record: dict) -> tuple[float, str]:
+    """(how bad, what makes it so) of a failed run: the :data:`WORST_BY` metric of its outcome (larger is
+    worse; an error is worst of all: inf), and that metric in words."""
+    if record["error"] is not None:
+        return math.inf, record["error"].strip().splitlines()[-1]
+    metric, text = WORST_BY.get(outcome_of(record), (None, ""))
+    value = (record["metrics"] or {}).get(metric) if metric else None
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
+        return -math.inf, ""
+    return float(value), text.format(value)
+
+
+def worst_runs(records: list[dict]) -> list[dict]:
+    """The failed runs, worst first: feasible before not feasible, then by outcome (:data:`SEVERITY`), then by
+    the metric that makes that outcome bad (:func:`worst_measure`), largest first."""
+
+    def key(r: dict) -> tuple:
+        outcome = outcome_of(r)
+        return (
+            not (r["metrics"] is None or r["metrics"]["feasible"]),
+            SEVERITY.index(outcome) if outcome in SEVERITY else len(SEVERITY),
+            -worst_measure(r)[0],
+            r["index"],
+        )
+
+    return sorted((r for r in records if failed(r)), key=key)
+
+
+@dc.dataclass(frozen=True)
+class FieldBins:
+    """The bins of one drawn field over a campaign's runs.
+
+    Attributes:
+        key: the dotted field.
+        labels: one per bin, in order (a numeric field: ``lo–hi`` of its deciles; else its values).
+        of: run index -> its bin (runs without values are left out).
+        edges: a numeric field's bin edges (len(labels) + 1, the unset bin aside), else None.
+        unset: whether the last bin holds the runs that leave the field unset (None).
+    """
+
+    key: str
+    labels: tuple[str, ...]
+    of: dict
+    edges: tuple[float, ...] | None
+    unset: bool
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def field_bins(records: list[dict], key: str, bins: int = DECILES) -> FieldBins:
+    """Bin each run's value of ``key``: a numeric field with more than ``bins`` values by its quantiles (its
+    deciles: equal counts of runs), with fewer by value, any other field by value; unset (None) apart."""
+    runs = [(r["index"], r["values"].get(key)) for r in records if r["values"] is not None]
+    numbers = [v for _, v in runs if v is not None]
+    unset = any(v is None for _, v in runs)
+    of: dict = {}
+    if numbers and all(_is_number(v) for v in numbers) and len(set(numbers)) > bins:
+        edges = np.unique(np.quantile(numbers, np.linspace(0, 1, bins + 1)))
+        last = len(edges) - 2
+        labels = [f"{lo:.3g}–{hi:.3g}" for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+        for index, v in runs:
+            if v is not None:
+                of[index] = int(np.clip(np.searchsorted(edges, v, side="right") - 1, 0, last))
+        edge_list = tuple(float(e) for e in edges)
+    else:
+        values = (
+            sorted(set(numbers)) if all(_is_number(v) for v in numbers) else sorted(set(map(str, numbers)))
+        )
+        labels = [f"{v:.3g}" if _is_number(v) else str(v) for v in values]
+        position = {v: k for k, v in enumerate(values)}
+        for index, v in runs:
+            if v is not None:
+                of[index] = position[v if v in position else str(v)]
+        edge_list = None
+    if unset:
+        for index, v in runs:
+            if v is None:
+                of[index] = len(labels)
+        labels.append("unset")
+    return FieldBins(key=key, labels=tuple(labels), of=of, edges=edge_list, unset=unset)
+
+
+def rates_by_bin(bins: FieldBins, records: list[dict], hit) -> list[tuple[int, int]]:
+    """(runs that are ``hit``, runs) of ``records`` in each bin."""
+    counts = [[0, 0] for _ in bins.labels]
+    for r in records:
+        b = bins.of.get(r["index"])
+        if b is not None:
+            counts[b][1] += 1
+            counts[b][0] += bool(hit(r))
+    return [(k, n) for k, n in counts]
+
+
 def _png(fig) -> str:
     import matplotlib.pyplot as plt
 
@@ -239,123 +354,195 @@ def _png(fig) -> str:
     return base64.b64encode(buffer.getvalue()).decode()
 
 
+def _img(png: str, alt: str) -> str:
+    return f'<img src="data:image/png;base64,{png}" alt="{html.escape(alt)}">'
+
+
 def _outcome_figure(groups: dict[str, list[dict]]) -> str:
+    """Share of each outcome per group (Wilson 95 % bars), in %, each bar labelled with its count."""
     import matplotlib.pyplot as plt
 
-    names = sorted({(r["outcome"] if r["error"] is None else "error") for rs in groups.values() for r in rs})
-    groups = {label: rs for label, rs in groups.items() if rs}  # an empty group has no rates to show
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    groups = {label: rs for label, rs in groups.items() if rs}  # an empty group has no shares to show
+    names = sorted({outcome_of(r) for rs in groups.values() for r in rs})
+    fig, ax = plt.subplots(figsize=(8, 3.2))
     width = 0.8 / max(len(groups), 1)
+    top = 0.0
     for k, (label, rs) in enumerate(groups.items()):
         n = len(rs)
-        counts = [
-            sum((r["outcome"] if r["error"] is None else "error") == name for r in rs) for name in names
-        ]
-        rates = [c / n if n else 0.0 for c in counts]
-        ci = [wilson_interval(c, n) for c in counts]
-        err = np.array(
-            [
-                [p - lo for p, (lo, _) in zip(rates, ci, strict=True)],
-                [hi - p for p, (_, hi) in zip(rates, ci, strict=True)],
-            ]
-        )
+        counts = [sum(outcome_of(r) == name for r in rs) for name in names]
+        shares = np.array([c / n for c in counts])
+        ci = np.array([wilson_interval(c, n) for c in counts])
         x = np.arange(len(names)) + k * width
-        ax.bar(x, rates, width, yerr=np.maximum(err, 0.0), capsize=3, label=f"{label} ({n} runs)")
+        err = np.maximum([shares - ci[:, 0], ci[:, 1] - shares], 0.0)
+        ax.bar(x, 100 * shares, width, yerr=100 * err, capsize=3, label=f"{label} ({n} runs)")
+        for xi, share, c in zip(x, shares, counts, strict=True):
+            ax.annotate(str(c), (xi, 100 * share), ha="center", va="bottom", fontsize=8,
+                        xytext=(0, 2), textcoords="offset points")  # fmt: skip
+        top = max(top, float(ci[:, 1].max()))
     ax.set_xticks(np.arange(len(names)) + width * (len(groups) - 1) / 2, names)
-    ax.set_ylabel("share of runs (Wilson 95 %)")
-    ax.set_ylim(0, 1)
-    ax.legend()
+    ax.set_ylabel("share of runs [%] (Wilson 95 %)")
+    ax.set_ylim(0, min(100.0, 100 * top * 1.15 + 1))
+    ax.legend(fontsize=8)
     return _png(fig)
 
 
 def _histograms(records: list[dict]) -> str:
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     names = [m for m in HISTOGRAM_METRICS if len(_numbers(records, m))]
     cols = 4
     rows = max(1, math.ceil(len(names) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(12, 2.6 * rows), squeeze=False)
     for ax, name in zip(axes.flat, names, strict=False):
-        ax.hist(_numbers(records, name), bins=30)
+        values = _numbers(records, name)
+        ax.hist(values, bins=int(np.clip(round(2 * math.sqrt(len(values))), 5, 30)))
         ax.set_title(name, fontsize=9)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.yaxis.set_major_locator(MaxNLocator(4, integer=True))
+        ax.tick_params(labelsize=8)
     for ax in axes.flat[len(names) :]:
         ax.axis("off")
     fig.tight_layout()
     return _png(fig)
 
 
-def _bins(raw: list) -> tuple[list[str], list[str]]:
-    """A label per value and the labels in order: quantile bins of a numeric parameter with many values
-    (labelled by their centre), else one label per value; ``None`` (a field left unset at None) is "unset"."""
-    numbers = [v for v in raw if v is not None]
-    numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in numbers)
-    unset = ["unset"] if None in raw else []
-    if numeric and len(set(numbers)) > _BINS:
-        edges = np.unique(np.quantile(numbers, np.linspace(0, 1, _BINS + 1)))
-        names = [f"{(lo + hi) / 2:.3g}" for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
-        last = len(names) - 1
-        labels = [
-            "unset"
-            if v is None
-            else names[int(np.clip(np.searchsorted(edges, v, side="right") - 1, 0, last))]
-            for v in raw
-        ]
-        return labels, unset + list(dict.fromkeys(names))
-    if numeric:
-        values = sorted(set(numbers))
-        return ["unset" if v is None else f"{v:.3g}" for v in raw], unset + [f"{v:.3g}" for v in values]
-    return [str(v) for v in raw], sorted({str(v) for v in raw})
-
-
-def _failure_vs(records: list[dict], keys: tuple[str, ...]) -> str:
-    """Failure rate (Wilson 95 %) per bin of each sampled parameter (per value for a non-numeric one)."""
+def _rate_figure(table: list[tuple[FieldBins, list[tuple[int, int]]]], what: str) -> str:
+    """One panel per drawn field: the rate of ``what`` in each of its bins [%], Wilson 95 % bars, the bars
+    with runs ``k/n`` labelled; a numeric field on its own axis (bars span the decile)."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
-    keys = [k for k in keys if k != "seed" and any(r["values"] for r in records)]
     cols = 4
-    rows = max(1, math.ceil(len(keys) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(12, 2.6 * rows), squeeze=False)
-    for ax, key in zip(axes.flat, keys, strict=False):
-        rs = [r for r in records if r["values"] is not None]
-        raw = [r["values"].get(key) for r in rs]
-        labels, order = _bins(raw)
-        rates, lows, highs = [], [], []
-        for label in order:
-            members = [r for r, b in zip(rs, labels, strict=True) if b == label]
-            k, n = sum(failed(r) for r in members), len(members)
-            lo, hi = wilson_interval(k, n)
-            rate = k / n if n else 0.0
-            rates.append(rate)
-            lows.append(rate - lo)
-            highs.append(hi - rate)
-        ax.errorbar(range(len(order)), rates, yerr=np.maximum([lows, highs], 0.0), fmt="o", capsize=3)
-        ax.set_xticks(range(len(order)), order, rotation=45, fontsize=7)
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_title(f"failure rate vs {key}", fontsize=9)
-    for ax in axes.flat[len(keys) :]:
+    rows = max(1, math.ceil(len(table) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(12, 2.5 * rows), squeeze=False)
+    for ax, (bins, counts) in zip(axes.flat, table, strict=False):
+        k = np.array([c[0] for c in counts])
+        n = np.array([c[1] for c in counts])
+        rate = np.where(n > 0, k / np.maximum(n, 1), 0.0)
+        hi = np.array([wilson_interval(int(a), int(b))[1] if b else 0.0 for a, b in zip(k, n, strict=True)])
+        numeric = bins.edges is not None
+        shown = len(bins.edges) - 1 if numeric else len(bins.labels)
+        if numeric:
+            edges = np.array(bins.edges)
+            x, width = (edges[:-1] + edges[1:]) / 2, np.diff(edges) * 0.9
+        else:
+            x, width = np.arange(shown, dtype=float), 0.8
+        ax.bar(x, 100 * rate[:shown], width, color="tab:red", alpha=0.75)
+        ax.errorbar(x, 100 * rate[:shown], yerr=[np.zeros(shown), 100 * (hi - rate)[:shown]], fmt="none",
+                    ecolor="grey", elinewidth=0.8, capsize=2)  # fmt: skip
+        for xi, a, b in zip(x, k[:shown], n[:shown], strict=True):
+            if a:
+                ax.annotate(f"{a}/{b}", (xi, 100 * a / b), ha="center", va="bottom", fontsize=7,
+                            xytext=(0, 2), textcoords="offset points")  # fmt: skip
+        if not numeric:
+            ax.set_xticks(x, bins.labels[:shown], fontsize=8)
+        else:
+            ax.xaxis.set_major_locator(MaxNLocator(4))
+        title = bins.key + (f" (unset: {k[-1]}/{n[-1]})" if bins.unset else "")
+        ax.set_title(title, fontsize=9)
+        ax.set_ylim(0, max(5.0, 100 * float(hi[:shown].max(initial=0.0)) * 1.1))
+        ax.yaxis.set_major_locator(MaxNLocator(4))
+        ax.tick_params(labelsize=8)
+        ax.set_ylabel(f"{what} [%]", fontsize=8)
+    for ax in axes.flat[len(table) :]:
         ax.axis("off")
     fig.tight_layout()
     return _png(fig)
 
 
-def _table(rows: list[list], header: list[str]) -> str:
+def _table(rows: list[list], header: list[str], *, raw: bool = False) -> str:
+    """An HTML table (cells escaped unless ``raw``), or ``<p>none</p>`` without rows."""
+    if not rows:
+        return "<p>none</p>"
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
+    cell = (lambda c: str(c)) if raw else (lambda c: html.escape(str(c)))
+    body = "".join("<tr>" + "".join(f"<td>{cell(c)}</td>" for c in row) + "</tr>" for row in rows)
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
-def _outcome_rows(summary: dict) -> list[list]:
-    n = summary["runs"]
+def outcome_rows(feasible: list[dict], infeasible: list[dict]) -> list[list]:
+    """Rows of the outcomes table: outcome, feasible runs, their share of the feasible runs and its Wilson
+    95 % interval (over the feasible runs alone), and the runs that are not feasible."""
+    n = len(feasible)
+    names = sorted({outcome_of(r) for r in (*feasible, *infeasible)}, key=_outcome_order)
+    rows = []
+    for name in names:
+        k = sum(outcome_of(r) == name for r in feasible)
+        share = f"{k / n:.1%}" if n else ""
+        ci = "[{:.1%}, {:.1%}]".format(*wilson_interval(k, n)) if n else ""
+        rows.append([name, k, share, ci, sum(outcome_of(r) == name for r in infeasible)])
+    return rows
+
+
+def _outcome_order(name: str) -> tuple:
+    return (SEVERITY[::-1].index(name) if name in SEVERITY else len(SEVERITY), name)
+
+
+def none_hit_line(what: str, n: int, population: str = "runs") -> str:
+    """``no failures in 8 feasible runs, 95 % upper bound 32.4 %``: none of ``n`` runs is hit, and the
+    Wilson 95 % upper bound of the rate (0 of n)."""
+    return f"no {what} in {n} {population}, 95 % upper bound {wilson_interval(0, n)[1]:.1%}"
+
+
+def _decile_table(table: list[tuple[FieldBins, list[tuple[int, int]]]]) -> str:
+    """Per field (most concentrated first): its bins' ``k/n`` from the lowest values up, the bin with the
+    highest rate, and its Wilson 95 % interval."""
+    rows = []
+    order = sorted(
+        table, key=lambda e: -max((k / n for k, n in e[1] if n), default=0.0)
+    )  # the field whose worst bin is worst first
+    for bins, counts in order:
+        cells = []
+        for label, (k, n) in zip(bins.labels, counts, strict=True):
+            shade = f' style="background:rgba(214,39,40,{0.15 + 0.6 * k / n:.2f})"' if k else ""
+            cells.append(f'<span title="{html.escape(label)}"{shade}>{k}/{n}</span>')
+        rate, best = max(((k / n if n else 0.0), i) for i, (k, n) in enumerate(counts))
+        k, n = counts[best]
+        worst = f"{html.escape(bins.labels[best])}: {k}/{n}, {rate:.0%} " + "[{:.0%}, {:.0%}]".format(
+            *wilson_interval(k, n)
+        )
+        rows.append([html.escape(bins.key), " ".join(cells), worst])
+    return _table(
+        rows, ["field", "runs hit / runs, per bin from the lowest values up", "highest rate"], raw=True
+    )
+
+
+def _where_section(records: list[dict], keys: list[str], hit, what: str, population: str) -> list[str]:
+    """The rate of ``what`` per decile of each drawn field over ``records``, or one line if none is hit."""
+    hits = sum(bool(hit(r)) for r in records)
+    if hits == 0:
+        return [f"<p>{html.escape(none_hit_line(what, len(records), population))}.</p>"]
+    table = []
+    for key in keys:
+        bins = field_bins(records, key)
+        if bins.labels:
+            table.append((bins, rates_by_bin(bins, records, hit)))
+    if not table:
+        return [f"<p>{hits} {html.escape(what)} in {len(records)} {population}; no drawn field to bin.</p>"]
     return [
-        [html.escape(name), count, f"{count / n:.1%}", "[{:.1%}, {:.1%}]".format(*wilson_interval(count, n))]
-        for name, count in summary["outcomes"].items()
+        f"<p>{hits} {html.escape(what)} in {len(records)} {population}: the rate in each decile of each "
+        "drawn field (each bin holds about a tenth of the runs; a field with few values: per value). Fields "
+        "whose worst bin is worst come first.</p>",
+        _decile_table(table),
+        _img(_rate_figure(table, what), f"rate of {what} per decile of each drawn field"),
     ]
+
+
+def _section(key: str, title: str, parts: list[str]) -> str:
+    return f'<section id="{key}"><h2>{html.escape(title)}</h2>{"".join(parts)}</section>'
 
 
 def write_report(
     spec: CampaignSpec, campaign: Campaign, out: Path, *, title: str = "gripmpc campaign"
 ) -> dict[str, Path]:
     """Write summary.json, feasibility.json, cases/ and report.html for a finished campaign.
+
+    report.html's sections: the outcomes (shares and Wilson intervals over the feasible runs; the runs that
+    are not feasible counted apart), why runs are not feasible, the worst runs (failures only, ranked by
+    what makes each bad), the most extreme runs of each :data:`EXTREME_METRICS`, where the failures and the
+    runs that are not feasible fall in the drawn fields (per decile), and the metrics. A section with
+    nothing to show says "none" (or, for the rates, "no failures in N runs, 95 % upper bound X %").
 
     Returns:
         name -> path of what was written (``summary``, ``feasibility``, ``report``, ``cases``).
@@ -372,70 +559,7 @@ def write_report(
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "feasibility.json").write_text(json.dumps(feasibility, indent=2))
     cases = write_cases(spec, records, out)
-
-    feasible, infeasible = feasibility_split(records)
-    by_index = {r["index"]: r for r in records}
-    worst = []
-    ranked = sorted(cases, key=lambda i: _severity(by_index[i]))
-    for index in ranked[:WORST_ROWS]:
-        r = by_index[index]
-        m = r["metrics"] or {}
-        reason = r["error"].strip().splitlines()[-1] if r["error"] else m.get("reason", "")
-        worst.append(
-            [
-                index,
-                html.escape(str(r["outcome"] if r["error"] is None else "error")),
-                "yes" if m.get("feasible", True) else "no",
-                *(f"{m[k]:.3g}" if isinstance(m.get(k), int | float) else "" for k in EXTREME_METRICS),
-                html.escape(reason),
-                f'<a href="cases/{cases[index].name}">cases/{cases[index].name}</a>',
-            ]
-        )
-    why_not_feasible = [
-        [r["index"], html.escape(str(r["outcome"])), html.escape(str(r["metrics"]["infeasible_reason"]))]
-        for r in infeasible
-    ]
-    stats = summary["metrics"]
-    metric_rows = [
-        [html.escape(k), *(f"{v[q]:.4g}" for q in ("median", "p90", "p99", "max"))] for k, v in stats.items()
-    ]
-    rate = "{:.1%} [{:.1%}, {:.1%}]".format(summary["failure_rate"], *summary["failure_rate_ci95"])
-    outcome_png = _outcome_figure({"all": records, "feasible": feasible, "not feasible": infeasible})
-    parts = [
-        f"<h1>{html.escape(title)}</h1>",
-        f"<p>{html.escape(spec.source)}, seed {spec.seed}: {summary['runs']} runs, "
-        f"engine {summary['engine']}, {summary['workers']} workers, {summary['wall_s']:.1f} s"
-        + (f" ({summary['runs_per_s']:.2f} runs/s)" if summary["runs_per_s"] else "")
-        + f". Failures (not the expected outcome, or an error): {summary['failures']}, {rate} "
-        "(Wilson 95 %).</p>",
-        "<h2>Outcomes</h2>",
-        f"<p>{html.escape(feasibility['rule'])}.</p>",
-        _table(_outcome_rows(summary), ["outcome", "runs", "share", "95 % interval"]),
-        "<h3>Feasible runs</h3>",
-        _table(_outcome_rows(feasibility["feasible"]), ["outcome", "runs", "share", "95 % interval"]),
-        "<h3>Not feasible runs (reported apart)</h3>",
-        _table(_outcome_rows(feasibility["infeasible"]), ["outcome", "runs", "share", "95 % interval"]),
-        _table(why_not_feasible, ["run", "outcome", "why it is not feasible"]),
-        f'<img src="data:image/png;base64,{outcome_png}">',
-        "<h2>Metrics</h2>",
-        _table(metric_rows, ["metric", "median", "p90", "p99", "max"]),
-        f'<img src="data:image/png;base64,{_histograms(records)}">',
-        "<h2>Failure rate against each sampled parameter</h2>",
-        f'<img src="data:image/png;base64,{_failure_vs(records, spec.sampled_keys)}">',
-        "<h2>Worst runs</h2>",
-        f"<p>{len(cases)} case files; the {min(len(cases), WORST_ROWS)} worst: errors, then dropped, yanked, "
-        "sunk, stuck and other failures (feasible first, largest slip first), then the largest of each "
-        "extreme metric. "
-        "<code>gripmpc simulate --scenario CASE</code> runs one again, alone.</p>",
-        _table(worst, ["run", "outcome", "feasible", *EXTREME_METRICS, "reason", "case file"]),
-    ]
-    style = (
-        "body{font-family:sans-serif;max-width:1200px;margin:auto}"
-        "table{border-collapse:collapse;margin:1em 0}"
-        "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}img{max-width:100%}"
-    )
-    page = f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-    page += f"<style>{style}</style></head><body>{''.join(parts)}</body></html>"
+    page = report_html(spec, records, summary, feasibility, cases, title=title)
     (out / "report.html").write_text(page)
     return {
         "summary": out / "summary.json",
@@ -443,3 +567,163 @@ def write_report(
         "report": out / "report.html",
         "cases": out / "cases",
     }
+
+
+def _case_link(cases: dict[int, Path], index: int) -> str:
+    if index not in cases:
+        return ""
+    name = html.escape(cases[index].name)
+    return f'<a href="cases/{name}">cases/{name}</a>'
+
+
+def report_html(
+    spec: CampaignSpec,
+    records: list[dict],
+    summary: dict,
+    feasibility: dict,
+    cases: dict[int, Path],
+    *,
+    title: str = "gripmpc campaign",
+) -> str:
+    """The page of :func:`write_report` (see there)."""
+    feasible, infeasible = feasibility_split(records)
+    fs = feasibility["feasible"]
+    keys = [k for k in spec.sampled_keys if k != "seed"]
+    rate = "{:.1%} [{:.1%}, {:.1%}]".format(fs["failure_rate"], *fs["failure_rate_ci95"])
+    speed = f" ({summary['runs_per_s']:.2f} runs/s)" if summary["runs_per_s"] else ""
+    parts = [
+        f"<h1>{html.escape(title)}</h1>",
+        f"<p>{html.escape(spec.source)}, seed {spec.seed}: {summary['runs']} runs, engine "
+        f"{html.escape(str(summary['engine']))}, {summary['workers']} workers, {summary['wall_s']:.1f} s"
+        f"{speed}.</p>",
+        f"<p><b>{fs['runs']} feasible runs; failures among them (not the expected outcome, or an error): "
+        f"{fs['failures']}, {rate} (Wilson 95 %).</b> Not feasible (reported apart, never dropped): "
+        f"{len(infeasible)} runs.</p>",
+    ]
+    table = outcome_rows(feasible, infeasible)
+    header = ["outcome", "feasible runs", "share of feasible", "95 % interval", "not feasible runs"]
+    groups = {"feasible": feasible, "not feasible": infeasible}
+    parts.append(
+        _section(
+            "outcomes",
+            "Outcomes",
+            [_table(table, header), _img(_outcome_figure(groups), "share of each outcome")]
+            if records
+            else [],
+        )
+    )
+    if infeasible:
+        classes: dict[str, int] = {}
+        for r in infeasible:
+            c = reason_class(r["metrics"]["infeasible_reason"])
+            classes[c] = classes.get(c, 0) + 1
+        listed = [
+            [r["index"], outcome_of(r), r["metrics"]["infeasible_reason"]] for r in infeasible[:WORST_ROWS]
+        ]
+        more = len(infeasible) - len(listed)
+        why = [
+            f"<p>{html.escape(feasibility['rule'])}.</p>",
+            _table(sorted(([c, n] for c, n in classes.items()), key=lambda x: -x[1]), ["why", "runs"]),
+            _table(listed, ["run", "outcome", "why it is not feasible"]),
+        ]
+        if more:
+            why.append(f"<p>and {more} more: feasibility.json lists every one.</p>")
+    else:
+        why = [f"<p>none: every one of the {len(records)} runs is feasible.</p>"]
+    parts.append(_section("not-feasible", "Runs that are not feasible", why))
+
+    worst = worst_runs(records)
+    rows = []
+    for r in worst[:WORST_ROWS]:
+        reason = r["error"].strip().splitlines()[-1] if r["error"] else r["metrics"].get("reason", "")
+        feasible_text = "yes" if r["metrics"] is None or r["metrics"]["feasible"] else "no"
+        rows.append(
+            [
+                r["index"],
+                html.escape(outcome_of(r)),
+                feasible_text,
+                html.escape(worst_measure(r)[1]),
+                html.escape(str(reason)),
+                _case_link(cases, r["index"]),
+            ]
+        )
+    intro = (
+        f"<p>{len(worst)} runs did not end in their expected outcome: feasible runs first, then by outcome "
+        "(errors, dropped, yanked, sunk, stuck, ...) and by what makes that outcome bad (how far it fell, "
+        "how far it slid, how long both held). <code>gripmpc simulate --scenario CASE</code> runs one again, "
+        "alone.</p>"
+        if worst
+        else f"<p>none: every one of the {len(records)} runs ended in its expected outcome.</p>"
+    )
+    parts.append(
+        _section(
+            "worst",
+            "Worst runs",
+            [intro, _table(rows, ["run", "outcome", "feasible", "worst by", "reason", "case file"], raw=True)]
+            if worst
+            else [intro],
+        )
+    )
+
+    extreme = []
+    for name in EXTREME_METRICS:
+        ranked = [r for r in records if r["metrics"] is not None and _is_number(r["metrics"].get(name))]
+        ranked.sort(key=lambda r: r["metrics"][name], reverse=True)
+        for r in ranked[:EXTREMES_PER_METRIC]:
+            extreme.append(
+                [
+                    html.escape(name),
+                    r["index"],
+                    f"{r['metrics'][name]:.4g}",
+                    html.escape(outcome_of(r)),
+                    "yes" if not failed(r) else "no",
+                    _case_link(cases, r["index"]),
+                ]
+            )
+    parts.append(
+        _section(
+            "extreme",
+            "Most extreme runs",
+            [
+                f"<p>The {EXTREMES_PER_METRIC} largest of each metric, whatever their outcome.</p>",
+                _table(extreme, ["metric", "run", "value", "outcome", "as expected", "case file"], raw=True),
+            ],
+        )
+    )
+
+    parts.append(
+        _section(
+            "where-failures",
+            "Where the failures are",
+            _where_section(feasible, keys, failed, "failures", "feasible runs"),
+        )
+    )
+    parts.append(
+        _section(
+            "where-not-feasible",
+            "Where the runs that are not feasible are",
+            _where_section(
+                records,
+                keys,
+                lambda r: r["metrics"] is not None and not r["metrics"]["feasible"],
+                "runs not feasible",
+                "runs",
+            ),
+        )
+    )
+
+    stats = summary["metrics"]
+    metric_rows = [[k, *(f"{v[q]:.4g}" for q in ("median", "p90", "p99", "max"))] for k, v in stats.items()]
+    metrics_parts = [_table(metric_rows, ["metric", "median", "p90", "p99", "max"])]
+    if metric_rows:
+        metrics_parts.append(_img(_histograms(records), "histograms of the metrics"))
+    parts.append(_section("metrics", "Metrics (all runs)", metrics_parts))
+    style = (
+        "body{font-family:sans-serif;max-width:1200px;margin:auto;padding:0 1em}"
+        "table{border-collapse:collapse;margin:1em 0}"
+        "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px;text-align:left}"
+        "td span{display:inline-block;min-width:3.2em;padding:0 2px}img{max-width:100%}"
+    )
+    page = f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+    page += f"<style>{style}</style></head><body>{''.join(parts)}</body></html>"
+    return page

@@ -9,6 +9,7 @@ Shipped scenario files live in ``gripmpc/systems/scenarios/`` (:func:`scenario_p
 """
 
 import dataclasses as dc
+import difflib
 import functools
 import math
 import types
@@ -178,7 +179,7 @@ def validate_scenario(scenario: HandoverScenario) -> None:
             timing mismatch, both fields.
     """
     s = scenario
-    for name in ("duration", "baton_mass", "log_period", "replay_period", "hold_grip"):
+    for name in ("duration", "baton_mass", "mu", "log_period", "replay_period", "hold_grip"):
         value = getattr(s, name)
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"scenario.{name}: expected a finite value > 0, got {value}")
@@ -248,17 +249,58 @@ def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) ->
     return "transferred" if comes_back else "kept"
 
 
+def _did_you_mean(name: str, choices, prefix: str = "") -> str:
+    """``"; did you mean X?"`` (or ``"X or Y?"``) for the choices nearest to ``name``, each after ``prefix``,
+    else ``""``."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=2, cutoff=0.6)
+    return f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""
+
+
+def shipped_scenarios() -> list[str]:
+    """The shipped scenarios' names, sorted."""
+    return sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
+
+
 def scenario_path(name: str) -> Path:
     """Path of a shipped scenario file by name (``"heavy_baton"`` or ``"heavy_baton.yaml"``).
 
     Raises:
-        ValueError: if no such file is shipped (the message lists the shipped names).
+        ValueError: if no such file is shipped (the message suggests the nearest shipped names and lists
+            them all).
     """
-    path = SCENARIOS / (name if name.endswith(".yaml") else f"{name}.yaml")
+    stem = name[: -len(".yaml")] if name.endswith(".yaml") else name
+    path = SCENARIOS / f"{stem}.yaml"
     if not path.is_file():
-        shipped = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
-        raise ValueError(f"scenario {name!r}: not shipped; shipped scenarios: {shipped}")
+        shipped = shipped_scenarios()
+        raise ValueError(
+            f"scenario {name!r}: not a file and not a shipped scenario{_did_you_mean(stem, shipped)} "
+            f"(shipped: {', '.join(shipped)})"
+        )
     return path
+
+
+def resolve_scenario_file(filename: str | Path) -> Path:
+    """The file ``filename`` names: itself if it exists, else a shipped scenario of that name (a bare name,
+    ``heavy_baton`` or ``heavy_baton.yaml``).
+
+    Raises:
+        ValueError: ``no such file`` for a path that does not exist (a file name of one's own, ``mine.yaml``,
+            or one in a folder), ``not a file and not a shipped scenario`` for a bare name that is neither;
+            both list the shipped scenarios.
+    """
+    path = Path(filename)
+    if path.exists():
+        return path
+    bare = path.parent == Path(".")
+    stem = path.stem if path.suffix in (".yaml", ".yml") else path.name
+    if bare and (SCENARIOS / f"{stem}.yaml").is_file():
+        return SCENARIOS / f"{stem}.yaml"
+    if bare and path.suffix not in (".yaml", ".yml"):
+        return scenario_path(str(filename))  # raises: not a file and not a shipped name
+    hint = _did_you_mean(stem, shipped_scenarios()) if bare else ""
+    raise ValueError(
+        f"scenario {filename}: no such file{hint} (shipped scenarios: {', '.join(shipped_scenarios())})"
+    )
 
 
 def _fields(schema) -> dict | None:
@@ -330,7 +372,10 @@ def _check_value(value, hint, path: tuple, where: str, lines: dict) -> None:
         for key, item in value.items():
             if key not in fields:
                 line = f", line {lines[(*path, key)]}" if (*path, key) in lines else ""
-                raise ValueError(f"{where}{line}: unknown scenario field '{_dotted((*path, key))}'")
+                raise ValueError(
+                    f"{where}{line}: unknown scenario field '{_dotted((*path, key))}'"
+                    + _suggest_field(path, key, fields)
+                )
             _check_value(item, fields[key], (*path, key), where, lines)
     elif typing.get_origin(hint) is list:
         if not isinstance(value, list):
@@ -350,6 +395,22 @@ def _check_value(value, hint, path: tuple, where: str, lines: dict) -> None:
             fail("an integer")
     elif hint is str and not isinstance(value, str):
         fail("a string")
+
+
+def _suggest_field(path: tuple, key, fields: dict) -> str:
+    """``"; did you mean baton_mass?"`` for an unknown ``key`` among a group's ``fields``; for an unknown
+    top-level key that names a field of a nested group, that field (``human_taker.grip_strength``)."""
+    prefix = _dotted(path) + "." if path else ""
+    close = _did_you_mean(key, fields, prefix)
+    if close:
+        return close
+    nested = [
+        f"{prefix}{name}.{key}"
+        for name, hint in fields.items()
+        for inner in (hint, *typing.get_args(hint))
+        if key in (_fields(inner) or {})
+    ]
+    return f"; did you mean {' or '.join(sorted(set(nested)))}?" if nested else ""
 
 
 def _set_paths(data, path: tuple = ()) -> set:
@@ -455,24 +516,25 @@ def load_scenario(
 
     Args:
         filename: a YAML file with any subset of :class:`HandoverScenario`'s fields (None: defaults only).
-            A bare name without a folder that is not a file here is looked up among the shipped scenarios.
+            A bare name without a folder that is not a file here is looked up among the shipped scenarios
+            (``heavy_baton`` or ``heavy_baton.yaml``).
         overrides: ``--set`` items, ``key=value`` or ``"key: value"`` (see :func:`overrides_to_yaml`).
 
     Returns:
         The resolved scenario (not yet checked by :func:`validate_scenario`).
 
     Raises:
-        ValueError: naming the file (and line) or the ``--set`` item, and the field, when the file cannot be
-            read, is empty or not a mapping, a key is unknown, a value has the wrong type, or a duplicated
-            field is set to a value the run would not use.
+        ValueError: naming the file (and line) or the ``--set`` item, and the field, when the file does not
+            exist (``no such file``; a bare name that is not shipped either: ``not a file and not a shipped
+            scenario``, with the nearest names), cannot be read, is empty or not a mapping, a key is unknown
+            (with the nearest field names), a value has the wrong type, or a duplicated field is set to a
+            value the run would not use.
     """
     _resolve_field_types(HandoverScenario)
     scenario = HandoverScenario()
     given: dict = {}  # dotted path -> the source that set it last
     if filename is not None:
-        path = Path(filename)
-        if not path.exists() and path.parent == Path("."):
-            path = scenario_path(str(filename))
+        path = resolve_scenario_file(filename)
         where = f"scenario {path}"
         try:
             text = path.read_text()
