@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import gripmpc.cli as cli
+import gripmpc.cli.evaluate
+import gripmpc.cli.simulate
 import gripmpc.models
 import gripmpc.systems.run
 import gripmpc.systems.viewer
@@ -34,7 +35,14 @@ class FakeRun:
 
     def __call__(self, scenario, out_dir, *, meshcat=None, save_signals=False):
         self.calls.append({"out_dir": out_dir, "meshcat": meshcat, "save_signals": save_signals})
-        return {**self.metrics, "outputs": {"metrics": Path(out_dir) / "metrics.json"}}
+        out = Path(out_dir)
+        outputs = {"scenario": str(out / "scenario.yaml"), "plot": str(out / "handover.png")}
+        if save_signals:
+            outputs["signals"] = str(out / "signals.npz")
+        if scenario.replay:
+            outputs["replay"] = str(out / "replay.html")
+        outputs["metrics"] = str(out / "metrics.json")
+        return {**self.metrics, "outputs": outputs}
 
 
 class FakeMeshcat:
@@ -90,32 +98,47 @@ def fake_viewer(monkeypatch):
     return calls
 
 
-def test_a_run_that_misses_its_outcome_prints_the_metrics_the_files_and_what_was_expected(
+def test_a_run_that_misses_its_outcome_says_what_was_expected_and_where_the_files_went(
     fake_run, tmp_path, capsys
 ):
+    """For people: the outcome with its reason, the recorded replay, the other files in one line; no JSON."""
     assert main(["simulate", "--out", str(tmp_path), "--save-signals"]) == 1
     ((call,),) = [fake_run.calls]
     assert call == {"out_dir": tmp_path, "meshcat": None, "save_signals": True}
     out, err = capsys.readouterr()
-    printed, wrote = out.rsplit("}\n", 1)
-    assert json.loads(printed + "}") == DROPPED  # everything but the outputs
-    assert wrote == f"wrote metrics: {tmp_path / 'metrics.json'}\n"
-    assert err.splitlines()[-1] == "outcome: dropped (expected transferred): the baton fell 0.41 m"
+    assert out == (
+        "outcome: dropped (expected transferred): the baton fell 0.41 m\n"
+        f"recorded a replay → {tmp_path / 'replay.html'} (open it in a browser)\n"
+        f"wrote {tmp_path}/: metrics.json, handover.png, scenario.yaml, signals.npz\n"
+    )
+    assert err == ""  # no server address: nothing listens after a headless run
 
 
-def test_a_run_as_expected_says_so_and_prints_the_metrics_indented_by_two(monkeypatch, tmp_path, capsys):
+def test_json_prints_the_whole_record_as_one_object_and_nothing_else(fake_run, tmp_path, capsys):
+    assert main(["simulate", "--out", str(tmp_path), "--set", "replay=false", "--json"]) == 1
+    out, err = capsys.readouterr()
+    record = json.loads(out)  # exactly one JSON object: json.loads refuses anything after it
+    assert record == {
+        **DROPPED,
+        "outputs": {
+            "scenario": str(tmp_path / "scenario.yaml"),
+            "plot": str(tmp_path / "handover.png"),
+            "metrics": str(tmp_path / "metrics.json"),
+        },
+    }
+    assert out.startswith('{\n  "outcome": "dropped",\n') and err == ""
+
+
+def test_a_run_as_expected_says_so_and_without_a_replay_names_none(monkeypatch, tmp_path, capsys):
     fake = FakeRun(
         outcome="transferred", reason="the taker holds it", ok=True, expected_outcome="transferred"
     )
     monkeypatch.setattr(gripmpc.systems.run, "run", fake)
-    assert main(["simulate", "--out", str(tmp_path)]) == 0
-    out, err = capsys.readouterr()
-    assert out == (
-        '{\n  "outcome": "transferred",\n  "reason": "the taker holds it",\n  "ok": true,\n'
-        '  "expected_outcome": "transferred"\n}\n'
-        f"wrote metrics: {tmp_path / 'metrics.json'}\n"
+    assert main(["simulate", "--out", str(tmp_path), "--set", "replay=false"]) == 0
+    assert capsys.readouterr().out == (
+        "outcome: transferred (as expected): the taker holds it\n"
+        f"wrote {tmp_path}/: metrics.json, handover.png, scenario.yaml\n"
     )
-    assert err.splitlines()[-1] == "outcome: transferred (as expected): the taker holds it"
 
 
 def test_the_live_view_goes_to_the_run_and_stays_up_until_ctrl_c_flushed_first(
@@ -132,7 +155,7 @@ def test_the_live_view_goes_to_the_run_and_stays_up_until_ctrl_c_flushed_first(
     assert fake_run.calls[0]["meshcat"] is live
     line = "Meshcat replays the run at http://localhost:7123 until Ctrl-C\n"
     assert flushed and flushed[-1].endswith(line)  # on stderr, flushed before lingering
-    assert stderr.getvalue().startswith("Meshcat live view: http://localhost:7123\n")
+    assert stderr.getvalue() == "Meshcat live view: http://localhost:7123 (open it to watch the run)\n" + line
 
 
 def test_a_given_linger_and_host_reach_the_view(fake_run, fake_viewer, tmp_path, capsys):
@@ -158,7 +181,7 @@ def test_as_hardware_hands_the_whole_command_to_the_lcm_robot(fake_run, monkeypa
         seen.append(args)
         return 0
 
-    monkeypatch.setattr(cli, "_simulate_as_hardware", as_hardware)
+    monkeypatch.setattr(gripmpc.cli.simulate, "simulate_as_hardware", as_hardware)
     assert main(["simulate", "--as-hardware", LCM_URL, "--out", str(tmp_path)]) == 0
     ((args,),) = [seen]
     assert args.as_hardware == LCM_URL and args.out == tmp_path
@@ -187,15 +210,25 @@ def synth(tmp_path_factory):
     return out
 
 
+TRAINED = {
+    "test_pairs": [3],
+    "n_train_handovers": 16,
+    "n_test_handovers": 8,
+    "epochs": 3,
+    "final_test_rmse_n": 2.3456,
+    "train_time_s": 12.4,
+}
+
+
 @pytest.mark.parametrize("quiet", [True, False])
-def test_train_passes_the_options_and_prints_the_metrics_indented_by_two(
+def test_train_passes_the_options_and_ends_with_what_it_trained_and_wrote(
     quiet, synth, tmp_path, monkeypatch, capsys
 ):
     calls = []
 
     def train(config, handovers, out_dir, *, progress=True):
         calls.append((config, len(handovers), out_dir, progress))
-        return {"epochs": 3, "rmse_n": 0.5}
+        return dict(TRAINED)
 
     monkeypatch.setattr(gripmpc.models, "train", train)
     argv = ["train", str(synth), "--out", str(tmp_path), "--epochs", "3", "--hidden-size", "8"]
@@ -203,7 +236,12 @@ def test_train_passes_the_options_and_prints_the_metrics_indented_by_two(
     ((config, n, out_dir, progress),) = calls
     assert (config.epochs, config.hidden_size, n, out_dir) == (3, 8, 3 * 2 * 2 * 2, tmp_path)
     assert progress is (not quiet)
-    assert capsys.readouterr().out == '{\n  "epochs": 3,\n  "rmse_n": 0.5\n}\n'
+    assert capsys.readouterr().out == (
+        "trained 3 epochs on 16 handovers in 12 s; test pairs 3 (8 handovers): RMSE 2.346 N\n"
+        f"wrote {tmp_path}/: forecaster.pt, config.json, metrics.json, loss_curve.png, predictions.png\n"
+    )
+    assert main([*argv, "--quiet", "--json"]) == 0
+    assert capsys.readouterr().out == json.dumps(TRAINED, indent=2) + "\n"
 
 
 def test_evaluate_writes_json_into_new_folders_and_fits_baselines_on_the_other_pairs(synth, tmp_path, capsys):
@@ -215,7 +253,22 @@ def test_evaluate_writes_json_into_new_folders_and_fits_baselines_on_the_other_p
     result = json.loads(out.read_text())
     assert result["baselines_fitted_on"] == "the other pairs of the data"
     assert result["test_pairs"] == [3]
-    capsys.readouterr()
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[-2:] == [
+        f"wrote {out}",
+        f"reproduce: gripmpc evaluate {DEFAULT_CHECKPOINT} {synth} --test-pairs 3",
+    ]
+
+
+def test_evaluate_json_dash_prints_the_results_alone_on_stdout(synth, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(gripmpc.models, "evaluate", lambda *a, **k: {"models": {"lstm": {"rmse_n": 1.5}}})
+    assert main(["evaluate", str(tmp_path / "m.pt"), str(synth), "--json", "-"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record == {
+        "models": {"lstm": {"rmse_n": 1.5}},
+        "command": f"gripmpc evaluate {tmp_path / 'm.pt'} {synth}",
+    }
+    assert not (tmp_path / "-").exists()
 
 
 def test_evaluate_hands_seed_pairs_and_baseline_data_to_the_evaluation(synth, tmp_path, monkeypatch, capsys):
@@ -238,7 +291,15 @@ def test_evaluate_hands_seed_pairs_and_baseline_data_to_the_evaluation(synth, tm
 
 def test_the_reproduce_line_joins_several_settings_and_pairs_with_commas():
     args = build_parser().parse_args(["evaluate", "m.pt", "d", "--settings", "1,2", "--test-pairs", "2,3,5"])
-    assert cli._evaluate_argv(args) == ["evaluate", "m.pt", "d", "--settings", "1,2", "--test-pairs", "2,3,5"]
+    assert gripmpc.cli.evaluate.evaluate_argv(args) == [
+        "evaluate",
+        "m.pt",
+        "d",
+        "--settings",
+        "1,2",
+        "--test-pairs",
+        "2,3,5",
+    ]
 
 
 def test_fit_constant_writes_a_forecaster_the_policy_can_load_and_names_a_bad_model(synth, tmp_path, capsys):

@@ -508,14 +508,17 @@ def _decile_table(table: list[tuple[FieldBins, list[tuple[int, int]]]]) -> str:
     )
 
 
-def _where_section(records: list[dict], keys: list[str], hit, what: str, population: str) -> list[str]:
-    """The rate of ``what`` per decile of each drawn field over ``records``, or one line if none is hit."""
+def _where_section(
+    everything: list[dict], records: list[dict], keys: list[str], hit, what: str, population: str
+) -> list[str]:
+    """The rate of ``what`` per decile of each drawn field over ``records`` (the deciles of ``everything``:
+    all runs, so every rate has the same bins), or one line if none is hit."""
     hits = sum(bool(hit(r)) for r in records)
     if hits == 0:
         return [f"<p>{html.escape(none_hit_line(what, len(records), population))}.</p>"]
     table = []
     for key in keys:
-        bins = field_bins(records, key)
+        bins = field_bins(everything, key)
         if bins.labels:
             table.append((bins, rates_by_bin(bins, records, hit)))
     if not table:
@@ -695,7 +698,7 @@ def report_html(
         _section(
             "where-failures",
             "Where the failures are",
-            _where_section(feasible, keys, failed, "failures", "feasible runs"),
+            _where_section(records, feasible, keys, failed, "failures", "feasible runs"),
         )
     )
     parts.append(
@@ -703,6 +706,7 @@ def report_html(
             "where-not-feasible",
             "Where the runs that are not feasible are",
             _where_section(
+                records,
                 records,
                 keys,
                 lambda r: r["metrics"] is not None and not r["metrics"]["feasible"],

@@ -46,7 +46,7 @@ def outcome_table(summary: dict) -> list[str]:
         [name, count, percent(count / n), interval(*wilson_interval(count, n))]
         for name, count in sorted(summary["outcomes"].items(), key=lambda item: -item[1])
     ]
-    return text_table(rows, ["outcome", "runs", "share", "95 % interval"])
+    return text_table(rows, ["outcome", "runs", "share", "95 % interval"], right=(1, 2))
 
 
 def campaign_summary(spec, feasibility: dict, summary: dict, written: list[Path]) -> list[str]:
@@ -125,7 +125,7 @@ def benchmark_summary(result: dict, out: Path) -> list[str]:
         )
     header = ["policy", "feasible runs", "failures", "failure rate [95 %]", "not feasible"]
     lines = [f"benchmark {result['spec']}, seed {result['seed']}: {result['runs']} runs per policy"]
-    lines += text_table(rows, header)
+    lines += text_table(rows, header, right=(1, 2, 4))
     reasons = next(iter(result["infeasible"].values()), {}).get("reasons", {})
     if reasons:
         lines.append(

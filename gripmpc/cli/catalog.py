@@ -67,9 +67,9 @@ def shipped_specs() -> list[str]:
 
 
 def did_you_mean(name: str, choices) -> str:
-    """``"; did you mean X?"`` (or ``"X or Y?"``) for the choices closest to ``name``, else ``""``."""
-    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=2, cutoff=0.6)
-    return f"; did you mean {' or '.join(close)}?" if close else ""
+    """``"; did you mean X?"`` for the choice nearest to ``name``, else ``""``."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f"; did you mean {close[0]}?" if close else ""
 
 
 def resolve_named_file(text: str | Path, kind: str, folder: Path, names: list[str]) -> Path:

@@ -88,12 +88,17 @@ def interval(lo: float, hi: float) -> str:
     return f"[{percent(lo)}, {percent(hi)}]"
 
 
-def text_table(rows: list[list], header: list[str], *, indent: str = "  ") -> list[str]:
-    """Lines of a plain-text table: the first column left-aligned, the others right-aligned."""
+def text_table(
+    rows: list[list], header: list[str], *, right: tuple[int, ...] = (), indent: str = "  "
+) -> list[str]:
+    """Lines of a plain-text table, two spaces between columns: the columns ``right`` (indices) right-aligned
+    (counts), the others left-aligned."""
     cells = [[str(c) for c in header], *[[str(c) for c in row] for row in rows]]
     widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
     lines = []
     for row in cells:
-        parts = [row[0].ljust(widths[0]), *(c.rjust(w) for c, w in zip(row[1:], widths[1:], strict=True))]
+        parts = [
+            c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True))
+        ]
         lines.append(indent + "  ".join(parts).rstrip())
     return lines

@@ -20,6 +20,9 @@ from gripmpc.cli.common import add_json_option, print_json, text_table
 DOC_WIDTH = 60
 """Characters of a field's description in the ``scenario show`` table (the whole text with FIELD...)."""
 
+CELL_WIDTH = 14
+"""Characters of a value, default or unit in the ``scenario show`` table (all of it with FIELD...)."""
+
 
 def header_comment(path: Path) -> str:
     """The comment block at the top of a scenario file, joined into one paragraph ("" if none)."""
@@ -65,8 +68,7 @@ def _plain(value):
     return str(value)
 
 
-def _short(doc: str, width: int = DOC_WIDTH) -> str:
-    text = first_sentence(doc)
+def _short(text: str, width: int) -> str:
     return text if len(text) <= width else text[: width - 1].rstrip() + "…"
 
 
@@ -108,22 +110,23 @@ def show_lines(name: str, description: str, fields: list[dict], *, full: bool) -
     """The ``scenario show`` page: what the scenario is, then one row per field (``*``: differs from the
     default); ``full``: each field's whole description on the lines under it."""
     changed = sum(f["value"] != f["default"] for f in fields)
-    lines = [f"scenario {name}" + (f": {description}" if description else "")]
+    lines = textwrap.wrap(f"scenario {name}" + (f": {description}" if description else ""), 110)
     lines.append(
         f"{len(fields)} fields, {changed} set other than the default (*); set one with --set FIELD=VALUE "
         "(a dotted FIELD for a nested one)"
     )
     rows = []
+    cell = (lambda text: text) if full else (lambda text: _short(text, CELL_WIDTH))
     for f in fields:
         mark = " *" if f["value"] != f["default"] else ""
         rows.append(
             [
                 f["path"],
-                format_value(f["value"]) + mark,
-                format_value(f["default"]),
-                f["unit"] or "-",
+                cell(format_value(f["value"])) + mark,
+                cell(format_value(f["default"])),
+                cell(f["unit"] or "-"),
                 f["range"] or "-",
-                "" if full else _short(f["doc"]),
+                "" if full else _short(first_sentence(f["doc"]), DOC_WIDTH),
             ]
         )
     table = text_table(rows, ["field", "value", "default", "unit", "range", "" if full else "description"])

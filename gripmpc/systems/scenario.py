@@ -250,10 +250,9 @@ def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) ->
 
 
 def _did_you_mean(name: str, choices, prefix: str = "") -> str:
-    """``"; did you mean X?"`` (or ``"X or Y?"``) for the choices nearest to ``name``, each after ``prefix``,
-    else ``""``."""
-    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=2, cutoff=0.6)
-    return f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""
+    """``"; did you mean X?"`` for the choice nearest to ``name`` (after ``prefix``), else ``""``."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f"; did you mean {prefix}{close[0]}?" if close else ""
 
 
 def shipped_scenarios() -> list[str]:
@@ -410,7 +409,9 @@ def _suggest_field(path: tuple, key, fields: dict) -> str:
         for inner in (hint, *typing.get_args(hint))
         if key in (_fields(inner) or {})
     ]
-    return f"; did you mean {' or '.join(sorted(set(nested)))}?" if nested else ""
+    return (
+        f"; did you mean {' or '.join(sorted(set(nested)))}?" if nested else ""
+    )  # a leaf of two groups: both
 
 
 def _set_paths(data, path: tuple = ()) -> set:

@@ -160,3 +160,192 @@ def test_benchmark_rejects_unknown_or_missing_default_policy(tmp_path):
         benchmark.run_benchmark(spec, ["lstm", "grab"], 2, tmp_path)
     with pytest.raises(ValueError, match="default policy 'lstm'"):
         benchmark.run_benchmark(spec, ["hold", "ramp"], 2, tmp_path)
+
+
+def _section(page: str, key: str) -> str:
+    """The HTML of report.html's section ``key``."""
+    start = page.index(f'<section id="{key}">')
+    return page[start : page.index("</section>", start)]
+
+
+def _rows(html_text: str) -> list[list[str]]:
+    """The cells of every body row of the tables in ``html_text``."""
+    import re
+
+    rows = re.findall(r"<tr>((?:<td>.*?</td>)+)</tr>", html_text)
+    return [re.findall(r"<td>(.*?)</td>", row) for row in rows]
+
+
+def _report(records, tmp_path, sample=None) -> str:
+    from gripmpc.campaigns.report import write_report
+
+    campaign = engine.Campaign(records=records, wall_s=2.0, ran=len(records), engine="local", workers=2)
+    write_report(parse_spec({"sample": sample or {}}, source="t"), campaign, tmp_path)
+    return (tmp_path / "report.html").read_text()
+
+
+def test_the_outcomes_table_shares_and_intervals_are_over_the_feasible_runs_only(tmp_path):
+    """6 feasible runs (5 transferred, 1 dropped) and 4 not feasible (all dropped): dropped is 1 of 6 = 16.7 %
+    of the feasible runs (Wilson by hand), not 5 of 10; the 4 are counted in their own column."""
+    records = [_record(i, "transferred") for i in range(5)]
+    records += [_record(5, "dropped", ok=False)]
+    records += [_record(i, "dropped", ok=False, feasible=False) for i in range(6, 10)]
+    page = _report(records, tmp_path)
+    rows = {row[0]: row[1:] for row in _rows(_section(page, "outcomes"))}
+    lo, hi = _wilson_by_hand(1, 6)
+    assert rows["dropped"] == ["1", f"{1 / 6:.1%}", f"[{lo:.1%}, {hi:.1%}]", "4"]
+    lo, hi = _wilson_by_hand(5, 6)
+    assert rows["transferred"] == ["5", f"{5 / 6:.1%}", f"[{lo:.1%}, {hi:.1%}]", "0"]
+    lo, hi = _wilson_by_hand(1, 6)
+    assert (
+        f"6 feasible runs; failures among them (not the expected outcome, or an error): 1, 16.7% [{lo:.1%}, "
+        in page
+    )
+    assert page.count("<h2>") == len(set(page.split("<h2>")[1:]))  # no section twice
+
+
+def test_the_worst_runs_are_failures_ranked_by_what_makes_each_bad(tmp_path):
+    records = [_record(0, "transferred", max_slip_mm=50.0)]  # the largest slip, but it ended as expected
+    records += [_record(1, "dropped", ok=False, lowest_baton_drop_m=0.5)]
+    records += [_record(2, "yanked", ok=False, max_slip_mm=30.0)]
+    records += [_record(3, "dropped", ok=False, lowest_baton_drop_m=1.9)]
+    records += [_record(4, None, error="Traceback ...\nRuntimeError: solver failed")]
+    records += [_record(5, "dropped", ok=False, feasible=False, lowest_baton_drop_m=2.0)]
+    records += [_record(6, "sunk", ok=False, taker_slip_mm=12.0)]
+    page = _report(records, tmp_path)
+    rows = _rows(_section(page, "worst"))
+    assert [row[0] for row in rows] == ["4", "3", "1", "2", "6", "5"]  # the feasible ones first
+    assert [row[3] for row in rows] == [
+        "RuntimeError: solver failed",
+        "fell 1.9 m",
+        "fell 0.5 m",
+        "slid 30 mm through the giver&#x27;s fingers",
+        "slid 12 mm in the taker&#x27;s hand",
+        "fell 2 m",
+    ]
+    extreme = _rows(_section(page, "extreme"))
+    assert ["max_slip_mm", "0", "50", "transferred", "yes"] == extreme[0][:5]  # ranked by the metric
+
+
+def test_sections_with_nothing_in_them_say_so_in_one_line(tmp_path):
+    """8 runs, all feasible and as expected: no empty table, 'none' and the 0-of-8 upper bound instead."""
+    records = [_record(i, "transferred", max_slip_mm=0.1 * i) for i in range(8)]
+    for r in records:
+        r["values"]["baton_mass"] = 0.5 + 0.1 * r["index"]
+    page = _report(records, tmp_path, sample={"baton_mass": {"uniform": [0.5, 1.5]}})
+    assert "<p>none: every one of the 8 runs is feasible.</p>" in _section(page, "not-feasible")
+    assert "<p>none: every one of the 8 runs ended in its expected outcome.</p>" in _section(page, "worst")
+    bound = _wilson_by_hand(0, 8)[1]  # 3.84 / (8 + 3.84) = 32.4 %
+    where = _section(page, "where-failures")
+    assert f"<p>no failures in 8 feasible runs, 95 % upper bound {bound:.1%}.</p>" in where
+    assert "<img" not in where and "<table" not in where  # no panel of zeros
+    assert "no runs not feasible in 8 runs" in _section(page, "where-not-feasible")
+    tables = page.split("<table>")[1:]
+    assert tables and all("<td>" in t.split("</table>")[0] for t in tables)  # no table without a row
+
+
+def test_the_failure_rate_per_decile_shows_where_the_failures_are(tmp_path):
+    """100 runs of baton masses 0.30 .. 2.00 kg: the 5 heaviest fail, so the top decile holds 5 of its 10 runs
+    and the other nine none; mu, drawn independently, spreads them."""
+    masses = np.linspace(0.3, 2.0, 100)
+    rng = np.random.default_rng(0)
+    records = []
+    for i, m in enumerate(masses):
+        r = _record(i, "dropped" if i >= 95 else "transferred", ok=i < 95, feasible=i != 3)
+        r["values"].update(baton_mass=float(m), mu=float(rng.uniform(0.35, 0.9)))
+        records.append(r)
+    sample = {"baton_mass": {"uniform": [0.3, 2.0]}, "mu": {"uniform": [0.35, 0.9]}}
+    page = _report(records, tmp_path, sample=sample)
+    where = _section(page, "where-failures")
+    rows = {row[0]: row for row in _rows(where)}
+    import re
+
+    cells = re.findall(r">(\d+/\d+)</span>", rows["baton_mass"][1])
+    assert cells == [
+        "0/9",
+        *["0/10"] * 8,
+        "5/10",
+    ]  # run 3 is not feasible: 9 feasible runs in the first decile
+    assert rows["baton_mass"][2].startswith("1.83–2: 5/10, 50% ")
+    assert list(rows)[0] == "baton_mass"  # the field whose worst bin is worst comes first
+    assert "<img" in where
+    infeasible = {row[0]: row for row in _rows(_section(page, "where-not-feasible"))}
+    assert re.findall(r">(\d+/\d+)</span>", infeasible["baton_mass"][1]) == ["1/10", *["0/10"] * 9]
+
+
+def test_field_bins_of_few_values_and_of_unset_fields():
+    from gripmpc.campaigns.report import field_bins, rates_by_bin
+
+    records = [_record(i, "transferred", ok=i % 2 == 0) for i in range(6)]
+    for r, q in zip(records, [0.0, 0.05, 0.05, 0.1, None, None], strict=True):
+        r["values"]["sensor_quantization"] = q
+    bins = field_bins(records, "sensor_quantization")
+    assert bins.labels == ("0", "0.05", "0.1", "unset") and bins.edges is None and bins.unset
+    assert bins.of == {0: 0, 1: 1, 2: 1, 3: 2, 4: 3, 5: 3}
+    assert rates_by_bin(bins, records, lambda r: not r["metrics"]["ok"]) == [(0, 1), (1, 2), (1, 1), (1, 2)]
+
+
+def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_path, monkeypatch, capsys):
+    """Runs whose taker grips 5 N (it cannot hold the 0.8 kg baton: not feasible) drop the baton under every
+    policy; lstm fails none of the feasible runs, hold all of them. The table and the summary say 0 and N
+    among the feasible runs and list the others apart, as each policy's feasibility.json does."""
+
+    def fake_simulate(scenario, tick_timing=False):
+        weak = scenario.human_taker.grip_strength < 10
+        outcome = "dropped" if weak else ("stuck" if scenario.release_policy == "hold" else "transferred")
+        return types.SimpleNamespace(metrics={"outcome": outcome, "ok": outcome == "transferred"})
+
+    monkeypatch.setattr("gripmpc.systems.run.simulate", fake_simulate)
+    monkeypatch.setattr(
+        engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
+    )
+    spec_file = tmp_path / "weak.yaml"
+    spec_file.write_text("sample:\n  human_taker.grip_strength: {choice: [5.0, 60.0]}\n")
+    from gripmpc.cli import main
+
+    out = tmp_path / "bench"
+    argv = ["benchmark", str(spec_file), "--runs", "8", "--out", str(out), "--policies", "lstm,hold"]
+    assert main(argv) == 0
+    result = json.loads((out / "benchmark.json").read_text())
+    weak = sum(
+        parse_spec({"sample": {"human_taker.grip_strength": {"choice": [5.0, 60.0]}}})
+        .draw(i)
+        .get("human_taker.grip_strength")
+        == 5.0
+        for i in range(8)
+    )
+    assert 0 < weak < 8
+    feasible = 8 - weak
+    assert result["feasible"]["lstm"]["failures"] == 0 and result["feasible"]["hold"]["failures"] == feasible
+    assert result["policies"]["lstm"]["failures"] == weak  # all runs: the weak takers' drops would count
+    assert result["infeasible"]["hold"]["runs"] == weak
+    reason = "taker's grip holds … N < weight … N"
+    assert result["infeasible"]["lstm"]["reasons"] == {reason: weak}
+    md = (out / "benchmark.md").read_text()
+    lo, hi = _wilson_by_hand(0, feasible)
+    assert f"| lstm | {feasible} | 0 | 0.0% [{max(lo, 0):.1%}, {hi:.1%}] | 0 | {feasible} | {weak} |" in md
+    printed, err = capsys.readouterr()
+    lines = printed.splitlines()
+    assert lines[0] == f"benchmark spec {spec_file}, seed 0: 8 runs per policy"
+    assert lines[2].split() == [
+        "lstm",
+        str(feasible),
+        "0",
+        "0.0",
+        "%",
+        "[0.0",
+        "%,",
+        f"{100 * hi:.1f}",
+        "%]",
+        str(weak),
+    ]
+    assert lines[4] == f"not feasible (the same runs for every policy): {weak} {reason}"
+    assert lines[5] == f"wrote {out}/: benchmark.md, benchmark.json, benchmark.png"
+    # the progress lines say which policy runs (stderr is no terminal here: plain lines, one at the end)
+    progress = [line for line in err.splitlines() if line.startswith("campaign")]
+    assert [line.split(":")[0] for line in progress] == [
+        "campaign (policy lstm, 1 of 2)",
+        "campaign (policy hold, 2 of 2)",
+    ]
+    assert progress[1].split(": ")[1].startswith("8/8 runs (100 %), ")
+    assert progress[1].endswith(", 8 not as expected")  # the engine's count: every run of hold
