@@ -263,19 +263,20 @@ def worst_measure(record: dict) -> tuple[float, str]:
 
 
 def worst_runs(records: list[dict]) -> list[dict]:
-    """The failed runs, worst first: feasible before not feasible, then by outcome (:data:`SEVERITY`), then by
-    the metric that makes that outcome bad (:func:`worst_measure`), largest first."""
+    """The failed runs among the feasible ones (and the runs that raised), worst first: by outcome
+    (:data:`SEVERITY`), then by the metric that makes that outcome bad (:func:`worst_measure`), largest first.
+    A run that is not feasible is no failure of the giver's (the report lists those apart)."""
 
     def key(r: dict) -> tuple:
         outcome = outcome_of(r)
         return (
-            not (r["metrics"] is None or r["metrics"]["feasible"]),
             SEVERITY.index(outcome) if outcome in SEVERITY else len(SEVERITY),
             -worst_measure(r)[0],
             r["index"],
         )
 
-    return sorted((r for r in records if failed(r)), key=key)
+    feasible, _ = feasibility_split(records)
+    return sorted((r for r in feasible if failed(r)), key=key)
 
 
 @dc.dataclass(frozen=True)
@@ -382,7 +383,7 @@ def _outcome_figure(groups: dict[str, list[dict]]) -> str:
     ax.set_xticks(np.arange(len(names)) + width * (len(groups) - 1) / 2, names)
     ax.set_ylabel("share of runs [%] (Wilson 95 %)")
     ax.set_ylim(0, min(100.0, 100 * top * 1.15 + 1))
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _png(fig)
 
 
@@ -432,8 +433,8 @@ def _rate_figure(table: list[tuple[FieldBins, list[tuple[int, int]]]], what: str
         ax.errorbar(x, 100 * rate[:shown], yerr=[np.zeros(shown), 100 * (hi - rate)[:shown]], fmt="none",
                     ecolor="grey", elinewidth=0.8, capsize=2)  # fmt: skip
         for xi, a, b in zip(x, k[:shown], n[:shown], strict=True):
-            if a:
-                ax.annotate(f"{a}/{b}", (xi, 100 * a / b), ha="center", va="bottom", fontsize=7,
+            if a:  # the count of runs hit (the table beside gives k/n)
+                ax.annotate(str(a), (xi, 100 * a / b), ha="center", va="bottom", fontsize=7,
                             xytext=(0, 2), textcoords="offset points")  # fmt: skip
         if not numeric:
             ax.set_xticks(x, bins.labels[:shown], fontsize=8)
@@ -509,13 +510,13 @@ def _decile_table(table: list[tuple[FieldBins, list[tuple[int, int]]]]) -> str:
 
 
 def _where_section(
-    everything: list[dict], records: list[dict], keys: list[str], hit, what: str, population: str
+    everything: list[dict], records: list[dict], keys: list[str], hit, what: str, population: str, none: str
 ) -> list[str]:
     """The rate of ``what`` per decile of each drawn field over ``records`` (the deciles of ``everything``:
-    all runs, so every rate has the same bins), or one line if none is hit."""
+    all runs, so every rate has the same bins), or the line ``none`` if no run is hit."""
     hits = sum(bool(hit(r)) for r in records)
     if hits == 0:
-        return [f"<p>{html.escape(none_hit_line(what, len(records), population))}.</p>"]
+        return [f"<p>{html.escape(none)}.</p>"]
     table = []
     for key in keys:
         bins = field_bins(everything, key)
@@ -639,34 +640,40 @@ def report_html(
     rows = []
     for r in worst[:WORST_ROWS]:
         reason = r["error"].strip().splitlines()[-1] if r["error"] else r["metrics"].get("reason", "")
-        feasible_text = "yes" if r["metrics"] is None or r["metrics"]["feasible"] else "no"
         rows.append(
             [
                 r["index"],
                 html.escape(outcome_of(r)),
-                feasible_text,
                 html.escape(worst_measure(r)[1]),
                 html.escape(str(reason)),
                 _case_link(cases, r["index"]),
             ]
         )
-    intro = (
-        f"<p>{len(worst)} runs did not end in their expected outcome: feasible runs first, then by outcome "
-        "(errors, dropped, yanked, sunk, stuck, ...) and by what makes that outcome bad (how far it fell, "
-        "how far it slid, how long both held). <code>gripmpc simulate --scenario CASE</code> runs one again, "
-        "alone.</p>"
-        if worst
-        else f"<p>none: every one of the {len(records)} runs ended in its expected outcome.</p>"
+    apart = sum(failed(r) for r in infeasible)
+    apart_line = (
+        f" {apart} runs that are not feasible did not end as expected either: they are listed above, apart."
+        if apart
+        else ""
     )
-    parts.append(
-        _section(
-            "worst",
-            "Worst runs",
-            [intro, _table(rows, ["run", "outcome", "feasible", "worst by", "reason", "case file"], raw=True)]
-            if worst
-            else [intro],
+    if worst:
+        more = (
+            f" The {WORST_ROWS} worst are listed; every one has a case file."
+            if len(worst) > WORST_ROWS
+            else ""
         )
-    )
+        intro = (
+            f"<p>{len(worst)} feasible runs did not end in their expected outcome, by outcome (errors, "
+            "dropped, yanked, sunk, stuck, ...) and by what makes that outcome bad (how far it fell, how far "
+            "it slid, how long both held). <code>gripmpc simulate --scenario CASE</code> runs one again, "
+            f"alone.{more}{apart_line}</p>"
+        )
+        worst_parts = [intro, _table(rows, ["run", "outcome", "worst by", "reason", "case file"], raw=True)]
+    else:
+        worst_parts = [
+            f"<p>none: every one of the {len(feasible)} feasible runs ended in its expected outcome."
+            f"{apart_line}</p>"
+        ]
+    parts.append(_section("worst", "Worst runs", worst_parts))
 
     extreme = []
     for name in EXTREME_METRICS:
@@ -698,7 +705,15 @@ def report_html(
         _section(
             "where-failures",
             "Where the failures are",
-            _where_section(records, feasible, keys, failed, "failures", "feasible runs"),
+            _where_section(
+                records,
+                feasible,
+                keys,
+                failed,
+                "failures",
+                "feasible runs",
+                none_hit_line("failures", len(feasible), "feasible runs"),
+            ),
         )
     )
     parts.append(
@@ -712,6 +727,8 @@ def report_html(
                 lambda r: r["metrics"] is not None and not r["metrics"]["feasible"],
                 "runs not feasible",
                 "runs",
+                f"none: every one of the {len(records)} runs is feasible; the rate of runs that are not is "
+                f"below {wilson_interval(0, len(records))[1]:.1%} (95 % upper bound)",
             ),
         )
     )

@@ -213,16 +213,18 @@ def test_the_worst_runs_are_failures_ranked_by_what_makes_each_bad(tmp_path):
     records += [_record(5, "dropped", ok=False, feasible=False, lowest_baton_drop_m=2.0)]
     records += [_record(6, "sunk", ok=False, taker_slip_mm=12.0)]
     page = _report(records, tmp_path)
-    rows = _rows(_section(page, "worst"))
-    assert [row[0] for row in rows] == ["4", "3", "1", "2", "6", "5"]  # the feasible ones first
-    assert [row[3] for row in rows] == [
+    worst = _section(page, "worst")
+    rows = _rows(worst)
+    assert [row[0] for row in rows] == ["4", "3", "1", "2", "6"]  # run 5 is not feasible: listed apart
+    assert [row[2] for row in rows] == [
         "RuntimeError: solver failed",
         "fell 1.9 m",
         "fell 0.5 m",
         "slid 30 mm through the giver&#x27;s fingers",
         "slid 12 mm in the taker&#x27;s hand",
-        "fell 2 m",
     ]
+    assert "5 feasible runs did not end in their expected outcome" in worst
+    assert "1 runs that are not feasible did not end as expected either" in worst
     extreme = _rows(_section(page, "extreme"))
     assert ["max_slip_mm", "0", "50", "transferred", "yes"] == extreme[0][:5]  # ranked by the metric
 
@@ -234,12 +236,17 @@ def test_sections_with_nothing_in_them_say_so_in_one_line(tmp_path):
         r["values"]["baton_mass"] = 0.5 + 0.1 * r["index"]
     page = _report(records, tmp_path, sample={"baton_mass": {"uniform": [0.5, 1.5]}})
     assert "<p>none: every one of the 8 runs is feasible.</p>" in _section(page, "not-feasible")
-    assert "<p>none: every one of the 8 runs ended in its expected outcome.</p>" in _section(page, "worst")
+    assert "<p>none: every one of the 8 feasible runs ended in its expected outcome.</p>" in _section(
+        page, "worst"
+    )
     bound = _wilson_by_hand(0, 8)[1]  # 3.84 / (8 + 3.84) = 32.4 %
     where = _section(page, "where-failures")
     assert f"<p>no failures in 8 feasible runs, 95 % upper bound {bound:.1%}.</p>" in where
     assert "<img" not in where and "<table" not in where  # no panel of zeros
-    assert "no runs not feasible in 8 runs" in _section(page, "where-not-feasible")
+    assert (
+        "<p>none: every one of the 8 runs is feasible; the rate of runs that are not is below 32.4% (95 % "
+        "upper bound).</p>" in _section(page, "where-not-feasible")
+    )
     tables = page.split("<table>")[1:]
     assert tables and all("<td>" in t.split("</table>")[0] for t in tables)  # no table without a row
 
@@ -349,3 +356,29 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
     ]
     assert progress[1].split(": ")[1].startswith("8/8 runs (100 %), ")
     assert progress[1].endswith(", 8 not as expected")  # the engine's count: every run of hold
+
+
+def test_the_benchmark_failure_panel_shows_its_bars(tmp_path):
+    """2 of 94 and 0 of 94 feasible runs fail: the panel's scale follows the intervals (not 0..1), so the bar
+    of 2 % is drawn (red pixels), and each bar is labelled with its count."""
+    from gripmpc.campaigns.benchmark import _plot
+
+    def summary(k, n):
+        from gripmpc.campaigns.report import wilson_interval
+
+        return {"runs": n, "failures": k, "failure_rate": k / n, "failure_rate_ci95": wilson_interval(k, n)}
+
+    result = {
+        "default_policy": "lstm",
+        "policies": {"lstm": {}, "hold": {}},
+        "feasible": {"lstm": summary(2, 94), "hold": summary(0, 94)},
+        "infeasible": {"lstm": {"runs": 6}, "hold": {"runs": 6}},
+        "paired": {"taker_pull_peak_n": {"hold": {"median": 1.0, "ci95": [0.5, 1.5], "pairs": 94}}},
+    }
+    _plot(result, tmp_path / "benchmark.png")
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(tmp_path / "benchmark.png").convert("RGB")).astype(int)
+    left = rgb[:, : rgb.shape[1] // 2]
+    red = (left[..., 0] > 180) & (left[..., 1] < 130) & (left[..., 2] < 130)
+    assert red.sum() > 300, red.sum()  # the 2 % bar: about 700 px here; at a 0..1 scale, about 30

@@ -140,3 +140,69 @@ def test_simulate_meshcat_serves_localhost_and_lingers_as_asked(tmp_path, capsys
     assert f"Meshcat live view: {url}" in err and url.startswith("http://localhost:")
     assert f"Meshcat replays the run at {url} until 2.5 s" in err
     assert (tmp_path / "replay.html").is_file()
+
+
+def test_a_headless_server_keeps_drakes_listening_line_to_itself(caplog):
+    """Nobody is meant to open the URL of the server a headless run records through: no "listening" line."""
+    import logging
+
+    with caplog.at_level(logging.DEBUG, logger="drake"):
+        meshcat = start_meshcat()
+    assert meshcat.port() >= 7000
+    assert not [r for r in caplog.records if "listening" in r.getMessage().lower()]
+    assert logging.getLogger("drake").level == logging.NOTSET or logging.getLogger("drake").level < 30
+
+
+def _contacts(taker: str, giver: str) -> dict:
+    """Signals of one sample per character ('1' touching) at 0.1 s apart."""
+    return {
+        "t": np.arange(len(taker)) / 10,
+        "taker_in_contact": np.array([c == "1" for c in taker]),
+        "giver_in_contact": np.array([c == "1" for c in giver]),
+    }
+
+
+def test_the_phases_of_a_handover_follow_the_hands_contacts():
+    from gripmpc.systems.viewer import handover_phases
+
+    handed_over = _contacts("0011110", "1111000")
+    assert handover_phases(handed_over) == [
+        (0.0, "reach"),
+        (0.2, "transfer"),
+        (0.4, "withdraw"),
+        (0.6, "no hand holds it"),
+    ]
+    aborted = _contacts("001100", "111111")  # the taker touches, lets go; the giver keeps it
+    assert handover_phases(aborted) == [
+        (0.0, "reach"),
+        (0.2, "transfer"),
+        (0.4, "the taker let go, the giver holds it"),
+    ]
+    never = _contacts("000", "111")
+    assert handover_phases(never) == [(0.0, "reach")]
+
+
+def test_the_replay_page_carries_the_bar_with_the_run_s_length_and_phases():
+    """frame_handover gives the page the run's length and phases; the bar is shown from the start."""
+    from gripmpc.systems.viewer import REPLAY_BAR_ID, frame_handover
+
+    meshcat = start_meshcat()
+    signals = {**_contacts("0011110", "1111000"), "baton_position_W": np.zeros((7, 3))}
+    assert REPLAY_BAR_ID not in meshcat.StaticHtml()  # not framed yet: Drake's page as it is
+    frame_handover(meshcat, signals)
+    page = meshcat.StaticHtml()
+    bar = page[page.index(f'<div id="{REPLAY_BAR_ID}"') :]
+    assert 'max="0.6"' in bar and "t = 0.00 s of 0.60 s &middot; reach</span>" in bar
+    assert (
+        '[[0.0, "reach"], [0.2, "transfer"], [0.4, "withdraw"], [0.6, "no hand holds it"]]'
+        in bar
+    )
+    assert page.rindex("</body>") > page.index(REPLAY_BAR_ID)  # inside the body
+    assert "display:none" not in bar  # shown by default
+
+
+def test_replay_controls_refuse_a_bad_duration():
+    from gripmpc.systems.viewer import replay_controls_html
+
+    with pytest.raises(ValueError, match="replay duration"):
+        replay_controls_html(float("nan"), [])
