@@ -32,12 +32,17 @@ def test_a_too_short_handover_writes_its_outputs_and_exits_1(tmp_path, capsys):
     assert load_scenario(tmp_path / "scenario.yaml").duration == 0.6
     image = matplotlib.image.imread(tmp_path / "handover.png")
     assert image.ndim == 3 and min(image.shape[:2]) > 100
-    for name in ("metrics.json", "scenario.yaml", "handover.png"):
-        assert str(tmp_path / name) in printed  # the paths written are printed
+    assert printed.splitlines() == [  # the outcome with its reason, then the paths written
+        f"outcome: {metrics['outcome']} (expected transferred): {metrics['reason']}",
+        f"wrote {tmp_path}/: metrics.json, handover.png, scenario.yaml",
+    ]
     assert not (tmp_path / "replay.html").exists()  # replay=false records no Meshcat replay
 
 
 def test_a_bad_set_item_exits_2_naming_it(tmp_path, capsys):
     status = load_example().main(["--set", "baton_mas=1.8", "--set", "replay=false", "--out", str(tmp_path)])
     assert status == 2
-    assert "baton_mas" in capsys.readouterr().err
+    assert capsys.readouterr().err == (
+        "handover_diagram: error: --set 'baton_mas=1.8': unknown scenario field 'baton_mas'; did you mean "
+        "baton_mass?\n"
+    )

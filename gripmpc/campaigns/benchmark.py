@@ -243,15 +243,14 @@ def _plot(result: dict, path: Path) -> None:
     axes[0].bar(x, 100 * rates, color="tab:red", alpha=0.8)
     axes[0].errorbar(x, 100 * rates, yerr=100 * _error_bars(rates, ci[:, 0], ci[:, 1]), fmt="none",
                      ecolor="black", elinewidth=1, capsize=4)  # fmt: skip
-    for xi, p, hi in zip(x, policies, ci[:, 1], strict=True):  # the count over each bar: legible at 0 too
-        k, n = feasible[p]["failures"], feasible[p]["runs"]
-        axes[0].annotate(f"{k}/{n}", (xi, 100 * hi), ha="center", va="bottom", fontsize=8,
-                         xytext=(0, 2), textcoords="offset points")  # fmt: skip
-    axes[0].set_xticks(x, policies, rotation=30, ha="right", fontsize=8)
-    axes[0].set_ylim(0, min(100.0, max(5.0, 100 * float(ci[:, 1].max()) * 1.25)))
+    # each policy's count under its name: legible at 0 failures too, never over a bar or the title
+    labels = [f"{p}\n{feasible[p]['failures']}/{feasible[p]['runs']}" for p in policies]
+    axes[0].set_xticks(x, labels, fontsize=8)
+    axes[0].set_ylim(0, min(100.0, max(5.0, 100 * float(ci[:, 1].max()) * 1.15)))
     axes[0].set_ylabel("failures among feasible runs [%]", fontsize=8)
     infeasible = next(iter(result["infeasible"].values()), {}).get("runs", 0)
-    axes[0].set_title(f"failure rate (Wilson 95 %); {infeasible} runs not feasible, apart", fontsize=9)
+    apart = f"{infeasible} run{'' if infeasible == 1 else 's'} not feasible, apart"
+    axes[0].set_title(f"failure rate (Wilson 95 %); {apart}", fontsize=9)
     for ax, metric in zip(axes[1:], metrics[:3], strict=True):
         d = [result["paired"][metric][p] for p in others]
         med = [x["median"] if x["median"] is not None else np.nan for x in d]

@@ -245,6 +245,11 @@ def reason_class(reason: str) -> str:
     return _NUMBER.sub("…", str(reason))
 
 
+def runs(n: int, what: str = "") -> str:
+    """``1 run``, ``8 runs``, ``1 feasible run``: a count of runs in words."""
+    return f"{n} {what + ' ' if what else ''}run{'' if n == 1 else 's'}"
+
+
 def outcome_of(record: dict) -> str:
     """The run's outcome, ``error`` for a run that raised."""
     return "error" if record["error"] is not None else str(record["outcome"])
@@ -375,7 +380,7 @@ def _outcome_figure(groups: dict[str, list[dict]]) -> str:
         ci = np.array([wilson_interval(c, n) for c in counts])
         x = np.arange(len(names)) + k * width
         err = np.maximum([shares - ci[:, 0], ci[:, 1] - shares], 0.0)
-        ax.bar(x, 100 * shares, width, yerr=100 * err, capsize=3, label=f"{label} ({n} runs)")
+        ax.bar(x, 100 * shares, width, yerr=100 * err, capsize=3, label=f"{label} ({runs(n)})")
         for xi, share, c in zip(x, shares, counts, strict=True):
             ax.annotate(str(c), (xi, 100 * share), ha="center", va="bottom", fontsize=8,
                         xytext=(0, 2), textcoords="offset points")  # fmt: skip
@@ -510,13 +515,22 @@ def _decile_table(table: list[tuple[FieldBins, list[tuple[int, int]]]]) -> str:
 
 
 def _where_section(
-    everything: list[dict], records: list[dict], keys: list[str], hit, what: str, population: str, none: str
+    everything: list[dict],
+    records: list[dict],
+    keys: list[str],
+    hit,
+    what: tuple,
+    population: tuple,
+    none: str,
 ) -> list[str]:
-    """The rate of ``what`` per decile of each drawn field over ``records`` (the deciles of ``everything``:
-    all runs, so every rate has the same bins), or the line ``none`` if no run is hit."""
+    """The rate of ``what`` (singular, plural) per decile of each drawn field over ``records`` (the
+    ``population``: singular, plural), in the deciles of ``everything`` (all runs, so every rate has the same
+    bins), or the line ``none`` if no run is hit."""
     hits = sum(bool(hit(r)) for r in records)
     if hits == 0:
         return [f"<p>{html.escape(none)}.</p>"]
+    what = what[0] if hits == 1 else what[1]
+    population = population[0] if len(records) == 1 else population[1]
     table = []
     for key in keys:
         bins = field_bins(everything, key)
@@ -597,12 +611,12 @@ def report_html(
     speed = f" ({summary['runs_per_s']:.2f} runs/s)" if summary["runs_per_s"] else ""
     parts = [
         f"<h1>{html.escape(title)}</h1>",
-        f"<p>{html.escape(spec.source)}, seed {spec.seed}: {summary['runs']} runs, engine "
+        f"<p>{html.escape(spec.source)}, seed {spec.seed}: {runs(summary['runs'])}, engine "
         f"{html.escape(str(summary['engine']))}, {summary['workers']} workers, {summary['wall_s']:.1f} s"
         f"{speed}.</p>",
-        f"<p><b>{fs['runs']} feasible runs; failures among them (not the expected outcome, or an error): "
+        f"<p><b>{runs(fs['runs'], 'feasible')}; failures among them (not the expected outcome, or an error): "
         f"{fs['failures']}, {rate} (Wilson 95 %).</b> Not feasible (reported apart, never dropped): "
-        f"{len(infeasible)} runs.</p>",
+        f"{runs(len(infeasible))}.</p>",
     ]
     table = outcome_rows(feasible, infeasible)
     header = ["outcome", "feasible runs", "share of feasible", "95 % interval", "not feasible runs"]
@@ -651,7 +665,8 @@ def report_html(
         )
     apart = sum(failed(r) for r in infeasible)
     apart_line = (
-        f" {apart} runs that are not feasible did not end as expected either: they are listed above, apart."
+        f" {runs(apart)} that {'is' if apart == 1 else 'are'} not feasible did not end as expected either: "
+        "listed above, apart."
         if apart
         else ""
     )
@@ -662,7 +677,7 @@ def report_html(
             else ""
         )
         intro = (
-            f"<p>{len(worst)} feasible runs did not end in their expected outcome, by outcome (errors, "
+            f"<p>{runs(len(worst), 'feasible')} did not end in the expected outcome, by outcome (errors, "
             "dropped, yanked, sunk, stuck, ...) and by what makes that outcome bad (how far it fell, how far "
             "it slid, how long both held). <code>gripmpc simulate --scenario CASE</code> runs one again, "
             f"alone.{more}{apart_line}</p>"
@@ -710,8 +725,8 @@ def report_html(
                 feasible,
                 keys,
                 failed,
-                "failures",
-                "feasible runs",
+                ("failure", "failures"),
+                ("feasible run", "feasible runs"),
                 none_hit_line("failures", len(feasible), "feasible runs"),
             ),
         )
@@ -725,8 +740,8 @@ def report_html(
                 records,
                 keys,
                 lambda r: r["metrics"] is not None and not r["metrics"]["feasible"],
-                "runs not feasible",
-                "runs",
+                ("run not feasible", "runs not feasible"),
+                ("run", "runs"),
                 f"none: every one of the {len(records)} runs is feasible; the rate of runs that are not is "
                 f"below {wilson_interval(0, len(records))[1]:.1%} (95 % upper bound)",
             ),

@@ -52,20 +52,21 @@ def outcome_table(summary: dict) -> list[str]:
 def campaign_summary(spec, feasibility: dict, summary: dict, written: list[Path]) -> list[str]:
     """The closing lines of ``gripmpc campaign``: the runs, the feasible runs' outcomes with their Wilson
     intervals and failures, the runs that are not feasible by reason, and the files written."""
-    from gripmpc.campaigns.report import reason_class
+    from gripmpc.campaigns.report import reason_class, runs
 
     fs, infeasible = feasibility["feasible"], feasibility["infeasible"]
     speed = f", {summary['runs_per_s']:.2f} runs/s" if summary["runs_per_s"] else ""
     lines = [
-        f"campaign {spec.source}, seed {spec.seed}: {summary['runs']} runs, {summary['wall_s']:.1f} s{speed} "
-        f"({summary['engine']}, {summary['workers']} workers)"
+        f"campaign {spec.source}, seed {spec.seed}: {runs(summary['runs'])}, {summary['wall_s']:.1f} s"
+        f"{speed} ({summary['engine']}, {summary['workers']} workers)"
     ]
     if fs["runs"]:
-        lines.append(f"{fs['runs']} feasible runs:")
+        lines.append(f"{runs(fs['runs'], 'feasible')}:")
         lines += outcome_table(fs)
         lines.append(
-            f"failures (not the expected outcome, or an error): {fs['failures']} of {fs['runs']} feasible "
-            f"runs, {percent(fs['failure_rate'])} {interval(*fs['failure_rate_ci95'])}"
+            f"failures (not the expected outcome, or an error): {fs['failures']} of "
+            f"{runs(fs['runs'], 'feasible')}, {percent(fs['failure_rate'])} "
+            f"{interval(*fs['failure_rate_ci95'])}"
         )
     else:
         lines.append("no feasible run")
@@ -74,7 +75,7 @@ def campaign_summary(spec, feasibility: dict, summary: dict, written: list[Path]
         for reason in feasibility["infeasible_reasons"].values():
             classes[reason_class(reason)] = classes.get(reason_class(reason), 0) + 1
         why = "; ".join(f"{n} {c}" for c, n in sorted(classes.items(), key=lambda item: -item[1]))
-        lines.append(f"{infeasible['runs']} runs not feasible (reported apart): {why}")
+        lines.append(f"{runs(infeasible['runs'])} not feasible (reported apart): {why}")
     else:
         lines.append("runs not feasible: none")
     lines.append(wrote_line(written))

@@ -223,8 +223,8 @@ def test_the_worst_runs_are_failures_ranked_by_what_makes_each_bad(tmp_path):
         "slid 30 mm through the giver&#x27;s fingers",
         "slid 12 mm in the taker&#x27;s hand",
     ]
-    assert "5 feasible runs did not end in their expected outcome" in worst
-    assert "1 runs that are not feasible did not end as expected either" in worst
+    assert "5 feasible runs did not end in the expected outcome" in worst
+    assert "1 run that is not feasible did not end as expected either" in worst
     extreme = _rows(_section(page, "extreme"))
     assert ["max_slip_mm", "0", "50", "transferred", "yes"] == extreme[0][:5]  # ranked by the metric
 

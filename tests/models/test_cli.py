@@ -31,7 +31,7 @@ def test_train_then_evaluate(data, tmp_path, capsys):
         "1",
         "--quiet",
     ]
-    assert main(argv) == 0
+    assert main([*argv, "--json"]) == 0
     metrics = json.loads(capsys.readouterr().out)
     assert metrics["test_pairs"] == [3, 4] and metrics["epochs"] == 2 and metrics["n_train_handovers"] > 0
     for name in ("forecaster.pt", "config.json", "metrics.json", "loss_curve.png", "predictions.png"):
