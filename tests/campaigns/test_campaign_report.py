@@ -292,6 +292,20 @@ def test_field_bins_of_few_values_and_of_unset_fields():
     assert rates_by_bin(bins, records, lambda r: not r["metrics"]["ok"]) == [(0, 1), (1, 2), (1, 1), (1, 2)]
 
 
+def test_the_bins_of_a_skewed_field_are_its_deciles_not_equal_widths():
+    """100 values (i / 100)^4: most lie near 0, yet each of the ten bins holds ten runs (equal widths would
+    put 56 in the first)."""
+    from gripmpc.campaigns.report import field_bins, rates_by_bin
+
+    records = [_record(i, "transferred") for i in range(100)]
+    for r in records:
+        r["values"]["sensor_noise_std"] = (r["index"] / 100) ** 4
+    bins = field_bins(records, "sensor_noise_std")
+    assert [n for _, n in rates_by_bin(bins, records, lambda r: False)] == [10] * 10
+    tenth = 0.1 * 0.09**4 + 0.9 * 0.10**4  # the 10 % quantile: between the 10th and 11th smallest values
+    assert bins.labels[0] == f"0–{tenth:.3g}" and len(bins.edges) == 11
+
+
 def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_path, monkeypatch, capsys):
     """Runs whose taker grips 5 N (it cannot hold the 0.8 kg baton: not feasible) drop the baton under every
     policy; lstm fails none of the feasible runs, hold all of them. The table and the summary say 0 and N
@@ -381,4 +395,4 @@ def test_the_benchmark_failure_panel_shows_its_bars(tmp_path):
     rgb = np.asarray(Image.open(tmp_path / "benchmark.png").convert("RGB")).astype(int)
     left = rgb[:, : rgb.shape[1] // 2]
     red = (left[..., 0] > 180) & (left[..., 1] < 130) & (left[..., 2] < 130)
-    assert red.sum() > 300, red.sum()  # the 2 % bar: about 700 px here; at a 0..1 scale, about 30
+    assert red.sum() > 3000, red.sum()  # the 2 % bar: 7319 px here; on a 0-100 % scale, 588
