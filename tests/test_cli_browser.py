@@ -213,12 +213,18 @@ def test_the_replay_shows_its_time_and_phase_and_stops_at_the_end(replay):
 
 
 def test_the_replay_follows_the_slider(replay):
+    """Dragging the slider to 0.3 s pauses the replay there: the label says so and the scene's animation is
+    at 0.3 s (read from Meshcat's animator into the page's title)."""
     script = (
         "<script>setTimeout(() => { const s = document.querySelector('#gripmpc-replay input[type=range]');"
-        " s.value = 0.3; s.dispatchEvent(new Event('input')); }, 1500);</script>"
+        " s.value = 0.3; s.dispatchEvent(new Event('input'));"
+        " setTimeout(() => { document.title = 'at ' + viewer.animator.actions[0].time; }, 300); }, 1500);"
+        "</script>"
     )
-    label, button = _bar(rendered(replay, script))
+    dom = rendered(replay, script)
+    label, button = _bar(dom)
     assert label == "t = 0.30 s of 0.60 s · transfer" and button == "play"
+    assert float(re.search(r"<title>at ([0-9.e-]+)</title>", dom).group(1)) == pytest.approx(0.3)
 
 
 def test_the_replay_loops_when_asked(replay):
