@@ -128,3 +128,50 @@ def test_hardware_ends_with_how_the_run_ended_and_the_files():
         "controller: stopped after 4.00 s (480 ticks), faulted (the wrench went stale or the controller "
         "reported a fault); release never started, last grip command 20.0 N; 0 deadline misses, 2 stale ticks"
     )
+
+
+@pytest.mark.parametrize(
+    ("identical", "line", "status"),
+    [
+        (120, "120 of 120 commands reproduced exactly", 0),
+        (37, "37 of 120 commands identical; first mismatch at tick 37", 1),
+    ],
+)
+def test_hardware_replay_says_how_many_commands_it_reproduced(
+    identical, line, status, tmp_path, monkeypatch, capsys
+):
+    import gripmpc.hardware
+    from gripmpc.hardware.config import HardwareConfig, dump_hardware_config
+    from gripmpc.systems.scenario import dump_scenario, load_scenario
+
+    dump_scenario(load_scenario(), tmp_path / "scenario.yaml")
+    dump_hardware_config(HardwareConfig(), tmp_path / "hardware.yaml")
+    result = {"ticks": 120, "identical": identical, "first_mismatch_tick": None if identical == 120 else 37}
+    monkeypatch.setattr(gripmpc.hardware, "replay_log", lambda log, scenario, config: result)
+    assert main(["hardware", "--replay", str(tmp_path)]) == status
+    assert capsys.readouterr().out == f"replay of {tmp_path / 'controller.lcmlog'}: {line}\n"
+    assert main(["hardware", "--replay", str(tmp_path), "--json"]) == status
+    assert json.loads(capsys.readouterr().out) == result
+
+
+def test_one_run_is_one_run():
+    from gripmpc.cli.campaign import campaign_summary
+
+    spec = parse_spec({}, source="spec s.yaml")
+    one = {
+        "runs": 1,
+        "outcomes": {"transferred": 1},
+        "failures": 0,
+        "failure_rate": 0.0,
+        "failure_rate_ci95": [0.0, 0.79],
+    }
+    feasibility = {
+        "feasible": one,
+        "infeasible": {**one, "outcomes": {"dropped": 1}},
+        "infeasible_reasons": {"1": "taker's grip holds 5.2 N < weight 7.8 N"},
+    }
+    summary = {"runs": 2, "wall_s": 3.0, "runs_per_s": None, "engine": "local", "workers": 1}
+    lines = campaign_summary(spec, feasibility, summary, [])
+    assert lines[0] == "campaign spec s.yaml, seed 0: 2 runs, 3.0 s (local, 1 worker)"
+    assert lines[1] == "1 feasible run:"
+    assert lines[-2] == f"1 run not feasible (reported apart): 1 {REASON}"

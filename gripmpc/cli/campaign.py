@@ -58,7 +58,7 @@ def campaign_summary(spec, feasibility: dict, summary: dict, written: list[Path]
     speed = f", {summary['runs_per_s']:.2f} runs/s" if summary["runs_per_s"] else ""
     lines = [
         f"campaign {spec.source}, seed {spec.seed}: {runs(summary['runs'])}, {summary['wall_s']:.1f} s"
-        f"{speed} ({summary['engine']}, {summary['workers']} workers)"
+        f"{speed} ({summary['engine']}, {summary['workers']} worker{'' if summary['workers'] == 1 else 's'})"
     ]
     if fs["runs"]:
         lines.append(f"{runs(fs['runs'], 'feasible')}:")
