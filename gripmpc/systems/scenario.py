@@ -249,7 +249,7 @@ def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) ->
     return "transferred" if comes_back else "kept"
 
 
-def _did_you_mean(name: str, choices, prefix: str = "") -> str:
+def did_you_mean(name: str, choices, prefix: str = "") -> str:
     """``"; did you mean X?"`` for the choice nearest to ``name`` (after ``prefix``), else ``""``."""
     close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
     return f"; did you mean {prefix}{close[0]}?" if close else ""
@@ -272,7 +272,7 @@ def scenario_path(name: str) -> Path:
     if not path.is_file():
         shipped = shipped_scenarios()
         raise ValueError(
-            f"scenario {name!r}: not a file and not a shipped scenario{_did_you_mean(stem, shipped)} "
+            f"scenario {name!r}: not a file and not a shipped scenario{did_you_mean(stem, shipped)} "
             f"(shipped: {', '.join(shipped)})"
         )
     return path
@@ -296,7 +296,7 @@ def resolve_scenario_file(filename: str | Path) -> Path:
         return SCENARIOS / f"{stem}.yaml"
     if bare and path.suffix not in (".yaml", ".yml"):
         return scenario_path(str(filename))  # raises: not a file and not a shipped name
-    hint = _did_you_mean(stem, shipped_scenarios()) if bare else ""
+    hint = did_you_mean(stem, shipped_scenarios()) if bare else ""
     raise ValueError(
         f"scenario {filename}: no such file{hint} (shipped scenarios: {', '.join(shipped_scenarios())})"
     )
@@ -400,7 +400,7 @@ def _suggest_field(path: tuple, key, fields: dict) -> str:
     """``"; did you mean baton_mass?"`` for an unknown ``key`` among a group's ``fields``; for an unknown
     top-level key that names a field of a nested group, that field (``human_taker.grip_strength``)."""
     prefix = _dotted(path) + "." if path else ""
-    close = _did_you_mean(key, fields, prefix)
+    close = did_you_mean(key, fields, prefix)
     if close:
         return close
     nested = [

@@ -193,10 +193,7 @@ def test_the_replay_page_carries_the_bar_with_the_run_s_length_and_phases():
     page = meshcat.StaticHtml()
     bar = page[page.index(f'<div id="{REPLAY_BAR_ID}"') :]
     assert 'max="0.6"' in bar and "t = 0.00 s of 0.60 s &middot; reach</span>" in bar
-    assert (
-        '[[0.0, "reach"], [0.2, "transfer"], [0.4, "withdraw"], [0.6, "no hand holds it"]]'
-        in bar
-    )
+    assert '[[0.0, "reach"], [0.2, "transfer"], [0.4, "withdraw"], [0.6, "no hand holds it"]]' in bar
     assert page.rindex("</body>") > page.index(REPLAY_BAR_ID)  # inside the body
     assert "display:none" not in bar  # shown by default
 
