@@ -36,12 +36,14 @@ HOLD_GRIP = 20.0  # the giver's grip [N] per finger before release
 
 def wrist_wrench(mass: float, *, take_start: float = 1.0, take_duration: float = 0.5, seed: int = 0):
     """(6, n) wrist wrench [N, N m] in the gripper frame G (z up) at 120 Hz over 3 s, and its times [s]: the
-    object's weight, the share the giver carries falling from 1 to 0 from ``take_start``, 0.1 N noise."""
+    object's weight, the share the giver carries falling from 1 to 0 from ``take_start``, the taker's pull,
+    0.1 N noise."""
     t = np.arange(0.0, 3.0, 1.0 / RATE_HZ)
     share = np.clip(1.0 - (t - take_start) / take_duration, 0.0, 1.0)
     wrench = np.zeros((6, t.size))
     wrench[2] = mass * 9.81 * share  # the load the jaws carry, up in G
-    wrench[0] = 1.5 * np.sin(np.pi * np.clip((t - take_start) / take_duration, 0, 1))  # the taker's pull
+    # The taker pulls towards itself (+x_G) while it takes: the jaws hold the object back (-x_G).
+    wrench[0] = -1.5 * np.sin(np.pi * np.clip((t - take_start) / take_duration, 0, 1))
     wrench[:3] += np.random.default_rng(seed).normal(0.0, 0.1, (3, t.size))
     return t, wrench
 
