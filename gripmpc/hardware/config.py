@@ -31,7 +31,7 @@ class HardwareConfig:
     """Channels, URL, watchdog and WSG mapping shared by ``gripmpc hardware`` and the stand-in.
 
     The wrench convention (``sensor_*``, ``tare``) and the WSG mapping (``force_per_grip``, ``*_position_mm``)
-    are explained in :mod:`gripmpc.systems.lcm_interface`.
+    are explained in :mod:`gripmpc.hardware.lcm_interface`.
     """
 
     lcm_url: str = DEFAULT_LCM_URL  # LCM URL (udpm://... or memq:// for one process)

@@ -32,7 +32,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from gripmpc.hardware.config import HardwareConfig, validate_hardware_config
-from gripmpc.systems.lcm_interface import WrenchSender, WsgCommandReceiver, WsgStatusSender, command_rows
+from gripmpc.hardware.lcm_interface import WrenchSender, WsgCommandReceiver, WsgStatusSender, command_rows
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +60,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
     Args:
         scenario: the handover (:class:`gripmpc.systems.scenario.HandoverScenario`); its controller settings
             are the controller's business, except ``hold_grip`` (the grip held before the first command) and
-            the finger open logic (the WSG model, see :mod:`gripmpc.systems.lcm_interface`).
+            the finger open logic (the WSG model, see :mod:`gripmpc.hardware.lcm_interface`).
         config: channels and the WSG mapping (``force_per_grip``, ``open_position_mm``,
             ``stand_in.force_scale``).
 

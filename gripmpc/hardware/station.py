@@ -34,8 +34,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from gripmpc.hardware.config import HardwareConfig, validate_hardware_config
-from gripmpc.hardware.lcmlog import LcmLogWriter
-from gripmpc.systems.lcm_interface import (
+from gripmpc.hardware.lcm_interface import (
     WRENCH_COUNTS,
     WrenchReceiver,
     WsgCommandSender,
@@ -43,6 +42,7 @@ from gripmpc.systems.lcm_interface import (
     force_torque_rows,
     status_rows,
 )
+from gripmpc.hardware.lcmlog import LcmLogWriter
 
 log = logging.getLogger(__name__)
 
@@ -360,7 +360,7 @@ class ControllerStation:
         ``wrench_valid``, ``release``, ``grip_reference`` (the policy's current element), ``grip_applied``
         (the actuator model's grip), ``grip_command`` (n,) [N]; ``controller_status`` (n, 8) (see
         :class:`gripmpc.systems.controller.GripController`); ``gripper`` (n, 3) the WSG status [m, N, m/s];
-        ``monitor`` (n, 5) (:data:`gripmpc.systems.lcm_interface.MONITOR_FLAGS`); ``latency_us`` (n,) from
+        ``monitor`` (n, 5) (:data:`gripmpc.hardware.lcm_interface.MONITOR_FLAGS`); ``latency_us`` (n,) from
         the arrival of the wrench message the tick used to the publish of its command (NaN: no new one);
         ``wrench_timestamp_us`` (n,) the newest wrench timestamp taken up to this tick (-inf: none);
         ``tick_us`` (n,) wall time of the tick, from taking its messages to publishing its command;

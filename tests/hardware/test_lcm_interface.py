@@ -1,14 +1,16 @@
 """The LCM boundary systems alone: frames and signs, watchdog, rejection, the WSG mapping, the log format."""
 
+import ast
+import importlib.util
 import math
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
 from drake import lcmt_force_torque, lcmt_schunk_wsg_command, lcmt_schunk_wsg_status
 
-from gripmpc.hardware.lcmlog import LcmLogWriter, read_log
-from gripmpc.systems.lcm_interface import (
+from gripmpc.hardware.lcm_interface import (
     MONITOR_FLAGS,
     WRENCH_COUNTS,
     WrenchReceiver,
@@ -19,8 +21,28 @@ from gripmpc.systems.lcm_interface import (
     force_torque_rows,
     status_rows,
 )
+from gripmpc.hardware.lcmlog import LcmLogWriter, read_log
 
 DT = 1.0 / 120.0
+PACKAGE = Path(__file__).resolve().parents[2] / "gripmpc"
+
+
+def test_the_boundary_systems_live_in_hardware_and_nothing_in_systems_imports_hardware():
+    """The LCM boundary is the robot process's: ``gripmpc.systems`` (the simulation's too) neither holds it nor
+    imports anything of ``gripmpc.hardware``."""
+    assert importlib.util.find_spec("gripmpc.systems.lcm_interface") is None
+    assert (PACKAGE / "hardware" / "lcm_interface.py").is_file()
+    for path in sorted((PACKAGE / "systems").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            for name in names:
+                assert not name.startswith("gripmpc.hardware"), f"{path.name} imports {name}"
 
 
 def ft(timestamp_us: int, f=(0.0, 0.0, 7.85), tau=(0.0, 0.0, 0.0)) -> lcmt_force_torque:
