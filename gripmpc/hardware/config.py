@@ -13,6 +13,8 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from gripmpc.hardware.lcm_interface import stamp_unit_seconds
+
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 """LCM's default multicast group with ``ttl=0``: nothing leaves this machine."""
 
@@ -31,13 +33,17 @@ class HardwareConfig:
     """Channels, URL, watchdog and WSG mapping shared by ``gripmpc hardware`` and the stand-in.
 
     The wrench convention (``sensor_*``, ``tare``) and the WSG mapping (``force_per_grip``, ``*_position_mm``)
-    are explained in :mod:`gripmpc.hardware.lcm_interface`.
+    are explained in :mod:`gripmpc.hardware.lcm_interface`, and so is the check of ``wrench_stamp_unit``.
     """
 
     lcm_url: str = DEFAULT_LCM_URL  # LCM URL (udpm://... or memq:// for one process)
     wrench_channel: str = "WRIST_FORCE_TORQUE"  # lcmt_force_torque from the wrist sensor
     status_channel: str = "SCHUNK_WSG_STATUS"  # lcmt_schunk_wsg_status from the gripper
     command_channel: str = "SCHUNK_WSG_COMMAND"  # lcmt_schunk_wsg_command to the gripper
+    # Unit of lcmt_force_torque.timestamp: "ms" (what Drake's message documents: "The timestamp in
+    # milliseconds") or "us" (drivers that copy a microsecond utime into it). A stream stamped in the other
+    # unit is reported within its first 4 samples and the grip held. The WSG messages' utime is always us.
+    wrench_stamp_unit: str = "ms"
 
     stale_after: float = 0.05  # [s] a wrench older than this is not used (hold the grip, no release)
     max_force: float = 200.0  # [N] a sensor force beyond this is rejected as absurd
@@ -82,6 +88,7 @@ def validate_hardware_config(config: HardwareConfig) -> None:
             raise ValueError(f"hardware.{name}: expected a non-empty string, got {getattr(config, name)!r}")
     if len({config.wrench_channel, config.status_channel, config.command_channel}) != 3:
         raise ValueError("hardware.*_channel: the three channels must differ")
+    stamp_unit_seconds(config.wrench_stamp_unit, "hardware.wrench_stamp_unit")
     for name in ("tick_slack", "tick_grace", "phase_gain"):
         value = getattr(config, name)
         if not (math.isfinite(value) and 0 <= value < 1):

@@ -2,8 +2,8 @@
 
 Controller side (:func:`gripmpc.hardware.build_controller_diagram`):
 
-* :class:`WrenchReceiver`: ``lcmt_force_torque`` messages -> ``wrench`` (6) in G, with a staleness watchdog
-  and the rejection of old, repeated, non-finite and absurd samples;
+* :class:`WrenchReceiver`: ``lcmt_force_torque`` messages -> ``wrench`` (6) in G, with a staleness watchdog,
+  the rejection of old, repeated, non-finite and absurd samples, and a check of the stamps' unit;
 * :class:`WsgStatusMonitor`: ``lcmt_schunk_wsg_status`` messages -> the gripper's state, checked against the
   grip the actuator model expects (force not reached, fingers moving while they hold);
 * :class:`WsgCommandSender`: grip command -> ``lcmt_schunk_wsg_command`` (:ref:`the WSG mapping <wsg>`).
@@ -30,6 +30,19 @@ G's origin (a static hold of mass m reads ``(0, 0, +m g, 0, 0, 0)``, z_G up)::
 tool side applies to what it holds; −1: the wrench applied to the sensor by the tool, the usual F/T
 convention) and ``tare`` (6) [N, N·m] (the empty gripper's reading, in G) are
 :class:`gripmpc.hardware.HardwareConfig` fields. The stand-in publishes G directly (identity, sign +1).
+
+.. _stamps:
+
+**Time stamps.** ``lcmt_force_torque.timestamp`` is documented by Drake's message definition as "The
+timestamp in milliseconds"; some drivers copy a microsecond ``utime`` into it instead. Its unit is therefore
+a setting (``hardware.wrench_stamp_unit``, :data:`STAMP_UNITS`; default ``ms``, as documented), spoken by the
+stand-in and read by the receiver, which checks it against the stream: over the first samples (at least
+:data:`STAMP_CHECK_SAMPLES` of them, arriving over at least :data:`STAMP_CHECK_SPAN` s) the stamps must
+advance as fast as their arrivals, within a factor :data:`STAMP_RATE_TOLERANCE`. A stream stamped in another
+unit (a factor 1000 for ms against us) fails that at once, and the receiver reports it (naming the field and
+the unit that fits) and holds the grip, instead of taking the stamps' ages at face value and going stale.
+The WSG messages' ``utime`` is microseconds, always (its name, and its comment in Drake's message definitions,
+"The timestamp in microseconds", which the generated Python shows under the field after it).
 
 .. _wsg:
 
@@ -71,15 +84,35 @@ log = logging.getLogger(__name__)
 WRENCH_COUNTS = ("accepted", "duplicated", "out_of_order", "late", "rejected", "stale_events")
 """Entries of :class:`WrenchReceiver`'s ``counts`` output, in order."""
 
+STAMP_UNITS = {"ms": 1e-3, "us": 1e-6}
+"""The units of ``lcmt_force_torque.timestamp`` (``hardware.wrench_stamp_unit``) -> seconds per count."""
+
+STAMP_CHECK_SAMPLES = 4
+"""Samples (with newer stamps, late ones included) that the stamp-unit check waits for."""
+
+STAMP_CHECK_SPAN = 0.03
+"""[s] of arrivals, first to last, that the stamp-unit check waits for (4 periods at 120 Hz)."""
+
+STAMP_RATE_TOLERANCE = 10**1.5
+"""The stamps may advance this factor (≈ 32, halfway to 1000 on a log scale) faster or slower than their
+arrivals before the unit is reported wrong. Measured from the first sample to the newest over at least
+:data:`STAMP_CHECK_SPAN`, the rate is off by a factor (span + error) / span for an arrival error (a delay,
+a burst, a stall, a dropout is none) of one endpoint: a factor 32 needs an error of about 1 s."""
+
 MONITOR_FLAGS = ("status_fresh", "force_short", "fingers_moving", "force_short_events", "slip_events")
 """Entries of :class:`WsgStatusMonitor`'s ``monitor`` output, in order."""
 
-# WrenchReceiver state: held wrench (6), last utime [us], sample time of the held wrench [s] (its arrival
-# time on this clock), clock offset estimate [s], stale flag, then the counts.
+# WrenchReceiver state: held wrench (6), newest stamp [counts], sample time of the held wrench [s] (its
+# arrival time on this clock), clock offset estimate [s], stale flag, then the counts; then the stamp
+# check: the first stamp taken [counts] and its arrival [s], the stamps taken, the stamps' rate [s/s] (NaN
+# until estimated), the mismatch flag.
 _W_HELD = slice(0, 6)
 _W_UTIME, _W_SAMPLE, _W_OFFSET, _W_STALE = 6, 7, 8, 9
 _W_COUNTS = slice(10, 10 + len(WRENCH_COUNTS))
-_W_SIZE = 10 + len(WRENCH_COUNTS)
+_W_FIRST_STAMP, _W_FIRST_ARRIVAL, _W_TAKEN, _W_RATE, _W_MISMATCH = range(
+    10 + len(WRENCH_COUNTS), 15 + len(WRENCH_COUNTS)
+)
+_W_SIZE = 15 + len(WRENCH_COUNTS)
 
 
 def _rows(port, context, width: int) -> np.ndarray:
@@ -90,7 +123,8 @@ def _rows(port, context, width: int) -> np.ndarray:
 
 
 def force_torque_rows(messages) -> np.ndarray:
-    """(n, 7) rows ``[timestamp_us, fx, fy, fz, tx, ty, tz]`` of ``lcmt_force_torque`` messages."""
+    """(n, 7) rows ``[timestamp, fx, fy, fz, tx, ty, tz]`` of ``lcmt_force_torque`` messages (the stamp in
+    its counts, as sent)."""
     return np.array([[m.timestamp, m.fx, m.fy, m.fz, m.tx, m.ty, m.tz] for m in messages], float).reshape(
         -1, 7
     )
@@ -108,6 +142,50 @@ def command_rows(messages) -> np.ndarray:
     return np.array([[m.utime, m.target_position_mm, m.force] for m in messages], float).reshape(-1, 3)
 
 
+def stamp_unit_seconds(unit, name: str = "stamp_unit") -> float:
+    """Seconds per count of a ``timestamp`` in ``unit`` (a key of :data:`STAMP_UNITS`).
+
+    Raises:
+        ValueError: naming ``name`` when ``unit`` is not one of them.
+    """
+    if not isinstance(unit, str) or unit not in STAMP_UNITS:
+        raise ValueError(
+            f"{name}: expected one of {', '.join(repr(u) for u in STAMP_UNITS)} (the unit of "
+            f"lcmt_force_torque.timestamp), got {unit!r}"
+        )
+    return STAMP_UNITS[unit]
+
+
+def stamp_unit_report(rate: float, unit: str) -> str | None:
+    """What to tell the operator about wrench stamps in ``unit`` that advance ``rate`` s per s of arrivals.
+
+    Returns:
+        None when the rate fits (within :data:`STAMP_RATE_TOLERANCE` of 1) or is not known yet (NaN); else
+        one line naming ``hardware.wrench_stamp_unit``, how far off the stamps are, and the unit that fits
+        (or that none of :data:`STAMP_UNITS` does).
+    """
+    if not math.isfinite(rate) or 1.0 / STAMP_RATE_TOLERANCE <= rate <= STAMP_RATE_TOLERANCE:
+        return None
+    factor = rate if rate > 1.0 else (1.0 / rate if rate > 0.0 else math.inf)
+    how = f"{factor:.0f}x {'faster' if rate > 1.0 else 'slower'}" if math.isfinite(factor) else "not at all"
+    head = (
+        f"hardware.wrench_stamp_unit is {unit!r}, but the wrist wrench stamps advance {how} than the "
+        f"messages arrive ({rate:.4g} s of stamps per s)"
+    )
+    fits = [
+        u
+        for u, seconds in STAMP_UNITS.items()
+        if rate > 0.0
+        and 1.0 / STAMP_RATE_TOLERANCE <= rate * seconds / STAMP_UNITS[unit] <= STAMP_RATE_TOLERANCE
+    ]
+    advice = (
+        f"the sensor stamps in {fits[0]!r}: set hardware.wrench_stamp_unit={fits[0]}"
+        if fits
+        else f"no unit of hardware.wrench_stamp_unit ({', '.join(STAMP_UNITS)}) fits them"
+    )
+    return f"{head}: {advice}. Holding the grip, no release, until restarted with the right unit."
+
+
 def _positive(name: str, value) -> float:
     if (
         isinstance(value, bool)
@@ -121,8 +199,9 @@ def _positive(name: str, value) -> float:
 class WrenchReceiver(LeafSystem):
     """``lcmt_force_torque`` messages -> the wrist ``wrench`` in G, never from old or broken data.
 
-    Every ``period`` s the messages that arrived since the last tick are taken in arrival order. A message
-    is ignored and counted when its ``timestamp`` [us] is not newer than the newest one taken
+    Every ``period`` s the messages that arrived since the last tick are taken in arrival order; a
+    ``timestamp`` counts ``stamp_unit`` (:ref:`time stamps <stamps>`). A message
+    is ignored and counted when its ``timestamp`` is not newer than the newest one taken
     (``duplicated`` if equal, ``out_of_order`` if older), when it is ``late`` (its age on arrival exceeds
     ``stale_after``; the age is this clock's time minus the timestamp minus the smallest such difference seen,
     which estimates the clocks' offset plus the shortest transport delay, relaxed by ``clock_drift`` s per s
@@ -133,6 +212,14 @@ class WrenchReceiver(LeafSystem):
     ``wrench_valid`` reads 0. Each fresh->stale transition counts a ``stale_events`` and logs a warning; the
     return of fresh data logs once.
 
+    **Stamp unit.** Once :data:`STAMP_CHECK_SAMPLES` stamps have been taken (newer ones, accepted or late)
+    over at least :data:`STAMP_CHECK_SPAN` s of arrivals, the stamps' rate is estimated once, from the first
+    to the newest: (stamp difference × ``stamp_unit``) / (arrival difference). Outside
+    :data:`STAMP_RATE_TOLERANCE` of 1 the unit is wrong: the receiver logs :func:`stamp_unit_report` as an
+    error at that tick and from then on uses no sample (latched: output NaN, ``wrench_valid`` 0, no
+    ``stale_events``; the controller holds the grip of the last valid load, no release). Samples are used
+    before the check as usual (their values are right; only their ages are not).
+
     Ports:
         input ``wrench_messages``: abstract (n, 7) :func:`force_torque_rows` that arrived since the last tick.
         output ``wrench``: (6,) [N, N·m] in G (see the module docstring for R_GS, p_GS, sign and tare), or
@@ -142,9 +229,12 @@ class WrenchReceiver(LeafSystem):
         output ``wrench_valid``: (1,) 1 while the held wrench is fresh, else 0.
         output ``wrench_age``: (1,) [s] the held wrench's age on this clock (NaN before the first).
         output ``counts``: (6,) :data:`WRENCH_COUNTS`, running totals.
+        output ``stamp_check``: (2,) [the stamps' rate [s/s] (NaN until estimated), 1 if it does not fit
+            ``stamp_unit`` else 0].
 
     State (one discrete group, updated every ``period`` s at offset 0): the held wrench (6), the newest
-    timestamp [us], the held sample's time [s], the clock offset [s], the stale flag, the counts (6).
+    timestamp [counts], the held sample's time [s], the clock offset [s], the stale flag, the counts (6),
+    then the stamp check (first stamp [counts] and its arrival [s], stamps taken, rate, mismatch flag).
     """
 
     def __init__(
@@ -159,6 +249,7 @@ class WrenchReceiver(LeafSystem):
         p_GS=(0.0, 0.0, 0.0),
         sign: float = 1.0,
         tare=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        stamp_unit: str = "ms",
     ):
         """Make the receiver.
 
@@ -171,6 +262,8 @@ class WrenchReceiver(LeafSystem):
             p_GS: (3,) [m] the sensor origin in G.
             sign: +1 or -1 (see the module docstring).
             tare: (6,) [N, N·m] subtracted in G.
+            stamp_unit: the unit of ``timestamp``, a key of :data:`STAMP_UNITS` (default ``"ms"``, as
+                Drake's message definition documents).
 
         Raises:
             ValueError: naming the argument that is out of range.
@@ -180,6 +273,8 @@ class WrenchReceiver(LeafSystem):
 
         self._period = _positive("period", period)
         self._stale_after = _positive("stale_after", stale_after)
+        self._unit = stamp_unit
+        self._stamp_s = stamp_unit_seconds(stamp_unit)
         self._max_force = _positive("max_force", max_force)
         self._max_torque = _positive("max_torque", max_torque)
         if not (math.isfinite(clock_drift) and clock_drift >= 0):
@@ -206,6 +301,7 @@ class WrenchReceiver(LeafSystem):
         state0[_W_SAMPLE] = -math.inf
         state0[_W_OFFSET] = math.inf
         state0[_W_STALE] = 1.0
+        state0[_W_RATE] = np.nan
         self._state = self.DeclareDiscreteState(state0)
         self._next = self.DeclareCacheEntry(
             "next_state",
@@ -220,15 +316,38 @@ class WrenchReceiver(LeafSystem):
         self.DeclareVectorOutputPort(
             "counts", len(WRENCH_COUNTS), self._calc_counts, prerequisites_of_calc=after
         )
+        self.DeclareVectorOutputPort("stamp_check", 2, self._calc_stamp_check, prerequisites_of_calc=after)
 
     @property
     def stale_after(self) -> float:
         """Age [s] beyond which a wrench is not used."""
         return self._stale_after
 
+    @property
+    def stamp_unit(self) -> str:
+        """The unit of ``timestamp`` (a key of :data:`STAMP_UNITS`)."""
+        return self._unit
+
+    @property
+    def stamp_seconds(self) -> float:
+        """Seconds per count of ``timestamp``."""
+        return self._stamp_s
+
     def newest_timestamp(self, context) -> float:
-        """The newest ``timestamp`` [us] taken (accepted or late) in this system's context; -inf: none."""
+        """The newest ``timestamp`` [counts of ``stamp_unit``] taken (accepted or late) in this system's
+        context; -inf: none."""
         return float(context.get_discrete_state(self._state).GetAtIndex(_W_UTIME))
+
+    def stamp_check(self, context) -> tuple[float, bool]:
+        """The stamps' rate [s/s] (NaN until estimated) and whether it misfits ``stamp_unit``, in this
+        system's context (its state: what the last update decided)."""
+        s = context.get_discrete_state(self._state).get_value()
+        return float(s[_W_RATE]), bool(s[_W_MISMATCH])
+
+    def stamp_report(self, context) -> str | None:
+        """:func:`stamp_unit_report` of the stamps' rate in this system's context (None: fits, or unknown)."""
+        rate, mismatch = self.stamp_check(context)
+        return stamp_unit_report(rate, self._unit) if mismatch else None
 
     def to_gripper_frame(self, w_S: np.ndarray) -> np.ndarray:
         """(6,) sensor wrench [N, N·m] in S -> the wrench the gripper applies, in G about G, tared."""
@@ -241,37 +360,54 @@ class WrenchReceiver(LeafSystem):
         counts = s[_W_COUNTS]  # view
         s[_W_OFFSET] += self._drift * self._period  # relax the offset estimate (see the class docstring)
         for row in _rows(self._input, context, 7):
-            utime, w_S = row[0], row[1:]
+            stamp, w_S = row[0], row[1:]
             if not (
                 np.isfinite(w_S).all()
-                and math.isfinite(utime)
+                and math.isfinite(stamp)
                 and np.linalg.norm(w_S[:3]) <= self._max_force
                 and np.linalg.norm(w_S[3:]) <= self._max_torque
             ):
                 counts[4] += 1  # rejected
                 continue
-            if utime <= s[_W_UTIME]:
-                counts[1 if utime == s[_W_UTIME] else 2] += 1  # duplicated / out of order
+            if stamp <= s[_W_UTIME]:
+                counts[1 if stamp == s[_W_UTIME] else 2] += 1  # duplicated / out of order
                 continue
-            s[_W_UTIME] = utime
-            s[_W_OFFSET] = min(s[_W_OFFSET], t - utime * 1e-6)
-            sample_time = utime * 1e-6 + s[_W_OFFSET]  # when it was taken, on this clock
+            s[_W_UTIME] = stamp
+            self._check_stamps(s, stamp, t)
+            if s[_W_MISMATCH]:
+                continue  # the unit is wrong: no sample is used (see the class docstring)
+            s[_W_OFFSET] = min(s[_W_OFFSET], t - stamp * self._stamp_s)
+            sample_time = stamp * self._stamp_s + s[_W_OFFSET]  # when it was taken, on this clock
             if t - sample_time > self._stale_after:
                 counts[3] += 1  # late
                 continue
             counts[0] += 1
             s[_W_HELD] = self.to_gripper_frame(w_S)
             s[_W_SAMPLE] = sample_time
+        if s[_W_MISMATCH]:
+            s[_W_HELD], s[_W_SAMPLE] = np.nan, -math.inf  # nothing held: stale, but not a stale event
         stale = not (t - s[_W_SAMPLE] <= self._stale_after)
-        if stale and not s[_W_STALE] and counts[0] > 0:
+        if stale and not s[_W_STALE] and counts[0] > 0 and not s[_W_MISMATCH]:
             counts[5] += 1
         s[_W_STALE] = float(stale)
         value.set_value(s)
 
+    def _check_stamps(self, s: np.ndarray, stamp: float, t: float) -> None:
+        """Count a newer stamp taken at ``t`` [s] into the stamp check (in place on the state ``s``)."""
+        if s[_W_TAKEN] == 0:
+            s[_W_FIRST_STAMP], s[_W_FIRST_ARRIVAL] = stamp, t
+        s[_W_TAKEN] += 1
+        span = t - s[_W_FIRST_ARRIVAL]
+        if math.isnan(s[_W_RATE]) and s[_W_TAKEN] >= STAMP_CHECK_SAMPLES and span >= STAMP_CHECK_SPAN - 1e-9:
+            s[_W_RATE] = (stamp - s[_W_FIRST_STAMP]) * self._stamp_s / span
+            s[_W_MISMATCH] = float(stamp_unit_report(float(s[_W_RATE]), self._unit) is not None)
+
     def _update(self, context, discrete_state) -> None:
         old = context.get_discrete_state(self._state).get_value()
         new = self._next.Eval(context)
-        if new[_W_STALE] and not old[_W_STALE]:
+        if new[_W_MISMATCH] and not old[_W_MISMATCH]:
+            log.error("%s", stamp_unit_report(float(new[_W_RATE]), self._unit))
+        elif new[_W_STALE] and not old[_W_STALE] and not new[_W_MISMATCH]:
             log.warning(
                 "wrist wrench stale (no usable message for more than %.0f ms): holding the grip, no release",
                 self._stale_after * 1e3,
@@ -294,6 +430,10 @@ class WrenchReceiver(LeafSystem):
 
     def _calc_counts(self, context, output) -> None:
         output.SetFromVector(self._next.Eval(context)[_W_COUNTS])
+
+    def _calc_stamp_check(self, context, output) -> None:
+        s = self._next.Eval(context)
+        output.SetFromVector([s[_W_RATE], s[_W_MISMATCH]])
 
 
 # WsgStatusMonitor state: width [m], force [N], speed [m/s], newest utime [us], arrival time [s], time the
@@ -547,11 +687,19 @@ class WrenchSender(LeafSystem):
 
     Ports:
         input ``wrench``: (6,) [fx, fy, fz, tx, ty, tz] [N, N·m].
-        output ``force_torque``: abstract ``lcmt_force_torque``, ``timestamp`` = time [us].
+        output ``force_torque``: abstract ``lcmt_force_torque``, ``timestamp`` = time in ``stamp_unit``
+            (rounded to a whole count).
+
+    Args:
+        stamp_unit: a key of :data:`STAMP_UNITS` (default ``"ms"``: as the message documents).
+
+    Raises:
+        ValueError: naming ``stamp_unit`` when it is not one.
     """
 
-    def __init__(self):
+    def __init__(self, *, stamp_unit: str = "ms"):
         super().__init__()
+        self._stamp_s = stamp_unit_seconds(stamp_unit)
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self.DeclareAbstractOutputPort(
             "force_torque", lambda: AbstractValue.Make(lcmt_force_torque()), self._calc
@@ -559,7 +707,7 @@ class WrenchSender(LeafSystem):
 
     def _calc(self, context, value) -> None:
         msg = lcmt_force_torque()
-        msg.timestamp = round(context.get_time() * 1e6)
+        msg.timestamp = round(context.get_time() / self._stamp_s)
         msg.fx, msg.fy, msg.fz, msg.tx, msg.ty, msg.tz = (float(x) for x in self._wrench.Eval(context))
         value.set_value(msg)
 
@@ -599,6 +747,10 @@ class WsgStatusSender(LeafSystem):
 
 __all__ = [
     "MONITOR_FLAGS",
+    "STAMP_CHECK_SAMPLES",
+    "STAMP_CHECK_SPAN",
+    "STAMP_RATE_TOLERANCE",
+    "STAMP_UNITS",
     "WRENCH_COUNTS",
     "WrenchReceiver",
     "WrenchSender",
@@ -608,5 +760,7 @@ __all__ = [
     "WsgStatusSender",
     "command_rows",
     "force_torque_rows",
+    "stamp_unit_report",
+    "stamp_unit_seconds",
     "status_rows",
 ]

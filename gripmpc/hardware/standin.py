@@ -61,8 +61,8 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
         scenario: the handover (:class:`gripmpc.systems.scenario.HandoverScenario`); its controller settings
             are the controller's business, except ``hold_grip`` (the grip held before the first command) and
             the finger open logic (the WSG model, see :mod:`gripmpc.hardware.lcm_interface`).
-        config: channels and the WSG mapping (``force_per_grip``, ``open_position_mm``,
-            ``stand_in.force_scale``).
+        config: channels, the wrench stamps' unit (``wrench_stamp_unit``) and the WSG mapping
+            (``force_per_grip``, ``open_position_mm``, ``stand_in.force_scale``).
 
     Returns:
         The diagram and handles. Exported: input ``command_messages``; outputs ``force_torque``,
@@ -102,7 +102,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
     actuator = builder.AddNamedSystem("grip_actuator", make_grip_actuator(s))  # the simulation's own
     builder.Connect(receiver.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command"))
     builder.Connect(actuator.GetOutputPort("finger_forces"), plant.get_actuation_input_port(scene.giver))
-    wrench_tx = builder.AddNamedSystem("wrench_sender", WrenchSender())
+    wrench_tx = builder.AddNamedSystem("wrench_sender", WrenchSender(stamp_unit=c.wrench_stamp_unit))
     builder.Connect(sensor.GetOutputPort("wrench"), wrench_tx.GetInputPort("wrench"))
     status_tx = builder.AddNamedSystem("wsg_status_sender", WsgStatusSender(force_per_grip=c.force_per_grip))
     builder.Connect(actuator.GetOutputPort("grip_force"), status_tx.GetInputPort("grip_force"))

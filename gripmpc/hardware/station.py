@@ -106,6 +106,7 @@ def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=Non
             p_GS=c.sensor_position,
             sign=c.sensor_sign,
             tare=c.tare,
+            stamp_unit=c.wrench_stamp_unit,
         ),
     )
     trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger(s.trigger))
@@ -227,7 +228,17 @@ class ControllerStation:
         self.malformed = 0
         self.new_wrench_message = False  # whether the last tick received a wrench message
         self._records: dict[str, list] = {
-            k: [] for k in ("t", *_SEEN, *_SENT, "wrench_timestamp_us", "tick_us", "latency_us", "late")
+            k: []
+            for k in (
+                "t",
+                *_SEEN,
+                *_SENT,
+                "wrench_timestamp_us",
+                "stamp_fault",
+                "tick_us",
+                "latency_us",
+                "late",
+            )
         }
         self._empty: dict[str, bool] = {}  # input port kind -> its fixed value is an empty list
         self._set_inputs({"wrench": [], "status": []})
@@ -239,9 +250,11 @@ class ControllerStation:
     # -- one tick ----------------------------------------------------------------------------------------
     def pending_wrench_samples(self) -> list[tuple[float, float]]:
         """``(arrival, stamp)`` [s] of the wrench messages since the last tick, oldest first: the wall time
-        each arrived and its sender's ``timestamp`` (malformed messages are left out)."""
+        each arrived and its sender's ``timestamp`` in s (``hardware.wrench_stamp_unit``; malformed messages
+        are left out)."""
+        seconds = self.handles.wrench_receiver.stamp_seconds
         return [
-            (arrival, message.timestamp * 1e-6)
+            (arrival, message.timestamp * seconds)
             for arrival, _, message in self._pending["wrench"]
             if not isinstance(message, Exception)  # counted and reported by the tick that takes it
         ]
@@ -295,7 +308,8 @@ class ControllerStation:
         self.deadline_misses += int(late)
         latency = math.nan
         newest = self.handles.wrench_receiver.newest_timestamp(self._receiver_context)
-        self._records["wrench_timestamp_us"].append(newest)
+        self._records["wrench_timestamp_us"].append(newest * self.handles.wrench_receiver.stamp_seconds * 1e6)
+        self._records["stamp_fault"].append(self.stamp_check()[1])
         self._records["tick_us"].append((published - start) * 1e6)
         if seen_counts[0] > self._accepted:  # this tick took a new wrench: the newest one it received
             arrivals = [t for t, m in decoded["wrench"] if m.timestamp == newest]
@@ -362,7 +376,9 @@ class ControllerStation:
         :class:`gripmpc.systems.controller.GripController`); ``gripper`` (n, 3) the WSG status [m, N, m/s];
         ``monitor`` (n, 5) (:data:`gripmpc.hardware.lcm_interface.MONITOR_FLAGS`); ``latency_us`` (n,) from
         the arrival of the wrench message the tick used to the publish of its command (NaN: no new one);
-        ``wrench_timestamp_us`` (n,) the newest wrench timestamp taken up to this tick (-inf: none);
+        ``wrench_timestamp_us`` (n,) the newest wrench timestamp taken up to this tick, in µs whatever
+        ``hardware.wrench_stamp_unit`` (-inf: none); ``stamp_fault`` (n,) bool, the stamps' unit found wrong
+        (by this tick or before: :class:`~gripmpc.hardware.lcm_interface.WrenchReceiver`);
         ``tick_us`` (n,) wall time of the tick, from taking its messages to publishing its command;
         ``late`` (n,) bool, a missed deadline.
         """
@@ -396,14 +412,28 @@ class ControllerStation:
             "release_start_s": float(s["t"][fired[0]]) if fired.size else None,
             "min_grip_over_floor_before_release_n": float(margin.min()) if margin.size else None,
             "final_grip_command_n": float(s["grip_command"][-1]) if self.ticks else None,
+            "wrench_stamp_unit": self.config.wrench_stamp_unit,
+            "wrench_stamp_rate": _finite_or_none(self.stamp_check()[0]),
+            "wrench_stamp_fault": self.stamp_report(),
             "faulted": self.faulted(),
         }
 
+    def stamp_check(self) -> tuple[float, bool]:
+        """The wrench stamps' rate [s per s of arrivals] (NaN until estimated) and whether it misfits
+        ``hardware.wrench_stamp_unit`` (see :class:`~gripmpc.hardware.lcm_interface.WrenchReceiver`)."""
+        return self.handles.wrench_receiver.stamp_check(self._receiver_context)
+
+    def stamp_report(self) -> str | None:
+        """The stamp-unit fault's one-line report (naming ``hardware.wrench_stamp_unit``), None if none."""
+        return self.handles.wrench_receiver.stamp_report(self._receiver_context)
+
     def faulted(self) -> bool:
-        """Whether the run ends in a fault: the wrench is stale or the controller reports a fault."""
+        """Whether the run ends in a fault: the wrench is stale (the stamps' unit wrong included) or the
+        controller reports a fault."""
         if not self.ticks:
             return True
-        return bool(self._records["wrench_valid"][-1] < 0.5 or self._records["controller_status"][-1][3] != 0)
+        r = self._records
+        return bool(r["stamp_fault"][-1] or r["wrench_valid"][-1] < 0.5 or r["controller_status"][-1][3] != 0)
 
     def status_line(self) -> str:
         """One line: time, state, grip, load share, deadline misses, stale events (the status line)."""
@@ -412,7 +442,9 @@ class ControllerStation:
         r = self._records
         status = r["controller_status"][-1]
         state = (
-            "STALE"
+            "STAMPS"
+            if self.stamp_check()[1]
+            else "STALE"
             if r["wrench_valid"][-1] < 0.5
             else ("let go" if status[7] else ("release" if r["release"][-1] else "hold"))
         )
@@ -431,6 +463,10 @@ class ControllerStation:
             self._log.close()
             self._log = None
         return msg
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
 
 
 _SEEN_PORTS = {

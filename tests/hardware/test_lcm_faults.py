@@ -9,9 +9,11 @@ import pytest
 from drake import lcmt_force_torque, lcmt_schunk_wsg_status
 
 from gripmpc.hardware import HardwareConfig, StandInConfig
+from gripmpc.hardware.lcm_interface import STAMP_UNITS
 
 STALE_AFTER = 0.05
 DT = 1.0 / 120.0
+STAMP_S = STAMP_UNITS[HardwareConfig().wrench_stamp_unit]  # [s] per count of the stand-in's stamps
 
 
 class WrenchFault:
@@ -19,7 +21,7 @@ class WrenchFault:
 
     def __init__(self, channel: str, plan):
         self.channel, self.plan = channel, plan
-        self.sent: dict[int, np.ndarray] = {}  # timestamp [us] -> (6,) wrench as sent
+        self.sent: dict[int, np.ndarray] = {}  # timestamp [counts of STAMP_S] -> (6,) wrench as sent
         self.held: list[bytes] = []
         self.i = -1
 
@@ -42,7 +44,7 @@ def used_timestamps(signals, sent):
 def test_a_wrench_that_stops_holds_the_grip_never_releases_further_says_so_and_resumes(make_pair):
     """The wrench stops for 0.3 s just after release started: the grip may not fall while it is stale."""
     fault = WrenchFault(
-        "WRIST_FORCE_TORQUE", lambda f, i, msg, data: [] if 1.45e6 <= msg.timestamp < 1.75e6 else [data]
+        "WRIST_FORCE_TORQUE", lambda f, i, msg, data: [] if 1.45 <= msg.timestamp * STAMP_S < 1.75 else [data]
     )
     pair = make_pair(["duration=2.0"], up_fault=fault)
     pair.run()
@@ -50,8 +52,8 @@ def test_a_wrench_that_stops_holds_the_grip_never_releases_further_says_so_and_r
     assert m["stale_wrench_events"] == 1
     stale = s["wrench_valid"] < 0.5
     ticks = np.flatnonzero(stale[1:]) + 1  # tick 0 has had no message yet
-    last_before = max(ts for ts in fault.sent if ts < 1.45e6) * 1e-6
-    first_after = min(ts for ts in fault.sent if ts >= 1.75e6) * 1e-6
+    last_before = max(ts for ts in fault.sent if ts * STAMP_S < 1.45) * STAMP_S
+    first_after = min(ts for ts in fault.sent if ts * STAMP_S >= 1.75) * STAMP_S
     assert s["t"][ticks[0]] - last_before == pytest.approx(STALE_AFTER, abs=DT)  # stale after 50 ms
     assert s["t"][ticks[-1]] < first_after  # fresh with the first message back
     assert s["release"][ticks[0]] == 1.0  # release had started
@@ -101,7 +103,7 @@ def test_late_reordered_duplicated_nan_and_absurd_samples_are_counted_and_never_
     s = pair.station.signals()
     t, used = used_timestamps(s, fault.sent)
     assert np.all(np.diff(used) >= 0)  # never an older sample after a newer one
-    assert np.all(t - used * 1e-6 <= STALE_AFTER + 1e-6)  # never one older than stale_after (us stamps)
+    assert np.all(t - used * STAMP_S <= STALE_AFTER + 1e-6)  # never one older than stale_after
     assert np.all(np.abs(s["wrench_G"][s["wrench_valid"] > 0.5, :3]) < 200.0)
     before = s["release"] < 0.5
     assert np.all(s["grip_command"][before] >= s["controller_status"][before, 1] - 1e-9)

@@ -2,7 +2,9 @@
 
 import ast
 import importlib.util
+import logging
 import math
+import re
 import struct
 from pathlib import Path
 
@@ -12,13 +14,16 @@ from drake import lcmt_force_torque, lcmt_schunk_wsg_command, lcmt_schunk_wsg_st
 
 from gripmpc.hardware.lcm_interface import (
     MONITOR_FLAGS,
+    STAMP_UNITS,
     WRENCH_COUNTS,
     WrenchReceiver,
+    WrenchSender,
     WsgCommandReceiver,
     WsgCommandSender,
     WsgStatusMonitor,
     command_rows,
     force_torque_rows,
+    stamp_unit_report,
     status_rows,
 )
 from gripmpc.hardware.lcmlog import LcmLogWriter, read_log
@@ -28,8 +33,8 @@ PACKAGE = Path(__file__).resolve().parents[2] / "gripmpc"
 
 
 def test_the_boundary_systems_live_in_hardware_and_nothing_in_systems_imports_hardware():
-    """The LCM boundary is the robot process's: ``gripmpc.systems`` (the simulation's too) neither holds it nor
-    imports anything of ``gripmpc.hardware``."""
+    """The LCM boundary is the robot process's: ``gripmpc.systems`` (the simulation's too) neither holds it
+    nor imports anything of ``gripmpc.hardware``."""
     assert importlib.util.find_spec("gripmpc.systems.lcm_interface") is None
     assert (PACKAGE / "hardware" / "lcm_interface.py").is_file()
     for path in sorted((PACKAGE / "systems").rglob("*.py")):
@@ -45,9 +50,10 @@ def test_the_boundary_systems_live_in_hardware_and_nothing_in_systems_imports_ha
                 assert not name.startswith("gripmpc.hardware"), f"{path.name} imports {name}"
 
 
-def ft(timestamp_us: int, f=(0.0, 0.0, 7.85), tau=(0.0, 0.0, 0.0)) -> lcmt_force_torque:
+def ft(stamp: int, f=(0.0, 0.0, 7.85), tau=(0.0, 0.0, 0.0)) -> lcmt_force_torque:
+    """A force/torque message stamped ``stamp`` (counts of whatever unit the test's receiver reads)."""
     msg = lcmt_force_torque()
-    msg.timestamp = int(timestamp_us)
+    msg.timestamp = int(stamp)
     msg.fx, msg.fy, msg.fz = f
     msg.tx, msg.ty, msg.tz = tau
     return msg
@@ -95,7 +101,7 @@ def test_wrench_receiver_rotates_flips_and_moves_the_sensor_reading_into_G():
 
 
 def test_a_wrench_goes_stale_after_stale_after_and_comes_back_with_fresh_data():
-    t = Ticker(WrenchReceiver(stale_after=0.05))
+    t = Ticker(WrenchReceiver(stale_after=0.05, stamp_unit="us"))
     t.tick([ft(0)])
     held = [t.tick()["wrench_valid"][0] for _ in range(6)]  # ticks 1..6: ages 8.3 .. 50 ms
     stale = t.tick()  # tick 7: 58 ms > 50 ms
@@ -109,7 +115,7 @@ def test_a_wrench_goes_stale_after_stale_after_and_comes_back_with_fresh_data():
 
 
 def test_duplicated_out_of_order_late_nan_and_absurd_messages_are_never_used():
-    t = Ticker(WrenchReceiver(stale_after=0.05, max_force=200.0))
+    t = Ticker(WrenchReceiver(stale_after=0.05, max_force=200.0, stamp_unit="us"))
     t.tick([ft(0, f=(0, 0, 1.0))])
     t.tick([ft(round(DT * 1e6), f=(0, 0, 2.0))])
     out = t.tick(
@@ -215,3 +221,213 @@ def test_lcm_log_round_trip_and_the_event_header_by_hand(tmp_path):
     path.write_bytes(blob[:32] + b"zzzz" + blob[36:])  # the second event's sync word
     with pytest.raises(ValueError, match="byte 32: bad sync word"):
         list(read_log(path))
+
+
+# -- the absurd-sample limits at their edges ---------------------------------------------------------------
+DOCUMENTED_MAX_FORCE, DOCUMENTED_MAX_TORQUE = 200.0, 20.0  # [N], [N·m]: HardwareConfig's documented defaults
+
+
+def _edge_cases():
+    """(force, torque, taken) just inside and just outside each limit, along an axis and a diagonal (the
+    limits bound the vectors' norms, not their components)."""
+    F, T = DOCUMENTED_MAX_FORCE, DOCUMENTED_MAX_TORQUE
+    d = 1.0 / math.sqrt(2.0)
+    return [
+        ((0.0, 0.0, 0.995 * F), (0.0, 0.0, 0.0), True),
+        ((0.0, 0.0, 1.005 * F), (0.0, 0.0, 0.0), False),
+        ((0.0, 0.0, -1.005 * F), (0.0, 0.0, 0.0), False),
+        ((0.995 * F * d, 0.995 * F * d, 0.0), (0.0, 0.0, 0.0), True),
+        ((1.005 * F * d, 1.005 * F * d, 0.0), (0.0, 0.0, 0.0), False),  # each component well below F
+        ((0.0, 0.0, 1.0), (0.995 * T, 0.0, 0.0), True),
+        ((0.0, 0.0, 1.0), (1.005 * T, 0.0, 0.0), False),
+        ((0.0, 0.0, 1.0), (0.0, -0.995 * T * d, 0.995 * T * d), True),
+        ((0.0, 0.0, 1.0), (0.0, -1.005 * T * d, 1.005 * T * d), False),
+        ((0.0, 0.0, 7.5 * F), (0.0, 0.0, 0.0), False),  # 1500 N
+        ((0.0, 0.0, 1.0), (0.0, 0.0, 7.5 * T), False),  # 150 N·m
+    ]
+
+
+def _check_limits(receiver) -> None:
+    """Each edge case after a plain sample, a tick apart; the receiver reads millisecond stamps."""
+    t = Ticker(receiver)
+    for f, tau, taken in _edge_cases():
+        now_ms = round(t.k * DT * 1e3)  # millisecond stamps (the receivers' default) on the tick's clock
+        before = t.tick([ft(now_ms, f=(0.0, 0.0, 5.0))])  # a plain sample first: the held one
+        counts = dict(zip(WRENCH_COUNTS, before["counts"], strict=True))
+        out = t.tick([ft(round(t.k * DT * 1e3), f=f, tau=tau)])
+        after = dict(zip(WRENCH_COUNTS, out["counts"], strict=True))
+        expected = np.r_[f, tau] if taken else np.array([0.0, 0.0, 5.0, 0.0, 0.0, 0.0])
+        np.testing.assert_allclose(out["wrench"], expected, atol=1e-12, err_msg=f"f={f}, tau={tau}")
+        assert after["rejected"] - counts["rejected"] == (0 if taken else 1), (f, tau)
+        assert after["accepted"] - counts["accepted"] == (1 if taken else 0), (f, tau)
+
+
+def test_the_absurd_sample_limits_hold_at_their_documented_edges():
+    """Just inside each limit a sample is used, just outside it is rejected (and the last good one held); a
+    limit ten times too lax takes the 1.005x samples and fails here."""
+    from gripmpc.hardware import HardwareConfig
+
+    config = HardwareConfig()
+    assert (config.max_force, config.max_torque) == (DOCUMENTED_MAX_FORCE, DOCUMENTED_MAX_TORQUE)
+    _check_limits(WrenchReceiver())  # the receiver's own defaults
+    _check_limits(WrenchReceiver(max_force=config.max_force, max_torque=config.max_torque))
+
+
+def test_the_controller_station_applies_the_configured_limits():
+    """The receiver the controller diagram builds from HardwareConfig() rejects at the same edges."""
+    from gripmpc.hardware import HardwareConfig, build_controller_diagram
+    from gripmpc.systems.scenario import load_scenario
+
+    handles = build_controller_diagram(
+        load_scenario(None, overrides=["release_policy=hold"]), HardwareConfig()
+    )
+    _check_limits(handles.wrench_receiver)
+
+
+# -- the stamps' unit ----------------------------------------------------------------------------------------
+EPOCH = 1.7e9  # [s] the sensor's clock reads like a wall clock: the stamps' absolute value does not matter
+
+
+def _stream(unit: str, n: int, *, rate_hz: float = 120.0, arrival_ticks=None, keep=None):
+    """Per tick, the messages of a ``rate_hz`` sensor stamped in ``unit``: sample k taken at k / rate_hz s
+    (on the sensor's clock, EPOCH + that), arriving at tick ``arrival_ticks[k]`` (default: its own tick),
+    unless ``keep[k]`` is False (dropped). Returns {tick: [messages]} and the samples' forces."""
+    seconds = STAMP_UNITS[unit]
+    arrival_ticks = np.arange(n) if arrival_ticks is None else arrival_ticks
+    by_tick: dict[int, list] = {}
+    for k in range(n):
+        if keep is not None and not keep[k]:
+            continue
+        stamp = round((EPOCH + k / rate_hz) / seconds)
+        by_tick.setdefault(int(arrival_ticks[k]), []).append(ft(stamp, f=(0.0, 0.0, 7.0 + 1e-3 * k)))
+    return by_tick
+
+
+def _run(receiver, by_tick, ticks: int):
+    t = Ticker(receiver)
+    return [t.tick(by_tick.get(k, [])) for k in range(ticks)]
+
+
+@pytest.mark.parametrize("unit", ["ms", "us"])
+def test_a_120_hz_stream_in_the_configured_unit_is_taken_whole(unit, caplog):
+    """480 samples (4 s) in order, each on its tick: every one is used, none is late, never stale, and the
+    stamps are found to advance as their arrivals do (to the stamps' rounding: 1 ms in 33 ms)."""
+    outs = _run(WrenchReceiver(stamp_unit=unit), _stream(unit, 480), 480)
+    counts = dict(zip(WRENCH_COUNTS, outs[-1]["counts"], strict=True))
+    assert counts == {**dict.fromkeys(WRENCH_COUNTS, 0), "accepted": 480}
+    assert all(o["wrench_valid"][0] == 1.0 for o in outs)
+    np.testing.assert_allclose([o["wrench"][2] for o in outs], 7.0 + 1e-3 * np.arange(480))
+    rate, mismatch = outs[-1]["stamp_check"]
+    assert rate == pytest.approx(1.0, abs=0.05) and mismatch == 0.0
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+def test_the_default_unit_is_the_messages_documented_millisecond():
+    """Drake's generated type documents the field as milliseconds; the default follows it."""
+    import inspect
+
+    from gripmpc.hardware import HardwareConfig
+
+    source = inspect.getsource(lcmt_force_torque.__init__)  # the generated class, with the field's comment
+    assert re.search(r'self\.timestamp = 0\s+"""\s*The timestamp in milliseconds\.', source), source
+    # The WSG's utime: microseconds (the .lcm's trailing comment, which lcm-gen puts under the next field).
+    for wsg in (lcmt_schunk_wsg_command, lcmt_schunk_wsg_status):
+        assert "The timestamp in microseconds." in inspect.getsource(wsg.__init__)
+    assert HardwareConfig().wrench_stamp_unit == "ms"
+    outs = _run(WrenchReceiver(), _stream("ms", 60), 60)  # the receiver's own default too
+    assert outs[-1]["counts"][WRENCH_COUNTS.index("accepted")] == 60
+
+
+@pytest.mark.parametrize(("configured", "sent"), [("ms", "us"), ("us", "ms")])
+def test_stamps_in_the_other_unit_are_reported_within_the_first_samples_and_the_grip_held(
+    configured, sent, caplog
+):
+    """The stamps advance 1000x faster (us read as ms) or slower (ms read as us) than they arrive: at the
+    fifth sample (the first to arrive 30 ms after the first) the receiver logs one error naming the field
+    and the unit that fits, and from then on gives no wrench (the controller holds; no stale event)."""
+    receiver = WrenchReceiver(stamp_unit=configured)
+    outs = _run(receiver, _stream(sent, 120), 120)
+    flags = [o["stamp_check"][1] for o in outs]
+    assert flags.index(1.0) == 4 and all(flags[4:])
+    assert all(o["wrench_valid"][0] == 1.0 for o in outs[:4])  # the values before the check are right
+    assert all(o["wrench_valid"][0] == 0.0 and np.isnan(o["wrench"]).all() for o in outs[4:])
+    counts = dict(zip(WRENCH_COUNTS, outs[-1]["counts"], strict=True))
+    assert counts["stale_events"] == 0 and counts["accepted"] == 4
+    rate = outs[-1]["stamp_check"][0]
+    assert rate == pytest.approx(STAMP_UNITS[configured] / STAMP_UNITS[sent], rel=0.05)
+    errors = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
+    assert errors == [stamp_unit_report(rate, configured)]
+    assert f"set hardware.wrench_stamp_unit={sent}." in errors[0]
+
+
+def test_the_stamp_unit_report_says_what_is_wrong_and_what_fits():
+    assert stamp_unit_report(1000.0, "ms") == (
+        "hardware.wrench_stamp_unit is 'ms', but the wrist wrench stamps advance 1000x faster than the "
+        "messages arrive (1000 s of stamps per s): the sensor stamps in 'us': set "
+        "hardware.wrench_stamp_unit=us. Holding the grip, no release, until restarted with the right unit."
+    )
+    assert stamp_unit_report(0.001, "us") == (
+        "hardware.wrench_stamp_unit is 'us', but the wrist wrench stamps advance 1000x slower than the "
+        "messages arrive (0.001 s of stamps per s): the sensor stamps in 'ms': set "
+        "hardware.wrench_stamp_unit=ms. Holding the grip, no release, until restarted with the right unit."
+    )
+    assert stamp_unit_report(1e6, "ms") == (  # nanoseconds read as milliseconds
+        "hardware.wrench_stamp_unit is 'ms', but the wrist wrench stamps advance 1000000x faster than the "
+        "messages arrive (1e+06 s of stamps per s): no unit of hardware.wrench_stamp_unit (ms, us) fits "
+        "them. Holding the grip, no release, until restarted with the right unit."
+    )
+    for fits in (1.0, 0.04, 25.0, math.nan):  # within a factor 10^1.5 of 1, or not known yet
+        assert stamp_unit_report(fits, "ms") is None
+    assert stamp_unit_report(40.0, "ms") is not None and stamp_unit_report(0.025, "us") is not None
+
+
+def _perturbed(unit: str, seed: int, n: int = 90):
+    """A 120 Hz stream with its arrivals jittered (0-2 ticks), 30 % of it dropped, now and then a stall of
+    10 ticks, and the first 6 samples held back into one burst (a slow start): {tick: messages}."""
+    rng = np.random.default_rng(seed)
+    delay = rng.integers(0, 3, n) + np.where(rng.random(n) < 0.05, 10, 0)
+    arrival = np.arange(n) + delay
+    arrival[:6] = 6
+    keep = rng.random(n) > 0.3
+    return _stream(unit, n, arrival_ticks=arrival, keep=keep), int(arrival[keep].min())
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_stamp_check_is_not_fooled_by_jitter_dropouts_bursts_or_stalls(seed):
+    """The same perturbed streams: in the configured unit never reported (rate within a factor 3 of 1); in
+    the other unit always, within 100 ms of the first arrival."""
+    for configured, sent in (("ms", "ms"), ("us", "us"), ("ms", "us"), ("us", "ms")):
+        by_tick, first = _perturbed(sent, seed)
+        outs = _run(WrenchReceiver(stamp_unit=configured), by_tick, 110)
+        rate, mismatch = outs[-1]["stamp_check"]
+        flags = [o["stamp_check"][1] for o in outs]
+        if configured == sent:
+            assert not any(flags) and 1 / 3 < rate < 3, (configured, sent, rate)
+        else:
+            assert mismatch == 1.0, (configured, sent, rate)
+            assert (flags.index(1.0) - first) * DT <= 0.1, (configured, sent)
+
+
+def test_the_stamp_unit_must_be_one_of_the_two_naming_the_field():
+    from gripmpc.hardware import HardwareConfig
+    from gripmpc.hardware.config import validate_hardware_config
+
+    for bad in ("s", "ns", "MS", "", 1000):
+        with pytest.raises(ValueError, match=r"^stamp_unit: expected one of 'ms', 'us'"):
+            WrenchReceiver(stamp_unit=bad)
+        with pytest.raises(ValueError, match=r"^stamp_unit: expected one of 'ms', 'us'"):
+            WrenchSender(stamp_unit=bad)
+        with pytest.raises(ValueError, match=r"^hardware\.wrench_stamp_unit: expected one of 'ms', 'us'"):
+            validate_hardware_config(HardwareConfig(wrench_stamp_unit=bad))
+
+
+@pytest.mark.parametrize(("unit", "stamps"), [("ms", (8, 1500, 2917)), ("us", (8333, 1500000, 2916667))])
+def test_the_stand_ins_sensor_stamps_its_clock_in_the_configured_unit(unit, stamps):
+    sender = WrenchSender(stamp_unit=unit)
+    context = sender.CreateDefaultContext()
+    sender.GetInputPort("wrench").FixValue(context, [0.0, 0.0, 7.0, 0.0, 0.0, 0.0])
+    got = []
+    for t in (1 / 120, 1.5, 350 / 120):
+        context.SetTime(t)
+        got.append(sender.GetOutputPort("force_torque").Eval(context).timestamp)
+    assert tuple(got) == stamps
