@@ -1,6 +1,10 @@
-"""Fixtures of the hardware tests: the controller station and the stand-in joined over two memq:// handles."""
+"""Fixtures of the hardware tests: the controller station and the stand-in joined over two memq:// handles;
+a network namespace of its own for tests that run processes over UDP multicast."""
 
 import dataclasses as dc
+import shutil
+import subprocess
+import uuid
 
 import pytest
 from pydrake.lcm import DrakeLcm
@@ -55,3 +59,30 @@ def make_pair(forecaster):
         return Pair(station, standin, up, down, lc, lr)
 
     return make
+
+
+def _ip(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
+
+
+@pytest.fixture
+def netns():
+    """A fresh network namespace with its loopback up and a multicast route on it; deleted afterwards.
+
+    Its only interface is the loopback, so processes inside reach each other over ``udpm://...?ttl=0`` and
+    nothing reaches the machine's network. Skipped where namespaces cannot be made (not root, no ``ip``).
+    """
+    if shutil.which("ip") is None:
+        pytest.skip("no `ip` command: network namespaces unavailable")
+    name = f"gripmpc-{uuid.uuid4().hex[:8]}"
+    made = _ip("netns", "add", name)
+    if made.returncode != 0:
+        pytest.skip(f"cannot create a network namespace (needs root): {made.stderr.strip()}")
+    try:
+        for cmd in (("link", "set", "lo", "up"), ("route", "add", "224.0.0.0/4", "dev", "lo")):
+            step = _ip("netns", "exec", name, "ip", *cmd)
+            if step.returncode != 0:
+                pytest.skip(f"cannot set up the namespace's loopback: {step.stderr.strip()}")
+        yield name
+    finally:
+        _ip("netns", "del", name)

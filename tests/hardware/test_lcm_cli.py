@@ -62,3 +62,11 @@ def test_the_real_time_loop_runs_on_the_cpus_it_is_given_and_gives_them_back():
     run_controller(station, lcm, should_stop=lambda: seen.append(os.sched_getaffinity(0)) or len(seen) > 3)
     assert seen and all(s == {cpu} for s in seen)
     assert os.sched_getaffinity(0) == before
+
+
+def test_a_wrench_stamp_unit_other_than_ms_or_us_exits_2_naming_the_field(tmp_path, capsys):
+    status = main(
+        ["hardware", "--lcm", "memq://", "--out", str(tmp_path), "--set", "hardware.wrench_stamp_unit=ns"]
+    )
+    assert status == 2
+    assert "hardware.wrench_stamp_unit: expected one of 'ms', 'us'" in capsys.readouterr().err

@@ -7,10 +7,8 @@ reaches the machine's network. Skipped where namespaces cannot be made (not root
 
 import json
 import os
-import shutil
 import subprocess
 import sys
-import uuid
 from pathlib import Path
 
 import pytest
@@ -20,29 +18,6 @@ from gripmpc.systems.scenario import load_scenario
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _ip(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
-
-
-@pytest.fixture
-def netns():
-    """A fresh network namespace with its loopback up and a multicast route on it; deleted afterwards."""
-    if shutil.which("ip") is None:
-        pytest.skip("no `ip` command: network namespaces unavailable")
-    name = f"gripmpc-{uuid.uuid4().hex[:8]}"
-    made = _ip("netns", "add", name)
-    if made.returncode != 0:
-        pytest.skip(f"cannot create a network namespace (needs root): {made.stderr.strip()}")
-    try:
-        for cmd in (("link", "set", "lo", "up"), ("route", "add", "224.0.0.0/4", "dev", "lo")):
-            step = _ip("netns", "exec", name, "ip", *cmd)
-            if step.returncode != 0:
-                pytest.skip(f"cannot set up the namespace's loopback: {step.stderr.strip()}")
-        yield name
-    finally:
-        _ip("netns", "del", name)
 
 
 def _gripmpc(netns: str, *args: str) -> list[str]:
