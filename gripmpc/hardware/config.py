@@ -42,7 +42,8 @@ class HardwareConfig:
     command_channel: str = "SCHUNK_WSG_COMMAND"  # lcmt_schunk_wsg_command to the gripper
     # Unit of lcmt_force_torque.timestamp: "ms" (what Drake's message documents: "The timestamp in
     # milliseconds") or "us" (drivers that copy a microsecond utime into it). A stream stamped in the other
-    # unit is reported within its first 4 samples and the grip held. The WSG messages' utime is always us.
+    # unit is reported within its first 5 samples (33 ms at 120 Hz) and the grip held. The WSG messages'
+    # utime is always us.
     wrench_stamp_unit: str = "ms"
 
     stale_after: float = 0.05  # [s] a wrench older than this is not used (hold the grip, no release)

@@ -91,13 +91,15 @@ STAMP_CHECK_SAMPLES = 4
 """Samples (with newer stamps, late ones included) that the stamp-unit check waits for."""
 
 STAMP_CHECK_SPAN = 0.03
-"""[s] of arrivals, first to last, that the stamp-unit check waits for (4 periods at 120 Hz)."""
+"""[s] of arrivals, first to last, that the stamp-unit check waits for (at 120 Hz: the fifth sample, 33 ms
+after the first)."""
 
 STAMP_RATE_TOLERANCE = 10**1.5
 """The stamps may advance this factor (≈ 32, halfway to 1000 on a log scale) faster or slower than their
 arrivals before the unit is reported wrong. Measured from the first sample to the newest over at least
-:data:`STAMP_CHECK_SPAN`, the rate is off by a factor (span + error) / span for an arrival error (a delay,
-a burst, a stall, a dropout is none) of one endpoint: a factor 32 needs an error of about 1 s."""
+:data:`STAMP_CHECK_SPAN`, the rate is off by a factor (span + error) / span for an error in one endpoint's
+arrival (a delayed sample, a burst after a stall; a dropout is none, it lengthens both differences alike):
+a factor 32 needs an error of about 1 s."""
 
 MONITOR_FLAGS = ("status_fresh", "force_short", "fingers_moving", "force_short_events", "slip_events")
 """Entries of :class:`WsgStatusMonitor`'s ``monitor`` output, in order."""

@@ -41,7 +41,9 @@ def _run(netns: str, tmp_path: Path, *, peer_unit: str, settings=(), duration: f
         text=True,
     )
     try:
-        assert "waiting for the first command" in peer.stderr.readline()
+        line = peer.stderr.readline()
+        if "waiting for the first command" not in line:  # e.g. no `lcm` package: pip install -e ".[dev]"
+            pytest.fail(f"the peer did not start: {line}{peer.communicate(timeout=30)[1]}")
         env = {**os.environ, "PYTHONPATH": str(REPO), "DRAKE_ALLOW_NETWORK": "lcm:package_map"}
         sets = [x for s in settings for x in ("--set", s)]
         controller = subprocess.run(
