@@ -6,7 +6,10 @@ vector :data:`TRUTH_LAYOUT`; :func:`add_recorder` logs it beside the systems' ou
 turns the logs of a finished run into the named arrays that :func:`gripmpc.outcome.judge` reads and
 ``gripmpc simulate --save-signals`` writes. Nothing here is fed back into the loop.
 
-The schema (n samples every ``scenario.log_period`` s; W world, G the giver's grasp frame, H the taker's):
+The schema (n samples every ``scenario.log_period`` s, the last one at the run's final time; W world, G the
+giver's grasp frame, H the taker's). The time stamps increase by at least half a log period: stamps closer
+than that are one sample (the newest values are kept), so a forced publish at the final time just after the
+last periodic sample, or one that repeats it, does not leave a near-zero step for the judge to differentiate.
 
 ==========================  ========  ==============================================================
 ``t``                       (n,)      time [s]
@@ -24,7 +27,7 @@ The schema (n samples every ``scenario.log_period`` s; W world, G the giver's gr
 ``grip_command``            (n,)      the giver's grip command [N]
 ``grip_applied``            (n,)      the giver actuator's applied grip [N]
 ``taker_grip``              (n,)      the taker's commanded grip [N]
-``taker_phase``             (n,)      the human taker's TakerPhase code (absent with the scripted taker)
+``taker_phase``             (n,)      the taker's TakerPhase code
 ``wrench_G``                (n, 6)    the wrist sensor's output [N, N·m] (NaN: a dropped sample)
 ``release``                 (n,)      the release trigger's latched flag (0/1)
 ``grip_reference``          (n,)      the release policy's reference for the current tick [N]
@@ -164,6 +167,7 @@ class Recorder:
     monitor: HandoverMonitor
     loggers: dict[str, VectorLogSink]
     pad_points_G: np.ndarray
+    period: float  # [s] the loggers' period
 
 
 def add_recorder(
@@ -195,7 +199,10 @@ def add_recorder(
         builder.Connect(port, sink.get_input_port())
         loggers[name] = sink
     return Recorder(
-        monitor=monitor, loggers=loggers, pad_points_G=giver_pad_points(plant, scene_graph, scene)
+        monitor=monitor,
+        loggers=loggers,
+        pad_points_G=giver_pad_points(plant, scene_graph, scene),
+        period=float(period),
     )
 
 
@@ -208,19 +215,76 @@ def taker_signals(taker) -> dict:
 
 
 def recorded_signals(recorder: Recorder, context, *, baton_mass: float, mu: float, gravity: float) -> dict:
-    """The finished run's logs as the ``signals.npz`` schema (see the module docstring).
+    """The finished run's logs as the ``signals.npz`` schema (see the module docstring and
+    :func:`signals_from_logs`).
 
-    Every logged system signal is resampled (zero-order hold) at the truth's sample times. Expects the
-    loggers ``grip_command``, ``grip_applied``, ``taker_grip``, ``wrench_G``, ``release`` and
+    Expects the loggers ``grip_command``, ``grip_applied``, ``taker_grip``, ``wrench_G``, ``release`` and
     ``grip_reference`` (the first element of a reference horizon) besides ``truth``.
     """
     logs = {}
     for name, sink in recorder.loggers.items():
         entry = sink.FindLog(context)  # the root context
         logs[name] = (entry.sample_times().copy(), entry.data().T.copy())
+    return signals_from_logs(
+        logs,
+        pad_points_G=recorder.pad_points_G,
+        period=recorder.period,
+        baton_mass=baton_mass,
+        mu=mu,
+        gravity=gravity,
+    )
+
+
+def distinct_samples(t: np.ndarray, tolerance: float) -> np.ndarray:
+    """(n,) bool: the samples to keep so that the kept stamps increase by more than ``tolerance`` [s].
+
+    Of samples closer than that, or out of order, the newest (the last logged) is kept: walking back from
+    the last sample, a sample is kept only if its stamp lies more than ``tolerance`` before the earliest
+    stamp kept so far.
+    """
+    keep = np.zeros(len(t), bool)
+    earliest = np.inf
+    for i in range(len(t) - 1, -1, -1):
+        if t[i] < earliest - tolerance:
+            keep[i], earliest = True, t[i]
+    return keep
+
+
+def signals_from_logs(
+    logs: dict[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    pad_points_G: np.ndarray,
+    period: float,
+    baton_mass: float,
+    mu: float,
+    gravity: float,
+) -> dict:
+    """The ``signals.npz`` schema from the logs of a run.
+
+    The truth's samples closer than half a log period are one sample, with the newest values
+    (:func:`distinct_samples`): a forced publish at the final time repeats the last periodic sample, or
+    follows it by a rounding error (a 3.7 s run at 120 Hz logs 3.6999999999999997 and 3.7), and a step of
+    4e-16 s would make any derivative of the signals meaningless. Every other logged signal is resampled
+    (zero-order hold, newest value at a repeated stamp) at the kept times.
+
+    Args:
+        logs: name -> (sample times (m,) [s], values (m, size)), with ``truth`` (:data:`TRUTH_LAYOUT`).
+        pad_points_G: (k, 3) the giver's pad points in G [m].
+        period: the loggers' period [s], > 0.
+        baton_mass, mu, gravity: the run's constants [kg, -, m/s²].
+
+    Raises:
+        ValueError: if ``period`` is not > 0 or ``truth`` is missing.
+    """
+    if not (np.isfinite(period) and period > 0):
+        raise ValueError(f"period: expected a finite log period > 0 [s], got {period!r}")
+    if "truth" not in logs:
+        raise ValueError("logs: no 'truth' log (the HandoverMonitor's output)")
+    logs = dict(logs)
     t, truth = logs.pop("truth")
-    unique = np.r_[np.diff(t) > 0, True]  # a forced publish at the final time may repeat the last sample
-    t, truth = t[unique], truth[unique]
+    tolerance = 0.5 * period
+    keep = distinct_samples(t, tolerance)
+    t, truth = t[keep], truth[keep]
     n = len(t)
     out = {"t": t}
     for name, cut in TRUTH_SLICES.items():
@@ -231,11 +295,12 @@ def recorded_signals(recorder: Recorder, context, *, baton_mass: float, mu: floa
     out["taker_in_contact"] = out.pop("taker_contacts")[:, 0] > 0
     out["giver_squeeze"] = out["giver_squeeze"][:, 0]
     for name, (t_log, values) in logs.items():
+        # the newest sample at each kept time (1 ns allowed for rounding)
         k = np.clip(np.searchsorted(t_log, t + 1e-9, side="right") - 1, 0, len(t_log) - 1)
         held = values[k]
         out[name] = held[:, 0] if name in _FIRST_ELEMENT or held.shape[1] == 1 else held
     weight = baton_mass * gravity
     out["giver_load_share"] = out["giver_force_on_baton_W"][:, 2] / weight
-    out["giver_pad_points_G"] = recorder.pad_points_G.copy()
+    out["giver_pad_points_G"] = np.array(pad_points_G, dtype=float)
     out["baton_mass"], out["mu"], out["gravity"] = np.float64(baton_mass), np.float64(mu), np.float64(gravity)
     return out
