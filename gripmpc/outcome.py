@@ -19,9 +19,24 @@ Terms (all thresholds are :class:`JudgeConfig` fields):
         the rest window.
     at rest relative to a hand: over the rest window, the speed relative to that hand's frame (G or H) of the
         baton's centre and of the baton's material points at that hand's grasp points (the giver's pad points;
-        the origin of H), all taken at the start of the rest window, stays <= rest_speed. Speeds come from the
-        relative positions, smoothed by the moving average described under ``baton_accel_peak`` and
-        differentiated with ``np.gradient``. Rotation counts: a baton swinging about the grasp is not at rest.
+        the origin of H), all taken at the start of the rest window, stays <= rest_speed. Speeds are the
+        derivatives (below) of the relative positions. Rotation counts: a baton swinging about the grasp is
+        not at rest. The window is the last rest_window seconds by the time stamps, not the final sample: a
+        baton that slid until just before the end is not at rest.
+    derivative, smoothed: every derivative (the speeds "at rest", the baton's acceleration and jerk) and every
+        moving average (also the taker's pull) is taken on a uniform time grid. The signal is interpolated
+        linearly at t[0] + k dt, dt the median step of ``t`` (at least half the mean step), smoothed by a
+        centred moving average over the odd number of grid samples nearest filter_window / dt (shrunk
+        symmetrically at the ends, so it never lags), differentiated by central differences
+        (``np.gradient``, one-sided at the ends), and interpolated back at the time stamps. Why resample
+        rather than difference the samples: the samples are values of a continuous motion at their real
+        time stamps, and linear interpolation is that motion to first order, so a derivative on the grid is
+        a real change over a real time dt. A sample a rounding error after another (a repeated publish)
+        changes nothing on the grid, and stamps jittered by a fraction of a step change it by that fraction
+        of one step's change: neither can turn one step's change into a near-infinite rate, as a difference
+        over the near-zero step would. The moving average spans filter_window seconds whatever the sampling,
+        where one over a fixed number of raw samples would span a time that depends on it. An evenly sampled
+        run's grid is its own time stamps: nothing is interpolated.
 
 Outcome classes, decided in this order (the first that applies is the outcome):
     1. ``dropped``: ``lowest_baton_drop_m`` > drop_height (the centre went that far below its height at the
@@ -73,14 +88,14 @@ Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless state
         first touched).
     shared_hold_ms: total time both hands touch (each sample counts until the next one).
     taker_pull_peak_n: over the samples at which both hands touch, the largest
-        ``||(F_x, F_y, max(F_z - m g, 0))||`` [N] of F = taker_force_on_baton_W smoothed by the moving
-        average described under ``baton_accel_peak``: the taker's tug beyond carrying the weight (horizontal
+        ``||(F_x, F_y, max(F_z - m g, 0))||`` [N] of F = taker_force_on_baton_W smoothed (see "derivative"
+        above): the taker's tug beyond carrying the weight (horizontal
         pull, plus any lift beyond m g). A tug lasts; the few-millisecond impact of a finger that closes on
         the baton, which a sample may or may not catch, is not one.
-    baton_accel_peak [m/s^2], baton_jerk_peak [m/s^3]: ``baton_velocity_W`` smoothed by a centred moving
-        average over the odd number of samples nearest filter_window / dt (shrunk symmetrically at the ends,
-        so it never lags), differentiated by ``np.gradient`` in t; the acceleration smoothed the same way
-        before the second difference. Peak of the norm over the handover: the samples from settle_time on,
+    baton_accel_peak [m/s^2], baton_jerk_peak [m/s^3]: ``baton_velocity_W`` smoothed and differentiated on
+        the uniform grid (see "derivative" above); the acceleration smoothed the same way before the second
+        difference; both interpolated back at the time stamps. Peak of the norm over the handover: the
+        samples from settle_time on,
         from the taker's first contact to ``aftermath`` after the giver's last contact (the whole run after
         settle_time if the taker never touches), so the taker's own carrying motion afterwards does not count.
     giver_load_share_final, taker_load_share_final: share of the weight carried, mean over the rest window.
@@ -101,6 +116,7 @@ __all__ = [
     "OUTCOMES",
     "SAMPLED_SIGNALS",
     "CONSTANT_SIGNALS",
+    "OPTIONAL_SIGNALS",
     "JudgeConfig",
     "Verdict",
     "judge",
@@ -135,6 +151,9 @@ SAMPLED_SIGNALS = {
 
 CONSTANT_SIGNALS = {"giver_pad_points_G": (None, 3), "baton_mass": (), "mu": (), "gravity": ()}
 """Constants of the run: key -> shape (None = any length >= 1)."""
+
+OPTIONAL_SIGNALS = ("taker_phase", "grip_reference", "giver_load_share", "controller_status")
+"""Signals a recorded run may add, sampled at ``t``: not judged, but one sample per time stamp if present."""
 
 _FLAGS = ("giver_in_contact", "taker_in_contact")
 _NAN_ALLOWED = ("wrench_G",)  # the wrist sensor may drop samples
@@ -187,10 +206,11 @@ def validate_signals(signals: Mapping) -> None:
 
     Raises:
         ValueError: naming the key and what is wrong: missing, not numeric, wrong shape or length (against
-            ``t``), NaN or inf (NaN is allowed in ``wrench_G`` only), a flag that is not 0/1, a matrix that is
-            not a rotation, a constant that is not > 0, or ``t`` not strictly increasing.
+            ``t``; also an :data:`OPTIONAL_SIGNALS` key that is present), NaN or inf (NaN is allowed in
+            ``wrench_G`` only), a flag that is not 0/1, a matrix that is not a rotation, a constant that is
+            not > 0, or ``t`` not strictly increasing (a repeated time stamp included).
     """
-    _read(signals, (*SAMPLED_SIGNALS, *CONSTANT_SIGNALS))
+    _read(signals, (*SAMPLED_SIGNALS, *CONSTANT_SIGNALS, *OPTIONAL_SIGNALS))
 
 
 def giver_load_share(signals: Mapping) -> np.ndarray:
@@ -224,7 +244,7 @@ def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:
         ValueError: naming the key of a bad signal, or the field of a bad ``config``.
     """
     _check_config(config)
-    s = _read(signals, (*SAMPLED_SIGNALS, *CONSTANT_SIGNALS))
+    s = _read(signals, (*SAMPLED_SIGNALS, *CONSTANT_SIGNALS, *OPTIONAL_SIGNALS))
     t, giver, taker = s["t"], s["giver_in_contact"], s["taker_in_contact"]
     weight = s["baton_mass"] * s["gravity"]
     z = s["baton_position_W"][:, 2]
@@ -237,7 +257,7 @@ def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:
     release = _release_and_transfer(s)
     accel, jerk = _accel_jerk_peaks(s, config)
     both = giver & taker
-    F_t = _smooth(s["taker_force_on_baton_W"], t, config.filter_window)
+    F_t = _smoothed(s["taker_force_on_baton_W"], t, config.filter_window)
     pull = np.linalg.norm(np.c_[F_t[:, :2], np.maximum(F_t[:, 2] - weight, 0.0)], axis=1)  # (n,)
 
     giver_holds = bool(giver[end].all() and not taker[end].any())
@@ -374,11 +394,17 @@ def _read(signals: Mapping, keys) -> dict:
     steps = np.diff(t)
     if not (steps > 0).all():
         k = int(np.argmax(steps <= 0)) + 1
-        raise ValueError(f"t: must increase strictly, but t[{k}] = {t[k]!r} <= t[{k - 1}] = {t[k - 1]!r}")
+        raise ValueError(
+            f"t: must increase strictly, but t[{k}] = {float(t[k])!r} <= t[{k - 1}] = {float(t[k - 1])!r}"
+        )
     n = t.shape[0]
     out = {"t": t}
     for key in keys:
         if key == "t":
+            continue
+        if key in OPTIONAL_SIGNALS:
+            if key in signals and np.shape(signals[key])[:1] != (n,):
+                raise ValueError(f"{key}: has shape {np.shape(signals[key])} but t has {n} samples")
             continue
         value = _array(signals, key)
         if key in SAMPLED_SIGNALS:
@@ -516,18 +542,38 @@ def _speed_relative_to(s: dict, frame: str, end: np.ndarray, c: JudgeConfig) -> 
     k = int(np.argmax(end))
     grasp = s["giver_pad_points_G"] if frame == "G" else np.zeros((1, 3))
     points = _material_points(p_FB, R_FB, k, np.vstack([grasp, p_FB[k]]))  # (n, m, 3)
-    t = s["t"]
-    velocity = np.gradient(_smooth(points, t, c.filter_window), t, axis=0)
+    velocity = _smoothed(points, s["t"], c.filter_window, derivatives=1)[0]
     return float(np.linalg.norm(velocity, axis=-1)[end].max())
 
 
-def _smooth(x: np.ndarray, t: np.ndarray, window: float) -> np.ndarray:
-    """Centred moving average along axis 0 over the odd number of samples nearest ``window`` / dt.
+def _grid(t: np.ndarray) -> tuple[np.ndarray, float]:
+    """The uniform time grid t[0] + k dt [s] of the derivatives (module docstring) and its step dt [s].
+
+    dt is the median step of ``t``, at least half the mean step (so the grid has at most about 2 n points
+    however many samples lie a rounding error apart); the last grid point is the one nearest t[-1].
+    """
+    n = len(t)
+    span = float(t[-1] - t[0])
+    dt = max(float(np.median(np.diff(t))), 0.5 * span / (n - 1))
+    return t[0] + dt * np.arange(max(1, round(span / dt)) + 1), dt
+
+
+def _interpolate(x: np.ndarray, t: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """``x`` (n, ...) sampled at ``t`` (n,), strictly increasing) linearly interpolated at times ``at`` (m,);
+    held constant outside [t[0], t[-1]]."""
+    i = np.clip(np.searchsorted(t, at, side="right") - 1, 0, len(t) - 2)
+    w = np.clip((at - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0).reshape((-1,) + (1,) * (x.ndim - 1))
+    return x[i] * (1.0 - w) + x[i + 1] * w
+
+
+def _smooth(x: np.ndarray, dt: float, window: float) -> np.ndarray:
+    """Centred moving average along axis 0 of ``x`` sampled every ``dt`` [s], over the odd number of samples
+    nearest ``window`` / dt [s].
 
     Near the ends the window shrinks symmetrically (the first and last samples stay as they are), so the
-    average never lags. dt is the median sample step.
+    average never lags.
     """
-    length = max(1, round(window / float(np.median(np.diff(t)))))
+    length = max(1, round(window / dt))
     half = length // 2  # an even length grows by one sample to stay centred
     n = x.shape[0]
     index = np.arange(n)
@@ -537,11 +583,30 @@ def _smooth(x: np.ndarray, t: np.ndarray, window: float) -> np.ndarray:
     return (total[index + width + 1] - total[index - width]) / (2 * width + 1).reshape(shape)
 
 
+def _smoothed(x: np.ndarray, t: np.ndarray, window: float, *, derivatives: int = 0):
+    """``x`` (n, ...) sampled at ``t`` smoothed on the uniform grid (module docstring, "derivative").
+
+    With ``derivatives`` = 0: the smoothed signal at ``t``, (n, ...). With k > 0: a list of its first k
+    time derivatives at ``t`` (each of the last smoothed again before the next difference), [x units / s^i].
+    """
+    grid, dt = _grid(t)
+    if len(grid) == len(t) and np.allclose(grid, t, rtol=0.0, atol=1e-9 * dt):
+        grid = t  # evenly sampled: the grid is the samples themselves (nothing is interpolated)
+    y = _smooth(x if grid is t else _interpolate(x, t, grid), dt, window)
+    if derivatives == 0:
+        return y if grid is t else _interpolate(y, grid, t)
+    out = []
+    for _ in range(derivatives):
+        y = np.gradient(y, dt, axis=0)
+        out.append(y if grid is t else _interpolate(y, grid, t))
+        y = _smooth(y, dt, window)
+    return out
+
+
 def _accel_jerk_peaks(s: dict, c: JudgeConfig) -> tuple[float, float]:
     """baton_accel_peak [m/s^2] and baton_jerk_peak [m/s^3] (module docstring)."""
     t, giver, taker = s["t"], s["giver_in_contact"], s["taker_in_contact"]
-    accel = np.gradient(_smooth(s["baton_velocity_W"], t, c.filter_window), t, axis=0)
-    jerk = np.gradient(_smooth(accel, t, c.filter_window), t, axis=0)
+    accel, jerk = _smoothed(s["baton_velocity_W"], t, c.filter_window, derivatives=2)
     judged = t >= t[0] + c.settle_time - _TIME_TOL
     if taker.any():  # the handover: from the taker's first touch to the aftermath of the giver's last one
         start = t[np.argmax(taker)]

@@ -1049,9 +1049,14 @@ def test_input_errors_word_for_word():
 
     assert message(_set("t", lambda s: s["t"][:, None])) == "t: expected shape (n,) with n >= 2, got (240, 1)"
     assert message(_nan_at("t", 3)) == "t: contains NaN or inf (first at index (3,))"
-    t9 = repr(np.float64(9 * DT))  # numpy 2 prints np.float64(0.075)
     assert message(_set("t", lambda s: np.r_[s["t"][:10], s["t"][9], s["t"][11:]])) == (
-        f"t: must increase strictly, but t[10] = {t9} <= t[9] = {t9}"
+        "t: must increase strictly, but t[10] = 0.075 <= t[9] = 0.075"
+    )
+    assert message(_set("t", lambda s: np.r_[s["t"][:-1], s["t"][-2] - 1e-3])) == (
+        f"t: must increase strictly, but t[239] = {238 * DT - 1e-3!r} <= t[238] = {238 * DT!r}"
+    )
+    assert (
+        message(_set("taker_phase", np.zeros(N - 1))) == "taker_phase: has shape (239,) but t has 240 samples"
     )
     assert message(_set("giver_pad_points_G", np.zeros((0, 3)))) == "giver_pad_points_G: is empty"
     assert message(_set("mu", np.float64(0.0))) == "mu: must be > 0, got 0.0"
@@ -1107,3 +1112,100 @@ def test_bad_config_messages_word_for_word(field, value, message):
     with pytest.raises(ValueError) as error:
         judge(clean_transfer(), JudgeConfig(**{field: value}))
     assert str(error.value) == f"JudgeConfig.{field}: {message}"
+
+
+# ---- real time stamps: uneven sampling, near-zero steps, the rest window by time ---------------------------
+
+
+def unevenly_sampled(t: np.ndarray) -> dict:
+    """The giver alone holds the baton at the time stamps ``t``; every signal is a copy of the first
+    sample (set the motion afterwards)."""
+    s = make_signals(n=len(t))
+    s["t"] = t
+    return s
+
+
+def test_accel_and_jerk_peaks_of_an_unevenly_sampled_velocity_use_the_time_stamps():
+    """v = A sin(w t) along x_W sampled at 240 Hz for the first second and 60 Hz for the second: peaks A w
+    (at 1.25 s, in the sparse half) and A w^2 within 3 %. A derivative over the median step (1/240 s) would
+    read the sparse half's differences as 4 times the rate: the acceleration 4 times, the jerk 16 times."""
+    A, w = 0.2, 2 * math.pi * 0.8
+    t = np.r_[np.arange(240) / 240, 1.0 + np.arange(61) / 60]
+    s = unevenly_sampled(t)
+    s["baton_velocity_W"] = np.c_[A * np.sin(w * t), np.zeros_like(t), np.zeros_like(t)]
+    s["baton_position_W"] = BATON_W + np.c_[A / w * (1 - np.cos(w * t)), np.zeros_like(t), np.zeros_like(t)]
+    s["gripper_position_W"] = s["baton_position_W"] - BATON_W  # the gripper moves along: no slip
+    m = judge(s).metrics
+    assert m["baton_accel_peak"] == pytest.approx(A * w, rel=0.03)
+    assert m["baton_jerk_peak"] == pytest.approx(A * w**2, rel=0.03)
+    # The fixture tells the two apart: on the median step the sparse half's differences are 4x too steep.
+    step = float(np.median(np.diff(t)))
+    wrong = np.gradient(s["baton_velocity_W"][:, 0], step)
+    assert np.abs(wrong[t >= 0.1]).max() > 3.5 * A * w
+
+
+def test_speeds_at_rest_of_an_unevenly_sampled_run_use_the_time_stamps():
+    """The giver holds the baton sliding down at 0.02 m/s for the last 0.1 s, sampled at 1 kHz for all but
+    the last 0.1 s, which is sampled at 60 Hz: the speed reads 0.02 m/s, not 0.02 * 60 / 1000."""
+    t = np.r_[np.arange(1900) / 1000, 1.9 + np.arange(7) / 60]
+    s = unevenly_sampled(t)
+    move_baton(s, BATON_W - 0.02 * np.maximum(t - (t[-1] - 0.1), 0.0)[:, None] * [0.0, 0.0, 1.0])
+    assert judge(s).metrics["final_relative_speed"] == pytest.approx(0.02, rel=1e-6)
+
+
+def test_a_sample_a_rounding_error_after_the_last_cannot_blow_up_a_derivative():
+    """A clean transfer with one more sample 4.4e-16 s after the last (a forced publish at the final time),
+    in which the baton has moved 0.02 mm: one plant step of motion. Differenced over that step it would move
+    at 5e10 m/s; the derivative over real time is at most 0.02 mm per 1/120 s (2.4 mm/s), and the run is
+    still a transfer at rest."""
+    s = clean_transfer()
+    t_last = s["t"][-1]
+    for key in SAMPLED_SIGNALS:
+        s[key] = np.concatenate([s[key], s[key][-1:]])
+    s["t"][-1] = np.nextafter(np.nextafter(t_last, np.inf), np.inf)
+    assert 0 < s["t"][-1] - s["t"][-2] < 1e-15
+    s["baton_position_W"][-1, 2] -= 2e-5
+    verdict = judge(s)
+    m, clean = verdict.metrics, judge(clean_transfer()).metrics
+    assert verdict.outcome == "transferred", verdict.reason
+    assert m["final_relative_speed"] <= 2e-5 * 120 + 1e-9
+    assert m["baton_accel_peak"] == pytest.approx(clean["baton_accel_peak"], rel=1e-6)
+    assert m["baton_jerk_peak"] == pytest.approx(clean["baton_jerk_peak"], rel=1e-6)
+
+
+def slid_early_in_the_rest_window(t: np.ndarray, start: float, stop: float, speed: float = 0.04) -> dict:
+    """A transfer at the time stamps ``t`` (the taker touches from 0.5 s, the giver's fingers leave at 1 s)
+    in which the baton slides down the taker's hand at ``speed`` [m/s] from ``start`` to ``stop`` [s], then
+    rests: a final sample (or the last few samples) would read it at rest."""
+    s = unevenly_sampled(t)
+    k = np.arange(len(t))
+    s["taker_in_contact"] = t >= 0.5
+    s["giver_in_contact"] = t < 1.0
+    s["release"] = (t >= 0.9).astype(float)
+    set_giver_share(s, (t < 1.0).astype(float))
+    slide = speed * np.clip(t - start, 0.0, stop - start)
+    move_baton(s, BATON_W - slide[:, None] * [0.0, 0.0, 1.0])
+    assert k[-1] == len(t) - 1
+    return s
+
+
+def test_at_rest_means_over_the_last_rest_window_not_at_the_final_sample():
+    """Evenly sampled at 120 Hz to 1.992 s: the baton slides 2 mm (below the 10 mm of a sink) at 0.04 m/s from
+    t[-1] - 0.1 s to t[-1] - 0.05 s, then rests for the last 6 samples: not at rest, so not transferred."""
+    t = np.arange(N) * DT
+    s = slid_early_in_the_rest_window(t, t[-1] - 0.1, t[-1] - 0.05)
+    verdict = judge(s)
+    assert verdict.metrics["taker_slip_mm"] == pytest.approx(2.0)
+    assert verdict.metrics["final_relative_speed"] == pytest.approx(0.04, rel=1e-6)
+    assert verdict.outcome == "sunk", verdict.reason
+    assert judge(s, JudgeConfig(rest_window=0.04)).outcome == "transferred"  # the last 0.04 s are at rest
+
+
+def test_the_rest_window_is_the_last_rest_window_seconds_by_the_time_stamps():
+    """Sampled at 120 Hz to 1.8 s, then at 1 kHz for the last 0.2 s: the last 0.1 s hold 100 samples, not
+    the 12 of 0.1 s at the median step (1/120 s). The baton slides from t[-1] - 0.095 s to t[-1] - 0.05 s."""
+    t = np.r_[np.arange(216) / 120, 1.8 + np.arange(1, 201) / 1000]
+    s = slid_early_in_the_rest_window(t, t[-1] - 0.095, t[-1] - 0.05)
+    verdict = judge(s)
+    assert verdict.metrics["final_relative_speed"] == pytest.approx(0.04, rel=1e-6)
+    assert verdict.outcome == "sunk", verdict.reason
