@@ -1,6 +1,7 @@
-"""ScriptedTaker: the script's shape (reach, human-like grip rise, load, lift/pull, abort) and, in the plant,
+"""ScriptedTaker: the script's shape (reach, human-like grip rise, load, lift/pull, abort), an abort that
+feels the load (it lets go once the giver has the baton, holds on when nobody else does) and, in the plant,
 that the taker takes the baton once the giver lets go (a scripted giver command stands in for the
-controller)."""
+controller), and in the closed loop that a taker aborting after the let-go keeps the baton."""
 
 import numpy as np
 import pytest
@@ -10,7 +11,13 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from gripmpc.outcome import judge
+from gripmpc.systems import diagram
 from gripmpc.systems.actuator import GripActuator
+from gripmpc.systems.contact import TakerTouch
+from gripmpc.systems.human_taker import TakerPhase, held_on_after_abort
+from gripmpc.systems.run import simulate
+from gripmpc.systems.scenario import expected_outcome, load_scenario
 from gripmpc.systems.scene import add_handover_scene, set_baton_mass_properties, set_default_poses
 from gripmpc.systems.taker import ScriptedTaker, TakerConfig, _min_jerk, _min_jerk_acceleration
 
@@ -31,8 +38,10 @@ def outputs(taker, t):
 
 def test_ports_rate_and_no_feedthrough():
     taker = ScriptedTaker()
-    assert [taker.GetOutputPort(n).size() for n in ("desired_state", "actuation", "grip_force")] == [10, 5, 1]
-    assert taker.num_input_ports() == 0
+    names = ("desired_state", "actuation", "grip_force", "phase")
+    assert [taker.GetOutputPort(n).size() for n in names] == [10, 5, 1, 1]
+    assert taker.num_input_ports() == 1 and taker.GetInputPort("touch").size() == 4
+    assert not any(taker.HasDirectFeedthrough(0, j) for j in range(taker.num_output_ports()))
     assert taker.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 1e-3
     # The initial state is the script at t = 0 (no jump at the first update).
     context = taker.CreateDefaultContext()
@@ -141,3 +150,134 @@ def test_the_min_jerk_acceleration_is_the_second_derivative_of_the_blend():
     assert _min_jerk_acceleration(1.0 + 0.5 * (3 - 3**0.5) / 6, 1.0, 0.5) == pytest.approx(
         5.7735 / 0.25, rel=1e-4
     )
+
+
+# ---- an abort that feels the load ------------------------------------------------------------------------
+
+W = 0.8 * G  # [N] the baton's weight the taker is told
+
+
+def run_alone(taker: ScriptedTaker, felt: float, until: float) -> dict:
+    """The taker alone, its fingers feeling a constant downward load ``felt`` [N] (``touch`` fixed), sampled
+    after each update up to ``until`` [s]: name -> (n, ...) arrays and ``t``."""
+    context = taker.CreateDefaultContext()
+    taker.GetInputPort("touch").FixValue(context, [0.0, 0.0, -felt, 2.0])
+    simulator = Simulator(taker, context)
+    out = {k: [] for k in ("t", "desired_state", "actuation", "grip_force", "phase")}
+    for t in np.arange(0.0, until, 1e-3):
+        simulator.AdvanceTo(t + 5e-4)  # the update at t has run
+        out["t"].append(t)
+        for name in ("desired_state", "actuation", "grip_force", "phase"):
+            out[name].append(taker.GetOutputPort(name).Eval(context).copy())
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def test_an_abort_that_still_feels_the_weight_once_its_support_is_gone_holds_on():
+    """Nobody else carries the baton (the fingers feel its whole weight): at 1.9 s + 0.1 s + 3 x 0.05 s =
+    2.15 s it holds on: grip kept at 30 N, the hand where it was, its support back to the weight after 0.4 s;
+    the phase goes from aborting back to taking (what the expected outcome reads)."""
+    c = TakerConfig()
+    taker = ScriptedTaker(c, baton_weight=W, hand_weight=0.5 * G, abort_time=0.9)
+    r = run_alone(taker, felt=W, until=3.0)
+    t, phase = r["t"], r["phase"][:, 0]
+    hold = c.contact_time + 0.9 + c.release_duration + 3 * c.felt_time_constant
+    assert np.all(phase[(t >= 1.9) & (t < hold - 1e-3)] == TakerPhase.ABORTING)
+    assert np.all(phase[(t > hold + 1e-3) & (t < hold + c.load_duration)] == TakerPhase.TAKING)
+    assert held_on_after_abort(phase)
+    np.testing.assert_allclose(
+        r["grip_force"][t >= c.contact_time + c.close_duration, 0], c.grip
+    )  # never opens
+    fingers = r["actuation"][:, 3:5]
+    assert np.all(fingers[t >= 1.5] == [-c.grip, c.grip])  # squeezing throughout
+    feed = r["actuation"][:, 2] - 0.5 * G  # [N] the support beyond the hand's own weight
+    assert feed[np.argmin(np.abs(t - (hold - 0.01)))] == pytest.approx(0.0, abs=1e-9)  # gone
+    np.testing.assert_allclose(feed[t >= hold + c.load_duration + 2e-3], W)  # carried again
+    np.testing.assert_allclose(r["desired_state"][t >= 1.9, 0], 0.0, atol=1e-12)  # no withdrawal
+    np.testing.assert_allclose(r["desired_state"][t >= 1.9, 2], c.grasp_height)
+
+
+def test_an_abort_whose_load_the_giver_takes_back_lets_go_and_withdraws():
+    """The fingers feel nothing once the support falls (the giver holds the baton): it lets go at once, as
+    the script alone does (grip to 0 over release_duration, then open), and withdraws to start_x; it never
+    holds on."""
+    c = TakerConfig()
+    taker = ScriptedTaker(c, baton_weight=W, hand_weight=0.5 * G, abort_time=0.3)
+    r = run_alone(taker, felt=0.0, until=2.5)
+    t = r["t"]
+    t_abort = c.contact_time + 0.3
+    assert np.all(r["phase"][t >= t_abort, 0] == TakerPhase.ABORTING) and not held_on_after_abort(r["phase"])
+    after = t >= t_abort + c.release_duration + 2e-3
+    assert np.all(r["grip_force"][after, 0] == 0.0) and np.all(r["actuation"][after, 3:5] == [5.0, -5.0])
+    assert r["desired_state"][-1, 0] == pytest.approx(c.start_x)
+    alone = ScriptedTaker(c, baton_weight=W, hand_weight=0.5 * G, abort_time=0.3)  # touch unconnected
+    for k in (np.argmin(np.abs(t - x)) for x in (t_abort + 0.05, t_abort + 0.3, 2.4)):
+        np.testing.assert_allclose(r["actuation"][k], alone.sample(t[k])[1], atol=1e-9)
+        np.testing.assert_allclose(r["desired_state"][k], alone.sample(t[k])[0], atol=1e-9)
+
+
+def add_taker_that_feels(original):
+    """diagram.add_taker, with the scripted taker's ``touch`` connected to the plant (as the human taker's)
+    if the diagram does not connect it yet."""
+
+    def add(builder, plant, scene, scenario):
+        taker = original(builder, plant, scene, scenario)
+        port = taker.GetInputPort("touch") if taker.HasInputPort("touch") else None
+        if port is not None and not builder.IsConnectedOrExported(port):
+            touch = builder.AddNamedSystem("taker_touch", TakerTouch(plant, scene))
+            builder.Connect(plant.get_contact_results_output_port(), touch.GetInputPort("contact_results"))
+            builder.Connect(touch.GetOutputPort("touch"), port)
+        return taker
+
+    return add
+
+
+@pytest.fixture(scope="module")
+def aborts(request):
+    """Closed-loop runs of the scripted taker aborting 0.3 s after contact (while the giver holds) and 0.9 s
+    after it (1.9 s: the giver let go at 1.46 s), 2.8 s each."""
+    patch = pytest.MonkeyPatch()
+    patch.setattr(diagram, "add_taker", add_taker_that_feels(diagram.add_taker))
+    try:
+        return {
+            after: simulate(
+                load_scenario(
+                    overrides=[
+                        "replay=false",
+                        "taker_model=scripted",
+                        "duration=2.8",
+                        f"taker_abort_time={after}",
+                    ]
+                ),
+                tick_timing=False,
+            )
+            for after in (0.3, 0.9)
+        }
+    finally:
+        patch.undo()
+
+
+def test_a_scripted_taker_aborting_after_the_giver_let_go_holds_the_baton_instead_of_dropping_it(aborts):
+    """Judged from the plant's poses: before, it opened its hand and the baton fell (``dropped``, expected
+    ``kept``). Now it holds on: the baton at its height in the taker's still hand, the giver's fingers off,
+    and the expectation agrees (its phase went from aborting to taking)."""
+    result = aborts[0.9]
+    s, m = result.signals, result.metrics
+    assert m["last_giver_contact_s"] < 1.9  # the giver had let go before the abort
+    assert s["taker_in_contact"][s["t"] >= 1.9].all() and not s["giver_in_contact"][-1]
+    assert m["lowest_baton_drop_m"] < 0.02  # [m] it sagged in the hand's spring, no more
+    p_HB = s["baton_position_W"] - s["taker_hand_position_W"]
+    end = s["t"] >= s["t"][-1] - 0.1
+    assert np.ptp(p_HB[end], axis=0).max() < 1e-4  # at rest in the hand
+    assert s["taker_force_on_baton_W"][end, 2].mean() == pytest.approx(0.8 * G, rel=0.02)  # it carries it
+    assert held_on_after_abort(s["taker_phase"])
+    verdict = judge(s)
+    assert verdict.outcome == "transferred", verdict.reason
+    assert expected_outcome(result.handles.scenario, s) == "transferred" and m["ok"]
+
+
+def test_a_scripted_taker_aborting_while_the_giver_holds_still_leaves_it_the_baton(aborts):
+    result = aborts[0.3]
+    s, m = result.signals, result.metrics
+    assert not held_on_after_abort(s["taker_phase"])
+    assert m["outcome"] == "kept" and m["expected_outcome"] == "kept" and m["ok"], m["reason"]
+    assert not s["taker_in_contact"][-1] and s["giver_in_contact"][-1]
