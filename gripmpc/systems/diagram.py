@@ -184,12 +184,15 @@ def add_taker(
     """Add the taker named ``taker`` and connect it to the plant's taker instance.
 
     ``human``: :class:`gripmpc.systems.human_taker.HumanTaker`, which feels the baton only through its own
-    fingers' contacts (``touch``, from the plant's contact results) and its hand's state. ``scripted``:
-    :class:`gripmpc.systems.taker.ScriptedTaker`, an omniscient script that is told the baton's weight.
+    fingers' contacts and its hand's state. ``scripted``: :class:`gripmpc.systems.taker.ScriptedTaker`, an
+    omniscient script that is told the baton's weight and, after an abort, feels through its fingers whether
+    the giver has taken the load back. Both read ``touch`` (:class:`gripmpc.systems.contact.TakerTouch`,
+    named ``taker_touch``, from the plant's contact results).
     """
+    from gripmpc.systems.contact import TakerTouch
+
     s = scenario
     if s.taker_model == "human":
-        from gripmpc.systems.contact import TakerTouch
         from gripmpc.systems.human_taker import HumanTaker
 
         taker = builder.AddNamedSystem(
@@ -201,9 +204,6 @@ def add_taker(
                 abort_time=s.taker_abort_time,
             ),
         )
-        touch = builder.AddNamedSystem("taker_touch", TakerTouch(plant, scene))
-        builder.Connect(plant.get_contact_results_output_port(), touch.GetInputPort("contact_results"))
-        builder.Connect(touch.GetOutputPort("touch"), taker.GetInputPort("touch"))
         builder.Connect(plant.get_state_output_port(scene.taker), taker.GetInputPort("hand_state"))
     else:
         from gripmpc.systems.taker import ScriptedTaker
@@ -219,6 +219,9 @@ def add_taker(
                 period=plant.time_step(),
             ),
         )
+    touch = builder.AddNamedSystem("taker_touch", TakerTouch(plant, scene))
+    builder.Connect(plant.get_contact_results_output_port(), touch.GetInputPort("contact_results"))
+    builder.Connect(touch.GetOutputPort("touch"), taker.GetInputPort("touch"))
     builder.Connect(taker.GetOutputPort("actuation"), plant.get_actuation_input_port(scene.taker))
     builder.Connect(taker.GetOutputPort("desired_state"), plant.get_desired_state_input_port(scene.taker))
     return taker

@@ -174,4 +174,4 @@ def test_an_aborting_taker_who_held_on_is_expected_to_end_with_the_baton(phases,
     scenario = load_scenario(overrides=["taker_abort_time=0.3"])
     assert expected_outcome(scenario) == "kept"
     assert expected_outcome(scenario, {"taker_phase": np.array(phases, float)}) == expected
-    assert expected_outcome(scenario, {}) == "kept"  # no phase log (a scripted taker): the scenario's rule
+    assert expected_outcome(scenario, {}) == "kept"  # no phase log: the scenario's rule

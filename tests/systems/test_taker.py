@@ -12,9 +12,7 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from gripmpc.outcome import judge
-from gripmpc.systems import diagram
 from gripmpc.systems.actuator import GripActuator
-from gripmpc.systems.contact import TakerTouch
 from gripmpc.systems.human_taker import TakerPhase, held_on_after_abort
 from gripmpc.systems.run import simulate
 from gripmpc.systems.scenario import expected_outcome, load_scenario
@@ -215,45 +213,24 @@ def test_an_abort_whose_load_the_giver_takes_back_lets_go_and_withdraws():
         np.testing.assert_allclose(r["desired_state"][k], alone.sample(t[k])[0], atol=1e-9)
 
 
-def add_taker_that_feels(original):
-    """diagram.add_taker, with the scripted taker's ``touch`` connected to the plant (as the human taker's)
-    if the diagram does not connect it yet."""
-
-    def add(builder, plant, scene, scenario):
-        taker = original(builder, plant, scene, scenario)
-        port = taker.GetInputPort("touch") if taker.HasInputPort("touch") else None
-        if port is not None and not builder.IsConnectedOrExported(port):
-            touch = builder.AddNamedSystem("taker_touch", TakerTouch(plant, scene))
-            builder.Connect(plant.get_contact_results_output_port(), touch.GetInputPort("contact_results"))
-            builder.Connect(touch.GetOutputPort("touch"), port)
-        return taker
-
-    return add
-
-
 @pytest.fixture(scope="module")
-def aborts(request):
+def aborts():
     """Closed-loop runs of the scripted taker aborting 0.3 s after contact (while the giver holds) and 0.9 s
     after it (1.9 s: the giver let go at 1.46 s), 2.8 s each."""
-    patch = pytest.MonkeyPatch()
-    patch.setattr(diagram, "add_taker", add_taker_that_feels(diagram.add_taker))
-    try:
-        return {
-            after: simulate(
-                load_scenario(
-                    overrides=[
-                        "replay=false",
-                        "taker_model=scripted",
-                        "duration=2.8",
-                        f"taker_abort_time={after}",
-                    ]
-                ),
-                tick_timing=False,
-            )
-            for after in (0.3, 0.9)
-        }
-    finally:
-        patch.undo()
+    return {
+        after: simulate(
+            load_scenario(
+                overrides=[
+                    "replay=false",
+                    "taker_model=scripted",
+                    "duration=2.8",
+                    f"taker_abort_time={after}",
+                ]
+            ),
+            tick_timing=False,
+        )
+        for after in (0.3, 0.9)
+    }
 
 
 def test_a_scripted_taker_aborting_after_the_giver_let_go_holds_the_baton_instead_of_dropping_it(aborts):
