@@ -234,9 +234,9 @@ def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) ->
     """What the scenario should end in: ``expected_outcome`` if set, else ``kept`` when the taker aborts and
     does not come back (a human taker with ``return_after`` comes back), else ``transferred``.
 
-    With the run's ``signals``, a taker (human or scripted) who aborted but held on (its ``taker_phase`` went from aborting
-    back to taking: nobody took the load back, :func:`gripmpc.systems.human_taker.held_on_after_abort`) took
-    the baton: ``transferred``.
+    With the run's ``signals``, a taker (human or scripted) who aborted but held on (its ``taker_phase`` went
+    from aborting back to taking: nobody took the load back,
+    :func:`gripmpc.systems.human_taker.held_on_after_abort`) took the baton: ``transferred``.
     """
     if scenario.expected_outcome is not None:
         return scenario.expected_outcome
