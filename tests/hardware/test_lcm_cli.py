@@ -18,8 +18,8 @@ def test_hardware_without_a_robot_holds_the_hold_grip_reports_stale_and_exits_1(
     np.testing.assert_array_equal(signals["grip_command"], np.full(30, 20.0))  # the scenario's hold_grip
     assert signals["release"].max() == 0.0
     assert {p.name for p in out.iterdir()} >= {"scenario.yaml", "hardware.yaml", "controller.lcmlog"}
-    printed = json.loads(capsys.readouterr().out.split("wrote")[0])
-    assert printed["stale_wrench_events"] == 0  # never fresh, so it never went stale: no event
+    assert capsys.readouterr().out.startswith("controller: stopped after 0.25 s (30 ticks), faulted")
+    assert metrics["stale_wrench_events"] == 0  # never fresh, so it never went stale: no event
 
 
 def test_an_unknown_hardware_setting_exits_2_naming_it(tmp_path, capsys):

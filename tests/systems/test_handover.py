@@ -121,20 +121,15 @@ def test_nominal_handover_transfers_through_the_cli_and_its_signals_judge_the_sa
     assert not signals["giver_in_contact"][-12:].any()
 
 
-def test_simulate_prints_the_metrics_where_it_wrote_them_and_the_verdict(nominal):
-    """stdout: metrics.json's figures (its ``outputs`` left out), indented, then one line per file written;
-    stderr: the outcome with the verdict's reason."""
-    _, metrics, out, stdout, stderr = nominal
-    printed, end = json.JSONDecoder().raw_decode(stdout)
-    assert printed == {k: v for k, v in metrics.items() if k != "outputs"} and "outputs" in metrics
-    assert stdout.splitlines()[1].startswith('  "')  # indent=2
-    wrote = stdout[end:].split()
-    for name in ("metrics", "plot", "signals"):
-        assert any(line.startswith(f"wrote {name}: {out}") for line in stdout[end:].strip().splitlines()), (
-            name
-        )
-    assert len(wrote) >= 9  # "wrote NAME: PATH" three times at least
-    assert stderr.strip().splitlines()[-1] == f"outcome: transferred (as expected): {metrics['reason']}"
+def test_simulate_prints_the_verdict_and_where_it_wrote_the_files(nominal):
+    """stdout, for people: the outcome with the verdict's reason, then the folder and the files written
+    (the figures are in metrics.json; ``--json`` prints them)."""
+    _, metrics, out, stdout, _ = nominal
+    assert stdout.splitlines() == [
+        f"outcome: transferred (as expected): {metrics['reason']}",
+        f"wrote {out}/: metrics.json, handover.png, scenario.yaml, signals.npz",
+    ]
+    assert set(metrics["outputs"]) >= {"metrics", "plot", "signals", "scenario"}
 
 
 def test_the_margin_from_the_plants_squeeze_is_non_negative_while_the_giver_must_hold(nominal):
