@@ -50,7 +50,8 @@ class FieldDoc:
         type: the annotation as written, e.g. ``"float"``, ``"float | None"``.
         default: the root config's default value (a plain Python value; nested configs are listed by field).
         unit: e.g. ``"N/m"``; ``""`` where the comment gives none.
-        range: the documented range as written, e.g. ``"200-2000"``; ``""`` where none is documented.
+        range: the documented range, e.g. ``"200-2000"`` (also for ``fast 0.3 ... slow 0.8``: ``"0.3-0.8"``);
+            ``""`` where none is documented.
         bounds: the documented range as numbers ``(low, high)``, or None.
         doc: the field's comment (or docstring), joined into one paragraph.
     """
@@ -65,14 +66,15 @@ class FieldDoc:
 
 
 def documented_range(doc: str) -> tuple[str, tuple[float, float] | None]:
-    """The first ``a-b`` / ``a ... b`` range in a comment: (as written, (low, high)), or ("", None)."""
+    """The first ``a-b`` / ``a ... b`` range in a comment: ("low-high", (low, high)), or ("", None)."""
     match = _RANGE.search(doc)
     if match is None:
         return "", None
     low, high = float(match.group(1)), float(match.group(2))
     if low > high:
         return "", None
-    return match.group(0), (low, high)
+    first, last = match.group(1).lstrip("+"), match.group(2).lstrip("+")
+    return f"{first} to {last}" if first.startswith("-") else f"{first}-{last}", (low, high)
 
 
 def documented_unit(doc: str) -> str:
