@@ -94,3 +94,8 @@ def test_config_fields_loads_neither_drake_nor_torch():
     code = "import sys, gripmpc.config_fields; print([m for m in ('pydrake', 'torch') if m in sys.modules])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_documented_range_reads_low_high_whatever_the_wording():
+    assert documented_range("fast 0.3 ... slow 0.8")[0] == "0.3-0.8"
+    assert documented_range("spans -2.55 ... +1.00 N")[0] == "-2.55 to 1.00"
