@@ -131,7 +131,7 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
 
     Raises:
         ValueError: naming the field for a bad config or split, or if no usable training/test handover is
-        left.
+            left.
     """
     from gripmpc.progress import Progress
 
