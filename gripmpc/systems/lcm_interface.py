@@ -497,9 +497,11 @@ class WsgCommandReceiver(LeafSystem):
         output ``commands_received``: (1,) running count of commands taken, from state.
 
     Args:
-        period: tick period [s]. force_per_grip: as :class:`WsgCommandSender`. open_position_mm: targets at
-        or above this open. force_scale: fraction of the commanded force the gripper achieves (1 = all; a
-        fault to inject). initial_grip: [N] held before the first command.
+        period: tick period [s].
+        force_per_grip: as :class:`WsgCommandSender`.
+        open_position_mm: targets at or above this open.
+        force_scale: fraction of the commanded force the gripper achieves (1 = all; a fault to inject).
+        initial_grip: [N] held before the first command.
     """
 
     def __init__(

@@ -8,7 +8,7 @@ turns the logs of a finished run into the named arrays that :func:`gripmpc.outco
 
 The schema (n samples every ``scenario.log_period`` s; W world, G the giver's grasp frame, H the taker's):
 
-==========================  ========  ==============================================================
+==========================  ========= ==============================================================
 ``t``                       (n,)      time [s]
 ``baton_position_W``        (n, 3)    baton centre (body origin = centre of mass) in W [m]
 ``baton_rotation_W``        (n, 3, 3) R_WB
@@ -33,7 +33,7 @@ The schema (n samples every ``scenario.log_period`` s; W world, G the giver's gr
 ``giver_pad_points_G``      (k, 3)    constant: centres of the giver's pad contact spheres in G at t = 0 [m]
 ``baton_mass``, ``mu``,     ()        the true baton mass [kg], friction coefficient, gravity [m/s²]
 ``gravity``
-==========================  ========  ==============================================================
+==========================  ========= ==============================================================
 """
 
 import dataclasses as dc
