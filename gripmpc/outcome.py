@@ -131,7 +131,7 @@ SAMPLED_SIGNALS = {
     "wrench_G": (6,),
     "release": (),
 }
-"""Signals sampled at the times ``t``: key -> shape of one sample (the array is (n, *shape))."""
+"""Signals sampled at the times ``t``: key -> shape of one sample (the array is ``(n, *shape)``)."""
 
 CONSTANT_SIGNALS = {"giver_pad_points_G": (None, 3), "baton_mass": (), "mu": (), "gravity": ()}
 """Constants of the run: key -> shape (None = any length >= 1)."""
