@@ -24,11 +24,12 @@ extensions = [
     "myst_parser",
     "sphinx.ext.autodoc",
     "sphinx.ext.napoleon",
-    "sphinx.ext.graphviz",
     "gripmpc_docs",
 ]
 
 source_suffix = {".md": "markdown"}
+# Literal blocks in docstrings are port tables and formulas, not Python; fenced blocks name their language.
+highlight_language = "none"
 root_doc = "index"
 exclude_patterns = ["_build", "results/*.json", "README.md"]
 # The benchmark result pages are included into the topic pages, and linked from results/index.md.
@@ -49,8 +50,6 @@ autodoc_default_options = {"members": True, "show-inheritance": True, "ignore-mo
 autodoc_class_signature = "separated"
 autodoc_preserve_defaults = True  # dataclass defaults as written, not "<factory>"
 python_use_unqualified_type_names = True
-
-graphviz_output_format = "svg"
 
 html_theme = "furo"
 html_title = "gripmpc"

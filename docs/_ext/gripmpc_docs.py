@@ -6,7 +6,8 @@ At ``builder-inited`` it writes, into the source folder (git-ignored, see ``docs
   so a new module is documented without editing a page;
 * ``scenario-fields.md``: every field of :class:`gripmpc.systems.scenario.HandoverScenario` with its type,
   default, unit, documented range and description (from :mod:`gripmpc.config_fields`);
-* ``_generated/handover_diagram.dot``: Drake's Graphviz drawing of the default handover diagram;
+* ``_generated/handover_diagram.dot`` and ``.svg``: Drake's Graphviz drawing of the default handover diagram,
+  drawn by Graphviz's ``dot``;
 * ``_generated/scenarios.md``: the shipped scenarios, each with its file's comment and the fields it sets.
 
 A file is rewritten only when its text changes, so an incremental build re-reads only what moved.
@@ -93,7 +94,28 @@ def diagram_dot() -> str:
     from gripmpc.systems import build_handover_diagram, load_scenario
 
     handles = build_handover_diagram(load_scenario("default", overrides=["replay=false"]))
-    return handles.diagram.GetGraphvizString(max_depth=1)
+    # The plant's inputs drawn apart from its outputs, so the signals flow left to right.
+    return handles.diagram.GetGraphvizString(max_depth=1, options={"plant/split": "I/O"})
+
+
+def render_svg(dot_source: str) -> str:
+    """The SVG of a Graphviz source, drawn by Graphviz's ``dot``.
+
+    Raises:
+        RuntimeError: if ``dot`` is not on the PATH (``apt-get install graphviz``) or fails.
+    """
+    import shutil
+    import subprocess
+
+    dot = shutil.which("dot")
+    if dot is None:
+        raise RuntimeError(
+            "the docs draw the handover diagram with Graphviz's `dot`: apt-get install graphviz"
+        )
+    done = subprocess.run([dot, "-Tsvg"], input=dot_source, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"dot failed on the handover diagram: {done.stderr.strip()}")
+    return done.stdout
 
 
 def fields_page() -> str:
@@ -173,7 +195,11 @@ def generate(srcdir: Path) -> None:
         write_if_changed(srcdir / "api" / f"{package.replace('gripmpc.', '')}.md", api_page(package, summary))
     write_if_changed(srcdir / FIELDS_PAGE, fields_page())
     write_if_changed(srcdir / SCENARIOS_TABLE, scenarios_table())
-    write_if_changed(srcdir / DIAGRAM_DOT, diagram_dot())
+    dot_source = diagram_dot()
+    write_if_changed(srcdir / DIAGRAM_DOT, dot_source)
+    svg = srcdir / DIAGRAM_DOT.with_suffix(".svg")
+    if not svg.exists() or (srcdir / DIAGRAM_DOT).stat().st_mtime > svg.stat().st_mtime:
+        write_if_changed(svg, render_svg(dot_source))
 
 
 def _on_builder_inited(app) -> None:
