@@ -192,14 +192,14 @@ def test_the_field_reference_lists_every_field_of_the_scenario_once():
     from gripmpc.systems.scenario import HandoverScenario
 
     page = EXT.fields_page()
-    listed = re.findall(r"^\| `([^`]+)` \|", page, re.MULTILINE)
+    listed = re.findall(r"^\| `([^`]+)` \(", page, re.MULTILINE)
     expected = _fields_by_walking(HandoverScenario)
     assert len(expected) > 100  # the walk found the nested configs
     assert sorted(listed) == sorted(expected)
     # Spot checks against the dataclasses' own defaults and units.
-    row = next(line for line in page.splitlines() if line.startswith("| `human_taker.stiffness` |"))
+    row = next(line for line in page.splitlines() if line.startswith("| `human_taker.stiffness` (float) |"))
     assert "`500.0`" in row and "| N/m |" in row
-    row = next(line for line in page.splitlines() if line.startswith("| `baton_mass` |"))
+    row = next(line for line in page.splitlines() if line.startswith("| `baton_mass` (float) |"))
     assert f"`{HandoverScenario().baton_mass}`" in row and "| kg |" in row
 
 

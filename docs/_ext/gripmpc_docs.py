@@ -173,10 +173,10 @@ def render_fields(fields) -> str:
         sections.setdefault(head, []).append(field)
     for head, group in sections.items():
         lines += [f"## `{head}`" if head else "## Top level", ""]
-        lines += ["| field | type | default | unit | range | description |", "|---|---|---|---|---|---|"]
+        lines += ["| field | default | unit | range | description |", "|---|---|---|---|---|"]
         for f in group:
             default = "`null`" if f.default is None else f"`{_cell(f.default)}`"
-            cells = [f"`{f.path}`", _cell(f.type), default, _cell(f.unit), _cell(f.range), _cell(f.doc)]
+            cells = [f"`{f.path}` ({_cell(f.type)})", default, _cell(f.unit), _cell(f.range), _cell(f.doc)]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
