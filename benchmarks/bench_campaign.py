@@ -1,29 +1,33 @@
-"""Benchmark: campaign throughput at 1 and 2 local worker processes, and the workers' memory.
+"""Benchmark: campaign throughput at 1 and 2 local worker processes, against what the plant alone allows.
 
 Runs the shipped ``population`` spec (3 s human-taker handovers, the default giver) ``--runs`` times with 1
 worker and again with 2, through the campaign engine (``gripmpc.campaigns.engine.iterate_runs``), and prints
-for each: wall time including worker start-up, the steady rate (runs after the first ``workers`` ones, which
-carry the start-up, over the time they took), and the workers' peak resident memory per run. Then the targets:
-    >= 2 runs/s with 2 workers (steady), and a speed-up of >= 1.7x from 1 to 2 workers;
+for each: wall time including worker start-up, the rate on the run loop (runs after the first ``workers``
+ones, which carry the start-up, over the time they took), the fixed start (the wall time that the run loop's
+rate does not explain: worker start, imports, first builds) and the workers' peak resident memory. Before
+them it times the plant alone (``bench_handover.plant_alone``: the same plant and step, C++ constant inputs)
+on the spec's first runs, in this process: the runs/s a worker would reach if the Python systems and the
+framework cost nothing.
+
+Targets (benchmarks/targets.py), ratios measured in this run:
+    one worker's runs/s on the run loop >= 0.8x the runs/s the plant alone allows;
+    runs/s on the run loop with 2 workers >= 1.8x with 1;
+    fixed start <= 3 s (the larger of the two);
     every worker's peak RSS < 1.5 GB (workers are recycled every ``--recycle`` runs).
 
-    python benchmarks/bench_campaign.py [--runs 20] [--recycle 50] [--check] [--json OUT]
+    python benchmarks/bench_campaign.py [--runs 20] [--recycle 50] [--plant-runs 5] [--check] [--json OUT]
 """
 
-import argparse
-import json
 import time
-from pathlib import Path
 
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402
-
-RUNS_PER_S_2_WORKERS = 2.0  # steady campaign rate with 2 workers [runs/s], 3 s handovers
-SPEEDUP_1_TO_2 = 1.7  # steady rate with 2 workers / with 1
-WORKER_RSS_MB = 1536.0  # peak resident memory of any worker process [MB]
+import numpy as np
+from bench_handover import plant_alone  # benchmarks/bench_handover.py, beside this script
+from machine import BenchRun, bench_parser
+from targets import MAX_FIXED_START_S, MAX_WORKER_RSS_MB, MIN_SPEEDUP_1_TO_2, MIN_WORKER_TO_PLANT, Target
 
 
 def measure(spec, runs: int, workers: int, recycle: int) -> dict:
+    """The spec's first ``runs`` runs with ``workers`` processes: rates, fixed start, memory, outcomes."""
     from gripmpc.campaigns.engine import iterate_runs
 
     start = time.perf_counter()
@@ -35,6 +39,7 @@ def measure(spec, runs: int, workers: int, recycle: int) -> dict:
     if errors:
         raise RuntimeError(f"run {errors[0]['index']} failed:\n{errors[0]['error']}")
     steady = (runs - workers) / (stamps[-1] - stamps[workers - 1]) if runs > workers else float("nan")
+    fixed_start = stamps[-1] - runs / steady if np.isfinite(steady) else float("nan")
     rss = [r["metrics"]["worker_peak_rss_mb"] for r in sorted(records, key=lambda r: r["index"])]
     by_worker: dict[int, list[float]] = {}
     for r in records:
@@ -45,6 +50,7 @@ def measure(spec, runs: int, workers: int, recycle: int) -> dict:
         "wall_s": stamps[-1],
         "runs_per_s_wall": runs / stamps[-1],
         "runs_per_s_steady": steady,
+        "fixed_start_s": fixed_start,
         # CPU time of the simulations alone, mean per run [s]: the load other processes put on the machine
         # does not enter it (2 / this = the rate 2 free cores would give, start-up and builds aside)
         "cpu_s_per_run": sum(r["metrics"]["cpu_time_s"] for r in records) / runs,
@@ -57,23 +63,44 @@ def measure(spec, runs: int, workers: int, recycle: int) -> dict:
     }
 
 
+def plant_rate(spec, runs: int) -> dict:
+    """Wall time of the plant alone for the spec's first ``runs`` runs, and the runs/s it allows."""
+    import dataclasses as dc
+
+    walls = []
+    for index in range(runs):
+        scenario = dc.replace(spec.scenario_for(index), replay=False)
+        walls.append(plant_alone(scenario)[0])
+    return {"runs": runs, "wall_s": walls, "runs_per_s": 1.0 / float(np.mean(walls))}
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument("--runs", type=int, default=20, help="runs per worker count (default 20)")
     parser.add_argument("--recycle", type=int, default=50, help="runs per worker process (default 50)")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
-    add_check_option(parser)
+    parser.add_argument(
+        "--plant-runs", type=int, default=5, help="the spec's runs timed as the plant alone (default 5)"
+    )
     args = parser.parse_args(argv)
+    if args.runs < 3:
+        parser.error(f"--runs: must be >= 3 (two workers' first runs carry the start-up), got {args.runs}")
 
+    import torch
+
+    torch.set_num_threads(1)
     from gripmpc.campaigns.spec import load_spec
 
     spec = load_spec("population")
-    print(machine_line(threads=1))
+    run = BenchRun(args, argv, threads=1)
+    plant_alone(spec.scenario_for(0))  # the first build's imports, untimed
+    plant = plant_rate(spec, args.plant_runs)
     print(
-        f"{'workers':>7}{'runs':>6}{'wall s':>9}{'runs/s wall':>13}{'runs/s steady':>15}{'sim CPU s/run':>15}"
-        f"{'peak RSS MB':>13}"
+        f"plant alone, the spec's first {plant['runs']} runs: {np.mean(plant['wall_s']):.3f} s per run, "
+        f"{plant['runs_per_s']:.2f} runs/s allowed"
+    )
+    print(
+        f"{'workers':>7}{'runs':>6}{'wall s':>9}{'runs/s wall':>13}{'runs/s loop':>13}{'fixed start s':>15}"
+        f"{'sim CPU s/run':>15}{'peak RSS MB':>13}"
     )
     rows = []
     for workers in (1, 2):
@@ -81,7 +108,9 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(
             f"{workers:>7}{row['runs']:>6}{row['wall_s']:>9.1f}{row['runs_per_s_wall']:>13.2f}"
-            f"{row['runs_per_s_steady']:>15.2f}{row['cpu_s_per_run']:>15.2f}{row['peak_rss_mb_max']:>13.0f}"
+            f"{row['runs_per_s_steady']:>13.2f}{row['fixed_start_s']:>15.1f}{row['cpu_s_per_run']:>15.2f}"
+            f"{row['peak_rss_mb_max']:>13.0f}",
+            flush=True,
         )
         for pid, (first, last, n) in row["peak_rss_mb_first_last"].items():
             print(
@@ -89,26 +118,27 @@ def main(argv: list[str] | None = None) -> int:
                 f"{last:.0f} MB after its last"
             )
     one, two = rows
+    ratios = {
+        "worker_to_plant_alone": one["runs_per_s_steady"] / plant["runs_per_s"],
+        "speedup_1_to_2_loop": two["runs_per_s_steady"] / one["runs_per_s_steady"],
+        "speedup_1_to_2_wall": two["runs_per_s_wall"] / one["runs_per_s_wall"],
+    }
+    print(
+        f"one worker / plant alone: {ratios['worker_to_plant_alone']:.2f} "
+        f"({one['runs_per_s_steady']:.2f} of {plant['runs_per_s']:.2f} runs/s); 2 workers / 1: "
+        f"{ratios['speedup_1_to_2_loop']:.2f} on the run loop, {ratios['speedup_1_to_2_wall']:.2f} end to end"
+    )
     targets = [
-        Target("runs/s with 2 workers (3 s handovers)", two["runs_per_s_steady"], ">=", RUNS_PER_S_2_WORKERS),
         Target(
-            "speed-up 1 -> 2 workers",
-            two["runs_per_s_steady"] / one["runs_per_s_steady"],
-            ">=",
-            SPEEDUP_1_TO_2,
+            "one worker / plant alone (runs/s)", ratios["worker_to_plant_alone"], ">=", MIN_WORKER_TO_PLANT
         ),
-        Target("worker peak RSS", max(r["peak_rss_mb_max"] for r in rows), "<", WORKER_RSS_MB, "MB"),
+        Target(
+            "2 workers / 1 worker on the run loop", ratios["speedup_1_to_2_loop"], ">=", MIN_SPEEDUP_1_TO_2
+        ),
+        Target("fixed start", max(r["fixed_start_s"] for r in rows), "<=", MAX_FIXED_START_S, "s"),
+        Target("worker peak RSS", max(r["peak_rss_mb_max"] for r in rows), "<", MAX_WORKER_RSS_MB, "MB"),
     ]
-    status = check_targets(targets, check=args.check)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(
-            json.dumps(
-                {"machine": machine_line(threads=1), "rows": rows, "targets": [t.as_dict() for t in targets]},
-                indent=2,
-            )
-        )
-    return status
+    return run.finish({"spec": "population", "plant_alone": plant, "rows": rows, **ratios}, targets)
 
 
 if __name__ == "__main__":

@@ -21,24 +21,19 @@ numpy. Warm-up ticks (the first 20 of each replay) are dropped. Rows (µs per ti
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
+from machine import BenchRun, bench_parser  # benchmarks/machine.py, beside this script
+from targets import MAX_TICK_P99_US, Target
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 SAMPLE = ROOT / "tests" / "fixtures" / "handovers_rpl_sample" / "handover_sample"
 WARMUP = 20
-# The project's real-time requirement: the 120 Hz tick (predictor + controller updates) p99 <= 1 ms of its
-# 8.3 ms period, in wall time (what a real-time loop waits for; the CPU-time row is printed beside it).
-MAX_TICK_P99_US = 1000.0
 
 
 def recorded_wrench() -> np.ndarray:
@@ -103,18 +98,12 @@ def replay(wrench, trigger, predictor, controller) -> dict[str, np.ndarray]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument("--checkpoint", help="forecaster checkpoint (default: the shipped forecaster.pt)")
     parser.add_argument("--repeats", type=int, default=3, help="replays of the sample handover (default 3)")
     parser.add_argument(
         "--solver", choices=("osqp", "daqp"), default="osqp", help="GripMPCConfig.solver (default osqp)"
     )
-    parser.add_argument(
-        "--json", type=Path, metavar="OUT", help="write the figures as one JSON object to OUT"
-    )
-    add_check_option(parser)
     args = parser.parse_args(argv)
 
     import torch
@@ -125,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     from gripmpc.systems.predictor import GripForcePredictor, PredictorConfig
     from gripmpc.systems.release import ReleaseTrigger
 
-    print(machine_line())
+    run = BenchRun(args, argv, threads=1)
     wrench = recorded_wrench()
     trigger, predictor, controller = (
         ReleaseTrigger(),
@@ -153,26 +142,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<26}{np.median(v) * 1e6:11.0f}{np.percentile(v, 99) * 1e6:9.0f}{v.max() * 1e6:9.0f}")
     p99_us = float(np.percentile(t["predictor + controller"], 99) * 1e6)
     targets = [Target("predictor + controller p99 (wall)", p99_us, "<=", MAX_TICK_P99_US, "µs")]
-    status = check_targets(targets, check=args.check)
-    if args.json:
-        result = {
-            "machine": machine_line(),
-            "solver": args.solver,
-            "ticks": int(len(t["predictor"])),
-            "us": {
-                name: {
-                    "median": float(np.median(v) * 1e6),
-                    "p99": float(np.percentile(v, 99) * 1e6),
-                    "max": float(v.max() * 1e6),
-                }
-                for name, v in rows
-            },
-            "targets": [target.as_dict() for target in targets],
-        }
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.json}")
-    return status
+    figures = {
+        "solver": args.solver,
+        "ticks": int(len(t["predictor"])),
+        "us": {
+            name: {
+                "median": float(np.median(v) * 1e6),
+                "p99": float(np.percentile(v, 99) * 1e6),
+                "max": float(v.max() * 1e6),
+            }
+            for name, v in rows
+        },
+    }
+    return run.finish(figures, targets)
 
 
 if __name__ == "__main__":

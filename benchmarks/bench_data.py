@@ -18,7 +18,6 @@ new folder; without --out, in a temporary folder removed afterwards).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 import time
@@ -28,15 +27,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
+from machine import BenchRun, bench_parser  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import MAX_INFO_S, MAX_READ_ALL_S, MAX_SYNTH_S, Target  # noqa: E402  (benchmarks/targets.py)
 
 from gripmpc.data import SynthConfig, load_handovers, write_synthetic  # noqa: E402
-
-# The project's data requirements on the 2-core development machine, for the README's 1040 handovers:
-MAX_SYNTH_S = 20.0  # write_synthetic of the default `gripmpc data synth` set
-MAX_READ_ALL_S = 8.0  # load_handovers of all of it (both settings)
-MAX_INFO_S = 5.0  # `gripmpc data info` (setting 1, with the summary): the README's "under 5 s"
 
 
 def _int_list(text: str) -> tuple[int, ...]:
@@ -82,9 +76,7 @@ def run_once(config: SynthConfig, out: Path) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument("--out", type=Path, help="where to write the data set (default: a temporary folder)")
     parser.add_argument("--pairs", type=int, default=13, help="participant pairs (default 13)")
     parser.add_argument(
@@ -93,12 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--settings", type=_int_list, default=(1, 2), help="settings (default 1,2)")
     parser.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
     parser.add_argument("--runs", type=int, default=1, help="timed runs (default 1)")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
-    add_check_option(parser)
     args = parser.parse_args(argv)
     if args.runs < 1:
         parser.error(f"--runs: must be >= 1, got {args.runs}")
-    print(machine_line())
+    run = BenchRun(args, argv)
     config = SynthConfig(pairs=args.pairs, per_set=args.per_set, settings=args.settings, seed=args.seed)
     counts = expected_counts(config)
     n = counts["write_synthetic"]
@@ -137,27 +127,12 @@ def main(argv: list[str] | None = None) -> int:
         ),
         Target("data info (setting 1)", figures["data info (setting 1)"]["median_s"], "<=", MAX_INFO_S, "s"),
     ]
-    status = check_targets(targets, check=args.check)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(
-            json.dumps(
-                {
-                    "machine": machine_line(),
-                    "config": {
-                        "pairs": config.pairs,
-                        "per_set": config.per_set,
-                        "settings": list(config.settings),
-                    },
-                    "runs": args.runs,
-                    "rows": figures,
-                    "targets": [t.as_dict() for t in targets],
-                },
-                indent=2,
-            )
-            + "\n"
-        )
-    return status
+    figures = {
+        "config": {"pairs": config.pairs, "per_set": config.per_set, "settings": list(config.settings)},
+        "runs": args.runs,
+        "rows": figures,
+    }
+    return run.finish(figures, targets)
 
 
 if __name__ == "__main__":

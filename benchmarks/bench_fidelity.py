@@ -11,22 +11,20 @@ step and at ``--reference-step``, and compares what the verdict depends on
         carries the baton, so the margin then counts the force it lets slide).
 Prints one row per scenario and the targets; ``--check`` exits 1 if any pair disagrees.
 
-    python benchmarks/bench_fidelity.py [--samples 20] [--seed 0] [--only default,heavy_baton] [--check]
-        [--json OUT]
+``--workers N`` simulates N pairs at once in worker processes (the figures are the same: nothing here is
+timed).
+
+    python benchmarks/bench_fidelity.py [--samples 20] [--seed 0] [--only default,heavy_baton] [--workers 2]
+        [--check] [--json OUT]
 """
 
-import argparse
-import json
 import sys
-from pathlib import Path
 
 import numpy as np
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402
+from machine import BenchRun, bench_parser, parallel_map  # benchmarks/machine.py, beside this script
+from targets import RELEASE_TOL_MS, SLIP_TOL_MM, Target
 
 REFERENCE_STEP = 5e-4  # [s] the reference plant step, half the default
-SLIP_TOL_MM = 0.3  # [mm] max_slip_mm may differ by this much between the steps
-RELEASE_TOL_MS = 25.0  # [ms] release_duration_ms may differ by this much
 
 
 def sampled_overrides(rng: np.random.Generator) -> list[str]:
@@ -65,10 +63,27 @@ def compare(a: dict, b: dict) -> dict:
     return {"slip_diff_mm": slip, "release_diff_ms": release, "agree": agree, "all": all(agree.values())}
 
 
+def run_pair(case: tuple) -> dict:
+    """One row: the case ``(label, shipped name or None, overrides, overrides for all, reference step)``
+    simulated at the default step and at the reference step, and compared."""
+    from gripmpc.systems.run import simulate
+    from gripmpc.systems.scenario import load_scenario
+
+    label, name, overrides, common, reference_step = case
+    base = ["replay=false", *overrides, *common]
+    runs = []
+    for step in (None, reference_step):
+        extra = [] if step is None else [f"plant_config.time_step={step}"]
+        scenario = load_scenario(name, overrides=base + extra)
+        result = simulate(scenario, tick_timing=False)
+        runs.append(result.metrics)
+        del result
+    a, b = runs
+    return {"scenario": label, "overrides": overrides, "default": a, "reference": b, **compare(a, b)}
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument("--samples", type=int, default=20, help="randomly drawn scenarios (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the drawn scenarios (default 0)")
     parser.add_argument("--only", help="comma-separated shipped scenario names (default: all) ")
@@ -76,43 +91,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override for all runs"
     )
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
-    add_check_option(parser)
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     args = parser.parse_args(argv)
 
-    import torch
-
-    torch.set_num_threads(1)
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import SCENARIOS, load_scenario
+    from gripmpc.systems.scenario import SCENARIOS
 
     names = args.only.split(",") if args.only else sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
     rng = np.random.default_rng(args.seed)
     cases = [(name, name, []) for name in names]
     cases += [(f"sample_{i:02d}", None, sampled_overrides(rng)) for i in range(args.samples)]
-    print(machine_line())
+    run = BenchRun(args, argv, threads=1)
     header = (
         f"{'scenario':<22}{'outcome (step / ref)':<26}{'slip mm':>16}{'release ms':>16}"
         f"{'hold margin N':>16}{'agree':>7}"
     )
     print(header)
     rows = []
-    for label, name, overrides in cases:
-        base = ["replay=false", *overrides, *args.set]
-        runs = []
-        for step in (None, args.reference_step):
-            extra = [] if step is None else [f"plant_config.time_step={step}"]
-            scenario = load_scenario(name, overrides=base + extra)
-            runs.append(simulate(scenario, tick_timing=False).metrics)
-        a, b = runs
-        result = compare(a, b)
-        rows.append({"scenario": label, "overrides": overrides, "default": a, "reference": b, **result})
+    jobs = [(label, name, overrides, args.set, args.reference_step) for label, name, overrides in cases]
+    for row in parallel_map(run_pair, jobs, args.workers):
+        rows.append(row)
+        a, b = row["default"], row["reference"]
         print(
-            f"{label:<22}{a['outcome'] + ' / ' + b['outcome']:<26}"
+            f"{row['scenario']:<22}{a['outcome'] + ' / ' + b['outcome']:<26}"
             f"{_pair(a['max_slip_mm'], b['max_slip_mm'], '.2f'):>16}"
             f"{_pair(a['release_duration_ms'], b['release_duration_ms'], '.0f'):>16}"
             f"{_pair(a['min_no_slip_margin_before_release_n'], b['min_no_slip_margin_before_release_n'], '.2f'):>16}"  # noqa: E501
-            f"{'yes' if result['all'] else 'NO':>7}",
+            f"{'yes' if row['all'] else 'NO':>7}",
             flush=True,
         )
     disagree = [r["scenario"] for r in rows if not r["all"]]
@@ -129,12 +133,13 @@ def main(argv: list[str] | None = None) -> int:
     ]
     if disagree:
         print(f"disagree: {', '.join(disagree)}")
-    status = check_targets(targets)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        summary = {"machine": machine_line(), "rows": rows, "targets": [t.as_dict() for t in targets]}
-        args.json.write_text(json.dumps(summary, indent=2, default=float))
-    return status if args.check else 0
+    figures = {
+        "reference_step_s": args.reference_step,
+        "samples": args.samples,
+        "seed": args.seed,
+        "rows": rows,
+    }
+    return run.finish(figures, targets)
 
 
 def _pair(a, b, fmt: str) -> str:

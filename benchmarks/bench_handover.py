@@ -4,13 +4,16 @@ Runs the default scenario headless (no Meshcat) ``--runs`` times after one warm-
 real-time factor (simulated s per wall s, AdvanceTo only; also per CPU s of this process, which depends
 less on other load) and the controller tick (release trigger +
 predictor + MPC controller updates, replayed on each run's logged inputs) median and p99.
-Targets (the project's real-time requirements): real-time factor >= 5 on the 2-core machine, tick p99 <=
-1 ms. ``--check`` exits 1 when one is missed.
 
-Every run also times the plant alone: the same plant at the same step, its inputs from C++ constant
-sources (the giver's fingers squeezing ``hold_grip``, the taker's hand held at its start), no Python
-system, so the baton stays held by the giver's eight pad contacts. That is the ceiling of the closed
-loop's real-time factor at this plant step, whatever the Python systems cost.
+The same command also times the plant alone, ``--runs`` times: the same plant at the same step, its inputs
+from C++ constant sources (the giver's fingers squeezing ``hold_grip``, the taker's hand held at its start),
+no Python system, so the baton stays held by the giver's eight pad contacts. That is the ceiling of the
+closed loop's real-time factor at this plant step, whatever the Python systems cost; closed-loop runs and
+plant-alone runs alternate, so a change of the machine's speed during the command moves both.
+
+Targets (benchmarks/targets.py), judged by a ratio measured in this run because this machine's absolute
+speed drifts: closed-loop real-time factor >= 0.8x the plant alone's (medians), tick p99 <= 1 ms.
+``--check`` exits 1 when one is missed.
 
 ``--profile`` adds where the time of one run's AdvanceTo goes, by cProfile's own time per function grouped
 by where it lives: the plant (Drake's C++ under AdvanceTo: the SAP contact solve, contact detection, the
@@ -24,10 +27,8 @@ pairs vs framework) sample with py-spy and pass its raw output to ``--split-py-s
     python benchmarks/bench_handover.py --split-py-spy out/spy.txt
 """
 
-import argparse
 import collections
 import cProfile
-import json
 import pstats
 import re
 import sys
@@ -35,12 +36,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
-
-# The project's real-time requirements, on the 2-core development machine:
-MIN_REAL_TIME_FACTOR = 5.0  # the nominal 3 s handover simulates at >= 5x real time (campaigns of many runs)
-MAX_TICK_P99_US = 1000.0  # the 120 Hz controller tick (trigger + predictor + MPC) p99 <= 1 ms of its 8.3 ms
+from machine import BenchRun, bench_parser, machine_line  # benchmarks/machine.py, beside this script
+from targets import MAX_TICK_P99_US, MIN_CLOSED_LOOP_TO_PLANT, Target
 
 _PLANT = "plant + framework + loggers (Drake C++ under AdvanceTo)"
 
@@ -163,23 +160,21 @@ def split_py_spy(path: Path) -> list[tuple[str, float]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument("--runs", type=int, default=3, help="timed runs after one warm-up run (default 3)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
     parser.add_argument("--profile", action="store_true", help="also profile one run (see above)")
     parser.add_argument(
         "--split-py-spy", type=Path, metavar="RAW", help="only print the split of a py-spy raw profile"
     )
-    add_check_option(parser)
     args = parser.parse_args(argv)
     if args.split_py_spy:
         print(f"{'where (py-spy samples under AdvanceTo)':<70}{'share':>7}")
         for group, share in split_py_spy(args.split_py_spy):
             print(f"{group:<70}{share * 100:6.1f} %")
         return 0
+    if args.runs < 1:
+        parser.error(f"--runs: must be >= 1, got {args.runs}")
 
     import torch
 
@@ -188,9 +183,10 @@ def main(argv: list[str] | None = None) -> int:
     from gripmpc.systems.scenario import load_scenario
 
     scenario = load_scenario(overrides=["replay=false", *args.set])
-    print(machine_line())
+    run = BenchRun(args, argv, threads=1)
     simulate(scenario, tick_timing=False)  # warm-up (imports, first solves)
-    rows = []
+    plant_alone(scenario)  # and the plant alone's first build
+    rows, alone = [], []
     for _ in range(args.runs):
         result = simulate(scenario, tick_timing=True)
         m = result.metrics
@@ -205,63 +201,57 @@ def main(argv: list[str] | None = None) -> int:
                 "dropped": m["dropped"],
             }
         )
+        del result
+        alone.append(plant_alone(scenario))
     print(
         f"{'run':<5}{'sim s':>7}{'wall s':>9}{'RTF':>7}{'RTF cpu':>9}{'tick median µs':>16}"
-        f"{'tick p99 µs':>13}{'transferred':>13}"
+        f"{'tick p99 µs':>13}{'transferred':>13}{'plant alone RTF':>17}"
     )
-    for i, r in enumerate(rows):
+    for i, (r, (wall, _)) in enumerate(zip(rows, alone, strict=True)):
         print(
             f"{i:<5}{scenario.duration:7.2f}{r['wall_time_s']:9.3f}{r['real_time_factor']:7.2f}"
-            f"{r['real_time_factor_cpu']:9.2f}{r['tick_median_us']:16.0f}{r['tick_p99_us']:13.0f}{r['transferred']!s:>13}"
+            f"{r['real_time_factor_cpu']:9.2f}{r['tick_median_us']:16.0f}{r['tick_p99_us']:13.0f}"
+            f"{r['transferred']!s:>13}{scenario.duration / wall:17.2f}"
         )
-    alone = [plant_alone(scenario) for _ in range(args.runs)]
     plant_rtf = float(np.median([scenario.duration / wall for wall, _ in alone]))
     plant_sunk_mm = alone[-1][1]
-    summary = {
-        "machine": machine_line(),
+    closed_rtf = float(np.median([r["real_time_factor"] for r in rows]))
+    ratio = closed_rtf / plant_rtf
+    figures = {
         "scenario_overrides": args.set,
         "sim_time_s": scenario.duration,
-        "real_time_factor_median": float(np.median([r["real_time_factor"] for r in rows])),
+        "real_time_factor_median": closed_rtf,
         "real_time_factor_cpu_median": float(np.median([r["real_time_factor_cpu"] for r in rows])),
         "tick_median_us": float(np.median([r["tick_median_us"] for r in rows])),
         "tick_p99_us": float(np.median([r["tick_p99_us"] for r in rows])),
         "plant_alone_real_time_factor_median": plant_rtf,
+        "closed_loop_to_plant_alone": ratio,
         "plant_alone_wall_s": [wall for wall, _ in alone],
         "plant_alone_baton_sunk_mm": plant_sunk_mm,
         "runs": rows,
     }
     print(
-        f"median RTF {summary['real_time_factor_median']:.2f} (per CPU second "
-        f"{summary['real_time_factor_cpu_median']:.2f}); tick median {summary['tick_median_us']:.0f} µs"
+        f"median RTF {closed_rtf:.2f} (per CPU second {figures['real_time_factor_cpu_median']:.2f}); "
+        f"tick median {figures['tick_median_us']:.0f} µs"
     )
     print(
         f"plant alone (same plant and step, C++ constant inputs, no Python system): median RTF "
         f"{plant_rtf:.2f} over {args.runs} runs: the ceiling of the closed loop's real-time factor here "
         f"(the baton sank {plant_sunk_mm:.3f} mm in the fingers in {scenario.duration:g} s)"
     )
+    print(f"closed loop / plant alone: {ratio:.2f} (real-time factors, medians of this run)")
     targets = [
-        Target(
-            "real-time factor (median of runs)",
-            summary["real_time_factor_median"],
-            ">=",
-            MIN_REAL_TIME_FACTOR,
-            "x real time",
-        ),
-        Target("controller tick p99 (median of runs)", summary["tick_p99_us"], "<=", MAX_TICK_P99_US, "µs"),
+        Target("closed loop / plant alone real-time factor", ratio, ">=", MIN_CLOSED_LOOP_TO_PLANT),
+        Target("controller tick p99 (median of runs)", figures["tick_p99_us"], "<=", MAX_TICK_P99_US, "µs"),
     ]
-    status = check_targets(targets, check=args.check)
-    summary["targets"] = [t.as_dict() for t in targets]
     if args.profile:
         groups, total = profile_run(scenario)
         print(f"\nprofile of one run's AdvanceTo: {total:.2f} s under cProfile ({machine_line()})")
         print(f"{'where':<62}{'own s':>8}{'share':>8}")
         for group, seconds in groups:
             print(f"{group:<62}{seconds:8.3f}{seconds / total * 100:7.1f} %")
-        summary["profile_s"] = dict(groups)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2))
-    return status
+        figures["profile_s"] = dict(groups)
+    return run.finish(figures, targets)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ Usage:
    misses.
 """
 
-import argparse
 import json
 import os
 import shutil
@@ -29,8 +28,8 @@ import uuid
 from pathlib import Path
 
 import numpy as np
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402
+from machine import BenchRun, bench_parser  # benchmarks/machine.py, beside this script
+from targets import MAX_DEADLINE_MISSES, MAX_LATENCY_P99_US, Target
 
 REPO = Path(__file__).resolve().parents[1]
 URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -142,9 +141,7 @@ def _cell(value, width: int) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument("--duration", type=float, default=60.0, help="real-time run length [s] (default 60)")
     parser.add_argument("--scenario", type=Path, help="scenario YAML (default: the built-in one)")
     parser.add_argument(
@@ -154,10 +151,8 @@ def main(argv=None) -> int:
         metavar="KEY=VALUE",
         help="scenario override for both halves and the in-process run, e.g. mpc.solver=daqp",
     )
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
-    add_check_option(parser)
     args = parser.parse_args(argv)
-    print(machine_line())
+    run = BenchRun(args, argv)
 
     a = agreement(args.scenario, args.set)
     outcomes = a["in_process"]["outcome"], a["over_lcm"]["outcome"]
@@ -176,6 +171,7 @@ def main(argv=None) -> int:
     rt = real_time(args.duration, args.scenario, args.set)
     if isinstance(rt, str):
         print(f"\n2. real time: skipped ({rt})")
+        report["real_time_skipped"] = rt
     else:
         m, s = rt["metrics"], rt["signals"]
         tick = s["tick_us"]
@@ -188,17 +184,14 @@ def main(argv=None) -> int:
         print(f"deadline misses: {m['deadline_misses']} of {m['ticks']} ticks")
         print(f"stale wrench events: {m['stale_wrench_events']}; wrench messages: {m['wrench_messages']}")
         targets += [
-            Target("latency p99", lat["p99"], "<=", 2000.0, "µs"),
-            Target("deadline misses", float(m["deadline_misses"]), "<=", 0.0),
+            Target("latency p99", lat["p99"], "<=", MAX_LATENCY_P99_US, "µs"),
+            Target("deadline misses", float(m["deadline_misses"]), "<=", MAX_DEADLINE_MISSES),
         ]
         report["real_time"] = {k: v for k, v in m.items() if k != "outputs"} | {
             "robot_outcome": rt["robot"]["outcome"]
         }
-    status = check_targets(targets, check=args.check)
-    if args.json:
-        report["targets"] = [t.as_dict() for t in targets]
-        args.json.write_text(json.dumps(report, indent=2, default=str))
-    return status
+    report["duration_s"] = args.duration
+    return run.finish(report, targets)
 
 
 if __name__ == "__main__":

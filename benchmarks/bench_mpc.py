@@ -39,9 +39,7 @@ pooled over the repeats), >= 30x faster than cvxpy + OSQP (medians, same run), e
 'optimal' plan within 1e-4 N of cvxpy + Clarabel's. The OSQP rows are printed beside it for comparison.
 """
 
-import argparse
 import dataclasses as dc
-import json
 import logging
 import sys
 import time
@@ -52,19 +50,19 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
+from machine import BenchRun, bench_parser, machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import (  # noqa: E402  (benchmarks/targets.py)
+    MAX_PLAN_DIFF_N,
+    MAX_SOLVE_MEDIAN_US,
+    MAX_SOLVE_P99_US,
+    MIN_CVXPY_SLOWDOWN,
+    Target,
+)
 
 from gripmpc.control import GripMPC, GripMPCConfig  # noqa: E402
 from gripmpc.control.mpc import CUSHION  # noqa: E402
 
 EPS = 1e-5
-# The solve runs inside the 120 Hz controller tick, whose p99 must stay <= 1 ms (bench_controller_tick.py);
-# at 1 kHz the whole period is 1 ms. Either way a solve p99 above 1 ms cannot meet the rate.
-MAX_SOLVE_P99_US = 1000.0
-MAX_SOLVE_MEDIAN_US = 120.0  # GripMPC (DAQP) median per family
-MIN_CVXPY_SLOWDOWN = 30.0  # cvxpy + OSQP median / GripMPC (DAQP) median, same run
-MAX_PLAN_DIFF_N = 1e-4  # every command of an 'optimal' plan against cvxpy + Clarabel's
 OURS, OURS_OSQP = "GripMPC (DAQP, condensed, active set)", "GripMPC (OSQP workspace, shifted warm start)"
 CVXPY_OSQP, CVXPY_CLARABEL = "cvxpy + OSQP (DPP, compiled once)", "cvxpy + Clarabel (DPP, reference)"
 BINDING_RATE = {"grip_rate_max": 24.0, "mu": 0.6, "safety_factor": 1.2}
@@ -388,9 +386,7 @@ def case_targets(cases: list[dict]) -> list[Target]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument(
         "--ticks", type=int, default=200, help="timed closed-loop ticks per family and repeat (default 200)"
     )
@@ -401,14 +397,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--skip-cvxpy", action="store_true", help="leave out the cvxpy baselines")
     parser.add_argument("--skip-drake", action="store_true", help="leave out the Drake baseline")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write all figures as one JSON object")
-    add_check_option(parser)
     args = parser.parse_args(argv)
     logging.getLogger("gripmpc").setLevel(logging.ERROR)  # saturated ticks are expected here, not news
     baselines = [name for name, skip in (("cvxpy", args.skip_cvxpy), ("drake", args.skip_drake)) if not skip]
     chosen = [f for f in FAMILIES if f.label in args.families.split(",")]
-    header = machine_line()
-    print(header)
+    run = BenchRun(args, argv)
     print(
         f"# OSQP at eps_abs = eps_rel = {EPS:g}, no polishing; wall clock per tick pooled over repeats (CPU:"
         " thread CPU time of each solve, what other load on the machine adds to wall time left out)"
@@ -425,19 +418,7 @@ def main(argv: list[str] | None = None) -> int:
     footer = machine_line()
     print(f"\n{footer}")
     targets = case_targets(cases)
-    status = check_targets(targets, check=args.check)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        figures = {
-            "machine": header,
-            "machine_after": footer,
-            "eps": EPS,
-            "cases": cases,
-            "targets": [t.as_dict() for t in targets],
-        }
-        args.json.write_text(json.dumps(figures, indent=2))
-        print(f"\nwrote {args.json}")
-    return status
+    return run.finish({"machine_after": footer, "eps": EPS, "cases": cases}, targets)
 
 
 if __name__ == "__main__":

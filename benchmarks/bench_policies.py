@@ -12,97 +12,108 @@ discrimination targets, judged against the default policy (``lstm`` through the 
     ``hold`` gives at least 3x the default policy's taker pull peak, or a stuck/yanked outcome, in every
         scenario where the taker does not abort.
 
+``--workers N`` simulates N runs at once in worker processes (the figures are the same: nothing is timed).
+
     python benchmarks/bench_policies.py [--only default,heavy_baton] [--direct] [--reference-step 0.001]
-        [--check] [--json OUT]
+        [--workers 2] [--check] [--json OUT]
 """
 
-import argparse
-import json
 import sys
-from pathlib import Path
 
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402
+from machine import BenchRun, bench_parser, parallel_map  # benchmarks/machine.py, beside this script
+from targets import JERK_RATIO, PULL_RATIO, Target
 
 POLICIES = ("lstm", "lstm_frozen", "threshold", "loadshare", "ramp", "hold")
-JERK_RATIO = 3.0  # threshold vs the default policy: baton jerk peak at least this many times larger
-PULL_RATIO = 3.0  # hold vs the default policy: taker pull peak at least this many times larger
+METRICS = (
+    "outcome",
+    "expected_outcome",
+    "max_slip_mm",
+    "transfer_time_ms",
+    "taker_pull_peak_n",
+    "baton_jerk_peak",
+    "release_duration_ms",
+    "min_no_slip_margin_before_release_n",
+    "reason",
+)
+"""The metrics of each run that a row keeps."""
+
+
+def run_row(case: tuple) -> dict:
+    """One run: the case ``(shipped scenario, policy, controller, plant step or None)`` simulated."""
+    from gripmpc.systems.run import simulate
+    from gripmpc.systems.scenario import load_scenario
+
+    name, policy, controller, step = case
+    overrides = ["replay=false", f"release_policy={policy}", f"controller={controller}"]
+    if step is not None:
+        overrides.append(f"plant_config.time_step={step}")
+    result = simulate(load_scenario(name, overrides=overrides), tick_timing=False)
+    m = result.metrics
+    del result
+    return {
+        "scenario": name,
+        "policy": policy,
+        "controller": controller,
+        "plant_time_step": m["plant_time_step"],
+        "aborts_for_good": m["expected_outcome"] == "kept",
+        **{k: m[k] for k in METRICS},
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument("--only", help="comma-separated shipped scenario names (default: all)")
     parser.add_argument("--direct", action="store_true", help="also run every policy with controller=direct")
     parser.add_argument("--reference-step", type=float, help="also run at this plant step [s], e.g. 0.001")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
-    add_check_option(parser)
+    parser.add_argument(
+        "--policies", default=",".join(POLICIES), help=f"comma-separated (default {','.join(POLICIES)})"
+    )
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     args = parser.parse_args(argv)
+    policies = args.policies.split(",")
+    unknown = [p for p in policies if p not in POLICIES]
+    if unknown or not {"lstm", "threshold", "hold"} <= set(policies):
+        parser.error(
+            f"--policies: expected some of {POLICIES}, lstm, threshold and hold among them; got {policies}"
+        )
 
-    import torch
-
-    torch.set_num_threads(1)
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import SCENARIOS, load_scenario
+    from gripmpc.systems.scenario import SCENARIOS
 
     names = args.only.split(",") if args.only else sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
     controllers = ("mpc", "direct") if args.direct else ("mpc",)
     steps = (None, args.reference_step) if args.reference_step else (None,)
-    print(machine_line())
+    run = BenchRun(args, argv, threads=1)
     print(
         f"{'scenario':<19}{'policy':<11}{'ctrl':<7}{'step':<7}{'outcome':<12}{'slip mm':>9}{'transfer ms':>13}"  # noqa: E501
         f"{'pull N':>8}{'jerk m/s³':>11}"
     )
+    cases = [
+        (name, policy, controller, step)
+        for name in names
+        for controller in controllers
+        for policy in policies
+        for step in steps
+    ]
     rows = []
-    for name in names:
-        for controller in controllers:
-            for policy in POLICIES:
-                for step in steps:
-                    overrides = ["replay=false", f"release_policy={policy}", f"controller={controller}"]
-                    if step is not None:
-                        overrides.append(f"plant_config.time_step={step}")
-                    scenario = load_scenario(name, overrides=overrides)
-                    m = simulate(scenario, tick_timing=False).metrics
-                    row = {
-                        "scenario": name,
-                        "policy": policy,
-                        "controller": controller,
-                        "plant_time_step": m["plant_time_step"],
-                        "aborts_for_good": m["expected_outcome"] == "kept",
-                        **{
-                            k: m[k]
-                            for k in (
-                                "outcome",
-                                "expected_outcome",
-                                "max_slip_mm",
-                                "transfer_time_ms",
-                                "taker_pull_peak_n",
-                                "baton_jerk_peak",
-                                "release_duration_ms",
-                                "reason",
-                            )
-                        },
-                    }
-                    rows.append(row)
-                    step_label = (
-                        "1 ms"
-                        if step is not None and abs(step - 1e-3) < 1e-12
-                        else ("dflt" if step is None else f"{step:g}")
-                    )
-                    print(
-                        f"{name:<19}{policy:<11}{controller:<7}{step_label:<7}{m['outcome']:<12}"
-                        f"{_num(m['max_slip_mm'], '.2f'):>9}{_num(m['transfer_time_ms'], '.0f'):>13}"
-                        f"{_num(m['taker_pull_peak_n'], '.1f'):>8}{_num(m['baton_jerk_peak'], '.0f'):>11}",
-                        flush=True,
-                    )
-    targets = discrimination_targets(rows, controllers, default_step=rows[0]["plant_time_step"])
-    status = check_targets(targets)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        summary = {"machine": machine_line(), "rows": rows, "targets": [t.as_dict() for t in targets]}
-        args.json.write_text(json.dumps(summary, indent=2))
-    return status if args.check else 0
+    for (_, _, _, step), m in zip(cases, parallel_map(run_row, cases, args.workers), strict=True):
+        rows.append(m)
+        step_label = (
+            "1 ms"
+            if step is not None and abs(step - 1e-3) < 1e-12
+            else ("dflt" if step is None else f"{step:g}")
+        )
+        print(
+            f"{m['scenario']:<19}{m['policy']:<11}{m['controller']:<7}{step_label:<7}{m['outcome']:<12}"
+            f"{_num(m['max_slip_mm'], '.2f'):>9}{_num(m['transfer_time_ms'], '.0f'):>13}"
+            f"{_num(m['taker_pull_peak_n'], '.1f'):>8}{_num(m['baton_jerk_peak'], '.0f'):>11}",
+            flush=True,
+        )
+    default_step = next(
+        r["plant_time_step"] for (*_, step), r in zip(cases, rows, strict=True) if step is None
+    )
+    targets = discrimination_targets(rows, controllers, default_step=default_step)
+    figures = {"default_step_s": default_step, "reference_step_s": args.reference_step, "rows": rows}
+    return run.finish(figures, targets)
 
 
 def discrimination_targets(rows: list[dict], controllers, *, default_step: float) -> list[Target]:

@@ -29,10 +29,8 @@ draws them.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses as dc
-import json
 import math
 import sys
 import time
@@ -42,8 +40,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
+from machine import BenchRun, bench_parser  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import MAX_RELEASE_ERROR_MS, Target  # noqa: E402  (benchmarks/targets.py)
 
 from gripmpc.data import synthetic as syn  # noqa: E402
 from gripmpc.data.crossing import crossing_position  # noqa: E402
@@ -52,7 +50,6 @@ from gripmpc.models.evaluation import GRIP_RELEASE_N, release_steps  # noqa: E40
 from gripmpc.progress import Progress  # noqa: E402
 
 HORIZON = 70  # forecast steps (583 ms at 120 Hz)
-MAX_RELEASE_ERROR_MS = 25.0  # the forecaster's target on held-out pairs: release-time error median <= 25 ms
 
 
 @dc.dataclass
@@ -162,9 +159,7 @@ def coverage_bound_steps(posterior: np.ndarray, horizon: int = HORIZON) -> tuple
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument(
         "--draws", type=int, default=200, help="giver traits drawn per handover (default 200)"
     )
@@ -175,8 +170,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--to-min", type=float, default=-1250.0, help="t_o range start [ms] (default -1250)")
     parser.add_argument("--to-max", type=float, default=-260.0, help="t_o range end [ms] (default -260)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the windows and draws (default 0)")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
-    add_check_option(parser)
     args = parser.parse_args(argv)
     pairs = {int(p) for p in args.test_pairs.split(",")}
     config = syn.SynthConfig(per_set=6, masses=(0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0), seed=0)
@@ -186,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     e_min, e_max = math.ceil(args.te_min * 0.12 - 1e-9), math.floor(args.te_max * 0.12 + 1e-9)
     o_min, o_max = math.ceil(args.to_min * 0.12 - 1e-9), math.floor(args.to_max * 0.12 + 1e-9)
     te_range, to_range = (e_min / 120.0, e_max / 120.0), (o_min / 120.0, o_max / 120.0)
-    print(machine_line())
+    run = BenchRun(args, argv)
     errors, posteriors, masses = [], [], []
     start = time.perf_counter()
     bar = Progress(len(jobs), "bound", "handover")
@@ -217,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
             "bound_ms": coverage_bound_steps(posterior[:, here])[0] * step_ms,
         }
     summary = {
-        "machine": machine_line(),
+        "test_pairs": sorted(pairs),
+        "windows_per_handover": args.windows,
         "windows": int(errors.size),
         "bound_ms": bound * step_ms,
         "best_share_within_steps": shares,
@@ -254,12 +248,7 @@ def main(argv: list[str] | None = None) -> int:
             "ms",
         )
     ]
-    status = check_targets(targets, check=args.check)
-    summary["targets"] = [t.as_dict() for t in targets]
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2))
-    return status
+    return run.finish(summary, targets)
 
 
 if __name__ == "__main__":

@@ -21,22 +21,17 @@ left is kept by the systems whose output-port callbacks still hold them: see tha
     python benchmarks/bench_soak.py --runs 200 --spec population --json out/soak.json
 """
 
-import argparse
 import gc
-import json
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
+from machine import BenchRun, bench_parser, machine_line  # benchmarks/machine.py, beside this script
+from targets import MAX_RSS_SLOPE_MB_PER_RUN, MAX_TIME_GROWTH_PERCENT_PER_1000, Target
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
-
-MAX_RSS_SLOPE_MB_PER_RUN = 0.1
-MAX_TIME_GROWTH_PERCENT_PER_1000 = 10.0
 
 
 def resident_mb() -> float:
@@ -85,9 +80,7 @@ def make_runner(spec_name: str | None, scenario_overrides: list[str], release: b
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument("--runs", type=int, default=200, help="runs in this one process (default 200)")
     parser.add_argument("--warmup", type=int, default=5, help="first runs left out of the fits (default 5)")
     parser.add_argument("--spec", help="a campaign spec's runs in order (default: one scenario repeated)")
@@ -96,8 +89,6 @@ def main(argv: list[str] | None = None) -> int:
         "--release", action="store_true", help="release each run's diagram (release_diagram) after the run"
     )
     parser.add_argument("--every", type=int, default=10, help="print a row every this many runs (default 10)")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the results as JSON to OUT")
-    add_check_option(parser)
     args = parser.parse_args(argv)
     if args.runs <= args.warmup + 1:
         parser.error(f"--runs must exceed --warmup + 1 ({args.warmup + 1}) to fit a slope")
@@ -107,8 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    header = machine_line(threads=1)
-    print(header)
+    bench = BenchRun(args, argv, threads=1)
     run = make_runner(args.spec, args.set, args.release)
     rss, wall, cpu, outcomes = [], [], [], {}
     print(f"{'run':>6}{'RSS MB':>9}{'wall s':>9}{'CPU s':>8}  outcome")
@@ -140,28 +130,22 @@ def main(argv: list[str] | None = None) -> int:
         Target("RSS slope", rss_slope, "<=", MAX_RSS_SLOPE_MB_PER_RUN, "MB/run"),
         Target("CPU time growth", growth, "<=", MAX_TIME_GROWTH_PERCENT_PER_1000, "% per 1000 runs"),
     ]
-    status = check_targets(targets, check=args.check)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        result = {
-            "machine": header,
-            "machine_after": footer,
-            "runs": args.runs,
-            "warmup": args.warmup,
-            "spec": args.spec,
-            "scenario_overrides": args.set,
-            "release": args.release,
-            "rss_mb": rss,
-            "wall_s": wall,
-            "cpu_s": cpu,
-            "rss_slope_mb_per_run": rss_slope,
-            "cpu_growth_percent_per_1000_runs": growth,
-            "outcomes": outcomes,
-            "targets": [t.as_dict() for t in targets],
-        }
-        args.json.write_text(json.dumps(result, indent=2))
-        print(f"wrote {args.json}")
-    return status
+    result = {
+        "machine_after": footer,
+        "runs": args.runs,
+        "warmup": args.warmup,
+        "spec": args.spec,
+        "scenario_overrides": args.set,
+        "release": args.release,
+        "rss_mb": rss,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "rss_slope_mb_per_run": rss_slope,
+        "cpu_growth_percent_per_1000_runs": growth,
+        "cpu_s_per_run_mean": float(cpu_fit.mean()),
+        "outcomes": outcomes,
+    }
+    return bench.finish(result, targets)
 
 
 if __name__ == "__main__":

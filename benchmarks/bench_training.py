@@ -15,9 +15,8 @@ to the same time per epoch (1.5 s), so a short run checks the same rate.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses as dc
-import json
+import shutil
 import sys
 import tempfile
 import time
@@ -28,17 +27,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from machine import machine_line  # noqa: E402  (benchmarks/machine.py, beside this script)
-from targets import Target, add_check_option, check_targets  # noqa: E402  (benchmarks/targets.py)
+from machine import BenchRun, bench_parser  # noqa: E402  (benchmarks/machine.py, beside this script)
+from targets import MAX_TRAIN_TIME_S, RECIPE_EPOCHS, Target  # noqa: E402  (benchmarks/targets.py)
 
 from gripmpc.models import GripLSTM, TrainConfig, train, window_bounds  # noqa: E402
 from gripmpc.models.normalizer import Normalizer  # noqa: E402
 from gripmpc.models.windows import cut_segments, draw_windows, gather  # noqa: E402
-
-# The project's training requirement: the paper's full recipe (100 epochs on ~1200 synthetic training
-# handovers, 2 threads) trains in under 150 s on the 2-core development machine, i.e. 1.5 s per epoch.
-MAX_TRAIN_TIME_S = 150.0
-RECIPE_EPOCHS = 100
 
 
 def packed_epochs(config: TrainConfig, handovers, test_pairs, epochs: int) -> float:
@@ -76,9 +70,7 @@ def packed_epochs(config: TrainConfig, handovers, test_pairs, epochs: int) -> fl
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__)
     parser.add_argument(
         "--data", type=Path, help="data set to train on (default: synthetic, written to a temp dir)"
     )
@@ -86,12 +78,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--epochs", type=int, default=100, help="epochs of the timed recipe (default 100)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     parser.add_argument("--packed-epochs", type=int, default=3, help="epochs of the packed loop (0: skip it)")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON to OUT")
-    add_check_option(parser)
+    parser.add_argument(
+        "--plot", type=Path, metavar="PNG", help="also copy the run's loss curve (loss_curve.png) to PNG"
+    )
     args = parser.parse_args(argv)
     from gripmpc.data import SynthConfig, load_handovers, write_synthetic
 
-    print(machine_line(args.threads))
+    run = BenchRun(args, argv, threads=args.threads)
     with tempfile.TemporaryDirectory() as tmp:
         data = args.data
         if data is None:
@@ -104,6 +97,10 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         metrics = train(config, handovers, Path(tmp) / "model", progress=False)
         total = time.perf_counter() - t0
+        if args.plot and (Path(tmp) / "model" / "loss_curve.png").is_file():
+            args.plot.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(Path(tmp) / "model" / "loss_curve.png", args.plot)
+            print(f"wrote {args.plot}")
         packed = None
         if args.packed_epochs > 0:
             torch.set_num_threads(args.threads)
@@ -126,24 +123,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f"final test RMSE {metrics['final_test_rmse_n']:.3f} N")
     bound = MAX_TRAIN_TIME_S * args.epochs / RECIPE_EPOCHS
     targets = [Target(f"training time, {args.epochs} epochs", metrics["train_time_s"], "<", bound, "s")]
-    status = check_targets(targets, check=args.check)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        out = {
-            "machine": machine_line(args.threads),
-            "epochs": args.epochs,
-            "threads": args.threads,
-            "n_train_handovers": metrics["n_train_handovers"],
-            "train_time_s": metrics["train_time_s"],
-            "total_s": total,
-            "packed_extrapolated_s": packed,
-            "final_test_rmse_n": metrics["final_test_rmse_n"],
-            "torch": str(torch.__version__),
-            "config": {k: v for k, v in dc.asdict(config).items() if k != "test_pairs"},
-            "targets": [t.as_dict() for t in targets],
-        }
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
-    return status
+    figures = {
+        "epochs": args.epochs,
+        "threads": args.threads,
+        "per_set": args.per_set if args.data is None else None,
+        "n_train_handovers": metrics["n_train_handovers"],
+        "train_time_s": metrics["train_time_s"],
+        "total_s": total,
+        "packed_extrapolated_s": packed,
+        "final_test_rmse_n": metrics["final_test_rmse_n"],
+        "config": {k: v for k, v in dc.asdict(config).items() if k != "test_pairs"},
+    }
+    return run.finish(figures, targets)
 
 
 if __name__ == "__main__":
