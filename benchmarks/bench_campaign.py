@@ -26,6 +26,18 @@ from machine import BenchRun, bench_parser
 from targets import MAX_FIXED_START_S, MAX_WORKER_RSS_MB, MIN_SPEEDUP_1_TO_2, MIN_WORKER_TO_PLANT, Target
 
 
+def loop_rate(stamps: list[float], workers: int) -> tuple[float, float]:
+    """(runs/s on the run loop, fixed start [s]) of a campaign whose runs finished at ``stamps`` [s] after it
+    started, in order: the rate of the runs after the first ``workers`` (which carry the start-up), and the
+    wall time that rate does not explain (``stamps[-1] - runs / rate``). NaN for both if there are no such
+    runs."""
+    runs = len(stamps)
+    if runs <= workers or stamps[-1] <= stamps[workers - 1]:
+        return float("nan"), float("nan")
+    rate = (runs - workers) / (stamps[-1] - stamps[workers - 1])
+    return rate, stamps[-1] - runs / rate
+
+
 def measure(spec, runs: int, workers: int, recycle: int) -> dict:
     """The spec's first ``runs`` runs with ``workers`` processes: rates, fixed start, memory, outcomes."""
     from gripmpc.campaigns.engine import iterate_runs
@@ -38,8 +50,7 @@ def measure(spec, runs: int, workers: int, recycle: int) -> dict:
     errors = [r for r in records if r["error"]]
     if errors:
         raise RuntimeError(f"run {errors[0]['index']} failed:\n{errors[0]['error']}")
-    steady = (runs - workers) / (stamps[-1] - stamps[workers - 1]) if runs > workers else float("nan")
-    fixed_start = stamps[-1] - runs / steady if np.isfinite(steady) else float("nan")
+    steady, fixed_start = loop_rate(stamps, workers)
     rss = [r["metrics"]["worker_peak_rss_mb"] for r in sorted(records, key=lambda r: r["index"])]
     by_worker: dict[int, list[float]] = {}
     for r in records:

@@ -12,10 +12,11 @@ discrimination targets, judged against the default policy (``lstm`` through the 
     ``hold`` gives at least 3x the default policy's taker pull peak, or a stuck/yanked outcome, in every
         scenario where the taker does not abort.
 
-``--workers N`` simulates N runs at once in worker processes (the figures are the same: nothing is timed).
+``--policies`` runs a subset (lstm, threshold and hold among them, for the targets); ``--workers N`` simulates
+N runs at once in worker processes (the figures are the same: nothing is timed).
 
-    python benchmarks/bench_policies.py [--only default,heavy_baton] [--direct] [--reference-step 0.001]
-        [--workers 2] [--check] [--json OUT]
+    python benchmarks/bench_policies.py [--only default,heavy_baton] [--policies lstm,threshold,hold]
+        [--direct] [--reference-step 0.001] [--workers 2] [--check] [--json OUT]
 """
 
 import sys

@@ -79,6 +79,11 @@ def figures_of(out: Path) -> dict:
     for index, reason in sorted(feasibility["infeasible_reasons"].items(), key=lambda item: int(item[0])):
         by_reason.setdefault(reason_kind(reason), []).append(int(index))
     bad = sum(feasible["outcomes"].get(o, 0) for o in ("dropped", "yanked"))
+    records = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines() if line.strip()]
+    run_outcomes = {
+        str(r["index"]): "error" if r["error"] else r["outcome"]
+        for r in sorted(records, key=lambda r: r["index"])
+    }
     return {
         "runs": summary["runs"],
         "workers": summary["workers"],
@@ -103,6 +108,7 @@ def figures_of(out: Path) -> dict:
         "infeasible_reasons": feasibility["infeasible_reasons"],
         "rule": feasibility["rule"],
         "metrics": summary["metrics"],
+        "run_outcomes": run_outcomes,
     }
 
 

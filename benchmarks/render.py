@@ -796,3 +796,156 @@ def index(rows: list[tuple]) -> str:
             met = len(data.get("targets", [])) - len(missed)
             lines.append(f"  {header_line(data)}; targets {met} of {len(data.get('targets', []))} met.")
     return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------------------------- model card
+
+MODEL_LABELS = {
+    "lstm": "lstm (this checkpoint)",
+    "loadshare": "loadshare (a + b·(κ m g − f_y), actual future f_y)",
+    "constant": "constant (mean training trajectory, linear in the mass)",
+}
+
+
+def _source(name: str, data: dict) -> str:
+    return f"From `docs/results/{name}.json` ({header_line(data)})."
+
+
+def model_card_blocks(forecaster: dict, release_bound: dict | None, metrics: dict) -> dict[str, str]:
+    """The generated blocks of the shipped checkpoint's MODEL_CARD.md: the held-out tables and targets and the
+    real recording's figures (from ``forecaster``, the forecaster result with ``accuracy``), the bound (from
+    ``release_bound``, if given) and the training record (``metrics``: the checkpoint's metrics.json).
+
+    Raises:
+        ValueError: if ``forecaster`` has no accuracy (``bench_forecaster.py`` run without ``--accuracy``).
+    """
+    acc = forecaster.get("accuracy")
+    if not acc:
+        raise ValueError("forecaster result: no 'accuracy' (run bench_forecaster.py with --accuracy)")
+    held, real, ratios = acc["held_out"], acc["real_sample"], acc["rmse_ratios"]
+    models = held["models"]
+    overall = [
+        [MODEL_LABELS.get(name, name), fmt(m["rmse_n"], ".3f"), fmt(m["nrmse"], ".3f"),
+         fmt(m["release_time_error_ms"]["median"], ".1f"), fmt(m["release_time_error_ms"]["p90"], ".1f"),
+         m["release_time_error_ms"]["n"]]
+        for name, m in models.items()
+    ]  # fmt: skip
+    classes = []
+    for key, c in held["by_mass"].items():
+        m, r = c["models"], ratios[key]
+        name = f"**{key} (held out of training)**" if c["held_out"] else key
+        classes.append(
+            [name, c["n_test_samples"], *(fmt(m[k]["rmse_n"], ".2f") for k in ("lstm", "loadshare",
+                                                                               "constant")),
+             fmt(r["to_constant"], ".2f"), fmt(r["to_loadshare"], ".2f"),
+             f"{fmt(m['lstm']['release_time_error_ms']['median'], '.0f')} / "
+             f"{fmt(m['lstm']['release_time_error_ms']['p90'], '.0f')}",
+             fmt(m["loadshare"]["release_time_error_ms"]["median"], ".0f"),
+             fmt(m["constant"]["release_time_error_ms"]["median"], ".0f")]
+        )  # fmt: skip
+    blocks = {
+        "held-out": "\n".join(
+            [
+                _source("forecaster", forecaster),
+                "",
+                f"{held['n_test_samples']} windows (5 per held-out handover, seed 0).",
+                "",
+                table(
+                    ["model", "RMSE [N]", "NRMSE", "release-time error median [ms]", "p90 [ms]", "n"], overall
+                ),
+                "",
+                "Per weight class (`by_mass` in `--json`), RMSE [N] and the LSTM's ratio to each baseline:",
+                "",
+                table(
+                    [
+                        "class [kg]",
+                        "windows",
+                        "lstm",
+                        "loadshare",
+                        "constant",
+                        "lstm / constant",
+                        "lstm / loadshare",
+                        "lstm release median / p90 [ms]",
+                        "loadshare [ms]",
+                        "constant [ms]",
+                    ],
+                    classes,
+                ),  # fmt: skip
+            ]
+        )
+    }
+    per_class = {k: v for k, v in ratios.items() if k != "all"}
+    held_out_class = next((k for k, c in held["by_mass"].items() if c["held_out"]), None)
+    worst_c = max(r["to_constant"] for r in per_class.values())
+    worst_l = max(r["to_loadshare"] for r in per_class.values())
+    met_rmse = all(r["to_constant"] <= 0.7 and r["to_loadshare"] <= 0.8 for r in ratios.values())
+    release = models["lstm"]["release_time_error_ms"]["median"]
+    per_class_release = [
+        c["models"]["lstm"]["release_time_error_ms"]["median"] for c in held["by_mass"].values()
+    ]
+    held_text = ""
+    if held_out_class is not None:
+        r = ratios[held_out_class]
+        held_text = (
+            f", the held-out {held_out_class} kg class included ({r['to_constant']:.2f}×, "
+            f"{r['to_loadshare']:.2f}×)"
+        )
+    lines = [
+        f"- Targets: RMSE ≤ 0.7× constant and ≤ 0.8× loadshare: **{'met' if met_rmse else 'missed'}** "
+        f"overall ({ratios['all']['to_constant']:.2f}×, {ratios['all']['to_loadshare']:.2f}×) and per class "
+        f"(worst {worst_c:.2f}× and {worst_l:.2f}×){held_text}. Release-time error median ≤ 25 ms: "
+        f"**{'met' if release <= 25 else 'missed'}** overall ({release:.0f} ms) and per class "
+        f"({min(per_class_release):.0f}–{max(per_class_release):.0f} ms).",
+    ]
+    if release_bound is not None:
+        shares = release_bound["best_share_within_steps"]
+        within = shares[3] if len(shares) > 3 else shares[-1]  # 3 steps = 25 ms at 120 Hz
+        bounds = [r["bound_ms"] for r in release_bound["by_mass"].values()]
+        quick = f" ({label(release_bound)})" if label(release_bound) else ""
+        lines.append(
+            f"- The bound{quick}: no forecast can expect to keep more than {within:.0%} of the "
+            f"{release_bound['windows']} scored windows within 25 ms, so the release-time error median of "
+            f"any wrench-only forecaster is at least {release_bound['bound_ms']:.1f} ms ({min(bounds):.0f}–"
+            f"{max(bounds):.0f} ms per weight class); the LSTM's lies "
+            f"{release - release_bound['bound_ms']:.0f} ms above it. "
+            + _source("release_bound", release_bound)
+        )
+    blocks["targets"] = "\n".join(lines)
+    rm = real["models"]
+    rows = [
+        f"{name} {fmt(m['rmse_n'], '.3f')} N, release-time error median "
+        f"{fmt(m['release_time_error_ms']['median'], '.1f')} ms / p90 "
+        f"{fmt(m['release_time_error_ms']['p90'], '.1f')} ms"
+        for name, m in rm.items()
+    ]
+    ratio = rm["lstm"]["rmse_n"] / rm["loadshare"]["rmse_n"] if "loadshare" in rm else None
+    blocks["real-sample"] = (
+        f"{real['n_test_samples']} fixed windows, seed 0: " + "; ".join(rows) + "."
+        + (f" The LSTM's RMSE is {ratio:.2f}× loadshare's." if ratio is not None else "")
+        + f" {_source('forecaster', forecaster)}"
+    )  # fmt: skip
+    t = metrics["training"]
+    blocks["training"] = (
+        f"- Training (the checkpoint's `metrics.json`): final train MSE {t['final_train_mse_n2']:.2f} N², "
+        f"test MSE {t['final_test_mse_n2']:.2f} N² (4 fixed per-epoch windows per test handover); "
+        f"{t['train_time_s']:.0f} s for {t['epochs']} epochs on {t['threads']} threads "
+        f"({t['train_time_s'] / t['epochs']:.0f} s per epoch); "
+        f"{t['n_train_handovers']} training and {t['n_test_handovers']} test handovers."
+    )
+    return blocks
+
+
+def fill_blocks(text: str, blocks: dict[str, str], where: str = "text") -> str:
+    """``text`` with each block between ``<!-- generated: NAME -->`` and ``<!-- end generated: NAME -->``
+    replaced by ``blocks[NAME]``.
+
+    Raises:
+        ValueError: naming the block whose markers ``where`` lacks.
+    """
+    for name, body in blocks.items():
+        begin, end = f"<!-- generated: {name} -->", f"<!-- end generated: {name} -->"
+        i, j = text.find(begin), text.find(end)
+        if i < 0 or j < i:
+            raise ValueError(f"{where}: no block {begin!r} ... {end!r}")
+        text = text[: i + len(begin)] + "\n" + body.strip("\n") + "\n" + text[j:]
+    return text

@@ -1,6 +1,6 @@
 """Run every benchmark and campaign the docs quote and write docs/results/: figures, tables, plots, an index.
 
-    python benchmarks/run_all.py [--quick] [--only NAME ...] [--out DIR] [--list]
+    python benchmarks/run_all.py [--quick] [--only NAME ...] [--out DIR] [--list] [--render]
 
 Each benchmark runs as a process of its own (a clean process: no import, cache or leak of one benchmark
 moves the next one's figures) with ``--json DIR/<name>.json`` (and ``--plot DIR/<name>.png`` where it makes
@@ -8,7 +8,10 @@ a plot), one after the other (the timings are not shared with each other). Then 
 JSON how it was run (``run_all``: this command, quick or full, the wall time) and renders it to
 ``DIR/<name>.md``: the header (commit and whether the tree was dirty, date, CPU and cores, load average
 before and after, versions, the exact command), the tables, the targets. ``DIR/index.md`` lists every
-result with its header line. With ``--only`` only those are run again; the index keeps the others.
+result with its header line. With ``--only`` only those are run again; the index keeps the others. Into the
+repository's own docs/results, the shipped checkpoint's MODEL_CARD.md gets its generated figures from
+forecaster.json and release_bound.json too. ``--render`` renders the Markdown, the index and the model card
+again from the JSON already there, running nothing (after a change of ``benchmarks/render.py``).
 
 ``--quick`` runs each benchmark small (fewer runs, ticks, samples, epochs), in about 5 minutes on 2 cores:
 every header and table then says so ("quick: N runs"). The full run is what the docs quote.
@@ -32,6 +35,7 @@ import render  # benchmarks/render.py, beside this script
 BENCHMARKS = Path(__file__).resolve().parent
 REPO = BENCHMARKS.parent
 RESULTS = REPO / "docs" / "results"
+MODEL_CARD = REPO / "gripmpc" / "models" / "checkpoints" / "MODEL_CARD.md"
 
 
 @dc.dataclass(frozen=True)
@@ -232,6 +236,38 @@ def run_job(job: Job, *, quick: bool, out: Path, invoked: str) -> dict:
     return {"name": job.name, "status": "ok", "elapsed_s": elapsed, "error": None}
 
 
+def render_all(out: Path, jobs=JOBS) -> list[Path]:
+    """Render ``<name>.md`` again from each ``<name>.json`` in ``out`` (run nothing); the files written."""
+    written = []
+    for job in jobs:
+        path = Path(out) / f"{job.name}.json"
+        if path.is_file():
+            md = path.with_suffix(".md")
+            md.write_text(render.render(job.name, json.loads(path.read_text())))
+            written.append(md)
+    return written
+
+
+def update_model_card(out: Path, card: Path = MODEL_CARD) -> bool:
+    """Fill the shipped checkpoint's model card's generated blocks from ``out/forecaster.json`` (and
+    ``out/release_bound.json``, the checkpoint's metrics.json); True if the card changed. Only from the
+    repository's own results folder: a run into another folder leaves the card alone."""
+    forecaster = Path(out) / "forecaster.json"
+    if Path(out).resolve() != RESULTS.resolve() or not forecaster.is_file():
+        return False
+    bound = Path(out) / "release_bound.json"
+    blocks = render.model_card_blocks(
+        json.loads(forecaster.read_text()),
+        json.loads(bound.read_text()) if bound.is_file() else None,
+        json.loads((card.parent / "metrics.json").read_text()),
+    )
+    text = card.read_text()
+    filled = render.fill_blocks(text, blocks, where=str(card))
+    if filled != text:
+        card.write_text(filled)
+    return filled != text
+
+
 def write_index(out: Path, jobs=JOBS) -> Path:
     """``out/index.md``: every job's result with its header line (those not generated yet say so)."""
     rows = []
@@ -252,6 +288,9 @@ def main(argv: list[str] | None = None, jobs=JOBS) -> int:
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these (default: all)")
     parser.add_argument("--out", type=Path, default=RESULTS, help="results folder (default docs/results)")
     parser.add_argument("--list", action="store_true", help="print the jobs and their commands, run nothing")
+    parser.add_argument(
+        "--render", action="store_true", help="only render the Markdown, the index and the model card again"
+    )
     args = parser.parse_args(argv)
     names = [job.name for job in jobs]
     unknown = [name for name in args.only or () if name not in names]
@@ -261,6 +300,12 @@ def main(argv: list[str] | None = None, jobs=JOBS) -> int:
     if args.list:
         for job in chosen:
             print(f"{job.name:<20}{shlex.join(command(job, args.quick, args.out))}")
+        return 0
+    if args.render:
+        written = render_all(args.out, chosen)
+        index = write_index(args.out, jobs)
+        card = update_model_card(args.out)
+        print(f"rendered {len(written)} results and {index}" + (f"; updated {MODEL_CARD}" if card else ""))
         return 0
     invoked = shlex.join(["python", "benchmarks/run_all.py", *(sys.argv[1:] if argv is None else argv)])
     args.out.mkdir(parents=True, exist_ok=True)
@@ -282,6 +327,8 @@ def main(argv: list[str] | None = None, jobs=JOBS) -> int:
             failed.append(job.name)
             print(result["error"], file=sys.stderr)
     index = write_index(args.out, jobs)
+    if update_model_card(args.out):
+        print(f"updated the generated figures of {MODEL_CARD.relative_to(REPO)}")
     print(f"wrote {index} ({len(chosen) - len(failed)} of {len(chosen)} results in {total / 60:.1f} min)")
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -141,3 +142,259 @@ def test_the_release_bound_by_hand():
     # Draws that could not have given the window (NaN) and releases beyond the horizon do not count.
     mixed = np.array([[3.0], [np.nan], [70.0], [3.0]])
     assert bound.coverage_bound_steps(mixed) == (0, [1.0])
+
+
+# ------------------------------------------------------------------------------ run_all, headers and results
+
+REPO = BENCHMARKS.parent
+RESULTS = REPO / "docs" / "results"
+FAKE = """
+import sys
+sys.path.insert(0, {benchmarks!r})
+from machine import BenchRun, bench_parser
+from targets import Target
+
+parser = bench_parser("a fake benchmark")
+parser.add_argument("--runs", type=int, default=5)
+parser.add_argument("--fail", action="store_true")
+args = parser.parse_args()
+run = BenchRun(args)
+if args.fail:
+    raise RuntimeError("the fake benchmark failed on purpose")
+values = [1.5 * (i + 1) for i in range(args.runs)]
+print("run  value")
+targets = [Target("total", sum(values), ">=", 3.0, "N")]
+raise SystemExit(run.finish({{"runs": args.runs, "total": sum(values)}}, targets))
+"""
+
+
+@pytest.fixture
+def fake_job(tmp_path):
+    import run_all
+
+    script = tmp_path / "bench_fake.py"
+    script.write_text(FAKE.format(benchmarks=str(BENCHMARKS)))
+    return run_all.Job(
+        "fake", str(script), ("--runs", "5"), ("--runs", "2"), "quick: 2 runs", "a fake benchmark"
+    )
+
+
+def _git(*args, cwd=REPO) -> str:
+    return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, check=True).stdout.strip()
+
+
+def test_run_all_runs_a_quick_benchmark_and_writes_its_header_tables_and_index(tmp_path, fake_job):
+    import datetime as dt
+    import json
+    import os
+    from importlib.metadata import version
+
+    import machine
+    import numpy as np
+    import run_all
+
+    out = tmp_path / "results"
+    assert run_all.main(["--quick", "--out", str(out)], jobs=(fake_job,)) == 0
+    data = json.loads((out / "fake.json").read_text())
+    assert data["runs"] == 2 and data["total"] == 1.5 + 3.0  # the quick arguments, not the full ones
+    h = data["header"]
+    assert h["commit"] == _git("rev-parse", "--short=12", "HEAD") and isinstance(h["dirty"], bool)
+    date = dt.datetime.strptime(h["date"], "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=dt.UTC)
+    assert abs((dt.datetime.now(dt.UTC) - date).total_seconds()) < 120
+    assert (h["cpu"], h["cores"]) == (machine._cpu_model(), os.cpu_count())
+    assert h["load_before"] >= 0 and h["load_after"] >= 0
+    assert (h["python"], h["numpy"], h["drake"]) == (
+        machine.platform.python_version(),
+        np.__version__,
+        version("drake"),
+    )
+    assert h["command"] == f"python {fake_job.script} --runs 2 --json {out / 'fake.json'}"
+    assert data["run_all"] == {
+        "command": f"python benchmarks/run_all.py --quick --out {out}",
+        "quick": True,
+        "label": "quick: 2 runs",
+        "elapsed_s": data["run_all"]["elapsed_s"],
+        "title": "a fake benchmark",
+        "plot": None,
+    }
+    assert data["targets"] == [
+        {"name": "total", "value": 4.5, "op": ">=", "bound": 3.0, "unit": "N", "met": True}
+    ]
+    md = (out / "fake.md").read_text().splitlines()
+    assert md[0] == "# fake: a fake benchmark"
+    line = md[2]
+    assert line.startswith(f"commit {h['commit']}") and f"{h['cpu']}, {h['cores']} cores" in line
+    assert f"load {h['load_before']:.2f} → {h['load_after']:.2f}" in line and line.endswith(
+        "**quick: 2 runs**"
+    )
+    assert f"`{h['command']}`" in md[4]
+    assert "| total | 4.5 |" in md and "| total | 4.5 N | >= 3 N | met |" in md
+    captions = [row for row in md if row.startswith("**")]
+    assert captions == ["**Figures** (quick: 2 runs)", "**Targets: 1 of 1 met** (quick: 2 runs)"]
+    index = (out / "index.md").read_text()
+    assert (
+        f"- **fake**: a fake benchmark. [fake.md](fake.md) · [fake.json](fake.json)\n  {line}; targets 1 of 1"
+        in index
+    )
+
+
+def test_run_all_full_run_has_no_quick_label(tmp_path, fake_job):
+    import json
+
+    import run_all
+
+    assert run_all.main(["--out", str(tmp_path)], jobs=(fake_job,)) == 0
+    data = json.loads((tmp_path / "fake.json").read_text())
+    assert data["runs"] == 5 and data["total"] == 22.5 and data["run_all"]["label"] == "full"
+    assert "quick" not in (tmp_path / "fake.md").read_text()
+
+
+def test_a_benchmark_that_fails_fails_run_all_and_leaves_no_stale_result(tmp_path, fake_job, capsys):
+    import dataclasses as dc
+
+    import run_all
+
+    (tmp_path / "fake.json").write_text("{}")  # a result of an earlier run
+    broken = dc.replace(fake_job, quick=("--fail",))
+    assert run_all.main(["--quick", "--out", str(tmp_path)], jobs=(broken,)) == 1
+    assert not (tmp_path / "fake.json").exists()
+    assert "the fake benchmark failed on purpose" in capsys.readouterr().err
+    assert "- **fake**: a fake benchmark." in (index := (tmp_path / "index.md").read_text())
+    assert "Not generated yet." in index
+
+
+def test_run_all_rejects_an_unknown_name(fake_job, capsys):
+    import run_all
+
+    with pytest.raises(SystemExit) as exit_:
+        run_all.main(["--only", "nonesuch"], jobs=(fake_job,))
+    assert (
+        exit_.value.code == 2 and "--only: unknown nonesuch; expected some of fake" in capsys.readouterr().err
+    )
+
+
+def test_the_dirty_flag_ignores_what_run_all_writes(tmp_path):
+    import machine
+
+    _git("init", "-q", cwd=tmp_path)
+    (tmp_path / "code.py").write_text("x = 1\n")
+    (tmp_path / "docs" / "results").mkdir(parents=True)
+    (tmp_path / "docs" / "results" / "a.json").write_text("{}\n")
+    _git("add", ".", cwd=tmp_path)
+    _git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c", cwd=tmp_path)
+    commit, dirty = machine.git_state(tmp_path)
+    assert commit == _git("rev-parse", "--short=12", "HEAD", cwd=tmp_path) and dirty is False
+    (tmp_path / "docs" / "results" / "a.json").write_text('{"new": 1}\n')
+    (tmp_path / "docs" / "results" / "b.md").write_text("new\n")
+    assert machine.git_state(tmp_path) == (commit, False)
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert machine.git_state(tmp_path) == (commit, True)
+    other = tmp_path.parent / f"{tmp_path.name}_not_git"
+    other.mkdir()
+    assert machine.git_state(other) == ("unknown", None)
+
+
+def test_run_all_runs_one_real_benchmark_quick(tmp_path):
+    """bench_data at its smallest (1 pair, 1 per set: 2 settings x 2 sets x 2 directions = 8 handovers)."""
+    import json
+
+    import run_all
+
+    job = next(j for j in run_all.JOBS if j.name == "data")
+    job = run_all.dc.replace(job, quick=("--pairs", "1", "--per-set", "1"), quick_label="quick: 8 handovers")
+    assert run_all.main(["--quick", "--out", str(tmp_path)], jobs=(job,)) == 0
+    data = json.loads((tmp_path / "data.json").read_text())
+    assert data["config"] == {"pairs": 1, "per_set": 1, "settings": [1, 2]}
+    assert [r["handovers"] for r in data["rows"].values()] == [8, 8, 4]
+    md = (tmp_path / "data.md").read_text()
+    row = data["rows"]["write_synthetic"]
+    assert (
+        f"| write_synthetic | 8 | {row['median_s']:.2f} | {row['min_s']:.2f} | {row['ms_per_handover']:.2f} |"
+        in md
+    )
+    assert "**1 pairs, 1 per set and direction, settings [1, 2]; 1 timed runs** (quick: 8 handovers)" in md
+    assert [t["name"] for t in data["targets"]] == ["write_synthetic (8 handovers)", "load_handovers (8)",
+                                                   "data info (setting 1)"]  # fmt: skip
+
+
+def test_the_campaign_loop_rate_and_fixed_start_by_hand():
+    from bench_campaign import loop_rate
+
+    # One worker: runs 2-4 take 1 s each after a first that ended at 5 s: 1 run/s, so 4 s are not the loop.
+    assert loop_rate([5.0, 6.0, 7.0, 8.0], 1) == (1.0, 4.0)
+    # Two workers, their first runs at 5 and 5.5 s, two more by 6.5 s: 2 runs/s; 6.5 - 4 / 2 = 4.5 s.
+    assert loop_rate([5.0, 5.5, 6.0, 6.5], 2) == (2.0, 4.5)
+    rate, start = loop_rate([5.0, 5.5], 2)
+    assert np.isnan(rate) and np.isnan(start)
+
+
+# --------------------------------------------------------------------------- the committed results themselves
+
+RESULT_FILES = sorted(RESULTS.glob("*.json"))
+
+
+def test_every_result_the_docs_quote_is_committed():
+    import run_all
+
+    assert {p.stem for p in RESULT_FILES} == {job.name for job in run_all.JOBS}
+
+
+@pytest.mark.parametrize("path", RESULT_FILES, ids=lambda p: p.stem)
+def test_each_committed_result_is_its_json_rendered(path):
+    """No Markdown result is edited by hand: rendering its JSON again gives it byte for byte, and its header
+    names the commit, date, machine, load and command."""
+    import json
+
+    import render
+
+    data = json.loads(path.read_text())
+    assert path.with_suffix(".md").read_text() == render.render(path.stem, data)
+    h = data["header"]
+    assert {"commit", "dirty", "date", "cpu", "cores", "load_before", "load_after", "command"} <= set(h)
+    assert (
+        h["command"].startswith("python benchmarks/")
+        and f"--json docs/results/{path.stem}.json" in h["command"]
+    )
+    quick = data["run_all"]["quick"]
+    captions = [row for row in path.with_suffix(".md").read_text().splitlines() if row.startswith("**")]
+    assert captions and all(("(quick: " in c) == quick for c in captions), captions
+
+
+def test_the_index_lists_every_result_with_its_header_line():
+    import json
+
+    import render
+
+    index = (RESULTS / "index.md").read_text()
+    for path in RESULT_FILES:
+        assert f"- **{path.stem}**: " in index and render.header_line(json.loads(path.read_text())) in index
+
+
+def test_the_handover_ratio_is_the_two_real_time_factors_of_the_same_run():
+    import json
+
+    d = json.loads((RESULTS / "handover.json").read_text())
+    plant = np.median([d["sim_time_s"] / w for w in d["plant_alone_wall_s"]])
+    assert d["plant_alone_real_time_factor_median"] == pytest.approx(plant, rel=1e-12)
+    ratio = d["real_time_factor_median"] / plant
+    assert d["closed_loop_to_plant_alone"] == pytest.approx(ratio, rel=1e-12)
+    target = next(t for t in d["targets"] if t["name"].startswith("closed loop / plant alone"))
+    assert target["value"] == pytest.approx(ratio) and target["met"] is (ratio >= 0.8)
+
+
+def test_the_first_runs_of_the_robustness_campaign_end_as_its_results_say():
+    """The campaign is seeded, so its outcome counts are deterministic: its first runs, simulated again here,
+    end as docs/results/robustness.json records them (a behaviour change that moves them fails here until the
+    results are regenerated)."""
+    import json
+
+    from gripmpc.campaigns.engine import run_one
+    from gripmpc.campaigns.spec import load_spec
+
+    d = json.loads((RESULTS / "robustness.json").read_text())
+    spec = load_spec("robustness")
+    assert len(d["run_outcomes"]) == d["runs"]
+    for index in range(3):
+        record = run_one(spec, index)
+        assert record["error"] is None, record["error"]
+        assert record["outcome"] == d["run_outcomes"][str(index)], index

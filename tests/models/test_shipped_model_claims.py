@@ -1,13 +1,14 @@
-"""The shipped forecaster's published figures recomputed from scratch (README "Measured figures", model card).
+"""The shipped forecaster's published figures recomputed from scratch (the model card, docs/results).
 
 Held-out synthetic pairs: the model card's data set is regenerated (``SynthConfig(pairs=13, per_set=6,
 masses=(0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0), seed=0)``, read with ``--masses`` of all seven classes) and the
 shipped checkpoint evaluated with ``gripmpc.models.evaluate`` on test pairs 12 and 13 (5 fixed windows per
 handover, seed 0), overall and per weight class, 1.4 kg being the class held out of training. The run is
-deterministic: its figures must equal ``metrics.json``'s (to 1e-5 N) and round to the README's table.
+deterministic: its figures must equal ``metrics.json``'s and the generated results'
+(``docs/results/forecaster.json``, which the docs and the model card quote) to 1e-5 N.
 
 Real recording: the one Handovers@RPL sample (pair 0, 0.8 kg, never trained on), through ``gripmpc evaluate
-... --test-pairs 0 --mass-kg 0.8 --baselines-from SYNTH`` (the command the README prints), recomputed by hand
+... --test-pairs 0 --mass-kg 0.8 --baselines-from SYNTH`` (the model card's command), recomputed by hand
 with the streaming forecaster's float64 path.
 """
 
@@ -24,20 +25,13 @@ from gripmpc.models.config import TrainConfig
 from gripmpc.models.windows import draw_windows
 
 METRICS = json.loads((DEFAULT_CHECKPOINT.parent / "metrics.json").read_text())
+RESULTS = Path(__file__).parents[2] / "docs" / "results"
+ACCURACY = json.loads((RESULTS / "forecaster.json").read_text())["accuracy"]
 SAMPLE = Path(__file__).parents[1] / "fixtures" / "handovers_rpl_sample"
 MASSES = (0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0)
 TRAIN_MASSES = [0.8, 1.0, 1.2, 1.6, 1.8, 2.0]
 CARD_DATA = SynthConfig(pairs=13, per_set=6, masses=MASSES, seed=0)
 MODELS = ("lstm", "loadshare", "constant")
-# README "Measured figures", Forecaster table, as printed: RMSE [N], release error median, p90 [ms].
-README_TABLE = {
-    "lstm": (2.24, 50, 125),
-    "loadshare": (3.76, 150, 292),
-    "constant": (4.66, 192, 392),
-}
-README_HELD_OUT_RMSE = {"lstm": 1.93, "loadshare": 3.23, "constant": 4.43}
-README_REAL = {"lstm": (1.02, 17), "loadshare": (1.03, 100), "constant": (2.37, 158)}
-README_DECIMALS = (2, 0, 0)
 
 
 @pytest.fixture(scope="module")
@@ -69,22 +63,61 @@ def test_the_checkpoint_is_the_extended_recipe_without_the_held_out_class():
     assert ckpt.train["test_pairs"] == [12, 13] and ckpt.train["train_pairs"] == list(range(1, 12))
 
 
-def test_figures_equal_the_model_cards_metrics(held_out):
+def _assert_same_figures(got: dict, want: dict, where: str) -> None:
+    """Two evaluations agree: RMSE and NRMSE to 1e-5, release-time errors (whole horizon steps) exactly."""
+    assert got["test_pairs"] == want["test_pairs"] and got["n_test_samples"] == want["n_test_samples"], where
+    groups = [(got["models"], want["models"], "all")]
+    assert list(got["by_mass"]) == list(want["by_mass"]), where
+    groups += [(got["by_mass"][k]["models"], want["by_mass"][k]["models"], k) for k in want["by_mass"]]
+    for got_models, want_models, group in groups:
+        assert list(got_models) == list(want_models), (where, group)
+        for name in want_models:
+            g, w = got_models[name], want_models[name]
+            assert g["rmse_n"] == pytest.approx(w["rmse_n"], abs=1e-5), (where, group, name)
+            assert g["nrmse"] == pytest.approx(w["nrmse"], abs=1e-5), (where, group, name)
+            for key in ("median", "p90", "n"):  # whole horizon steps of 1000/120 ms: exact
+                assert g["release_time_error_ms"][key] == pytest.approx(
+                    w["release_time_error_ms"][key], abs=1e-9
+                ), (where, group, name, key)
+
+
+def test_figures_equal_the_model_cards_metrics_and_the_generated_results(held_out):
     result, card = held_out[2], METRICS["evaluation"]
     assert result["test_pairs"] == card["test_pairs"] == [12, 13]
     assert result["n_test_samples"] == card["n_test_samples"] == 2 * 7 * 2 * 2 * 6 * 5
-    groups = [(result["models"], card["models"])]
-    groups += [(result["by_mass"][k]["models"], card["by_mass"][k]["models"]) for k in card["by_mass"]]
-    assert list(result["by_mass"]) == list(card["by_mass"]) == [f"{m:g}" for m in MASSES]
+    assert list(result["by_mass"]) == [f"{m:g}" for m in MASSES]
     assert [k for k, c in result["by_mass"].items() if c["held_out"]] == ["1.4"]
-    for got_models, want_models in groups:
-        for name in MODELS:
-            got, want = got_models[name], want_models[name]
-            assert got["rmse_n"] == pytest.approx(want["rmse_n"], abs=1e-5), name
-            for key in ("median", "p90", "n"):  # whole horizon steps of 1000/120 ms: exact
-                assert got["release_time_error_ms"][key] == pytest.approx(
-                    want["release_time_error_ms"][key], abs=1e-9
-                ), (name, key)
+    _assert_same_figures(result, card, "metrics.json")
+    _assert_same_figures(result, ACCURACY["held_out"], "docs/results/forecaster.json")
+
+
+def test_the_generated_ratios_are_those_of_the_recomputed_rmse(held_out):
+    result = held_out[2]
+    groups = {"all": result["models"], **{k: c["models"] for k, c in result["by_mass"].items()}}
+    assert set(ACCURACY["rmse_ratios"]) == set(groups)
+    for group, models in groups.items():
+        ratios = ACCURACY["rmse_ratios"][group]
+        lstm = models["lstm"]["rmse_n"]
+        assert ratios["to_constant"] == pytest.approx(lstm / models["constant"]["rmse_n"], rel=1e-5), group
+        assert ratios["to_loadshare"] == pytest.approx(lstm / models["loadshare"]["rmse_n"], rel=1e-5), group
+
+
+def test_the_model_card_figures_are_generated_from_the_results():
+    """The model card's tables and figures are what ``benchmarks/run_all.py`` renders from the results and
+    the checkpoint's metrics.json: rendering them again changes nothing (a hand edit or a stale card
+    fails)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parents[2] / "benchmarks"))
+    import render
+
+    card = (DEFAULT_CHECKPOINT.parent / "MODEL_CARD.md").read_text()
+    bound = json.loads((RESULTS / "release_bound.json").read_text())
+    blocks = render.model_card_blocks(json.loads((RESULTS / "forecaster.json").read_text()), bound, METRICS)
+    assert set(blocks) == {"held-out", "targets", "real-sample", "training"}
+    assert render.fill_blocks(card, blocks) == card
+    lstm = ACCURACY["held_out"]["models"]["lstm"]
+    assert f"| lstm (this checkpoint) | {lstm['rmse_n']:.3f} |" in card
 
 
 def test_rmse_targets_hold_overall_and_in_every_weight_class(held_out):
@@ -98,23 +131,8 @@ def test_rmse_targets_hold_overall_and_in_every_weight_class(held_out):
         assert release["lstm"] < min(release["loadshare"], release["constant"]), release
 
 
-def test_figures_round_to_the_readme_table(held_out):
-    for name, stated in README_TABLE.items():
-        m = held_out[2]["models"][name]
-        r = m["release_time_error_ms"]
-        measured = (m["rmse_n"], r["median"], r["p90"])
-        for value, shown, decimals in zip(measured, stated, README_DECIMALS, strict=True):
-            assert round(value, decimals) == pytest.approx(shown, abs=1e-12), (name, value, shown)
-        held = held_out[2]["by_mass"]["1.4"]["models"][name]["rmse_n"]
-        assert round(held, 2) == pytest.approx(README_HELD_OUT_RMSE[name], abs=1e-12), name
-        real = METRICS["real_sample"]["models"][name]
-        shown_rmse, shown_release = README_REAL[name]
-        assert round(real["rmse_n"], 2) == pytest.approx(shown_rmse, abs=1e-12), name
-        assert round(real["release_time_error_ms"]["median"]) == shown_release, name
-
-
 def test_cli_evaluates_the_real_sample_with_baselines_from_the_synthetic_data(held_out, tmp_path, capsys):
-    """The README's real-recording figures, by the command it prints; the LSTM's RMSE recomputed with
+    """The real-recording figures, by the command the model card prints; the LSTM's RMSE recomputed with
     GripForecaster.predict (numpy float64, not the padded torch batch) on the windows drawn here."""
     synth = held_out[0]
     out = tmp_path / "real.json"
@@ -141,6 +159,7 @@ def test_cli_evaluates_the_real_sample_with_baselines_from_the_synthetic_data(he
         card = METRICS["real_sample"]["models"][name]
         assert result["models"][name]["rmse_n"] == pytest.approx(card["rmse_n"], abs=1e-5), name
         assert result["models"][name]["release_time_error_ms"] == card["release_time_error_ms"], name
+    _assert_same_figures(result, ACCURACY["real_sample"], "docs/results/forecaster.json, real sample")
     assert f"{lstm['rmse_n']:.3f}" in printed
 
 
