@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 from bench_robustness import run_campaign_command  # benchmarks/bench_robustness.py, beside this script
-from machine import BenchRun, bench_parser
+from machine import REPO, BenchRun, bench_parser
 from targets import Target
 
 POLICIES = "lstm,lstm_frozen,constant_forecast,threshold,loadshare,hold"
@@ -46,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
             shutil.copyfile(out / "benchmark.png", args.plot)
             print(f"wrote {args.plot}")
     print(f"ran: {command}")
+    spec = str(result["spec"]).removeprefix("spec ")  # the path from the repository root, not this machine's
+    result["spec"] = spec.removeprefix(f"{REPO}/")
     policies = result["policies"]
     targets = []
     for name, summary in policies.items():

@@ -540,7 +540,7 @@ def _forecaster(d: dict) -> list[str]:
             m = c["models"]
             classes.append(
                 [
-                    f"{key}{' (held out of training)' if c['held_out'] else ''}",
+                    f"{float(key):.1f}{' (held out of training)' if c['held_out'] else ''}",
                     c["n_test_samples"],
                     fmt(m["lstm"]["rmse_n"], ".2f"),
                     fmt(m["loadshare"]["rmse_n"], ".2f"),
@@ -833,7 +833,7 @@ def model_card_blocks(forecaster: dict, release_bound: dict | None, metrics: dic
     classes = []
     for key, c in held["by_mass"].items():
         m, r = c["models"], ratios[key]
-        name = f"**{key} (held out of training)**" if c["held_out"] else key
+        name = f"**{float(key):.1f} (held out of training)**" if c["held_out"] else f"{float(key):.1f}"
         classes.append(
             [name, c["n_test_samples"], *(fmt(m[k]["rmse_n"], ".2f") for k in ("lstm", "loadshare",
                                                                                "constant")),
@@ -887,7 +887,7 @@ def model_card_blocks(forecaster: dict, release_bound: dict | None, metrics: dic
     if held_out_class is not None:
         r = ratios[held_out_class]
         held_text = (
-            f", the held-out {held_out_class} kg class included ({r['to_constant']:.2f}×, "
+            f", the held-out {float(held_out_class):.1f} kg class included ({r['to_constant']:.2f}×, "
             f"{r['to_loadshare']:.2f}×)"
         )
     lines = [

@@ -203,13 +203,8 @@ def run_job(job: Job, *, quick: bool, out: Path, invoked: str) -> dict:
     Returns:
         ``{"name", "status": "ok" | "failed", "elapsed_s", "error"}``.
     """
-    argv = command(job, quick, out, python=sys.executable)
-    script = Path(argv[1])
-    argv[1] = str(script if script.is_absolute() else REPO / script)
-    for i, arg in enumerate(argv[2:], start=2):  # the output paths as this process sees them
-        if argv[i - 1] in ("--json", "--plot") and not Path(arg).is_absolute():
-            argv[i] = str(REPO / arg)
-    path = Path(argv[argv.index("--json") + 1])
+    argv = command(job, quick, out, python=sys.executable)  # paths relative to REPO, its working directory
+    path = REPO / argv[argv.index("--json") + 1]
     path.unlink(missing_ok=True)
     env = {
         **os.environ,

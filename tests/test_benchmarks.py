@@ -398,3 +398,18 @@ def test_the_first_runs_of_the_robustness_campaign_end_as_its_results_say():
         record = run_one(spec, index)
         assert record["error"] is None, record["error"]
         assert record["outcome"] == d["run_outcomes"][str(index)], index
+
+
+def test_the_forecaster_benchmark_times_the_shipped_mass_input_checkpoint(tmp_path):
+    """Its baselines read the network's own input width (the shipped checkpoint has the mass channel)."""
+    import json
+
+    import bench_forecaster
+
+    out = tmp_path / "f.json"
+    assert bench_forecaster.main(["--samples", "30", "--warmup", "5", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert {r["samples"] for name, r in d["rows"].items() if not name.startswith("whole")} == {30}
+    rows = d["rows"]
+    ratio = rows["GripForecaster.update"]["median_us"] / rows["plain numpy LSTM step"]["median_us"]
+    assert d["ratio_to_numpy"] == pytest.approx(ratio) and "accuracy" not in d
