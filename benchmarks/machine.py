@@ -96,7 +96,7 @@ def git_state(root: Path = REPO) -> tuple[str, bool | None]:
 
 
 def command_line(argv: list[str] | None = None, script: str | None = None) -> str:
-    """The command as typed from the repository root: ``python benchmarks/bench_x.py ARGS``."""
+    """The command as typed from the repository root: ``python benchmarks/bench_X.py ARGS``."""
     script = sys.argv[0] if script is None else script
     path = Path(script).resolve()
     try:

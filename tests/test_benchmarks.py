@@ -379,7 +379,7 @@ def test_the_handover_ratio_is_the_two_real_time_factors_of_the_same_run():
     ratio = d["real_time_factor_median"] / plant
     assert d["closed_loop_to_plant_alone"] == pytest.approx(ratio, rel=1e-12)
     target = next(t for t in d["targets"] if t["name"].startswith("closed loop / plant alone"))
-    assert target["value"] == pytest.approx(ratio) and target["met"] is (ratio >= 0.8)
+    assert target["value"] == pytest.approx(ratio) and target["met"] is bool(ratio >= 0.8)
 
 
 def test_the_first_runs_of_the_robustness_campaign_end_as_its_results_say():
