@@ -11,7 +11,7 @@ giver's grasp frame, H the taker's). The time stamps increase by at least half a
 than that are one sample (the newest values are kept), so a forced publish at the final time just after the
 last periodic sample, or one that repeats it, does not leave a near-zero step for the judge to differentiate.
 
-==========================  ========  ==============================================================
+==========================  ========= ==============================================================
 ``t``                       (n,)      time [s]
 ``baton_position_W``        (n, 3)    baton centre (body origin = centre of mass) in W [m]
 ``baton_rotation_W``        (n, 3, 3) R_WB
@@ -36,7 +36,7 @@ last periodic sample, or one that repeats it, does not leave a near-zero step fo
 ``giver_pad_points_G``      (k, 3)    constant: centres of the giver's pad contact spheres in G at t = 0 [m]
 ``baton_mass``, ``mu``,     ()        the true baton mass [kg], friction coefficient, gravity [m/s²]
 ``gravity``
-==========================  ========  ==============================================================
+==========================  ========= ==============================================================
 """
 
 import dataclasses as dc
