@@ -46,6 +46,7 @@ class HandoverMeshcat(Meshcat):
     once :func:`frame_handover` has given it the run's signals; otherwise Drake's Meshcat unchanged."""
 
     def __init__(self, params: MeshcatParams):
+        """Start the server as Drake's ``Meshcat(params)`` does (a RuntimeError if no port is free)."""
         super().__init__(params)
         self.replay_duration: float | None = None  # [s] the recorded run's length
         self.replay_phases: list[tuple[float, str]] = []
