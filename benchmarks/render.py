@@ -898,16 +898,19 @@ def model_card_blocks(forecaster: dict, release_bound: dict | None, metrics: dic
         f"({min(per_class_release):.0f}–{max(per_class_release):.0f} ms).",
     ]
     if release_bound is not None:
-        shares = release_bound["best_share_within_steps"]
-        within = shares[3] if len(shares) > 3 else shares[-1]  # 3 steps = 25 ms at 120 Hz
+        shares = release_bound["best_share_within_steps"]  # d = 0, 1, ... steps, up to the first >= 1/2
         bounds = [r["bound_ms"] for r in release_bound["by_mass"].values()]
         quick = f" ({label(release_bound)})" if label(release_bound) else ""
+        below = (
+            f"no forecast can expect to keep more than {shares[-2]:.0%} of the {release_bound['windows']} "
+            f"scored windows within {(len(shares) - 2) * 1000 / 120:.1f} ms, so "
+            if len(shares) > 1
+            else ""
+        )
         lines.append(
-            f"- The bound{quick}: no forecast can expect to keep more than {within:.0%} of the "
-            f"{release_bound['windows']} scored windows within 25 ms, so the release-time error median of "
-            f"any wrench-only forecaster is at least {release_bound['bound_ms']:.1f} ms ({min(bounds):.0f}–"
-            f"{max(bounds):.0f} ms per weight class); the LSTM's lies "
-            f"{release - release_bound['bound_ms']:.0f} ms above it. "
+            f"- The bound{quick}: {below}the release-time error median of any wrench-only forecaster is at "
+            f"least {release_bound['bound_ms']:.1f} ms ({min(bounds):.1f}–{max(bounds):.1f} ms per weight "
+            f"class); the LSTM's lies {release - release_bound['bound_ms']:.1f} ms above it. "
             + _source("release_bound", release_bound)
         )
     blocks["targets"] = "\n".join(lines)
