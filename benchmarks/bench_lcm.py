@@ -29,19 +29,11 @@ from pathlib import Path
 
 import numpy as np
 from machine import BenchRun, bench_parser  # benchmarks/machine.py, beside this script
+from targets import LCM_AGREEMENT_TOLERANCES as TOLERANCES
 from targets import MAX_DEADLINE_MISSES, MAX_LATENCY_P99_US, Target
 
 REPO = Path(__file__).resolve().parents[1]
 URL = "udpm://239.255.76.67:7667?ttl=0"
-TICK_S = 1.0 / 120.0
-TOLERANCES = {  # metric -> allowed |LCM - in process| (same units)
-    "release_start_s": TICK_S,
-    "first_taker_contact_s": TICK_S,
-    "last_giver_contact_s": TICK_S,
-    "transfer_time_ms": TICK_S * 1e3,
-    "max_slip_mm": 0.05,
-    "min_no_slip_margin_n": 0.2,
-}
 
 
 def agreement(scenario_file, overrides: list[str]) -> dict:

@@ -65,8 +65,8 @@ JOBS = (
     Job(
         "handover",
         "benchmarks/bench_handover.py",
-        ("--runs", "3"),
-        ("--runs", "1"),
+        ("--runs", "3", "--profile"),
+        ("--runs", "1", "--profile"),
         "quick: 1 run",
         "the 3 s default handover: closed-loop real-time factor against the plant alone's, controller tick",
     ),

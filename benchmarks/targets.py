@@ -49,7 +49,16 @@ PULL_RATIO = 3.0  # hold vs the default policy: taker pull peak at least this ma
 # bench_robustness: the robustness campaign, among its feasible runs.
 MAX_DROPPED_OR_YANKED = 0  # runs dropped or yanked
 
-# bench_lcm: the controller over UDP multicast, two processes.
+# bench_lcm: the memq:// lock-step handover against the in-process one (metric -> allowed |LCM - in process|,
+# in the metric's units: event times within one 120 Hz control tick), then two processes over UDP multicast.
+LCM_AGREEMENT_TOLERANCES = {
+    "release_start_s": 1.0 / 120.0,
+    "first_taker_contact_s": 1.0 / 120.0,
+    "last_giver_contact_s": 1.0 / 120.0,
+    "transfer_time_ms": 1e3 / 120.0,
+    "max_slip_mm": 0.05,
+    "min_no_slip_margin_n": 0.2,
+}
 MAX_LATENCY_P99_US = 2000.0  # wrench message in to the command that used it out
 MAX_DEADLINE_MISSES = 0
 
