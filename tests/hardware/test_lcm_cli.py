@@ -18,8 +18,8 @@ def test_hardware_without_a_robot_holds_the_hold_grip_reports_stale_and_exits_1(
     np.testing.assert_array_equal(signals["grip_command"], np.full(30, 20.0))  # the scenario's hold_grip
     assert signals["release"].max() == 0.0
     assert {p.name for p in out.iterdir()} >= {"scenario.yaml", "hardware.yaml", "controller.lcmlog"}
-    printed = json.loads(capsys.readouterr().out.split("wrote")[0])
-    assert printed["stale_wrench_events"] == 0  # never fresh, so it never went stale: no event
+    assert capsys.readouterr().out.startswith("controller: stopped after 0.25 s (30 ticks), faulted")
+    assert metrics["stale_wrench_events"] == 0  # never fresh, so it never went stale: no event
 
 
 def test_an_unknown_hardware_setting_exits_2_naming_it(tmp_path, capsys):
@@ -62,3 +62,11 @@ def test_the_real_time_loop_runs_on_the_cpus_it_is_given_and_gives_them_back():
     run_controller(station, lcm, should_stop=lambda: seen.append(os.sched_getaffinity(0)) or len(seen) > 3)
     assert seen and all(s == {cpu} for s in seen)
     assert os.sched_getaffinity(0) == before
+
+
+def test_a_wrench_stamp_unit_other_than_ms_or_us_exits_2_naming_the_field(tmp_path, capsys):
+    status = main(
+        ["hardware", "--lcm", "memq://", "--out", str(tmp_path), "--set", "hardware.wrench_stamp_unit=ns"]
+    )
+    assert status == 2
+    assert "hardware.wrench_stamp_unit: expected one of 'ms', 'us'" in capsys.readouterr().err
