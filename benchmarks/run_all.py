@@ -205,7 +205,9 @@ def run_job(job: Job, *, quick: bool, out: Path, invoked: str) -> dict:
     """
     argv = command(job, quick, out, python=sys.executable)  # paths relative to REPO, its working directory
     path = REPO / argv[argv.index("--json") + 1]
-    path.unlink(missing_ok=True)
+    stale = [path, path.with_suffix(".md"), path.with_suffix(".png")]
+    for old in stale:  # a failed run leaves no result of an earlier one behind
+        old.unlink(missing_ok=True)
     env = {
         **os.environ,
         "PYTHONPATH": os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p),

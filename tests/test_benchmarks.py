@@ -254,10 +254,11 @@ def test_a_benchmark_that_fails_fails_run_all_and_leaves_no_stale_result(tmp_pat
 
     import run_all
 
-    (tmp_path / "fake.json").write_text("{}")  # a result of an earlier run
+    for suffix in (".json", ".md", ".png"):  # a result of an earlier run
+        (tmp_path / f"fake{suffix}").write_text("{}")
     broken = dc.replace(fake_job, quick=("--fail",))
     assert run_all.main(["--quick", "--out", str(tmp_path)], jobs=(broken,)) == 1
-    assert not (tmp_path / "fake.json").exists()
+    assert not any((tmp_path / f"fake{suffix}").exists() for suffix in (".json", ".md", ".png"))
     assert "the fake benchmark failed on purpose" in capsys.readouterr().err
     assert "- **fake**: a fake benchmark." in (index := (tmp_path / "index.md").read_text())
     assert "Not generated yet." in index
