@@ -183,8 +183,8 @@ JOBS = (
 
 def command(job: Job, quick: bool, out: Path, python: str = "python") -> list[str]:
     """The job's command line, its ``--json`` (and ``--plot``) into ``out``."""
-    out = Path(out)
-    shown = out.relative_to(REPO) if out.resolve().is_relative_to(REPO) else out
+    out = Path(out).resolve()
+    shown = out.relative_to(REPO) if out.is_relative_to(REPO) else out
     argv = [
         python,
         job.script,

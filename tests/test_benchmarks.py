@@ -1,7 +1,9 @@
-"""The benchmarks' target check: a missed target gives exit status 1, every benchmark offers ``--check``.
+"""The benchmarks' target check, their results pipeline (``benchmarks/run_all.py``) and the committed results.
 
-The heavy benchmarks themselves are not run here (timing belongs to benchmarks, not tests); the helper they
-share is fed constructed figures, and each script's ``--help`` is read in a subprocess.
+The heavy benchmarks themselves are not run here, and no test asserts on a timing (timing belongs to
+benchmarks, not tests): the target check is fed constructed figures, each script's ``--help`` is read in a
+subprocess, run_all runs a fake benchmark and the smallest real one, and the committed docs/results are
+checked to be their JSON rendered, with deterministic figures recomputed where that is cheap.
 """
 
 import io
