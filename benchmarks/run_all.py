@@ -65,8 +65,8 @@ JOBS = (
     Job(
         "handover",
         "benchmarks/bench_handover.py",
-        ("--runs", "3"),
-        ("--runs", "1"),
+        ("--runs", "3", "--profile"),
+        ("--runs", "1", "--profile"),
         "quick: 1 run",
         "the 3 s default handover: closed-loop real-time factor against the plant alone's, controller tick",
     ),
@@ -183,8 +183,8 @@ JOBS = (
 
 def command(job: Job, quick: bool, out: Path, python: str = "python") -> list[str]:
     """The job's command line, its ``--json`` (and ``--plot``) into ``out``."""
-    out = Path(out)
-    shown = out.relative_to(REPO) if out.resolve().is_relative_to(REPO) else out
+    out = Path(out).resolve()
+    shown = out.relative_to(REPO) if out.is_relative_to(REPO) else out
     argv = [
         python,
         job.script,
@@ -205,7 +205,9 @@ def run_job(job: Job, *, quick: bool, out: Path, invoked: str) -> dict:
     """
     argv = command(job, quick, out, python=sys.executable)  # paths relative to REPO, its working directory
     path = REPO / argv[argv.index("--json") + 1]
-    path.unlink(missing_ok=True)
+    stale = [path, path.with_suffix(".md"), path.with_suffix(".png")]
+    for old in stale:  # a failed run leaves no result of an earlier one behind
+        old.unlink(missing_ok=True)
     env = {
         **os.environ,
         "PYTHONPATH": os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p),

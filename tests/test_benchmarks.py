@@ -1,7 +1,9 @@
-"""The benchmarks' target check: a missed target gives exit status 1, every benchmark offers ``--check``.
+"""The benchmarks' target check, their results pipeline (``benchmarks/run_all.py``) and the committed results.
 
-The heavy benchmarks themselves are not run here (timing belongs to benchmarks, not tests); the helper they
-share is fed constructed figures, and each script's ``--help`` is read in a subprocess.
+The heavy benchmarks themselves are not run here, and no test asserts on a timing (timing belongs to
+benchmarks, not tests): the target check is fed constructed figures, each script's ``--help`` is read in a
+subprocess, run_all runs a fake benchmark and the smallest real one, and the committed docs/results are
+checked to be their JSON rendered, with deterministic figures recomputed where that is cheap.
 """
 
 import io
@@ -254,10 +256,11 @@ def test_a_benchmark_that_fails_fails_run_all_and_leaves_no_stale_result(tmp_pat
 
     import run_all
 
-    (tmp_path / "fake.json").write_text("{}")  # a result of an earlier run
+    for suffix in (".json", ".md", ".png"):  # a result of an earlier run
+        (tmp_path / f"fake{suffix}").write_text("{}")
     broken = dc.replace(fake_job, quick=("--fail",))
     assert run_all.main(["--quick", "--out", str(tmp_path)], jobs=(broken,)) == 1
-    assert not (tmp_path / "fake.json").exists()
+    assert not any((tmp_path / f"fake{suffix}").exists() for suffix in (".json", ".md", ".png"))
     assert "the fake benchmark failed on purpose" in capsys.readouterr().err
     assert "- **fake**: a fake benchmark." in (index := (tmp_path / "index.md").read_text())
     assert "Not generated yet." in index
