@@ -41,7 +41,17 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from gripmpc.data.handover import GRIP_THRESHOLD
+from gripmpc.control.let_go import (
+    HELD_LOAD_HISTORY,
+    HELD_LOAD_LEAD,
+    HeldLoad,
+    LetGoConfig,
+    LetGoState,
+    filter_gain,
+    held_load,
+    let_go_step,
+    validate_let_go,
+)
 from gripmpc.systems.frames import load_from_wrench
 from gripmpc.systems.lifetime import weak_callback
 
@@ -54,11 +64,6 @@ _OTHER_STATUS = 3
 RELEASING_MARGIN = 0.5
 """[N] a reference that falls this far below the hold grip within its horizon is releasing (see
 LetGoConfig)."""
-
-HELD_LOAD_LEAD = 0.1
-"""[s] the held load (the load the giver carried alone, against which its share is measured once release
-starts) is the mean load from 2 × this to this long before release starts: a taker who takes or lifts the
-load while the trigger waits for its persistence (or a noisy sample) does not move it."""
 
 STATUS_SIZE = 8
 """Length of the ``status`` output (see :class:`GripController`)."""
@@ -145,60 +150,6 @@ def with_torsion(load: np.ndarray, torque: float, radius: float, squeeze_axis: n
         tangential = np.cross(squeeze_axis, helper)
         size = float(np.linalg.norm(tangential))
     return normal + tangential * (equivalent / size)
-
-
-@dc.dataclass
-class LetGoConfig:
-    """When the giver lets go of an object the taker carries (builtins only, so a scenario can nest it).
-
-    Once release has started, the giver compares the load it still supplies with the load it held alone before
-    release (the *held load*: the mean load 0.2 to 0.1 s before release starts, :data:`HELD_LOAD_LEAD`), as
-    its share of it, ``σ = (L · L_hold) / |L_hold|²``, low-pass filtered
-    with ``share_time_constant``. While ``σ <= share`` the taker carries the object: the giver holds only the
-    weight not yet taken, not what the taker pulls, pushes or lifts (:func:`yield_to_taker`; a lift is never
-    held against once release started). It yields so on any tick whose own, unfiltered share is at most
-    ``share`` too: as a lift takes the object out of the fingers of a giver whose grip already fell, the
-    filtered share lags, and one sample's push and twist, read as the fingers lose and regain contact, would
-    otherwise close them again on an object the taker is lifting away. Once ``σ <= share`` has lasted
-    ``dwell`` s the giver
-    lets go: it stops enforcing the no-slip floor, and if the release policy is releasing (its reference falls
-    more than :data:`RELEASING_MARGIN` below the hold grip within the horizon) it completes the release at
-    once (command 0: the fingers open); a policy that holds (``hold``) is still tracked. Once let go, a
-    share above ``regrip_share`` that has also risen by ``regrip_share - share`` above its lowest since the
-    let-go restores the floor at once (the taker let go again; the hysteresis keeps sensor noise and the
-    opening fingers' last touches from re-closing them, and the rise keeps a share that is still falling
-    after an early let-go (below) from re-closing them at once). This lets go of an object with a residual
-    load left on the giver (a taker carrying 90 % of it), or with a biased wrist sensor (a 0.8 N offset reads
-    as load for ever); it never lets go of a taker who does not carry the object (the share stays high),
-    and never yields it a pull that the jaws can hold against, so a taker too weak to carry it cannot drag
-    it out of the giver's hand.
-
-    The dwell is cut short once the release has run its course: while the taker carries the object, a
-    command below ``opened_grip`` (the actuator's open threshold: the fingers no longer press on it) lets go
-    at once. Otherwise a biased wrist sensor's offset, read as a last bit of load, would make the no-slip
-    floor close the opening fingers again for the rest of the dwell, onto an object the taker is already
-    lifting away (a 0.8 N bias asks for about 1.5 N: enough to drag it through the fingers).
-
-    Two takers are let go at once, without dwell. One lifts the object beyond its weight (unfiltered share
-    <= ``lifted_share`` for ``lifted_samples`` ticks in a row: a lone sample of contact chatter does not
-    count). The other pulls it out of the giver's hand harder than the jaws can hold against, and already
-    supplies a force larger than the held load by the safety factor: for ``overpowered_samples`` ticks in a
-    row the load holds the object back against a pull, its no-slip floor (twist included) exceeds
-    ``grip_max``, and ``‖L_hold − L‖ >= s ‖L_hold‖`` (``s`` the MPC's ``safety_factor``, the margin the
-    giver keeps for itself). Holding on could not keep the object from sliding through the fingers (it
-    would be yanked out of them), and a hand whose friction already carries a force that much larger than
-    the weight can carry the weight (a taker too weak to, pulling at the limit of its grip, supplies less).
-    """
-
-    share: float = 0.2  # [-] the giver lets go once it carries at most this share of the held load
-    dwell: float = 0.1  # [s] the share must stay at or below ``share`` this long
-    regrip_share: float = 0.5  # [-] once let go, the floor returns only when the share exceeds this
-    lifted_share: float = -0.1  # [-] an unfiltered share at or below this (the taker lifts the object out of
-    # the giver's hand: the jaws would have to hold it down) for lifted_samples ticks in a row lets go at once
-    lifted_samples: int = 6
-    overpowered_samples: int = 3  # ticks in a row the taker pulls harder than the gripper can hold against
-    opened_grip: float = GRIP_THRESHOLD  # [N] while the taker carries it, a command below this lets go now
-    share_time_constant: float = 0.03  # [s] first-order low-pass of the share (sensor noise)
 
 
 @dc.dataclass(frozen=True)
@@ -350,23 +301,8 @@ class GripController(LeafSystem):
                 f"got {load_lead!r}"
             )
         self._load_lead_ticks = float(load_lead) / self.period
-        let_go = LetGoConfig() if let_go is None else dc.replace(let_go)
-        for name in ("lifted_samples", "overpowered_samples"):
-            value = getattr(let_go, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"let_go.{name}: expected an integer >= 1, got {value!r}")
-        for name in ("share", "dwell", "share_time_constant", "regrip_share", "lifted_share", "opened_grip"):
-            value = getattr(let_go, name)
-            low = -math.inf if name == "lifted_share" else 0.0
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not (math.isfinite(value) and value >= low)
-            ):
-                raise ValueError(f"let_go.{name}: expected a finite number >= {low}, got {value!r}")
-        self._let_go = let_go
-        tau = float(let_go.share_time_constant)
-        self._share_gain = 1.0 if tau == 0 else 1.0 - math.exp(-float(config.dt) / tau)
+        self._let_go = validate_let_go(LetGoConfig() if let_go is None else let_go)
+        self._share_gain = filter_gain(self._let_go, self.period)
         self._plan_type = GripPlan
         self._contact_shape = (N, self._mpc.grasp.count, 3)
         self._mpc_log = logging.getLogger(type(self._mpc).__module__)
@@ -383,12 +319,14 @@ class GripController(LeafSystem):
             [np.full(N, float(initial_grip)), np.full(N, float(initial_grip)), np.zeros(N)]
         )
         # Slices of the memory group: x̂⁻, last valid load, x̂ used, plan (command, grip, floor), contacts,
-        # the held load, [filtered share, time at or below the let-go share, ticks in a row lifted, ticks in a
-        # row overpowered, lowest share since the let-go], the recent valid loads (oldest first), how many
-        # of them are filled, and the last valid load as measured.
+        # the held load (HeldLoad), the let-go bookkeeping (LetGoState), the recent valid loads (oldest
+        # first), how many of them are filled, and the last valid load as measured.
         n_contacts = int(np.prod(self._contact_shape))
-        self._n_recent = 2 * round(HELD_LOAD_LEAD / config.dt)
-        bounds = np.cumsum([0, nx, 3, nx, 3 * N, n_contacts, 3, 5, 3 * self._n_recent, 1, 3])
+        self._window = round(HELD_LOAD_LEAD / config.dt)  # samples per held-load window
+        self._n_recent = max(2 * self._window, round(HELD_LOAD_HISTORY / config.dt))
+        bounds = np.cumsum(
+            [0, nx, 3, nx, 3 * N, n_contacts, HeldLoad.SIZE, LetGoState.SIZE, 3 * self._n_recent, 1, 3]
+        )
         (
             self._m_pred,
             self._m_load,
@@ -408,8 +346,8 @@ class GripController(LeafSystem):
                 x0,
                 plan0,
                 np.zeros(n_contacts),
-                np.zeros(3),
-                [1.0, 0.0, 0.0, 0.0, 1.0],
+                np.zeros(HeldLoad.SIZE),
+                LetGoState().to_vector(),
                 np.zeros(3 * self._n_recent),
                 [0.0],
                 np.zeros(3),
@@ -462,14 +400,25 @@ class GripController(LeafSystem):
             fault = 1
         load = load_from_wrench(wrench)
         released = self._release.HasValue(context) and self._release.Eval(context)[0] >= 0.5
-        # view: [filtered share, time at or below the let-go share, lifted ticks, overpowered ticks, lowest
-        # share since the let-go]
-        share = memory[self._m_share]
+        progress = LetGoState.from_vector(memory[self._m_share])
         if np.isfinite(load).all():
             if not released:
-                memory[self._m_hold] = self._held_load(memory, load)
+                memory[self._m_hold] = self._held_load(memory, load).to_vector()
+            held = HeldLoad.from_vector(memory[self._m_hold])
             measured_load = load
-            if released and self._taker_carries(load, memory[self._m_hold], share, u_prev):
+            carries = False
+            if released:
+                progress, carries = let_go_step(
+                    progress,
+                    load,
+                    held,
+                    u_prev,
+                    self._let_go,
+                    period=self.period,
+                    gain=self._share_gain,
+                    lift_axis=self._lift_axis,
+                )
+            if carries:
                 load = yield_to_taker(load, self._pull_axis, -self._pull_axis, self._lift_axis)
             else:
                 if released:  # jaws holding the object down: the taker bears all its weight and lifts
@@ -478,16 +427,17 @@ class GripController(LeafSystem):
                     torque = float(wrench[3:] @ self._squeeze_axis)
                     load = with_torsion(load, torque, self._torsion_radius, self._squeeze_axis)
                 if released:
-                    self._count_overpowered(load, measured_load, memory[self._m_hold], share)
+                    progress = self._count_overpowered(load, measured_load, held.load, progress)
+            memory[self._m_share] = progress.to_vector()
             if self._load_lead_ticks:
                 load = anticipated_load(
-                    load, measured_load, memory[self._m_measured], memory[self._m_hold], self._load_lead_ticks
+                    load, measured_load, memory[self._m_measured], held.load, self._load_lead_ticks
                 )
             memory[self._m_measured] = measured_load
             last_load = load
         elif not fault:
             fault = 2
-        let_go = released and share[1] >= self._let_go.dwell - 1e-9
+        let_go = released and progress.let_go(self._let_go)
         # The policy is releasing: complete the release now (the fingers open; no grip to track)
         opening = let_go and float(reference.min()) < self._initial_grip - RELEASING_MARGIN
         if let_go:
@@ -566,72 +516,44 @@ class GripController(LeafSystem):
             fault,
             math.sqrt(lx * lx + ly * ly + lz * lz),
             float(getattr(plan, "iterations", 0)),
-            float(share[0]),
+            progress.share,
             float(let_go),
         ]
         discrete_state.get_mutable_vector(self._command).SetAtIndex(0, command)
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)
         discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
 
-    def _held_load(self, memory: np.ndarray, load: np.ndarray) -> np.ndarray:
-        """Record ``load`` among the recent valid loads; return the held load as of this tick: the mean of the
-        older half of them (from 2 × :data:`HELD_LOAD_LEAD` to HELD_LOAD_LEAD s ago; fewer at the start)."""
+    def _held_load(self, memory: np.ndarray, load: np.ndarray) -> HeldLoad:
+        """Record ``load`` among the recent valid loads; return the held load as of this tick
+        (:func:`gripmpc.control.let_go.held_load` of them: the :data:`HELD_LOAD_LEAD` window, ended at least
+        that long ago, in which the giver carried the most weight; fewer at the start)."""
         recent = memory[self._m_recent].reshape(self._n_recent, 3)
         recent[:-1] = recent[1:]
         recent[-1] = load
         filled = min(int(memory[self._m_filled][0]) + 1, self._n_recent)
         memory[self._m_filled] = filled
-        valid = recent[self._n_recent - filled :]
-        return valid[: max(1, len(valid) // 2)].mean(axis=0) if filled > 1 else load
-
-    def _taker_carries(self, load: np.ndarray, hold: np.ndarray, share: np.ndarray, command: float) -> bool:
-        """One tick of the let-go bookkeeping (:class:`LetGoConfig`) after release started; updates ``share``
-        in place ([filtered share, time at or below the let-go share, ticks in a row lifted, ...]);
-        ``command`` is the last grip command [N].
-
-        Returns:
-            Whether the taker carries the object now (the giver yields to its pull, lift and twist).
-        """
-        scale = float(hold @ hold)
-        raw = float(load @ hold) / scale if scale > 1e-12 else 1.0  # no held load seen: all still the giver's
-        share[0] += self._share_gain * (raw - share[0])
-        let_go = share[1] >= self._let_go.dwell - 1e-9
-        share[4] = min(share[4], share[0]) if let_go else share[0]  # the lowest share since the let-go
-        share[2] = share[2] + 1 if raw <= self._let_go.lifted_share else 0.0
-        if share[2] >= self._let_go.lifted_samples:
-            # the taker lifts it out of the giver's hand (not one sample of contact chatter): let go now
-            share[1] = max(share[1], self._let_go.dwell)
-            return True
-        if share[0] <= self._let_go.share:
-            share[1] += self.period
-            if command < self._let_go.opened_grip:  # the release has run its course: let go now
-                share[1] = max(share[1], self._let_go.dwell)
-            return True
-        rise = self._let_go.regrip_share - self._let_go.share
-        if let_go and share[0] <= max(self._let_go.regrip_share, share[4] + rise):
-            return True  # let go, and the share has not risen again (hysteresis)
-        share[1] = 0.0
-        # This tick's own sample says the taker carries it (the filtered share lags an object that leaves
-        # the fingers fast): yield now, without counting the dwell.
-        return raw <= self._let_go.share
+        return held_load(recent[self._n_recent - filled :], self._lift_axis, self._window)
 
     def _count_overpowered(
-        self, load: np.ndarray, measured: np.ndarray, hold: np.ndarray, share: np.ndarray
-    ) -> None:
+        self, load: np.ndarray, measured: np.ndarray, hold: np.ndarray, progress: LetGoState
+    ) -> LetGoState:
         """After release started, while the taker does not carry the object: count the ticks in a row in which
         ``load`` (twist folded in) holds the object back against a pull and needs more than ``grip_max``
         while the taker supplies at least ``safety_factor`` times the held load ``hold`` (``hold − measured``,
-        the wrench's own load) in ``share[3]``; at ``let_go.overpowered_samples`` the giver lets go
-        (:class:`LetGoConfig`)."""
+        the wrench's own load); at ``let_go.overpowered_samples`` the giver lets go (:class:`LetGoConfig`).
+
+        Returns:
+            ``progress`` with its ``overpowered`` count (and, at the let-go, its ``dwell``) updated.
+        """
         pulled = float(load @ self._pull_axis) < 0.0
         taker = hold - measured  # what the taker's hand supplies: it already carries a force this large
         able = float(taker @ taker) >= self._config.safety_factor**2 * float(hold @ hold)
         # the no-slip floor is evaluated only when the two cheap tests pass (the 120 Hz update)
         overpowered = pulled and able and self._mpc.no_slip_floor(load) > self._config.grip_max
-        share[3] = share[3] + 1 if overpowered else 0.0
-        if share[3] >= self._let_go.overpowered_samples:
-            share[1] = max(share[1], self._let_go.dwell)
-            share[3] = 0.0
+        count = progress.overpowered + 1 if overpowered else 0
+        if count >= self._let_go.overpowered_samples:
+            return dc.replace(progress, overpowered=0, dwell=max(progress.dwell, self._let_go.dwell))
+        return dc.replace(progress, overpowered=count)
 
     # -- outputs -----------------------------------------------------------------------------------------
     def _calc_plan(self, context, value) -> None:

@@ -414,11 +414,12 @@ def test_the_giver_never_lets_go_of_a_load_the_taker_does_not_carry():
 
 def test_a_biased_wrist_sensor_does_not_keep_the_fingers_on_the_baton():
     """A 0.8 N bias on every force axis reads as a 1.39 N load after the transfer (floor 1.8 N > 1 N, the
-    fingers would never open); its share of the held load is 0.11, so the giver lets go."""
+    fingers would never open); its share of the held weight (along the lift axis) is 0.8 / (m g + 0.8) =
+    0.09, so the giver lets go."""
     w, b = 0.8 * G, np.full(3, 0.8)
     loads = np.array([np.array([0.0, 0.0, w]) + b] * 30 + [b] * 60)
     commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(60)])
-    assert status[-1, 6] == pytest.approx(b @ (b + [0, 0, w]) / np.sum((b + [0, 0, w]) ** 2), rel=1e-3)
+    assert status[-1, 6] == pytest.approx(b[2] / (w + b[2]), rel=1e-3)
     assert status[-1, 7] == 1.0 and commands[-1] < 1e-3
 
 

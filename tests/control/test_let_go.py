@@ -1,0 +1,186 @@
+"""The let-go's pure steps (gripmpc.control.let_go): held load, weight share, thresholds, hysteresis."""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+import pytest
+
+from gripmpc.control.let_go import (
+    HeldLoad,
+    LetGoConfig,
+    LetGoState,
+    filter_gain,
+    held_load,
+    let_go_step,
+    let_go_thresholds,
+    validate_let_go,
+    weight_share,
+)
+
+G = 9.81
+UP = np.array([0.0, 0.0, 1.0])
+DT = 1 / 120
+WINDOW = 12  # HELD_LOAD_LEAD / DT
+GAIN = filter_gain(LetGoConfig(), DT)
+
+
+def loads_along_z(z) -> np.ndarray:
+    """(n, 3) loads [N] with the lift-axis components ``z`` and nothing across."""
+    z = np.asarray(z, dtype=float)
+    return np.c_[np.zeros((z.size, 2)), z]
+
+
+def test_the_held_load_of_a_load_that_fell_before_release_is_the_giver_only_hold():
+    """A late trigger (a light baton on a noisy sensor): the taker's take began 0.6 s before release and the
+    load fell from the 0.4 kg weight to half of it. The held load is the hold before the take, m g, so the
+    half-weight left reads as a share of 0.50 — not the 0.57 of a window from the newer half of the history,
+    already inside the take."""
+    w = 0.4 * G
+    take = np.linspace(w, 0.5 * w, 72)  # the last 0.6 s before release, steadily down
+    history = loads_along_z(np.r_[np.full(48, w), take])  # 1.0 s, oldest first
+    held = held_load(history, UP, WINDOW)
+    assert held.weight == pytest.approx(w, abs=1e-12)
+    np.testing.assert_allclose(held.load, [0.0, 0.0, w], atol=1e-12)
+    assert weight_share(np.array([0.0, 0.0, 0.5 * w]), held, UP) == pytest.approx(0.5, abs=1e-12)
+    # The newer half of the history (its oldest window sits 0.5 s before release, inside the take): 0.57
+    newer = held_load(history[len(history) // 2 :], UP, WINDOW)
+    assert weight_share(np.array([0.0, 0.0, 0.5 * w]), newer, UP) > 0.55
+
+
+def test_the_held_load_leaves_out_the_last_window_before_release():
+    """The taker presses the baton down by 30 % of its weight in the 0.1 s before release (while the trigger
+    waits): that window has the most weight, but it is the trigger's own cause, so the held load is the hold
+    before it and the weight left after a half take reads 0.5 (not 0.5 / 1.3)."""
+    w = 0.8 * G
+    history = loads_along_z(np.r_[np.full(108, w), np.full(WINDOW, 1.3 * w)])
+    held = held_load(history, UP, WINDOW)
+    assert held.weight == pytest.approx(w, abs=1e-12)
+
+
+def test_the_held_load_window_is_the_one_that_carried_the_most_weight_and_its_spread_is_the_noise():
+    """Alternating +-a about the hold in the chosen window (sample std a·sqrt(12/11)); pulls across the lift
+    axis in another window move its mean sideways, not its weight: the window with the most weight wins."""
+    w, a = 3.0, 0.2
+    z = np.r_[np.full(40, w - 0.5), w + a * (-1.0) ** np.arange(WINDOW), np.full(68, w - 1.0)]
+    history = loads_along_z(z)
+    history[:40, 0] = 5.0  # a pull across the lift axis: no weight
+    held = held_load(history, UP, WINDOW)
+    assert held.weight == pytest.approx(w, abs=1e-12)
+    assert held.noise == pytest.approx(a * math.sqrt(WINDOW / (WINDOW - 1)), rel=1e-12)
+    np.testing.assert_allclose(held.load[:2], 0.0, atol=1e-12)
+
+
+def test_at_the_start_the_held_load_is_the_mean_of_the_older_half():
+    z = np.arange(1.0, 8.0)  # 7 samples, fewer than two windows
+    held = held_load(loads_along_z(z), UP, WINDOW)
+    assert held.weight == pytest.approx(np.mean(z[:3]))
+    one = held_load(loads_along_z([4.0]), UP, WINDOW)
+    assert one.weight == 4.0 and one.noise == 0.0
+
+
+def test_the_weight_share_leaves_out_pulls_twists_and_a_bias_across_the_lift_axis():
+    """A -1 N offset on every force axis of a 0.3 kg baton: the held load (-1, -1, m g - 1) has large parts
+    across the lift axis. A pull of 5 N on an object the taker carries must not read as the giver's load (its
+    projection on the held load would read 0.85)."""
+    w, b = 0.3 * G, -1.0
+    held = HeldLoad(load=np.array([b, b, w + b]), weight=w + b, noise=0.0)
+    pulled = np.array([b - 5.0, b, b])  # the taker carries all of the weight and pulls 5 N
+    assert weight_share(pulled, held, UP) == pytest.approx(b / (w + b))
+    projection = pulled @ held.load / (held.load @ held.load)
+    assert projection > 0.8  # the old share: a pull read as most of the weight
+    assert weight_share(pulled, HeldLoad(np.zeros(3), 0.0, 0.0), UP) == 1.0  # no held weight: the giver's
+
+
+@pytest.mark.parametrize(
+    "weight, noise, expected",
+    [
+        (0.8 * G, 0.0, (0.2, 0.2)),  # the study's baton: the offset (1 N = 13 %) is under the share
+        (0.3 * G + 1.0, 0.0, (1.0 / (0.3 * G + 1.0), 1.0 / (0.3 * G + 1.0))),  # light + offset: 1 N of it
+        (1.5, 0.0, (0.5, 0.5)),  # lighter than twice the offset: never above the re-grip share
+    ],
+)
+def test_the_let_go_threshold_is_the_share_or_the_offset_whichever_is_more_at_most_the_regrip_share(
+    weight, noise, expected
+):
+    held = HeldLoad(load=np.array([0.0, 0.0, weight]), weight=weight, noise=noise)
+    assert let_go_thresholds(held, LetGoConfig(), GAIN) == pytest.approx(expected, abs=1e-12)
+
+
+def test_the_noise_band_is_three_standard_deviations_of_the_filtered_share():
+    """White noise of std n through y += g (x - y) has std n sqrt(g / (2 - g)); over the held weight."""
+    w, n = 0.4 * G, 0.3
+    held = HeldLoad(load=np.array([0.0, 0.0, w]), weight=w, noise=n)
+    raw, filtered = let_go_thresholds(held, LetGoConfig(), GAIN)
+    assert raw == pytest.approx(1.0 / w)
+    assert filtered == pytest.approx(1.0 / w + 3.0 * n * math.sqrt(GAIN / (2 - GAIN)) / w, rel=1e-12)
+    # and by simulation of the filter itself (200 000 samples: the std within 1 %)
+    rng = np.random.default_rng(0)
+    x, y, ys = rng.normal(0.0, n, 200_000), 0.0, []
+    for v in x:
+        y += GAIN * (v - y)
+        ys.append(y)
+    assert np.std(ys[100:]) == pytest.approx(n * math.sqrt(GAIN / (2 - GAIN)), rel=0.01)
+
+
+def run_steps(z, held, config=None, command=0.0):
+    """Step the let-go over lift-axis loads ``z`` (after release); returns the states and 'carries' flags."""
+    config = config or LetGoConfig()
+    state, states, carried = LetGoState(), [], []
+    for value in z:
+        state, carries = let_go_step(
+            state, np.array([0.0, 0.0, value]), held, command, config, period=DT, gain=GAIN
+        )
+        states.append(state)
+        carried.append(carries)
+    return states, carried
+
+
+def test_once_let_go_a_taker_handing_back_40_percent_is_not_regripped_but_60_percent_is():
+    """Hysteresis: after the let-go (share 0), the floor returns above regrip_share (0.5) once the share has
+    also risen by 0.3 from its lowest. A taker handing back 35-50 % of the weight leaves the fingers open;
+    with the test at ``share`` (0.2) instead it would close them on 40 %, at 4 N (the 0.8 kg baton's)."""
+    w = 0.8 * G
+    held = HeldLoad(load=np.array([0.0, 0.0, w]), weight=w, noise=0.0)
+    states, _ = run_steps(np.r_[np.zeros(30), np.full(60, 0.4 * w)], held, command=5.0)
+    assert states[29].let_go(LetGoConfig()) and states[29].lowest == pytest.approx(0.0, abs=1e-3)
+    assert all(s.let_go(LetGoConfig()) for s in states[30:])  # never re-gripped on 40 %
+    assert states[-1].share == pytest.approx(0.4, abs=1e-6)
+    back, _ = run_steps(np.r_[np.zeros(30), np.full(60, 0.6 * w)], held, command=5.0)
+    again = 30 + next(k for k, s in enumerate(back[30:]) if not s.let_go(LetGoConfig()))
+    assert back[again].share > 0.5 >= back[again - 1].share  # the floor returns as the share passes 0.5
+
+
+def test_a_light_baton_on_a_biased_sensor_is_let_go_once_the_taker_carries_it():
+    """0.3 kg, +0.95 N offset: the taker takes all of the weight over 20 ticks and the giver then reads
+    0.95 N, a share of 0.24 of the held 3.9 N (over the 0.2 share); within the 1 N offset it counts as
+    carried: let go once the filtered share is under 1 / 3.9, after the dwell (12 ticks). Without the offset
+    allowance it is never let go."""
+    w, b = 0.3 * G, 0.95
+    held = HeldLoad(load=np.array([b, b, w + b]), weight=w + b, noise=0.0)
+    z = np.r_[b + w * np.linspace(1.0, 0.0, 20), np.full(60, b)]
+    states, carried = run_steps(z, held, command=5.0)
+    below = next(k for k, s in enumerate(states) if s.share <= 1.0 / (w + b))
+    first = next(k for k, s in enumerate(states) if s.let_go(LetGoConfig()))
+    assert first == below + 11 and all(carried[below:])
+    never, _ = run_steps(z, held, config=dc.replace(LetGoConfig(), offset=0.0), command=5.0)
+    assert not any(s.let_go(LetGoConfig()) for s in never)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("offset", -1.0), ("noise_band", float("nan")), ("lifted_samples", 0), ("share", True)],
+)
+def test_a_bad_let_go_field_is_a_value_error_naming_it(field, value):
+    with pytest.raises(ValueError, match=f"let_go.{field}"):
+        validate_let_go(dc.replace(LetGoConfig(), **{field: value}))
+
+
+def test_the_state_packs_to_and_from_its_vector():
+    state = LetGoState(share=0.3, dwell=0.05, lifted=2, overpowered=1, lowest=-0.2)
+    assert LetGoState.from_vector(state.to_vector()) == state
+    assert state.to_vector().shape == (LetGoState.SIZE,)
+    held = HeldLoad(load=np.array([1.0, 2.0, 3.0]), weight=3.0, noise=0.1)
+    back = HeldLoad.from_vector(held.to_vector())
+    np.testing.assert_array_equal(back.load, held.load)
+    assert (back.weight, back.noise) == (3.0, 0.1)
