@@ -558,3 +558,32 @@ def test_once_release_started_a_lift_is_never_held_down():
     assert status[-1, 1] == pytest.approx(0.0, abs=1e-9)
     _, held = run_ticks(np.array([[0.0, 0.0, w]] * 30 + [lifted]), np.zeros(31))
     assert held[-1, 1] == pytest.approx(CFG.safety_factor * 3.0 / (2 * CFG.mu), rel=1e-6)
+
+
+def test_the_held_load_is_the_hold_before_a_take_that_began_long_before_release():
+    """A late trigger: the taker took half of the 0.8 kg baton over the 0.6 s before release starts (a slow
+    take that the trigger saw late). The held load is the giver-only hold before the take (m g), so the half
+    left reads as a share of 0.50; a window inside the take (0.2-0.1 s before release, where the load was
+    already down to 0.58-0.67 m g) would read 0.5 / 0.62 = 0.8 and hold the baton for good."""
+    w = 0.8 * G
+    take = w * (1.0 - 0.5 * np.linspace(0.0, 1.0, 72))  # 0.6 s, ending at release
+    z = np.r_[np.full(60, w), take, np.full(40, 0.5 * w)]
+    releases = np.r_[np.zeros(60 + 72), np.ones(40)]
+    _, status = run_ticks(np.c_[np.zeros((z.size, 2)), z], releases)
+    assert status[-1, 6] == pytest.approx(0.5, abs=1e-3)
+
+
+def test_once_let_go_a_taker_handing_back_40_percent_is_not_gripped_again():
+    """After the let-go the taker hands back 40 % of the 0.8 kg baton (3.1 N): below regrip_share (0.5), so
+    the fingers stay open (the hysteresis); at 60 % they close on the floor of what the giver then carries.
+    Tested at ``share`` (0.2) instead, the hysteresis would close them at once on the 40 % (4 N)."""
+    w = 0.8 * G
+    for back, regripped in ((0.4, False), (0.6, True)):
+        z = np.r_[np.full(30, w), np.zeros(40), np.full(60, back * w)]
+        commands, status = run_ticks(np.c_[np.zeros((z.size, 2)), z], np.r_[np.zeros(30), np.ones(100)])
+        assert status[69, 7] == 1.0 and commands[69] == 0.0  # let go, the fingers open
+        if regripped:
+            assert status[-1, 7] == 0.0
+            assert commands[-1] >= CFG.safety_factor * back * w / (2 * CFG.mu) - 1e-6
+        else:
+            assert status[70:, 7].all() and np.all(commands[70:] == 0.0)
