@@ -196,10 +196,10 @@ def held_load(recent: np.ndarray, lift_axis, window: int) -> HeldLoad:
     if n < 2 * window:
         samples = recent[: max(1, n // 2)]
     else:
-        up = recent @ lift  # (n,)
-        sums = np.concatenate([[0.0], np.cumsum(up)])
+        running = np.cumsum(recent[: n - window] @ lift)  # (n - window,) the weight, summed from the oldest
         # sums of the windows [j, j + window), j = 0 .. n - 2 window (each ends >= window before the newest)
-        totals = sums[window : n - window + 1] - sums[: n - 2 * window + 1]
+        totals = running[window - 1 :].copy()
+        totals[1:] -= running[: n - 2 * window]
         start = int(np.argmax(totals))
         samples = recent[start : start + window]
     load = samples.mean(axis=0)

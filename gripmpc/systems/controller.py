@@ -192,15 +192,16 @@ class GripController(LeafSystem):
             state estimate), rebuilt from state (no direct feedthrough).
         output ``status``: (8,) [status code (:data:`STATUS_CODES`), no-slip floor of the first step [N],
             solve time [s], fault code (index in :data:`FAULT_REASONS`), magnitude of the last valid load [N],
-            OSQP iterations, the giver's filtered share of the held load (1 before release), let go (0/1,
+            OSQP iterations, the giver's filtered share of the held weight (1 before release), let go (0/1,
             see :class:`LetGoConfig`)]. From state.
 
     State (discrete, updated every ``config.dt`` s, offset 0): group 0 the command (1), 1 the status vector
     (6), 2 the memory, one vector (fewer Python-Drake crossings per tick): the actuator-state prediction x̂⁻
     for the next tick (nx), the last valid load in G (3), the state estimate used by the last solve (nx), the
     last plan's command, grip and no-slip floor (3 × horizon) and its contact forces in G
-    (horizon × n_contacts × 3), the held load (3), the let-go bookkeeping (5), the recent valid loads in G
-    (2 × HELD_LOAD_LEAD / dt × 3, oldest first), how many are filled (1) and the last valid load as
+    (horizon × n_contacts × 3), the held load (:class:`gripmpc.control.let_go.HeldLoad`, 5), the let-go
+    bookkeeping (:class:`gripmpc.control.let_go.LetGoState`, 5), the recent valid loads in G
+    (:data:`HELD_LOAD_HISTORY` / dt × 3, oldest first), how many are filled (1) and the last valid load as
     measured, in G (3), in this order.
 
     Args:
@@ -334,7 +335,7 @@ class GripController(LeafSystem):
             self._m_plan,
             self._m_contacts,
             self._m_hold,
-            self._m_share,
+            self._m_let_go,
             self._m_recent,
             self._m_filled,
             self._m_measured,
@@ -400,7 +401,7 @@ class GripController(LeafSystem):
             fault = 1
         load = load_from_wrench(wrench)
         released = self._release.HasValue(context) and self._release.Eval(context)[0] >= 0.5
-        progress = LetGoState.from_vector(memory[self._m_share])
+        progress = LetGoState.from_vector(memory[self._m_let_go])
         if np.isfinite(load).all():
             if not released:
                 memory[self._m_hold] = self._held_load(memory, load).to_vector()
@@ -428,7 +429,7 @@ class GripController(LeafSystem):
                     load = with_torsion(load, torque, self._torsion_radius, self._squeeze_axis)
                 if released:
                     progress = self._count_overpowered(load, measured_load, held.load, progress)
-            memory[self._m_share] = progress.to_vector()
+            memory[self._m_let_go] = progress.to_vector()
             if self._load_lead_ticks:
                 load = anticipated_load(
                     load, measured_load, memory[self._m_measured], held.load, self._load_lead_ticks
