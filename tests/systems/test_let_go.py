@@ -110,9 +110,11 @@ def test_once_the_taker_carries_a_light_baton_the_giver_lets_go_and_a_lift_never
 ):
     """Whatever the noise and offset relative to the weight (a 0.3 kg baton weighs 2.9 N: 0.3 N of noise is a
     tenth of it, a +1 N offset reads as a third of it once the taker carries it all) and however late release
-    starts (``taken``: the share of the weight the taker has taken by then): the giver lets go within 0.15 s
-    of the taker carrying the baton, holds its no-slip floor until then, and once let go keeps its fingers
-    open to the end, through the lift's touches (held down, pulled back, twisted)."""
+    starts (``taken``: the share of the weight the taker has taken by then): the giver lets go within 0.2 s
+    of the taker carrying the baton (the 0.1 s dwell, and the filtered share's settling onto a threshold that
+    the offset's reading sits just under: 0.09-0.15 s with +1 N, about 0 without), holds its no-slip floor
+    until then, and once let go keeps its fingers open to the end, through the lift's touches (held down,
+    pulled back, twisted)."""
     wrenches, t = scripted_wrenches(mass, noise, bias, seed=round(100 * mass + 10 * noise + bias))
     releases = release_when_taken(t, taken)
     commands, status = run_giver(wrenches, releases)
@@ -120,7 +122,7 @@ def test_once_the_taker_carries_a_light_baton_the_giver_lets_go_and_a_lift_never
     released = int(np.argmax(releases > 0.5))
     let_go = status[:, 7] > 0.5
     first = int(np.argmax(let_go))
-    assert let_go.any() and t[first] <= CARRIED + 0.15, t[first] - CARRIED
+    assert let_go.any() and t[first] <= CARRIED + 0.2, t[first] - CARRIED
     assert let_go[first:].all()  # never re-gripped, the lift's touches included
     np.testing.assert_array_equal(commands[first:], 0.0)  # the fingers open and stay open
     holding = np.arange(t.size) < released  # before release: the whole load's floor
@@ -143,9 +145,9 @@ def test_a_taker_who_carries_60_percent_is_never_let_go_whatever_the_offset(bias
     "ablated, mass, noise, not_before",
     [
         # 0.3 kg: the +1 N offset reads as 25 % of the held 3.9 N, beyond the share and the band (8 %)
-        (dict(offset=0.0), 0.3, 0.2, CARRIED + 0.15),
+        (dict(offset=0.0), 0.3, 0.2, CARRIED + 0.2),
         # 0.5 kg: it reads as 17 % of the held 5.9 N, at the share but for the noise (a filtered 0.04)
-        (dict(noise_band=0.0), 0.5, 0.3, CARRIED + 0.15),
+        (dict(noise_band=0.0), 0.5, 0.3, CARRIED + 0.2),
         # both off: the 0.3 kg baton is let go only as the lift's touches hold it down
         (dict(offset=0.0, noise_band=0.0), 0.3, 0.3, LIFT),
     ],
@@ -154,7 +156,8 @@ def test_without_the_offset_allowance_or_the_noise_band_a_biased_light_baton_is_
     ablated, mass, noise, not_before
 ):
     """The grid's +1 N offset cases with a part of the let-go threshold off: the giver keeps its fingers on
-    the baton well after the taker carries it."""
+    the baton well after the taker carries it (beyond the grid's 0.2 s bound; with both off, until the lift's
+    touches hold it down)."""
     wrenches, t = scripted_wrenches(mass, noise, 1.0, seed=round(100 * mass + 10 * noise + 1.0))
     _, status = run_giver(wrenches, release_when_taken(t, 0.5), let_go=LetGoConfig(**ablated))
     assert not (status[:, 7] > 0.5)[t < not_before].any()
