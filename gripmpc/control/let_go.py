@@ -3,11 +3,11 @@
 :class:`gripmpc.systems.controller.GripController` runs these steps every tick once release has started;
 they are pure functions of named state, so they can be tried on a synthetic load stream without a diagram:
 
-    config = LetGoConfig()
+    config, dt = LetGoConfig(), 1 / 120
     held = held_load(recent_loads, lift_axis=(0, 0, 1), window=12)     # before release, every tick
-    state = LetGoState()
+    state, gain = LetGoState(), filter_gain(config, dt)
     for load in loads_after_release:                                   # (3,) [N] in G each
-        state, carries = let_go_step(state, load, held, command, config, period=1 / 120)
+        state, carries = let_go_step(state, load, held, command, config, period=dt, gain=gain)
         let_go = state.let_go(config)
 
 Loads are the wrist wrench's force part in the gripper frame G: the force the jaws supply to the object (a
@@ -54,10 +54,11 @@ class LetGoConfig:
     ``share``, raised for an object so light that ``offset`` (the wrist sensor's offset along the lift axis,
     which it cannot tell from a load) is a larger part of its held weight, to ``offset / (L_hold · z)``, but
     never above ``regrip_share``; plus the filtered share's noise band, ``noise_band`` standard deviations of
-    the sensor's noise through the filter (again at most ``regrip_share``). Without the band a light object's
-    filtered share, noisy by a tenth of its weight, would cross the threshold on noise and restart the dwell
-    for ever; without the offset a +1 N offset on a 0.3 kg object (a reading of 25 % of its weight once the
-    taker carries all of it) would keep the fingers on it until the taker lifts it out of them. While the
+    the sensor's noise through the filter (again at most ``regrip_share``). Without the band the filtered
+    share of a light object, whose samples are noisy by a tenth of its weight, would cross the threshold on
+    noise and restart the dwell again and again; without the offset a +1 N offset on a 0.3 kg object (a
+    reading of 25 % of its weight once the taker carries all of it) would keep the fingers on it until the
+    taker lifts it out of them. While the
     taker carries the object, the giver holds only the weight not yet taken, not what the taker pulls, pushes
     or lifts (``yield_to_taker``; a lift is never held against once release started). It yields so on any
     tick whose own, unfiltered share is at most the threshold (without the band) too: as a lift takes the
