@@ -205,7 +205,8 @@ _REPLAY_SCRIPT = """
         if (loop.checked) { animator.reset(); animator.play(); }
       }
       wasPlaying = animator.playing;
-      play.textContent = animator.playing ? "pause" : "play";
+      // At the clip's end Meshcat may still say "playing" for a frame: the bar already offers "play".
+      play.textContent = animator.playing && (loop.checked || shown < duration - 1e-6) ? "pause" : "play";
     }
     requestAnimationFrame(tick);
   }
