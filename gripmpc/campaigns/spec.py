@@ -355,7 +355,8 @@ SPECS = Path(__file__).parent
 
 TAKER_GRIP_MARGIN = 1.05
 """The taker's fingers must hold the baton with this much friction to spare to count as able to (the pads'
-tilted normals add about 6.7 % friction, so 1.05 errs on the side of calling a run feasible)."""
+tilted normals add about 6.7 % friction on the baton's axis, so 1.05 errs on the side of calling a run
+feasible; off the axis the carry check decides)."""
 
 CARRY_CHECK_BELOW = 2.0
 """The hand-alone carry check (:func:`gripmpc.systems.carry_check.check_taker_carry`) runs when the taker's
@@ -363,35 +364,80 @@ grip for the baton's weight gives less than this multiple of the weight in frict
 Over the 1000 runs of the shipped robustness campaign the check's slip never passed 2.5 mm (886 runs) with
 more to spare, against the 10 mm at which a baton has sunk; it let the baton go only below 1.2x."""
 
+RULES = {
+    "taker_grip": "the taker's strongest grip cannot hold the baton's weight by friction",
+    "giver_grip": "the giver's strongest grip, at its safety factor, cannot hold the baton's weight by "
+    "friction",
+    "taker_carry": "the taker's hand alone, holding the baton where it grasps it, cannot carry it away "
+    "(a simulation of the plant: gripmpc.systems.carry_check)",
+}
+"""Name -> what it means, of each reason a run can be infeasible. Every reason :func:`feasibility` gives
+starts with its rule's name and a colon (``"taker_grip: ..."``), so a report can group runs by rule
+(:func:`infeasible_rule`); the names are stable."""
+
+
+def infeasible_rule(reason: str) -> str:
+    """The rule name (a key of :data:`RULES`) that a :func:`feasibility` reason starts with.
+
+    Raises:
+        ValueError: if ``reason`` does not start with a rule name and a colon.
+    """
+    name = str(reason).split(":", 1)[0]
+    if name not in RULES or ":" not in str(reason):
+        raise ValueError(
+            f"infeasible_reason: expected '<rule>: ...' with a rule of {tuple(RULES)}, got {reason!r}"
+        )
+    return name
+
 
 def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None:
     """Why a run cannot end well whatever the giver does, or None if it is physically feasible.
 
     A run is feasible when both hands can hold the baton alone by friction, two fingers each, and the taker
-    can carry it away alone:
-    the taker (human model): ``2 mu grip_strength * TAKER_GRIP_MARGIN >= m g``, and, where its grip for the
-    baton's weight gives less than :data:`CARRY_CHECK_BELOW` times the weight in friction, its hand alone,
-    holding the baton where its reach aims, keeps it through its withdrawal
-    (:func:`gripmpc.systems.carry_check.check_taker_carry`: a weak pinch below the centre of mass of a heavy
-    baton can let it tip out of the hand);
-    the giver: ``2 mu grip_max / safety_factor >= m g`` (the most the MPC may squeeze, at its safety factor).
+    can carry it away alone (each failing test gives its rule of :data:`RULES`, in this order):
+    ``taker_grip`` (human model): ``2 mu grip_strength * TAKER_GRIP_MARGIN >= m g``;
+    ``giver_grip``: ``2 mu grip_max / safety_factor >= m g`` (the most the MPC may squeeze, at its safety
+    factor);
+    ``taker_carry`` (human model): where its grip for the baton's weight gives less than
+    :data:`CARRY_CHECK_BELOW` times the weight in friction, its hand alone, holding the baton where its reach
+    aims, keeps it from the moment it holds it alone through its withdrawal
+    (:func:`gripmpc.systems.carry_check.check_taker_carry`: a weak pinch off the baton's axis can let it slide
+    down until it centres itself in the pinch, or, below a heavy baton's centre, tip out of the hand).
     Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped.
 
     Args:
         scenario: the resolved scenario (``mu`` and ``baton_mass`` are the plant's true values).
         gravity: [m/s^2].
+
+    Returns:
+        None, or one line ``"<rule>: <why, with the figures>"``.
     """
     weight = scenario.baton_mass * gravity
+    mu = scenario.mu
     if scenario.taker_model == "human":
-        taker = 2 * scenario.mu * scenario.human_taker.grip_strength * TAKER_GRIP_MARGIN
-        if taker < weight:
-            return f"taker's grip holds {taker:.1f} N < weight {weight:.1f} N"
-    giver = 2 * scenario.mu * scenario.mpc.grip_max / scenario.mpc.safety_factor
+        strength = scenario.human_taker.grip_strength
+        taker = 2 * mu * strength
+        if taker * TAKER_GRIP_MARGIN < weight:
+            return (
+                f"taker_grip: the taker's strongest grip, {strength:.1f} N per finger at mu {mu:.2f}, holds "
+                f"{taker:.1f} N in friction ({taker * TAKER_GRIP_MARGIN:.1f} N with the pads' "
+                f"{TAKER_GRIP_MARGIN - 1:.0%} allowance), less than the baton's {weight:.1f} N weight"
+            )
+    grip_max, safety = scenario.mpc.grip_max, scenario.mpc.safety_factor
+    giver = 2 * mu * grip_max / safety
     if giver < weight:
-        return f"giver's grip_max holds {giver:.1f} N < weight {weight:.1f} N"
+        return (
+            f"giver_grip: the giver's grip_max, {grip_max:.1f} N per finger at mu {mu:.2f} and safety factor "
+            f"{safety:g}, holds {giver:.1f} N in friction, less than the baton's {weight:.1f} N weight"
+        )
     if scenario.taker_model == "human":
         from gripmpc.systems.carry_check import check_taker_carry, taker_grip
 
-        if 2 * scenario.mu * taker_grip(scenario, gravity) < CARRY_CHECK_BELOW * weight:
-            return check_taker_carry(scenario).reason
+        if 2 * mu * taker_grip(scenario, gravity) < CARRY_CHECK_BELOW * weight:
+            check = check_taker_carry(scenario)
+            if not check.carried:
+                return (
+                    f"taker_carry: {check.reason}, a {scenario.baton_mass:.2f} kg baton ({weight:.1f} N) at "
+                    f"mu {mu:.2f}"
+                )
     return None

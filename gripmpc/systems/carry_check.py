@@ -19,8 +19,12 @@ sources, so the check costs about as much as the plant alone (about 0.4 s on the
 
 Verdict (the thresholds of :class:`gripmpc.outcome.JudgeConfig`): the taker cannot carry the baton if its
 centre falls more than ``drop_height`` below its start, or the baton's material point at the grasp (H's
-origin when the hold has settled) moves more than ``sink_slip_mm`` in H, tangentially (x, z), rotation
-included.
+origin at the start, where the hand took hold of it) moves more than ``sink_slip_mm`` in H, tangentially
+(x, z), rotation included. The slip counts from the start, the hold included: off the baton's axis a pad
+touches it with fewer of its spheres and holds less than on the axis (the pads' tilted normals add friction
+only where both columns of spheres touch), so a pinch that holds the weight on the axis can let the baton
+slide down until it has centred itself in the pinch. In a handover that happens as the giver lets go (a
+0.97 kg baton at mu 0.39 in a 12.3 N pinch 5.3 mm off its axis slid 20.4 mm there, 20.8 mm here).
 """
 
 import dataclasses as dc
@@ -51,6 +55,8 @@ class CarryCheck:
     grip_n: float  # the taker's grip per finger [N]: its style's grip for the baton's weight
     drop_m: float  # largest fall of the baton's centre below its start [m]
     slip_mm: float  # largest tangential slip of the baton's point at the grasp, in H [mm]
+    offset_mm: float = 0.0  # how far the pinch (H) sits off the baton's axis along x_W [mm]: the reach's bump
+    hold_slip_mm: float = 0.0  # the largest slip before the hand moved (while it held the baton still) [mm]
 
     @property
     def carried(self) -> bool:
@@ -62,10 +68,11 @@ class CarryCheck:
         """Why it cannot carry the baton (None if it can)."""
         if self.carried:
             return None
+        when = "while it held it still" if self.hold_slip_mm > self.slip_mm / 2 else "during its withdrawal"
         what = f"dropped it (centre {self.drop_m:.2f} m down)" if self.dropped else "let it slide"
         return (
-            f"the taker's hand alone, gripping {self.grip_n:.1f} N per finger, {what} during its withdrawal: "
-            f"{self.slip_mm:.1f} mm slip in its hand"
+            f"the taker's hand alone, gripping {self.grip_n:.1f} N per finger {self.offset_mm:.1f} mm off "
+            f"the baton's axis, {what} {when}: {self.slip_mm:.1f} mm slip in its hand"
         )
 
 
@@ -150,10 +157,10 @@ def check_taker_carry(
     simulator = Simulator(diagram, context)
     simulator.AdvanceTo(duration)
     diagram.ForcedPublish(context)
-    return _judge(plant, scene, logger.FindLog(context), grip, hold, judge)
+    return _judge(plant, scene, logger.FindLog(context), grip, hold, -grasp_x, judge)
 
 
-def _judge(plant, scene, log, grip: float, hold: float, judge: JudgeConfig) -> CarryCheck:
+def _judge(plant, scene, log, grip: float, hold: float, offset: float, judge: JudgeConfig) -> CarryCheck:
     """The verdict from the logged positions (see the module docstring)."""
     t, q = log.sample_times(), log.data()
     context = plant.CreateDefaultContext()
@@ -164,17 +171,18 @@ def _judge(plant, scene, log, grip: float, hold: float, judge: JudgeConfig) -> C
         X_WB.append(plant.EvalBodyPoseInWorld(context, scene.baton_body))
         X_WH.append(plant.EvalBodyPoseInWorld(context, hand))
     drop = max(0.0, float(X_WB[0].translation()[2] - min(X.translation()[2] for X in X_WB)))
-    reference = int(np.searchsorted(t, hold))
-    p_BP = X_WB[reference].inverse() @ X_WH[reference].translation()  # the baton's point at the grasp
-    moved = [X_WH[k].inverse() @ (X_WB[k] @ p_BP) for k in range(reference, t.size)]  # in H
-    slip = max(float(np.linalg.norm(p_HP[[0, 2]])) for p_HP in moved)
-    slip_mm = 1e3 * slip
+    p_BP = X_WB[0].inverse() @ X_WH[0].translation()  # the baton's point at the grasp, where the hand took it
+    moved = [X_WH[k].inverse() @ (X_WB[k] @ p_BP) for k in range(t.size)]  # in H
+    slips = 1e3 * np.array([float(np.linalg.norm(p_HP[[0, 2]])) for p_HP in moved])
+    slip_mm = float(slips.max())
     return CarryCheck(
         dropped=drop > judge.drop_height,
         sunk=slip_mm > judge.sink_slip_mm,
         grip_n=grip,
         drop_m=drop,
         slip_mm=slip_mm,
+        offset_mm=1e3 * offset,
+        hold_slip_mm=float(slips[t <= hold].max()),
     )
 
 

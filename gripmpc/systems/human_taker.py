@@ -56,7 +56,7 @@ class HumanTakerConfig:
     grasp_height: float = -0.15  # z of H while grasping [m] (the baton's lower half)
     open_width: float = 0.045  # |y| of each open finger's pad face from H [m]
     reach_start: float = 0.5  # the hand starts moving in [s]
-    # Duration of the minimum-jerk reach to the baton [s]; fast 0.3 ... slow 0.8 (handovers last ~0.5 s:
+    # Duration of the minimum-jerk reach to the baton [s]; 0.3-0.8, fast to slow (handovers last ~0.5 s:
     # Chan et al., "Grip forces and load forces in handovers", HRI 2012).
     reach_duration: float = 0.5
     # Endpoint stiffness of the arm [N/m] = the SAP PD gain of the carriage (see HumanTaker.pd_gains): a few
@@ -86,7 +86,7 @@ class HumanTakerConfig:
     # load share, 30-38 N at 0.8 kg).
     grip_base: float = 20.0  # [N] grip with no load felt; 10-25
     grip_gain: float = 1.8  # [N grip per N of felt vertical load]; 1-3 (0.8 kg -> 34 N)
-    grip_strength: float = 60.0  # most the fingers squeeze [N]; weak takers ~8, strong 60-100
+    grip_strength: float = 60.0  # most the fingers squeeze [N]; 8-100 (weak takers ~8, strong 60-100)
     # Time constant [s] of the felt-load filter and of its rate estimate: tactile afferents and the grip's
     # automatic response act within ~0.1 s ("Roles of glabrous skin receptors and sensorimotor memory in
     # automatic control of precision grip", Johansson & Westling 1984); 0.02-0.1.
@@ -108,7 +108,7 @@ class HumanTakerConfig:
     # The baton has come up with the hand once the hand rises at >= stall_speed or stands came_rise [m] above
     # its plan (a stiff arm rises slowly: its support then exceeds the load); 0.0005-0.003.
     came_rise: float = 0.001
-    lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; "lift-first" takers 0.03-0.05
+    lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; 0-0.05 (lift-first 0.03-0.05)
     lift_duration: float = 0.3  # [s] of the minimum-jerk lift; 0.2-0.5
     # It feels it carries the baton once the felt vertical load is >= carry_min [N] and |d load/dt| <=
     # steady_rate [N/s] for dwell [s] (after the lift): it never knows the true weight. It also withdraws
@@ -140,6 +140,39 @@ class HumanTakerConfig:
     # After an abort the hand comes back this long [s] after the abort, reaches and takes the baton again;
     # None (YAML null) = it does not come back.
     return_after: float | None = None
+
+
+STYLE_RANGES: dict[str, tuple[float, float]] = {
+    "reach_duration": (0.3, 0.8),  # [s]
+    "stiffness": (200.0, 2000.0),  # [N/m]
+    "damping": (20.0, 80.0),  # [N s/m]
+    "close_force": (0.3, 2.0),  # [N]
+    "contact_push": (0.5, 2.5),  # [N]
+    "rise_time": (0.3, 0.6),  # [s]
+    "firm_fraction": (0.7, 0.95),  # [1]
+    "grip_base": (10.0, 25.0),  # [N]
+    "grip_gain": (1.0, 3.0),  # [N/N]
+    "grip_strength": (8.0, 100.0),  # [N]
+    "felt_time_constant": (0.02, 0.1),  # [s]
+    "load_time_constant": (0.1, 0.2),  # [s]
+    "carry_max": (10.0, 40.0),  # [N]
+    "load_rate": (8.0, 40.0),  # [N/s]
+    "came_rise": (0.0005, 0.003),  # [m]
+    "lift_height": (0.0, 0.05),  # [m]
+    "lift_duration": (0.2, 0.5),  # [s]
+    "carry_min": (1.0, 4.0),  # [N]
+    "steady_rate": (1.0, 10.0),  # [N/s]
+    "dwell": (0.1, 0.4),  # [s]
+    "withdraw_distance": (0.1, 0.3),  # [m]
+    "pull_start": (1.0, 5.0),  # [N]
+    "tug_rate": (5.0, 30.0),  # [N/s]
+    "pull_max": (5.0, 30.0),  # [N]
+    "stall_speed": (0.01, 0.05),  # [m/s]
+    "abort_release": (0.05, 0.3),  # [s]
+}
+"""Field of :class:`HumanTakerConfig` -> (lo, hi): the range its comment documents, in the field's unit (that
+of people where a source gives it, else the range in which the model behaves like one). The shipped
+robustness campaign draws every one of them over its whole range."""
 
 
 def grip_for_load(config: HumanTakerConfig, felt_load: float) -> float:
@@ -403,7 +436,9 @@ class HumanTaker(LeafSystem):
         if touching and np.isnan(m[_T_TOUCH]) and phase in (TakerPhase.CLOSING, *_GRASPING):
             m[_T_TOUCH] = t
             if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
-                self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([hand[0], c.grasp_height]))
+                # (a touch before the reach has ended does not stop it short: it ends where it aimed)
+                x = min(hand[0], m[_P1X]) if t < m[_T0] + m[_T] else hand[0]
+                self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([x, c.grasp_height]))
         target = grip_for_load(c, felt)
         plan, _ = self._plan(m, t)
         plan_done = t >= m[_T0] + m[_T]

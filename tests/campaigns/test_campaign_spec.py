@@ -1,5 +1,6 @@
 """Campaign specs: parsing, every error naming its key, and run i's draws from (campaign seed, i) alone."""
 
+import dataclasses as dc
 import math
 from pathlib import Path
 
@@ -212,3 +213,65 @@ def test_a_taker_that_holds_the_weight_but_cannot_carry_it_away_alone_is_not_fea
     assert feasibility(load_scenario()) is None
     with pytest.raises(AssertionError, match="carry check ran"):
         feasibility(tipped)
+
+
+def _documented_ranges() -> dict[str, list[tuple[float, float]]]:
+    """HumanTakerConfig field -> every numeric range ``lo-hi`` its comments (the block above it and its own
+    line) name, parsed from the source."""
+    import inspect
+    import re
+
+    from gripmpc.systems.human_taker import HumanTakerConfig
+
+    number_range = re.compile(r"(?<![\w.])(\d+(?:\.\d+)?)-(\d+(?:\.\d+)?)(?!\w|\.\d)")
+    field_line = re.compile(r"^\s{4}(\w+): [^=]+=[^#]*(?:#(.*))?$")
+    ranges, block = {}, []
+    for line in inspect.getsource(HumanTakerConfig).splitlines():
+        stripped = line.strip()
+        if stripped.startswith("#"):
+            block.append(stripped[1:])
+            continue
+        match = field_line.match(line)
+        if match:
+            text = " ".join([*block, match.group(2) or ""])
+            ranges[match.group(1)] = [(float(a), float(b)) for a, b in number_range.findall(text)]
+            block = []
+    return ranges
+
+
+def test_the_style_ranges_are_the_ones_the_config_comments_document():
+    from gripmpc.systems.human_taker import STYLE_RANGES, HumanTakerConfig
+
+    documented = _documented_ranges()
+    assert set(documented) == {f.name for f in dc.fields(HumanTakerConfig)}  # the parser saw every field
+    for name, (lo, hi) in STYLE_RANGES.items():
+        assert (lo, hi) in documented[name], f"{name}: {lo:g}-{hi:g} is not in its comment {documented[name]}"
+        assert lo <= getattr(HumanTakerConfig(), name) <= hi, name  # the default style lies inside
+    # Every field whose comment names a range has one in the table.
+    assert {name for name, found in documented.items() if found} == set(STYLE_RANGES)
+
+
+def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_it():
+    from gripmpc.systems.human_taker import STYLE_RANGES
+
+    spec = load_spec("robustness")
+    dists = {d.key: d for d in spec.distributions}
+    wanted = {f"human_taker.{name}": bounds for name, bounds in STYLE_RANGES.items()}
+    wanted["baton_grip_offset"] = (0.04, 0.10)  # the giver's grasp, above the baton's centre [m]
+    for key, bounds in wanted.items():
+        assert key in dists, f"robustness.yaml does not draw {key}"
+        assert dists[key].kind in ("uniform", "loguniform") and dists[key].probability == 1.0, key
+        assert dists[key].params == pytest.approx(bounds), key
+    # And the drawn values do cover it: the extremes of 400 runs lie in the outer 5 % at both ends.
+    draws = [spec.draw(i) for i in range(400)]
+    for key, (lo, hi) in wanted.items():
+        values = np.array([d[key] for d in draws])
+        assert lo <= values.min() < lo + 0.05 * (hi - lo) and hi - 0.05 * (hi - lo) < values.max() <= hi, key
+    # The shipped spec's sensor faults stay.
+    for key in ("sensor_noise_std", "sensor_bias", "sensor_drift_rate", "sensor_dropout_probability"):
+        assert key in dists
+    # Each line of the spec names its unit (a bracket) or says it has none ([1]).
+    text = (SPECS / "robustness.yaml").read_text()
+    lines = [line for line in text.splitlines() if "{uniform" in line or "{loguniform" in line]
+    assert lines and all("[" in line.split("#", 1)[-1] for line in lines if "#" in line)
+    assert all("#" in line for line in lines), [line for line in lines if "#" not in line]

@@ -15,7 +15,9 @@ def test_the_default_taker_carries_the_baton_away_where_its_reach_aims():
     check = check_taker_carry(load_scenario())
     assert check.grip_n == pytest.approx(20.0 + 1.8 * 0.8 * 9.81)  # its grip-load coupling at 0.8 kg
     assert check.carried and check.reason is None
-    assert check.slip_mm < 0.1 and check.drop_m < 1e-3
+    # From the moment it holds the baton alone (the pads settling into it included): 0.16 mm
+    assert check.slip_mm < 0.3 and check.drop_m < 1e-3
+    assert check.offset_mm == pytest.approx(1e3 * 1.0 / 500.0)  # contact_push / stiffness: 2 mm
 
 
 def test_a_weak_pinch_off_the_axis_lets_a_heavy_baton_tip_out_of_the_hand_as_it_withdraws():

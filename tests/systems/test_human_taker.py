@@ -483,3 +483,45 @@ def test_an_abort_mid_lift_hands_the_load_back_without_a_step_in_the_arms_force(
     assert steps[k - 1] < 0.5  # the abort's own tick (measured: 0.26 N; 2.3 N without the blend)
     assert fall.max() < 1.2  # no tick of the fall (measured: 0.85 N, the minimum-jerk fall's steepest)
     assert r["desired"][k + round(c.abort_release / DT), 7] == pytest.approx(0.0, abs=1e-9)  # then still
+
+
+def test_a_touch_before_the_reach_ends_does_not_stop_the_reach_short():
+    """A fast reach (0.3 s) with fingers that close hard (1.8 N, from close_lead 0.15 s before its end) touches
+    the baton while the hand is still moving in, several mm short of its aim. The hand then settles, over
+    rise_time, where its reach aimed (-contact_push / stiffness), as a grasp's transport ends where it was
+    planned; before, it settled where it touched: that far off the baton's axis."""
+    config = HumanTakerConfig(reach_duration=0.3, close_force=1.8, stiffness=1385.0, contact_push=1.26)
+    aim = -config.contact_push / config.stiffness
+    out = run(mass=1.75, config=config, giver=StandInGiver(when="never"), duration=1.6)
+    k = first(out["touch"][:, 3] > 0)
+    assert out["t"][k] < config.reach_start + config.reach_duration  # it touched during the reach
+    assert out["hand_x"][k] > aim + 3e-3  # short of its aim (measured 8 mm)
+    grasping = np.isin(out["phase"][:, 0], [TakerPhase.CLOSING, TakerPhase.TAKING])
+    settled = (out["t"] >= out["t"][k] + config.rise_time + 0.05) & grasping
+    assert settled.sum() > 20
+    assert np.allclose(out["desired"][settled, 0], aim, atol=1e-6)  # the arm's target: the aim
+    # ... and where the reach is late (the default) the hand settles where it touched, at its aim.
+    out = run(config=HumanTakerConfig(), giver=StandInGiver(when="never"), duration=2.0)
+    k = first(out["touch"][:, 3] > 0)
+    assert out["t"][k] > 1.0  # after the reach's end
+    grasping = np.isin(out["phase"][:, 0], [TakerPhase.CLOSING, TakerPhase.TAKING])
+    settled = (out["t"] >= out["t"][k] + HumanTakerConfig().rise_time + 0.05) & grasping
+    assert settled.sum() > 20
+    assert np.allclose(out["desired"][settled, 0], out["hand_x"][k], atol=2e-4)
+
+
+def test_a_hand_that_touched_short_of_its_aim_keeps_the_baton_through_a_fast_stiff_lift():
+    """The campaign run (``touched_before_its_reach_ended.yaml``): settled where it touched, 8 mm short of the
+    axis, the pinch slid up the 1.75 kg baton under a 36.5 mm, 0.22 s lift and off the axis (15 mm), and
+    squeezed the baton out sideways once the giver let go: dropped. Settling where it aimed keeps the pinch on
+    the axis: transferred."""
+    from pathlib import Path
+
+    from gripmpc.systems.run import simulate
+    from gripmpc.systems.scenario import load_scenario
+
+    case = Path(__file__).parents[1] / "fixtures" / "cases" / "touched_before_its_reach_ended.yaml"
+    result = simulate(load_scenario(case, overrides=["replay=false"]), tick_timing=False)
+    m = result.verdict.metrics
+    assert m["outcome"] == "transferred", m["reason"]
+    assert m["lowest_baton_drop_m"] < 0.05 and m["taker_slip_mm"] < 10.0 and m["max_slip_mm"] < 2.0
