@@ -358,11 +358,13 @@ TAKER_GRIP_MARGIN = 1.05
 tilted normals add about 6.7 % friction on the baton's axis, so 1.05 errs on the side of calling a run
 feasible; off the axis the carry check decides)."""
 
-CARRY_CHECK_BELOW = 2.0
+CARRY_CHECK_BELOW = math.inf
 """The hand-alone carry check (:func:`gripmpc.systems.carry_check.check_taker_carry`) runs when the taker's
-grip for the baton's weight gives less than this multiple of the weight in friction (``2 mu grip < 2 m g``).
-Over the 1000 runs of the shipped robustness campaign the check's slip never passed 2.5 mm (886 runs) with
-more to spare, against the 10 mm at which a baton has sunk; it let the baton go only below 1.2x."""
+grip for the baton's weight gives less than this multiple of the weight in friction (``2 mu grip < k m g``):
+for every run (inf). A shortcut at 2x, measured with the giver's grasp 70 mm above the baton's centre (the
+taker's pinch 80 mm below it), let drops through once the grasp is drawn: with the pinch 120-127 mm below the
+centre a 0.47 kg baton in a 14 N pinch at mu 0.68 (four times the weight in friction) tips over it and
+falls, in the handover and in the check alike. The check costs about 0.4 s of a run."""
 
 RULES = {
     "taker_grip": "the taker's strongest grip cannot hold the baton's weight by friction",
@@ -398,9 +400,9 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
     ``taker_grip`` (human model): ``2 mu grip_strength * TAKER_GRIP_MARGIN >= m g``;
     ``giver_grip``: ``2 mu grip_max / safety_factor >= m g`` (the most the MPC may squeeze, at its safety
     factor);
-    ``taker_carry`` (human model): where its grip for the baton's weight gives less than
-    :data:`CARRY_CHECK_BELOW` times the weight in friction, its hand alone, holding the baton where its reach
-    aims, keeps it from the moment it holds it alone through its withdrawal
+    ``taker_carry`` (human model): its hand alone, holding the baton where its reach aims with its grip for
+    the baton's weight (where that gives less than :data:`CARRY_CHECK_BELOW` times the weight in friction:
+    always), keeps it from the moment it holds it alone through its withdrawal
     (:func:`gripmpc.systems.carry_check.check_taker_carry`: a weak pinch off the baton's axis can let it slide
     down until it centres itself in the pinch, or, below a heavy baton's centre, tip out of the hand).
     Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped.

@@ -184,13 +184,17 @@ def test_feasibility_by_hand():
     # taker: 2 mu grip_strength 1.05 >= m g; at mu 0.5 and 1.0 kg the taker needs >= 9.34 N
     weak = scenario.__class__(mu=0.5, baton_mass=1.0)
     weak.human_taker.grip_strength = 9.0
-    assert "taker" in feasibility(weak, g)
+    assert feasibility(weak, g).startswith("taker_grip:")
+    # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight, 2 mm off
+    # the axis, its hand alone lets the baton slide 11 mm; at 12 N it keeps it.
     weak.human_taker.grip_strength = 9.5
+    assert feasibility(weak, g).startswith("taker_carry:")
+    weak.human_taker.grip_strength = 12.0
     assert feasibility(weak, g) is None
     # giver: 2 mu grip_max / 1.3 >= m g; grip_max 40 N at mu 0.35 holds 21.5 N, i.e. 2.19 kg
     heavy = scenario.__class__(mu=0.35, baton_mass=2.3)
     heavy.human_taker.grip_strength = 100.0
-    assert "giver" in feasibility(heavy, g)
+    assert feasibility(heavy, g).startswith("giver_grip:")
     heavy.baton_mass = 2.1
     assert feasibility(heavy, g) is None
 
@@ -205,14 +209,22 @@ def test_a_taker_that_holds_the_weight_but_cannot_carry_it_away_alone_is_not_fea
     assert 2 * tipped.mu * tipped.human_taker.grip_strength > 1.1 * tipped.baton_mass * 9.81
     assert "withdrawal" in feasibility(tipped)
 
-    # With twice the weight in friction the check does not run (it never let a baton slide there).
-    def fail(scenario):
-        raise AssertionError("the carry check ran")
-
-    monkeypatch.setattr(carry_check, "check_taker_carry", fail)
-    assert feasibility(load_scenario()) is None
-    with pytest.raises(AssertionError, match="carry check ran"):
-        feasibility(tipped)
+    # The check runs whatever the friction to spare: a pinch with four times the weight in friction, 127 mm
+    # below the centre of a baton the giver grasps 23 mm above it, lets it tip over and fall.
+    far = load_scenario(cases / "tipped_over_a_pinch_far_below_its_centre.yaml")
+    grip = carry_check.taker_grip(far)
+    assert 2 * far.mu * grip > 4 * far.baton_mass * 9.81
+    assert feasibility(far).startswith("taker_carry:") and "dropped it" in feasibility(far)
+    calls = []
+    monkeypatch.setattr(
+        carry_check,
+        "check_taker_carry",
+        lambda s: (
+            calls.append(s)
+            or carry_check.CarryCheck(dropped=False, sunk=False, grip_n=0.0, drop_m=0.0, slip_mm=0.0)
+        ),
+    )
+    assert feasibility(load_scenario()) is None and len(calls) == 1  # the default taker: checked too
 
 
 def _documented_ranges() -> dict[str, list[tuple[float, float]]]:
@@ -275,3 +287,30 @@ def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_
     lines = [line for line in text.splitlines() if "{uniform" in line or "{loguniform" in line]
     assert lines and all("[" in line.split("#", 1)[-1] for line in lines if "#" in line)
     assert all("#" in line for line in lines), [line for line in lines if "#" not in line]
+
+
+def test_every_infeasible_reason_names_its_rule_and_its_figures():
+    from gripmpc.campaigns.spec import RULES, infeasible_rule
+    from gripmpc.systems.scenario import HandoverScenario, load_scenario
+
+    assert set(RULES) == {"taker_grip", "giver_grip", "taker_carry"}  # stable: reports group by them
+    # taker_grip: 8 N per finger at mu 0.4 holds 2 * 0.4 * 8 = 6.4 N, less than 1.6 kg * 9.81 = 15.7 N.
+    weak = HandoverScenario(mu=0.4, baton_mass=1.6)
+    weak.human_taker.grip_strength = 8.0
+    reason = feasibility(weak, 9.81)
+    assert infeasible_rule(reason) == "taker_grip"
+    assert "8.0 N per finger at mu 0.40, holds 6.4 N" in reason and "15.7 N weight" in reason
+    # giver_grip: grip_max 40 N at mu 0.35 and safety factor 1.3 holds 2 * 0.35 * 40 / 1.3 = 21.5 N < 22.6 N.
+    heavy = HandoverScenario(mu=0.35, baton_mass=2.3)
+    heavy.human_taker.grip_strength = 100.0
+    reason = feasibility(heavy, 9.81)
+    assert infeasible_rule(reason) == "giver_grip" and "holds 21.5 N" in reason and "22.6 N weight" in reason
+    # taker_carry: the plant says the hand alone cannot keep it (here: it slides while held still).
+    cases = Path(__file__).parents[1] / "fixtures" / "cases"
+    reason = feasibility(load_scenario(cases / "slid_down_an_off_axis_pinch.yaml"))
+    assert infeasible_rule(reason) == "taker_carry" and "while it held it still" in reason
+    assert "0.97 kg baton" in reason
+    with pytest.raises(ValueError, match="infeasible_reason"):
+        infeasible_rule("weak")
+    with pytest.raises(ValueError, match="infeasible_reason"):
+        infeasible_rule("taker grip too weak")

@@ -486,10 +486,10 @@ def test_an_abort_mid_lift_hands_the_load_back_without_a_step_in_the_arms_force(
 
 
 def test_a_touch_before_the_reach_ends_does_not_stop_the_reach_short():
-    """A fast reach (0.3 s) with fingers that close hard (1.8 N, from close_lead 0.15 s before its end) touches
-    the baton while the hand is still moving in, several mm short of its aim. The hand then settles, over
-    rise_time, where its reach aimed (-contact_push / stiffness), as a grasp's transport ends where it was
-    planned; before, it settled where it touched: that far off the baton's axis."""
+    """A fast reach (0.3 s) with fingers that close hard (1.8 N, from close_lead 0.15 s before its end)
+    touches the baton while the hand is still moving in, several mm short of its aim. The hand then settles,
+    over rise_time, where its reach aimed (-contact_push / stiffness), as a grasp's transport ends where it
+    was planned; before, it settled where it touched: that far off the baton's axis."""
     config = HumanTakerConfig(reach_duration=0.3, close_force=1.8, stiffness=1385.0, contact_push=1.26)
     aim = -config.contact_push / config.stiffness
     out = run(mass=1.75, config=config, giver=StandInGiver(when="never"), duration=1.6)
