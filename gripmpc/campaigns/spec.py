@@ -363,8 +363,8 @@ CARRY_CHECK_BELOW = math.inf
 grip for the baton's weight gives less than this multiple of the weight in friction (``2 mu grip < k m g``):
 for every run (inf). A shortcut at 2x, measured with the giver's grasp 70 mm above the baton's centre (the
 taker's pinch 80 mm below it), let drops through once the grasp is drawn: with the pinch 120-127 mm below the
-centre a 0.47 kg baton in a 14 N pinch at mu 0.68 (four times the weight in friction) tips over it and
-falls, in the handover and in the check alike. The check costs about 0.4 s of a run."""
+centre a 0.47 kg baton in a 14 N pinch at mu 0.68 (four times the weight in friction) tips over it, its
+centre 0.15 m down in the handover and 0.20 m in the check. The check costs about 0.4 s of a run."""
 
 RULES = {
     "taker_grip": "the taker's strongest grip cannot hold the baton's weight by friction",
@@ -390,6 +390,11 @@ def infeasible_rule(reason: str) -> str:
             f"infeasible_reason: expected '<rule>: ...' with a rule of {tuple(RULES)}, got {reason!r}"
         )
     return name
+
+
+def _decimals(less: float, more: float) -> int:
+    """Decimals (1 to 3) at which ``less`` [N] prints below ``more`` [N], so a reason reads true."""
+    return next((d for d in (1, 2) if round(less, d) < round(more, d)), 3)
 
 
 def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None:
@@ -420,17 +425,19 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
         strength = scenario.human_taker.grip_strength
         taker = 2 * mu * strength
         if taker * TAKER_GRIP_MARGIN < weight:
+            d = _decimals(taker * TAKER_GRIP_MARGIN, weight)
             return (
                 f"taker_grip: the taker's strongest grip, {strength:.1f} N per finger at mu {mu:.2f}, holds "
-                f"{taker:.1f} N in friction ({taker * TAKER_GRIP_MARGIN:.1f} N with the pads' "
-                f"{TAKER_GRIP_MARGIN - 1:.0%} allowance), less than the baton's {weight:.1f} N weight"
+                f"{taker:.{d}f} N in friction ({taker * TAKER_GRIP_MARGIN:.{d}f} N with the pads' "
+                f"{TAKER_GRIP_MARGIN - 1:.0%} allowance), less than the baton's {weight:.{d}f} N weight"
             )
     grip_max, safety = scenario.mpc.grip_max, scenario.mpc.safety_factor
     giver = 2 * mu * grip_max / safety
     if giver < weight:
+        d = _decimals(giver, weight)
         return (
             f"giver_grip: the giver's grip_max, {grip_max:.1f} N per finger at mu {mu:.2f} and safety factor "
-            f"{safety:g}, holds {giver:.1f} N in friction, less than the baton's {weight:.1f} N weight"
+            f"{safety:g}, holds {giver:.{d}f} N in friction, less than the baton's {weight:.{d}f} N weight"
         )
     if scenario.taker_model == "human":
         from gripmpc.systems.carry_check import check_taker_carry, taker_grip

@@ -300,6 +300,12 @@ def test_every_infeasible_reason_names_its_rule_and_its_figures():
     reason = feasibility(weak, 9.81)
     assert infeasible_rule(reason) == "taker_grip"
     assert "8.0 N per finger at mu 0.40, holds 6.4 N" in reason and "15.7 N weight" in reason
+    # At the margin the figures get the decimals that show which is less: 2 * 0.5 * 9.33 * 1.05 = 9.797 N
+    weak = HandoverScenario(mu=0.5, baton_mass=1.0)
+    weak.human_taker.grip_strength = 9.33
+    assert "(9.80 N with the pads' 5% allowance), less than the baton's 9.81 N weight" in feasibility(
+        weak, 9.81
+    )
     # giver_grip: grip_max 40 N at mu 0.35 and safety factor 1.3 holds 2 * 0.35 * 40 / 1.3 = 21.5 N < 22.6 N.
     heavy = HandoverScenario(mu=0.35, baton_mass=2.3)
     heavy.human_taker.grip_strength = 100.0
