@@ -134,6 +134,7 @@ def _stand_in(monkeypatch):
         return types.SimpleNamespace(metrics={"outcome": "transferred", "ok": True})
 
     monkeypatch.setattr("gripmpc.systems.run.simulate", fake_simulate)
+    monkeypatch.setattr(engine, "feasibility", lambda scenario: None)  # the carry check simulates too
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
@@ -150,6 +151,7 @@ def test_progress_off_a_terminal_is_plain_lines_with_the_runs_not_as_expected(tm
         return types.SimpleNamespace(metrics={"outcome": "transferred" if ok else "dropped", "ok": ok})
 
     monkeypatch.setattr("gripmpc.systems.run.simulate", simulate)
+    monkeypatch.setattr(engine, "feasibility", lambda scenario: None)  # the carry check simulates too
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
