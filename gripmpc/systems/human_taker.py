@@ -69,7 +69,12 @@ class HumanTakerConfig:
     damping: float = 40.0
     open_force: float = 5.0  # force [N] that holds each finger open (or opens it)
     close_force: float = 0.8  # squeeze [N] per finger while the fingers close, before they touch; 0.3-2
-    close_lead: float = 0.15  # the fingers start closing this long before the reach ends [s] (pre-shaping)
+    # The fingers start closing this long before the reach ends [s] (pre-shaping), at most over its last 30 %:
+    # the hand's aperture peaks at about 70 % of a reach and closes in time to touch the object as the reach
+    # ends ("The timing of natural prehension movements", Jeannerod 1984). A fast reach's fingers that closed
+    # a fixed 0.15 s before its end touched the baton while the hand was still 8 mm short of its aim, and the
+    # hand settled there, off the baton's axis.
+    close_lead: float = 0.15
     # People bump what they grasp: the reach aims contact_push / stiffness past the baton's axis, so the hand
     # presses the baton towards the giver with about this force [N] as it touches, and then settles where it
     # touched over rise_time while it grips (no force left along the handover axis). 0.5-2.5; the interaction
@@ -252,6 +257,7 @@ _T_CAME = 19  # time at which the baton first came up with the grasping hand (Na
 _V0X, _V0Z, _A0X, _A0Z = 20, 21, 22, 23  # the plan's (x, z) velocity [m/s], inertial force [N] at the abort
 _N_MEMORY = 24
 
+_CLOSE_LAST = 0.3  # the fingers close over at most this last fraction of a reach (see close_lead)
 _RISE_90 = 3.8897  # x with (1 + x) exp(-x) = 0.1: a critically damped step reaches 90 % at omega t = x
 
 _GRASPING = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE)
@@ -436,9 +442,7 @@ class HumanTaker(LeafSystem):
         if touching and np.isnan(m[_T_TOUCH]) and phase in (TakerPhase.CLOSING, *_GRASPING):
             m[_T_TOUCH] = t
             if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
-                # (a touch before the reach has ended does not stop it short: it ends where it aimed)
-                x = min(hand[0], m[_P1X]) if t < m[_T0] + m[_T] else hand[0]
-                self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([x, c.grasp_height]))
+                self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([hand[0], c.grasp_height]))
         target = grip_for_load(c, felt)
         plan, _ = self._plan(m, t)
         plan_done = t >= m[_T0] + m[_T]
@@ -463,7 +467,9 @@ class HumanTaker(LeafSystem):
             self._segment(
                 m, t, c.reach_duration, plan, np.array([-c.contact_push / c.stiffness, c.grasp_height])
             )
-        elif phase in (TakerPhase.REACHING, TakerPhase.RETURNING) and t >= m[_T0] + m[_T] - c.close_lead:
+        elif phase in (TakerPhase.REACHING, TakerPhase.RETURNING) and t >= m[_T0] + m[_T] - min(
+            c.close_lead, _CLOSE_LAST * m[_T]
+        ):
             phase = TakerPhase.CLOSING  # the reach goes on to its end and holds there
         elif phase == TakerPhase.CLOSING and not np.isnan(m[_T_TOUCH]) and grip >= c.firm_fraction * target:
             phase = TakerPhase.TAKING

@@ -485,36 +485,30 @@ def test_an_abort_mid_lift_hands_the_load_back_without_a_step_in_the_arms_force(
     assert r["desired"][k + round(c.abort_release / DT), 7] == pytest.approx(0.0, abs=1e-9)  # then still
 
 
-def test_a_touch_before_the_reach_ends_does_not_stop_the_reach_short():
-    """A fast reach (0.3 s) with fingers that close hard (1.8 N, from close_lead 0.15 s before its end)
-    touches the baton while the hand is still moving in, several mm short of its aim. The hand then settles,
-    over rise_time, where its reach aimed (-contact_push / stiffness), as a grasp's transport ends where it
-    was planned; before, it settled where it touched: that far off the baton's axis."""
+def test_a_fast_reachs_fingers_close_over_its_last_30_percent_and_touch_the_baton_where_it_aims():
+    """A fast reach (0.3 s) with fingers that close hard (1.8 N): closing a fixed close_lead (0.15 s, half
+    the reach) before its end they touched the baton 35 ms before the reach ended, 8 mm short of its aim, and
+    the hand settled there, off the baton's axis. Closing over the reach's last 30 % (0.09 s) they touch it
+    as the reach ends, within 1 mm of its aim (-contact_push / stiffness)."""
     config = HumanTakerConfig(reach_duration=0.3, close_force=1.8, stiffness=1385.0, contact_push=1.26)
     aim = -config.contact_push / config.stiffness
-    out = run(mass=1.75, config=config, giver=StandInGiver(when="never"), duration=1.6)
+    out = run(mass=1.75, config=config, giver=StandInGiver(when="never"), duration=1.0)
     k = first(out["touch"][:, 3] > 0)
-    assert out["t"][k] < config.reach_start + config.reach_duration  # it touched during the reach
-    assert out["hand_x"][k] > aim + 3e-3  # short of its aim (measured 8 mm)
-    grasping = np.isin(out["phase"][:, 0], [TakerPhase.CLOSING, TakerPhase.TAKING])
-    settled = (out["t"] >= out["t"][k] + config.rise_time + 0.05) & grasping
-    assert settled.sum() > 20
-    assert np.allclose(out["desired"][settled, 0], aim, atol=1e-6)  # the arm's target: the aim
-    # ... and where the reach is late (the default) the hand settles where it touched, at its aim.
-    out = run(config=HumanTakerConfig(), giver=StandInGiver(when="never"), duration=2.0)
-    k = first(out["touch"][:, 3] > 0)
-    assert out["t"][k] > 1.0  # after the reach's end
-    grasping = np.isin(out["phase"][:, 0], [TakerPhase.CLOSING, TakerPhase.TAKING])
-    settled = (out["t"] >= out["t"][k] + HumanTakerConfig().rise_time + 0.05) & grasping
-    assert settled.sum() > 20
-    assert np.allclose(out["desired"][settled, 0], out["hand_x"][k], atol=2e-4)
+    end = config.reach_start + config.reach_duration
+    closing = first(out["phase"][:, 0] == TakerPhase.CLOSING)
+    assert out["t"][closing] == pytest.approx(end - 0.3 * config.reach_duration, abs=2 * DT)
+    assert out["t"][k] > end - DT and abs(out["hand_x"][k] - aim) < 1e-3
+    # A reach of 0.5 s or more closes close_lead before its end, as before (0.15 s <= 30 % of it).
+    out = run(config=HumanTakerConfig(), giver=StandInGiver(when="never"), duration=1.2)
+    closing = first(out["phase"][:, 0] == TakerPhase.CLOSING)
+    assert out["t"][closing] == pytest.approx(1.0 - 0.15, abs=2 * DT)
 
 
 def test_a_hand_that_touched_short_of_its_aim_keeps_the_baton_through_a_fast_stiff_lift():
     """The campaign run (``touched_before_its_reach_ended.yaml``): settled where it touched, 8 mm short of the
     axis, the pinch slid up the 1.75 kg baton under a 36.5 mm, 0.22 s lift and off the axis (15 mm), and
-    squeezed the baton out sideways once the giver let go: dropped. Settling where it aimed keeps the pinch on
-    the axis: transferred."""
+    squeezed the baton out sideways once the giver let go: dropped. Touching where it aims (the fingers close
+    over the reach's last 30 %) keeps the pinch on the axis: transferred."""
     from pathlib import Path
 
     from gripmpc.systems.run import simulate
