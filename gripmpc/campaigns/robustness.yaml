@@ -42,7 +42,7 @@ sample:
     firm_fraction: {uniform: [0.7, 0.95]}           # [1] of the grip's target at which it lifts
     felt_time_constant: {uniform: [0.02, 0.1]}      # [s] felt-load filter
     load_time_constant: {uniform: [0.1, 0.2]}       # [s] load feed-forward lag
-    carry_max: {uniform: [10.0, 40.0]}              # [N] most vertical load its feed-forward takes
+    carry_max: {uniform: [20.0, 40.0]}              # [N] most vertical load its feed-forward takes
     load_rate: {uniform: [8.0, 40.0]}               # [N/s] active load take-up
     came_rise: {uniform: [0.0005, 0.003]}           # [m] above plan: the baton came up with the hand
     lift_duration: {uniform: [0.2, 0.5]}            # [s]

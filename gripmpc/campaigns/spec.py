@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gripmpc.systems.scenario import HandoverScenario, load_scenario, validate_scenario
+from gripmpc.systems.scenario import HandoverScenario, expected_outcome, load_scenario, validate_scenario
 
 KINDS = ("uniform", "loguniform", "normal", "choice")
 """The distribution kinds a sampled field can have."""
@@ -359,19 +359,19 @@ tilted normals add about 6.7 % friction on the baton's axis, so 1.05 errs on the
 feasible; off the axis the carry check decides)."""
 
 CARRY_CHECK_BELOW = math.inf
-"""The hand-alone carry check (:func:`gripmpc.systems.carry_check.check_taker_carry`) runs when the taker's
-grip for the baton's weight gives less than this multiple of the weight in friction (``2 mu grip < k m g``):
-for every run (inf). A shortcut at 2x, measured with the giver's grasp 70 mm above the baton's centre (the
-taker's pinch 80 mm below it), let drops through once the grasp is drawn: with the pinch 120-127 mm below the
-centre a 0.47 kg baton in a 14 N pinch at mu 0.68 (four times the weight in friction) tips over it, its
-centre 0.15 m down in the handover and 0.20 m in the check. The check costs about 0.4 s of a run."""
+"""The carry check (:func:`gripmpc.systems.carry_check.check_taker_carry`) runs when the taker's grip for the
+baton's weight gives less than this multiple of the weight in friction (``2 mu grip < k m g``): for every
+run (inf). A shortcut at 2x, measured with the giver's grasp 70 mm above the baton's centre (the taker's
+pinch 80 mm below it), let drops through once the grasp is drawn: with the pinch 120-127 mm below the centre
+a 0.47 kg baton in a 14 N pinch at mu 0.68 (four times the weight in friction) tips over it, its centre
+0.15 m down in the handover and in the check."""
 
 RULES = {
     "taker_grip": "the taker's strongest grip cannot hold the baton's weight by friction",
     "giver_grip": "the giver's strongest grip, at its safety factor, cannot hold the baton's weight by "
     "friction",
-    "taker_carry": "the taker's hand alone, holding the baton where it grasps it, cannot carry it away "
-    "(a simulation of the plant: gripmpc.systems.carry_check)",
+    "taker_carry": "handed the baton as gently as a giver can, the taker's hand cannot carry it away "
+    "(a simulation of the plant with the same taker: gripmpc.systems.carry_check)",
 }
 """Name -> what it means, of each reason a run can be infeasible. Every reason :func:`feasibility` gives
 starts with its rule's name and a colon (``"taker_grip: ..."``), so a report can group runs by rule
@@ -402,14 +402,16 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
 
     A run is feasible when both hands can hold the baton alone by friction, two fingers each, and the taker
     can carry it away alone (each failing test gives its rule of :data:`RULES`, in this order):
-    ``taker_grip`` (human model): ``2 mu grip_strength * TAKER_GRIP_MARGIN >= m g``;
+    ``taker_grip`` (human model, where the run should end with the baton transferred):
+    ``2 mu grip_strength * TAKER_GRIP_MARGIN >= m g``;
     ``giver_grip``: ``2 mu grip_max / safety_factor >= m g`` (the most the MPC may squeeze, at its safety
     factor);
-    ``taker_carry`` (human model): its hand alone, holding the baton where its reach aims with its grip for
-    the baton's weight (where that gives less than :data:`CARRY_CHECK_BELOW` times the weight in friction:
-    always), keeps it from the moment it holds it alone through its withdrawal
+    ``taker_carry`` (human model, where the run should end with the baton transferred): handed the baton as
+    gently as a giver can, the same taker's hand lets it fall or slide out
     (:func:`gripmpc.systems.carry_check.check_taker_carry`: a weak pinch off the baton's axis can let it slide
-    down until it centres itself in the pinch, or, below a heavy baton's centre, tip out of the hand).
+    down until it centres itself in the pinch, or, below a heavy baton's centre, tip out of the hand). A taker
+    who aborts and does not come back need hold or carry nothing: the giver that keeps the baton ends the run
+    well (its expected outcome is ``kept``).
     Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped.
 
     Args:
@@ -421,7 +423,8 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
     """
     weight = scenario.baton_mass * gravity
     mu = scenario.mu
-    if scenario.taker_model == "human":
+    taker_must_carry = scenario.taker_model == "human" and expected_outcome(scenario) == "transferred"
+    if taker_must_carry:
         strength = scenario.human_taker.grip_strength
         taker = 2 * mu * strength
         if taker * TAKER_GRIP_MARGIN < weight:
@@ -439,7 +442,7 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
             f"giver_grip: the giver's grip_max, {grip_max:.1f} N per finger at mu {mu:.2f} and safety factor "
             f"{safety:g}, holds {giver:.{d}f} N in friction, less than the baton's {weight:.{d}f} N weight"
         )
-    if scenario.taker_model == "human":
+    if taker_must_carry:
         from gripmpc.systems.carry_check import check_taker_carry, taker_grip
 
         if 2 * mu * taker_grip(scenario, gravity) < CARRY_CHECK_BELOW * weight:

@@ -81,14 +81,19 @@ class HumanTakerConfig:
     # force along the handover axis in the Handovers@RPL sample
     # spans -2.55 ... +1.00 N while both hold.
     contact_push: float = 1.0
-    # Time [s] in which the grip covers 90 % of a step of its target: an S-shaped, critically damped
-    # second-order rise (natural frequency 3.89 / rise_time); 0.3-0.6 (Handovers@RPL: 1 N -> 90 % of the
-    # 34.5 N plateau in about 0.5 s, while the load moves over to the taker).
+    # Time [s] in which the grip's own part (grip_base, below) covers 90 % of its rise from the closing
+    # fingers' squeeze: an S-shaped, critically damped second-order rise (natural frequency 3.89 /
+    # rise_time); 0.3-0.6 (Handovers@RPL: 1 N -> 90 % of the 34.5 N plateau in about 0.5 s, while the load
+    # moves over to the taker). The part that follows the load follows the felt load without a further lag.
     rise_time: float = 0.4
     firm_fraction: float = 0.8  # the grip is "firm" at this fraction of its target, (0, 1]; 0.7-0.95
     # grip = clip(grip_base + grip_gain * felt load, 0, grip_strength) [N] per finger: grip-load coupling
     # with a safety margin (Chan et al. HRI 2012; Handovers@RPL fit: taker grip ~ -2.9 + 50.2 s with s its
-    # load share, 30-38 N at 0.8 kg).
+    # load share, 30-38 N at 0.8 kg), the grip_base part rising over rise_time from the first touch, the
+    # load's part in phase with the felt load: grip and load force rise and fall together in a grasp
+    # (Johansson & Westling 1984, below) and the fit's grip is linear in the load share of the same instant.
+    # A rise_time lag on the load's part too let a lift or a giver's release outrun the grip: a 1.67 kg
+    # baton slid 10.5 mm through a 20 N pinch whose target was already 42 N.
     grip_base: float = 20.0  # [N] grip with no load felt; 10-25
     grip_gain: float = 1.8  # [N grip per N of felt vertical load]; 1-3 (0.8 kg -> 34 N)
     grip_strength: float = 60.0  # most the fingers squeeze [N]; 8-100 (weak takers ~8, strong 60-100)
@@ -100,7 +105,12 @@ class HumanTakerConfig:
     # sag under what it takes), from the first touch on, tugs included (a person who pulls still holds up what
     # it feels); 0.1-0.2.
     load_time_constant: float = 0.15
-    carry_max: float = 20.0  # largest vertical load [N] its feed-forward takes up (~2 kg one-handed); 10-40
+    # Largest vertical load [N] its feed-forward takes up (~2 kg one-handed); 20-40. Not less than the
+    # heaviest baton handed over (2 kg, 19.6 N): a taker whose feed-forward tops out below the baton's weight
+    # never takes its load, and with the felt load steady withdraws and tugs while the giver still carries a
+    # third of it (of 1000 runs drawn down to 10 N, four such ended stuck twice, yanked and dropped); a
+    # one-handed carry of 2 kg is within an adult's strength.
+    carry_max: float = 20.0
     # People take an object's load actively: the taker's load force rises while the giver's falls (Mason &
     # MacKenzie 2005, "Grip forces when passing an object to a partner"), at a rate of their own, not only as
     # much as a lift presses the arm's spring. From the end of its lift (the lift takes load through the
@@ -160,7 +170,7 @@ STYLE_RANGES: dict[str, tuple[float, float]] = {
     "grip_strength": (8.0, 100.0),  # [N]
     "felt_time_constant": (0.02, 0.1),  # [s]
     "load_time_constant": (0.1, 0.2),  # [s]
-    "carry_max": (10.0, 40.0),  # [N]
+    "carry_max": (20.0, 40.0),  # [N]
     "load_rate": (8.0, 40.0),  # [N/s]
     "came_rise": (0.0005, 0.003),  # [m]
     "lift_height": (0.0, 0.05),  # [m]
@@ -255,7 +265,8 @@ _BLOCKED_SINCE = 17  # time since which the hand has stayed below its lifted tar
 _T_GIVEN = 18  # time at which the aborting taker felt the giver take the load back (NaN until then)
 _T_CAME = 19  # time at which the baton first came up with the grasping hand (NaN until then)
 _V0X, _V0Z, _A0X, _A0Z = 20, 21, 22, 23  # the plan's (x, z) velocity [m/s], inertial force [N] at the abort
-_N_MEMORY = 24
+_GB = 24  # the grip's own part [N], rising to grip_base in human time; the load's part follows the felt load
+_N_MEMORY = 25
 
 _CLOSE_LAST = 0.3  # the fingers close over at most this last fraction of a reach (see close_lead)
 _RISE_90 = 3.8897  # x with (1 + x) exp(-x) = 0.1: a critically damped step reaches 90 % at omega t = x
@@ -270,8 +281,9 @@ class HumanTaker(LeafSystem):
 
     Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton (x =
     -contact_push / stiffness: it bumps the baton) in reach_duration; close the fingers with close_force from
-    close_lead before the reach ends; from the first touch the grip follows ``clip(grip_base + grip_gain *
-    felt_load, 0, grip_strength)`` with an S-shaped lag (90 % in rise_time), and an upward feed-forward
+    close_lead before the reach ends (at most over its last 30 %); from the first touch the grip is
+    ``clip(b + grip_gain * felt_load, 0, grip_strength)``, its own part b rising to grip_base with an
+    S-shaped lag (90 % in rise_time), the load's part in phase with the felt load, and an upward feed-forward
     follows the felt vertical load (time constant load_time_constant, capped at carry_max). Once the grip is
     firm (firm_fraction of its target) it lifts by lift_height, and from the lift's end until the baton comes
     up with the hand its feed-forward rises at least at load_rate (it takes the load actively); once the felt
@@ -356,7 +368,7 @@ class HumanTaker(LeafSystem):
         memory = np.full(_N_MEMORY, np.nan)
         memory[[_T0, _T]] = 0.0
         memory[[_P0X, _P0Z]] = memory[[_P1X, _P1Z]] = start
-        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE, _V0X, _V0Z, _A0X, _A0Z]] = 0.0
+        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE, _V0X, _V0Z, _A0X, _A0Z, _GB]] = 0.0
         memory[_PULL] = c.pull_start
         self._memory = self.DeclareDiscreteState(memory)
         self._desired = self.DeclareDiscreteState(self._desired_state(start, np.zeros(2)))
@@ -387,6 +399,14 @@ class HumanTaker(LeafSystem):
         """(5,) actuation: z carries the hand's weight + feed_forward [N]; fingers squeeze ``grip`` or open"""
         f = grip if squeeze else -self._config.open_force
         return np.array([0.0, 0.0, self._hand_weight + feed_forward, -f, f])
+
+    def _coupled_grip(self, m: np.ndarray, felt: float) -> float:
+        """One period of the grip-load coupling [N]: its own part (memory ``_GB``) a period further along its
+        S-shaped rise to grip_base, plus grip_gain times the felt load [N], within [0, grip_strength]."""
+        c = self._config
+        error, m[_GRIP_RATE] = self._grip_step @ [m[_GB] - c.grip_base, m[_GRIP_RATE]]
+        m[_GB] = c.grip_base + error
+        return float(np.clip(m[_GB] + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
 
     @staticmethod
     def _plan(m: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -441,6 +461,7 @@ class HumanTaker(LeafSystem):
             m[_T_FIRST] = t
         if touching and np.isnan(m[_T_TOUCH]) and phase in (TakerPhase.CLOSING, *_GRASPING):
             m[_T_TOUCH] = t
+            m[_GB] = grip  # the grip's own part starts from the closing fingers' squeeze
             if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
                 self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([hand[0], c.grasp_height]))
         target = grip_for_load(c, felt)
@@ -540,14 +561,12 @@ class HumanTaker(LeafSystem):
         if phase == TakerPhase.ABORTING:
             m[_FF] = m[_FF0] * (1.0 - float(_min_jerk(t, m[_T_ABORT], c.abort_release)[0]))
             if np.isnan(m[_T_GIVEN]):  # the load is still in its fingers: the grip follows it, as in a grasp
-                error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
-                grip = target + error
+                grip = self._coupled_grip(m, felt)
             else:  # the giver has it: the fingers let go
                 grip = m[_GRIP0] * (1.0 - float(_min_jerk(t, m[_T_GIVEN], c.abort_release)[0]))
                 squeeze = grip > 0
         elif phase in (TakerPhase.CLOSING, *_GRASPING) and not np.isnan(m[_T_TOUCH]):
-            error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
-            grip = target + error
+            grip = self._coupled_grip(m, felt)
             a_load = 1.0 - math.exp(-dt / c.load_time_constant)
             ff = m[_FF] + a_load * (felt - m[_FF])
             lifting = phase == TakerPhase.TAKING and not plan_done  # the lift itself takes load

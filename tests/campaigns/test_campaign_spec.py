@@ -185,8 +185,8 @@ def test_feasibility_by_hand():
     weak = scenario.__class__(mu=0.5, baton_mass=1.0)
     weak.human_taker.grip_strength = 9.0
     assert feasibility(weak, g).startswith("taker_grip:")
-    # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight, 2 mm off
-    # the axis, its hand alone lets the baton slide 11 mm; at 12 N it keeps it.
+    # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight, 1.6 mm off
+    # the axis, its hand lets the baton slide 22 mm as the weight comes over; at 12 N it keeps it.
     weak.human_taker.grip_strength = 9.5
     assert feasibility(weak, g).startswith("taker_carry:")
     weak.human_taker.grip_strength = 12.0
@@ -207,7 +207,7 @@ def test_a_taker_that_holds_the_weight_but_cannot_carry_it_away_alone_is_not_fea
     cases = Path(__file__).parents[1] / "fixtures" / "cases"
     tipped = load_scenario(cases / "tipped_out_of_a_weak_pinch.yaml")
     assert 2 * tipped.mu * tipped.human_taker.grip_strength > 1.1 * tipped.baton_mass * 9.81
-    assert "withdrawal" in feasibility(tipped)
+    assert "as it withdrew" in feasibility(tipped)
 
     # The check runs whatever the friction to spare: a pinch with four times the weight in friction, 127 mm
     # below the centre of a baton the giver grasps 23 mm above it, lets it tip over and fall.
@@ -314,9 +314,21 @@ def test_every_infeasible_reason_names_its_rule_and_its_figures():
     # taker_carry: the plant says the hand alone cannot keep it (here: it slides while held still).
     cases = Path(__file__).parents[1] / "fixtures" / "cases"
     reason = feasibility(load_scenario(cases / "slid_down_an_off_axis_pinch.yaml"))
-    assert infeasible_rule(reason) == "taker_carry" and "while it held it still" in reason
+    assert infeasible_rule(reason) == "taker_carry" and "before it withdrew" in reason
     assert "0.97 kg baton" in reason
     with pytest.raises(ValueError, match="infeasible_reason"):
         infeasible_rule("weak")
     with pytest.raises(ValueError, match="infeasible_reason"):
         infeasible_rule("taker grip too weak")
+
+
+def test_a_taker_who_aborts_and_does_not_come_back_need_hold_nothing():
+    """Its run should end with the giver keeping the baton (``kept``), which a giver that holds on achieves
+    whatever the taker's strength: neither taker rule applies. Coming back, it must carry it again."""
+    from gripmpc.systems.scenario import HandoverScenario
+
+    weak = HandoverScenario(mu=0.4, baton_mass=1.6, taker_abort_time=0.3)
+    weak.human_taker.grip_strength = 8.0
+    assert feasibility(weak, 9.81) is None
+    weak.human_taker.return_after = 0.5
+    assert feasibility(weak, 9.81).startswith("taker_grip:")

@@ -240,7 +240,10 @@ def test_bad_arguments_raise_naming_them(kwargs, name):
 
 def test_grip_rises_in_human_time(early):
     """With the load on its fingers from the first touch (the giver lets go at once), the grip passes 1 N at
-    the touch and reaches 90 % of its plateau within the documented 0.3-0.6 s: neither a step nor slow."""
+    the touch and reaches 90 % of its plateau in about rise_time (0.29 s; its own part, grip_base, rises over
+    rise_time): neither a step nor slow. The load's part comes with the load, in phase, as grip and load
+    force do in a grasp: 0.1 s after the touch the grip is 21.4 N, 63 % of its plateau (with a rise_time
+    lag on the load's part too, 5.5 N)."""
     r, c = early, HumanTakerConfig()
     t, grip = r["t"], r["grip"][:, 0]
     plateau = grip[-1]
@@ -248,7 +251,8 @@ def test_grip_rises_in_human_time(early):
     t_1n = t[first(grip > 1.0)]
     t_90 = t[first(grip >= 0.9 * plateau)]
     assert 0.0 <= t_1n - r["t_touch"] <= 0.05
-    assert 0.3 <= t_90 - r["t_touch"] <= 0.6
+    assert 0.25 <= t_90 - r["t_touch"] <= 0.6
+    assert grip[first(t >= r["t_touch"] + 0.1)] > 0.5 * plateau
 
 
 def test_grip_plateau_scales_with_the_felt_load(good, good_heavy):
@@ -315,12 +319,16 @@ def test_a_release_at_first_touch_lets_the_baton_sink_in_the_hand(early, good):
 
 
 def test_a_weak_taker_drops_the_baton_when_the_giver_lets_go_early():
-    """grip_strength 8 N: 2 mu 8 N = 8 N of friction against 7.85 N of weight is no margin for a baton already
-    moving; it slides out. The default taker, given the same early release, catches it (previous test)."""
-    r = run(mass=0.8, config=HumanTakerConfig(grip_strength=8.0), giver=StandInGiver(**EARLY))
-    assert r["grip"][:, 0].max() <= 8.0 + 1e-9
+    """grip_strength 7 N: 2 mu 7 N = 7 N of friction against 7.85 N of weight; it slides out. At 8 N (8 N of
+    friction) it catches the baton only after it has slid 80 mm through its fingers (sunk). The default
+    taker, given the same early release, catches it (previous test)."""
+    r = run(mass=0.8, config=HumanTakerConfig(grip_strength=7.0), giver=StandInGiver(**EARLY))
+    assert r["grip"][:, 0].max() <= 7.0 + 1e-9
     assert r["touch"][-1, 3] == 0  # nothing in the hand
     assert r["baton_z"][-1] < r["hand_z"][-1] - 0.5  # fallen
+    r = run(mass=0.8, config=HumanTakerConfig(grip_strength=8.0), giver=StandInGiver(**EARLY))
+    slid = (r["baton_z"][0] - r["hand_z"][0]) - (r["baton_z"][-1] - r["hand_z"][-1])
+    assert r["touch"][-1, 3] > 0 and 0.05 < slid < 0.15
 
 
 @pytest.fixture(scope="module")
@@ -422,7 +430,9 @@ def test_an_abort_after_the_giver_has_let_go_holds_on_to_the_baton_instead_of_dr
     back = k + first(phase[k:] == TakerPhase.TAKING)
     held = r["t"][back] - r["t"][k]
     assert held == pytest.approx(c.abort_release + 3 * c.felt_time_constant, abs=2 * DT)
-    assert r["grip"][k:back, 0].min() >= r["grip"][k, 0] - 1e-9  # it never loosened its grip
+    # It never loosened its grip beyond the load it feels, which dips as its hand sags (31.9 of 33.9 N): over
+    # three times what holds the baton (0.8 G / (2 mu) = 7.85 N)
+    assert r["grip"][k:back, 0].min() >= 0.9 * r["grip"][k, 0] > 3 * 0.8 * G / (2 * 0.5)
     assert 0.005 <= r["hand_z"][k] - r["hand_z"][k:].min() <= 0.025
     assert held_on_after_abort(phase) and phase[-1] == TakerPhase.DONE
     end = r["t"] > r["t"][-1] - 0.1
@@ -519,3 +529,19 @@ def test_a_hand_that_touched_short_of_its_aim_keeps_the_baton_through_a_fast_sti
     m = result.verdict.metrics
     assert m["outcome"] == "transferred", m["reason"]
     assert m["lowest_baton_drop_m"] < 0.05 and m["taker_slip_mm"] < 10.0 and m["max_slip_mm"] < 2.0
+
+
+def test_a_lift_first_takers_grip_keeps_up_with_the_weight_it_takes():
+    """The campaign run (``outran_by_its_own_lift.yaml``): as the giver let go of the 1.67 kg baton under a
+    45 mm, 0.33 s lift, the weight came onto the taker's fingers within 0.1 s; with its grip lagging the felt
+    load by a second rise_time (20 N of a 42 N target) the baton slid 10.5 mm through it (sunk). With the
+    load's part in phase with the felt load it holds it: transferred."""
+    from pathlib import Path
+
+    from gripmpc.systems.run import simulate
+    from gripmpc.systems.scenario import load_scenario
+
+    case = Path(__file__).parents[1] / "fixtures" / "cases" / "outran_by_its_own_lift.yaml"
+    m = simulate(load_scenario(case), tick_timing=False).verdict.metrics
+    assert m["outcome"] == "transferred", m["reason"]
+    assert m["taker_slip_mm"] < 2.0 and m["max_slip_mm"] < 2.0
