@@ -56,7 +56,7 @@ class HumanTakerConfig:
     grasp_height: float = -0.15  # z of H while grasping [m] (the baton's lower half)
     open_width: float = 0.045  # |y| of each open finger's pad face from H [m]
     reach_start: float = 0.5  # the hand starts moving in [s]
-    # Duration of the minimum-jerk reach to the baton [s]; fast 0.3 ... slow 0.8 (handovers last ~0.5 s:
+    # Duration of the minimum-jerk reach to the baton [s]; 0.3-0.8, fast to slow (handovers last ~0.5 s:
     # Chan et al., "Grip forces and load forces in handovers", HRI 2012).
     reach_duration: float = 0.5
     # Endpoint stiffness of the arm [N/m] = the SAP PD gain of the carriage (see HumanTaker.pd_gains): a few
@@ -69,24 +69,34 @@ class HumanTakerConfig:
     damping: float = 40.0
     open_force: float = 5.0  # force [N] that holds each finger open (or opens it)
     close_force: float = 0.8  # squeeze [N] per finger while the fingers close, before they touch; 0.3-2
-    close_lead: float = 0.15  # the fingers start closing this long before the reach ends [s] (pre-shaping)
+    # The fingers start closing this long before the reach ends [s] (pre-shaping), at most over its last 30 %:
+    # the hand's aperture peaks at about 70 % of a reach and closes in time to touch the object as the reach
+    # ends ("The timing of natural prehension movements", Jeannerod 1984). A fast reach's fingers that closed
+    # a fixed 0.15 s before its end touched the baton while the hand was still 8 mm short of its aim, and the
+    # hand settled there, off the baton's axis.
+    close_lead: float = 0.15
     # People bump what they grasp: the reach aims contact_push / stiffness past the baton's axis, so the hand
     # presses the baton towards the giver with about this force [N] as it touches, and then settles where it
     # touched over rise_time while it grips (no force left along the handover axis). 0.5-2.5; the interaction
     # force along the handover axis in the Handovers@RPL sample
     # spans -2.55 ... +1.00 N while both hold.
     contact_push: float = 1.0
-    # Time [s] in which the grip covers 90 % of a step of its target: an S-shaped, critically damped
-    # second-order rise (natural frequency 3.89 / rise_time); 0.3-0.6 (Handovers@RPL: 1 N -> 90 % of the
-    # 34.5 N plateau in about 0.5 s, while the load moves over to the taker).
+    # Time [s] in which the grip's own part (grip_base, below) covers 90 % of its rise from the closing
+    # fingers' squeeze: an S-shaped, critically damped second-order rise (natural frequency 3.89 /
+    # rise_time); 0.3-0.6 (Handovers@RPL: 1 N -> 90 % of the 34.5 N plateau in about 0.5 s, while the load
+    # moves over to the taker). The part that follows the load follows the felt load without a further lag.
     rise_time: float = 0.4
     firm_fraction: float = 0.8  # the grip is "firm" at this fraction of its target, (0, 1]; 0.7-0.95
     # grip = clip(grip_base + grip_gain * felt load, 0, grip_strength) [N] per finger: grip-load coupling
     # with a safety margin (Chan et al. HRI 2012; Handovers@RPL fit: taker grip ~ -2.9 + 50.2 s with s its
-    # load share, 30-38 N at 0.8 kg).
+    # load share, 30-38 N at 0.8 kg), the grip_base part rising over rise_time from the first touch, the
+    # load's part in phase with the felt load: grip and load force rise and fall together in a grasp
+    # (Johansson & Westling 1984, below) and the fit's grip is linear in the load share of the same instant.
+    # A rise_time lag on the load's part too let a lift or a giver's release outrun the grip: a 1.67 kg
+    # baton slid 10.5 mm through a 20 N pinch whose target was already 42 N.
     grip_base: float = 20.0  # [N] grip with no load felt; 10-25
     grip_gain: float = 1.8  # [N grip per N of felt vertical load]; 1-3 (0.8 kg -> 34 N)
-    grip_strength: float = 60.0  # most the fingers squeeze [N]; weak takers ~8, strong 60-100
+    grip_strength: float = 60.0  # most the fingers squeeze [N]; 8-100 (weak takers ~8, strong 60-100)
     # Time constant [s] of the felt-load filter and of its rate estimate: tactile afferents and the grip's
     # automatic response act within ~0.1 s ("Roles of glabrous skin receptors and sensorimotor memory in
     # automatic control of precision grip", Johansson & Westling 1984); 0.02-0.1.
@@ -95,7 +105,12 @@ class HumanTakerConfig:
     # sag under what it takes), from the first touch on, tugs included (a person who pulls still holds up what
     # it feels); 0.1-0.2.
     load_time_constant: float = 0.15
-    carry_max: float = 20.0  # largest vertical load [N] its feed-forward takes up (~2 kg one-handed); 10-40
+    # Largest vertical load [N] its feed-forward takes up (~2 kg one-handed); 20-40. Not less than the
+    # heaviest baton handed over (2 kg, 19.6 N): a taker whose feed-forward tops out below the baton's weight
+    # never takes its load, and with the felt load steady withdraws and tugs while the giver still carries a
+    # third of it (of 1000 runs drawn down to 10 N, four such ended stuck twice, yanked and dropped); a
+    # one-handed carry of 2 kg is within an adult's strength.
+    carry_max: float = 20.0
     # People take an object's load actively: the taker's load force rises while the giver's falls (Mason &
     # MacKenzie 2005, "Grip forces when passing an object to a partner"), at a rate of their own, not only as
     # much as a lift presses the arm's spring. From the end of its lift (the lift takes load through the
@@ -108,7 +123,7 @@ class HumanTakerConfig:
     # The baton has come up with the hand once the hand rises at >= stall_speed or stands came_rise [m] above
     # its plan (a stiff arm rises slowly: its support then exceeds the load); 0.0005-0.003.
     came_rise: float = 0.001
-    lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; "lift-first" takers 0.03-0.05
+    lift_height: float = 0.01  # once firm, the hand's target rises by this [m]; 0-0.05 (lift-first 0.03-0.05)
     lift_duration: float = 0.3  # [s] of the minimum-jerk lift; 0.2-0.5
     # It feels it carries the baton once the felt vertical load is >= carry_min [N] and |d load/dt| <=
     # steady_rate [N/s] for dwell [s] (after the lift): it never knows the true weight. It also withdraws
@@ -140,6 +155,39 @@ class HumanTakerConfig:
     # After an abort the hand comes back this long [s] after the abort, reaches and takes the baton again;
     # None (YAML null) = it does not come back.
     return_after: float | None = None
+
+
+STYLE_RANGES: dict[str, tuple[float, float]] = {
+    "reach_duration": (0.3, 0.8),  # [s]
+    "stiffness": (200.0, 2000.0),  # [N/m]
+    "damping": (20.0, 80.0),  # [N s/m]
+    "close_force": (0.3, 2.0),  # [N]
+    "contact_push": (0.5, 2.5),  # [N]
+    "rise_time": (0.3, 0.6),  # [s]
+    "firm_fraction": (0.7, 0.95),  # [1]
+    "grip_base": (10.0, 25.0),  # [N]
+    "grip_gain": (1.0, 3.0),  # [N/N]
+    "grip_strength": (8.0, 100.0),  # [N]
+    "felt_time_constant": (0.02, 0.1),  # [s]
+    "load_time_constant": (0.1, 0.2),  # [s]
+    "carry_max": (20.0, 40.0),  # [N]
+    "load_rate": (8.0, 40.0),  # [N/s]
+    "came_rise": (0.0005, 0.003),  # [m]
+    "lift_height": (0.0, 0.05),  # [m]
+    "lift_duration": (0.2, 0.5),  # [s]
+    "carry_min": (1.0, 4.0),  # [N]
+    "steady_rate": (1.0, 10.0),  # [N/s]
+    "dwell": (0.1, 0.4),  # [s]
+    "withdraw_distance": (0.1, 0.3),  # [m]
+    "pull_start": (1.0, 5.0),  # [N]
+    "tug_rate": (5.0, 30.0),  # [N/s]
+    "pull_max": (5.0, 30.0),  # [N]
+    "stall_speed": (0.01, 0.05),  # [m/s]
+    "abort_release": (0.05, 0.3),  # [s]
+}
+"""Field of :class:`HumanTakerConfig` -> (lo, hi): the range its comment documents, in the field's unit (that
+of people where a source gives it, else the range in which the model behaves like one). The shipped
+robustness campaign draws every one of them over its whole range."""
 
 
 def grip_for_load(config: HumanTakerConfig, felt_load: float) -> float:
@@ -217,8 +265,10 @@ _BLOCKED_SINCE = 17  # time since which the hand has stayed below its lifted tar
 _T_GIVEN = 18  # time at which the aborting taker felt the giver take the load back (NaN until then)
 _T_CAME = 19  # time at which the baton first came up with the grasping hand (NaN until then)
 _V0X, _V0Z, _A0X, _A0Z = 20, 21, 22, 23  # the plan's (x, z) velocity [m/s], inertial force [N] at the abort
-_N_MEMORY = 24
+_GB = 24  # the grip's own part [N], rising to grip_base in human time; the load's part follows the felt load
+_N_MEMORY = 25
 
+_CLOSE_LAST = 0.3  # the fingers close over at most this last fraction of a reach (see close_lead)
 _RISE_90 = 3.8897  # x with (1 + x) exp(-x) = 0.1: a critically damped step reaches 90 % at omega t = x
 
 _GRASPING = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE)
@@ -231,8 +281,9 @@ class HumanTaker(LeafSystem):
 
     Behaviour (one discrete update every ``period``): wait at start_x; at reach_start reach to the baton (x =
     -contact_push / stiffness: it bumps the baton) in reach_duration; close the fingers with close_force from
-    close_lead before the reach ends; from the first touch the grip follows ``clip(grip_base + grip_gain *
-    felt_load, 0, grip_strength)`` with an S-shaped lag (90 % in rise_time), and an upward feed-forward
+    close_lead before the reach ends (at most over its last 30 %); from the first touch the grip is
+    ``clip(b + grip_gain * felt_load, 0, grip_strength)``, its own part b rising to grip_base with an
+    S-shaped lag (90 % in rise_time), the load's part in phase with the felt load, and an upward feed-forward
     follows the felt vertical load (time constant load_time_constant, capped at carry_max). Once the grip is
     firm (firm_fraction of its target) it lifts by lift_height, and from the lift's end until the baton comes
     up with the hand its feed-forward rises at least at load_rate (it takes the load actively); once the felt
@@ -317,7 +368,7 @@ class HumanTaker(LeafSystem):
         memory = np.full(_N_MEMORY, np.nan)
         memory[[_T0, _T]] = 0.0
         memory[[_P0X, _P0Z]] = memory[[_P1X, _P1Z]] = start
-        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE, _V0X, _V0Z, _A0X, _A0Z]] = 0.0
+        memory[[_FELT, _RATE, _FF, _GRIP0, _FF0, _GRIP_RATE, _V0X, _V0Z, _A0X, _A0Z, _GB]] = 0.0
         memory[_PULL] = c.pull_start
         self._memory = self.DeclareDiscreteState(memory)
         self._desired = self.DeclareDiscreteState(self._desired_state(start, np.zeros(2)))
@@ -348,6 +399,14 @@ class HumanTaker(LeafSystem):
         """(5,) actuation: z carries the hand's weight + feed_forward [N]; fingers squeeze ``grip`` or open"""
         f = grip if squeeze else -self._config.open_force
         return np.array([0.0, 0.0, self._hand_weight + feed_forward, -f, f])
+
+    def _coupled_grip(self, m: np.ndarray, felt: float) -> float:
+        """One period of the grip-load coupling [N]: its own part (memory ``_GB``) a period further along its
+        S-shaped rise to grip_base, plus grip_gain times the felt load [N], within [0, grip_strength]."""
+        c = self._config
+        error, m[_GRIP_RATE] = self._grip_step @ [m[_GB] - c.grip_base, m[_GRIP_RATE]]
+        m[_GB] = c.grip_base + error
+        return float(np.clip(m[_GB] + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
 
     @staticmethod
     def _plan(m: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -402,6 +461,7 @@ class HumanTaker(LeafSystem):
             m[_T_FIRST] = t
         if touching and np.isnan(m[_T_TOUCH]) and phase in (TakerPhase.CLOSING, *_GRASPING):
             m[_T_TOUCH] = t
+            m[_GB] = grip  # the grip's own part starts from the closing fingers' squeeze
             if phase == TakerPhase.CLOSING:  # the bump is over: the hand settles where it touched as it grips
                 self._segment(m, t, c.rise_time, self._plan(m, t)[0], np.array([hand[0], c.grasp_height]))
         target = grip_for_load(c, felt)
@@ -428,7 +488,9 @@ class HumanTaker(LeafSystem):
             self._segment(
                 m, t, c.reach_duration, plan, np.array([-c.contact_push / c.stiffness, c.grasp_height])
             )
-        elif phase in (TakerPhase.REACHING, TakerPhase.RETURNING) and t >= m[_T0] + m[_T] - c.close_lead:
+        elif phase in (TakerPhase.REACHING, TakerPhase.RETURNING) and t >= m[_T0] + m[_T] - min(
+            c.close_lead, _CLOSE_LAST * m[_T]
+        ):
             phase = TakerPhase.CLOSING  # the reach goes on to its end and holds there
         elif phase == TakerPhase.CLOSING and not np.isnan(m[_T_TOUCH]) and grip >= c.firm_fraction * target:
             phase = TakerPhase.TAKING
@@ -499,14 +561,12 @@ class HumanTaker(LeafSystem):
         if phase == TakerPhase.ABORTING:
             m[_FF] = m[_FF0] * (1.0 - float(_min_jerk(t, m[_T_ABORT], c.abort_release)[0]))
             if np.isnan(m[_T_GIVEN]):  # the load is still in its fingers: the grip follows it, as in a grasp
-                error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
-                grip = target + error
+                grip = self._coupled_grip(m, felt)
             else:  # the giver has it: the fingers let go
                 grip = m[_GRIP0] * (1.0 - float(_min_jerk(t, m[_T_GIVEN], c.abort_release)[0]))
                 squeeze = grip > 0
         elif phase in (TakerPhase.CLOSING, *_GRASPING) and not np.isnan(m[_T_TOUCH]):
-            error, m[_GRIP_RATE] = self._grip_step @ [grip - target, m[_GRIP_RATE]]
-            grip = target + error
+            grip = self._coupled_grip(m, felt)
             a_load = 1.0 - math.exp(-dt / c.load_time_constant)
             ff = m[_FF] + a_load * (felt - m[_FF])
             lifting = phase == TakerPhase.TAKING and not plan_done  # the lift itself takes load

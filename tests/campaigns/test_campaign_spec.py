@@ -1,5 +1,6 @@
 """Campaign specs: parsing, every error naming its key, and run i's draws from (campaign seed, i) alone."""
 
+import dataclasses as dc
 import math
 from pathlib import Path
 
@@ -183,13 +184,17 @@ def test_feasibility_by_hand():
     # taker: 2 mu grip_strength 1.05 >= m g; at mu 0.5 and 1.0 kg the taker needs >= 9.34 N
     weak = scenario.__class__(mu=0.5, baton_mass=1.0)
     weak.human_taker.grip_strength = 9.0
-    assert "taker" in feasibility(weak, g)
+    assert feasibility(weak, g).startswith("taker_grip:")
+    # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight, 1.6 mm off
+    # the axis, its hand lets the baton slide 22 mm as the weight comes over; at 12 N it keeps it.
     weak.human_taker.grip_strength = 9.5
+    assert feasibility(weak, g).startswith("taker_carry:")
+    weak.human_taker.grip_strength = 12.0
     assert feasibility(weak, g) is None
     # giver: 2 mu grip_max / 1.3 >= m g; grip_max 40 N at mu 0.35 holds 21.5 N, i.e. 2.19 kg
     heavy = scenario.__class__(mu=0.35, baton_mass=2.3)
     heavy.human_taker.grip_strength = 100.0
-    assert "giver" in feasibility(heavy, g)
+    assert feasibility(heavy, g).startswith("giver_grip:")
     heavy.baton_mass = 2.1
     assert feasibility(heavy, g) is None
 
@@ -202,13 +207,128 @@ def test_a_taker_that_holds_the_weight_but_cannot_carry_it_away_alone_is_not_fea
     cases = Path(__file__).parents[1] / "fixtures" / "cases"
     tipped = load_scenario(cases / "tipped_out_of_a_weak_pinch.yaml")
     assert 2 * tipped.mu * tipped.human_taker.grip_strength > 1.1 * tipped.baton_mass * 9.81
-    assert "withdrawal" in feasibility(tipped)
+    assert "as it withdrew" in feasibility(tipped)
 
-    # With twice the weight in friction the check does not run (it never let a baton slide there).
-    def fail(scenario):
-        raise AssertionError("the carry check ran")
+    # The check runs whatever the friction to spare: a pinch with four times the weight in friction, 127 mm
+    # below the centre of a baton the giver grasps 23 mm above it, lets it tip over and fall.
+    far = load_scenario(cases / "tipped_over_a_pinch_far_below_its_centre.yaml")
+    grip = carry_check.taker_grip(far)
+    assert 2 * far.mu * grip > 4 * far.baton_mass * 9.81
+    assert feasibility(far).startswith("taker_carry:") and "dropped it" in feasibility(far)
+    calls = []
+    monkeypatch.setattr(
+        carry_check,
+        "check_taker_carry",
+        lambda s: (
+            calls.append(s)
+            or carry_check.CarryCheck(dropped=False, sunk=False, grip_n=0.0, drop_m=0.0, slip_mm=0.0)
+        ),
+    )
+    assert feasibility(load_scenario()) is None and len(calls) == 1  # the default taker: checked too
 
-    monkeypatch.setattr(carry_check, "check_taker_carry", fail)
-    assert feasibility(load_scenario()) is None
-    with pytest.raises(AssertionError, match="carry check ran"):
-        feasibility(tipped)
+
+def _documented_ranges() -> dict[str, list[tuple[float, float]]]:
+    """HumanTakerConfig field -> every numeric range ``lo-hi`` its comments (the block above it and its own
+    line) name, parsed from the source."""
+    import inspect
+    import re
+
+    from gripmpc.systems.human_taker import HumanTakerConfig
+
+    number_range = re.compile(r"(?<![\w.])(\d+(?:\.\d+)?)-(\d+(?:\.\d+)?)(?!\w|\.\d)")
+    field_line = re.compile(r"^\s{4}(\w+): [^=]+=[^#]*(?:#(.*))?$")
+    ranges, block = {}, []
+    for line in inspect.getsource(HumanTakerConfig).splitlines():
+        stripped = line.strip()
+        if stripped.startswith("#"):
+            block.append(stripped[1:])
+            continue
+        match = field_line.match(line)
+        if match:
+            text = " ".join([*block, match.group(2) or ""])
+            ranges[match.group(1)] = [(float(a), float(b)) for a, b in number_range.findall(text)]
+            block = []
+    return ranges
+
+
+def test_the_style_ranges_are_the_ones_the_config_comments_document():
+    from gripmpc.systems.human_taker import STYLE_RANGES, HumanTakerConfig
+
+    documented = _documented_ranges()
+    assert set(documented) == {f.name for f in dc.fields(HumanTakerConfig)}  # the parser saw every field
+    for name, (lo, hi) in STYLE_RANGES.items():
+        assert (lo, hi) in documented[name], f"{name}: {lo:g}-{hi:g} is not in its comment {documented[name]}"
+        assert lo <= getattr(HumanTakerConfig(), name) <= hi, name  # the default style lies inside
+    # Every field whose comment names a range has one in the table.
+    assert {name for name, found in documented.items() if found} == set(STYLE_RANGES)
+
+
+def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_it():
+    from gripmpc.systems.human_taker import STYLE_RANGES
+
+    spec = load_spec("robustness")
+    dists = {d.key: d for d in spec.distributions}
+    wanted = {f"human_taker.{name}": bounds for name, bounds in STYLE_RANGES.items()}
+    wanted["baton_grip_offset"] = (0.04, 0.10)  # the giver's grasp, above the baton's centre [m]
+    for key, bounds in wanted.items():
+        assert key in dists, f"robustness.yaml does not draw {key}"
+        assert dists[key].kind in ("uniform", "loguniform") and dists[key].probability == 1.0, key
+        assert dists[key].params == pytest.approx(bounds), key
+    # And the drawn values do cover it: the extremes of 400 runs lie in the outer 5 % at both ends.
+    draws = [spec.draw(i) for i in range(400)]
+    for key, (lo, hi) in wanted.items():
+        values = np.array([d[key] for d in draws])
+        assert lo <= values.min() < lo + 0.05 * (hi - lo) and hi - 0.05 * (hi - lo) < values.max() <= hi, key
+    # The shipped spec's sensor faults stay.
+    for key in ("sensor_noise_std", "sensor_bias", "sensor_drift_rate", "sensor_dropout_probability"):
+        assert key in dists
+    # Each line of the spec names its unit (a bracket) or says it has none ([1]).
+    text = (SPECS / "robustness.yaml").read_text()
+    lines = [line for line in text.splitlines() if "{uniform" in line or "{loguniform" in line]
+    assert lines and all("[" in line.split("#", 1)[-1] for line in lines if "#" in line)
+    assert all("#" in line for line in lines), [line for line in lines if "#" not in line]
+
+
+def test_every_infeasible_reason_names_its_rule_and_its_figures():
+    from gripmpc.campaigns.spec import RULES, infeasible_rule
+    from gripmpc.systems.scenario import HandoverScenario, load_scenario
+
+    assert set(RULES) == {"taker_grip", "giver_grip", "taker_carry"}  # stable: reports group by them
+    # taker_grip: 8 N per finger at mu 0.4 holds 2 * 0.4 * 8 = 6.4 N, less than 1.6 kg * 9.81 = 15.7 N.
+    weak = HandoverScenario(mu=0.4, baton_mass=1.6)
+    weak.human_taker.grip_strength = 8.0
+    reason = feasibility(weak, 9.81)
+    assert infeasible_rule(reason) == "taker_grip"
+    assert "8.0 N per finger at mu 0.40, holds 6.4 N" in reason and "15.7 N weight" in reason
+    # At the margin the figures get the decimals that show which is less: 2 * 0.5 * 9.33 * 1.05 = 9.797 N
+    weak = HandoverScenario(mu=0.5, baton_mass=1.0)
+    weak.human_taker.grip_strength = 9.33
+    assert "(9.80 N with the pads' 5% allowance), less than the baton's 9.81 N weight" in feasibility(
+        weak, 9.81
+    )
+    # giver_grip: grip_max 40 N at mu 0.35 and safety factor 1.3 holds 2 * 0.35 * 40 / 1.3 = 21.5 N < 22.6 N.
+    heavy = HandoverScenario(mu=0.35, baton_mass=2.3)
+    heavy.human_taker.grip_strength = 100.0
+    reason = feasibility(heavy, 9.81)
+    assert infeasible_rule(reason) == "giver_grip" and "holds 21.5 N" in reason and "22.6 N weight" in reason
+    # taker_carry: the plant says the hand alone cannot keep it (here: it slides while held still).
+    cases = Path(__file__).parents[1] / "fixtures" / "cases"
+    reason = feasibility(load_scenario(cases / "slid_down_an_off_axis_pinch.yaml"))
+    assert infeasible_rule(reason) == "taker_carry" and "before it withdrew" in reason
+    assert "0.97 kg baton" in reason
+    with pytest.raises(ValueError, match="infeasible_reason"):
+        infeasible_rule("weak")
+    with pytest.raises(ValueError, match="infeasible_reason"):
+        infeasible_rule("taker grip too weak")
+
+
+def test_a_taker_who_aborts_and_does_not_come_back_need_hold_nothing():
+    """Its run should end with the giver keeping the baton (``kept``), which a giver that holds on achieves
+    whatever the taker's strength: neither taker rule applies. Coming back, it must carry it again."""
+    from gripmpc.systems.scenario import HandoverScenario
+
+    weak = HandoverScenario(mu=0.4, baton_mass=1.6, taker_abort_time=0.3)
+    weak.human_taker.grip_strength = 8.0
+    assert feasibility(weak, 9.81) is None
+    weak.human_taker.return_after = 0.5
+    assert feasibility(weak, 9.81).startswith("taker_grip:")
