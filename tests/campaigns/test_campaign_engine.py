@@ -90,7 +90,8 @@ def test_summary_has_exactly_the_keys_and_counts_the_error(local):
     feasibility = json.loads((local.out / "feasibility.json").read_text())
     assert feasibility["feasible"]["runs"] + feasibility["infeasible"]["runs"] == RUNS
     page = (local.out / "report.html").read_text()
-    assert page.count("data:image/png;base64,") == 3 and "cases/run_" in page
+    # The outcomes, the failure and infeasibility rates per decile (this campaign has both), the histograms.
+    assert page.count("data:image/png;base64,") == 4 and "cases/run_" in page
 
 
 def test_a_case_file_reproduces_its_run_through_gripmpc_simulate(local, tmp_path, capsys):

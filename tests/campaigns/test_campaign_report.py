@@ -340,7 +340,10 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
     assert result["feasible"]["lstm"]["failures"] == 0 and result["feasible"]["hold"]["failures"] == feasible
     assert result["policies"]["lstm"]["failures"] == weak  # all runs: the weak takers' drops would count
     assert result["infeasible"]["hold"]["runs"] == weak
-    reason = "taker's grip holds … N < weight … N"
+    reason = (
+        "taker_grip: the taker's strongest grip, … N per finger at mu …, holds … N in friction (… N with the "
+        "pads' …% allowance), less than the baton's … N weight"
+    )
     assert result["infeasible"]["lstm"]["reasons"] == {reason: weak}
     md = (out / "benchmark.md").read_text()
     lo, hi = _wilson_by_hand(0, feasible)
