@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses as dc
+import difflib
 import functools
 import inspect
 import io
@@ -63,6 +64,12 @@ class FieldDoc:
     range: str
     bounds: tuple[float, float] | None
     doc: str
+
+
+def did_you_mean(name: str, choices, prefix: str = "") -> str:
+    """``"; did you mean X?"`` for the choice nearest to ``name`` (``X`` after ``prefix``), else ``""``."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f"; did you mean {prefix}{close[0]}?" if close else ""
 
 
 def documented_range(doc: str) -> tuple[str, tuple[float, float] | None]:

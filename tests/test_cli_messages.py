@@ -217,8 +217,8 @@ def test_scenario_show_of_chosen_fields_gives_their_whole_description(capsys):
     )
     lines = capsys.readouterr().out.splitlines()
     row = [c for c in lines[-2].split("  ") if c]
-    assert [c.strip() for c in row] == ["human_taker.grip_strength", "30 *", "60", "N", "60-100"]
-    assert lines[-1] == "      most the fingers squeeze [N]; weak takers ~8, strong 60-100"
+    assert [c.strip() for c in row] == ["human_taker.grip_strength", "30 *", "60", "N", "8-100"]
+    assert lines[-1] == "      most the fingers squeeze [N]; 8-100 (weak takers ~8, strong 60-100)"
     assert lines[-3].split() == ["field", "value", "default", "unit", "range"]
 
 
@@ -234,8 +234,8 @@ def test_scenario_show_json_is_one_object_with_each_field(capsys):
         "value": 5.0,
         "default": 60.0,
         "unit": "N",
-        "range": "60-100",
-        "doc": "most the fingers squeeze [N]; weak takers ~8, strong 60-100",
+        "range": "8-100",
+        "doc": "most the fingers squeeze [N]; 8-100 (weak takers ~8, strong 60-100)",
     }
     assert record["description"].startswith("A taker too weak to hold the baton")
 

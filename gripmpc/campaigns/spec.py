@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from gripmpc.config_fields import did_you_mean
 from gripmpc.systems.scenario import HandoverScenario, expected_outcome, load_scenario, validate_scenario
 
 KINDS = ("uniform", "loguniform", "normal", "choice")
@@ -187,7 +188,8 @@ def _check_field(key: str, where: str) -> None:
             return  # inside a Drake config (plant_config, simulator_config): yaml_load_typed checks it
         hints = typing.get_type_hints(schema)
         if part not in hints:
-            raise ValueError(f"{where}: unknown scenario field {key!r}")
+            prefix = ".".join(parts[:n]) + "." if n else ""
+            raise ValueError(f"{where}: unknown scenario field {key!r}{did_you_mean(part, hints, prefix)}")
         hint = hints[part]
         inner = [t for t in (hint, *typing.get_args(hint)) if isinstance(t, type)]
         schema = inner[0] if inner else None

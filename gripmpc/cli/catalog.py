@@ -11,11 +11,12 @@ agree).
 from __future__ import annotations
 
 import ast
-import difflib
 import functools
 import importlib.util
 import subprocess
 from pathlib import Path
+
+from gripmpc.config_fields import did_you_mean
 
 POLICIES_MODULE = "gripmpc.systems.policies"
 """The module whose ``POLICIES`` tuple names the release policies."""
@@ -64,12 +65,6 @@ def shipped_scenarios() -> list[str]:
 def shipped_specs() -> list[str]:
     """The shipped campaign specs' names (file stems), sorted."""
     return sorted(p.stem for p in spec_folder().glob("*.yaml"))
-
-
-def did_you_mean(name: str, choices) -> str:
-    """``"; did you mean X?"`` for the choice nearest to ``name``, else ``""``."""
-    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
-    return f"; did you mean {close[0]}?" if close else ""
 
 
 def resolve_named_file(text: str | Path, kind: str, folder: Path, names: list[str]) -> Path:

@@ -14,8 +14,9 @@ import re
 import textwrap
 from pathlib import Path
 
-from gripmpc.cli.catalog import did_you_mean, scenario_folder, shipped_scenarios, shipped_specs
+from gripmpc.cli.catalog import scenario_folder, shipped_scenarios, shipped_specs
 from gripmpc.cli.common import add_json_option, print_json, text_table
+from gripmpc.config_fields import did_you_mean
 
 DOC_WIDTH = 60
 """Characters of a field's description in the ``scenario show`` table (the whole text with FIELD...)."""

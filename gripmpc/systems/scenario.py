@@ -9,7 +9,6 @@ Shipped scenario files live in ``gripmpc/systems/scenarios/`` (:func:`scenario_p
 """
 
 import dataclasses as dc
-import difflib
 import functools
 import math
 import types
@@ -22,6 +21,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
+from gripmpc.config_fields import did_you_mean
 from gripmpc.control import GripMPCConfig
 from gripmpc.data.handover import RATE_HZ
 from gripmpc.outcome import OUTCOMES
@@ -247,12 +247,6 @@ def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) ->
         return "transferred"
     comes_back = scenario.taker_model == "human" and scenario.human_taker.return_after is not None
     return "transferred" if comes_back else "kept"
-
-
-def did_you_mean(name: str, choices, prefix: str = "") -> str:
-    """``"; did you mean X?"`` for the choice nearest to ``name`` (after ``prefix``), else ``""``."""
-    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
-    return f"; did you mean {prefix}{close[0]}?" if close else ""
 
 
 def shipped_scenarios() -> list[str]:

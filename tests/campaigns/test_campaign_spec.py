@@ -332,3 +332,12 @@ def test_a_taker_who_aborts_and_does_not_come_back_need_hold_nothing():
     assert feasibility(weak, 9.81) is None
     weak.human_taker.return_after = 0.5
     assert feasibility(weak, 9.81).startswith("taker_grip:")
+
+
+def test_a_misspelt_spec_field_suggests_the_nearest_name_in_its_group():
+    with pytest.raises(
+        ValueError, match=r"'human_taker\.grip_strenght'; did you mean human_taker\.grip_strength\?$"
+    ):
+        parse_spec({"sample": {"human_taker.grip_strenght": {"choice": [30.0]}}})
+    with pytest.raises(ValueError, match=r"unknown scenario field 'baton_mas'; did you mean baton_mass\?$"):
+        parse_spec({"sample": {"baton_mas": {"uniform": [0.5, 1.0]}}})
