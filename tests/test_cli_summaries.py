@@ -15,7 +15,10 @@ from gripmpc.cli.hardware import hardware_summary
 
 SAMPLE = {"human_taker.grip_strength": {"choice": [5.0, 60.0, 70.0]}}
 SPEC_TEXT = "sample:\n  human_taker.grip_strength: {choice: [5.0, 60.0, 70.0]}\n"
-REASON = "taker's grip holds … N < weight … N"
+REASON = (
+    "taker_grip: the taker's strongest grip, … N per finger at mu …, holds … N in friction "
+    "(… N with the pads' …% allowance), less than the baton's … N weight"
+)
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -168,7 +171,10 @@ def test_one_run_is_one_run():
     feasibility = {
         "feasible": one,
         "infeasible": {**one, "outcomes": {"dropped": 1}},
-        "infeasible_reasons": {"1": "taker's grip holds 5.2 N < weight 7.8 N"},
+        "infeasible_reasons": {
+            "1": "taker_grip: the taker's strongest grip, 5.0 N per finger at mu 0.5, holds 5.0 N in "
+            "friction (5.2 N with the pads' 5% allowance), less than the baton's 7.8 N weight"
+        },
     }
     summary = {"runs": 2, "wall_s": 3.0, "runs_per_s": None, "engine": "local", "workers": 1}
     lines = campaign_summary(spec, feasibility, summary, [])

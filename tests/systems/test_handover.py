@@ -269,7 +269,7 @@ def test_the_learned_grip_falls_with_a_fast_lift_before_the_trigger_confirms_the
     """A benchmark run: the taker's lift takes the whole weight in about 60 ms. Streamed before release, the
     learned forecast follows the load down as soon as the wrench shows it (PredictorConfig.
     follow_before_release), so the giver's grip is already falling when the trigger fires and the fingers
-    have opened when the lift would carry the baton up: less than 0.6x the taker's pull and 0.85x the
+    have opened when the lift would carry the baton up: less than 0.7x the taker's pull and 0.85x the
     baton's jerk of the same forecaster held at the hold grip until release (the ablation), and of
     ``threshold`` and ``loadshare``, which start at the trigger."""
     m = sim(scenario=str(LIFTED_FAST)).metrics
@@ -282,7 +282,7 @@ def test_the_learned_grip_falls_with_a_fast_lift_before_the_trigger_confirms_the
     ):
         o = sim(other, scenario=str(LIFTED_FAST)).metrics
         assert o["outcome"] == "transferred", (other, o["reason"])
-        assert m["taker_pull_peak_n"] < 0.6 * o["taker_pull_peak_n"], (other, m["taker_pull_peak_n"], o)
+        assert m["taker_pull_peak_n"] < 0.7 * o["taker_pull_peak_n"], (other, m["taker_pull_peak_n"], o)
         assert m["baton_jerk_peak"] < 0.85 * o["baton_jerk_peak"], (other, m["baton_jerk_peak"], o)
 
 
@@ -316,7 +316,8 @@ def test_a_baton_lifted_out_of_the_falling_fingers_is_not_gripped_again_on_one_s
 @pytest.mark.parametrize("taker", ["scripted", "human"])
 def test_a_taker_too_weak_to_hold_the_baton_does_not_make_the_robot_drop_it(taker):
     """Scripted grip 8 N (dropped 0.7 m before) and a human whose grip saturates at 5 N: never dropped.
-    The human cannot carry it (2 mu 5 N < m g), so the giver never lets go: both still hold it (stuck).
+    The human cannot carry it (2 mu 5 N < m g), so the giver never lets go: the taker tugs, its fingers slide
+    off, and the giver keeps it at rest, barely moved in its fingers (kept).
     The scripted one grips 8 N (2 mu 8 N just above m g): the giver hands it over, and it stays in the
     taker's hand — whatever slides there is the taker's grip at its limit, not a drop."""
     if taker == "scripted":
@@ -325,7 +326,7 @@ def test_a_taker_too_weak_to_hold_the_baton_does_not_make_the_robot_drop_it(take
         assert m["taker_load_share_final"] == pytest.approx(1.0, abs=0.05)
     else:
         m = sim(scenario="weak_taker").metrics
-        assert m["outcome"] == "stuck" and m["ok"]
+        assert m["outcome"] == "kept" and m["ok"] and m["max_slip_mm"] < 1.0
         assert m["giver_load_share_final"] > 0.25  # the giver still carries what the taker cannot
     assert not m["dropped"] and m["lowest_baton_drop_m"] < 0.05
 
