@@ -179,13 +179,17 @@ def feasibility_report(records: list[dict], campaign: Campaign) -> dict:
         "workers": campaign.workers,
         "ran": campaign.ran,
     }
+    where = (
+        ""
+        if math.isinf(CARRY_CHECK_BELOW)
+        else f"where the taker's grip for the weight gives less than {CARRY_CHECK_BELOW:g} m g of friction, "
+    )
     return {
         "rule": (
             "feasible: the taker's grip holds the baton alone "
             f"(2 mu grip_strength x {TAKER_GRIP_MARGIN} >= m g), the giver's grip_max does "
-            "(2 mu grip_max / safety_factor >= m g), and, where the taker's grip for the weight gives less "
-            f"than {CARRY_CHECK_BELOW:g} m g of friction, its hand alone carries the baton through its "
-            "withdrawal (gripmpc.systems.carry_check)"
+            f"(2 mu grip_max / safety_factor >= m g), and, {where}its hand alone carries the baton through "
+            "its withdrawal (gripmpc.systems.carry_check)"
         ),
         "feasible": summarize(feasible, **args),
         "infeasible": summarize(infeasible, **args),
