@@ -1,7 +1,7 @@
 """The giver's let-go: when it stops holding an object that the taker carries (numpy only, no Drake).
 
 :class:`gripmpc.systems.controller.GripController` runs these steps every tick once release has started;
-they are pure functions of named state, so they can be tried on a synthetic load stream without a diagram:
+they are pure functions of named state, so they can be tried on a synthetic load stream without a diagram::
 
     config, dt = LetGoConfig(), 1 / 120
     held = held_load(recent_loads, lift_axis=(0, 0, 1), window=12)     # before release, every tick
@@ -166,7 +166,7 @@ class HeldLoad:
     noise: float
 
     SIZE: ClassVar[int] = 5
-    """Length of :meth:`to_vector`: load (3), weight, noise."""
+    """Length of ``to_vector()``: load (3), weight, noise."""
 
     def to_vector(self) -> np.ndarray:
         return np.array([*self.load, self.weight, self.noise], dtype=float)
@@ -259,7 +259,7 @@ class LetGoState:
     lowest: float = 1.0
 
     SIZE: ClassVar[int] = 5
-    """Length of :meth:`to_vector`."""
+    """Length of ``to_vector()``."""
 
     def let_go(self, config: LetGoConfig) -> bool:
         """Whether the giver has let go (the taker carried the object for ``config.dwell``)."""

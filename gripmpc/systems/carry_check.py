@@ -11,14 +11,15 @@ loses the friction the tilted normals of two columns add (about 6 %): a pinch th
 axis can let the baton slide down until it has centred itself in it, and a weak pinch far below the centre
 can let it tip over and fall out of the hand as it withdraws.
 
-This check asks the plant itself, with the scenario's own taker (:class:`gripmpc.systems.human_taker.
-HumanTaker`, the same style, without its abort: the check is about carrying) and, instead of the scenario's
-giver, the gentlest one there can be (:class:`GentleGiver`): its fingers hold the baton with the hold grip,
-or the grip that holds the weight at the MPC's safety factor if that is more (at most ``grip_max``), while
-the taker reaches, touches and grips; once the taker's grip is firm they open, and an upward force on the
-baton's centre that carries its whole weight takes their place and falls to 0 over ``release`` (minimum
-jerk): the load moves over as smoothly as the taker takes it, with no finger left to drag, twist or push
-the baton. If the baton still falls or slides out of the taker's hand, its hand is what fails it.
+This check asks the plant itself, with the scenario's own taker
+(:class:`~gripmpc.systems.human_taker.HumanTaker`, the same style, without its abort: the check is about
+carrying) and, instead of the scenario's giver, the gentlest one there can be (:class:`GentleGiver`): its
+fingers hold the baton with the hold grip, or the grip that holds the weight at the MPC's safety factor if
+that is more (at most ``grip_max``), while the taker reaches, touches and grips; once the taker's grip is firm
+they open, and an upward force on the baton's centre that carries its whole weight takes their place and falls
+to 0 over ``release`` (minimum jerk): the load moves over as smoothly as the taker takes it, with no finger
+left to drag, twist or push the baton. If the baton still falls or slides out of the taker's hand, its hand is
+what fails it.
 
 Measured on the 1000 runs of the robustness campaign (with a version of this check that held the hand still
 at its aim with the grip for the weight and a minimum-jerk withdrawal, seven runs the campaign's own giver
@@ -56,7 +57,7 @@ _LOG_PERIOD = 1.0 / 120.0  # [s] the baton and hand poses are judged at the logg
 
 class GentleGiver(LeafSystem):
     """The best giver a taker can have: its fingers squeeze the baton with ``hold`` [N] per finger until the
-    taker's ``phase`` is :attr:`TakerPhase.TAKING` or later (its grip is firm); then they open (with
+    taker's ``phase`` is ``TakerPhase.TAKING`` or later (its grip is firm); then they open (with
     ``open_force`` [N]) and, in their place, an upward force on the baton's centre that carries its whole
     ``weight`` [N] at first falls to 0 over ``release`` [s] (minimum jerk): the load moves over to the taker
     as slowly and smoothly as the taker lets it, with no finger left to drag, twist or push the baton.
