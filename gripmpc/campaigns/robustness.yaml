@@ -5,10 +5,11 @@
 # checks this file against them). Every run lasts 5 s so a slow taker that aborts late and comes back has
 # taken the baton by the end (at 4 s some were still taking it).
 #   gripmpc campaign robustness --runs 1000 --out out/robustness
-# Runs in which a hand cannot hold the baton alone by friction (a weak taker with a heavy, slippery baton), or
-# the taker's hand alone cannot carry it from the moment it holds it alone through its withdrawal (a weak
-# pinch off the baton's axis or below a heavy baton's centre) are physically infeasible: they are reported
-# apart with their rule and reason (feasibility.json, report.html), never dropped.
+# Runs in which a hand cannot hold the baton alone by friction (taker_grip, giver_grip: a weak taker with a
+# heavy, slippery baton), or the taker, handed the baton gently, cannot carry it away (taker_carry: a weak
+# pinch off the baton's axis or far below a heavy baton's centre) are physically infeasible: they are
+# reported apart with their rule and reason (feasibility.json, report.html), never dropped. A taker who
+# aborts for good need carry nothing (the giver keeps the baton).
 base: default
 scenario:
   duration: 5.0

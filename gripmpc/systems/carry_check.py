@@ -13,19 +13,20 @@ can let it tip over and fall out of the hand as it withdraws.
 
 This check asks the plant itself, with the scenario's own taker (:class:`gripmpc.systems.human_taker.
 HumanTaker`, the same style, without its abort: the check is about carrying) and, instead of the scenario's
-giver, the gentlest one there can be (:class:`GentleGiver`): its fingers hold the baton with the hold grip,
+giver, a gentle one (:class:`GentleGiver`): its fingers hold the baton with the hold grip,
 or the grip that holds the weight at the MPC's safety factor if that is more (at most ``grip_max``), while
 the taker reaches, touches and grips; once the taker's grip is firm they open, and an upward force on the
 baton's centre that carries its whole weight takes their place and falls to 0 over ``release`` (minimum
-jerk): the load moves over as smoothly as the taker takes it, with no finger left to drag, twist or push
-the baton. If the baton still falls or slides out of the taker's hand, its hand is what fails it.
+jerk): the load moves over smoothly, with no finger left to drag, twist or push the baton. If the baton
+still falls or slides out of the taker's hand, its hand is what fails it.
 
-Measured on the 1000 runs of the robustness campaign (with a version of this check that held the hand still
-at its aim with the grip for the weight and a minimum-jerk withdrawal, seven runs the campaign's own giver
-transferred were called infeasible; a linear finger release instead of the support force was harsher than
-that giver for the weakest pinches): with this one every run its giver ended well but one (run 574, a pinch
-5 % above the weight that slid 4.5 mm with the campaign's giver and 19.8 mm here) is carried, and every run
-the check calls infeasible that the giver did not end well failed in the taker's hand too.
+On the 1000 runs of the robustness campaign it calls 12 runs infeasible: in 7 the campaign's own giver
+failed too (5 dropped, 2 sunk); 5 that giver transferred: three pinches with 0.95-1.06 times the weight
+in friction (runs 228, 255, 574), which slid 4.5-9.9 mm in the taker's hand with that giver (10 mm is
+sunk) and 20-120 mm here, and two with 1.3 times it (759, 923) that dropped the baton here as the taker
+withdrew: there the check is stricter than the best giver. An earlier form (the hand still at its aim with
+its grip for the weight from the start, a minimum-jerk withdrawal) called 9 runs infeasible that the giver
+transferred, and a linear finger release instead of the support force was stricter still.
 
 Verdict (the thresholds of :class:`gripmpc.outcome.JudgeConfig`): the taker cannot carry the baton if its
 centre falls more than ``drop_height`` below its start, or the baton's material point at the grasp (H's
@@ -55,11 +56,11 @@ _LOG_PERIOD = 1.0 / 120.0  # [s] the baton and hand poses are judged at the logg
 
 
 class GentleGiver(LeafSystem):
-    """The best giver a taker can have: its fingers squeeze the baton with ``hold`` [N] per finger until the
+    """A gentle giver: its fingers squeeze the baton with ``hold`` [N] per finger until the
     taker's ``phase`` is :attr:`TakerPhase.TAKING` or later (its grip is firm); then they open (with
     ``open_force`` [N]) and, in their place, an upward force on the baton's centre that carries its whole
     ``weight`` [N] at first falls to 0 over ``release`` [s] (minimum jerk): the load moves over to the taker
-    as slowly and smoothly as the taker lets it, with no finger left to drag, twist or push the baton.
+    smoothly, with no finger left to drag, twist or push the baton.
 
     Input port ``taker_phase`` (1,). Output ports ``finger_forces`` (2,): the giver's finger actuation (left,
     right) [N]; ``support``: the upward force (a list of ExternallyAppliedSpatialForce, for the plant's
@@ -139,6 +140,8 @@ class CarryCheck:
         """Why it cannot carry the baton (None if it can)."""
         if self.carried:
             return None
+        if not np.isfinite(self.slip_mm):
+            return "its grip never became firm on the baton before the run's end: it never took it"
         when = "before it withdrew" if self.hold_slip_mm > self.slip_mm / 2 else "as it withdrew"
         what = f"dropped it (centre {self.drop_m:.2f} m down)" if self.dropped else "let it slide"
         return (

@@ -79,6 +79,7 @@ def test_a_taker_whose_grip_never_becomes_firm_never_takes_the_baton():
     # go, and the check says the taker did not take it.
     check = check_taker_carry(load_scenario(overrides=["duration=1.0"]))
     assert not check.carried and check.sunk and np.isinf(check.slip_mm)
+    assert check.reason.endswith("it never took it")
 
 
 def test_taker_grip_and_the_gentle_givers_grip_by_hand():
