@@ -104,7 +104,7 @@ class LetGoConfig:
     regrip_share: float = 0.5  # [-] once let go, the floor returns only when the share exceeds this
     lifted_share: float = -0.1  # [-] an unfiltered share at or below this (the taker lifts the object out of
     # the giver's hand: the jaws would have to hold it down) for lifted_samples ticks in a row lets go at once
-    lifted_samples: int = 6
+    lifted_samples: int = 3
     overpowered_samples: int = 3  # ticks in a row the taker pulls harder than the gripper can hold against
     opened_grip: float = GRIP_THRESHOLD  # [N] while the taker carries it, a command below this lets go now
     share_time_constant: float = 0.03  # [s] first-order low-pass of the share (sensor noise)

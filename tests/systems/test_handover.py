@@ -531,3 +531,18 @@ def test_a_short_run_writes_a_self_contained_replay(tmp_path):
     assert metrics["outputs"]["replay"].endswith("replay.html") and len(html) > 100_000
     assert '<script src="http' not in html  # nothing to fetch: viewable offline
     assert html.count("handle_command_bytearray(") > 20  # the scene's geometry and the animation, inlined
+
+
+SNATCHED = Path(__file__).parents[1] / "fixtures" / "cases" / "snatched_by_a_fast_stiff_lift.yaml"
+
+
+def test_a_fast_stiff_lift_is_let_go_before_it_drags_the_baton_through_the_fingers():
+    """A campaign run: a stiff arm lifts a 0.66 kg baton 26 mm in 0.20 s as soon as its grip is firm, its pull
+    rising at about 390 N/s. Three wrist samples of the lift (25 ms) and the giver lets go: transferred. The
+    ablation, a giver that waits for six samples (50 ms) as it once did, drags the baton more than 2 mm through
+    its opening fingers: yanked."""
+    m = sim(scenario=str(SNATCHED)).metrics
+    assert m["outcome"] == "transferred" and m["ok"], m["reason"]
+    assert m["max_slip_mm"] <= 1.0
+    late = sim("let_go.lifted_samples=6", scenario=str(SNATCHED)).metrics
+    assert late["outcome"] == "yanked" and late["max_slip_mm"] > 2.0, late["reason"]
