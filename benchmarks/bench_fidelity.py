@@ -66,8 +66,8 @@ def compare(a: dict, b: dict) -> dict:
 def run_pair(case: tuple) -> dict:
     """One row: the case ``(label, shipped name or None, overrides, overrides for all, reference step)``
     simulated at the default step and at the reference step, and compared."""
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.run import simulate
+    from gripmpc.sim.scenario import load_scenario
 
     label, name, overrides, common, reference_step = case
     base = ["replay=false", *overrides, *common]
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     args = parser.parse_args(argv)
 
-    from gripmpc.systems.scenario import SCENARIOS
+    from gripmpc.sim.scenario import SCENARIOS
 
     names = args.only.split(",") if args.only else sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
     rng = np.random.default_rng(args.seed)

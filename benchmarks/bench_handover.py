@@ -65,7 +65,7 @@ def profile_run(scenario) -> tuple[list[tuple[str, float]], float]:
     """(group, seconds) of one run's AdvanceTo under cProfile, largest first; and its total [s]."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-    from gripmpc.systems.diagram import build_handover_diagram
+    from gripmpc.sim.diagram import build_handover_diagram
 
     handles = build_handover_diagram(scenario)
     simulator = Simulator(handles.diagram, handles.create_context())
@@ -91,8 +91,8 @@ def plant_alone(scenario) -> tuple[float, float]:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from gripmpc.systems.diagram import add_handover_plant
-    from gripmpc.systems.scene import set_baton_mass_properties
+    from gripmpc.sim.diagram import add_handover_plant
+    from gripmpc.sim.scene import set_baton_mass_properties
 
     builder = DiagramBuilder()
     plant, _, scene = add_handover_plant(builder, scenario)
@@ -179,8 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.run import simulate
+    from gripmpc.sim.scenario import load_scenario
 
     scenario = load_scenario(overrides=["replay=false", *args.set])
     run = BenchRun(args, argv, threads=1)

@@ -40,11 +40,12 @@ def agreement(scenario_file, overrides: list[str]) -> dict:
     """Run the scenario in process and over memq://; the two metrics dicts and the comparison rows."""
     from pydrake.lcm import DrakeLcm
 
-    from gripmpc.hardware import ControllerStation, HardwareConfig, StandIn
+    from gripmpc.hardware import ControllerStation, HardwareConfig
     from gripmpc.hardware.loop import Link, run_lockstep
     from gripmpc.models import load_forecaster
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim import StandIn
+    from gripmpc.sim.run import simulate
+    from gripmpc.sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_file, overrides=["replay=false", *overrides])
     forecaster = load_forecaster()

@@ -41,8 +41,8 @@ METRICS = (
 
 def run_row(case: tuple) -> dict:
     """One run: the case ``(shipped scenario, policy, controller, plant step or None)`` simulated."""
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.run import simulate
+    from gripmpc.sim.scenario import load_scenario
 
     name, policy, controller, step = case
     overrides = ["replay=false", f"release_policy={policy}", f"controller={controller}"]
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
             f"--policies: expected some of {POLICIES}, lstm, threshold and hold among them; got {policies}"
         )
 
-    from gripmpc.systems.scenario import SCENARIOS
+    from gripmpc.sim.scenario import SCENARIOS
 
     names = args.only.split(",") if args.only else sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
     controllers = ("mpc", "direct") if args.direct else ("mpc",)

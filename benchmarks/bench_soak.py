@@ -61,8 +61,8 @@ def make_runner(spec_name: str | None, scenario_overrides: list[str], release: b
             return str(record["outcome"])
 
         return run
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.run import simulate
+    from gripmpc.sim.scenario import load_scenario
 
     scenario = load_scenario(overrides=["replay=false", *scenario_overrides])
 

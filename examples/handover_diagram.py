@@ -25,11 +25,11 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from gripmpc.cli.simulate import simulation_summary
 from gripmpc.outcome import judge
-from gripmpc.systems.diagram import build_handover_diagram
-from gripmpc.systems.handover_plot import plot_handover
-from gripmpc.systems.recording import recorded_signals
-from gripmpc.systems.scenario import dump_scenario, expected_outcome, load_scenario, validate_scenario
-from gripmpc.systems.viewer import frame_handover, start_meshcat
+from gripmpc.sim.diagram import build_handover_diagram
+from gripmpc.sim.handover_plot import plot_handover
+from gripmpc.sim.recording import recorded_signals
+from gripmpc.sim.scenario import dump_scenario, expected_outcome, load_scenario, validate_scenario
+from gripmpc.sim.viewer import frame_handover, start_meshcat
 
 
 def run(scenario, out: Path) -> dict:

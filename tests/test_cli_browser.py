@@ -180,7 +180,7 @@ def replay(tmp_path_factory):
     from pydrake.geometry import Box, MeshcatAnimation, Rgba
     from pydrake.math import RigidTransform
 
-    from gripmpc.systems.viewer import frame_handover, start_meshcat
+    from gripmpc.sim.viewer import frame_handover, start_meshcat
 
     meshcat = start_meshcat()
     meshcat.SetObject("/drake/box", Box(0.05, 0.05, 0.3), Rgba(1.0, 0.5, 0.1, 1.0))

@@ -11,8 +11,8 @@ import pytest
 from pydrake.common.yaml import yaml_dump_typed
 
 from gripmpc.cli import main
-from gripmpc.systems.run import simulate
-from gripmpc.systems.scenario import DUPLICATED_FIELDS, dump_scenario, load_scenario, validate_scenario
+from gripmpc.sim.run import simulate
+from gripmpc.sim.scenario import DUPLICATED_FIELDS, dump_scenario, load_scenario, validate_scenario
 
 
 def simulate_error(argv: list[str], tmp_path, capsys) -> str:

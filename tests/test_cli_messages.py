@@ -12,8 +12,8 @@ import gripmpc
 from gripmpc.cli import main
 from gripmpc.cli.catalog import release_policies, shipped_scenarios, shipped_specs, version
 from gripmpc.config_fields import describe_fields
+from gripmpc.sim.scenario import SCENARIOS, HandoverScenario
 from gripmpc.systems.policies import POLICIES
-from gripmpc.systems.scenario import SCENARIOS, HandoverScenario
 
 SPECS = Path(gripmpc.__file__).parent / "campaigns"
 SCENARIO_NAMES = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
@@ -131,7 +131,7 @@ def test_a_missing_scenario_file_and_an_unknown_shipped_name_are_told_apart(tmp_
 
 
 def test_a_shipped_scenario_is_found_by_name_with_or_without_yaml(tmp_path, monkeypatch):
-    from gripmpc.systems.scenario import resolve_scenario_file
+    from gripmpc.sim.scenario import resolve_scenario_file
 
     monkeypatch.chdir(tmp_path)
     assert resolve_scenario_file("heavy_baton") == SCENARIOS / "heavy_baton.yaml"

@@ -38,7 +38,7 @@ def stand_in(monkeypatch):
         outcome = {5.0: "dropped", 60.0: "transferred", 70.0: "kept"}[grip]
         return types.SimpleNamespace(metrics={"outcome": outcome, "ok": outcome == "transferred"})
 
-    monkeypatch.setattr("gripmpc.systems.run.simulate", fake_simulate)
+    monkeypatch.setattr("gripmpc.sim.run.simulate", fake_simulate)
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
@@ -145,7 +145,7 @@ def test_hardware_replay_says_how_many_commands_it_reproduced(
 ):
     import gripmpc.hardware
     from gripmpc.hardware.config import HardwareConfig, dump_hardware_config
-    from gripmpc.systems.scenario import dump_scenario, load_scenario
+    from gripmpc.sim.scenario import dump_scenario, load_scenario
 
     dump_scenario(load_scenario(), tmp_path / "scenario.yaml")
     dump_hardware_config(HardwareConfig(), tmp_path / "hardware.yaml")

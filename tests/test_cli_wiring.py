@@ -18,8 +18,8 @@ import pytest
 import gripmpc.cli.evaluate
 import gripmpc.cli.simulate
 import gripmpc.models
-import gripmpc.systems.run
-import gripmpc.systems.viewer
+import gripmpc.sim.run
+import gripmpc.sim.viewer
 from gripmpc.cli import add_simulate_options, build_parser, main, simulate_command
 from gripmpc.models import DEFAULT_CHECKPOINT
 
@@ -27,7 +27,7 @@ LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
 class FakeRun:
-    """Stands in for gripmpc.systems.run.run: records its arguments, returns the given metrics."""
+    """Stands in for gripmpc.sim.run.run: records its arguments, returns the given metrics."""
 
     def __init__(self, **metrics):
         self.metrics = metrics
@@ -77,7 +77,7 @@ DROPPED = {
 @pytest.fixture
 def fake_run(monkeypatch):
     fake = FakeRun(**DROPPED)
-    monkeypatch.setattr(gripmpc.systems.run, "run", fake)
+    monkeypatch.setattr(gripmpc.sim.run, "run", fake)
     return fake
 
 
@@ -93,8 +93,8 @@ def fake_viewer(monkeypatch):
     def linger(meshcat, seconds):
         calls.append(("linger", meshcat, seconds, list(getattr(sys.stderr, "flushed", []))))
 
-    monkeypatch.setattr(gripmpc.systems.viewer, "start_meshcat", start_meshcat)
-    monkeypatch.setattr(gripmpc.systems.viewer, "linger", linger)
+    monkeypatch.setattr(gripmpc.sim.viewer, "start_meshcat", start_meshcat)
+    monkeypatch.setattr(gripmpc.sim.viewer, "linger", linger)
     return calls
 
 
@@ -133,7 +133,7 @@ def test_a_run_as_expected_says_so_and_without_a_replay_names_none(monkeypatch, 
     fake = FakeRun(
         outcome="transferred", reason="the taker holds it", ok=True, expected_outcome="transferred"
     )
-    monkeypatch.setattr(gripmpc.systems.run, "run", fake)
+    monkeypatch.setattr(gripmpc.sim.run, "run", fake)
     assert main(["simulate", "--out", str(tmp_path), "--set", "replay=false"]) == 0
     assert capsys.readouterr().out == (
         "outcome: transferred (as expected): the taker holds it\n"
@@ -191,7 +191,7 @@ def test_as_hardware_hands_the_whole_command_to_the_lcm_robot(fake_run, monkeypa
 def test_the_example_script_s_options_have_no_as_hardware_and_still_simulate(monkeypatch, tmp_path):
     """examples/handover_diagram.py parses only add_simulate_options (no --as-hardware attribute)."""
     fake = FakeRun(**{**DROPPED, "ok": True, "outcome": "transferred"})
-    monkeypatch.setattr(gripmpc.systems.run, "run", fake)
+    monkeypatch.setattr(gripmpc.sim.run, "run", fake)
     parser = argparse.ArgumentParser()
     add_simulate_options(parser)
     args = parser.parse_args(["--out", str(tmp_path)])

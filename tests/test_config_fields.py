@@ -70,7 +70,7 @@ def test_documented_unit_skips_numbers_intervals_and_citations():
 def test_the_scenario_lists_every_leaf_field_with_its_true_default():
     from pydrake.multibody.plant import MultibodyPlantConfig
 
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.scenario import HandoverScenario
 
     scenario = HandoverScenario()
     fields = {f.path: f for f in describe_fields(HandoverScenario)}

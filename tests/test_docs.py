@@ -189,7 +189,7 @@ def _fields_by_walking(schema: type, prefix: str = "") -> list[str]:
 
 
 def test_the_field_reference_lists_every_field_of_the_scenario_once():
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.scenario import HandoverScenario
 
     page = EXT.fields_page()
     listed = re.findall(r"^\| `([^`]+)` \(", page, re.MULTILINE)
@@ -219,7 +219,7 @@ def test_the_api_pages_name_every_module():
 
 
 def test_the_diagram_drawing_holds_every_named_system_of_the_built_diagram():
-    from gripmpc.systems import build_handover_diagram, load_scenario
+    from gripmpc.sim import build_handover_diagram, load_scenario
 
     handles = build_handover_diagram(load_scenario("default", overrides=["replay=false"]))
     names = [s.get_name() for s in handles.diagram.GetSystems()]

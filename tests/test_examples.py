@@ -6,7 +6,7 @@ from pathlib import Path
 
 import matplotlib.image
 
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.scenario import load_scenario
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "handover_diagram.py"
 

@@ -1,5 +1,5 @@
-"""The import direction data -> models -> control -> outcome -> systems -> cli holds, so each layer is usable
-alone."""
+"""The import direction data -> models -> control -> outcome -> systems -> hardware -> sim -> cli holds, so each
+layer is usable alone (the robot's controller needs nothing of the simulation)."""
 
 import subprocess
 import sys
@@ -32,3 +32,30 @@ def test_cli_help_loads_neither_drake_nor_torch():
         "print([m for m in ('pydrake', 'torch') if m in sys.modules])"
     )
     assert _loaded(code) == "[]"
+
+
+def _modules(package: str) -> list[str]:
+    """Every module under ``package`` (found on disk, not imported)."""
+    import importlib.util
+    import pkgutil
+
+    spec = importlib.util.find_spec(package)
+    return [package] + [
+        info.name for info in pkgutil.walk_packages(spec.submodule_search_locations, prefix=package + ".")
+    ]
+
+
+def test_robot_layers_never_import_the_simulation():
+    """``gripmpc.systems`` (what runs on the robot) and ``gripmpc.hardware`` (the robot's process) import
+    nothing of ``gripmpc.sim``: every one of their modules, imported, leaves no ``gripmpc.sim`` module loaded
+    (the check must not pass merely because no module was imported: ``gripmpc.systems.controller`` must be)."""
+    modules = _modules("gripmpc.systems") + _modules("gripmpc.hardware")
+    assert "gripmpc.systems.builders" in modules and "gripmpc.hardware.station" in modules
+    code = (
+        "import importlib, sys\n"
+        f"for name in {modules!r}:\n"
+        "    importlib.import_module(name)\n"
+        "print(sorted(m for m in sys.modules if m == 'gripmpc.sim' or m.startswith('gripmpc.sim.')),"
+        " 'gripmpc.systems.controller' in sys.modules)"
+    )
+    assert _loaded(code) == "[] True"

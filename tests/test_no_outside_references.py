@@ -32,10 +32,8 @@ def _lines(path: Path):
 
 def test_the_files_are_found():
     names = {p.relative_to(ROOT).as_posix() for p in FILES}
-    assert {"gripmpc/systems/scenario.py", "gripmpc/data/synthetic.py", "README.md"} <= names
-    assert (
-        "gripmpc/systems/models/gripper.sdf" in names and "gripmpc/models/checkpoints/MODEL_CARD.md" in names
-    )
+    assert {"gripmpc/sim/scenario.py", "gripmpc/data/synthetic.py", "README.md"} <= names
+    assert "gripmpc/sim/models/gripper.sdf" in names and "gripmpc/models/checkpoints/MODEL_CARD.md" in names
 
 
 @pytest.mark.parametrize("pattern", [OUTSIDE, ISSUE], ids=["outside-files", "issue-numbers"])

@@ -4,7 +4,7 @@ At ``builder-inited`` it writes, into the source folder (git-ignored, see ``docs
 
 * ``api/``: one page per package of the API reference, one ``automodule`` per module found in the package,
   so a new module is documented without editing a page;
-* ``scenario-fields.md``: every field of :class:`gripmpc.systems.scenario.HandoverScenario` with its type,
+* ``scenario-fields.md``: every field of :class:`gripmpc.sim.scenario.HandoverScenario` with its type,
   default, unit, documented range and description (from :mod:`gripmpc.config_fields`);
 * ``_generated/handover_diagram.dot`` and ``.svg``: Drake's Graphviz drawing of the default handover diagram,
   drawn by Graphviz's ``dot``;
@@ -32,8 +32,9 @@ API_PACKAGES = {
     "gripmpc.models": "The learned forecaster, its baselines, training, checkpoints and evaluation.",
     "gripmpc.control": "Actuator models, grasp contacts and friction cones, the grip MPC.",
     "gripmpc.outcome": "The verdict of one handover from its raw signals.",
-    "gripmpc.systems": "Drake systems, the handover scene, scenario and diagram.",
-    "gripmpc.hardware": "The controller behind LCM, the simulated stand-in robot, drivers and replay.",
+    "gripmpc.systems": "Drake systems that run on the robot: predictor, release, policies, controller.",
+    "gripmpc.hardware": "The controller behind LCM, its drivers and replay.",
+    "gripmpc.sim": "The simulated handover: scene, scenario, diagram, takers, recording, stand-in robot.",
     "gripmpc.campaigns": "Randomized campaigns and the release-policy benchmark.",
     "gripmpc.config_fields": "The fields of a config (path, type, default, unit, range), from its source.",
     "gripmpc.progress": "Progress of long commands: a bar on a terminal, a line now and then in a log.",
@@ -91,7 +92,7 @@ def api_index() -> str:
 
 def diagram_dot() -> str:
     """Drake's Graphviz source of the default handover diagram (``build_handover_diagram`` of ``default``)."""
-    from gripmpc.systems import build_handover_diagram, load_scenario
+    from gripmpc.sim import build_handover_diagram, load_scenario
 
     handles = build_handover_diagram(load_scenario("default", overrides=["replay=false"]))
     # The plant's inputs drawn apart from its outputs, so the signals flow left to right.
@@ -121,7 +122,7 @@ def render_svg(dot_source: str) -> str:
 def fields_page() -> str:
     """The MyST source of the scenario field reference, from :func:`gripmpc.config_fields.describe_fields`."""
     from gripmpc.config_fields import describe_fields
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.scenario import HandoverScenario
 
     return render_fields(describe_fields(HandoverScenario))
 
@@ -130,7 +131,7 @@ def scenarios_table() -> str:
     """A Markdown table of the shipped scenarios: name, the file's leading comment, the fields it sets."""
     import yaml
 
-    folder = Path(importlib.import_module("gripmpc.systems").__file__).parent / "scenarios"
+    folder = Path(importlib.import_module("gripmpc.sim").__file__).parent / "scenarios"
     rows = ["| scenario | what it is | fields it sets |", "|---|---|---|"]
     for path in sorted(folder.glob("*.yaml")):
         text = path.read_text(encoding="utf-8")

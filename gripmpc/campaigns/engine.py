@@ -7,7 +7,7 @@ its own diagram, simulates and returns a plain dict (a record)::
      "outcome": "transferred", "error": None}
 
 ``values`` holds the sampled fields as resolved (a field a run leaves unset shows its base value);
-``metrics`` is :func:`gripmpc.systems.run.simulate`'s plus ``feasible`` and ``infeasible_reason`` (see
+``metrics`` is :func:`gripmpc.sim.run.simulate`'s plus ``feasible`` and ``infeasible_reason`` (see
 :func:`gripmpc.campaigns.spec.feasibility`) and ``worker_pid``, ``worker_peak_rss_mb`` (the worker process's
 peak resident memory after the run [MB]). A run that raises is recorded with ``outcome`` None, ``metrics``
 None and its traceback in ``error``; the campaign goes on.
@@ -93,7 +93,7 @@ def run_one(spec: CampaignSpec, index: int) -> dict:
     """
     values = None
     try:
-        from gripmpc.systems.run import simulate
+        from gripmpc.sim.run import simulate
 
         scenario = dc.replace(spec.scenario_for(index), replay=False)
         values = spec.values(scenario)
@@ -144,7 +144,7 @@ def _local(spec: CampaignSpec, indices: list[int], workers: int, recycle: int) -
     else:
         context = multiprocessing.get_context("forkserver")
         # The fork server imports Drake and torch once; each (recycled) worker forks from it ready to run.
-        context.set_forkserver_preload(["gripmpc.systems.run"])
+        context.set_forkserver_preload(["gripmpc.sim.run"])
     # Workers are recycled by giving each pool workers * recycle runs and starting a fresh pool for the next
     # ones. (ProcessPoolExecutor's own max_tasks_per_child hangs on Python 3.11 once the workers reach it: the
     # pool stops replacing them and the campaign waits forever.)

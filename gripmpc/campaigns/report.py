@@ -189,7 +189,7 @@ def feasibility_report(records: list[dict], campaign: Campaign) -> dict:
             "feasible: the taker's grip holds the baton alone "
             f"(2 mu grip_strength x {TAKER_GRIP_MARGIN} >= m g), the giver's grip_max does "
             f"(2 mu grip_max / safety_factor >= m g), and, {where}its hand alone carries the baton through "
-            "its withdrawal (gripmpc.systems.carry_check)"
+            "its withdrawal (gripmpc.sim.carry_check)"
         ),
         "feasible": summarize(feasible, **args),
         "infeasible": summarize(infeasible, **args),
@@ -215,7 +215,7 @@ def case_path(out: Path, index: int) -> Path:
 
 def write_cases(spec: CampaignSpec, records: list[dict], out: Path) -> dict[int, Path]:
     """Write the resolved scenario of every case run (see :func:`case_indices`); returns index -> path."""
-    from gripmpc.systems.scenario import dump_scenario
+    from gripmpc.sim.scenario import dump_scenario
 
     written = {}
     for index in case_indices(records):

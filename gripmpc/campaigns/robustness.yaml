@@ -1,7 +1,7 @@
 # Robustness campaign: the default giver (the learned release forecast tracked by the grip MPC) against
 # randomized batons, friction, wrist-sensor faults, the giver's grasp on the baton and human-taker styles,
 # including takers that abort (with and without coming back), pull and lift. Every style field is drawn over
-# the whole range its HumanTakerConfig comment documents (gripmpc.systems.human_taker.STYLE_RANGES; a test
+# the whole range its HumanTakerConfig comment documents (gripmpc.sim.human_taker.STYLE_RANGES; a test
 # checks this file against them). Every run lasts 5 s so a slow taker that aborts late and comes back has
 # taken the baton by the end (at 4 s some were still taking it).
 #   gripmpc campaign robustness --runs 1000 --out out/robustness

@@ -30,7 +30,7 @@ import numpy as np
 import yaml
 
 from gripmpc.config_fields import did_you_mean
-from gripmpc.systems.scenario import HandoverScenario, expected_outcome, load_scenario, validate_scenario
+from gripmpc.sim.scenario import HandoverScenario, expected_outcome, load_scenario, validate_scenario
 
 KINDS = ("uniform", "loguniform", "normal", "choice")
 """The distribution kinds a sampled field can have."""
@@ -361,7 +361,7 @@ tilted normals add about 6.7 % friction on the baton's axis, so 1.05 errs on the
 feasible; off the axis the carry check decides)."""
 
 CARRY_CHECK_BELOW = math.inf
-"""The carry check (:func:`gripmpc.systems.carry_check.check_taker_carry`) runs when the taker's grip for the
+"""The carry check (:func:`gripmpc.sim.carry_check.check_taker_carry`) runs when the taker's grip for the
 baton's weight gives less than this multiple of the weight in friction (``2 mu grip < k m g``): for every
 run (inf). A shortcut at 2x, measured with the giver's grasp 70 mm above the baton's centre (the taker's
 pinch 80 mm below it), let drops through once the grasp is drawn: with the pinch 120-127 mm below the centre
@@ -373,7 +373,7 @@ RULES = {
     "giver_grip": "the giver's strongest grip, at its safety factor, cannot hold the baton's weight by "
     "friction",
     "taker_carry": "handed the baton as gently as a giver can, the taker's hand cannot carry it away "
-    "(a simulation of the plant with the same taker: gripmpc.systems.carry_check)",
+    "(a simulation of the plant with the same taker: gripmpc.sim.carry_check)",
 }
 """Name -> what it means, of each reason a run can be infeasible. Every reason :func:`feasibility` gives
 starts with its rule's name and a colon (``"taker_grip: ..."``), so a report can group runs by rule
@@ -410,7 +410,7 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
     factor);
     ``taker_carry`` (human model, where the run should end with the baton transferred): handed the baton as
     gently as a giver can, the same taker's hand lets it fall or slide out
-    (:func:`gripmpc.systems.carry_check.check_taker_carry`: a weak pinch off the baton's axis can let it slide
+    (:func:`gripmpc.sim.carry_check.check_taker_carry`: a weak pinch off the baton's axis can let it slide
     down until it centres itself in the pinch, or, below a heavy baton's centre, tip out of the hand). A taker
     who aborts and does not come back need hold or carry nothing: the giver that keeps the baton ends the run
     well (its expected outcome is ``kept``).
@@ -445,7 +445,7 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
             f"{safety:g}, holds {giver:.{d}f} N in friction, less than the baton's {weight:.{d}f} N weight"
         )
     if taker_must_carry:
-        from gripmpc.systems.carry_check import check_taker_carry, taker_grip
+        from gripmpc.sim.carry_check import check_taker_carry, taker_grip
 
         if 2 * mu * taker_grip(scenario, gravity) < CARRY_CHECK_BELOW * weight:
             check = check_taker_carry(scenario)

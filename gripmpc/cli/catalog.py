@@ -3,7 +3,7 @@ scenarios and campaign specs, and the version (with the commit of a git checkout
 
 ``gripmpc --help`` and the error messages list these, so neither can drift from the code: the policy names
 are the literal :data:`gripmpc.systems.policies.POLICIES` read from that module's source (importing it would
-load pydrake), the scenarios and specs are the YAML files in the folders :data:`gripmpc.systems.scenario.
+load pydrake), the scenarios and specs are the YAML files in the folders :data:`gripmpc.sim.scenario.
 SCENARIOS` and :data:`gripmpc.campaigns.spec.SPECS` name (beside those modules; a test checks that the two
 agree).
 """
@@ -21,7 +21,7 @@ from gripmpc.config_fields import did_you_mean
 POLICIES_MODULE = "gripmpc.systems.policies"
 """The module whose ``POLICIES`` tuple names the release policies."""
 
-SCENARIO_MODULE = "gripmpc.systems.scenario"
+SCENARIO_MODULE = "gripmpc.sim.scenario"
 """The module beside whose file the shipped scenarios lie, in ``scenarios/``."""
 
 SPEC_MODULE = "gripmpc.campaigns.spec"

@@ -53,7 +53,7 @@ def run_hardware(args: argparse.Namespace) -> int:
 
     from gripmpc.hardware import ControllerStation
     from gripmpc.hardware.loop import run_controller
-    from gripmpc.systems.scenario import dump_scenario
+    from gripmpc.sim.scenario import dump_scenario
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -90,7 +90,7 @@ def run_hardware_replay(args: argparse.Namespace) -> int:
     """``gripmpc hardware --replay DIR``: DIR's controller.lcmlog through a fresh controller with DIR's
     scenario.yaml and hardware.yaml; exit 0 if every command is reproduced exactly."""
     from gripmpc.hardware import load_hardware_config, replay_log
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.scenario import load_scenario
 
     run_dir = args.replay
     scenario = load_scenario(run_dir / "scenario.yaml")

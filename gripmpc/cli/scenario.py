@@ -76,7 +76,7 @@ def _short(text: str, width: int) -> str:
 def scenario_fields(scenario) -> list[dict]:
     """Every leaf field of ``scenario``: path, type, value, default, unit, range, doc (dicts, in order)."""
     from gripmpc.config_fields import describe_fields
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.scenario import HandoverScenario
 
     defaults = describe_fields(HandoverScenario)
     values = {f.path: f.default for f in describe_fields(HandoverScenario, defaults=scenario)}
@@ -158,13 +158,13 @@ def run_list(args: argparse.Namespace) -> int:
 
 
 def run_show(args: argparse.Namespace) -> int:
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, overrides=args.set)
     if args.scenario is None:
         name, description = "(the built-in defaults)", ""
     else:
-        from gripmpc.systems.scenario import resolve_scenario_file
+        from gripmpc.sim.scenario import resolve_scenario_file
 
         path = resolve_scenario_file(args.scenario)
         name = str(args.scenario) if path.parent != scenario_folder() else path.stem

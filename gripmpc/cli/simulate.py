@@ -52,8 +52,8 @@ def simulate_command(args: argparse.Namespace) -> int:
     """
     if getattr(args, "as_hardware", None):
         return simulate_as_hardware(args)
-    from gripmpc.systems.run import run
-    from gripmpc.systems.scenario import load_scenario, validate_scenario
+    from gripmpc.sim.run import run
+    from gripmpc.sim.scenario import load_scenario, validate_scenario
 
     viewer_options = {
         "--linger": args.linger,
@@ -67,7 +67,7 @@ def simulate_command(args: argparse.Namespace) -> int:
     validate_scenario(scenario)  # before anything is written, served or printed
     live = None
     if args.meshcat:
-        from gripmpc.systems.viewer import LOCAL_HOST, start_meshcat
+        from gripmpc.sim.viewer import LOCAL_HOST, start_meshcat
 
         live = start_meshcat(args.meshcat_host or LOCAL_HOST, args.meshcat_port)
         print(f"Meshcat live view: {live.web_url()} (open it to watch the run)", file=sys.stderr, flush=True)
@@ -77,7 +77,7 @@ def simulate_command(args: argparse.Namespace) -> int:
     else:
         print("\n".join(simulation_summary(metrics)), flush=True)
     if live is not None:
-        from gripmpc.systems.viewer import linger
+        from gripmpc.sim.viewer import linger
 
         until = "Ctrl-C" if args.linger is None else f"{args.linger:g} s"
         print(f"Meshcat replays the run at {live.web_url()} until {until}", file=sys.stderr, flush=True)
@@ -155,7 +155,7 @@ def scenario_and_hardware(args: argparse.Namespace):
     named ``hardware.<field>`` go to the :class:`gripmpc.hardware.HardwareConfig`, the others to the
     scenario."""
     from gripmpc.hardware import load_hardware_config
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.scenario import load_scenario
 
     mine = [item[len("hardware.") :] for item in args.set if item.startswith("hardware.")]
     rest = [item for item in args.set if not item.startswith("hardware.")]
@@ -171,8 +171,8 @@ def simulate_as_hardware(args: argparse.Namespace) -> int:
 
     from pydrake.lcm import DrakeLcm
 
-    from gripmpc.hardware import StandIn
     from gripmpc.hardware.loop import run_standin
+    from gripmpc.sim.standin import StandIn
 
     scenario, config = scenario_and_hardware(args)
     config = dc.replace(config, lcm_url=args.as_hardware)

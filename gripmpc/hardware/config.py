@@ -117,7 +117,7 @@ def load_hardware_config(
     Raises:
         ValueError: naming the file or item when it cannot be read or a key or value is wrong.
     """
-    from gripmpc.systems.scenario import overrides_to_yaml
+    from gripmpc.sim.scenario import overrides_to_yaml
 
     config = HardwareConfig()
     try:

@@ -8,7 +8,7 @@ Controller side (:func:`gripmpc.hardware.build_controller_diagram`):
   grip the actuator model expects (force not reached, fingers moving while they hold);
 * :class:`WsgCommandSender`: grip command -> ``lcmt_schunk_wsg_command`` (:ref:`the WSG mapping <wsg>`).
 
-Robot side (the simulated stand-in, :func:`gripmpc.hardware.build_standin_diagram`):
+Robot side (the simulated stand-in, :func:`gripmpc.sim.standin.build_standin_diagram`):
 
 * :class:`WsgCommandReceiver`: ``lcmt_schunk_wsg_command`` messages -> grip command for the stand-in's
   :class:`gripmpc.systems.actuator.GripActuator`;

@@ -53,7 +53,7 @@ def run_lockstep(station, standin, *, up: Link, down: Link, lcm_controller, lcm_
 
     Args:
         station: a :class:`gripmpc.hardware.station.ControllerStation` on ``lcm_controller``.
-        standin: a :class:`gripmpc.hardware.standin.StandIn` on ``lcm_robot``.
+        standin: a :class:`gripmpc.sim.standin.StandIn` on ``lcm_robot``.
         up: the link robot -> controller (wrench, status). down: controller -> robot (commands).
         lcm_controller, lcm_robot: the two handles (their subscriptions are handled here).
     """

@@ -1,7 +1,7 @@
 """The hardware-facing controller: the simulation's trigger, release policy and MPC behind LCM messages.
 
 :func:`build_controller_diagram` builds, from the same functions and Systems as
-:func:`gripmpc.systems.diagram.build_handover_diagram`, a diagram without a plant::
+:func:`gripmpc.sim.diagram.build_handover_diagram`, a diagram without a plant::
 
     wrench_messages -> wrench_receiver -> wrench -+-> release_trigger -> release -+-> release_policy
                                                   +-> release_policy -> grip_force_reference -+
@@ -69,7 +69,7 @@ def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=Non
     """The controller half of a handover as a diagram with LCM message inputs and a WSG command output.
 
     Args:
-        scenario: the :class:`gripmpc.systems.scenario.HandoverScenario` whose controller settings to use
+        scenario: the :class:`gripmpc.sim.scenario.HandoverScenario` whose controller settings to use
             (release policy, trigger, MPC, hold grip, let-go, finger open logic); its plant is not built.
         config: the LCM boundary (watchdog, frames, WSG mapping).
         forecaster: for the ``lstm`` policy, an already loaded forecaster (None: the scenario's checkpoint).
@@ -83,9 +83,9 @@ def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=Non
     Raises:
         ValueError: naming the scenario or hardware field that is out of range.
     """
-    from gripmpc.systems.diagram import add_grip_control, add_release_policy, controller_config
+    from gripmpc.sim.scenario import validate_scenario
+    from gripmpc.systems.builders import add_grip_control, add_release_policy, controller_config
     from gripmpc.systems.release import ReleaseTrigger
-    from gripmpc.systems.scenario import validate_scenario
 
     s, c = scenario, config
     validate_scenario(s)

@@ -1,5 +1,7 @@
-"""Drake systems for grip-force control, the handover scene and its diagram (pydrake).
+"""Drake systems that run on the robot: the grip-force predictor, release trigger and policies, the grip
+controller, the direct command, the actuator model, frames, and the builders that wire them (pydrake).
 
+The simulation around them (scene, scenario, diagram, takers) is :mod:`gripmpc.sim`; nothing here imports it.
 Names are imported on first use, so ``import gripmpc.systems`` stays cheap and each module loads alone.
 """
 
@@ -19,20 +21,11 @@ _EXPORTS = {
     "RampRelease": "policies",
     "LoadShareRelease": "policies",
     "make_release_policy": "policies",
-    "WristForceTorqueSensor": "sensors",
     "GripActuator": "actuator",
-    "ScriptedTaker": "taker",
-    "TakerConfig": "taker",
-    "HumanTaker": "human_taker",
-    "HumanTakerConfig": "human_taker",
-    "TakerTouch": "contact",
-    "HandoverScenario": "scenario",
-    "load_scenario": "scenario",
-    "build_handover_diagram": "diagram",
-    "HandoverDiagram": "diagram",
-    "configure_parser": "scene",
-    "simulate": "run",
-    "HandoverResult": "run",
+    "add_release_policy": "builders",
+    "add_grip_control": "builders",
+    "make_grip_actuator": "builders",
+    "controller_config": "builders",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -1,4 +1,5 @@
-"""The giver's grip actuator as a Drake system: grip command -> applied grip -> finger joint forces."""
+"""The giver's grip actuator as a Drake system: grip command -> applied grip -> finger joint forces; and the
+geometry of its finger pads (which the grip controller needs, and the simulated gripper is built with)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,17 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from gripmpc.control.actuator import dc_gain, grip_actuator, state_from_grip
 from gripmpc.data.handover import GRIP_THRESHOLD, RATE_HZ
 from gripmpc.systems.lifetime import weak_callback
+
+PAD_SPHERE_X = 0.007
+"""|x| [m] of the giver's finger-pad contact spheres in the finger frame (grid +-7 mm along x, +-15 mm along
+z; see ``gripmpc/sim/models/gripper.sdf``)."""
+
+PAD_SPHERE_Z = 0.015
+"""|z| [m] of the giver's finger-pad contact spheres in the finger frame."""
+
+PAD_TORSION_RADIUS = float(np.hypot(PAD_SPHERE_X, PAD_SPHERE_Z))
+"""[m] distance of every pad sphere from the pad's centre: the radius at which a pad resists a twist about
+the squeeze axis (16.6 mm); the grip controller's torsion radius."""
 
 
 class GripActuator(LeafSystem):

@@ -134,7 +134,7 @@ def _stand_in(monkeypatch):
         calls.append(scenario.seed)
         return types.SimpleNamespace(metrics={"outcome": "transferred", "ok": True})
 
-    monkeypatch.setattr("gripmpc.systems.run.simulate", fake_simulate)
+    monkeypatch.setattr("gripmpc.sim.run.simulate", fake_simulate)
     monkeypatch.setattr(engine, "feasibility", lambda scenario: None)  # the carry check simulates too
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
@@ -151,7 +151,7 @@ def test_progress_off_a_terminal_is_plain_lines_with_the_runs_not_as_expected(tm
         ok = scenario.seed % 2 == 0
         return types.SimpleNamespace(metrics={"outcome": "transferred" if ok else "dropped", "ok": ok})
 
-    monkeypatch.setattr("gripmpc.systems.run.simulate", simulate)
+    monkeypatch.setattr("gripmpc.sim.run.simulate", simulate)
     monkeypatch.setattr(engine, "feasibility", lambda scenario: None)  # the carry check simulates too
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
@@ -207,7 +207,7 @@ def test_cli_bad_spec_and_missing_ray_exit_2_naming_them(tmp_path, monkeypatch, 
 
 def test_systems_do_not_import_campaigns_and_cli_help_loads_neither_ray_nor_campaigns():
     code = (
-        "import sys, gripmpc.systems.run, gripmpc.cli; "
+        "import sys, gripmpc.sim.run, gripmpc.cli; "
         "print([m for m in ('gripmpc.campaigns', 'ray') if m in sys.modules])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

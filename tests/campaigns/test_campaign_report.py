@@ -135,7 +135,7 @@ def test_benchmark_runs_the_same_draws_for_every_policy(tmp_path, monkeypatch):
         metrics = {"outcome": "transferred" if ok else "stuck", "ok": ok, "taker_pull_peak_n": pull}
         return types.SimpleNamespace(metrics=metrics)
 
-    monkeypatch.setattr("gripmpc.systems.run.simulate", fake_simulate)
+    monkeypatch.setattr("gripmpc.sim.run.simulate", fake_simulate)
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
@@ -316,7 +316,7 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
         outcome = "dropped" if weak else ("stuck" if scenario.release_policy == "hold" else "transferred")
         return types.SimpleNamespace(metrics={"outcome": outcome, "ok": outcome == "transferred"})
 
-    monkeypatch.setattr("gripmpc.systems.run.simulate", fake_simulate)
+    monkeypatch.setattr("gripmpc.sim.run.simulate", fake_simulate)
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )

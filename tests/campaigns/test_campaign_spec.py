@@ -200,8 +200,8 @@ def test_feasibility_by_hand():
 
 
 def test_a_taker_that_holds_the_weight_but_cannot_carry_it_away_alone_is_not_feasible(monkeypatch):
-    from gripmpc.systems import carry_check
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim import carry_check
+    from gripmpc.sim.scenario import load_scenario
 
     # Run 734 of the robustness campaign: the static count passes (15 % to spare), the hand-alone check not.
     cases = Path(__file__).parents[1] / "fixtures" / "cases"
@@ -233,7 +233,7 @@ def _documented_ranges() -> dict[str, list[tuple[float, float]]]:
     import inspect
     import re
 
-    from gripmpc.systems.human_taker import HumanTakerConfig
+    from gripmpc.sim.human_taker import HumanTakerConfig
 
     number_range = re.compile(r"(?<![\w.])(\d+(?:\.\d+)?)-(\d+(?:\.\d+)?)(?!\w|\.\d)")
     field_line = re.compile(r"^\s{4}(\w+): [^=]+=[^#]*(?:#(.*))?$")
@@ -252,7 +252,7 @@ def _documented_ranges() -> dict[str, list[tuple[float, float]]]:
 
 
 def test_the_style_ranges_are_the_ones_the_config_comments_document():
-    from gripmpc.systems.human_taker import STYLE_RANGES, HumanTakerConfig
+    from gripmpc.sim.human_taker import STYLE_RANGES, HumanTakerConfig
 
     documented = _documented_ranges()
     assert set(documented) == {f.name for f in dc.fields(HumanTakerConfig)}  # the parser saw every field
@@ -264,7 +264,7 @@ def test_the_style_ranges_are_the_ones_the_config_comments_document():
 
 
 def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_it():
-    from gripmpc.systems.human_taker import STYLE_RANGES
+    from gripmpc.sim.human_taker import STYLE_RANGES
 
     spec = load_spec("robustness")
     dists = {d.key: d for d in spec.distributions}
@@ -291,7 +291,7 @@ def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_
 
 def test_every_infeasible_reason_names_its_rule_and_its_figures():
     from gripmpc.campaigns.spec import RULES, infeasible_rule
-    from gripmpc.systems.scenario import HandoverScenario, load_scenario
+    from gripmpc.sim.scenario import HandoverScenario, load_scenario
 
     assert set(RULES) == {"taker_grip", "giver_grip", "taker_carry"}  # stable: reports group by them
     # taker_grip: 8 N per finger at mu 0.4 holds 2 * 0.4 * 8 = 6.4 N, less than 1.6 kg * 9.81 = 15.7 N.
@@ -325,7 +325,7 @@ def test_every_infeasible_reason_names_its_rule_and_its_figures():
 def test_a_taker_who_aborts_and_does_not_come_back_need_hold_nothing():
     """Its run should end with the giver keeping the baton (``kept``), which a giver that holds on achieves
     whatever the taker's strength: neither taker rule applies. Coming back, it must carry it again."""
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.scenario import HandoverScenario
 
     weak = HandoverScenario(mu=0.4, baton_mass=1.6, taker_abort_time=0.3)
     weak.human_taker.grip_strength = 8.0

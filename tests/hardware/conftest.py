@@ -9,10 +9,11 @@ import uuid
 import pytest
 from pydrake.lcm import DrakeLcm
 
-from gripmpc.hardware import ControllerStation, HardwareConfig, StandIn
+from gripmpc.hardware import ControllerStation, HardwareConfig
 from gripmpc.hardware.loop import Link, run_lockstep
 from gripmpc.models import load_forecaster
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.scenario import load_scenario
+from gripmpc.sim.standin import StandIn
 
 
 @pytest.fixture(scope="session")

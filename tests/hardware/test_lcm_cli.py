@@ -51,7 +51,7 @@ def test_the_real_time_loop_runs_on_the_cpus_it_is_given_and_gives_them_back():
 
     from gripmpc.hardware import ControllerStation, HardwareConfig
     from gripmpc.hardware.loop import run_controller
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.scenario import load_scenario
 
     before = os.sched_getaffinity(0)
     cpu = min(before)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gripmpc.hardware import replay_log
-from gripmpc.systems.run import simulate
+from gripmpc.sim.run import simulate
 
 TICK_MS = 1e3 / 120
 

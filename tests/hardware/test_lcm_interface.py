@@ -33,8 +33,8 @@ PACKAGE = Path(__file__).resolve().parents[2] / "gripmpc"
 
 
 def test_the_boundary_systems_live_in_hardware_and_nothing_in_systems_imports_hardware():
-    """The LCM boundary is the robot process's: ``gripmpc.systems`` (the simulation's too) neither holds it
-    nor imports anything of ``gripmpc.hardware``."""
+    """The LCM boundary is the robot process's: ``gripmpc.systems`` neither holds it nor imports anything of
+    ``gripmpc.hardware``."""
     assert importlib.util.find_spec("gripmpc.systems.lcm_interface") is None
     assert (PACKAGE / "hardware" / "lcm_interface.py").is_file()
     for path in sorted((PACKAGE / "systems").rglob("*.py")):
@@ -276,7 +276,7 @@ def test_the_absurd_sample_limits_hold_at_their_documented_edges():
 def test_the_controller_station_applies_the_configured_limits():
     """The receiver the controller diagram builds from HardwareConfig() rejects at the same edges."""
     from gripmpc.hardware import HardwareConfig, build_controller_diagram
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.scenario import load_scenario
 
     handles = build_controller_diagram(
         load_scenario(None, overrides=["release_policy=hold"]), HardwareConfig()

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from gripmpc.hardware import load_hardware_config, replay_log
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.scenario import load_scenario
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 REPO = Path(__file__).resolve().parents[2]

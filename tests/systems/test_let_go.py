@@ -14,8 +14,8 @@ import pytest
 
 from gripmpc.control import GripMPCConfig
 from gripmpc.control.let_go import LetGoConfig
+from gripmpc.systems.actuator import PAD_TORSION_RADIUS
 from gripmpc.systems.controller import GripController
-from gripmpc.systems.scene import PAD_TORSION_RADIUS
 
 G = 9.81
 DT = 1 / 120
@@ -197,8 +197,8 @@ def test_in_the_plant_a_light_baton_on_a_noisy_biased_sensor_is_transferred_with
     let go (before the scripted taker lifts it), never gripped again, not dragged through the giver's fingers
     (slip under the judge's yank threshold) and ends transferred."""
     from gripmpc.outcome import JudgeConfig
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import load_scenario, validate_scenario
+    from gripmpc.sim.run import simulate
+    from gripmpc.sim.scenario import load_scenario, validate_scenario
 
     scenario = load_scenario(overrides=["taker_model=scripted", "replay=false", *CLOSED_LOOP[name]])
     validate_scenario(scenario)

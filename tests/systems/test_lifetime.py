@@ -13,10 +13,10 @@ import pytest
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from gripmpc.systems.contact import TakerTouch
+from gripmpc.sim.contact import TakerTouch
+from gripmpc.sim.recording import HandoverMonitor
+from gripmpc.sim.scene import add_handover_scene
 from gripmpc.systems.lifetime import release_diagram, weak_callback
-from gripmpc.systems.recording import HandoverMonitor
-from gripmpc.systems.scene import add_handover_scene
 
 
 class _Source(LeafSystem):

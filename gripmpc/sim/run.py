@@ -25,9 +25,9 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from gripmpc.outcome import Verdict, judge
-from gripmpc.systems.diagram import HandoverDiagram, build_handover_diagram
-from gripmpc.systems.recording import recorded_signals
-from gripmpc.systems.scenario import HandoverScenario, dump_scenario, expected_outcome
+from gripmpc.sim.diagram import HandoverDiagram, build_handover_diagram
+from gripmpc.sim.recording import recorded_signals
+from gripmpc.sim.scenario import HandoverScenario, dump_scenario, expected_outcome
 
 
 @dc.dataclass
@@ -168,7 +168,7 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat=None, save_signals
     Args:
         scenario: the handover.
         out_dir: the folder written (created).
-        meshcat: a live view (:func:`gripmpc.systems.viewer.start_meshcat`) to draw into: the run goes at real
+        meshcat: a live view (:func:`gripmpc.sim.viewer.start_meshcat`) to draw into: the run goes at real
             time and the view is left replaying it. None: if ``scenario.replay`` (the default, replay.html),
             a private server on localhost only, closed when the run returns; ``scenario.replay = False``
             opens no port.
@@ -177,8 +177,8 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat=None, save_signals
     Returns:
         The metrics, plus ``outputs`` (paths written).
     """
-    from gripmpc.systems.handover_plot import plot_handover
-    from gripmpc.systems.viewer import frame_handover, start_meshcat
+    from gripmpc.sim.handover_plot import plot_handover
+    from gripmpc.sim.viewer import frame_handover, start_meshcat
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 """A reactive human taker: reaches, grips in human time, takes the load it feels, withdraws, tugs or aborts.
 
-Unlike :class:`gripmpc.systems.taker.ScriptedTaker` it does not know the baton's weight: it feels the load
+Unlike :class:`gripmpc.sim.taker.ScriptedTaker` it does not know the baton's weight: it feels the load
 through its fingers (the ``touch`` port) and its own hand (``hand_state``), so the outcome depends on the
 giver's release. A giver that lets go before the taker's grip is firm lets the baton sink through its fingers
 or drop; one that holds on too long gets pulled (a tug), or the baton is dragged through its fingers.
@@ -17,7 +17,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from gripmpc.systems.taker import _min_jerk, _min_jerk_acceleration
+from gripmpc.sim.taker import _min_jerk, _min_jerk_acceleration
 
 
 class TakerPhase(enum.IntEnum):
@@ -308,7 +308,7 @@ class HumanTaker(LeafSystem):
         hand_state: (10,) the plant's taker-instance state (q: x, y, z, left, right finger; then v in that
             order) [m, m/s]: proprioception.
         touch: (4,) the force [N] the baton exerts on the hand's fingers, in W (3), then the number of
-            finger-baton contact points (see :class:`gripmpc.systems.contact.TakerTouch`).
+            finger-baton contact points (see :class:`gripmpc.sim.contact.TakerTouch`).
     Output ports (all state: no direct feedthrough):
         desired_state: (10,) desired state [m, m/s] for the plant's taker ``desired_state`` input: carriage
             (x, y, z) of H in W, two finger entries (ignored), then the five velocities.

@@ -1,7 +1,7 @@
 """The simulation as a stand-in for the robot: plant, baton and taker speaking the WSG and F/T messages.
 
 :func:`build_standin_diagram` builds the simulation's plant, taker and wrist sensor
-(:func:`gripmpc.systems.diagram.add_handover_plant`, ``add_taker``, ``add_wrist_sensing``) and the recorder,
+(:func:`gripmpc.sim.diagram.add_handover_plant`, ``add_taker``, ``add_wrist_sensing``) and the recorder,
 and replaces the controller by the WSG's command intake::
 
     command_messages -> wsg_command_receiver -> grip_force_command -> grip_actuator -> plant (giver fingers)
@@ -58,7 +58,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
     """The robot half of a handover: plant, taker, sensor and a simulated WSG, with message ports.
 
     Args:
-        scenario: the handover (:class:`gripmpc.systems.scenario.HandoverScenario`); its controller settings
+        scenario: the handover (:class:`gripmpc.sim.scenario.HandoverScenario`); its controller settings
             are the controller's business, except ``hold_grip`` (the grip held before the first command) and
             the finger open logic (the WSG model, see :mod:`gripmpc.hardware.lcm_interface`).
         config: channels, the wrench stamps' unit (``wrench_stamp_unit``) and the WSG mapping
@@ -71,15 +71,10 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
     Raises:
         ValueError: naming the scenario or hardware field that is out of range.
     """
-    from gripmpc.systems.diagram import (
-        add_handover_plant,
-        add_taker,
-        add_wrist_sensing,
-        controller_config,
-        make_grip_actuator,
-    )
-    from gripmpc.systems.recording import add_recorder, taker_signals
-    from gripmpc.systems.scenario import validate_scenario
+    from gripmpc.sim.diagram import add_handover_plant, add_taker, add_wrist_sensing
+    from gripmpc.sim.recording import add_recorder, taker_signals
+    from gripmpc.sim.scenario import validate_scenario
+    from gripmpc.systems.builders import controller_config, make_grip_actuator
 
     s, c = scenario, config
     validate_scenario(s)
@@ -152,7 +147,7 @@ class StandIn:
     """
 
     def __init__(self, scenario, config: HardwareConfig, lcm):
-        from gripmpc.systems.scene import set_baton_mass_properties
+        from gripmpc.sim.scene import set_baton_mass_properties
 
         self.handles = h = build_standin_diagram(scenario, config)
         self.scenario, self.config, self.period = scenario, config, h.period
@@ -231,8 +226,8 @@ class StandIn:
             ``{"metrics": ..., "signals": ..., "verdict": ...}``.
         """
         from gripmpc.outcome import judge
-        from gripmpc.systems.recording import recorded_signals
-        from gripmpc.systems.scenario import expected_outcome
+        from gripmpc.sim.recording import recorded_signals
+        from gripmpc.sim.scenario import expected_outcome
 
         s, h = self.scenario, self.handles
         h.diagram.ForcedPublish(self.context)
@@ -260,7 +255,7 @@ class StandIn:
 
     def write(self, out_dir: str | Path) -> dict:
         """Write metrics.json, signals.npz and scenario.yaml under ``out_dir``; return the metrics."""
-        from gripmpc.systems.scenario import dump_scenario
+        from gripmpc.sim.scenario import dump_scenario
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

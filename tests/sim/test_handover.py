@@ -15,10 +15,10 @@ from gripmpc.cli import main as cli_main
 from gripmpc.control import min_no_slip_grip
 from gripmpc.models import load_forecaster
 from gripmpc.outcome import judge
-from gripmpc.systems.diagram import build_handover_diagram
-from gripmpc.systems.human_taker import held_on_after_abort
-from gripmpc.systems.run import simulate
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.diagram import build_handover_diagram
+from gripmpc.sim.human_taker import held_on_after_abort
+from gripmpc.sim.run import simulate
+from gripmpc.sim.scenario import load_scenario
 
 torch.set_num_threads(1)
 G = 9.81
@@ -524,7 +524,7 @@ def test_bad_scenario_input_is_a_clear_error_with_exit_2(tmp_path, capsys, item,
 
 def test_a_short_run_writes_a_self_contained_replay(tmp_path):
     """replay=true (the CLI default) records Meshcat into replay.html: one file, scripts inlined."""
-    from gripmpc.systems.run import run
+    from gripmpc.sim.run import run
 
     metrics = run(load_scenario(overrides=["duration=0.2"]), tmp_path)
     html = (tmp_path / "replay.html").read_text()

@@ -118,7 +118,7 @@ def plot_handover(
     """Write handover.png (:func:`handover_figure`).
 
     Args:
-        signals: the run's signals (the ``signals.npz`` schema, :mod:`gripmpc.systems.recording`, plus
+        signals: the run's signals (the ``signals.npz`` schema, :mod:`gripmpc.sim.recording`, plus
             ``grip_reference``).
         verdict: its verdict (:func:`gripmpc.outcome.judge`).
         path: the PNG to write.

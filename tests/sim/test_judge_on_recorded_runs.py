@@ -11,8 +11,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from gripmpc.outcome import OPTIONAL_SIGNALS, SAMPLED_SIGNALS, judge
-from gripmpc.systems.run import simulate
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.run import simulate
+from gripmpc.sim.scenario import load_scenario
 
 RUNS = {"default": (None, "transferred"), "taker_abort": ("taker_abort", "kept")}
 

@@ -9,16 +9,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from gripmpc.systems.actuator import GripActuator
-from gripmpc.systems.scenario import HandoverScenario
-from gripmpc.systems.scene import (
+from gripmpc.sim.scenario import HandoverScenario
+from gripmpc.sim.scene import (
     add_handover_scene,
     configure_parser,
     model_mass,
     set_baton_mass_properties,
     set_default_poses,
 )
-from gripmpc.systems.sensors import WristForceTorqueSensor
+from gripmpc.sim.sensors import WristForceTorqueSensor
+from gripmpc.systems.actuator import GripActuator
 
 G = 9.81
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gripmpc.outcome import Verdict
-from gripmpc.systems.handover_plot import giver_slip_mm, handover_figure, plot_handover
+from gripmpc.sim.handover_plot import giver_slip_mm, handover_figure, plot_handover
 
 DT, N = 1 / 120, 240  # 2 s
 MASS, G = 0.5, 9.81

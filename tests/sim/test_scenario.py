@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from pydrake.common.yaml import yaml_dump_typed
 
 from gripmpc.control import GripMPCConfig
-from gripmpc.systems.scenario import (
+from gripmpc.sim.scenario import (
     SCENARIOS,
     HandoverScenario,
     dump_scenario,

@@ -118,7 +118,7 @@ class ScriptedTaker(LeafSystem):
 
     Input ports:
         touch (optional): (4,) the force [N] the baton exerts on the taker's fingers, in W (3), then the
-            number of finger-baton contact points (:class:`gripmpc.systems.contact.TakerTouch`). Read only
+            number of finger-baton contact points (:class:`gripmpc.sim.contact.TakerTouch`). Read only
             after an abort. Unconnected, the taker cannot feel: it lets go on its script.
     Output ports:
         desired_state: (10,) the taker model instance's desired state [m, m/s] for the plant's
@@ -129,7 +129,7 @@ class ScriptedTaker(LeafSystem):
             weight plus the share of the baton's weight the taker carries); on the fingers, the squeeze
             (left -f, right +f, finger axes +y) or, while open, +-open_force outwards.
         grip_force: (1,) the taker's commanded grip [N] (per finger).
-        phase: (1,) a :class:`gripmpc.systems.human_taker.TakerPhase` code of the script's stage (waiting,
+        phase: (1,) a :class:`gripmpc.sim.human_taker.TakerPhase` code of the script's stage (waiting,
             reaching, closing, taking the load, lifting and pulling away as withdrawing, done; aborting,
             and taking again once it holds on after an abort).
 
@@ -166,7 +166,7 @@ class ScriptedTaker(LeafSystem):
         Raises:
             ValueError: naming the field or argument that is out of range.
         """
-        from gripmpc.systems.human_taker import TakerPhase  # here: human_taker imports this module
+        from gripmpc.sim.human_taker import TakerPhase  # here: human_taker imports this module
 
         super().__init__()
         self._phases = TakerPhase
@@ -317,7 +317,7 @@ class ScriptedTaker(LeafSystem):
         return row[:10], row[10:15], row[15:]
 
     def phase_at(self, t: float, *, hold: float = math.inf) -> int:
-        """The :class:`gripmpc.systems.human_taker.TakerPhase` code of the script at time ``t`` [s] (see the
+        """The :class:`gripmpc.sim.human_taker.TakerPhase` code of the script at time ``t`` [s] (see the
         ``phase`` output); ``hold`` as in :meth:`sample_many`."""
         c, P = self._config, self._phases
         if t >= hold:

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- Makes package://gripmpc/<file>.sdf resolve to this folder (gripmpc.systems.scene.configure_parser). -->
+<!-- Makes package://gripmpc/<file>.sdf resolve to this folder (gripmpc.sim.scene.configure_parser). -->
 <package format="2">
   <name>gripmpc</name>
   <version>0.1.0</version>

@@ -35,6 +35,8 @@ from pydrake.multibody.tree import (
     WeldJoint,
 )
 
+from gripmpc.systems.actuator import PAD_SPHERE_X
+
 _MODELS = Path(__file__).parent / "models"
 
 GIVER_URL = "package://gripmpc/gripper.sdf"
@@ -43,16 +45,6 @@ TAKER_URL = "package://gripmpc/taker_hand.sdf"
 
 PAD_SPHERE_RADIUS = 0.002
 """Radius [m] of the finger pads' contact spheres (see the SDF files)."""
-
-PAD_SPHERE_X = 0.007
-"""|x| [m] of the pad spheres in the finger frame (grid +-7 mm along x, +-15 mm along z)."""
-
-PAD_SPHERE_Z = 0.015
-"""|z| [m] of the pad spheres in the finger frame."""
-
-PAD_TORSION_RADIUS = float(np.hypot(PAD_SPHERE_X, PAD_SPHERE_Z))
-"""[m] distance of every pad sphere from the pad's centre: the radius at which a pad resists a twist about
-the squeeze axis (16.6 mm)."""
 
 TAKER_CARRIAGE_JOINTS = ("x", "y", "z")
 FINGER_JOINTS = ("left_finger_slider", "right_finger_slider")

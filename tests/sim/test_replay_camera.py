@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from gripmpc.systems.run import run
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.run import run
+from gripmpc.sim.scenario import load_scenario
 
 CHROMIUM = next(
     (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None

@@ -12,12 +12,12 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from gripmpc.outcome import judge
+from gripmpc.sim.human_taker import TakerPhase, held_on_after_abort
+from gripmpc.sim.run import simulate
+from gripmpc.sim.scenario import expected_outcome, load_scenario
+from gripmpc.sim.scene import add_handover_scene, set_baton_mass_properties, set_default_poses
+from gripmpc.sim.taker import ScriptedTaker, TakerConfig, _min_jerk, _min_jerk_acceleration
 from gripmpc.systems.actuator import GripActuator
-from gripmpc.systems.human_taker import TakerPhase, held_on_after_abort
-from gripmpc.systems.run import simulate
-from gripmpc.systems.scenario import expected_outcome, load_scenario
-from gripmpc.systems.scene import add_handover_scene, set_baton_mass_properties, set_default_poses
-from gripmpc.systems.taker import ScriptedTaker, TakerConfig, _min_jerk, _min_jerk_acceleration
 
 G = 9.81
 

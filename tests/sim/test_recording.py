@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from gripmpc.outcome import judge
-from gripmpc.systems.recording import TRUTH_SIZE, TRUTH_SLICES, distinct_samples, signals_from_logs
-from gripmpc.systems.run import simulate
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.recording import TRUTH_SIZE, TRUTH_SLICES, distinct_samples, signals_from_logs
+from gripmpc.sim.run import simulate
+from gripmpc.sim.scenario import load_scenario
 
 PERIOD = 1 / 120
 PADS = np.zeros((8, 3))

@@ -16,16 +16,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
-from gripmpc.systems.contact import TakerTouch
-from gripmpc.systems.human_taker import (
+from gripmpc.sim.contact import TakerTouch
+from gripmpc.sim.human_taker import (
     HumanTaker,
     HumanTakerConfig,
     TakerPhase,
     held_on_after_abort,
     validate_human_taker,
 )
-from gripmpc.systems.scenario import _plant_config
-from gripmpc.systems.scene import add_handover_scene, set_baton_mass_properties, set_default_poses
+from gripmpc.sim.scenario import _plant_config
+from gripmpc.sim.scene import add_handover_scene, set_baton_mass_properties, set_default_poses
 
 G = 9.81
 DT = 1.0 / 120.0
@@ -521,8 +521,8 @@ def test_a_hand_that_touched_short_of_its_aim_keeps_the_baton_through_a_fast_sti
     over the reach's last 30 %) keeps the pinch on the axis: transferred."""
     from pathlib import Path
 
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.run import simulate
+    from gripmpc.sim.scenario import load_scenario
 
     case = Path(__file__).parents[1] / "fixtures" / "cases" / "touched_before_its_reach_ended.yaml"
     result = simulate(load_scenario(case, overrides=["replay=false"]), tick_timing=False)
@@ -538,8 +538,8 @@ def test_a_lift_first_takers_grip_keeps_up_with_the_weight_it_takes():
     load's part in phase with the felt load it holds it: transferred."""
     from pathlib import Path
 
-    from gripmpc.systems.run import simulate
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.run import simulate
+    from gripmpc.sim.scenario import load_scenario
 
     case = Path(__file__).parents[1] / "fixtures" / "cases" / "outran_by_its_own_lift.yaml"
     m = simulate(load_scenario(case), tick_timing=False).verdict.metrics

@@ -9,8 +9,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from gripmpc.sim.scene import HandoverScene
 from gripmpc.systems.lifetime import weak_callback
-from gripmpc.systems.scene import HandoverScene
 
 
 def baton_contact_forces(
@@ -70,7 +70,7 @@ class TakerTouch(LeafSystem):
 
         Args:
             plant: the scene's plant (finalized or not).
-            scene: handles from :func:`gripmpc.systems.scene.add_handover_scene`.
+            scene: handles from :func:`gripmpc.sim.scene.add_handover_scene`.
         """
         super().__init__()
         self._baton = int(scene.baton_body.index())

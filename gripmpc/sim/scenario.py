@@ -5,7 +5,7 @@ Examples:
     scenario = load_scenario("heavy_baton.yaml")                         # a file (unknown keys fail)
     scenario = load_scenario(overrides=["baton_mass=1.8", "mpc.mu=0.4"])  # ``--set`` items on top
 
-Shipped scenario files live in ``gripmpc/systems/scenarios/`` (:func:`scenario_path` finds them by name).
+Shipped scenario files live in ``gripmpc/sim/scenarios/`` (:func:`scenario_path` finds them by name).
 """
 
 import dataclasses as dc
@@ -25,12 +25,12 @@ from gripmpc.config_fields import did_you_mean
 from gripmpc.control import GripMPCConfig
 from gripmpc.data.handover import RATE_HZ
 from gripmpc.outcome import OUTCOMES
+from gripmpc.sim.human_taker import HumanTakerConfig, held_on_after_abort, validate_human_taker
+from gripmpc.sim.taker import TakerConfig, validate_taker
 from gripmpc.systems.controller import LetGoConfig
-from gripmpc.systems.human_taker import HumanTakerConfig, held_on_after_abort, validate_human_taker
 from gripmpc.systems.policies import FORECASTING_POLICIES, POLICIES, ReleasePolicyConfig
 from gripmpc.systems.predictor import PredictorConfig
 from gripmpc.systems.release import ReleaseTriggerConfig
-from gripmpc.systems.taker import TakerConfig, validate_taker
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 """Folder of the shipped scenario files (default.yaml, heavy_baton.yaml, taker_abort.yaml, ...)."""
@@ -57,7 +57,7 @@ def _plant_config() -> MultibodyPlantConfig:
     # 0.07 mm/s at 1 ms, 0.28 mm/s at 1/240 s). With it off, a 1.8 kg baton held for 1 s at 1/120 s settles
     # by 0.09 mm and stays (0.06 mm at 1 ms) at 0.95x, 1.05x, 1.5x and 3x the no-slip grip (the pads' tilted
     # normals add 6.7 % friction) and falls at 0.9x, as at 1 ms: the friction threshold does not move with the
-    # step. The plant alone then simulates 3 s in about 0.13 s here (1.03 s at 1 ms); tests/systems/
+    # step. The plant alone then simulates 3 s in about 0.13 s here (1.03 s at 1 ms); tests/sim/
     # test_scene.py checks holding and dropping at both steps.
     return MultibodyPlantConfig(
         time_step=PLANT_TIME_STEP,
@@ -237,7 +237,7 @@ def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) ->
 
     With the run's ``signals``, a taker (human or scripted) who aborted but held on (its ``taker_phase`` went
     from aborting back to taking: nobody took the load back,
-    :func:`gripmpc.systems.human_taker.held_on_after_abort`) took the baton: ``transferred``.
+    :func:`gripmpc.sim.human_taker.held_on_after_abort`) took the baton: ``transferred``.
     """
     if scenario.expected_outcome is not None:
         return scenario.expected_outcome

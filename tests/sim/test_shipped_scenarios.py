@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from gripmpc.systems.run import simulate
-from gripmpc.systems.scenario import SCENARIOS, load_scenario
+from gripmpc.sim.run import simulate
+from gripmpc.sim.scenario import SCENARIOS, load_scenario
 
 torch.set_num_threads(1)
 

@@ -11,8 +11,8 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
-from gripmpc.systems.scene import add_handover_scene, model_mass
-from gripmpc.systems.sensors import WristForceTorqueSensor, reaction_to_wrist_wrench
+from gripmpc.sim.scene import add_handover_scene, model_mass
+from gripmpc.sim.sensors import WristForceTorqueSensor, reaction_to_wrist_wrench
 
 G = 9.81
 

@@ -12,7 +12,7 @@ axis can let the baton slide down until it has centred itself in it, and a weak 
 can let it tip over and fall out of the hand as it withdraws.
 
 This check asks the plant itself, with the scenario's own taker
-(:class:`~gripmpc.systems.human_taker.HumanTaker`, the same style, without its abort: the check is about
+(:class:`~gripmpc.sim.human_taker.HumanTaker`, the same style, without its abort: the check is about
 carrying) and, instead of the scenario's giver, a gentle one (:class:`GentleGiver`): its fingers hold the
 baton with the hold grip, or the grip that holds the weight at the MPC's safety factor if that is more (at
 most ``grip_max``), while the taker reaches, touches and grips; once the taker's grip is firm they open, and
@@ -46,11 +46,11 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
 from gripmpc.outcome import JudgeConfig
-from gripmpc.systems.diagram import add_handover_plant, add_taker
-from gripmpc.systems.human_taker import TakerPhase, grip_for_load
-from gripmpc.systems.scenario import HandoverScenario
-from gripmpc.systems.scene import set_baton_mass_properties
-from gripmpc.systems.taker import _min_jerk
+from gripmpc.sim.diagram import add_handover_plant, add_taker
+from gripmpc.sim.human_taker import TakerPhase, grip_for_load
+from gripmpc.sim.scenario import HandoverScenario
+from gripmpc.sim.scene import set_baton_mass_properties
+from gripmpc.sim.taker import _min_jerk
 
 _LOG_PERIOD = 1.0 / 120.0  # [s] the baton and hand poses are judged at the loggers' rate of a handover
 

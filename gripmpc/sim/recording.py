@@ -49,9 +49,9 @@ from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, OutputPort
 from pydrake.systems.primitives import VectorLogSink
 
-from gripmpc.systems.contact import baton_contact_forces
+from gripmpc.sim.contact import baton_contact_forces
+from gripmpc.sim.scene import HandoverScene
 from gripmpc.systems.lifetime import weak_callback
-from gripmpc.systems.scene import HandoverScene
 
 TRUTH_LAYOUT = (
     ("baton_position_W", 3),
@@ -80,7 +80,7 @@ _FIRST_ELEMENT = ("grip_reference",)  # logged horizons of which the signals kee
 
 GIVER_LEFT, GIVER_RIGHT, TAKER = 0, 1, 2
 """Roles of the finger bodies that touch the baton (see
-:func:`gripmpc.systems.contact.baton_contact_forces`)."""
+:func:`gripmpc.sim.contact.baton_contact_forces`)."""
 
 
 def finger_roles(plant: MultibodyPlant, scene: HandoverScene) -> dict[int, int]:

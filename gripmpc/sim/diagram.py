@@ -1,17 +1,18 @@
 """build_handover_diagram: the simulated robot-to-human handover as one Drake Diagram.
 
 The builder calls one function per part, each usable in a diagram of your own (in the manner of
-``manipulation``'s ``MakeHardwareStation``):
+``manipulation``'s ``MakeHardwareStation``); the two that add the robot's controller live with its systems
+in :mod:`gripmpc.systems.builders`, so the controller behind LCM wires them the same way:
 
 * :func:`add_handover_plant`: the MultibodyPlant with the giver gripper (welded at the wrist), the baton and
   the taker's hand;
 * :func:`add_taker`: the taker (``scenario.taker_model``: a reacting ``human`` or the ``scripted`` one);
 * :func:`add_wrist_sensing`: the wrist force/torque sensor and the release trigger;
-* :func:`add_release_policy`: the grip reference (``scenario.release_policy``: the learned ``lstm`` forecast,
-  or ``threshold``, ``loadshare``, ``ramp``, ``hold``);
-* :func:`add_grip_control`: the controller (``scenario.controller``: the ``mpc``, or ``direct``, the reference
-  straight to the actuator) and the grip actuator driving the giver's fingers;
-* :func:`gripmpc.systems.recording.add_recorder`: the ground-truth monitor and the loggers.
+* :func:`gripmpc.systems.builders.add_release_policy`: the grip reference (``scenario.release_policy``: the
+  learned ``lstm`` forecast, or ``threshold``, ``loadshare``, ``ramp``, ``hold``);
+* :func:`gripmpc.systems.builders.add_grip_control`: the controller (``scenario.controller``: the ``mpc``, or
+  ``direct``, the reference straight to the actuator) and the grip actuator driving the giver's fingers;
+* :func:`gripmpc.sim.recording.add_recorder`: the ground-truth monitor and the loggers.
 
 Signal flow (every port connected by name; every loop closes through state, so there is no algebraic loop)::
 
@@ -33,21 +34,20 @@ import dataclasses as dc
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
-from gripmpc.systems.actuator import GripActuator
-from gripmpc.systems.controller import GripController
-from gripmpc.systems.recording import Recorder, add_recorder, taker_signals
-from gripmpc.systems.release import ReleaseTrigger
-from gripmpc.systems.scenario import HandoverScenario, validate_scenario
-from gripmpc.systems.scene import (
-    PAD_TORSION_RADIUS,
+from gripmpc.sim.recording import Recorder, add_recorder, taker_signals
+from gripmpc.sim.scenario import HandoverScenario, validate_scenario
+from gripmpc.sim.scene import (
     HandoverScene,
     add_handover_scene,
     set_baton_mass_properties,
     set_default_poses,
 )
-from gripmpc.systems.sensors import WristForceTorqueSensor
+from gripmpc.sim.sensors import WristForceTorqueSensor
+from gripmpc.systems.actuator import GripActuator
+from gripmpc.systems.builders import add_grip_control, add_release_policy
+from gripmpc.systems.release import ReleaseTrigger
 
 
 @dc.dataclass
@@ -62,7 +62,7 @@ class HandoverDiagram:
         sensor, trigger, policy, controller, actuator, taker: the named systems ``wrist_sensor``,
             ``release_trigger``, ``release_policy``, ``grip_controller`` (a GripController or a
             DirectGripCommand), ``grip_actuator``, ``taker``.
-        recorder: the ground-truth monitor and the loggers (:class:`gripmpc.systems.recording.Recorder`).
+        recorder: the ground-truth monitor and the loggers (:class:`gripmpc.sim.recording.Recorder`).
         visualizer: the MeshcatVisualizer, or None without meshcat.
     """
 
@@ -101,13 +101,6 @@ class HandoverDiagram:
             radius=s.baton_radius,
             length=s.baton_length,
         )
-
-
-def controller_config(scenario: HandoverScenario):
-    """The MPC config the giver's controller uses: ``scenario.mpc`` with the true mu if it knows it."""
-    return (
-        dc.replace(scenario.mpc, mu=scenario.mu) if scenario.controller_knows_mu else dc.replace(scenario.mpc)
-    )
 
 
 def taker_gains(scenario: HandoverScenario) -> tuple[float, float]:
@@ -183,17 +176,17 @@ def add_taker(
 ):
     """Add the taker named ``taker`` and connect it to the plant's taker instance.
 
-    ``human``: :class:`gripmpc.systems.human_taker.HumanTaker`, which feels the baton only through its own
-    fingers' contacts and its hand's state. ``scripted``: :class:`gripmpc.systems.taker.ScriptedTaker`, an
+    ``human``: :class:`gripmpc.sim.human_taker.HumanTaker`, which feels the baton only through its own
+    fingers' contacts and its hand's state. ``scripted``: :class:`gripmpc.sim.taker.ScriptedTaker`, an
     omniscient script that is told the baton's weight and, after an abort, feels through its fingers whether
-    the giver has taken the load back. Both read ``touch`` (:class:`gripmpc.systems.contact.TakerTouch`,
+    the giver has taken the load back. Both read ``touch`` (:class:`gripmpc.sim.contact.TakerTouch`,
     named ``taker_touch``, from the plant's contact results).
     """
-    from gripmpc.systems.contact import TakerTouch
+    from gripmpc.sim.contact import TakerTouch
 
     s = scenario
     if s.taker_model == "human":
-        from gripmpc.systems.human_taker import HumanTaker
+        from gripmpc.sim.human_taker import HumanTaker
 
         taker = builder.AddNamedSystem(
             "taker",
@@ -206,7 +199,7 @@ def add_taker(
         )
         builder.Connect(plant.get_state_output_port(scene.taker), taker.GetInputPort("hand_state"))
     else:
-        from gripmpc.systems.taker import ScriptedTaker
+        from gripmpc.sim.taker import ScriptedTaker
 
         g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
         taker = builder.AddNamedSystem(
@@ -252,97 +245,6 @@ def add_wrist_sensing(
     trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger(s.trigger))
     builder.Connect(sensor.GetOutputPort("wrench"), trigger.GetInputPort("wrench"))
     return sensor, trigger
-
-
-def add_release_policy(
-    builder: DiagramBuilder,
-    scenario: HandoverScenario,
-    sensor: LeafSystem,
-    trigger: LeafSystem,
-    *,
-    forecaster=None,
-) -> LeafSystem:
-    """Add the release policy named ``release_policy`` (``scenario.release_policy``), fed by the wrench and
-    the release flag; its ``grip_force_reference`` output is the grip the giver should follow.
-
-    ``forecaster``: for ``lstm``, a loaded forecaster to use instead of ``scenario.predictor.checkpoint``."""
-    from gripmpc.systems.policies import make_release_policy
-
-    s = scenario
-    policy = builder.AddNamedSystem(
-        "release_policy",
-        make_release_policy(
-            s.release_policy,
-            dc.replace(s.policy, hold_grip=s.hold_grip),
-            predictor_config=dc.replace(s.predictor, hold_grip=s.hold_grip),
-            forecaster=forecaster,
-        ),
-    )
-    builder.Connect(sensor.GetOutputPort("wrench"), policy.GetInputPort("wrench"))
-    builder.Connect(trigger.GetOutputPort("release"), policy.GetInputPort("release"))
-    return policy
-
-
-def make_grip_actuator(scenario: HandoverScenario) -> GripActuator:
-    """The giver's grip actuator (the MPC's own actuator model, the scenario's finger settings), unconnected:
-    the one the simulated gripper uses, wherever its command comes from (the controller, or LCM)."""
-    s = scenario
-    mpc = controller_config(s)
-    return GripActuator(
-        dt=mpc.dt,
-        bandwidth_hz=mpc.actuator_bandwidth_hz,
-        damping=mpc.actuator_damping,
-        initial_grip=s.hold_grip,
-        open_delay=s.finger_open_delay,
-        regrip_threshold=s.finger_regrip_threshold,
-        open_force=s.finger_open_force,
-    )
-
-
-def add_grip_control(
-    builder: DiagramBuilder,
-    actuation: InputPort,
-    scenario: HandoverScenario,
-    *,
-    sensor: LeafSystem,
-    trigger: LeafSystem,
-    policy: LeafSystem,
-) -> tuple[LeafSystem, GripActuator]:
-    """Add the grip controller (``grip_controller``: the MPC, or ``direct``) and the actuator
-    (``grip_actuator``) whose finger forces drive ``actuation`` (the plant's giver actuation input, or what
-    stands for the gripper: the LCM command sender)."""
-    s = scenario
-    mpc = controller_config(s)
-    if s.controller == "mpc":
-        controller = builder.AddNamedSystem(
-            "grip_controller",
-            GripController(
-                mpc,
-                initial_grip=s.hold_grip,
-                let_go=s.let_go,
-                torsion_radius=PAD_TORSION_RADIUS,
-                load_lead=s.load_lead,
-            ),
-        )
-        builder.Connect(sensor.GetOutputPort("wrench"), controller.GetInputPort("wrench"))
-        builder.Connect(trigger.GetOutputPort("release"), controller.GetInputPort("release"))
-    else:
-        from gripmpc.systems.direct_command import DirectGripCommand
-
-        controller = builder.AddNamedSystem(
-            "grip_controller", DirectGripCommand(mpc, initial_grip=s.hold_grip)
-        )
-    actuator = builder.AddNamedSystem("grip_actuator", make_grip_actuator(s))
-    builder.Connect(
-        policy.GetOutputPort("grip_force_reference"), controller.GetInputPort("grip_force_reference")
-    )
-    if controller.HasInputPort("grip_force_measured"):
-        builder.Connect(actuator.GetOutputPort("grip_force"), controller.GetInputPort("grip_force_measured"))
-    builder.Connect(
-        controller.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command")
-    )
-    builder.Connect(actuator.GetOutputPort("finger_forces"), actuation)
-    return controller, actuator
 
 
 def build_handover_diagram(

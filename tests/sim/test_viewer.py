@@ -1,4 +1,4 @@
-"""The live Meshcat view (gripmpc.systems.viewer, ``gripmpc simulate --meshcat``): the interface it binds, as
+"""The live Meshcat view (gripmpc.sim.viewer, ``gripmpc simulate --meshcat``): the interface it binds, as
 the kernel reports it, and how long it stays up after the run. No browser needed."""
 
 import socket
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from gripmpc.cli import main
-from gripmpc.systems import viewer
-from gripmpc.systems.viewer import handover_camera, linger, start_meshcat
+from gripmpc.sim import viewer
+from gripmpc.sim.viewer import handover_camera, linger, start_meshcat
 
 PROC_TCP = Path("/proc/net/tcp")
 
@@ -163,7 +163,7 @@ def _contacts(taker: str, giver: str) -> dict:
 
 
 def test_the_phases_of_a_handover_follow_the_hands_contacts():
-    from gripmpc.systems.viewer import handover_phases
+    from gripmpc.sim.viewer import handover_phases
 
     handed_over = _contacts("0011110", "1111000")
     assert handover_phases(handed_over) == [
@@ -184,7 +184,7 @@ def test_the_phases_of_a_handover_follow_the_hands_contacts():
 
 def test_the_replay_page_carries_the_bar_with_the_run_s_length_and_phases():
     """frame_handover gives the page the run's length and phases; the bar is shown from the start."""
-    from gripmpc.systems.viewer import REPLAY_BAR_ID, frame_handover
+    from gripmpc.sim.viewer import REPLAY_BAR_ID, frame_handover
 
     meshcat = start_meshcat()
     signals = {**_contacts("0011110", "1111000"), "baton_position_W": np.zeros((7, 3))}
@@ -199,7 +199,7 @@ def test_the_replay_page_carries_the_bar_with_the_run_s_length_and_phases():
 
 
 def test_replay_controls_refuse_a_bad_duration():
-    from gripmpc.systems.viewer import replay_controls_html
+    from gripmpc.sim.viewer import replay_controls_html
 
     with pytest.raises(ValueError, match="replay duration"):
         replay_controls_html(float("nan"), [])

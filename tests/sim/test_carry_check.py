@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripmpc.systems.carry_check import check_taker_carry, gentle_hold_grip, taker_grip
-from gripmpc.systems.run import simulate
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.carry_check import check_taker_carry, gentle_hold_grip, taker_grip
+from gripmpc.sim.run import simulate
+from gripmpc.sim.scenario import load_scenario
 
 CASES = Path(__file__).parents[1] / "fixtures" / "cases"
 

@@ -1,0 +1,11 @@
+"""Fixtures shared by the Drake system tests."""
+
+import pytest
+
+from gripmpc.models import GripForecaster, load_forecaster
+
+
+@pytest.fixture(scope="module")
+def forecaster() -> GripForecaster:
+    """The shipped default forecaster (gripmpc/models/checkpoints/forecaster.pt), as the systems load it."""
+    return load_forecaster()
