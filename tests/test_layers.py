@@ -1,5 +1,5 @@
-"""The import direction data -> models -> control -> outcome -> systems -> hardware -> sim -> cli holds, so each
-layer is usable alone (the robot's controller needs nothing of the simulation)."""
+"""The import direction data -> models -> control -> outcome -> systems -> hardware -> sim -> cli holds, so
+each layer is usable alone (the robot's controller needs nothing of the simulation)."""
 
 import subprocess
 import sys
@@ -47,8 +47,9 @@ def _modules(package: str) -> list[str]:
 
 def test_robot_layers_never_import_the_simulation():
     """``gripmpc.systems`` (what runs on the robot) and ``gripmpc.hardware`` (the robot's process) import
-    nothing of ``gripmpc.sim``: every one of their modules, imported, leaves no ``gripmpc.sim`` module loaded
-    (the check must not pass merely because no module was imported: ``gripmpc.systems.controller`` must be)."""
+    nothing of ``gripmpc.sim``: every one of their modules, imported, leaves no ``gripmpc.sim`` module
+    loaded (the check must not pass merely because no module was imported: ``gripmpc.systems.controller``
+    must be)."""
     modules = _modules("gripmpc.systems") + _modules("gripmpc.hardware")
     assert "gripmpc.systems.builders" in modules and "gripmpc.hardware.station" in modules
     code = (
