@@ -80,7 +80,8 @@ def plant_rate(spec, runs: int) -> dict:
 
     walls = []
     for index in range(runs):
-        scenario = dc.replace(spec.scenario_for(index), replay=False)
+        scenario = spec.scenario_for(index)
+        scenario = dc.replace(scenario, output=dc.replace(scenario.output, replay=False))
         walls.append(plant_alone(scenario)[0])
     return {"runs": runs, "wall_s": walls, "runs_per_s": 1.0 / float(np.mean(walls))}
 

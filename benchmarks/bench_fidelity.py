@@ -31,15 +31,15 @@ def sampled_overrides(rng: np.random.Generator) -> list[str]:
     """One randomly drawn scenario as ``--set`` items: object, friction, sensor and the human taker's
     style. Each lasts 4 s (as in the robustness campaign), so a heavy baton and a slow taker end at rest."""
     return [
-        "duration=4.0",
-        f"baton_mass={rng.uniform(0.5, 1.8):.3f}",
-        f"mu={rng.uniform(0.35, 0.8):.3f}",
-        f"sensor_noise_std={rng.uniform(0.0, 0.2):.3f}",
-        f"sensor_bias={rng.uniform(-0.5, 0.5):.3f}",
-        f"seed={int(rng.integers(0, 10_000))}",
-        f"human_taker.stiffness={np.exp(rng.uniform(np.log(300.0), np.log(2000.0))):.0f}",
-        f"human_taker.reach_duration={rng.uniform(0.35, 0.75):.3f}",
-        f"human_taker.rise_time={rng.uniform(0.3, 0.6):.3f}",
+        "simulation_duration=4.0",
+        f"baton.mass={rng.uniform(0.5, 1.8):.3f}",
+        f"baton.mu={rng.uniform(0.35, 0.8):.3f}",
+        f"sensor.noise_std={rng.uniform(0.0, 0.2):.3f}",
+        f"sensor.bias={rng.uniform(-0.5, 0.5):.3f}",
+        f"random_seed={int(rng.integers(0, 10_000))}",
+        f"taker.human.stiffness={np.exp(rng.uniform(np.log(300.0), np.log(2000.0))):.0f}",
+        f"taker.human.reach_duration={rng.uniform(0.35, 0.75):.3f}",
+        f"taker.human.rise_time={rng.uniform(0.3, 0.6):.3f}",
     ]
 
 
@@ -70,7 +70,7 @@ def run_pair(case: tuple) -> dict:
     from gripmpc.sim.scenario import load_scenario
 
     label, name, overrides, common, reference_step = case
-    base = ["replay=false", *overrides, *common]
+    base = ["output.replay=false", *overrides, *common]
     runs = []
     for step in (None, reference_step):
         extra = [] if step is None else [f"plant_config.time_step={step}"]

@@ -73,7 +73,7 @@ def profile_run(scenario) -> tuple[list[tuple[str, float]], float]:
     simulator.Initialize()
     profiler = cProfile.Profile()
     start = time.perf_counter()
-    profiler.runcall(simulator.AdvanceTo, scenario.duration)
+    profiler.runcall(simulator.AdvanceTo, scenario.simulation_duration)
     total = time.perf_counter() - start
     groups: dict[str, float] = collections.defaultdict(float)
     for (filename, _, function), (_, _, own, _, _) in pstats.Stats(profiler).stats.items():
@@ -85,8 +85,8 @@ def profile_run(scenario) -> tuple[list[tuple[str, float]], float]:
 
 
 def plant_alone(scenario) -> tuple[float, float]:
-    """Wall time [s] of ``scenario.duration`` s of the scenario's plant alone (see the module docstring), and
-    how far [mm] the held baton sank in the giver's fingers meanwhile."""
+    """Wall time [s] of ``scenario.simulation_duration`` s of the scenario's plant alone (see the module
+    docstring), and how far [mm] the held baton sank in the giver's fingers meanwhile."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
@@ -96,7 +96,7 @@ def plant_alone(scenario) -> tuple[float, float]:
 
     builder = DiagramBuilder()
     plant, _, scene = add_handover_plant(builder, scenario)
-    grip = scenario.hold_grip
+    grip = scenario.controller.hold_grip
     ports = {
         plant.get_actuation_input_port(scene.giver): [-grip, grip],
         plant.get_actuation_input_port(scene.taker): np.zeros(plant.num_actuated_dofs(scene.taker)),
@@ -113,16 +113,16 @@ def plant_alone(scenario) -> tuple[float, float]:
         plant,
         plant.GetMyMutableContextFromRoot(context),
         scene,
-        mass=scenario.baton_mass,
-        radius=scenario.baton_radius,
-        length=scenario.baton_length,
+        mass=scenario.baton.mass,
+        radius=scenario.baton.radius,
+        length=scenario.baton.length,
     )
     plant_context = plant.GetMyContextFromRoot(context)
     height = plant.EvalBodyPoseInWorld(plant_context, scene.baton_body).translation()[2]
     simulator = Simulator(diagram, context)
     simulator.Initialize()
     start = time.perf_counter()
-    simulator.AdvanceTo(scenario.duration)
+    simulator.AdvanceTo(scenario.simulation_duration)
     wall = time.perf_counter() - start
     sunk = height - plant.EvalBodyPoseInWorld(plant_context, scene.baton_body).translation()[2]
     return wall, 1e3 * float(sunk)
@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     from gripmpc.sim.run import simulate
     from gripmpc.sim.scenario import load_scenario
 
-    scenario = load_scenario(overrides=["replay=false", *args.set])
+    scenario = load_scenario(overrides=["output.replay=false", *args.set])
     run = BenchRun(args, argv, threads=1)
     simulate(scenario, tick_timing=False)  # warm-up (imports, first solves)
     plant_alone(scenario)  # and the plant alone's first build
@@ -209,17 +209,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     for i, (r, (wall, _)) in enumerate(zip(rows, alone, strict=True)):
         print(
-            f"{i:<5}{scenario.duration:7.2f}{r['wall_time_s']:9.3f}{r['real_time_factor']:7.2f}"
+            f"{i:<5}{scenario.simulation_duration:7.2f}{r['wall_time_s']:9.3f}{r['real_time_factor']:7.2f}"
             f"{r['real_time_factor_cpu']:9.2f}{r['tick_median_us']:16.0f}{r['tick_p99_us']:13.0f}"
-            f"{r['transferred']!s:>13}{scenario.duration / wall:17.2f}"
+            f"{r['transferred']!s:>13}{scenario.simulation_duration / wall:17.2f}"
         )
-    plant_rtf = float(np.median([scenario.duration / wall for wall, _ in alone]))
+    plant_rtf = float(np.median([scenario.simulation_duration / wall for wall, _ in alone]))
     plant_sunk_mm = alone[-1][1]
     closed_rtf = float(np.median([r["real_time_factor"] for r in rows]))
     ratio = closed_rtf / plant_rtf
     figures = {
         "scenario_overrides": args.set,
-        "sim_time_s": scenario.duration,
+        "sim_time_s": scenario.simulation_duration,
         "real_time_factor_median": closed_rtf,
         "real_time_factor_cpu_median": float(np.median([r["real_time_factor_cpu"] for r in rows])),
         "tick_median_us": float(np.median([r["tick_median_us"] for r in rows])),
@@ -237,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"plant alone (same plant and step, C++ constant inputs, no Python system): median RTF "
         f"{plant_rtf:.2f} over {args.runs} runs: the ceiling of the closed loop's real-time factor here "
-        f"(the baton sank {plant_sunk_mm:.3f} mm in the fingers in {scenario.duration:g} s)"
+        f"(the baton sank {plant_sunk_mm:.3f} mm in the fingers in {scenario.simulation_duration:g} s)"
     )
     print(f"closed loop / plant alone: {ratio:.2f} (real-time factors, medians of this run)")
     targets = [

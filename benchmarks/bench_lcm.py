@@ -47,12 +47,12 @@ def agreement(scenario_file, overrides: list[str]) -> dict:
     from gripmpc.sim.run import simulate
     from gripmpc.sim.scenario import load_scenario
 
-    scenario = load_scenario(scenario_file, overrides=["replay=false", *overrides])
+    scenario = load_scenario(scenario_file, overrides=["output.replay=false", *overrides])
     forecaster = load_forecaster()
     in_process = simulate(scenario, tick_timing=False, forecaster=forecaster).metrics
     config = HardwareConfig(lcm_url="memq://")
     lc, lr = DrakeLcm("memq://"), DrakeLcm("memq://")
-    station = ControllerStation(scenario, config, lc, forecaster=forecaster)
+    station = ControllerStation(scenario.controller, config, lc, forecaster=forecaster)
     standin = StandIn(scenario, config, lr)
     run_lockstep(
         station,
@@ -103,7 +103,7 @@ def real_time(duration: float, scenario_file, overrides: list[str]) -> dict | st
         robot_cpus, controller_cpus = _cores()
         robot = subprocess.Popen(
             [*base, "simulate", "--as-hardware", URL, "--out", str(out / "robot"), *scenario]
-            + ["--set", "replay=false", "--set", f"duration={duration + 1.0}"]
+            + ["--set", "output.replay=false", "--set", f"simulation_duration={duration + 1.0}"]
             + ["--set", f"hardware.cpus={robot_cpus}"],
             env=env,
             stdout=subprocess.DEVNULL,

@@ -45,7 +45,11 @@ def run_row(case: tuple) -> dict:
     from gripmpc.sim.scenario import load_scenario
 
     name, policy, controller, step = case
-    overrides = ["replay=false", f"release_policy={policy}", f"controller={controller}"]
+    overrides = [
+        "output.replay=false",
+        f"controller.release_policy={policy}",
+        f"controller.grip_controller={controller}",
+    ]
     if step is not None:
         overrides.append(f"plant_config.time_step={step}")
     result = simulate(load_scenario(name, overrides=overrides), tick_timing=False)

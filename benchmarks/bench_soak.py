@@ -64,7 +64,7 @@ def make_runner(spec_name: str | None, scenario_overrides: list[str], release: b
     from gripmpc.sim.run import simulate
     from gripmpc.sim.scenario import load_scenario
 
-    scenario = load_scenario(overrides=["replay=false", *scenario_overrides])
+    scenario = load_scenario(overrides=["output.replay=false", *scenario_overrides])
 
     from gripmpc.systems.lifetime import release_diagram
 

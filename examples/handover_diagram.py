@@ -10,7 +10,8 @@ reason, the metrics), handover.png, replay.html (a Meshcat replay, open it in a 
 Examples:
     python examples/handover_diagram.py --out out/demo                   # the default 0.8 kg handover
     python examples/handover_diagram.py --scenario heavy_baton            # `gripmpc scenario list` lists them
-    python examples/handover_diagram.py --set release_policy=hold         # a giver that never lets go
+    python examples/handover_diagram.py --set controller.release_policy=hold         # a giver that never lets
+    go
 
 Exit status: 0 when the run ends in its scenario's expected outcome, 1 otherwise, 2 on a bad scenario.
 """
@@ -37,7 +38,9 @@ def run(scenario, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     # 1. The diagram: the plant (gripper, baton, the person's hand), the wrist sensor, the release trigger
     #    and policy, the grip MPC and actuator, the simulated person, and the recorder of the plant's truth.
-    meshcat = start_meshcat() if scenario.replay else None  # private, on localhost: records replay.html
+    meshcat = (
+        start_meshcat() if scenario.output.replay else None
+    )  # private, on localhost: records replay.html
     handles = build_handover_diagram(scenario, meshcat=meshcat)
     # 2. Simulate it as any Drake diagram.
     context = handles.create_context()
@@ -45,12 +48,12 @@ def run(scenario, out: Path) -> dict:
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     if meshcat is not None:
         handles.visualizer.StartRecording(set_transforms_while_recording=True)
-    simulator.AdvanceTo(scenario.duration)
+    simulator.AdvanceTo(scenario.simulation_duration)
     handles.diagram.ForcedPublish(context)  # the loggers' sample at t = duration
     # 3. Judge the run from the plant's contacts and poses over the whole run.
     g = float(np.linalg.norm(handles.plant.gravity_field().gravity_vector()))
     signals = recorded_signals(
-        handles.recorder, context, baton_mass=scenario.baton_mass, mu=scenario.mu, gravity=g
+        handles.recorder, context, baton_mass=scenario.baton.mass, mu=scenario.baton.mu, gravity=g
     )
     verdict = judge(signals)
     expected = expected_outcome(scenario, signals)

@@ -10,7 +10,7 @@ reference): the comment written beside (or just above) each dataclass field, as 
 The unit is the first bracketed text that is not a number or a citation (``[N/m]``; ``[-]`` for a ratio), the
 documented range the first ``a-b`` (or ``a ... b``) pair of numbers; the field's own comment is read before a
 block above it (which may speak of a group of fields). Nested dataclasses are walked (their fields are listed
-under the parent's name, ``human_taker.stiffness``), and so are config classes that list ``__fields__``
+under the parent's name, ``taker.human.stiffness``), and so are config classes that list ``__fields__``
 (pydrake's ``MultibodyPlantConfig``, ``SimulatorConfig``), whose attributes carry their own docstrings.
 Defaults are read from an instance of the root config, so a parent that overrides a nested default (the
 scenario's 1 ms plant step) shows its own value. Standard library only.
@@ -47,7 +47,7 @@ class FieldDoc:
     """What a config says of one of its fields.
 
     Attributes:
-        path: dotted path from the root config, e.g. ``"human_taker.stiffness"``.
+        path: dotted path from the root config, e.g. ``"taker.human.stiffness"``.
         type: the annotation as written, e.g. ``"float"``, ``"float | None"``.
         default: the root config's default value (a plain Python value; nested configs are listed by field).
         unit: e.g. ``"N/m"``; ``""`` where the comment gives none.
@@ -96,7 +96,7 @@ def describe_fields(schema: type, *, defaults: object | None = None, prefix: str
     Args:
         schema: a dataclass type, or a class listing ``__fields__`` (pydrake's config structs).
         defaults: the instance whose values are the defaults; ``schema()`` when None.
-        prefix: prepended to every path (``"human_taker."``).
+        prefix: prepended to every path (``"taker.human."``).
 
     Raises:
         ValueError: if ``schema`` is neither a dataclass nor a class with ``__fields__``.

@@ -92,7 +92,7 @@ def _record(index, outcome, ok=True, feasible=True, reason="weak", **metrics):
     }
     return {
         "index": index,
-        "values": {"seed": index},
+        "values": {"random_seed": index},
         "metrics": {**m, **metrics},
         "outcome": outcome,
         "error": None,
@@ -121,12 +121,12 @@ def campaign_records(n: int, rng: np.random.Generator) -> list[dict]:
             transfer_time_ms=float(rng.normal(600, 80)),
             lowest_baton_drop_m=1.9 if outcome == "dropped" else 0.001,
         )
-        r["values"].update({"baton_mass": mass, "human_taker.grip_strength": grip})
+        r["values"].update({"baton.mass": mass, "taker.human.grip_strength": grip})
         records.append(r)
     return records
 
 
-SAMPLE = {"baton_mass": {"uniform": [0.3, 2.0]}, "human_taker.grip_strength": {"uniform": [8.0, 100.0]}}
+SAMPLE = {"baton.mass": {"uniform": [0.3, 2.0]}, "taker.human.grip_strength": {"uniform": [8.0, 100.0]}}
 
 
 @pytest.fixture(scope="module", params=[8, 1000], ids=["8-runs", "1000-runs"])

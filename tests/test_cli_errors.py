@@ -8,6 +8,7 @@ the very scenario that ran.
 
 import numpy as np
 import pytest
+import yaml
 from pydrake.common.yaml import yaml_dump_typed
 
 from gripmpc.cli import main
@@ -35,16 +36,25 @@ def simulate_error(argv: list[str], tmp_path, capsys) -> str:
             "taker=1",
             "--set 'taker=1': scenario.taker: expected a group of fields ('key: value' lines under it)",
         ),
-        ("mu=abc", "--set 'mu=abc': scenario.mu: expected a number, got 'abc'"),
-        ("replay=maybe", "--set 'replay=maybe': scenario.replay: expected true or false, got 'maybe'"),
-        ("seed=1.5", "--set 'seed=1.5': scenario.seed: expected an integer, got 1.5"),
-        ("taker_model=1", "--set 'taker_model=1': scenario.taker_model: expected a string, got 1"),
+        ("baton.mu=abc", "--set 'baton.mu=abc': scenario.baton.mu: expected a number, got 'abc'"),
         (
-            "taker_abort_time=soon",
-            "--set 'taker_abort_time=soon': scenario.taker_abort_time: expected a number",
+            "output.replay=maybe",
+            "--set 'output.replay=maybe': scenario.output.replay: expected true or false, got 'maybe'",
         ),
-        ("taker.grip=[1]", "--set 'taker.grip=[1]': scenario.taker.grip: expected a number, got [1]"),
-        ("predictor.R_IG=3", "--set 'predictor.R_IG=3': scenario.predictor.R_IG: expected a list, got 3"),
+        ("random_seed=1.5", "--set 'random_seed=1.5': scenario.random_seed: expected an integer, got 1.5"),
+        ("taker.model=1", "--set 'taker.model=1': scenario.taker.model: expected a string, got 1"),
+        (
+            "taker.abort_time=soon",
+            "--set 'taker.abort_time=soon': scenario.taker.abort_time: expected a number",
+        ),
+        (
+            "taker.scripted.grip=[1]",
+            "--set 'taker.scripted.grip=[1]': scenario.taker.scripted.grip: expected a number, got [1]",
+        ),
+        (
+            "controller.predictor.R_IG=3",
+            "--set 'controller.predictor.R_IG=3': scenario.controller.predictor.R_IG: expected a list, got 3",
+        ),
         (
             "plant_config.time_step=abc",
             "--set 'plant_config.time_step=abc': "
@@ -55,7 +65,7 @@ def simulate_error(argv: list[str], tmp_path, capsys) -> str:
 )
 def test_a_bad_set_value_names_the_item_and_the_field(item, message, tmp_path, capsys):
     """Only the offending item is quoted (with two items, not the other one)."""
-    error = simulate_error(["--set", "duration=0.5", "--set", item], tmp_path, capsys)
+    error = simulate_error(["--set", "simulation_duration=0.5", "--set", item], tmp_path, capsys)
     assert error.startswith(message), error
     assert "duration" not in error
 
@@ -65,17 +75,17 @@ def test_a_bad_set_value_names_the_item_and_the_field(item, message, tmp_path, c
     [
         ("taker: 1\n", ", line 1: scenario.taker: expected a group of fields"),
         (
-            "# heavy\nmu: 0.4\nbaton_mass: heavy\n",
-            ", line 3: scenario.baton_mass: expected a number, got 'heavy'",
+            "# heavy\nbaton:\n  mu: 0.4\n  mass: heavy\n",
+            ", line 4: scenario.baton.mass: expected a number, got 'heavy'",
         ),
         (
-            "mpc:\n  horizon: 70\n  contacts:\n    - {mu: abc}\n",
-            ", line 4: scenario.mpc.contacts[0].mu: expected",
+            "controller:\n  mpc:\n    horizon: 70\n    contacts:\n      - {mu: abc}\n",
+            ", line 5: scenario.controller.mpc.contacts[0].mu: expected",
         ),
         ("taker:\n  bogus: 1\n", ", line 2: unknown scenario field 'taker.bogus'"),
         ("", ": the file is empty: expected scenario fields"),
         ("# only a comment\n", ": the file is empty"),
-        ("- baton_mass: 1.8\n", ": expected a mapping of scenario fields"),
+        ("- baton: {mass: 1.8}\n", ": expected a mapping of scenario fields"),
     ],
 )
 def test_a_bad_scenario_file_names_the_file_the_line_and_the_field(text, message, tmp_path, capsys):
@@ -88,17 +98,26 @@ def test_a_bad_scenario_file_names_the_file_the_line_and_the_field(text, message
 @pytest.mark.parametrize(
     ("items", "fields"),
     [
-        (["mpc.horizon=30"], ("scenario.mpc.horizon = 30", "scenario.predictor.checkpoint", "= 70")),
-        (["mpc.dt=0.004"], ("scenario.mpc.dt = 0.004", "scenario.release_policy", "1/120 s")),
         (
-            ["release_policy=ramp", "mpc.horizon=30"],
-            ("scenario.mpc.horizon = 30", "scenario.policy.horizon = 70"),
+            ["controller.mpc.horizon=30"],
+            ("scenario.controller.mpc.horizon = 30", "scenario.controller.predictor.checkpoint", "= 70"),
         ),
         (
-            ["release_policy=hold", "policy.horizon=50"],
-            ("scenario.mpc.horizon = 70", "scenario.policy.horizon = 50"),
+            ["controller.mpc.dt=0.004"],
+            ("scenario.controller.mpc.dt = 0.004", "scenario.controller.release_policy", "1/120 s"),
         ),
-        (["controller=direct", "mpc.dt=0.01"], ("scenario.mpc.dt = 0.01",)),
+        (
+            ["controller.release_policy=ramp", "controller.mpc.horizon=30"],
+            ("scenario.controller.mpc.horizon = 30", "scenario.controller.policy.horizon = 70"),
+        ),
+        (
+            ["controller.release_policy=hold", "controller.policy.horizon=50"],
+            ("scenario.controller.mpc.horizon = 70", "scenario.controller.policy.horizon = 50"),
+        ),
+        (
+            ["controller.grip_controller=direct", "controller.mpc.dt=0.01"],
+            ("scenario.controller.mpc.dt = 0.01",),
+        ),
     ],
 )
 def test_a_horizon_or_period_mismatch_names_both_fields(items, fields, tmp_path, capsys):
@@ -107,26 +126,44 @@ def test_a_horizon_or_period_mismatch_names_both_fields(items, fields, tmp_path,
     error = simulate_error(argv, tmp_path, capsys)
     for field in fields:
         assert field in error, error
-    with pytest.raises(ValueError, match=r"scenario\.mpc\."):
+    with pytest.raises(ValueError, match=r"scenario\.controller\.mpc\."):
         validate_scenario(load_scenario(overrides=items))
 
 
 def test_matching_horizons_and_periods_pass_validation():
     """The check is not a blanket refusal: a hand-written policy with a 30-sample horizon on both sides."""
-    validate_scenario(load_scenario(overrides=["release_policy=ramp", "mpc.horizon=30", "policy.horizon=30"]))
-    validate_scenario(load_scenario(overrides=[f"mpc.dt={1 / 120!r}"]))
+    validate_scenario(
+        load_scenario(
+            overrides=[
+                "controller.release_policy=ramp",
+                "controller.mpc.horizon=30",
+                "controller.policy.horizon=30",
+            ]
+        )
+    )
+    validate_scenario(load_scenario(overrides=[f"controller.mpc.dt={1 / 120!r}"]))
 
 
 @pytest.mark.parametrize(
     ("items", "message"),
     [
-        (["mpc.mu=0.3"], "scenario.mpc.mu = 0.3 is not used while scenario.controller_knows_mu is true"),
-        (["predictor.hold_grip=10"], "scenario.predictor.hold_grip = 10.0 is not used: the run uses "),
         (
-            ["policy.hold_grip=10"],
-            "scenario.policy.hold_grip = 10.0 is not used: the run uses scenario.hold_grip",
+            ["controller.mpc.mu=0.3"],
+            "scenario.controller.mpc.mu = 0.3 is not used while scenario.controller.knows_mu is true",
         ),
-        (["mpc.mu=0.3", "controller_knows_mu=false", "controller_knows_mu=true"], "scenario.mpc.mu = 0.3"),
+        (
+            ["controller.predictor.hold_grip=10"],
+            "scenario.controller.predictor.hold_grip = 10.0 is not used: the run uses ",
+        ),
+        (
+            ["controller.policy.hold_grip=10"],
+            "scenario.controller.policy.hold_grip = 10.0 is not used: the run uses "
+            "scenario.controller.hold_grip",
+        ),
+        (
+            ["controller.mpc.mu=0.3", "controller.knows_mu=false", "controller.knows_mu=true"],
+            "scenario.controller.mpc.mu = 0.3",
+        ),
     ],
 )
 def test_a_setting_the_run_would_ignore_is_an_error(items, message, tmp_path, capsys):
@@ -138,29 +175,54 @@ def test_a_setting_the_run_would_ignore_is_an_error(items, message, tmp_path, ca
 def test_a_copy_equal_to_what_runs_and_an_own_controller_mu_are_accepted():
     """Setting a nested copy to the value the run uses is harmless (older scenario.yaml files do), and with
     controller_knows_mu false mpc.mu is the controller's belief."""
-    s = load_scenario(overrides=["hold_grip=15", "predictor.hold_grip=15", "mu=0.7", "mpc.mu=0.7"])
-    assert (s.predictor.hold_grip, s.policy.hold_grip, s.mpc.mu) == (15.0, 15.0, 0.7)
-    s = load_scenario(overrides=["controller_knows_mu=false", "mpc.mu=0.3", "mu=0.7"])
-    assert (s.mpc.mu, s.mu) == (0.3, 0.7)
+    s = load_scenario(
+        overrides=[
+            "controller.hold_grip=15",
+            "controller.predictor.hold_grip=15",
+            "baton.mu=0.7",
+            "controller.mpc.mu=0.7",
+        ]
+    )
+    assert (s.controller.predictor.hold_grip, s.controller.policy.hold_grip, s.controller.mpc.mu) == (
+        15.0,
+        15.0,
+        0.7,
+    )
+    s = load_scenario(overrides=["controller.knows_mu=false", "controller.mpc.mu=0.3", "baton.mu=0.7"])
+    assert (s.controller.mpc.mu, s.baton.mu) == (0.3, 0.7)
 
 
 def test_the_written_scenario_is_what_ran_and_reruns_the_same(tmp_path):
     """hold_grip and mu set at the top: the loaded scenario carries them into the nested copies (what the
-    run uses); the written file leaves those copies out (so a later --set mu=... cannot clash with a stale
-    copy), reloads to the same scenario, and reruns to the same signals sample for sample."""
-    items = ["hold_grip=15", "mu=0.7", "baton_mass=1.2", "duration=0.6", "replay=false"]
+    run uses); the written file leaves those copies out (so a later --set baton.mu=... cannot clash with a
+    stale copy), reloads to the same scenario, and reruns to the same signals sample for sample."""
+    items = [
+        "controller.hold_grip=15",
+        "baton.mu=0.7",
+        "baton.mass=1.2",
+        "simulation_duration=0.6",
+        "output.replay=false",
+    ]
     s = load_scenario(overrides=items)
-    assert (s.predictor.hold_grip, s.policy.hold_grip, s.mpc.mu) == (15.0, 15.0, 0.7)
+    assert (s.controller.predictor.hold_grip, s.controller.policy.hold_grip, s.controller.mpc.mu) == (
+        15.0,
+        15.0,
+        0.7,
+    )
     path = dump_scenario(s, tmp_path / "scenario.yaml")
     text = path.read_text()
+    written = yaml.safe_load(text)
     for dotted in DUPLICATED_FIELDS:
-        group, name = dotted.split(".")
-        section = text[text.index(f"\n{group}:\n") :].split("\n\n")[0].split("\n")[2:]
-        nested = [line for line in section if line.startswith("  ")]  # the group's own lines
-        assert nested and not any(line.strip().startswith(f"{name}:") for line in nested), dotted
+        *groups, name = dotted.split(".")
+        node = written
+        for group in groups:
+            node = node[group]
+        assert node and name not in node, dotted  # the group is written, without the copy
     again = load_scenario(path)
     assert yaml_dump_typed(again) == yaml_dump_typed(s)
-    assert load_scenario(path, overrides=["mu=0.4"]).mpc.mu == 0.4  # no stale copy to clash with
+    assert (
+        load_scenario(path, overrides=["baton.mu=0.4"]).controller.mpc.mu == 0.4
+    )  # no stale copy to clash with
     first, second = (simulate(x, tick_timing=False).signals for x in (s, again))
     assert first.keys() == second.keys()
     first["controller_status"][:, 2] = second["controller_status"][:, 2] = 0.0  # the solver's wall time [s]

@@ -84,13 +84,13 @@ def test_version_outside_a_checkout_is_the_package_version_alone(tmp_path, monke
 @pytest.mark.parametrize(
     ("item", "hint"),
     [
-        ("baton_mas=1", "unknown scenario field 'baton_mas'; did you mean baton_mass?"),
-        ("human_taker.stifness=600", "unknown scenario field 'human_taker.stifness'; did you mean "
-         "human_taker.stiffness?"),
+        ("baton_mas=1", "unknown scenario field 'baton_mas'; did you mean baton.mass?"),
+        ("taker.human.stifness=600", "unknown scenario field 'taker.human.stifness'; did you mean "
+         "taker.human.stiffness?"),
         ("grip_strength=30", "unknown scenario field 'grip_strength'; did you mean "
-         "human_taker.grip_strength?"),
-        ("grasp_height=0", "unknown scenario field 'grasp_height'; did you mean human_taker.grasp_height or "
-         "taker.grasp_height?"),
+         "taker.human.grip_strength?"),
+        ("grasp_height=0", "unknown scenario field 'grasp_height'; did you mean taker.human.grasp_height or "
+         "taker.scripted.grasp_height?"),
         ("zzz=1", "unknown scenario field 'zzz'"),
     ],
 )  # fmt: skip
@@ -102,11 +102,11 @@ def test_an_unknown_field_suggests_the_nearest_names(item, hint, tmp_path, capsy
 
 def test_an_unknown_field_in_a_file_names_the_line_and_suggests(tmp_path, capsys):
     path = tmp_path / "mine.yaml"
-    path.write_text("human_taker:\n  grip_strenght: 30\n")
+    path.write_text("taker:\n  human:\n    grip_strenght: 30\n")
     error = error_of(["simulate", "--scenario", str(path), "--out", str(tmp_path / "o")], capsys)
     assert error == (
-        f"gripmpc: error: scenario {path}, line 2: unknown scenario field 'human_taker.grip_strenght'; "
-        "did you mean human_taker.grip_strength?"
+        f"gripmpc: error: scenario {path}, line 3: unknown scenario field 'taker.human.grip_strenght'; "
+        "did you mean taker.human.grip_strength?"
     )
 
 
@@ -136,7 +136,7 @@ def test_a_shipped_scenario_is_found_by_name_with_or_without_yaml(tmp_path, monk
     monkeypatch.chdir(tmp_path)
     assert resolve_scenario_file("heavy_baton") == SCENARIOS / "heavy_baton.yaml"
     assert resolve_scenario_file("heavy_baton.yaml") == SCENARIOS / "heavy_baton.yaml"
-    (tmp_path / "heavy_baton.yaml").write_text("mu: 0.4\n")  # a file of one's own comes first
+    (tmp_path / "heavy_baton.yaml").write_text("baton:\n  mu: 0.4\n")  # a file of one's own comes first
     assert resolve_scenario_file("heavy_baton.yaml") == Path("heavy_baton.yaml")
 
 
@@ -160,10 +160,10 @@ def test_a_missing_spec_file_and_an_unknown_spec_name_are_told_apart(command, tm
 
 
 def test_a_bad_value_prints_nothing_before_the_error(tmp_path, capsys):
-    """--set mu=-1: refused by the scenario's checks before any server starts, file is written or line is
-    printed (Drake's "Meshcat listening" line included: it would be logged to stderr)."""
-    error = error_of(["simulate", "--set", "mu=-1", "--out", str(tmp_path / "o")], capsys)
-    assert error == "gripmpc: error: scenario.mu: expected a finite value > 0, got -1.0"
+    """--set baton.mu=-1: refused by the scenario's checks before any server starts, file is written or line
+    is printed (Drake's "Meshcat listening" line included: it would be logged to stderr)."""
+    error = error_of(["simulate", "--set", "baton.mu=-1", "--out", str(tmp_path / "o")], capsys)
+    assert error == "gripmpc: error: scenario.baton.mu: expected a finite value > 0, got -1.0"
     assert not (tmp_path / "o").exists()
 
 
@@ -188,16 +188,18 @@ def test_scenario_show_lists_every_field_and_marks_what_the_scenario_sets(capsys
     lines = capsys.readouterr().out.splitlines()
     n = len(describe_fields(HandoverScenario))
     count = next(line for line in lines if line.endswith("(a dotted FIELD for a nested one)"))
-    assert count.startswith(f"{n} fields, 2 set other than the default (*)")  # duration 3.5, baton_mass 1.8
+    assert count.startswith(
+        f"{n} fields, 2 set other than the default (*)"
+    )  # simulation_duration 3.5, baton.mass 1.8
     header = next(i for i, line in enumerate(lines) if line.split()[:2] == ["field", "value"])
     rows = {
         line.split()[0]: [c.strip() for c in line.split("  ") if c.strip()] for line in lines[header + 1 :]
     }
     assert len(rows) == len(lines) - header - 1 == n  # one row per field, no other line
     assert [f.path for f in describe_fields(HandoverScenario)] == list(rows)
-    assert rows["human_taker.stiffness"][:5] == ["human_taker.stiffness", "500", "500", "N/m", "200-2000"]
-    assert rows["baton_mass"][:5] == ["baton_mass", "1.8 *", "0.8", "kg", "-"]
-    assert rows["duration"][:5] == ["duration", "3.5 *", "3", "s", "-"]
+    assert rows["taker.human.stiffness"][:5] == ["taker.human.stiffness", "500", "500", "N/m", "200-2000"]
+    assert rows["baton.mass"][:5] == ["baton.mass", "1.8 *", "0.8", "kg", "-"]
+    assert rows["simulation_duration"][:5] == ["simulation_duration", "3.5 *", "3", "s", "-"]
     assert sum(row[1].endswith(" *") for row in rows.values()) == 2
 
 
@@ -208,16 +210,16 @@ def test_scenario_show_of_chosen_fields_gives_their_whole_description(capsys):
                 "scenario",
                 "show",
                 "default",
-                "human_taker.grip_strength",
+                "taker.human.grip_strength",
                 "--set",
-                "human_taker.grip_strength=30",
+                "taker.human.grip_strength=30",
             ]
         )
         == 0
     )
     lines = capsys.readouterr().out.splitlines()
     row = [c for c in lines[-2].split("  ") if c]
-    assert [c.strip() for c in row] == ["human_taker.grip_strength", "30 *", "60", "N", "8-100"]
+    assert [c.strip() for c in row] == ["taker.human.grip_strength", "30 *", "60", "N", "8-100"]
     assert lines[-1] == "      most the fingers squeeze [N]; 8-100 (weak takers ~8, strong 60-100)"
     assert lines[-3].split() == ["field", "value", "default", "unit", "range"]
 
@@ -227,9 +229,9 @@ def test_scenario_show_json_is_one_object_with_each_field(capsys):
 
     assert main(["scenario", "show", "weak_taker", "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
-    field = next(f for f in record["fields"] if f["path"] == "human_taker.grip_strength")
+    field = next(f for f in record["fields"] if f["path"] == "taker.human.grip_strength")
     assert field == {
-        "path": "human_taker.grip_strength",
+        "path": "taker.human.grip_strength",
         "type": "float",
         "value": 5.0,
         "default": 60.0,
@@ -241,6 +243,6 @@ def test_scenario_show_json_is_one_object_with_each_field(capsys):
 
 
 def test_scenario_show_of_an_unknown_field_suggests_one(capsys):
-    assert error_of(["scenario", "show", "default", "human_taker.stifness"], capsys) == (
-        "gripmpc: error: scenario show: no field human_taker.stifness; did you mean human_taker.stiffness?"
+    assert error_of(["scenario", "show", "default", "taker.human.stifness"], capsys) == (
+        "gripmpc: error: scenario show: no field taker.human.stifness; did you mean taker.human.stiffness?"
     )

@@ -13,7 +13,7 @@ from gripmpc.campaigns.spec import parse_spec
 from gripmpc.cli import main
 from gripmpc.cli.hardware import hardware_summary
 
-SAMPLE = {"human_taker.grip_strength": {"choice": [5.0, 60.0, 70.0]}}
+SAMPLE = {"taker.human.grip_strength": {"choice": [5.0, 60.0, 70.0]}}
 SPEC_TEXT = "sample:\n  human_taker.grip_strength: {choice: [5.0, 60.0, 70.0]}\n"
 REASON = (
     "taker_grip: the taker's strongest grip, … N per finger at mu …, holds … N in friction "
@@ -34,7 +34,7 @@ def stand_in(monkeypatch):
     feasible run: expected transferred), a 60 N one takes it."""
 
     def fake_simulate(scenario, tick_timing=False):
-        grip = scenario.human_taker.grip_strength
+        grip = scenario.taker.human.grip_strength
         outcome = {5.0: "dropped", 60.0: "transferred", 70.0: "kept"}[grip]
         return types.SimpleNamespace(metrics={"outcome": outcome, "ok": outcome == "transferred"})
 
@@ -48,7 +48,7 @@ def drawn(runs: int) -> dict[float, int]:
     spec = parse_spec({"sample": SAMPLE})
     counts = {5.0: 0, 60.0: 0, 70.0: 0}
     for i in range(runs):
-        counts[spec.draw(i)["human_taker.grip_strength"]] += 1
+        counts[spec.draw(i)["taker.human.grip_strength"]] += 1
     return counts
 
 
@@ -144,13 +144,13 @@ def test_hardware_replay_says_how_many_commands_it_reproduced(
     identical, line, status, tmp_path, monkeypatch, capsys
 ):
     import gripmpc.hardware
-    from gripmpc.hardware.config import HardwareConfig, dump_hardware_config
-    from gripmpc.sim.scenario import dump_scenario, load_scenario
+    from gripmpc.hardware.config import HardwareConfig, dump_controller_config, dump_hardware_config
+    from gripmpc.systems.builders import ControllerConfig
 
-    dump_scenario(load_scenario(), tmp_path / "scenario.yaml")
+    dump_controller_config(ControllerConfig(), tmp_path / "controller.yaml")
     dump_hardware_config(HardwareConfig(), tmp_path / "hardware.yaml")
     result = {"ticks": 120, "identical": identical, "first_mismatch_tick": None if identical == 120 else 37}
-    monkeypatch.setattr(gripmpc.hardware, "replay_log", lambda log, scenario, config: result)
+    monkeypatch.setattr(gripmpc.hardware, "replay_log", lambda log, controller, config: result)
     assert main(["hardware", "--replay", str(tmp_path)]) == status
     assert capsys.readouterr().out == f"replay of {tmp_path / 'controller.lcmlog'}: {line}\n"
     assert main(["hardware", "--replay", str(tmp_path), "--json"]) == status

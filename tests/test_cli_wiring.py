@@ -39,7 +39,7 @@ class FakeRun:
         outputs = {"scenario": str(out / "scenario.yaml"), "plot": str(out / "handover.png")}
         if save_signals:
             outputs["signals"] = str(out / "signals.npz")
-        if scenario.replay:
+        if scenario.output.replay:
             outputs["replay"] = str(out / "replay.html")
         outputs["metrics"] = str(out / "metrics.json")
         return {**self.metrics, "outputs": outputs}
@@ -115,7 +115,7 @@ def test_a_run_that_misses_its_outcome_says_what_was_expected_and_where_the_file
 
 
 def test_json_prints_the_whole_record_as_one_object_and_nothing_else(fake_run, tmp_path, capsys):
-    assert main(["simulate", "--out", str(tmp_path), "--set", "replay=false", "--json"]) == 1
+    assert main(["simulate", "--out", str(tmp_path), "--set", "output.replay=false", "--json"]) == 1
     out, err = capsys.readouterr()
     record = json.loads(out)  # exactly one JSON object: json.loads refuses anything after it
     assert record == {
@@ -134,7 +134,7 @@ def test_a_run_as_expected_says_so_and_without_a_replay_names_none(monkeypatch, 
         outcome="transferred", reason="the taker holds it", ok=True, expected_outcome="transferred"
     )
     monkeypatch.setattr(gripmpc.sim.run, "run", fake)
-    assert main(["simulate", "--out", str(tmp_path), "--set", "replay=false"]) == 0
+    assert main(["simulate", "--out", str(tmp_path), "--set", "output.replay=false"]) == 0
     assert capsys.readouterr().out == (
         "outcome: transferred (as expected): the taker holds it\n"
         f"wrote {tmp_path}/: metrics.json, handover.png, scenario.yaml\n"

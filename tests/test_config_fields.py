@@ -76,8 +76,8 @@ def test_the_scenario_lists_every_leaf_field_with_its_true_default():
     fields = {f.path: f for f in describe_fields(HandoverScenario)}
     for f in dc.fields(HandoverScenario):  # every top-level field is there, itself or through its children
         assert f.name in fields or any(path.startswith(f.name + ".") for path in fields), f.name
-    assert fields["baton_mass"].default == scenario.baton_mass and fields["baton_mass"].unit == "kg"
-    assert fields["human_taker.stiffness"].bounds == (200.0, 2000.0)
+    assert fields["baton.mass"].default == scenario.baton.mass and fields["baton.mass"].unit == "kg"
+    assert fields["taker.human.stiffness"].bounds == (200.0, 2000.0)
     # pydrake's config structs are walked too, with the scenario's own default (not Drake's).
     threshold = fields["plant_config.sap_near_rigid_threshold"].default
     assert threshold == scenario.plant_config.sap_near_rigid_threshold == 0.0

@@ -197,7 +197,7 @@ def test_the_field_reference_lists_every_field_of_the_scenario_once():
     assert len(expected) > 100  # the walk found the nested configs
     assert sorted(listed) == sorted(expected)
     # Spot checks against the dataclasses' own defaults and units.
-    row = next(line for line in page.splitlines() if line.startswith("| `human_taker.stiffness` (float) |"))
+    row = next(line for line in page.splitlines() if line.startswith("| `taker.human.stiffness` (float) |"))
     assert "`500.0`" in row and "| N/m |" in row
     row = next(line for line in page.splitlines() if line.startswith("| `baton_mass` (float) |"))
     assert f"`{HandoverScenario().baton_mass}`" in row and "| kg |" in row
@@ -221,7 +221,7 @@ def test_the_api_pages_name_every_module():
 def test_the_diagram_drawing_holds_every_named_system_of_the_built_diagram():
     from gripmpc.sim import build_handover_diagram, load_scenario
 
-    handles = build_handover_diagram(load_scenario("default", overrides=["replay=false"]))
+    handles = build_handover_diagram(load_scenario("default", overrides=["output.replay=false"]))
     names = [s.get_name() for s in handles.diagram.GetSystems()]
     dot = EXT.diagram_dot()
     assert dot.startswith("digraph")
@@ -237,7 +237,7 @@ def test_the_scenario_table_lists_every_shipped_scenario_with_its_fields():
     for path in folder.glob("*.yaml"):
         assert f"| `{path.stem}` |" in table
     row = next(line for line in table.splitlines() if line.startswith("| `weak_taker` |"))
-    assert "`human_taker.grip_strength: 5.0`" in row
+    assert "`taker.human.grip_strength: 5.0`" in row
 
 
 def test_plain_text_docstring_blocks_become_literal_blocks():

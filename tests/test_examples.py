@@ -23,13 +23,15 @@ def test_a_too_short_handover_writes_its_outputs_and_exits_1(tmp_path, capsys):
 
     The run must say so (exit status 1, ``transferred`` false) rather than report a success, and still write
     the metrics, the plot and the resolved scenario it ran."""
-    status = load_example().main(["--set", "duration=0.6", "--set", "replay=false", "--out", str(tmp_path)])
+    status = load_example().main(
+        ["--set", "simulation_duration=0.6", "--set", "output.replay=false", "--out", str(tmp_path)]
+    )
     printed = capsys.readouterr().out
     assert status == 1
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["transferred"] is False
     assert metrics["dropped"] is False  # the giver still holds it: not transferred is not a drop
-    assert load_scenario(tmp_path / "scenario.yaml").duration == 0.6
+    assert load_scenario(tmp_path / "scenario.yaml").simulation_duration == 0.6
     image = matplotlib.image.imread(tmp_path / "handover.png")
     assert image.ndim == 3 and min(image.shape[:2]) > 100
     assert printed.splitlines() == [  # the outcome with its reason, then the paths written
@@ -40,7 +42,9 @@ def test_a_too_short_handover_writes_its_outputs_and_exits_1(tmp_path, capsys):
 
 
 def test_a_bad_set_item_exits_2_naming_it(tmp_path, capsys):
-    status = load_example().main(["--set", "baton_mas=1.8", "--set", "replay=false", "--out", str(tmp_path)])
+    status = load_example().main(
+        ["--set", "baton_mas=1.8", "--set", "output.replay=false", "--out", str(tmp_path)]
+    )
     assert status == 2
     assert capsys.readouterr().err == (
         "handover_diagram: error: --set 'baton_mas=1.8': unknown scenario field 'baton_mas'; did you mean "

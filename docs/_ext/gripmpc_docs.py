@@ -94,7 +94,7 @@ def diagram_dot() -> str:
     """Drake's Graphviz source of the default handover diagram (``build_handover_diagram`` of ``default``)."""
     from gripmpc.sim import build_handover_diagram, load_scenario
 
-    handles = build_handover_diagram(load_scenario("default", overrides=["replay=false"]))
+    handles = build_handover_diagram(load_scenario("default", overrides=["output.replay=false"]))
     # The plant's inputs drawn apart from its outputs, so the signals flow left to right.
     return handles.diagram.GetGraphvizString(max_depth=1, options={"plant/split": "I/O"})
 
@@ -142,14 +142,22 @@ def scenarios_table() -> str:
             comment.append(line.lstrip("#").strip())
         data = yaml.safe_load(text) or {}
         fields = []
-        for key, value in data.items():
-            items = value.items() if isinstance(value, dict) else [(None, value)]
-            for sub, v in items:
-                name = f"{key}.{sub}" if sub else key
-                shown = yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
-                fields.append(f"`{name}: {shown}`")
+        for name, v in _leaves(data):
+            shown = yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
+            fields.append(f"`{name}: {shown}`")
         rows.append(f"| `{path.stem}` | {_cell(' '.join(comment))} | {', '.join(fields) or '(none)'} |")
     return "\n".join(rows) + "\n"
+
+
+def _leaves(data: dict, prefix: str = "") -> list[tuple[str, object]]:
+    """(dotted key, value) of every leaf of a parsed scenario file, in the file's order."""
+    out = []
+    for key, value in data.items():
+        if isinstance(value, dict) and value:
+            out += _leaves(value, f"{prefix}{key}.")
+        else:
+            out.append((f"{prefix}{key}", value))
+    return out
 
 
 def _cell(value: object) -> str:
@@ -164,7 +172,7 @@ def render_fields(fields) -> str:
         "",
         "Every field of `HandoverScenario`, written from the dataclasses when the docs are built, so it",
         "always matches the code. Set any of them in a scenario file, or on the command line with",
-        "`gripmpc simulate --set path=value` (`--set baton_mass=1.8`, `--set human_taker.stiffness=1500`).",
+        "`gripmpc simulate --set path=value` (`--set baton.mass=1.8`, `--set taker.human.stiffness=1500`).",
         "Units are SI unless the unit column says otherwise; a range is the one the code documents.",
         "",
     ]

@@ -3,7 +3,7 @@
 Each run is :func:`run_one` (spec, index): it resolves run ``index``'s scenario from the spec alone, builds
 its own diagram, simulates and returns a plain dict (a record)::
 
-    {"index": 17, "values": {"seed": ..., "baton_mass": 1.23, ...}, "metrics": {...},
+    {"index": 17, "values": {"random_seed": ..., "baton.mass": 1.23, ...}, "metrics": {...},
      "outcome": "transferred", "error": None}
 
 ``values`` holds the sampled fields as resolved (a field a run leaves unset shows its base value);
@@ -95,7 +95,8 @@ def run_one(spec: CampaignSpec, index: int) -> dict:
     try:
         from gripmpc.sim.run import simulate
 
-        scenario = dc.replace(spec.scenario_for(index), replay=False)
+        scenario = spec.scenario_for(index)
+        scenario = dc.replace(scenario, output=dc.replace(scenario.output, replay=False))
         values = spec.values(scenario)
         result = simulate(scenario, tick_timing=False)
         metrics = dict(result.metrics)

@@ -5,7 +5,7 @@
 base: default
 seed: 0
 sample:
-  human_taker:
+  taker.human:
     reach_duration: {uniform: [0.3, 0.8]}           # [s]
     rise_time: {uniform: [0.3, 0.6]}                # [s]
     stiffness: {loguniform: [200.0, 2000.0]}        # [N/m]

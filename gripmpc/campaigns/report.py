@@ -223,7 +223,8 @@ def write_cases(spec: CampaignSpec, records: list[dict], out: Path) -> dict[int,
             scenario = spec.scenario_for(index)
         except ValueError:
             continue  # its own load failed: its record's traceback says why, there is no scenario to write
-        written[index] = dump_scenario(dc.replace(scenario, replay=False), case_path(out, index))
+        quiet = dc.replace(scenario, output=dc.replace(scenario.output, replay=False))
+        written[index] = dump_scenario(quiet, case_path(out, index))
     return written
 
 
@@ -610,7 +611,7 @@ def report_html(
     """The page of :func:`write_report` (see there)."""
     feasible, infeasible = feasibility_split(records)
     fs = feasibility["feasible"]
-    keys = [k for k in spec.sampled_keys if k != "seed"]
+    keys = [k for k in spec.sampled_keys if k != "random_seed"]
     rate = "{:.1%} [{:.1%}, {:.1%}]".format(fs["failure_rate"], *fs["failure_rate_ci95"])
     speed = f" ({summary['runs_per_s']:.2f} runs/s)" if summary["runs_per_s"] else ""
     parts = [

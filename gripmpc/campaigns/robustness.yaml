@@ -12,18 +12,18 @@
 # aborts for good need carry nothing (the giver keeps the baton).
 base: default
 scenario:
-  duration: 5.0
+  simulation_duration: 5.0
 seed: 0
 sample:
-  baton_mass: {uniform: [0.3, 2.0]}                  # [kg]
-  mu: {uniform: [0.35, 0.9]}                         # [1] Coulomb friction, every contact
-  sensor_noise_std: {uniform: [0.0, 0.3]}            # wrist F/T white noise [N]
-  sensor_bias: {uniform: [-1.0, 1.0]}                # [N]
-  sensor_drift_rate: {uniform: [-0.2, 0.2], probability: 0.3}   # [N/s]
-  sensor_dropout_probability: {uniform: [0.0, 0.15]}  # [1] chance a wrist sample is lost
-  sensor_quantization: {choice: [0.0, 0.01, 0.05, 0.1]}          # [N]
-  taker_abort_time: {uniform: [0.1, 0.5], probability: 0.2}      # [s] after first contact
-  human_taker:
+  baton.mass: {uniform: [0.3, 2.0]}                  # [kg]
+  baton.mu: {uniform: [0.35, 0.9]}                         # [1] Coulomb friction, every contact
+  sensor.noise_std: {uniform: [0.0, 0.3]}            # wrist F/T white noise [N]
+  sensor.bias: {uniform: [-1.0, 1.0]}                # [N]
+  sensor.drift_rate: {uniform: [-0.2, 0.2], probability: 0.3}   # [N/s]
+  sensor.dropout_probability: {uniform: [0.0, 0.15]}  # [1] chance a wrist sample is lost
+  sensor.quantization: {choice: [0.0, 0.01, 0.05, 0.1]}          # [N]
+  taker.abort_time: {uniform: [0.1, 0.5], probability: 0.2}      # [s] after first contact
+  taker.human:
     return_after: {uniform: [0.3, 0.8], probability: 0.5}        # [s]; only matters when it aborts
     reach_duration: {uniform: [0.3, 0.8]}           # [s]
     rise_time: {uniform: [0.3, 0.6]}                # [s]
@@ -52,4 +52,4 @@ sample:
     withdraw_distance: {uniform: [0.1, 0.3]}        # [m]
     stall_speed: {uniform: [0.01, 0.05]}            # [m/s]
     abort_release: {uniform: [0.05, 0.3]}           # [s]
-  baton_grip_offset: {uniform: [0.04, 0.10]}        # [m] giver's grasp centre above the baton's centre
+  baton.grip_offset: {uniform: [0.04, 0.10]}        # [m] giver's grasp centre above the baton's centre

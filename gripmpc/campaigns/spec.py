@@ -4,23 +4,24 @@ A spec file::
 
     base: default                # a shipped scenario name or a scenario file (optional; relative to the spec)
     scenario:                    # fields on top of the base, nested or dotted as in ``--set`` (optional)
-      duration: 3.0
+      simulation_duration: 3.0
     seed: 0                      # the campaign seed (``--seed`` replaces it)
     sample:                      # dotted scenario field -> one distribution
-      baton_mass: {uniform: [0.3, 2.0]}                       # [lo, hi]
-      sensor_noise_std: {loguniform: [0.01, 0.3]}             # [lo, hi], 0 < lo
-      human_taker.stiffness: {normal: {mean: 500, std: 150, min: 200, max: 2000}}   # truncated normal
-      release_policy: {choice: [lstm, threshold]}             # one of the values, each equally likely
-      taker_abort_time: {uniform: [0.1, 0.5], probability: 0.2}   # set in 20 % of runs, else the base value
+      baton.mass: {uniform: [0.3, 2.0]}                       # [lo, hi]
+      sensor.noise_std: {loguniform: [0.01, 0.3]}             # [lo, hi], 0 < lo
+      taker.human.stiffness: {normal: {mean: 500, std: 150, min: 200, max: 2000}}   # truncated normal
+      controller.release_policy: {choice: [lstm, threshold]}  # one of the values, each equally likely
+      taker.abort_time: {uniform: [0.1, 0.5], probability: 0.2}   # set in 20 % of runs, else the base value
 
-Run ``i`` draws from ``numpy.random.default_rng([seed, i])``: first the run's scenario ``seed`` (the sensor's
-noise and dropout streams), then, in the order of ``sample``, for each field one uniform number that decides
-whether it is set (``probability``) and one value (drawn whether or not it is used, so a field's probability
-never shifts another field's value). Run ``i``'s scenario therefore follows from the campaign seed and ``i``
-alone, and any run is reproduced by itself.
+Run ``i`` draws from ``numpy.random.default_rng([seed, i])``: first the run's scenario ``random_seed`` (the
+sensor's noise and dropout streams), then, in the order of ``sample``, for each field one uniform number that
+decides whether it is set (``probability``) and one value (drawn whether or not it is used, so a field's
+probability never shifts another field's value). Run ``i``'s scenario therefore follows from the campaign seed
+and ``i`` alone, and any run is reproduced by itself.
 """
 
 import dataclasses as dc
+import difflib
 import json
 import math
 import typing
@@ -30,7 +31,9 @@ import numpy as np
 import yaml
 
 from gripmpc.config_fields import did_you_mean
+from gripmpc.config_yaml import MOVED_FIELDS, moved_field
 from gripmpc.sim.scenario import HandoverScenario, expected_outcome, load_scenario, validate_scenario
+from gripmpc.sim.taker import TakerConfig
 
 KINDS = ("uniform", "loguniform", "normal", "choice")
 """The distribution kinds a sampled field can have."""
@@ -47,7 +50,7 @@ class FieldDistribution:
     """How one scenario field is drawn.
 
     Attributes:
-        key: dotted scenario field, e.g. ``human_taker.grip_strength``.
+        key: dotted scenario field, e.g. ``taker.human.grip_strength``.
         kind: one of :data:`KINDS`.
         params: ``(lo, hi)`` for uniform and loguniform, ``(mean, std, min, max)`` for normal, the values for
             choice.
@@ -102,8 +105,8 @@ class CampaignSpec:
 
     @property
     def sampled_keys(self) -> tuple[str, ...]:
-        """The dotted fields this spec draws, ``seed`` first."""
-        return ("seed", *(d.key for d in self.distributions))
+        """The dotted fields this spec draws, ``random_seed`` first."""
+        return ("random_seed", *(d.key for d in self.distributions))
 
     def with_seed(self, seed: int) -> "CampaignSpec":
         """The same spec with another campaign seed.
@@ -121,11 +124,12 @@ class CampaignSpec:
         return dc.replace(self, forced={**self.forced, **fields})
 
     def draw(self, index: int) -> dict:
-        """The fields run ``index`` sets: ``seed`` and every sampled field that is set (dotted -> value)."""
+        """The fields run ``index`` sets: ``random_seed`` and every sampled field that is set (dotted ->
+        value)."""
         if not (isinstance(index, int | np.integer) and index >= 0):
             raise ValueError(f"run index: expected an integer >= 0, got {index!r}")
         rng = np.random.default_rng([self.seed, int(index)])
-        drawn = {"seed": int(rng.integers(0, 2**31 - 1))}
+        drawn = {"random_seed": int(rng.integers(0, 2**31 - 1))}
         for dist in self.distributions:
             use, value = dist.draw(rng)
             if use:
@@ -168,7 +172,7 @@ def _flatten(data: dict, prefix: str = "") -> dict:
 
 
 def _is_group(key: str) -> bool:
-    """True if ``key`` names a nested config of HandoverScenario (human_taker, mpc, ...)."""
+    """True if ``key`` names a nested config of HandoverScenario (taker.human, controller.mpc, ...)."""
     schema = HandoverScenario
     for part in key.split("."):
         hints = typing.get_type_hints(schema) if dc.is_dataclass(schema) else {}
@@ -181,15 +185,25 @@ def _is_group(key: str) -> bool:
 def _check_field(key: str, where: str) -> None:
     """Raise ValueError unless ``key`` is a dotted field of HandoverScenario (leaves of Drake configs are left
     to the probe load)."""
-    schema = HandoverScenario
     parts = key.split(".")
+    nested: object = None
+    for part in reversed(parts):
+        nested = {part: nested}
+    moved = moved_field(nested, tuple(f.name for f in dc.fields(TakerConfig)))
+    if moved is not None:
+        raise ValueError(f"{where}: {moved}")
+    schema = HandoverScenario
     for n, part in enumerate(parts):
         if not dc.is_dataclass(schema):
             return  # inside a Drake config (plant_config, simulator_config): yaml_load_typed checks it
         hints = typing.get_type_hints(schema)
         if part not in hints:
             prefix = ".".join(parts[:n]) + "." if n else ""
-            raise ValueError(f"{where}: unknown scenario field {key!r}{did_you_mean(part, hints, prefix)}")
+            hint = did_you_mean(part, hints, prefix)
+            near = difflib.get_close_matches(part, [*hints, *MOVED_FIELDS], n=1, cutoff=0.6) if n == 0 else []
+            if near and near[0] in MOVED_FIELDS:  # a misspelt old flat key: the field it moved to
+                hint = f"; did you mean {MOVED_FIELDS[near[0]]}?"
+            raise ValueError(f"{where}: unknown scenario field {key!r}{hint}")
         hint = hints[part]
         inner = [t for t in (hint, *typing.get_args(hint)) if isinstance(t, type)]
         schema = inner[0] if inner else None
@@ -288,8 +302,8 @@ def parse_spec(data, *, source: str = "spec", root: Path | None = None) -> Campa
         raise ValueError(f"{source}: sample: expected a mapping of field -> distribution, got {sample!r}")
     distributions = []
     for key, entry in _flatten_sample(sample).items():
-        if key == "seed":
-            raise ValueError(f"{source}: sample.seed: each run's seed is drawn from the campaign seed")
+        if key == "random_seed":
+            raise ValueError(f"{source}: sample.random_seed: each run's seed is drawn from the campaign seed")
         _check_field(key, f"{source}: sample")
         distributions.append(parse_distribution(key, entry, source))
     spec = CampaignSpec(
@@ -300,7 +314,7 @@ def parse_spec(data, *, source: str = "spec", root: Path | None = None) -> Campa
 
 
 def _flatten_sample(sample: dict, prefix: str = "") -> dict:
-    """Nested groups in ``sample`` (``human_taker: {stiffness: {uniform: ...}}``) -> dotted keys."""
+    """Nested groups in ``sample`` (``taker: {human: {stiffness: {uniform: ...}}}``) -> dotted keys."""
     out = {}
     for key, value in sample.items():
         dotted = f"{prefix}{key}"
@@ -417,17 +431,17 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
     Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped.
 
     Args:
-        scenario: the resolved scenario (``mu`` and ``baton_mass`` are the plant's true values).
+        scenario: the resolved scenario (``baton.mu`` and ``baton.mass`` are the plant's true values).
         gravity: [m/s^2].
 
     Returns:
         None, or one line ``"<rule>: <why, with the figures>"``.
     """
-    weight = scenario.baton_mass * gravity
-    mu = scenario.mu
-    taker_must_carry = scenario.taker_model == "human" and expected_outcome(scenario) == "transferred"
+    weight = scenario.baton.mass * gravity
+    mu = scenario.baton.mu
+    taker_must_carry = scenario.taker.model == "human" and expected_outcome(scenario) == "transferred"
     if taker_must_carry:
-        strength = scenario.human_taker.grip_strength
+        strength = scenario.taker.human.grip_strength
         taker = 2 * mu * strength
         if taker * TAKER_GRIP_MARGIN < weight:
             d = _decimals(taker * TAKER_GRIP_MARGIN, weight)
@@ -436,7 +450,7 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
                 f"{taker:.{d}f} N in friction ({taker * TAKER_GRIP_MARGIN:.{d}f} N with the pads' "
                 f"{TAKER_GRIP_MARGIN - 1:.0%} allowance), less than the baton's {weight:.{d}f} N weight"
             )
-    grip_max, safety = scenario.mpc.grip_max, scenario.mpc.safety_factor
+    grip_max, safety = scenario.controller.mpc.grip_max, scenario.controller.mpc.safety_factor
     giver = 2 * mu * grip_max / safety
     if giver < weight:
         d = _decimals(giver, weight)
@@ -451,7 +465,7 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
             check = check_taker_carry(scenario)
             if not check.carried:
                 return (
-                    f"taker_carry: {check.reason}, a {scenario.baton_mass:.2f} kg baton ({weight:.1f} N) at "
+                    f"taker_carry: {check.reason}, a {scenario.baton.mass:.2f} kg baton ({weight:.1f} N) at "
                     f"mu {mu:.2f}"
                 )
     return None

@@ -11,7 +11,7 @@ Examples:
     gripmpc evaluate out/mw out/w --masses 0.8 1.0 1.2 1.4 1.6 1.8 2.0    # per weight class
     gripmpc scenario list                                            # the shipped scenarios
     gripmpc scenario show heavy_baton                                # every field, its default, unit, range
-    gripmpc simulate --out out/sim --set "baton_mass: 1.8"            # a simulated robot-to-human handover
+    gripmpc simulate --out out/sim --set "baton: {mass: 1.8}"    # a simulated robot-to-human handover
     gripmpc campaign robustness --runs 1000 --out out/robustness     # randomized handovers, 2 processes
     gripmpc campaign robustness --runs 1000 --out out/r --engine ray --address auto   # on a Ray cluster
     gripmpc benchmark population --runs 200 --out out/bench          # release policies on the same draws

@@ -8,8 +8,9 @@ import json
 import sys
 from pathlib import Path
 
+from gripmpc.cli.catalog import resolve_named_file, scenario_folder, shipped_scenarios
 from gripmpc.cli.common import add_json_option, print_json, wrote_line
-from gripmpc.cli.simulate import add_hardware_options, scenario_and_hardware
+from gripmpc.cli.simulate import add_hardware_options
 
 
 def hardware_summary(metrics: dict) -> list[str]:
@@ -30,6 +31,23 @@ def hardware_summary(metrics: dict) -> list[str]:
     ]
 
 
+def controller_and_hardware(args: argparse.Namespace):
+    """The controller config and the hardware config of ``gripmpc hardware``: the ``controller`` part of
+    ``--scenario`` (a shipped name or a file) with the ``controller.<field>`` and ``baton.mu`` ``--set``
+    items on top, and the :class:`gripmpc.hardware.HardwareConfig` with the ``hardware.<field>`` ones. Reads
+    nothing of the simulation (:func:`gripmpc.hardware.config.load_controller_config`)."""
+    from gripmpc.hardware.config import load_controller_config, load_hardware_config
+
+    mine = [item[len("hardware.") :] for item in args.set if item.startswith("hardware.")]
+    rest = [item for item in args.set if not item.startswith("hardware.")]
+    scenario = None
+    if args.scenario is not None:
+        scenario = resolve_named_file(args.scenario, "scenario", scenario_folder(), shipped_scenarios())
+    return load_controller_config(scenario, overrides=rest), load_hardware_config(
+        args.hardware_config, overrides=mine
+    )
+
+
 def run_hardware(args: argparse.Namespace) -> int:
     """``gripmpc hardware``: the controller over LCM in real time, or ``--replay`` of a recorded run.
 
@@ -42,27 +60,26 @@ def run_hardware(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from gripmpc.hardware.config import dump_hardware_config
+    from gripmpc.hardware.config import dump_controller_config, dump_hardware_config
 
     if args.replay is not None:
         return run_hardware_replay(args)
-    scenario, config = scenario_and_hardware(args)
+    controller, config = controller_and_hardware(args)
     if args.lcm:
         config = dc.replace(config, lcm_url=args.lcm)
     from pydrake.lcm import DrakeLcm
 
     from gripmpc.hardware import ControllerStation
     from gripmpc.hardware.loop import run_controller
-    from gripmpc.sim.scenario import dump_scenario
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     written = {
-        "scenario": str(dump_scenario(scenario, out / "scenario.yaml")),
+        "controller": str(dump_controller_config(controller, out / "controller.yaml")),
         "hardware": str(dump_hardware_config(config, out / "hardware.yaml")),
     }
     lcm = DrakeLcm(config.lcm_url)
-    station = ControllerStation(scenario, config, lcm, log_path=out / "controller.lcmlog")
+    station = ControllerStation(controller, config, lcm, log_path=out / "controller.lcmlog")
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(True))  # a clean stop, as Ctrl-C
     print(f"controller: {config.lcm_url}, commands on {config.command_channel}", file=sys.stderr, flush=True)
@@ -88,14 +105,13 @@ def run_hardware(args: argparse.Namespace) -> int:
 
 def run_hardware_replay(args: argparse.Namespace) -> int:
     """``gripmpc hardware --replay DIR``: DIR's controller.lcmlog through a fresh controller with DIR's
-    scenario.yaml and hardware.yaml; exit 0 if every command is reproduced exactly."""
-    from gripmpc.hardware import load_hardware_config, replay_log
-    from gripmpc.sim.scenario import load_scenario
+    controller.yaml and hardware.yaml; exit 0 if every command is reproduced exactly."""
+    from gripmpc.hardware import load_controller_config, load_hardware_config, replay_log
 
     run_dir = args.replay
-    scenario = load_scenario(run_dir / "scenario.yaml")
+    controller = load_controller_config(run_dir / "controller.yaml")
     config = load_hardware_config(run_dir / "hardware.yaml")
-    result = replay_log(run_dir / "controller.lcmlog", scenario, config)
+    result = replay_log(run_dir / "controller.lcmlog", controller, config)
     same = result["identical"] == result["ticks"]
     if args.json:
         print_json(result)
@@ -124,14 +140,15 @@ def add_hardware_parser(commands) -> None:
         "--scenario",
         type=Path,
         metavar="NAME|FILE",
-        help="scenario (shipped name or YAML) with the controller's settings",
+        help="scenario (shipped name or YAML) whose controller part (controller.*, and baton.mu) to run",
     )
     hardware.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scenario field, or hardware.<field> of the hardware config (repeatable)",
+        help="override a controller field (controller.<field>, baton.mu), or hardware.<field> of the "
+        "hardware config (repeatable)",
     )
     add_hardware_options(hardware)
     hardware.add_argument(

@@ -95,7 +95,7 @@ def scenario_fields(scenario) -> list[dict]:
 
 
 def _selected(fields: list[dict], prefixes: list[str]) -> list[dict]:
-    """The fields whose path is one of ``prefixes`` or lies under one (``human_taker`` -> its fields)."""
+    """The fields whose path is one of ``prefixes`` or lies under one (``taker.human`` -> its fields)."""
     if not prefixes:
         return fields
     chosen = [f for f in fields if any(f["path"] == p or f["path"].startswith(p + ".") for p in prefixes)]
@@ -193,7 +193,7 @@ def add_scenario_parser(commands) -> None:
         help="every field of a scenario: its value, default, unit and documented range",
         description="Every field of a scenario (a shipped name, a YAML file, or the built-in defaults): its "
         "value, its default, its unit and its documented range, from the comments beside the fields in the "
-        "code. With FIELD..., only those fields (or groups, e.g. human_taker), each with its whole "
+        "code. With FIELD..., only those fields (or groups, e.g. taker.human), each with its whole "
         "description.",
     )
     show.add_argument(

@@ -99,7 +99,7 @@ def add_simulate_options(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override one scenario field, e.g. --set baton_mass=1.8 or --set human_taker.grip_strength=30 "
+        help="override one scenario field, e.g. --set baton.mass=1.8 or --set taker.human.grip_strength=30 "
         "(repeatable; `gripmpc scenario show` lists every field, its default, unit and range)",
     )
     parser.add_argument(

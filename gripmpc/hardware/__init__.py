@@ -9,7 +9,12 @@ The robot half for tests without a robot, the simulated stand-in (``gripmpc simu
 package imports nothing of :mod:`gripmpc.sim`.
 """
 
-from gripmpc.hardware.config import HardwareConfig, StandInConfig, load_hardware_config
+from gripmpc.hardware.config import (
+    HardwareConfig,
+    StandInConfig,
+    load_controller_config,
+    load_hardware_config,
+)
 from gripmpc.hardware.replay import replay_log
 from gripmpc.hardware.station import ControllerStation, build_controller_diagram
 
@@ -18,6 +23,7 @@ __all__ = [
     "HardwareConfig",
     "StandInConfig",
     "build_controller_diagram",
+    "load_controller_config",
     "load_hardware_config",
     "replay_log",
 ]

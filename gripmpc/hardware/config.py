@@ -1,8 +1,11 @@
-"""HardwareConfig: the LCM boundary of the controller and of its simulated stand-in, loadable from YAML.
+"""HardwareConfig: the LCM boundary of the controller and of its simulated stand-in, loadable from YAML; and
+the controller's own settings read from a scenario file's ``controller`` part
+(:func:`load_controller_config`).
 
 Examples:
     config = load_hardware_config()                                        # the defaults
     config = load_hardware_config("lab.yaml", overrides=["stale_after=0.03"])
+    controller = load_controller_config("heavy.yaml", overrides=["controller.hold_grip=25"])
 """
 
 import dataclasses as dc
@@ -13,7 +16,9 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from gripmpc.config_yaml import moved_field, overrides_to_yaml, resolve_field_types
 from gripmpc.hardware.lcm_interface import stamp_unit_seconds
+from gripmpc.systems.builders import ControllerConfig
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 """LCM's default multicast group with ``ttl=0``: nothing leaves this machine."""
@@ -117,8 +122,6 @@ def load_hardware_config(
     Raises:
         ValueError: naming the file or item when it cannot be read or a key or value is wrong.
     """
-    from gripmpc.sim.scenario import overrides_to_yaml
-
     config = HardwareConfig()
     try:
         if filename is not None:
@@ -139,4 +142,94 @@ def dump_hardware_config(config: HardwareConfig, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml_dump_typed(config))
+    return path
+
+
+CONTROLLER_SET_KEYS = ("controller.", "baton.mu")
+"""The ``--set`` items ``gripmpc hardware`` takes besides ``hardware.<field>``: the controller's fields, and
+the baton's friction (which a controller that ``knows_mu`` is given)."""
+
+
+def load_controller_config(
+    filename: str | Path | None = None, *, overrides: list[str] | None = None
+) -> ControllerConfig:
+    """The controller part of a scenario file, for the robot's process: the defaults, then the file's
+    ``controller`` mapping (unknown keys fail), then ``--set controller.<field>=...`` items.
+
+    The rest of the file is the simulation's and is not read, except ``baton.mu``: as in the simulation, a
+    controller that ``knows_mu`` (the default) uses it as its MPC's mu. A key of before the scenario came in
+    parts fails with where it moved (``hold_grip moved to controller.hold_grip``).
+
+    Args:
+        filename: a scenario YAML file (None: the defaults).
+        overrides: ``--set`` items, each ``controller.<field>=value`` or ``baton.mu=value``.
+
+    Raises:
+        ValueError: naming the file or item when it cannot be read, a key or value is wrong, an item sets
+            another field, or ``controller.mpc.mu`` differs from ``baton.mu`` while ``knows_mu``.
+    """
+    resolve_field_types(ControllerConfig)
+    sources = []  # (where, parsed mapping)
+    if filename is not None:
+        try:
+            data = yaml.safe_load(Path(filename).read_text())
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+            raise ValueError(f"scenario {filename}: {e}") from e
+        if not isinstance(data, dict):
+            raise ValueError(f"scenario {filename}: expected a mapping of scenario fields, got {data!r}")
+        sources.append((f"scenario {filename}", data))
+    for item in overrides or []:
+        data = yaml.safe_load(overrides_to_yaml([item]))
+        moved = moved_field(data)
+        if moved is None and not any(str(k) in ("controller", "baton") for k in data):
+            raise ValueError(
+                f"--set {item!r}: the controller's process takes controller.<field>, baton.mu and "
+                "hardware.<field> only (the other fields are the simulation's)"
+            )
+        sources.append((f"--set {item!r}", data))
+    config, mu, mpc_mu = ControllerConfig(), None, {}
+    for where, data in sources:
+        moved = moved_field(data)
+        if moved is not None:
+            raise ValueError(f"{where}: {moved}")
+        baton = data.get("baton") or {}
+        if not isinstance(baton, dict) or (where.startswith("--set") and set(baton) - {"mu"}):
+            raise ValueError(f"{where}: of the baton, the controller's process takes baton.mu only")
+        if "mu" in baton:
+            mu = float(baton["mu"])
+        part = data.get("controller")
+        if part is None:
+            continue
+        if isinstance(part, dict) and "mu" in (part.get("mpc") or {}):
+            mpc_mu[where] = part["mpc"]["mu"]
+        try:
+            config = yaml_load_typed(schema=ControllerConfig, data=yaml.safe_dump(part), defaults=config)
+        except (KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:
+            raise ValueError(f"{where}: controller: {e}") from e
+    if config.knows_mu:
+        used = config.mpc.mu if mu is None else mu
+        for where, value in mpc_mu.items():
+            if value != used:
+                raise ValueError(
+                    f"{where}: controller.mpc.mu = {value!r} is not used while controller.knows_mu is true: "
+                    f"the controller uses baton.mu = {used!r}; set baton.mu instead"
+                )
+        config = dc.replace(config, mpc=dc.replace(config.mpc, mu=used))
+    hold = config.hold_grip
+    return dc.replace(
+        config,
+        policy=dc.replace(config.policy, hold_grip=hold),
+        predictor=dc.replace(config.predictor, hold_grip=hold),
+    )
+
+
+def dump_controller_config(config: ControllerConfig, path: str | Path) -> Path:
+    """Write a controller config as a scenario file holding its ``controller`` part alone, loadable again by
+    :func:`load_controller_config` (and by :func:`gripmpc.sim.scenario.load_scenario`)."""
+    resolve_field_types(ControllerConfig)
+    text = yaml_dump_typed(config)
+    body = "".join(f"  {line}\n" if line else "\n" for line in text.splitlines())
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("# The controller as run (a scenario's controller part).\ncontroller:\n" + body)
     return path

@@ -61,8 +61,9 @@ forces, twice gripmpc's per-finger grip). gripmpc therefore commands a force-lim
 The MPC's actuator model (the second-order lag of :func:`gripmpc.control.actuator.grip_actuator`, with the
 :class:`~gripmpc.systems.actuator.GripActuator`'s open/regrip logic) is then what the gripper does with that
 command: the force limit reached through the gripper's force loop, and the opening. The stand-in applies
-exactly that model to the commands it receives; on a real WSG, fit ``mpc.actuator_bandwidth_hz`` and
-``mpc.actuator_damping`` to a force step, and :class:`WsgStatusMonitor` reports when the status disagrees.
+exactly that model to the commands it receives; on a real WSG, fit ``controller.mpc.actuator_bandwidth_hz``
+and ``controller.mpc.actuator_damping`` to a force step, and :class:`WsgStatusMonitor` reports when the status
+disagrees.
 """
 
 import logging

@@ -9,14 +9,18 @@ from pathlib import Path
 
 from gripmpc.hardware.config import HardwareConfig
 from gripmpc.hardware.lcmlog import read_log
+from gripmpc.systems.builders import ControllerConfig
 
 
-def replay_log(path: str | Path, scenario, config: HardwareConfig, *, forecaster=None) -> dict:
+def replay_log(
+    path: str | Path, controller: ControllerConfig, config: HardwareConfig, *, forecaster=None
+) -> dict:
     """Feed a controller log back through :class:`~gripmpc.hardware.station.ControllerStation`.
 
     Args:
         path: the LCM log the station wrote (``log_path``).
-        scenario, config: the run's scenario and hardware config (its ``scenario.yaml``/``hardware.yaml``).
+        controller, config: the run's controller and hardware configs (its ``controller.yaml`` and
+            ``hardware.yaml``).
         forecaster: for the ``lstm`` policy, an already loaded forecaster.
 
     Returns:
@@ -31,7 +35,7 @@ def replay_log(path: str | Path, scenario, config: HardwareConfig, *, forecaster
     from gripmpc.hardware.station import ControllerStation
 
     lcm = DrakeLcm("memq://")
-    station = ControllerStation(scenario, config, lcm, forecaster=forecaster)
+    station = ControllerStation(controller, config, lcm, forecaster=forecaster)
     replayed: list[bytes] = []
     lcm.Subscribe(config.command_channel, replayed.append)
     ticks = identical = 0

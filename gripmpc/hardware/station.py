@@ -10,12 +10,14 @@
     grip_controller.grip_force_command, grip_actuator.finger_forces -> wsg_command_sender -> wsg_command
     status_messages -> wsg_status_monitor <- grip_actuator.grip_force, finger_forces   (reports only)
 
-Every system ticks every ``scenario.mpc.dt`` s (1/120 s) at offset 0. :class:`ControllerStation` owns the
-LCM handle: it collects the messages that arrive between ticks, hands them to the diagram as the tick's
-input lists, advances the diagram by one tick, publishes the command that tick computed, and records what
-the controller saw and sent. Its :meth:`ControllerStation.tick` is driven by
-:func:`gripmpc.hardware.loop.run_controller` (real time, locked onto the wrench stream) or by
-:func:`gripmpc.hardware.loop.run_lockstep` (with the stand-in, one tick each in turn).
+Every system ticks every ``controller.mpc.dt`` s (1/120 s) at offset 0. The controller's settings are a
+:class:`gripmpc.systems.builders.ControllerConfig` (a scenario's ``controller`` part): the robot's process
+imports nothing of the simulation. :class:`ControllerStation` owns the LCM handle: it collects the messages
+that arrive between ticks, hands them to the diagram as the tick's input lists, advances the diagram by one
+tick, publishes the command that tick computed, and records what the controller saw and sent. Its
+:meth:`ControllerStation.tick` is driven by :func:`gripmpc.hardware.loop.run_controller` (real time, locked
+onto the wrench stream) or by :func:`gripmpc.hardware.loop.run_lockstep` (with the stand-in, one tick each in
+turn).
 
 The grip the MPC's observer measures is the actuator model's (as in the simulation): a WSG reports its force
 at ~20 Hz only, so the status is checked against the model (:class:`WsgStatusMonitor`) instead.
@@ -43,6 +45,7 @@ from gripmpc.hardware.lcm_interface import (
     status_rows,
 )
 from gripmpc.hardware.lcmlog import LcmLogWriter
+from gripmpc.systems.builders import ControllerConfig
 
 log = logging.getLogger(__name__)
 
@@ -65,14 +68,17 @@ class ControllerDiagram:
     sender: WsgCommandSender
 
 
-def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=None) -> ControllerDiagram:
+def build_controller_diagram(
+    controller: ControllerConfig, config: HardwareConfig, *, forecaster=None
+) -> ControllerDiagram:
     """The controller half of a handover as a diagram with LCM message inputs and a WSG command output.
 
     Args:
-        scenario: the :class:`gripmpc.sim.scenario.HandoverScenario` whose controller settings to use
-            (release policy, trigger, MPC, hold grip, let-go, finger open logic); its plant is not built.
+        controller: the controller's settings (release policy, trigger, MPC, hold grip, let-go, finger open
+            logic): a scenario's ``controller`` part. Its MPC uses ``controller.mpc.mu`` (a scenario's loader
+            has set it to ``baton.mu`` if ``controller.knows_mu``).
         config: the LCM boundary (watchdog, frames, WSG mapping).
-        forecaster: for the ``lstm`` policy, an already loaded forecaster (None: the scenario's checkpoint).
+        forecaster: for the ``lstm`` policy, an already loaded forecaster (None: the controller's checkpoint).
 
     Returns:
         The diagram and its handles. Exported ports: inputs ``wrench_messages``, ``status_messages``;
@@ -81,17 +87,23 @@ def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=Non
         ``controller_status``, ``gripper``, ``monitor``.
 
     Raises:
-        ValueError: naming the scenario or hardware field that is out of range.
+        ValueError: naming the controller or hardware field that is out of range.
     """
-    from gripmpc.sim.scenario import validate_scenario
-    from gripmpc.systems.builders import add_grip_control, add_release_policy, controller_config
+    from gripmpc.systems.builders import (
+        add_grip_control,
+        add_release_policy,
+        controller_config,
+        validate_controller,
+    )
     from gripmpc.systems.release import ReleaseTrigger
 
-    s, c = scenario, config
-    validate_scenario(s)
+    s, c = controller, config
+    validate_controller(s)
     validate_hardware_config(c)
-    if s.controller != "mpc":
-        raise ValueError(f"scenario.controller: the hardware station runs the MPC, got {s.controller!r}")
+    if s.grip_controller != "mpc":
+        raise ValueError(
+            f"controller.grip_controller: the hardware station runs the MPC, got {s.grip_controller!r}"
+        )
     period = float(controller_config(s).dt)
     builder = DiagramBuilder()
     receiver = builder.AddNamedSystem(
@@ -118,7 +130,7 @@ def build_controller_diagram(scenario, config: HardwareConfig, *, forecaster=Non
             force_per_grip=c.force_per_grip,
             closed_position_mm=c.closed_position_mm,
             open_position_mm=c.open_position_mm,
-            open_force=s.finger_open_force,
+            open_force=s.fingers.open_force,
         ),
     )
     controller, actuator = add_grip_control(
@@ -182,7 +194,7 @@ class ControllerStation:
     """The controller diagram at the LCM boundary: collects messages, ticks, publishes, records.
 
     Args:
-        scenario: the controller settings (see :func:`build_controller_diagram`).
+        controller: the controller's settings (see :func:`build_controller_diagram`).
         config: the LCM boundary.
         lcm: a ``DrakeLcmInterface`` (``DrakeLcm(config.lcm_url)``; ``memq://`` in one process). Its
             subscriptions are handled by whoever drives :meth:`tick` (``lcm.HandleSubscriptions``).
@@ -194,7 +206,7 @@ class ControllerStation:
 
     def __init__(
         self,
-        scenario,
+        controller: ControllerConfig,
         config: HardwareConfig,
         lcm,
         *,
@@ -202,9 +214,9 @@ class ControllerStation:
         log_path: str | Path | None = None,
         clock: Callable[[], float] = time.perf_counter,
     ):
-        self.handles = build_controller_diagram(scenario, config, forecaster=forecaster)
+        self.handles = build_controller_diagram(controller, config, forecaster=forecaster)
         self.config = config
-        self.scenario = scenario
+        self.controller = controller
         self.period = self.handles.period
         self._lcm = lcm
         self._clock = clock

@@ -155,14 +155,14 @@ class CarryCheck:
 def taker_grip(scenario: HandoverScenario, gravity: float = 9.81) -> float:
     """The human taker's grip [N per finger] once it carries the baton: its grip-load coupling at the
     baton's weight, within its strength."""
-    return grip_for_load(scenario.human_taker, scenario.baton_mass * gravity)
+    return grip_for_load(scenario.taker.human, scenario.baton.mass * gravity)
 
 
 def gentle_hold_grip(scenario: HandoverScenario, gravity: float = 9.81) -> float:
     """The grip [N per finger] the gentle giver holds the baton with: the hold grip, or what holds the
     weight at the MPC's safety factor (``s m g / (2 mu)``) if that is more, at most ``grip_max``."""
-    need = scenario.mpc.safety_factor * scenario.baton_mass * gravity / (2.0 * scenario.mu)
-    return float(min(max(scenario.hold_grip, need), scenario.mpc.grip_max))
+    need = scenario.controller.mpc.safety_factor * scenario.baton.mass * gravity / (2.0 * scenario.baton.mu)
+    return float(min(max(scenario.controller.hold_grip, need), scenario.controller.mpc.grip_max))
 
 
 def check_taker_carry(
@@ -174,7 +174,7 @@ def check_taker_carry(
     """Simulate the scenario's human taker taking the baton from a gentle giver (see the module docstring).
 
     Args:
-        scenario: a scenario with ``taker_model: human``; its plant, baton, friction, taker style and
+        scenario: a scenario with ``taker.model: human``; its plant, baton, friction, taker style and
             duration are used (its taker's abort is not: the check is about carrying).
         release: [s] the gentle giver lets go over this long once the taker's grip is firm, > 0.
         judge_config: the drop and sink thresholds (None: the defaults).
@@ -182,12 +182,16 @@ def check_taker_carry(
     Raises:
         ValueError: if the scenario's taker is not the human model, or ``release`` is out of range.
     """
-    if scenario.taker_model != "human":
-        raise ValueError(f"scenario.taker_model: the carry check needs 'human', got {scenario.taker_model!r}")
+    if scenario.taker.model != "human":
+        raise ValueError(f"scenario.taker.model: the carry check needs 'human', got {scenario.taker.model!r}")
     if not (np.isfinite(release) and release > 0):
         raise ValueError(f"release: expected a finite time > 0 [s], got {release}")
     judge = judge_config or JudgeConfig()
-    scenario = dc.replace(scenario, taker_abort_time=None, replay=False)
+    scenario = dc.replace(
+        scenario,
+        taker=dc.replace(scenario.taker, abort_time=None),
+        output=dc.replace(scenario.output, replay=False),
+    )
     builder = DiagramBuilder()
     plant, _, scene = add_handover_plant(builder, scenario)
     g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
@@ -195,9 +199,9 @@ def check_taker_carry(
     giver = builder.AddSystem(
         GentleGiver(
             gentle_hold_grip(scenario, g),
-            scenario.baton_mass * g,
+            scenario.baton.mass * g,
             release,
-            scenario.finger_open_force,
+            scenario.controller.fingers.open_force,
             scene.baton_body,
         )
     )
@@ -215,12 +219,12 @@ def check_taker_carry(
         plant,
         plant.GetMyMutableContextFromRoot(context),
         scene,
-        mass=scenario.baton_mass,
-        radius=scenario.baton_radius,
-        length=scenario.baton_length,
+        mass=scenario.baton.mass,
+        radius=scenario.baton.radius,
+        length=scenario.baton.length,
     )
     simulator = Simulator(diagram, context)
-    simulator.AdvanceTo(scenario.duration)
+    simulator.AdvanceTo(scenario.simulation_duration)
     diagram.ForcedPublish(context)
     start = giver.GetOutputPort("release_start").Eval(giver.GetMyContextFromRoot(context))[0]
     return _judge(

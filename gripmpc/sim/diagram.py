@@ -6,12 +6,14 @@ in :mod:`gripmpc.systems.builders`, so the controller behind LCM wires them the 
 
 * :func:`add_handover_plant`: the MultibodyPlant with the giver gripper (welded at the wrist), the baton and
   the taker's hand;
-* :func:`add_taker`: the taker (``scenario.taker_model``: a reacting ``human`` or the ``scripted`` one);
+* :func:`add_taker`: the taker (``scenario.taker.model``: a reacting ``human`` or the ``scripted`` one);
 * :func:`add_wrist_sensing`: the wrist force/torque sensor and the release trigger;
-* :func:`gripmpc.systems.builders.add_release_policy`: the grip reference (``scenario.release_policy``: the
-  learned ``lstm`` forecast, or ``threshold``, ``loadshare``, ``ramp``, ``hold``);
-* :func:`gripmpc.systems.builders.add_grip_control`: the controller (``scenario.controller``: the ``mpc``, or
-  ``direct``, the reference straight to the actuator) and the grip actuator driving the giver's fingers;
+* :func:`gripmpc.systems.builders.add_release_policy`: the grip reference
+  (``scenario.controller.release_policy``: the learned ``lstm`` forecast, or ``threshold``, ``loadshare``,
+  ``ramp``, ``hold``);
+* :func:`gripmpc.systems.builders.add_grip_control`: the controller (``scenario.controller.grip_controller``:
+  the ``mpc``, or ``direct``, the reference straight to the actuator) and the grip actuator driving the
+  giver's fingers;
 * :func:`gripmpc.sim.recording.add_recorder`: the ground-truth monitor and the loggers.
 
 Signal flow (every port connected by name; every loop closes through state, so there is no algebraic loop)::
@@ -26,7 +28,7 @@ Signal flow (every port connected by name; every loop closes through state, so t
 
 Rates: plant every ``plant_config.time_step``; sensor, trigger, policy, controller and actuator 1/120 s (the
 actuator at the MPC's own dt, so both use the same discrete actuator model); the human taker 1/120 s, the
-scripted taker every plant step; loggers ``scenario.log_period``.
+scripted taker every plant step; loggers ``scenario.output.log_period``.
 """
 
 import dataclasses as dc
@@ -97,17 +99,17 @@ class HandoverDiagram:
             self.plant,
             plant_context,
             self.scene,
-            mass=s.baton_mass,
-            radius=s.baton_radius,
-            length=s.baton_length,
+            mass=s.baton.mass,
+            radius=s.baton.radius,
+            length=s.baton.length,
         )
 
 
 def taker_gains(scenario: HandoverScenario) -> tuple[float, float]:
     """Stiffness [N/m] and damping [N s/m] of the taker hand's carriage (its arm impedance)."""
-    if scenario.taker_model == "human":
-        return scenario.human_taker.stiffness, scenario.human_taker.damping
-    return scenario.taker_kp, scenario.taker_kd
+    if scenario.taker.model == "human":
+        return scenario.taker.human.stiffness, scenario.taker.human.damping
+    return scenario.taker.scripted.stiffness, scenario.taker.scripted.damping
 
 
 def add_handover_plant(builder: DiagramBuilder, scenario: HandoverScenario):
@@ -127,22 +129,22 @@ def add_handover_plant(builder: DiagramBuilder, scenario: HandoverScenario):
     scene = add_handover_scene(
         plant,
         scene_graph,
-        baton_radius=s.baton_radius,
-        baton_length=s.baton_length,
-        mu=s.mu,
+        baton_radius=s.baton.radius,
+        baton_length=s.baton.length,
+        mu=s.baton.mu,
         taker_kp=kp,
         taker_kd=kd,
     )
     start_x, grasp_height, open_width = (
-        (s.human_taker.start_x, s.human_taker.grasp_height, s.human_taker.open_width)
-        if s.taker_model == "human"
-        else (s.taker.start_x, s.taker.grasp_height, s.taker.open_width)
+        (s.taker.human.start_x, s.taker.human.grasp_height, s.taker.human.open_width)
+        if s.taker.model == "human"
+        else (s.taker.scripted.start_x, s.taker.scripted.grasp_height, s.taker.scripted.open_width)
     )
     set_default_poses(
         plant,
         scene,
-        baton_radius=s.baton_radius,
-        baton_grip_offset=s.baton_grip_offset,
+        baton_radius=s.baton.radius,
+        baton_grip_offset=s.baton.grip_offset,
         taker_start=(start_x, 0.0, grasp_height),
         taker_open=open_width,
     )
@@ -185,16 +187,16 @@ def add_taker(
     from gripmpc.sim.contact import TakerTouch
 
     s = scenario
-    if s.taker_model == "human":
+    if s.taker.model == "human":
         from gripmpc.sim.human_taker import HumanTaker
 
         taker = builder.AddNamedSystem(
             "taker",
             HumanTaker(
-                s.human_taker,
+                s.taker.human,
                 hand_weight=taker_hand_weight(plant, scene),
                 moving_mass=taker_moving_mass(plant, scene),
-                abort_time=s.taker_abort_time,
+                abort_time=s.taker.abort_time,
             ),
         )
         builder.Connect(plant.get_state_output_port(scene.taker), taker.GetInputPort("hand_state"))
@@ -205,10 +207,10 @@ def add_taker(
         taker = builder.AddNamedSystem(
             "taker",
             ScriptedTaker(
-                s.taker,
-                baton_weight=s.baton_mass * g,
+                s.taker.scripted,
+                baton_weight=s.baton.mass * g,
                 hand_weight=taker_hand_weight(plant, scene),
-                abort_time=s.taker_abort_time,
+                abort_time=s.taker.abort_time,
                 period=plant.time_step(),
             ),
         )
@@ -232,17 +234,17 @@ def add_wrist_sensing(
             scene.wrist_weld,
             scene.giver,
             internal_period=plant.time_step() or None,  # a continuous plant: point samples
-            noise_std=s.sensor_noise_std,
-            bias=s.sensor_bias,
-            drift_rate=s.sensor_drift_rate,
-            quantization=s.sensor_quantization,
-            dropout_probability=s.sensor_dropout_probability,
-            torque_scale=s.sensor_torque_scale,
-            seed=s.seed,
+            noise_std=s.sensor.noise_std,
+            bias=s.sensor.bias,
+            drift_rate=s.sensor.drift_rate,
+            quantization=s.sensor.quantization,
+            dropout_probability=s.sensor.dropout_probability,
+            torque_scale=s.sensor.torque_scale,
+            seed=s.random_seed,
         ),
     )
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
-    trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger(s.trigger))
+    trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger(s.controller.trigger))
     builder.Connect(sensor.GetOutputPort("wrench"), trigger.GetInputPort("wrench"))
     return sensor, trigger
 
@@ -254,8 +256,9 @@ def build_handover_diagram(
 
     Args:
         scenario: the handover (see :class:`HandoverScenario`); not modified.
-        meshcat: if given, a MeshcatVisualizer publishing every ``scenario.replay_period`` s is added.
-        forecaster: for the ``lstm`` policy, an already loaded forecaster (None: ``scenario.predictor``'s).
+        meshcat: if given, a MeshcatVisualizer publishing every ``scenario.output.replay_period`` s is added.
+        forecaster: for the ``lstm`` policy, an already loaded forecaster (None:
+        ``scenario.controller.predictor``'s).
 
     Returns:
         The diagram and its handles. Make contexts with :meth:`HandoverDiagram.create_context`.
@@ -269,14 +272,15 @@ def build_handover_diagram(
     plant, scene_graph, scene = add_handover_plant(builder, s)
     taker = add_taker(builder, plant, scene, s)
     sensor, trigger = add_wrist_sensing(builder, plant, scene, s)
-    policy = add_release_policy(builder, s, sensor, trigger, forecaster=forecaster)
+    policy = add_release_policy(builder, s.controller, sensor, trigger, forecaster=forecaster)
     controller, actuator = add_grip_control(
         builder,
         plant.get_actuation_input_port(scene.giver),
-        s,
+        s.controller,
         sensor=sensor,
         trigger=trigger,
         policy=policy,
+        true_mu=s.baton.mu,
     )
     recorder = add_recorder(
         builder,
@@ -296,12 +300,12 @@ def build_handover_diagram(
                 else {}
             ),
         },
-        period=s.log_period,
+        period=s.output.log_period,
     )
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=s.replay_period)
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=s.output.replay_period)
         )
     diagram = builder.Build()
     diagram.set_name("handover")

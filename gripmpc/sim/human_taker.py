@@ -214,14 +214,14 @@ def validate_human_taker(config: HumanTakerConfig, abort_time: float | None) -> 
         abort_time: time [s] after the taker's first contact at which it aborts, or None.
 
     Raises:
-        ValueError: naming the field (``human_taker.<field>``) or ``abort_time`` that is out of range.
+        ValueError: naming the field (``taker.human.<field>``) or ``abort_time`` that is out of range.
     """
     for f in dc.fields(config):
         value = getattr(config, f.name)
         if value is None and f.name == "return_after":
             continue
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise ValueError(f"human_taker.{f.name}: expected a finite number, got {value!r}")
+            raise ValueError(f"taker.human.{f.name}: expected a finite number, got {value!r}")
     positive = (
         "stiffness",
         "open_force",
@@ -232,16 +232,16 @@ def validate_human_taker(config: HumanTakerConfig, abort_time: float | None) -> 
     )
     for name in positive:
         if getattr(config, name) <= 0:
-            raise ValueError(f"human_taker.{name}: expected a value > 0, got {getattr(config, name)}")
+            raise ValueError(f"taker.human.{name}: expected a value > 0, got {getattr(config, name)}")
     for f in dc.fields(config):
         value = getattr(config, f.name)
         if f.name not in positive + ("start_x", "grasp_height") and value is not None and value < 0:
-            raise ValueError(f"human_taker.{f.name}: expected a value >= 0, got {value}")
+            raise ValueError(f"taker.human.{f.name}: expected a value >= 0, got {value}")
     if not 0 < config.firm_fraction <= 1:
-        raise ValueError(f"human_taker.firm_fraction: expected 0 < value <= 1, got {config.firm_fraction}")
+        raise ValueError(f"taker.human.firm_fraction: expected 0 < value <= 1, got {config.firm_fraction}")
     if config.pull_max < config.pull_start:
         raise ValueError(
-            f"human_taker.pull_max: expected >= pull_start ({config.pull_start} N), got {config.pull_max}"
+            f"taker.human.pull_max: expected >= pull_start ({config.pull_start} N), got {config.pull_max}"
         )
     if abort_time is not None and not (
         isinstance(abort_time, int | float) and math.isfinite(abort_time) and abort_time >= 0

@@ -6,8 +6,8 @@ vector :data:`TRUTH_LAYOUT`; :func:`add_recorder` logs it beside the systems' ou
 turns the logs of a finished run into the named arrays that :func:`gripmpc.outcome.judge` reads and
 ``gripmpc simulate --save-signals`` writes. Nothing here is fed back into the loop.
 
-The schema (n samples every ``scenario.log_period`` s, the last one at the run's final time; W world, G the
-giver's grasp frame, H the taker's). The time stamps increase by at least half a log period: stamps closer
+The schema (n samples every ``scenario.output.log_period`` s, the last one at the run's final time; W world, G
+the giver's grasp frame, H the taker's). The time stamps increase by at least half a log period: stamps closer
 than that are one sample (the newest values are kept), so a forced publish at the final time just after the
 last periodic sample, or one that repeats it, does not leave a near-zero step for the judge to differentiate.
 

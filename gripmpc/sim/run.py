@@ -6,7 +6,8 @@ The verdict comes from the recorded signals alone (:func:`gripmpc.outcome.judge`
 contacts and poses over the whole run); ``metrics.json`` holds its outcome, reason and metrics, plus:
     expected_outcome: what this scenario should end in (:func:`expected_outcome`); ``ok``: outcome ==
         expected.
-    release_policy, controller, taker_model, taker_abort_time: what ran.
+    release_policy, controller, taker_model, taker_abort_time: what ran (``controller.release_policy``,
+        ``controller.grip_controller``, ``taker.model``, ``taker.abort_time``).
     sim_time_s, wall_time_s (of the simulation alone), real_time_factor (= sim / wall); also cpu_time_s and
         real_time_factor_cpu (= sim / this process's CPU time), a figure less sensitive to other load.
     controller_tick_us: {median, p99} wall time of one 120 Hz control tick (release trigger + release policy +
@@ -80,7 +81,7 @@ def controller_tick_times(handles: HandoverDiagram, signals: dict) -> np.ndarray
 def simulate(
     scenario: HandoverScenario, *, meshcat=None, tick_timing: bool = True, forecaster=None
 ) -> HandoverResult:
-    """Build the diagram, simulate ``scenario.duration`` s, record the signals and judge them.
+    """Build the diagram, simulate ``scenario.simulation_duration`` s, record the signals and judge them.
 
     Args:
         scenario: the handover.
@@ -97,7 +98,7 @@ def simulate(
         handles.visualizer.StartRecording(set_transforms_while_recording=True)
     simulator.Initialize()
     start, start_cpu = time.perf_counter(), time.process_time()
-    simulator.AdvanceTo(scenario.duration)
+    simulator.AdvanceTo(scenario.simulation_duration)
     wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     # AdvanceTo(T) leaves the events due exactly at T unrun; publish once so the loggers hold the last sample.
     handles.diagram.ForcedPublish(context)
@@ -106,7 +107,7 @@ def simulate(
         handles.visualizer.PublishRecording()
     g = float(np.linalg.norm(handles.plant.gravity_field().gravity_vector()))
     signals = recorded_signals(
-        handles.recorder, context, baton_mass=scenario.baton_mass, mu=scenario.mu, gravity=g
+        handles.recorder, context, baton_mass=scenario.baton.mass, mu=scenario.baton.mu, gravity=g
     )
     verdict = judge(signals)
     expected = expected_outcome(scenario, signals)
@@ -116,10 +117,10 @@ def simulate(
         "reason": verdict.reason,
         "expected_outcome": expected,
         "ok": verdict.outcome == expected,
-        "release_policy": scenario.release_policy,
-        "controller": scenario.controller,
-        "taker_model": scenario.taker_model,
-        "taker_abort_time": scenario.taker_abort_time,
+        "release_policy": scenario.controller.release_policy,
+        "controller": scenario.controller.grip_controller,
+        "taker_model": scenario.taker.model,
+        "taker_abort_time": scenario.taker.abort_time,
         "plant_time_step": float(handles.plant.time_step()),
         "sim_time_s": sim_time,
         "wall_time_s": wall,
@@ -140,20 +141,20 @@ def simulate(
 def taker_abort_s(result: HandoverResult) -> float | None:
     """Time [s] of the taker's abort in the run, or None (no abort, or none within the run).
 
-    The scripted taker aborts at its own ``abort_time``; the human taker ``taker_abort_time`` after it first
+    The scripted taker aborts at its own ``abort_time``; the human taker ``taker.abort_time`` after it first
     touches the baton (the first logged sample with ``taker_in_contact``; it felt the touch within one log
     period of that).
     """
     s = result.handles.scenario
-    if s.taker_abort_time is None:
+    if s.taker.abort_time is None:
         return None
-    if s.taker_model == "scripted":
+    if s.taker.model == "scripted":
         when = result.handles.taker.abort_time
     else:
         touching = result.signals["taker_in_contact"]
         if not touching.any():
             return None
-        when = float(result.signals["t"][np.argmax(touching)]) + s.taker_abort_time
+        when = float(result.signals["t"][np.argmax(touching)]) + s.taker.abort_time
     return when if when <= result.signals["t"][-1] else None
 
 
@@ -169,9 +170,9 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat=None, save_signals
         scenario: the handover.
         out_dir: the folder written (created).
         meshcat: a live view (:func:`gripmpc.sim.viewer.start_meshcat`) to draw into: the run goes at real
-            time and the view is left replaying it. None: if ``scenario.replay`` (the default, replay.html),
-            a private server on localhost only, closed when the run returns; ``scenario.replay = False``
-            opens no port.
+            time and the view is left replaying it. None: if ``scenario.output.replay`` (the default,
+            replay.html), a private server on localhost only, closed when the run returns;
+            ``scenario.output.replay = False`` opens no port.
         save_signals: also write signals.npz.
 
     Returns:
@@ -183,7 +184,7 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat=None, save_signals
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = {"scenario": str(dump_scenario(scenario, out_dir / "scenario.yaml"))}
-    viewer = meshcat if meshcat is not None or not scenario.replay else start_meshcat()
+    viewer = meshcat if meshcat is not None or not scenario.output.replay else start_meshcat()
     if meshcat is not None and scenario.simulator_config.target_realtime_rate == 0:
         # A live view is for watching: run it at real time (the replay and the metrics are unaffected).
         simulator_config = copy.copy(scenario.simulator_config)  # a Drake config, not a dataclass
@@ -206,7 +207,7 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat=None, save_signals
         written["signals"] = str(path)
     if viewer is not None:
         frame_handover(viewer, result.signals)
-    if viewer is not None and scenario.replay:
+    if viewer is not None and scenario.output.replay:
         path = out_dir / "replay.html"
         path.write_text(viewer.StaticHtml())
         written["replay"] = str(path)
@@ -221,6 +222,6 @@ def run(scenario: HandoverScenario, out_dir: Path, *, meshcat=None, save_signals
 
 def _title(s: HandoverScenario) -> str:
     return (
-        f"{s.baton_mass} kg, mu {s.mu}; policy {s.release_policy}, controller {s.controller}, "
-        f"taker {s.taker_model}"
+        f"{s.baton.mass} kg, mu {s.baton.mu}; policy {s.controller.release_policy}, "
+        f"controller {s.controller.grip_controller}, taker {s.taker.model}"
     )

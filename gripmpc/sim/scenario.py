@@ -1,16 +1,21 @@
 """HandoverScenario: everything one simulated handover needs, loadable from YAML (``yaml_load_typed``).
 
+A scenario comes in parts, each a config (as Drake's ``hardware_sim`` and ``manipulation`` scenarios):
+``random_seed``, ``simulation_duration``, ``baton`` (the object and its friction), ``sensor`` (the wrist
+F/T sensor's faults), ``taker`` (which taker and each taker's style), ``controller`` (everything the robot's
+controller runs: :class:`gripmpc.systems.builders.ControllerConfig`), ``expected_outcome``, ``output``
+(replay and logging), ``plant_config`` and ``simulator_config``.
+
 Examples:
     scenario = load_scenario()                                           # the built-in defaults
     scenario = load_scenario("heavy_baton.yaml")                         # a file (unknown keys fail)
-    scenario = load_scenario(overrides=["baton_mass=1.8", "mpc.mu=0.4"])  # ``--set`` items on top
+    scenario = load_scenario(overrides=["baton.mass=1.8", "controller.mpc.mu=0.4"])  # ``--set`` items on top
 
 Shipped scenario files live in ``gripmpc/sim/scenarios/`` (:func:`scenario_path` finds them by name).
 """
 
 import dataclasses as dc
-import functools
-import math
+import difflib
 import types
 import typing
 from pathlib import Path
@@ -22,26 +27,18 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from gripmpc.config_fields import did_you_mean
-from gripmpc.control import GripMPCConfig
-from gripmpc.data.handover import RATE_HZ
+from gripmpc.config_yaml import MOVED_FIELDS, moved_field, overrides_to_yaml, resolve_field_types
 from gripmpc.outcome import OUTCOMES
 from gripmpc.sim.human_taker import HumanTakerConfig, held_on_after_abort, validate_human_taker
 from gripmpc.sim.taker import TakerConfig, validate_taker
-from gripmpc.systems.controller import LetGoConfig
-from gripmpc.systems.policies import FORECASTING_POLICIES, POLICIES, ReleasePolicyConfig
-from gripmpc.systems.predictor import PredictorConfig
-from gripmpc.systems.release import ReleaseTriggerConfig
+from gripmpc.systems.builders import ControllerConfig, validate_controller
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 """Folder of the shipped scenario files (default.yaml, heavy_baton.yaml, taker_abort.yaml, ...)."""
 
 
 TAKER_MODELS = ("human", "scripted")
-"""``taker_model`` values: a human taker that reacts to what it feels, or the omniscient script."""
-
-CONTROLLERS = ("mpc", "direct")
-"""``controller`` values: the grip MPC tracks the reference (no-slip floor), or the reference goes straight
-to the actuator (an ablation: what the MPC adds)."""
+"""``taker.model`` values: a human taker that reacts to what it feels, or the omniscient script."""
 
 PLANT_TIME_STEP = 1e-3
 """Default plant step [s]. ``benchmarks/bench_fidelity.py`` runs every shipped scenario and 20 drawn ones at
@@ -68,99 +65,76 @@ def _plant_config() -> MultibodyPlantConfig:
 
 
 @dc.dataclass
-class HandoverScenario:
-    """One simulated robot-to-human handover; see :func:`load_scenario`.
+class BatonConfig:
+    """The handed object: a cylinder, and the friction of every contact in the plant."""
 
-    The true plant uses ``baton_mass`` and ``mu``; the controller believes ``mpc.mu`` unless
-    ``controller_knows_mu`` (the default), in which case it is given the true ``mu``. ``hold_grip`` is the
-    giver's grip before release: it replaces ``predictor.hold_grip`` and ``policy.hold_grip`` and sets the
-    actuator's and controller's initial grip.
-
-    The taker is ``taker_model``: ``human`` (the default; :class:`HumanTakerConfig` ``human_taker``, which
-    feels the baton only through its fingers) or ``scripted`` (:class:`TakerConfig` ``taker``, told the
-    baton's weight). ``taker_abort_time`` applies to both. The giver's grip reference comes from
-    ``release_policy`` (``lstm``: the learned forecast, :class:`PredictorConfig` ``predictor``; ``threshold``,
-    ``loadshare``, ``ramp``, ``hold``: :class:`ReleasePolicyConfig` ``policy``), tracked by ``controller``
-    (``mpc`` or ``direct``).
-    """
-
-    seed: int = 0  # seed of the sensor's noise and dropout streams
-    duration: float = 3.0  # simulated time [s]
-
-    baton_mass: float = 0.8  # [kg] (the study's baton; its heavy setting is 1.8 kg)
-    baton_radius: float = 0.02  # [m]
-    baton_length: float = 0.30  # [m]
-    baton_grip_offset: float = 0.07  # height [m] of the giver's grasp centre above the baton's centre
+    mass: float = 0.8  # [kg] (the study's baton; its heavy setting is 1.8 kg)
+    radius: float = 0.02  # [m]
+    length: float = 0.30  # [m]
+    grip_offset: float = 0.07  # height [m] of the giver's grasp centre above the baton's centre
     mu: float = 0.5  # Coulomb friction coefficient of every contact in the plant (static = dynamic)
 
-    taker_model: str = "human"  # "human" (reacts to what it feels) or "scripted" (knows the baton's weight)
-    taker_abort_time: float | None = None  # [s] after the taker's contact at which it lets go; null = never
-    human_taker: HumanTakerConfig = dc.field(default_factory=HumanTakerConfig)  # the human taker's style
-    taker: TakerConfig = dc.field(default_factory=TakerConfig)  # the scripted taker (times in sim time [s])
-    taker_kp: float = 2000.0  # stiffness [N/m] of the scripted taker carriage's PD
-    taker_kd: float = 100.0  # damping [N s/m] of the scripted taker carriage's PD
-    # What the run must end in for its exit status to be 0 (one of gripmpc.outcome.OUTCOMES); null = derived:
-    # "kept" when the taker aborts and does not come back, else "transferred".
-    expected_outcome: str | None = None
 
-    sensor_noise_std: float = (
-        0.05  # wrist F/T white noise [N] per force entry (torques x sensor_torque_scale)
-    )
-    sensor_bias: float = 0.0  # wrist F/T constant offset [N] per force entry (torques x sensor_torque_scale)
-    sensor_drift_rate: float = 0.0  # [N/s] the offset drifts at this rate from sensor_bias (torques x scale)
-    sensor_quantization: float = 0.0  # wrist F/T resolution [N]; 0 = none
-    sensor_dropout_probability: float = 0.0  # chance that a wrist sample is dropped (NaN)
-    sensor_torque_scale: float = 0.05  # [m]: torque noise/bias/quantum = this x the force figures
+@dc.dataclass
+class WristSensorConfig:
+    """The simulated wrist force/torque sensor's faults
+    (:class:`gripmpc.sim.sensors.WristForceTorqueSensor`)."""
 
-    hold_grip: float = 20.0  # the giver's grip [N] per finger before release
-    controller_knows_mu: bool = True  # the controller's MPC uses the true mu (else mpc.mu)
-    finger_open_delay: float = 0.05  # [s] of command below GRIP_THRESHOLD after which the giver opens
-    finger_regrip_threshold: float = 2.0  # command [N] at or above which the giver's fingers close again
-    finger_open_force: float = 2.0  # force [N] per finger that opens the giver's fingers
+    noise_std: float = 0.05  # wrist F/T white noise [N] per force entry (torques x torque_scale)
+    bias: float = 0.0  # wrist F/T constant offset [N] per force entry (torques x torque_scale)
+    drift_rate: float = 0.0  # [N/s] the offset drifts at this rate from bias (torques x torque_scale)
+    quantization: float = 0.0  # wrist F/T resolution [N]; 0 = none
+    dropout_probability: float = 0.0  # chance that a wrist sample is dropped (NaN)
+    torque_scale: float = 0.05  # [m]: torque noise/bias/quantum = this x the force figures
 
-    release_policy: str = "lstm"  # the grip reference: one of policies.POLICIES ("lstm", "lstm_frozen", ...)
-    policy: ReleasePolicyConfig = dc.field(default_factory=ReleasePolicyConfig)  # the hand-written policies
-    predictor: PredictorConfig = dc.field(default_factory=PredictorConfig)  # the LSTM reference
-    controller: str = "mpc"  # "mpc" (tracks the reference above the no-slip floor) or "direct" (ablation)
-    # The grip MPC (dt 1/120 s, horizon 70). The parallel jaw's QP is solved exactly by DAQP (the control
-    # layer's default, OSQP, is the one for general contact layouts): 3.5x faster at the median and 14x at the
-    # p99 of the binding-rate loop, whose active set changes (benchmarks/bench_mpc.py): what the robot needs.
-    mpc: GripMPCConfig = dc.field(default_factory=lambda: GripMPCConfig(solver="daqp"))
-    let_go: LetGoConfig = dc.field(default_factory=LetGoConfig)  # when the MPC giver stops holding on
-    # [s] the MPC giver's no-slip floor of a rising load anticipates its rise over this long: the loop's
-    # latency from a load to the grip that holds it (the wrist sensor's mean over its 8.3 ms period, the
-    # tick, the actuator's lag: about three ticks); 0 = the floor of the load as sensed. In [0, 0.1].
-    load_lead: float = 0.025
-    trigger: ReleaseTriggerConfig = dc.field(default_factory=ReleaseTriggerConfig)  # release detection
+
+@dc.dataclass
+class TakerModelConfig:
+    """Which taker runs (``model``), and each taker's settings."""
+
+    model: str = "human"  # "human" (reacts to what it feels) or "scripted" (knows the baton's weight)
+    abort_time: float | None = None  # [s] after the taker's contact at which it lets go; null = never
+    human: HumanTakerConfig = dc.field(default_factory=HumanTakerConfig)  # the human taker's style
+    scripted: TakerConfig = dc.field(
+        default_factory=TakerConfig
+    )  # the scripted taker (times in sim time [s])
+
+
+@dc.dataclass
+class OutputConfig:
+    """What a run records besides its verdict."""
 
     replay: bool = True  # record a Meshcat replay (replay.html); starts a local Meshcat server
     replay_period: float = 1.0 / 30.0  # [s] between recorded Meshcat frames
     log_period: float = 1.0 / 120.0  # [s] between logged samples (metrics, plots)
 
+
+@dc.dataclass
+class HandoverScenario:
+    """One simulated robot-to-human handover; see :func:`load_scenario`.
+
+    The true plant uses ``baton`` (its mass and ``baton.mu``); the controller believes
+    ``controller.mpc.mu`` unless ``controller.knows_mu`` (the default), in which case it is given the true
+    ``baton.mu``. ``controller.hold_grip`` is the giver's grip before release: it replaces
+    ``controller.predictor.hold_grip`` and ``controller.policy.hold_grip``.
+
+    The taker is ``taker.model``: ``human`` (the default; :class:`HumanTakerConfig` ``taker.human``, which
+    feels the baton only through its fingers) or ``scripted`` (:class:`TakerConfig` ``taker.scripted``, told
+    the baton's weight). ``taker.abort_time`` applies to both.
+    """
+
+    random_seed: int = 0  # seed of the sensor's noise and dropout streams
+    simulation_duration: float = 3.0  # simulated time [s]
+    baton: BatonConfig = dc.field(default_factory=BatonConfig)  # the handed object and the friction
+    sensor: WristSensorConfig = dc.field(default_factory=WristSensorConfig)  # the wrist F/T sensor
+    taker: TakerModelConfig = dc.field(default_factory=TakerModelConfig)  # who takes the baton, and how
+    controller: ControllerConfig = dc.field(default_factory=ControllerConfig)  # the robot giver's controller
+    # What the run must end in for its exit status to be 0 (one of gripmpc.outcome.OUTCOMES); null = derived:
+    # "kept" when the taker aborts and does not come back, else "transferred".
+    expected_outcome: str | None = None
+    output: OutputConfig = dc.field(default_factory=OutputConfig)  # replay and logging
     plant_config: MultibodyPlantConfig = dc.field(default_factory=_plant_config)
     simulator_config: SimulatorConfig = dc.field(default_factory=SimulatorConfig)
-
-
-def _resolve_field_types(schema, seen: set | None = None) -> None:
-    """Give every (nested) dataclass field of ``schema`` its resolved type instead of a string annotation.
-
-    pydrake's ``yaml_load_typed`` reads ``dataclasses.fields(...)[i].type``; in modules with
-    ``from __future__ import annotations`` (GripMPCConfig, PredictorConfig, ...) that is a string such as
-    ``'float'``, which makes yaml_load_typed fail on nested configs. Resolving the strings with
-    ``typing.get_type_hints`` once is idempotent and changes nothing else.
-    """
-    seen = set() if seen is None else seen
-    if not dc.is_dataclass(schema) or schema in seen:
-        return
-    seen.add(schema)
-    hints = typing.get_type_hints(schema)
-    for f in dc.fields(schema):
-        if isinstance(f.type, str):
-            f.type = hints[f.name]
-        for arg in (f.type, *typing.get_args(f.type)):
-            for inner in (arg, *typing.get_args(arg)):
-                if isinstance(inner, type) and dc.is_dataclass(inner):
-                    _resolve_field_types(inner, seen)
 
 
 def _choice(name: str, value, choices) -> None:
@@ -169,66 +143,40 @@ def _choice(name: str, value, choices) -> None:
 
 
 def validate_scenario(scenario: HandoverScenario) -> None:
-    """Check the scenario's own fields and the taker's (the systems check the rest when they are built).
+    """Check the scenario's own fields, the taker's and the controller's (the systems check the rest when
+    they are built).
 
     Also that the grip controller ticks at the release policy's period and over its reference horizon
-    (``mpc.dt``, ``mpc.horizon``; for the ``lstm`` policy this loads the forecaster checkpoint once).
+    (``controller.mpc.dt``, ``controller.mpc.horizon``; for the ``lstm`` policy this loads the forecaster
+    checkpoint once).
 
     Raises:
-        ValueError: naming the field (``scenario.<field>``, ``human_taker.<field>``, ``taker.<field>``); for a
-            timing mismatch, both fields.
+        ValueError: naming the field (``scenario.<part>.<field>``, ``taker.human.<field>``,
+            ``taker.<field>``); for a timing mismatch, both fields.
     """
     s = scenario
-    for name in ("duration", "baton_mass", "mu", "log_period", "replay_period", "hold_grip"):
-        value = getattr(s, name)
+    positive = {
+        "simulation_duration": s.simulation_duration,
+        "baton.mass": s.baton.mass,
+        "baton.mu": s.baton.mu,
+        "output.log_period": s.output.log_period,
+        "output.replay_period": s.output.replay_period,
+    }
+    for name, value in positive.items():
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"scenario.{name}: expected a finite value > 0, got {value}")
-    if not (0.0 <= s.baton_grip_offset < s.baton_length / 2):
+    if not (0.0 <= s.baton.grip_offset < s.baton.length / 2):
         raise ValueError(
-            f"scenario.baton_grip_offset: expected 0 <= offset < baton_length/2, got {s.baton_grip_offset}"
+            f"scenario.baton.grip_offset: expected 0 <= offset < baton.length/2, got {s.baton.grip_offset}"
         )
-    if not (isinstance(s.load_lead, int | float) and math.isfinite(s.load_lead) and 0 <= s.load_lead <= 0.1):
-        raise ValueError(f"scenario.load_lead: expected a finite time in [0, 0.1] [s], got {s.load_lead!r}")
-    _choice("taker_model", s.taker_model, TAKER_MODELS)
-    _choice("release_policy", s.release_policy, POLICIES)
-    _choice("controller", s.controller, CONTROLLERS)
+    _choice("taker.model", s.taker.model, TAKER_MODELS)
     if s.expected_outcome is not None:
         _choice("expected_outcome", s.expected_outcome, OUTCOMES)
-    if s.taker_model == "human":
-        validate_human_taker(s.human_taker, s.taker_abort_time)
+    if s.taker.model == "human":
+        validate_human_taker(s.taker.human, s.taker.abort_time)
     else:
-        validate_taker(s.taker, s.taker_abort_time)
-    _check_reference_timing(s)
-
-
-@functools.cache
-def _forecast_horizon(checkpoint: str | None) -> int:
-    """Forecast horizon [samples] of a forecaster checkpoint (None = the shipped one); loaded once."""
-    from gripmpc.models.forecaster import load_forecaster
-
-    return int(load_forecaster(checkpoint).horizon)
-
-
-def _check_reference_timing(s: HandoverScenario) -> None:
-    """The grip controller (``mpc``) must tick at the release policy's period and over its horizon: the
-    reference it tracks is one sample per tick."""
-    if not math.isclose(s.mpc.dt, 1.0 / RATE_HZ, rel_tol=1e-9):
-        raise ValueError(
-            f"scenario.mpc.dt = {s.mpc.dt!r} s does not match the release policy's period 1/{RATE_HZ:g} s "
-            f"(scenario.release_policy = {s.release_policy!r} updates its reference at {RATE_HZ:g} Hz): "
-            f"set mpc.dt to {1.0 / RATE_HZ!r}"
-        )
-    if s.release_policy in FORECASTING_POLICIES:
-        source = "the forecast horizon of scenario.predictor.checkpoint"
-        source += f" ({s.predictor.checkpoint})" if s.predictor.checkpoint else " (the shipped forecaster)"
-        horizon = _forecast_horizon(s.predictor.checkpoint)
-    else:
-        source, horizon = "scenario.policy.horizon", s.policy.horizon
-    if s.mpc.horizon != horizon:
-        raise ValueError(
-            f"scenario.mpc.horizon = {s.mpc.horizon!r} does not match {source} = {horizon!r}: the controller "
-            f"tracks the release policy's reference, one sample per tick"
-        )
+        validate_taker(s.taker.scripted, s.taker.abort_time)
+    validate_controller(s.controller, prefix="scenario.controller")
 
 
 def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) -> str:
@@ -241,11 +189,11 @@ def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) ->
     """
     if scenario.expected_outcome is not None:
         return scenario.expected_outcome
-    if scenario.taker_abort_time is None:
+    if scenario.taker.abort_time is None:
         return "transferred"
     if signals is not None and "taker_phase" in signals and held_on_after_abort(signals["taker_phase"]):
         return "transferred"
-    comes_back = scenario.taker_model == "human" and scenario.human_taker.return_after is not None
+    comes_back = scenario.taker.model == "human" and scenario.taker.human.return_after is not None
     return "transferred" if comes_back else "kept"
 
 
@@ -317,7 +265,7 @@ def _key_lines(node, path: tuple = ()) -> dict:
 
 
 def _dotted(path: tuple) -> str:
-    """("mpc", "contacts", 0, "mu") -> "mpc.contacts[0].mu"."""
+    """("controller", "mpc", "contacts", 0, "mu") -> "controller.mpc.contacts[0].mu"."""
     return "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in path).lstrip(".")
 
 
@@ -334,7 +282,7 @@ def _check_value(value, hint, path: tuple, where: str, lines: dict) -> None:
     """Raise ValueError if ``value`` (parsed YAML) does not fit the type ``hint`` of the field at ``path``.
 
     The message names the source (``where``: the file or the ``--set`` item), the line in a file, the field
-    (``scenario.mu``), what was expected and what was given.
+    (``scenario.baton.mu``), what was expected and what was given.
 
     Args:
         value: the parsed YAML value.
@@ -390,82 +338,75 @@ def _check_value(value, hint, path: tuple, where: str, lines: dict) -> None:
         fail("a string")
 
 
+def _nested_paths(key, fields: dict, prefix: str, depth: int = 3) -> list[str]:
+    """Dotted paths (under ``prefix``) of the fields named ``key`` in the groups of ``fields``, ``depth``
+    groups deep at most."""
+    found = []
+    for name, hint in fields.items():
+        for inner in (hint, *typing.get_args(hint)):
+            sub = _fields(inner) if dc.is_dataclass(inner) else None
+            if sub is None:
+                continue
+            if key in sub:
+                found.append(f"{prefix}{name}.{key}")
+            elif depth > 1:
+                found += _nested_paths(key, sub, f"{prefix}{name}.", depth - 1)
+    return found
+
+
 def _suggest_field(path: tuple, key, fields: dict) -> str:
-    """``"; did you mean baton_mass?"`` for an unknown ``key`` among a group's ``fields``; for an unknown
-    top-level key that names a field of a nested group, that field (``human_taker.grip_strength``)."""
+    """``"; did you mean baton.mass?"`` for an unknown ``key`` among a group's ``fields``; for an unknown
+    key that names a field of a nested group, that field (``taker.human.grip_strength``)."""
     prefix = _dotted(path) + "." if path else ""
+    if not path:  # a misspelt old flat key (baton_mas): the field it moved to
+        near = difflib.get_close_matches(str(key), [*fields, *MOVED_FIELDS], n=1, cutoff=0.6)
+        if near and near[0] in MOVED_FIELDS:
+            return f"; did you mean {MOVED_FIELDS[near[0]]}?"
     close = did_you_mean(key, fields, prefix)
     if close:
         return close
-    nested = [
-        f"{prefix}{name}.{key}"
-        for name, hint in fields.items()
-        for inner in (hint, *typing.get_args(hint))
-        if key in (_fields(inner) or {})
-    ]
+    nested = _nested_paths(key, fields, prefix)
     return (
         f"; did you mean {' or '.join(sorted(set(nested)))}?" if nested else ""
     )  # a leaf of two groups: both
 
 
 def _set_paths(data, path: tuple = ()) -> set:
-    """Dotted paths (``"mpc.mu"``) of the leaves a parsed, checked YAML mapping sets."""
+    """Dotted paths (``"controller.mpc.mu"``) of the leaves a parsed, checked YAML mapping sets."""
     if not isinstance(data, dict):
         return {_dotted(path)}
     return set().union(*(_set_paths(value, (*path, key)) for key, value in data.items()))
 
 
-def overrides_to_yaml(overrides: list[str]) -> str:
-    """Turn ``--set`` items into one YAML document.
-
-    Each item is ``key=value`` (dotted keys nest: ``mpc.mu=0.4`` -> ``mpc: {mu: 0.4}``) or a YAML mapping
-    such as ``"baton_mass: 1.8"``. Values are parsed as YAML (``null``, numbers, lists, strings).
-
-    Raises:
-        ValueError: naming the item that is neither form or whose value is not valid YAML.
-    """
-    merged: dict = {}
-    for item in overrides:
-        key, sep, text = item.partition("=")
-        try:
-            if sep and ":" not in key and "{" not in key:
-                value = yaml.safe_load(text) if text.strip() else None
-                parsed = {key.strip(): value}
-            else:
-                parsed = yaml.safe_load(item)
-        except yaml.YAMLError as e:
-            raise ValueError(f"--set {item!r}: not valid YAML: {e}") from e
-        if not isinstance(parsed, dict) or not parsed:
-            raise ValueError(f"--set {item!r}: expected key=value or 'key: value'")
-        for dotted, value in parsed.items():
-            parts = str(dotted).split(".")
-            if not all(parts):
-                raise ValueError(f"--set {item!r}: empty key in {dotted!r}")
-            node = merged
-            for part in parts[:-1]:
-                node = node.setdefault(part, {})
-                if not isinstance(node, dict):
-                    raise ValueError(f"--set {item!r}: {part!r} is set both as a value and as a group")
-            node[parts[-1]] = value
-    return yaml.safe_dump(merged, default_flow_style=False, sort_keys=False)
-
-
 DUPLICATED_FIELDS = {
-    "predictor.hold_grip": "hold_grip",
-    "policy.hold_grip": "hold_grip",
-    "mpc.mu": "mu",
+    "controller.predictor.hold_grip": "controller.hold_grip",
+    "controller.policy.hold_grip": "controller.hold_grip",
+    "controller.mpc.mu": "baton.mu",
 }
-"""Nested fields a run takes from a top-level one instead: nested path -> the top-level field that replaces it
-(``mpc.mu`` only while ``controller_knows_mu``). :func:`load_scenario` refuses a file or ``--set`` that gives
-one a value other than the field that replaces it, and sets them equal; :func:`dump_scenario` leaves them out.
-"""
+"""Nested fields a run takes from another field instead: dotted path -> the field that replaces it
+(``controller.mpc.mu`` only while ``controller.knows_mu``). :func:`load_scenario` refuses a file or ``--set``
+that gives one a value other than the field that replaces it, and sets them equal; :func:`dump_scenario`
+leaves them out."""
+
+
+def _get(obj, dotted: str):
+    for part in dotted.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _with(obj, dotted: str, value):
+    """A copy of the dataclass ``obj`` with the field at ``dotted`` set to ``value`` (copies along the
+    path)."""
+    head, _, rest = dotted.partition(".")
+    return dc.replace(obj, **{head: _with(getattr(obj, head), rest, value) if rest else value})
 
 
 def _replaced(scenario: HandoverScenario) -> dict:
     """The :data:`DUPLICATED_FIELDS` this scenario's run does not read: nested path -> the value it uses."""
-    replaced = {path: getattr(scenario, top) for path, top in DUPLICATED_FIELDS.items()}
-    if not scenario.controller_knows_mu:
-        del replaced["mpc.mu"]
+    replaced = {path: _get(scenario, top) for path, top in DUPLICATED_FIELDS.items()}
+    if not scenario.controller.knows_mu:
+        del replaced["controller.mpc.mu"]
     return replaced
 
 
@@ -482,23 +423,30 @@ def _resolve_duplicates(scenario: HandoverScenario, given: dict) -> HandoverScen
     """
     replaced = _replaced(scenario)
     for path, used in replaced.items():
-        group, name = path.split(".")
-        value = getattr(getattr(scenario, group), name)
+        value = _get(scenario, path)
         if path in given and value != used:
             top = DUPLICATED_FIELDS[path]
-            why = " while scenario.controller_knows_mu is true" if top == "mu" else ""
-            hint = ", or controller_knows_mu=false for a controller that believes another mu" if why else ""
+            why = " while scenario.controller.knows_mu is true" if top == "baton.mu" else ""
+            hint = ", or controller.knows_mu=false for a controller that believes another mu" if why else ""
             raise ValueError(
                 f"{given[path]}: scenario.{path} = {value!r} is not used{why}: the run uses scenario.{top} = "
                 f"{used!r}; set {top} instead{hint}"
             )
-    nested = {}
     for path, used in replaced.items():
-        group, name = path.split(".")
-        nested.setdefault(group, {})[name] = used
-    return dc.replace(
-        scenario, **{group: dc.replace(getattr(scenario, group), **kw) for group, kw in nested.items()}
-    )
+        scenario = _with(scenario, path, used)
+    return scenario
+
+
+_SCRIPTED_FIELDS = tuple(f.name for f in dc.fields(TakerConfig))
+
+
+def _refuse_moved(data, where: str, lines: dict) -> None:
+    """Raise ValueError with one line if ``data`` uses a flat key of before the scenario came in parts."""
+    moved = moved_field(data, _SCRIPTED_FIELDS)
+    if moved is not None:
+        key = (moved.split(" ", 1)[0].split(".")[0],)
+        line = f", line {lines[key]}" if key in lines else ""
+        raise ValueError(f"{where}{line}: {moved}")
 
 
 def load_scenario(
@@ -525,7 +473,7 @@ def load_scenario(
             (with the nearest field names), a value has the wrong type, or a duplicated field is set to a
             value the run would not use.
     """
-    _resolve_field_types(HandoverScenario)
+    resolve_field_types(HandoverScenario)
     scenario = HandoverScenario()
     given: dict = {}  # dotted path -> the source that set it last
     if filename is not None:
@@ -538,11 +486,14 @@ def load_scenario(
         except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
             raise ValueError(f"{where}: {e}") from e
         if data is None:
-            raise ValueError(f"{where}: the file is empty: expected scenario fields, e.g. 'baton_mass: 1.8'")
+            raise ValueError(
+                f"{where}: the file is empty: expected scenario fields, e.g. 'baton: {{mass: 1.8}}'"
+            )
         if not isinstance(data, dict):
             raise ValueError(
                 f"{where}: expected a mapping of scenario fields ('key: value' lines), got {data!r}"
             )
+        _refuse_moved(data, where, lines)
         _check_value(data, HandoverScenario, (), where, lines)
         given.update(dict.fromkeys(_set_paths(data), where))
         try:
@@ -552,6 +503,7 @@ def load_scenario(
     if overrides:
         for item in overrides:
             data = yaml.safe_load(overrides_to_yaml([item]))
+            _refuse_moved(data, f"--set {item!r}", {})
             _check_value(data, HandoverScenario, (), f"--set {item!r}", {})
             given.update(dict.fromkeys(_set_paths(data), f"--set {item!r}"))
         text = overrides_to_yaml(list(overrides))
@@ -567,16 +519,17 @@ def dump_scenario(scenario: HandoverScenario, path: str | Path) -> Path:
     that runs the same.
 
     The nested fields this run does not read (:data:`DUPLICATED_FIELDS`: it uses the top-level field instead)
-    are left out, so the file holds exactly what ran and a changed top-level field (``--set mu=0.8``) cannot
-    conflict with a stale copy.
+    are left out, so the file holds exactly what ran and a changed top-level field (``--set baton.mu=0.8``)
+    cannot conflict with a stale copy.
     """
-    _resolve_field_types(HandoverScenario)
+    resolve_field_types(HandoverScenario)
     root = yaml.compose(yaml_dump_typed(scenario))  # nodes, so any YAML tags pass through untouched
     for dotted in _replaced(scenario):
-        group, name = dotted.split(".")
-        for key, value in root.value:
-            if key.value == group:
-                value.value = [(k, v) for k, v in value.value if k.value != name]
+        *groups, name = dotted.split(".")
+        node = root
+        for group in groups:
+            node = next(v for k, v in node.value if k.value == group)
+        node.value = [(k, v) for k, v in node.value if k.value != name]
     left_out = ", ".join(f"{p} (= {DUPLICATED_FIELDS[p]})" for p in _replaced(scenario))
     header = f"# The scenario as run. Left out, as the run used the field after '=': {left_out}\n"
     path = Path(path)

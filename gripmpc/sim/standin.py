@@ -79,7 +79,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
     s, c = scenario, config
     validate_scenario(s)
     validate_hardware_config(c)
-    mpc = controller_config(s)
+    mpc = controller_config(s.controller, s.baton.mu)
     builder = DiagramBuilder()
     plant, scene_graph, scene = add_handover_plant(builder, s)
     taker = add_taker(builder, plant, scene, s)
@@ -91,10 +91,12 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
             force_per_grip=c.force_per_grip,
             open_position_mm=c.open_position_mm,
             force_scale=c.stand_in.force_scale,
-            initial_grip=s.hold_grip,
+            initial_grip=s.controller.hold_grip,
         ),
     )
-    actuator = builder.AddNamedSystem("grip_actuator", make_grip_actuator(s))  # the simulation's own
+    actuator = builder.AddNamedSystem(
+        "grip_actuator", make_grip_actuator(s.controller)
+    )  # the simulation's own
     builder.Connect(receiver.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command"))
     builder.Connect(actuator.GetOutputPort("finger_forces"), plant.get_actuation_input_port(scene.giver))
     wrench_tx = builder.AddNamedSystem("wrench_sender", WrenchSender(stamp_unit=c.wrench_stamp_unit))
@@ -114,7 +116,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
             "grip_applied": actuator.GetOutputPort("grip_force"),
             **taker_signals(taker),
         },
-        period=s.log_period,
+        period=s.output.log_period,
     )
     builder.ExportInput(receiver.GetInputPort("command_messages"), "command_messages")
     builder.ExportOutput(wrench_tx.GetOutputPort("force_torque"), "force_torque")
@@ -159,9 +161,9 @@ class StandIn:
             h.plant,
             h.plant.GetMyMutableContextFromRoot(self.context),
             h.scene,
-            mass=scenario.baton_mass,
-            radius=scenario.baton_radius,
-            length=scenario.baton_length,
+            mass=scenario.baton.mass,
+            radius=scenario.baton.radius,
+            length=scenario.baton.length,
         )
         self.simulator.Initialize()
         self._input = h.diagram.GetInputPort("command_messages")
@@ -174,7 +176,7 @@ class StandIn:
         self.commands = 0
         self.started = False
         self.wall_time = 0.0
-        self.n_ticks = math.ceil(scenario.duration / self.period - 1e-9)
+        self.n_ticks = math.ceil(scenario.simulation_duration / self.period - 1e-9)
         self.clock = None  # set (e.g. time.perf_counter): stamp messages with wall time since the start
 
     def has_command(self) -> bool:
@@ -232,7 +234,9 @@ class StandIn:
         s, h = self.scenario, self.handles
         h.diagram.ForcedPublish(self.context)
         g = float(np.linalg.norm(h.plant.gravity_field().gravity_vector()))
-        signals = recorded_signals(h.recorder, self.context, baton_mass=s.baton_mass, mu=s.mu, gravity=g)
+        signals = recorded_signals(
+            h.recorder, self.context, baton_mass=s.baton.mass, mu=s.baton.mu, gravity=g
+        )
         verdict = judge(signals)
         expected = expected_outcome(s, signals)
         sim_time = float(self.context.get_time())
@@ -241,10 +245,10 @@ class StandIn:
             "reason": verdict.reason,
             "expected_outcome": expected,
             "ok": verdict.outcome == expected,
-            "release_policy": s.release_policy,
+            "release_policy": s.controller.release_policy,
             "controller": "lcm",
-            "taker_model": s.taker_model,
-            "taker_abort_time": s.taker_abort_time,
+            "taker_model": s.taker.model,
+            "taker_abort_time": s.taker.abort_time,
             "plant_time_step": float(h.plant.time_step()),
             "sim_time_s": sim_time,
             "wall_time_s": self.wall_time,

@@ -47,6 +47,8 @@ class TakerConfig:
     # On abort, with the ``touch`` input: time constant [s] of the low-pass on the load its fingers feel
     # (as the human taker's felt_time_constant)
     felt_time_constant: float = 0.05
+    stiffness: float = 2000.0  # [N/m] of the taker hand carriage's PD (its arm's impedance)
+    damping: float = 100.0  # [N s/m] of the taker hand carriage's PD
 
 
 def _min_jerk(t, start: float, duration: float):
@@ -107,7 +109,7 @@ def validate_taker(config: TakerConfig, abort_time: float | None) -> None:
             f"{config.reach_start}, {config.contact_time}, {config.lift_time}"
         )
     if abort_time is not None and not (np.isfinite(abort_time) and abort_time >= 0):
-        raise ValueError(f"taker_abort_time: expected null or a value >= 0 [s], got {abort_time}")
+        raise ValueError(f"taker.abort_time: expected null or a value >= 0 [s], got {abort_time}")
 
 
 class ScriptedTaker(LeafSystem):

@@ -1,4 +1,5 @@
-"""DirectGripCommand: the grip reference sent straight to the actuator (the ``controller: direct`` ablation).
+"""DirectGripCommand: the grip reference sent straight to the actuator (the ``controller.grip_controller:
+direct`` ablation).
 
 It replaces :class:`~gripmpc.systems.controller.GripController` with no model, no observer and no no-slip
 floor: every tick it commands the reference element GripController's MPC would track at its first step.

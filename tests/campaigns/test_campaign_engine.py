@@ -23,16 +23,16 @@ def _crash_spec():
     """A short-duration spec whose first RUNS draws give exactly one run with a grip_max the builder
     rejects."""
     data = {
-        "scenario": {"duration": 1.2},
+        "scenario": {"simulation_duration": 1.2},
         "sample": {
-            "baton_mass": {"uniform": [0.6, 1.2]},
-            "mu": {"uniform": [0.4, 0.8]},
-            "mpc.grip_max": {"choice": [40.0, 40.0, 40.0, BAD_GRIP_MAX]},
+            "baton.mass": {"uniform": [0.6, 1.2]},
+            "baton.mu": {"uniform": [0.4, 0.8]},
+            "controller.mpc.grip_max": {"choice": [40.0, 40.0, 40.0, BAD_GRIP_MAX]},
         },
     }
     spec = parse_spec(data, source="crash.yaml")
     for seed in range(100):
-        draws = [spec.with_seed(seed).draw(i)["mpc.grip_max"] for i in range(RUNS)]
+        draws = [spec.with_seed(seed).draw(i)["controller.mpc.grip_max"] for i in range(RUNS)]
         if draws.count(BAD_GRIP_MAX) == 1:
             return spec.with_seed(seed), draws.index(BAD_GRIP_MAX)
     raise AssertionError("no seed below 100 gives exactly one bad run")
@@ -61,12 +61,12 @@ def test_runs_jsonl_has_one_record_per_run_with_exact_keys(local):
     assert [r["index"] for r in records] == list(range(RUNS))
     for r in records:
         assert tuple(r) == RECORD_KEYS
-        assert r["values"]["seed"] == local.spec.draw(r["index"])["seed"]
-        assert r["values"]["baton_mass"] == local.spec.draw(r["index"])["baton_mass"]
+        assert r["values"]["random_seed"] == local.spec.draw(r["index"])["random_seed"]
+        assert r["values"]["baton.mass"] == local.spec.draw(r["index"])["baton.mass"]
     good = [r for r in records if r["index"] != local.bad]
     for r in good:
         assert r["error"] is None and r["outcome"] == r["metrics"]["outcome"]
-        assert r["metrics"]["baton_mass"] == r["values"]["baton_mass"]  # the plant ran the drawn baton
+        assert r["metrics"]["baton_mass"] == r["values"]["baton.mass"]  # the plant ran the drawn baton
         assert 0 < r["metrics"]["worker_peak_rss_mb"] < 1536
     assert len({r["metrics"]["worker_pid"] for r in good}) >= 1
 
@@ -74,7 +74,7 @@ def test_runs_jsonl_has_one_record_per_run_with_exact_keys(local):
 def test_a_crashing_run_is_recorded_with_its_traceback_and_the_others_finish(local):
     bad = next(r for r in local.campaign.records if r["index"] == local.bad)
     assert bad["outcome"] is None and bad["metrics"] is None
-    assert bad["values"]["mpc.grip_max"] == BAD_GRIP_MAX
+    assert bad["values"]["controller.mpc.grip_max"] == BAD_GRIP_MAX
     assert bad["error"].startswith("Traceback") and "GripMPCConfig.grip_max" in bad["error"]
     others = [r for r in local.campaign.records if r["index"] != local.bad]
     assert len(others) == RUNS - 1 and all(r["error"] is None for r in others)
@@ -131,7 +131,7 @@ def _stand_in(monkeypatch):
     calls = []
 
     def fake_simulate(scenario, tick_timing=False):
-        calls.append(scenario.seed)
+        calls.append(scenario.random_seed)
         return types.SimpleNamespace(metrics={"outcome": "transferred", "ok": True})
 
     monkeypatch.setattr("gripmpc.sim.run.simulate", fake_simulate)
@@ -148,7 +148,7 @@ def test_progress_off_a_terminal_is_plain_lines_with_the_runs_not_as_expected(tm
     import types
 
     def simulate(scenario, tick_timing=False):
-        ok = scenario.seed % 2 == 0
+        ok = scenario.random_seed % 2 == 0
         return types.SimpleNamespace(metrics={"outcome": "transferred" if ok else "dropped", "ok": ok})
 
     monkeypatch.setattr("gripmpc.sim.run.simulate", simulate)
@@ -156,9 +156,9 @@ def test_progress_off_a_terminal_is_plain_lines_with_the_runs_not_as_expected(tm
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
-    spec = parse_spec({"sample": {"baton_mass": {"uniform": [0.5, 1.5]}}}, source="t")
+    spec = parse_spec({"sample": {"baton.mass": {"uniform": [0.5, 1.5]}}}, source="t")
     run_campaign(spec, 5, tmp_path, progress=True)
-    odd = sum(spec.draw(i)["seed"] % 2 for i in range(5))
+    odd = sum(spec.draw(i)["random_seed"] % 2 for i in range(5))
     assert 0 < odd < 5  # both kinds of run
     err = capsys.readouterr().err
     assert "\r" not in err
@@ -169,7 +169,7 @@ def test_progress_off_a_terminal_is_plain_lines_with_the_runs_not_as_expected(tm
 
 def test_resume_runs_only_the_missing_indices(tmp_path, monkeypatch):
     calls = _stand_in(monkeypatch)
-    spec = parse_spec({"sample": {"baton_mass": {"uniform": [0.5, 1.5]}}}, source="t")
+    spec = parse_spec({"sample": {"baton.mass": {"uniform": [0.5, 1.5]}}}, source="t")
     run_campaign(spec, 5, tmp_path, progress=False)
     assert len(calls) == 5
     lines = (tmp_path / "runs.jsonl").read_text().splitlines()
@@ -178,7 +178,7 @@ def test_resume_runs_only_the_missing_indices(tmp_path, monkeypatch):
     calls.clear()
     campaign = run_campaign(spec, 5, tmp_path, resume=True, progress=False)
     missing = sorted(set(range(5)) - set(kept))
-    assert sorted(calls) == sorted(spec.draw(i)["seed"] for i in missing)
+    assert sorted(calls) == sorted(spec.draw(i)["random_seed"] for i in missing)
     assert campaign.ran == 2 and [r["index"] for r in campaign.records] == list(range(5))
     with pytest.raises(ValueError, match="another campaign"):
         run_campaign(spec.with_seed(9), 5, tmp_path, resume=True, progress=False)
@@ -193,7 +193,7 @@ def test_cli_bad_spec_and_missing_ray_exit_2_naming_them(tmp_path, monkeypatch, 
     assert cli.main(["campaign", str(bad), "--runs", "2", "--out", str(tmp_path / "o")]) == 2
     assert "unknown scenario field 'baton_mas'" in capsys.readouterr().err
     good = tmp_path / "good.yaml"
-    good.write_text("sample:\n  baton_mass: {uniform: [0.5, 1.5]}\n")
+    good.write_text("sample:\n  baton.mass: {uniform: [0.5, 1.5]}\n")
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     status = cli.main(["campaign", str(good), "--runs", "2", "--out", str(tmp_path / "r"), "--engine", "ray"])
     assert status == 2 and 'pip install "gripmpc[cluster]"' in capsys.readouterr().err
@@ -218,7 +218,10 @@ def test_workers_are_recycled_after_recycle_runs(tmp_path):
     """recycle=1 on 2 workers: a new pool every 2 runs (which of its workers takes which run is the pool's
     business), so the third run comes from a process the first two did not; the campaign must not hang when
     the workers reach their quota (as max_tasks_per_child does on 3.11)."""
-    spec = parse_spec({"scenario": {"duration": 0.2}, "sample": {"mu": {"uniform": [0.4, 0.8]}}}, source="t")
+    spec = parse_spec(
+        {"scenario": {"simulation_duration": 0.2}, "sample": {"baton.mu": {"uniform": [0.4, 0.8]}}},
+        source="t",
+    )
     campaign = run_campaign(spec, 3, tmp_path, workers=2, recycle=1, progress=False)
     assert all(r["error"] is None for r in campaign.records)
     pid = {r["index"]: r["metrics"]["worker_pid"] for r in campaign.records}

@@ -57,7 +57,7 @@ def _record(index, outcome, ok=True, feasible=True, error=None, **metrics):
     }
     return {
         "index": index,
-        "values": {"seed": index},
+        "values": {"random_seed": index},
         "metrics": {**m, **metrics},
         "outcome": outcome,
         "error": None,
@@ -129,9 +129,9 @@ def test_benchmark_runs_the_same_draws_for_every_policy(tmp_path, monkeypatch):
     seen = []
 
     def fake_simulate(scenario, tick_timing=False):
-        seen.append((scenario.release_policy, scenario.seed, scenario.baton_mass))
-        pull = 10 * scenario.baton_mass + (2.0 if scenario.release_policy == "hold" else 0.0)
-        ok = scenario.release_policy != "hold"
+        seen.append((scenario.controller.release_policy, scenario.random_seed, scenario.baton.mass))
+        pull = 10 * scenario.baton.mass + (2.0 if scenario.controller.release_policy == "hold" else 0.0)
+        ok = scenario.controller.release_policy != "hold"
         metrics = {"outcome": "transferred" if ok else "stuck", "ok": ok, "taker_pull_peak_n": pull}
         return types.SimpleNamespace(metrics=metrics)
 
@@ -139,7 +139,7 @@ def test_benchmark_runs_the_same_draws_for_every_policy(tmp_path, monkeypatch):
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
-    spec = parse_spec({"sample": {"baton_mass": {"uniform": [0.5, 1.5]}}}, source="t")
+    spec = parse_spec({"sample": {"baton.mass": {"uniform": [0.5, 1.5]}}}, source="t")
     result = benchmark.run_benchmark(spec, ["lstm", "threshold", "hold"], 6, tmp_path, progress=False)
     by_policy = {p: [(s, m) for q, s, m in seen if q == p] for p in ("lstm", "threshold", "hold")}
     assert by_policy["lstm"] == by_policy["threshold"] == by_policy["hold"] and len(by_policy["lstm"]) == 6
@@ -233,8 +233,8 @@ def test_sections_with_nothing_in_them_say_so_in_one_line(tmp_path):
     """8 runs, all feasible and as expected: no empty table, 'none' and the 0-of-8 upper bound instead."""
     records = [_record(i, "transferred", max_slip_mm=0.1 * i) for i in range(8)]
     for r in records:
-        r["values"]["baton_mass"] = 0.5 + 0.1 * r["index"]
-    page = _report(records, tmp_path, sample={"baton_mass": {"uniform": [0.5, 1.5]}})
+        r["values"]["baton.mass"] = 0.5 + 0.1 * r["index"]
+    page = _report(records, tmp_path, sample={"baton.mass": {"uniform": [0.5, 1.5]}})
     assert "<p>none: every one of the 8 runs is feasible.</p>" in _section(page, "not-feasible")
     assert "<p>none: every one of the 8 feasible runs ended in its expected outcome.</p>" in _section(
         page, "worst"
@@ -259,25 +259,25 @@ def test_the_failure_rate_per_decile_shows_where_the_failures_are(tmp_path):
     records = []
     for i, m in enumerate(masses):
         r = _record(i, "dropped" if i >= 95 else "transferred", ok=i < 95, feasible=i != 3)
-        r["values"].update(baton_mass=float(m), mu=float(rng.uniform(0.35, 0.9)))
+        r["values"].update({"baton.mass": float(m), "baton.mu": float(rng.uniform(0.35, 0.9))})
         records.append(r)
-    sample = {"baton_mass": {"uniform": [0.3, 2.0]}, "mu": {"uniform": [0.35, 0.9]}}
+    sample = {"baton.mass": {"uniform": [0.3, 2.0]}, "baton.mu": {"uniform": [0.35, 0.9]}}
     page = _report(records, tmp_path, sample=sample)
     where = _section(page, "where-failures")
     rows = {row[0]: row for row in _rows(where)}
     import re
 
-    cells = re.findall(r">(\d+/\d+)</span>", rows["baton_mass"][1])
+    cells = re.findall(r">(\d+/\d+)</span>", rows["baton.mass"][1])
     assert cells == [
         "0/9",
         *["0/10"] * 8,
         "5/10",
     ]  # run 3 is not feasible: 9 feasible runs in the first decile
-    assert rows["baton_mass"][2].startswith("1.83–2: 5/10, 50% ")
-    assert list(rows)[0] == "baton_mass"  # the field whose worst bin is worst comes first
+    assert rows["baton.mass"][2].startswith("1.83–2: 5/10, 50% ")
+    assert list(rows)[0] == "baton.mass"  # the field whose worst bin is worst comes first
     assert "<img" in where
     infeasible = {row[0]: row for row in _rows(_section(page, "where-not-feasible"))}
-    assert re.findall(r">(\d+/\d+)</span>", infeasible["baton_mass"][1]) == ["1/10", *["0/10"] * 9]
+    assert re.findall(r">(\d+/\d+)</span>", infeasible["baton.mass"][1]) == ["1/10", *["0/10"] * 9]
 
 
 def test_field_bins_of_few_values_and_of_unset_fields():
@@ -312,8 +312,12 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
     among the feasible runs and list the others apart, as each policy's feasibility.json does."""
 
     def fake_simulate(scenario, tick_timing=False):
-        weak = scenario.human_taker.grip_strength < 10
-        outcome = "dropped" if weak else ("stuck" if scenario.release_policy == "hold" else "transferred")
+        weak = scenario.taker.human.grip_strength < 10
+        outcome = (
+            "dropped"
+            if weak
+            else ("stuck" if scenario.controller.release_policy == "hold" else "transferred")
+        )
         return types.SimpleNamespace(metrics={"outcome": outcome, "ok": outcome == "transferred"})
 
     monkeypatch.setattr("gripmpc.sim.run.simulate", fake_simulate)
@@ -329,9 +333,9 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
     assert main(argv) == 0
     result = json.loads((out / "benchmark.json").read_text())
     weak = sum(
-        parse_spec({"sample": {"human_taker.grip_strength": {"choice": [5.0, 60.0]}}})
+        parse_spec({"sample": {"taker.human.grip_strength": {"choice": [5.0, 60.0]}}})
         .draw(i)
-        .get("human_taker.grip_strength")
+        .get("taker.human.grip_strength")
         == 5.0
         for i in range(8)
     )

@@ -9,20 +9,22 @@ import pytest
 import yaml
 
 from gripmpc.campaigns.spec import SPECS, feasibility, load_spec, parse_spec
+from gripmpc.sim.scenario import BatonConfig
 
 SPEC = """
 base: default
 scenario:
-  duration: 1.2
-  human_taker: {dwell: 0.15}
+  simulation_duration: 1.2
+  taker: {human: {dwell: 0.15}}
 seed: 7
 sample:
-  baton_mass: {uniform: [0.5, 1.5]}
-  sensor_noise_std: {loguniform: [0.01, 0.3]}
-  human_taker:
-    stiffness: {normal: {mean: 500, std: 400, min: 300, max: 700}}
-  release_policy: {choice: [lstm, threshold]}
-  taker_abort_time: {uniform: [0.1, 0.3], probability: 0.2}
+  baton.mass: {uniform: [0.5, 1.5]}
+  sensor.noise_std: {loguniform: [0.01, 0.3]}
+  taker:
+    human:
+      stiffness: {normal: {mean: 500, std: 400, min: 300, max: 700}}
+  controller.release_policy: {choice: [lstm, threshold]}
+  taker.abort_time: {uniform: [0.1, 0.3], probability: 0.2}
 """
 
 
@@ -35,18 +37,18 @@ def _spec(text=SPEC, **changes):
 def test_parses_base_inline_fields_and_every_kind():
     spec = _spec()
     assert spec.base == "default" and spec.seed == 7
-    assert spec.scenario == {"duration": 1.2, "human_taker.dwell": 0.15}
+    assert spec.scenario == {"simulation_duration": 1.2, "taker.human.dwell": 0.15}
     assert [(d.key, d.kind) for d in spec.distributions] == [
-        ("baton_mass", "uniform"),
-        ("sensor_noise_std", "loguniform"),
-        ("human_taker.stiffness", "normal"),
-        ("release_policy", "choice"),
-        ("taker_abort_time", "uniform"),
+        ("baton.mass", "uniform"),
+        ("sensor.noise_std", "loguniform"),
+        ("taker.human.stiffness", "normal"),
+        ("controller.release_policy", "choice"),
+        ("taker.abort_time", "uniform"),
     ]
     assert spec.distributions[2].params == (500.0, 400.0, 300.0, 700.0)
     assert spec.distributions[4].probability == 0.2
     scenario = spec.scenario_for(3)
-    assert scenario.duration == 1.2 and scenario.human_taker.dwell == 0.15
+    assert scenario.simulation_duration == 1.2 and scenario.taker.human.dwell == 0.15
 
 
 def test_run_draws_follow_from_the_campaign_seed_and_index_alone():
@@ -55,31 +57,31 @@ def test_run_draws_follow_from_the_campaign_seed_and_index_alone():
     rng = np.random.default_rng([7, 5])
     seed = int(rng.integers(0, 2**31 - 1))
     use_mass, mass = rng.random() < 1.0, rng.uniform(0.5, 1.5)
-    assert spec.draw(5)["seed"] == seed and use_mass
-    assert spec.draw(5)["baton_mass"] == mass
+    assert spec.draw(5)["random_seed"] == seed and use_mass
+    assert spec.draw(5)["baton.mass"] == mass
     # Order of evaluation does not matter, a fresh spec gives the same, another seed or index does not.
     later = [spec.draw(i) for i in reversed(range(6))][::-1]
     assert later == [_spec().draw(i) for i in range(6)]
     assert spec.draw(5) != spec.draw(4) and spec.draw(5) != spec.with_seed(8).draw(5)
     overrides = spec.overrides(5)
-    assert overrides[:2] == ["duration=1.2", "human_taker.dwell=0.15"]
-    assert f"seed={seed}" in overrides and f"baton_mass={mass!r}" in overrides
-    assert spec.scenario_for(5).seed == seed and spec.scenario_for(5).baton_mass == mass
+    assert overrides[:2] == ["simulation_duration=1.2", "taker.human.dwell=0.15"]
+    assert f"random_seed={seed}" in overrides and f"baton.mass={mass!r}" in overrides
+    assert spec.scenario_for(5).random_seed == seed and spec.scenario_for(5).baton.mass == mass
 
 
 def test_draws_stay_in_range_and_probability_is_the_share_of_runs_set():
     spec = _spec()
     draws = [spec.draw(i) for i in range(2000)]
-    mass = np.array([d["baton_mass"] for d in draws])
-    noise = np.array([d["sensor_noise_std"] for d in draws])
-    stiffness = np.array([d["human_taker.stiffness"] for d in draws])
+    mass = np.array([d["baton.mass"] for d in draws])
+    noise = np.array([d["sensor.noise_std"] for d in draws])
+    stiffness = np.array([d["taker.human.stiffness"] for d in draws])
     assert mass.min() >= 0.5 and mass.max() <= 1.5
     assert noise.min() >= 0.01 and noise.max() <= 0.3
     # loguniform: log is uniform, so its median is the geometric mean sqrt(0.01 * 0.3) = 0.0548
     assert np.median(noise) == pytest.approx(math.sqrt(0.01 * 0.3), rel=0.1)
     # truncated (not clipped) normal: inside the bounds, no mass piled up at them
     assert stiffness.min() >= 300 and stiffness.max() <= 700 and np.mean(stiffness == 700) < 0.01
-    share = np.mean(["taker_abort_time" in d for d in draws])
+    share = np.mean(["taker.abort_time" in d for d in draws])
     assert abs(share - 0.2) < 3 * math.sqrt(0.2 * 0.8 / 2000)  # 3 sigma of a binomial share
     assert {d["release_policy"] for d in draws} == {"lstm", "threshold"}
 
@@ -89,21 +91,21 @@ def test_a_fields_probability_does_not_shift_the_other_fields_draws():
     always = parse_spec(
         {
             **yaml.safe_load(SPEC),
-            "sample": {**yaml.safe_load(SPEC)["sample"], "taker_abort_time": {"uniform": [0.1, 0.3]}},
+            "sample": {**yaml.safe_load(SPEC)["sample"], "taker.abort_time": {"uniform": [0.1, 0.3]}},
         },
         source="t",
     )
     for i in range(20):
         a, b = never.draw(i), always.draw(i)
-        assert a["baton_mass"] == b["baton_mass"] and a["human_taker.stiffness"] == b["human_taker.stiffness"]
+        assert a["baton.mass"] == b["baton.mass"] and a["taker.human.stiffness"] == b["taker.human.stiffness"]
 
 
 def test_values_report_unset_fields_at_their_base_value():
     spec = _spec()
-    index = next(i for i in range(50) if "taker_abort_time" not in spec.draw(i))
+    index = next(i for i in range(50) if "taker.abort_time" not in spec.draw(i))
     values = spec.values(spec.scenario_for(index))
-    assert values["taker_abort_time"] is None  # the default scenario's: never aborts
-    assert list(values) == ["seed", *(d.key for d in spec.distributions)]
+    assert values["taker.abort_time"] is None  # the default scenario's: never aborts
+    assert list(values) == ["random_seed", *(d.key for d in spec.distributions)]
 
 
 def test_forced_fields_win_over_drawn_ones_and_keep_the_draws():
@@ -119,31 +121,49 @@ def test_forced_fields_win_over_drawn_ones_and_keep_the_draws():
     [
         ({"bogus": 1}, "unknown key 'bogus'"),
         ({"sample": {"baton_mas": {"uniform": [0, 1]}}}, "unknown scenario field 'baton_mas'"),
-        ({"sample": {"human_taker.nope": {"uniform": [0, 1]}}}, "unknown scenario field 'human_taker.nope'"),
-        ({"sample": {"human_taker": {"uniform": [0, 1]}}}, "unknown scenario field 'human_taker.uniform'"),
-        ({"sample": {"human_taker": 3}}, "'human_taker' is a group of fields"),
-        ({"sample": {"mu": {"gaussian": [0, 1]}}}, "sample.mu: unknown key 'gaussian'"),
-        ({"sample": {"mu": {"uniform": [0.4, 0.8], "choice": [0.5]}}}, "sample.mu: expected exactly one of"),
-        ({"sample": {"mu": {"probability": 0.5}}}, "sample.mu: expected exactly one of"),
-        ({"sample": {"mu": {"uniform": [0.8, 0.4]}}}, "sample.mu.uniform: expected lo <= hi"),
-        ({"sample": {"mu": {"uniform": [0.4]}}}, "sample.mu.uniform: expected [lo, hi]"),
-        ({"sample": {"mu": {"uniform": ["a", 1]}}}, "sample.mu.uniform: expected a finite number"),
-        ({"sample": {"mu": {"loguniform": [0.0, 1.0]}}}, "sample.mu.loguniform: expected 0 < lo"),
+        ({"sample": {"taker.human.nope": {"uniform": [0, 1]}}}, "unknown scenario field 'taker.human.nope'"),
+        ({"sample": {"taker.human": {"uniform": [0, 1]}}}, "unknown scenario field 'taker.human.uniform'"),
+        ({"sample": {"taker.human": 3}}, "'taker.human' is a group of fields"),
+        ({"sample": {"baton_mass": {"uniform": [0.5, 1.0]}}}, "sample: baton_mass moved to baton.mass"),
+        ({"scenario": {"duration": 3}}, "scenario: duration moved to simulation_duration"),
         (
-            {"sample": {"mu": {"normal": {"mean": 0.5, "std": 0.1}}}},
-            "sample.mu.normal: expected {mean, std, min, max}",
+            {"sample": {"human_taker.stiffness": {"uniform": [300, 900]}}},
+            "human_taker.stiffness moved to taker.human.stiffness",
+        ),
+        ({"sample": {"baton.mu": {"gaussian": [0, 1]}}}, "sample.baton.mu: unknown key 'gaussian'"),
+        (
+            {"sample": {"baton.mu": {"uniform": [0.4, 0.8], "choice": [0.5]}}},
+            "sample.baton.mu: expected exactly one of",
+        ),
+        ({"sample": {"baton.mu": {"probability": 0.5}}}, "sample.baton.mu: expected exactly one of"),
+        ({"sample": {"baton.mu": {"uniform": [0.8, 0.4]}}}, "sample.baton.mu.uniform: expected lo <= hi"),
+        ({"sample": {"baton.mu": {"uniform": [0.4]}}}, "sample.baton.mu.uniform: expected [lo, hi]"),
+        (
+            {"sample": {"baton.mu": {"uniform": ["a", 1]}}},
+            "sample.baton.mu.uniform: expected a finite number",
+        ),
+        ({"sample": {"baton.mu": {"loguniform": [0.0, 1.0]}}}, "sample.baton.mu.loguniform: expected 0 < lo"),
+        (
+            {"sample": {"baton.mu": {"normal": {"mean": 0.5, "std": 0.1}}}},
+            "sample.baton.mu.normal: expected {mean, std, min, max}",
         ),
         (
-            {"sample": {"mu": {"normal": {"mean": 0.5, "std": 0, "min": 0.1, "max": 1}}}},
-            "sample.mu.normal: expected std > 0",
+            {"sample": {"baton.mu": {"normal": {"mean": 0.5, "std": 0, "min": 0.1, "max": 1}}}},
+            "sample.baton.mu.normal: expected std > 0",
         ),
-        ({"sample": {"mu": {"choice": []}}}, "sample.mu.choice: expected a non-empty list"),
-        ({"sample": {"mu": {"uniform": [0.4, 0.8], "probability": 1.5}}}, "sample.mu.probability"),
-        ({"sample": {"mu": 0.5}}, "sample.mu: expected a mapping"),
-        ({"sample": {"seed": {"choice": [1, 2]}}}, "sample.seed: each run's seed"),
-        ({"sample": {"release_policy": {"choice": ["lstm", "grab"]}}}, "sample.release_policy: value 'grab'"),
-        ({"sample": {"baton_mass": {"uniform": [-1.0, 1.0]}}}, "sample.baton_mass: value -1.0"),
-        ({"sample": {"baton_mass": {"choice": ["heavy"]}}}, "sample.baton_mass: value 'heavy'"),
+        ({"sample": {"baton.mu": {"choice": []}}}, "sample.baton.mu.choice: expected a non-empty list"),
+        (
+            {"sample": {"baton.mu": {"uniform": [0.4, 0.8], "probability": 1.5}}},
+            "sample.baton.mu.probability",
+        ),
+        ({"sample": {"baton.mu": 0.5}}, "sample.baton.mu: expected a mapping"),
+        ({"sample": {"random_seed": {"choice": [1, 2]}}}, "sample.random_seed: each run's seed"),
+        (
+            {"sample": {"controller.release_policy": {"choice": ["lstm", "grab"]}}},
+            "sample.controller.release_policy: value 'grab'",
+        ),
+        ({"sample": {"baton.mass": {"uniform": [-1.0, 1.0]}}}, "sample.baton.mass: value -1.0"),
+        ({"sample": {"baton.mass": {"choice": ["heavy"]}}}, "sample.baton.mass: value 'heavy'"),
         ({"scenario": {"duratoin": 3}}, "scenario: unknown scenario field 'duratoin'"),
         ({"scenario": 3}, "scenario: expected a mapping"),
         ({"seed": -1}, "seed: expected an integer >= 0"),
@@ -171,10 +191,10 @@ def test_shipped_specs_load_by_name_and_base_relative_to_the_spec(tmp_path):
         spec = load_spec(name)
         assert spec.source.endswith(f"{name}.yaml") and (SPECS / f"{name}.yaml").is_file()
         assert spec.draw(0) == load_spec(SPECS / f"{name}.yaml").draw(0)
-    (tmp_path / "mine.yaml").write_text("baton_mass: 1.7\n")
-    (tmp_path / "spec.yaml").write_text("base: mine.yaml\nsample: {mu: {uniform: [0.4, 0.6]}}\n")
+    (tmp_path / "mine.yaml").write_text("baton:\n  mass: 1.7\n")
+    (tmp_path / "spec.yaml").write_text("base: mine.yaml\nsample: {baton.mu: {uniform: [0.4, 0.6]}}\n")
     spec = load_spec(tmp_path / "spec.yaml", seed=3)
-    assert spec.seed == 3 and spec.scenario_for(0).baton_mass == 1.7
+    assert spec.seed == 3 and spec.scenario_for(0).baton.mass == 1.7
 
 
 def test_feasibility_by_hand():
@@ -182,20 +202,20 @@ def test_feasibility_by_hand():
     scenario = spec.scenario_for(0)
     g = 9.81
     # taker: 2 mu grip_strength 1.05 >= m g; at mu 0.5 and 1.0 kg the taker needs >= 9.34 N
-    weak = scenario.__class__(mu=0.5, baton_mass=1.0)
-    weak.human_taker.grip_strength = 9.0
+    weak = scenario.__class__(baton=BatonConfig(mu=0.5, mass=1.0))
+    weak.taker.human.grip_strength = 9.0
     assert feasibility(weak, g).startswith("taker_grip:")
     # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight, 1.6 mm off
     # the axis, its hand lets the baton slide 22 mm as the weight comes over; at 12 N it keeps it.
-    weak.human_taker.grip_strength = 9.5
+    weak.taker.human.grip_strength = 9.5
     assert feasibility(weak, g).startswith("taker_carry:")
-    weak.human_taker.grip_strength = 12.0
+    weak.taker.human.grip_strength = 12.0
     assert feasibility(weak, g) is None
     # giver: 2 mu grip_max / 1.3 >= m g; grip_max 40 N at mu 0.35 holds 21.5 N, i.e. 2.19 kg
-    heavy = scenario.__class__(mu=0.35, baton_mass=2.3)
-    heavy.human_taker.grip_strength = 100.0
+    heavy = scenario.__class__(baton=BatonConfig(mu=0.35, mass=2.3))
+    heavy.taker.human.grip_strength = 100.0
     assert feasibility(heavy, g).startswith("giver_grip:")
-    heavy.baton_mass = 2.1
+    heavy.baton.mass = 2.1
     assert feasibility(heavy, g) is None
 
 
@@ -206,14 +226,14 @@ def test_a_taker_that_holds_the_weight_but_cannot_carry_it_away_alone_is_not_fea
     # Run 734 of the robustness campaign: the static count passes (15 % to spare), the hand-alone check not.
     cases = Path(__file__).parents[1] / "fixtures" / "cases"
     tipped = load_scenario(cases / "tipped_out_of_a_weak_pinch.yaml")
-    assert 2 * tipped.mu * tipped.human_taker.grip_strength > 1.1 * tipped.baton_mass * 9.81
+    assert 2 * tipped.baton.mu * tipped.taker.human.grip_strength > 1.1 * tipped.baton.mass * 9.81
     assert "as it withdrew" in feasibility(tipped)
 
     # The check runs whatever the friction to spare: a pinch with four times the weight in friction, 127 mm
     # below the centre of a baton the giver grasps 23 mm above it, lets it tip over and fall.
     far = load_scenario(cases / "tipped_over_a_pinch_far_below_its_centre.yaml")
     grip = carry_check.taker_grip(far)
-    assert 2 * far.mu * grip > 4 * far.baton_mass * 9.81
+    assert 2 * far.baton.mu * grip > 4 * far.baton.mass * 9.81
     assert feasibility(far).startswith("taker_carry:") and "dropped it" in feasibility(far)
     calls = []
     monkeypatch.setattr(
@@ -268,7 +288,7 @@ def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_
 
     spec = load_spec("robustness")
     dists = {d.key: d for d in spec.distributions}
-    wanted = {f"human_taker.{name}": bounds for name, bounds in STYLE_RANGES.items()}
+    wanted = {f"taker.human.{name}": bounds for name, bounds in STYLE_RANGES.items()}
     wanted["baton_grip_offset"] = (0.04, 0.10)  # the giver's grasp, above the baton's centre [m]
     for key, bounds in wanted.items():
         assert key in dists, f"robustness.yaml does not draw {key}"
@@ -280,7 +300,7 @@ def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_
         values = np.array([d[key] for d in draws])
         assert lo <= values.min() < lo + 0.05 * (hi - lo) and hi - 0.05 * (hi - lo) < values.max() <= hi, key
     # The shipped spec's sensor faults stay.
-    for key in ("sensor_noise_std", "sensor_bias", "sensor_drift_rate", "sensor_dropout_probability"):
+    for key in ("sensor.noise_std", "sensor_bias", "sensor_drift_rate", "sensor_dropout_probability"):
         assert key in dists
     # Each line of the spec names its unit (a bracket) or says it has none ([1]).
     text = (SPECS / "robustness.yaml").read_text()
@@ -291,24 +311,24 @@ def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_
 
 def test_every_infeasible_reason_names_its_rule_and_its_figures():
     from gripmpc.campaigns.spec import RULES, infeasible_rule
-    from gripmpc.sim.scenario import HandoverScenario, load_scenario
+    from gripmpc.sim.scenario import BatonConfig, HandoverScenario, load_scenario
 
     assert set(RULES) == {"taker_grip", "giver_grip", "taker_carry"}  # stable: reports group by them
     # taker_grip: 8 N per finger at mu 0.4 holds 2 * 0.4 * 8 = 6.4 N, less than 1.6 kg * 9.81 = 15.7 N.
-    weak = HandoverScenario(mu=0.4, baton_mass=1.6)
-    weak.human_taker.grip_strength = 8.0
+    weak = HandoverScenario(baton=BatonConfig(mu=0.4, mass=1.6))
+    weak.taker.human.grip_strength = 8.0
     reason = feasibility(weak, 9.81)
     assert infeasible_rule(reason) == "taker_grip"
     assert "8.0 N per finger at mu 0.40, holds 6.4 N" in reason and "15.7 N weight" in reason
     # At the margin the figures get the decimals that show which is less: 2 * 0.5 * 9.33 * 1.05 = 9.797 N
-    weak = HandoverScenario(mu=0.5, baton_mass=1.0)
-    weak.human_taker.grip_strength = 9.33
+    weak = HandoverScenario(baton=BatonConfig(mu=0.5, mass=1.0))
+    weak.taker.human.grip_strength = 9.33
     assert "(9.80 N with the pads' 5% allowance), less than the baton's 9.81 N weight" in feasibility(
         weak, 9.81
     )
     # giver_grip: grip_max 40 N at mu 0.35 and safety factor 1.3 holds 2 * 0.35 * 40 / 1.3 = 21.5 N < 22.6 N.
-    heavy = HandoverScenario(mu=0.35, baton_mass=2.3)
-    heavy.human_taker.grip_strength = 100.0
+    heavy = HandoverScenario(baton=BatonConfig(mu=0.35, mass=2.3))
+    heavy.taker.human.grip_strength = 100.0
     reason = feasibility(heavy, 9.81)
     assert infeasible_rule(reason) == "giver_grip" and "holds 21.5 N" in reason and "22.6 N weight" in reason
     # taker_carry: the plant says the hand alone cannot keep it (here: it slides while held still).
@@ -325,19 +345,19 @@ def test_every_infeasible_reason_names_its_rule_and_its_figures():
 def test_a_taker_who_aborts_and_does_not_come_back_need_hold_nothing():
     """Its run should end with the giver keeping the baton (``kept``), which a giver that holds on achieves
     whatever the taker's strength: neither taker rule applies. Coming back, it must carry it again."""
-    from gripmpc.sim.scenario import HandoverScenario
+    from gripmpc.sim.scenario import BatonConfig, HandoverScenario, TakerModelConfig
 
-    weak = HandoverScenario(mu=0.4, baton_mass=1.6, taker_abort_time=0.3)
-    weak.human_taker.grip_strength = 8.0
+    weak = HandoverScenario(baton=BatonConfig(mu=0.4, mass=1.6), taker=TakerModelConfig(abort_time=0.3))
+    weak.taker.human.grip_strength = 8.0
     assert feasibility(weak, 9.81) is None
-    weak.human_taker.return_after = 0.5
+    weak.taker.human.return_after = 0.5
     assert feasibility(weak, 9.81).startswith("taker_grip:")
 
 
 def test_a_misspelt_spec_field_suggests_the_nearest_name_in_its_group():
     with pytest.raises(
-        ValueError, match=r"'human_taker\.grip_strenght'; did you mean human_taker\.grip_strength\?$"
+        ValueError, match=r"'taker\.human\.grip_strenght'; did you mean taker\.human\.grip_strength\?$"
     ):
-        parse_spec({"sample": {"human_taker.grip_strenght": {"choice": [30.0]}}})
-    with pytest.raises(ValueError, match=r"unknown scenario field 'baton_mas'; did you mean baton_mass\?$"):
+        parse_spec({"sample": {"taker.human.grip_strenght": {"choice": [30.0]}}})
+    with pytest.raises(ValueError, match=r"unknown scenario field 'baton_mas'; did you mean baton\.mass\?$"):
         parse_spec({"sample": {"baton_mas": {"uniform": [0.5, 1.0]}}})

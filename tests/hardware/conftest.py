@@ -50,10 +50,10 @@ def make_pair(forecaster):
     """``make_pair(overrides, config=None, up_fault=None, log_path=None)`` -> :class:`Pair`."""
 
     def make(overrides=(), config=None, *, up_fault=None, log_path=None) -> Pair:
-        scenario = load_scenario(overrides=["replay=false", *overrides])
+        scenario = load_scenario(overrides=["output.replay=false", *overrides])
         config = config or HardwareConfig(lcm_url="memq://")
         lc, lr = DrakeLcm("memq://"), DrakeLcm("memq://")
-        station = ControllerStation(scenario, config, lc, forecaster=forecaster, log_path=log_path)
+        station = ControllerStation(scenario.controller, config, lc, forecaster=forecaster, log_path=log_path)
         standin = StandIn(scenario, config, lr)
         up = Link(lr, lc, [config.wrench_channel, config.status_channel], fault=up_fault)
         down = Link(lc, lr, [config.command_channel])

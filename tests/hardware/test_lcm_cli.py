@@ -17,7 +17,7 @@ def test_hardware_without_a_robot_holds_the_hold_grip_reports_stale_and_exits_1(
     signals = np.load(out / "signals.npz")
     np.testing.assert_array_equal(signals["grip_command"], np.full(30, 20.0))  # the scenario's hold_grip
     assert signals["release"].max() == 0.0
-    assert {p.name for p in out.iterdir()} >= {"scenario.yaml", "hardware.yaml", "controller.lcmlog"}
+    assert {p.name for p in out.iterdir()} >= {"controller.yaml", "hardware.yaml", "controller.lcmlog"}
     assert capsys.readouterr().out.startswith("controller: stopped after 0.25 s (30 ticks), faulted")
     assert metrics["stale_wrench_events"] == 0  # never fresh, so it never went stale: no event
 
@@ -57,7 +57,9 @@ def test_the_real_time_loop_runs_on_the_cpus_it_is_given_and_gives_them_back():
     cpu = min(before)
     lcm = DrakeLcm("memq://")
     config = HardwareConfig(lcm_url="memq://", cpus=[cpu])
-    station = ControllerStation(load_scenario(None, overrides=["release_policy=hold"]), config, lcm)
+    station = ControllerStation(
+        load_scenario(None, overrides=["controller.release_policy=hold"]).controller, config, lcm
+    )
     seen = []
     run_controller(station, lcm, should_stop=lambda: seen.append(os.sched_getaffinity(0)) or len(seen) > 3)
     assert seen and all(s == {cpu} for s in seen)

@@ -46,7 +46,7 @@ def test_a_wrench_that_stops_holds_the_grip_never_releases_further_says_so_and_r
     fault = WrenchFault(
         "WRIST_FORCE_TORQUE", lambda f, i, msg, data: [] if 1.45 <= msg.timestamp * STAMP_S < 1.75 else [data]
     )
-    pair = make_pair(["duration=2.0"], up_fault=fault)
+    pair = make_pair(["simulation_duration=2.0"], up_fault=fault)
     pair.run()
     m, s = pair.station.metrics(), pair.station.signals()
     assert m["stale_wrench_events"] == 1
@@ -91,7 +91,7 @@ def _mixed_plan(f: WrenchFault, i: int, msg, data: bytes) -> list:
 
 def test_late_reordered_duplicated_nan_and_absurd_samples_are_counted_and_never_used(make_pair):
     fault = WrenchFault("WRIST_FORCE_TORQUE", _mixed_plan)
-    pair = make_pair(["duration=2.0"], up_fault=fault)
+    pair = make_pair(["simulation_duration=2.0"], up_fault=fault)
     pair.run()
     n = fault.i + 1
     outside = [i for i in range(n) if not 100 <= i <= 110]
@@ -121,7 +121,7 @@ def test_a_gripper_short_of_force_and_fingers_that_move_are_reported(make_pair):
         return [msg.encode()]
 
     config = HardwareConfig(lcm_url="memq://", stand_in=StandInConfig(force_scale=0.6))
-    pair = make_pair(["duration=1.0"], config, up_fault=moving)
+    pair = make_pair(["simulation_duration=1.0"], config, up_fault=moving)
     pair.run()
     m, s = pair.station.metrics(), pair.station.signals()
     assert (m["force_not_reached_events"], m["slip_events"]) == (1, 1)
@@ -133,7 +133,7 @@ def test_a_gripper_short_of_force_and_fingers_that_move_are_reported(make_pair):
 def test_missed_deadlines_are_counted_and_the_grip_never_drops_below_the_floor(make_pair):
     """Every 40th tick the controller stalls for three periods: the robot runs on, the controller catches
     up with the newest sample, and every tick (the caught-up ones too) keeps the no-slip floor."""
-    pair = make_pair(["duration=1.6"])
+    pair = make_pair(["simulation_duration=1.6"])
     station, standin = pair.station, pair.standin
     stalls = 0
     while not standin.done():

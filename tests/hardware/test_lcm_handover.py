@@ -46,7 +46,7 @@ def test_a_clean_link_counts_no_boundary_event_and_the_grip_stays_on_the_floor(c
 
 def test_the_recorded_log_replayed_offline_reproduces_every_command(clean, forecaster):
     pair, _, _, log_path = clean
-    replay = replay_log(log_path, pair.station.scenario, pair.station.config, forecaster=forecaster)
+    replay = replay_log(log_path, pair.station.controller, pair.station.config, forecaster=forecaster)
     assert replay == {
         "ticks": pair.station.ticks,
         "identical": pair.station.ticks,
@@ -75,5 +75,5 @@ def test_a_replay_with_one_wrench_changed_differs_from_that_tick_on(clean, forec
                 msg.fz += 2.0
                 data, changed_at = msg.encode(), round(event.utime / (1e6 / 120))
             out.write(event.utime, event.channel, data)
-    replay = replay_log(altered, pair.station.scenario, pair.station.config, forecaster=forecaster)
+    replay = replay_log(altered, pair.station.controller, pair.station.config, forecaster=forecaster)
     assert replay["first_mismatch_tick"] == changed_at

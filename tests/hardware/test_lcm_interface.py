@@ -279,7 +279,7 @@ def test_the_controller_station_applies_the_configured_limits():
     from gripmpc.sim.scenario import load_scenario
 
     handles = build_controller_diagram(
-        load_scenario(None, overrides=["release_policy=hold"]), HardwareConfig()
+        load_scenario(None, overrides=["controller.release_policy=hold"]).controller, HardwareConfig()
     )
     _check_limits(handles.wrench_receiver)
 

@@ -68,7 +68,7 @@ def _run(netns: str, tmp_path: Path, *, peer_unit: str, settings=(), duration: f
 
 def _wsg_floor() -> float:
     """The no-slip floor of the held 0.8 kg as a WSG force [N] (both fingers), by hand: safety × m g / μ."""
-    mpc = controller_config(load_scenario())
+    mpc = controller_config(load_scenario().controller)
     return HardwareConfig().force_per_grip * mpc.safety_factor * MASS * GRAVITY / (2.0 * mpc.mu)
 
 
@@ -139,4 +139,4 @@ def test_a_peer_whose_stamps_mismatch_the_configured_unit_gets_the_report_at_onc
     commands = np.array(peer["commands"])
     config, scenario = HardwareConfig(), load_scenario()
     assert np.all(commands[:, 2] == config.closed_position_mm)  # never opened, the load gone or not
-    np.testing.assert_allclose(commands[:, 3], config.force_per_grip * scenario.hold_grip)
+    np.testing.assert_allclose(commands[:, 3], config.force_per_grip * scenario.controller.hold_grip)

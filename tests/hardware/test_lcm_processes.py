@@ -13,8 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from gripmpc.hardware import load_hardware_config, replay_log
-from gripmpc.sim.scenario import load_scenario
+from gripmpc.hardware import load_controller_config, load_hardware_config, replay_log
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 REPO = Path(__file__).resolve().parents[2]
@@ -28,7 +27,9 @@ def test_the_two_commands_hand_over_in_their_own_namespace_and_the_log_replays(n
     env = {**os.environ, "PYTHONPATH": str(REPO), "DRAKE_ALLOW_NETWORK": "lcm:package_map"}
     robot_out, controller_out = tmp_path / "robot", tmp_path / "controller"
     robot = subprocess.Popen(
-        _gripmpc(netns, "simulate", "--as-hardware", URL, "--out", str(robot_out), "--set", "replay=false"),
+        _gripmpc(
+            netns, "simulate", "--as-hardware", URL, "--out", str(robot_out), "--set", "output.replay=false"
+        ),
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -63,9 +64,9 @@ def test_the_two_commands_hand_over_in_their_own_namespace_and_the_log_replays(n
     # one tick per 1/120 s of the run; a few catch-up ticks after a stall on a loaded machine
     assert round(2.9 * 120) <= controller_metrics["ticks"] <= round(2.9 * 120) + 12
     assert controller_metrics["wrench_messages"]["accepted"] > 0
-    scenario = load_scenario(controller_out / "scenario.yaml")
+    controller = load_controller_config(controller_out / "controller.yaml")
     config = load_hardware_config(controller_out / "hardware.yaml")
-    replay = replay_log(controller_out / "controller.lcmlog", scenario, config)
+    replay = replay_log(controller_out / "controller.lcmlog", controller, config)
     assert replay["identical"] == replay["ticks"] == controller_metrics["ticks"]
     # The handover itself is judged only where both halves kept real time: on a machine too loaded for that
     # the controller's wall-clock duration ends before the stand-in's handover does (benchmarks/bench_lcm.py

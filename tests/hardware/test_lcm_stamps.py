@@ -33,7 +33,7 @@ class StampProbe:
 def test_the_stand_in_stamps_in_the_configured_unit_and_the_controller_takes_every_sample(make_pair, unit):
     config = HardwareConfig(lcm_url="memq://", wrench_stamp_unit=unit)
     probe = StampProbe(config.wrench_channel)
-    pair = make_pair(["duration=1.0"], config, up_fault=probe)
+    pair = make_pair(["simulation_duration=1.0"], config, up_fault=probe)
     pair.run()
     # The stand-in publishes after each of its ticks: sample k at (k + 1) periods, in whole counts of unit.
     k = np.arange(len(probe.stamps))
@@ -57,7 +57,9 @@ def test_a_sensor_stamping_in_microseconds_against_the_default_is_reported_and_t
     controller (default: ms) reports it at the fifth sample, 42 ms into the run, with the report naming the
     field and 'us'; it never releases and holds the hold grip; it ends faulted, its status line says so."""
     config = HardwareConfig(lcm_url="memq://")
-    pair = make_pair(["duration=2.5"], config, up_fault=StampProbe(config.wrench_channel, scale=1000))
+    pair = make_pair(
+        ["simulation_duration=2.5"], config, up_fault=StampProbe(config.wrench_channel, scale=1000)
+    )
     pair.run()
     station = pair.station
     m, s = station.metrics(), station.signals()
@@ -69,5 +71,5 @@ def test_a_sensor_stamping_in_microseconds_against_the_default_is_reported_and_t
     assert m["faulted"] and m["release_start_s"] is None and m["stale_wrench_events"] == 0
     assert np.all(s["wrench_valid"][first:] == 0.0)
     scenario = pair.standin.scenario
-    np.testing.assert_array_equal(s["grip_command"], np.full(station.ticks, scenario.hold_grip))
+    np.testing.assert_array_equal(s["grip_command"], np.full(station.ticks, scenario.controller.hold_grip))
     assert re.match(r"t=\s+2\.49 s  STAMPS   grip  20\.00 N", station.status_line()), station.status_line()

@@ -16,7 +16,9 @@ CASES = Path(__file__).parents[1] / "fixtures" / "cases"
 
 
 def _style(scenario, **fields):
-    return dc.replace(scenario, human_taker=dc.replace(scenario.human_taker, **fields))
+    return dc.replace(
+        scenario, taker=dc.replace(scenario.taker, human=dc.replace(scenario.taker.human, **fields))
+    )
 
 
 def test_the_default_taker_carries_the_baton_away():
@@ -33,7 +35,7 @@ def test_a_weak_pinch_off_the_axis_lets_a_heavy_baton_tip_out_of_the_hand_as_it_
     # 15 % to spare, but its pinch sits 2.9 mm off the axis, 80 mm below the centre.
     scenario = load_scenario(CASES / "tipped_out_of_a_weak_pinch.yaml")
     check = check_taker_carry(scenario)
-    assert check.grip_n == pytest.approx(scenario.human_taker.grip_strength)  # at its strength
+    assert check.grip_n == pytest.approx(scenario.taker.human.grip_strength)  # at its strength
     assert not check.carried and check.dropped and check.drop_m > 0.5
     assert check.hold_slip_mm < 1.0  # it held the baton until it withdrew
     assert "dropped it" in check.reason and "as it withdrew" in check.reason
@@ -49,7 +51,7 @@ def test_a_weak_pinch_off_the_axis_lets_the_baton_slide_as_the_weight_comes_over
     # before the hand withdraws. The handover (the campaign's giver) slid it as far.
     scenario = load_scenario(CASES / "slid_down_an_off_axis_pinch.yaml")
     check = check_taker_carry(scenario)
-    assert check.grip_n == pytest.approx(scenario.human_taker.grip_strength)
+    assert check.grip_n == pytest.approx(scenario.taker.human.grip_strength)
     assert check.sunk and not check.dropped and not check.carried
     assert 15.0 < check.slip_mm < 30.0 and check.hold_slip_mm > 10.0  # it slid before the hand withdrew
     assert "let it slide before it withdrew" in check.reason and "4.8 mm off" in check.reason
@@ -66,36 +68,36 @@ def test_a_pinch_far_below_the_centre_lets_the_baton_tip_over_with_four_times_it
     lower end. The handover drops it once the giver has let go; so does the check."""
     scenario = load_scenario(CASES / "tipped_over_a_pinch_far_below_its_centre.yaml")
     check = check_taker_carry(scenario)
-    assert 2 * scenario.mu * check.grip_n > 4 * scenario.baton_mass * 9.81
+    assert 2 * scenario.baton.mu * check.grip_n > 4 * scenario.baton.mass * 9.81
     assert check.dropped and check.drop_m > 0.1 and check.slip_mm > 50.0
     metrics = simulate(scenario, tick_timing=False).verdict.metrics
     assert metrics["outcome"] == "dropped" and metrics["lowest_baton_drop_m"] > 0.1
     # With the giver's grasp of the shipped scenarios (70 mm above the centre) the same hand carries it.
-    assert check_taker_carry(dc.replace(scenario, baton_grip_offset=0.07)).carried
+    assert check_taker_carry(dc.replace(scenario, baton=dc.replace(scenario.baton, grip_offset=0.07))).carried
 
 
 def test_a_taker_whose_grip_never_becomes_firm_never_takes_the_baton():
     # A run too short for the default taker to touch the baton (at about 1.06 s): the gentle giver never lets
     # go, and the check says the taker did not take it.
-    check = check_taker_carry(load_scenario(overrides=["duration=1.0"]))
+    check = check_taker_carry(load_scenario(overrides=["simulation_duration=1.0"]))
     assert not check.carried and check.sunk and np.isinf(check.slip_mm)
     assert check.reason.endswith("it never took it")
 
 
 def test_taker_grip_and_the_gentle_givers_grip_by_hand():
-    scenario = load_scenario(overrides=["baton_mass=1.0", "human_taker.grip_strength=30.0"])
+    scenario = load_scenario(overrides=["baton.mass=1.0", "taker.human.grip_strength=30.0"])
     assert taker_grip(scenario, 10.0) == pytest.approx(30.0)  # 20 + 1.8 * 10 = 38, capped
-    scenario = load_scenario(overrides=["baton_mass=0.5"])
+    scenario = load_scenario(overrides=["baton.mass=0.5"])
     assert taker_grip(scenario, 10.0) == pytest.approx(29.0)
     # The hold grip (20 N), or 1.3 m g / (2 mu) if more (1.8 kg at mu 0.4: 28.7 N), at most grip_max (40 N).
     assert gentle_hold_grip(load_scenario(), 9.81) == pytest.approx(20.0)
-    heavy = load_scenario(overrides=["baton_mass=1.8", "mu=0.4"])
+    heavy = load_scenario(overrides=["baton.mass=1.8", "baton.mu=0.4"])
     assert gentle_hold_grip(heavy, 9.81) == pytest.approx(1.3 * 1.8 * 9.81 / 0.8)
-    assert gentle_hold_grip(load_scenario(overrides=["baton_mass=1.8", "mu=0.2"]), 9.81) == 40.0
+    assert gentle_hold_grip(load_scenario(overrides=["baton.mass=1.8", "baton.mu=0.2"]), 9.81) == 40.0
 
 
 def test_the_check_names_what_it_cannot_take():
     with pytest.raises(ValueError, match="taker_model"):
-        check_taker_carry(load_scenario(overrides=["taker_model=scripted"]))
+        check_taker_carry(load_scenario(overrides=["taker.model=scripted"]))
     with pytest.raises(ValueError, match="release"):
         check_taker_carry(load_scenario(), release=0.0)

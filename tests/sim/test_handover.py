@@ -27,7 +27,7 @@ G = 9.81
 def sim(*overrides, scenario=None, forecaster=None):
     """Simulate a shipped scenario (None = the defaults) headless, with ``--set``-style overrides."""
     return simulate(
-        load_scenario(scenario, overrides=["replay=false", *overrides]),
+        load_scenario(scenario, overrides=["output.replay=false", *overrides]),
         tick_timing=False,
         forecaster=forecaster,
     )
@@ -53,12 +53,12 @@ def nominal(tmp_path_factory):
     out = tmp_path_factory.mktemp("nominal")
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):  # capsys is per test
-        code = cli_main(["simulate", "--out", str(out), "--set", "replay=false", "--save-signals"])
+        code = cli_main(["simulate", "--out", str(out), "--set", "output.replay=false", "--save-signals"])
     return code, json.loads((out / "metrics.json").read_text()), out, stdout.getvalue(), stderr.getvalue()
 
 
 def test_diagram_is_named_and_wired_by_name():
-    handles = build_handover_diagram(load_scenario(overrides=["replay=false"]))
+    handles = build_handover_diagram(load_scenario(overrides=["output.replay=false"]))
     assert handles.diagram.get_name() == "handover"
     names = {s.get_name() for s in handles.diagram.GetSystems()}
     assert {
@@ -98,7 +98,7 @@ def test_diagram_is_named_and_wired_by_name():
 
 
 def test_scenario_mass_reaches_the_plant():
-    handles = build_handover_diagram(load_scenario(overrides=["replay=false", "baton_mass=1.8"]))
+    handles = build_handover_diagram(load_scenario(overrides=["output.replay=false", "baton.mass=1.8"]))
     plant_context = handles.plant.GetMyContextFromRoot(handles.create_context())
     assert handles.scene.baton_body.get_mass(plant_context) == pytest.approx(1.8)
 
@@ -147,30 +147,34 @@ def test_the_margin_from_the_plants_squeeze_is_non_negative_while_the_giver_must
 # -- every failure the honest simulation fixed, as a regression run ------------------------------------------
 REGRESSIONS = {
     # mu = 0.2: the baton slid 86 mm and was still falling at 3 s, yet "transferred".
-    "scripted_mu_0.2": (["taker_model=scripted", "mu=0.2"], None, "transferred"),
+    "scripted_mu_0.2": (["taker.model=scripted", "baton.mu=0.2"], None, "transferred"),
     # The taker leaves 10 % of the weight: the floor kept the fingers on, the lift dragged it 36 mm.
-    "scripted_residual_load": (["taker_model=scripted", "taker.load_share=0.9"], None, "transferred"),
+    "scripted_residual_load": (
+        ["taker.model=scripted", "taker.scripted.load_share=0.9"],
+        None,
+        "transferred",
+    ),
     # A slower, lighter taker grip: 38 mm dragged.
     "scripted_slow_light_grip": (
-        ["taker_model=scripted", "taker.close_duration=0.75", "taker.grip=20"],
+        ["taker.model=scripted", "taker.scripted.close_duration=0.75", "taker.scripted.grip=20"],
         None,
         "transferred",
     ),
     # A biased, noisy sensor: the bias read as load, the fingers never opened (26 mm).
     "scripted_biased_sensor": (
-        ["taker_model=scripted", "sensor_noise_std=0.3", "sensor_bias=0.8"],
+        ["taker.model=scripted", "sensor.noise_std=0.3", "sensor.bias=0.8"],
         None,
         "transferred",
     ),
     "human_biased_sensor": ([], "biased_sensor", "transferred"),
-    "human_negative_bias": (["sensor_noise_std=0.3", "sensor_bias=-0.8"], None, "transferred"),
+    "human_negative_bias": (["sensor.noise_std=0.3", "sensor.bias=-0.8"], None, "transferred"),
     "human_mu_0.2": ([], "very_low_friction", "transferred"),
     "human_lifts_first": ([], "taker_lifts_first", "transferred"),
     "human_returns_after_abort": ([], "taker_returns", "transferred"),
     # A compliant arm with a small lift tugs while the giver still carries half of a 1.08 kg baton: it used
     # to stop holding up the load while it pulled, and dragged the baton 7.9 mm through the giver's fingers.
     "human_tugs_while_holding_up": (
-        ["baton_mass=1.08", "human_taker.stiffness=275", "human_taker.lift_height=0.0045"],
+        ["baton.mass=1.08", "taker.human.stiffness=275", "taker.human.lift_height=0.0045"],
         None,
         "transferred",
     ),
@@ -193,9 +197,11 @@ def test_each_fixed_failure_now_ends_as_it_should(regression):
 
 
 PULLED_OUT = Path(__file__).parents[1] / "fixtures" / "cases" / "pulled_out_harder_than_held.yaml"
-PASSIVE_TAKER = "human_taker.load_rate=0"  # takes the load only through its lift's spring, as the campaign's
+PASSIVE_TAKER = "taker.human.load_rate=0"  # takes the load only through its lift's spring, as the campaign's
 # takers did when the earlier cases were found
-HELD_UNTIL_RELEASE = "predictor.follow_before_release=false"  # the grip held until release, as when the
+HELD_UNTIL_RELEASE = (
+    "controller.predictor.follow_before_release=false"  # the grip held until release, as when the
+)
 # earlier cases were found (a grip that already falls with a fast lift before the trigger avoids some of them)
 
 
@@ -209,7 +215,9 @@ def test_a_taker_who_pulls_harder_than_the_jaws_can_hold_is_given_the_baton_not_
     m = sim(PASSIVE_TAKER, scenario=str(PULLED_OUT)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 2.0 and m["lowest_baton_drop_m"] < 0.02
-    held_on = sim(PASSIVE_TAKER, "let_go.overpowered_samples=1000000", scenario=str(PULLED_OUT)).metrics
+    held_on = sim(
+        PASSIVE_TAKER, "controller.let_go.overpowered_samples=1000000", scenario=str(PULLED_OUT)
+    ).metrics
     assert held_on["outcome"] == "yanked" and held_on["max_slip_mm"] > 5.0, held_on["reason"]
 
 
@@ -220,14 +228,14 @@ def test_a_biased_sensor_does_not_close_the_opening_fingers_on_a_baton_being_lif
     """A campaign run: the taker lifts the baton out of the fingers; once contact is lost the sensor's 0.92 N
     offset reads as a last bit of load, whose floor would close the opening fingers again (command 0 -> 2 N)
     for the rest of the let-go's dwell. Below the open threshold the giver lets go at once: transferred. The
-    ablation (``let_go.opened_grip=0``) drags the baton more than 2 mm through the fingers: yanked. The
-    taker takes the load only through its lift's spring (:data:`PASSIVE_TAKER`) and the giver holds its
+    ablation (``controller.let_go.opened_grip=0``) drags the baton more than 2 mm through the fingers: yanked.
+    The taker takes the load only through its lift's spring (:data:`PASSIVE_TAKER`) and the giver holds its
     grip until release (:data:`HELD_UNTIL_RELEASE`)."""
     m = sim(PASSIVE_TAKER, HELD_UNTIL_RELEASE, scenario=str(LIFTED_AWAY)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 0.5
     ablated = sim(
-        PASSIVE_TAKER, HELD_UNTIL_RELEASE, "let_go.opened_grip=0", scenario=str(LIFTED_AWAY)
+        PASSIVE_TAKER, HELD_UNTIL_RELEASE, "controller.let_go.opened_grip=0", scenario=str(LIFTED_AWAY)
     ).metrics
     assert ablated["outcome"] == "yanked" and ablated["max_slip_mm"] > 4.0, ablated["reason"]
 
@@ -276,9 +284,9 @@ def test_the_learned_grip_falls_with_a_fast_lift_before_the_trigger_confirms_the
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 0.5 and m["min_no_slip_margin_before_release_n"] >= 0.0
     for other in (
-        "predictor.follow_before_release=false",
-        "release_policy=threshold",
-        "release_policy=loadshare",
+        "controller.predictor.follow_before_release=false",
+        "controller.release_policy=threshold",
+        "controller.release_policy=loadshare",
     ):
         o = sim(other, scenario=str(LIFTED_FAST)).metrics
         assert o["outcome"] == "transferred", (other, o["reason"])
@@ -321,7 +329,7 @@ def test_a_taker_too_weak_to_hold_the_baton_does_not_make_the_robot_drop_it(take
     The scripted one grips 8 N (2 mu 8 N just above m g): the giver hands it over, and it stays in the
     taker's hand — whatever slides there is the taker's grip at its limit, not a drop."""
     if taker == "scripted":
-        m = sim("taker_model=scripted", "taker.grip=8").metrics
+        m = sim("taker.model=scripted", "taker.scripted.grip=8").metrics
         assert m["outcome"] in ("transferred", "sunk")
         assert m["taker_load_share_final"] == pytest.approx(1.0, abs=0.05)
     else:
@@ -335,7 +343,7 @@ def test_a_weak_taker_is_never_given_the_baton_however_long_it_tries():
     """The weak taker carries up to 64 % while it tugs, so the giver's share dips towards the let-go share
     (0.2) and back: over 4.5 s (1.5 s more than the shipped scenario) the giver must still never let go to
     it. A let-go hysteresis from 0.2 up to the regrip share (0.5) drops the baton here at 3.0 s."""
-    m = sim("duration=4.5", scenario="weak_taker").metrics
+    m = sim("simulation_duration=4.5", scenario="weak_taker").metrics
     assert m["outcome"] in ("stuck", "kept"), m["reason"]
     assert m["last_giver_contact_s"] == pytest.approx(4.5)  # the giver's fingers never left it
     assert m["lowest_baton_drop_m"] < 0.01
@@ -353,10 +361,10 @@ def test_a_load_handed_back_mid_release_is_regripped_without_slip_when_the_floor
     """taker_abort: the learned grip has fallen with the release to the floor of the third of the weight
     the giver still carries when the taker hands the load back (its support falls over 0.1 s). With the
     floor leading the rising load by the loop's latency (``load_lead``, 25 ms) the giver re-grips without
-    slip (measured: 0.03 mm, jerk 1.7 m/s³); with the floor of the load as sensed (``load_lead=0``) the
-    load outruns the grip and the baton slips (0.70 mm, jerk 36.5 m/s³)."""
+    slip (measured: 0.03 mm, jerk 1.7 m/s³); with the floor of the load as sensed (``controller.load_lead=0``)
+    the load outruns the grip and the baton slips (0.70 mm, jerk 36.5 m/s³)."""
     led = sim(scenario="taker_abort").metrics
-    sensed = sim("load_lead=0", scenario="taker_abort").metrics
+    sensed = sim("controller.load_lead=0", scenario="taker_abort").metrics
     assert led["outcome"] == sensed["outcome"] == "kept"
     assert led["max_slip_mm"] < 0.1 and led["baton_jerk_peak"] < 5.0
     assert sensed["max_slip_mm"] > 0.4 and sensed["baton_jerk_peak"] > 20.0
@@ -376,7 +384,9 @@ def policies():
         ("hold", "mpc"),
         ("constant_forecast", "mpc"),
     ):
-        runs[(policy, controller)] = sim(f"release_policy={policy}", f"controller={controller}").metrics
+        runs[(policy, controller)] = sim(
+            f"controller.release_policy={policy}", f"controller.grip_controller={controller}"
+        ).metrics
     return runs
 
 
@@ -404,7 +414,9 @@ def test_a_taker_who_withdraws_while_held_does_not_lunge_when_let_go(scenario):
     up with a plan that ran ahead: the baton's jerk peak stays that of the let-go, and opening at the trigger
     (the weight stepped onto the taker's compliant hand) still gives >= 3x it."""
     default = sim(scenario=scenario).metrics
-    opened = sim("release_policy=threshold", "controller=direct", scenario=scenario).metrics
+    opened = sim(
+        "controller.release_policy=threshold", "controller.grip_controller=direct", scenario=scenario
+    ).metrics
     assert default["outcome"] == opened["outcome"] == "transferred"
     assert opened["baton_jerk_peak"] >= 3.0 * default["baton_jerk_peak"]
 
@@ -416,12 +428,12 @@ def test_the_mpc_matters_the_learned_release_without_it_drags_the_baton_through_
     the taker aborts mid-transfer (taker_abort), the release without the MPC goes on opening, so the baton
     is left in the hand of a taker who wanted to give it back; through the MPC the giver re-grips and keeps
     it."""
-    direct = sim("controller=direct", scenario="very_low_friction").metrics
-    mpc = sim("controller=mpc", scenario="very_low_friction").metrics
+    direct = sim("controller.grip_controller=direct", scenario="very_low_friction").metrics
+    mpc = sim("controller.grip_controller=mpc", scenario="very_low_friction").metrics
     assert direct["outcome"] == "yanked" and not direct["ok"] and direct["max_slip_mm"] > 2.0
     assert mpc["outcome"] == "transferred" and mpc["ok"] and mpc["max_slip_mm"] < 0.1
-    direct = sim("controller=direct", scenario="taker_abort").metrics
-    mpc = sim("controller=mpc", scenario="taker_abort").metrics
+    direct = sim("controller.grip_controller=direct", scenario="taker_abort").metrics
+    mpc = sim("controller.grip_controller=mpc", scenario="taker_abort").metrics
     assert direct["outcome"] == "transferred" and direct["expected_outcome"] == "transferred"  # it held on
     assert mpc["outcome"] == "kept" and mpc["ok"] and mpc["lowest_baton_drop_m"] < 0.01
 
@@ -439,8 +451,8 @@ def test_the_forecasters_output_changes_the_handover():
     replaced by zeros, its grip reference sent straight to the actuator: the learned profile stretches the
     release over the transfer and cuts the baton's jerk peak; with zeros the fingers open at the trigger."""
     real = load_forecaster()
-    learned = sim("controller=direct", forecaster=real).metrics
-    zeroed = sim("controller=direct", forecaster=ConstantForecast(real, 0.0)).metrics
+    learned = sim("controller.grip_controller=direct", forecaster=real).metrics
+    zeroed = sim("controller.grip_controller=direct", forecaster=ConstantForecast(real, 0.0)).metrics
     assert learned["outcome"] == "transferred"
     assert learned["release_duration_ms"] > 3 * zeroed["release_duration_ms"]
     assert zeroed["baton_jerk_peak"] > 3 * learned["baton_jerk_peak"]
@@ -462,11 +474,11 @@ def test_in_closed_loop_the_trained_model_beats_the_constant_mean_forecaster(pol
 def test_dropped_wrench_samples_never_cause_a_release():
     """The giver holds alone (the taker never comes) with 20 % dropped and noisy wrist samples."""
     r = sim(
-        "duration=1.2",
-        "sensor_dropout_probability=0.2",
-        "sensor_noise_std=0.1",
-        "seed=3",
-        "human_taker.reach_start=10",
+        "simulation_duration=1.2",
+        "sensor.dropout_probability=0.2",
+        "sensor.noise_std=0.1",
+        "random_seed=3",
+        "taker.human.reach_start=10",
     )
     s = r.signals
     assert np.isnan(s["wrench_G"]).any(axis=1).sum() > 20  # faults really happened
@@ -483,13 +495,13 @@ def test_a_drop_exits_1(tmp_path):
             "--out",
             str(tmp_path),
             "--set",
-            "replay=false",
+            "output.replay=false",
             "--scenario",
             "weak_taker",
             "--set",
-            "release_policy=threshold",
+            "controller.release_policy=threshold",
             "--set",
-            "controller=direct",
+            "controller.grip_controller=direct",
             "--set",
             "expected_outcome=null",
         ]
@@ -502,31 +514,31 @@ def test_a_drop_exits_1(tmp_path):
 @pytest.mark.parametrize(
     "item, named",
     [
-        ("release_policy=nope", "release_policy"),
-        ("controller=pid", "controller"),
-        ("taker_model=robot", "taker_model"),
-        ("human_taker.stiffness=-5", "human_taker.stiffness"),
-        ("human_taker.rise_time=0", "human_taker.rise_time"),
-        ("human_taker=fast", "human_taker"),
-        ("human_taker.style=fast", "human_taker.style"),
+        ("controller.release_policy=nope", "release_policy"),
+        ("controller.grip_controller=pid", "controller"),
+        ("taker.model=robot", "taker_model"),
+        ("taker.human.stiffness=-5", "taker.human.stiffness"),
+        ("taker.human.rise_time=0", "taker.human.rise_time"),
+        ("taker.human=fast", "human_taker"),
+        ("taker.human.style=fast", "taker.human.style"),
         ("expected_outcome=won", "expected_outcome"),
-        ("let_go.share=-1", "let_go.share"),
-        ("load_lead=-0.01", "scenario.load_lead"),
-        ("load_lead=0.5", "scenario.load_lead"),
+        ("controller.let_go.share=-1", "controller.let_go.share"),
+        ("controller.load_lead=-0.01", "scenario.controller.load_lead"),
+        ("controller.load_lead=0.5", "scenario.controller.load_lead"),
     ],
 )
 def test_bad_scenario_input_is_a_clear_error_with_exit_2(tmp_path, capsys, item, named):
-    code = cli_main(["simulate", "--out", str(tmp_path), "--set", "replay=false", "--set", item])
+    code = cli_main(["simulate", "--out", str(tmp_path), "--set", "output.replay=false", "--set", item])
     err = capsys.readouterr().err
     assert code == 2
     assert named in err and "Traceback" not in err
 
 
 def test_a_short_run_writes_a_self_contained_replay(tmp_path):
-    """replay=true (the CLI default) records Meshcat into replay.html: one file, scripts inlined."""
+    """output.replay=true (the CLI default) records Meshcat into replay.html: one file, scripts inlined."""
     from gripmpc.sim.run import run
 
-    metrics = run(load_scenario(overrides=["duration=0.2"]), tmp_path)
+    metrics = run(load_scenario(overrides=["simulation_duration=0.2"]), tmp_path)
     html = (tmp_path / "replay.html").read_text()
     assert metrics["outputs"]["replay"].endswith("replay.html") and len(html) > 100_000
     assert '<script src="http' not in html  # nothing to fetch: viewable offline
@@ -544,5 +556,5 @@ def test_a_fast_stiff_lift_is_let_go_before_it_drags_the_baton_through_the_finge
     m = sim(scenario=str(SNATCHED)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 1.0
-    late = sim("let_go.lifted_samples=6", scenario=str(SNATCHED)).metrics
+    late = sim("controller.let_go.lifted_samples=6", scenario=str(SNATCHED)).metrics
     assert late["outcome"] == "yanked" and late["max_slip_mm"] > 2.0, late["reason"]

@@ -217,9 +217,9 @@ def test_the_constructor_takes_no_baton_mass_or_weight():
 )
 def test_bad_config_raises_naming_the_field(field, value):
     config = dc.replace(HumanTakerConfig(), **{field: value})
-    with pytest.raises(ValueError, match=f"human_taker.{field}"):
+    with pytest.raises(ValueError, match=f"taker.human.{field}"):
         validate_human_taker(config, None)
-    with pytest.raises(ValueError, match=f"human_taker.{field}"):
+    with pytest.raises(ValueError, match=f"taker.human.{field}"):
         HumanTaker(config)
 
 
@@ -525,7 +525,7 @@ def test_a_hand_that_touched_short_of_its_aim_keeps_the_baton_through_a_fast_sti
     from gripmpc.sim.scenario import load_scenario
 
     case = Path(__file__).parents[1] / "fixtures" / "cases" / "touched_before_its_reach_ended.yaml"
-    result = simulate(load_scenario(case, overrides=["replay=false"]), tick_timing=False)
+    result = simulate(load_scenario(case, overrides=["output.replay=false"]), tick_timing=False)
     m = result.verdict.metrics
     assert m["outcome"] == "transferred", m["reason"]
     assert m["lowest_baton_drop_m"] < 0.05 and m["taker_slip_mm"] < 10.0 and m["max_slip_mm"] < 2.0

@@ -28,11 +28,11 @@ def runs():
     """name -> (signals, their verdict's metrics, log period [s])."""
     out = {}
     for name, (scenario, expected) in RUNS.items():
-        s = load_scenario(scenario, overrides=["replay=false", "duration=2.4"])
+        s = load_scenario(scenario, overrides=["output.replay=false", "simulation_duration=2.4"])
         signals = simulate(s, tick_timing=False).signals
         metrics = judge(signals).metrics
         assert metrics["outcome"] == expected  # the runs are what their names say
-        out[name] = (signals, metrics, s.log_period)
+        out[name] = (signals, metrics, s.output.log_period)
     return out
 
 

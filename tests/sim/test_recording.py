@@ -78,12 +78,15 @@ def test_a_bad_period_raises_naming_it(period):
 
 
 def test_a_run_that_ends_between_log_periods_is_judged_on_its_real_steps():
-    """``duration=3.7``: at 120 Hz the last periodic sample falls 4.4e-16 s before the forced publish at the
-    final time. Recorded as two samples, the judge saw the transferred baton move at 2e8 m/s relative to the
-    taker's hand (``sunk``). One sample: the run is transferred, the baton at rest in the taker's hand."""
-    result = simulate(load_scenario(overrides=["replay=false", "duration=3.7"]), tick_timing=False)
+    """``simulation_duration=3.7``: at 120 Hz the last periodic sample falls 4.4e-16 s before the forced
+    publish at the final time. Recorded as two samples, the judge saw the transferred baton move at 2e8 m/s
+    relative to the taker's hand (``sunk``). One sample: the run is transferred, the baton at rest in the
+    taker's hand."""
+    result = simulate(
+        load_scenario(overrides=["output.replay=false", "simulation_duration=3.7"]), tick_timing=False
+    )
     t = result.signals["t"]
-    period = result.handles.scenario.log_period
+    period = result.handles.scenario.output.log_period
     assert t[-1] == pytest.approx(3.7, abs=1e-12)
     assert np.diff(t).min() > 0.5 * period
     verdict = judge(result.signals)

@@ -64,11 +64,11 @@ def shots(tmp_path_factory):
     """Screenshots of a run's replay.html, ending just after the transfer (the frame the screenshot shows),
     and of the same page with the geometry hidden."""
     out = tmp_path_factory.mktemp("replay")
-    run(load_scenario(overrides=["duration=1.8"]), out)
+    run(load_scenario(overrides=["simulation_duration=1.8"]), out)
     page = (out / "replay.html").read_text()
     end = page.rindex("</body>")
     (out / "hidden.html").write_text(page[:end] + HIDE_GEOMETRY + page[end:])
-    return screenshot(out / "replay.html", out / "replay.png"), screenshot(
+    return screenshot(out / "replay.html", out / "output.replay.png"), screenshot(
         out / "hidden.html", out / "hidden.png"
     )
 

@@ -33,7 +33,7 @@ def test_the_generated_table_covers_every_shipped_scenario():
 @pytest.mark.parametrize("name", sorted(GENERATED))
 def test_shipped_scenario_ends_as_expected_with_the_generated_figures(name):
     want = GENERATED[name]
-    m = simulate(load_scenario(name, overrides=["replay=false"]), tick_timing=False).metrics
+    m = simulate(load_scenario(name, overrides=["output.replay=false"]), tick_timing=False).metrics
     assert m["outcome"] == m["expected_outcome"] == want["outcome"] == want["expected_outcome"], m["reason"]
     assert m["ok"] and not m["dropped"]
     assert m["plant_time_step"] == want["plant_time_step"]

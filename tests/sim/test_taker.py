@@ -221,10 +221,10 @@ def aborts():
         after: simulate(
             load_scenario(
                 overrides=[
-                    "replay=false",
-                    "taker_model=scripted",
-                    "duration=2.8",
-                    f"taker_abort_time={after}",
+                    "output.replay=false",
+                    "taker.model=scripted",
+                    "simulation_duration=2.8",
+                    f"taker.abort_time={after}",
                 ]
             ),
             tick_timing=False,

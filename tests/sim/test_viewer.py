@@ -132,7 +132,16 @@ def test_simulate_meshcat_serves_localhost_and_lingers_as_asked(tmp_path, capsys
         calls.append((seconds, listening_addresses(meshcat.port()), meshcat.web_url()))
 
     monkeypatch.setattr(viewer, "linger", fake_linger)
-    argv = ["simulate", "--meshcat", "--linger", "2.5", "--set", "duration=0.2", "--out", str(tmp_path)]
+    argv = [
+        "simulate",
+        "--meshcat",
+        "--linger",
+        "2.5",
+        "--set",
+        "simulation_duration=0.2",
+        "--out",
+        str(tmp_path),
+    ]
     assert main(argv) in (0, 1)  # a 0.2 s run does not hand over; the viewer is what is checked here
     ((seconds, bound, url),) = calls
     assert seconds == 2.5 and bound == {"127.0.0.1"}

@@ -165,28 +165,28 @@ def test_without_the_offset_allowance_or_the_noise_band_a_biased_light_baton_is_
 
 CLOSED_LOOP = {
     # the default scripted taker (it carries all of it from 1.5 s, lifts at 2.1 s): before, yanked 7.9 mm
-    "scripted_0.3kg_offset-1": ["baton_mass=0.3", "sensor_noise_std=0.3", "sensor_bias=-1.0"],
+    "scripted_0.3kg_offset-1": ["baton.mass=0.3", "sensor.noise_std=0.3", "sensor.bias=-1.0"],
     # before, the giver held on until the lift took the baton out of its fingers (0.65 s late)
-    "scripted_0.37kg_offset+1": ["baton_mass=0.37", "sensor_noise_std=0.3", "sensor_bias=1.0"],
+    "scripted_0.37kg_offset+1": ["baton.mass=0.37", "sensor.noise_std=0.3", "sensor.bias=1.0"],
     # a slow take seen late by the trigger, a weak grip: before, re-gripped at the lift (40 N) and dropped
     "scripted_slow_take_weak_grip": [
-        "baton_mass=0.39",
-        "mu=0.552",
-        "taker.grip=4.99",
-        "sensor_noise_std=0.3",
-        "sensor_bias=-1.0",
-        "seed=13",
-        "taker.contact_time=0.914",
-        "taker.lift_time=1.733",
-        "taker.push=0.63",
-        "taker.load_duration=0.589",
+        "baton.mass=0.39",
+        "baton.mu=0.552",
+        "taker.scripted.grip=4.99",
+        "sensor.noise_std=0.3",
+        "sensor.bias=-1.0",
+        "random_seed=13",
+        "taker.scripted.contact_time=0.914",
+        "taker.scripted.lift_time=1.733",
+        "taker.scripted.push=0.63",
+        "taker.scripted.load_duration=0.589",
     ],
     # the human taker (it lifts once it feels it carries the baton)
     "human_0.3kg_offset+1": [
-        "taker_model=human",
-        "baton_mass=0.3",
-        "sensor_noise_std=0.3",
-        "sensor_bias=1.0",
+        "taker.model=human",
+        "baton.mass=0.3",
+        "sensor.noise_std=0.3",
+        "sensor.bias=1.0",
     ],
 }
 
@@ -200,7 +200,7 @@ def test_in_the_plant_a_light_baton_on_a_noisy_biased_sensor_is_transferred_with
     from gripmpc.sim.run import simulate
     from gripmpc.sim.scenario import load_scenario, validate_scenario
 
-    scenario = load_scenario(overrides=["taker_model=scripted", "replay=false", *CLOSED_LOOP[name]])
+    scenario = load_scenario(overrides=["taker.model=scripted", "output.replay=false", *CLOSED_LOOP[name]])
     validate_scenario(scenario)
     result = simulate(scenario, tick_timing=False)
     s, m = result.signals, result.metrics
@@ -209,7 +209,7 @@ def test_in_the_plant_a_light_baton_on_a_noisy_biased_sensor_is_transferred_with
     let_go = s["controller_status"][:, 7] > 0.5
     first = int(np.argmax(let_go))
     assert let_go.any()
-    if scenario.taker_model == "scripted":
-        assert s["t"][first] < scenario.taker.lift_time
+    if scenario.taker.model == "scripted":
+        assert s["t"][first] < scenario.taker.scripted.lift_time
     assert let_go[first:].all()
     np.testing.assert_array_equal(s["grip_command"][first:], 0.0)

@@ -1,2 +1,3 @@
 # A slippery baton: mu = 0.35 on every contact (the controller is told the true mu).
-mu: 0.35
+baton:
+  mu: 0.35
