@@ -424,8 +424,8 @@ def test_a_biased_wrist_sensor_does_not_keep_the_fingers_on_the_baton():
 
 
 def test_a_release_that_has_run_its_course_is_not_undone_by_a_biased_sensor():
-    """The taker lifts the 0.8 kg baton out of the fingers for 5 ticks (fewer than the lift's 6): its lift
-    is yielded, the command falls to 0. Then the fingers lose contact and a 0.8 N bias on every force axis
+    """The taker lifts the 0.8 kg baton out of the fingers for 5 ticks (fewer than the 6 lift samples set
+    here, so that the lift rule does not let go first): its lift is yielded, the command falls to 0. Then the fingers lose contact and a 0.8 N bias on every force axis
     reads as a last bit of load (share 0.1 <= 0.2) whose floor, 1.04 N, would close the fingers again for
     the rest of the dwell onto a baton being lifted away. Below the open threshold the giver lets go at once
     instead; with the rule off (``opened_grip=0``) the command rises back for 9 ticks."""
@@ -433,11 +433,11 @@ def test_a_release_that_has_run_its_course_is_not_undone_by_a_biased_sensor():
     n = 30
     loads = np.array([np.array([0.0, 0.0, w]) + b] * n + [b + [0.0, 0.0, -3.0]] * 5 + [b] * 30)
     releases = np.r_[np.zeros(n), np.ones(len(loads) - n)]
-    commands, status = run_ticks(loads, releases)
+    commands, status = run_ticks(loads, releases, let_go=LetGoConfig(lifted_samples=6))
     opened = n + int(np.argmax(commands[n:] < LetGoConfig().opened_grip))
     assert status[opened + 1, 7] == 1.0 and not status[:opened, 7].any()
     assert np.all(commands[opened:] < 1e-3)  # the fingers stay open
-    ablated, _ = run_ticks(loads, releases, let_go=LetGoConfig(opened_grip=0.0))
+    ablated, _ = run_ticks(loads, releases, let_go=LetGoConfig(lifted_samples=6, opened_grip=0.0))
     assert np.count_nonzero(ablated[opened:] > LetGoConfig().opened_grip) == 9
 
 
