@@ -184,3 +184,97 @@ def test_the_state_packs_to_and_from_its_vector():
     back = HeldLoad.from_vector(held.to_vector())
     np.testing.assert_array_equal(back.load, held.load)
     assert (back.weight, back.noise) == (3.0, 0.1)
+
+
+def test_the_dwell_counts_as_served_from_one_nanosecond_short_of_it():
+    """``dwell`` accumulates ``period`` tick by tick, so twelve ticks of 1/120 s may sum to a hair under
+    0.1 s: the dwell is served from ``dwell - 1e-9`` on (inclusive), not from 2 ns short of it."""
+    config = LetGoConfig()
+    assert LetGoState(dwell=config.dwell - 1e-9).let_go(config)
+    assert not LetGoState(dwell=config.dwell - 2e-9).let_go(config)
+    assert sum([DT] * 12) != config.dwell  # the sum that the tolerance is for
+    w = 0.8 * G
+    held = HeldLoad(load=np.array([0.0, 0.0, w]), weight=w, noise=0.0)
+    state = LetGoState(share=0.0, lowest=0.0)  # the taker carries it all from the first tick
+    for tick in range(12):
+        assert not state.let_go(config), tick
+        state, _ = let_go_step(state, np.zeros(3), held, 5.0, config, period=DT, gain=GAIN)
+    assert state.let_go(config)
+
+
+@pytest.mark.parametrize("lifts", [2, 3])
+def test_three_lift_samples_in_a_row_let_go_at_once_two_do_not(lifts):
+    """The taker lifts the baton a tenth of its weight beyond its weight (an unfiltered share of exactly
+    ``lifted_share``) from a full share: the filtered share, 1 -> 0.73 -> 0.53 -> 0.38, stays above the
+    let-go threshold (0.2), so only the lift rule can let go, and it does on the third sample in a row
+    (``lifted_samples``), not before; then one held sample resets the count."""
+    w = 5.0  # [N] a weight whose tenth is exact: the lift's own share is exactly lifted_share
+    held = HeldLoad(load=np.array([0.0, 0.0, w]), weight=w, noise=0.0)
+    config, state = LetGoConfig(), LetGoState()
+    lifted = np.array([0.0, 0.0, config.lifted_share * w])
+    assert weight_share(lifted, held, UP) == config.lifted_share
+    for k in range(lifts):
+        state, carries = let_go_step(state, lifted, held, 5.0, config, period=DT, gain=GAIN)
+        assert state.lifted == k + 1
+        assert state.share > 0.3  # the filtered share alone would not let go
+    assert state.let_go(config) == (lifts == config.lifted_samples)
+    assert carries  # a lift is yielded either way (its own sample's share is under the threshold)
+    state, _ = let_go_step(state, np.array([0.0, 0.0, w]), held, 5.0, config, period=DT, gain=GAIN)
+    assert state.lifted == 0
+
+
+def test_the_regrip_rise_is_counted_from_the_share_at_the_let_go_not_from_a_dip_before_it():
+    """Before the let-go the share dips to 0.14 for two ticks (too short for the dwell), comes back to 0.95;
+    then a lift lets go at a filtered share of 0.36. The re-grip needs the share to rise 0.3 above its
+    lowest *since the let-go* (0.36 + 0.3 = 0.66): a taker handing back 60 % of the weight stays let go.
+    Counted from the dip (0.14 + 0.3 < 0.5) the fingers would close again as the share passed 0.5."""
+    w = 0.8 * G
+    held = HeldLoad(load=np.array([0.0, 0.0, w]), weight=w, noise=0.0)
+    config = LetGoConfig()
+    z = np.r_[np.zeros(7), np.full(10, w), np.full(config.lifted_samples, config.lifted_share * w)]
+    states, _ = run_steps(z, held, command=5.0)
+    dip = min(s.share for s in states[:7])
+    at = states[-1]
+    assert at.let_go(config) and not states[-2].let_go(config)
+    assert dip < 0.15 and at.share > dip + 0.15
+    assert at.lowest == at.share  # the lowest since the let-go starts at the let-go's share
+    state = at
+    for _ in range(60):
+        state, carries = let_go_step(
+            state, np.array([0.0, 0.0, 0.6 * w]), held, 5.0, config, period=DT, gain=GAIN
+        )
+        assert state.let_go(config) and carries and state.lowest == at.share
+    assert state.share == pytest.approx(0.6, abs=1e-6)
+
+
+def test_the_let_go_tests_are_inclusive_at_their_thresholds_and_the_open_grip_is_exclusive():
+    """Documented edges, with exactly representable shares (weights 5 N and 4 N): a filtered share exactly
+    at the let-go threshold (1 N of 5 N = 0.2) counts as carried and serves the dwell; once let go, a share
+    exactly at ``regrip_share`` (2 N of 4 N) is no re-grip; a command exactly at ``opened_grip`` has not run
+    its course (the dwell goes on), one below it has (let go at once)."""
+    config = LetGoConfig()
+    five = HeldLoad(load=np.array([0.0, 0.0, 5.0]), weight=5.0, noise=0.0)
+    assert let_go_thresholds(five, config, GAIN) == (0.2, 0.2)
+    state, carries = let_go_step(
+        LetGoState(share=0.2), np.array([0.0, 0.0, 1.0]), five, 5.0, config, period=DT, gain=GAIN
+    )
+    assert state.share == 0.2 and carries and state.dwell == DT
+    four = HeldLoad(load=np.array([0.0, 0.0, 4.0]), weight=4.0, noise=0.0)
+    let_go = LetGoState(share=0.5, dwell=config.dwell, lowest=0.0)
+    state, carries = let_go_step(let_go, np.array([0.0, 0.0, 2.0]), four, 5.0, config, period=DT, gain=GAIN)
+    assert state.share == 0.5 and carries and state.let_go(config)
+    low = LetGoState(share=0.1, lowest=0.1)
+    at, _ = let_go_step(
+        low, np.array([0.0, 0.0, 0.5]), five, config.opened_grip, config, period=DT, gain=GAIN
+    )
+    assert at.dwell == DT and not at.let_go(config)
+    below, _ = let_go_step(
+        low,
+        np.array([0.0, 0.0, 0.5]),
+        five,
+        math.nextafter(config.opened_grip, 0.0),
+        config,
+        period=DT,
+        gain=GAIN,
+    )
+    assert below.let_go(config)

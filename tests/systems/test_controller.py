@@ -11,6 +11,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 
 from gripmpc.control import GripMPC, GripMPCConfig, GripPlan
+from gripmpc.control.let_go import LetGoState
 from gripmpc.systems.controller import (
     FAULT_REASONS,
     STATUS_CODES,
@@ -425,9 +426,10 @@ def test_a_biased_wrist_sensor_does_not_keep_the_fingers_on_the_baton():
 
 def test_a_release_that_has_run_its_course_is_not_undone_by_a_biased_sensor():
     """The taker lifts the 0.8 kg baton out of the fingers for 5 ticks (fewer than the 6 lift samples set
-    here, so that the lift rule does not let go first): its lift is yielded, the command falls to 0. Then the fingers lose contact and a 0.8 N bias on every force axis
-    reads as a last bit of load (share 0.1 <= 0.2) whose floor, 1.04 N, would close the fingers again for
-    the rest of the dwell onto a baton being lifted away. Below the open threshold the giver lets go at once
+    here, so that the lift rule does not let go first): its lift is yielded, the command falls to 0. Then
+    the fingers lose contact and a 0.8 N bias on every force axis reads as a last bit of load (share 0.1 <=
+    0.2) whose floor, 1.04 N, would close the fingers again for the rest of the dwell onto a baton being
+    lifted away. Below the open threshold the giver lets go at once
     instead; with the rule off (``opened_grip=0``) the command rises back for 9 ticks."""
     w, b = 0.8 * G, np.full(3, 0.8)
     n = 30
@@ -587,3 +589,66 @@ def test_once_let_go_a_taker_handing_back_40_percent_is_not_gripped_again():
             assert commands[-1] >= CFG.safety_factor * back * w / (2 * CFG.mu) - 1e-6
         else:
             assert status[70:, 7].all() and np.all(commands[70:] == 0.0)
+
+
+def test_anticipated_load_leads_a_rise_below_one_newton_too():
+    """0.4 N -> 0.6 N in one tick, three ticks of lead: 0.6 + 3 x 0.2 = 1.2 N, twice the load (well under
+    the held 7.85 N); a load that holds still (no rise) is left as it is."""
+    held = np.array([0.0, 0.0, 7.85])
+    now, before = np.array([0.0, 0.0, 0.6]), np.array([0.0, 0.0, 0.4])
+    np.testing.assert_allclose(anticipated_load(now, now, before, held, 3), [0.0, 0.0, 1.2], rtol=1e-12)
+    np.testing.assert_array_equal(anticipated_load(now, now, now, held, 3), now)
+
+
+def test_with_torsion_at_one_newton_metre_along_an_x_squeeze_axis_and_with_a_small_pull():
+    """By hand: a 1 N·m twist on pads 0.25 m out adds 4 N in quadrature to a 3 N load across the squeeze
+    axis (5 N, same direction); a twist on a load that lies along an x squeeze axis puts its 5 N along z
+    (x × y, y being the axis' smallest component); a 0.5 N pull keeps its direction (0.5 ⊕ 1.2 = 1.3 N
+    along it)."""
+    y, x = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(with_torsion(np.array([0.0, 0.0, 3.0]), 1.0, 0.25, y), [0.0, 0.0, 5.0])
+    np.testing.assert_allclose(with_torsion(np.array([2.0, 0.0, 0.0]), 0.1, 0.02, x), [2.0, 0.0, 5.0])
+    np.testing.assert_allclose(with_torsion(np.array([0.5, 0.0, 0.0]), 0.012, 0.01, y), [1.3, 0.0, 0.0])
+
+
+def test_a_taker_pressing_the_baton_down_harder_than_the_jaws_can_hold_is_not_let_go():
+    """After release the taker presses the 0.8 kg baton down with 40 N: its floor, s (m g + 40) / (2 μ) =
+    62 N, is beyond grip_max and the taker supplies 40 N >= s m g, but it pulls nothing out of the giver's
+    hand (no force along the pull axis): the giver holds at grip_max and never lets go."""
+    w = 0.8 * G
+    assert CFG.safety_factor * (w + 40.0) / (2 * CFG.mu) > CFG.grip_max and 40.0 >= CFG.safety_factor * w
+    loads = np.array([[0.0, 0.0, w]] * 30 + [[0.0, 0.0, w + 40.0]] * 20)
+    commands, status = run_ticks(loads, np.r_[np.zeros(30), np.ones(20)])
+    assert not status[:, 7].any()
+    np.testing.assert_allclose(commands[35:], CFG.grip_max)
+
+
+def test_a_pull_harder_than_the_jaws_can_hold_for_fewer_ticks_than_overpowered_samples_is_held():
+    """Five ticks after release started, the 10 N pull of the let-go case above for two ticks only
+    (overpowered_samples is 3), then the whole weight again: the giver never lets go, and the floor of the
+    whole weight returns (the ticks before the pull count no pull)."""
+    w = 0.8 * G
+    samples = LetGoConfig().overpowered_samples
+    pulled = [-10.0, 0.0, 0.5 * w, 0.0, 0.8, 0.0]
+    wrenches = np.array([HOLD] * 35 + [pulled] * (samples - 1) + [HOLD] * 20)
+    commands, status = run_wrenches(
+        wrenches, np.r_[np.zeros(30), np.ones(samples + 24)], torsion_radius=0.0166
+    )
+    assert not status[:, 7].any()
+    assert commands[-1] >= FLOOR_08 - 1e-6
+
+
+def test_the_overpowered_count_restarts_at_the_let_go_and_at_a_tick_that_is_not_overpowered():
+    """``_count_overpowered`` by hand: a 60 N pull on a 0.8 kg hold (floor 1.3 x 60.1 N > grip_max, the taker
+    supplies 60.1 N >= s m g) counts up; at overpowered_samples it lets go (dwell served) and the count
+    restarts at 0; a tick without the pull resets the count to 0."""
+    c = GripController(initial_grip=20.0)
+    w = 0.8 * G
+    hold, pull = np.array([0.0, 0.0, w]), np.array([-60.0, 0.0, 0.5 * w])
+    samples = LetGoConfig().overpowered_samples
+    counted = c._count_overpowered(pull, pull, hold, LetGoState(overpowered=samples - 2))
+    assert counted.overpowered == samples - 1 and counted.dwell == 0.0
+    at = c._count_overpowered(pull, pull, hold, LetGoState(overpowered=samples - 1))
+    assert at.overpowered == 0 and at.dwell == LetGoConfig().dwell
+    calm = c._count_overpowered(hold, hold, hold, LetGoState(overpowered=samples - 1))
+    assert calm.overpowered == 0 and calm.dwell == 0.0
