@@ -246,6 +246,7 @@ def add_wrist_sensing(
             dropout_probability=s.sensor_dropout_probability,
             torque_scale=s.sensor_torque_scale,
             seed=s.seed,
+            step_sampled=plant.has_sampled_output_ports(),
         ),
     )
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))

@@ -6,16 +6,23 @@ internal rate, so a report at a slower data rate does not alias higher frequenci
 same with a box-car: each report is the mean of the internal samples taken since the previous one. Without
 it, a 120 Hz report of the instantaneous reaction catches or misses a contact transient of a few ms by
 chance (a taker's touch), and what the release trigger sees changes with the plant's time step.
+
+The internal samples cost no Python per plant step: a chain of Drake ``ZeroOrderHold`` systems (C++) holds
+the reaction forces of the last few internal ticks, and each 120 Hz report adds up the ones taken since the
+previous report.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, WeldJoint
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ZeroOrderHold
 
 from gripmpc.data.handover import RATE_HZ
 
@@ -50,7 +57,7 @@ def reaction_to_wrist_wrench(
     return np.concatenate([f_world + gripper_weight_G, tau_world + p_cross_w])
 
 
-class WristForceTorqueSensor(LeafSystem):
+class WristForceTorqueSensor(Diagram):
     """A wrist force/torque sensor on the giver's palm weld, sampled at 120 Hz with optional faults.
 
     Input ports:
@@ -68,8 +75,11 @@ class WristForceTorqueSensor(LeafSystem):
     from ``numpy.random.default_rng([seed, k // 1024])`` (row k % 1024), with k a state counter, so cloned
     contexts and replays give identical samples.
 
-    State (discrete): the held sample (6), the sample counter (1); with ``internal_period``, the running sum
-    of the internal samples and their count (7), and that sum and count at the last report (7).
+    A Diagram of the report (a LeafSystem, ``wrist_sampler``: state the held sample (6), the sample counter
+    (1); with ``internal_period``, the running sum of the internal samples and their count (7) and the number
+    of internal ticks at the last report (1)) and, with ``internal_period``, a chain of
+    ``ceil(period / internal_period) + 2`` abstract ``ZeroOrderHold`` systems at ``internal_period``
+    (``internal_sample_<i>``: the reaction forces of i internal ticks ago), so that no Python runs per tick.
     """
 
     def __init__(
@@ -87,6 +97,7 @@ class WristForceTorqueSensor(LeafSystem):
         dropout_probability: float = 0.0,
         torque_scale: float = 0.05,
         seed: int = 0,
+        step_sampled: bool = False,
     ):
         """Make the sensor for a finalized plant.
 
@@ -106,11 +117,100 @@ class WristForceTorqueSensor(LeafSystem):
             dropout_probability: chance in [0, 1) that a sample is dropped (NaN in all six entries).
             torque_scale: length [m] that turns the force figures into torque figures [N m], > 0.
             seed: seed of the noise and dropout streams.
+            step_sampled: with ``internal_period``, whether ``reaction_forces`` changes in an unrestricted
+                update at each internal tick: a discrete MultibodyPlant with sampled output ports
+                (``plant.has_sampled_output_ports()``) stepping at ``internal_period``. Each internal sample
+                is the input as a discrete update at the tick sees it: after such a step (the reactions of
+                the step that starts at the tick), else before the tick's updates.
 
         Raises:
             ValueError: if the plant is not finalized, the weld's child frame is not its body frame, or an
                 option is out of range.
         """
+        super().__init__()
+        sampler = _WristSampler(
+            plant,
+            weld,
+            gripper,
+            period=period,
+            internal_period=internal_period,
+            noise_std=noise_std,
+            bias=bias,
+            drift_rate=drift_rate,
+            quantization=quantization,
+            dropout_probability=dropout_probability,
+            torque_scale=torque_scale,
+            seed=seed,
+            step_sampled=step_sampled,
+        )
+        self._sampler = sampler
+        self.gripper_mass = sampler.gripper_mass
+        """Mass [kg] of the empty gripper that the sensor zeroes."""
+        builder = DiagramBuilder()
+        builder.AddNamedSystem("wrist_sampler", sampler)
+        builder.ExportInput(sampler.GetInputPort("reaction_forces"), "reaction_forces")
+        if sampler.internal_period is not None:
+            model = plant.get_reaction_forces_output_port().Allocate()
+            holds = [
+                builder.AddNamedSystem(f"internal_sample_{i}", ZeroOrderHold(sampler.internal_period, model))
+                for i in range(1, sampler.n_held + 1)
+            ]
+            builder.ConnectInput("reaction_forces", holds[0].get_input_port())
+            for i, hold in enumerate(holds, start=1):
+                if i > 1:
+                    builder.Connect(holds[i - 2].get_output_port(), hold.get_input_port())
+                builder.Connect(hold.get_output_port(), sampler.GetInputPort(f"reaction_forces_{i}"))
+        builder.ExportOutput(sampler.GetOutputPort("wrench"), "wrench")
+        builder.BuildInto(self)
+
+    @property
+    def period(self) -> float:
+        """Sample period [s]."""
+        return self._sampler.period
+
+    @property
+    def internal_period(self) -> float | None:
+        """Internal sampling period [s] of the box-car filter (None: none)."""
+        return self._sampler.internal_period
+
+    def true_wrench(self, context) -> np.ndarray:
+        """(6,) the fault-free wrench [N, N m] in G that the current input gives (no state change).
+
+        Args:
+            context: this sensor's context.
+        """
+        return self._sampler.true_wrench(self.GetSubsystemContext(self._sampler, context))
+
+
+class _WristSampler(LeafSystem):
+    """The report of :class:`WristForceTorqueSensor` (its docstring gives the sample model).
+
+    Input ports:
+        reaction_forces: abstract, the plant's reaction forces (now).
+        reaction_forces_<i>, i = 1 .. n_held (with ``internal_period``): the reaction forces of the internal
+            tick i ticks ago (the sensor's ``ZeroOrderHold`` chain).
+    Output ports:
+        wrench: (6,) the held sample (state).
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        weld: WeldJoint,
+        gripper: ModelInstanceIndex,
+        *,
+        period: float = 1.0 / RATE_HZ,
+        internal_period: float | None = None,
+        noise_std: float = 0.0,
+        bias: float = 0.0,
+        drift_rate: float = 0.0,
+        quantization: float = 0.0,
+        dropout_probability: float = 0.0,
+        torque_scale: float = 0.05,
+        seed: int = 0,
+        step_sampled: bool = False,
+    ):
+        """Args and Raises: as :class:`WristForceTorqueSensor`."""
         super().__init__()
         if not plant.is_finalized():
             raise ValueError("plant: must be finalized before making a WristForceTorqueSensor")
@@ -157,7 +257,6 @@ class WristForceTorqueSensor(LeafSystem):
         self._weight_G = R_GW.multiply(mass * g_W)  # (3,) [N], in G
         self._p_GScm = X_WG.inverse().multiply(p_WScm)  # (3,) [m], in G
         self.gripper_mass = float(mass)
-        """Mass [kg] of the empty gripper that the sensor zeroes."""
 
         self._reaction = self.DeclareAbstractInputPort(
             "reaction_forces",
@@ -166,12 +265,19 @@ class WristForceTorqueSensor(LeafSystem):
         self._sample = self.DeclareDiscreteState(6)
         self._count = self.DeclareDiscreteState(1)
         self._internal_period = None if internal_period is None else float(internal_period)
+        self._step_sampled = int(bool(step_sampled))
+        self.n_held = 0
+        """Number of past internal samples the report reads (its ``reaction_forces_<i>`` inputs)."""
         if self._internal_period is not None:
-            # Two events write disjoint groups, so their order at a common instant does not matter: the
-            # internal one adds to the running sum, the report takes the difference since its last report.
-            self._running = self.DeclareDiscreteState(7)  # [sum of the raw reactions (6), their count]
-            self._reported = self.DeclareDiscreteState(7)  # the running sum and count at the last report
-            self.DeclarePeriodicDiscreteUpdateEvent(self._internal_period, 0.0, self._accumulate)
+            # At most ceil(period / internal_period) internal ticks fall in one report's half-open interval;
+            # one more for a tick at the report's instant (see _measured_wrench), one for rounding.
+            self.n_held = math.ceil(self._period / self._internal_period - 1e-9) + 2
+            self._held = [
+                self.DeclareAbstractInputPort(f"reaction_forces_{i}", self._reaction.Allocate())
+                for i in range(1, self.n_held + 1)
+            ]
+            # [sum of the raw reactions (6), their count, the number of internal ticks before the last report]
+            self._running = self.DeclareDiscreteState(8)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.DeclareStateOutputPort("wrench", self._sample)
 
@@ -202,25 +308,46 @@ class WristForceTorqueSensor(LeafSystem):
             self._block_index = block
         return self._block[k % _BLOCK]
 
-    def _accumulate(self, context, discrete_state):
-        # The raw reaction coefficients are summed: the map to the wrist wrench is affine, so the mean of the
-        # mapped samples is the map of their mean (one map per report, not per internal sample).
-        coeffs = self._reaction.Eval(context)[self._weld_index].get_coeffs()
-        running = discrete_state.get_mutable_vector(self._running).get_mutable_value()  # starts as the state
-        running[:6] += coeffs
-        running[6] += 1.0
+    def _ticks(self, t: float, *, inclusive: bool) -> int:
+        """Number of internal ticks (at j * internal_period, j = 0, 1, ...) before time t [s], or at or before
+        it (``inclusive``)."""
+        dt = self._internal_period
+        j = max(math.ceil(t / dt), 0)  # then the first j whose tick is after t (at or after, not inclusive)
+        while j > 0 and ((j - 1) * dt > t if inclusive else (j - 1) * dt >= t):
+            j -= 1
+        while (j * dt <= t) if inclusive else (j * dt < t):
+            j += 1
+        return j
 
     def _measured_wrench(self, context, discrete_state) -> np.ndarray:
         """(6,) the fault-free wrench of this report: the box-car mean, or the wrench at this instant."""
         if self._internal_period is None:
             return self.true_wrench(context)
         running = context.get_discrete_state(self._running).get_value()
-        reported = context.get_discrete_state(self._reported).get_value()
-        count = running[6] - reported[6]
-        mean = (running[:6] - reported[:6]) / count if count > 0.5 else None
-        discrete_state.get_mutable_vector(self._reported).SetFromVector(running)
-        if mean is None:  # no internal sample yet (the first report, at t = 0)
+        t = context.get_time()
+        # The report takes the ticks before t (a tick at t belongs to the next report). The holds latch in
+        # unrestricted updates, which run before this discrete one, so at a tick they take the input as it
+        # was before the tick: hold i then has the tick `latched - i` (latched: ticks at or before t), or,
+        # with a plant step that samples the input in its own unrestricted update at each tick, the tick
+        # `latched - 1 - i` (hold 0: the input itself).
+        ticks = self._ticks(t, inclusive=False)
+        latched = self._ticks(t, inclusive=True)
+        new = max(ticks - int(running[7]), 0)  # internal samples in this report: ticks - new .. ticks - 1
+        new = min(new, self.n_held + self._step_sampled - (latched - ticks))
+        # The raw reaction coefficients are summed, oldest first, into the running sum: the map to the wrist
+        # wrench is affine, so the mean of the mapped samples is the map of their mean (one map per report,
+        # not per internal sample).
+        total = running.copy()
+        for m in range(ticks - new, ticks):
+            hold = latched - m - self._step_sampled
+            port = self._reaction if hold == 0 else self._held[hold - 1]
+            total[:6] += port.Eval(context)[self._weld_index].get_coeffs()
+            total[6] += 1.0
+        total[7] = ticks
+        discrete_state.get_mutable_vector(self._running).SetFromVector(total)
+        if new == 0:  # no internal sample yet (the first report, at t = 0)
             return self.true_wrench(context)
+        mean = (total[:6] - running[:6]) / (total[6] - running[6])
         return reaction_to_wrist_wrench(mean, self._weight_G, self._p_GScm)
 
     def _update(self, context, discrete_state):

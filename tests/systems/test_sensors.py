@@ -215,3 +215,68 @@ def test_an_internal_sample_at_a_report_instant_belongs_to_the_next_report(plant
 def test_internal_period_out_of_range_is_named(plant_and_scene, internal_period):
     with pytest.raises(ValueError, match=r"internal_period: expected None or a value in \(0, period"):
         make(plant_and_scene, internal_period=internal_period)
+
+
+def test_box_car_on_a_stepping_plant_is_the_mean_of_what_each_step_reads():
+    """On the handover plant (sampled output ports), each report is the mean of the wrist reactions that a
+    discrete update at each plant step of its interval reads: computed here by a Python accumulator that reads
+    the plant at every step, the way the sensor did before its internal samples moved into Drake holds. The
+    baton settles in the squeezing fingers over these 50 ms, so the reactions change from step to step, and
+    a chain read one step early or late gives other means."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import LeafSystem
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from gripmpc.systems.diagram import add_handover_plant
+    from gripmpc.systems.scenario import HandoverScenario
+
+    scenario = HandoverScenario()
+    builder = DiagramBuilder()
+    plant, _, scene = add_handover_plant(builder, scenario)
+    assert plant.has_sampled_output_ports()
+    grip = scenario.hold_grip
+    taker_x = plant.GetPositionsAndVelocities(plant.CreateDefaultContext(), scene.taker)
+    for port, value in (
+        (plant.get_actuation_input_port(scene.giver), [-grip, grip]),
+        (plant.get_actuation_input_port(scene.taker), np.zeros(plant.num_actuated_dofs(scene.taker))),
+        (plant.get_desired_state_input_port(scene.taker), taker_x),
+    ):
+        builder.Connect(
+            builder.AddSystem(ConstantVectorSource(np.asarray(value, float))).get_output_port(), port
+        )
+    sensor = builder.AddSystem(
+        WristForceTorqueSensor(
+            plant, scene.wrist_weld, scene.giver, internal_period=plant.time_step(), step_sampled=True
+        )
+    )
+    builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
+    weld = int(scene.wrist_weld.index())
+    steps = []  # (t, reaction coefficients) read by a discrete update at every plant step
+
+    class Reader(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareAbstractInputPort(
+                "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
+            )
+            self.DeclareDiscreteState(1)
+            self.DeclarePeriodicDiscreteUpdateEvent(plant.time_step(), 0.0, self._read)
+
+        def _read(self, context, _):
+            steps.append((context.get_time(), self.get_input_port().Eval(context)[weld].get_coeffs().copy()))
+
+    reader = builder.AddSystem(Reader())
+    builder.Connect(plant.get_reaction_forces_output_port(), reader.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = sensor.GetMyContextFromRoot(simulator.get_context())
+    weight = sensor._sampler._weight_G, sensor._sampler._p_GScm
+    period = sensor.period
+    for k in range(1, 7):
+        simulator.AdvanceTo(k * period + 1e-6)
+        inside = [c for t, c in steps if (k - 1) * period - 1e-9 <= t < k * period - 1e-9]
+        assert len(inside) in (8, 9)
+        expected = reaction_to_wrist_wrench(np.mean(inside, axis=0), *weight)
+        np.testing.assert_allclose(sensor.GetOutputPort("wrench").Eval(context), expected, rtol=0, atol=1e-9)
+    spread = np.ptp([c[5] for _, c in steps])
+    assert spread > 1e-3  # the reactions did change from step to step
