@@ -227,8 +227,8 @@ def test_box_car_on_a_stepping_plant_is_the_mean_of_what_each_step_reads():
     from pydrake.systems.framework import LeafSystem
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from gripmpc.systems.diagram import add_handover_plant
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.diagram import add_handover_plant
+    from gripmpc.sim.scenario import HandoverScenario
 
     scenario = HandoverScenario()
     builder = DiagramBuilder()
