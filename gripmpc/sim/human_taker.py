@@ -194,7 +194,8 @@ def grip_for_load(config: HumanTakerConfig, felt_load: float) -> float:
     """The grip [N per finger] the taker's grip-load coupling aims for at a felt vertical load [N]:
     ``clip(grip_base + grip_gain * max(felt_load, 0), 0, grip_strength)``."""
     c = config
-    return float(np.clip(c.grip_base + c.grip_gain * max(felt_load, 0.0), 0.0, c.grip_strength))
+    grip = float(c.grip_base + c.grip_gain * max(felt_load, 0.0))
+    return min(max(grip, 0.0), float(c.grip_strength))  # np.clip of a scalar (NaN kept), without numpy
 
 
 def held_on_after_abort(phase) -> bool:
@@ -406,7 +407,8 @@ class HumanTaker(LeafSystem):
         c = self._config
         error, m[_GRIP_RATE] = self._grip_step @ [m[_GB] - c.grip_base, m[_GRIP_RATE]]
         m[_GB] = c.grip_base + error
-        return float(np.clip(m[_GB] + c.grip_gain * max(felt, 0.0), 0.0, c.grip_strength))
+        grip = float(m[_GB] + c.grip_gain * max(felt, 0.0))
+        return min(max(grip, 0.0), float(c.grip_strength))  # np.clip of a scalar (NaN kept)
 
     @staticmethod
     def _plan(m: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -54,6 +54,12 @@ def _min_jerk(t, start: float, duration: float):
 
     ``t`` may be a float or an array of times (then both results are arrays of its shape).
     """
+    if isinstance(t, float | int | np.floating):  # one time: the same IEEE operations on Python floats
+        t, start, duration = float(t), float(start), float(duration)  # (numpy's scalar calls cost ~1 us each)
+        if duration <= 0:
+            return (1.0 if t >= start else 0.0), 0.0
+        tau = min(max((t - start) / duration, 0.0), 1.0)  # np.clip of a scalar, NaN kept
+        return tau**3 * (10 - 15 * tau + 6 * tau**2), 30 * tau**2 * (1 - tau) ** 2 / duration
     t = np.asarray(t, dtype=float)
     if duration <= 0:
         return np.where(t >= start, 1.0, 0.0), np.zeros_like(t)
