@@ -4,11 +4,10 @@ geometry of its finger pads (which the grip controller needs, and the simulated 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from gripmpc.control.actuator import dc_gain, grip_actuator, state_from_grip
 from gripmpc.data.handover import GRIP_THRESHOLD, RATE_HZ
-from gripmpc.systems.lifetime import weak_callback
 
 PAD_SPHERE_X = 0.007
 """|x| [m] of the giver's finger-pad contact spheres in the finger frame (grid +-7 mm along x, +-15 mm along
@@ -43,8 +42,9 @@ class GripActuator(LeafSystem):
     thresholds neither count nor reset (hysteresis: the no-slip floor of a noisy, nearly zero load flickers
     around GRIP_THRESHOLD and must neither keep the fingers on the baton nor close them again).
 
-    State (one discrete group, period ``dt``): the actuator state x (nx), the last finite command (1), and
-    the time [s] the command has spent below the threshold since it last reached the re-grip threshold (1).
+    State (discrete, period ``dt``): the actuator state x (nx), the last finite command (1), and the time [s]
+    the command has spent below the threshold since it last reached the re-grip threshold (1); and the two
+    outputs as of that state (1, 2), so that they are state output ports.
     """
 
     def __init__(
@@ -112,12 +112,14 @@ class GripActuator(LeafSystem):
             np.concatenate([x0, [initial_grip / dc_gain(self._model), 0.0]])
         )
         self._i_last, self._i_below = nx, nx + 1
+        # The outputs are state too, written by the update from the new actuator state: the plant reads the
+        # finger forces at every step, and no Python runs for it (a state output port is Drake's C++).
+        grip0 = self._grip_of(x0)
+        self._grip = self.DeclareDiscreteState(np.array([grip0]))
+        self._fingers = self.DeclareDiscreteState(self._fingers_of(grip0, 0.0))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        state_only = {self.xd_ticket()}
-        # weak callbacks: the ports hold no reference to self, so a finished diagram can be freed
-        grip, fingers = weak_callback(self._calc_grip), weak_callback(self._calc_fingers)
-        self.DeclareVectorOutputPort("grip_force", 1, grip, prerequisites_of_calc=state_only)
-        self.DeclareVectorOutputPort("finger_forces", 2, fingers, prerequisites_of_calc=state_only)
+        self.DeclareStateOutputPort("grip_force", self._grip)
+        self.DeclareStateOutputPort("finger_forces", self._fingers)
 
     @property
     def model(self):
@@ -145,14 +147,19 @@ class GripActuator(LeafSystem):
         elif u < self._open_threshold:
             new[self._i_below] = old[self._i_below] + self._dt
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+        grip = self._grip_of(new[:nx])
+        discrete_state.get_mutable_vector(self._grip).SetAtIndex(0, grip)
+        discrete_state.get_mutable_vector(self._fingers).SetFromVector(
+            self._fingers_of(grip, new[self._i_below])
+        )
 
-    def _calc_grip(self, context, output: BasicVector):
-        output.SetAtIndex(0, float(self._C @ context.get_discrete_state(self._state).get_value()[: self._nx]))
+    def _grip_of(self, x: np.ndarray) -> float:
+        """Applied grip [N] = C x of the actuator state x (nx,)."""
+        return float(self._C @ x)
 
-    def _calc_fingers(self, context, output: BasicVector):
-        state = context.get_discrete_state(self._state).get_value()
-        if self._is_open(state[self._i_below]):
-            output.SetFromVector([self._open_force, -self._open_force])
-            return
-        grip = max(float(self._C @ state[: self._nx]), 0.0)
-        output.SetFromVector([-grip, grip])
+    def _fingers_of(self, grip: float, below: float) -> np.ndarray:
+        """(2,) finger joint forces [N] at applied ``grip`` [N] after ``below`` [s] below the threshold."""
+        if self._is_open(below):
+            return np.array([self._open_force, -self._open_force])
+        grip = max(grip, 0.0)
+        return np.array([-grip, grip])
