@@ -234,7 +234,7 @@ def test_box_car_on_a_stepping_plant_is_the_mean_of_what_each_step_reads():
     builder = DiagramBuilder()
     plant, _, scene = add_handover_plant(builder, scenario)
     assert plant.has_sampled_output_ports()
-    grip = scenario.hold_grip
+    grip = scenario.controller.hold_grip
     taker_x = plant.GetPositionsAndVelocities(plant.CreateDefaultContext(), scene.taker)
     for port, value in (
         (plant.get_actuation_input_port(scene.giver), [-grip, grip]),
