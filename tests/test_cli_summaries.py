@@ -14,7 +14,7 @@ from gripmpc.cli import main
 from gripmpc.cli.hardware import hardware_summary
 
 SAMPLE = {"taker.human.grip_strength": {"choice": [5.0, 60.0, 70.0]}}
-SPEC_TEXT = "sample:\n  human_taker.grip_strength: {choice: [5.0, 60.0, 70.0]}\n"
+SPEC_TEXT = "sample:\n  taker.human.grip_strength: {choice: [5.0, 60.0, 70.0]}\n"
 REASON = (
     "taker_grip: the taker's strongest grip, … N per finger at mu …, holds … N in friction "
     "(… N with the pads' …% allowance), less than the baton's … N weight"
@@ -98,7 +98,7 @@ def test_campaign_json_is_one_object_with_the_summaries_and_paths(stand_in, tmp_
 
 def test_campaign_of_feasible_runs_alone_says_none_apart(monkeypatch, tmp_path, capsys, stand_in):
     spec = tmp_path / "strong.yaml"
-    spec.write_text("sample:\n  human_taker.grip_strength: {choice: [60.0]}\n")
+    spec.write_text("sample:\n  taker.human.grip_strength: {choice: [60.0]}\n")
     assert main(["campaign", str(spec), "--runs", "3", "--out", str(tmp_path / "c"), "--quiet"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert (

@@ -4,7 +4,7 @@
   page and line). A block fenced ```python notest is only shown, never run.
 * No measured figure is typed by hand into README.md or a page outside docs/results/ (the benchmarks write
   those): a number with a unit of time, force, length, memory or a ratio in prose fails. Settings are written
-  as code (`baton_mass: 0.8`); code blocks and inline code are not checked.
+  as code (`baton.mass: 0.8`); code blocks and inline code are not checked.
 * The generated pages (docs/_ext/gripmpc_docs.py): the scenario field reference lists every field of
   HandoverScenario, found here by walking the dataclasses; the API pages name every module file; the diagram's
   drawing holds every named system of the built diagram.
@@ -115,7 +115,7 @@ def typed_figures(text: str) -> list[tuple[int, str]]:
 def test_the_figure_check_tells_figures_from_settings():
     text = (
         "The tick takes 248 µs median and 3.3× real time, 12 %.\n"
-        "A setting: `baton_mass: 0.8` kg, `--duration 2.9`, g = 9.81 m/s².\n"
+        "A setting: `baton.mass: 0.8` kg, `--duration 2.9`, g = 9.81 m/s².\n"
         "```\ngripmpc hardware --duration 2.9  # 0.9 ms\n```\n"
         "Pull 2.1 N; slip 0.01mm; 0.77 runs/s; [a link](results/x-10ms.md); Python 3.11; 70 steps.\n"
     )
@@ -199,8 +199,8 @@ def test_the_field_reference_lists_every_field_of_the_scenario_once():
     # Spot checks against the dataclasses' own defaults and units.
     row = next(line for line in page.splitlines() if line.startswith("| `taker.human.stiffness` (float) |"))
     assert "`500.0`" in row and "| N/m |" in row
-    row = next(line for line in page.splitlines() if line.startswith("| `baton_mass` (float) |"))
-    assert f"`{HandoverScenario().baton_mass}`" in row and "| kg |" in row
+    row = next(line for line in page.splitlines() if line.startswith("| `baton.mass` (float) |"))
+    assert f"`{HandoverScenario().baton.mass}`" in row and "| kg |" in row
 
 
 def test_the_api_pages_name_every_module():

@@ -48,5 +48,5 @@ def test_a_bad_set_item_exits_2_naming_it(tmp_path, capsys):
     assert status == 2
     assert capsys.readouterr().err == (
         "handover_diagram: error: --set 'baton_mas=1.8': unknown scenario field 'baton_mas'; did you mean "
-        "baton_mass?\n"
+        "baton.mass?\n"
     )

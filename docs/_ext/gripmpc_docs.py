@@ -37,6 +37,7 @@ API_PACKAGES = {
     "gripmpc.sim": "The simulated handover: scene, scenario, diagram, takers, recording, stand-in robot.",
     "gripmpc.campaigns": "Randomized campaigns and the release-policy benchmark.",
     "gripmpc.config_fields": "The fields of a config (path, type, default, unit, range), from its source.",
+    "gripmpc.config_yaml": "Configs from YAML: --set items, nested field types, the scenario's moved keys.",
     "gripmpc.progress": "Progress of long commands: a bar on a terminal, a line now and then in a log.",
 }
 

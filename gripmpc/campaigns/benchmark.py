@@ -113,7 +113,7 @@ def run_benchmark(
     out.mkdir(parents=True, exist_ok=True)
     summaries, feasible, infeasible, records = {}, {}, {}, {}
     for k, name in enumerate(policies, start=1):
-        policy_spec = spec.with_forced({"release_policy": name})
+        policy_spec = spec.with_forced({"controller.release_policy": name})
         with progress_context(f"policy {name}, {k} of {len(policies)}"):
             campaign = run_campaign(
                 policy_spec,

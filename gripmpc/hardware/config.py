@@ -206,8 +206,8 @@ def load_controller_config(
             config = yaml_load_typed(schema=ControllerConfig, data=yaml.safe_dump(part), defaults=config)
         except (KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:
             raise ValueError(f"{where}: controller: {e}") from e
-    if config.knows_mu:
-        used = config.mpc.mu if mu is None else mu
+    if config.knows_mu:  # a file without baton.mu: the scenario's default baton, as nominal as the MPC's
+        used = ControllerConfig().mpc.mu if mu is None else mu
         for where, value in mpc_mu.items():
             if value != used:
                 raise ValueError(

@@ -285,8 +285,8 @@ def test_field_bins_of_few_values_and_of_unset_fields():
 
     records = [_record(i, "transferred", ok=i % 2 == 0) for i in range(6)]
     for r, q in zip(records, [0.0, 0.05, 0.05, 0.1, None, None], strict=True):
-        r["values"]["sensor_quantization"] = q
-    bins = field_bins(records, "sensor_quantization")
+        r["values"]["sensor.quantization"] = q
+    bins = field_bins(records, "sensor.quantization")
     assert bins.labels == ("0", "0.05", "0.1", "unset") and bins.edges is None and bins.unset
     assert bins.of == {0: 0, 1: 1, 2: 1, 3: 2, 4: 3, 5: 3}
     assert rates_by_bin(bins, records, lambda r: not r["metrics"]["ok"]) == [(0, 1), (1, 2), (1, 1), (1, 2)]
@@ -299,8 +299,8 @@ def test_the_bins_of_a_skewed_field_are_its_deciles_not_equal_widths():
 
     records = [_record(i, "transferred") for i in range(100)]
     for r in records:
-        r["values"]["sensor_noise_std"] = (r["index"] / 100) ** 4
-    bins = field_bins(records, "sensor_noise_std")
+        r["values"]["sensor.noise_std"] = (r["index"] / 100) ** 4
+    bins = field_bins(records, "sensor.noise_std")
     assert [n for _, n in rates_by_bin(bins, records, lambda r: False)] == [10] * 10
     tenth = 0.1 * 0.09**4 + 0.9 * 0.10**4  # the 10 % quantile: between the 10th and 11th smallest values
     assert bins.labels[0] == f"0–{tenth:.3g}" and len(bins.edges) == 11
@@ -325,7 +325,7 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
     spec_file = tmp_path / "weak.yaml"
-    spec_file.write_text("sample:\n  human_taker.grip_strength: {choice: [5.0, 60.0]}\n")
+    spec_file.write_text("sample:\n  taker.human.grip_strength: {choice: [5.0, 60.0]}\n")
     from gripmpc.cli import main
 
     out = tmp_path / "bench"

@@ -83,7 +83,7 @@ def test_draws_stay_in_range_and_probability_is_the_share_of_runs_set():
     assert stiffness.min() >= 300 and stiffness.max() <= 700 and np.mean(stiffness == 700) < 0.01
     share = np.mean(["taker.abort_time" in d for d in draws])
     assert abs(share - 0.2) < 3 * math.sqrt(0.2 * 0.8 / 2000)  # 3 sigma of a binomial share
-    assert {d["release_policy"] for d in draws} == {"lstm", "threshold"}
+    assert {d["controller.release_policy"] for d in draws} == {"lstm", "threshold"}
 
 
 def test_a_fields_probability_does_not_shift_the_other_fields_draws():
@@ -110,9 +110,9 @@ def test_values_report_unset_fields_at_their_base_value():
 
 def test_forced_fields_win_over_drawn_ones_and_keep_the_draws():
     spec = _spec()
-    forced = spec.with_forced({"release_policy": "hold"})
+    forced = spec.with_forced({"controller.release_policy": "hold"})
     for i in range(5):
-        assert forced.scenario_for(i).release_policy == "hold"
+        assert forced.scenario_for(i).controller.release_policy == "hold"
         assert forced.draw(i) == spec.draw(i)
 
 
@@ -289,7 +289,7 @@ def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_
     spec = load_spec("robustness")
     dists = {d.key: d for d in spec.distributions}
     wanted = {f"taker.human.{name}": bounds for name, bounds in STYLE_RANGES.items()}
-    wanted["baton_grip_offset"] = (0.04, 0.10)  # the giver's grasp, above the baton's centre [m]
+    wanted["baton.grip_offset"] = (0.04, 0.10)  # the giver's grasp, above the baton's centre [m]
     for key, bounds in wanted.items():
         assert key in dists, f"robustness.yaml does not draw {key}"
         assert dists[key].kind in ("uniform", "loguniform") and dists[key].probability == 1.0, key
@@ -300,7 +300,7 @@ def test_the_robustness_campaign_draws_every_documented_range_over_the_whole_of_
         values = np.array([d[key] for d in draws])
         assert lo <= values.min() < lo + 0.05 * (hi - lo) and hi - 0.05 * (hi - lo) < values.max() <= hi, key
     # The shipped spec's sensor faults stay.
-    for key in ("sensor.noise_std", "sensor_bias", "sensor_drift_rate", "sensor_dropout_probability"):
+    for key in ("sensor.noise_std", "sensor.bias", "sensor.drift_rate", "sensor.dropout_probability"):
         assert key in dists
     # Each line of the spec names its unit (a bracket) or says it has none ([1]).
     text = (SPECS / "robustness.yaml").read_text()

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from gripmpc.hardware import HardwareConfig
-from gripmpc.sim.diagram import controller_config
 from gripmpc.sim.scenario import load_scenario
+from gripmpc.systems.builders import controller_config
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 HERE = Path(__file__).resolve().parent

@@ -97,7 +97,7 @@ def test_taker_grip_and_the_gentle_givers_grip_by_hand():
 
 
 def test_the_check_names_what_it_cannot_take():
-    with pytest.raises(ValueError, match="taker_model"):
+    with pytest.raises(ValueError, match=r"taker\.model"):
         check_taker_carry(load_scenario(overrides=["taker.model=scripted"]))
     with pytest.raises(ValueError, match="release"):
         check_taker_carry(load_scenario(), release=0.0)
