@@ -278,3 +278,44 @@ def test_the_let_go_tests_are_inclusive_at_their_thresholds_and_the_open_grip_is
         gain=GAIN,
     )
     assert below.let_go(config)
+
+
+def test_the_config_check_names_a_wrong_type_and_takes_integer_counts_from_one():
+    with pytest.raises(ValueError, match=r"^let_go: expected a LetGoConfig, got dict$"):
+        validate_let_go({"share": 0.2})
+    ones = validate_let_go(dc.replace(LetGoConfig(), lifted_samples=1, overpowered_samples=1))
+    assert (ones.lifted_samples, ones.overpowered_samples) == (1, 1)
+    for value in (3.0, "3"):
+        with pytest.raises(ValueError, match=r"let_go.lifted_samples: expected an integer >= 1, got"):
+            validate_let_go(dc.replace(LetGoConfig(), lifted_samples=value))
+
+
+def test_a_held_weight_of_a_piconewton_or_less_is_no_weight_and_half_a_newton_is_one():
+    """At most 1e-12 N held: no weight is known, the share is the giver's (1) and the thresholds are the
+    plain ``share``. A real but light 0.5 N weight is a weight: 0.25 N left is a share of 0.5, and the
+    offset allowance (1 N / 0.5 N) raises the threshold to its cap, ``regrip_share``."""
+    config = LetGoConfig()
+    tiny = HeldLoad(load=np.array([0.0, 0.0, 1e-12]), weight=1e-12, noise=0.0)
+    assert weight_share(np.array([0.0, 0.0, 5e-13]), tiny, UP) == 1.0
+    assert let_go_thresholds(tiny, config, GAIN) == (config.share, config.share)
+    light = HeldLoad(load=np.array([0.0, 0.0, 0.5]), weight=0.5, noise=0.0)
+    assert weight_share(np.array([0.0, 0.0, 0.25]), light, UP) == 0.5
+    assert let_go_thresholds(light, config, GAIN) == (config.regrip_share, config.regrip_share)
+
+
+def test_the_share_filter_gain_is_one_without_a_time_constant_and_first_order_with_one():
+    assert filter_gain(dc.replace(LetGoConfig(), share_time_constant=0.0), DT) == 1.0
+    assert filter_gain(dc.replace(LetGoConfig(), share_time_constant=1.0), DT) == pytest.approx(
+        1.0 - math.exp(-DT), rel=1e-15
+    )
+    assert GAIN == pytest.approx(1.0 - math.exp(-DT / 0.03), rel=1e-15)
+
+
+def test_one_sample_exactly_at_the_threshold_is_yielded_while_the_filtered_share_lags():
+    """The filtered share is still 1 (0.8 after this tick) when one sample reads exactly the let-go
+    threshold (1 N of 5 N): the taker carries it on this sample's own share (inclusive), no dwell counted."""
+    five = HeldLoad(load=np.array([0.0, 0.0, 5.0]), weight=5.0, noise=0.0)
+    state, carries = let_go_step(
+        LetGoState(), np.array([0.0, 0.0, 1.0]), five, 5.0, LetGoConfig(), period=DT, gain=GAIN
+    )
+    assert carries and state.share > 0.8 and state.dwell == 0.0

@@ -170,7 +170,7 @@ def test_a_nan_input_falls_back_safely_logs_once_and_recovers(bad, fault, caplog
         last = loop.tick(14.0, HOLD)
     caplog.clear()
     with caplog.at_level(logging.INFO, logger="gripmpc"):
-        for _ in range(5):
+        for k in range(5):
             args = dict(reference=14.0, wrench=HOLD, measured=None)
             if bad == "wrench":
                 args["wrench"] = NAN6
@@ -179,6 +179,8 @@ def test_a_nan_input_falls_back_safely_logs_once_and_recovers(bad, fault, caplog
             else:
                 args["measured"] = np.nan
             u = loop.tick(**args)
+            if k == 0:
+                first = u
             assert np.isfinite(u) and u >= max(last, FLOOR_08) - 1e-9  # max(last command, no-slip floor)
             status = loop.status()
             assert status[0] == STATUS_CODES["fallback"] and status[3] == fault
@@ -191,12 +193,21 @@ def test_a_nan_input_falls_back_safely_logs_once_and_recovers(bad, fault, caplog
             for r in caplog.records
             if r.name == "gripmpc.systems.controller" and r.levelno == logging.WARNING
         ]
-        assert len(faults) == 1 and FAULT_REASONS[fault] in faults[0].getMessage()
+        assert len(faults) == 1 and faults[0].getMessage() == (
+            f"grip controller fault: {FAULT_REASONS[fault]}; fallback command {first:.3f} N "
+            "(GripMPC fallback: non-finite input (NaN or inf))"
+        )
         mpc_warnings = [r for r in caplog.records if r.name == "gripmpc.control.mpc"]
-        assert len(mpc_warnings) <= 1
+        assert len(mpc_warnings) == 1  # GripMPC's own warning on the first tick of the fault only
+        assert not any("recovered" in r.getMessage() for r in caplog.records)
+        loop.tick(14.0, HOLD)
         loop.tick(14.0, HOLD)
         assert loop.status()[3] == 0 and loop.status()[0] == STATUS_CODES["optimal"]
-        assert any("recovered" in r.getMessage() for r in caplog.records)
+        recovered = [r.getMessage() for r in caplog.records if "recovered" in r.getMessage()]
+        assert recovered == [f"grip controller recovered from {FAULT_REASONS[fault]!r}"]
+        loop.tick(**args)  # a second fault: GripMPC warns again (the first fault's filter is gone)
+        mpc_warnings = [r for r in caplog.records if r.name == "gripmpc.control.mpc"]
+        assert len(mpc_warnings) == 2
 
 
 def test_a_nan_wrench_keeps_the_floor_of_the_last_valid_load_in_this_context():
@@ -652,3 +663,84 @@ def test_the_overpowered_count_restarts_at_the_let_go_and_at_a_tick_that_is_not_
     assert at.overpowered == 0 and at.dwell == LetGoConfig().dwell
     calm = c._count_overpowered(hold, hold, hold, LetGoState(overpowered=samples - 1))
     assert calm.overpowered == 0 and calm.dwell == 0.0
+
+
+def _broken_plans(mpc, first):
+    """``mpc.solve`` made to break GripMPC's promise of finite plans (first command ``first()``, then NaN;
+    an inf grip, a NaN floor and contact force; an unknown status; 17 iterations): what the state guard is
+    for."""
+    solve = mpc.solve
+
+    def broken(reference, load, state, last_command=None):
+        plan = solve(reference, load, state, last_command=last_command)
+        n = len(plan.command)
+        command = np.full(n, first())
+        command[1] = np.nan
+        grip = np.full(n, 5.0)
+        grip[2] = np.inf
+        floor = np.array(plan.no_slip_floor, dtype=float)
+        floor[3] = np.nan
+        contacts = np.array(plan.contact_forces, dtype=float)
+        contacts[0, 0, 0] = np.nan
+        return GripPlan(
+            command=command,
+            grip=grip,
+            contact_forces=contacts,
+            no_slip_floor=floor,
+            status="odd",
+            reason="made up",
+            solve_time_s=0.0,
+            iterations=17,
+        )
+
+    return broken
+
+
+def test_a_plan_with_non_finite_entries_never_reaches_the_state(monkeypatch):
+    """GripMPC promises finite plans; should one break it, the controller's state holds none of its NaN or
+    inf: plan commands and grips read the applied command, floors the tick's floor, contact forces 0; a
+    status it does not know reads 3, its iterations are reported as given; a non-finite first command reads
+    as the floor (never as the gripper's maximum)."""
+    first = [6.0]
+    controller = GripController(initial_grip=20.0)
+    monkeypatch.setattr(controller.mpc, "solve", _broken_plans(controller.mpc, lambda: first[0]))
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("grip_force_reference").FixValue(context, np.full(CFG.horizon, 0.0))
+    controller.GetInputPort("wrench").FixValue(context, HOLD)
+    controller.GetInputPort("grip_force_measured").FixValue(context, [20.0])
+    context.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(context))
+    assert np.isfinite(context.get_discrete_state().get_vector(2).get_value()).all()
+    status = controller.GetOutputPort("status").Eval(context)
+    assert status[0] == 3 and status[5] == 17.0
+    floor = status[1]
+    assert floor == pytest.approx(FLOOR_08, rel=1e-6)
+    plan = controller.GetOutputPort("plan").Eval(context).plan
+    assert plan.command[0] == max(6.0, floor) and plan.command[1] == plan.command[0]
+    np.testing.assert_array_equal(plan.grip[[0, 1, 3]], 5.0)
+    assert plan.grip[2] == plan.command[0]
+    assert plan.no_slip_floor[3] == floor and np.isfinite(plan.no_slip_floor).all()
+    assert plan.contact_forces[0, 0, 0] == 0.0 and np.isfinite(plan.contact_forces).all()
+    first[0] = np.nan  # a non-finite first command: the floor, not grip_max
+    context.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(context))
+    assert controller.GetOutputPort("grip_force_command").Eval(context)[0] == pytest.approx(floor, rel=1e-9)
+
+
+def test_a_release_input_of_exactly_one_half_starts_the_release():
+    """``release >= 0.5`` starts it: a residual 20 % load is let go after the dwell with 0.5 as with 1."""
+    w = 0.8 * G
+    loads = np.array([[0.0, 0.0, w]] * 30 + [[0.0, 0.0, 0.1 * w]] * 40)
+    _, status = run_ticks(loads, np.r_[np.zeros(30), np.full(40, 0.5)])
+    assert status[-1, 7] == 1.0
+
+
+def test_after_the_let_go_a_nan_wrench_keeps_the_fingers_open_and_before_it_the_floor_is_reported():
+    """Let go (no floor): a dropped sample then keeps the command at 0, floor 0. Before release, a dropped
+    sample reports the floor of the last valid load (the 0.8 kg hold's)."""
+    w = 0.8 * G
+    wrenches = np.array([HOLD] * 30 + [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]] * 30 + [NAN6] * 3)
+    commands, status = run_wrenches(wrenches, np.r_[np.zeros(30), np.ones(33)])
+    assert status[59, 7] == 1.0 and status[-1, 3] == 2
+    np.testing.assert_array_equal(commands[-3:], 0.0)
+    np.testing.assert_array_equal(status[-3:, 1], 0.0)
+    _, held = run_wrenches(np.array([HOLD] * 30 + [NAN6]), np.zeros(31))
+    assert held[-1, 3] == 2 and held[-1, 1] == pytest.approx(CFG.safety_factor * w / (2 * CFG.mu), rel=1e-6)
