@@ -319,3 +319,16 @@ def test_one_sample_exactly_at_the_threshold_is_yielded_while_the_filtered_share
         LetGoState(), np.array([0.0, 0.0, 1.0]), five, 5.0, LetGoConfig(), period=DT, gain=GAIN
     )
     assert carries and state.share > 0.8 and state.dwell == 0.0
+
+
+def test_the_held_load_of_a_short_history_by_hand():
+    """Fewer than two windows: the older half, at least one sample (3 samples: the first alone, no spread;
+    4: the first two, sample std sqrt(2)). From two windows on (26 samples, window 12), the window of most
+    weight among those that end at least a window before the newest: samples 1..12 (5 N each), not the
+    older half's mean (61 / 13 N)."""
+    three = held_load(loads_along_z([4.0, 8.0, 9.0]), UP, WINDOW)
+    assert (three.weight, three.noise) == (4.0, 0.0)
+    four = held_load(loads_along_z([4.0, 6.0, 9.0, 9.0]), UP, WINDOW)
+    assert four.weight == 5.0 and four.noise == pytest.approx(math.sqrt(2.0), rel=1e-12)
+    two_windows = held_load(loads_along_z(np.r_[1.0, np.full(WINDOW, 5.0), np.zeros(WINDOW + 1)]), UP, WINDOW)
+    assert (two_windows.weight, two_windows.noise) == (5.0, 0.0)
