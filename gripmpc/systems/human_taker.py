@@ -152,8 +152,9 @@ class HumanTakerConfig:
     # load once its support is gone (the giver has let go) does not open its hand: it holds on and takes the
     # baton. 0.05-0.3
     abort_release: float = 0.1
-    # After an abort the hand comes back this long [s] after the abort, reaches and takes the baton again;
-    # None (YAML null) = it does not come back.
+    # After an abort the hand comes back this long [s] after the abort (and no sooner than abort_release after
+    # the giver took the load back: a taker nobody took the load from holds on), reaches and takes the baton
+    # again; None (YAML null) = it does not come back.
     return_after: float | None = None
 
 
@@ -529,7 +530,8 @@ class HumanTaker(LeafSystem):
         elif (
             phase == TakerPhase.ABORTING
             and c.return_after is not None
-            and t >= max(m[_T_ABORT] + c.return_after, m[_T_GIVEN] + c.abort_release)  # False while NaN
+            and not np.isnan(m[_T_GIVEN])  # the giver has the load (max() would skip a NaN and return)
+            and t >= max(m[_T_ABORT] + c.return_after, m[_T_GIVEN] + c.abort_release)
         ):
             phase = TakerPhase.RETURNING
             m[[_T_TOUCH, _T_CAME, _FF, _GRIP_RATE]] = np.nan, np.nan, 0.0, 0.0

@@ -545,3 +545,21 @@ def test_a_lift_first_takers_grip_keeps_up_with_the_weight_it_takes():
     m = simulate(load_scenario(case), tick_timing=False).verdict.metrics
     assert m["outcome"] == "transferred", m["reason"]
     assert m["taker_slip_mm"] < 2.0 and m["max_slip_mm"] < 2.0
+
+
+def test_a_taker_who_comes_back_soon_after_an_abort_still_holds_on_when_nobody_took_the_load():
+    """The abort of the test above, by a taker who would come back 0.2 s after its abort: sooner than its
+    support has fallen and its felt load settled (abort_release + 3 felt_time_constant = 0.25 s). Nobody took
+    the load, so it holds on and takes the baton, as without a return; it never opens its hand to come back
+    (before, the return's time test skipped the missing hand-back time and it let the baton fall 55 m)."""
+    c = HumanTakerConfig(return_after=0.2)
+    assert c.return_after < c.abort_release + 3 * c.felt_time_constant
+    r = run(mass=0.8, config=c, abort_time=0.6, duration=3.5)
+    phase = r["phase"][:, 0]
+    k = first(phase == TakerPhase.ABORTING)
+    assert (r["giver"][k] == [2.0, -2.0]).all()  # the giver's fingers are open when it aborts
+    assert not (phase == TakerPhase.RETURNING).any()
+    assert held_on_after_abort(phase) and phase[-1] == TakerPhase.DONE
+    end = r["t"] > r["t"][-1] - 0.1
+    np.testing.assert_allclose(felt_load(r)[end], 0.8 * G, rtol=0.02)  # it carries the baton at the end
+    assert r["baton_z"][-1] > r["baton_z"][0] - 0.05  # the baton did not fall
