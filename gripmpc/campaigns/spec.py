@@ -372,8 +372,9 @@ RULES = {
     "taker_grip": "the taker's strongest grip cannot hold the baton's weight by friction",
     "giver_grip": "the giver's strongest grip, at its safety factor, cannot hold the baton's weight by "
     "friction",
-    "taker_carry": "handed the baton as gently as a giver can, the taker's hand cannot carry it away "
-    "(a simulation of the plant with the same taker: gripmpc.systems.carry_check)",
+    "taker_carry": "handed the baton as gently as a giver can (held still until the taker carries half its "
+    "weight), the taker's hand cannot carry it away, or never takes it before the run ends (a simulation of "
+    "the plant with the same taker: gripmpc.systems.carry_check)",
 }
 """Name -> what it means, of each reason a run can be infeasible. Every reason :func:`feasibility` gives
 starts with its rule's name and a colon (``"taker_grip: ..."``), so a report can group runs by rule
@@ -409,9 +410,11 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
     ``giver_grip``: ``2 mu grip_max / safety_factor >= m g`` (the most the MPC may squeeze, at its safety
     factor);
     ``taker_carry`` (human model, where the run should end with the baton transferred): handed the baton as
-    gently as a giver can, the same taker's hand lets it fall or slide out
-    (:func:`gripmpc.systems.carry_check.check_taker_carry`: a weak pinch off the baton's axis can let it slide
-    down until it centres itself in the pinch, or, below a heavy baton's centre, tip out of the hand). A taker
+    gently as a giver can, the same taker's hand lets it fall or slide out, or never takes half of its weight
+    before the run ends (:func:`gripmpc.systems.carry_check.check_taker_carry`: a weak pinch off the baton's
+    axis can let it slide down until it centres itself in the pinch, or, below a heavy baton's centre, tip out
+    of the hand; an arm that holds up less than half the weight never takes it; a taker that comes back from
+    an abort too late cannot take it in time). A taker
     who aborts and does not come back need hold or carry nothing: the giver that keeps the baton ends the run
     well (its expected outcome is ``kept``).
     Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped.

@@ -12,27 +12,34 @@ axis can let the baton slide down until it has centred itself in it, and a weak 
 can let it tip over and fall out of the hand as it withdraws.
 
 This check asks the plant itself, with the scenario's own taker
-(:class:`~gripmpc.systems.human_taker.HumanTaker`, the same style, without its abort: the check is about
-carrying) and, instead of the scenario's giver, a gentle one (:class:`GentleGiver`): its fingers hold the
-baton with the hold grip, or the grip that holds the weight at the MPC's safety factor if that is more (at
-most ``grip_max``), while the taker reaches, touches and grips; once the taker's grip is firm they open, and
-an upward force on the baton's centre that carries its whole weight takes their place and falls to 0 over
-``release`` (minimum jerk): the load moves over smoothly, with no finger left to drag, twist or push the
-baton. If the baton still falls or slides out of the taker's hand, its hand is what fails it.
+(:class:`~gripmpc.systems.human_taker.HumanTaker`, the same style; its abort is kept when it comes back from
+it, which takes its time, and dropped when it does not, since such a run need carry nothing) and, instead of
+the scenario's giver, a gentle one (:class:`GentleGiver`): its fingers hold the baton with the hold grip, or
+the grip that holds the weight at the MPC's safety factor if that is more (at most ``grip_max``), while the
+taker reaches, touches and grips; once the taker's grip is firm they open, and a hand without friction takes
+their place. It holds the baton where it is (a stiff spring on its centre's height and its tilt, plus its
+weight, never pulling down), as a giver's fingers do, and carries what the taker does not: the taker's
+lift slides its fingers along a baton that stays put and lets them centre on its axis, as it does against
+a giver that holds on, and the taker takes the weight at its own pace. Once the taker carries half of the
+weight, the hand's force and torque fall to 0 over ``release`` (minimum jerk), with no finger left to drag,
+twist or push the baton. If the baton still falls or slides out of the taker's hand, its hand is what fails
+it; if the taker never takes half of the weight, or too late to carry the baton alone before the run ends,
+no giver could hand it over (a giver that lets go of more leaves it to a hand that does not hold it up).
 
-On the 1000 runs of the robustness campaign it calls 12 runs infeasible: in 7 the campaign's own giver
-failed too (5 dropped, 2 sunk); 5 that giver transferred: three pinches with 0.95-1.06 times the weight
-in friction (runs 228, 255, 574), which slid 4.5-9.9 mm in the taker's hand with that giver (10 mm is
-sunk) and 20-120 mm here, and two with 1.3 times it (759, 923) that dropped the baton here as the taker
-withdrew: there the check is stricter than the best giver. An earlier form (the hand still at its aim with
-its grip for the weight from the start, a minimum-jerk withdrawal) called 9 runs infeasible that the giver
-transferred, and a linear finger release instead of the support force was stricter still.
+An earlier form opened the fingers at the taker's firm grip and let an upward force on the centre carry the
+weight, falling over ``release`` from then on: the baton rose with the taker's lift, kept the pinch where the
+fingers first met it (off the axis, far below the centre) and took its weight at the giver's pace, not the
+taker's; it called runs infeasible that the campaign's giver transferred (runs 574, 759, 923 of the
+robustness campaign's first 1000, with 0.2-4.8 mm slip in the taker's hand), which this form carries; it
+still calls two such runs infeasible, pinches with 0.96 times the weight in friction that slid 4.9 and
+9.9 mm in the taker's hand with the campaign's giver (10 mm is sunk) and 12 and 20 mm here (228, 255).
 
 Verdict (the thresholds of :class:`gripmpc.outcome.JudgeConfig`): the taker cannot carry the baton if its
 centre falls more than ``drop_height`` below its start, or the baton's material point at the grasp (H's
-origin as the giver lets go) moves more than ``sink_slip_mm`` in H, tangentially (x, z), rotation included,
-from then to the end. It costs a simulation of the plant and two Python systems over the scenario's
-duration (about a third of a run).
+origin once the hand has let go: from then on the taker alone holds it, as the judge counts a taker's slip)
+moves more than ``sink_slip_mm`` in H, tangentially (x, z), rotation included, from then to the end, or the
+hand has not let go ``rest_window`` before the end. It costs a simulation of the plant and two Python systems
+over the scenario's duration (about a third of a run).
 """
 
 import dataclasses as dc
@@ -53,18 +60,27 @@ from gripmpc.systems.scene import set_baton_mass_properties
 from gripmpc.systems.taker import _min_jerk
 
 _LOG_PERIOD = 1.0 / 120.0  # [s] the baton and hand poses are judged at the loggers' rate of a handover
+_FIRM = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE)  # grip is firm
 
 
 class GentleGiver(LeafSystem):
-    """A gentle giver: its fingers squeeze the baton with ``hold`` [N] per finger until the
-    taker's ``phase`` is ``TakerPhase.TAKING`` or later (its grip is firm); then they open (with
-    ``open_force`` [N]) and, in their place, an upward force on the baton's centre that carries its whole
-    ``weight`` [N] at first falls to 0 over ``release`` [s] (minimum jerk): the load moves over to the taker
-    smoothly, with no finger left to drag, twist or push the baton.
+    """A gentle giver: its fingers squeeze the baton with ``hold`` [N] per finger until the taker's ``phase``
+    says its grip is firm (``TakerPhase.TAKING``, withdrawing, tugging or done); then they open (with
+    ``open_force`` [N]) and a hand without friction takes their place: a stiff spring-damper on the baton's
+    centre height (``stiffness`` [N/m], critically damped for ``mass`` [kg]) and on its tilt
+    (``tilt_stiffness`` [N m/rad], ``tilt_damping`` [N m s/rad]), about where the baton was as the fingers
+    opened, plus its whole ``weight`` [N], acting at the centre, never pulling down. It holds the baton where
+    it is, as a giver's fingers do, while the taker's hand lifts, slides along it or takes its weight at its
+    own pace, and carries what the taker does not. Once the taker carries at least ``share`` of the weight
+    (the hand's lift force <= (1 - share) weight), the hand lets go: its force and torque fall to 0 over
+    ``release`` [s] (minimum jerk). It never drags, twists or pushes the baton along the taker's pull. With
+    ``stiffness`` and ``tilt_stiffness`` 0 and ``share`` 0 it is the earlier form (module docstring).
 
-    Input port ``taker_phase`` (1,). Output ports ``finger_forces`` (2,): the giver's finger actuation (left,
-    right) [N]; ``support``: the upward force (a list of ExternallyAppliedSpatialForce, for the plant's
-    ``applied_spatial_force`` port); ``release_start`` (1,): when it let go [s] (inf until then).
+    Input ports ``taker_phase`` (1,), ``baton_state`` (13,) (the plant's baton state: quaternion, position,
+    angular and translational velocity in W). Output ports ``finger_forces`` (2,): the giver's finger
+    actuation (left, right) [N]; ``support``: the hand's force and torque on the baton (a list of
+    ExternallyAppliedSpatialForce, for the plant's ``applied_spatial_force`` port); ``release_start`` (1,):
+    when the fingers opened [s]; ``let_go`` (1,): when the hand let go [s] (both inf until then).
     """
 
     def __init__(
@@ -74,21 +90,29 @@ class GentleGiver(LeafSystem):
         release: float,
         open_force: float,
         baton,
+        *,
+        mass: float,
+        share: float = 0.5,
+        stiffness: float = 5000.0,
+        tilt_stiffness: float = 20.0,
+        tilt_damping: float = 0.5,
         period: float = 1.0 / 120.0,
     ):
         super().__init__()
-        self._hold, self._weight, self._release = (
-            float(hold),
-            float(weight),
-            float(release),
-        )
+        self._hold, self._weight, self._release = float(hold), float(weight), float(release)
         self._open, self._baton = float(open_force), baton.index()
+        self._share, self._k, self._c = float(share), float(stiffness), 2.0 * np.sqrt(stiffness * mass)
+        self._k_tilt, self._c_tilt = float(tilt_stiffness), float(tilt_damping)
         self._phase = self.DeclareVectorInputPort("taker_phase", 1)
+        self._baton_state = self.DeclareVectorInputPort("baton_state", 13)
         self._start = self.DeclareDiscreteState(np.array([np.inf]))
+        self._let_go = self.DeclareDiscreteState(np.array([np.inf]))
+        self._z0 = self.DeclareDiscreteState(np.array([0.0]))
         self._forces = self.DeclareDiscreteState(np.array([-self._hold, self._hold]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareStateOutputPort("finger_forces", self._forces)
         self.DeclareStateOutputPort("release_start", self._start)
+        self.DeclareStateOutputPort("let_go", self._let_go)
         self.DeclareAbstractOutputPort(
             "support",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -96,25 +120,50 @@ class GentleGiver(LeafSystem):
         )
 
     def _update(self, context, state):
-        t, start = (
-            context.get_time(),
-            context.get_discrete_state(self._start).GetAtIndex(0),
-        )
+        t = context.get_time()
+        start = context.get_discrete_state(self._start).GetAtIndex(0)
         phase = round(self._phase.Eval(context)[0])
-        if np.isinf(start) and phase >= TakerPhase.TAKING and phase != TakerPhase.ABORTING:
-            state.get_mutable_vector(self._start).SetAtIndex(0, t)
-            state.get_mutable_vector(self._forces).SetFromVector([self._open, -self._open])
+        if np.isinf(start):
+            if phase in _FIRM:
+                state.get_mutable_vector(self._start).SetAtIndex(0, t)
+                state.get_mutable_vector(self._z0).SetAtIndex(0, self._baton_state.Eval(context)[6])
+                state.get_mutable_vector(self._forces).SetFromVector([self._open, -self._open])
+        elif np.isinf(context.get_discrete_state(self._let_go).GetAtIndex(0)):
+            if self._lift(context)[1][2] <= (1.0 - self._share) * self._weight:
+                state.get_mutable_vector(self._let_go).SetAtIndex(0, t)
+
+    def _lift(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """The hand's (torque, force) [N m, N] on the baton in W before it lets go (zeros before it holds)."""
+        if np.isinf(context.get_discrete_state(self._start).GetAtIndex(0)):
+            return np.zeros(3), np.zeros(3)
+        x = self._baton_state.Eval(context)
+        z0 = context.get_discrete_state(self._z0).GetAtIndex(0)
+        force = max(0.0, self._weight + self._k * (z0 - x[6]) - self._c * x[12])  # it never pulls down
+        q = x[:4] / np.linalg.norm(x[:4])  # (w, x, y, z)
+        axis = np.array(
+            [
+                2 * (q[1] * q[3] + q[0] * q[2]),
+                2 * (q[2] * q[3] - q[0] * q[1]),
+                1 - 2 * (q[1] ** 2 + q[2] ** 2),
+            ]
+        )  # the baton's axis in W
+        omega = x[7:10]
+        torque = self._k_tilt * np.cross(axis, [0.0, 0.0, 1.0]) - self._c_tilt * (
+            omega - (omega @ axis) * axis
+        )
+        return torque, np.array([0.0, 0.0, force])
 
     def _support(self, context, value):
-        start = context.get_discrete_state(self._start).GetAtIndex(0)
-        left = 0.0
-        if np.isfinite(start):
-            left = self._weight * (1.0 - float(_min_jerk(context.get_time(), start, self._release)[0]))
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self._baton
-        force.p_BoBq_B = np.zeros(3)
-        force.F_Bq_W = SpatialForce(np.zeros(3), np.array([0.0, 0.0, left]))
-        value.set_value([force])
+        torque, force = self._lift(context)
+        let_go = context.get_discrete_state(self._let_go).GetAtIndex(0)
+        if np.isfinite(let_go):
+            left = 1.0 - float(_min_jerk(context.get_time(), let_go, self._release)[0])
+            torque, force = left * torque, left * force
+        support = ExternallyAppliedSpatialForce()
+        support.body_index = self._baton
+        support.p_BoBq_B = np.zeros(3)
+        support.F_Bq_W = SpatialForce(torque, force)
+        value.set_value([support])
 
 
 @dc.dataclass(frozen=True)
@@ -129,6 +178,8 @@ class CarryCheck:
     offset_mm: float = 0.0  # how far the pinch (H) sat off the baton's axis as the giver let go [mm]
     hold_slip_mm: float = 0.0  # the largest slip before the taker started to withdraw [mm]
     release_s: float = 0.3  # [s] over which the gentle giver took the weight off
+    let_go_s: float = np.inf  # [s] when the gentle giver's hand let go (inf: the taker never took half)
+    end_s: float = np.inf  # [s] the run's end
 
     @property
     def carried(self) -> bool:
@@ -141,14 +192,23 @@ class CarryCheck:
         if self.carried:
             return None
         if not np.isfinite(self.slip_mm):
-            return "its grip never became firm on the baton before the run's end: it never took it"
+            if np.isfinite(self.let_go_s):
+                return (
+                    "held still by a hand that carried what it did not, the taker took half of the weight "
+                    f"only at {self.let_go_s:.2f} s, too late to carry it alone before the run's end at "
+                    f"{self.end_s:.2f} s"
+                )
+            return (
+                "held still by a hand that carried what it did not, the taker never took half of the weight "
+                "before the run's end: it never took the baton"
+            )
         when = "before it withdrew" if self.hold_slip_mm > self.slip_mm / 2 else "as it withdrew"
         what = f"dropped it (centre {self.drop_m:.2f} m down)" if self.dropped else "let it slide"
         return (
-            f"handed over as gently as a giver can (the weight taken off over {self.release_s:g} s once its "
-            f"grip was firm), the taker's hand, gripping up to {self.grip_n:.1f} N per finger "
-            f"{self.offset_mm:.1f} mm off the baton's axis, {what} {when}: {self.slip_mm:.1f} mm slip in its "
-            "hand"
+            "handed over as gently as a giver can (held still until the taker carried half of the weight, "
+            f"the rest taken off over {self.release_s:g} s), the taker's hand, gripping up to "
+            f"{self.grip_n:.1f} N per finger {self.offset_mm:.1f} mm off the baton's axis, {what} {when}: "
+            f"{self.slip_mm:.1f} mm slip in its hand"
         )
 
 
@@ -170,14 +230,18 @@ def check_taker_carry(
     *,
     release: float = 0.3,
     judge_config: JudgeConfig | None = None,
+    hold_still: bool = True,
 ) -> CarryCheck:
     """Simulate the scenario's human taker taking the baton from a gentle giver (see the module docstring).
 
     Args:
         scenario: a scenario with ``taker_model: human``; its plant, baton, friction, taker style and
-            duration are used (its taker's abort is not: the check is about carrying).
-        release: [s] the gentle giver lets go over this long once the taker's grip is firm, > 0.
+            duration are used, and its taker's abort if the taker comes back from it (``return_after``).
+        release: [s] the gentle giver's hand lets go over this long once the taker carries half of the
+            weight, > 0.
         judge_config: the drop and sink thresholds (None: the defaults).
+        hold_still: False: the earlier gentle giver (module docstring), which lets the weight go from the
+            taker's firm grip on and does not hold the baton in place; for comparison.
 
     Raises:
         ValueError: if the scenario's taker is not the human model, or ``release`` is out of range.
@@ -187,7 +251,10 @@ def check_taker_carry(
     if not (np.isfinite(release) and release > 0):
         raise ValueError(f"release: expected a finite time > 0 [s], got {release}")
     judge = judge_config or JudgeConfig()
-    scenario = dc.replace(scenario, taker_abort_time=None, replay=False)
+    returns = scenario.human_taker.return_after is not None  # an abort it comes back from takes its time
+    scenario = dc.replace(
+        scenario, taker_abort_time=scenario.taker_abort_time if returns else None, replay=False
+    )
     builder = DiagramBuilder()
     plant, _, scene = add_handover_plant(builder, scenario)
     g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
@@ -199,8 +266,11 @@ def check_taker_carry(
             release,
             scenario.finger_open_force,
             scene.baton_body,
+            mass=scenario.baton_mass,
+            **({} if hold_still else {"share": 0.0, "stiffness": 0.0, "tilt_stiffness": 0.0}),
         )
     )
+    builder.Connect(plant.get_state_output_port(scene.baton), giver.GetInputPort("baton_state"))
     builder.Connect(taker.GetOutputPort("phase"), giver.GetInputPort("taker_phase"))
     builder.Connect(giver.GetOutputPort("finger_forces"), plant.get_actuation_input_port(scene.giver))
     builder.Connect(giver.GetOutputPort("support"), plant.get_applied_spatial_force_input_port())
@@ -222,7 +292,8 @@ def check_taker_carry(
     simulator = Simulator(diagram, context)
     simulator.AdvanceTo(scenario.duration)
     diagram.ForcedPublish(context)
-    start = giver.GetOutputPort("release_start").Eval(giver.GetMyContextFromRoot(context))[0]
+    giver_context = giver.GetMyContextFromRoot(context)
+    start = giver.GetOutputPort("let_go").Eval(giver_context)[0]
     return _judge(
         plant,
         scene,
@@ -248,13 +319,20 @@ def _judge(
         X_WB.append(plant.EvalBodyPoseInWorld(context, scene.baton_body))
         X_WH.append(plant.EvalBodyPoseInWorld(context, hand))
     drop = max(0.0, float(X_WB[0].translation()[2] - min(X.translation()[2] for X in X_WB)))
-    if not np.isfinite(start):  # the taker's grip never became firm: it never took the baton
+    let_go = start
+    start = let_go + release  # the hand is gone: from here on the taker alone holds the baton
+    if (
+        not start <= t[-1] - judge.rest_window
+    ):  # it never took the weight (inf), or too late to carry it alone
         return CarryCheck(
             dropped=drop > judge.drop_height,
             sunk=True,
             grip_n=grip,
             drop_m=drop,
             slip_mm=np.inf,
+            release_s=release,
+            let_go_s=let_go,
+            end_s=float(t[-1]),
         )
     ref = int(min(np.searchsorted(t, start), t.size - 1))
     p_BP = X_WB[ref].inverse() @ X_WH[ref].translation()  # the baton's point at the grasp
@@ -275,6 +353,8 @@ def _judge(
         offset_mm=1e3 * offset,
         hold_slip_mm=float(before.max()) if before.size else 0.0,
         release_s=release,
+        let_go_s=let_go,
+        end_s=float(t[-1]),
     )
 
 

@@ -185,12 +185,14 @@ def test_feasibility_by_hand():
     weak = scenario.__class__(mu=0.5, baton_mass=1.0)
     weak.human_taker.grip_strength = 9.0
     assert feasibility(weak, g).startswith("taker_grip:")
-    # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight, 1.6 mm off
-    # the axis, its hand lets the baton slide 22 mm as the weight comes over; at 12 N it keeps it.
+    # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight off the axis,
+    # but the baton held still lets the pinch centre on it, where both columns of pad spheres touch (about
+    # 6.7 % more: 10.1 N for 9.81 N), and it keeps it. An arm that holds up 2 N, plus 1 N through its spring
+    # over a 5 mm lift, never takes half of the weight.
     weak.human_taker.grip_strength = 9.5
-    assert feasibility(weak, g).startswith("taker_carry:")
-    weak.human_taker.grip_strength = 12.0
     assert feasibility(weak, g) is None
+    weak.human_taker.carry_max, weak.human_taker.stiffness, weak.human_taker.lift_height = 2.0, 200.0, 0.005
+    assert feasibility(weak, g).startswith("taker_carry:") and "never took half" in feasibility(weak, g)
     # giver: 2 mu grip_max / 1.3 >= m g; grip_max 40 N at mu 0.35 holds 21.5 N, i.e. 2.19 kg
     heavy = scenario.__class__(mu=0.35, baton_mass=2.3)
     heavy.human_taker.grip_strength = 100.0

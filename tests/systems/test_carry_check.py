@@ -1,6 +1,7 @@
 """The carry check: whether the human taker can carry the baton away once it is handed over as gently as a
-giver can (its fingers open once the taker's grip is firm and a support force takes the weight off over
-0.3 s), judged from the plant."""
+giver can (its fingers open once the taker's grip is firm, a hand without friction holds the baton still and
+carries what the taker does not, and lets go over 0.3 s once the taker carries half of it), judged from the
+plant."""
 
 import dataclasses as dc
 from pathlib import Path
@@ -52,7 +53,7 @@ def test_a_weak_pinch_off_the_axis_lets_the_baton_slide_as_the_weight_comes_over
     assert check.grip_n == pytest.approx(scenario.human_taker.grip_strength)
     assert check.sunk and not check.dropped and not check.carried
     assert 15.0 < check.slip_mm < 30.0 and check.hold_slip_mm > 10.0  # it slid before the hand withdrew
-    assert "let it slide before it withdrew" in check.reason and "4.8 mm off" in check.reason
+    assert "let it slide before it withdrew" in check.reason and "4.6 mm off" in check.reason
     metrics = simulate(scenario, tick_timing=False).verdict.metrics
     assert metrics["outcome"] == "sunk" and abs(metrics["taker_slip_mm"] - check.slip_mm) < 8.0  # 17.6, 24.1
     # On the axis the same pinch keeps it.
@@ -79,7 +80,7 @@ def test_a_taker_whose_grip_never_becomes_firm_never_takes_the_baton():
     # go, and the check says the taker did not take it.
     check = check_taker_carry(load_scenario(overrides=["duration=1.0"]))
     assert not check.carried and check.sunk and np.isinf(check.slip_mm)
-    assert check.reason.endswith("it never took it")
+    assert check.reason.endswith("it never took the baton")
 
 
 def test_taker_grip_and_the_gentle_givers_grip_by_hand():
@@ -99,3 +100,43 @@ def test_the_check_names_what_it_cannot_take():
         check_taker_carry(load_scenario(overrides=["taker_model=scripted"]))
     with pytest.raises(ValueError, match="release"):
         check_taker_carry(load_scenario(), release=0.0)
+
+
+def test_a_hand_that_holds_the_baton_still_lets_the_pinch_centre_as_the_campaigns_giver_does():
+    """A campaign run the campaign's giver transferred (0.2 mm slip in the taker's hand): holding the baton
+    still while the taker lifts, the taker's fingers slide up its axis (96 -> 82 mm below the centre) and
+    centre on it. The check's hand does the same and carries it; the earlier check, which let the baton rise
+    with the lift from the taker's firm grip on, kept the pinch 4.6 mm off the axis and tipped the baton out
+    of the hand as it withdrew."""
+    scenario = load_scenario(CASES / "carried_off_a_pinch_held_still.yaml")
+    assert 2 * scenario.mu * taker_grip(scenario) > 1.25 * scenario.baton_mass * 9.81  # not a weak pinch
+    check = check_taker_carry(scenario)
+    assert check.carried and check.slip_mm < 1.0 and check.offset_mm < 1.0, check
+    assert np.isfinite(check.let_go_s)
+    earlier = check_taker_carry(scenario, hold_still=False)
+    assert earlier.dropped and earlier.drop_m > 1.0 and "as it withdrew" in earlier.reason
+
+
+def test_a_taker_whose_arm_takes_less_than_half_the_weight_never_takes_the_baton():
+    """A relaxed arm (200 N/m) whose feed-forward takes at most 2 N, with a 5 mm lift (1 N more through its
+    spring): 3 N of the 0.8 kg baton's 7.8 N. Held still, it never takes half of it, and the check says it
+    never took the baton; the earlier check, which took the weight off regardless, left it to a hand that
+    sinks (7.8 - 2) / 200 - 0.005 = 24 mm below its aim under it, and called that carried."""
+    scenario = _style(load_scenario(), carry_max=2.0, stiffness=200.0, lift_height=0.005)
+    check = check_taker_carry(scenario)
+    assert not check.carried and np.isinf(check.let_go_s) and np.isinf(check.slip_mm)
+    assert "never took half of the weight" in check.reason
+    assert check_taker_carry(scenario, hold_still=False).carried
+
+
+def test_a_taker_that_comes_back_from_an_abort_too_late_cannot_carry_the_baton_by_the_end():
+    """A wider population's run: the taker aborts before its grip is firm, comes back, and its grip is firm
+    again only 0.1 s before the run ends (stuck in the handover). The check keeps the abort of a taker who
+    comes back: its hand lets go too late for the taker to hold the baton alone by the end. Without the abort
+    the same taker takes it early and carries it."""
+    scenario = load_scenario(CASES / "came_back_too_late_to_take_it.yaml")
+    check = check_taker_carry(scenario)
+    assert not check.carried and np.isfinite(check.let_go_s)
+    assert check.let_go_s + check.release_s > scenario.duration - 0.1
+    assert "too late to carry it alone" in check.reason and "5.00 s" in check.reason
+    assert check_taker_carry(dc.replace(scenario, taker_abort_time=None)).carried
