@@ -76,7 +76,7 @@ def _short(text: str, width: int) -> str:
 def scenario_fields(scenario) -> list[dict]:
     """Every leaf field of ``scenario``: path, type, value, default, unit, range, doc (dicts, in order)."""
     from gripmpc.config_fields import describe_fields
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.scenario import HandoverScenario
 
     defaults = describe_fields(HandoverScenario)
     values = {f.path: f.default for f in describe_fields(HandoverScenario, defaults=scenario)}
@@ -95,7 +95,7 @@ def scenario_fields(scenario) -> list[dict]:
 
 
 def _selected(fields: list[dict], prefixes: list[str]) -> list[dict]:
-    """The fields whose path is one of ``prefixes`` or lies under one (``human_taker`` -> its fields)."""
+    """The fields whose path is one of ``prefixes`` or lies under one (``taker.human`` -> its fields)."""
     if not prefixes:
         return fields
     chosen = [f for f in fields if any(f["path"] == p or f["path"].startswith(p + ".") for p in prefixes)]
@@ -158,13 +158,13 @@ def run_list(args: argparse.Namespace) -> int:
 
 
 def run_show(args: argparse.Namespace) -> int:
-    from gripmpc.systems.scenario import load_scenario
+    from gripmpc.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, overrides=args.set)
     if args.scenario is None:
         name, description = "(the built-in defaults)", ""
     else:
-        from gripmpc.systems.scenario import resolve_scenario_file
+        from gripmpc.sim.scenario import resolve_scenario_file
 
         path = resolve_scenario_file(args.scenario)
         name = str(args.scenario) if path.parent != scenario_folder() else path.stem
@@ -193,7 +193,7 @@ def add_scenario_parser(commands) -> None:
         help="every field of a scenario: its value, default, unit and documented range",
         description="Every field of a scenario (a shipped name, a YAML file, or the built-in defaults): its "
         "value, its default, its unit and its documented range, from the comments beside the fields in the "
-        "code. With FIELD..., only those fields (or groups, e.g. human_taker), each with its whole "
+        "code. With FIELD..., only those fields (or groups, e.g. taker.human), each with its whole "
         "description.",
     )
     show.add_argument(

@@ -9,10 +9,11 @@ import uuid
 import pytest
 from pydrake.lcm import DrakeLcm
 
-from gripmpc.hardware import ControllerStation, HardwareConfig, StandIn
+from gripmpc.hardware import ControllerStation, HardwareConfig
 from gripmpc.hardware.loop import Link, run_lockstep
 from gripmpc.models import load_forecaster
-from gripmpc.systems.scenario import load_scenario
+from gripmpc.sim.scenario import load_scenario
+from gripmpc.sim.standin import StandIn
 
 
 @pytest.fixture(scope="session")
@@ -49,10 +50,10 @@ def make_pair(forecaster):
     """``make_pair(overrides, config=None, up_fault=None, log_path=None)`` -> :class:`Pair`."""
 
     def make(overrides=(), config=None, *, up_fault=None, log_path=None) -> Pair:
-        scenario = load_scenario(overrides=["replay=false", *overrides])
+        scenario = load_scenario(overrides=["output.replay=false", *overrides])
         config = config or HardwareConfig(lcm_url="memq://")
         lc, lr = DrakeLcm("memq://"), DrakeLcm("memq://")
-        station = ControllerStation(scenario, config, lc, forecaster=forecaster, log_path=log_path)
+        station = ControllerStation(scenario.controller, config, lc, forecaster=forecaster, log_path=log_path)
         standin = StandIn(scenario, config, lr)
         up = Link(lr, lc, [config.wrench_channel, config.status_channel], fault=up_fault)
         down = Link(lc, lr, [config.command_channel])

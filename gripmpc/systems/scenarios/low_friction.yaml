@@ -1,2 +1,0 @@
-# A slippery baton: mu = 0.35 on every contact (the controller is told the true mu).
-mu: 0.35
