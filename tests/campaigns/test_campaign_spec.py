@@ -205,12 +205,14 @@ def test_feasibility_by_hand():
     weak = scenario.__class__(baton=BatonConfig(mu=0.5, mass=1.0))
     weak.taker.human.grip_strength = 9.0
     assert feasibility(weak, g).startswith("taker_grip:")
-    # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight, 1.6 mm off
-    # the axis, its hand lets the baton slide 22 mm as the weight comes over; at 12 N it keeps it.
+    # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight off the axis,
+    # but the baton held still lets the pinch centre on it, where both columns of pad spheres touch (about
+    # 6.7 % more: 10.1 N for 9.81 N), and it keeps it. An arm that holds up 2 N, plus 1 N through its spring
+    # over a 5 mm lift, never takes half of the weight.
     weak.taker.human.grip_strength = 9.5
-    assert feasibility(weak, g).startswith("taker_carry:")
-    weak.taker.human.grip_strength = 12.0
     assert feasibility(weak, g) is None
+    weak.taker.human.carry_max, weak.taker.human.stiffness, weak.taker.human.lift_height = 2.0, 200.0, 0.005
+    assert feasibility(weak, g).startswith("taker_carry:") and "never took half" in feasibility(weak, g)
     # giver: 2 mu grip_max / 1.3 >= m g; grip_max 40 N at mu 0.35 holds 21.5 N, i.e. 2.19 kg
     heavy = scenario.__class__(baton=BatonConfig(mu=0.35, mass=2.3))
     heavy.taker.human.grip_strength = 100.0
