@@ -13,13 +13,14 @@ replay.
 **When it arms.** The forecaster was trained on windows that start 260–1250 ms before the grip crossing and
 end 0–250 ms before it, tared on the giver-only hold. A deployed window therefore has to start a few hundred
 ms before the taker arrives, which is not known in advance. The predictor runs two *lanes* (two LSTM states,
-two tares) on a rolling basis: a lane *arms* (tare = :func:`giver_hold_tare` of the trailing 100 ms of wrist
-wrench, LSTM state reset, window starts at this sample) and re-arms whenever its window reaches
-``window_max`` s. Lane A first arms after ``arm_delay`` s of valid samples, lane B ``window_max / 2`` s later,
-so from then on the older lane's window is always ``(window_max / 2, window_max]`` long (0.5–1 s by default:
-inside the trained range), and its tare was taken at least ``window_max / 2`` s earlier, i.e. on the
-giver-only hold before the taker's first touch. When ``release`` first reads 1 the older lane becomes the
-*active* lane: it stops re-arming and keeps streaming; the other lane stops.
+two tares) on a rolling basis: a lane *arms* (tare = :func:`gripmpc.data.handover.giver_hold_tare` of the
+trailing 100 ms of wrist wrench, LSTM state reset, window starts at this sample) and re-arms whenever its
+window reaches ``window_max`` s. Lane A first arms after ``arm_delay`` s of valid samples, lane B
+``window_max / 2`` s later, so from then on the older lane's window is always ``(window_max / 2,
+window_max]`` long (0.5–1 s by default: inside the trained range), and its tare was taken at least
+``window_max / 2`` s earlier, i.e. on the giver-only hold before the taker's first touch. When ``release``
+first reads 1 the older lane becomes the *active* lane: it stops re-arming and keeps streaming; the other lane
+stops.
 
 **What it outputs.** Before release starts: ``hold_grip`` over the whole horizon, except that the streaming
 predictor (below) with ``follow_before_release`` follows the learned grip level of the older lane: ``hold_grip
@@ -66,26 +67,14 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S, giver_hold_tare
-from gripmpc.data.sensor_map import held_mass_kg, middle_sensor_matrix
+from gripmpc.control.lanes import LaneParams, PredictorState, predictor_step
+from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S
+from gripmpc.data.sensor_map import middle_sensor_matrix
 from gripmpc.systems.frames import DEFAULT_R_IG, as_rotation, interaction_matrix
 
 log = logging.getLogger(__name__)
 
-# Indices into the "scalars" discrete-state group.
-_N_BUF = 0  # valid samples held in the tare buffer (<= buffer length)
-_N_VALID = 1  # valid wrist samples seen since the start
-_ARMED = (2, 3)  # lane A / lane B armed (0/1)
-_AGE = (4, 5)  # samples in each lane's window (since its last arming, this sample included)
-_RELEASED = 6  # release has started (latched, 0/1)
-_ACTIVE = 7  # the lane followed after release starts (0/1), -1 before
-_SCALE = 8  # frozen reference scale hold_grip / forecast[0], or / f_hold when following (0 before release)
-_WINDOW = 9  # window length [samples] of the active lane when release started
-_ELAPSED = 10  # ticks since release started (the position in a frozen profile)
-_HOLD_LEVEL = 11  # f_hold: the forecast's level on the hold [N] (0 before any lane is armed)
-_N_SCALARS = 12
 _AFTER_RELEASE = ("frozen", "streaming")
-_MIN_HELD_MASS_KG = 0.05  # [kg] floor on the held mass read from a tare (an empty or badly zeroed gripper)
 
 
 @dc.dataclass
@@ -150,11 +139,10 @@ class GripForcePredictor(LeafSystem):
             zeros before any lane is armed. From state. For logging and plots.
 
     State (discrete, all updated every 1/120 s, offset 0): group 0 the reference (70), 1 the forecast (70),
-    2 the memory, one vector (fewer Python-Drake crossings per tick), in this order: the LSTM states of lanes
-    A and B (2 × state_size), their tares in G (2 × 6), the trailing tare buffer of wrist wrench samples in G
-    (n × 6, oldest first; n = 100 ms), the scalars (counters, armed flags, window ages, release latch, active
-    lane, frozen scale, ticks since release, hold level f_hold), the forecast frozen when release started
-    (70, unscaled). See the module docstring for the design.
+    2 the memory, one vector (fewer Python-Drake crossings per tick): a
+    :class:`gripmpc.control.lanes.PredictorState` packed (LSTM states, tares, tare buffer, counters, release
+    latch, frozen profile; see :meth:`state`). Each tick is :func:`gripmpc.control.lanes.predictor_step`, a
+    Drake-free function of that state. See the module docstring for the design.
 
     Args:
         config: settings (None = defaults, shipped checkpoint).
@@ -200,25 +188,31 @@ class GripForcePredictor(LeafSystem):
         self._mass_input = bool(getattr(forecaster, "mass_input", False))
         self._horizon = H = int(forecaster.horizon)
         self._state_size = int(forecaster.state_size)
-        self._n_tare = round(TARE_WINDOW_S * RATE_HZ)
-        self._arm_at = round(config.arm_delay * RATE_HZ)  # lane A first arms on valid sample number max(1, .)
-        self._window_n = round(config.window_max * RATE_HZ)
-        self._stagger = self._window_n // 2
+        window_n = round(config.window_max * RATE_HZ)
+        self._params = LaneParams(
+            hold_grip=config.hold_grip,
+            min_forecast_start=config.min_forecast_start,
+            max_scale=config.max_scale,
+            frozen=self._frozen,
+            follows=self._follows,
+            hold_gain=self._hold_gain,
+            to_input=self._to_input,
+            mass_input=self._mass_input,
+            horizon=H,
+            state_size=self._state_size,
+            n_tare=round(TARE_WINDOW_S * RATE_HZ),
+            arm_at=round(config.arm_delay * RATE_HZ),  # lane A first arms on valid sample number max(1, .)
+            window_n=window_n,
+            stagger=window_n // 2,
+        )
         self.period = 1.0 / RATE_HZ
 
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self._release = self.DeclareVectorInputPort("release", 1)
         self._reference = self.DeclareDiscreteState(np.full(H, config.hold_grip))
         self._forecast = self.DeclareDiscreteState(np.zeros(H))
-        lstm0 = np.concatenate([forecaster.initial_state(), forecaster.initial_state()])
-        scalars = np.zeros(_N_SCALARS)
-        scalars[_ACTIVE] = -1.0
-        parts = (lstm0, np.zeros(12), np.zeros(self._n_tare * 6), scalars, np.zeros(H))
-        bounds = np.cumsum([0, *(part.size for part in parts)])
-        self._m_lstm, self._m_tare, self._m_buffer, self._m_scalars, self._m_profile = (
-            slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
-        )
-        self._memory = self.DeclareDiscreteState(np.concatenate(parts))
+        initial = PredictorState.initial(forecaster.initial_state(), self._params)
+        self._memory = self.DeclareDiscreteState(initial.pack())
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_reference", self._reference)
         self.DeclareStateOutputPort("forecast", self._forecast)
@@ -243,145 +237,44 @@ class GripForcePredictor(LeafSystem):
         """Length of the reference [samples at 120 Hz]."""
         return self._horizon
 
+    def state(self, context) -> PredictorState:
+        """The named memory (:class:`gripmpc.control.lanes.PredictorState`) in ``context`` (a copy)."""
+        return PredictorState.unpack(context.get_discrete_state(self._memory).get_value(), self._params)
+
     def scalars(self, context) -> dict:
         """Readable view of the scalar state in ``context`` (counters, flags, lanes, scale)."""
-        s = context.get_discrete_state(self._memory).get_value()[self._m_scalars]
+        s = self.state(context)
         return dict(
-            n_valid=int(s[_N_VALID]),
-            armed=(bool(s[_ARMED[0]]), bool(s[_ARMED[1]])),
-            window=(int(s[_AGE[0]]), int(s[_AGE[1]])),
-            released=bool(s[_RELEASED]),
-            active_lane=int(s[_ACTIVE]),
-            scale=float(s[_SCALE]),
-            release_window=int(s[_WINDOW]),
-            elapsed=int(s[_ELAPSED]),
-            hold_level=float(s[_HOLD_LEVEL]),
+            n_valid=int(s.n_valid),
+            armed=(bool(s.armed[0]), bool(s.armed[1])),
+            window=(int(s.age[0]), int(s.age[1])),
+            released=bool(s.released),
+            active_lane=int(s.active),
+            scale=float(s.scale),
+            release_window=int(s.window),
+            elapsed=int(s.elapsed),
+            hold_level=float(s.hold_level),
         )
 
     def tare(self, context, lane: int) -> np.ndarray:
         """(6,) the tare [N, N·m] in G that lane ``lane`` (0 = A, 1 = B) last armed with."""
-        return (
-            context.get_discrete_state(self._memory).get_value()[self._m_tare][6 * lane : 6 * lane + 6].copy()
-        )
+        return self.state(context).tare[lane].copy()
 
-    # -- the 120 Hz update --------------------------------------------------------------------------------
+    # -- the 120 Hz update: the pure step on the unpacked state --------------------------------------------
     def _update(self, context, discrete_state) -> None:
-        w = np.asarray(self._wrench.Eval(context), dtype=float)
-        if not np.isfinite(w).all():  # dropped sample: hold every state but the clock of a frozen profile
-            memory = context.get_discrete_state(self._memory).get_value()
-            if memory[self._m_scalars][_RELEASED] and self._frozen:
-                memory = memory.copy()
-                s = memory[self._m_scalars]
-                s[_ELAPSED] += 1
-                profile = memory[self._m_profile]
-                discrete_state.get_mutable_vector(self._reference).SetFromVector(self._played(profile, s))
-                discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
-            return
-        release_in = float(self._release.Eval(context)[0])
-        release_now = release_in >= 0.5  # NaN >= 0.5 is False
-
-        memory = context.get_discrete_state(self._memory).get_value().copy()  # the views below write into it
-        s = memory[self._m_scalars]
-        lstm = memory[self._m_lstm]
-        tare = memory[self._m_tare]
-        buf = memory[self._m_buffer].reshape(self._n_tare, 6)
-        forecast = context.get_discrete_state(self._forecast).get_value().copy()
-
-        # trailing 100 ms tare buffer (oldest first)
-        buf[:-1] = buf[1:]
-        buf[-1] = w
-        s[_N_BUF] = min(s[_N_BUF] + 1, self._n_tare)
-        s[_N_VALID] += 1
-        n_valid = int(s[_N_VALID])
-        released = bool(s[_RELEASED])
-        nothing_armed = not (s[_ARMED[0]] or s[_ARMED[1]])
-
-        S = self._state_size
-        lane_forecast = [None, None]
-        for lane in (0, 1):
-            if released and lane != int(s[_ACTIVE]):
-                continue  # after release only the active lane streams
-            first_arm = self._arm_at + lane * self._stagger
-            arm = (
-                (not s[_ARMED[lane]] and n_valid >= max(1, first_arm))
-                or (not released and s[_ARMED[lane]] and s[_AGE[lane]] >= self._window_n)
-                or (lane == 0 and release_now and nothing_armed)
-            )
-            if arm:
-                n = int(s[_N_BUF])
-                tare[6 * lane : 6 * lane + 6] = giver_hold_tare(buf[self._n_tare - n :])
-                lstm[lane * S : (lane + 1) * S] = self._forecaster.initial_state()
-                s[_ARMED[lane]] = 1.0
-                s[_AGE[lane]] = 0.0
-            if not s[_ARMED[lane]]:
-                continue
-            lane_tare = tare[6 * lane : 6 * lane + 6]
-            x = self._to_input @ (w - lane_tare)  # tared, as the middle sensor would read it, in I
-            if self._mass_input:  # the mass it holds, from the hold it tared on
-                mass = max(held_mass_kg(lane_tare), _MIN_HELD_MASS_KG)
-                new_state, f = self._forecaster.step(lstm[lane * S : (lane + 1) * S], x, held_mass_kg=mass)
-            else:
-                new_state, f = self._forecaster.step(lstm[lane * S : (lane + 1) * S], x)
-            lstm[lane * S : (lane + 1) * S] = new_state
-            s[_AGE[lane]] += 1.0
-            lane_forecast[lane] = np.asarray(f, dtype=float)
-            if not (np.isfinite(new_state).all() and np.isfinite(f).all()):
-                log.warning("forecaster returned non-finite values; sample skipped")
-                return  # hold every state: never let a NaN into the state or the reference
-
-        if released:
-            lead = int(s[_ACTIVE])
-        else:
-            armed = [lane for lane in (0, 1) if s[_ARMED[lane]]]
-            lead = max(armed, key=lambda lane: s[_AGE[lane]]) if armed else -1
-        if lead >= 0:
-            forecast = lane_forecast[lead]
-
-        following = self._follows and lead >= 0
-        if following and not released:  # f_hold: the forecast's own level on the hold
-            f0 = float(forecast[0])
-            s[_HOLD_LEVEL] = (
-                f0 if s[_HOLD_LEVEL] <= 0.0 else s[_HOLD_LEVEL] + self._hold_gain * (f0 - s[_HOLD_LEVEL])
-            )
-        # a forecaster whose own hold level is below min_forecast_start gives no level to follow
-        following = following and s[_HOLD_LEVEL] >= self._config.min_forecast_start
-        if release_now and not released and lead >= 0:
-            s[_RELEASED] = 1.0
-            s[_ACTIVE] = float(lead)
-            s[_WINDOW] = s[_AGE[lead]]
-            level = float(s[_HOLD_LEVEL]) if following else float(forecast[0])
-            start = max(level, self._config.min_forecast_start)
-            s[_SCALE] = min(max(self._config.hold_grip / start, 0.0), self._config.max_scale)
-            s[_ELAPSED] = -1.0  # +1 below: 0 on the release tick
-            memory[self._m_profile] = forecast
-            released = True
-            log.info(
-                "release starts: lane %s, window %d samples, scale %.3f", "AB"[lead], s[_WINDOW], s[_SCALE]
-            )
-
-        if released:
-            s[_ELAPSED] += 1
-            if self._frozen:
-                profile = memory[self._m_profile]
-                reference = self._played(profile, s)
-            else:
-                reference = np.maximum(s[_SCALE] * forecast, 0.0)
-        elif following:  # the learned grip level, never above the hold grip
-            level = max(float(forecast[0]), 0.0) / float(s[_HOLD_LEVEL])
-            reference = np.full(self._horizon, self._config.hold_grip * min(1.0, level))
-        else:
-            reference = np.full(self._horizon, self._config.hold_grip)
-
+        state, reference, forecast = predictor_step(
+            self.state(context),
+            context.get_discrete_state(self._reference).get_value(),
+            context.get_discrete_state(self._forecast).get_value(),
+            self._wrench.Eval(context),
+            float(self._release.Eval(context)[0]),
+            self._params,
+            self._forecaster,
+            logger=log,
+        )
         discrete_state.get_mutable_vector(self._reference).SetFromVector(reference)
         discrete_state.get_mutable_vector(self._forecast).SetFromVector(forecast)
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
-
-    def _played(self, profile: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """(H,) the frozen profile ``s[_ELAPSED]`` ticks in, scaled, zeros past its horizon, >= 0."""
-        j = min(int(s[_ELAPSED]), self._horizon)
-        out = np.zeros(self._horizon)
-        out[: self._horizon - j] = profile[j:]
-        return np.maximum(s[_SCALE] * out, 0.0)
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(state.pack())
 
 
 __all__ = ["GripForcePredictor", "PredictorConfig"]

@@ -381,3 +381,34 @@ def test_the_config_loads_from_yaml_with_drakes_typed_loader():
     config = yaml_load_typed(schema=PredictorConfig, data="hold_grip: 15\nR_IG: [[1,0,0],[0,1,0],[0,0,1]]\n")
     assert config.hold_grip == 15.0 and config.R_IG == np.eye(3).tolist() and config.checkpoint is None
     assert yaml_load_typed(schema=PredictorConfig, data=yaml_dump_typed(config)) == config
+
+
+@pytest.mark.parametrize("after_release", ["streaming", "frozen"])
+def test_the_system_is_its_pure_step_and_its_state_the_packed_named_state(forecaster, after_release):
+    """Tick by tick (a hold, dropped samples, the taker taking the load, release), the LeafSystem's outputs
+    and memory are bit for bit those of :func:`gripmpc.control.lanes.predictor_step` run alone on the same
+    inputs: the system adds nothing but the packing."""
+    from gripmpc.control.lanes import PredictorState, predictor_step
+
+    system = GripForcePredictor(forecaster=forecaster, after_release=after_release)
+    context = system.CreateDefaultContext()
+    p = system._params
+    state = PredictorState.initial(forecaster.initial_state(), p)
+    reference, forecast = np.full(p.horizon, 20.0), np.zeros(p.horizon)
+    assert np.array_equal(context.get_discrete_state(2).get_value(), state.pack())
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        load = 7.85 * (1.0 - min(max((k - 150) / 60, 0.0), 1.0))  # the taker takes the load from tick 150
+        w = np.array([0.0, 0.0, load, 0.0, 0.0, 0.0]) + 0.05 * rng.standard_normal(6)
+        if k in (40, 160, 161):
+            w[2] = np.nan  # dropped samples
+        release = 1.0 if k >= 170 else 0.0
+        system.GetInputPort("wrench").FixValue(context, w)
+        system.GetInputPort("release").FixValue(context, [release])
+        context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+        state, reference, forecast = predictor_step(state, reference, forecast, w, release, p, forecaster)
+        assert np.array_equal(system.GetOutputPort("grip_force_reference").Eval(context), reference), k
+        assert np.array_equal(system.GetOutputPort("forecast").Eval(context), forecast), k
+        assert np.array_equal(context.get_discrete_state(2).get_value(), state.pack()), k
+    assert system.scalars(context)["released"] and state.released == 1.0
+    assert reference.max() < 20.0  # the release has started to lower the reference

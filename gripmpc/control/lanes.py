@@ -1,0 +1,308 @@
+"""The grip-force predictor's step: tare buffer, two re-arming lanes of the learned forecaster, release latch
+and the reference, as a plain function of a named state (numpy; no Drake, no torch).
+
+:class:`gripmpc.systems.predictor.GripForcePredictor` is the 120 Hz Drake adapter of :func:`predictor_step`:
+it unpacks :class:`PredictorState` from its discrete state (:meth:`PredictorState.unpack`), steps, and packs
+it back (:meth:`PredictorState.pack`); its module docstring gives the design (when a lane arms, what the
+reference is before and after release, faults). The forecaster is any object with the
+:class:`gripmpc.models.forecaster.GripForecaster` streaming interface (``step``, ``initial_state``), so this
+module imports nothing of :mod:`gripmpc.models`.
+"""
+
+import dataclasses as dc
+import logging
+
+import numpy as np
+
+from gripmpc.data.handover import giver_hold_tare
+from gripmpc.data.sensor_map import held_mass_kg
+
+log = logging.getLogger(__name__)
+
+MIN_HELD_MASS_KG = 0.05
+"""[kg] floor on the held mass read from a tare (an empty or badly zeroed gripper)."""
+
+_N_SCALARS = 12  # n_buf, n_valid, armed (2), age (2), released, active, scale, window, elapsed, hold_level
+
+
+@dc.dataclass(frozen=True)
+class LaneParams:
+    """What :func:`predictor_step` needs besides its state (fixed for a predictor; rates are 120 Hz ticks).
+
+    Attributes:
+        hold_grip: [N] reference before release starts.
+        min_forecast_start: [N] floor on the level the release scale divides by.
+        max_scale: upper bound on the release scale.
+        frozen: the forecast at the release tick is played out (else the latest one streams).
+        follows: before release, follow the learned grip level (streaming with ``follow_before_release``).
+        hold_gain: the hold level's exponential-average gain per tick, 1 - exp(-dt / tau).
+        to_input: (6, 6) wrist wrench in G -> the forecaster's input (the middle sensor in I).
+        mass_input: the forecaster also reads the held mass [kg].
+        horizon: H, the forecast's length [ticks]; state_size: S, one lane's LSTM state length.
+        n_tare: the tare buffer's length [samples]; arm_at: valid samples before lane A first arms;
+        window_n: a lane re-arms at this window length [samples]; stagger: lane B arms this much later.
+    """
+
+    hold_grip: float
+    min_forecast_start: float
+    max_scale: float
+    frozen: bool
+    follows: bool
+    hold_gain: float
+    to_input: np.ndarray
+    mass_input: bool
+    horizon: int
+    state_size: int
+    n_tare: int
+    arm_at: int
+    window_n: int
+    stagger: int
+
+
+@dc.dataclass
+class PredictorState:
+    """The predictor's memory between ticks, named (packed for Drake by :meth:`pack`, in this order).
+
+    Attributes:
+        lstm: (2, S) the LSTM states of lanes A and B.
+        tare: (2, 6) the tare [N, N·m] in G each lane last armed with.
+        buffer: (n, 6) the trailing tare buffer of valid wrist samples in G, oldest first.
+        n_buf: valid samples in the buffer (<= n); n_valid: valid wrist samples since the start.
+        armed: (2,) each lane armed (0/1); age: (2,) samples in each lane's window (this one included).
+        released: release has started (latched, 0/1); active: the lane followed after release, -1 before.
+        scale: the frozen reference scale (0 before release); window: the active lane's window length at
+            release [samples]; elapsed: ticks since release started; hold_level: f_hold [N] (0 before any
+            lane is armed).
+        profile: (H,) the forecast frozen when release started (unscaled).
+    All numbers are float64, as in the packed vector (the counters hold whole numbers).
+    """
+
+    lstm: np.ndarray
+    tare: np.ndarray
+    buffer: np.ndarray
+    n_buf: float
+    n_valid: float
+    armed: np.ndarray
+    age: np.ndarray
+    released: float
+    active: float
+    scale: float
+    window: float
+    elapsed: float
+    hold_level: float
+    profile: np.ndarray
+
+    @classmethod
+    def initial(cls, initial_lstm: np.ndarray, params: LaneParams) -> "PredictorState":
+        """Nothing seen yet: both lanes at ``initial_lstm`` (S,), unarmed, no release."""
+        lstm = np.stack([np.asarray(initial_lstm, float)] * 2)
+        return cls(
+            lstm=lstm,
+            tare=np.zeros((2, 6)),
+            buffer=np.zeros((params.n_tare, 6)),
+            n_buf=0.0,
+            n_valid=0.0,
+            armed=np.zeros(2),
+            age=np.zeros(2),
+            released=0.0,
+            active=-1.0,
+            scale=0.0,
+            window=0.0,
+            elapsed=0.0,
+            hold_level=0.0,
+            profile=np.zeros(params.horizon),
+        )
+
+    def pack(self) -> np.ndarray:
+        """The state as one vector: lstm (2 S), tare (12), buffer (n 6), the 12 scalars, profile (H)."""
+        scalars = np.array(
+            [
+                self.n_buf,
+                self.n_valid,
+                *self.armed,
+                *self.age,
+                self.released,
+                self.active,
+                self.scale,
+                self.window,
+                self.elapsed,
+                self.hold_level,
+            ],
+            dtype=float,
+        )
+        parts = (self.lstm.ravel(), self.tare.ravel(), self.buffer.ravel(), scalars, self.profile)
+        return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+
+    @classmethod
+    def unpack(cls, vector: np.ndarray, params: LaneParams) -> "PredictorState":
+        """The inverse of :meth:`pack` (copies: the result shares nothing with ``vector``).
+
+        Raises:
+            ValueError: if ``vector``'s length is not the packed length for ``params``.
+        """
+        v = np.array(vector, dtype=float)
+        S, n, H = params.state_size, params.n_tare, params.horizon
+        sizes = (2 * S, 12, 6 * n, _N_SCALARS, H)
+        if v.size != sum(sizes):
+            raise ValueError(f"predictor state: expected {sum(sizes)} values, got {v.size}")
+        lstm, tare, buffer, s, profile = np.split(v, np.cumsum(sizes)[:-1])
+        return cls(
+            lstm=lstm.reshape(2, S),
+            tare=tare.reshape(2, 6),
+            buffer=buffer.reshape(n, 6),
+            n_buf=float(s[0]),
+            n_valid=float(s[1]),
+            armed=s[2:4].copy(),
+            age=s[4:6].copy(),
+            released=float(s[6]),
+            active=float(s[7]),
+            scale=float(s[8]),
+            window=float(s[9]),
+            elapsed=float(s[10]),
+            hold_level=float(s[11]),
+            profile=profile,
+        )
+
+    def copy(self) -> "PredictorState":
+        """A deep copy (the arrays too)."""
+        return dc.replace(
+            self,
+            **{
+                f.name: getattr(self, f.name).copy()
+                for f in dc.fields(self)
+                if isinstance(getattr(self, f.name), np.ndarray)
+            },
+        )
+
+
+def played(profile: np.ndarray, scale: float, elapsed: float, horizon: int) -> np.ndarray:
+    """(H,) the frozen ``profile`` ``elapsed`` ticks in, times ``scale``, zeros past its horizon, >= 0."""
+    j = min(int(elapsed), horizon)
+    out = np.zeros(horizon)
+    out[: horizon - j] = profile[j:]
+    return np.maximum(scale * out, 0.0)
+
+
+def _arms(state: PredictorState, lane: int, release_now: bool, nothing_armed: bool, p: LaneParams) -> bool:
+    """Lane ``lane`` (re-)arms this sample: first after its delay, again when its window is full (not after
+    release), and lane A at once on a release that finds nothing armed."""
+    first_arm = p.arm_at + lane * p.stagger
+    return bool(
+        (not state.armed[lane] and state.n_valid >= max(1, first_arm))
+        or (not state.released and state.armed[lane] and state.age[lane] >= p.window_n)
+        or (lane == 0 and release_now and nothing_armed)
+    )
+
+
+def predictor_step(
+    state: PredictorState,
+    reference: np.ndarray,
+    forecast: np.ndarray,
+    wrench: np.ndarray,
+    release: float,
+    params: LaneParams,
+    forecaster,
+    *,
+    logger: logging.Logger = log,
+) -> tuple[PredictorState, np.ndarray, np.ndarray]:
+    """One 120 Hz tick of the grip-force predictor.
+
+    Args:
+        state: the memory after the last tick (not modified).
+        reference, forecast: (H,) the last tick's outputs [N] (returned as they are when nothing changes).
+        wrench: (6,) wrist wrench [fx, fy, fz, tx, ty, tz] [N, N·m] in G; a non-finite entry marks a dropped
+            sample (skipped: only a frozen profile's clock moves on).
+        release: the release flag (>= 0.5 set, NaN reads 0).
+        params: the fixed settings (:class:`LaneParams`).
+        forecaster: the learned forecaster's streaming step, ``step(lstm_state, x[, held_mass_kg=]) ->
+            (lstm_state, forecast)``, and ``initial_state()``.
+        logger: where the release and a forecaster's non-finite output are logged (the system's own).
+
+    Returns:
+        (state, reference, forecast) after this tick: reference (H,) the grip reference [N], forecast (H,)
+        the older (after release: the active) lane's raw forecast [N]. A forecaster that returns a non-finite
+        value leaves all three as they were.
+    """
+    p = params
+    w = np.asarray(wrench, dtype=float)
+    if not np.isfinite(w).all():  # dropped sample: hold every state but the clock of a frozen profile
+        if state.released and p.frozen:
+            s = state.copy()
+            s.elapsed += 1
+            return s, played(s.profile, s.scale, s.elapsed, p.horizon), forecast
+        return state, reference, forecast
+    release_now = float(release) >= 0.5  # NaN >= 0.5 is False
+
+    s = state.copy()
+    # trailing 100 ms tare buffer (oldest first)
+    s.buffer[:-1] = s.buffer[1:]
+    s.buffer[-1] = w
+    s.n_buf = min(s.n_buf + 1, p.n_tare)
+    s.n_valid += 1
+    released = bool(s.released)
+    nothing_armed = not (s.armed[0] or s.armed[1])
+    new_forecast = np.array(forecast, dtype=float)
+
+    lane_forecast = [None, None]
+    for lane in (0, 1):
+        if released and lane != int(s.active):
+            continue  # after release only the active lane streams
+        if _arms(s, lane, release_now, nothing_armed, p):
+            n = int(s.n_buf)
+            s.tare[lane] = giver_hold_tare(s.buffer[p.n_tare - n :])
+            s.lstm[lane] = forecaster.initial_state()
+            s.armed[lane] = 1.0
+            s.age[lane] = 0.0
+        if not s.armed[lane]:
+            continue
+        x = p.to_input @ (w - s.tare[lane])  # tared, as the middle sensor would read it, in I
+        if p.mass_input:  # the mass it holds, from the hold it tared on
+            mass = max(held_mass_kg(s.tare[lane]), MIN_HELD_MASS_KG)
+            new_lstm, f = forecaster.step(s.lstm[lane], x, held_mass_kg=mass)
+        else:
+            new_lstm, f = forecaster.step(s.lstm[lane], x)
+        s.lstm[lane] = new_lstm
+        s.age[lane] += 1.0
+        lane_forecast[lane] = np.asarray(f, dtype=float)
+        if not (np.isfinite(new_lstm).all() and np.isfinite(f).all()):
+            logger.warning("forecaster returned non-finite values; sample skipped")
+            return state, reference, forecast  # never let a NaN into the state or the reference
+
+    if released:
+        lead = int(s.active)
+    else:
+        armed = [lane for lane in (0, 1) if s.armed[lane]]
+        lead = max(armed, key=lambda lane: s.age[lane]) if armed else -1
+    if lead >= 0:
+        new_forecast = lane_forecast[lead]
+
+    following = p.follows and lead >= 0
+    if following and not released:  # f_hold: the forecast's own level on the hold
+        f0 = float(new_forecast[0])
+        s.hold_level = f0 if s.hold_level <= 0.0 else s.hold_level + p.hold_gain * (f0 - s.hold_level)
+    # a forecaster whose own hold level is below min_forecast_start gives no level to follow
+    following = following and s.hold_level >= p.min_forecast_start
+    if release_now and not released and lead >= 0:
+        s.released = 1.0
+        s.active = float(lead)
+        s.window = float(s.age[lead])
+        level = float(s.hold_level) if following else float(new_forecast[0])
+        start = max(level, p.min_forecast_start)
+        s.scale = min(max(p.hold_grip / start, 0.0), p.max_scale)
+        s.elapsed = -1.0  # +1 below: 0 on the release tick
+        s.profile = np.array(new_forecast, dtype=float)
+        released = True
+        logger.info("release starts: lane %s, window %d samples, scale %.3f", "AB"[lead], s.window, s.scale)
+
+    if released:
+        s.elapsed += 1
+        if p.frozen:
+            new_reference = played(s.profile, s.scale, s.elapsed, p.horizon)
+        else:
+            new_reference = np.maximum(s.scale * new_forecast, 0.0)
+    elif following:  # the learned grip level, never above the hold grip
+        level = max(float(new_forecast[0]), 0.0) / float(s.hold_level)
+        new_reference = np.full(p.horizon, p.hold_grip * min(1.0, level))
+    else:
+        new_reference = np.full(p.horizon, p.hold_grip)
+    return s, new_reference, new_forecast
