@@ -137,3 +137,23 @@ def test_threads_are_restored(data, tmp_path):
     torch.set_num_threads(1)
     train(dc.replace(TINY, threads=2, epochs=1), data, tmp_path, progress=False)
     assert torch.get_num_threads() == 1
+
+
+def test_the_decayed_learning_rate_runs_from_lr_to_a_twentieth_by_a_cosine():
+    """By hand: cos(0) = 1 gives lr, cos(pi) = -1 gives lr / 20, the middle epoch of 5 lies halfway."""
+    config = dc.replace(TINY, epochs=5, lr=1e-3, lr_decay=True)
+    assert training._learning_rate(config, 0) == pytest.approx(1e-3)
+    assert training._learning_rate(config, 4) == pytest.approx(5e-5)
+    assert training._learning_rate(config, 2) == pytest.approx(1e-3 * (0.05 + 0.95 * 0.5))
+    assert training._learning_rate(dc.replace(config, epochs=1), 0) == pytest.approx(1e-3)
+
+
+def test_the_test_windows_are_their_own_stream(data):
+    """The fixed test windows come from (seed, 1), not from the training stream: drawing them leaves the
+    training draws of the same seed untouched, and the same seed gives the same windows."""
+    prepared = training._prepare(TINY, data)
+    first = training._test_windows(TINY, prepared)
+    again = training._test_windows(TINY, prepared)
+    assert all(np.array_equal(a, b) for a, b in zip(first[:3], again[:3], strict=True))
+    assert len(first[0]) == TINY.eval_windows_per_handover * len(prepared.test)
+    assert prepared.test_pairs == [4, 5] and sorted(set(prepared.train.pairs.tolist())) == [1, 2, 3]
