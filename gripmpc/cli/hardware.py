@@ -147,8 +147,8 @@ def add_hardware_parser(commands) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a controller field (controller.<field>, baton.mu), or hardware.<field> of the "
-        "hardware config (repeatable)",
+        help="override a controller field (controller.<field>, baton.mu; the simulation's fields are "
+        "passed over), or hardware.<field> of the hardware config (repeatable)",
     )
     add_hardware_options(hardware)
     hardware.add_argument(

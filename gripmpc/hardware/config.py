@@ -157,16 +157,19 @@ def load_controller_config(
     ``controller`` mapping (unknown keys fail), then ``--set controller.<field>=...`` items.
 
     The rest of the file is the simulation's and is not read, except ``baton.mu``: as in the simulation, a
-    controller that ``knows_mu`` (the default) uses it as its MPC's mu. A key of before the scenario came in
-    parts fails with where it moved (``hold_grip moved to controller.hold_grip``).
+    controller that ``knows_mu`` (the default) uses it as its MPC's mu. ``--set`` items of the simulation's
+    fields are passed over the same way, so one scenario and one list of items serve both halves of a handover
+    (``gripmpc simulate --as-hardware`` and ``gripmpc hardware``). A key of before the scenario came in parts
+    fails with where it moved (``hold_grip moved to controller.hold_grip``).
 
     Args:
         filename: a scenario YAML file (None: the defaults).
-        overrides: ``--set`` items, each ``controller.<field>=value`` or ``baton.mu=value``.
+        overrides: ``--set`` items (``controller.<field>=value``, ``baton.mu=value``; others are the
+            simulation's, passed over).
 
     Raises:
-        ValueError: naming the file or item when it cannot be read, a key or value is wrong, an item sets
-            another field, or ``controller.mpc.mu`` differs from ``baton.mu`` while ``knows_mu``.
+        ValueError: naming the file or item when it cannot be read, a controller key or value is wrong, a key
+            is an old flat one, or ``controller.mpc.mu`` differs from ``baton.mu`` while ``knows_mu``.
     """
     resolve_field_types(ControllerConfig)
     sources = []  # (where, parsed mapping)
@@ -179,22 +182,15 @@ def load_controller_config(
             raise ValueError(f"scenario {filename}: expected a mapping of scenario fields, got {data!r}")
         sources.append((f"scenario {filename}", data))
     for item in overrides or []:
-        data = yaml.safe_load(overrides_to_yaml([item]))
-        moved = moved_field(data)
-        if moved is None and not any(str(k) in ("controller", "baton") for k in data):
-            raise ValueError(
-                f"--set {item!r}: the controller's process takes controller.<field>, baton.mu and "
-                "hardware.<field> only (the other fields are the simulation's)"
-            )
-        sources.append((f"--set {item!r}", data))
+        sources.append((f"--set {item!r}", yaml.safe_load(overrides_to_yaml([item]))))
     config, mu, mpc_mu = ControllerConfig(), None, {}
     for where, data in sources:
         moved = moved_field(data)
         if moved is not None:
             raise ValueError(f"{where}: {moved}")
         baton = data.get("baton") or {}
-        if not isinstance(baton, dict) or (where.startswith("--set") and set(baton) - {"mu"}):
-            raise ValueError(f"{where}: of the baton, the controller's process takes baton.mu only")
+        if not isinstance(baton, dict):
+            raise ValueError(f"{where}: baton: expected a group of fields, got {baton!r}")
         if "mu" in baton:
             mu = float(baton["mu"])
         part = data.get("controller")

@@ -46,8 +46,6 @@ def test_the_written_controller_loads_back_the_same_in_both_readers(tmp_path):
 @pytest.mark.parametrize(
     ("item", "message"),
     [
-        ("output.replay=false", "the controller's process takes controller.<field>, baton.mu and hardware"),
-        ("baton.mass=1.8", "of the baton, the controller's process takes baton.mu only"),
         ("hold_grip=25", "hold_grip moved to controller.hold_grip"),
         ("controller.bogus=1", "controller: "),
         ("controller.mpc.mu=0.3", "controller.mpc.mu = 0.3 is not used while controller.knows_mu is true"),
@@ -57,6 +55,12 @@ def test_a_field_the_controller_does_not_run_is_refused_naming_the_item(item, me
     with pytest.raises(ValueError) as error:
         load_controller_config(overrides=[item])
     assert str(error.value).startswith(f"--set {item!r}: ") and message in str(error.value)
+
+
+def test_the_simulations_fields_are_passed_over_so_both_halves_take_one_list_of_items():
+    items = ["output.replay=false", "baton.mass=1.8", "taker.human.stiffness=900", "controller.hold_grip=22"]
+    assert load_controller_config(overrides=items) == load_scenario(overrides=items).controller
+    assert load_controller_config(overrides=items).hold_grip == 22.0
 
 
 def test_an_old_flat_key_in_the_file_names_where_it_moved(tmp_path):
