@@ -21,6 +21,7 @@ from gripmpc.hardware.lcm_interface import (
     WsgCommandReceiver,
     WsgCommandSender,
     WsgStatusMonitor,
+    WsgStatusSender,
     command_rows,
     force_torque_rows,
     stamp_unit_report,
@@ -431,3 +432,123 @@ def test_the_stand_ins_sensor_stamps_its_clock_in_the_configured_unit(unit, stam
         context.SetTime(t)
         got.append(sender.GetOutputPort("force_torque").Eval(context).timestamp)
     assert tuple(got) == stamps
+
+
+@pytest.mark.parametrize(
+    ("system", "kwargs", "message"),
+    [
+        (WrenchReceiver, {"period": 0.0}, r"^period: expected a finite number > 0, got 0\.0$"),
+        (WrenchReceiver, {"stale_after": -1.0}, r"^stale_after: expected a finite number > 0, got -1\.0$"),
+        (WrenchReceiver, {"max_force": math.inf}, r"^max_force: expected a finite number > 0, got inf$"),
+        (WrenchReceiver, {"max_torque": True}, r"^max_torque: expected a finite number > 0, got True$"),
+        (
+            WrenchReceiver,
+            {"clock_drift": -1e-4},
+            r"^clock_drift: expected a finite number >= 0, got -0\.0001$",
+        ),
+        (WrenchReceiver, {"clock_drift": math.nan}, r"^clock_drift: expected a finite number >= 0, got nan$"),
+        (WrenchReceiver, {"R_GS": (2.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)}, r"^R_GS"),
+        (
+            WrenchReceiver,
+            {"p_GS": (0.0, 0.0)},
+            r"^p_GS: expected a finite \(3,\) position \[m\], got \(0\.0, 0\.0\)$",
+        ),
+        (WrenchReceiver, {"p_GS": (0.0, 0.0, math.nan)}, r"^p_GS: expected a finite \(3,\) position"),
+        (WrenchReceiver, {"sign": 2.0}, r"^sign: expected \+1 or -1, got 2\.0$"),
+        (WrenchReceiver, {"sign": 0}, r"^sign: expected \+1 or -1, got 0$"),
+        (WrenchReceiver, {"tare": (0.0,) * 5}, r"^tare: expected a finite \(6,\) wrench \[N, N·m\], got"),
+        (WrenchReceiver, {"tare": (0.0,) * 5 + (math.inf,)}, r"^tare: expected a finite \(6,\) wrench"),
+        (WsgStatusMonitor, {"period": 0.0}, r"^period: expected a finite number > 0"),
+        (WsgStatusMonitor, {"stale_after": 0.0}, r"^stale_after: expected a finite number > 0"),
+        (WsgStatusMonitor, {"force_per_grip": 0.0}, r"^force_per_grip: expected a finite number > 0"),
+        (WsgStatusMonitor, {"force_tolerance": 0.0}, r"^force_tolerance: expected a finite number > 0"),
+        (
+            WsgStatusMonitor,
+            {"force_tolerance": 1.0},
+            r"^force_tolerance: expected a fraction in \(0, 1\), got 1\.0$",
+        ),
+        (WsgStatusMonitor, {"settle_time": 0.0}, r"^settle_time: expected a finite number > 0"),
+        (WsgStatusMonitor, {"slip_speed": 0.0}, r"^slip_speed: expected a finite number > 0"),
+        (WsgCommandSender, {"force_per_grip": 0.0}, r"^force_per_grip: expected a finite number > 0"),
+        (WsgCommandSender, {"open_force": 0.0}, r"^open_force: expected a finite number > 0"),
+        (
+            WsgCommandSender,
+            {"closed_position_mm": 110.0},
+            r"^open_position_mm: expected a finite target above closed_position_mm = 110\.0, got 110\.0$",
+        ),
+        (WsgCommandSender, {"closed_position_mm": math.nan}, r"^open_position_mm: expected a finite target"),
+        (WsgCommandSender, {"open_position_mm": math.inf}, r"^open_position_mm: expected a finite target"),
+        (WsgCommandReceiver, {"period": 0.0}, r"^period: expected a finite number > 0"),
+        (WsgCommandReceiver, {"force_per_grip": 0.0}, r"^force_per_grip: expected a finite number > 0"),
+        (WsgCommandReceiver, {"force_scale": 0.0}, r"^force_scale: expected a finite number > 0"),
+        (WsgStatusSender, {"force_per_grip": 0.0}, r"^force_per_grip: expected a finite number > 0"),
+    ],
+)
+def test_each_boundary_system_names_the_argument_that_is_out_of_range(system, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        system(**kwargs)
+
+
+def test_the_edges_of_the_arguments_are_accepted():
+    """A force tolerance just under 1, no clock drift, a sign of -1 or 1 as int or float, and an open target
+    1e-9 mm above the closed one are valid."""
+    WsgStatusMonitor(force_tolerance=math.nextafter(1.0, 0.0))
+    for sign in (1, -1, 1.0, -1.0):
+        WrenchReceiver(sign=sign, clock_drift=0.0)
+    WsgCommandSender(closed_position_mm=0.0, open_position_mm=1e-9)
+
+
+def test_the_message_rows_are_float_arrays_of_their_width_whatever_the_count():
+    """No message: (0, width); one and two: one row each, float64 (the stamps arrive as ints)."""
+    status = lcmt_schunk_wsg_status()
+    status.utime, status.actual_position_mm, status.actual_force, status.actual_speed_mm_per_s = 7, 1, 2, 3
+    command = lcmt_schunk_wsg_command()
+    command.utime, command.target_position_mm, command.force = 9, 10, 11
+    for rows, message, width, first in (
+        (force_torque_rows, ft(5, f=(1, 2, 3), tau=(4, 5, 6)), 7, [5, 1, 2, 3, 4, 5, 6]),
+        (status_rows, status, 4, [7, 1, 2, 3]),
+        (command_rows, command, 3, [9, 10, 11]),
+    ):
+        assert rows([]).shape == (0, width)
+        one, two = rows([message]), rows([message, message])
+        assert one.shape == (1, width) and two.shape == (2, width)
+        assert one.dtype == np.float64 and two.dtype == np.float64
+        np.testing.assert_array_equal(one[0], first)
+
+
+def test_the_receivers_stamp_check_and_newest_stamp_read_its_state():
+    """Before any sample: no stamp (-inf), no rate (NaN), no report. A 120 Hz stream stamped in us against
+    the default ms: after five samples over 33 ms the rate is 1000 s/s, a mismatch, and the report is the
+    one :func:`stamp_unit_report` gives for that rate."""
+    receiver = WrenchReceiver()
+    t = Ticker(receiver)
+    assert receiver.newest_timestamp(t.context) == -math.inf
+    rate, mismatch = receiver.stamp_check(t.context)
+    assert math.isnan(rate) and mismatch is False and receiver.stamp_report(t.context) is None
+    for k in range(5):
+        t.tick([ft(round(k * DT * 1e6))])
+    assert receiver.newest_timestamp(t.context) == round(4 * DT * 1e6)
+    rate, mismatch = receiver.stamp_check(t.context)
+    assert rate == pytest.approx(1000.0, rel=1e-4) and mismatch is True
+    assert receiver.stamp_report(t.context) == stamp_unit_report(rate, "ms")
+    fine = WrenchReceiver(stamp_unit="us")
+    good = Ticker(fine)
+    for k in range(5):
+        good.tick([ft(round(k * DT * 1e6))])
+    assert fine.stamp_check(good.context)[1] is False and fine.stamp_report(good.context) is None
+
+
+def test_the_stand_ins_gripper_status_by_hand():
+    """Fingers at y = +21 mm and -19 mm closing at 3 and -2 mm/s, 6 N applied per finger, at t = 1.5 s: a
+    40 mm separation, 5 mm/s, 12 N (both fingers), utime 1 500 000 us; force_per_grip 3 gives 18 N."""
+    for ratio, force in ((2.0, 12.0), (3.0, 18.0)):
+        sender = WsgStatusSender(force_per_grip=ratio) if ratio != 2.0 else WsgStatusSender()
+        context = sender.CreateDefaultContext()
+        context.SetTime(1.5)
+        sender.GetInputPort("grip_force").FixValue(context, [6.0])
+        sender.GetInputPort("finger_state").FixValue(context, [0.021, -0.019, 0.003, -0.002])
+        msg = sender.GetOutputPort("wsg_status").Eval(context)
+        assert msg.utime == 1_500_000
+        assert msg.actual_position_mm == pytest.approx(40.0, abs=1e-12)
+        assert msg.actual_speed_mm_per_s == pytest.approx(5.0, abs=1e-12)
+        assert msg.actual_force == force
