@@ -552,3 +552,72 @@ def test_the_stand_ins_gripper_status_by_hand():
         assert msg.actual_position_mm == pytest.approx(40.0, abs=1e-12)
         assert msg.actual_speed_mm_per_s == pytest.approx(5.0, abs=1e-12)
         assert msg.actual_force == force
+
+
+def test_the_stamp_unit_report_at_its_edges_and_for_stamps_that_do_not_advance():
+    """The tolerance is inclusive at both ends; a rate of exactly 1 s/s fits; stamps that stand still (0 s/s)
+    advance "not at all" and no unit fits them; 2 s/s is faster (2x) for the wording's sake, and a rate
+    whose unit would fit only at an exact edge (us read as ms, 1000 / 10^1.5) still fits."""
+    tol = 10**1.5
+    assert stamp_unit_report(tol, "ms") is None and stamp_unit_report(1.0 / tol, "ms") is None
+    assert stamp_unit_report(0.0, "ms") == (
+        "hardware.wrench_stamp_unit is 'ms', but the wrist wrench stamps advance not at all than the "
+        "messages arrive (0 s of stamps per s): no unit of hardware.wrench_stamp_unit (ms, us) fits them. "
+        "Holding the grip, no release, until restarted with the right unit."
+    )
+    assert "advance 50x slower" in stamp_unit_report(0.02, "us") and "'ms'" in stamp_unit_report(0.02, "us")
+    assert "advance 1000x slower" in stamp_unit_report(0.001, "ms")
+    assert "no unit of hardware.wrench_stamp_unit" in stamp_unit_report(0.001, "ms")
+    edge = 1000.0 * tol  # ms read where us are sent: 1000 x, at the edge of fitting 'us' (x 1e-3: tol)
+    assert "set hardware.wrench_stamp_unit=us" in stamp_unit_report(math.nextafter(edge, 0.0), "ms")
+    low = 1000.0 / tol  # just under 1 / tol would not be reported at all; at 1000 / tol 'us' fits at its edge
+    assert "set hardware.wrench_stamp_unit=us" in stamp_unit_report(low * 1.0000001, "ms")
+
+
+def test_the_receiver_logs_stale_fresh_again_and_a_wrong_unit_once_each(caplog):
+    """50 ms without a usable sample: one warning naming 50 ms; the next sample: one info line with the
+    gap (9 ticks since the held sample: 75 ms); a stream in us read as ms: one error, the report."""
+    t = Ticker(WrenchReceiver(stale_after=0.05, stamp_unit="us"))
+    with caplog.at_level(logging.INFO, logger="gripmpc.hardware.lcm_interface"):
+        t.tick([ft(0)])
+        for _ in range(8):
+            t.tick()
+        t.tick([ft(round(9 * DT * 1e6))])
+        t.tick([ft(round(10 * DT * 1e6))])
+    lines = [(r.levelname, r.getMessage()) for r in caplog.records]
+    assert lines == [
+        (
+            "WARNING",
+            "wrist wrench stale (no usable message for more than 50 ms): holding the grip, no release",
+        ),
+        ("INFO", "wrist wrench fresh again after 75 ms"),
+    ]
+    caplog.clear()
+    receiver = WrenchReceiver()
+    wrong = Ticker(receiver)
+    with caplog.at_level(logging.INFO, logger="gripmpc.hardware.lcm_interface"):
+        for k in range(12):
+            wrong.tick([ft(round(k * DT * 1e6))])
+    lines = [(r.levelname, r.getMessage()) for r in caplog.records]
+    assert lines == [("ERROR", receiver.stamp_report(wrong.context))]
+
+
+def test_the_command_receiver_counts_each_newer_finite_command_once_and_keeps_the_newest():
+    """In one tick: a command, the same stamp again, an older one, a NaN force, a NaN target, then a newer
+    one: two taken (the first and the last), the last one's grip (6 N / 2 = 3 N, scaled by 0.5: 1.5 N)."""
+    t = Ticker(WsgCommandReceiver(force_scale=0.5), port="command_messages", rows=command_rows)
+    assert t.tick()["grip_force_command"][0] == 0.0  # the default initial grip
+    t.tick(
+        [
+            command(10, 0.0, 4.0),
+            command(10, 0.0, 40.0),
+            command(9, 0.0, 40.0),
+            command(11, 0.0, math.nan),
+            command(12, math.nan, 40.0),
+            command(13, 0.0, 6.0),
+        ]
+    )
+    out = t.tick([command(13, 0.0, 30.0)])  # the same stamp next tick: ignored
+    assert out["commands_received"][0] == 2.0 and out["grip_force_command"][0] == 1.5
+    out = t.tick([command(14, 0.0, -5.0)])  # a negative force limit squeezes nothing
+    assert t.tick()["grip_force_command"][0] == 0.0 and t.tick()["commands_received"][0] == 3.0
