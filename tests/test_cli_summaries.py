@@ -13,8 +13,8 @@ from gripmpc.campaigns.spec import parse_spec
 from gripmpc.cli import main
 from gripmpc.cli.hardware import hardware_summary
 
-SAMPLE = {"human_taker.grip_strength": {"choice": [5.0, 60.0, 70.0]}}
-SPEC_TEXT = "sample:\n  human_taker.grip_strength: {choice: [5.0, 60.0, 70.0]}\n"
+SAMPLE = {"taker.human.grip_strength": {"choice": [5.0, 60.0, 70.0]}}
+SPEC_TEXT = "sample:\n  taker.human.grip_strength: {choice: [5.0, 60.0, 70.0]}\n"
 REASON = (
     "taker_grip: the taker's strongest grip, … N per finger at mu …, holds … N in friction "
     "(… N with the pads' …% allowance), less than the baton's … N weight"
@@ -34,11 +34,11 @@ def stand_in(monkeypatch):
     feasible run: expected transferred), a 60 N one takes it."""
 
     def fake_simulate(scenario, tick_timing=False):
-        grip = scenario.human_taker.grip_strength
+        grip = scenario.taker.human.grip_strength
         outcome = {5.0: "dropped", 60.0: "transferred", 70.0: "kept"}[grip]
         return types.SimpleNamespace(metrics={"outcome": outcome, "ok": outcome == "transferred"})
 
-    monkeypatch.setattr("gripmpc.systems.run.simulate", fake_simulate)
+    monkeypatch.setattr("gripmpc.sim.run.simulate", fake_simulate)
     monkeypatch.setattr(
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
@@ -48,7 +48,7 @@ def drawn(runs: int) -> dict[float, int]:
     spec = parse_spec({"sample": SAMPLE})
     counts = {5.0: 0, 60.0: 0, 70.0: 0}
     for i in range(runs):
-        counts[spec.draw(i)["human_taker.grip_strength"]] += 1
+        counts[spec.draw(i)["taker.human.grip_strength"]] += 1
     return counts
 
 
@@ -98,7 +98,7 @@ def test_campaign_json_is_one_object_with_the_summaries_and_paths(stand_in, tmp_
 
 def test_campaign_of_feasible_runs_alone_says_none_apart(monkeypatch, tmp_path, capsys, stand_in):
     spec = tmp_path / "strong.yaml"
-    spec.write_text("sample:\n  human_taker.grip_strength: {choice: [60.0]}\n")
+    spec.write_text("sample:\n  taker.human.grip_strength: {choice: [60.0]}\n")
     assert main(["campaign", str(spec), "--runs", "3", "--out", str(tmp_path / "c"), "--quiet"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert (
@@ -144,13 +144,13 @@ def test_hardware_replay_says_how_many_commands_it_reproduced(
     identical, line, status, tmp_path, monkeypatch, capsys
 ):
     import gripmpc.hardware
-    from gripmpc.hardware.config import HardwareConfig, dump_hardware_config
-    from gripmpc.systems.scenario import dump_scenario, load_scenario
+    from gripmpc.hardware.config import HardwareConfig, dump_controller_config, dump_hardware_config
+    from gripmpc.systems.builders import ControllerConfig
 
-    dump_scenario(load_scenario(), tmp_path / "scenario.yaml")
+    dump_controller_config(ControllerConfig(), tmp_path / "controller.yaml")
     dump_hardware_config(HardwareConfig(), tmp_path / "hardware.yaml")
     result = {"ticks": 120, "identical": identical, "first_mismatch_tick": None if identical == 120 else 37}
-    monkeypatch.setattr(gripmpc.hardware, "replay_log", lambda log, scenario, config: result)
+    monkeypatch.setattr(gripmpc.hardware, "replay_log", lambda log, controller, config: result)
     assert main(["hardware", "--replay", str(tmp_path)]) == status
     assert capsys.readouterr().out == f"replay of {tmp_path / 'controller.lcmlog'}: {line}\n"
     assert main(["hardware", "--replay", str(tmp_path), "--json"]) == status

@@ -4,7 +4,7 @@
   page and line). A block fenced ```python notest is only shown, never run.
 * No measured figure is typed by hand into README.md or a page outside docs/results/ (the benchmarks write
   those): a number with a unit of time, force, length, memory or a ratio in prose fails. Settings are written
-  as code (`baton_mass: 0.8`); code blocks and inline code are not checked.
+  as code (`baton.mass: 0.8`); code blocks and inline code are not checked.
 * The generated pages (docs/_ext/gripmpc_docs.py): the scenario field reference lists every field of
   HandoverScenario, found here by walking the dataclasses; the API pages name every module file; the diagram's
   drawing holds every named system of the built diagram.
@@ -115,7 +115,7 @@ def typed_figures(text: str) -> list[tuple[int, str]]:
 def test_the_figure_check_tells_figures_from_settings():
     text = (
         "The tick takes 248 µs median and 3.3× real time, 12 %.\n"
-        "A setting: `baton_mass: 0.8` kg, `--duration 2.9`, g = 9.81 m/s².\n"
+        "A setting: `baton.mass: 0.8` kg, `--duration 2.9`, g = 9.81 m/s².\n"
         "```\ngripmpc hardware --duration 2.9  # 0.9 ms\n```\n"
         "Pull 2.1 N; slip 0.01mm; 0.77 runs/s; [a link](results/x-10ms.md); Python 3.11; 70 steps.\n"
     )
@@ -189,7 +189,7 @@ def _fields_by_walking(schema: type, prefix: str = "") -> list[str]:
 
 
 def test_the_field_reference_lists_every_field_of_the_scenario_once():
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.scenario import HandoverScenario
 
     page = EXT.fields_page()
     listed = re.findall(r"^\| `([^`]+)` \(", page, re.MULTILINE)
@@ -197,10 +197,10 @@ def test_the_field_reference_lists_every_field_of_the_scenario_once():
     assert len(expected) > 100  # the walk found the nested configs
     assert sorted(listed) == sorted(expected)
     # Spot checks against the dataclasses' own defaults and units.
-    row = next(line for line in page.splitlines() if line.startswith("| `human_taker.stiffness` (float) |"))
+    row = next(line for line in page.splitlines() if line.startswith("| `taker.human.stiffness` (float) |"))
     assert "`500.0`" in row and "| N/m |" in row
-    row = next(line for line in page.splitlines() if line.startswith("| `baton_mass` (float) |"))
-    assert f"`{HandoverScenario().baton_mass}`" in row and "| kg |" in row
+    row = next(line for line in page.splitlines() if line.startswith("| `baton.mass` (float) |"))
+    assert f"`{HandoverScenario().baton.mass}`" in row and "| kg |" in row
 
 
 def test_the_api_pages_name_every_module():
@@ -219,9 +219,9 @@ def test_the_api_pages_name_every_module():
 
 
 def test_the_diagram_drawing_holds_every_named_system_of_the_built_diagram():
-    from gripmpc.systems import build_handover_diagram, load_scenario
+    from gripmpc.sim import build_handover_diagram, load_scenario
 
-    handles = build_handover_diagram(load_scenario("default", overrides=["replay=false"]))
+    handles = build_handover_diagram(load_scenario("default", overrides=["output.replay=false"]))
     names = [s.get_name() for s in handles.diagram.GetSystems()]
     dot = EXT.diagram_dot()
     assert dot.startswith("digraph")
@@ -237,7 +237,7 @@ def test_the_scenario_table_lists_every_shipped_scenario_with_its_fields():
     for path in folder.glob("*.yaml"):
         assert f"| `{path.stem}` |" in table
     row = next(line for line in table.splitlines() if line.startswith("| `weak_taker` |"))
-    assert "`human_taker.grip_strength: 5.0`" in row
+    assert "`taker.human.grip_strength: 5.0`" in row
 
 
 def test_plain_text_docstring_blocks_become_literal_blocks():

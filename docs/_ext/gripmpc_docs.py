@@ -4,7 +4,7 @@ At ``builder-inited`` it writes, into the source folder (git-ignored, see ``docs
 
 * ``api/``: one page per package of the API reference, one ``automodule`` per module found in the package,
   so a new module is documented without editing a page;
-* ``scenario-fields.md``: every field of :class:`gripmpc.systems.scenario.HandoverScenario` with its type,
+* ``scenario-fields.md``: every field of :class:`gripmpc.sim.scenario.HandoverScenario` with its type,
   default, unit, documented range and description (from :mod:`gripmpc.config_fields`);
 * ``_generated/handover_diagram.dot`` and ``.svg``: Drake's Graphviz drawing of the default handover diagram,
   drawn by Graphviz's ``dot``;
@@ -32,10 +32,12 @@ API_PACKAGES = {
     "gripmpc.models": "The learned forecaster, its baselines, training, checkpoints and evaluation.",
     "gripmpc.control": "Actuator models, grasp contacts and friction cones, the grip MPC.",
     "gripmpc.outcome": "The verdict of one handover from its raw signals.",
-    "gripmpc.systems": "Drake systems, the handover scene, scenario and diagram.",
-    "gripmpc.hardware": "The controller behind LCM, the simulated stand-in robot, drivers and replay.",
+    "gripmpc.systems": "Drake systems that run on the robot: predictor, release, policies, controller.",
+    "gripmpc.hardware": "The controller behind LCM, its drivers and replay.",
+    "gripmpc.sim": "The simulated handover: scene, scenario, diagram, takers, recording, stand-in robot.",
     "gripmpc.campaigns": "Randomized campaigns and the release-policy benchmark.",
     "gripmpc.config_fields": "The fields of a config (path, type, default, unit, range), from its source.",
+    "gripmpc.config_yaml": "Configs from YAML: --set items, nested field types, the scenario's moved keys.",
     "gripmpc.progress": "Progress of long commands: a bar on a terminal, a line now and then in a log.",
 }
 
@@ -91,9 +93,9 @@ def api_index() -> str:
 
 def diagram_dot() -> str:
     """Drake's Graphviz source of the default handover diagram (``build_handover_diagram`` of ``default``)."""
-    from gripmpc.systems import build_handover_diagram, load_scenario
+    from gripmpc.sim import build_handover_diagram, load_scenario
 
-    handles = build_handover_diagram(load_scenario("default", overrides=["replay=false"]))
+    handles = build_handover_diagram(load_scenario("default", overrides=["output.replay=false"]))
     # The plant's inputs drawn apart from its outputs, so the signals flow left to right.
     return handles.diagram.GetGraphvizString(max_depth=1, options={"plant/split": "I/O"})
 
@@ -121,7 +123,7 @@ def render_svg(dot_source: str) -> str:
 def fields_page() -> str:
     """The MyST source of the scenario field reference, from :func:`gripmpc.config_fields.describe_fields`."""
     from gripmpc.config_fields import describe_fields
-    from gripmpc.systems.scenario import HandoverScenario
+    from gripmpc.sim.scenario import HandoverScenario
 
     return render_fields(describe_fields(HandoverScenario))
 
@@ -130,7 +132,7 @@ def scenarios_table() -> str:
     """A Markdown table of the shipped scenarios: name, the file's leading comment, the fields it sets."""
     import yaml
 
-    folder = Path(importlib.import_module("gripmpc.systems").__file__).parent / "scenarios"
+    folder = Path(importlib.import_module("gripmpc.sim").__file__).parent / "scenarios"
     rows = ["| scenario | what it is | fields it sets |", "|---|---|---|"]
     for path in sorted(folder.glob("*.yaml")):
         text = path.read_text(encoding="utf-8")
@@ -141,14 +143,22 @@ def scenarios_table() -> str:
             comment.append(line.lstrip("#").strip())
         data = yaml.safe_load(text) or {}
         fields = []
-        for key, value in data.items():
-            items = value.items() if isinstance(value, dict) else [(None, value)]
-            for sub, v in items:
-                name = f"{key}.{sub}" if sub else key
-                shown = yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
-                fields.append(f"`{name}: {shown}`")
+        for name, v in _leaves(data):
+            shown = yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
+            fields.append(f"`{name}: {shown}`")
         rows.append(f"| `{path.stem}` | {_cell(' '.join(comment))} | {', '.join(fields) or '(none)'} |")
     return "\n".join(rows) + "\n"
+
+
+def _leaves(data: dict, prefix: str = "") -> list[tuple[str, object]]:
+    """(dotted key, value) of every leaf of a parsed scenario file, in the file's order."""
+    out = []
+    for key, value in data.items():
+        if isinstance(value, dict) and value:
+            out += _leaves(value, f"{prefix}{key}.")
+        else:
+            out.append((f"{prefix}{key}", value))
+    return out
 
 
 def _cell(value: object) -> str:
@@ -163,7 +173,7 @@ def render_fields(fields) -> str:
         "",
         "Every field of `HandoverScenario`, written from the dataclasses when the docs are built, so it",
         "always matches the code. Set any of them in a scenario file, or on the command line with",
-        "`gripmpc simulate --set path=value` (`--set baton_mass=1.8`, `--set human_taker.stiffness=1500`).",
+        "`gripmpc simulate --set path=value` (`--set baton.mass=1.8`, `--set taker.human.stiffness=1500`).",
         "Units are SI unless the unit column says otherwise; a range is the one the code documents.",
         "",
     ]
