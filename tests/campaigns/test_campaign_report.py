@@ -403,3 +403,68 @@ def test_the_benchmark_failure_panel_shows_its_bars(tmp_path):
     left = rgb[:, : rgb.shape[1] // 2]
     red = (left[..., 0] > 180) & (left[..., 1] < 130) & (left[..., 2] < 130)
     assert red.sum() > 3000, red.sum()  # the 2 % bar: 7319 px here; on a 0-100 % scale, 588
+
+
+def test_the_feasibility_rule_reads_word_for_word_and_lists_each_infeasible_reason():
+    from gripmpc.campaigns.report import feasibility_report
+
+    records = [_record(0, "transferred"), _record(1, "dropped", ok=False, feasible=False)]
+    campaign = engine.Campaign(records=records, wall_s=1.0, ran=2, engine="local", workers=1)
+    report = feasibility_report(records, campaign)
+    assert report["rule"] == (
+        "feasible: the taker's grip holds the baton alone (2 mu grip_strength x 1.05 >= m g), the giver's "
+        "grip_max does (2 mu grip_max / safety_factor >= m g), and, its hand alone carries the baton through "
+        "its withdrawal (gripmpc.sim.carry_check)"
+    )
+    assert report["infeasible_reasons"] == {"1": "weak"}
+    assert report["feasible"]["runs"] == 1 and report["infeasible"]["runs"] == 1
+
+
+def test_a_reason_class_leaves_out_the_numbers():
+    from gripmpc.campaigns.report import reason_class
+
+    assert reason_class("taker's grip holds 7.9 N < weight 9.8 N") == "taker's grip holds … N < weight … N"
+    assert reason_class("1e-3 s, -2 and .5") == "… s, … and …"
+
+
+def test_the_worst_measure_of_an_error_an_unknown_outcome_and_a_metric_that_is_no_number():
+    """An error: its traceback's last line, worst of all (inf). An outcome without a measure, a NaN or a
+    boolean metric: least bad (-inf), no words."""
+    from gripmpc.campaigns.report import worst_measure
+
+    error = _record(
+        0, None, error="Traceback (most recent call last):\n  File x\nRuntimeError: solver failed\n"
+    )
+    assert worst_measure(error) == (math.inf, "RuntimeError: solver failed")
+    assert worst_measure(_record(1, "odd", ok=False)) == (-math.inf, "")
+    assert worst_measure(_record(2, "yanked", ok=False, max_slip_mm=math.nan)) == (-math.inf, "")
+    assert worst_measure(_record(3, "yanked", ok=False, max_slip_mm=True)) == (-math.inf, "")
+    assert worst_measure(_record(4, "yanked", ok=False, max_slip_mm=3)) == (
+        3.0,
+        "slid 3 mm through the giver's fingers",
+    )
+
+
+def test_field_bins_of_exactly_ten_values_an_inner_edge_and_a_mixed_field():
+    """Ten distinct values (as many as bins): by value, not by quantile. Eleven, 0..10: deciles with edges at
+    the integers, each value on an edge in the bin that edge opens (the last closes the top bin). A field of
+    numbers and words: by value as words ("0.5" and "x"), the number found by its text."""
+    from gripmpc.campaigns.report import field_bins
+
+    ten = [_record(i, "transferred") for i in range(10)]
+    for r in ten:
+        r["values"]["mu"] = float(r["index"])
+    bins = field_bins(ten, "mu")
+    assert bins.edges is None and bins.labels == tuple(str(i) for i in range(10))
+    eleven = [_record(i, "transferred") for i in range(11)]
+    for r in eleven:
+        r["values"]["mu"] = float(r["index"])
+    bins = field_bins(eleven, "mu")
+    assert bins.edges == pytest.approx([float(i) for i in range(11)], abs=1e-12) and len(bins.labels) == 10
+    on_an_edge = [i for i in range(11) if float(i) in bins.edges]  # the quantiles that come out exact
+    assert len(on_an_edge) >= 7 and {i: bins.of[i] for i in on_an_edge} == {i: min(i, 9) for i in on_an_edge}
+    mixed = [_record(i, "transferred") for i in range(3)]
+    for r, v in zip(mixed, [0.5, "x", 0.5], strict=True):
+        r["values"]["taker"] = v
+    bins = field_bins(mixed, "taker")
+    assert bins.labels == ("0.5", "x") and bins.of == {0: 0, 1: 1, 2: 0} and bins.edges is None
