@@ -468,3 +468,22 @@ def test_field_bins_of_exactly_ten_values_an_inner_edge_and_a_mixed_field():
         r["values"]["taker"] = v
     bins = field_bins(mixed, "taker")
     assert bins.labels == ("0.5", "x") and bins.of == {0: 0, 1: 1, 2: 0} and bins.edges is None
+
+
+def test_the_outcome_rows_go_from_the_best_outcome_to_the_worst_and_say_nothing_without_feasible_runs():
+    from gripmpc.campaigns.report import case_path, outcome_rows, worst_runs
+
+    names = ["dropped", "odd", "transferred", "kept", "error", "stuck", "yanked", "sunk", "another"]
+    records = [
+        _record(i, n, ok=n == "transferred") if n != "error" else _record(i, None, error="x\nE: y")
+        for i, n in enumerate(names)
+    ]
+    rows = outcome_rows(records, [])
+    order = ["transferred", "kept", "stuck", "sunk", "yanked", "dropped", "error", "another", "odd"]
+    assert [row[0] for row in rows] == order
+    assert rows[0][1:] == [1, f"{1 / 9:.1%}", "[{:.1%}, {:.1%}]".format(*wilson_interval(1, 9)), 0]
+    none = outcome_rows([], records[:2])
+    assert none == [["dropped", 0, "", "", 1], ["odd", 0, "", "", 1]]
+    # the worst runs: by severity, then the outcomes the severity scale does not know (by index)
+    assert [r["index"] for r in worst_runs(records)] == [4, 0, 6, 7, 5, 3, 1, 8]
+    assert case_path("out", 17).as_posix() == "out/cases/run_00017.yaml"
