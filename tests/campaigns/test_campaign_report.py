@@ -487,3 +487,38 @@ def test_the_outcome_rows_go_from_the_best_outcome_to_the_worst_and_say_nothing_
     # the worst runs: by severity, then the outcomes the severity scale does not know (by index)
     assert [r["index"] for r in worst_runs(records)] == [4, 0, 6, 7, 5, 3, 1, 8]
     assert case_path("out", 17).as_posix() == "out/cases/run_00017.yaml"
+
+
+def test_a_wilson_interval_of_all_successes_ends_at_one_not_past_it():
+    """k = n: the upper end is 1 in exact arithmetic; in floats it comes out a hair above 1 for some n
+    (16 of 16, 40 of 40): clipped to 1, as a share must be."""
+    for n in (16, 40, 46):
+        centre_plus_half = wilson_interval(n, n)[1]
+        assert centre_plus_half == 1.0
+        assert wilson_interval(0, n)[0] == 0.0
+
+
+def test_the_summary_of_no_runs_of_a_resumed_campaign_and_of_no_wall_time():
+    """No runs: failure rate 0, interval [0, 1]. A resumed campaign: runs_per_s counts the runs simulated
+    (``ran``), not the records (4 runs in 2 s of 10 records: 2 runs/s); half a second: 8 runs/s; no wall
+    time: no rate. The p99 of 1..100 is numpy's 99.01, not the maximum."""
+    empty = summarize([], wall_s=0.0, engine="local", workers=1)
+    assert empty["failure_rate"] == 0.0 and empty["failure_rate_ci95"] == [0.0, 1.0]
+    assert empty["runs_per_s"] is None and empty["metrics"] == {}
+    records = [_record(i, "transferred", max_slip_mm=float(i + 1)) for i in range(10)]
+    assert summarize(records, wall_s=2.0, engine="ray", workers=4, ran=4)["runs_per_s"] == 2.0
+    assert summarize(records, wall_s=0.5, engine="ray", workers=4, ran=4)["runs_per_s"] == 8.0
+    hundred = [_record(i, "transferred", max_slip_mm=float(i + 1)) for i in range(100)]
+    p99 = summarize(hundred, wall_s=1.0, engine="local", workers=1)["metrics"]["max_slip_mm"]["p99"]
+    assert p99 == pytest.approx(99.01, abs=1e-9)
+
+
+def test_the_line_for_no_hits_by_hand():
+    from gripmpc.campaigns.report import none_hit_line
+
+    bound = _wilson_by_hand(0, 8)[1]
+    assert none_hit_line("failures", 8) == f"no failures in 8 runs, 95 % upper bound {bound:.1%}"
+    assert (
+        none_hit_line("drops", 8, "feasible runs")
+        == f"no drops in 8 feasible runs, 95 % upper bound {bound:.1%}"
+    )
