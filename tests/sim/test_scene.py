@@ -11,7 +11,11 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from gripmpc.sim.scenario import HandoverScenario
 from gripmpc.sim.scene import (
+    BATON_URL,
+    GIVER_URL,
+    TAKER_URL,
     add_handover_scene,
+    add_model,
     configure_parser,
     model_mass,
     set_baton_mass_properties,
@@ -203,3 +207,56 @@ def test_a_squeeze_reaches_the_baton_through_every_pad(grip):
         for point, f in contacts:
             assert abs(_distance_from_baton_axis(simulator, plant, scene, point) - 0.02) < 2e-4
             assert abs(f[1]) > 0.2 * grip / 4  # no pad idle
+
+
+@pytest.mark.parametrize("url", [GIVER_URL, BATON_URL, TAKER_URL])
+def test_add_model_adds_what_the_file_parser_adds(url):
+    """add_model parses the file's text: the same bodies (names, masses, inertias), joints, actuators and
+    collision geometries (shapes, poses, friction) as Drake's own parse of the file."""
+    from pydrake.geometry import SceneGraph
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plants = []
+    for by_text in (True, False):
+        plant = MultibodyPlant(1e-3)
+        scene_graph = SceneGraph()
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+        parser = configure_parser(Parser(plant))
+        (instance,) = add_model(parser, url) if by_text else parser.AddModels(url=url)
+        plant.Finalize()
+        plants.append((plant, scene_graph, instance))
+
+    def summary(plant, scene_graph, instance):
+        context = plant.CreateDefaultContext()
+        inspector = scene_graph.model_inspector()
+        bodies = []
+        for index in plant.GetBodyIndices(instance):
+            body = plant.get_body(index)
+            geometries = [
+                (
+                    type(inspector.GetShape(g)).__name__,
+                    inspector.GetPoseInFrame(g).GetAsMatrix4().round(12).tolist(),
+                    inspector.GetProximityProperties(g)
+                    .GetProperty("material", "coulomb_friction")
+                    .static_friction(),
+                )
+                for g in plant.GetCollisionGeometriesForBody(body)
+            ]
+            inertia = body.CalcSpatialInertiaInBodyFrame(context).CopyToFullMatrix6()
+            bodies.append((body.name(), body.get_mass(context), inertia.tolist(), geometries))
+        joints = [plant.get_joint(j).name() for j in plant.GetJointIndices(instance)]
+        actuators = [plant.get_joint_actuator(a).name() for a in plant.GetJointActuatorIndices(instance)]
+        return plant.GetModelInstanceName(instance), bodies, joints, actuators
+
+    by_text, by_file = (summary(*p) for p in plants)
+    assert by_text == by_file
+    assert by_text[1]  # it has bodies
+
+
+def test_add_model_names_a_bad_url():
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    with pytest.raises(ValueError, match=r"url: expected package://gripmpc/<file>.sdf, got 'baton.sdf'"):
+        add_model(Parser(MultibodyPlant(1e-3)), "baton.sdf")
