@@ -21,6 +21,7 @@ import math
 from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem
 
 from gripmpc.control import GripMPCConfig
+from gripmpc.control.let_go import validate_let_go
 from gripmpc.data.handover import RATE_HZ
 from gripmpc.systems.actuator import PAD_TORSION_RADIUS, GripActuator
 from gripmpc.systems.controller import GripController, LetGoConfig
@@ -97,6 +98,10 @@ def validate_controller(config: ControllerConfig, *, prefix: str = "controller")
         raise ValueError(f"{prefix}.load_lead: expected a finite time in [0, 0.1] [s], got {c.load_lead!r}")
     _choice(f"{prefix}.release_policy", c.release_policy, POLICIES)
     _choice(f"{prefix}.grip_controller", c.grip_controller, GRIP_CONTROLLERS)
+    try:
+        validate_let_go(c.let_go)
+    except ValueError as e:  # its messages name let_go.<field>
+        raise ValueError(f"{prefix}.{e}") from None
     _check_reference_timing(c, prefix)
 
 

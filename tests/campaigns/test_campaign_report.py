@@ -369,14 +369,15 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
     ]
     assert lines[4] == f"not feasible (the same runs for every policy): {weak} {reason}"
     assert lines[5] == f"wrote {out}/: benchmark.md, benchmark.json, benchmark.png"
-    # the progress lines say which policy runs (stderr is no terminal here: plain lines, one at the end)
+    # the progress lines say which policy runs (stderr is no terminal here: plain lines, now and then and
+    # one at the end of each policy)
     progress = [line for line in err.splitlines() if line.startswith("campaign")]
-    assert [line.split(":")[0] for line in progress] == [
+    assert list(dict.fromkeys(line.split(":")[0] for line in progress)) == [
         "campaign (policy lstm, 1 of 2)",
         "campaign (policy hold, 2 of 2)",
     ]
-    assert progress[1].split(": ")[1].startswith("8/8 runs (100 %), ")
-    assert progress[1].endswith(", 8 not as expected")  # the engine's count: every run of hold
+    assert progress[-1].split(": ")[1].startswith("8/8 runs (100 %), ")
+    assert progress[-1].endswith(", 8 not as expected")  # the engine's count: every run of hold
 
 
 def test_the_benchmark_failure_panel_shows_its_bars(tmp_path):
