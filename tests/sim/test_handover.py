@@ -111,7 +111,7 @@ def test_nominal_handover_transfers_through_the_cli_and_its_signals_judge_the_sa
     assert 100 < metrics["release_duration_ms"] < 1500 and 100 < metrics["transfer_time_ms"] < 1500
     assert (out / "handover.png").stat().st_size > 10_000
     assert not (out / "replay.html").exists()  # replay=false: Meshcat never started
-    assert load_scenario(out / "scenario.yaml").baton_mass == 0.8  # the resolved scenario, loadable
+    assert load_scenario(out / "scenario.yaml").baton.mass == 0.8  # the resolved scenario, loadable
     signals = np.load(out / "signals.npz")
     verdict = judge(signals)  # the same code judges any recorded run
     assert verdict.outcome == "transferred"
@@ -514,15 +514,15 @@ def test_a_drop_exits_1(tmp_path):
 @pytest.mark.parametrize(
     "item, named",
     [
-        ("controller.release_policy=nope", "release_policy"),
-        ("controller.grip_controller=pid", "controller"),
-        ("taker.model=robot", "taker_model"),
+        ("controller.release_policy=nope", "scenario.controller.release_policy"),
+        ("controller.grip_controller=pid", "scenario.controller.grip_controller"),
+        ("taker.model=robot", "scenario.taker.model"),
         ("taker.human.stiffness=-5", "taker.human.stiffness"),
         ("taker.human.rise_time=0", "taker.human.rise_time"),
-        ("taker.human=fast", "human_taker"),
+        ("taker.human=fast", "scenario.taker.human"),
         ("taker.human.style=fast", "taker.human.style"),
         ("expected_outcome=won", "expected_outcome"),
-        ("controller.let_go.share=-1", "controller.let_go.share"),
+        ("controller.let_go.share=-1", "let_go.share"),
         ("controller.load_lead=-0.01", "scenario.controller.load_lead"),
         ("controller.load_lead=0.5", "scenario.controller.load_lead"),
     ],
