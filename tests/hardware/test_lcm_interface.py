@@ -21,6 +21,7 @@ from gripmpc.hardware.lcm_interface import (
     WsgCommandReceiver,
     WsgCommandSender,
     WsgStatusMonitor,
+    WsgStatusSender,
     command_rows,
     force_torque_rows,
     stamp_unit_report,
@@ -431,3 +432,192 @@ def test_the_stand_ins_sensor_stamps_its_clock_in_the_configured_unit(unit, stam
         context.SetTime(t)
         got.append(sender.GetOutputPort("force_torque").Eval(context).timestamp)
     assert tuple(got) == stamps
+
+
+@pytest.mark.parametrize(
+    ("system", "kwargs", "message"),
+    [
+        (WrenchReceiver, {"period": 0.0}, r"^period: expected a finite number > 0, got 0\.0$"),
+        (WrenchReceiver, {"stale_after": -1.0}, r"^stale_after: expected a finite number > 0, got -1\.0$"),
+        (WrenchReceiver, {"max_force": math.inf}, r"^max_force: expected a finite number > 0, got inf$"),
+        (WrenchReceiver, {"max_torque": True}, r"^max_torque: expected a finite number > 0, got True$"),
+        (
+            WrenchReceiver,
+            {"clock_drift": -1e-4},
+            r"^clock_drift: expected a finite number >= 0, got -0\.0001$",
+        ),
+        (WrenchReceiver, {"clock_drift": math.nan}, r"^clock_drift: expected a finite number >= 0, got nan$"),
+        (WrenchReceiver, {"R_GS": (2.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)}, r"^R_GS"),
+        (
+            WrenchReceiver,
+            {"p_GS": (0.0, 0.0)},
+            r"^p_GS: expected a finite \(3,\) position \[m\], got \(0\.0, 0\.0\)$",
+        ),
+        (WrenchReceiver, {"p_GS": (0.0, 0.0, math.nan)}, r"^p_GS: expected a finite \(3,\) position"),
+        (WrenchReceiver, {"sign": 2.0}, r"^sign: expected \+1 or -1, got 2\.0$"),
+        (WrenchReceiver, {"sign": 0}, r"^sign: expected \+1 or -1, got 0$"),
+        (WrenchReceiver, {"tare": (0.0,) * 5}, r"^tare: expected a finite \(6,\) wrench \[N, N·m\], got"),
+        (WrenchReceiver, {"tare": (0.0,) * 5 + (math.inf,)}, r"^tare: expected a finite \(6,\) wrench"),
+        (WsgStatusMonitor, {"period": 0.0}, r"^period: expected a finite number > 0"),
+        (WsgStatusMonitor, {"stale_after": 0.0}, r"^stale_after: expected a finite number > 0"),
+        (WsgStatusMonitor, {"force_per_grip": 0.0}, r"^force_per_grip: expected a finite number > 0"),
+        (WsgStatusMonitor, {"force_tolerance": 0.0}, r"^force_tolerance: expected a finite number > 0"),
+        (
+            WsgStatusMonitor,
+            {"force_tolerance": 1.0},
+            r"^force_tolerance: expected a fraction in \(0, 1\), got 1\.0$",
+        ),
+        (WsgStatusMonitor, {"settle_time": 0.0}, r"^settle_time: expected a finite number > 0"),
+        (WsgStatusMonitor, {"slip_speed": 0.0}, r"^slip_speed: expected a finite number > 0"),
+        (WsgCommandSender, {"force_per_grip": 0.0}, r"^force_per_grip: expected a finite number > 0"),
+        (WsgCommandSender, {"open_force": 0.0}, r"^open_force: expected a finite number > 0"),
+        (
+            WsgCommandSender,
+            {"closed_position_mm": 110.0},
+            r"^open_position_mm: expected a finite target above closed_position_mm = 110\.0, got 110\.0$",
+        ),
+        (WsgCommandSender, {"closed_position_mm": math.nan}, r"^open_position_mm: expected a finite target"),
+        (WsgCommandSender, {"open_position_mm": math.inf}, r"^open_position_mm: expected a finite target"),
+        (WsgCommandReceiver, {"period": 0.0}, r"^period: expected a finite number > 0"),
+        (WsgCommandReceiver, {"force_per_grip": 0.0}, r"^force_per_grip: expected a finite number > 0"),
+        (WsgCommandReceiver, {"force_scale": 0.0}, r"^force_scale: expected a finite number > 0"),
+        (WsgStatusSender, {"force_per_grip": 0.0}, r"^force_per_grip: expected a finite number > 0"),
+    ],
+)
+def test_each_boundary_system_names_the_argument_that_is_out_of_range(system, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        system(**kwargs)
+
+
+def test_the_edges_of_the_arguments_are_accepted():
+    """A force tolerance just under 1, no clock drift, a sign of -1 or 1 as int or float, and an open target
+    1e-9 mm above the closed one are valid."""
+    WsgStatusMonitor(force_tolerance=math.nextafter(1.0, 0.0))
+    for sign in (1, -1, 1.0, -1.0):
+        WrenchReceiver(sign=sign, clock_drift=0.0)
+    WsgCommandSender(closed_position_mm=0.0, open_position_mm=1e-9)
+
+
+def test_the_message_rows_are_float_arrays_of_their_width_whatever_the_count():
+    """No message: (0, width); one and two: one row each, float64 (the stamps arrive as ints)."""
+    status = lcmt_schunk_wsg_status()
+    status.utime, status.actual_position_mm, status.actual_force, status.actual_speed_mm_per_s = 7, 1, 2, 3
+    command = lcmt_schunk_wsg_command()
+    command.utime, command.target_position_mm, command.force = 9, 10, 11
+    for rows, message, width, first in (
+        (force_torque_rows, ft(5, f=(1, 2, 3), tau=(4, 5, 6)), 7, [5, 1, 2, 3, 4, 5, 6]),
+        (status_rows, status, 4, [7, 1, 2, 3]),
+        (command_rows, command, 3, [9, 10, 11]),
+    ):
+        assert rows([]).shape == (0, width)
+        one, two = rows([message]), rows([message, message])
+        assert one.shape == (1, width) and two.shape == (2, width)
+        assert one.dtype == np.float64 and two.dtype == np.float64
+        np.testing.assert_array_equal(one[0], first)
+
+
+def test_the_receivers_stamp_check_and_newest_stamp_read_its_state():
+    """Before any sample: no stamp (-inf), no rate (NaN), no report. A 120 Hz stream stamped in us against
+    the default ms: after five samples over 33 ms the rate is 1000 s/s, a mismatch, and the report is the
+    one :func:`stamp_unit_report` gives for that rate."""
+    receiver = WrenchReceiver()
+    t = Ticker(receiver)
+    assert receiver.newest_timestamp(t.context) == -math.inf
+    rate, mismatch = receiver.stamp_check(t.context)
+    assert math.isnan(rate) and mismatch is False and receiver.stamp_report(t.context) is None
+    for k in range(5):
+        t.tick([ft(round(k * DT * 1e6))])
+    assert receiver.newest_timestamp(t.context) == round(4 * DT * 1e6)
+    rate, mismatch = receiver.stamp_check(t.context)
+    assert rate == pytest.approx(1000.0, rel=1e-4) and mismatch is True
+    assert receiver.stamp_report(t.context) == stamp_unit_report(rate, "ms")
+    fine = WrenchReceiver(stamp_unit="us")
+    good = Ticker(fine)
+    for k in range(5):
+        good.tick([ft(round(k * DT * 1e6))])
+    assert fine.stamp_check(good.context)[1] is False and fine.stamp_report(good.context) is None
+
+
+def test_the_stand_ins_gripper_status_by_hand():
+    """Fingers at y = +21 mm and -19 mm closing at 3 and -2 mm/s, 6 N applied per finger, at t = 1.5 s: a
+    40 mm separation, 5 mm/s, 12 N (both fingers), utime 1 500 000 us; force_per_grip 3 gives 18 N."""
+    for ratio, force in ((2.0, 12.0), (3.0, 18.0)):
+        sender = WsgStatusSender(force_per_grip=ratio) if ratio != 2.0 else WsgStatusSender()
+        context = sender.CreateDefaultContext()
+        context.SetTime(1.5)
+        sender.GetInputPort("grip_force").FixValue(context, [6.0])
+        sender.GetInputPort("finger_state").FixValue(context, [0.021, -0.019, 0.003, -0.002])
+        msg = sender.GetOutputPort("wsg_status").Eval(context)
+        assert msg.utime == 1_500_000
+        assert msg.actual_position_mm == pytest.approx(40.0, abs=1e-12)
+        assert msg.actual_speed_mm_per_s == pytest.approx(5.0, abs=1e-12)
+        assert msg.actual_force == force
+
+
+def test_the_stamp_unit_report_at_its_edges_and_for_stamps_that_do_not_advance():
+    """The tolerance is inclusive at both ends; a rate of exactly 1 s/s fits; stamps that stand still (0 s/s)
+    advance "not at all" and no unit fits them; 2 s/s is faster (2x) for the wording's sake, and a rate
+    whose unit would fit only at an exact edge (us read as ms, 1000 / 10^1.5) still fits."""
+    tol = 10**1.5
+    assert stamp_unit_report(tol, "ms") is None and stamp_unit_report(1.0 / tol, "ms") is None
+    assert stamp_unit_report(0.0, "ms") == (
+        "hardware.wrench_stamp_unit is 'ms', but the wrist wrench stamps advance not at all than the "
+        "messages arrive (0 s of stamps per s): no unit of hardware.wrench_stamp_unit (ms, us) fits them. "
+        "Holding the grip, no release, until restarted with the right unit."
+    )
+    assert "advance 50x slower" in stamp_unit_report(0.02, "us") and "'ms'" in stamp_unit_report(0.02, "us")
+    assert "advance 1000x slower" in stamp_unit_report(0.001, "ms")
+    assert "no unit of hardware.wrench_stamp_unit" in stamp_unit_report(0.001, "ms")
+    edge = 1000.0 * tol  # ms read where us are sent: 1000 x, at the edge of fitting 'us' (x 1e-3: tol)
+    assert "set hardware.wrench_stamp_unit=us" in stamp_unit_report(math.nextafter(edge, 0.0), "ms")
+    low = 1000.0 / tol  # just under 1 / tol would not be reported at all; at 1000 / tol 'us' fits at its edge
+    assert "set hardware.wrench_stamp_unit=us" in stamp_unit_report(low * 1.0000001, "ms")
+
+
+def test_the_receiver_logs_stale_fresh_again_and_a_wrong_unit_once_each(caplog):
+    """50 ms without a usable sample: one warning naming 50 ms; the next sample: one info line with the
+    gap (9 ticks since the held sample: 75 ms); a stream in us read as ms: one error, the report."""
+    t = Ticker(WrenchReceiver(stale_after=0.05, stamp_unit="us"))
+    with caplog.at_level(logging.INFO, logger="gripmpc.hardware.lcm_interface"):
+        t.tick([ft(0)])
+        for _ in range(8):
+            t.tick()
+        t.tick([ft(round(9 * DT * 1e6))])
+        t.tick([ft(round(10 * DT * 1e6))])
+    lines = [(r.levelname, r.getMessage()) for r in caplog.records]
+    assert lines == [
+        (
+            "WARNING",
+            "wrist wrench stale (no usable message for more than 50 ms): holding the grip, no release",
+        ),
+        ("INFO", "wrist wrench fresh again after 75 ms"),
+    ]
+    caplog.clear()
+    receiver = WrenchReceiver()
+    wrong = Ticker(receiver)
+    with caplog.at_level(logging.INFO, logger="gripmpc.hardware.lcm_interface"):
+        for k in range(12):
+            wrong.tick([ft(round(k * DT * 1e6))])
+    lines = [(r.levelname, r.getMessage()) for r in caplog.records]
+    assert lines == [("ERROR", receiver.stamp_report(wrong.context))]
+
+
+def test_the_command_receiver_counts_each_newer_finite_command_once_and_keeps_the_newest():
+    """In one tick: a command, the same stamp again, an older one, a NaN force, a NaN target, then a newer
+    one: two taken (the first and the last), the last one's grip (6 N / 2 = 3 N, scaled by 0.5: 1.5 N)."""
+    t = Ticker(WsgCommandReceiver(force_scale=0.5), port="command_messages", rows=command_rows)
+    assert t.tick()["grip_force_command"][0] == 0.0  # the default initial grip
+    t.tick(
+        [
+            command(10, 0.0, 4.0),
+            command(10, 0.0, 40.0),
+            command(9, 0.0, 40.0),
+            command(11, 0.0, math.nan),
+            command(12, math.nan, 40.0),
+            command(13, 0.0, 6.0),
+        ]
+    )
+    out = t.tick([command(13, 0.0, 30.0)])  # the same stamp next tick: ignored
+    assert out["commands_received"][0] == 2.0 and out["grip_force_command"][0] == 1.5
+    out = t.tick([command(14, 0.0, -5.0)])  # a negative force limit squeezes nothing
+    assert t.tick()["grip_force_command"][0] == 0.0 and t.tick()["commands_received"][0] == 3.0
