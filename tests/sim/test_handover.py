@@ -514,8 +514,8 @@ def test_a_drop_exits_1(tmp_path):
 @pytest.mark.parametrize(
     "item, named",
     [
-        ("controller.release_policy=nope", "release_policy"),
-        ("controller.grip_controller=pid", "controller"),
+        ("controller.release_policy=nope", "scenario.controller.release_policy"),
+        ("controller.grip_controller=pid", "scenario.controller.grip_controller"),
         ("taker.model=robot", "scenario.taker.model"),
         ("taker.human.stiffness=-5", "taker.human.stiffness"),
         ("taker.human.rise_time=0", "taker.human.rise_time"),
