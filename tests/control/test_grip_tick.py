@@ -1,0 +1,124 @@
+"""The grip controller's pure step (gripmpc.control.grip_tick), without a diagram: the packed layout, the
+no-slip floor by hand (with and without a twist), faults and the fallback, the let-go and the opening
+gripper, each against numbers worked out by hand."""
+
+import dataclasses as dc
+
+import numpy as np
+import pytest
+
+from gripmpc.control import GripMPCConfig
+from gripmpc.control.grip_tick import GripTickState, TickInputs, controller_status, grip_tick, tick_params
+from gripmpc.control.let_go import HeldLoad, LetGoConfig, LetGoState
+
+G = 9.81
+CFG = GripMPCConfig()
+HOLD = np.array([0.0, 0.0, 0.8 * G, 0.0, 0.0, 0.0])  # wrist wrench of a static 0.8 kg hold, in G
+FLOOR_08 = CFG.safety_factor * 0.8 * G / (2 * CFG.mu)  # 2 mu f_n >= s m g, by hand
+
+
+def run(params, mpc, wrenches, *, reference=20.0, measured=20.0, release=np.nan, state=None):
+    """Ticks of ``grip_tick`` over ``wrenches``; returns the states after each."""
+    state = GripTickState.initial(params) if state is None else state
+    states = []
+    for w in wrenches:
+        inputs = TickInputs(np.full(params.horizon, reference), np.asarray(w, float), measured, release)
+        state, _ = grip_tick(state, inputs, params, mpc)
+        states.append(state)
+    return states
+
+
+@pytest.fixture(scope="module")
+def tick():
+    return tick_params(initial_grip=20.0)
+
+
+def test_the_memory_packs_and_unpacks_in_its_layout(tick):
+    """pack_memory then unpack gives every field back; the layout's pieces sit where the docstring says."""
+    params, _ = tick
+    nx, N = params.x0.size, params.horizon
+    s = GripTickState.initial(params)
+    s = dc.replace(
+        s,
+        load=np.array([1.0, 2.0, 3.0]),
+        held=HeldLoad(load=np.array([4.0, 5.0, 6.0]), weight=6.0, noise=0.5),
+        let_go=LetGoState(share=0.25, dwell=0.1, lifted=2, overpowered=3, lowest=0.2),
+        filled=7,
+        measured_load=np.array([7.0, 8.0, 9.0]),
+    )
+    v = s.pack_memory()
+    np.testing.assert_array_equal(v[nx : nx + 3], [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(v[-3:], [7.0, 8.0, 9.0])
+    assert v[-4] == 7.0
+    back = GripTickState.unpack(s.command, s.status, v, params)
+    np.testing.assert_array_equal(back.held.to_vector(), s.held.to_vector())
+    assert back.let_go == s.let_go and back.filled == 7
+    np.testing.assert_array_equal(back.plan_command, np.full(N, 20.0))
+    np.testing.assert_array_equal(back.pack_memory(), v)
+    with pytest.raises(ValueError, match="grip controller memory"):
+        GripTickState.unpack(s.command, s.status, v[:-1], params)
+
+
+def test_a_tick_holds_at_least_the_no_slip_grip_and_leaves_the_state_alone(tick):
+    params, mpc = tick
+    before = GripTickState.initial(params)
+    kept = before.pack_memory()
+    inputs = TickInputs(np.zeros(params.horizon), HOLD, 20.0)
+    after, plan = grip_tick(before, inputs, params, mpc)
+    assert after.command >= FLOOR_08 - 1e-6
+    assert after.status[1] == pytest.approx(FLOOR_08, rel=1e-6) and after.fault == 0
+    assert after.status[4] == pytest.approx(0.8 * G)
+    np.testing.assert_array_equal(before.pack_memory(), kept)  # the step returns a new state
+    # the prediction is the actuator model's step from the estimate with the applied command
+    np.testing.assert_allclose(after.predicted, params.A @ after.estimate + params.B * after.command)
+    assert controller_status(after).plan.command[0] == after.command
+
+
+def test_a_twist_about_the_squeeze_axis_raises_the_floor():
+    """A torque tau about y_G with pads at r: floor s sqrt((m g)^2 + (tau / r)^2) / (2 mu), by hand."""
+    r, tau = 0.0166, 0.3
+    params, mpc = tick_params(initial_grip=0.0, torsion_radius=r)
+    wrench = HOLD + np.array([0.0, 0.0, 0.0, 0.0, tau, 0.0])
+    (after,) = run(params, mpc, [wrench], reference=0.0, measured=0.0)
+    floor = CFG.safety_factor * np.hypot(0.8 * G, tau / r) / (2 * CFG.mu)
+    assert after.status[1] == pytest.approx(floor, rel=1e-6)
+    assert after.command >= floor - 1e-6
+
+
+def test_a_dropped_wrench_keeps_the_last_command_and_the_floor_of_the_last_valid_load(tick):
+    """A NaN wrench (fault 2) after a hold: the command is max(last command, floor of the last valid load),
+    the last valid load stays, and no NaN reaches the state."""
+    params, mpc = tick
+    held = run(params, mpc, [HOLD] * 5, reference=0.0)
+    (faulty,) = run(params, mpc, [np.full(6, np.nan)], reference=0.0, state=held[-1])
+    assert faulty.fault == 2
+    assert faulty.command >= max(held[-1].command, FLOOR_08) - 1e-9
+    np.testing.assert_array_equal(faulty.load, held[-1].load)
+    assert np.isfinite(faulty.pack_memory()).all() and np.isfinite(faulty.status).all()
+    (back,) = run(params, mpc, [HOLD], reference=0.0, state=faulty)
+    assert back.fault == 0
+
+
+def test_a_non_finite_measured_grip_predicts_only(tick):
+    params, mpc = tick
+    (held,) = run(params, mpc, [HOLD])
+    (faulty,) = run(params, mpc, [HOLD], measured=np.nan, state=held)
+    assert faulty.fault == 3
+    np.testing.assert_array_equal(faulty.estimate, held.predicted)  # no correction
+    assert faulty.command >= held.command
+
+
+def test_once_the_taker_carries_it_the_giver_lets_go_and_a_releasing_reference_opens():
+    """Release after a 0.8 kg hold, then a wrench of no weight (the taker carries it all): after the dwell
+    the giver has let go (status[7] = 1), there is no floor to keep, and a reference falling below the hold
+    grip gives command 0 (the opening plan)."""
+    config = LetGoConfig()
+    params, mpc = tick_params(initial_grip=20.0, let_go=config)
+    held = run(params, mpc, [HOLD] * 60)
+    ticks = int(np.ceil(config.dwell / params.period)) + 40
+    taken = run(params, mpc, [np.zeros(6)] * ticks, reference=20.0, release=1.0, state=held[-1])
+    assert taken[-1].status[7] == 1.0 and taken[-1].status[1] == 0.0
+    (opening,) = run(params, mpc, [np.zeros(6)], reference=5.0, release=1.0, state=taken[-1])
+    assert opening.command == 0.0 and controller_status(opening).plan.status == "open"
+    (unreleased,) = run(params, mpc, [np.zeros(6)], reference=5.0, state=taken[-1])
+    assert unreleased.status[7] == 0.0  # no release input: the giver never lets go on its own
