@@ -99,9 +99,14 @@ def test_a_dropped_wrench_keeps_the_last_command_and_the_floor_of_the_last_valid
     assert back.fault == 0
 
 
-def test_a_non_finite_measured_grip_predicts_only(tick):
+def test_a_measured_grip_corrects_the_estimate_and_a_non_finite_one_predicts_only(tick):
+    """x̂ = x̂⁻ + M (y − C x̂⁻ − D u_prev) with y 3 N off the model's grip; NaN: x̂ = x̂⁻ (fault 3)."""
     params, mpc = tick
     (held,) = run(params, mpc, [HOLD])
+    y = float(params.C @ held.predicted + params.D * held.command) + 3.0
+    (corrected,) = run(params, mpc, [HOLD], measured=y, state=held)
+    np.testing.assert_allclose(corrected.estimate, held.predicted + params.M * 3.0, rtol=1e-9, atol=1e-12)
+    assert np.linalg.norm(params.M) > 0.0
     (faulty,) = run(params, mpc, [HOLD], measured=np.nan, state=held)
     assert faulty.fault == 3
     np.testing.assert_array_equal(faulty.estimate, held.predicted)  # no correction
