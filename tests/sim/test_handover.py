@@ -230,14 +230,23 @@ def test_a_biased_sensor_does_not_close_the_opening_fingers_on_a_baton_being_lif
     for the rest of the let-go's dwell. Below the open threshold the giver lets go at once: transferred. The
     ablation (``controller.let_go.opened_grip=0``) drags the baton more than 2 mm through the fingers: yanked.
     The taker takes the load only through its lift's spring (:data:`PASSIVE_TAKER`) and the giver holds its
-    grip until release (:data:`HELD_UNTIL_RELEASE`)."""
-    m = sim(PASSIVE_TAKER, HELD_UNTIL_RELEASE, scenario=str(LIFTED_AWAY)).metrics
+    grip until release (:data:`HELD_UNTIL_RELEASE`), and its trigger fires at the threshold the case was found
+    with (3 times the largest deviation of its calibration window: 2.0 N, ``as_found``); at the default, 3
+    times its median deviation, the trigger fires earlier and the baton is not dragged either way."""
+    as_found = ("controller.trigger.k=1e-06", "controller.trigger.threshold_floor=1.999")
+    m = sim(PASSIVE_TAKER, HELD_UNTIL_RELEASE, *as_found, scenario=str(LIFTED_AWAY)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 0.5
     ablated = sim(
-        PASSIVE_TAKER, HELD_UNTIL_RELEASE, "controller.let_go.opened_grip=0", scenario=str(LIFTED_AWAY)
+        PASSIVE_TAKER,
+        HELD_UNTIL_RELEASE,
+        *as_found,
+        "controller.let_go.opened_grip=0",
+        scenario=str(LIFTED_AWAY),
     ).metrics
     assert ablated["outcome"] == "yanked" and ablated["max_slip_mm"] > 4.0, ablated["reason"]
+    default = sim(PASSIVE_TAKER, HELD_UNTIL_RELEASE, scenario=str(LIFTED_AWAY)).metrics
+    assert default["outcome"] == "transferred" and default["max_slip_mm"] <= 0.5, default["reason"]
 
 
 ABORTED_LATE = Path(__file__).parents[1] / "fixtures" / "cases" / "aborted_after_the_giver_let_go.yaml"
@@ -551,10 +560,29 @@ SNATCHED = Path(__file__).parents[1] / "fixtures" / "cases" / "snatched_by_a_fas
 def test_a_fast_stiff_lift_is_let_go_before_it_drags_the_baton_through_the_fingers():
     """A campaign run: a stiff arm lifts a 0.66 kg baton 26 mm in 0.20 s as soon as its grip is firm, its pull
     rising at about 390 N/s. Three wrist samples of the lift (25 ms) and the giver lets go: transferred. The
-    ablation, a giver that waits for six samples (50 ms) as it once did, drags the baton more than 2 mm through
-    its opening fingers: yanked."""
+    ablation, a giver that waits for six samples (50 ms) as it once did, drags the baton more than 2 mm
+    through its opening fingers: yanked."""
     m = sim(scenario=str(SNATCHED)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 1.0
     late = sim("controller.let_go.lifted_samples=6", scenario=str(SNATCHED)).metrics
     assert late["outcome"] == "yanked" and late["max_slip_mm"] > 2.0, late["reason"]
+
+
+NOISY_LIFT = Path(__file__).parents[1] / "fixtures" / "cases" / "lifted_fast_off_a_noisy_sensor.yaml"
+
+
+def test_a_fast_lift_of_a_light_baton_on_a_noisy_sensor_releases_before_it_drags_the_baton():
+    """A wider population's run: a stiff arm lifts a 0.47 kg baton (4.6 N) off a sensor with 0.37 N of noise
+    and 16 % dropped samples. The trigger's threshold, k times the median deviation of its calibration window
+    (1.7 N), fires as the lift takes the weight, and the giver lets go of the lift: transferred. The ablation,
+    k raised to 6.2 (about the earlier k times the window's largest deviation: 3.3 N, 70 % of the weight),
+    fires only once the lift has reversed the load, and the fingers drag the baton more than 2 mm: yanked."""
+    m = sim(scenario=str(NOISY_LIFT)).metrics
+    assert m["outcome"] == "transferred" and m["ok"], m["reason"]
+    assert m["max_slip_mm"] <= 0.5
+    late = sim(
+        "controller.trigger.k=6.2", "controller.trigger.weight_fraction=10", scenario=str(NOISY_LIFT)
+    ).metrics
+    assert late["outcome"] == "yanked" and late["max_slip_mm"] > 2.0, late["reason"]
+    assert late["release_start_s"] > m["release_start_s"]
