@@ -285,8 +285,8 @@ def test_field_bins_of_few_values_and_of_unset_fields():
 
     records = [_record(i, "transferred", ok=i % 2 == 0) for i in range(6)]
     for r, q in zip(records, [0.0, 0.05, 0.05, 0.1, None, None], strict=True):
-        r["values"]["sensor_quantization"] = q
-    bins = field_bins(records, "sensor_quantization")
+        r["values"]["sensor.quantization"] = q
+    bins = field_bins(records, "sensor.quantization")
     assert bins.labels == ("0", "0.05", "0.1", "unset") and bins.edges is None and bins.unset
     assert bins.of == {0: 0, 1: 1, 2: 1, 3: 2, 4: 3, 5: 3}
     assert rates_by_bin(bins, records, lambda r: not r["metrics"]["ok"]) == [(0, 1), (1, 2), (1, 1), (1, 2)]
@@ -299,8 +299,8 @@ def test_the_bins_of_a_skewed_field_are_its_deciles_not_equal_widths():
 
     records = [_record(i, "transferred") for i in range(100)]
     for r in records:
-        r["values"]["sensor_noise_std"] = (r["index"] / 100) ** 4
-    bins = field_bins(records, "sensor_noise_std")
+        r["values"]["sensor.noise_std"] = (r["index"] / 100) ** 4
+    bins = field_bins(records, "sensor.noise_std")
     assert [n for _, n in rates_by_bin(bins, records, lambda r: False)] == [10] * 10
     tenth = 0.1 * 0.09**4 + 0.9 * 0.10**4  # the 10 % quantile: between the 10th and 11th smallest values
     assert bins.labels[0] == f"0–{tenth:.3g}" and len(bins.edges) == 11
@@ -325,7 +325,7 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
         engine, "iterate_runs", lambda spec, indices, **kw: (engine.run_one(spec, i) for i in indices)
     )
     spec_file = tmp_path / "weak.yaml"
-    spec_file.write_text("sample:\n  human_taker.grip_strength: {choice: [5.0, 60.0]}\n")
+    spec_file.write_text("sample:\n  taker.human.grip_strength: {choice: [5.0, 60.0]}\n")
     from gripmpc.cli import main
 
     out = tmp_path / "bench"
@@ -369,14 +369,15 @@ def test_benchmark_counts_failures_among_feasible_runs_and_the_others_apart(tmp_
     ]
     assert lines[4] == f"not feasible (the same runs for every policy): {weak} {reason}"
     assert lines[5] == f"wrote {out}/: benchmark.md, benchmark.json, benchmark.png"
-    # the progress lines say which policy runs (stderr is no terminal here: plain lines, one at the end)
+    # the progress lines say which policy runs (stderr is no terminal here: plain lines, now and then and
+    # one at the end of each policy)
     progress = [line for line in err.splitlines() if line.startswith("campaign")]
-    assert [line.split(":")[0] for line in progress] == [
+    assert list(dict.fromkeys(line.split(":")[0] for line in progress)) == [
         "campaign (policy lstm, 1 of 2)",
         "campaign (policy hold, 2 of 2)",
     ]
-    assert progress[1].split(": ")[1].startswith("8/8 runs (100 %), ")
-    assert progress[1].endswith(", 8 not as expected")  # the engine's count: every run of hold
+    assert progress[-1].split(": ")[1].startswith("8/8 runs (100 %), ")
+    assert progress[-1].endswith(", 8 not as expected")  # the engine's count: every run of hold
 
 
 def test_the_benchmark_failure_panel_shows_its_bars(tmp_path):
@@ -403,3 +404,122 @@ def test_the_benchmark_failure_panel_shows_its_bars(tmp_path):
     left = rgb[:, : rgb.shape[1] // 2]
     red = (left[..., 0] > 180) & (left[..., 1] < 130) & (left[..., 2] < 130)
     assert red.sum() > 3000, red.sum()  # the 2 % bar: 7319 px here; on a 0-100 % scale, 588
+
+
+def test_the_feasibility_rule_reads_word_for_word_and_lists_each_infeasible_reason():
+    from gripmpc.campaigns.report import feasibility_report
+
+    records = [_record(0, "transferred"), _record(1, "dropped", ok=False, feasible=False)]
+    campaign = engine.Campaign(records=records, wall_s=1.0, ran=2, engine="local", workers=1)
+    report = feasibility_report(records, campaign)
+    assert report["rule"] == (
+        "feasible: the taker's grip holds the baton alone (2 mu grip_strength x 1.05 >= m g), the giver's "
+        "grip_max does (2 mu grip_max / safety_factor >= m g), and, its hand alone carries the baton through "
+        "its withdrawal (gripmpc.sim.carry_check)"
+    )
+    assert report["infeasible_reasons"] == {"1": "weak"}
+    assert report["feasible"]["runs"] == 1 and report["infeasible"]["runs"] == 1
+
+
+def test_a_reason_class_leaves_out_the_numbers():
+    from gripmpc.campaigns.report import reason_class
+
+    assert reason_class("taker's grip holds 7.9 N < weight 9.8 N") == "taker's grip holds … N < weight … N"
+    assert reason_class("1e-3 s, -2 and .5") == "… s, … and …"
+
+
+def test_the_worst_measure_of_an_error_an_unknown_outcome_and_a_metric_that_is_no_number():
+    """An error: its traceback's last line, worst of all (inf). An outcome without a measure, a NaN or a
+    boolean metric: least bad (-inf), no words."""
+    from gripmpc.campaigns.report import worst_measure
+
+    error = _record(
+        0, None, error="Traceback (most recent call last):\n  File x\nRuntimeError: solver failed\n"
+    )
+    assert worst_measure(error) == (math.inf, "RuntimeError: solver failed")
+    assert worst_measure(_record(1, "odd", ok=False)) == (-math.inf, "")
+    assert worst_measure(_record(2, "yanked", ok=False, max_slip_mm=math.nan)) == (-math.inf, "")
+    assert worst_measure(_record(3, "yanked", ok=False, max_slip_mm=True)) == (-math.inf, "")
+    assert worst_measure(_record(4, "yanked", ok=False, max_slip_mm=3)) == (
+        3.0,
+        "slid 3 mm through the giver's fingers",
+    )
+
+
+def test_field_bins_of_exactly_ten_values_an_inner_edge_and_a_mixed_field():
+    """Ten distinct values (as many as bins): by value, not by quantile. Eleven, 0..10: deciles with edges at
+    the integers, each value on an edge in the bin that edge opens (the last closes the top bin). A field of
+    numbers and words: by value as words ("0.5" and "x"), the number found by its text."""
+    from gripmpc.campaigns.report import field_bins
+
+    ten = [_record(i, "transferred") for i in range(10)]
+    for r in ten:
+        r["values"]["mu"] = float(r["index"])
+    bins = field_bins(ten, "mu")
+    assert bins.edges is None and bins.labels == tuple(str(i) for i in range(10))
+    eleven = [_record(i, "transferred") for i in range(11)]
+    for r in eleven:
+        r["values"]["mu"] = float(r["index"])
+    bins = field_bins(eleven, "mu")
+    assert bins.edges == pytest.approx([float(i) for i in range(11)], abs=1e-12) and len(bins.labels) == 10
+    on_an_edge = [i for i in range(11) if float(i) in bins.edges]  # the quantiles that come out exact
+    assert len(on_an_edge) >= 7 and {i: bins.of[i] for i in on_an_edge} == {i: min(i, 9) for i in on_an_edge}
+    mixed = [_record(i, "transferred") for i in range(3)]
+    for r, v in zip(mixed, [0.5, "x", 0.5], strict=True):
+        r["values"]["taker"] = v
+    bins = field_bins(mixed, "taker")
+    assert bins.labels == ("0.5", "x") and bins.of == {0: 0, 1: 1, 2: 0} and bins.edges is None
+
+
+def test_the_outcome_rows_go_from_the_best_outcome_to_the_worst_and_say_nothing_without_feasible_runs():
+    from gripmpc.campaigns.report import case_path, outcome_rows, worst_runs
+
+    names = ["dropped", "odd", "transferred", "kept", "error", "stuck", "yanked", "sunk", "another"]
+    records = [
+        _record(i, n, ok=n == "transferred") if n != "error" else _record(i, None, error="x\nE: y")
+        for i, n in enumerate(names)
+    ]
+    rows = outcome_rows(records, [])
+    order = ["transferred", "kept", "stuck", "sunk", "yanked", "dropped", "error", "another", "odd"]
+    assert [row[0] for row in rows] == order
+    assert rows[0][1:] == [1, f"{1 / 9:.1%}", "[{:.1%}, {:.1%}]".format(*wilson_interval(1, 9)), 0]
+    none = outcome_rows([], records[:2])
+    assert none == [["dropped", 0, "", "", 1], ["odd", 0, "", "", 1]]
+    # the worst runs: by severity, then the outcomes the severity scale does not know (by index)
+    assert [r["index"] for r in worst_runs(records)] == [4, 0, 6, 7, 5, 3, 1, 8]
+    assert case_path("out", 17).as_posix() == "out/cases/run_00017.yaml"
+
+
+def test_a_wilson_interval_of_all_successes_ends_at_one_not_past_it():
+    """k = n: the upper end is 1 in exact arithmetic; in floats it comes out a hair above 1 for some n
+    (16 of 16, 40 of 40): clipped to 1, as a share must be."""
+    for n in (16, 40, 46):
+        centre_plus_half = wilson_interval(n, n)[1]
+        assert centre_plus_half == 1.0
+        assert wilson_interval(0, n)[0] == 0.0
+
+
+def test_the_summary_of_no_runs_of_a_resumed_campaign_and_of_no_wall_time():
+    """No runs: failure rate 0, interval [0, 1]. A resumed campaign: runs_per_s counts the runs simulated
+    (``ran``), not the records (4 runs in 2 s of 10 records: 2 runs/s); half a second: 8 runs/s; no wall
+    time: no rate. The p99 of 1..100 is numpy's 99.01, not the maximum."""
+    empty = summarize([], wall_s=0.0, engine="local", workers=1)
+    assert empty["failure_rate"] == 0.0 and empty["failure_rate_ci95"] == [0.0, 1.0]
+    assert empty["runs_per_s"] is None and empty["metrics"] == {}
+    records = [_record(i, "transferred", max_slip_mm=float(i + 1)) for i in range(10)]
+    assert summarize(records, wall_s=2.0, engine="ray", workers=4, ran=4)["runs_per_s"] == 2.0
+    assert summarize(records, wall_s=0.5, engine="ray", workers=4, ran=4)["runs_per_s"] == 8.0
+    hundred = [_record(i, "transferred", max_slip_mm=float(i + 1)) for i in range(100)]
+    p99 = summarize(hundred, wall_s=1.0, engine="local", workers=1)["metrics"]["max_slip_mm"]["p99"]
+    assert p99 == pytest.approx(99.01, abs=1e-9)
+
+
+def test_the_line_for_no_hits_by_hand():
+    from gripmpc.campaigns.report import none_hit_line
+
+    bound = _wilson_by_hand(0, 8)[1]
+    assert none_hit_line("failures", 8) == f"no failures in 8 runs, 95 % upper bound {bound:.1%}"
+    assert (
+        none_hit_line("drops", 8, "feasible runs")
+        == f"no drops in 8 feasible runs, 95 % upper bound {bound:.1%}"
+    )
