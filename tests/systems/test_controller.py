@@ -734,13 +734,22 @@ def test_a_release_input_of_exactly_one_half_starts_the_release():
 
 
 def test_after_the_let_go_a_nan_wrench_keeps_the_fingers_open_and_before_it_the_floor_is_reported():
-    """Let go (no floor): a dropped sample then keeps the command at 0, floor 0. Before release, a dropped
-    sample reports the floor of the last valid load (the 0.8 kg hold's)."""
+    """Let go of a 10 % residual (no floor): a dropped sample then keeps the command at 0, floor 0, not the
+    residual's 1 N floor. Before release, a dropped sample reports the floor of the last valid load (the
+    0.8 kg hold's)."""
     w = 0.8 * G
-    wrenches = np.array([HOLD] * 30 + [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]] * 30 + [NAN6] * 3)
+    wrenches = np.array([HOLD] * 30 + [[0.0, 0.0, 0.1 * w, 0.0, 0.0, 0.0]] * 30 + [NAN6] * 3)
     commands, status = run_wrenches(wrenches, np.r_[np.zeros(30), np.ones(33)])
     assert status[59, 7] == 1.0 and status[-1, 3] == 2
     np.testing.assert_array_equal(commands[-3:], 0.0)
     np.testing.assert_array_equal(status[-3:, 1], 0.0)
     _, held = run_wrenches(np.array([HOLD] * 30 + [NAN6]), np.zeros(31))
     assert held[-1, 3] == 2 and held[-1, 1] == pytest.approx(CFG.safety_factor * w / (2 * CFG.mu), rel=1e-6)
+
+
+def test_a_lift_at_the_first_tick_of_a_release_with_no_held_load_is_not_held_down():
+    """Release from the very first tick: no held weight is known (share 1: not carried), yet a load that
+    holds the baton down against a 3 N lift is not held against: floor 0."""
+    _, status = run_ticks(np.array([[0.0, 0.0, -3.0]] * 2), np.ones(2))
+    assert status[-1, 6] == 1.0 and status[-1, 7] == 0.0
+    np.testing.assert_allclose(status[:, 1], 0.0, atol=1e-9)
