@@ -621,3 +621,49 @@ def test_the_command_receiver_counts_each_newer_finite_command_once_and_keeps_th
     assert out["commands_received"][0] == 2.0 and out["grip_force_command"][0] == 1.5
     out = t.tick([command(14, 0.0, -5.0)])  # a negative force limit squeezes nothing
     assert t.tick()["grip_force_command"][0] == 0.0 and t.tick()["commands_received"][0] == 3.0
+
+
+def test_the_status_monitor_in_si_units_its_warnings_and_two_episodes_of_each(caplog):
+    """The gripper output in SI (40 mm -> 0.04 m, -20 mm/s -> -0.02 m/s); each episode of force not reached
+    and of moving fingers counts one event and logs one warning word for word; a second episode of each
+    counts a second event. Open fingers (finger_forces[0] > 0) and an expected grip under the contact
+    threshold check no motion; a status with the same utime again is ignored."""
+    monitor = WsgStatusMonitor()
+    t = Ticker(monitor, port="status_messages", rows=status_rows)
+    monitor.GetInputPort("expected_grip").FixValue(t.context, [10.0])
+    monitor.GetInputPort("finger_forces").FixValue(t.context, [-10.0, 10.0])
+    forces = [20.0] * 20 + [15.0] * 25 + [20.0] * 5 + [15.0] * 25 + [20.0] * 5
+    speeds = [0.0] * len(forces)
+    speeds[30], speeds[60] = -20.0, 20.0
+    with caplog.at_level(logging.WARNING, logger="gripmpc.hardware.lcm_interface"):
+        for k, (force, speed) in enumerate(zip(forces, speeds, strict=True)):
+            out = t.tick([status(k + 1, force, speed=speed), status(k + 1, 99.0, speed=99.0)])
+        out = t.tick()
+    np.testing.assert_allclose(out["gripper"], [0.04, 20.0, 0.0], atol=1e-15)
+    flags = dict(zip(MONITOR_FLAGS, out["monitor"], strict=True))
+    assert (flags["force_short_events"], flags["slip_events"]) == (2, 2)
+    warnings = [r.getMessage() for r in caplog.records]
+    assert warnings == [  # each slip comes 10 ticks into its short force, which counts after 0.15 s
+        "gripper fingers moving at -20.0 mm/s while holding: the object may slip",
+        "gripper force not reached: 15.00 N of 20.00 N for 0.15 s",
+        "gripper fingers moving at 20.0 mm/s while holding: the object may slip",
+        "gripper force not reached: 15.00 N of 20.00 N for 0.15 s",
+    ]
+    t.tick([status(200, 20.0, speed=-20.0)])
+    moving = t.tick()  # the outputs read the state of the last update
+    assert moving["gripper"][2] == pytest.approx(-0.02, abs=1e-15)
+    for expected, fingers in ((10.0, [1e-3, 0.0]), (0.99, [-10.0, 10.0])):
+        quiet = WsgStatusMonitor()
+        q = Ticker(quiet, port="status_messages", rows=status_rows)
+        quiet.GetInputPort("expected_grip").FixValue(q.context, [expected])
+        quiet.GetInputPort("finger_forces").FixValue(q.context, fingers)
+        for k in range(40):
+            out = q.tick([status(k + 1, 2.0 * expected, speed=50.0)])
+        assert out["monitor"][MONITOR_FLAGS.index("slip_events")] == 0
+
+
+def test_the_receiver_moves_a_sensor_off_every_axis_into_G():
+    """p_GS with all three components: tau_G = p × f (by hand), R_GS the identity, sign +1."""
+    p, f = np.array([0.01, 0.02, 0.03]), np.array([1.0, -2.0, 3.0])
+    out = Ticker(WrenchReceiver(p_GS=p)).tick([ft(0, f=f)])
+    np.testing.assert_allclose(out["wrench"][3:], np.cross(p, f), atol=1e-15)
