@@ -185,6 +185,9 @@ def tick_params(
     """Check the controller's settings and build its MPC (the arguments of
     :class:`gripmpc.systems.controller.GripController`, which documents them).
 
+    Longer than a screen for a reason: one check per argument, in the order (and with the messages) the
+    constructor has always raised them, then one constructor call; split, that order would live in two places.
+
     Returns:
         (params, mpc): the fixed settings of :func:`grip_tick` and the MPC it calls (QP and solver workspace
         built once, here).
