@@ -667,3 +667,32 @@ def test_the_receiver_moves_a_sensor_off_every_axis_into_G():
     p, f = np.array([0.01, 0.02, 0.03]), np.array([1.0, -2.0, 3.0])
     out = Ticker(WrenchReceiver(p_GS=p)).tick([ft(0, f=f)])
     np.testing.assert_allclose(out["wrench"][3:], np.cross(p, f), atol=1e-15)
+
+
+def test_the_boundary_systems_defaults_in_what_they_do():
+    """The documented defaults: the receiver holds a wrench 50 ms (stale at 58 ms, stamps in ms); the
+    sender squeezes with twice the grip towards 0 mm and opens to 110 mm with 2 x 2 N; the monitor counts a
+    status fresh for 0.25 s and fingers faster than 5 mm/s as moving."""
+    t = Ticker(WrenchReceiver())
+    t.tick([ft(0)])
+    valid = [t.tick()["wrench_valid"][0] for _ in range(7)]
+    assert valid == [1.0] * 6 + [0.0]
+    sender = WsgCommandSender()
+    context = sender.CreateDefaultContext()
+    sender.GetInputPort("grip_force_command").FixValue(context, [5.0])
+    sender.GetInputPort("finger_forces").FixValue(context, [-5.0, 5.0])
+    msg = sender.GetOutputPort("wsg_command").Eval(context)
+    assert (msg.target_position_mm, msg.force) == (0.0, 10.0)
+    sender.GetInputPort("finger_forces").FixValue(context, [1e-3, 0.0])
+    msg = sender.GetOutputPort("wsg_command").Eval(context)
+    assert (msg.target_position_mm, msg.force) == (110.0, 4.0)
+    monitor = WsgStatusMonitor()
+    m = Ticker(monitor, port="status_messages", rows=status_rows)
+    monitor.GetInputPort("expected_grip").FixValue(m.context, [10.0])
+    monitor.GetInputPort("finger_forces").FixValue(m.context, [-10.0, 10.0])
+    for k in range(30):
+        out = m.tick([status(k + 1, 20.0, speed=5.5 if k == 25 else 0.0)])
+    out = m.tick()
+    assert out["monitor"][MONITOR_FLAGS.index("slip_events")] == 1
+    fresh = [m.tick()["monitor"][MONITOR_FLAGS.index("status_fresh")] for _ in range(32)]
+    assert fresh[:29] == [1.0] * 29 and fresh[-1] == 0.0  # 0.25 s = 30 ticks after the last status
