@@ -369,10 +369,13 @@ SPECS = Path(__file__).parent
 """Folder of the shipped specs (robustness.yaml, population.yaml)."""
 
 
-TAKER_GRIP_MARGIN = 1.05
-"""The taker's fingers must hold the baton with this much friction to spare to count as able to (the pads'
-tilted normals add about 6.7 % friction on the baton's axis, so 1.05 errs on the side of calling a run
-feasible; off the axis the carry check decides)."""
+TAKER_GRIP_MARGIN = 1.11
+"""The most friction the pads give on the baton's axis, as a multiple of a flat pair's ``2 mu grip``: their
+tilted normals add some (the plant holds a baton at 0.95 times the flat no-slip grip and drops it at 0.9
+times, as the note on the plant config in gripmpc.sim.scenario says), so a grip more than 1 / 0.9 = 1.11
+times short of the weight cannot hold it whatever the giver does; between that and the weight the carry
+check decides (1.05, the lower bound, called runs infeasible that the campaign's giver transferred: 1.052
+times short, run 34 of the robustness campaign)."""
 
 CARRY_CHECK_BELOW = math.inf
 """The carry check (:func:`gripmpc.sim.carry_check.check_taker_carry`) runs when the taker's grip for the

@@ -201,9 +201,9 @@ def test_feasibility_by_hand():
     spec = _spec()
     scenario = spec.scenario_for(0)
     g = 9.81
-    # taker: 2 mu grip_strength 1.05 >= m g; at mu 0.5 and 1.0 kg the taker needs >= 9.34 N
+    # taker: 2 mu grip_strength 1.11 >= m g; at mu 0.5 and 1.0 kg the taker needs >= 8.84 N
     weak = scenario.__class__(baton=BatonConfig(mu=0.5, mass=1.0))
-    weak.taker.human.grip_strength = 9.0
+    weak.taker.human.grip_strength = 8.5
     assert feasibility(weak, g).startswith("taker_grip:")
     # At 9.5 N the static count passes and the plant decides: 3 % less friction than the weight off the axis,
     # but the baton held still lets the pinch centre on it, where both columns of pad spheres touch (about
@@ -322,10 +322,10 @@ def test_every_infeasible_reason_names_its_rule_and_its_figures():
     reason = feasibility(weak, 9.81)
     assert infeasible_rule(reason) == "taker_grip"
     assert "8.0 N per finger at mu 0.40, holds 6.4 N" in reason and "15.7 N weight" in reason
-    # At the margin the figures get the decimals that show which is less: 2 * 0.5 * 9.33 * 1.05 = 9.797 N
+    # At the margin the figures get the decimals that show which is less: 2 * 0.5 * 8.83 * 1.11 = 9.801 N
     weak = HandoverScenario(baton=BatonConfig(mu=0.5, mass=1.0))
-    weak.taker.human.grip_strength = 9.33
-    assert "(9.80 N with the pads' 5% allowance), less than the baton's 9.81 N weight" in feasibility(
+    weak.taker.human.grip_strength = 8.83
+    assert "(9.80 N with the pads' 11% allowance), less than the baton's 9.81 N weight" in feasibility(
         weak, 9.81
     )
     # giver_grip: grip_max 40 N at mu 0.35 and safety factor 1.3 holds 2 * 0.35 * 40 / 1.3 = 21.5 N < 22.6 N.
@@ -363,3 +363,19 @@ def test_a_misspelt_spec_field_suggests_the_nearest_name_in_its_group():
         parse_spec({"sample": {"taker.human.grip_strenght": {"choice": [30.0]}}})
     with pytest.raises(ValueError, match=r"unknown scenario field 'baton_mas'; did you mean baton\.mass\?$"):
         parse_spec({"sample": {"baton_mas": {"uniform": [0.5, 1.0]}}})
+
+
+def test_a_grip_within_the_pads_on_axis_friction_of_the_weight_is_left_to_the_carry_check():
+    """A campaign run the campaign's giver transferred: the taker's strongest grip gives 5 % less friction
+    than the weight with flat pads (1.052 times short), more than the 1.05 a static count once allowed, less
+    than the 1.11 the pads give on the baton's axis. The static count leaves it to the carry check, which
+    carries it, as the campaign's giver did."""
+    from gripmpc.campaigns.spec import TAKER_GRIP_MARGIN
+    from gripmpc.sim.scenario import load_scenario
+
+    cases = Path(__file__).parents[1] / "fixtures" / "cases"
+    scenario = load_scenario(cases / "held_by_the_pads_on_axis_friction.yaml")
+    flat = 2 * scenario.baton.mu * scenario.taker.human.grip_strength
+    weight = scenario.baton.mass * 9.81
+    assert flat * 1.05 < weight <= flat * TAKER_GRIP_MARGIN
+    assert feasibility(scenario) is None
