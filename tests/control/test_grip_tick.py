@@ -127,3 +127,23 @@ def test_once_the_taker_carries_it_the_giver_lets_go_and_a_releasing_reference_o
     assert opening.command == 0.0 and controller_status(opening).plan.status == "open"
     (unreleased,) = run(params, mpc, [np.zeros(6)], reference=5.0, state=taken[-1])
     assert unreleased.status[7] == 0.0  # no release input: the giver never lets go on its own
+
+
+def test_recorded_held_load_keeps_the_newest_load_last_and_counts_each_once(tick):
+    """Loads of 1, 2, 3, ... N up: after k of them the history's last k rows are they, oldest first, the
+    count is k (at most n_recent), and the held load of the start is the mean of the older half of them."""
+    from gripmpc.control.grip_tick import recorded_held_load
+
+    params, _ = tick
+    s = GripTickState.initial(params)
+    for k in range(1, 8):
+        held = recorded_held_load(s, np.array([0.0, 0.0, float(k)]), params)
+        assert s.filled == k
+        np.testing.assert_array_equal(s.recent[-k:, 2], np.arange(1.0, k + 1))
+        np.testing.assert_array_equal(s.recent[:-k], 0.0)
+        older = np.arange(1.0, max(1, k // 2) + 1)
+        assert held.weight == pytest.approx(older.mean(), rel=1e-12), k
+    for k in range(8, params.n_recent + 6):
+        recorded_held_load(s, np.array([0.0, 0.0, float(k)]), params)
+    assert s.filled == params.n_recent
+    np.testing.assert_array_equal(s.recent[:, 2], np.arange(6.0, params.n_recent + 6))

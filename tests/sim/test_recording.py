@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from gripmpc.outcome import judge
-from gripmpc.sim.recording import TRUTH_SIZE, TRUTH_SLICES, distinct_samples, signals_from_logs
+from gripmpc.sim.recording import (
+    TRUTH_SIZE,
+    TRUTH_SLICES,
+    distinct_samples,
+    signals_from_logs,
+    taker_signals,
+)
 from gripmpc.sim.run import simulate
 from gripmpc.sim.scenario import load_scenario
 
@@ -93,3 +99,148 @@ def test_a_run_that_ends_between_log_periods_is_judged_on_its_real_steps():
     assert verdict.outcome == "transferred", verdict.reason
     assert verdict.metrics["final_relative_speed"] < 0.01
     assert verdict.metrics["baton_jerk_peak"] < 1e3  # [m/s^3]: finite steps, no blown-up difference
+
+
+def test_distinct_samples_drops_a_stamp_exactly_the_tolerance_apart_and_keeps_one_just_beyond():
+    np.testing.assert_array_equal(distinct_samples(np.array([0.0, 0.5, 1.0]), 0.5), [1, 0, 1])
+    np.testing.assert_array_equal(
+        distinct_samples(np.array([0.0, 0.5 + 2**-20, 1.0 + 2**-19]), 0.5), [1, 1, 1]
+    )
+    np.testing.assert_array_equal(distinct_samples(np.array([0.25]), 0.5), [1])
+    assert distinct_samples(np.array([]), 0.5).shape == (0,)
+    assert distinct_samples(np.array([0.0, 1.0]), 0.5).dtype == bool
+
+
+def test_every_entry_of_the_schema_by_hand():
+    """Three samples of the truth with every field set to a value of its own, a 1-wide, a 6-wide and a
+    horizon signal logged at other times: each entry of the schema as the docstring defines it."""
+    t = np.array([0.0, 1.0, 2.0]) * PERIOD
+    truth = np.zeros((3, TRUTH_SIZE))
+    rotation = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # 90 deg about z: row-major order tells
+    for cut in TRUTH_SLICES.values():
+        truth[:, cut] = np.arange(cut.start, cut.stop) + 100 * np.arange(3)[:, None]
+    truth[:, TRUTH_SLICES["baton_rotation_W"]] = rotation.ravel()
+    truth[:, TRUTH_SLICES["gripper_rotation_W"]] = rotation.T.ravel()
+    truth[:, TRUTH_SLICES["giver_contacts"]] = [[0.0], [2.0], [0.0]]
+    truth[:, TRUTH_SLICES["taker_contacts"]] = [[1.0], [0.0], [0.0]]
+    truth[:, TRUTH_SLICES["giver_force_on_baton_W"].start + 2] = [0.0, 3.924, 7.848]
+    t_log = np.array([0.0, 1.0, 2.0]) * PERIOD - np.array([0.0, 5e-10, 0.0])  # a stamp 0.5 ns early
+    reference = np.array([[5.0, 6, 7], [8, 9, 10], [11, 12, 13]])  # a horizon: the first element is kept
+    wrench = np.arange(18.0).reshape(3, 6)
+    release = np.array([[0.0], [0.0], [1.0]])
+    pads = [[1, 2, 3], [4, 5, 6]]
+    signals = signals_from_logs(
+        {
+            "truth": (t, truth),
+            "grip_reference": (t_log, reference),
+            "wrench_G": (t_log, wrench),
+            "release": (t_log, release),
+            "grip_command": (np.array([0.5, 1.5]) * PERIOD, np.array([[42.0], [43.0]])),  # from 0.5 P on
+        },
+        pad_points_G=pads,
+        period=PERIOD,
+        baton_mass=0.4,
+        mu=0.5,
+        gravity=9.81,
+    )
+    assert set(signals) == {
+        "t",
+        "baton_position_W",
+        "baton_rotation_W",
+        "baton_velocity_W",
+        "gripper_position_W",
+        "gripper_rotation_W",
+        "taker_hand_position_W",
+        "giver_force_on_baton_W",
+        "taker_force_on_baton_W",
+        "giver_squeeze",
+        "giver_in_contact",
+        "taker_in_contact",
+        "grip_reference",
+        "wrench_G",
+        "release",
+        "grip_command",
+        "giver_load_share",
+        "giver_pad_points_G",
+        "baton_mass",
+        "mu",
+        "gravity",
+    }
+    np.testing.assert_array_equal(signals["t"], t)
+    for name in ("baton_position_W", "baton_velocity_W", "gripper_position_W", "taker_hand_position_W"):
+        cut = TRUTH_SLICES[name]
+        np.testing.assert_array_equal(
+            signals[name], np.arange(cut.start, cut.stop) + 100 * np.arange(3)[:, None]
+        )
+    np.testing.assert_array_equal(signals["baton_rotation_W"], np.broadcast_to(rotation, (3, 3, 3)))
+    np.testing.assert_array_equal(signals["gripper_rotation_W"], np.broadcast_to(rotation.T, (3, 3, 3)))
+    squeeze = TRUTH_SLICES["giver_squeeze"].start
+    np.testing.assert_array_equal(signals["giver_squeeze"], squeeze + 100 * np.arange(3))
+    assert signals["giver_squeeze"].shape == (3,)
+    np.testing.assert_array_equal(signals["giver_in_contact"], [False, True, False])
+    np.testing.assert_array_equal(signals["taker_in_contact"], [True, False, False])
+    assert signals["giver_in_contact"].dtype == bool
+    np.testing.assert_array_equal(signals["grip_reference"], [5.0, 8.0, 11.0])
+    np.testing.assert_array_equal(signals["wrench_G"], wrench)
+    np.testing.assert_array_equal(signals["release"], [0.0, 0.0, 1.0])
+    assert signals["release"].shape == (3,)
+    np.testing.assert_array_equal(signals["grip_command"], [42.0, 42.0, 43.0])  # before its first: it
+    np.testing.assert_allclose(signals["giver_load_share"], [0.0, 1.0, 2.0], rtol=1e-12)  # f_z / (m g)
+    np.testing.assert_array_equal(signals["giver_pad_points_G"], pads)
+    assert signals["giver_pad_points_G"].dtype == np.float64
+    assert (signals["baton_mass"], signals["mu"], signals["gravity"]) == (0.4, 0.5, 9.81)
+    assert all(isinstance(signals[k], np.float64) for k in ("baton_mass", "mu", "gravity"))
+
+
+def test_a_signal_is_held_at_its_newest_sample_and_within_half_a_period_the_earlier_stamps_merge():
+    """A log period of 1 s (stamps exact in binary): truth stamps 0.375 and exactly 0.5 s apart (merged: not
+    more than half a period), 0.625 apart (kept); a signal logged twice at one stamp reads its newer value."""
+    t = np.array([0.0, 0.375, 1.0, 1.5, 2.125])
+    command = np.array([[1.0], [2.0], [3.0], [4.0], [5.0], [6.0]])
+    t_command = np.array([0.0, 0.375, 1.0, 1.0, 1.5, 2.125])
+    signals = signals_from_logs(
+        {"truth": (t, truth_log(t)), "grip_command": (t_command, command)},
+        pad_points_G=PADS,
+        period=1.0,
+        baton_mass=0.8,
+        mu=0.5,
+        gravity=9.81,
+    )
+    np.testing.assert_array_equal(signals["t"], [0.375, 1.5, 2.125])
+    np.testing.assert_array_equal(signals["baton_position_W"][:, 2], [1, 3, 4])
+    np.testing.assert_array_equal(signals["grip_command"], [2.0, 5.0, 6.0])
+
+
+def test_missing_truth_and_bad_periods_are_refused_word_for_word():
+    t = np.arange(3) * PERIOD
+    kwargs = dict(pad_points_G=PADS, baton_mass=0.8, mu=0.5, gravity=9.81)
+    with pytest.raises(ValueError) as error:
+        signals_from_logs({"grip_command": (t, np.zeros((3, 1)))}, period=PERIOD, **kwargs)
+    assert str(error.value) == "logs: no 'truth' log (the HandoverMonitor's output)"
+    for period in (0.0, float("inf")):
+        with pytest.raises(ValueError) as error:
+            signals_from_logs({"truth": (t, truth_log(t))}, period=period, **kwargs)
+        assert str(error.value) == f"period: expected a finite log period > 0 [s], got {period!r}"
+    logs = {"truth": (t, truth_log(t))}
+    signals_from_logs(logs, period=PERIOD, **kwargs)
+    assert "truth" in logs  # the caller's dict is not emptied
+
+
+def test_taker_signals_logs_the_grip_and_the_phase_where_the_taker_has_one():
+    from pydrake.systems.framework import LeafSystem
+
+    def taker(with_phase: bool):
+        system = LeafSystem()
+        system.DeclareVectorOutputPort("grip_force", 1, lambda context, out: out.SetAtIndex(0, 1.0))
+        if with_phase:
+            system.DeclareVectorOutputPort("phase", 1, lambda context, out: out.SetAtIndex(0, 2.0))
+        return system
+
+    scripted, human = taker(False), taker(True)
+    ports = taker_signals(scripted)
+    assert list(ports) == ["taker_grip"]
+    assert ports["taker_grip"].get_name() == "grip_force" and ports["taker_grip"].get_system() is scripted
+    ports = taker_signals(human)
+    assert list(ports) == ["taker_grip", "taker_phase"]
+    assert [p.get_name() for p in ports.values()] == ["grip_force", "phase"]
+    assert all(p.get_system() is human for p in ports.values())

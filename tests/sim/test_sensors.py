@@ -280,3 +280,199 @@ def test_box_car_on_a_stepping_plant_is_the_mean_of_what_each_step_reads():
         np.testing.assert_allclose(sensor.GetOutputPort("wrench").Eval(context), expected, rtol=0, atol=1e-9)
     spread = np.ptp([c[5] for _, c in steps])
     assert spread > 1e-3  # the reactions did change from step to step
+
+
+def _hold(plant_and_scene, **kwargs):
+    """A sensor fed the static 0.8 kg hold plus a reaction torque (1, -2, 0.5) N m and a side force, and its
+    fault-free wrench (the adapter by hand: the gripper's weight and its torque about G removed)."""
+    sensor, context, plant, scene = make(plant_and_scene, **kwargs)
+    m_G = model_mass(plant, scene.giver)
+    p = plant.CalcCenterOfMassPositionInWorld(plant.CreateDefaultContext(), [scene.giver])
+    w = np.array([0.0, 0.0, -m_G * G])
+    extra_tau, extra_f = np.array([1.0, -2.0, 0.5]), np.array([0.7, -0.3, 0.8 * G])
+    feed(sensor, context, plant, scene, -np.cross(p, w) + extra_tau, extra_f - w)
+    return sensor, context, np.r_[extra_f, extra_tau]
+
+
+def test_noise_and_dropout_of_sample_k_are_row_k_mod_1024_of_block_k_div_1024(plant_and_scene):
+    """1100 samples cross a block: sample k reads row k % 1024 of ``default_rng([seed, k // 1024])``'s
+    (1024, 6) normals and then 1024 uniforms, drawn here again; torque noise is 0.05 times the force noise."""
+    seed, std, drop = 7, 0.2, 0.1
+    sensor, context, true = _hold(plant_and_scene, noise_std=std, dropout_probability=drop, seed=seed)
+    assert np.allclose(sensor.true_wrench(context), true, atol=1e-9)
+    samples = np.array([tick(sensor, context).copy() for _ in range(1100)])
+    scale = np.array([1, 1, 1, 0.05, 0.05, 0.05]) * std
+    for k in (0, 1, 513, 1023, 1024, 1025, 1099):
+        rng = np.random.default_rng([seed, k // 1024])
+        normals, uniforms = rng.standard_normal((1024, 6)), rng.random(1024)
+        if uniforms[k % 1024] < drop:
+            assert np.isnan(samples[k]).all(), k
+        else:
+            np.testing.assert_allclose(
+                samples[k], true + scale * normals[k % 1024], atol=1e-9, err_msg=str(k)
+            )
+    uniforms = []
+    for block in (0, 1):
+        rng = np.random.default_rng([seed, block])
+        rng.standard_normal((1024, 6))
+        uniforms.append(rng.random(1024))
+    dropped = np.concatenate(uniforms)[:1100] < drop
+    np.testing.assert_array_equal(np.isnan(samples[:, 0]), dropped)
+
+
+def test_dropout_alone_draws_and_noise_alone_drops_nothing(plant_and_scene):
+    sensor, context, true = _hold(plant_and_scene, dropout_probability=0.5, seed=2)
+    samples = np.array([tick(sensor, context).copy() for _ in range(200)])
+    kept = ~np.isnan(samples[:, 0])
+    assert 60 < kept.sum() < 140
+    np.testing.assert_allclose(samples[kept], np.broadcast_to(true, (kept.sum(), 6)), atol=1e-9)
+    sensor, context, _ = _hold(plant_and_scene, noise_std=1e-3, seed=2)
+    assert not np.isnan([tick(sensor, context) for _ in range(200)]).any()
+
+
+def test_quantisation_rounds_forces_to_the_quantum_and_torques_to_the_quantum_times_torque_scale(
+    plant_and_scene,
+):
+    sensor, context, true = _hold(plant_and_scene, quantization=0.4, torque_scale=0.1, bias=0.05)
+    quantum = np.array([0.4, 0.4, 0.4, 0.04, 0.04, 0.04])
+    offset = 0.05 * np.array([1, 1, 1, 0.1, 0.1, 0.1])
+    np.testing.assert_allclose(
+        tick(sensor, context), np.round((true + offset) / quantum) * quantum, atol=1e-12
+    )
+
+
+def test_drift_is_the_rate_times_the_sample_time_on_torques_too(plant_and_scene):
+    sensor, context, true = _hold(plant_and_scene, drift_rate=0.6, torque_scale=0.1, period=0.02)
+    samples = np.array([tick(sensor, context).copy() for _ in range(5)])
+    drift = 0.6 * 0.02 * np.arange(5)[:, None] * np.array([1, 1, 1, 0.1, 0.1, 0.1])
+    np.testing.assert_allclose(samples, true + drift, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (dict(noise_std=-1.0), "noise_std: expected a finite value >= 0, got -1.0"),
+        (dict(noise_std=float("inf")), "noise_std: expected a finite value >= 0, got inf"),
+        (dict(quantization=-0.1), "quantization: expected a finite value >= 0, got -0.1"),
+        (dict(quantization=float("nan")), "quantization: expected a finite value >= 0, got nan"),
+        (dict(period=-0.5), "period: expected a finite value > 0, got -0.5"),
+        (dict(period=float("inf")), "period: expected a finite value > 0, got inf"),
+        (
+            dict(internal_period=0.02),
+            "internal_period: expected None or a value in (0, period = 0.008333333333333333], got 0.02",
+        ),
+        (dict(bias=float("inf")), "bias: expected a finite value, got inf"),
+        (dict(drift_rate=float("nan")), "drift_rate: expected a finite value, got nan"),
+        (dict(dropout_probability=-0.1), "dropout_probability: expected a value in [0, 1), got -0.1"),
+        (dict(dropout_probability=1.0), "dropout_probability: expected a value in [0, 1), got 1.0"),
+        (dict(torque_scale=-0.05), "torque_scale: expected a finite value > 0, got -0.05"),
+        (dict(torque_scale=float("inf")), "torque_scale: expected a finite value > 0, got inf"),
+    ],
+)
+def test_bad_options_raise_word_for_word(plant_and_scene, bad, message):
+    with pytest.raises(ValueError) as error:
+        make(plant_and_scene, **bad)
+    assert str(error.value) == message
+
+
+@pytest.mark.parametrize(
+    "edge",
+    [
+        dict(noise_std=0.0, quantization=0.0, dropout_probability=0.0, bias=0.0, drift_rate=0.0),
+        dict(internal_period=1 / 120),
+        dict(dropout_probability=0.999),
+        dict(torque_scale=1e-9),
+    ],
+)
+def test_the_edges_of_the_options_are_accepted(plant_and_scene, edge):
+    sensor, _, _, _ = make(plant_and_scene, **edge)
+    assert sensor.period == 1 / 120
+    assert sensor.internal_period == edge.get("internal_period")
+
+
+def test_an_unfinalized_plant_is_refused_by_name():
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
+    scene = add_handover_scene(plant, scene_graph)
+    with pytest.raises(ValueError) as error:
+        WristForceTorqueSensor(plant, scene.wrist_weld, scene.giver)
+    assert str(error.value) == "plant: must be finalized before making a WristForceTorqueSensor"
+
+
+def test_the_gripper_mass_and_the_chain_of_internal_samples(plant_and_scene):
+    """The sensor zeroes the gripper's own mass; its chain holds ceil(period / internal_period) + 2 samples
+    (an exact ratio is not rounded up by its floating-point error)."""
+    plant, scene = plant_and_scene
+    sensor, _, _, _ = make(plant_and_scene)
+    assert sensor.gripper_mass == pytest.approx(model_mass(plant, scene.giver), rel=1e-12)
+    assert sensor.gripper_mass > 0
+    for internal, n in ((1e-3, 11), (1 / 480, 6), (1 / 120, 3), (0.003, 5)):
+        sensor, _, _, _ = make(plant_and_scene, internal_period=internal)
+        assert sensor._sampler.n_held == n, internal
+        names = [system.get_name() for system in sensor.GetSystems()]
+        assert sorted(x for x in names if x.startswith("internal_sample_")) == sorted(
+            f"internal_sample_{i}" for i in range(1, n + 1)
+        )
+
+
+def test_internal_ticks_before_and_at_a_time_are_counted_as_by_brute_force(plant_and_scene):
+    """``_ticks(t)``: the ticks j * internal_period (j >= 0, the same float product) before t, or at or before
+    it, counted one by one here, at report instants, at tick instants (where t / internal_period rounds
+    either way) and one float either side of them."""
+    for internal in (1e-3, 1 / 480, 7e-4, 1 / 120):
+        sensor, _, _, _ = make(plant_and_scene, internal_period=internal)
+        sampler = sensor._sampler
+        ticks = np.arange(2000) * internal
+        instants = np.r_[np.arange(150) / 120, np.arange(400) * internal]
+        times = np.r_[instants, np.nextafter(instants, np.inf), np.nextafter(instants, -np.inf)[1:], -1e-3]
+        for t in times:
+            t = float(t)
+            assert sampler._ticks(t, inclusive=False) == int(np.sum(ticks < t)), (internal, t)
+            assert sampler._ticks(t, inclusive=True) == int(np.sum(ticks <= t)), (internal, t)
+
+
+def _step_source(plant, scene, step: float, at: float):
+    """A reaction-forces source: a static 0.8 kg hold, plus ``step`` N along z_G from t = ``at`` on."""
+    from pydrake.systems.framework import LeafSystem
+
+    m_G = model_mass(plant, scene.giver)
+    p = plant.CalcCenterOfMassPositionInWorld(plant.CreateDefaultContext(), [scene.giver])
+    tau_world = -np.cross(p, [0.0, 0.0, -m_G * G])
+    weld, n_joints = int(scene.wrist_weld.index()), plant.num_joints()
+
+    def calc(context, value):
+        fz = (m_G + 0.8) * G + (step if context.get_time() >= at else 0.0)
+        forces = [SpatialForce(np.zeros(3), np.zeros(3)) for _ in range(n_joints)]
+        forces[weld] = SpatialForce(tau_world, np.array([0.0, 0.0, fz]))
+        value.set_value(forces)
+
+    source = LeafSystem()
+    zero = [SpatialForce(np.zeros(3), np.zeros(3)) for _ in range(n_joints)]
+    source.DeclareAbstractOutputPort("reaction_forces", lambda: AbstractValue.Make(zero), calc)
+    return source
+
+
+def test_the_first_report_and_reports_of_one_internal_sample(plant_and_scene):
+    """Report 0 (t = 0, no internal sample yet) is the wrench at that instant; with internal_period = period
+    each later report is the one internal sample of its interval, the one at the previous report's instant:
+    a 4 N step at 10 ms shows in report 3 (16.7 to 25 ms: the sample at 16.7 ms), not in report 2."""
+    from pydrake.systems.analysis import Simulator
+
+    plant, scene = plant_and_scene
+    hold = 0.8 * G
+    for internal, expected in ((1 / 120, [hold, hold, hold, hold + 4, hold + 4]), (1e-3, None)):
+        builder = DiagramBuilder()
+        source = builder.AddSystem(_step_source(plant, scene, 4.0, 0.01))
+        sensor = builder.AddSystem(
+            WristForceTorqueSensor(plant, scene.wrist_weld, scene.giver, internal_period=internal)
+        )
+        builder.Connect(source.get_output_port(), sensor.GetInputPort("reaction_forces"))
+        simulator = Simulator(builder.Build())
+        reports = []
+        for k in range(5):
+            simulator.AdvanceTo(k / 120 + 1e-6)
+            context = sensor.GetMyContextFromRoot(simulator.get_context())
+            reports.append(float(sensor.GetOutputPort("wrench").Eval(context)[2]))
+        if expected is None:  # 1 ms samples: report 2 holds 2 of its 8 (9, 10..16 ms: 7 after the step)
+            expected = [hold, hold, hold + 4 * 7 / 8, hold + 4, hold + 4]
+        np.testing.assert_allclose(reports, expected, atol=1e-9, err_msg=str(internal))
