@@ -147,3 +147,47 @@ def test_recorded_held_load_keeps_the_newest_load_last_and_counts_each_once(tick
         recorded_held_load(s, np.array([0.0, 0.0, float(k)]), params)
     assert s.filled == params.n_recent
     np.testing.assert_array_equal(s.recent[:, 2], np.arange(6.0, params.n_recent + 6))
+
+
+def test_applied_command_by_hand_with_and_without_a_fault(tick):
+    """``applied_command`` on a plan and an MPC stand-in whose floors differ: without a fault the plan's
+    first floor holds; under one the floor of the last valid load (the stand-in's), and the command is the
+    largest of the plan's, that floor and the last command; 0 once let go (floor) or opening (command); at
+    most grip_max."""
+    from types import SimpleNamespace
+
+    from gripmpc.control.grip_tick import applied_command
+
+    params, _ = tick
+    last = np.array([0.0, 0.0, 3.0])
+    seen = []
+
+    def no_slip_floor(load):
+        seen.append(np.array(load))
+        return 7.0
+
+    mpc = SimpleNamespace(no_slip_floor=no_slip_floor)
+
+    def plan(command, floors=(10.0, 11.0)):
+        return SimpleNamespace(command=np.array([command, 1.0]), no_slip_floor=np.array(floors))
+
+    def applied(p, fault, u_prev, let_go=False, opening=False):
+        return applied_command(p, fault, let_go, opening, u_prev, last, params, mpc)
+
+    assert applied(plan(12.0), 0, 30.0) == (
+        12.0,
+        10.0,
+    )  # no fault: the plan's floor [0], not the last command
+    assert applied(plan(5.0), 0, 30.0) == (10.0, 10.0)  # raised to the floor
+    assert seen == []
+    assert applied(plan(5.0), 2, 9.0) == (9.0, 7.0)  # fault: the last command above both
+    np.testing.assert_array_equal(seen[-1], last)  # the floor of the last valid load
+    assert applied(plan(12.0), 2, 9.0) == (12.0, 7.0)  # the plan's command above both
+    assert applied(plan(5.0), 3, 6.0) == (7.0, 7.0)  # the floor above both
+    assert applied(plan(np.nan), 1, 6.0) == (7.0, 7.0)  # a NaN command: the floor
+    assert applied(plan(np.nan, (np.nan, np.nan)), 0, 4.0) == (7.0, 7.0)  # a NaN floor: recomputed
+    assert applied(plan(np.nan, (np.nan, np.nan)), 0, 4.0, let_go=True) == (0.0, 0.0)  # let go: none kept
+    assert applied(plan(12.0), 0, 4.0, let_go=True, opening=True) == (0.0, 10.0)
+    grip_max = float(params.config.grip_max)
+    assert applied(plan(grip_max + 5.0), 0, 4.0) == (grip_max, 10.0)
+    assert applied(plan(5.0), 2, grip_max + 5.0) == (grip_max, 7.0)

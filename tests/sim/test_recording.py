@@ -121,7 +121,7 @@ def test_every_entry_of_the_schema_by_hand():
         truth[:, cut] = np.arange(cut.start, cut.stop) + 100 * np.arange(3)[:, None]
     truth[:, TRUTH_SLICES["baton_rotation_W"]] = rotation.ravel()
     truth[:, TRUTH_SLICES["gripper_rotation_W"]] = rotation.T.ravel()
-    truth[:, TRUTH_SLICES["giver_contacts"]] = [[0.0], [2.0], [0.0]]
+    truth[:, TRUTH_SLICES["giver_contacts"]] = [[0.0], [1.0], [0.0]]  # one contact is contact
     truth[:, TRUTH_SLICES["taker_contacts"]] = [[1.0], [0.0], [0.0]]
     truth[:, TRUTH_SLICES["giver_force_on_baton_W"].start + 2] = [0.0, 3.924, 7.848]
     t_log = np.array([0.0, 1.0, 2.0]) * PERIOD - np.array([0.0, 5e-10, 0.0])  # a stamp 0.5 ns early

@@ -476,3 +476,12 @@ def test_the_first_report_and_reports_of_one_internal_sample(plant_and_scene):
         if expected is None:  # 1 ms samples: report 2 holds 2 of its 8 (9, 10..16 ms: 7 after the step)
             expected = [hold, hold, hold + 4 * 7 / 8, hold + 4, hold + 4]
         np.testing.assert_allclose(reports, expected, atol=1e-9, err_msg=str(internal))
+
+
+def test_the_default_seed_is_0_and_the_report_is_the_wrist_sampler(plant_and_scene):
+    a, ca, _ = _hold(plant_and_scene, noise_std=0.3)
+    b, cb, _ = _hold(plant_and_scene, noise_std=0.3, seed=0)
+    np.testing.assert_array_equal(
+        [tick(a, ca).copy() for _ in range(3)], [tick(b, cb).copy() for _ in range(3)]
+    )
+    assert [system.get_name() for system in a.GetSystems()] == ["wrist_sampler"]
