@@ -191,3 +191,45 @@ def test_applied_command_by_hand_with_and_without_a_fault(tick):
     grip_max = float(params.config.grip_max)
     assert applied(plan(grip_max + 5.0), 0, 4.0) == (grip_max, 10.0)
     assert applied(plan(5.0), 2, grip_max + 5.0) == (grip_max, 7.0)
+
+
+@pytest.mark.parametrize("bad", ["command", "grip", "no_slip_floor", "contact_forces"])
+def test_a_plan_with_one_non_finite_part_is_stored_finite_and_the_rest_as_planned(tick, bad):
+    """``_stored`` of a plan whose only NaN/inf entries are in one of its four arrays: that array's bad
+    entries read as the command (grip, command), the floor or 0 (contacts); the finite entries stay."""
+    from types import SimpleNamespace
+
+    from gripmpc.control.grip_tick import _stored
+
+    params, _ = tick
+    N, shape = params.horizon, params.contact_shape
+    parts = {
+        "command": np.full(N, 21.0),
+        "grip": np.full(N, 22.0),
+        "no_slip_floor": np.full(N, 9.0),
+        "contact_forces": np.full(shape, 2.0),
+    }
+    parts[bad] = parts[bad].astype(float)
+    parts[bad].flat[1] = np.nan
+    parts[bad].flat[-1] = np.inf
+    plan = SimpleNamespace(**parts, status="solved", solve_time_s=1e-3, iterations=4)
+    s = GripTickState.initial(params)
+    x = params.x0.copy()
+    s = _stored(s, plan, 20.0, 9.5, x, np.array([0.0, 0.0, 3.0]), 0, False, params)
+    fill = {"command": 20.0, "grip": 20.0, "no_slip_floor": 9.5, "contact_forces": 0.0}[bad]
+    stored = {
+        "command": s.plan_command,
+        "grip": s.plan_grip,
+        "no_slip_floor": s.plan_floor,
+        "contact_forces": s.contacts,
+    }
+    for name, values in stored.items():
+        expected = np.array(parts[name], dtype=float)
+        if name == "command":
+            expected[0] = 20.0  # the applied command
+        if name == bad:
+            expected.flat[1] = expected.flat[-1] = fill
+            if name == "command":
+                expected[0] = 20.0
+        np.testing.assert_array_equal(values, expected, err_msg=name)
+    assert s.contacts.shape == shape
