@@ -485,3 +485,18 @@ def test_the_default_seed_is_0_and_the_report_is_the_wrist_sampler(plant_and_sce
         [tick(a, ca).copy() for _ in range(3)], [tick(b, cb).copy() for _ in range(3)]
     )
     assert [system.get_name() for system in a.GetSystems()] == ["wrist_sampler"]
+
+
+def test_a_weld_whose_child_frame_is_not_the_body_frame_is_refused():
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
+
+    plant = MultibodyPlant(1e-3)
+    body = plant.AddRigidBody("palm", SpatialInertia.SolidBoxWithMass(1.0, 0.1, 0.1, 0.1))
+    offset = plant.AddFrame(FixedOffsetFrame("pad", body.body_frame(), RigidTransform([0.0, 0.0, 0.05])))
+    weld = plant.WeldFrames(plant.world_frame(), offset)
+    plant.Finalize()
+    with pytest.raises(ValueError) as error:
+        WristForceTorqueSensor(plant, weld, body.model_instance())
+    assert str(error.value) == "weld: its child frame must be the gripper's body frame G"
