@@ -244,3 +244,21 @@ def test_taker_signals_logs_the_grip_and_the_phase_where_the_taker_has_one():
     assert list(ports) == ["taker_grip", "taker_phase"]
     assert [p.get_name() for p in ports.values()] == ["grip_force", "phase"]
     assert all(p.get_system() is human for p in ports.values())
+
+
+def test_the_recorded_truth_of_a_held_baton_is_its_weight_and_the_grip():
+    """The default scenario's first second, before the taker touches: the giver's pads touch the baton, their
+    net force on it carries its weight (m g up, at rest), and the squeeze, the mean of both fingers' normal
+    forces along y_G, is the applied grip (the baton's weight is along z, not y_G)."""
+    result = simulate(
+        load_scenario(overrides=["output.replay=false", "simulation_duration=1.0"]), tick_timing=False
+    )
+    s = result.signals
+    held = (s["t"] > 0.3) & ~s["taker_in_contact"]
+    assert held.sum() > 50
+    weight = float(s["baton_mass"] * s["gravity"])
+    assert s["giver_in_contact"][held].all()
+    np.testing.assert_allclose(s["giver_force_on_baton_W"][held, 2], weight, rtol=0.05)
+    np.testing.assert_allclose(s["giver_force_on_baton_W"][held, :2], 0.0, atol=0.05 * weight)
+    np.testing.assert_allclose(s["giver_squeeze"][held], s["grip_applied"][held], rtol=0.1)
+    assert s["giver_squeeze"][held].min() > 2 * weight  # a squeeze, not the weight along z
