@@ -127,3 +127,109 @@ def test_once_the_taker_carries_it_the_giver_lets_go_and_a_releasing_reference_o
     assert opening.command == 0.0 and controller_status(opening).plan.status == "open"
     (unreleased,) = run(params, mpc, [np.zeros(6)], reference=5.0, state=taken[-1])
     assert unreleased.status[7] == 0.0  # no release input: the giver never lets go on its own
+
+
+def test_recorded_held_load_keeps_the_newest_load_last_and_counts_each_once(tick):
+    """Loads of 1, 2, 3, ... N up: after k of them the history's last k rows are they, oldest first, the
+    count is k (at most n_recent), and the held load of the start is the mean of the older half of them."""
+    from gripmpc.control.grip_tick import recorded_held_load
+
+    params, _ = tick
+    s = GripTickState.initial(params)
+    for k in range(1, 8):
+        held = recorded_held_load(s, np.array([0.0, 0.0, float(k)]), params)
+        assert s.filled == k
+        np.testing.assert_array_equal(s.recent[-k:, 2], np.arange(1.0, k + 1))
+        np.testing.assert_array_equal(s.recent[:-k], 0.0)
+        older = np.arange(1.0, max(1, k // 2) + 1)
+        assert held.weight == pytest.approx(older.mean(), rel=1e-12), k
+    for k in range(8, params.n_recent + 6):
+        recorded_held_load(s, np.array([0.0, 0.0, float(k)]), params)
+    assert s.filled == params.n_recent
+    np.testing.assert_array_equal(s.recent[:, 2], np.arange(6.0, params.n_recent + 6))
+
+
+def test_applied_command_by_hand_with_and_without_a_fault(tick):
+    """``applied_command`` on a plan and an MPC stand-in whose floors differ: without a fault the plan's
+    first floor holds; under one the floor of the last valid load (the stand-in's), and the command is the
+    largest of the plan's, that floor and the last command; 0 once let go (floor) or opening (command); at
+    most grip_max."""
+    from types import SimpleNamespace
+
+    from gripmpc.control.grip_tick import applied_command
+
+    params, _ = tick
+    last = np.array([0.0, 0.0, 3.0])
+    seen = []
+
+    def no_slip_floor(load):
+        seen.append(np.array(load))
+        return 7.0
+
+    mpc = SimpleNamespace(no_slip_floor=no_slip_floor)
+
+    def plan(command, floors=(10.0, 11.0)):
+        return SimpleNamespace(command=np.array([command, 1.0]), no_slip_floor=np.array(floors))
+
+    def applied(p, fault, u_prev, let_go=False, opening=False):
+        return applied_command(p, fault, let_go, opening, u_prev, last, params, mpc)
+
+    assert applied(plan(12.0), 0, 30.0) == (
+        12.0,
+        10.0,
+    )  # no fault: the plan's floor [0], not the last command
+    assert applied(plan(5.0), 0, 30.0) == (10.0, 10.0)  # raised to the floor
+    assert seen == []
+    assert applied(plan(5.0), 2, 9.0) == (9.0, 7.0)  # fault: the last command above both
+    np.testing.assert_array_equal(seen[-1], last)  # the floor of the last valid load
+    assert applied(plan(12.0), 2, 9.0) == (12.0, 7.0)  # the plan's command above both
+    assert applied(plan(5.0), 3, 6.0) == (7.0, 7.0)  # the floor above both
+    assert applied(plan(np.nan), 1, 6.0) == (7.0, 7.0)  # a NaN command: the floor
+    assert applied(plan(np.nan, (np.nan, np.nan)), 0, 4.0) == (7.0, 7.0)  # a NaN floor: recomputed
+    assert applied(plan(np.nan, (np.nan, np.nan)), 0, 4.0, let_go=True) == (0.0, 0.0)  # let go: none kept
+    assert applied(plan(12.0), 0, 4.0, let_go=True, opening=True) == (0.0, 10.0)
+    grip_max = float(params.config.grip_max)
+    assert applied(plan(grip_max + 5.0), 0, 4.0) == (grip_max, 10.0)
+    assert applied(plan(5.0), 2, grip_max + 5.0) == (grip_max, 7.0)
+
+
+@pytest.mark.parametrize("bad", ["command", "grip", "no_slip_floor", "contact_forces"])
+def test_a_plan_with_one_non_finite_part_is_stored_finite_and_the_rest_as_planned(tick, bad):
+    """``_stored`` of a plan whose only NaN/inf entries are in one of its four arrays: that array's bad
+    entries read as the command (grip, command), the floor or 0 (contacts); the finite entries stay."""
+    from types import SimpleNamespace
+
+    from gripmpc.control.grip_tick import _stored
+
+    params, _ = tick
+    N, shape = params.horizon, params.contact_shape
+    parts = {
+        "command": np.full(N, 21.0),
+        "grip": np.full(N, 22.0),
+        "no_slip_floor": np.full(N, 9.0),
+        "contact_forces": np.full(shape, 2.0),
+    }
+    parts[bad] = parts[bad].astype(float)
+    parts[bad].flat[1] = np.nan
+    parts[bad].flat[-1] = np.inf
+    plan = SimpleNamespace(**parts, status="solved", solve_time_s=1e-3, iterations=4)
+    s = GripTickState.initial(params)
+    x = params.x0.copy()
+    s = _stored(s, plan, 20.0, 9.5, x, np.array([0.0, 0.0, 3.0]), 0, False, params)
+    fill = {"command": 20.0, "grip": 20.0, "no_slip_floor": 9.5, "contact_forces": 0.0}[bad]
+    stored = {
+        "command": s.plan_command,
+        "grip": s.plan_grip,
+        "no_slip_floor": s.plan_floor,
+        "contact_forces": s.contacts,
+    }
+    for name, values in stored.items():
+        expected = np.array(parts[name], dtype=float)
+        if name == "command":
+            expected[0] = 20.0  # the applied command
+        if name == bad:
+            expected.flat[1] = expected.flat[-1] = fill
+            if name == "command":
+                expected[0] = 20.0
+        np.testing.assert_array_equal(values, expected, err_msg=name)
+    assert s.contacts.shape == shape
