@@ -448,7 +448,7 @@ def grip_tick(
     Shapes the load the giver still holds (:func:`shaped_load`), lets go once the taker carries the object,
     corrects the actuator-state estimate with the measured grip, solves the MPC (or, once let go with a
     releasing reference, plans an opening gripper), clamps the command to the no-slip floor and ``grip_max``
-    (:func:`applied_command`) and stores it all (:func:`_stored`). A non-finite input is a fault (the MPC
+    (:func:`applied_command`) and stores it all (``_stored``). A non-finite input is a fault (the MPC
     falls back; the command stays at least the last one and the floor of the last valid load).
 
     Args:
