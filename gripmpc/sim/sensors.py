@@ -199,17 +199,17 @@ class _WristSampler(LeafSystem):
         weld: WeldJoint,
         gripper: ModelInstanceIndex,
         *,
-        period: float = 1.0 / RATE_HZ,
-        internal_period: float | None = None,
-        noise_std: float = 0.0,
-        bias: float = 0.0,
-        drift_rate: float = 0.0,
-        quantization: float = 0.0,
-        dropout_probability: float = 0.0,
-        torque_scale: float = 0.05,
-        seed: int = 0,
-        step_sampled: bool = False,
-    ):
+        period: float,
+        internal_period: float | None,
+        noise_std: float,
+        bias: float,
+        drift_rate: float,
+        quantization: float,
+        dropout_probability: float,
+        torque_scale: float,
+        seed: int,
+        step_sampled: bool,
+    ):  # the options of WristForceTorqueSensor, which passes every one of them
         """Args and Raises: as :class:`WristForceTorqueSensor`."""
         super().__init__()
         if not plant.is_finalized():
