@@ -6,8 +6,8 @@ coming back) as a process of its own and reads what it wrote (summary.json, feas
 outcomes of the feasible runs, each with its Wilson 95 % interval, how many ended as expected, the runs that
 are not feasible by reason (reported apart, never dropped), and the campaign's rate.
 
-Target (benchmarks/targets.py): no feasible run dropped or yanked, none raised. ``--check`` exits 1 when it is
-missed. ``--plot PNG`` copies the campaign report's outcome figure.
+Target (benchmarks/targets.py): no feasible run dropped, yanked or sunk, none raised. ``--check`` exits 1
+when it is missed. ``--plot PNG`` copies the campaign report's outcome figure.
 
     python benchmarks/bench_robustness.py [--runs 1000] [--workers 2] [--out DIR] [--plot PNG] [--check]
         [--json OUT]
@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 
 from machine import REPO, BenchRun, bench_parser  # benchmarks/machine.py, beside this script
-from targets import MAX_DROPPED_OR_YANKED, Target
+from targets import MAX_LOST, Target
 
 OUTCOMES = ("transferred", "kept", "stuck", "sunk", "yanked", "dropped", "error")
 """Every outcome a run can end in, best first (the tables list each, zero or not)."""
@@ -78,7 +78,7 @@ def figures_of(out: Path) -> dict:
     by_reason: dict[str, list[int]] = {}
     for index, reason in sorted(feasibility["infeasible_reasons"].items(), key=lambda item: int(item[0])):
         by_reason.setdefault(reason_kind(reason), []).append(int(index))
-    bad = sum(feasible["outcomes"].get(o, 0) for o in ("dropped", "yanked"))
+    bad = sum(feasible["outcomes"].get(o, 0) for o in ("dropped", "yanked", "sunk"))
     records = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines() if line.strip()]
     run_outcomes = {
         str(r["index"]): "error" if r["error"] else r["outcome"]
@@ -95,7 +95,7 @@ def figures_of(out: Path) -> dict:
             "share": expected / n if n else 0.0,
             "ci95": wilson_interval(expected, n),
         },
-        "feasible_dropped_or_yanked": {
+        "feasible_lost": {
             "runs": bad,
             "share": bad / n if n else 0.0,
             "ci95": wilson_interval(bad, n),
@@ -159,10 +159,10 @@ def main(argv: list[str] | None = None) -> int:
     errors = sum(row["runs"] for row in figures["all_outcomes"] if row["outcome"] == "error")
     targets = [
         Target(
-            "feasible runs dropped or yanked",
-            figures["feasible_dropped_or_yanked"]["runs"],
+            "feasible runs dropped, yanked or sunk",
+            figures["feasible_lost"]["runs"],
             "<=",
-            MAX_DROPPED_OR_YANKED,
+            MAX_LOST,
             f"of {figures['feasible_runs']}",
         ),
         Target("runs that raised", errors, "<=", 0, f"of {figures['runs']}"),

@@ -421,12 +421,15 @@ def _outcome_rows(rows: list[dict]) -> list[list]:
 
 
 def _robustness(d: dict) -> list[str]:
-    e, bad = d["feasible_as_expected"], d["feasible_dropped_or_yanked"]
+    e, bad = d["feasible_as_expected"], d["feasible_lost"]
     summary = [
         ["runs", d["runs"]],
         ["feasible runs", d["feasible_runs"]],
         ["feasible, as expected", f"{e['runs']} ({pct(e['share'], 2)} {interval(e['ci95'], 2)})"],
-        ["feasible, dropped or yanked", f"{bad['runs']} ({pct(bad['share'], 2)} {interval(bad['ci95'], 2)})"],
+        [
+            "feasible, dropped, yanked or sunk",
+            f"{bad['runs']} ({pct(bad['share'], 2)} {interval(bad['ci95'], 2)})",
+        ],
         ["not feasible (reported apart)", d["infeasible_runs"]],
         [
             "wall time s / runs per s",

@@ -47,7 +47,7 @@ JERK_RATIO = 3.0  # threshold vs the default policy: baton jerk peak at least th
 PULL_RATIO = 3.0  # hold vs the default policy: taker pull peak at least this many times larger
 
 # bench_robustness: the robustness campaign, among its feasible runs.
-MAX_DROPPED_OR_YANKED = 0  # runs dropped or yanked
+MAX_LOST = 0  # runs dropped, yanked or sunk: the baton lost, to the floor or through a hand
 
 # bench_lcm: the memq:// lock-step handover against the in-process one (metric -> allowed |LCM - in process|,
 # in the metric's units: event times within one 120 Hz control tick), then two processes over UDP multicast.

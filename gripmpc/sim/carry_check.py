@@ -34,12 +34,21 @@ robustness campaign's first 1000, with 0.2-4.8 mm slip in the taker's hand), whi
 still calls two such runs infeasible, pinches with 0.96 times the weight in friction that slid 4.9 and
 9.9 mm in the taker's hand with the campaign's giver (10 mm is sunk) and 12 and 20 mm here (228, 255).
 
+The check watches the whole carry, not only the scenario's duration: once the taker carries the baton alone
+by the run's end, it runs on until the taker has withdrawn and held still for ``settle`` (at most
+``carry_limit`` longer). A baton that a weak pinch
+far from its centre lets tip at the end of a fast withdrawal falls out of the hand over the next second
+whichever giver handed it over; a run that ends a few tenths of a second into that fall hides it from a
+check whose gentle giver let go a little later than the campaign's (robustness run 466: 8 mm of slip at the
+run's end here, 15 mm with the campaign's giver, which let go 60 ms sooner; the baton is on the floor a
+second later in both).
+
 Verdict (the thresholds of :class:`gripmpc.outcome.JudgeConfig`): the taker cannot carry the baton if its
 centre falls more than ``drop_height`` below its start, or the baton's material point at the grasp (H's
 origin once the hand has let go: from then on the taker alone holds it, as the judge counts a taker's slip)
 moves more than ``sink_slip_mm`` in H, tangentially (x, z), rotation included, from then to the end, or the
-hand has not let go ``rest_window`` before the end. It costs a simulation of the plant and two Python systems
-over the scenario's duration (about a third of a run).
+hand has not let go ``rest_window`` before the scenario's end. It costs a simulation of the plant and two
+Python systems over the scenario's duration and the rest of a carry that outlasts it (a third of a run).
 """
 
 import dataclasses as dc
@@ -61,6 +70,7 @@ from gripmpc.sim.taker import _min_jerk
 
 _LOG_PERIOD = 1.0 / 120.0  # [s] the baton and hand poses are judged at the loggers' rate of a handover
 _FIRM = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE)  # grip is firm
+_STEP = 0.1  # [s] past the scenario's end, the check advances in steps of this until the carry is over
 
 
 class GentleGiver(LeafSystem):
@@ -179,7 +189,8 @@ class CarryCheck:
     hold_slip_mm: float = 0.0  # the largest slip before the taker started to withdraw [mm]
     release_s: float = 0.3  # [s] over which the gentle giver took the weight off
     let_go_s: float = np.inf  # [s] when the gentle giver's hand let go (inf: the taker never took half)
-    end_s: float = np.inf  # [s] the run's end
+    end_s: float = np.inf  # [s] the scenario's end
+    watched_s: float = np.inf  # [s] the check's own end: past the scenario's while the taker still carries
 
     @property
     def carried(self) -> bool:
@@ -231,6 +242,8 @@ def check_taker_carry(
     release: float = 0.3,
     judge_config: JudgeConfig | None = None,
     hold_still: bool = True,
+    settle: float = 0.5,
+    carry_limit: float = 2.0,
 ) -> CarryCheck:
     """Simulate the scenario's human taker taking the baton from a gentle giver (see the module docstring).
 
@@ -242,6 +255,10 @@ def check_taker_carry(
         judge_config: the drop and sink thresholds (None: the defaults).
         hold_still: False: the earlier gentle giver (module docstring), which lets the weight go from the
             taker's firm grip on and does not hold the baton in place; for comparison.
+        settle: [s] once the taker carries the baton alone by the scenario's end, the check runs until the
+            taker has been withdrawn and holding (``TakerPhase.DONE``) for this long, past the scenario's end
+            if need be, >= 0.
+        carry_limit: [s] at most this long past the scenario's end, >= 0.
 
     Raises:
         ValueError: if the scenario's taker is not the human model, or ``release`` is out of range.
@@ -250,6 +267,9 @@ def check_taker_carry(
         raise ValueError(f"scenario.taker.model: the carry check needs 'human', got {scenario.taker.model!r}")
     if not (np.isfinite(release) and release > 0):
         raise ValueError(f"release: expected a finite time > 0 [s], got {release}")
+    for name, value in (("settle", settle), ("carry_limit", carry_limit)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"{name}: expected a finite time >= 0 [s], got {value}")
     judge = judge_config or JudgeConfig()
     returns = scenario.taker.human.return_after is not None  # an abort it comes back from takes its time
     scenario = dc.replace(
@@ -293,23 +313,53 @@ def check_taker_carry(
     )
     simulator = Simulator(diagram, context)
     simulator.AdvanceTo(scenario.simulation_duration)
-    diagram.ForcedPublish(context)
     giver_context = giver.GetMyContextFromRoot(context)
-    start = giver.GetOutputPort("let_go").Eval(giver_context)[0]
+    start = float(giver.GetOutputPort("let_go").Eval(giver_context)[0])
+    if start + release <= scenario.simulation_duration - judge.rest_window:  # the taker carries it alone
+        limit = scenario.simulation_duration + carry_limit
+        _carry_on(simulator, taker.GetOutputPort("phase"), phase_log.FindLog(context), limit, settle)
+    diagram.ForcedPublish(context)
     return _judge(
         plant,
         scene,
         state_log.FindLog(context),
         phase_log.FindLog(context).data()[0],
         taker_grip(scenario, g),
-        float(start),
+        start,
         release,
         judge,
+        scenario.simulation_duration,
     )
 
 
+def _carry_on(simulator, phase_port, phase_log, limit: float, settle: float) -> None:
+    """Simulate on in steps of ``_STEP`` until the taker has been DONE for ``settle`` [s] (counted from when
+    ``phase_log`` first shows it DONE for good), at most to the time ``limit`` [s]."""
+    context = simulator.get_context()
+    taker_context = phase_port.get_system().GetMyContextFromRoot(context)
+    phases, times = np.rint(phase_log.data()[0]), phase_log.sample_times()
+    other = np.flatnonzero(phases != TakerPhase.DONE)
+    done_since = None if other.size == phases.size else times[other[-1] + 1] if other.size else times[0]
+    while context.get_time() < limit - 1e-9:
+        if round(phase_port.Eval(taker_context)[0]) == TakerPhase.DONE:
+            done_since = context.get_time() if done_since is None else done_since
+            if context.get_time() - done_since >= settle - 1e-9:
+                return
+        else:
+            done_since = None
+        simulator.AdvanceTo(min(context.get_time() + _STEP, limit))
+
+
 def _judge(
-    plant, scene, log, phase, grip: float, start: float, release: float, judge: JudgeConfig
+    plant,
+    scene,
+    log,
+    phase,
+    grip: float,
+    start: float,
+    release: float,
+    judge: JudgeConfig,
+    end: float,
 ) -> CarryCheck:
     """The verdict from the logged positions (see the module docstring)."""
     t, q = log.sample_times(), log.data()
@@ -323,9 +373,7 @@ def _judge(
     drop = max(0.0, float(X_WB[0].translation()[2] - min(X.translation()[2] for X in X_WB)))
     let_go = start
     start = let_go + release  # the hand is gone: from here on the taker alone holds the baton
-    if (
-        not start <= t[-1] - judge.rest_window
-    ):  # it never took the weight (inf), or too late to carry it alone
+    if not start <= end - judge.rest_window:  # it never took the weight (inf), or too late to carry it alone
         return CarryCheck(
             dropped=drop > judge.drop_height,
             sunk=True,
@@ -334,7 +382,8 @@ def _judge(
             slip_mm=np.inf,
             release_s=release,
             let_go_s=let_go,
-            end_s=float(t[-1]),
+            end_s=end,
+            watched_s=float(t[-1]),
         )
     ref = int(min(np.searchsorted(t, start), t.size - 1))
     p_BP = X_WB[ref].inverse() @ X_WH[ref].translation()  # the baton's point at the grasp
@@ -356,7 +405,8 @@ def _judge(
         hold_slip_mm=float(before.max()) if before.size else 0.0,
         release_s=release,
         let_go_s=let_go,
-        end_s=float(t[-1]),
+        end_s=end,
+        watched_s=float(t[-1]),
     )
 
 

@@ -5,16 +5,17 @@ The trigger calibrates on the giver-only hold, then watches the tared force:
 1. **Calibration.** After ``calibration_start`` s of valid wrist samples it records ``calibration_duration`` s
    of them. At the end, the tare is :func:`gripmpc.data.handover.giver_hold_tare` of the recorded samples
    (the mean of the last 100 ms: the same tare training and the predictor use), and the threshold is
-   ``max(threshold_floor, min(k × d_median, weight_fraction × ‖f_tare‖))`` with ``d_median`` the median
-   tared-force deviation ``‖f − f_tare‖`` over the whole calibration window: k times the sensor's noise while
-   the robot holds alone (a median, so a settling sample or a spike does not raise it), at most a fraction of
-   the load it holds (so a taker who has taken that much of a light object on a noisy sensor releases it),
-   never below a floor in N. With white noise of standard deviation σ per axis the median deviation is about
-   1.54 σ, so k = 3 sets 4.6 σ, which a giver-only hold exceeds in about one sample in ten thousand
-   (``persistence`` of them in a row practically never). The largest deviation of the window, which an
-   earlier form scaled, is about 3.2 σ over its 36 samples: k times it was 9.6 σ, 3.3 N at 0.35 N of noise,
-   70 % of a 0.47 kg baton's weight, which a fast lift passed only once it had dragged the baton through the
-   fingers.
+   ``max(threshold_floor, min(k × d_max, weight_fraction × ‖f_tare‖))`` with ``d_max`` the largest tared-force
+   deviation ``‖f − f_tare‖`` over the whole calibration window: k times what the robot's own hold reads
+   (sensor noise, settling, the sway of the arm that holds), at most a fraction of the load it holds, never
+   below a floor in N. The largest deviation, not a typical one: a hold is not white noise. On the recorded
+   Handovers@RPL handover the giver's own hold sways 0.5-0.9 N in the 0.4 s before the taker's grip passes
+   1 N, three to five times the window's median deviation (0.18 N), so k times the median fired before the
+   taker held anything; k times the largest (0.58 N) fires 83 ms after the taker's grip passes 1 N. With
+   white noise of standard deviation σ per axis the window's largest deviation is about 3.2 σ, so k = 3 sets
+   about 9.6 σ: the cap keeps that from being most of a light object's weight on a noisy sensor (3.3 N, 70 %
+   of a 0.47 kg baton at 0.35 N of noise, which a fast lift passed only once it had dragged the baton through
+   the fingers; capped at 0.35 of the weight, 1.6 N, the lift releases it).
 2. **Detection.** Release starts once ``‖f − f_tare‖ > threshold`` for ``persistence`` consecutive valid
    samples, and then stays on (latched). The force norm is frame-independent, so the test reads the same in G
    and in the interaction frame I; torques are not used (they stay below 0.2 N·m in human handovers).
@@ -51,10 +52,10 @@ class ReleaseTriggerConfig:
 
     calibration_start: float = 0.1  # [s] of valid samples skipped before calibrating (the hold settles)
     calibration_duration: float = 0.3  # [s] of giver-only hold recorded for the tare and the threshold
-    # threshold = max(threshold_floor, min(k × median tared-force deviation while calibrating,
+    # threshold = max(threshold_floor, min(k × largest tared-force deviation while calibrating,
     # weight_fraction × the tared force's magnitude)); see the module docstring
     k: float = 3.0
-    weight_fraction: float = 0.5  # [-] the threshold is at most this fraction of the held load's magnitude
+    weight_fraction: float = 0.35  # [-] the threshold is at most this fraction of the held load's magnitude
     # [N] smallest threshold on ‖f − f_tare‖: above the push a taker's touch leaves while it closes its grip
     # (0.3-0.5 N in the simulated handovers, as sensed), so release starts on the load the taker takes, not on
     # a touch whose size is a matter of chance
@@ -174,19 +175,19 @@ class ReleaseTrigger(LeafSystem):
                 s[_N_CAL] += 1
                 if s[_N_CAL] >= self._n_cal:
                     tare = giver_hold_tare(samples)
-                    d_median = float(np.median(np.linalg.norm(samples[:, :3] - tare[:3], axis=1)))
+                    d_max = float(np.linalg.norm(samples[:, :3] - tare[:3], axis=1).max())
                     cap = cfg.weight_fraction * float(np.linalg.norm(tare[:3]))
-                    s[_THRESHOLD] = max(cfg.threshold_floor, min(cfg.k * d_median, cap))
+                    s[_THRESHOLD] = max(cfg.threshold_floor, min(cfg.k * d_max, cap))
                     s[_CALIBRATED] = 1.0
                     memory[self._m_tare] = tare
                     discrete_state.get_mutable_vector(self._detection).SetFromVector(
                         [0.0, s[_THRESHOLD], 1.0]
                     )
                     log.info(
-                        "release trigger calibrated: tare %s, threshold %.3f N (median deviation %.3f N)",
+                        "release trigger calibrated: tare %s, threshold %.3f N (largest deviation %.3f N)",
                         np.round(tare, 3).tolist(),
                         s[_THRESHOLD],
-                        d_median,
+                        d_max,
                     )
             discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
             return

@@ -45,6 +45,34 @@ def test_a_weak_pinch_off_the_axis_lets_a_heavy_baton_tip_out_of_the_hand_as_it_
     assert check_taker_carry(_style(scenario, grip_strength=25.0)).carried
 
 
+def test_the_check_watches_the_carry_past_the_runs_end_until_the_taker_has_held_still():
+    """Run 466 of the robustness campaign: the baton tips out of a weak pinch at the end of a fast withdrawal,
+    a few tenths of a second before the run ends. The campaign's giver let go 60 ms before the gentle one:
+    its run ends with 15 mm of slip (sunk); the check, stopped at the run's end, saw 8 mm and called it
+    feasible. Watched until the taker has held still, the baton falls out of the hand: not feasible."""
+    scenario = load_scenario(CASES / "tipped_out_as_the_run_ended.yaml")
+    check = check_taker_carry(scenario)
+    assert not check.carried and check.dropped and check.slip_mm > 50.0, check
+    assert check.end_s == scenario.simulation_duration and check.hold_slip_mm < 1.0
+    assert check.end_s < check.watched_s <= check.end_s + 2.0 + 1e-9  # DONE at 4.8 s, then 0.5 s still
+    assert "dropped it" in check.reason and "as it withdrew" in check.reason
+    cut = check_taker_carry(scenario, carry_limit=0.0)  # the ablation: judged only up to the run's end
+    assert cut.carried and 5.0 < cut.slip_mm < 10.0, cut
+    metrics = simulate(scenario, tick_timing=False).verdict.metrics
+    assert metrics["outcome"] == "sunk" and metrics["taker_slip_mm"] > 10.0
+
+
+def test_the_carry_past_the_runs_end_is_bounded_and_its_settings_checked():
+    scenario = load_scenario(overrides=["simulation_duration=3.0"])  # the taker withdraws as it ends
+    late = check_taker_carry(scenario)
+    assert late.carried and late.end_s == 3.0 and 3.0 < late.watched_s <= 3.5 + 1e-9
+    done = check_taker_carry(dc.replace(scenario, simulation_duration=4.0))  # withdrawn and still by then
+    assert done.carried and done.watched_s == pytest.approx(done.end_s, abs=1e-9)
+    for field in ("settle", "carry_limit"):
+        with pytest.raises(ValueError, match=field):
+            check_taker_carry(scenario, **{field: -1.0})
+
+
 def test_a_weak_pinch_off_the_axis_lets_the_baton_slide_as_the_weight_comes_over():
     # Run 158 of the robustness campaign: 12.3 N per finger at mu 0.39 gives 9.6 N of friction (10.2 N on
     # the axis, where both columns of pad spheres touch) for a 9.5 N baton; its pinch sits 4.8 mm off the

@@ -574,15 +574,13 @@ NOISY_LIFT = Path(__file__).parents[1] / "fixtures" / "cases" / "lifted_fast_off
 
 def test_a_fast_lift_of_a_light_baton_on_a_noisy_sensor_releases_before_it_drags_the_baton():
     """A wider population's run: a stiff arm lifts a 0.47 kg baton (4.6 N) off a sensor with 0.37 N of noise
-    and 16 % dropped samples. The trigger's threshold, k times the median deviation of its calibration window
-    (1.7 N), fires as the lift takes the weight, and the giver lets go of the lift: transferred. The ablation,
-    k raised to 6.2 (about the earlier k times the window's largest deviation: 3.3 N, 70 % of the weight),
-    fires only once the lift has reversed the load, and the fingers drag the baton more than 2 mm: yanked."""
+    and 16 % dropped samples. The trigger's threshold, capped at 0.35 of the weight (1.6 N), fires as the
+    lift takes the weight, and the giver lets go of the lift: transferred. The ablation, the cap lifted (k
+    times the window's largest deviation: 3.3 N, 70 % of the weight), fires only once the lift has reversed
+    the load, and the fingers drag the baton more than 2 mm: yanked."""
     m = sim(scenario=str(NOISY_LIFT)).metrics
     assert m["outcome"] == "transferred" and m["ok"], m["reason"]
     assert m["max_slip_mm"] <= 0.5
-    late = sim(
-        "controller.trigger.k=6.2", "controller.trigger.weight_fraction=10", scenario=str(NOISY_LIFT)
-    ).metrics
+    late = sim("controller.trigger.weight_fraction=10", scenario=str(NOISY_LIFT)).metrics
     assert late["outcome"] == "yanked" and late["max_slip_mm"] > 2.0, late["reason"]
     assert late["release_start_s"] > m["release_start_s"]

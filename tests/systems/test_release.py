@@ -46,44 +46,57 @@ def test_ports_sizes_rate_and_no_feedthrough():
     assert trigger.GetOutputPort("release").Eval(context)[0] == 0.0
 
 
-def test_threshold_is_k_times_the_median_deviation_of_the_calibration_window():
+def test_threshold_is_k_times_the_largest_deviation_of_the_calibration_window():
     cfg = ReleaseTriggerConfig()
     skip, n_cal = round(cfg.calibration_start * 120), round(cfg.calibration_duration * 120)
-    samples = noisy_hold(skip + n_cal + 5, std=0.3)
-    samples[skip + 3, 2] += 5.0  # one settling spike: a median does not see it
+    samples = noisy_hold(skip + n_cal + 5, std=0.1)
+    samples[skip + 3, 2] += 0.6  # one settling sample: the largest deviation of the window
     trigger = ReleaseTrigger()
     flags, context = run(trigger, samples)
     window = samples[skip : skip + n_cal]
     tare = window[-12:].mean(axis=0)  # the last 100 ms, by hand
-    d_median = np.median(np.linalg.norm(window[:, :3] - tare[:3], axis=1))
-    assert cfg.threshold_floor < d_median * cfg.k < cfg.weight_fraction * np.linalg.norm(tare[:3])
-    assert trigger.threshold(context) == pytest.approx(cfg.k * d_median, rel=1e-12)
-    assert trigger.threshold(context) == pytest.approx(3 * 1.54 * 0.3, rel=0.25)  # 4.6 sigma of white noise
+    d_max = np.linalg.norm(window[:, :3] - tare[:3], axis=1).max()
+    assert d_max == pytest.approx(np.linalg.norm(window[3, :3] - tare[:3]))
+    assert cfg.threshold_floor < d_max * cfg.k < cfg.weight_fraction * np.linalg.norm(tare[:3])
+    assert trigger.threshold(context) == pytest.approx(cfg.k * d_max, rel=1e-12)
     np.testing.assert_allclose(trigger.tare(context), giver_hold_tare(window), atol=1e-12)
     assert not flags.any()
 
 
-def test_a_light_object_on_a_noisy_sensor_releases_once_the_taker_has_taken_half_its_weight():
-    """0.3 kg (2.94 N) on a sensor with 0.4 N of noise per axis: k times the noise (about 1.8 N) would be 63 %
-    of the weight; the threshold is capped at half of it (1.47 N), so a taker who takes 60 % releases it. (The
-    largest deviation of the window, about 3.2 sigma, times k, 3.8 N, is more than the whole weight: a taker
-    who took all of it would never have released it.)"""
+def test_a_light_object_on_a_noisy_sensor_releases_once_the_taker_has_taken_a_third_of_its_weight():
+    """0.47 kg (4.6 N) on a sensor with 0.3 N of noise per axis: k times the window's largest deviation (about
+    3.2 sigma, so near 2.9 N) would be 63 % of the weight; the threshold is capped at 0.35 of it (1.6 N), so a
+    taker who takes 45 % releases it."""
     cfg = ReleaseTriggerConfig()
-    light = np.array([0.0, 0.0, 0.3 * 9.81, 0.0, 0.0, 0.0])
+    light = np.array([0.0, 0.0, 0.47 * 9.81, 0.0, 0.0, 0.0])
     rng = np.random.default_rng(5)
-    hold = light + rng.normal(0.0, 0.4, (60, 6))
+    hold = light + rng.normal(0.0, 0.3, (60, 6))
     trigger = ReleaseTrigger()
     _, context = run(trigger, hold)
     tare = trigger.tare(context)
     assert trigger.threshold(context) == pytest.approx(cfg.weight_fraction * np.linalg.norm(tare[:3]))
-    taken = light - [0.0, 0.0, 0.6 * 0.3 * 9.81, 0.0, 0.0, 0.0] + rng.normal(0.0, 0.4, (40, 6))
+    held, _ = run(trigger, np.vstack([hold, light + rng.normal(0.0, 0.3, (600, 6))]))
+    assert not held.any()  # 5 s more of the robot's hold alone: never
+    taken = light - [0.0, 0.0, 0.45 * 0.47 * 9.81, 0.0, 0.0, 0.0] + rng.normal(0.0, 0.3, (40, 6))
     flags, _ = run(trigger, np.vstack([hold, taken]))
     assert flags[-1] == 1.0
 
 
-def test_a_noisy_hold_of_the_study_baton_never_releases_at_four_and_a_half_sigma():
+def test_a_noisy_hold_of_the_study_baton_never_releases():
     flags, _ = run(ReleaseTrigger(), noisy_hold(1200, std=0.4, seed=7))  # 10 s at 120 Hz
     assert not flags.any()
+
+
+def test_a_swaying_hold_above_the_median_noise_never_releases():
+    """A hold that sways as a held object does (a slow 0.6 N oscillation under 0.05 N of noise) reads a median
+    deviation of a third of its largest: k times the median would fire on the sway itself."""
+    t = np.arange(300) / 120
+    samples = noisy_hold(300, std=0.05, seed=2)
+    samples[:, 2] += 0.6 * np.sin(2 * np.pi * 1.5 * t)
+    trigger = ReleaseTrigger()
+    flags, context = run(trigger, samples)
+    assert not flags.any()
+    assert trigger.threshold(context) > 1.5
 
 
 def test_a_noise_free_hold_gets_the_floor_and_is_infinite_before_calibrating():
@@ -214,7 +227,7 @@ def test_detection_output_and_the_log_lines_by_hand(caplog):
     np.testing.assert_array_equal(detection.Eval(context), [0.0, 0.8, 1.0])
     assert caplog.messages == [
         "release trigger calibrated: tare [0.5, -0.4, 7.848, 0.01, 0.0, 0.0], threshold 0.800 N "
-        "(median deviation 0.000 N)"
+        "(largest deviation 0.000 N)"
     ]
     flags, context = run(trigger, [hold] * n_cal + [hold - [0.0, 0.0, 0.6, 0.0, 0.0, 0.0]])
     assert flags[-1] == 0.0  # ||f - f_tare|| = 0.6 N with the tare's x and y subtracted, not added

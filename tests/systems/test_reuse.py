@@ -104,12 +104,6 @@ def test_the_command_never_drops_below_the_no_slip_grip_of_the_replayed_load(han
     assert np.all(command >= floor_of(wrench[:, :3]) - 1e-6)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a known defect: the release trigger's threshold, k x the MEDIAN tared-force deviation of its "
-    "calibration window, fires on this real recording 17 samples (142 ms) before the taker's grip passes 1 N "
-    "(the real hold is not white noise, so the median understates it); k x the largest deviation fired after",
-)
 def test_the_release_follows_the_recorded_taker_contact(handover, nominal):
     _, contact, taker = handover
     _, release, reference = nominal
