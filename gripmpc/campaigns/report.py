@@ -599,22 +599,14 @@ def _case_link(cases: dict[int, Path], index: int) -> str:
     return f'<a href="cases/{name}">cases/{name}</a>'
 
 
-def report_html(
-    spec: CampaignSpec,
-    records: list[dict],
-    summary: dict,
-    feasibility: dict,
-    cases: dict[int, Path],
-    *,
-    title: str = "gripmpc campaign",
-) -> str:
-    """The page of :func:`write_report` (see there)."""
-    feasible, infeasible = feasibility_split(records)
+def _summary_parts(
+    spec: CampaignSpec, summary: dict, feasibility: dict, infeasible: list[dict], title: str
+) -> list[str]:
+    """The page's title and its two summary lines: how the campaign ran, and its feasible failure rate."""
     fs = feasibility["feasible"]
-    keys = [k for k in spec.sampled_keys if k != "random_seed"]
     rate = "{:.1%} [{:.1%}, {:.1%}]".format(fs["failure_rate"], *fs["failure_rate_ci95"])
     speed = f" ({summary['runs_per_s']:.2f} runs/s)" if summary["runs_per_s"] else ""
-    parts = [
+    return [
         f"<h1>{html.escape(title)}</h1>",
         f"<p>{html.escape(spec.source)}, seed {spec.seed}: {runs(summary['runs'])}, engine "
         f"{html.escape(str(summary['engine']))}, {summary['workers']} workers, {summary['wall_s']:.1f} s"
@@ -623,18 +615,22 @@ def report_html(
         f"{fs['failures']}, {rate} (Wilson 95 %).</b> Not feasible (reported apart, never dropped): "
         f"{runs(len(infeasible))}.</p>",
     ]
+
+
+def _outcomes_section(records: list[dict], feasible: list[dict], infeasible: list[dict]) -> str:
+    """The outcomes table and figure: shares and Wilson intervals over the feasible runs."""
     table = outcome_rows(feasible, infeasible)
     header = ["outcome", "feasible runs", "share of feasible", "95 % interval", "not feasible runs"]
     groups = {"feasible": feasible, "not feasible": infeasible}
-    parts.append(
-        _section(
-            "outcomes",
-            "Outcomes",
-            [_table(table, header), _img(_outcome_figure(groups), "share of each outcome")]
-            if records
-            else [],
-        )
+    return _section(
+        "outcomes",
+        "Outcomes",
+        [_table(table, header), _img(_outcome_figure(groups), "share of each outcome")] if records else [],
     )
+
+
+def _not_feasible_section(records: list[dict], infeasible: list[dict], feasibility: dict) -> str:
+    """Why runs are not feasible: the rule, the reasons counted by class, and the first WORST_ROWS runs."""
     if infeasible:
         classes: dict[str, int] = {}
         for r in infeasible:
@@ -653,8 +649,13 @@ def report_html(
             why.append(f"<p>and {more} more: feasibility.json lists every one.</p>")
     else:
         why = [f"<p>none: every one of the {len(records)} runs is feasible.</p>"]
-    parts.append(_section("not-feasible", "Runs that are not feasible", why))
+    return _section("not-feasible", "Runs that are not feasible", why)
 
+
+def _worst_section(
+    records: list[dict], feasible: list[dict], infeasible: list[dict], cases: dict[int, Path]
+) -> str:
+    """The failed feasible runs, worst first (:func:`worst_runs`), with their case files."""
     worst = worst_runs(records)
     rows = []
     for r in worst[:WORST_ROWS]:
@@ -693,8 +694,11 @@ def report_html(
             f"<p>none: every one of the {len(feasible)} feasible runs ended in its expected outcome."
             f"{apart_line}</p>"
         ]
-    parts.append(_section("worst", "Worst runs", worst_parts))
+    return _section("worst", "Worst runs", worst_parts)
 
+
+def _extreme_section(records: list[dict], cases: dict[int, Path]) -> str:
+    """The EXTREMES_PER_METRIC largest runs of each :data:`EXTREME_METRICS`, whatever their outcome."""
     extreme = []
     for name in EXTREME_METRICS:
         ranked = [r for r in records if r["metrics"] is not None and _is_number(r["metrics"].get(name))]
@@ -710,61 +714,89 @@ def report_html(
                     _case_link(cases, r["index"]),
                 ]
             )
-    parts.append(
-        _section(
-            "extreme",
-            "Most extreme runs",
-            [
-                f"<p>The {EXTREMES_PER_METRIC} largest of each metric, whatever their outcome.</p>",
-                _table(extreme, ["metric", "run", "value", "outcome", "as expected", "case file"], raw=True),
-            ],
-        )
+    return _section(
+        "extreme",
+        "Most extreme runs",
+        [
+            f"<p>The {EXTREMES_PER_METRIC} largest of each metric, whatever their outcome.</p>",
+            _table(extreme, ["metric", "run", "value", "outcome", "as expected", "case file"], raw=True),
+        ],
     )
 
-    parts.append(
-        _section(
-            "where-failures",
-            "Where the failures are",
-            _where_section(
-                records,
-                feasible,
-                keys,
-                failed,
-                ("failure", "failures"),
-                ("feasible run", "feasible runs"),
-                none_hit_line("failures", len(feasible), "feasible runs"),
-            ),
-        )
-    )
-    parts.append(
-        _section(
-            "where-not-feasible",
-            "Where the runs that are not feasible are",
-            _where_section(
-                records,
-                records,
-                keys,
-                lambda r: r["metrics"] is not None and not r["metrics"]["feasible"],
-                ("run not feasible", "runs not feasible"),
-                ("run", "runs"),
-                f"none: every one of the {len(records)} runs is feasible; the rate of runs that are not is "
-                f"below {wilson_interval(0, len(records))[1]:.1%} (95 % upper bound)",
-            ),
-        )
+
+def _where_failures_section(records: list[dict], feasible: list[dict], keys: list[str]) -> str:
+    """The failure rate of the feasible runs per decile of each drawn field."""
+    return _section(
+        "where-failures",
+        "Where the failures are",
+        _where_section(
+            records,
+            feasible,
+            keys,
+            failed,
+            ("failure", "failures"),
+            ("feasible run", "feasible runs"),
+            none_hit_line("failures", len(feasible), "feasible runs"),
+        ),
     )
 
+
+def _where_not_feasible_section(records: list[dict], keys: list[str]) -> str:
+    """The rate of runs that are not feasible, over all runs, per decile of each drawn field."""
+    return _section(
+        "where-not-feasible",
+        "Where the runs that are not feasible are",
+        _where_section(
+            records,
+            records,
+            keys,
+            lambda r: r["metrics"] is not None and not r["metrics"]["feasible"],
+            ("run not feasible", "runs not feasible"),
+            ("run", "runs"),
+            f"none: every one of the {len(records)} runs is feasible; the rate of runs that are not is "
+            f"below {wilson_interval(0, len(records))[1]:.1%} (95 % upper bound)",
+        ),
+    )
+
+
+def _metrics_section(records: list[dict], summary: dict) -> str:
+    """Median, p90, p99 and max of every metric over all runs, and their histograms."""
     stats = summary["metrics"]
     metric_rows = [[k, *(f"{v[q]:.4g}" for q in ("median", "p90", "p99", "max"))] for k, v in stats.items()]
     metrics_parts = [_table(metric_rows, ["metric", "median", "p90", "p99", "max"])]
     if metric_rows:
         metrics_parts.append(_img(_histograms(records), "histograms of the metrics"))
-    parts.append(_section("metrics", "Metrics (all runs)", metrics_parts))
-    style = (
-        "body{font-family:sans-serif;max-width:1200px;margin:auto;padding:0 1em}"
-        "table{border-collapse:collapse;margin:1em 0}"
-        "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px;text-align:left}"
-        "td span{display:inline-block;min-width:3.2em;padding:0 2px}img{max-width:100%}"
-    )
+    return _section("metrics", "Metrics (all runs)", metrics_parts)
+
+
+_STYLE = (
+    "body{font-family:sans-serif;max-width:1200px;margin:auto;padding:0 1em}"
+    "table{border-collapse:collapse;margin:1em 0}"
+    "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px;text-align:left}"
+    "td span{display:inline-block;min-width:3.2em;padding:0 2px}img{max-width:100%}"
+)  # the report's stylesheet
+
+
+def report_html(
+    spec: CampaignSpec,
+    records: list[dict],
+    summary: dict,
+    feasibility: dict,
+    cases: dict[int, Path],
+    *,
+    title: str = "gripmpc campaign",
+) -> str:
+    """The page of :func:`write_report` (see there)."""
+    feasible, infeasible = feasibility_split(records)
+    keys = [k for k in spec.sampled_keys if k != "random_seed"]
+    parts = _summary_parts(spec, summary, feasibility, infeasible, title)
+    parts.append(_outcomes_section(records, feasible, infeasible))
+    parts.append(_not_feasible_section(records, infeasible, feasibility))
+    parts.append(_worst_section(records, feasible, infeasible, cases))
+    parts.append(_extreme_section(records, cases))
+    parts.append(_where_failures_section(records, feasible, keys))
+    parts.append(_where_not_feasible_section(records, keys))
+    parts.append(_metrics_section(records, summary))
     page = f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-    page += f"<style>{style}</style></head><body>{''.join(parts)}</body></html>"
+    page += f"<style>{_STYLE}</style></head><body>{''.join(parts)}</body></html>"
     return page
