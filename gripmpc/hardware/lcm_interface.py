@@ -272,8 +272,6 @@ class WrenchReceiver(LeafSystem):
             ValueError: naming the argument that is out of range.
         """
         super().__init__()
-        from gripmpc.systems.frames import as_rotation
-
         self._period = _positive("period", period)
         self._stale_after = _positive("stale_after", stale_after)
         self._unit = stamp_unit
@@ -283,6 +281,13 @@ class WrenchReceiver(LeafSystem):
         if not (math.isfinite(clock_drift) and clock_drift >= 0):
             raise ValueError(f"clock_drift: expected a finite number >= 0, got {clock_drift!r}")
         self._drift = float(clock_drift)
+        self._set_sensor_frame(R_GS, p_GS, sign, tare)
+        self._declare_state_and_ports()
+
+    def _set_sensor_frame(self, R_GS, p_GS, sign, tare) -> None:
+        """Check the sensor's pose in G, sign and tare; build the (6, 6) map of S wrenches to G."""
+        from gripmpc.systems.frames import as_rotation
+
         self._R = as_rotation(np.reshape(np.asarray(R_GS, dtype=float), (3, 3)), "R_GS")
         self._p = np.asarray(p_GS, dtype=float)
         if self._p.shape != (3,) or not np.isfinite(self._p).all():
@@ -297,6 +302,8 @@ class WrenchReceiver(LeafSystem):
         if self._tare.shape != (6,) or not np.isfinite(self._tare).all():
             raise ValueError(f"tare: expected a finite (6,) wrench [N, N·m], got {tare!r}")
 
+    def _declare_state_and_ports(self) -> None:
+        """The messages input, the state (see the class docstring), its next-state cache, and the outputs."""
         self._input = self.DeclareAbstractInputPort("wrench_messages", AbstractValue.Make(np.zeros((0, 7))))
         state0 = np.zeros(_W_SIZE)
         state0[_W_HELD] = np.nan

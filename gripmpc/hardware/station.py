@@ -68,6 +68,75 @@ class ControllerDiagram:
     sender: WsgCommandSender
 
 
+def _add_wrench_receiver(builder: DiagramBuilder, c: HardwareConfig, period: float) -> WrenchReceiver:
+    """The wrench receiver: LCM force/torque messages -> tared wrench in G, ticking every ``period`` s."""
+    return builder.AddNamedSystem(
+        "wrench_receiver",
+        WrenchReceiver(
+            period=period,
+            stale_after=c.stale_after,
+            max_force=c.max_force,
+            max_torque=c.max_torque,
+            clock_drift=c.clock_drift,
+            R_GS=c.sensor_rotation,
+            p_GS=c.sensor_position,
+            sign=c.sensor_sign,
+            tare=c.tare,
+            stamp_unit=c.wrench_stamp_unit,
+        ),
+    )
+
+
+def _add_command_sender(builder: DiagramBuilder, s: ControllerConfig, c: HardwareConfig) -> WsgCommandSender:
+    """The WSG command sender: grip command and finger forces [N] -> WSG position [mm] and force [N]."""
+    return builder.AddNamedSystem(
+        "wsg_command_sender",
+        WsgCommandSender(
+            force_per_grip=c.force_per_grip,
+            closed_position_mm=c.closed_position_mm,
+            open_position_mm=c.open_position_mm,
+            open_force=s.fingers.open_force,
+        ),
+    )
+
+
+def _add_status_monitor(builder: DiagramBuilder, c: HardwareConfig, period: float) -> WsgStatusMonitor:
+    """The WSG status monitor: checks the gripper's reported force against the actuator model's."""
+    return builder.AddNamedSystem(
+        "wsg_status_monitor",
+        WsgStatusMonitor(
+            period=period,
+            stale_after=c.status_stale_after,
+            force_per_grip=c.force_per_grip,
+            force_tolerance=c.force_tolerance,
+            settle_time=c.force_settle_time,
+            slip_speed=c.slip_speed,
+        ),
+    )
+
+
+def _export_ports(
+    builder: DiagramBuilder, receiver, monitor, sender, trigger, policy, controller, actuator
+) -> None:
+    """Export the message inputs, the WSG command and the signals a run records, under their names."""
+    builder.ExportInput(receiver.GetInputPort("wrench_messages"), "wrench_messages")
+    builder.ExportInput(monitor.GetInputPort("status_messages"), "status_messages")
+    for name, port in {
+        "wsg_command": sender.GetOutputPort("wsg_command"),
+        "wrench": receiver.GetOutputPort("wrench"),
+        "wrench_valid": receiver.GetOutputPort("wrench_valid"),
+        "wrench_counts": receiver.GetOutputPort("counts"),
+        "release": trigger.GetOutputPort("release"),
+        "grip_force_reference": policy.GetOutputPort("grip_force_reference"),
+        "grip_force_command": controller.GetOutputPort("grip_force_command"),
+        "grip_force_expected": actuator.GetOutputPort("grip_force"),
+        "controller_status": controller.GetOutputPort("status"),
+        "gripper": monitor.GetOutputPort("gripper"),
+        "monitor": monitor.GetOutputPort("monitor"),
+    }.items():
+        builder.ExportOutput(port, name)
+
+
 def build_controller_diagram(
     controller: ControllerConfig, config: HardwareConfig, *, forecaster=None
 ) -> ControllerDiagram:
@@ -106,67 +175,24 @@ def build_controller_diagram(
         )
     period = float(controller_config(s).dt)
     builder = DiagramBuilder()
-    receiver = builder.AddNamedSystem(
-        "wrench_receiver",
-        WrenchReceiver(
-            period=period,
-            stale_after=c.stale_after,
-            max_force=c.max_force,
-            max_torque=c.max_torque,
-            clock_drift=c.clock_drift,
-            R_GS=c.sensor_rotation,
-            p_GS=c.sensor_position,
-            sign=c.sensor_sign,
-            tare=c.tare,
-            stamp_unit=c.wrench_stamp_unit,
-        ),
-    )
+    # The wrench, from LCM messages.
+    receiver = _add_wrench_receiver(builder, c, period)
+    # The release trigger and the release policy, on that wrench.
     trigger = builder.AddNamedSystem("release_trigger", ReleaseTrigger(s.trigger))
     builder.Connect(receiver.GetOutputPort("wrench"), trigger.GetInputPort("wrench"))
     policy = add_release_policy(builder, s, receiver, trigger, forecaster=forecaster)
-    sender = builder.AddNamedSystem(
-        "wsg_command_sender",
-        WsgCommandSender(
-            force_per_grip=c.force_per_grip,
-            closed_position_mm=c.closed_position_mm,
-            open_position_mm=c.open_position_mm,
-            open_force=s.fingers.open_force,
-        ),
-    )
+    # The MPC and its actuator model, commanding the WSG.
+    sender = _add_command_sender(builder, s, c)
     controller, actuator = add_grip_control(
         builder, sender.GetInputPort("finger_forces"), s, sensor=receiver, trigger=trigger, policy=policy
     )
     builder.Connect(controller.GetOutputPort("grip_force_command"), sender.GetInputPort("grip_force_command"))
-    monitor = builder.AddNamedSystem(
-        "wsg_status_monitor",
-        WsgStatusMonitor(
-            period=period,
-            stale_after=c.status_stale_after,
-            force_per_grip=c.force_per_grip,
-            force_tolerance=c.force_tolerance,
-            settle_time=c.force_settle_time,
-            slip_speed=c.slip_speed,
-        ),
-    )
+    # The WSG's status, checked against the actuator model.
+    monitor = _add_status_monitor(builder, c, period)
     builder.Connect(actuator.GetOutputPort("grip_force"), monitor.GetInputPort("expected_grip"))
     builder.Connect(actuator.GetOutputPort("finger_forces"), monitor.GetInputPort("finger_forces"))
-
-    builder.ExportInput(receiver.GetInputPort("wrench_messages"), "wrench_messages")
-    builder.ExportInput(monitor.GetInputPort("status_messages"), "status_messages")
-    for name, port in {
-        "wsg_command": sender.GetOutputPort("wsg_command"),
-        "wrench": receiver.GetOutputPort("wrench"),
-        "wrench_valid": receiver.GetOutputPort("wrench_valid"),
-        "wrench_counts": receiver.GetOutputPort("counts"),
-        "release": trigger.GetOutputPort("release"),
-        "grip_force_reference": policy.GetOutputPort("grip_force_reference"),
-        "grip_force_command": controller.GetOutputPort("grip_force_command"),
-        "grip_force_expected": actuator.GetOutputPort("grip_force"),
-        "controller_status": controller.GetOutputPort("status"),
-        "gripper": monitor.GetOutputPort("gripper"),
-        "monitor": monitor.GetOutputPort("monitor"),
-    }.items():
-        builder.ExportOutput(port, name)
+    # The boundary.
+    _export_ports(builder, receiver, monitor, sender, trigger, policy, controller, actuator)
     diagram = builder.Build()
     diagram.set_name("grip_controller_station")
     return ControllerDiagram(
