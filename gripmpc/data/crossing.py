@@ -149,6 +149,33 @@ def _anti_alias(x: np.ndarray, factor: int) -> np.ndarray:
     return np.stack([np.convolve(xp[:, c], kernel, mode="valid") for c in range(x.shape[1])], axis=1)
 
 
+def _resample_on_crossing(
+    wrench: np.ndarray, g: np.ndarray, k: np.ndarray, p: float, rate_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Signals at ``rate_hz`` [Hz], crossing at index ``p`` -> (steps, wrench, giver, taker, zero) at RATE_HZ.
+
+    ``steps`` are the output samples' indices relative to the crossing (t = steps / RATE_HZ) and ``zero`` the
+    index of t = 0, where both grips are set to their mean (the crossing level).
+    """
+    factor = round(rate_hz / RATE_HZ) if rate_hz > 1.5 * RATE_HZ else 1
+    if factor > 1:
+        wrench, g, k = _anti_alias(wrench, factor), _anti_alias(g, factor), _anti_alias(k, factor)
+    n = len(g)
+    # Output sample times relative to the crossing, covering the input span; input index = p + t * rate_hz.
+    ratio = rate_hz / RATE_HZ
+    k_min = math.ceil(-p / ratio - 1e-6)  # tolerate rates known to ~1e-9 (times printed with 9 digits)
+    k_max = math.floor((n - 1 - p) / ratio + 1e-6)
+    steps = np.arange(k_min, k_max + 1)
+    pos = np.clip(p + steps * ratio, 0.0, n - 1.0)
+    src = np.arange(n, dtype=float)
+    wrench_r = np.stack([np.interp(pos, src, wrench[:, c]) for c in range(6)], axis=1)
+    g_r, k_r = np.interp(pos, src, g), np.interp(pos, src, k)
+    zero = int(-k_min)
+    # At t = 0 both interpolated grips equal the crossing level (> threshold); make that exact.
+    g_r[zero] = k_r[zero] = 0.5 * (g_r[zero] + k_r[zero])
+    return steps, wrench_r, g_r, k_r, zero
+
+
 def make_handover(
     wrench: np.ndarray,
     grip_giver: np.ndarray,
@@ -196,22 +223,7 @@ def make_handover(
     p = crossing_position(g, k, threshold, rate_hz)
     if p is None:
         raise SkipHandover(NO_CROSSING)
-    factor = round(rate_hz / RATE_HZ) if rate_hz > 1.5 * RATE_HZ else 1
-    if factor > 1:
-        wrench, g, k = _anti_alias(wrench, factor), _anti_alias(g, factor), _anti_alias(k, factor)
-    n = len(g)
-    # Output sample times relative to the crossing, covering the input span; input index = p + t * rate_hz.
-    ratio = rate_hz / RATE_HZ
-    k_min = math.ceil(-p / ratio - 1e-6)  # tolerate rates known to ~1e-9 (times printed with 9 digits)
-    k_max = math.floor((n - 1 - p) / ratio + 1e-6)
-    steps = np.arange(k_min, k_max + 1)
-    pos = np.clip(p + steps * ratio, 0.0, n - 1.0)
-    src = np.arange(n, dtype=float)
-    wrench_r = np.stack([np.interp(pos, src, wrench[:, c]) for c in range(6)], axis=1)
-    g_r, k_r = np.interp(pos, src, g), np.interp(pos, src, k)
-    zero = int(-k_min)
-    # At t = 0 both interpolated grips equal the crossing level (> threshold); make that exact.
-    g_r[zero] = k_r[zero] = 0.5 * (g_r[zero] + k_r[zero])
+    steps, wrench_r, g_r, k_r, zero = _resample_on_crossing(wrench, g, k, p, rate_hz)
     n_before = round(WINDOW_BEFORE_S * RATE_HZ)
     n_after = round(WINDOW_AFTER_S * RATE_HZ)
     if zero < n_before:

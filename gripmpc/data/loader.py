@@ -200,6 +200,45 @@ def _include_hint(not_selected: Counter, settings: set[int], masses: set[float] 
     return " ".join(hints)
 
 
+def _read_long_form(path: Path, strict: bool, report: LoadReport, unknown_mass_kg: float) -> list[Handover]:
+    """The handovers of a long-form CSV; those of unknown mass get ``unknown_mass_kg`` [kg]."""
+    from gripmpc.data.longform import _read_csv
+
+    return [dc.replace(h, mass_kg=h.mass_kg or unknown_mass_kg) for h in _read_csv(path, strict, report.skip)]
+
+
+def _read_handover(
+    src, rate_hz: float, unknown_mass_kg: float, strict: bool, report: LoadReport
+) -> Handover | None:
+    """One Handovers@RPL source, centred on its crossing; None if it is skipped (counted in ``report``).
+
+    Raises:
+        DataError: with ``strict``, if the source is unusable.
+    """
+    try:
+        wrench, grip_giver, grip_taker = read_signals(src)
+        return make_handover(
+            wrench,
+            grip_giver,
+            grip_taker,
+            rate_hz=rate_hz,
+            pair=src.pair,
+            source=src.source,
+            setting=src.setting,
+            reverse=src.reverse,
+            mass_kg=src.mass_kg or (0.0 if src.setting else unknown_mass_kg),
+        )
+    except DataError as e:
+        if strict:
+            raise
+        report.skip(src.source, BAD_FILE, str(e))
+    except SkipHandover as e:
+        if strict:
+            raise DataError(f"{src.source}: {e}") from None
+        report.skip(src.source, e.reason, e.detail)
+    return None
+
+
 def load_handovers(
     path: str | Path,
     *,
@@ -256,11 +295,7 @@ def load_handovers(
         raise DataError(f"{path}: no such file or directory")
     report = LoadReport(path=str(path))
     if path.is_file() and path.suffix.lower() == ".csv":
-        from gripmpc.data.longform import _read_csv
-
-        report.handovers = [
-            dc.replace(h, mass_kg=h.mass_kg or unknown_mass_kg) for h in _read_csv(path, strict, report.skip)
-        ]
+        report.handovers = _read_long_form(path, strict, report, unknown_mass_kg)
         return report
 
     def bad_zip(zip_path: Path, error: DataError) -> None:
@@ -278,30 +313,9 @@ def load_handovers(
         if (directions == "forward" and src.reverse) or (directions == "reverse" and not src.reverse):
             not_selected["reverse" if src.reverse else "forward"] += 1
             continue
-        try:
-            wrench, grip_giver, grip_taker = read_signals(src)
-            h = make_handover(
-                wrench,
-                grip_giver,
-                grip_taker,
-                rate_hz=rate_hz,
-                pair=src.pair,
-                source=src.source,
-                setting=src.setting,
-                reverse=src.reverse,
-                mass_kg=src.mass_kg or (0.0 if src.setting else unknown_mass_kg),
-            )
-        except DataError as e:
-            if strict:
-                raise
-            report.skip(src.source, BAD_FILE, str(e))
-            continue
-        except SkipHandover as e:
-            if strict:
-                raise DataError(f"{src.source}: {e}") from None
-            report.skip(src.source, e.reason, e.detail)
-            continue
-        report.handovers.append(h)
+        h = _read_handover(src, rate_hz, unknown_mass_kg, strict, report)
+        if h is not None:
+            report.handovers.append(h)
     report.not_selected = dict(sorted(not_selected.items()))
     report.include_hint = _include_hint(not_selected, wanted, kg)
     if found == 0 and not report.skipped:

@@ -288,6 +288,12 @@ def _jit(rng: np.random.Generator, value: float, spread: float) -> float:
 def _draw_trial(
     config: SynthConfig, rng: np.random.Generator, giver: dict, taker: dict, mass: float
 ) -> _Trial:
+    """One trial's parameters, drawn around the giver's and taker's styles, for a baton of ``mass`` [kg].
+
+    Long for a reason: it is one ``_Trial(...)`` call whose keyword arguments are drawn in the order they are
+    written, and that order is the random stream's (the same seed writes the same files), so each draw stays
+    beside the field it fills.
+    """
     c, sp = config, config.trial_spread
     weight = mass * GRAVITY
     extra_kg = mass - 0.8
@@ -423,13 +429,10 @@ def _crossing_time(tr: _Trial) -> float:
     return float(tau[i] + 1e-3 * d[i] / (d[i] - d[i + 1]))
 
 
-def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """The four CSV tables of one handover (rows at config.rate_hz, crossing near row 400)."""
-    t_cross = _crossing_time(tr)
-    n, dt = _ROWS, 1.0 / config.rate_hz
-    shift = rng.uniform(-1.0, 1.0)
-    tau = t_cross + (np.arange(n) - _CROSSING_ROW + shift) * dt
-    t_start, t_end = tau[0], tau[-1]
+def _draw_events(
+    config: SynthConfig, tr: _Trial, rng: np.random.Generator, t_cross: float, t_start: float, t_end: float
+) -> None:
+    """Draw the trial's regrasp and put-down (times [s]; None if drawn but out of the recording), in place."""
     if rng.uniform() < config.p_regrasp:
         pick = t_cross - rng.uniform(1.45, 2.0)
         tr.regrasp = (max(t_start + 0.2, pick - rng.uniform(0.8, 1.3)), pick)
@@ -440,12 +443,22 @@ def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[s
         if tr.putdown > t_end:
             tr.putdown = None
 
-    pos, acc = _motion(tr, tau)
-    grip_giver, grip_taker = _clean_grips(tr, tau, acc)
-    giver_env, taker_env = _envelopes(tr, tau)
-    share = _ramp(tau / tr.transfer_time)
-    carried_giver = giver_env * (1.0 - share)
-    carried_taker = taker_env * share
+
+def _interaction_wrench(
+    config: SynthConfig,
+    tr: _Trial,
+    rng: np.random.Generator,
+    tau: np.ndarray,
+    acc: np.ndarray,
+    share: np.ndarray,
+    envelopes: tuple[np.ndarray, np.ndarray],
+    carried: tuple[np.ndarray, np.ndarray],
+) -> np.ndarray:
+    """The (T, 6) interaction wrench [N, N·m] in I: shear, tilt, push, pull, knock, drift, bias, noise,
+    quantised."""
+    giver_env, taker_env = envelopes
+    carried_giver, carried_taker = carried
+    n = len(tau)
     m = tr.mass
     fy = m * (GRAVITY + acc[:, 1]) * (tr.shear_taker * carried_taker - tr.shear_giver * carried_giver)
     fz = m * acc[:, 2] * (tr.shear_taker * carried_taker - tr.shear_giver * carried_giver)
@@ -468,23 +481,36 @@ def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[s
         wrench[:, c] += rng.normal(0, config.bias_force if force else config.bias_torque)
         sigma = rng.uniform(*config.force_noise) if force else config.torque_noise
         wrench[:, c] += rng.normal(0, sigma, n)
-    wrench = _quantise(wrench, _Q_INTERACTION, rng.uniform(0, 1, 6) * _Q_INTERACTION)
+    return _quantise(wrench, _Q_INTERACTION, rng.uniform(0, 1, 6) * _Q_INTERACTION)
 
-    def handle(grip: np.ndarray, carried: np.ndarray) -> np.ndarray:
-        idle = rng.uniform(*config.idle_offset)
-        reading = grip + idle + _drift(rng, tau, 0.8) * np.clip(grip / 10.0, 0, 1)  # physiological
-        reading = reading + rng.normal(0, config.grip_noise, n)
-        out = np.zeros((n, 6))
-        out[:, 2] = -reading
-        load = m * GRAVITY * carried
-        out[:, 0] = load * rng.uniform(-0.1, 0.2) + rng.normal(0, 0.03, n)
-        out[:, 1] = load * rng.uniform(0.1, 0.25) + rng.normal(0, 0.03, n)
-        out[:, 3:] = (load[:, None] * rng.uniform(-0.03, 0.05, 3)) + rng.normal(0, 0.002, (n, 3))
-        return _quantise(out, _Q_HANDLE, rng.uniform(0, 1, 6) * _Q_HANDLE)
 
-    giver = handle(grip_giver, carried_giver)
-    taker = handle(grip_taker, carried_taker)
-    # Baton pose in the motion-capture frame (z up): start near the giver, move along the heading.
+def _handle_reading(
+    config: SynthConfig,
+    rng: np.random.Generator,
+    tau: np.ndarray,
+    grip: np.ndarray,
+    carried: np.ndarray,
+    m: float,
+) -> np.ndarray:
+    """The (T, 6) handle sensor table of one hand: its grip [N] (on -z) and the share ``carried`` of the
+    baton's mass ``m`` [kg] it bears, with offset, drift, noise, quantised."""
+    n = len(tau)
+    idle = rng.uniform(*config.idle_offset)
+    reading = grip + idle + _drift(rng, tau, 0.8) * np.clip(grip / 10.0, 0, 1)  # physiological
+    reading = reading + rng.normal(0, config.grip_noise, n)
+    out = np.zeros((n, 6))
+    out[:, 2] = -reading
+    load = m * GRAVITY * carried
+    out[:, 0] = load * rng.uniform(-0.1, 0.2) + rng.normal(0, 0.03, n)
+    out[:, 1] = load * rng.uniform(0.1, 0.25) + rng.normal(0, 0.03, n)
+    out[:, 3:] = (load[:, None] * rng.uniform(-0.03, 0.05, 3)) + rng.normal(0, 0.002, (n, 3))
+    return _quantise(out, _Q_HANDLE, rng.uniform(0, 1, 6) * _Q_HANDLE)
+
+
+def _baton_pose(tr: _Trial, rng: np.random.Generator, tau: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """The (T, 7) baton pose table: position [m] and quaternion in the motion-capture frame (z up), from
+    near the giver along the trial's heading."""
+    n = len(tau)
     heading = tr.heading
     along = np.array([math.cos(heading), math.sin(heading), 0.0])
     lateral = np.array([-math.sin(heading), math.cos(heading), 0.0])
@@ -492,7 +518,27 @@ def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[s
     xyz = start + pos[:, 2:3] * along + pos[:, 0:1] * lateral + pos[:, 1:2] * np.array([0.0, 0.0, 1.0])
     angles = 0.5 * np.stack([np.full(n, 0.3 * tr.tilt[2]), 0.02 * np.sin(tau), 0.01 * pos[:, 2]], axis=1)
     quat = np.concatenate([angles, -np.sqrt(1.0 - (angles**2).sum(axis=1, keepdims=True))], axis=1)
-    pose = np.concatenate([xyz + rng.normal(0, 2e-4, (n, 3)), quat], axis=1)
+    return np.concatenate([xyz + rng.normal(0, 2e-4, (n, 3)), quat], axis=1)
+
+
+def _render(config: SynthConfig, tr: _Trial, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The four CSV tables of one handover (rows at config.rate_hz, crossing near row 400)."""
+    t_cross = _crossing_time(tr)
+    n, dt = _ROWS, 1.0 / config.rate_hz
+    shift = rng.uniform(-1.0, 1.0)
+    tau = t_cross + (np.arange(n) - _CROSSING_ROW + shift) * dt
+    _draw_events(config, tr, rng, t_cross, tau[0], tau[-1])
+    pos, acc = _motion(tr, tau)
+    grip_giver, grip_taker = _clean_grips(tr, tau, acc)
+    giver_env, taker_env = _envelopes(tr, tau)
+    share = _ramp(tau / tr.transfer_time)
+    carried_giver = giver_env * (1.0 - share)
+    carried_taker = taker_env * share
+    envelopes, carried = (giver_env, taker_env), (carried_giver, carried_taker)
+    wrench = _interaction_wrench(config, tr, rng, tau, acc, share, envelopes, carried)
+    giver = _handle_reading(config, rng, tau, grip_giver, carried_giver, tr.mass)
+    taker = _handle_reading(config, rng, tau, grip_taker, carried_taker, tr.mass)
+    pose = _baton_pose(tr, rng, tau, pos)
     return {INTERACTION_FILE: wrench, GIVER_FILE: giver, TAKER_FILE: taker, POSE_FILE: pose}
 
 
