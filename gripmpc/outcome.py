@@ -257,16 +257,11 @@ def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:
     release = _release_and_transfer(s)
     accel, jerk = _accel_jerk_peaks(s, config)
     both = giver & taker
-    F_t = _smoothed(s["taker_force_on_baton_W"], t, config.filter_window)
-    pull = np.linalg.norm(np.c_[F_t[:, :2], np.maximum(F_t[:, 2] - weight, 0.0)], axis=1)  # (n,)
+    pull = _taker_pull(s, config, weight)
 
     giver_holds = bool(giver[end].all() and not taker[end].any())
     taker_holds = bool(taker[end].all() and not giver[end].any())
-    speed = None
-    if taker_holds:
-        speed = _speed_relative_to(s, "H", end, config)
-    elif giver_holds:
-        speed = _speed_relative_to(s, "G", end, config)
+    speed = _holder_speed(s, end, config, giver_holds=giver_holds, taker_holds=taker_holds)
 
     metrics = {
         "outcome": None,
@@ -300,6 +295,25 @@ def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:
     )
     metrics.update(outcome=outcome, transferred=outcome == "transferred", dropped=outcome == "dropped")
     return Verdict(outcome=outcome, metrics=metrics, reason=reason)
+
+
+def _taker_pull(s: dict, c: JudgeConfig, weight: float) -> np.ndarray:
+    """(n,) the taker's pull on the baton [N]: its smoothed force in W, less the weight ``weight`` [N] it
+    may lift (horizontal parts and the upward part beyond the weight)."""
+    F_t = _smoothed(s["taker_force_on_baton_W"], s["t"], c.filter_window)
+    return np.linalg.norm(np.c_[F_t[:, :2], np.maximum(F_t[:, 2] - weight, 0.0)], axis=1)  # (n,)
+
+
+def _holder_speed(
+    s: dict, end: np.ndarray, c: JudgeConfig, *, giver_holds: bool, taker_holds: bool
+) -> float | None:
+    """The baton's speed [m/s] relative to the hand that alone holds it in the rest window ``end`` (None:
+    no single holder)."""
+    if taker_holds:
+        return _speed_relative_to(s, "H", end, c)
+    if giver_holds:
+        return _speed_relative_to(s, "G", end, c)
+    return None
 
 
 def _classify(
