@@ -250,6 +250,24 @@ def add_wrist_sensing(
     return sensor, trigger
 
 
+def _controller_signals(sensor, trigger, policy, controller, actuator, taker) -> dict:
+    """The output ports the recorder logs beside the ground truth: what the controller saw and did, and the
+    taker's signals, by their ``signals.npz`` names."""
+    return {
+        "wrench_G": sensor.GetOutputPort("wrench"),
+        "release": trigger.GetOutputPort("release"),
+        "grip_reference": policy.GetOutputPort("grip_force_reference"),
+        "grip_command": controller.GetOutputPort("grip_force_command"),
+        "grip_applied": actuator.GetOutputPort("grip_force"),
+        **taker_signals(taker),
+        **(
+            {"controller_status": controller.GetOutputPort("status")}
+            if controller.HasOutputPort("status")
+            else {}
+        ),
+    }
+
+
 def build_handover_diagram(
     scenario: HandoverScenario, *, meshcat: Meshcat | None = None, forecaster=None
 ) -> HandoverDiagram:
@@ -283,26 +301,8 @@ def build_handover_diagram(
         policy=policy,
         true_mu=s.baton.mu,
     )
-    recorder = add_recorder(
-        builder,
-        plant,
-        scene_graph,
-        scene,
-        signals={
-            "wrench_G": sensor.GetOutputPort("wrench"),
-            "release": trigger.GetOutputPort("release"),
-            "grip_reference": policy.GetOutputPort("grip_force_reference"),
-            "grip_command": controller.GetOutputPort("grip_force_command"),
-            "grip_applied": actuator.GetOutputPort("grip_force"),
-            **taker_signals(taker),
-            **(
-                {"controller_status": controller.GetOutputPort("status")}
-                if controller.HasOutputPort("status")
-                else {}
-            ),
-        },
-        period=s.output.log_period,
-    )
+    signals = _controller_signals(sensor, trigger, policy, controller, actuator, taker)
+    recorder = add_recorder(builder, plant, scene_graph, scene, signals=signals, period=s.output.log_period)
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(

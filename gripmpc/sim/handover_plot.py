@@ -31,28 +31,12 @@ def giver_slip_mm(signals: dict, config: JudgeConfig | None = None) -> np.ndarra
     return slip
 
 
-def handover_figure(signals: dict, verdict: Verdict, *, title: str = "", abort_s: float | None = None):
-    """The figure of :func:`plot_handover` (a matplotlib Figure; the caller closes it).
-
-    Panels: grips [N] per finger; the giver's and taker's load shares (``gripmpc.outcome.giver_load_share``,
-    ``taker_load_share``: the vertical force of each hand's fingers on the baton over its weight m g); the
-    slip in the giver's fingers [mm] (:func:`giver_slip_mm`) with the judge's yank threshold. Every panel
-    marks the release start, the abort and the giver's last contact; the legend of the top panel names
-    them, and an abort also gets a marker on the taker's grip.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s, m = signals, verdict.metrics
+def _grip_panel(ax, s: dict, abort_s: float | None) -> None:
+    """Grips per finger [N]: reference, command, applied, the plant's squeeze and no-slip grip, taker's."""
     t = s["t"]
     R_WG = s["gripper_rotation_W"]
     F_giver_G = np.einsum("kji,kj->ki", R_WG, s["giver_force_on_baton_W"])  # R_GW F_W
     floor_true = no_slip_floor(F_giver_G, parallel_jaw(mu=float(s["mu"])), 1.0)
-
-    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
-    ax = axes[0]
     ax.plot(t, s["grip_reference"], label="reference (release policy)", lw=1.5)
     ax.plot(t, s["grip_command"], label="command", lw=1.2)
     ax.plot(t, s["grip_applied"], label="applied grip (actuator)", lw=1.2)
@@ -71,17 +55,31 @@ def handover_figure(signals: dict, verdict: Verdict, *, title: str = "", abort_s
             label="taker aborts",
         )
     ax.set_ylabel("grip per finger [N]")
-    ax = axes[1]
+
+
+def _share_panel(ax, s: dict) -> None:
+    """The giver's and the taker's load shares (of m g)."""
+    t = s["t"]
     ax.plot(t, giver_load_share(s), label="giver's load share (plant)", lw=1.5)
     ax.plot(t, taker_load_share(s), label="taker's load share (plant)", lw=1.5)
     ax.set_ylabel("share of m g")
     ax.legend(fontsize=7)
-    ax = axes[2]
-    ax.plot(t, giver_slip_mm(s), label="baton centre in G, along x_G and z_G, while the giver holds", lw=1.2)
+
+
+def _slip_panel(ax, s: dict) -> None:
+    """The slip in the giver's fingers [mm] and the judge's yank threshold."""
+    ax.plot(
+        s["t"], giver_slip_mm(s), label="baton centre in G, along x_G and z_G, while the giver holds", lw=1.2
+    )
     ax.axhline(JudgeConfig().yank_slip_mm, color="tab:red", lw=0.9, ls=":", label="yanked above this")
     ax.set_ylabel("slip in the giver's fingers [mm]")
     ax.set_xlabel("time [s]")
     ax.legend(fontsize=7)
+
+
+def _mark_events(axes, m: dict, abort_s: float | None) -> None:
+    """A grid and a dashed line at the release start, the abort and the last giver contact [s] on every panel;
+    the top panel's legend names them."""
     events = (
         ("release starts", m.get("release_start_s"), "tab:green"),
         ("taker aborts", abort_s, "tab:red"),
@@ -99,6 +97,28 @@ def handover_figure(signals: dict, verdict: Verdict, *, title: str = "", abort_s
                     label=f"{label} ({when:.2f} s)" if a is axes[0] else None,
                 )
     axes[0].legend(fontsize=7, ncol=2)
+
+
+def handover_figure(signals: dict, verdict: Verdict, *, title: str = "", abort_s: float | None = None):
+    """The figure of :func:`plot_handover` (a matplotlib Figure; the caller closes it).
+
+    Panels: grips [N] per finger; the giver's and taker's load shares (``gripmpc.outcome.giver_load_share``,
+    ``taker_load_share``: the vertical force of each hand's fingers on the baton over its weight m g); the
+    slip in the giver's fingers [mm] (:func:`giver_slip_mm`) with the judge's yank threshold. Every panel
+    marks the release start, the abort and the giver's last contact; the legend of the top panel names
+    them, and an abort also gets a marker on the taker's grip.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s, m = signals, verdict.metrics
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    _grip_panel(axes[0], s, abort_s)
+    _share_panel(axes[1], s)
+    _slip_panel(axes[2], s)
+    _mark_events(axes, m, abort_s)
     slip = m.get("max_slip_mm")
     reason = "\n".join(textwrap.wrap(f"outcome: {verdict.outcome} — {verdict.reason}", 110))
     fig.suptitle(

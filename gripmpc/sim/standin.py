@@ -54,6 +54,31 @@ class StandInDiagram:
     recorder: object
 
 
+def _add_command_receiver(builder: DiagramBuilder, s, c: HardwareConfig, period: float) -> WsgCommandReceiver:
+    """The WSG command receiver: commands -> grip command [N], holding ``hold_grip`` before the first."""
+    return builder.AddNamedSystem(
+        "wsg_command_receiver",
+        WsgCommandReceiver(
+            period=period,
+            force_per_grip=c.force_per_grip,
+            open_position_mm=c.open_position_mm,
+            force_scale=c.stand_in.force_scale,
+            initial_grip=s.controller.hold_grip,
+        ),
+    )
+
+
+def _add_senders(builder: DiagramBuilder, c: HardwareConfig, sensor, actuator, plant, scene):
+    """The wrench sender (the wrist sensor's wrench as messages) and the WSG status sender (the actuator's
+    grip and the giver's finger state); returns (wrench sender, status sender)."""
+    wrench_tx = builder.AddNamedSystem("wrench_sender", WrenchSender(stamp_unit=c.wrench_stamp_unit))
+    builder.Connect(sensor.GetOutputPort("wrench"), wrench_tx.GetInputPort("wrench"))
+    status_tx = builder.AddNamedSystem("wsg_status_sender", WsgStatusSender(force_per_grip=c.force_per_grip))
+    builder.Connect(actuator.GetOutputPort("grip_force"), status_tx.GetInputPort("grip_force"))
+    builder.Connect(plant.get_state_output_port(scene.giver), status_tx.GetInputPort("finger_state"))
+    return wrench_tx, status_tx
+
+
 def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
     """The robot half of a handover: plant, taker, sensor and a simulated WSG, with message ports.
 
@@ -84,26 +109,16 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
     plant, scene_graph, scene = add_handover_plant(builder, s)
     taker = add_taker(builder, plant, scene, s)
     sensor, trigger = add_wrist_sensing(builder, plant, scene, s)
-    receiver = builder.AddNamedSystem(
-        "wsg_command_receiver",
-        WsgCommandReceiver(
-            period=mpc.dt,
-            force_per_grip=c.force_per_grip,
-            open_position_mm=c.open_position_mm,
-            force_scale=c.stand_in.force_scale,
-            initial_grip=s.controller.hold_grip,
-        ),
-    )
+    # The simulated WSG: commands in, the simulation's own grip actuator on the giver's fingers.
+    receiver = _add_command_receiver(builder, s, c, mpc.dt)
     actuator = builder.AddNamedSystem(
         "grip_actuator", make_grip_actuator(s.controller)
     )  # the simulation's own
     builder.Connect(receiver.GetOutputPort("grip_force_command"), actuator.GetInputPort("grip_force_command"))
     builder.Connect(actuator.GetOutputPort("finger_forces"), plant.get_actuation_input_port(scene.giver))
-    wrench_tx = builder.AddNamedSystem("wrench_sender", WrenchSender(stamp_unit=c.wrench_stamp_unit))
-    builder.Connect(sensor.GetOutputPort("wrench"), wrench_tx.GetInputPort("wrench"))
-    status_tx = builder.AddNamedSystem("wsg_status_sender", WsgStatusSender(force_per_grip=c.force_per_grip))
-    builder.Connect(actuator.GetOutputPort("grip_force"), status_tx.GetInputPort("grip_force"))
-    builder.Connect(plant.get_state_output_port(scene.giver), status_tx.GetInputPort("finger_state"))
+    # The messages out: the wrist wrench and the WSG's status.
+    wrench_tx, status_tx = _add_senders(builder, c, sensor, actuator, plant, scene)
+    # The ground truth and what the stand-in saw and did.
     recorder = add_recorder(
         builder,
         plant,
@@ -118,6 +133,7 @@ def build_standin_diagram(scenario, config: HardwareConfig) -> StandInDiagram:
         },
         period=s.output.log_period,
     )
+    # The boundary.
     builder.ExportInput(receiver.GetInputPort("command_messages"), "command_messages")
     builder.ExportOutput(wrench_tx.GetOutputPort("force_torque"), "force_torque")
     builder.ExportOutput(status_tx.GetOutputPort("wsg_status"), "wsg_status")
