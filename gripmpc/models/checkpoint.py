@@ -146,6 +146,53 @@ def _check_plain(value: Any, where: str) -> None:
     )
 
 
+def _read_config(config: Any) -> dict:
+    """A checkpoint's ``config``, checked field by field, with the fields added since format 1 filled in.
+
+    Raises:
+        TypeError, ValueError: naming the field that is missing, extra or of the wrong type or range.
+    """
+    if not isinstance(config, dict):
+        raise TypeError("config: expected a dict")
+    fields = {f.name: f.type for f in dc.fields(ForecasterConfig)}
+    config = {**_LATER_FIELDS, **config}  # written before these fields existed: their old meaning
+    if set(config) != set(fields):
+        raise ValueError(f"config: expected keys {sorted(fields)}, got {sorted(config)}")
+    if not isinstance(config["mass_input"], bool):
+        raise TypeError(f"config.mass_input: expected a bool, got {config['mass_input']!r}")
+    for key in ("input_size", "hidden_size", "num_layers", "horizon"):
+        if not isinstance(config[key], int) or isinstance(config[key], bool):
+            raise TypeError(f"config.{key}: expected an int, got {config[key]!r}")
+    if not isinstance(config["rate_hz"], (int, float)) or not config["rate_hz"] > 0:
+        raise ValueError(f"config.rate_hz: expected a positive number, got {config['rate_hz']!r}")
+    return config
+
+
+def _read_normalizer(norm: Any, config: ForecasterConfig) -> Normalizer:
+    """A checkpoint's ``norm``: input and grip means and standard deviations (and the mass's, if the model
+    reads it), of the model's input size.
+
+    Raises:
+        KeyError, TypeError, ValueError: naming the entry that is missing or of the wrong shape or sign.
+    """
+    if not isinstance(norm, dict):
+        raise TypeError("norm: expected a dict")
+    n_in = config.input_size
+    mass = {k: float(_vector(norm, k, ())) for k in ("mass_mean", "mass_std") if k in norm}
+    if config.mass_input and len(mass) != 2:
+        raise KeyError("norm.mass_mean/mass_std (the model reads the held mass)")
+    normalizer = Normalizer(
+        mean=_vector(norm, "mean", (n_in,)),
+        std=_vector(norm, "std", (n_in,)),
+        grip_mean=float(_vector(norm, "grip_mean", ())),
+        grip_std=float(_vector(norm, "grip_std", ())),
+        **mass,
+    )
+    if not (normalizer.std > 0).all() or not normalizer.grip_std > 0 or not normalizer.mass_std > 0:
+        raise ValueError("norm: standard deviations must be > 0")
+    return normalizer
+
+
 def load_checkpoint(path: str | Path) -> Checkpoint:
     """Load a checkpoint written by :func:`save_checkpoint`.
 
@@ -167,38 +214,9 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
             raise ValueError(f"expected a dict, got {type(blob).__name__}")
         if blob.get("format") != FORMAT:
             raise ValueError(f"format: expected {FORMAT!r}, got {blob.get('format')!r}")
-        config = blob["config"]
-        if not isinstance(config, dict):
-            raise TypeError("config: expected a dict")
-        fields = {f.name: f.type for f in dc.fields(ForecasterConfig)}
-        config = {**_LATER_FIELDS, **config}  # written before these fields existed: their old meaning
-        if set(config) != set(fields):
-            raise ValueError(f"config: expected keys {sorted(fields)}, got {sorted(config)}")
-        if not isinstance(config["mass_input"], bool):
-            raise TypeError(f"config.mass_input: expected a bool, got {config['mass_input']!r}")
-        for key in ("input_size", "hidden_size", "num_layers", "horizon"):
-            if not isinstance(config[key], int) or isinstance(config[key], bool):
-                raise TypeError(f"config.{key}: expected an int, got {config[key]!r}")
-        if not isinstance(config["rate_hz"], (int, float)) or not config["rate_hz"] > 0:
-            raise ValueError(f"config.rate_hz: expected a positive number, got {config['rate_hz']!r}")
-        model = GripLSTM(ForecasterConfig(**config))
+        model = GripLSTM(ForecasterConfig(**_read_config(blob["config"])))
         model.load_state_dict(blob["model"], strict=True)
-        norm = blob["norm"]
-        if not isinstance(norm, dict):
-            raise TypeError("norm: expected a dict")
-        n_in = model.config.input_size
-        mass = {k: float(_vector(norm, k, ())) for k in ("mass_mean", "mass_std") if k in norm}
-        if model.config.mass_input and len(mass) != 2:
-            raise KeyError("norm.mass_mean/mass_std (the model reads the held mass)")
-        normalizer = Normalizer(
-            mean=_vector(norm, "mean", (n_in,)),
-            std=_vector(norm, "std", (n_in,)),
-            grip_mean=float(_vector(norm, "grip_mean", ())),
-            grip_std=float(_vector(norm, "grip_std", ())),
-            **mass,
-        )
-        if not (normalizer.std > 0).all() or not normalizer.grip_std > 0 or not normalizer.mass_std > 0:
-            raise ValueError("norm: standard deviations must be > 0")
+        normalizer = _read_normalizer(blob["norm"], model.config)
         for name, p in model.state_dict().items():
             if not torch.isfinite(p).all():
                 raise ValueError(f"model.{name}: non-finite weights")
