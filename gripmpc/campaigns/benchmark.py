@@ -69,6 +69,46 @@ def _metric_by_index(records: list[dict], name: str, runs: int) -> list:
     return [by_index.get(i) for i in range(runs)]
 
 
+def _check_policies(policies: list[str], default_policy: str) -> None:
+    """Raise a ValueError naming a policy that is unknown or repeated, or a default not among them."""
+    from gripmpc.systems.policies import POLICIES
+
+    for name in policies:
+        if name not in POLICIES:
+            raise ValueError(f"--policies: unknown policy {name!r}; expected some of {tuple(POLICIES)}")
+    if len(set(policies)) != len(policies) or not policies:
+        raise ValueError(f"--policies: expected distinct policy names, got {policies}")
+    if default_policy not in policies:
+        raise ValueError(f"--policies: the default policy {default_policy!r} must be among {policies}")
+
+
+def _infeasible_summary(split: dict) -> dict:
+    """The runs that are not feasible, of one policy's feasibility.json: count, outcomes, reasons by class."""
+    reasons: dict[str, int] = {}
+    for reason in split["infeasible_reasons"].values():
+        reasons[reason_class(reason)] = reasons.get(reason_class(reason), 0) + 1
+    return {
+        "runs": split["infeasible"]["runs"],
+        "outcomes": split["infeasible"]["outcomes"],
+        "reasons": dict(sorted(reasons.items(), key=lambda item: -item[1])),
+    }
+
+
+def _paired_differences(records: dict, policies: list[str], default_policy: str, runs: int) -> dict:
+    """metric -> policy -> :func:`paired_difference` against ``default_policy`` over the same draws."""
+    return {
+        metric: {
+            name: paired_difference(
+                _metric_by_index(records[name], metric, runs),
+                _metric_by_index(records[default_policy], metric, runs),
+            )
+            for name in policies
+            if name != default_policy
+        }
+        for metric in PAIRED_METRICS
+    }
+
+
 def run_benchmark(
     spec: CampaignSpec,
     policies: list[str],
@@ -100,15 +140,7 @@ def run_benchmark(
     Raises:
         ValueError: naming the policy that is unknown or repeated, or a default policy not among them.
     """
-    from gripmpc.systems.policies import POLICIES
-
-    for name in policies:
-        if name not in POLICIES:
-            raise ValueError(f"--policies: unknown policy {name!r}; expected some of {tuple(POLICIES)}")
-    if len(set(policies)) != len(policies) or not policies:
-        raise ValueError(f"--policies: expected distinct policy names, got {policies}")
-    if default_policy not in policies:
-        raise ValueError(f"--policies: the default policy {default_policy!r} must be among {policies}")
+    _check_policies(policies, default_policy)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summaries, feasible, infeasible, records = {}, {}, {}, {}
@@ -129,26 +161,9 @@ def run_benchmark(
         summaries[name] = json.loads(written["summary"].read_text())
         split = json.loads(written["feasibility"].read_text())
         feasible[name] = split["feasible"]
-        reasons: dict[str, int] = {}
-        for reason in split["infeasible_reasons"].values():
-            reasons[reason_class(reason)] = reasons.get(reason_class(reason), 0) + 1
-        infeasible[name] = {
-            "runs": split["infeasible"]["runs"],
-            "outcomes": split["infeasible"]["outcomes"],
-            "reasons": dict(sorted(reasons.items(), key=lambda item: -item[1])),
-        }
+        infeasible[name] = _infeasible_summary(split)
         records[name] = campaign.records
-    paired = {
-        metric: {
-            name: paired_difference(
-                _metric_by_index(records[name], metric, runs),
-                _metric_by_index(records[default_policy], metric, runs),
-            )
-            for name in policies
-            if name != default_policy
-        }
-        for metric in PAIRED_METRICS
-    }
+    paired = _paired_differences(records, policies, default_policy, runs)
     result = {
         "spec": spec.source,
         "seed": spec.seed,
