@@ -63,10 +63,9 @@ from pydrake.systems.primitives import VectorLogSink
 
 from gripmpc.outcome import JudgeConfig
 from gripmpc.sim.diagram import add_handover_plant, add_taker
-from gripmpc.sim.human_taker import TakerPhase, grip_for_load
 from gripmpc.sim.scenario import HandoverScenario
 from gripmpc.sim.scene import set_baton_mass_properties
-from gripmpc.sim.taker import _min_jerk
+from gripmpc.sim.taker_step import TakerPhase, grip_for_load, min_jerk
 
 _LOG_PERIOD = 1.0 / 120.0  # [s] the baton and hand poses are judged at the loggers' rate of a handover
 _FIRM = (TakerPhase.TAKING, TakerPhase.WITHDRAWING, TakerPhase.TUGGING, TakerPhase.DONE)  # grip is firm
@@ -167,7 +166,7 @@ class GentleGiver(LeafSystem):
         torque, force = self._lift(context)
         let_go = context.get_discrete_state(self._let_go).GetAtIndex(0)
         if np.isfinite(let_go):
-            left = 1.0 - float(_min_jerk(context.get_time(), let_go, self._release)[0])
+            left = 1.0 - float(min_jerk(context.get_time(), let_go, self._release)[0])
             torque, force = left * torque, left * force
         support = ExternallyAppliedSpatialForce()
         support.body_index = self._baton

@@ -6,6 +6,8 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from gripmpc.sim.taker_step import TakerPhase, min_jerk
+
 _BLOCK = 1000  # script samples computed at once (see ScriptedTaker._row)
 
 
@@ -49,34 +51,6 @@ class TakerConfig:
     felt_time_constant: float = 0.05
     stiffness: float = 2000.0  # [N/m] of the taker hand carriage's PD (its arm's impedance)
     damping: float = 100.0  # [N s/m] of the taker hand carriage's PD
-
-
-def _min_jerk(t, start: float, duration: float):
-    """Minimum-jerk blend s(t) in [0, 1] from ``start`` over ``duration`` [s], and its rate ds/dt [1/s].
-
-    ``t`` may be a float or an array of times (then both results are arrays of its shape).
-    """
-    if isinstance(t, float | int | np.floating):  # one time: the same IEEE operations on Python floats
-        t, start, duration = float(t), float(start), float(duration)  # (numpy's scalar calls cost ~1 us each)
-        if duration <= 0:
-            return (1.0 if t >= start else 0.0), 0.0
-        tau = min(max((t - start) / duration, 0.0), 1.0)  # np.clip of a scalar, NaN kept
-        return tau**3 * (10 - 15 * tau + 6 * tau**2), 30 * tau**2 * (1 - tau) ** 2 / duration
-    t = np.asarray(t, dtype=float)
-    if duration <= 0:
-        return np.where(t >= start, 1.0, 0.0), np.zeros_like(t)
-    tau = np.clip((t - start) / duration, 0.0, 1.0)
-    s = tau**3 * (10 - 15 * tau + 6 * tau**2)
-    ds = 30 * tau**2 * (1 - tau) ** 2 / duration
-    return s, ds
-
-
-def _min_jerk_acceleration(t: float, start: float, duration: float) -> float:
-    """d²s/dt² [1/s²] of :func:`_min_jerk`'s blend at time ``t`` (0 outside the blend)."""
-    if duration <= 0 or not start < t < start + duration:
-        return 0.0
-    tau = (t - start) / duration
-    return 60 * tau * (1 - tau) * (1 - 2 * tau) / duration**2
 
 
 def validate_taker(config: TakerConfig, abort_time: float | None) -> None:
@@ -174,8 +148,6 @@ class ScriptedTaker(LeafSystem):
         Raises:
             ValueError: naming the field or argument that is out of range.
         """
-        from gripmpc.sim.human_taker import TakerPhase  # here: human_taker imports this module
-
         super().__init__()
         self._phases = TakerPhase
         self._config = dc.replace(config or TakerConfig())
@@ -222,7 +194,7 @@ class ScriptedTaker(LeafSystem):
         load, push and pull the arm still gives."""
         if self._abort is None:
             return np.ones_like(np.asarray(t, dtype=float))
-        return 1.0 - _min_jerk(t, self._abort, self._config.release_duration)[0]
+        return 1.0 - min_jerk(t, self._abort, self._config.release_duration)[0]
 
     def _given(self, given: float | None) -> float:
         """The time [s] the giver has the load again after the abort: ``given``, or by default the abort
@@ -244,9 +216,9 @@ class ScriptedTaker(LeafSystem):
         t = np.asarray(t, dtype=float)
 
         def script(t):
-            s_reach, ds_reach = _min_jerk(t, c.reach_start, c.contact_time - c.reach_start)
-            s_lift, ds_lift = _min_jerk(t, c.lift_time, c.lift_duration)
-            s_pull, ds_pull = _min_jerk(t, c.lift_time, c.pull_duration)
+            s_reach, ds_reach = min_jerk(t, c.reach_start, c.contact_time - c.reach_start)
+            s_lift, ds_lift = min_jerk(t, c.lift_time, c.lift_duration)
+            s_pull, ds_pull = min_jerk(t, c.lift_time, c.pull_duration)
             px = c.start_x * (1 - s_reach) + c.pull_distance * s_pull
             vx = -c.start_x * ds_reach + c.pull_distance * ds_pull
             return px, c.grasp_height + c.lift_height * s_lift, vx, c.lift_height * ds_lift
@@ -255,7 +227,7 @@ class ScriptedTaker(LeafSystem):
         if self._abort is not None:  # after an abort: no more lift or pull; it stays, then withdraws
             x_a, z_a, _, _ = script(self._abort)
             after = t >= self._abort
-            s_w, ds_w = _min_jerk(t, self._given(given) + c.withdraw_delay, c.withdraw_duration)
+            s_w, ds_w = min_jerk(t, self._given(given) + c.withdraw_delay, c.withdraw_duration)
             px = np.where(after, x_a + (c.start_x - x_a) * s_w, px)
             vx = np.where(after, (c.start_x - x_a) * ds_w, vx)
             pz = np.where(after, z_a, pz)
@@ -267,8 +239,8 @@ class ScriptedTaker(LeafSystem):
         """The taker's commanded grip [N] per finger at time(s) ``t`` [s] (0 while open); after an abort it
         falls over release_duration from ``given`` (see :meth:`carriage`)."""
         c = self._config
-        opening = _min_jerk(t, self._given(given), c.release_duration)[0]
-        return c.grip * _min_jerk(t, c.contact_time, c.close_duration)[0] * (1.0 - opening)
+        opening = min_jerk(t, self._given(given), c.release_duration)[0]
+        return c.grip * min_jerk(t, c.contact_time, c.close_duration)[0] * (1.0 - opening)
 
     def load(self, t, *, hold: float = math.inf):
         """Upward force [N] the taker's arm adds to carry the baton at time(s) ``t`` [s]; after an abort it
@@ -276,17 +248,17 @@ class ScriptedTaker(LeafSystem):
         load_duration to load_share x the baton's weight."""
         c = self._config
         carried = c.load_share * self._baton_weight
-        s = _min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
-        return carried * (s * self._support(t) + _min_jerk(t, hold, c.load_duration)[0])
+        s = min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
+        return carried * (s * self._support(t) + min_jerk(t, hold, c.load_duration)[0])
 
     def horizontal(self, t):
         """Force [N] along +x_W the taker's arm adds at time(s) ``t`` [s]: a push towards the giver while it
         closes its fingers, then a pull that grows with the load it takes (as in the Handovers@RPL data: tared
         f_z < 0 at the touch, then > 0)."""
         c = self._config
-        closing = _min_jerk(t, c.contact_time, c.close_duration)[0]
+        closing = min_jerk(t, c.contact_time, c.close_duration)[0]
         push = c.push * 4.0 * closing * (1.0 - closing)  # a bump, 0 -> push -> 0 over the close
-        pull = c.pull * _min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
+        pull = c.pull * min_jerk(t, c.contact_time + c.load_delay, c.load_duration)[0]
         return (pull - push) * self._support(t)
 
     def sample_many(self, t: np.ndarray, *, given: float | None = None, hold: float = math.inf) -> np.ndarray:

@@ -253,9 +253,7 @@ def validate_human_taker(config: HumanTakerConfig, abort_time: float | None) -> 
 def min_jerk(t, start: float, duration: float):
     """Minimum-jerk blend s(t) in [0, 1] from ``start`` over ``duration`` [s], and its rate ds/dt [1/s].
 
-    ``t`` may be a float or an array of times (then both results are arrays of its shape). The same
-    operations as :func:`gripmpc.sim.taker._min_jerk` (that module imports pydrake), so results agree bit for
-    bit.
+    ``t`` may be a float or an array of times (then both results are arrays of its shape).
     """
     if isinstance(t, float | int | np.floating):  # one time: the same IEEE operations on Python floats
         t, start, duration = float(t), float(start), float(duration)  # (numpy's scalar calls cost ~1 us each)

@@ -16,7 +16,8 @@ from gripmpc.sim.human_taker import TakerPhase, held_on_after_abort
 from gripmpc.sim.run import simulate
 from gripmpc.sim.scenario import expected_outcome, load_scenario
 from gripmpc.sim.scene import add_handover_scene, set_baton_mass_properties, set_default_poses
-from gripmpc.sim.taker import ScriptedTaker, TakerConfig, _min_jerk, _min_jerk_acceleration
+from gripmpc.sim.taker import ScriptedTaker, TakerConfig
+from gripmpc.sim.taker_step import min_jerk, min_jerk_acceleration
 from gripmpc.systems.actuator import GripActuator
 
 G = 9.81
@@ -135,17 +136,17 @@ def test_the_taker_takes_the_baton_when_the_giver_lets_go():
     assert left.get_translation(context) > 0.05 and right.get_translation(context) < -0.05  # giver open
 
 
-def test_the_min_jerk_acceleration_is_the_second_derivative_of_the_blend():
+def test_themin_jerk_acceleration_is_the_second_derivative_of_the_blend():
     """Central second differences of the blend s(t) over 0.5 s from t = 1 s, and 0 outside it."""
     h = 1e-4
     for t in np.linspace(1.01, 1.49, 25):
-        s = [float(_min_jerk(t + d, 1.0, 0.5)[0]) for d in (-h, 0.0, h)]
-        assert _min_jerk_acceleration(t, 1.0, 0.5) == pytest.approx(
+        s = [float(min_jerk(t + d, 1.0, 0.5)[0]) for d in (-h, 0.0, h)]
+        assert min_jerk_acceleration(t, 1.0, 0.5) == pytest.approx(
             (s[0] - 2 * s[1] + s[2]) / h**2, rel=1e-4, abs=1e-3
         )
-    assert _min_jerk_acceleration(0.9, 1.0, 0.5) == _min_jerk_acceleration(1.6, 1.0, 0.5) == 0.0
-    assert _min_jerk_acceleration(1.2, 1.0, 0.0) == 0.0  # no blend: a step
-    assert _min_jerk_acceleration(1.0 + 0.5 * (3 - 3**0.5) / 6, 1.0, 0.5) == pytest.approx(
+    assert min_jerk_acceleration(0.9, 1.0, 0.5) == min_jerk_acceleration(1.6, 1.0, 0.5) == 0.0
+    assert min_jerk_acceleration(1.2, 1.0, 0.0) == 0.0  # no blend: a step
+    assert min_jerk_acceleration(1.0 + 0.5 * (3 - 3**0.5) / 6, 1.0, 0.5) == pytest.approx(
         5.7735 / 0.25, rel=1e-4
     )
 
