@@ -10,8 +10,7 @@ reason, the metrics), handover.png, replay.html (a Meshcat replay, open it in a 
 Examples:
     python examples/handover_diagram.py --out out/demo                   # the default 0.8 kg handover
     python examples/handover_diagram.py --scenario heavy_baton            # `gripmpc scenario list` lists them
-    python examples/handover_diagram.py --set controller.release_policy=hold         # a giver that never lets
-    go
+    python examples/handover_diagram.py --set controller.release_policy=hold  # a giver that never lets go
 
 Exit status: 0 when the run ends in its scenario's expected outcome, 1 otherwise, 2 on a bad scenario.
 """
@@ -38,9 +37,7 @@ def run(scenario, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     # 1. The diagram: the plant (gripper, baton, the person's hand), the wrist sensor, the release trigger
     #    and policy, the grip MPC and actuator, the simulated person, and the recorder of the plant's truth.
-    meshcat = (
-        start_meshcat() if scenario.output.replay else None
-    )  # private, on localhost: records replay.html
+    meshcat = start_meshcat() if scenario.output.replay else None  # on localhost: records replay.html
     handles = build_handover_diagram(scenario, meshcat=meshcat)
     # 2. Simulate it as any Drake diagram.
     context = handles.create_context()
