@@ -34,16 +34,10 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from gripmpc.data.handover import RATE_HZ, giver_hold_tare
+from gripmpc.control.trigger_step import TriggerParams, TriggerState, trigger_step
+from gripmpc.data.handover import RATE_HZ
 
 log = logging.getLogger(__name__)
-
-_N_VALID = 0  # valid samples seen
-_N_CAL = 1  # samples recorded for calibration
-_CALIBRATED = 2  # 0/1
-_THRESHOLD = 3  # [N]
-_COUNT = 4  # consecutive valid samples above the threshold
-_N_SCALARS = 5
 
 
 @dc.dataclass
@@ -110,7 +104,8 @@ class ReleaseTrigger(LeafSystem):
     State (discrete, updated every 1/120 s, offset 0): group 0 the release flag (1), 1 the detection
     statistics (3), 2 the memory, one vector (fewer Python-Drake crossings per tick): the calibration samples
     in G (n × 6), the tare in G (6), the scalars (counters, calibrated flag, threshold, persistence count), in
-    this order. The design is in the module docstring.
+    this order: :class:`gripmpc.control.trigger_step.TriggerState`, stepped by
+    :func:`gripmpc.control.trigger_step.trigger_step`. The design is in the module docstring.
 
     Args:
         config: settings (None = defaults).
@@ -127,18 +122,21 @@ class ReleaseTrigger(LeafSystem):
         config = copy.deepcopy(config)  # ours: later edits of the caller's object do not leak in
         _validate(config)
         self._config = config
-        self._skip = round(config.calibration_start * RATE_HZ)
-        self._n_cal = round(config.calibration_duration * RATE_HZ)
+        self._params = TriggerParams(
+            skip=round(config.calibration_start * RATE_HZ),
+            n_cal=round(config.calibration_duration * RATE_HZ),
+            k=config.k,
+            weight_fraction=config.weight_fraction,
+            threshold_floor=config.threshold_floor,
+            persistence=config.persistence,
+        )
         self.period = 1.0 / RATE_HZ
 
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
-        self._release = self.DeclareDiscreteState(np.zeros(1))
-        self._detection = self.DeclareDiscreteState(np.zeros(3))
-        n_samples = self._n_cal * 6
-        self._m_samples = slice(0, n_samples)
-        self._m_tare = slice(n_samples, n_samples + 6)
-        self._m_scalars = slice(n_samples + 6, n_samples + 6 + _N_SCALARS)
-        self._memory = self.DeclareDiscreteState(np.zeros(n_samples + 6 + _N_SCALARS))
+        initial = TriggerState.initial(self._params)
+        self._release = self.DeclareDiscreteState(np.array([initial.release]))
+        self._detection = self.DeclareDiscreteState(initial.detection)
+        self._memory = self.DeclareDiscreteState(initial.pack_memory())
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("release", self._release)
         self.DeclareStateOutputPort("detection", self._detection)
@@ -148,61 +146,32 @@ class ReleaseTrigger(LeafSystem):
         """A copy of the settings in use."""
         return dc.replace(self._config)
 
+    def _state(self, context) -> TriggerState:
+        """The trigger's named state in ``context`` (a copy)."""
+        return TriggerState.unpack(
+            context.get_discrete_state(self._release).GetAtIndex(0),
+            context.get_discrete_state(self._detection).get_value(),
+            context.get_discrete_state(self._memory).get_value(),
+            self._params,
+        )
+
     def threshold(self, context) -> float:
         """Calibrated threshold [N] on ‖f − f_tare‖ in ``context`` (inf until calibrated)."""
-        s = context.get_discrete_state(self._memory).get_value()[self._m_scalars]
-        return float(s[_THRESHOLD]) if s[_CALIBRATED] else math.inf
+        s = self._state(context)
+        return float(s.threshold) if s.calibrated else math.inf
 
     def tare(self, context) -> np.ndarray:
         """(6,) the calibrated tare [N, N·m] in G (zeros until calibrated)."""
-        return context.get_discrete_state(self._memory).get_value()[self._m_tare].copy()
+        return self._state(context).tare
 
     def _update(self, context, discrete_state) -> None:
-        memory = context.get_discrete_state(self._memory).get_value().copy()  # the views below write into it
-        s = memory[self._m_scalars]
-        w = np.asarray(self._wrench.Eval(context), dtype=float)
-        if not np.isfinite(w).all():
-            if s[_COUNT]:
-                s[_COUNT] = 0.0  # a dropout is no evidence of contact
-                discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
-            return
-        s[_N_VALID] += 1
-        cfg = self._config
-        if not s[_CALIBRATED]:
-            if s[_N_VALID] > self._skip:
-                samples = memory[self._m_samples].reshape(self._n_cal, 6)
-                samples[int(s[_N_CAL])] = w
-                s[_N_CAL] += 1
-                if s[_N_CAL] >= self._n_cal:
-                    tare = giver_hold_tare(samples)
-                    d_max = float(np.linalg.norm(samples[:, :3] - tare[:3], axis=1).max())
-                    cap = cfg.weight_fraction * float(np.linalg.norm(tare[:3]))
-                    s[_THRESHOLD] = max(cfg.threshold_floor, min(cfg.k * d_max, cap))
-                    s[_CALIBRATED] = 1.0
-                    memory[self._m_tare] = tare
-                    discrete_state.get_mutable_vector(self._detection).SetFromVector(
-                        [0.0, s[_THRESHOLD], 1.0]
-                    )
-                    log.info(
-                        "release trigger calibrated: tare %s, threshold %.3f N (largest deviation %.3f N)",
-                        np.round(tare, 3).tolist(),
-                        s[_THRESHOLD],
-                        d_max,
-                    )
-            discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
-            return
-        fx, fy, fz = w[:3].tolist()
-        tx, ty, tz = memory[self._m_tare][:3].tolist()
-        deviation = math.sqrt((fx - tx) ** 2 + (fy - ty) ** 2 + (fz - tz) ** 2)  # ||f - f_tare|| [N]
-        latched = context.get_discrete_state(self._release).GetAtIndex(0) >= 0.5
-        s[_COUNT] = s[_COUNT] + 1 if deviation > s[_THRESHOLD] else 0.0
-        if s[_COUNT] >= cfg.persistence and not latched:
-            discrete_state.get_mutable_vector(self._release).SetAtIndex(0, 1.0)
-            log.info(
-                "release: tared force %.3f N > %.3f N for %d samples", deviation, s[_THRESHOLD], s[_COUNT]
-            )
-        discrete_state.get_mutable_vector(self._detection).SetAtIndex(0, deviation)
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
+        old = self._state(context)
+        new = trigger_step(old, self._wrench.Eval(context), self._params, logger=log)
+        if new is old:
+            return  # nothing changed (a dropped sample with no count to reset)
+        discrete_state.get_mutable_vector(self._release).SetAtIndex(0, new.release)
+        discrete_state.get_mutable_vector(self._detection).SetFromVector(new.detection)
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(new.pack_memory())
 
 
 __all__ = ["ReleaseTrigger", "ReleaseTriggerConfig"]
