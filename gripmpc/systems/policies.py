@@ -41,7 +41,14 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S, giver_hold_tare
+from gripmpc.control.policy_step import (
+    LoadShareParams,
+    LoadShareState,
+    PolicyState,
+    observe_load_share,
+    policy_step,
+)
+from gripmpc.data.handover import RATE_HZ, TARE_WINDOW_S
 
 log = logging.getLogger(__name__)
 
@@ -50,13 +57,6 @@ POLICIES = ("lstm", "lstm_frozen", "constant_forecast", "threshold", "loadshare"
 
 FORECASTING_POLICIES = ("lstm", "lstm_frozen", "constant_forecast")
 """The policies that run :class:`~gripmpc.systems.predictor.GripForcePredictor` (its config, its horizon)."""
-
-# Indices into the memory state group shared by every policy (a policy appends its own slots after them).
-_RELEASED = 0  # release has started (latched, 0/1)
-_ELAPSED = 1  # ticks since release started (0 on the release tick); dropped samples count
-_N_COMMON = 2
-
-_HELD_LOAD_MIN = 1e-6  # [N] below this |L_hold| there is no held load to share (see LoadShareRelease)
 
 
 @dc.dataclass
@@ -108,7 +108,8 @@ class _ReleasePolicy(LeafSystem):
 
     State (discrete, updated every 1/120 s, offset 0): group 0 the reference (horizon,), group 1 the memory,
     one vector: the release latch, the ticks since release started, then the policy's own slots
-    (``_extra_memory``).
+    (:class:`gripmpc.control.policy_step.PolicyState` or a subclass, stepped by
+    :func:`gripmpc.control.policy_step.policy_step`).
     """
 
     _clocked = False  # True: a time-based profile, whose clock advances on a dropped wrench sample
@@ -125,7 +126,7 @@ class _ReleasePolicy(LeafSystem):
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self._release = self.DeclareVectorInputPort("release", 1)
         self._reference = self.DeclareDiscreteState(np.full(self._horizon, float(config.hold_grip)))
-        self._memory = self.DeclareDiscreteState(np.concatenate([np.zeros(_N_COMMON), self._extra_memory()]))
+        self._memory = self.DeclareDiscreteState(self._initial_state().pack())
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("grip_force_reference", self._reference)
 
@@ -141,37 +142,39 @@ class _ReleasePolicy(LeafSystem):
 
     def released(self, context) -> bool:
         """Whether release has started (latched) in ``context``."""
-        return bool(context.get_discrete_state(self._memory).GetAtIndex(_RELEASED))
+        return bool(self._state(context).released)
 
-    def _extra_memory(self) -> np.ndarray:
-        """Initial values of the policy's own memory slots (after the common ones)."""
-        return np.zeros(0)
+    def _initial_state(self) -> PolicyState:
+        """The memory before the first tick."""
+        return PolicyState()
 
-    def _observe(self, memory: np.ndarray, wrench: np.ndarray, release_now: bool) -> None:
-        """Take a valid wrench sample (6,) into ``memory`` (in place), before the latch is updated."""
+    def _state(self, context) -> PolicyState:
+        """The named memory in ``context`` (a copy)."""
+        return PolicyState.unpack(context.get_discrete_state(self._memory).get_value())
 
-    def _profile(self, memory: np.ndarray) -> np.ndarray:
-        """(horizon,) the reference [N] for the updated ``memory`` (finite, >= 0)."""
+    def _observe(self, state: PolicyState, wrench: np.ndarray, release_now: bool) -> None:
+        """Take a valid wrench sample (6,) into ``state`` (in place), before the latch is updated."""
+
+    def _profile(self, state: PolicyState) -> np.ndarray:
+        """(horizon,) the reference [N] for the updated ``state`` (finite, >= 0)."""
         raise NotImplementedError
 
     def _update(self, context, discrete_state) -> None:
-        memory = context.get_discrete_state(self._memory).get_value().copy()
         w = np.asarray(self._wrench.Eval(context), dtype=float)
-        if np.isfinite(w).all():
-            release_now = float(self._release.Eval(context)[0]) >= 0.5  # NaN >= 0.5 is False
-            self._observe(memory, w, release_now)
-            if memory[_RELEASED]:
-                memory[_ELAPSED] += 1
-            elif release_now:
-                memory[_RELEASED] = 1.0
-                memory[_ELAPSED] = 0.0
-                log.info("%s: release starts", type(self).__name__)
-        elif self._clocked and memory[_RELEASED]:
-            memory[_ELAPSED] += 1  # dropped sample: only the clock of a time-based profile moves
-        else:
+        release = float(self._release.Eval(context)[0]) if np.isfinite(w).all() else math.nan
+        new = policy_step(
+            self._state(context),
+            w,
+            release,
+            clocked=self._clocked,
+            observe=self._observe,
+            logger=log,
+            name=type(self).__name__,
+        )
+        if new is None:
             return  # dropped sample: every state held
-        discrete_state.get_mutable_vector(self._reference).SetFromVector(self._profile(memory))
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
+        discrete_state.get_mutable_vector(self._reference).SetFromVector(self._profile(new))
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(new.pack())
 
 
 class HoldRelease(_ReleasePolicy):
@@ -186,7 +189,7 @@ class HoldRelease(_ReleasePolicy):
         ValueError: on a bad config field (named ``policy.<field>``).
     """
 
-    def _profile(self, memory: np.ndarray) -> np.ndarray:
+    def _profile(self, state: PolicyState) -> np.ndarray:
         return np.full(self._horizon, float(self._config.hold_grip))
 
 
@@ -203,8 +206,8 @@ class ThresholdRelease(_ReleasePolicy):
         ValueError: on a bad config field (named ``policy.<field>``).
     """
 
-    def _profile(self, memory: np.ndarray) -> np.ndarray:
-        return np.full(self._horizon, 0.0 if memory[_RELEASED] else float(self._config.hold_grip))
+    def _profile(self, state: PolicyState) -> np.ndarray:
+        return np.full(self._horizon, 0.0 if state.released else float(self._config.hold_grip))
 
 
 class RampRelease(_ReleasePolicy):
@@ -229,20 +232,12 @@ class RampRelease(_ReleasePolicy):
         super().__init__(config)
         self._ticks = np.arange(self._horizon, dtype=float)  # j
 
-    def _profile(self, memory: np.ndarray) -> np.ndarray:
+    def _profile(self, state: PolicyState) -> np.ndarray:
         hold = float(self._config.hold_grip)
-        if not memory[_RELEASED]:
+        if not state.released:
             return np.full(self._horizon, hold)
-        t = (memory[_ELAPSED] + self._ticks) * self.period  # [s] since release started, per element
+        t = (state.elapsed + self._ticks) * self.period  # [s] since release started, per element
         return hold * np.clip(1.0 - t / self._config.ramp_duration, 0.0, 1.0)
-
-
-# Slots of LoadShareRelease's memory, after the common ones.
-_N_VALID = _N_COMMON  # valid samples seen
-_CALIBRATED = _N_COMMON + 1  # the held load is known (0/1)
-_SHARE = _N_COMMON + 2  # load share of the last valid sample after release (1 before)
-_HELD = slice(_N_COMMON + 3, _N_COMMON + 6)  # held load L_hold [N] in G
-_BUFFER = _N_COMMON + 6  # start of the trailing buffer of wrench samples in G (n × 6, oldest first)
 
 
 class LoadShareRelease(_ReleasePolicy):
@@ -284,44 +279,29 @@ class LoadShareRelease(_ReleasePolicy):
     def __init__(self, config: ReleasePolicyConfig | None = None):
         self._n_buf = round(TARE_WINDOW_S * RATE_HZ)  # giver_hold_tare's window [samples]; sizes the state
         super().__init__(config)
-        self._skip = round(self._config.loadshare_calibration_start * RATE_HZ)
-        self._n_cal = round(self._config.loadshare_calibration_duration * RATE_HZ)
+        self._params = LoadShareParams(
+            skip=round(self._config.loadshare_calibration_start * RATE_HZ),
+            n_cal=round(self._config.loadshare_calibration_duration * RATE_HZ),
+        )
 
-    def _extra_memory(self) -> np.ndarray:
-        extra = np.zeros(6 + 6 * self._n_buf)
-        extra[_SHARE - _N_COMMON] = 1.0
-        return extra
+    def _initial_state(self) -> LoadShareState:
+        return LoadShareState.initial(self._n_buf)
+
+    def _state(self, context) -> LoadShareState:
+        return LoadShareState.unpack(context.get_discrete_state(self._memory).get_value(), self._n_buf)
 
     def held_load(self, context) -> np.ndarray:
         """(3,) the calibrated held load L_hold [N] in G (zeros until calibrated)."""
-        return context.get_discrete_state(self._memory).get_value()[_HELD].copy()
+        return self._state(context).held
 
-    def _observe(self, memory: np.ndarray, wrench: np.ndarray, release_now: bool) -> None:
-        memory[_N_VALID] += 1
-        buf = memory[_BUFFER:].reshape(self._n_buf, 6)  # a view: writes go into memory
-        buf[:-1] = buf[1:]
-        buf[-1] = wrench
-        if not memory[_CALIBRATED]:
-            on_time = memory[_N_VALID] - self._skip >= self._n_cal  # the calibration window is complete
-            if on_time or release_now:
-                n = min(self._n_cal if on_time else int(memory[_N_VALID]), self._n_buf)
-                memory[_HELD] = giver_hold_tare(buf[-n:])[:3]
-                memory[_CALIBRATED] = 1.0
-                log.info(
-                    "load share calibrated%s: held load %s N",
-                    "" if on_time else " early, at release",
-                    np.round(memory[_HELD], 3).tolist(),
-                )
-        if memory[_RELEASED] or release_now:
-            held = memory[_HELD]
-            norm2 = float(held @ held)
-            memory[_SHARE] = float(wrench[:3] @ held) / norm2 if norm2 >= _HELD_LOAD_MIN**2 else 1.0
+    def _observe(self, state: LoadShareState, wrench: np.ndarray, release_now: bool) -> None:
+        observe_load_share(state, wrench, release_now, self._params, logger=log)
 
-    def _profile(self, memory: np.ndarray) -> np.ndarray:
+    def _profile(self, state: LoadShareState) -> np.ndarray:
         cfg = self._config
-        if not memory[_RELEASED]:
+        if not state.released:
             return np.full(self._horizon, float(cfg.hold_grip))
-        share = min(max(cfg.loadshare_gain * memory[_SHARE], 0.0), 1.0)
+        share = min(max(cfg.loadshare_gain * state.share, 0.0), 1.0)
         return np.full(self._horizon, max(cfg.hold_grip * share + cfg.loadshare_offset, 0.0))
 
 
