@@ -75,14 +75,16 @@ from drake import (
     lcmt_schunk_wsg_command,
     lcmt_schunk_wsg_status,
 )
+from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from gripmpc.data.handover import GRIP_THRESHOLD, RATE_HZ
+from gripmpc.hardware.wrench_step import COUNT_FIELDS, WrenchParams, WrenchState, wrench_step
 
 log = logging.getLogger(__name__)
 
-WRENCH_COUNTS = ("accepted", "duplicated", "out_of_order", "late", "rejected", "stale_events")
+WRENCH_COUNTS = COUNT_FIELDS
 """Entries of :class:`WrenchReceiver`'s ``counts`` output, in order."""
 
 STAMP_UNITS = {"ms": 1e-3, "us": 1e-6}
@@ -104,18 +106,6 @@ a factor 32 needs an error of about 1 s."""
 
 MONITOR_FLAGS = ("status_fresh", "force_short", "fingers_moving", "force_short_events", "slip_events")
 """Entries of :class:`WsgStatusMonitor`'s ``monitor`` output, in order."""
-
-# WrenchReceiver state: held wrench (6), newest stamp [counts], sample time of the held wrench [s] (its
-# arrival time on this clock), clock offset estimate [s], stale flag, then the counts; then the stamp
-# check: the first stamp taken [counts] and its arrival [s], the stamps taken, the stamps' rate [s/s] (NaN
-# until estimated), the mismatch flag.
-_W_HELD = slice(0, 6)
-_W_UTIME, _W_SAMPLE, _W_OFFSET, _W_STALE = 6, 7, 8, 9
-_W_COUNTS = slice(10, 10 + len(WRENCH_COUNTS))
-_W_FIRST_STAMP, _W_FIRST_ARRIVAL, _W_TAKEN, _W_RATE, _W_MISMATCH = range(
-    10 + len(WRENCH_COUNTS), 15 + len(WRENCH_COUNTS)
-)
-_W_SIZE = 15 + len(WRENCH_COUNTS)
 
 
 def _rows(port, context, width: int) -> np.ndarray:
@@ -237,7 +227,9 @@ class WrenchReceiver(LeafSystem):
 
     State (one discrete group, updated every ``period`` s at offset 0): the held wrench (6), the newest
     timestamp [counts], the held sample's time [s], the clock offset [s], the stale flag, the counts (6),
-    then the stamp check (first stamp [counts] and its arrival [s], stamps taken, rate, mismatch flag).
+    then the stamp check (first stamp [counts] and its arrival [s], stamps taken, rate, mismatch flag):
+    :class:`gripmpc.hardware.wrench_step.WrenchState`, stepped by
+    :func:`gripmpc.hardware.wrench_step.wrench_step`.
     """
 
     def __init__(
@@ -282,6 +274,19 @@ class WrenchReceiver(LeafSystem):
             raise ValueError(f"clock_drift: expected a finite number >= 0, got {clock_drift!r}")
         self._drift = float(clock_drift)
         self._set_sensor_frame(R_GS, p_GS, sign, tare)
+        self._params = WrenchParams(
+            period=self._period,
+            stale_after=self._stale_after,
+            max_force=self._max_force,
+            max_torque=self._max_torque,
+            drift=self._drift,
+            stamp_s=self._stamp_s,
+            X=self._X,
+            tare=self._tare,
+            check_samples=STAMP_CHECK_SAMPLES,
+            check_span=STAMP_CHECK_SPAN,
+            misfits=lambda rate: stamp_unit_report(rate, stamp_unit) is not None,
+        )
         self._declare_state_and_ports()
 
     def _set_sensor_frame(self, R_GS, p_GS, sign, tare) -> None:
@@ -305,17 +310,10 @@ class WrenchReceiver(LeafSystem):
     def _declare_state_and_ports(self) -> None:
         """The messages input, the state (see the class docstring), its next-state cache, and the outputs."""
         self._input = self.DeclareAbstractInputPort("wrench_messages", AbstractValue.Make(np.zeros((0, 7))))
-        state0 = np.zeros(_W_SIZE)
-        state0[_W_HELD] = np.nan
-        state0[_W_UTIME] = -math.inf
-        state0[_W_SAMPLE] = -math.inf
-        state0[_W_OFFSET] = math.inf
-        state0[_W_STALE] = 1.0
-        state0[_W_RATE] = np.nan
-        self._state = self.DeclareDiscreteState(state0)
+        self._state = self.DeclareDiscreteState(WrenchState.initial().pack())
         self._next = self.DeclareCacheEntry(
             "next_state",
-            ValueProducer(allocate=lambda: AbstractValue.Make(state0.copy()), calc=self._calc_next),
+            ValueProducer(allocate=lambda: AbstractValue.Make(WrenchState.initial()), calc=self._calc_next),
             prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()},
         )
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
@@ -346,13 +344,13 @@ class WrenchReceiver(LeafSystem):
     def newest_timestamp(self, context) -> float:
         """The newest ``timestamp`` [counts of ``stamp_unit``] taken (accepted or late) in this system's
         context; -inf: none."""
-        return float(context.get_discrete_state(self._state).GetAtIndex(_W_UTIME))
+        return float(self._state_of(context).utime)
 
     def stamp_check(self, context) -> tuple[float, bool]:
         """The stamps' rate [s/s] (NaN until estimated) and whether it misfits ``stamp_unit``, in this
         system's context (its state: what the last update decided)."""
-        s = context.get_discrete_state(self._state).get_value()
-        return float(s[_W_RATE]), bool(s[_W_MISMATCH])
+        s = self._state_of(context)
+        return float(s.rate), bool(s.mismatch)
 
     def stamp_report(self, context) -> str | None:
         """:func:`stamp_unit_report` of the stamps' rate in this system's context (None: fits, or unknown)."""
@@ -361,97 +359,67 @@ class WrenchReceiver(LeafSystem):
 
     def to_gripper_frame(self, w_S: np.ndarray) -> np.ndarray:
         """(6,) sensor wrench [N, N·m] in S -> the wrench the gripper applies, in G about G, tared."""
-        return self._X @ w_S - self._tare
+        return self._params.to_gripper_frame(w_S)
+
+    def _state_of(self, context) -> WrenchState:
+        """The named state in ``context`` (a copy)."""
+        return WrenchState.unpack(context.get_discrete_state(self._state).get_value())
 
     def _calc_next(self, context, value) -> None:
         """The state after this tick (pure: the update stores it, the outputs read it)."""
-        s = context.get_discrete_state(self._state).get_value().copy()
-        t = context.get_time()
-        counts = s[_W_COUNTS]  # view
-        s[_W_OFFSET] += self._drift * self._period  # relax the offset estimate (see the class docstring)
-        for row in _rows(self._input, context, 7):
-            stamp, w_S = row[0], row[1:]
-            if not (
-                np.isfinite(w_S).all()
-                and math.isfinite(stamp)
-                and np.linalg.norm(w_S[:3]) <= self._max_force
-                and np.linalg.norm(w_S[3:]) <= self._max_torque
-            ):
-                counts[4] += 1  # rejected
-                continue
-            if stamp <= s[_W_UTIME]:
-                counts[1 if stamp == s[_W_UTIME] else 2] += 1  # duplicated / out of order
-                continue
-            s[_W_UTIME] = stamp
-            self._check_stamps(s, stamp, t)
-            if s[_W_MISMATCH]:
-                continue  # the unit is wrong: no sample is used (see the class docstring)
-            s[_W_OFFSET] = min(s[_W_OFFSET], t - stamp * self._stamp_s)
-            sample_time = stamp * self._stamp_s + s[_W_OFFSET]  # when it was taken, on this clock
-            if t - sample_time > self._stale_after:
-                counts[3] += 1  # late
-                continue
-            counts[0] += 1
-            s[_W_HELD] = self.to_gripper_frame(w_S)
-            s[_W_SAMPLE] = sample_time
-        if s[_W_MISMATCH]:
-            s[_W_HELD], s[_W_SAMPLE] = np.nan, -math.inf  # nothing held: stale, but not a stale event
-        stale = not (t - s[_W_SAMPLE] <= self._stale_after)
-        if stale and not s[_W_STALE] and counts[0] > 0 and not s[_W_MISMATCH]:
-            counts[5] += 1
-        s[_W_STALE] = float(stale)
-        value.set_value(s)
-
-    def _check_stamps(self, s: np.ndarray, stamp: float, t: float) -> None:
-        """Count a newer stamp taken at ``t`` [s] into the stamp check (in place on the state ``s``)."""
-        if s[_W_TAKEN] == 0:
-            s[_W_FIRST_STAMP], s[_W_FIRST_ARRIVAL] = stamp, t
-        s[_W_TAKEN] += 1
-        span = t - s[_W_FIRST_ARRIVAL]
-        if math.isnan(s[_W_RATE]) and s[_W_TAKEN] >= STAMP_CHECK_SAMPLES and span >= STAMP_CHECK_SPAN - 1e-9:
-            s[_W_RATE] = (stamp - s[_W_FIRST_STAMP]) * self._stamp_s / span
-            s[_W_MISMATCH] = float(stamp_unit_report(float(s[_W_RATE]), self._unit) is not None)
+        rows = _rows(self._input, context, 7)
+        value.set_value(wrench_step(self._state_of(context), rows, context.get_time(), self._params))
 
     def _update(self, context, discrete_state) -> None:
-        old = context.get_discrete_state(self._state).get_value()
+        old = self._state_of(context)
         new = self._next.Eval(context)
-        if new[_W_MISMATCH] and not old[_W_MISMATCH]:
-            log.error("%s", stamp_unit_report(float(new[_W_RATE]), self._unit))
-        elif new[_W_STALE] and not old[_W_STALE] and not new[_W_MISMATCH]:
+        if new.mismatch and not old.mismatch:
+            log.error("%s", stamp_unit_report(float(new.rate), self._unit))
+        elif new.stale and not old.stale and not new.mismatch:
             log.warning(
                 "wrist wrench stale (no usable message for more than %.0f ms): holding the grip, no release",
                 self._stale_after * 1e3,
             )
-        elif old[_W_STALE] and not new[_W_STALE] and old[_W_COUNTS][0] > 0:
-            log.info("wrist wrench fresh again after %.0f ms", (context.get_time() - old[_W_SAMPLE]) * 1e3)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+        elif old.stale and not new.stale and old.accepted > 0:
+            log.info("wrist wrench fresh again after %.0f ms", (context.get_time() - old.sample) * 1e3)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new.pack())
 
     def _calc_wrench(self, context, output) -> None:
         s = self._next.Eval(context)
-        output.SetFromVector(np.full(6, np.nan) if s[_W_STALE] else s[_W_HELD])
+        output.SetFromVector(np.full(6, np.nan) if s.stale else s.held)
 
     def _calc_valid(self, context, output) -> None:
-        output.SetAtIndex(0, 0.0 if self._next.Eval(context)[_W_STALE] else 1.0)
+        output.SetAtIndex(0, 0.0 if self._next.Eval(context).stale else 1.0)
 
     def _calc_age(self, context, output) -> None:
-        s = self._next.Eval(context)
-        age = context.get_time() - s[_W_SAMPLE]
+        age = context.get_time() - self._next.Eval(context).sample
         output.SetAtIndex(0, age if math.isfinite(age) else math.nan)
 
     def _calc_counts(self, context, output) -> None:
-        output.SetFromVector(self._next.Eval(context)[_W_COUNTS])
+        output.SetFromVector(self._next.Eval(context).counts)
 
     def _calc_stamp_check(self, context, output) -> None:
         s = self._next.Eval(context)
-        output.SetFromVector([s[_W_RATE], s[_W_MISMATCH]])
+        output.SetFromVector([s.rate, s.mismatch])
 
 
-# WsgStatusMonitor state: width [m], force [N], speed [m/s], newest utime [us], arrival time [s], time the
-# force has been short [s], force-short flag, moving flag, force-short events, slip events, time the model's
-# fingers closed [s] (inf while open).
-_S_WIDTH, _S_FORCE, _S_SPEED, _S_UTIME, _S_ARRIVAL = 0, 1, 2, 3, 4
-_S_SHORT_TIME, _S_SHORT, _S_MOVING, _S_SHORT_EVENTS, _S_SLIP_EVENTS, _S_CLOSED = 5, 6, 7, 8, 9, 10
-_S_SIZE = 11
+WsgMonitorState = namedview(
+    "WsgMonitorState",
+    [
+        "width",  # [m] finger separation of the newest status (NaN before the first)
+        "force",  # [N] its actual force (the WSG's sum of both fingers)
+        "speed",  # [m/s] its finger speed
+        "utime",  # [us] its utime (-inf: none)
+        "arrival",  # [s] its arrival on this clock (-inf: none)
+        "short_time",  # [s] how long the force has been short
+        "short",  # force-short flag (0/1)
+        "moving",  # fingers-moving flag (0/1)
+        "short_events",  # force-short events
+        "slip_events",  # slip events
+        "closed",  # [s] when the model's fingers closed (inf while open)
+    ],
+)
+"""The named view of :class:`WsgStatusMonitor`'s state vector (one discrete group, in this order)."""
 
 
 class WsgStatusMonitor(LeafSystem):
@@ -480,7 +448,9 @@ class WsgStatusMonitor(LeafSystem):
             the newest status (NaN before the first).
         output ``monitor``: (5,) :data:`MONITOR_FLAGS` (0/1 flags, then running event counts).
 
-    State: one discrete group, updated every ``period`` s at offset 0.
+    State: one discrete group of 11, updated every ``period`` s at offset 0, read and written through the
+    ``WsgMonitorState`` named view of this module (width, force, speed, utime, arrival, short_time, short,
+    moving, short_events, slip_events, closed).
     """
 
     def __init__(
@@ -510,11 +480,11 @@ class WsgStatusMonitor(LeafSystem):
         self._input = self.DeclareAbstractInputPort("status_messages", AbstractValue.Make(np.zeros((0, 4))))
         self._expected = self.DeclareVectorInputPort("expected_grip", 1)
         self._fingers = self.DeclareVectorInputPort("finger_forces", 2)
-        state0 = np.zeros(_S_SIZE)
-        state0[[_S_WIDTH, _S_FORCE, _S_SPEED]] = np.nan
-        state0[[_S_UTIME, _S_ARRIVAL]] = -math.inf
-        state0[_S_CLOSED] = math.inf
-        self._state = self.DeclareDiscreteState(state0)
+        state0 = WsgMonitorState.Zero()
+        state0.width = state0.force = state0.speed = np.nan
+        state0.utime = state0.arrival = -math.inf
+        state0.closed = math.inf
+        self._state = self.DeclareDiscreteState(state0[:])
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         state_only = {self.xd_ticket()}
         self.DeclareVectorOutputPort("gripper", 3, self._calc_gripper, prerequisites_of_calc=state_only)
@@ -523,55 +493,54 @@ class WsgStatusMonitor(LeafSystem):
         )
 
     def _update(self, context, discrete_state) -> None:
-        s = context.get_discrete_state(self._state).get_value().copy()
+        s = WsgMonitorState(context.get_discrete_state(self._state).get_value().copy())
         t = context.get_time()
         for utime, position_mm, force, speed_mm_per_s in _rows(self._input, context, 4):
-            if not utime > s[_S_UTIME]:
+            if not utime > s.utime:
                 continue
-            s[_S_UTIME] = utime
-            s[_S_ARRIVAL] = t
-            s[_S_WIDTH] = 1e-3 * position_mm
-            s[_S_FORCE] = force
-            s[_S_SPEED] = 1e-3 * speed_mm_per_s
+            s.utime = utime
+            s.arrival = t
+            s.width = 1e-3 * position_mm
+            s.force = force
+            s.speed = 1e-3 * speed_mm_per_s
         if self._fingers.Eval(context)[0] > 0.0:
-            s[_S_CLOSED] = math.inf  # open
-        elif s[_S_CLOSED] == math.inf:
-            s[_S_CLOSED] = t
+            s.closed = math.inf  # open
+        elif s.closed == math.inf:
+            s.closed = t
         checked = (
-            s[_S_ARRIVAL] >= s[_S_CLOSED] + self._settle - 1e-9
-            and t - s[_S_ARRIVAL] <= self._stale_after
-            and np.isfinite(s[[_S_FORCE, _S_SPEED]]).all()
+            s.arrival >= s.closed + self._settle - 1e-9
+            and t - s.arrival <= self._stale_after
+            and math.isfinite(s.force)
+            and math.isfinite(s.speed)
         )
         want = self._ratio * float(self._expected.Eval(context)[0])
-        short_now = bool(checked and s[_S_FORCE] < (1.0 - self._tolerance) * want)
-        s[_S_SHORT_TIME] = s[_S_SHORT_TIME] + self._period if short_now else 0.0
-        short = s[_S_SHORT_TIME] > self._settle + 1e-9
+        short_now = bool(checked and s.force < (1.0 - self._tolerance) * want)
+        s.short_time = s.short_time + self._period if short_now else 0.0
+        short = s.short_time > self._settle + 1e-9
         # Holding: the model expects a grip (at least the data set's 1 N contact threshold) and the gripper
         # reports a squeeze; fingers that open after a release, or pads that relax as the grip falls to 0,
         # move without anything slipping.
-        holding = want >= self._ratio * GRIP_THRESHOLD and s[_S_FORCE] > 0.0
-        moving = bool(checked and holding and abs(s[_S_SPEED]) * 1e3 > self._slip_speed)
-        if short and not s[_S_SHORT]:
-            s[_S_SHORT_EVENTS] += 1
+        holding = want >= self._ratio * GRIP_THRESHOLD and s.force > 0.0
+        moving = bool(checked and holding and abs(s.speed) * 1e3 > self._slip_speed)
+        if short and not s.short:
+            s.short_events += 1
+            log.warning("gripper force not reached: %.2f N of %.2f N for %.2f s", s.force, want, self._settle)
+        if moving and not s.moving:
+            s.slip_events += 1
             log.warning(
-                "gripper force not reached: %.2f N of %.2f N for %.2f s", s[_S_FORCE], want, self._settle
+                "gripper fingers moving at %.1f mm/s while holding: the object may slip", s.speed * 1e3
             )
-        if moving and not s[_S_MOVING]:
-            s[_S_SLIP_EVENTS] += 1
-            log.warning(
-                "gripper fingers moving at %.1f mm/s while holding: the object may slip", s[_S_SPEED] * 1e3
-            )
-        s[_S_SHORT], s[_S_MOVING] = float(short), float(moving)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(s)
+        s.short, s.moving = float(short), float(moving)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(s[:])
 
     def _calc_gripper(self, context, output) -> None:
-        s = context.get_discrete_state(self._state).get_value()
-        output.SetFromVector(s[[_S_WIDTH, _S_FORCE, _S_SPEED]])
+        s = WsgMonitorState(context.get_discrete_state(self._state).get_value())
+        output.SetFromVector([s.width, s.force, s.speed])
 
     def _calc_monitor(self, context, output) -> None:
-        s = context.get_discrete_state(self._state).get_value()
-        fresh = context.get_time() - s[_S_ARRIVAL] <= self._stale_after
-        output.SetFromVector([float(fresh), s[_S_SHORT], s[_S_MOVING], s[_S_SHORT_EVENTS], s[_S_SLIP_EVENTS]])
+        s = WsgMonitorState(context.get_discrete_state(self._state).get_value())
+        fresh = context.get_time() - s.arrival <= self._stale_after
+        output.SetFromVector([float(fresh), s.short, s.moving, s.short_events, s.slip_events])
 
 
 class WsgCommandSender(LeafSystem):
