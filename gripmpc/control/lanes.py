@@ -226,23 +226,56 @@ def predictor_step(
     p = params
     w = np.asarray(wrench, dtype=float)
     if not np.isfinite(w).all():  # dropped sample: hold every state but the clock of a frozen profile
-        if state.released and p.frozen:
-            s = state.copy()
-            s.elapsed += 1
-            return s, played(s.profile, s.scale, s.elapsed, p.horizon), forecast
-        return state, reference, forecast
+        return _dropped(state, reference, forecast, p)
     release_now = float(release) >= 0.5  # NaN >= 0.5 is False
-
     s = state.copy()
-    # trailing 100 ms tare buffer (oldest first)
+    _buffer(s, w, p)
+    released = bool(s.released)
+    lane_forecast = _stream_lanes(s, w, release_now, released, p, forecaster)
+    if lane_forecast is None:
+        logger.warning("forecaster returned non-finite values; sample skipped")
+        return state, reference, forecast  # never let a NaN into the state or the reference
+    lead = _lead(s, released)
+    new_forecast = lane_forecast[lead] if lead >= 0 else np.array(forecast, dtype=float)
+    following = _following(s, new_forecast, lead, released, p)
+    if release_now and not released and lead >= 0:
+        _start_release(s, lead, new_forecast, following, p, logger)
+        released = True
+    if released:
+        s.elapsed += 1
+    return s, _reference(s, new_forecast, released, following, p), new_forecast
+
+
+def _dropped(
+    state: PredictorState, reference: np.ndarray, forecast: np.ndarray, p: LaneParams
+) -> tuple[PredictorState, np.ndarray, np.ndarray]:
+    """A dropped sample: every state held, except the clock of a frozen profile after release."""
+    if state.released and p.frozen:
+        s = state.copy()
+        s.elapsed += 1
+        return s, played(s.profile, s.scale, s.elapsed, p.horizon), forecast
+    return state, reference, forecast
+
+
+def _buffer(s: PredictorState, w: np.ndarray, p: LaneParams) -> None:
+    """Push a valid sample (6,) into the trailing 100 ms tare buffer (oldest first) and count it."""
     s.buffer[:-1] = s.buffer[1:]
     s.buffer[-1] = w
     s.n_buf = min(s.n_buf + 1, p.n_tare)
     s.n_valid += 1
-    released = bool(s.released)
-    nothing_armed = not (s.armed[0] or s.armed[1])
-    new_forecast = np.array(forecast, dtype=float)
 
+
+def _stream_lanes(
+    s: PredictorState, w: np.ndarray, release_now: bool, released: bool, p: LaneParams, forecaster
+) -> list | None:
+    """(Re-)arm the lanes that arm this sample and step every armed one (after release only the active
+    lane streams), in place on ``s``.
+
+    Returns:
+        Each lane's forecast (H,) [N], None for a lane that did not step; None instead if a lane's forecaster
+        returned a non-finite value (then ``s`` is not to be used).
+    """
+    nothing_armed = not (s.armed[0] or s.armed[1])
     lane_forecast = [None, None]
     for lane in (0, 1):
         if released and lane != int(s.active):
@@ -265,44 +298,58 @@ def predictor_step(
         s.age[lane] += 1.0
         lane_forecast[lane] = np.asarray(f, dtype=float)
         if not (np.isfinite(new_lstm).all() and np.isfinite(f).all()):
-            logger.warning("forecaster returned non-finite values; sample skipped")
-            return state, reference, forecast  # never let a NaN into the state or the reference
+            return None
+    return lane_forecast
 
+
+def _lead(s: PredictorState, released: bool) -> int:
+    """The lane whose forecast is used: the active one after release, else the older armed one (-1: none)."""
     if released:
-        lead = int(s.active)
-    else:
-        armed = [lane for lane in (0, 1) if s.armed[lane]]
-        lead = max(armed, key=lambda lane: s.age[lane]) if armed else -1
-    if lead >= 0:
-        new_forecast = lane_forecast[lead]
+        return int(s.active)
+    armed = [lane for lane in (0, 1) if s.armed[lane]]
+    return max(armed, key=lambda lane: s.age[lane]) if armed else -1
 
+
+def _following(s: PredictorState, forecast: np.ndarray, lead: int, released: bool, p: LaneParams) -> bool:
+    """Whether the reference follows the learned hold level f_hold; before release, update f_hold (in place)
+    with the lead lane's forecast (H,) [N]."""
     following = p.follows and lead >= 0
     if following and not released:  # f_hold: the forecast's own level on the hold
-        f0 = float(new_forecast[0])
+        f0 = float(forecast[0])
         s.hold_level = f0 if s.hold_level <= 0.0 else s.hold_level + p.hold_gain * (f0 - s.hold_level)
     # a forecaster whose own hold level is below min_forecast_start gives no level to follow
-    following = following and s.hold_level >= p.min_forecast_start
-    if release_now and not released and lead >= 0:
-        s.released = 1.0
-        s.active = float(lead)
-        s.window = float(s.age[lead])
-        level = float(s.hold_level) if following else float(new_forecast[0])
-        start = max(level, p.min_forecast_start)
-        s.scale = min(max(p.hold_grip / start, 0.0), p.max_scale)
-        s.elapsed = -1.0  # +1 below: 0 on the release tick
-        s.profile = np.array(new_forecast, dtype=float)
-        released = True
-        logger.info("release starts: lane %s, window %d samples, scale %.3f", "AB"[lead], s.window, s.scale)
+    return following and s.hold_level >= p.min_forecast_start
 
+
+def _start_release(
+    s: PredictorState,
+    lead: int,
+    forecast: np.ndarray,
+    following: bool,
+    p: LaneParams,
+    logger: logging.Logger,
+) -> None:
+    """Latch the release on lane ``lead`` (in place): its window, the scale, the frozen profile."""
+    s.released = 1.0
+    s.active = float(lead)
+    s.window = float(s.age[lead])
+    level = float(s.hold_level) if following else float(forecast[0])
+    start = max(level, p.min_forecast_start)
+    s.scale = min(max(p.hold_grip / start, 0.0), p.max_scale)
+    s.elapsed = -1.0  # +1 in predictor_step: 0 on the release tick
+    s.profile = np.array(forecast, dtype=float)
+    logger.info("release starts: lane %s, window %d samples, scale %.3f", "AB"[lead], s.window, s.scale)
+
+
+def _reference(
+    s: PredictorState, forecast: np.ndarray, released: bool, following: bool, p: LaneParams
+) -> np.ndarray:
+    """(H,) the grip reference [N] for the updated state and the lead lane's ``forecast`` (H,) [N]."""
     if released:
-        s.elapsed += 1
         if p.frozen:
-            new_reference = played(s.profile, s.scale, s.elapsed, p.horizon)
-        else:
-            new_reference = np.maximum(s.scale * new_forecast, 0.0)
-    elif following:  # the learned grip level, never above the hold grip
-        level = max(float(new_forecast[0]), 0.0) / float(s.hold_level)
-        new_reference = np.full(p.horizon, p.hold_grip * min(1.0, level))
-    else:
-        new_reference = np.full(p.horizon, p.hold_grip)
-    return s, new_reference, new_forecast
+            return played(s.profile, s.scale, s.elapsed, p.horizon)
+        return np.maximum(s.scale * forecast, 0.0)
+    if following:  # the learned grip level, never above the hold grip
+        level = max(float(forecast[0]), 0.0) / float(s.hold_level)
+        return np.full(p.horizon, p.hold_grip * min(1.0, level))
+    return np.full(p.horizon, p.hold_grip)
