@@ -56,15 +56,15 @@ import dataclasses as dc
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
 from gripmpc.outcome import JudgeConfig
 from gripmpc.sim.diagram import add_handover_plant, add_taker
 from gripmpc.sim.scenario import HandoverScenario
-from gripmpc.sim.scene import set_baton_mass_properties
+from gripmpc.sim.scene import HandoverScene, set_baton_mass_properties
 from gripmpc.sim.taker_step import TakerPhase, grip_for_load, min_jerk
 
 _LOG_PERIOD = 1.0 / 120.0  # [s] the baton and hand poses are judged at the loggers' rate of a handover
@@ -276,6 +276,39 @@ def check_taker_carry(
         taker=dc.replace(scenario.taker, abort_time=scenario.taker.abort_time if returns else None),
         output=dc.replace(scenario.output, replay=False),
     )
+    rig = _build(scenario, release, hold_still)
+    context, start = _simulate(rig, scenario, release, judge, settle, carry_limit)
+    return _judge(
+        rig.plant,
+        rig.scene,
+        rig.state_log.FindLog(context),
+        rig.phase_log.FindLog(context).data()[0],
+        taker_grip(scenario, rig.g),
+        start,
+        release,
+        judge,
+        scenario.simulation_duration,
+    )
+
+
+@dc.dataclass(frozen=True)
+class _Rig:
+    """The carry check's diagram and the parts of it that the check reads (see :func:`_build`)."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene: HandoverScene  # the handover scene's models and bodies
+    taker: LeafSystem  # the scenario's human taker
+    giver: GentleGiver
+    state_log: VectorLogSink  # the plant's state, every _LOG_PERIOD s
+    phase_log: VectorLogSink  # the taker's phase, every _LOG_PERIOD s
+    g: float  # [m/s²] the plant's gravity
+
+
+def _build(scenario: HandoverScenario, release: float, hold_still: bool) -> _Rig:
+    """The handover plant with the scenario's human taker, a :class:`GentleGiver` in place of the giver's
+    controller (letting go over ``release`` s; ``hold_still``: see :func:`check_taker_carry`), and loggers of
+    the plant's state and the taker's phase."""
     builder = DiagramBuilder()
     plant, _, scene = add_handover_plant(builder, scenario)
     g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
@@ -299,36 +332,42 @@ def check_taker_carry(
     builder.Connect(plant.get_state_output_port(), state_log.get_input_port())
     phase_log = builder.AddSystem(VectorLogSink(1, _LOG_PERIOD))
     builder.Connect(taker.GetOutputPort("phase"), phase_log.get_input_port())
-    diagram = builder.Build()
+    return _Rig(builder.Build(), plant, scene, taker, giver, state_log, phase_log, g)
 
-    context = diagram.CreateDefaultContext()
+
+def _simulate(
+    rig: _Rig,
+    scenario: HandoverScenario,
+    release: float,
+    judge: JudgeConfig,
+    settle: float,
+    carry_limit: float,
+):
+    """Simulate ``rig`` with the scenario's baton to the scenario's end, and on while the taker carries the
+    baton alone (see :func:`check_taker_carry`).
+
+    Returns:
+        (context, start): the diagram's context at the end (its loggers published), and when [s] the gentle
+        giver started to let go.
+    """
+    context = rig.diagram.CreateDefaultContext()
     set_baton_mass_properties(  # the scenario's baton, as in a handover (the SDF's is 0.8 kg)
-        plant,
-        plant.GetMyMutableContextFromRoot(context),
-        scene,
+        rig.plant,
+        rig.plant.GetMyMutableContextFromRoot(context),
+        rig.scene,
         mass=scenario.baton.mass,
         radius=scenario.baton.radius,
         length=scenario.baton.length,
     )
-    simulator = Simulator(diagram, context)
+    simulator = Simulator(rig.diagram, context)
     simulator.AdvanceTo(scenario.simulation_duration)
-    giver_context = giver.GetMyContextFromRoot(context)
-    start = float(giver.GetOutputPort("let_go").Eval(giver_context)[0])
+    giver_context = rig.giver.GetMyContextFromRoot(context)
+    start = float(rig.giver.GetOutputPort("let_go").Eval(giver_context)[0])
     if start + release <= scenario.simulation_duration - judge.rest_window:  # the taker carries it alone
         limit = scenario.simulation_duration + carry_limit
-        _carry_on(simulator, taker.GetOutputPort("phase"), phase_log.FindLog(context), limit, settle)
-    diagram.ForcedPublish(context)
-    return _judge(
-        plant,
-        scene,
-        state_log.FindLog(context),
-        phase_log.FindLog(context).data()[0],
-        taker_grip(scenario, g),
-        start,
-        release,
-        judge,
-        scenario.simulation_duration,
-    )
+        _carry_on(simulator, rig.taker.GetOutputPort("phase"), rig.phase_log.FindLog(context), limit, settle)
+    rig.diagram.ForcedPublish(context)
+    return context, start
 
 
 def _carry_on(simulator, phase_port, phase_log, limit: float, settle: float) -> None:
