@@ -59,8 +59,8 @@ class PolicyState:
         return cls(released=released, elapsed=elapsed)
 
     def copy(self) -> PolicyState:
-        """A copy (the arrays too)."""
-        return dc.replace(self)
+        """A copy (one constructor call: this runs every tick)."""
+        return PolicyState(self.released, self.elapsed)
 
 
 @dc.dataclass
@@ -115,8 +115,16 @@ class LoadShareState(PolicyState):
         )
 
     def copy(self) -> LoadShareState:
-        """A deep copy (the arrays too)."""
-        return dc.replace(self, held=self.held.copy(), buffer=self.buffer.copy())
+        """A deep copy (the arrays too; one constructor call: this runs every tick)."""
+        return LoadShareState(
+            self.released,
+            self.elapsed,
+            self.n_valid,
+            self.calibrated,
+            self.share,
+            self.held.copy(),
+            self.buffer.copy(),
+        )
 
 
 Observe = Callable[[PolicyState, np.ndarray, bool], None]

@@ -119,9 +119,17 @@ class TriggerState:
         )
 
     def copy(self) -> TriggerState:
-        """A deep copy (the arrays too)."""
-        return dc.replace(
-            self, detection=self.detection.copy(), samples=self.samples.copy(), tare=self.tare.copy()
+        """A deep copy (the arrays too; one constructor call, no field lookups: this runs every tick)."""
+        return TriggerState(
+            self.release,
+            self.detection.copy(),
+            self.samples.copy(),
+            self.tare.copy(),
+            self.n_valid,
+            self.n_cal,
+            self.calibrated,
+            self.threshold,
+            self.count,
         )
 
 

@@ -118,14 +118,13 @@ class WrenchState:
     @property
     def counts(self) -> np.ndarray:
         """(6,) the running counts in the order of :data:`COUNT_FIELDS`."""
-        return np.array([getattr(self, name) for name in COUNT_FIELDS])
+        c = self
+        return np.array([c.accepted, c.duplicated, c.out_of_order, c.late, c.rejected, c.stale_events])
 
     def pack(self) -> np.ndarray:
         """(SIZE,) the state as one vector: held (6), utime, sample, offset, stale, the counts (6), then
         first_stamp, first_arrival, taken, rate, mismatch."""
-        head = [self.utime, self.sample, self.offset, self.stale]
-        tail = [self.first_stamp, self.first_arrival, self.taken, self.rate, self.mismatch]
-        return np.concatenate([self.held, head, self.counts, tail])
+        return np.concatenate([self.held, self._scalars()])
 
     @classmethod
     def unpack(cls, vector) -> WrenchState:
@@ -137,26 +136,31 @@ class WrenchState:
         v = np.array(vector, dtype=float)
         if v.shape != (SIZE,):
             raise ValueError(f"wrench receiver state: expected {SIZE} values, got {v.size}")
-        utime, sample, offset, stale = v[6:10].tolist()
-        counts = dict(zip(COUNT_FIELDS, v[10:16].tolist(), strict=True))
-        first_stamp, first_arrival, taken, rate, mismatch = v[16:21].tolist()
-        return cls(
-            held=v[:6],
-            utime=utime,
-            sample=sample,
-            offset=offset,
-            stale=stale,
-            **counts,
-            first_stamp=first_stamp,
-            first_arrival=first_arrival,
-            taken=taken,
-            rate=rate,
-            mismatch=mismatch,
-        )
+        return cls(v[:6], *v[6:].tolist())  # the fields in their packed order
 
     def copy(self) -> WrenchState:
-        """A deep copy (the array too)."""
-        return dc.replace(self, held=self.held.copy())
+        """A deep copy (the array too; one constructor call: this runs every tick)."""
+        return WrenchState(self.held.copy(), *self._scalars())
+
+    def _scalars(self) -> list[float]:
+        """The scalars in their packed order (everything after ``held``)."""
+        return [
+            self.utime,
+            self.sample,
+            self.offset,
+            self.stale,
+            self.accepted,
+            self.duplicated,
+            self.out_of_order,
+            self.late,
+            self.rejected,
+            self.stale_events,
+            self.first_stamp,
+            self.first_arrival,
+            self.taken,
+            self.rate,
+            self.mismatch,
+        ]
 
 
 def wrench_step(state: WrenchState, rows: np.ndarray, t: float, params: WrenchParams) -> WrenchState:

@@ -107,6 +107,11 @@ def test_the_state_packs_in_its_layout_and_the_step_leaves_it_alone():
     p = _params()
     s0 = WrenchState.initial()
     s = wrench_step(s0, np.array([_row(1000.0), _row(1000.0)]), 1.0, p)
+    counted = WrenchState(np.zeros(6), *range(1, 16))  # every scalar a different number
+    assert dict(zip(COUNT_FIELDS, counted.counts, strict=True)) == {
+        n: getattr(counted, n) for n in COUNT_FIELDS
+    }
+    np.testing.assert_array_equal(WrenchState.unpack(counted.pack()).pack(), counted.pack())
     assert s0.utime == -math.inf and np.isnan(s0.held).all()
     v = s.pack()
     assert v.shape == (SIZE,)
