@@ -127,17 +127,13 @@ class LoadShareState(PolicyState):
         )
 
 
-Observe = Callable[[PolicyState, np.ndarray, bool], None]
-"""A policy's intake of a valid wrench sample: ``observe(state, wrench, release_now)``, in place."""
-
-
 def policy_step(
     state: PolicyState,
     wrench: np.ndarray,
     release: float,
     *,
     clocked: bool = False,
-    observe: Observe | None = None,
+    observe: Callable[[PolicyState, np.ndarray, bool], None] | None = None,
     logger: logging.Logger = log,
     name: str = "release policy",
 ) -> PolicyState | None:
@@ -148,7 +144,8 @@ def policy_step(
         wrench: (6,) wrist wrench [N, N·m] in G; a non-finite entry marks a dropped sample.
         release: the release flag (>= 0.5 set, NaN reads 0); read only for a valid sample.
         clocked: a time-based profile, whose clock (``elapsed``) advances on a dropped sample too.
-        observe: the policy's intake of a valid sample (before the latch is updated), or None.
+        observe: the policy's intake of a valid sample, ``observe(state, wrench, release_now)`` (in place on
+            the copy, before the latch is updated), or None.
         logger, name: where and under which name the start of release is logged.
 
     Returns:
