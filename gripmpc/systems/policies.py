@@ -161,6 +161,7 @@ class _ReleasePolicy(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         w = np.asarray(self._wrench.Eval(context), dtype=float)
+        # the release flag is read for a valid sample only, as policy_step reads it
         release = float(self._release.Eval(context)[0]) if np.isfinite(w).all() else math.nan
         new = policy_step(
             self._state(context),
