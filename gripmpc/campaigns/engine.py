@@ -7,10 +7,11 @@ its own diagram, simulates and returns a plain dict (a record)::
      "outcome": "transferred", "error": None}
 
 ``values`` holds the sampled fields as resolved (a field a run leaves unset shows its base value);
-``metrics`` is :func:`gripmpc.sim.run.simulate`'s plus ``feasible`` and ``infeasible_reason`` (see
-:func:`gripmpc.campaigns.spec.feasibility`) and ``worker_pid``, ``worker_peak_rss_mb`` (the worker process's
-peak resident memory after the run [MB]). A run that raises is recorded with ``outcome`` None, ``metrics``
-None and its traceback in ``error``; the campaign goes on.
+``metrics`` is :func:`gripmpc.sim.run.simulate`'s plus ``feasible`` and ``infeasible_reason`` (a run
+that ends as expected is feasible: a giver ended it well; of any other run
+:func:`gripmpc.campaigns.spec.feasibility` says whether a giver could have) and ``worker_pid``,
+``worker_peak_rss_mb`` (the worker process's peak resident memory after the run [MB]). A run that raises is
+recorded with ``outcome`` None, ``metrics`` None and its traceback in ``error``; the campaign goes on.
 
 Engines:
     local: ``concurrent.futures.ProcessPoolExecutor`` (``forkserver``: no worker inherits the parent's
@@ -101,7 +102,7 @@ def run_one(spec: CampaignSpec, index: int) -> dict:
         result = simulate(scenario, tick_timing=False)
         metrics = dict(result.metrics)
         _let_go_of(result)
-        reason = feasibility(scenario)
+        reason = None if metrics["ok"] else feasibility(scenario)  # ended well: a giver could, this one did
         metrics.update(
             feasible=reason is None,
             infeasible_reason=reason,

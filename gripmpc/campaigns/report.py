@@ -186,7 +186,7 @@ def feasibility_report(records: list[dict], campaign: Campaign) -> dict:
     )
     return {
         "rule": (
-            "feasible: the taker's grip holds the baton alone "
+            "feasible: the run ended as expected; or else the taker's grip holds the baton alone "
             f"(2 mu grip_strength x {TAKER_GRIP_MARGIN} >= m g), the giver's grip_max does "
             f"(2 mu grip_max / safety_factor >= m g), and, {where}its hand alone carries the baton through "
             "its withdrawal (gripmpc.sim.carry_check)"

@@ -434,7 +434,11 @@ def feasibility(scenario: HandoverScenario, gravity: float = 9.81) -> str | None
     an abort too late cannot take it in time). A taker
     who aborts and does not come back need hold or carry nothing: the giver that keeps the baton ends the run
     well (its expected outcome is ``kept``).
-    Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped.
+    Runs that are not feasible are reported apart (``feasibility.json``, the report), never dropped. A
+    campaign asks this only of the runs that did not end as expected
+    (:func:`gripmpc.campaigns.engine.run_one`): a run its giver ended well is feasible whatever a rule says
+    (the carry check's gentle giver is not the only way to hand a baton over, and on a marginal pinch it
+    can be the worse one).
 
     Args:
         scenario: the resolved scenario (``baton.mu`` and ``baton.mass`` are the plant's true values).

@@ -226,3 +226,19 @@ def test_workers_are_recycled_after_recycle_runs(tmp_path):
     assert all(r["error"] is None for r in campaign.records)
     pid = {r["index"]: r["metrics"]["worker_pid"] for r in campaign.records}
     assert pid[2] not in {pid[0], pid[1]}
+
+
+def test_a_run_its_giver_ended_well_is_feasible_where_the_carry_check_is_stricter():
+    """Robustness run 881: the carry check's gentle giver hands the baton to a marginal pinch that lets it
+    fall as the taker withdraws; the campaign's own giver transfers it, and it is still at rest in the
+    taker's hand 2 s after the run's end. A giver ended it well, so it is feasible (the rules are asked only
+    of the runs that did not end as expected)."""
+    from gripmpc.campaigns.spec import feasibility, load_spec
+
+    spec = load_spec("robustness")
+    record = engine.run_one(spec, 881)
+    assert record["error"] is None and record["outcome"] == "transferred"
+    assert record["metrics"]["ok"] and record["metrics"]["feasible"]
+    assert record["metrics"]["infeasible_reason"] is None
+    # The ablation: the rules alone, as every run was once judged, call it infeasible.
+    assert feasibility(spec.scenario_for(881)).startswith("taker_carry:")
