@@ -121,3 +121,40 @@ def test_the_state_packs_in_its_layout_and_the_step_leaves_it_alone():
     np.testing.assert_array_equal(WrenchState.unpack(v).pack(), v)
     with pytest.raises(ValueError, match="wrench receiver state: expected 21 values, got 20"):
         WrenchState.unpack(v[:-1])
+
+
+def test_every_count_accumulates_and_the_limits_are_inclusive_and_on_their_own_parts():
+    p = _params()
+    s = wrench_step(WrenchState.initial(), np.array([_row(1000.0)]), 1.0, p)
+    rows = [
+        _row(1000.0),  # duplicated, twice
+        _row(1000.0),
+        _row(990.0),  # out of order, twice
+        _row(980.0),
+        _row(1001.0, 200.0, 0, 0, 0, 0, 0),  # |f| = 200 N exactly: plausible
+        _row(1002.0, 0, 0, 0, 0, 0, 20.0),  # |tau| = 20 N·m exactly: plausible
+        _row(1003.0, 190.0, 0, 0, 60.0, 0, 0),  # |f| 190 N, |tau| 60 N·m: the torque is out, not the force
+        _row(1004.0, 199.5, 0, 0, 19.0, 0, 0),  # each within its own limit (together 200.4): plausible
+    ]
+    s = wrench_step(s, np.array(rows), 1.005, p)
+    assert _counts(s) == {"accepted": 4, "duplicated": 2, "out_of_order": 2, "rejected": 1}
+    np.testing.assert_array_equal(s.held, [199.5, 0, 0, 19.0, 0, 0])
+
+
+def test_stale_events_accumulate_and_the_offset_relaxes_every_tick():
+    p = _params(drift=0.5)  # 0.5 s/s: 4.17 ms of relaxation per 8.33 ms tick
+    s = wrench_step(WrenchState.initial(), np.array([_row(1000.0)]), 1.0, _params())
+    s = wrench_step(s, np.zeros((0, 7)), 1.1, p)  # 100 ms old: stale, event 1
+    offset = s.offset
+    s = wrench_step(s, np.zeros((0, 7)), 1.1 + PERIOD, p)
+    assert s.offset == pytest.approx(offset + 0.5 * PERIOD)  # relaxes on, tick by tick
+    s = wrench_step(s, np.array([_row(1110.0)]), 1.11, _params())  # fresh again
+    s = wrench_step(s, np.zeros((0, 7)), 1.2, _params())  # stale again: event 2
+    assert s.stale_events == 2.0
+
+
+def test_a_message_exactly_stale_after_old_is_used():
+    p = _params(stale_after=0.0625, stamp_s=1.0, misfits=lambda rate: False)  # stamps in s, exact in binary
+    s = wrench_step(WrenchState.initial(), np.array([_row(1.0)]), 1.0, p)  # offset 0
+    s = wrench_step(s, np.array([_row(1.0625)]), 1.125, p)  # 62.5 ms old: exactly the limit, used
+    assert _counts(s) == {"accepted": 2} and s.sample == 1.0625
