@@ -82,3 +82,23 @@ def test_an_early_release_calibrates_on_the_samples_seen_and_nothing_held_shares
     np.testing.assert_array_equal(back.pack(), packed)
     with pytest.raises(ValueError, match="load share memory: expected 26 values, got 25"):
         LoadShareState.unpack(packed[:-1], 3)
+
+
+def test_every_field_of_the_load_shares_memory_survives_a_round_trip():
+    """A dropped sample after release keeps the last share (the policy reads it from memory), and a ramp
+    reads its clock: no field may fall back to its default on the way through the state vector."""
+    s = LoadShareState.initial(2)
+    s.released, s.elapsed, s.n_valid, s.calibrated, s.share = 1.0, 7.0, 40.0, 1.0, 0.37
+    s.held = np.array([0.1, 0.2, 7.8])
+    s.buffer = np.arange(12.0).reshape(2, 6)
+    back = LoadShareState.unpack(s.pack(), 2)
+    assert (back.released, back.elapsed, back.n_valid, back.calibrated, back.share) == (
+        1.0,
+        7.0,
+        40.0,
+        1.0,
+        0.37,
+    )
+    np.testing.assert_array_equal(back.held, s.held)
+    np.testing.assert_array_equal(back.buffer, s.buffer)
+    assert PolicyState.unpack(PolicyState(released=1.0, elapsed=7.0).pack()) == PolicyState(1.0, 7.0)
