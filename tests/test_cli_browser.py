@@ -207,7 +207,8 @@ def _bar(dom: str) -> tuple[str, str]:
 
 
 def test_the_replay_shows_its_time_and_phase_and_stops_at_the_end(replay):
-    label, button = _bar(rendered(replay, ""))
+    # 8 s of page time: the 0.6 s clip plays once it has loaded, which a loaded machine takes seconds to do
+    label, button = _bar(rendered(replay, "", budget_ms=8000))
     assert label == "t = 0.60 s of 0.60 s · withdraw"
     assert button == "play"  # played once to the end; play starts it again
 
@@ -215,13 +216,16 @@ def test_the_replay_shows_its_time_and_phase_and_stops_at_the_end(replay):
 def test_the_replay_follows_the_slider(replay):
     """Dragging the slider to 0.3 s pauses the replay there: the label says so and the scene's animation is
     at 0.3 s (read from Meshcat's animator into the page's title)."""
-    script = (
-        "<script>setTimeout(() => { const s = document.querySelector('#gripmpc-replay input[type=range]');"
+    script = (  # once the recording has loaded and played a while (a loaded machine loads it later)
+        "<script>const wait = setInterval(() => {"
+        " if (typeof viewer === 'undefined' || !viewer.animator || !viewer.animator.actions.length) return;"
+        " clearInterval(wait);"
+        " setTimeout(() => { const s = document.querySelector('#gripmpc-replay input[type=range]');"
         " s.value = 0.3; s.dispatchEvent(new Event('input'));"
         " setTimeout(() => { document.title = 'at ' + viewer.animator.actions[0].time; }, 300); }, 1500);"
-        "</script>"
+        " }, 50);</script>"
     )
-    dom = rendered(replay, script)
+    dom = rendered(replay, script, budget_ms=5000)
     label, button = _bar(dom)
     assert label == "t = 0.30 s of 0.60 s · transfer" and button == "play"
     assert float(re.search(r"<title>at ([0-9.e-]+)</title>", dom).group(1)) == pytest.approx(0.3)

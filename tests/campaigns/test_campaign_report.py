@@ -414,8 +414,8 @@ def test_the_feasibility_rule_reads_word_for_word_and_lists_each_infeasible_reas
     report = feasibility_report(records, campaign)
     assert report["rule"] == (
         "feasible: the run ended as expected; or else the taker's grip holds the baton alone (2 mu "
-        "grip_strength x 1.11 >= m g), the giver's grip_max does (2 mu grip_max / safety_factor >= m g), and, "
-        "its hand alone carries the baton through its withdrawal (gripmpc.sim.carry_check)"
+        "grip_strength x 1.11 >= m g), the giver's grip_max does (2 mu grip_max / safety_factor >= m g), "
+        "and, its hand alone carries the baton through its withdrawal (gripmpc.sim.carry_check)"
     )
     assert report["infeasible_reasons"] == {"1": "weak"}
     assert report["feasible"]["runs"] == 1 and report["infeasible"]["runs"] == 1
