@@ -36,12 +36,11 @@ still calls two such runs infeasible, pinches with 0.96 times the weight in fric
 
 The check watches the whole carry, not only the scenario's duration: once the taker carries the baton alone
 by the run's end, it runs on until the taker has withdrawn and held still for ``settle`` (at most
-``carry_limit`` longer). A baton that a weak pinch
-far from its centre lets tip at the end of a fast withdrawal falls out of the hand over the next second
-whichever giver handed it over; a run that ends a few tenths of a second into that fall hides it from a
-check whose gentle giver let go a little later than the campaign's (robustness run 466: 8 mm of slip at the
-run's end here, 15 mm with the campaign's giver, which let go 60 ms sooner; the baton is on the floor a
-second later in both).
+``carry_limit`` longer). A baton that a weak pinch far from its centre lets tip at the end of a fast
+withdrawal falls out of the hand over the next second whichever giver handed it over; a run that ends a few
+tenths of a second into that fall hides it from a check whose gentle giver let go a little later than the
+campaign's (robustness run 466: 8 mm of slip at the run's end here, 15 mm with the campaign's giver, which
+let go 60 ms sooner; the baton is on the floor a second later in both).
 
 Verdict (the thresholds of :class:`gripmpc.outcome.JudgeConfig`): the taker cannot carry the baton if its
 centre falls more than ``drop_height`` below its start, or the baton's material point at the grasp (H's
