@@ -182,6 +182,58 @@ class WristForceTorqueSensor(Diagram):
         return self._sampler.true_wrench(self.GetSubsystemContext(self._sampler, context))
 
 
+def _check_options(
+    plant,
+    weld,
+    period,
+    internal_period,
+    noise_std,
+    bias,
+    drift_rate,
+    quantization,
+    dropout_probability,
+    torque_scale,
+) -> None:
+    """Check the wrist sensor's options (see :class:`WristForceTorqueSensor`), in the order its callers see.
+
+    Raises:
+        ValueError: naming the option or argument that is out of range.
+    """
+    if not plant.is_finalized():
+        raise ValueError("plant: must be finalized before making a WristForceTorqueSensor")
+    for name, value in (("noise_std", noise_std), ("quantization", quantization)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+    if not (np.isfinite(period) and period > 0):
+        raise ValueError(f"period: expected a finite value > 0, got {period}")
+    if internal_period is not None and not (np.isfinite(internal_period) and 0 < internal_period <= period):
+        raise ValueError(
+            f"internal_period: expected None or a value in (0, period = {period}], got {internal_period}"
+        )
+    for name, value in (("bias", bias), ("drift_rate", drift_rate)):
+        if not np.isfinite(value):
+            raise ValueError(f"{name}: expected a finite value, got {value}")
+    if not (0.0 <= dropout_probability < 1.0):
+        raise ValueError(f"dropout_probability: expected a value in [0, 1), got {dropout_probability}")
+    if not (np.isfinite(torque_scale) and torque_scale > 0):
+        raise ValueError(f"torque_scale: expected a finite value > 0, got {torque_scale}")
+    child = weld.frame_on_child()
+    if not child.GetFixedPoseInBodyFrame().IsExactlyIdentity():
+        raise ValueError("weld: its child frame must be the gripper's body frame G")
+
+
+def _gripper_weight(plant: MultibodyPlant, weld: WeldJoint, gripper: ModelInstanceIndex):
+    """(weight (3,) [N] in G, centre of mass (3,) [m] in G, mass [kg]) of the empty gripper, in the plant's
+    default context, G being the weld's child frame."""
+    context = plant.CreateDefaultContext()
+    X_WG: RigidTransform = weld.frame_on_child().CalcPoseInWorld(context)
+    mass = plant.CalcTotalMass(context, [gripper])
+    p_WScm = plant.CalcCenterOfMassPositionInWorld(context, [gripper])
+    g_W = plant.gravity_field().gravity_vector()
+    R_GW = X_WG.rotation().inverse()
+    return R_GW.multiply(mass * g_W), X_WG.inverse().multiply(p_WScm), mass
+
+
 class _WristSampler(LeafSystem):
     """The report of :class:`WristForceTorqueSensor` (its docstring gives the sample model).
 
@@ -212,29 +264,18 @@ class _WristSampler(LeafSystem):
     ):  # the options of WristForceTorqueSensor, which passes every one of them
         """Args and Raises: as :class:`WristForceTorqueSensor`."""
         super().__init__()
-        if not plant.is_finalized():
-            raise ValueError("plant: must be finalized before making a WristForceTorqueSensor")
-        for name, value in (("noise_std", noise_std), ("quantization", quantization)):
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
-        if not (np.isfinite(period) and period > 0):
-            raise ValueError(f"period: expected a finite value > 0, got {period}")
-        if internal_period is not None and not (
-            np.isfinite(internal_period) and 0 < internal_period <= period
-        ):
-            raise ValueError(
-                f"internal_period: expected None or a value in (0, period = {period}], got {internal_period}"
-            )
-        for name, value in (("bias", bias), ("drift_rate", drift_rate)):
-            if not np.isfinite(value):
-                raise ValueError(f"{name}: expected a finite value, got {value}")
-        if not (0.0 <= dropout_probability < 1.0):
-            raise ValueError(f"dropout_probability: expected a value in [0, 1), got {dropout_probability}")
-        if not (np.isfinite(torque_scale) and torque_scale > 0):
-            raise ValueError(f"torque_scale: expected a finite value > 0, got {torque_scale}")
-        child = weld.frame_on_child()
-        if not child.GetFixedPoseInBodyFrame().IsExactlyIdentity():
-            raise ValueError("weld: its child frame must be the gripper's body frame G")
+        _check_options(
+            plant,
+            weld,
+            period,
+            internal_period,
+            noise_std,
+            bias,
+            drift_rate,
+            quantization,
+            dropout_probability,
+            torque_scale,
+        )
 
         self._weld_index = int(weld.index())
         self._period = float(period)
@@ -248,14 +289,7 @@ class _WristSampler(LeafSystem):
         self._random = bool(self._dropout > 0.0 or np.any(self._noise > 0))
         self._block_index, self._block = -1, None  # cache of _draws (see there)
 
-        context = plant.CreateDefaultContext()
-        X_WG: RigidTransform = child.CalcPoseInWorld(context)
-        mass = plant.CalcTotalMass(context, [gripper])
-        p_WScm = plant.CalcCenterOfMassPositionInWorld(context, [gripper])
-        g_W = plant.gravity_field().gravity_vector()
-        R_GW = X_WG.rotation().inverse()
-        self._weight_G = R_GW.multiply(mass * g_W)  # (3,) [N], in G
-        self._p_GScm = X_WG.inverse().multiply(p_WScm)  # (3,) [m], in G
+        self._weight_G, self._p_GScm, mass = _gripper_weight(plant, weld, gripper)
         self.gripper_mass = float(mass)
 
         self._reaction = self.DeclareAbstractInputPort(
