@@ -182,46 +182,6 @@ class WristForceTorqueSensor(Diagram):
         return self._sampler.true_wrench(self.GetSubsystemContext(self._sampler, context))
 
 
-def _check_options(
-    plant,
-    weld,
-    period,
-    internal_period,
-    noise_std,
-    bias,
-    drift_rate,
-    quantization,
-    dropout_probability,
-    torque_scale,
-) -> None:
-    """Check the wrist sensor's options (see :class:`WristForceTorqueSensor`), in the order its callers see.
-
-    Raises:
-        ValueError: naming the option or argument that is out of range.
-    """
-    if not plant.is_finalized():
-        raise ValueError("plant: must be finalized before making a WristForceTorqueSensor")
-    for name, value in (("noise_std", noise_std), ("quantization", quantization)):
-        if not (np.isfinite(value) and value >= 0):
-            raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
-    if not (np.isfinite(period) and period > 0):
-        raise ValueError(f"period: expected a finite value > 0, got {period}")
-    if internal_period is not None and not (np.isfinite(internal_period) and 0 < internal_period <= period):
-        raise ValueError(
-            f"internal_period: expected None or a value in (0, period = {period}], got {internal_period}"
-        )
-    for name, value in (("bias", bias), ("drift_rate", drift_rate)):
-        if not np.isfinite(value):
-            raise ValueError(f"{name}: expected a finite value, got {value}")
-    if not (0.0 <= dropout_probability < 1.0):
-        raise ValueError(f"dropout_probability: expected a value in [0, 1), got {dropout_probability}")
-    if not (np.isfinite(torque_scale) and torque_scale > 0):
-        raise ValueError(f"torque_scale: expected a finite value > 0, got {torque_scale}")
-    child = weld.frame_on_child()
-    if not child.GetFixedPoseInBodyFrame().IsExactlyIdentity():
-        raise ValueError("weld: its child frame must be the gripper's body frame G")
-
-
 def _gripper_weight(plant: MultibodyPlant, weld: WeldJoint, gripper: ModelInstanceIndex):
     """(weight (3,) [N] in G, centre of mass (3,) [m] in G, mass [kg]) of the empty gripper, in the plant's
     default context, G being the weld's child frame."""
@@ -262,20 +222,35 @@ class _WristSampler(LeafSystem):
         seed: int,
         step_sampled: bool,
     ):  # the options of WristForceTorqueSensor, which passes every one of them
-        """Args and Raises: as :class:`WristForceTorqueSensor`."""
+        """Args and Raises: as :class:`WristForceTorqueSensor`.
+
+        Longer than a screen for a reason: one check per option, in the order (and with the messages) the
+        sensor has always raised them, then the declarations; the gripper's weight is ``_gripper_weight``.
+        """
         super().__init__()
-        _check_options(
-            plant,
-            weld,
-            period,
-            internal_period,
-            noise_std,
-            bias,
-            drift_rate,
-            quantization,
-            dropout_probability,
-            torque_scale,
-        )
+        if not plant.is_finalized():
+            raise ValueError("plant: must be finalized before making a WristForceTorqueSensor")
+        for name, value in (("noise_std", noise_std), ("quantization", quantization)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period: expected a finite value > 0, got {period}")
+        if internal_period is not None and not (
+            np.isfinite(internal_period) and 0 < internal_period <= period
+        ):
+            raise ValueError(
+                f"internal_period: expected None or a value in (0, period = {period}], got {internal_period}"
+            )
+        for name, value in (("bias", bias), ("drift_rate", drift_rate)):
+            if not np.isfinite(value):
+                raise ValueError(f"{name}: expected a finite value, got {value}")
+        if not (0.0 <= dropout_probability < 1.0):
+            raise ValueError(f"dropout_probability: expected a value in [0, 1), got {dropout_probability}")
+        if not (np.isfinite(torque_scale) and torque_scale > 0):
+            raise ValueError(f"torque_scale: expected a finite value > 0, got {torque_scale}")
+        child = weld.frame_on_child()
+        if not child.GetFixedPoseInBodyFrame().IsExactlyIdentity():
+            raise ValueError("weld: its child frame must be the gripper's body frame G")
 
         self._weld_index = int(weld.index())
         self._period = float(period)
