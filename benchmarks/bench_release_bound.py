@@ -19,9 +19,10 @@ Handovers: the held-out pairs (``--test-pairs``, default 12 and 13) of the shipp
 (``gripmpc data synth DIR --per-set 6 --masses 0.8 1.0 1.2 1.4 1.6 1.8 2.0 --seed 0``), regenerated here
 in memory; ``--windows`` per handover with t_e uniform over whole samples in [``--te-min``, ``--te-max``]
 ms (the extended recipe's [-250, +300]) and t_o in [``--to-min``, ``--to-max``] ms, as ``gripmpc evaluate``
-draws them.
+draws them. Every random number is drawn in the main process, in order; ``--workers N`` renders N
+handovers' draws at once in worker processes (the figures are the same).
 
-    python benchmarks/bench_release_bound.py [--draws 200] [--windows 5] [--json OUT] [--check]
+    python benchmarks/bench_release_bound.py [--draws 200] [--windows 5] [--workers 2] [--json OUT] [--check]
 
 ``--check`` exits 1 when even the oracle misses the forecaster's target (release-time error median <=
 25 ms): then no wrench-only forecaster can meet it on these handovers.
@@ -40,7 +41,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from machine import BenchRun, bench_parser  # noqa: E402  (benchmarks/machine.py, beside this script)
+from machine import BenchRun, bench_parser, parallel_map  # noqa: E402  (benchmarks/machine.py, beside this script)
 from targets import MAX_RELEASE_ERROR_MS, Target  # noqa: E402  (benchmarks/targets.py)
 
 from gripmpc.data import synthetic as syn  # noqa: E402
@@ -94,19 +95,21 @@ def prior_traits(config, trial, rng) -> tuple[float, float]:
     return min(anticipation, -trial.touch - config.reaction), float(np.clip(share, 0.4, 0.95))
 
 
-def posterior_release_steps(
-    config, rec: Recording, tau_e, tau_o, draws: int, te_range, to_range, rng, traits=prior_traits
-) -> np.ndarray:
-    """(draws, W) release steps of windows from ``tau_o`` to ``tau_e`` [s] on the share's timeline under
-    ``draws`` giver traits (``traits(config, trial, rng)``); NaN for a draw under which a window's ends do not
-    both lie in their ranges [s] relative to that draw's crossing (it could not have given that window),
-    unless no draw could (rare: then every draw counts)."""
-    tr = rec.trial
-    steps = np.full((draws, tau_e.size), np.nan)
-    inside = np.zeros((draws, tau_e.size), dtype=bool)
-    for d in range(draws):
-        trial = copy.deepcopy(tr)
-        trial.anticipation, trial.release_share = traits(config, tr, rng)
+def draw_traits(config, trial, draws: int, rng, traits=prior_traits) -> list[tuple[float, float]]:
+    """``draws`` giver traits ``traits(config, trial, rng)`` for one handover, drawn in order from ``rng``."""
+    return [traits(config, trial, rng) for _ in range(draws)]
+
+
+def release_steps_under(config, rec: Recording, tau_e, tau_o, drawn, te_range, to_range) -> np.ndarray:
+    """(len(drawn), W) release steps of windows from ``tau_o`` to ``tau_e`` [s] on the share's timeline under
+    each of the giver traits ``drawn`` ((anticipation [s], release share) pairs); NaN for a draw under which a
+    window's ends do not both lie in their ranges [s] relative to that draw's crossing (it could not have
+    given that window), unless no draw could (rare: then every draw counts)."""
+    steps = np.full((len(drawn), tau_e.size), np.nan)
+    inside = np.zeros((len(drawn), tau_e.size), dtype=bool)
+    for d, (anticipation, release_share) in enumerate(drawn):
+        trial = copy.deepcopy(rec.trial)
+        trial.anticipation, trial.release_share = anticipation, release_share
         try:
             tau, grip_giver, grip_taker = _render_giver(config, trial, rec.state)
         except ValueError:  # the grips of this draw never cross: the generator would not have written it
@@ -128,9 +131,49 @@ def posterior_release_steps(
     return np.where(possible[None, :], np.where(inside, steps, np.nan), steps)
 
 
+def posterior_release_steps(
+    config, rec: Recording, tau_e, tau_o, draws: int, te_range, to_range, rng, traits=prior_traits
+) -> np.ndarray:
+    """(draws, W) :func:`release_steps_under` ``draws`` giver traits drawn from ``rng`` by ``traits``."""
+    drawn = draw_traits(config, rec.trial, draws, rng, traits)
+    return release_steps_under(config, rec, tau_e, tau_o, drawn, te_range, to_range)
+
+
 def oracle_release_steps(*args, **kwargs) -> np.ndarray:
     """(W,) the point oracle: the median of :func:`posterior_release_steps` (same arguments) per window."""
     return np.nanmedian(posterior_release_steps(*args, **kwargs), axis=0)
+
+
+@dc.dataclass(frozen=True)
+class HandoverJob:
+    """One held-out handover's share of the work, its random numbers already drawn.
+
+    Attributes:
+        config: the synthetic data's config.
+        handover: (pair, set, reverse, index, mass [kg]) as :func:`regenerate` takes them.
+        e, o: (W,) the windows' ends and starts [samples] relative to the recording's crossing.
+        drawn: the giver traits drawn for it (:func:`draw_traits`).
+        te_range, to_range: the ranges [s] of the windows' ends and starts relative to a crossing.
+    """
+
+    config: object
+    handover: tuple
+    e: np.ndarray
+    o: np.ndarray
+    drawn: list
+    te_range: tuple[float, float]
+    to_range: tuple[float, float]
+
+
+def score_handover(job: HandoverJob) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass [kg], (W,) actual release steps, (draws, W) release steps under the drawn traits) of one
+    handover's windows."""
+    rec = regenerate(job.config, *job.handover)
+    tau_e, tau_o = rec.tau_zero + job.e / 120.0, rec.tau_zero + job.o / 120.0
+    horizon = tau_e[:, None] + np.arange(HORIZON)[None, :] / 120.0
+    actual = release_steps(np.interp(horizon, rec.tau, rec.grip))
+    posterior = release_steps_under(job.config, rec, tau_e, tau_o, job.drawn, job.te_range, job.to_range)
+    return rec.trial.mass, actual, posterior
 
 
 def coverage_bound_steps(posterior: np.ndarray, horizon: int = HORIZON) -> tuple[int, list[float]]:
@@ -170,32 +213,40 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--to-min", type=float, default=-1250.0, help="t_o range start [ms] (default -1250)")
     parser.add_argument("--to-max", type=float, default=-260.0, help="t_o range end [ms] (default -260)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the windows and draws (default 0)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     args = parser.parse_args(argv)
     pairs = {int(p) for p in args.test_pairs.split(",")}
     config = syn.SynthConfig(per_set=6, masses=(0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0), seed=0)
     layout = [row for row in syn._layout(config) if row[0] in pairs]
-    jobs = [(pair, s, rev, i, mass) for pair, _, _, s, rev, _, mass in layout for i in range(config.per_set)]
+    handovers = [(p, s, rev, i, m) for p, _, _, s, rev, _, m in layout for i in range(config.per_set)]
     rng = np.random.default_rng(args.seed)
     e_min, e_max = math.ceil(args.te_min * 0.12 - 1e-9), math.floor(args.te_max * 0.12 + 1e-9)
     o_min, o_max = math.ceil(args.to_min * 0.12 - 1e-9), math.floor(args.to_max * 0.12 + 1e-9)
     te_range, to_range = (e_min / 120.0, e_max / 120.0), (o_min / 120.0, o_max / 120.0)
     run = BenchRun(args, argv)
+    # Every random number is drawn here, in the order of the handovers (the figures do not depend on
+    # --workers); the renders under the drawn traits, most of the work, run in the workers.
+    jobs = [
+        HandoverJob(
+            config,
+            handover,
+            rng.integers(e_min, e_max + 1, size=args.windows),
+            rng.integers(o_min, o_max + 1, size=args.windows),
+            draw_traits(config, syn.draw_handover_trial(config, *handover)[0], args.draws, rng),
+            te_range,
+            to_range,
+        )
+        for handover in handovers
+    ]
     errors, posteriors, masses = [], [], []
     start = time.perf_counter()
     bar = Progress(len(jobs), "bound", "handover")
-    for pair, set_number, reverse, index, mass_kg in jobs:
-        rec = regenerate(config, pair, set_number, reverse, index, mass_kg)
-        e = rng.integers(e_min, e_max + 1, size=args.windows)
-        o = rng.integers(o_min, o_max + 1, size=args.windows)
-        tau_e, tau_o = rec.tau_zero + e / 120.0, rec.tau_zero + o / 120.0
-        horizon = tau_e[:, None] + np.arange(HORIZON)[None, :] / 120.0
-        actual = release_steps(np.interp(horizon, rec.tau, rec.grip))
-        posterior = posterior_release_steps(config, rec, tau_e, tau_o, args.draws, te_range, to_range, rng)
+    for mass, actual, posterior in parallel_map(score_handover, jobs, args.workers):
         used = actual < HORIZON
         point = np.rint(np.nanmedian(posterior, axis=0))
         errors.extend((np.abs(point[used] - actual[used]) * 1000.0 / 120.0).tolist())
         posteriors.append(posterior[:, used])
-        masses.extend([rec.trial.mass] * int(used.sum()))
+        masses.extend([mass] * int(used.sum()))
         bar.update(postfix=f"point oracle median so far {np.median(errors):.1f} ms" if errors else "")
     bar.close()
     errors, masses = np.array(errors), np.array(masses)

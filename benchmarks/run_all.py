@@ -139,8 +139,8 @@ JOBS = (
     Job(
         "release_bound",
         "benchmarks/bench_release_bound.py",
-        ("--draws", "200"),
-        ("--draws", "8", "--windows", "1"),
+        ("--draws", "200", "--workers", "2"),
+        ("--draws", "8", "--windows", "1", "--workers", "2"),
         "quick: 8 draws, 1 window per handover",
         "the best release-time error any wrench-only forecaster can reach on the held-out handovers",
     ),
