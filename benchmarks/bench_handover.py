@@ -8,8 +8,12 @@ predictor + MPC controller updates, replayed on each run's logged inputs) median
 The same command also times the plant alone, ``--runs`` times: the same plant at the same step, its inputs
 from C++ constant sources (the giver's fingers squeezing ``hold_grip``, the taker's hand held at its start),
 no Python system, so the baton stays held by the giver's eight pad contacts. That is the ceiling of the
-closed loop's real-time factor at this plant step, whatever the Python systems cost; closed-loop runs and
-plant-alone runs alternate, so a change of the machine's speed during the command moves both.
+closed loop's real-time factor at this plant step, whatever the Python systems cost. To show that the
+ceiling is the physics the closed loop simulates, it also times the plant replaying the closed loop's own
+inputs (recorded at every plant step in one untimed run, then fed from C++ zero-order-hold trajectory
+sources): the taker's grasp, the transfer and the carry, no Python system; the replayed baton ends where the
+closed loop's did (the distance is printed). Closed-loop runs, plant-alone runs and replays alternate, so a
+change of the machine's speed during the command moves all three.
 
 Targets (benchmarks/targets.py), judged by a ratio measured in this run because this machine's absolute
 speed drifts: closed-loop real-time factor >= 0.8x the plant alone's (medians), tick p99 <= 1 ms.
@@ -128,6 +132,77 @@ def plant_alone(scenario) -> tuple[float, float]:
     return wall, 1e3 * float(sunk)
 
 
+def recorded_plant_inputs(scenario) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """The closed loop's plant inputs at every plant step, from one untimed run of ``scenario``.
+
+    Returns:
+        (times (n,) [s], the giver's actuation, the taker's actuation and the taker's desired state, each
+        (n, size), as the plant read them at each step; the baton's final position (3,) in W [m]).
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from gripmpc.sim.diagram import build_handover_diagram
+
+    handles = build_handover_diagram(scenario)
+    context = handles.create_context()
+    simulator = Simulator(handles.diagram, context)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator.Initialize()
+    plant, scene = handles.plant, handles.scene
+    plant_context = plant.GetMyContextFromRoot(context)
+    ports = _plant_input_ports(plant, scene)
+    dt = plant.time_step()
+    times = dt * np.arange(round(scenario.simulation_duration / dt))
+    inputs = [np.empty((times.size, port.size())) for port in ports]
+    for k, t in enumerate(times):
+        simulator.AdvanceTo(t)  # the events at t are still to run: the inputs the step at t reads
+        for values, port in zip(inputs, ports, strict=True):
+            values[k] = port.Eval(plant_context)
+    simulator.AdvanceTo(scenario.simulation_duration)
+    end = plant.EvalBodyPoseInWorld(plant_context, scene.baton_body).translation()
+    return times, inputs, end
+
+
+def _plant_input_ports(plant, scene) -> list:
+    """The plant's inputs that the closed loop drives: giver actuation, taker actuation and desired state."""
+    return [
+        plant.get_actuation_input_port(scene.giver),
+        plant.get_actuation_input_port(scene.taker),
+        plant.get_desired_state_input_port(scene.taker),
+    ]
+
+
+def plant_replaying(scenario, times: np.ndarray, inputs: list[np.ndarray]) -> tuple[float, np.ndarray]:
+    """Wall time [s] of the scenario's plant alone replaying the closed loop's recorded inputs (C++
+    zero-order-hold trajectory sources, no Python system): the physics the closed loop simulates, the
+    taker's grasp and carry included. Also the baton's final position (3,) in W [m]."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from gripmpc.sim.diagram import add_handover_plant
+    from gripmpc.sim.scene import set_baton_mass_properties
+
+    builder = DiagramBuilder()
+    plant, _, scene = add_handover_plant(builder, scenario)
+    breaks = np.append(times, scenario.simulation_duration)
+    for port, values in zip(_plant_input_ports(plant, scene), inputs, strict=True):
+        held = PiecewisePolynomial.ZeroOrderHold(breaks, np.vstack([values, values[-1]]).T)
+        builder.Connect(builder.AddSystem(TrajectorySource(held)).get_output_port(), port)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    b = scenario.baton
+    set_baton_mass_properties(plant, plant_context, scene, mass=b.mass, radius=b.radius, length=b.length)
+    simulator = Simulator(diagram, context)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.simulation_duration)
+    wall = time.perf_counter() - start
+    return wall, plant.EvalBodyPoseInWorld(plant_context, scene.baton_body).translation()
+
+
 def split_py_spy(path: Path) -> list[tuple[str, float]]:
     """(group, share) of the samples under AdvanceTo in a ``py-spy record --native -f raw`` file."""
     groups: dict[str, int] = collections.defaultdict(int)
@@ -186,7 +261,9 @@ def main(argv: list[str] | None = None) -> int:
     run = BenchRun(args, argv, threads=1)
     simulate(scenario, tick_timing=False)  # warm-up (imports, first solves)
     plant_alone(scenario)  # and the plant alone's first build
-    rows, alone = [], []
+    times, inputs, closed_end = recorded_plant_inputs(scenario)
+    replayed_end = plant_replaying(scenario, times, inputs)[1]  # and the replay's (untimed)
+    rows, alone, replayed = [], [], []
     for _ in range(args.runs):
         result = simulate(scenario, tick_timing=True)
         m = result.metrics
@@ -203,6 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         del result
         alone.append(plant_alone(scenario))
+        replayed.append(plant_replaying(scenario, times, inputs)[0])
     print(
         f"{'run':<5}{'sim s':>7}{'wall s':>9}{'RTF':>7}{'RTF cpu':>9}{'tick median µs':>16}"
         f"{'tick p99 µs':>13}{'transferred':>13}{'plant alone RTF':>17}"
@@ -217,6 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     plant_sunk_mm = alone[-1][1]
     closed_rtf = float(np.median([r["real_time_factor"] for r in rows]))
     ratio = closed_rtf / plant_rtf
+    replayed_rtf = float(np.median([scenario.simulation_duration / wall for wall in replayed]))
+    replay_off_mm = 1e3 * float(np.linalg.norm(replayed_end - closed_end))
     figures = {
         "scenario_overrides": args.set,
         "sim_time_s": scenario.simulation_duration,
@@ -228,6 +308,10 @@ def main(argv: list[str] | None = None) -> int:
         "closed_loop_to_plant_alone": ratio,
         "plant_alone_wall_s": [wall for wall, _ in alone],
         "plant_alone_baton_sunk_mm": plant_sunk_mm,
+        "plant_replaying_real_time_factor_median": replayed_rtf,
+        "closed_loop_to_plant_replaying": closed_rtf / replayed_rtf,
+        "plant_replaying_wall_s": replayed,
+        "plant_replaying_baton_end_off_mm": replay_off_mm,
         "runs": rows,
     }
     print(
@@ -239,7 +323,13 @@ def main(argv: list[str] | None = None) -> int:
         f"{plant_rtf:.2f} over {args.runs} runs: the ceiling of the closed loop's real-time factor here "
         f"(the baton sank {plant_sunk_mm:.3f} mm in the fingers in {scenario.simulation_duration:g} s)"
     )
+    print(
+        f"plant replaying the closed loop's inputs (C++ trajectory sources: the taker's grasp and carry "
+        f"included): median RTF {replayed_rtf:.2f}; its baton ends {replay_off_mm:.3f} mm from the closed "
+        f"loop's"
+    )
     print(f"closed loop / plant alone: {ratio:.2f} (real-time factors, medians of this run)")
+    print(f"closed loop / plant replaying its inputs: {closed_rtf / replayed_rtf:.2f}")
     targets = [
         Target("closed loop / plant alone real-time factor", ratio, ">=", MIN_CLOSED_LOOP_TO_PLANT),
         Target("controller tick p99 (median of runs)", figures["tick_p99_us"], "<=", MAX_TICK_P99_US, "µs"),

@@ -117,6 +117,23 @@ def generic(data: dict) -> list[str]:
 # ---------------------------------------------------------------------------------------------- per benchmark
 
 
+def _replaying_rows(d: dict) -> list[list]:
+    """The plant replaying the closed loop's inputs (results written before it was measured have none)."""
+    if "plant_replaying_real_time_factor_median" not in d:
+        return []
+    return [
+        [
+            "plant replaying the closed loop's inputs, real-time factor (median)",
+            fmt(d["plant_replaying_real_time_factor_median"], ".2f"),
+        ],
+        ["closed loop / plant replaying its inputs", fmt(d["closed_loop_to_plant_replaying"], ".2f")],
+        [
+            "replayed baton's end off the closed loop's [mm]",
+            fmt(d["plant_replaying_baton_end_off_mm"], ".3f"),
+        ],
+    ]
+
+
 def _handover(d: dict) -> list[str]:
     rows = [
         [
@@ -139,6 +156,7 @@ def _handover(d: dict) -> list[str]:
         ],
         ["plant alone real-time factor (median)", fmt(d["plant_alone_real_time_factor_median"], ".2f")],
         ["**closed loop / plant alone**", f"**{fmt(d['closed_loop_to_plant_alone'], '.2f')}**"],
+        *_replaying_rows(d),
         ["controller tick median [µs]", fmt(d["tick_median_us"], ".0f")],
         ["controller tick p99 [µs] (median of runs)", fmt(d["tick_p99_us"], ".0f")],
         ["baton sunk in the fingers, plant alone [mm]", fmt(d["plant_alone_baton_sunk_mm"], ".3f")],
