@@ -29,6 +29,7 @@ Rows (each block step-major, so shifting a solution by one step is a fixed permu
 from __future__ import annotations
 
 import dataclasses as dc
+import functools
 
 import numpy as np
 import scipy.sparse as sp
@@ -280,7 +281,7 @@ class GripQP:
                 np.sqrt(s.w_command) * np.eye(n_steps),
             ]
         )
-        stack_pinv = np.linalg.pinv(stack)
+        stack_pinv = _cached_pinv(stack.tobytes(), stack.shape)
         self._free_from_reference = np.sqrt(s.w_track) * stack_pinv[:, :n_steps]
         self._free_from_x0 = -self._free_from_reference @ self.phi
         self._free_from_last = np.sqrt(s.w_rate) * stack_pinv[:, n_steps]
@@ -594,6 +595,20 @@ class _RowBlocks:
         a = sp.vstack(self._blocks, format="csc")
         a.sort_indices()
         return a, np.concatenate(self._lower), np.concatenate(self._upper), np.concatenate(self._steps)
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_pinv(data: bytes, shape: tuple[int, int]) -> np.ndarray:
+    """``np.linalg.pinv`` of the float matrix of ``shape`` stored in ``data`` (C order), read-only, cached.
+
+    The cold start's stacked least-squares form depends only on the actuator model, the horizon and the
+    weights, so every controller a process builds for the same settings (a campaign's runs) shares it: its
+    SVD (about 1 ms alone, tens of ms when BLAS threads compete for the cores) runs once. Keyed on the
+    matrix's bytes, the result is the very array ``pinv`` returns for it.
+    """
+    result = np.linalg.pinv(np.frombuffer(data, dtype=float).reshape(shape))
+    result.setflags(write=False)
+    return result
 
 
 def _difference_rows(n_steps: int, n: int, iu: np.ndarray) -> sp.csc_matrix:
