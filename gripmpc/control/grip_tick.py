@@ -144,6 +144,8 @@ class TickParams:
         let_go: the checked let-go config; share_gain: its share filter's per-tick gain.
         window: samples per held-load window; n_recent: how many recent valid loads are kept.
         contact_shape: (N, n_contacts, 3), the plan's contact forces.
+        memory_layout: the slices of :meth:`GripTickState.pack_memory`'s parts, in its order
+            (:func:`memory_layout`).
     """
 
     config: GripMPCConfig
@@ -167,6 +169,7 @@ class TickParams:
     window: int
     n_recent: int
     contact_shape: tuple[int, int, int]
+    memory_layout: tuple[slice, ...]
 
 
 def tick_params(
@@ -230,6 +233,8 @@ def tick_params(
         )
     let_go = validate_let_go(LetGoConfig() if let_go is None else let_go)
     window = round(HELD_LOAD_LEAD / config.dt)
+    n_recent = max(2 * window, round(HELD_LOAD_HISTORY / config.dt))
+    nx = A.shape[0]
     params = TickParams(
         config=config,
         A=A,
@@ -250,10 +255,22 @@ def tick_params(
         let_go=let_go,
         share_gain=filter_gain(let_go, period),
         window=window,
-        n_recent=max(2 * window, round(HELD_LOAD_HISTORY / config.dt)),
+        n_recent=n_recent,
         contact_shape=(N, mpc.grasp.count, 3),
+        memory_layout=memory_layout(nx, N, N * mpc.grasp.count * 3, n_recent),
     )
     return params, mpc
+
+
+def memory_layout(nx: int, horizon: int, n_contact_values: int, n_recent: int) -> tuple[slice, ...]:
+    """Where each part of :meth:`GripTickState.pack_memory` sits in the packed vector, in its order:
+    predicted (nx), load (3), estimate (nx), plan command, grip and floor (horizon each), contacts
+    (``n_contact_values``), held (:attr:`HeldLoad.SIZE`), let_go (:attr:`LetGoState.SIZE`), recent
+    (3 ``n_recent``), filled (1), measured_load (3). The last slice's stop is the packed length."""
+    sizes = (nx, 3, nx, horizon, horizon, horizon, n_contact_values, HeldLoad.SIZE, LetGoState.SIZE)
+    sizes += (3 * n_recent, 1, 3)
+    stops = np.cumsum(sizes).tolist()
+    return tuple(slice(stop - size, stop) for size, stop in zip(sizes, stops, strict=True))
 
 
 @dc.dataclass
@@ -337,7 +354,7 @@ class GripTickState:
             [float(self.filled)],
             self.measured_load,
         )
-        return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+        return np.concatenate(parts, dtype=float)
 
     @classmethod
     def unpack(cls, command: float, status, memory, params: TickParams) -> GripTickState:
@@ -348,13 +365,11 @@ class GripTickState:
             ValueError: if ``memory``'s length is not the packed length for ``params``.
         """
         v = np.array(memory, dtype=float)
-        nx, N, n_recent = params.x0.size, params.horizon, params.n_recent
-        n_contacts = int(np.prod(params.contact_shape))
-        sizes = (nx, 3, nx, N, N, N, n_contacts, HeldLoad.SIZE, LetGoState.SIZE, 3 * n_recent, 1, 3)
-        if v.size != sum(sizes):
-            raise ValueError(f"grip controller memory: expected {sum(sizes)} values, got {v.size}")
-        (pred, load, est, cmd, grip, floor, contacts, held, let_go, recent, filled, measured) = np.split(
-            v, np.cumsum(sizes)[:-1]
+        layout = params.memory_layout
+        if v.size != layout[-1].stop:
+            raise ValueError(f"grip controller memory: expected {layout[-1].stop} values, got {v.size}")
+        (pred, load, est, cmd, grip, floor, contacts, held, let_go, recent, filled, measured) = (
+            v[part] for part in layout
         )
         return cls(
             command=float(command),
@@ -368,7 +383,7 @@ class GripTickState:
             contacts=contacts.reshape(params.contact_shape),
             held=HeldLoad.from_vector(held),
             let_go=LetGoState.from_vector(let_go),
-            recent=recent.reshape(n_recent, 3),
+            recent=recent.reshape(params.n_recent, 3),
             filled=int(filled[0]),
             measured_load=measured,
         )
@@ -698,6 +713,7 @@ __all__ = [
     "controller_status",
     "count_overpowered",
     "grip_tick",
+    "memory_layout",
     "recorded_held_load",
     "shaped_load",
     "tick_params",
