@@ -389,14 +389,23 @@ class GripTickState:
         )
 
     def copy(self) -> GripTickState:
-        """A deep copy (the arrays too; the held load and let-go bookkeeping are replaced, never edited)."""
-        return dc.replace(
-            self,
-            **{
-                f.name: getattr(self, f.name).copy()
-                for f in dc.fields(self)
-                if isinstance(getattr(self, f.name), np.ndarray)
-            },
+        """A deep copy (the arrays too; the held load and let-go bookkeeping are replaced, never edited; one
+        constructor call, no field lookups: this runs every tick)."""
+        return GripTickState(
+            command=self.command,
+            status=self.status.copy(),
+            predicted=self.predicted.copy(),
+            load=self.load.copy(),
+            estimate=self.estimate.copy(),
+            plan_command=self.plan_command.copy(),
+            plan_grip=self.plan_grip.copy(),
+            plan_floor=self.plan_floor.copy(),
+            contacts=self.contacts.copy(),
+            held=self.held,
+            let_go=self.let_go,
+            recent=self.recent.copy(),
+            filled=self.filled,
+            measured_load=self.measured_load.copy(),
         )
 
 
