@@ -6,6 +6,7 @@ actuator from the same function, :func:`grip_actuator`, so that plant and contro
 
 from __future__ import annotations
 
+import functools
 import math
 
 import control as ct
@@ -56,11 +57,22 @@ def grip_actuator(
         raise ValueError(f"bandwidth_hz: must be finite and > 0, got {bandwidth_hz!r}")
     if not (math.isfinite(damping) and damping > 0):
         raise ValueError(f"damping: must be finite and > 0, got {damping!r}")
+    return _named(_default_lag(dt, bandwidth_hz, damping), dt)
+
+
+@functools.lru_cache(maxsize=16)
+def _default_lag(dt: float, bandwidth_hz: float, damping: float) -> ct.StateSpace:
+    """The default second-order lag of :func:`grip_actuator`, discretised by zero-order hold at ``dt`` [s].
+
+    Cached: the controller and the plant of every diagram a process builds ask for the same few (a campaign's
+    runs), and the discretisation (a matrix exponential) is the costly part. The caller gets a fresh copy
+    (:func:`_named` builds a new system from the matrices), so the cached one is never handed out.
+    """
     wn = 2.0 * math.pi * bandwidth_hz  # [rad/s]
     # State x = [grip [N], grip rate / wn [N]]: the same transfer function wn² / (s² + 2ζ wn s + wn²) in
     # well-scaled coordinates (x[0] is the applied grip itself).
     continuous = ct.ss([[0.0, wn], [-wn, -2.0 * damping * wn]], [[0.0], [wn]], [[1.0, 0.0]], [[0.0]])
-    return _named(ct.c2d(continuous, dt, method="zoh"), dt)
+    return ct.c2d(continuous, dt, method="zoh")
 
 
 def as_discrete_actuator(
@@ -158,10 +170,24 @@ def actuator_observer_gain(
     for label, value in (("process_noise", process_noise), ("measurement_noise", measurement_noise)):
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"{label}: must be finite and > 0, got {value!r}")
+    matrices = tuple(_frozen(m) for m in (actuator.A, actuator.B, actuator.C))
+    return _kalman_gain(*matrices, float(process_noise), float(measurement_noise)).copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _kalman_gain(a, b, c, process_noise: float, measurement_noise: float) -> np.ndarray:
+    """``control.dlqe``'s gain (nx,) of :func:`actuator_observer_gain` for the matrices ``a``, ``b``, ``c``
+    (nested tuples of floats, see :func:`_frozen`), cached: every controller a process builds for the same
+    actuator and noises (a campaign's runs) shares one Riccati solve. Callers get a copy."""
     gain, _, _ = ct.dlqe(
-        actuator.A, actuator.B, actuator.C, np.array([[process_noise]]), np.array([[measurement_noise]])
+        np.array(a), np.array(b), np.array(c), np.array([[process_noise]]), np.array([[measurement_noise]])
     )
     return gain[:, 0]
+
+
+def _frozen(matrix: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    """A 2-D float matrix as nested tuples of floats: hashable, and exactly the same numbers."""
+    return tuple(tuple(row) for row in np.asarray(matrix, dtype=float).tolist())
 
 
 def _check_dt(dt: float) -> None:

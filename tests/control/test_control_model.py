@@ -104,6 +104,23 @@ def test_observer_gain_is_the_kalman_predictor_gain_from_the_riccati_equation():
             actuator_observer_gain(model, *args)
 
 
+def test_cached_actuator_models_and_gains_are_the_uncached_numbers_in_fresh_arrays():
+    """The default lag and the observer gain are cached per process; each caller still gets its own arrays,
+    bit for bit python-control's (c2d of the lag, dlqe), so editing one never reaches the next caller."""
+    dt, wn, zeta = 1 / 120, 2 * math.pi * 30.0, 0.7
+    lag = ct.c2d(ct.ss([[0.0, wn], [-wn, -2 * zeta * wn]], [[0.0], [wn]], [[1.0, 0.0]], [[0.0]]), dt, "zoh")
+    first = grip_actuator(dt)
+    first.A[0, 0] = 5.0  # a caller's edit
+    second = grip_actuator(dt)
+    assert second is not first and second.input_labels == ["command"]
+    np.testing.assert_array_equal(second.A, lag.A)
+    np.testing.assert_array_equal(second.B, lag.B)
+    kalman, _, _ = ct.dlqe(lag.A, lag.B, lag.C, np.array([[1.0]]), np.array([[0.01]]))
+    gain = actuator_observer_gain(second)
+    gain[0] = 99.0  # a caller's edit
+    np.testing.assert_array_equal(actuator_observer_gain(second), kalman[:, 0])
+
+
 def test_state_from_grip_divides_by_the_dc_gain_and_refuses_a_zero_gain():
     """A lag with DC gain 2: 12 N of grip at rest needs 6 N of command (x = A x + B 6, C x = 12)."""
     dt = 1 / 120
@@ -483,6 +500,28 @@ def test_the_qp_is_built_once_and_each_tick_only_updates_vectors():
     assert mpc._solver is solver
     np.testing.assert_array_equal(mpc._qp.P.data, p_data)
     np.testing.assert_array_equal(mpc._qp.A.data, a_data)
+
+
+def test_the_cold_start_pseudo_inverse_is_numpys_shared_and_read_only():
+    """Two QPs of the same settings share one pseudo-inverse (one SVD a process), numpy's bit for bit, which
+    nobody can edit."""
+    from gripmpc.control.qp import _cached_pinv
+
+    first, second = GripMPC(GripMPCConfig())._qp, GripMPC(GripMPCConfig())._qp
+    n_steps, w = first.horizon, GripMPCConfig().w_track
+    stack = np.vstack(
+        [
+            np.sqrt(w) * first.gamma,
+            np.sqrt(GripMPCConfig().w_rate) * (np.eye(n_steps) - np.eye(n_steps, k=-1)),
+            np.sqrt(GripMPCConfig().w_command) * np.eye(n_steps),
+        ]
+    )
+    np.testing.assert_array_equal(first._free_from_reference, np.sqrt(w) * np.linalg.pinv(stack)[:, :n_steps])
+    np.testing.assert_array_equal(second._free_from_reference, first._free_from_reference)
+    shared = _cached_pinv(stack.tobytes(), stack.shape)
+    assert _cached_pinv(stack.tobytes(), stack.shape) is shared
+    with pytest.raises(ValueError, match="read-only"):
+        shared[0, 0] = 1.0
 
 
 def test_warm_start_from_the_shifted_plan_saves_iterations():

@@ -59,6 +59,35 @@ def test_the_memory_packs_and_unpacks_in_its_layout(tick):
         GripTickState.unpack(s.command, s.status, v[:-1], params)
 
 
+def test_the_memory_layout_tiles_the_packed_vector_in_the_documented_order(tick):
+    """The layout's slices follow each other from 0 with the documented sizes, by hand: the default actuator
+    (2 states), 70 steps, a parallel jaw (2 contacts), 5 + 5 let-go values, the recent loads, 1, 3."""
+    params, _ = tick
+    N, n_recent = params.horizon, params.n_recent
+    sizes = [2, 3, 2, N, N, N, N * 2 * 3, 5, 5, 3 * n_recent, 1, 3]
+    layout = params.memory_layout
+    assert [part.stop - part.start for part in layout] == sizes
+    assert [part.start for part in layout] == [sum(sizes[:i]) for i in range(len(sizes))]
+    assert layout[-1].stop == GripTickState.initial(params).pack_memory().size
+
+
+def test_a_copy_and_an_unpacked_state_share_no_array(tick):
+    """Editing the copy (or the vectors a state was unpacked from) leaves the original alone."""
+    params, _ = tick
+    s = GripTickState.initial(params)
+    kept = s.pack_memory()
+    c = s.copy()
+    for name in ("status", "predicted", "load", "estimate", "plan_command", "plan_grip", "plan_floor"):
+        getattr(c, name)[...] = -1.0
+    c.contacts[...], c.recent[...], c.measured_load[...] = -1.0, -1.0, -1.0
+    np.testing.assert_array_equal(s.pack_memory(), kept)
+    np.testing.assert_array_equal(s.status, np.zeros(8))
+    memory = kept.copy()
+    back = GripTickState.unpack(s.command, s.status, memory, params)
+    memory[...] = -1.0
+    np.testing.assert_array_equal(back.pack_memory(), kept)
+
+
 def test_a_tick_holds_at_least_the_no_slip_grip_and_leaves_the_state_alone(tick):
     params, mpc = tick
     before = GripTickState.initial(params)
