@@ -244,25 +244,32 @@ class GripQP:
         self.bases = bases
 
     def _build_prediction(self, a, b, c) -> None:
-        """Condensed prediction (user coordinates): grips ``g = Φ x0 + Γ u`` and scaled states from x0, u."""
+        """Condensed prediction (user coordinates): grips ``g = Φ x0 + Γ u`` and scaled states from x0, u.
+
+        Γ and the states' map from u are lower block-Toeplitz: entry (k, j) is the Markov parameter
+        ``C A^(k-j) B`` (plus D on the diagonal), resp. the impulse ``A^(k-j) B``, for j <= k; the powers are
+        formed once, step by step, and the two maps gathered from them.
+        """
         n_steps, nx = self.horizon, self.nx
         phi = np.zeros((n_steps, nx))
-        gamma = np.zeros((n_steps, n_steps))
         states_x0 = np.zeros((n_steps * nx, nx))
-        states_u = np.zeros((n_steps * nx, n_steps))
+        markov = np.zeros(n_steps)  # C A^j B
+        impulse = np.zeros((n_steps, nx))  # A^j B
+        impulse[0] = b
         power = np.eye(nx)
-        markov = []  # C A^j B
-        impulse = [b]  # A^j B
         for k in range(n_steps):
-            markov.append(c @ power @ b)
+            markov[k] = c @ power @ b
             power = a @ power  # A^{k+1}
             phi[k] = c @ power
             states_x0[k * nx : (k + 1) * nx] = power / self.scale[:, None]
-            for j in range(k + 1):
-                gamma[k, j] = markov[k - j]
-                states_u[k * nx : (k + 1) * nx, j] = impulse[k - j] / self.scale
-            gamma[k, k] += self.d
-            impulse.append(a @ impulse[-1])
+            if k + 1 < n_steps:
+                impulse[k + 1] = a @ impulse[k]
+        lag = np.subtract.outer(np.arange(n_steps), np.arange(n_steps))  # (N, N) k - j
+        causal = lag >= 0
+        gamma = np.where(causal, markov[np.maximum(lag, 0)], 0.0)
+        gamma[np.diag_indices(n_steps)] += self.d
+        scaled = (impulse / self.scale)[np.maximum(lag, 0)]  # (N, N, nx): [k, j] = A^(k-j) B / scale
+        states_u = np.where(causal[:, :, None], scaled, 0.0).transpose(0, 2, 1).reshape(n_steps * nx, n_steps)
         self.phi, self.gamma = phi, gamma
         self._states_from_x0, self._states_from_u = states_x0, states_u
 
