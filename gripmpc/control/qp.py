@@ -29,6 +29,7 @@ Rows (each block step-major, so shifting a solution by one step is a fixed permu
 from __future__ import annotations
 
 import dataclasses as dc
+import functools
 
 import numpy as np
 import scipy.sparse as sp
@@ -243,25 +244,32 @@ class GripQP:
         self.bases = bases
 
     def _build_prediction(self, a, b, c) -> None:
-        """Condensed prediction (user coordinates): grips ``g = Φ x0 + Γ u`` and scaled states from x0, u."""
+        """Condensed prediction (user coordinates): grips ``g = Φ x0 + Γ u`` and scaled states from x0, u.
+
+        Γ and the states' map from u are lower block-Toeplitz: entry (k, j) is the Markov parameter
+        ``C A^(k-j) B`` (plus D on the diagonal), resp. the impulse ``A^(k-j) B``, for j <= k; the powers are
+        formed once, step by step, and the two maps gathered from them.
+        """
         n_steps, nx = self.horizon, self.nx
         phi = np.zeros((n_steps, nx))
-        gamma = np.zeros((n_steps, n_steps))
         states_x0 = np.zeros((n_steps * nx, nx))
-        states_u = np.zeros((n_steps * nx, n_steps))
+        markov = np.zeros(n_steps)  # C A^j B
+        impulse = np.zeros((n_steps, nx))  # A^j B
+        impulse[0] = b
         power = np.eye(nx)
-        markov = []  # C A^j B
-        impulse = [b]  # A^j B
         for k in range(n_steps):
-            markov.append(c @ power @ b)
+            markov[k] = c @ power @ b
             power = a @ power  # A^{k+1}
             phi[k] = c @ power
             states_x0[k * nx : (k + 1) * nx] = power / self.scale[:, None]
-            for j in range(k + 1):
-                gamma[k, j] = markov[k - j]
-                states_u[k * nx : (k + 1) * nx, j] = impulse[k - j] / self.scale
-            gamma[k, k] += self.d
-            impulse.append(a @ impulse[-1])
+            if k + 1 < n_steps:
+                impulse[k + 1] = a @ impulse[k]
+        lag = np.subtract.outer(np.arange(n_steps), np.arange(n_steps))  # (N, N) k - j
+        causal = lag >= 0
+        gamma = np.where(causal, markov[np.maximum(lag, 0)], 0.0)
+        gamma[np.diag_indices(n_steps)] += self.d
+        scaled = (impulse / self.scale)[np.maximum(lag, 0)]  # (N, N, nx): [k, j] = A^(k-j) B / scale
+        states_u = np.where(causal[:, :, None], scaled, 0.0).transpose(0, 2, 1).reshape(n_steps * nx, n_steps)
         self.phi, self.gamma = phi, gamma
         self._states_from_x0, self._states_from_u = states_x0, states_u
 
@@ -280,7 +288,7 @@ class GripQP:
                 np.sqrt(s.w_command) * np.eye(n_steps),
             ]
         )
-        stack_pinv = np.linalg.pinv(stack)
+        stack_pinv = _cached_pinv(stack.tobytes(), stack.shape)
         self._free_from_reference = np.sqrt(s.w_track) * stack_pinv[:, :n_steps]
         self._free_from_x0 = -self._free_from_reference @ self.phi
         self._free_from_last = np.sqrt(s.w_rate) * stack_pinv[:, n_steps]
@@ -594,6 +602,20 @@ class _RowBlocks:
         a = sp.vstack(self._blocks, format="csc")
         a.sort_indices()
         return a, np.concatenate(self._lower), np.concatenate(self._upper), np.concatenate(self._steps)
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_pinv(data: bytes, shape: tuple[int, int]) -> np.ndarray:
+    """``np.linalg.pinv`` of the float matrix of ``shape`` stored in ``data`` (C order), read-only, cached.
+
+    The cold start's stacked least-squares form depends only on the actuator model, the horizon and the
+    weights, so every controller a process builds for the same settings (a campaign's runs) shares it: its
+    SVD (about 1 ms alone, tens of ms when BLAS threads compete for the cores) runs once. Keyed on the
+    matrix's bytes, the result is the very array ``pinv`` returns for it.
+    """
+    result = np.linalg.pinv(np.frombuffer(data, dtype=float).reshape(shape))
+    result.setflags(write=False)
+    return result
 
 
 def _difference_rows(n_steps: int, n: int, iu: np.ndarray) -> sp.csc_matrix:
