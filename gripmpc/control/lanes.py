@@ -10,6 +10,7 @@ module imports nothing of :mod:`gripmpc.models`.
 """
 
 import dataclasses as dc
+import itertools
 import logging
 
 import numpy as np
@@ -115,23 +116,25 @@ class PredictorState:
 
     def pack(self) -> np.ndarray:
         """The state as one vector: lstm (2 S), tare (12), buffer (n 6), the 12 scalars, profile (H)."""
-        scalars = np.array(
-            [
-                self.n_buf,
-                self.n_valid,
-                *self.armed,
-                *self.age,
-                self.released,
-                self.active,
-                self.scale,
-                self.window,
-                self.elapsed,
-                self.hold_level,
-            ],
-            dtype=float,
+        lstm, tare, buffer, scalars, profile = _layout(len(self.lstm[0]), len(self.buffer), len(self.profile))
+        v = np.empty(profile.stop)
+        v[lstm] = self.lstm.ravel()
+        v[tare] = self.tare.ravel()
+        v[buffer] = self.buffer.ravel()
+        v[scalars] = (
+            self.n_buf,
+            self.n_valid,
+            *self.armed,
+            *self.age,
+            self.released,
+            self.active,
+            self.scale,
+            self.window,
+            self.elapsed,
+            self.hold_level,
         )
-        parts = (self.lstm.ravel(), self.tare.ravel(), self.buffer.ravel(), scalars, self.profile)
-        return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+        v[profile] = self.profile
+        return v
 
     @classmethod
     def unpack(cls, vector: np.ndarray, params: LaneParams) -> "PredictorState":
@@ -142,37 +145,45 @@ class PredictorState:
         """
         v = np.array(vector, dtype=float)
         S, n, H = params.state_size, params.n_tare, params.horizon
-        sizes = (2 * S, 12, 6 * n, _N_SCALARS, H)
-        if v.size != sum(sizes):
-            raise ValueError(f"predictor state: expected {sum(sizes)} values, got {v.size}")
-        lstm, tare, buffer, s, profile = np.split(v, np.cumsum(sizes)[:-1])
+        lstm, tare, buffer, scalars, profile = _layout(S, n, H)
+        if v.size != profile.stop:
+            raise ValueError(f"predictor state: expected {profile.stop} values, got {v.size}")
+        s = v[scalars].tolist()
         return cls(
-            lstm=lstm.reshape(2, S),
-            tare=tare.reshape(2, 6),
-            buffer=buffer.reshape(n, 6),
-            n_buf=float(s[0]),
-            n_valid=float(s[1]),
-            armed=s[2:4].copy(),
-            age=s[4:6].copy(),
-            released=float(s[6]),
-            active=float(s[7]),
-            scale=float(s[8]),
-            window=float(s[9]),
-            elapsed=float(s[10]),
-            hold_level=float(s[11]),
-            profile=profile,
+            lstm=v[lstm].reshape(2, S),
+            tare=v[tare].reshape(2, 6),
+            buffer=v[buffer].reshape(n, 6),
+            n_buf=s[0],
+            n_valid=s[1],
+            armed=np.array(s[2:4]),
+            age=np.array(s[4:6]),
+            released=s[6],
+            active=s[7],
+            scale=s[8],
+            window=s[9],
+            elapsed=s[10],
+            hold_level=s[11],
+            profile=v[profile],
         )
 
     def copy(self) -> "PredictorState":
         """A deep copy (the arrays too)."""
         return dc.replace(
             self,
-            **{
-                f.name: getattr(self, f.name).copy()
-                for f in dc.fields(self)
-                if isinstance(getattr(self, f.name), np.ndarray)
-            },
+            lstm=self.lstm.copy(),
+            tare=self.tare.copy(),
+            buffer=self.buffer.copy(),
+            armed=self.armed.copy(),
+            age=self.age.copy(),
+            profile=self.profile.copy(),
         )
+
+
+def _layout(state_size: int, n_tare: int, horizon: int) -> tuple[slice, slice, slice, slice, slice]:
+    """Where :meth:`PredictorState.pack` puts lstm (2 S), tare (12), buffer (n 6), the scalars and profile
+    (H): one slice each, in that order (the last one's stop is the packed length)."""
+    ends = list(itertools.accumulate((2 * state_size, 12, 6 * n_tare, _N_SCALARS, horizon)))
+    return tuple(slice(start, end) for start, end in zip([0, *ends[:-1]], ends, strict=True))
 
 
 def played(profile: np.ndarray, scale: float, elapsed: float, horizon: int) -> np.ndarray:

@@ -507,15 +507,15 @@ class TakerState:
         v = np.array(memory, dtype=float)
         if v.shape != (MEMORY_SIZE,):
             raise ValueError(f"human taker memory: expected {MEMORY_SIZE} values, got {v.size}")
-        scalars = {name: float(x) for name, x in zip(MEMORY_FIELDS, v[6:20], strict=True)}
+        m = v.tolist()
         return cls(
             phase=TakerPhase(int(phase)),
             grip=float(grip),
-            plan=Segment(float(v[0]), float(v[1]), v[2:4].copy(), v[4:6].copy()),
-            v_at_abort=v[20:22].copy(),
-            a_at_abort=v[22:24].copy(),
-            grip_own=float(v[24]),
-            **scalars,
+            plan=Segment(m[0], m[1], v[2:4], v[4:6]),
+            v_at_abort=v[20:22],
+            a_at_abort=v[22:24],
+            grip_own=m[24],
+            **dict(zip(MEMORY_FIELDS, m[6:20], strict=True)),
         )
 
     def copy(self) -> TakerState:
