@@ -105,7 +105,16 @@ def resolve_field_types(schema, seen: set | None = None) -> None:
 
 
 def overrides_to_yaml(overrides: list[str]) -> str:
-    """Turn ``--set`` items into one YAML document.
+    """Turn ``--set`` items into one YAML document: :func:`overrides_to_data` dumped.
+
+    Raises:
+        ValueError: naming the item that is neither form or whose value is not valid YAML.
+    """
+    return yaml.safe_dump(overrides_to_data(overrides), default_flow_style=False, sort_keys=False)
+
+
+def overrides_to_data(overrides: list[str]) -> dict:
+    """Turn ``--set`` items into one nested mapping (what loading :func:`overrides_to_yaml`'s text gives).
 
     Each item is ``key=value`` (dotted keys nest: ``baton.mass=1.8`` -> ``baton: {mass: 1.8}``) or a YAML
     mapping such as ``"baton: {mass: 1.8}"``. Values are parsed as YAML (``null``, numbers, lists, strings).
@@ -136,4 +145,4 @@ def overrides_to_yaml(overrides: list[str]) -> str:
                 if not isinstance(node, dict):
                     raise ValueError(f"--set {item!r}: {part!r} is set both as a value and as a group")
             node[parts[-1]] = value
-    return yaml.safe_dump(merged, default_flow_style=False, sort_keys=False)
+    return merged

@@ -14,8 +14,10 @@ Examples:
 Shipped scenario files live in ``gripmpc/sim/scenarios/`` (:func:`scenario_path` finds them by name).
 """
 
+import copy
 import dataclasses as dc
 import difflib
+import functools
 import types
 import typing
 from pathlib import Path
@@ -27,7 +29,13 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from gripmpc.config_fields import did_you_mean
-from gripmpc.config_yaml import MOVED_FIELDS, moved_field, overrides_to_yaml, resolve_field_types
+from gripmpc.config_yaml import (
+    MOVED_FIELDS,
+    moved_field,
+    overrides_to_data,
+    overrides_to_yaml,
+    resolve_field_types,
+)
 from gripmpc.outcome import OUTCOMES
 from gripmpc.sim.human_taker import HumanTakerConfig, held_on_after_abort, validate_human_taker
 from gripmpc.sim.taker import TakerConfig, validate_taker
@@ -244,12 +252,17 @@ def resolve_scenario_file(filename: str | Path) -> Path:
     )
 
 
-def _fields(schema) -> dict | None:
-    """Field name -> type of a config class (a dataclass or a pydrake config's ``__fields__``), else None."""
+@functools.cache
+def _fields(schema) -> types.MappingProxyType | None:
+    """Field name -> type of a config class (a dataclass or a pydrake config's ``__fields__``), else None.
+
+    Read-only, and worked out once per class: a campaign checks some 40 ``--set`` items a run, each a walk
+    through the scenario's classes, and ``typing.get_type_hints`` costs about 0.5 ms a class.
+    """
     if dc.is_dataclass(schema) and isinstance(schema, type):
-        return typing.get_type_hints(schema)
+        return types.MappingProxyType(typing.get_type_hints(schema))
     fields = getattr(schema, "__fields__", None) if isinstance(schema, type) else None
-    return None if fields is None else {f.name: f.type for f in fields}
+    return None if fields is None else types.MappingProxyType({f.name: f.type for f in fields})
 
 
 def _key_lines(node, path: tuple = ()) -> dict:
@@ -449,6 +462,46 @@ def _refuse_moved(data, where: str, lines: dict) -> None:
         raise ValueError(f"{where}{line}: {moved}")
 
 
+def _load_file(path: Path) -> tuple[HandoverScenario, frozenset]:
+    """The scenario file ``path`` loaded on the defaults (a new object), and the dotted fields it sets.
+
+    The file is read every time; what its text parses to is kept (:func:`_parse_file`), as a campaign loads
+    the same base file for each of its runs.
+
+    Raises:
+        ValueError: as :func:`load_scenario` does, naming the file.
+    """
+    where = f"scenario {path}"
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValueError(f"{where}: {e}") from e
+    scenario, paths = _parse_file(where, text)
+    return copy.deepcopy(scenario), paths
+
+
+@functools.lru_cache(maxsize=32)
+def _parse_file(where: str, text: str) -> tuple[HandoverScenario, frozenset]:
+    """A scenario file's ``text`` checked and loaded on the defaults, and the dotted fields it sets; kept
+    per (``where``, ``text``): never hand the scenario out, only copies of it (:func:`_load_file`)."""
+    try:
+        data = yaml.safe_load(text)
+        lines = _key_lines(yaml.compose(text)) if data is not None else {}
+    except yaml.YAMLError as e:
+        raise ValueError(f"{where}: {e}") from e
+    if data is None:
+        raise ValueError(f"{where}: the file is empty: expected scenario fields, e.g. 'baton: {{mass: 1.8}}'")
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a mapping of scenario fields ('key: value' lines), got {data!r}")
+    _refuse_moved(data, where, lines)
+    _check_value(data, HandoverScenario, (), where, lines)
+    try:
+        scenario = yaml_load_typed(schema=HandoverScenario, data=text, defaults=HandoverScenario())
+    except (KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:
+        raise ValueError(f"{where}: {e}") from e
+    return scenario, frozenset(_set_paths(data))
+
+
 def load_scenario(
     filename: str | Path | None = None, *, overrides: list[str] | None = None
 ) -> HandoverScenario:
@@ -478,31 +531,11 @@ def load_scenario(
     given: dict = {}  # dotted path -> the source that set it last
     if filename is not None:
         path = resolve_scenario_file(filename)
-        where = f"scenario {path}"
-        try:
-            text = path.read_text()
-            data = yaml.safe_load(text)
-            lines = _key_lines(yaml.compose(text)) if data is not None else {}
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
-            raise ValueError(f"{where}: {e}") from e
-        if data is None:
-            raise ValueError(
-                f"{where}: the file is empty: expected scenario fields, e.g. 'baton: {{mass: 1.8}}'"
-            )
-        if not isinstance(data, dict):
-            raise ValueError(
-                f"{where}: expected a mapping of scenario fields ('key: value' lines), got {data!r}"
-            )
-        _refuse_moved(data, where, lines)
-        _check_value(data, HandoverScenario, (), where, lines)
-        given.update(dict.fromkeys(_set_paths(data), where))
-        try:
-            scenario = yaml_load_typed(schema=HandoverScenario, data=text, defaults=scenario)
-        except (KeyError, RuntimeError, TypeError, ValueError, yaml.YAMLError) as e:
-            raise ValueError(f"{where}: {e}") from e
+        scenario, paths = _load_file(path)
+        given.update(dict.fromkeys(paths, f"scenario {path}"))
     if overrides:
         for item in overrides:
-            data = yaml.safe_load(overrides_to_yaml([item]))
+            data = overrides_to_data([item])
             _refuse_moved(data, f"--set {item!r}", {})
             _check_value(data, HandoverScenario, (), f"--set {item!r}", {})
             given.update(dict.fromkeys(_set_paths(data), f"--set {item!r}"))

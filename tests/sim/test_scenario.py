@@ -16,6 +16,7 @@ from gripmpc.sim.scenario import (
     dump_scenario,
     expected_outcome,
     load_scenario,
+    overrides_to_data,
     overrides_to_yaml,
     scenario_path,
 )
@@ -140,6 +141,26 @@ def test_file_then_overrides_on_top(tmp_path):
 def test_unknown_keys_raise_naming_the_key(item, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
         load_scenario(overrides=[item])
+
+
+def test_a_file_loaded_again_is_a_new_scenario_and_its_edits_are_read(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("baton:\n  mass: 1.2\n")
+    first = load_scenario(path)
+    first.baton.mass = 5.0  # the caller's object: a later load must not see this
+    first.plant_config.time_step = 0.5
+    again = load_scenario(path)
+    assert (again.baton.mass, again.plant_config.time_step) == (1.2, 1e-3)
+    assert again is not first and again.baton is not first.baton
+    assert yaml_dump_typed(again) == yaml_dump_typed(load_scenario(overrides=["baton.mass=1.2"]))
+    path.write_text("baton:\n  mass: 1.4\n")  # an edited file is read anew
+    assert load_scenario(path).baton.mass == 1.4
+
+
+def test_overrides_as_data_are_what_their_yaml_loads_to():
+    items = ["baton.mass=1.8", "taker: {abort_time: null}", "controller.mpc.contacts=[1, 2.5e-3]", "a.b=x y"]
+    assert overrides_to_data(items) == yaml.safe_load(overrides_to_yaml(items))
+    assert overrides_to_data(items)["controller"] == {"mpc": {"contacts": [1, 0.0025]}}
 
 
 def test_unknown_key_in_a_file_names_the_file(tmp_path):
