@@ -10,6 +10,7 @@ module imports nothing of :mod:`gripmpc.models`.
 """
 
 import dataclasses as dc
+import functools
 import itertools
 import logging
 
@@ -116,7 +117,9 @@ class PredictorState:
 
     def pack(self) -> np.ndarray:
         """The state as one vector: lstm (2 S), tare (12), buffer (n 6), the 12 scalars, profile (H)."""
-        lstm, tare, buffer, scalars, profile = _layout(len(self.lstm[0]), len(self.buffer), len(self.profile))
+        lstm, tare, buffer, scalars, profile = _layout(
+            self.lstm.shape[1], len(self.buffer), len(self.profile)
+        )
         v = np.empty(profile.stop)
         v[lstm] = self.lstm.ravel()
         v[tare] = self.tare.ravel()
@@ -179,9 +182,11 @@ class PredictorState:
         )
 
 
+@functools.cache
 def _layout(state_size: int, n_tare: int, horizon: int) -> tuple[slice, slice, slice, slice, slice]:
     """Where :meth:`PredictorState.pack` puts lstm (2 S), tare (12), buffer (n 6), the scalars and profile
-    (H): one slice each, in that order (the last one's stop is the packed length)."""
+    (H): one slice each, in that order (the last one's stop is the packed length); worked out once per
+    size."""
     ends = list(itertools.accumulate((2 * state_size, 12, 6 * n_tare, _N_SCALARS, horizon)))
     return tuple(slice(start, end) for start, end in zip([0, *ends[:-1]], ends, strict=True))
 

@@ -184,7 +184,7 @@ class GripForecaster:
         """The LSTM's input vector: the wrench, plus the held mass [kg] for a mass-conditioned model."""
         if not self._mass_input:
             return x
-        return np.append(x, _as_mass(held_mass_kg))
+        return np.concatenate((x, [_as_mass(held_mass_kg)]))
 
     def _step(self, state: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         H, L = self.config.hidden_size, self.config.num_layers

@@ -12,6 +12,7 @@ the upward support for the period that starts now (:func:`grip_and_support`) and
 
 from __future__ import annotations
 
+import copy
 import dataclasses as dc
 import enum
 import math
@@ -520,7 +521,9 @@ class TakerState:
 
     def copy(self) -> TakerState:
         """A copy (the plan is replaced, never edited; the arrays are copied)."""
-        return dc.replace(self, v_at_abort=self.v_at_abort.copy(), a_at_abort=self.a_at_abort.copy())
+        new = copy.copy(self)
+        new.v_at_abort, new.a_at_abort = self.v_at_abort.copy(), self.a_at_abort.copy()
+        return new
 
 
 @dc.dataclass(frozen=True)
