@@ -145,8 +145,10 @@ def _local(spec: CampaignSpec, indices: list[int], workers: int, recycle: int) -
         context = multiprocessing.get_context("spawn")
     else:
         context = multiprocessing.get_context("forkserver")
-        # The fork server imports Drake and torch once; each (recycled) worker forks from it ready to run.
-        context.set_forkserver_preload(["gripmpc.sim.run"])
+        # The fork server imports once what every run needs (this module, whose run_one the workers call;
+        # Drake and the simulation; torch and the forecaster's loader), and each (recycled) worker forks from
+        # it ready to run instead of importing torch itself (about 1.7 s a worker here).
+        context.set_forkserver_preload([__name__, "gripmpc.sim.run", "gripmpc.models.checkpoint"])
     # Workers are recycled by giving each pool workers * recycle runs and starting a fresh pool for the next
     # ones. (ProcessPoolExecutor's own max_tasks_per_child hangs on Python 3.11 once the workers reach it: the
     # pool stops replacing them and the campaign waits forever.)
