@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from gripmpc.control.actuator import actuator_observer_gain, steady_state
+from gripmpc.control.layout import consecutive_slices
 from gripmpc.control.let_go import (
     HELD_LOAD_HISTORY,
     HELD_LOAD_LEAD,
@@ -268,9 +269,7 @@ def memory_layout(nx: int, horizon: int, n_contact_values: int, n_recent: int) -
     (``n_contact_values``), held (:attr:`HeldLoad.SIZE`), let_go (:attr:`LetGoState.SIZE`), recent
     (3 ``n_recent``), filled (1), measured_load (3). The last slice's stop is the packed length."""
     sizes = (nx, 3, nx, horizon, horizon, horizon, n_contact_values, HeldLoad.SIZE, LetGoState.SIZE)
-    sizes += (3 * n_recent, 1, 3)
-    stops = np.cumsum(sizes).tolist()
-    return tuple(slice(stop - size, stop) for size, stop in zip(sizes, stops, strict=True))
+    return consecutive_slices((*sizes, 3 * n_recent, 1, 3))
 
 
 @dc.dataclass

@@ -11,11 +11,11 @@ module imports nothing of :mod:`gripmpc.models`.
 
 import dataclasses as dc
 import functools
-import itertools
 import logging
 
 import numpy as np
 
+from gripmpc.control.layout import consecutive_slices
 from gripmpc.data.handover import giver_hold_tare
 from gripmpc.data.sensor_map import held_mass_kg
 
@@ -187,8 +187,7 @@ def _layout(state_size: int, n_tare: int, horizon: int) -> tuple[slice, slice, s
     """Where :meth:`PredictorState.pack` puts lstm (2 S), tare (12), buffer (n 6), the scalars and profile
     (H): one slice each, in that order (the last one's stop is the packed length); worked out once per
     size."""
-    ends = list(itertools.accumulate((2 * state_size, 12, 6 * n_tare, _N_SCALARS, horizon)))
-    return tuple(slice(start, end) for start, end in zip([0, *ends[:-1]], ends, strict=True))
+    return consecutive_slices((2 * state_size, 12, 6 * n_tare, _N_SCALARS, horizon))
 
 
 def played(profile: np.ndarray, scale: float, elapsed: float, horizon: int) -> np.ndarray:

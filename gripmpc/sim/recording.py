@@ -49,6 +49,7 @@ from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, OutputPort
 from pydrake.systems.primitives import VectorLogSink
 
+from gripmpc.control.layout import consecutive_slices
 from gripmpc.sim.contact import baton_contact_forces
 from gripmpc.sim.scene import HandoverScene
 from gripmpc.systems.lifetime import weak_callback
@@ -68,12 +69,11 @@ TRUTH_LAYOUT = (
 )
 """Entries of the ``truth`` output of :class:`HandoverMonitor`, in order (name, size); rotations row-major."""
 
-_ENDS = np.cumsum([size for _, size in TRUTH_LAYOUT])
-TRUTH_SLICES = {
-    name: slice(int(end - size), int(end)) for (name, size), end in zip(TRUTH_LAYOUT, _ENDS, strict=True)
-}
+TRUTH_SLICES = dict(
+    zip((name for name, _ in TRUTH_LAYOUT), consecutive_slices(size for _, size in TRUTH_LAYOUT), strict=True)
+)
 """Slice of each entry in the ``truth`` vector, by name."""
-TRUTH_SIZE = int(_ENDS[-1])
+TRUTH_SIZE = TRUTH_SLICES[TRUTH_LAYOUT[-1][0]].stop
 """Length of the ``truth`` vector."""
 
 _FIRST_ELEMENT = ("grip_reference",)  # logged horizons of which the signals keep the current element
