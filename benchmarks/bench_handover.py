@@ -15,6 +15,11 @@ sources): the taker's grasp, the transfer and the carry, no Python system; the r
 closed loop's did (the distance is printed). Closed-loop runs, plant-alone runs and replays alternate, so a
 change of the machine's speed during the command moves all three.
 
+Then one more closed-loop run says where its time goes, by wall clock and with no profiler in the way: each
+Python system's callbacks (their exclusive time, by class: ``callback_times.py``), the rest Drake's C++,
+and of that the physics (the replay's median) and what is left: the framework's event dispatch, the C++
+primitives and the loggers.
+
 Targets (benchmarks/targets.py), judged by a ratio measured in this run because this machine's absolute
 speed drifts: closed-loop real-time factor >= 0.8x the plant alone's (medians), tick p99 <= 1 ms.
 ``--check`` exits 1 when one is missed.
@@ -40,7 +45,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from machine import BenchRun, bench_parser, machine_line  # benchmarks/machine.py, beside this script
+from callback_times import CallbackTimes  # benchmarks/callback_times.py, beside this script
+from machine import BenchRun, bench_parser, machine_line
 from targets import MAX_TICK_P99_US, MIN_CLOSED_LOOP_TO_PLANT, Target
 
 _PLANT = "plant + framework + loggers (Drake C++ under AdvanceTo)"
@@ -234,6 +240,25 @@ def split_py_spy(path: Path) -> list[tuple[str, float]]:
     return sorted(((g, n / total) for g, n in groups.items()), key=lambda item: -item[1])
 
 
+def callback_split(scenario) -> tuple[list[tuple[str, float, int]], float]:
+    """Where one closed-loop run's AdvanceTo goes, by wall clock: (system class, seconds, calls) of each
+    Python system's callbacks (exclusive, see ``callback_times.py``), largest first; and the AdvanceTo's
+    wall time [s]. The rest of it is Drake's C++."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from gripmpc.sim.diagram import build_handover_diagram
+
+    with CallbackTimes() as times:
+        handles = build_handover_diagram(scenario)
+    simulator = Simulator(handles.diagram, handles.create_context())
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator.Initialize()
+    times.reset()  # the initialization's calls are not the loop's
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.simulation_duration)
+    return times.rows(), time.perf_counter() - start
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = bench_parser(__doc__)
     parser.add_argument("--runs", type=int, default=3, help="timed runs after one warm-up run (default 3)")
@@ -334,6 +359,30 @@ def main(argv: list[str] | None = None) -> int:
         Target("closed loop / plant alone real-time factor", ratio, ">=", MIN_CLOSED_LOOP_TO_PLANT),
         Target("controller tick p99 (median of runs)", figures["tick_p99_us"], "<=", MAX_TICK_P99_US, "µs"),
     ]
+    split, split_wall = callback_split(scenario)
+    python_s = sum(seconds for _, seconds, _ in split)
+    physics_s = float(np.median(replayed))
+    figures["split"] = {
+        "wall_s": split_wall,
+        "python": [{"system": name, "s": s, "calls": n} for name, s, n in split],
+        "python_s": python_s,
+        "cpp_s": split_wall - python_s,
+        "physics_s": physics_s,
+    }
+    print(f"\nwhere one closed-loop run's AdvanceTo goes ({split_wall:.3f} s, wall clock):")
+    print(f"{'where':<58}{'ms':>8}{'calls':>7}{'µs/call':>9}{'share':>8}")
+    for name, seconds, calls in split:
+        print(
+            f"{'Python: ' + name:<58}{seconds * 1e3:8.1f}{calls:7d}{seconds / calls * 1e6:9.1f}"
+            f"{seconds / split_wall * 100:7.1f} %"
+        )
+    for label, seconds in (
+        ("all Python systems", python_s),
+        ("Drake C++: the rest", split_wall - python_s),
+        ("  of which the physics (the replay's median)", physics_s),
+        ("  of which the framework, primitives and loggers", split_wall - python_s - physics_s),
+    ):
+        print(f"{label:<58}{seconds * 1e3:8.1f}{'':16}{seconds / split_wall * 100:7.1f} %")
     if args.profile:
         groups, total = profile_run(scenario)
         print(f"\nprofile of one run's AdvanceTo: {total:.2f} s under cProfile ({machine_line()})")

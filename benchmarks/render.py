@@ -134,6 +134,30 @@ def _replaying_rows(d: dict) -> list[list]:
     ]
 
 
+def _split_rows(split: dict) -> list[list]:
+    """Each Python system's callbacks, then Drake's C++ and its two parts, as table rows."""
+    wall = split["wall_s"]
+    rows = [
+        [
+            f"Python: {r['system']}",
+            fmt(r["s"] * 1e3, ".1f"),
+            r["calls"],
+            fmt(r["s"] / r["calls"] * 1e6, ".1f"),
+            pct(r["s"] / wall),
+        ]
+        for r in split["python"]
+    ]
+    framework = split["cpp_s"] - split["physics_s"]
+    for label, seconds in (
+        ("**all Python systems**", split["python_s"]),
+        ("**Drake C++: the rest**", split["cpp_s"]),
+        ("of which the physics (the plant replaying the inputs, median)", split["physics_s"]),
+        ("of which the framework's event dispatch, the C++ primitives and the loggers", framework),
+    ):
+        rows.append([label, fmt(seconds * 1e3, ".1f"), "", "", pct(seconds / wall)])
+    return rows
+
+
 def _handover(d: dict) -> list[str]:
     rows = [
         [
@@ -183,6 +207,9 @@ def _handover(d: dict) -> list[str]:
             rows,
         ),
     ]
+    if d.get("split"):
+        out += ["", caption("Where one closed-loop run's AdvanceTo goes (wall clock, no profiler)", d), ""]
+        out.append(table(["where", "ms", "calls", "µs per call", "share"], _split_rows(d["split"])))
     if d.get("profile_s"):
         total = sum(d["profile_s"].values())
         prof = [[g, fmt(s, ".3f"), pct(s / total)] for g, s in d["profile_s"].items()]

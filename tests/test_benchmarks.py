@@ -385,6 +385,48 @@ def test_the_handover_ratio_is_the_two_real_time_factors_of_the_same_run():
     assert target["value"] == pytest.approx(ratio) and target["met"] is bool(ratio >= 0.8)
 
 
+def test_callback_times_charge_each_system_its_own_time_only():
+    """The callback timer of bench_handover's split, on a clock that each callback moves by known amounts:
+    an update that pulls another Python system's output is charged only for its own part."""
+    from callback_times import CallbackTimes
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+    now = [0.0]
+
+    class Inner(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("y", 1, self._calc)
+
+        def _calc(self, context, output):
+            now[0] += 5.0
+            output.SetAtIndex(0, context.get_time())
+
+    class Outer(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self._u = self.DeclareVectorInputPort("u", 1)
+            self.DeclareDiscreteState(1)
+            self.DeclarePeriodicDiscreteUpdateEvent(0.1, 0.0, self._update)
+
+        def _update(self, context, discrete_state):
+            now[0] += 3.0
+            discrete_state.get_mutable_vector(0).SetAtIndex(0, self._u.Eval(context)[0])
+            now[0] += 2.0
+
+    with CallbackTimes(clock=lambda: now[0]) as times:
+        builder = DiagramBuilder()
+        inner, outer = builder.AddSystem(Inner()), builder.AddSystem(Outer())
+    builder.Connect(inner.get_output_port(), outer.get_input_port())
+    Outer()  # built after the block: not timed
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.25)  # updates at 0, 0.1, 0.2
+    assert dict(times.calls) == {"Outer": 3, "Inner": 3}
+    assert times.seconds["Outer"] == 15.0 and times.seconds["Inner"] == 15.0
+    assert times.rows()[0][1:] == (15.0, 3) and times.total() == 30.0
+
+
 def test_the_first_runs_of_the_robustness_campaign_end_as_its_results_say():
     """The campaign is seeded, so its outcome counts are deterministic: its first runs, simulated again here,
     end as docs/results/robustness.json records them (a behaviour change that moves them fails here until the
