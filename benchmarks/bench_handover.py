@@ -335,6 +335,7 @@ def main(argv: list[str] | None = None) -> int:
         "plant_alone_baton_sunk_mm": plant_sunk_mm,
         "plant_replaying_real_time_factor_median": replayed_rtf,
         "closed_loop_to_plant_replaying": closed_rtf / replayed_rtf,
+        "plant_replaying_to_plant_alone": replayed_rtf / plant_rtf,
         "plant_replaying_wall_s": replayed,
         "plant_replaying_baton_end_off_mm": replay_off_mm,
         "runs": rows,
@@ -355,6 +356,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"closed loop / plant alone: {ratio:.2f} (real-time factors, medians of this run)")
     print(f"closed loop / plant replaying its inputs: {closed_rtf / replayed_rtf:.2f}")
+    print(
+        f"plant replaying / plant alone: {replayed_rtf / plant_rtf:.2f}: what closed loop / plant alone "
+        f"would be if the loop cost nothing beyond the physics it simulates"
+    )
     targets = [
         Target("closed loop / plant alone real-time factor", ratio, ">=", MIN_CLOSED_LOOP_TO_PLANT),
         Target("controller tick p99 (median of runs)", figures["tick_p99_us"], "<=", MAX_TICK_P99_US, "µs"),

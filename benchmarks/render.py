@@ -127,6 +127,16 @@ def _replaying_rows(d: dict) -> list[list]:
             fmt(d["plant_replaying_real_time_factor_median"], ".2f"),
         ],
         ["closed loop / plant replaying its inputs", fmt(d["closed_loop_to_plant_replaying"], ".2f")],
+        *(
+            [
+                [
+                    "plant replaying / plant alone: closed loop / plant alone if the loop cost nothing more",
+                    fmt(d["plant_replaying_to_plant_alone"], ".2f"),
+                ]
+            ]
+            if "plant_replaying_to_plant_alone" in d
+            else []
+        ),
         [
             "replayed baton's end off the closed loop's [mm]",
             fmt(d["plant_replaying_baton_end_off_mm"], ".3f"),
