@@ -339,6 +339,7 @@ class GripTickState:
         estimate (nx), plan command, grip and floor (3 N), contacts (N n_contacts 3), held
         (:attr:`HeldLoad.SIZE`), let_go (:attr:`LetGoState.SIZE`), recent (3 n_recent), filled (1),
         measured_load (3)."""
+        held, let_go = self.held, self.let_go
         parts = (
             self.predicted,
             self.load,
@@ -347,8 +348,17 @@ class GripTickState:
             self.plan_grip,
             self.plan_floor,
             np.ravel(self.contacts),
-            self.held.to_vector(),
-            self.let_go.to_vector(),
+            # held.to_vector() and let_go.to_vector() as one list (one conversion; the 120 Hz update)
+            [
+                *held.load.tolist(),
+                held.weight,
+                held.noise,
+                let_go.share,
+                let_go.dwell,
+                float(let_go.lifted),
+                float(let_go.overpowered),
+                let_go.lowest,
+            ],
             np.ravel(self.recent),
             [float(self.filled)],
             self.measured_load,
@@ -367,9 +377,13 @@ class GripTickState:
         layout = params.memory_layout
         if v.size != layout[-1].stop:
             raise ValueError(f"grip controller memory: expected {layout[-1].stop} values, got {v.size}")
-        (pred, load, est, cmd, grip, floor, contacts, held, let_go, recent, filled, measured) = (
+        (pred, load, est, cmd, grip, floor, contacts, held, let_go, recent, filled, measured) = [
             v[part] for part in layout
-        )
+        ]
+        # HeldLoad.from_vector and LetGoState.from_vector, without their per-element conversions (the 120 Hz
+        # update; v is a private copy, so the views share nothing with ``memory``)
+        _, _, _, weight, noise = held.tolist()
+        share, dwell, lifted, overpowered, lowest = let_go.tolist()
         return cls(
             command=float(command),
             status=np.array(status, dtype=float),
@@ -380,8 +394,8 @@ class GripTickState:
             plan_grip=grip,
             plan_floor=floor,
             contacts=contacts.reshape(params.contact_shape),
-            held=HeldLoad.from_vector(held),
-            let_go=LetGoState.from_vector(let_go),
+            held=HeldLoad(load=held[:3], weight=weight, noise=noise),
+            let_go=LetGoState(share, dwell, int(lifted), int(overpowered), lowest),
             recent=recent.reshape(params.n_recent, 3),
             filled=int(filled[0]),
             measured_load=measured,
@@ -595,9 +609,11 @@ def count_overpowered(
     # the no-slip floor is evaluated only when the two cheap tests pass (the 120 Hz update)
     overpowered = pulled and able and mpc.no_slip_floor(load) > p.config.grip_max
     count = progress.overpowered + 1 if overpowered else 0
+    # LetGoState(...) is dc.replace(progress, ...) without its cost (the 120 Hz update)
+    share, dwell, lifted, lowest = progress.share, progress.dwell, progress.lifted, progress.lowest
     if count >= p.let_go.overpowered_samples:
-        return dc.replace(progress, overpowered=0, dwell=max(progress.dwell, p.let_go.dwell))
-    return dc.replace(progress, overpowered=count)
+        return LetGoState(share, max(dwell, p.let_go.dwell), lifted, 0, lowest)
+    return LetGoState(share, dwell, lifted, count, lowest)
 
 
 def _planned(mpc, reference, load, x_est, u_prev, fault: int, was_fault: int, opening: bool) -> GripPlan:
@@ -605,7 +621,7 @@ def _planned(mpc, reference, load, x_est, u_prev, fault: int, was_fault: int, op
     no fault, else a solve. A fault hands the non-finite input to GripMPC, which falls back; its per-tick
     warning is kept to the first tick of a fault (the controller logs the fault once itself)."""
     quiet = _Quiet() if fault and was_fault else None
-    mpc_log = logging.getLogger(type(mpc).__module__)
+    mpc_log = logging.getLogger(type(mpc).__module__) if quiet else None
     if quiet:
         mpc_log.addFilter(quiet)
     try:
@@ -656,11 +672,10 @@ def _stored(s, plan, command, floor, x_est, last_load, fault, let_go, p: TickPar
     s.plan_grip = np.array(plan.grip, dtype=float)
     s.plan_floor = np.array(plan.no_slip_floor, dtype=float)
     s.contacts = np.array(plan.contact_forces, dtype=float).reshape(p.contact_shape)
-    if not (
-        np.isfinite(s.plan_command).all()
-        and np.isfinite(s.plan_grip).all()
-        and np.isfinite(s.plan_floor).all()
-        and np.isfinite(s.contacts).all()
+    # One sum for all four: NaN or inf anywhere makes it non-finite (a finite overflow only costs the no-op
+    # replacement below), in four reductions instead of eight calls (the 120 Hz update)
+    if not math.isfinite(
+        float(s.plan_command.sum() + s.plan_grip.sum() + s.plan_floor.sum() + s.contacts.sum())
     ):
         s.plan_command = _finite(s.plan_command, command)
         s.plan_grip = _finite(s.plan_grip, command)

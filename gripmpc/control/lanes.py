@@ -170,15 +170,22 @@ class PredictorState:
         )
 
     def copy(self) -> "PredictorState":
-        """A deep copy (the arrays too)."""
-        return dc.replace(
-            self,
-            lstm=self.lstm.copy(),
-            tare=self.tare.copy(),
-            buffer=self.buffer.copy(),
-            armed=self.armed.copy(),
-            age=self.age.copy(),
-            profile=self.profile.copy(),
+        """A deep copy (the arrays too; one constructor call, not dc.replace: this runs every tick)."""
+        return PredictorState(
+            self.lstm.copy(),
+            self.tare.copy(),
+            self.buffer.copy(),
+            self.n_buf,
+            self.n_valid,
+            self.armed.copy(),
+            self.age.copy(),
+            self.released,
+            self.active,
+            self.scale,
+            self.window,
+            self.elapsed,
+            self.hold_level,
+            self.profile.copy(),
         )
 
 

@@ -203,9 +203,15 @@ def held_load(recent: np.ndarray, lift_axis, window: int) -> HeldLoad:
         totals[1:] -= running[: n - 2 * window]
         start = int(np.argmax(totals))
         samples = recent[start : start + window]
-    load = samples.mean(axis=0)
+    # samples.mean(axis=0) and up.std(ddof=1) spelt as the ufunc calls numpy's own _mean and _var make (the
+    # same sums and divisions, bit for bit), without their Python overhead (the 120 Hz update)
+    count = len(samples)
+    load = np.add.reduce(samples, axis=0) / count
     up = samples @ lift
-    noise = float(up.std(ddof=1)) if len(up) > 1 else 0.0
+    noise = 0.0
+    if count > 1:
+        deviation = up - np.add.reduce(up, keepdims=True) / count
+        noise = math.sqrt(float(np.add.reduce(deviation * deviation)) / (count - 1))
     return HeldLoad(load=load, weight=float(load @ lift), noise=noise)
 
 
@@ -311,7 +317,7 @@ def let_go_step(
     let_go = state.let_go(config)
     lowest = min(state.lowest, share) if let_go else share
     lifted = state.lifted + 1 if raw <= config.lifted_share else 0
-    new = dc.replace(state, share=share, lowest=lowest, lifted=lifted)
+    new = LetGoState(share, state.dwell, lifted, state.overpowered, lowest)  # dc.replace, without its cost
     if lifted >= config.lifted_samples:
         # the taker lifts it out of the giver's hand (not one sample of contact chatter): let go now
         new.dwell = max(new.dwell, config.dwell)
