@@ -146,12 +146,11 @@ class GripActuator(LeafSystem):
             new[self._i_below] = 0.0
         elif u < self._open_threshold:
             new[self._i_below] = old[self._i_below] + self._dt
-        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+        # set_value: one pybind call per group (get_mutable_vector + SetFromVector are two)
+        discrete_state.set_value(self._state, new)
         grip = self._grip_of(new[:nx])
-        discrete_state.get_mutable_vector(self._grip).SetAtIndex(0, grip)
-        discrete_state.get_mutable_vector(self._fingers).SetFromVector(
-            self._fingers_of(grip, new[self._i_below])
-        )
+        discrete_state.set_value(self._grip, [grip])
+        discrete_state.set_value(self._fingers, self._fingers_of(grip, new[self._i_below]))
 
     def _grip_of(self, x: np.ndarray) -> float:
         """Applied grip [N] = C x of the actuator state x (nx,)."""

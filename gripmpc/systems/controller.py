@@ -187,9 +187,9 @@ class GripController(LeafSystem):
         """The named memory (:class:`gripmpc.control.grip_tick.GripTickState`) in ``context`` (a copy)."""
         xd = context.get_discrete_state()
         return GripTickState.unpack(
-            xd.get_vector(self._command).GetAtIndex(0),
-            xd.get_vector(self._status).get_value(),
-            xd.get_vector(self._memory).get_value(),
+            xd.value(self._command)[0],
+            xd.value(self._status),
+            xd.value(self._memory),
             self._params,
         )
 
@@ -214,9 +214,10 @@ class GripController(LeafSystem):
             )
         elif before.fault and not after.fault:
             log.info("grip controller recovered from %r", FAULT_REASONS[before.fault])
-        discrete_state.get_mutable_vector(self._command).SetAtIndex(0, after.command)
-        discrete_state.get_mutable_vector(self._status).SetFromVector(after.status)
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(after.pack_memory())
+        # set_value: one pybind call per group (get_mutable_vector + SetFromVector are two)
+        discrete_state.set_value(self._command, [after.command])
+        discrete_state.set_value(self._status, after.status)
+        discrete_state.set_value(self._memory, after.pack_memory())
 
     def _count_overpowered(
         self, load: np.ndarray, measured: np.ndarray, hold: np.ndarray, progress: LetGoState

@@ -262,19 +262,21 @@ class GripForcePredictor(LeafSystem):
 
     # -- the 120 Hz update: the pure step on the unpacked state --------------------------------------------
     def _update(self, context, discrete_state) -> None:
+        xd = context.get_discrete_state()  # then one pybind call per group, not two
         state, reference, forecast = predictor_step(
-            self.state(context),
-            context.get_discrete_state(self._reference).get_value(),
-            context.get_discrete_state(self._forecast).get_value(),
+            PredictorState.unpack(xd.value(self._memory), self._params),
+            xd.value(self._reference),
+            xd.value(self._forecast),
             self._wrench.Eval(context),
             float(self._release.Eval(context)[0]),
             self._params,
             self._forecaster,
             logger=log,
         )
-        discrete_state.get_mutable_vector(self._reference).SetFromVector(reference)
-        discrete_state.get_mutable_vector(self._forecast).SetFromVector(forecast)
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(state.pack())
+        # set_value: one pybind call per group (get_mutable_vector + SetFromVector are two)
+        discrete_state.set_value(self._reference, reference)
+        discrete_state.set_value(self._forecast, forecast)
+        discrete_state.set_value(self._memory, state.pack())
 
 
 __all__ = ["GripForcePredictor", "PredictorConfig"]

@@ -148,11 +148,9 @@ class ReleaseTrigger(LeafSystem):
 
     def _state(self, context) -> TriggerState:
         """The trigger's named state in ``context`` (a copy)."""
+        xd = context.get_discrete_state()  # then one pybind call per group, not two
         return TriggerState.unpack(
-            context.get_discrete_state(self._release).GetAtIndex(0),
-            context.get_discrete_state(self._detection).get_value(),
-            context.get_discrete_state(self._memory).get_value(),
-            self._params,
+            xd.value(self._release)[0], xd.value(self._detection), xd.value(self._memory), self._params
         )
 
     def threshold(self, context) -> float:
@@ -169,9 +167,10 @@ class ReleaseTrigger(LeafSystem):
         new = trigger_step(old, self._wrench.Eval(context), self._params, logger=log)
         if new is old:
             return  # nothing changed (a dropped sample with no count to reset)
-        discrete_state.get_mutable_vector(self._release).SetAtIndex(0, new.release)
-        discrete_state.get_mutable_vector(self._detection).SetFromVector(new.detection)
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(new.pack_memory())
+        # set_value: one pybind call per group (get_mutable_vector + SetFromVector are two)
+        discrete_state.set_value(self._release, [new.release])
+        discrete_state.set_value(self._detection, new.detection)
+        discrete_state.set_value(self._memory, new.pack_memory())
 
 
 __all__ = ["ReleaseTrigger", "ReleaseTriggerConfig"]
