@@ -1,7 +1,7 @@
 """Contact forces on the baton, by finger role, from the plant's ContactResults (point contact).
 
-:func:`baton_contact_forces` is the one per-contact loop of the package; :class:`TakerTouch` turns it into
-what the taker's fingers feel.
+:func:`baton_contact_sums` is the one per-contact loop of the package (:func:`baton_contact_forces` gives its
+result as arrays); :class:`TakerTouch` turns it into what the taker's fingers feel.
 """
 
 import numpy as np
@@ -11,6 +11,35 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from gripmpc.sim.scene import HandoverScene
 from gripmpc.systems.lifetime import weak_callback
+
+
+def baton_contact_sums(
+    results: ContactResults, baton_index: int, role_of: dict[int, int], n_roles: int
+) -> tuple[list[list[float]], list[int]]:
+    """:func:`baton_contact_forces` as Python lists (for callers that read a few entries: no numpy)."""
+    # Summed in Python floats, contact by contact in the results' order: the same IEEE operations as numpy's
+    # row updates (so the same bits), without a numpy call per contact (about 4 µs each).
+    sums = [[0.0, 0.0, 0.0] for _ in range(n_roles)]
+    counts = [0] * n_roles
+    info_of = results.point_pair_contact_info
+    for i in range(results.num_point_pair_contacts()):
+        info = info_of(i)
+        b = int(info.bodyB_index())
+        if b == baton_index:  # contact_force() is the force on body B, in W
+            role, sign = role_of.get(int(info.bodyA_index())), 1.0
+            if role is None:
+                continue
+        else:  # a contact of the baton (body A) with a role's body, or skipped whatever body A is
+            role, sign = role_of.get(b), -1.0
+            if role is None or int(info.bodyA_index()) != baton_index:
+                continue
+        fx, fy, fz = info.contact_force().tolist()
+        total = sums[role]
+        total[0] += sign * fx
+        total[1] += sign * fy
+        total[2] += sign * fz
+        counts[role] += 1
+    return sums, counts
 
 
 def baton_contact_forces(
@@ -28,30 +57,8 @@ def baton_contact_forces(
         forces: (n_roles, 3) net contact force [N] that each role's bodies apply ON the baton, in W.
         counts: (n_roles,) number of contact points between the baton and each role's bodies.
     """
-    # Summed in Python floats, contact by contact in the results' order: the same IEEE operations as numpy's
-    # row updates (so the same bits), without a numpy call per contact (about 4 µs each).
-    sums = [[0.0, 0.0, 0.0] for _ in range(n_roles)]
-    counts = [0] * n_roles
-    for i in range(results.num_point_pair_contacts()):
-        info = results.point_pair_contact_info(i)
-        a, b = int(info.bodyA_index()), int(info.bodyB_index())
-        if b == baton_index:  # contact_force() is the force on body B, in W
-            role, sign = role_of.get(a), 1.0
-        elif a == baton_index:
-            role, sign = role_of.get(b), -1.0
-        else:
-            continue
-        if role is None:
-            continue
-        fx, fy, fz = info.contact_force().tolist()
-        total = sums[role]
-        total[0] += sign * fx
-        total[1] += sign * fy
-        total[2] += sign * fz
-        counts[role] += 1
-    forces = np.array(sums)
-    counts = np.array(counts, dtype=int)
-    return forces, counts
+    sums, counts = baton_contact_sums(results, baton_index, role_of, n_roles)
+    return np.array(sums), np.array(counts, dtype=int)
 
 
 class TakerTouch(LeafSystem):
@@ -83,5 +90,6 @@ class TakerTouch(LeafSystem):
         self.DeclareVectorOutputPort("touch", 4, weak_callback(self._calc))  # see lifetime.py
 
     def _calc(self, context, output: BasicVector):
-        forces, counts = baton_contact_forces(self._contacts.Eval(context), self._baton, self._role, 1)
-        output.SetFromVector(np.concatenate([-forces[0], counts]))  # reaction: the force on the fingers
+        sums, counts = baton_contact_sums(self._contacts.Eval(context), self._baton, self._role, 1)
+        (fx, fy, fz), n = sums[0], counts[0]
+        output.SetFromVector([-fx, -fy, -fz, float(n)])  # reaction: the force on the fingers

@@ -50,7 +50,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, O
 from pydrake.systems.primitives import VectorLogSink
 
 from gripmpc.control.layout import consecutive_slices
-from gripmpc.sim.contact import baton_contact_forces
+from gripmpc.sim.contact import baton_contact_sums
 from gripmpc.sim.scene import HandoverScene
 from gripmpc.systems.lifetime import weak_callback
 
@@ -123,26 +123,23 @@ class HandoverMonitor(LeafSystem):
 
     def _calc(self, context, output: BasicVector):
         poses = self._poses.Eval(context)
-        X_WB, X_WG, X_WH = poses[self._baton], poses[self._gripper], poses[self._hand]
+        M_WB = poses[self._baton].GetAsMatrix34()  # (3, 4) [R_WB | p_WB]
+        M_WG = poses[self._gripper].GetAsMatrix34()  # (3, 4) [R_WG | p_WG]
+        p_WH = poses[self._hand].translation()
         v_WB = self._velocities.Eval(context)[self._baton].translational()
-        forces, counts = baton_contact_forces(self._contacts.Eval(context), self._baton, self._roles, 3)
-        y_G = X_WG.rotation().matrix()[:, 1]
+        sums, counts = baton_contact_sums(self._contacts.Eval(context), self._baton, self._roles, 3)
+        forces = np.array(sums)  # (3, 3) by role
+        y_G = M_WG[:, 1]
         squeeze = 0.5 * (abs(float(forces[GIVER_LEFT] @ y_G)) + abs(float(forces[GIVER_RIGHT] @ y_G)))
-        output.SetFromVector(
-            np.concatenate(
-                [
-                    X_WB.translation(),
-                    X_WB.rotation().matrix().ravel(),
-                    v_WB,
-                    X_WG.translation(),
-                    X_WG.rotation().matrix().ravel(),
-                    X_WH.translation(),
-                    forces[GIVER_LEFT] + forces[GIVER_RIGHT],
-                    forces[TAKER],
-                    [counts[GIVER_LEFT] + counts[GIVER_RIGHT], counts[TAKER], squeeze],
-                ]
-            )
-        )
+        (b0, b1, b2), (g0, g1, g2) = M_WB.tolist(), M_WG.tolist()  # rows [R_i0, R_i1, R_i2, p_i]
+        left, right, taker = sums
+        truth = [
+            b0[3], b1[3], b2[3], *b0[:3], *b1[:3], *b2[:3], *v_WB.tolist(),
+            g0[3], g1[3], g2[3], *g0[:3], *g1[:3], *g2[:3], *p_WH.tolist(),
+            left[0] + right[0], left[1] + right[1], left[2] + right[2], *taker,
+            counts[GIVER_LEFT] + counts[GIVER_RIGHT], counts[TAKER], squeeze,
+        ]  # fmt: skip
+        output.SetFromVector(np.array(truth))  # see TRUTH_LAYOUT
 
 
 def giver_pad_points(plant: MultibodyPlant, scene_graph, scene: HandoverScene) -> np.ndarray:
