@@ -51,10 +51,17 @@ def reaction_to_wrist_wrench(
     Returns:
         (6,) wrench [fx, fy, fz, tx, ty, tz] [N, N m] applied by the gripper to the object, in G, about G.
     """
-    tau_world, f_world = reaction_coeffs[:3], reaction_coeffs[3:]
+    return np.asarray(reaction_coeffs, dtype=float)[_F_TAU] + _zeroing(gripper_weight_G, p_GScm_G)
+
+
+_F_TAU = [3, 4, 5, 0, 1, 2]  # SpatialForce.get_coeffs() [tau, f] -> [f, tau]
+
+
+def _zeroing(gripper_weight_G: np.ndarray, p_GScm_G: np.ndarray) -> np.ndarray:
+    """(6,) what :func:`reaction_to_wrist_wrench` adds to the reordered reaction: [w, p_GScm x w] [N, N m]."""
     (px, py, pz), (wx, wy, wz) = p_GScm_G, gripper_weight_G
     p_cross_w = np.array([py * wz - pz * wy, pz * wx - px * wz, px * wy - py * wx])  # (np.cross is slow)
-    return np.concatenate([f_world + gripper_weight_G, tau_world + p_cross_w])
+    return np.concatenate([gripper_weight_G, p_cross_w])
 
 
 class WristForceTorqueSensor(Diagram):
@@ -255,16 +262,19 @@ class _WristSampler(LeafSystem):
         self._weld_index = int(weld.index())
         self._period = float(period)
         scale = np.array([1.0, 1.0, 1.0, torque_scale, torque_scale, torque_scale])
-        self._noise = noise_std * scale
-        self._bias = bias * scale
-        self._drift = drift_rate * scale
+        # each report's arithmetic runs on Python floats entry by entry: the same IEEE operations as numpy's
+        self._noise = (noise_std * scale).tolist()
+        self._bias = (bias * scale).tolist()
+        self._drift = (drift_rate * scale).tolist()
         self._quantum = quantization * scale
+        self._quantized = bool(np.any(self._quantum > 0))
         self._dropout = float(dropout_probability)
         self._seed = int(seed)
-        self._random = bool(self._dropout > 0.0 or np.any(self._noise > 0))
+        self._random = bool(self._dropout > 0.0 or any(n > 0 for n in self._noise))
         self._block_index, self._block = -1, None  # cache of _draws (see there)
 
         self._weight_G, self._p_GScm, mass = _gripper_weight(plant, weld, gripper)
+        self._zeroing = _zeroing(self._weight_G, self._p_GScm).tolist()  # (6,) see reaction_to_wrist_wrench
         self.gripper_mass = float(mass)
 
         self._reaction = self.DeclareAbstractInputPort(
@@ -285,6 +295,7 @@ class _WristSampler(LeafSystem):
                 self.DeclareAbstractInputPort(f"reaction_forces_{i}", self._reaction.Allocate())
                 for i in range(1, self.n_held + 1)
             ]
+            self._ports = [self._reaction, *self._held]  # the input of the tick i ticks ago, i = 0 .. n_held
             # [sum of the raw reactions (6), their count, the number of internal ticks before the last report]
             self._running = self.DeclareDiscreteState(8)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
@@ -328,11 +339,17 @@ class _WristSampler(LeafSystem):
             j += 1
         return j
 
-    def _measured_wrench(self, context, discrete_state) -> np.ndarray:
+    def _wrist_wrench(self, coeffs: list[float]) -> list[float]:
+        """:func:`reaction_to_wrist_wrench` of (6,) reaction coefficients, on Python floats."""
+        tx, ty, tz, fx, fy, fz = coeffs
+        z = self._zeroing
+        return [fx + z[0], fy + z[1], fz + z[2], tx + z[3], ty + z[4], tz + z[5]]
+
+    def _measured_wrench(self, context, discrete_state) -> list[float]:
         """(6,) the fault-free wrench of this report: the box-car mean, or the wrench at this instant."""
         if self._internal_period is None:
-            return self.true_wrench(context)
-        running = context.get_discrete_state(self._running).get_value()
+            return self.true_wrench(context).tolist()
+        running = context.get_discrete_state(self._running).get_value().tolist()
         t = context.get_time()
         # The report takes the ticks before t (a tick at t belongs to the next report). The holds latch in
         # unrestricted updates, which run before this discrete one, so at a tick they take the input as it
@@ -346,30 +363,36 @@ class _WristSampler(LeafSystem):
         # The raw reaction coefficients are summed, oldest first, into the running sum: the map to the wrist
         # wrench is affine, so the mean of the mapped samples is the map of their mean (one map per report,
         # not per internal sample).
-        total = running.copy()
+        s0, s1, s2, s3, s4, s5, count = running[:7]
+        weld, ports = self._weld_index, self._ports
         for m in range(ticks - new, ticks):
-            hold = latched - m - self._step_sampled
-            port = self._reaction if hold == 0 else self._held[hold - 1]
-            total[:6] += port.Eval(context)[self._weld_index].get_coeffs()
-            total[6] += 1.0
-        total[7] = ticks
+            c0, c1, c2, c3, c4, c5 = (
+                ports[latched - m - self._step_sampled].Eval(context)[weld].get_coeffs().tolist()
+            )
+            s0, s1, s2, s3, s4, s5, count = s0 + c0, s1 + c1, s2 + c2, s3 + c3, s4 + c4, s5 + c5, count + 1.0
+        total = [s0, s1, s2, s3, s4, s5, count, float(ticks)]
         discrete_state.get_mutable_vector(self._running).SetFromVector(total)
         if new == 0:  # no internal sample yet (the first report, at t = 0)
-            return self.true_wrench(context)
-        mean = (total[:6] - running[:6]) / (total[6] - running[6])
-        return reaction_to_wrist_wrench(mean, self._weight_G, self._p_GScm)
+            return self.true_wrench(context).tolist()
+        n = count - running[6]
+        return self._wrist_wrench([(total[i] - running[i]) / n for i in range(6)])
 
     def _update(self, context, discrete_state):
         k = int(context.get_discrete_state(self._count).GetAtIndex(0))
-        wrench = (
-            self._measured_wrench(context, discrete_state) + self._bias + self._drift * (k * self._period)
-        )
+        shift = k * self._period  # [s] the drift's time
+        wrench = [
+            w + b + d * shift
+            for w, b, d in zip(
+                self._measured_wrench(context, discrete_state), self._bias, self._drift, strict=True
+            )
+        ]
         if self._random:
-            draws = self._draws(k)  # (7,): six standard normals and one uniform, fixed by (seed, k)
-            wrench = wrench + self._noise * draws[:6]
+            draws = self._draws(k).tolist()  # (7,): six standard normals and one uniform, fixed by (seed, k)
+            wrench = [w + n * r for w, n, r in zip(wrench, self._noise, draws[:6], strict=True)]
             if draws[6] < self._dropout:
-                wrench = np.full(6, np.nan)
-        if np.any(self._quantum > 0):
+                wrench = [math.nan] * 6
+        if self._quantized:
+            wrench = np.array(wrench)
             quantum = np.where(self._quantum > 0, self._quantum, 1.0)
             wrench = np.where(self._quantum > 0, np.round(wrench / quantum) * quantum, wrench)
         discrete_state.get_mutable_vector(self._sample).SetFromVector(wrench)
