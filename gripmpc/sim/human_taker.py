@@ -151,8 +151,8 @@ class HumanTaker(LeafSystem):
         q_v, touch = self._hand_state.Eval(context), self._touch.Eval(context)
         inputs = TakerInputs(
             time=context.get_time(),
-            hand_position=q_v[[0, 2]],
-            hand_velocity=q_v[[5, 7]],
+            hand_position=q_v[0:3:2],  # (x, z): entries 0 and 2 (a slice: no fancy-index copy)
+            hand_velocity=q_v[5:8:2],  # entries 5 and 7
             touch_force=touch[:3],
             touch_points=touch[3],
         )

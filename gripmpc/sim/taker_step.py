@@ -12,10 +12,10 @@ the upward support for the period that starts now (:func:`grip_and_support`) and
 
 from __future__ import annotations
 
-import copy
 import dataclasses as dc
 import enum
 import math
+import operator
 
 import numpy as np
 
@@ -195,8 +195,12 @@ def grip_for_load(config: HumanTakerConfig, felt_load: float) -> float:
     """The grip [N per finger] the taker's grip-load coupling aims for at a felt vertical load [N]:
     ``clip(grip_base + grip_gain * max(felt_load, 0), 0, grip_strength)``."""
     c = config
-    grip = float(c.grip_base + c.grip_gain * max(felt_load, 0.0))
-    return min(max(grip, 0.0), float(c.grip_strength))  # np.clip of a scalar (NaN kept), without numpy
+    return clip(float(c.grip_base + c.grip_gain * max(felt_load, 0.0)), 0.0, float(c.grip_strength))
+
+
+def clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of a scalar (the same result, NaN and the sign of a zero kept), without numpy's ~5 µs."""
+    return min(max(x, lo), hi)
 
 
 def held_on_after_abort(phase) -> bool:
@@ -364,16 +368,23 @@ class Segment:
         """A segment from (2,) ``p0`` to (2,) ``p1`` (copied)."""
         return cls(float(t0), float(duration), np.array(p0, dtype=float), np.array(p1, dtype=float))
 
+    # at() and inertial_force() compute on Python floats, entry by entry: the IEEE operations of numpy's
+    # (2,) arithmetic in the same order (so the same bits), without its ~1 µs a call.
+
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The plan's (x, z) position [m] and velocity [m/s] of H at time t [s]."""
         s, ds = min_jerk(t, self.t0, self.duration)
-        delta = self.p1 - self.p0
-        return self.p0 + delta * float(s), delta * float(ds)
+        s, ds = float(s), float(ds)
+        (x0, z0), (x1, z1) = self.p0.tolist(), self.p1.tolist()
+        dx, dz = x1 - x0, z1 - z0
+        return np.array([x0 + dx * s, z0 + dz * s]), np.array([dx * ds, dz * ds])
 
     def inertial_force(self, t: float, moving_mass: np.ndarray) -> np.ndarray:
         """The (x, z) inertial force [N] of the plan's acceleration at time t (fed forward): moving_mass a."""
-        delta = self.p1 - self.p0
-        return moving_mass * delta * min_jerk_acceleration(t, self.t0, self.duration)
+        (x0, z0), (x1, z1) = self.p0.tolist(), self.p1.tolist()
+        mx, mz = moving_mass.tolist()
+        a = min_jerk_acceleration(t, self.t0, self.duration)
+        return np.array([mx * (x1 - x0) * a, mz * (z1 - z0) * a])
 
     def done(self, t: float) -> bool:
         """Whether the segment has ended at time t [s]."""
@@ -492,10 +503,19 @@ class TakerState:
         """(MEMORY_SIZE,) the memory as one vector: the plan (t0, duration, p0, p1), the scalars of
         :data:`MEMORY_FIELDS`, v_at_abort, a_at_abort, grip_own."""
         plan = self.plan
-        head = [plan.t0, plan.duration, plan.p0[0], plan.p0[1], plan.p1[0], plan.p1[1]]
-        scalars = [getattr(self, name) for name in MEMORY_FIELDS]
-        tail = [*self.v_at_abort, *self.a_at_abort, self.grip_own]
-        return np.array(head + scalars + tail, dtype=float)
+        return np.array(
+            [
+                plan.t0,
+                plan.duration,
+                *plan.p0.tolist(),
+                *plan.p1.tolist(),
+                *_memory_scalars(self),
+                *self.v_at_abort.tolist(),
+                *self.a_at_abort.tolist(),
+                self.grip_own,
+            ],
+            dtype=float,
+        )
 
     @classmethod
     def unpack(cls, phase: float, grip: float, memory) -> TakerState:
@@ -509,21 +529,30 @@ class TakerState:
         if v.shape != (MEMORY_SIZE,):
             raise ValueError(f"human taker memory: expected {MEMORY_SIZE} values, got {v.size}")
         m = v.tolist()
+        code = int(phase)
+        if code not in _PHASE_OF:
+            raise ValueError(f"human taker phase: {code} is not a TakerPhase code")
+        # positional: the fields are phase, grip, plan, MEMORY_FIELDS, v_at_abort, a_at_abort, grip_own
         return cls(
-            phase=TakerPhase(int(phase)),
-            grip=float(grip),
-            plan=Segment(m[0], m[1], v[2:4], v[4:6]),
-            v_at_abort=v[20:22],
-            a_at_abort=v[22:24],
-            grip_own=m[24],
-            **dict(zip(MEMORY_FIELDS, m[6:20], strict=True)),
+            _PHASE_OF[code],
+            float(grip),
+            Segment(m[0], m[1], v[2:4], v[4:6]),
+            *m[6:20],
+            v[20:22],
+            v[22:24],
+            m[24],
         )
 
     def copy(self) -> TakerState:
         """A copy (the plan is replaced, never edited; the arrays are copied)."""
-        new = copy.copy(self)
+        new = object.__new__(type(self))  # what copy.copy does, without its generic dispatch
+        new.__dict__.update(self.__dict__)
         new.v_at_abort, new.a_at_abort = self.v_at_abort.copy(), self.a_at_abort.copy()
         return new
+
+
+_memory_scalars = operator.attrgetter(*MEMORY_FIELDS)  # TakerState -> its MEMORY_FIELDS, in order
+_PHASE_OF = {int(p): p for p in TakerPhase}  # code -> TakerPhase (TakerPhase(code) costs ~1 µs)
 
 
 @dc.dataclass(frozen=True)
@@ -595,10 +624,10 @@ def taker_step(
     notice_given_back(s, inputs.time, params)
     squeeze = grip_and_support(s, inputs.time, plan_done, params)
     position, velocity, force = impedance_target(s, inputs, params)
-    desired = np.array([position[0], 0.0, position[1], 0.0, 0.0, velocity[0], 0.0, velocity[1], 0.0, 0.0])
+    (x, z), (vx, vz), (fx, fz) = position.tolist(), velocity.tolist(), force.tolist()
+    desired = np.array([x, 0.0, z, 0.0, 0.0, vx, 0.0, vz, 0.0, 0.0])
     f = s.grip if squeeze else -params.config.open_force
-    actuation = np.array([0.0, 0.0, params.hand_weight + s.feed_forward, -f, f])
-    actuation[[0, 2]] += force
+    actuation = np.array([0.0 + fx, 0.0, (params.hand_weight + s.feed_forward) + fz, -f, f])
     return s, TakerOutputs(desired_state=desired, actuation=actuation)
 
 
@@ -821,8 +850,7 @@ def coupled_grip(s: TakerState, params: TakerParams) -> float:
     c = params.config
     error, rate = params.grip_step @ [s.grip_own - c.grip_base, s.grip_rate]
     s.grip_own, s.grip_rate = float(c.grip_base + error), float(rate)
-    grip = float(s.grip_own + c.grip_gain * max(s.felt, 0.0))
-    return min(max(grip, 0.0), float(c.grip_strength))  # np.clip of a scalar (NaN kept)
+    return clip(float(s.grip_own + c.grip_gain * max(s.felt, 0.0)), 0.0, float(c.grip_strength))
 
 
 def support(s: TakerState, plan_done: bool, params: TakerParams) -> float:
@@ -835,7 +863,7 @@ def support(s: TakerState, plan_done: bool, params: TakerParams) -> float:
     lifting = s.phase == TakerPhase.TAKING and not plan_done  # the lift itself takes load
     if s.phase in LOADING and not lifting and math.isnan(s.t_came):  # then it takes the load
         ff = max(ff, s.feed_forward + c.load_rate * dt)  # actively until the baton comes
-    return float(np.clip(ff, 0.0, c.carry_max))
+    return float(clip(ff, 0.0, c.carry_max))
 
 
 def impedance_target(
