@@ -143,11 +143,8 @@ class HumanTaker(LeafSystem):
         return self._config.stiffness, self._config.damping
 
     def _update(self, context, discrete_state):
-        state = TakerState.unpack(
-            context.get_discrete_state(self._phase).GetAtIndex(0),
-            context.get_discrete_state(self._grip).GetAtIndex(0),
-            context.get_discrete_state(self._memory).get_value(),
-        )
+        xd = context.get_discrete_state()  # one call, then a read-only view per group
+        state = TakerState.unpack(xd.value(self._phase)[0], xd.value(self._grip)[0], xd.value(self._memory))
         q_v, touch = self._hand_state.Eval(context), self._touch.Eval(context)
         inputs = TakerInputs(
             time=context.get_time(),
@@ -157,8 +154,8 @@ class HumanTaker(LeafSystem):
             touch_points=touch[3],
         )
         after, outputs = taker_step(state, inputs, self._params)
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(after.pack_memory())
-        discrete_state.get_mutable_vector(self._desired).SetFromVector(outputs.desired_state)
-        discrete_state.get_mutable_vector(self._actuation).SetFromVector(outputs.actuation)
-        discrete_state.get_mutable_vector(self._grip).SetAtIndex(0, after.grip)
-        discrete_state.get_mutable_vector(self._phase).SetAtIndex(0, float(after.phase))
+        discrete_state.set_value(self._memory, after.pack_memory())
+        discrete_state.set_value(self._desired, outputs.desired_state)
+        discrete_state.set_value(self._actuation, outputs.actuation)
+        discrete_state.get_mutable_value(self._grip)[0] = after.grip
+        discrete_state.get_mutable_value(self._phase)[0] = float(after.phase)

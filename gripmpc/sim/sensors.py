@@ -349,7 +349,7 @@ class _WristSampler(LeafSystem):
         """(6,) the fault-free wrench of this report: the box-car mean, or the wrench at this instant."""
         if self._internal_period is None:
             return self.true_wrench(context).tolist()
-        running = context.get_discrete_state(self._running).get_value().tolist()
+        running = context.get_discrete_state().value(self._running).tolist()
         t = context.get_time()
         # The report takes the ticks before t (a tick at t belongs to the next report). The holds latch in
         # unrestricted updates, which run before this discrete one, so at a tick they take the input as it
@@ -371,14 +371,14 @@ class _WristSampler(LeafSystem):
             )
             s0, s1, s2, s3, s4, s5, count = s0 + c0, s1 + c1, s2 + c2, s3 + c3, s4 + c4, s5 + c5, count + 1.0
         total = [s0, s1, s2, s3, s4, s5, count, float(ticks)]
-        discrete_state.get_mutable_vector(self._running).SetFromVector(total)
+        discrete_state.set_value(self._running, np.array(total))
         if new == 0:  # no internal sample yet (the first report, at t = 0)
             return self.true_wrench(context).tolist()
         n = count - running[6]
         return self._wrist_wrench([(total[i] - running[i]) / n for i in range(6)])
 
     def _update(self, context, discrete_state):
-        k = int(context.get_discrete_state(self._count).GetAtIndex(0))
+        k = int(context.get_discrete_state().value(self._count)[0])
         shift = k * self._period  # [s] the drift's time
         wrench = [
             w + b + d * shift
@@ -395,8 +395,8 @@ class _WristSampler(LeafSystem):
             wrench = np.array(wrench)
             quantum = np.where(self._quantum > 0, self._quantum, 1.0)
             wrench = np.where(self._quantum > 0, np.round(wrench / quantum) * quantum, wrench)
-        discrete_state.get_mutable_vector(self._sample).SetFromVector(wrench)
-        discrete_state.get_mutable_vector(self._count).SetAtIndex(0, k + 1)
+        discrete_state.set_value(self._sample, np.asarray(wrench, dtype=float))
+        discrete_state.get_mutable_value(self._count)[0] = k + 1
 
 
 __all__ = ["WristForceTorqueSensor", "reaction_to_wrist_wrench"]
