@@ -10,12 +10,16 @@ import numpy as np
 import pytest
 
 from gripmpc.sim.taker_step import (
+    MEMORY_FIELDS,
     MEMORY_SIZE,
     HumanTakerConfig,
     Segment,
     TakerInputs,
     TakerPhase,
     TakerState,
+    clip,
+    min_jerk,
+    min_jerk_acceleration,
     taker_params,
     taker_step,
 )
@@ -265,3 +269,40 @@ def test_after_its_lift_it_takes_the_load_at_load_rate_until_the_baton_comes(cas
     expected = C.load_rate * DT if case == "lifted" else filtered  # 0.125 N
     assert s.feed_forward == pytest.approx(expected, rel=1e-12)
     assert out.actuation[2] == pytest.approx(taker_params().hand_weight + expected, rel=1e-12)
+
+
+def test_the_state_unpacks_positionally_in_the_order_of_its_fields_and_refuses_unknown_phases():
+    names = [f.name for f in dc.fields(TakerState)]
+    assert names == ["phase", "grip", "plan", *MEMORY_FIELDS, "v_at_abort", "a_at_abort", "grip_own"]
+    v = np.arange(MEMORY_SIZE, dtype=float)  # every entry its own index: a misplaced field shows
+    back = TakerState.unpack(3.0, 7.5, v)
+    assert back.phase is TakerPhase.TAKING and back.grip == 7.5
+    assert [getattr(back, name) for name in MEMORY_FIELDS] == list(range(6, 20))
+    assert (back.plan.t0, back.plan.duration, *back.plan.p0, *back.plan.p1) == (0, 1, 2, 3, 4, 5)
+    assert (*back.v_at_abort, *back.a_at_abort, back.grip_own) == (20, 21, 22, 23, 24)
+    with pytest.raises(ValueError, match="human taker phase: 9 is not a TakerPhase code"):
+        TakerState.unpack(9.0, 0.0, v)
+
+
+SPECIAL = [-math.inf, -1.5, -0.0, 0.0, 5e-324, 1.5, 20.0, math.inf, math.nan]
+
+
+@pytest.mark.parametrize("hi", [-0.0, 0.0, 20.0, math.inf])
+@pytest.mark.parametrize("x", SPECIAL)
+def test_clip_is_np_clip_of_a_scalar_bit_for_bit(x, hi):
+    """NaN kept, the sign of a zero kept, the bounds where np.clip puts them."""
+    assert np.float64(clip(x, 0.0, hi)).tobytes() == np.float64(np.clip(x, 0.0, hi)).tobytes()
+
+
+@pytest.mark.parametrize("t", [0.9, 1.0, 1.05, 1.1337, 1.2999, 1.3, 2.0])
+def test_the_plan_on_python_floats_is_numpys_arithmetic_bit_for_bit(t):
+    """Segment.at and inertial_force against the (2,) numpy expressions they replace, entry for entry."""
+    p0, p1 = np.array([0.2537, -0.1493]), np.array([-0.0021, -0.1387])
+    segment, mass = Segment.of(1.0, 0.3, p0, p1), np.array([0.9, 0.5])
+    s, ds = min_jerk(t, 1.0, 0.3)
+    delta = p1 - p0
+    position, velocity = segment.at(t)
+    assert position.tobytes() == (p0 + delta * s).tobytes()
+    assert velocity.tobytes() == (delta * ds).tobytes()
+    expected = mass * delta * min_jerk_acceleration(t, 1.0, 0.3)
+    assert segment.inertial_force(t, mass).tobytes() == expected.tobytes()
