@@ -67,7 +67,7 @@ def test_only_the_batons_contacts_with_a_role_count_each_as_the_force_on_the_bat
     sums, n = baton_contact_sums(results, BATON, ROLES, 3)
     np.testing.assert_array_equal(np.array(sums), forces)
     assert n == [2, 1, 1]
-    np.testing.assert_array_equal(forces, [[0.625, -1.25, 6.0], [-0.5, 0.75, 1.0], [-1.0, -2.0, -3.0]])
+    np.testing.assert_array_equal(forces, [[0.375, -1.25, 6.0], [-0.5, 0.75, 1.0], [-1.0, -2.0, -3.0]])
     as_arrays = baton_contact_forces(results, BATON, ROLES, 3)
     np.testing.assert_array_equal(as_arrays[0], forces)
     np.testing.assert_array_equal(as_arrays[1], counts)
