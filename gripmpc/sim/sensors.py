@@ -34,7 +34,8 @@ def reaction_to_wrist_wrench(
 ) -> np.ndarray:
     """Turn the wrist weld's reaction into the wrench the gripper applies to what it holds.
 
-    This is the ONE place where Drake's ``[tau, f]`` order becomes gripmpc's ``[f, tau]``.
+    This (through ``_wrist_wrench``, its form on Python floats, which the sensor's report calls too) is the
+    ONE place where Drake's ``[tau, f]`` order becomes gripmpc's ``[f, tau]``.
 
     The weld's reaction ``F_CJc_Jc`` is the spatial force the world applies to the palm (the child), at the
     joint's child frame Jc = G, expressed in G. For a gripper at rest, Newton-Euler on the gripper gives
@@ -51,10 +52,21 @@ def reaction_to_wrist_wrench(
     Returns:
         (6,) wrench [fx, fy, fz, tx, ty, tz] [N, N m] applied by the gripper to the object, in G, about G.
     """
-    return np.asarray(reaction_coeffs, dtype=float)[_F_TAU] + _zeroing(gripper_weight_G, p_GScm_G)
+    coeffs = np.asarray(reaction_coeffs, dtype=float).tolist()
+    return np.array(_wrist_wrench(coeffs, _zeroing(gripper_weight_G, p_GScm_G).tolist()))
 
 
-_F_TAU = [3, 4, 5, 0, 1, 2]  # SpatialForce.get_coeffs() [tau, f] -> [f, tau]
+def _wrist_wrench(coeffs: list[float], zeroing: list[float]) -> list[float]:
+    """:func:`reaction_to_wrist_wrench` on Python floats: (6,) [tau, f] reordered, plus :func:`_zeroing`."""
+    tx, ty, tz, fx, fy, fz = coeffs
+    return [
+        fx + zeroing[0],
+        fy + zeroing[1],
+        fz + zeroing[2],
+        tx + zeroing[3],
+        ty + zeroing[4],
+        tz + zeroing[5],
+    ]
 
 
 def _zeroing(gripper_weight_G: np.ndarray, p_GScm_G: np.ndarray) -> np.ndarray:
@@ -339,12 +351,6 @@ class _WristSampler(LeafSystem):
             j += 1
         return j
 
-    def _wrist_wrench(self, coeffs: list[float]) -> list[float]:
-        """:func:`reaction_to_wrist_wrench` of (6,) reaction coefficients, on Python floats."""
-        tx, ty, tz, fx, fy, fz = coeffs
-        z = self._zeroing
-        return [fx + z[0], fy + z[1], fz + z[2], tx + z[3], ty + z[4], tz + z[5]]
-
     def _measured_wrench(self, context, discrete_state) -> list[float]:
         """(6,) the fault-free wrench of this report: the box-car mean, or the wrench at this instant."""
         if self._internal_period is None:
@@ -375,7 +381,7 @@ class _WristSampler(LeafSystem):
         if new == 0:  # no internal sample yet (the first report, at t = 0)
             return self.true_wrench(context).tolist()
         n = count - running[6]
-        return self._wrist_wrench([(total[i] - running[i]) / n for i in range(6)])
+        return _wrist_wrench([(total[i] - running[i]) / n for i in range(6)], self._zeroing)
 
     def _update(self, context, discrete_state):
         k = int(context.get_discrete_state().value(self._count)[0])

@@ -153,6 +153,20 @@ def test_adapter_is_newton_euler_in_gripmpc_order(coeffs, weight, p):
     np.testing.assert_allclose(out[3:], coeffs[:3] + np.cross(p, weight), atol=1e-9)
 
 
+@settings(max_examples=300, deadline=None)
+@given(
+    coeffs=arrays(float, 6, elements=st.floats(-100, 100)),
+    weight=arrays(float, 3, elements=st.floats(-20, 20)),
+    p=arrays(float, 3, elements=st.floats(-0.2, 0.2)),
+)
+def test_the_adapter_on_python_floats_is_the_numpy_expression_bit_for_bit(coeffs, weight, p):
+    """[f + w, tau + p x w] as (3,) numpy sums (p x w entry by entry): the same bits, signed zeros too."""
+    (px, py, pz), (wx, wy, wz) = p, weight
+    p_cross_w = np.array([py * wz - pz * wy, pz * wx - px * wz, px * wy - py * wx])
+    expected = np.concatenate([coeffs[3:] + weight, coeffs[:3] + p_cross_w])
+    assert reaction_to_wrist_wrench(coeffs, weight, p).tobytes() == expected.tobytes()
+
+
 def _spike_source(plant, scene, spike: float, start: float, end: float):
     """A reaction-forces source: a static 0.8 kg hold, plus ``spike`` N along z_G at t in [start, end)."""
     from pydrake.systems.framework import LeafSystem
