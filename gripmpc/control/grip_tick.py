@@ -339,7 +339,6 @@ class GripTickState:
         estimate (nx), plan command, grip and floor (3 N), contacts (N n_contacts 3), held
         (:attr:`HeldLoad.SIZE`), let_go (:attr:`LetGoState.SIZE`), recent (3 n_recent), filled (1),
         measured_load (3)."""
-        held, let_go = self.held, self.let_go
         parts = (
             self.predicted,
             self.load,
@@ -348,17 +347,7 @@ class GripTickState:
             self.plan_grip,
             self.plan_floor,
             np.ravel(self.contacts),
-            # held.to_vector() and let_go.to_vector() as one list (one conversion; the 120 Hz update)
-            [
-                *held.load.tolist(),
-                held.weight,
-                held.noise,
-                let_go.share,
-                let_go.dwell,
-                float(let_go.lifted),
-                float(let_go.overpowered),
-                let_go.lowest,
-            ],
+            self.held.to_list() + self.let_go.to_list(),  # one conversion (the 120 Hz update)
             np.ravel(self.recent),
             [float(self.filled)],
             self.measured_load,
@@ -380,10 +369,6 @@ class GripTickState:
         (pred, load, est, cmd, grip, floor, contacts, held, let_go, recent, filled, measured) = [
             v[part] for part in layout
         ]
-        # HeldLoad.from_vector and LetGoState.from_vector, without their per-element conversions (the 120 Hz
-        # update; v is a private copy, so the views share nothing with ``memory``)
-        _, _, _, weight, noise = held.tolist()
-        share, dwell, lifted, overpowered, lowest = let_go.tolist()
         return cls(
             command=float(command),
             status=np.array(status, dtype=float),
@@ -394,8 +379,8 @@ class GripTickState:
             plan_grip=grip,
             plan_floor=floor,
             contacts=contacts.reshape(params.contact_shape),
-            held=HeldLoad(load=held[:3], weight=weight, noise=noise),
-            let_go=LetGoState(share, dwell, int(lifted), int(overpowered), lowest),
+            held=HeldLoad.from_vector(held),
+            let_go=LetGoState.from_list(let_go.tolist()),
             recent=recent.reshape(params.n_recent, 3),
             filled=int(filled[0]),
             measured_load=measured,

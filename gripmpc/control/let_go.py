@@ -168,8 +168,12 @@ class HeldLoad:
     SIZE: ClassVar[int] = 5
     """Length of ``to_vector()``: load (3), weight, noise."""
 
+    def to_list(self) -> list[float]:
+        """The packed layout (:attr:`SIZE` floats) as a list: load (3), weight, noise."""
+        return [*self.load.tolist(), self.weight, self.noise]
+
     def to_vector(self) -> np.ndarray:
-        return np.array([*self.load, self.weight, self.noise], dtype=float)
+        return np.array(self.to_list(), dtype=float)
 
     @classmethod
     def from_vector(cls, vector: np.ndarray) -> HeldLoad:
@@ -271,17 +275,22 @@ class LetGoState:
         """Whether the giver has let go (the taker carried the object for ``config.dwell``)."""
         return self.dwell >= config.dwell - 1e-9
 
+    def to_list(self) -> list[float]:
+        """The packed layout (:attr:`SIZE` floats) as a list: share, dwell, lifted, overpowered, lowest."""
+        return [self.share, self.dwell, float(self.lifted), float(self.overpowered), self.lowest]
+
     def to_vector(self) -> np.ndarray:
-        return np.array(
-            [self.share, self.dwell, float(self.lifted), float(self.overpowered), self.lowest], dtype=float
-        )
+        return np.array(self.to_list(), dtype=float)
+
+    @classmethod
+    def from_list(cls, values: list[float]) -> LetGoState:
+        """The inverse of :meth:`to_list`."""
+        share, dwell, lifted, overpowered, lowest = values
+        return cls(float(share), float(dwell), int(lifted), int(overpowered), float(lowest))
 
     @classmethod
     def from_vector(cls, vector: np.ndarray) -> LetGoState:
-        v = np.asarray(vector, dtype=float)
-        return cls(
-            share=float(v[0]), dwell=float(v[1]), lifted=int(v[2]), overpowered=int(v[3]), lowest=float(v[4])
-        )
+        return cls.from_list(np.asarray(vector, dtype=float).tolist())
 
 
 def let_go_step(
