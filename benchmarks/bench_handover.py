@@ -12,13 +12,17 @@ closed loop's real-time factor at this plant step, whatever the Python systems c
 ceiling is the physics the closed loop simulates, it also times the plant replaying the closed loop's own
 inputs (recorded at every plant step in one untimed run, then fed from C++ zero-order-hold trajectory
 sources): the taker's grasp, the transfer and the carry, no Python system; the replayed baton ends where the
-closed loop's did (the distance is printed). Closed-loop runs, plant-alone runs and replays alternate, so a
-change of the machine's speed during the command moves all three.
+closed loop's did (the distance is printed). And it times that replay beside as many Python systems as the
+closed loop has, each doing nothing at 120 Hz: what the framework charges for Python systems before they do
+any work (per system and plant step, and as a ceiling against the plant alone). Closed-loop runs, plant-alone
+runs and the replays alternate, so a change of the machine's speed during the command moves them all.
 
 Then one more closed-loop run says where its time goes, by wall clock and with no profiler in the way: each
 Python system's callbacks (their exclusive time, by class: ``callback_times.py``), the rest Drake's C++,
 and of that the physics (the replay's median) and what is left: the framework's event dispatch, the C++
-primitives and the loggers.
+primitives and the loggers. From these it gives closed loop / plant alone if every Python callback cost
+nothing (physics / Drake's C++ of the run, times plant replaying / plant alone): the most that making the
+Python cheaper could reach, with the same systems in the diagram.
 
 Targets (benchmarks/targets.py), judged by a ratio measured in this run because this machine's absolute
 speed drifts: closed-loop real-time factor >= 0.8x the plant alone's (medians), tick p99 <= 1 ms.
@@ -178,10 +182,15 @@ def _plant_input_ports(plant, scene) -> list:
     ]
 
 
-def plant_replaying(scenario, times: np.ndarray, inputs: list[np.ndarray]) -> tuple[float, np.ndarray]:
+def plant_replaying(
+    scenario, times: np.ndarray, inputs: list[np.ndarray], idle_python_systems: int = 0
+) -> tuple[float, np.ndarray]:
     """Wall time [s] of the scenario's plant alone replaying the closed loop's recorded inputs (C++
     zero-order-hold trajectory sources, no Python system): the physics the closed loop simulates, the
-    taker's grasp and carry included. Also the baton's final position (3,) in W [m]."""
+    taker's grasp and carry included. Also the baton's final position (3,) in W [m].
+
+    With ``idle_python_systems`` = n, n Python systems that do nothing sit beside it (``_idle_system``):
+    what the framework charges for Python systems before they do any work."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
@@ -196,6 +205,8 @@ def plant_replaying(scenario, times: np.ndarray, inputs: list[np.ndarray]) -> tu
     for port, values in zip(_plant_input_ports(plant, scene), inputs, strict=True):
         held = PiecewisePolynomial.ZeroOrderHold(breaks, np.vstack([values, values[-1]]).T)
         builder.Connect(builder.AddSystem(TrajectorySource(held)).get_output_port(), port)
+    for _ in range(idle_python_systems):
+        builder.AddSystem(_idle_system())
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
@@ -207,6 +218,39 @@ def plant_replaying(scenario, times: np.ndarray, inputs: list[np.ndarray]) -> tu
     simulator.AdvanceTo(scenario.simulation_duration)
     wall = time.perf_counter() - start
     return wall, plant.EvalBodyPoseInWorld(plant_context, scene.baton_body).translation()
+
+
+def _idle_system():
+    """A Python LeafSystem that does nothing, at the control rate: one discrete state and a periodic update
+    at 120 Hz that changes nothing (as the closed loop's Python systems are declared, without their work)."""
+    from pydrake.systems.framework import LeafSystem
+
+    from gripmpc.data.handover import RATE_HZ
+
+    class IdleSystem(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareDiscreteState(1)
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / RATE_HZ, 0.0, self._update)
+
+        def _update(self, context, discrete_state):
+            pass
+
+    return IdleSystem()
+
+
+def python_systems(scenario) -> int:
+    """How many Python LeafSystems the scenario's closed-loop diagram holds (at any depth)."""
+    from pydrake.systems.framework import Diagram
+
+    from gripmpc.sim.diagram import build_handover_diagram
+
+    def leaves(diagram):
+        for system in diagram.GetSystems():
+            yield from leaves(system) if isinstance(system, Diagram) else [system]
+
+    diagram = build_handover_diagram(scenario).diagram
+    return sum(not type(s).__module__.startswith("pydrake") for s in leaves(diagram))
 
 
 def split_py_spy(path: Path) -> list[tuple[str, float]]:
@@ -288,7 +332,9 @@ def main(argv: list[str] | None = None) -> int:
     plant_alone(scenario)  # and the plant alone's first build
     times, inputs, closed_end = recorded_plant_inputs(scenario)
     replayed_end = plant_replaying(scenario, times, inputs)[1]  # and the replay's (untimed)
-    rows, alone, replayed = [], [], []
+    n_python = python_systems(scenario)
+    plant_replaying(scenario, times, inputs, n_python)  # and the idle systems' (untimed)
+    rows, alone, replayed, idle = [], [], [], []
     for _ in range(args.runs):
         result = simulate(scenario, tick_timing=True)
         m = result.metrics
@@ -306,6 +352,7 @@ def main(argv: list[str] | None = None) -> int:
         del result
         alone.append(plant_alone(scenario))
         replayed.append(plant_replaying(scenario, times, inputs)[0])
+        idle.append(plant_replaying(scenario, times, inputs, n_python)[0])
     print(
         f"{'run':<5}{'sim s':>7}{'wall s':>9}{'RTF':>7}{'RTF cpu':>9}{'tick median µs':>16}"
         f"{'tick p99 µs':>13}{'transferred':>13}{'plant alone RTF':>17}"
@@ -338,6 +385,14 @@ def main(argv: list[str] | None = None) -> int:
         "plant_replaying_to_plant_alone": replayed_rtf / plant_rtf,
         "plant_replaying_wall_s": replayed,
         "plant_replaying_baton_end_off_mm": replay_off_mm,
+        "idle_python_systems": n_python,
+        "idle_python_wall_s": idle,
+        "idle_python_to_plant_alone": float(np.median([scenario.simulation_duration / w for w in idle]))
+        / plant_rtf,
+        # what one Python system that does nothing costs per plant step [µs], medians of this run
+        "idle_python_us_per_system_step": (float(np.median(idle)) - float(np.median(replayed)))
+        / (n_python * round(scenario.simulation_duration / scenario.plant_config.time_step))
+        * 1e6,
         "runs": rows,
     }
     print(
@@ -353,6 +408,11 @@ def main(argv: list[str] | None = None) -> int:
         f"plant replaying the closed loop's inputs (C++ trajectory sources: the taker's grasp and carry "
         f"included): median RTF {replayed_rtf:.2f}; its baton ends {replay_off_mm:.3f} mm from the closed "
         f"loop's"
+    )
+    print(
+        f"plant replaying beside {n_python} Python systems that do nothing at 120 Hz (as many as the closed "
+        f"loop has) / plant alone: {figures['idle_python_to_plant_alone']:.2f}; each such system costs "
+        f"{figures['idle_python_us_per_system_step']:.1f} µs per plant step"
     )
     print(f"closed loop / plant alone: {ratio:.2f} (real-time factors, medians of this run)")
     print(f"closed loop / plant replaying its inputs: {closed_rtf / replayed_rtf:.2f}")
@@ -373,6 +433,10 @@ def main(argv: list[str] | None = None) -> int:
         "python_s": python_s,
         "cpp_s": split_wall - python_s,
         "physics_s": physics_s,
+        # The same run with every Python callback free (the Python systems still there, their dispatch,
+        # the C++ primitives, the loggers and what the callbacks ask of the plant still paid): the best
+        # closed loop / plant alone that a loop of these systems could reach by making its Python cheaper.
+        "python_free_to_plant_alone": physics_s / (split_wall - python_s) * replayed_rtf / plant_rtf,
     }
     print(f"\nwhere one closed-loop run's AdvanceTo goes ({split_wall:.3f} s, wall clock):")
     print(f"{'where':<58}{'ms':>8}{'calls':>7}{'µs/call':>9}{'share':>8}")
@@ -388,6 +452,11 @@ def main(argv: list[str] | None = None) -> int:
         ("  of which the framework, primitives and loggers", split_wall - python_s - physics_s),
     ):
         print(f"{label:<58}{seconds * 1e3:8.1f}{'':16}{seconds / split_wall * 100:7.1f} %")
+    print(
+        f"closed loop / plant alone if every Python callback cost nothing: "
+        f"{figures['split']['python_free_to_plant_alone']:.2f} (physics / Drake's C++ of the run, times "
+        f"plant replaying / plant alone)"
+    )
     if args.profile:
         groups, total = profile_run(scenario)
         print(f"\nprofile of one run's AdvanceTo: {total:.2f} s under cProfile ({machine_line()})")

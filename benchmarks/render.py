@@ -168,6 +168,37 @@ def _split_rows(split: dict) -> list[list]:
     return rows
 
 
+def _idle_python_rows(d: dict) -> list[list]:
+    """The replay beside idle Python systems (results written before it was measured have none)."""
+    if "idle_python_systems" not in d:
+        return []
+    n = d["idle_python_systems"]
+    return [
+        [
+            f"plant replaying beside {n} Python systems doing nothing at 120 Hz / plant alone",
+            fmt(d["idle_python_to_plant_alone"], ".2f"),
+        ],
+        [
+            "one Python system doing nothing, per plant step [µs]",
+            fmt(d["idle_python_us_per_system_step"], ".1f"),
+        ],
+    ]
+
+
+def _python_free_rows(split: dict) -> list[list]:
+    """Closed loop / plant alone with every Python callback free (results written before it was measured
+    have none)."""
+    if "python_free_to_plant_alone" not in split:
+        return []
+    return [
+        [
+            "closed loop / plant alone if every Python callback cost nothing (the same systems, Drake's C++ "
+            "of this run)",
+            fmt(split["python_free_to_plant_alone"], ".2f"),
+        ]
+    ]
+
+
 def _handover(d: dict) -> list[str]:
     rows = [
         [
@@ -191,6 +222,8 @@ def _handover(d: dict) -> list[str]:
         ["plant alone real-time factor (median)", fmt(d["plant_alone_real_time_factor_median"], ".2f")],
         ["**closed loop / plant alone**", f"**{fmt(d['closed_loop_to_plant_alone'], '.2f')}**"],
         *_replaying_rows(d),
+        *_idle_python_rows(d),
+        *_python_free_rows(d.get("split") or {}),
         ["controller tick median [µs]", fmt(d["tick_median_us"], ".0f")],
         ["controller tick p99 [µs] (median of runs)", fmt(d["tick_p99_us"], ".0f")],
         ["baton sunk in the fingers, plant alone [mm]", fmt(d["plant_alone_baton_sunk_mm"], ".3f")],
