@@ -136,7 +136,7 @@ def test_train_and_evaluate_on_a_corrupt_csv_exit_2_naming_it(argv, bad_csv, tmp
     assert main(argv) == 2
     line = error_line(capsys)
     assert str(bad_csv) in line and "no usable handover" in line and "unreadable file" in line
-    assert not (tmp_path / "m" / "forecaster.pt").exists()
+    assert not (tmp_path / "m" / "forecaster.npz").exists()
 
 
 def test_data_synth_into_a_file_exits_2_naming_it(tmp_path, capsys):

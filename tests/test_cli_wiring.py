@@ -238,7 +238,7 @@ def test_train_passes_the_options_and_ends_with_what_it_trained_and_wrote(
     assert progress is (not quiet)
     assert capsys.readouterr().out == (
         "trained 3 epochs on 16 handovers in 12 s; test pairs 3 (8 handovers): RMSE 2.346 N\n"
-        f"wrote {tmp_path}/: forecaster.pt, config.json, metrics.json, loss_curve.png, predictions.png\n"
+        f"wrote {tmp_path}/: forecaster.npz, config.json, metrics.json, loss_curve.png, predictions.png\n"
     )
     assert main([*argv, "--quiet", "--json"]) == 0
     assert capsys.readouterr().out == json.dumps(TRAINED, indent=2) + "\n"

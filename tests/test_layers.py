@@ -23,6 +23,16 @@ def test_models_layer_does_not_load_drake():
     assert _loaded(code) == "False"
 
 
+def test_the_models_layer_loads_torch_only_for_its_torch_side():
+    """``gripmpc.models`` (the forecaster, the checkpoint loader, evaluation's figures) imports no torch;
+    the network and the training loop bring it in on first use."""
+    code = (
+        "import sys, gripmpc.models; a = 'torch' in sys.modules; gripmpc.models.GripLSTM; "
+        "print(a, 'torch' in sys.modules, gripmpc.models.train.__module__)"
+    )
+    assert _loaded(code) == "False True gripmpc.models.training"
+
+
 def test_cli_help_loads_neither_drake_nor_torch():
     code = (
         "import sys, contextlib, io\n"

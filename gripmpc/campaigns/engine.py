@@ -62,6 +62,12 @@ RECYCLE = 50
 RAY_INSTALL = 'pip install "gripmpc[cluster]"'
 
 
+FORKSERVER_PRELOAD = (__name__, "gripmpc.sim.run", "gripmpc.models.forecaster")
+"""What the local engine's fork server imports once, so that each (recycled) worker forks from it ready to
+run instead of importing it itself: this module (whose run_one the workers call), Drake and the simulation,
+the numpy forecaster and its checkpoint loader. No torch: the simulation never runs it."""
+
+
 def _peak_rss_mb() -> float:
     import resource
 
@@ -72,10 +78,12 @@ def _peak_rss_mb() -> float:
 def _worker_setup() -> None:
     """One thread per worker process (the workers are the parallelism); the simulation's own warnings (a
     fallback tick on every dropped wrist sample) stay out of the campaign's stderr: the records hold each
-    run's outcome and metrics, and ``gripmpc simulate --scenario`` on its case file shows them again."""
-    import torch
-
-    torch.set_num_threads(1)
+    run's outcome and metrics, and ``gripmpc simulate --scenario`` on its case file shows them again. The
+    simulation runs no torch (the forecaster is numpy): torch's threads are set only where something already
+    loaded it, and it is never imported here."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
     logging.getLogger("gripmpc.systems").setLevel(logging.ERROR)
     logging.getLogger("gripmpc.control").setLevel(logging.ERROR)
 
@@ -145,10 +153,7 @@ def _local(spec: CampaignSpec, indices: list[int], workers: int, recycle: int) -
         context = multiprocessing.get_context("spawn")
     else:
         context = multiprocessing.get_context("forkserver")
-        # The fork server imports once what every run needs (this module, whose run_one the workers call;
-        # Drake and the simulation; torch and the forecaster's loader), and each (recycled) worker forks from
-        # it ready to run instead of importing torch itself (about 1.7 s a worker here).
-        context.set_forkserver_preload([__name__, "gripmpc.sim.run", "gripmpc.models.checkpoint"])
+        context.set_forkserver_preload(list(FORKSERVER_PRELOAD))
     # Workers are recycled by giving each pool workers * recycle runs and starting a fresh pool for the next
     # ones. (ProcessPoolExecutor's own max_tasks_per_child hangs on Python 3.11 once the workers reach it: the
     # pool stops replacing them and the campaign waits forever.)

@@ -81,7 +81,9 @@ def add_evaluate_parser(commands) -> None:
         "evaluate", help="compare the LSTM with the loadshare and constant baselines"
     )
     evaluate.add_argument(
-        "model", type=Path, help="forecaster checkpoint (.pt), or the folder gripmpc train --out wrote"
+        "model",
+        type=Path,
+        help="forecaster checkpoint (.npz, or an older .pt), or the folder gripmpc train --out wrote",
     )
     add_data_options(evaluate)
     evaluate.add_argument("--test-pairs", type=int_list, help="held-out pairs (default: the checkpoint's)")
@@ -115,7 +117,9 @@ def add_fit_constant_parser(commands) -> None:
         "with (--masses).",
     )
     fit.add_argument(
-        "model", type=Path, help="forecaster checkpoint (.pt), or the folder gripmpc train --out wrote"
+        "model",
+        type=Path,
+        help="forecaster checkpoint (.npz, or an older .pt), or the folder gripmpc train --out wrote",
     )
     add_data_options(fit)
     fit.add_argument("--test-pairs", type=int_list, help="held-out pairs (default: the checkpoint's)")

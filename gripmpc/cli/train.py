@@ -8,7 +8,7 @@ from pathlib import Path
 from gripmpc.cli.common import add_json_option, int_list, print_json, wrote_line
 from gripmpc.cli.data import add_data_options, usable_handovers
 
-TRAIN_OUTPUTS = ("forecaster.pt", "config.json", "metrics.json", "loss_curve.png", "predictions.png")
+TRAIN_OUTPUTS = ("forecaster.npz", "config.json", "metrics.json", "loss_curve.png", "predictions.png")
 """What ``gripmpc train --out DIR`` writes into DIR."""
 
 

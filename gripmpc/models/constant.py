@@ -127,7 +127,7 @@ def fit_constant_forecaster(
     handovers of every pair but the test pairs, cut into the checkpoint's windows.
 
     Args:
-        model_path: the trained forecaster (.pt, or the folder ``gripmpc train --out`` wrote).
+        model_path: the trained forecaster (.npz or .pt, or the folder ``gripmpc train --out`` wrote).
         handovers: the data it was trained on (load it with the same ``--masses``).
         test_pairs: held-out pairs; None = the checkpoint's.
 

@@ -22,16 +22,18 @@ import dataclasses as dc
 import logging
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from gripmpc.models.baselines import ConstantBaseline, LoadShareBaseline
 from gripmpc.models.checkpoint import Checkpoint, load_checkpoint
 from gripmpc.models.config import TrainConfig, WindowBounds, window_bounds
-from gripmpc.models.lstm import GripLSTM
 from gripmpc.models.normalizer import Normalizer
 from gripmpc.models.windows import Segments, cut_segments, draw_windows, gather
+
+if TYPE_CHECKING:
+    from gripmpc.models.lstm import GripLSTM
 
 log = logging.getLogger(__name__)
 
@@ -70,13 +72,15 @@ def score(pred: np.ndarray, actual: np.ndarray, rate_hz: float) -> dict:
     return {"rmse_n": rmse, "nrmse": float(rmse / np.mean(actual[:, 0])), "release_time_error_ms": release}
 
 
-@torch.no_grad()
 def predict_segments(model: GripLSTM, norm: Normalizer, segments: Segments, index, e, o, chunk: int = 1024):
-    """(B, horizon) LSTM forecasts [N] for windows (index, e, o) of ``segments``, in padded chunks.
+    """(B, horizon) LSTM forecasts [N] for windows (index, e, o) of ``segments``, in padded float32 chunks
+    through the torch network (``Checkpoint.module()``; imports torch).
 
     Raises:
         ValueError: if the model reads the held mass and a handover's mass is unknown.
     """
+    import torch
+
     model.eval()
     wrench = norm.wrench(segments.wrench).astype(np.float32)
     mass = None
@@ -93,7 +97,8 @@ def predict_segments(model: GripLSTM, norm: Normalizer, segments: Segments, inde
         x, lengths, _ = gather(
             segments, index[s : s + chunk], e[s : s + chunk], o[s : s + chunk], wrench=wrench, mass=mass
         )
-        y = model(torch.from_numpy(x), torch.from_numpy(lengths))
+        with torch.no_grad():
+            y = model(torch.from_numpy(x), torch.from_numpy(lengths))
         out.append(norm.grip_to_newton(y.numpy().astype(np.float64)))
     return np.concatenate(out) if out else np.zeros((0, model.config.horizon))
 
@@ -111,7 +116,7 @@ class TrainingSplit:
 
     @property
     def rate_hz(self) -> float:
-        return float(self.ckpt.model.config.rate_hz)
+        return float(self.ckpt.config.rate_hz)
 
 
 def training_split(
@@ -133,8 +138,8 @@ def training_split(
     tc = TrainConfig(
         **{k: v for k, v in ckpt.train.get("window", {}).items() if k in TrainConfig.__dataclass_fields__}
     )
-    tc.horizon = ckpt.model.config.horizon
-    bounds = window_bounds(tc, ckpt.model.config.rate_hz)
+    tc.horizon = ckpt.config.horizon
+    bounds = window_bounds(tc, ckpt.config.rate_hz)
     segments = cut_segments(handovers, bounds)
     is_test = np.isin(segments.pairs, test_pairs)
     missing = sorted(set(test_pairs) - set(segments.pairs[is_test].tolist()))
@@ -172,7 +177,8 @@ def evaluate(
     When there is nothing to fit the baselines on, only the LSTM is scored.
 
     Args:
-        model_path: forecaster checkpoint (.pt), or the folder ``gripmpc train --out`` wrote.
+        model_path: forecaster checkpoint (.npz, or an older .pt), or the folder ``gripmpc train --out``
+            wrote.
         handovers: :class:`gripmpc.data.Handover` records (all pairs; test pairs are selected here).
         test_pairs: held-out pairs; None = the checkpoint's ``test_pairs``.
         seed: seed of the fixed evaluation windows.
@@ -203,10 +209,10 @@ def evaluate(
         fitted_on = ""
     index, e, o = draw_windows(len(test), bounds, np.random.default_rng(seed), windows_per_handover)
     _, _, actual = gather(test, index, e, o)
-    preds = {"lstm": predict_segments(ckpt.model, ckpt.norm, test, index, e, o)}
+    preds = {"lstm": predict_segments(ckpt.module(), ckpt.norm, test, index, e, o)}
     for baseline in (LoadShareBaseline(), ConstantBaseline()) if len(train) else ():
         preds[baseline.name] = baseline.fit(train).predict_windows(test, index, e, o)
-    rate = ckpt.model.config.rate_hz
+    rate = ckpt.config.rate_hz
     train_masses = ckpt.train.get("train_masses_kg") or ckpt.train.get("data", {}).get("masses_kg")
     window_mass = np.round(test.masses[index], 6)
     by_mass = {}
@@ -229,21 +235,26 @@ def evaluate(
     }
 
 
+CHECKPOINT_NAMES = ("forecaster.npz", "forecaster.pt")
+"""The checkpoint inside a folder ``gripmpc train --out`` wrote: format 2, or format 1 in older folders."""
+
+
 def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint file, or the ``forecaster.pt`` inside a folder ``gripmpc train --out`` wrote.
+    """A checkpoint file, or the ``forecaster.npz`` inside a folder ``gripmpc train --out`` wrote (the
+    ``forecaster.pt`` of a folder written before format 2, if it holds no ``forecaster.npz``).
 
     Raises:
-        ValueError: naming ``path`` if it is a folder without ``forecaster.pt``.
+        ValueError: naming ``path`` if it is a folder with neither file.
     """
     path = Path(path)
     if path.is_dir():
-        inner = path / "forecaster.pt"
-        if not inner.is_file():
-            raise ValueError(
-                f"{path}: not a checkpoint: a folder without forecaster.pt (expected a checkpoint file or "
-                "the folder gripmpc train --out writes)"
-            )
-        return inner
+        for name in CHECKPOINT_NAMES:
+            if (path / name).is_file():
+                return path / name
+        raise ValueError(
+            f"{path}: not a checkpoint: a folder without forecaster.npz (or an older forecaster.pt) "
+            "(expected a checkpoint file or the folder gripmpc train --out writes)"
+        )
     return path
 
 

@@ -3,7 +3,9 @@
 :class:`GripForecaster` carries the LSTM state between samples and runs one LSTM step per sample in plain
 numpy with float64 weights (about 20 µs here; a single-step ``nn.LSTM`` call costs ~6x that in per-call
 overhead). The stored normalisation is folded into the first layer's input weights and into the head, so the
-step reads tared wrenches in N, N·m and returns grip forces in N.
+step reads tared wrenches in N, N·m and returns grip forces in N. It is built from a
+:class:`~gripmpc.models.checkpoint.Checkpoint` of plain arrays and imports no torch, so neither loading the
+shipped checkpoint nor running the forecaster in a simulation does.
 
 Recurrent state layout (a flat float vector of size ``2 * num_layers * hidden_size``)::
 
@@ -22,21 +24,19 @@ vector is the state after :meth:`GripForecaster.reset` (torch's default initial 
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from gripmpc.models.checkpoint import Checkpoint, load_checkpoint
-from gripmpc.models.lstm import GripLSTM
-from gripmpc.models.normalizer import Normalizer
 
 _ONE = np.ones(1)
 
 DEFAULT_HELD_MASS_KG = 0.8
 """Held mass [kg] assumed when a caller of a mass-conditioned model passes none (the data set's baton)."""
 
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "forecaster.pt"
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "forecaster.npz"
 """The shipped forecaster, trained on the synthetic data set (see checkpoints/MODEL_CARD.md)."""
 
 
@@ -63,23 +63,23 @@ class GripForecaster:
     frame I (tared with :func:`gripmpc.data.giver_hold_tare`, as in training); outputs are giver grip forces
     [N] at the current sample and the ``horizon - 1`` following ones (1 / rate_hz apart).
 
+    Numpy only: building one and running it imports no torch (:meth:`Checkpoint.from_module` makes the
+    checkpoint of a torch network in memory).
+
     Args:
-        model: the trained network (its weights are copied; later changes to ``model`` do not leak in).
-        norm: the normalisation stored with it.
-        train: training metadata from the checkpoint (kept for ``info``).
-        path: the checkpoint file, if any.
+        checkpoint: the trained network's weights, normalisation and training metadata (its weights are
+            copied; later changes to ``checkpoint`` do not leak in). ``info`` keeps ``checkpoint.train``,
+            ``path`` its file.
     """
 
-    def __init__(
-        self, model: GripLSTM, norm: Normalizer, *, train: dict | None = None, path: Path | None = None
-    ):
-        self.config = model.config
-        self.norm = norm
-        self.info = dict(train or {})
-        self.path = path
+    def __init__(self, checkpoint: Checkpoint):
+        self.config = checkpoint.config
+        norm = self.norm = checkpoint.norm
+        self.info = dict(checkpoint.train or {})
+        self.path = checkpoint.path
         c = self.config
         H, L = c.hidden_size, c.num_layers
-        sd = {k: v.detach().cpu().to(torch.float64).numpy().copy() for k, v in model.state_dict().items()}
+        sd = {k: np.asarray(v).astype(np.float64) for k, v in checkpoint.weights.items()}  # exact: float32
         mean, std = np.asarray(norm.mean, dtype=np.float64), np.asarray(norm.std, dtype=np.float64)
         # Sigmoid(z) = 0.5 * (1 + tanh(z / 2)): halve the i, f, o gate rows (torch order i, f, g, o) so that
         # one tanh call per layer serves all four gates.
@@ -100,11 +100,6 @@ class GripForecaster:
         # Fold y = (W h + b) * grip_std + grip_mean into the head.
         self._w_head = np.ascontiguousarray(sd["head.weight"] * norm.grip_std)
         self._b_head = sd["head.bias"] * norm.grip_std + norm.grip_mean
-        self._torch = GripLSTM(c).to(torch.float64)  # float64 twin for whole-window predict()
-        self._torch.load_state_dict({k: torch.from_numpy(v) for k, v in sd.items()})
-        self._torch.eval()
-        self._mean_t = torch.from_numpy(mean.copy())
-        self._std_t = torch.from_numpy(std.copy())
         self._mass_input = bool(c.mass_input)
         self._state = np.zeros(self.state_size)
 
@@ -221,31 +216,35 @@ class GripForecaster:
     def predict(self, window, held_mass_kg: float | None = None) -> np.ndarray:
         """Forecast from a whole window, independent of the streaming state (which is left unchanged).
 
+        Streams the window through the LSTM step from the zero state (T steps of :meth:`step`'s numpy work),
+        so it is exactly what :meth:`update` gives after :meth:`reset` and the same samples.
+
         Args:
-            window: (T, 6) tared interaction wrench [N, N·m] in frame I, oldest first, T >= 1 (numpy array or
-                torch tensor). The forecast starts at the window's last sample.
+            window: (T, 6) tared interaction wrench [N, N·m] in frame I, oldest first, T >= 1 (a numpy array,
+                anything ``np.asarray`` takes, or a torch tensor when torch is already loaded). The forecast
+                starts at the window's last sample.
             held_mass_kg: held object's mass [kg] (used by a ``mass_input`` model; None = 0.8 kg).
 
         Returns:
-            (horizon,) giver grip forecast [N] (float64; the same as streaming the window from :meth:`reset`).
+            (horizon,) giver grip forecast [N] (float64).
 
         Raises:
             ValueError: naming ``window`` if it is not (T >= 1, 6) or holds non-finite values.
         """
-        if isinstance(window, torch.Tensor):
+        torch = sys.modules.get("torch")  # a tensor exists only if torch is loaded: never import it here
+        if torch is not None and isinstance(window, torch.Tensor):
             window = window.detach().cpu().numpy()
         w = np.asarray(window, dtype=np.float64)
         if w.ndim != 2 or w.shape[1] != self.config.input_size or len(w) == 0:
             raise ValueError(f"window: expected shape (T >= 1, {self.config.input_size}), got {w.shape}")
         if not np.isfinite(w).all():
             raise ValueError("window: non-finite values")
-        with torch.no_grad():
-            x = (torch.from_numpy(w) - self._mean_t) / self._std_t
-            if self._mass_input:
-                m = float(self.norm.mass(_as_mass(held_mass_kg)))
-                x = torch.cat([x, torch.full((len(x), 1), m, dtype=x.dtype)], dim=1)
-            y = self._torch(x[None])[0].numpy()
-        return self.norm.grip_to_newton(y)
+        if self._mass_input:
+            w = np.column_stack((w, np.full(len(w), _as_mass(held_mass_kg))))  # (T, 7)
+        state = np.zeros(self.state_size)
+        for x in w:
+            state, forecast = self._step(state, x)
+        return forecast
 
     def __repr__(self) -> str:
         c = self.config
@@ -254,11 +253,6 @@ class GripForecaster:
             f"GripForecaster(layers={c.num_layers}, hidden={c.hidden_size}, horizon={c.horizon}, "
             f"rate_hz={c.rate_hz:g}{where})"
         )
-
-    @classmethod
-    def from_checkpoint(cls, checkpoint: Checkpoint) -> GripForecaster:
-        """Wrap a loaded :class:`Checkpoint`."""
-        return cls(checkpoint.model, checkpoint.norm, train=checkpoint.train, path=checkpoint.path)
 
 
 def load_forecaster(path: str | Path | None = None) -> GripForecaster:
@@ -270,4 +264,4 @@ def load_forecaster(path: str | Path | None = None) -> GripForecaster:
     Raises:
         ValueError: naming the file if it is missing or not a usable checkpoint (see :func:`load_checkpoint`).
     """
-    return GripForecaster.from_checkpoint(load_checkpoint(DEFAULT_CHECKPOINT if path is None else path))
+    return GripForecaster(load_checkpoint(DEFAULT_CHECKPOINT if path is None else path))

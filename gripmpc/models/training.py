@@ -248,7 +248,7 @@ def _fit(config: TrainConfig, data: _Data, batch: tuple, bar) -> tuple[GripLSTM,
 
 
 def _write_outputs(config, data: _Data, model, history: dict, wall: float, windows, handovers, out_dir):
-    """Write forecaster.pt, config.json, the plots and metrics.json into ``out_dir``; return the metrics."""
+    """Write forecaster.npz, config.json, the plots and metrics.json into ``out_dir``; return the metrics."""
     window = {k: getattr(config, k) for k in WINDOW_FIELDS}
     meta = {
         "test_pairs": data.test_pairs,
@@ -261,7 +261,7 @@ def _write_outputs(config, data: _Data, model, history: dict, wall: float, windo
         "command": " ".join(sys.argv),
         "torch": str(torch.__version__),
     }
-    ckpt = save_checkpoint(out_dir / "forecaster.pt", model, data.norm, meta)
+    ckpt = save_checkpoint(out_dir / "forecaster.npz", model, data.norm, meta)
     (out_dir / "config.json").write_text(json.dumps(_jsonable(dc.asdict(config)), indent=2) + "\n")
     metrics = {
         "train_pairs": data.train_pairs,
@@ -302,10 +302,10 @@ def train(config: TrainConfig, handovers: Sequence, out_dir: str | Path, *, prog
     the same weights (at the same thread count). Per-channel normalisation of the wrench and of the grip is
     fitted on the training pairs only.
 
-    Writes into ``out_dir``: ``forecaster.pt`` (checkpoint), ``config.json`` (the resolved TrainConfig),
-    ``metrics.json`` (the returned summary plus per-epoch ``history``), ``loss_curve.png`` (train/test MSE per
-    epoch, the paper's Fig. 3) and ``predictions.png`` (predicted vs actual grip for typical test windows,
-    Fig. 4).
+    Writes into ``out_dir``: ``forecaster.npz`` (checkpoint, format 2), ``config.json`` (the resolved
+    TrainConfig), ``metrics.json`` (the returned summary plus per-epoch ``history``), ``loss_curve.png``
+    (train/test MSE per epoch, the paper's Fig. 3) and ``predictions.png`` (predicted vs actual grip for
+    typical test windows, Fig. 4).
 
     Args:
         config: the recipe.

@@ -81,7 +81,7 @@ _AFTER_RELEASE = ("frozen", "streaming")
 class PredictorConfig:
     """Settings of :class:`GripForcePredictor` (builtins only, so a scenario can nest and YAML-load it)."""
 
-    checkpoint: str | None = None  # forecaster checkpoint file; None = the shipped default forecaster.pt
+    checkpoint: str | None = None  # forecaster checkpoint file; None = the shipped default forecaster.npz
     hold_grip: float = 20.0  # [N] grip reference before release starts (a human giver holds 18-20 N)
     arm_delay: float = 0.25  # [s] of valid wrist samples before lane A first arms (tare + LSTM reset)
     window_max: float = 1.0  # [s] a lane re-arms when its window reaches this (window at release: (w/2, w])

@@ -214,6 +214,33 @@ def test_systems_do_not_import_campaigns_and_cli_help_loads_neither_ray_nor_camp
     assert out.stdout.strip() == "[]"
 
 
+def test_a_worker_runs_the_default_handover_without_loading_torch():
+    """A process set up as the local engine's workers (the fork server's preload, then ``_worker_setup``)
+    simulates the default handover, its LSTM forecaster included, and never loads torch; where something
+    did load torch, ``_worker_setup`` still gives it one thread."""
+    code = (
+        "import importlib, sys\n"
+        "from gripmpc.campaigns import engine\n"
+        "for name in engine.FORKSERVER_PRELOAD:\n"
+        "    importlib.import_module(name)\n"
+        "engine._worker_setup()\n"
+        "from gripmpc.sim.run import simulate\n"
+        "from gripmpc.sim.scenario import load_scenario\n"
+        "s = load_scenario(overrides=['simulation_duration=0.3', 'output.replay=false'])\n"
+        "result = simulate(s, tick_timing=False)\n"
+        "print(type(result.handles.policy.forecaster).__name__, result.metrics['outcome'],"
+        " 'torch' in sys.modules)\n"
+        "import torch\n"
+        "torch.set_num_threads(2)\n"
+        "engine._worker_setup()\n"
+        "print(torch.get_num_threads())\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["GripForecaster", "kept", "False", "1"]
+    assert "gripmpc.models.forecaster" in engine.FORKSERVER_PRELOAD
+
+
 def test_workers_are_recycled_after_recycle_runs(tmp_path):
     """recycle=1 on 2 workers: a new pool every 2 runs (which of its workers takes which run is the pool's
     business), so the third run comes from a process the first two did not; the campaign must not hang when

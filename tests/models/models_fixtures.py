@@ -1,9 +1,12 @@
-"""Deterministic, physically plausible handovers for the models tests (no files, no gripmpc.data loader).
+"""Deterministic, physically plausible handovers for the models tests (no files, no gripmpc.data loader), and
+a writer of format-1 checkpoints as gripmpc wrote them before format 2.
 
 Each handover: the giver holds the baton alone (grip G0 per pair), the taker's grip and load share rise around
 t = 0, and the giver's grip falls ``lag`` after the load share rises. The wrench shows the load share first:
 tared f_y (vertical load taken over by the taker) rises with the share, f_z dips as the hands meet.
 """
+
+import dataclasses as dc
 
 import numpy as np
 
@@ -55,3 +58,26 @@ def make_handover(pair: int, k: int, *, mass: float = 0.8, n: int = N_SAMPLES, z
 
 def make_handovers(pairs=range(1, 6), per_pair: int = 8) -> list[Handover]:
     return [make_handover(p, k) for p in pairs for k in range(per_pair)]
+
+
+def save_format_1(path, model, norm, train=None):
+    """A format-1 checkpoint (``gripmpc-forecaster/1``) of ``model`` (a GripLSTM) and ``norm``, written as
+    gripmpc's save_checkpoint wrote them before format 2: ``torch.save`` of one dict of tensors."""
+    import torch
+
+    blob = {
+        "format": "gripmpc-forecaster/1",
+        "config": dc.asdict(model.config),
+        "model": {k: v.detach().clone() for k, v in model.state_dict().items()},
+        "norm": {
+            "mean": torch.as_tensor(np.asarray(norm.mean, dtype=np.float64)),
+            "std": torch.as_tensor(np.asarray(norm.std, dtype=np.float64)),
+            **{
+                k: torch.tensor(float(getattr(norm, k)), dtype=torch.float64)
+                for k in ("grip_mean", "grip_std", "mass_mean", "mass_std")
+            },
+        },
+        "train": dict(train or {}),
+    }
+    torch.save(blob, path)
+    return path

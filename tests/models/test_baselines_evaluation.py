@@ -87,7 +87,7 @@ def model(tmp_path_factory):
     data = make_handovers(range(1, 6), per_pair=6)
     out = tmp_path_factory.mktemp("model")
     train(TrainConfig(epochs=3, hidden_size=8, threads=1, plot_samples=1), data, out, progress=False)
-    return out / "forecaster.pt", data
+    return out / "forecaster.npz", data
 
 
 def test_evaluation_json_and_hand_computed_rmse(model):
@@ -154,8 +154,8 @@ def test_evaluation_errors(model, tmp_path):
     path, data = model
     with pytest.raises(ValueError, match="test_pairs.*9"):
         evaluate(path, data, test_pairs=[9])
-    with pytest.raises(ValueError, match="nothing.pt"):
-        evaluate(tmp_path / "nothing.pt", data)
+    with pytest.raises(ValueError, match="nothing.npz"):
+        evaluate(tmp_path / "nothing.npz", data)
 
 
 def test_with_no_training_pair_left_only_the_lstm_is_scored_and_its_figures_do_not_change(model):

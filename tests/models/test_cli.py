@@ -34,17 +34,17 @@ def test_train_then_evaluate(data, tmp_path, capsys):
     assert main([*argv, "--json"]) == 0
     metrics = json.loads(capsys.readouterr().out)
     assert metrics["test_pairs"] == [3, 4] and metrics["epochs"] == 2 and metrics["n_train_handovers"] > 0
-    for name in ("forecaster.pt", "config.json", "metrics.json", "loss_curve.png", "predictions.png"):
+    for name in ("forecaster.npz", "config.json", "metrics.json", "loss_curve.png", "predictions.png"):
         assert (model / name).is_file(), name
 
     out_json = tmp_path / "eval" / "eval.json"
-    assert main(["evaluate", str(model / "forecaster.pt"), str(data), "--json", str(out_json)]) == 0
+    assert main(["evaluate", str(model / "forecaster.npz"), str(data), "--json", str(out_json)]) == 0
     table = capsys.readouterr().out
     result = json.loads(out_json.read_text())
     assert result["test_pairs"] == [3, 4] and set(result["models"]) == {"lstm", "loadshare", "constant"}
     assert "loadshare" in table and f"{result['models']['lstm']['rmse_n']:.3f}" in table
 
-    assert main(["evaluate", str(model / "forecaster.pt"), str(data), "--test-pairs", "2"]) == 0
+    assert main(["evaluate", str(model / "forecaster.npz"), str(data), "--test-pairs", "2"]) == 0
     assert "test pairs: 2;" in capsys.readouterr().out
 
 

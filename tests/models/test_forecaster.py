@@ -1,4 +1,7 @@
-"""Streaming forecaster: O(1) updates agree with whole-window predictions; pure step; state; bad inputs."""
+"""Streaming forecaster: O(1) updates agree with whole-window predictions; pure step; state; bad inputs; the
+old float64 torch predict() as reference."""
+
+import json
 
 import numpy as np
 import pytest
@@ -7,6 +10,7 @@ from models_fixtures import make_handover
 
 from gripmpc.models import (
     DEFAULT_CHECKPOINT,
+    Checkpoint,
     ForecasterConfig,
     GripForecaster,
     GripLSTM,
@@ -17,7 +21,7 @@ from gripmpc.models import (
 
 
 @pytest.fixture(scope="module")
-def forecaster():
+def checkpoint() -> Checkpoint:
     torch.manual_seed(3)
     model = GripLSTM()
     with torch.no_grad():
@@ -29,7 +33,26 @@ def forecaster():
         grip_mean=9.0,
         grip_std=7.0,
     )
-    return GripForecaster(model, norm)
+    return Checkpoint.from_module(model, norm)
+
+
+@pytest.fixture(scope="module")
+def forecaster(checkpoint) -> GripForecaster:
+    return GripForecaster(checkpoint)
+
+
+def torch_float64_predict(
+    checkpoint: Checkpoint, window: np.ndarray, held_mass_kg: float = 0.8
+) -> np.ndarray:
+    """What predict() computed before it streamed in numpy: the whole window normalised, through a float64
+    copy of the torch network, the grip de-normalised."""
+    model, norm = checkpoint.module().double(), checkpoint.norm
+    x = (window - norm.mean) / norm.std
+    if checkpoint.config.mass_input:
+        x = np.column_stack((x, np.full(len(x), (held_mass_kg - norm.mass_mean) / norm.mass_std)))
+    with torch.no_grad():
+        y = model(torch.from_numpy(x)[None])[0].numpy()
+    return y * norm.grip_std + norm.grip_mean
 
 
 @pytest.fixture(scope="module")
@@ -44,29 +67,36 @@ def test_streaming_equals_whole_window(forecaster, window):
         streamed = forecaster.update(w)
         if k in (0, 30, len(window) - 1):
             whole = forecaster.predict(window[: k + 1])
-            np.testing.assert_allclose(streamed, whole, rtol=0, atol=1e-5)
+            np.testing.assert_array_equal(streamed, whole)  # the same numpy steps: bit for bit
     assert streamed.shape == (70,) and np.ptp(streamed) > 1.0  # a real forecast, not a constant
 
 
-def test_predict_matches_the_float32_network_with_the_normalisation(forecaster, window):
+def test_predict_matches_the_old_float64_torch_predict(forecaster, checkpoint, window):
+    """predict() in numpy = the float64 torch network on the normalised window, to 1e-12 relative (the folded
+    normalisation and the tanh form of the sigmoid round differently, nothing more)."""
+    for k in (1, 31, len(window)):
+        expected = torch_float64_predict(checkpoint, window[:k])
+        np.testing.assert_allclose(forecaster.predict(window[:k]), expected, rtol=1e-12, atol=0)
+    assert np.ptp(expected) > 1.0
+
+
+def test_predict_matches_the_float32_network_with_the_normalisation(forecaster, checkpoint, window):
     """predict() = GripLSTM(normalised window) * grip_std + grip_mean, computed here by hand in float32."""
-    model = forecaster._torch.float()  # noqa: SLF001 - the twin, cast for an independent float32 run
-    try:
-        x = torch.from_numpy(((window - forecaster.norm.mean) / forecaster.norm.std).astype(np.float32))
-        with torch.no_grad():
-            expected = model(x[None])[0].numpy() * 7.0 + 9.0
-    finally:
-        model.double()
+    model = checkpoint.module()
+    x = torch.from_numpy(((window - forecaster.norm.mean) / forecaster.norm.std).astype(np.float32))
+    with torch.no_grad():
+        expected = model(x[None])[0].numpy() * 7.0 + 9.0
     np.testing.assert_allclose(forecaster.predict(window), expected, rtol=0, atol=2e-3)
 
 
-def test_state_layout_is_torch_h_then_c(forecaster, window):
+def test_state_layout_is_torch_h_then_c(forecaster, checkpoint, window):
     forecaster.reset()
     for w in window[:20]:
         forecaster.update(w)
     x = torch.from_numpy((window[:20] - forecaster.norm.mean) / forecaster.norm.std)
+    model = checkpoint.module().double()
     with torch.no_grad():
-        _, (h, c) = forecaster._torch.lstm(x[None])  # noqa: SLF001
+        _, (h, c) = model.lstm(x[None])
     expected = np.concatenate([h.numpy().ravel(), c.numpy().ravel()])  # [h_0, h_1, c_0, c_1]
     assert forecaster.state_size == 2 * 2 * 40 == forecaster.state.size
     np.testing.assert_allclose(forecaster.state, expected, rtol=0, atol=1e-10)
@@ -146,28 +176,32 @@ def test_load_forecaster_from_a_file(tmp_path, window):
     torch.manual_seed(0)
     model = GripLSTM(ForecasterConfig(hidden_size=12, num_layers=3, horizon=10))
     norm = Normalizer(mean=np.zeros(6), std=np.ones(6), grip_mean=1.0, grip_std=2.0)
-    f = load_forecaster(save_checkpoint(tmp_path / "f.pt", model, norm, {"test_pairs": [9]}))
+    f = load_forecaster(save_checkpoint(tmp_path / "f.npz", model, norm, {"test_pairs": [9]}))
     assert (f.hidden_size, f.num_layers, f.horizon, f.state_size) == (12, 3, 10, 72)
     assert f.info["test_pairs"] == [9]
     f.reset()
     for w in window[:-1]:
         f.update(w)
-    np.testing.assert_allclose(f.update(window[-1]), f.predict(window), rtol=0, atol=1e-5)
+    np.testing.assert_array_equal(f.update(window[-1]), f.predict(window))
+    ckpt = Checkpoint.from_module(model, norm)
+    np.testing.assert_allclose(f.predict(window), torch_float64_predict(ckpt, window), rtol=1e-12, atol=0)
 
 
 def test_load_forecaster_missing_file_names_it(tmp_path):
-    with pytest.raises(ValueError, match="missing.pt"):
-        load_forecaster(tmp_path / "missing.pt")
+    with pytest.raises(ValueError, match="missing.npz"):
+        load_forecaster(tmp_path / "missing.npz")
 
 
 def test_shipped_default_checkpoint_is_the_documented_model_and_forecasts_like_plain_torch():
     """The shipped file is the model card's recipe (2 layers x 40 units, horizon 70 at 120 Hz, the held mass
     as a 7th input; the extended recipe on pairs 1-11), and the loaded forecaster gives what a plain
-    ``torch.nn.LSTM`` + ``Linear`` built from the file's raw tensors gives, with the stored normalisation
+    ``torch.nn.LSTM`` + ``Linear`` built from the file's raw arrays gives, with the stored normalisation
     (wrench, grip and mass) applied by hand."""
     assert DEFAULT_CHECKPOINT.is_file(), f"{DEFAULT_CHECKPOINT} is not shipped"
     assert DEFAULT_CHECKPOINT.stat().st_size < 1_000_000
-    blob = torch.load(DEFAULT_CHECKPOINT, map_location="cpu", weights_only=True)
+    with np.load(DEFAULT_CHECKPOINT, allow_pickle=False) as z:
+        entries = {k: z[k] for k in z.files}
+    blob = json.loads(str(entries["meta"]))
     recipe = {
         "input_size": 6,
         "hidden_size": 40,
@@ -193,10 +227,12 @@ def test_shipped_default_checkpoint_is_the_documented_model_and_forecasts_like_p
 
     lstm = torch.nn.LSTM(7, 40, num_layers=2, batch_first=True, dtype=torch.float64)
     head = torch.nn.Linear(40, 70, dtype=torch.float64)
-    weights = blob["model"]
+    weights = {
+        k.removeprefix("model/"): torch.from_numpy(v) for k, v in entries.items() if k.startswith("model/")
+    }
     lstm.load_state_dict({k.removeprefix("lstm."): v for k, v in weights.items() if k.startswith("lstm.")})
     head.load_state_dict({"weight": weights["head.weight"], "bias": weights["head.bias"]})
-    norm = {k: v.numpy() for k, v in blob["norm"].items()}
+    norm = {k.removeprefix("norm/"): v for k, v in entries.items() if k.startswith("norm/")}
     h = make_handover(1, 0)
     window = h.tared_wrench[h.zero_index - 150 : h.zero_index - 29]  # t_o = -1250 ms .. t_e = -250 ms
     mass = np.full((len(window), 1), (1.2 - norm["mass_mean"]) / norm["mass_std"])  # a 1.2 kg object

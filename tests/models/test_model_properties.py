@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from models_fixtures import make_handover
 
-from gripmpc.models import GripForecaster, GripLSTM, Normalizer, TrainConfig, window_bounds
+from gripmpc.models import Checkpoint, GripForecaster, GripLSTM, Normalizer, TrainConfig, window_bounds
 from gripmpc.models.windows import cut_segments, gather
 
 BOUNDS = window_bounds(TrainConfig())
@@ -15,7 +15,7 @@ HANDOVERS = [make_handover(1, k) for k in range(3)]
 SEGMENTS = cut_segments(HANDOVERS, BOUNDS)
 torch.manual_seed(11)
 FORECASTER = GripForecaster(
-    GripLSTM(), Normalizer(np.zeros(6), np.full(6, 0.5), grip_mean=10.0, grip_std=5.0)
+    Checkpoint.from_module(GripLSTM(), Normalizer(np.zeros(6), np.full(6, 0.5), grip_mean=10.0, grip_std=5.0))
 )
 
 

@@ -56,7 +56,7 @@ def test_regenerated_data_is_the_model_cards(held_out):
 
 def test_the_checkpoint_is_the_extended_recipe_without_the_held_out_class():
     ckpt = load_checkpoint(DEFAULT_CHECKPOINT)
-    assert ckpt.model.config.mass_input and ckpt.train["train_masses_kg"] == TRAIN_MASSES
+    assert ckpt.config.mass_input and ckpt.train["train_masses_kg"] == TRAIN_MASSES
     tc = ckpt.train["train_config"]
     settled = (tc["t_e_max_ms"], tc["loss"], tc["epochs"], tc["lr"], tc["mass_input"])
     assert settled == (300.0, "l1", 40, 2e-3, True)

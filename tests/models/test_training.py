@@ -49,7 +49,7 @@ def test_outputs_and_metadata(run, data):
     out, metrics = run
     assert sorted(p.name for p in out.iterdir()) == [
         "config.json",
-        "forecaster.pt",
+        "forecaster.npz",
         "loss_curve.png",
         "metrics.json",
         "predictions.png",
@@ -59,26 +59,26 @@ def test_outputs_and_metadata(run, data):
     saved = json.loads((out / "metrics.json").read_text())
     assert len(saved["history"]["train_mse_n2"]) == len(saved["history"]["test_mse_n2"]) == 2
     assert json.loads((out / "config.json").read_text())["epochs"] == 2
-    ckpt = load_checkpoint(out / "forecaster.pt")
+    ckpt = load_checkpoint(out / "forecaster.npz")
     assert ckpt.train["test_pairs"] == [4, 5] and ckpt.train["train_pairs"] == [1, 2, 3]
-    assert ckpt.model.config.hidden_size == 8
+    assert ckpt.config.hidden_size == 8
     assert ckpt.train["window"]["t_o_min_ms"] == -1250.0
     for png in ("loss_curve.png", "predictions.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def _weights(path):
-    return load_checkpoint(path).model.state_dict()
+    return load_checkpoint(path).weights
 
 
 def test_same_command_same_model_and_another_seed_differs(run, data, tmp_path):
     out, _ = run
     train(TINY, data, tmp_path / "again", progress=False)
-    a, b = _weights(out / "forecaster.pt"), _weights(tmp_path / "again" / "forecaster.pt")
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    a, b = _weights(out / "forecaster.npz"), _weights(tmp_path / "again" / "forecaster.npz")
+    assert all(np.array_equal(a[k], b[k]) for k in a)
     train(dc.replace(TINY, seed=1), data, tmp_path / "seed1", progress=False)
-    c = _weights(tmp_path / "seed1" / "forecaster.pt")
-    assert not all(torch.equal(a[k], c[k]) for k in a)
+    c = _weights(tmp_path / "seed1" / "forecaster.npz")
+    assert not all(np.array_equal(a[k], c[k]) for k in a)
 
 
 def test_no_handover_of_a_test_pair_reaches_training(run, data, tmp_path):
@@ -89,15 +89,15 @@ def test_no_handover_of_a_test_pair_reaches_training(run, data, tmp_path):
         for h in data
     ]
     train(TINY, altered, tmp_path / "altered", progress=False)
-    a, b = load_checkpoint(out / "forecaster.pt"), load_checkpoint(tmp_path / "altered" / "forecaster.pt")
-    assert all(torch.equal(a.model.state_dict()[k], b.model.state_dict()[k]) for k in a.model.state_dict())
+    a, b = load_checkpoint(out / "forecaster.npz"), load_checkpoint(tmp_path / "altered" / "forecaster.npz")
+    assert all(np.array_equal(a.weights[k], b.weights[k]) for k in a.weights)
     np.testing.assert_array_equal(a.norm.mean, b.norm.mean)
     assert a.norm.grip_std == b.norm.grip_std
 
 
 def test_normalisation_is_fitted_on_training_pairs_by_hand(run, data):
     out, _ = run
-    norm = load_checkpoint(out / "forecaster.pt").norm
+    norm = load_checkpoint(out / "forecaster.npz").norm
     train_h = [h for h in data if h.pair in (1, 2, 3)]
     w = np.concatenate([h.tared_wrench[h.zero_index - 150 : h.zero_index + 1] for h in train_h])
     g = np.concatenate([h.grip_giver[h.zero_index - 30 : h.zero_index + 70] for h in train_h])

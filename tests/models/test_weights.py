@@ -11,10 +11,11 @@ import json
 import numpy as np
 import pytest
 import torch
-from models_fixtures import make_handover
+from models_fixtures import make_handover, save_format_1
 
 from gripmpc.cli import main
 from gripmpc.models import (
+    Checkpoint,
     ConstantBaseline,
     GripForecaster,
     TrainConfig,
@@ -67,22 +68,24 @@ def test_recipes():
         recipe("paper", nonsense=1)
 
 
-def test_checkpoint_records_the_masses_and_loads_weights_only(run):
+def test_checkpoint_records_the_masses_as_plain_arrays(run):
     out, _, _ = run
-    blob = torch.load(out / "forecaster.pt", weights_only=True)
-    assert blob["config"]["mass_input"] is True
-    assert blob["train"]["train_masses_kg"] == [0.8, 2.0]
-    assert float(blob["norm"]["mass_mean"]) == pytest.approx(1.4)  # 8 handovers of 0.8 and 8 of 2.0 kg
-    assert float(blob["norm"]["mass_std"]) == pytest.approx(0.6)
-    ckpt = load_checkpoint(out / "forecaster.pt")
-    assert ckpt.model.lstm.input_size == 7
+    with np.load(out / "forecaster.npz", allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        mass_mean, mass_std = float(z["norm/mass_mean"]), float(z["norm/mass_std"])
+    assert meta["config"]["mass_input"] is True
+    assert meta["train"]["train_masses_kg"] == [0.8, 2.0]
+    assert mass_mean == pytest.approx(1.4)  # 8 handovers of 0.8 and 8 of 2.0 kg
+    assert mass_std == pytest.approx(0.6)
+    ckpt = load_checkpoint(out / "forecaster.npz")
+    assert ckpt.module().lstm.input_size == 7 and ckpt.weights["lstm.weight_ih_l0"].shape == (32, 7)
 
 
 def test_streaming_whole_window_and_batch_agree_and_the_mass_matters(run):
     """update() sample by sample, predict() on the window and the padded float32 torch batch give one forecast
     for the same mass; another mass gives another forecast (the input is used, not ignored)."""
     out, data, _ = run
-    f = load_forecaster(out / "forecaster.pt")
+    f = load_forecaster(out / "forecaster.npz")
     assert f.mass_input
     h = dc.replace(data[-1], mass_kg=1.1)  # pair 7, as if 1.1 kg: away from the mean 1.4 kg (normalised 0)
     z, w = h.zero_index, h.tared_wrench
@@ -96,9 +99,9 @@ def test_streaming_whole_window_and_batch_agree_and_the_mass_matters(run):
     for x in window:
         state, stepped = f.step(state, x, held_mass_kg=1.1)
     np.testing.assert_allclose(stepped, whole, atol=1e-9)
-    ckpt = load_checkpoint(out / "forecaster.pt")
+    ckpt = load_checkpoint(out / "forecaster.npz")
     seg = cut_segments([h], window_bounds(TINY))
-    batch = predict_segments(ckpt.model, ckpt.norm, seg, np.array([0]), np.array([20]), np.array([-120]))
+    batch = predict_segments(ckpt.module(), ckpt.norm, seg, np.array([0]), np.array([20]), np.array([-120]))
     np.testing.assert_allclose(batch[0], whole, atol=1e-3)
     other = f.predict(window, held_mass_kg=2.0)
     assert np.abs(other - whole).max() > 1e-3
@@ -111,10 +114,12 @@ def test_checkpoints_written_before_the_mass_input_still_load(run, tmp_path):
     out, data, _ = run
     tiny = dc.replace(TINY, mass_input=False)
     train(tiny, data, tmp_path / "plain", progress=False)
-    blob = torch.load(tmp_path / "plain" / "forecaster.pt", weights_only=True)
+    plain = load_checkpoint(tmp_path / "plain" / "forecaster.npz")
+    save_format_1(tmp_path / "old.pt", plain.module(), plain.norm, plain.train)
+    blob = torch.load(tmp_path / "old.pt", weights_only=True)
     del blob["config"]["mass_input"], blob["norm"]["mass_mean"], blob["norm"]["mass_std"]
     torch.save(blob, tmp_path / "old.pt")
-    old, new = load_forecaster(tmp_path / "old.pt"), load_forecaster(tmp_path / "plain" / "forecaster.pt")
+    old, new = load_forecaster(tmp_path / "old.pt"), load_forecaster(tmp_path / "plain" / "forecaster.npz")
     assert not old.mass_input
     w = data[0].tared_wrench[200:400]
     np.testing.assert_allclose(old.predict(w), new.predict(w), atol=1e-12)
@@ -128,24 +133,41 @@ def test_checkpoints_written_before_the_mass_input_still_load(run, tmp_path):
 def test_evaluation_by_mass_marks_the_class_held_out_of_training(run):
     out, data, _ = run
     result = evaluate(out, data, seed=2)
-    assert result["checkpoint"] == str(out / "forecaster.pt")  # the folder train --out wrote
+    assert result["checkpoint"] == str(out / "forecaster.npz")  # the folder train --out wrote
     assert result["train_masses_kg"] == [0.8, 2.0]
     by_mass = result["by_mass"]
     assert list(by_mass) == ["0.8", "1.4"]
     assert [c["held_out"] for c in by_mass.values()] == [False, True]
     assert sum(c["n_test_samples"] for c in by_mass.values()) == result["n_test_samples"] == 8 * 5
     # per class figures by hand: the windows of pair 7 (1.4 kg) scored alone
-    ckpt = load_checkpoint(out / "forecaster.pt")
+    ckpt = load_checkpoint(out / "forecaster.npz")
     b = window_bounds(TINY)
     test = cut_segments([h for h in data if h.pair in (6, 7)], b)
     index, e, o = draw_windows(len(test), b, np.random.default_rng(2), 5)
-    pred = predict_segments(ckpt.model, ckpt.norm, test, index, e, o)
+    pred = predict_segments(ckpt.module(), ckpt.norm, test, index, e, o)
     actual = gather(test, index, e, o)[2]
     heavy = test.masses[index] == 1.4
     expected = score(pred[heavy], actual[heavy], 120.0)
     assert by_mass["1.4"]["models"]["lstm"]["rmse_n"] == pytest.approx(expected["rmse_n"], abs=1e-9)
     mse = [c["models"]["constant"]["rmse_n"] ** 2 * c["n_test_samples"] for c in by_mass.values()]
     assert np.sqrt(sum(mse) / 40) == pytest.approx(result["models"]["constant"]["rmse_n"], rel=1e-9)
+
+
+def test_a_folder_of_an_older_run_holding_forecaster_pt_still_evaluates(run, tmp_path):
+    """``gripmpc train --out`` folders written before format 2 hold forecaster.pt: evaluate finds it and
+    scores the same model the same; a folder with both files uses forecaster.npz."""
+    from gripmpc.models import resolve_checkpoint
+
+    out, data, _ = run
+    ckpt = load_checkpoint(out / "forecaster.npz")
+    old = tmp_path / "old_run"
+    old.mkdir()
+    save_format_1(old / "forecaster.pt", ckpt.module(), ckpt.norm, ckpt.train)
+    result = evaluate(old, data, seed=2)
+    assert result["checkpoint"] == str(old / "forecaster.pt")
+    assert result["models"] == evaluate(out, data, seed=2)["models"]
+    ckpt.save(old / "forecaster.npz")
+    assert resolve_checkpoint(old) == old / "forecaster.npz"
 
 
 def test_constant_baseline_is_linear_in_the_mass():
@@ -193,12 +215,13 @@ def test_evaluate_folder_baselines_from_and_the_printed_command(tmp_path, capsys
     assert main([*command.split()[2:], "--json", str(second)]) == 0
     again = json.loads(second.read_text())
     assert again["models"] == result["models"]
-    assert main(["evaluate", str(tmp_path), sample]) == 2  # a folder without forecaster.pt
-    assert "forecaster.pt" in capsys.readouterr().err
+    assert main(["evaluate", str(tmp_path), sample]) == 2  # a folder without forecaster.npz
+    assert "a folder without forecaster.npz (or an older forecaster.pt)" in capsys.readouterr().err
 
 
 def test_forecaster_type_still_constructs_from_a_model_without_mass():
     from gripmpc.models import ForecasterConfig, GripLSTM, Normalizer
 
-    f = GripForecaster(GripLSTM(ForecasterConfig(hidden_size=4)), Normalizer(np.zeros(6), np.ones(6)))
+    model = GripLSTM(ForecasterConfig(hidden_size=4))
+    f = GripForecaster(Checkpoint.from_module(model, Normalizer(np.zeros(6), np.ones(6))))
     assert not f.mass_input and f.predict(np.zeros((3, 6))).shape == (70,)

@@ -350,10 +350,11 @@ def test_bad_after_release_is_named(forecaster):
         GripForcePredictor(forecaster=forecaster, after_release="later")
 
 
-def test_a_bad_checkpoint_names_the_file(tmp_path):
-    bad = tmp_path / "nope.pt"
+@pytest.mark.parametrize("name", ["nope.npz", "nope.pt"])
+def test_a_bad_checkpoint_names_the_file(tmp_path, name):
+    bad = tmp_path / name
     bad.write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match="nope.pt"):
+    with pytest.raises(ValueError, match=name):
         GripForcePredictor(PredictorConfig(checkpoint=str(bad)))
 
 
