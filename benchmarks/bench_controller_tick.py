@@ -99,7 +99,7 @@ def replay(wrench, trigger, predictor, controller) -> dict[str, np.ndarray]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = bench_parser(__doc__)
-    parser.add_argument("--checkpoint", help="forecaster checkpoint (default: the shipped forecaster.pt)")
+    parser.add_argument("--checkpoint", help="forecaster checkpoint (default: the shipped forecaster.npz)")
     parser.add_argument("--repeats", type=int, default=3, help="replays of the sample handover (default 3)")
     parser.add_argument(
         "--solver", choices=("osqp", "daqp"), default="osqp", help="GripMPCConfig.solver (default osqp)"

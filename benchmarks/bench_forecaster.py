@@ -2,7 +2,7 @@
 with ``--accuracy``, the shipped checkpoint's accuracy on held-out data, as its model card states it.
 
 Usage:
-    python benchmarks/bench_forecaster.py [--checkpoint PT] [--samples N] [--accuracy] [--json OUT] [--check]
+    python benchmarks/bench_forecaster.py [--checkpoint NPZ] [--samples N] [--accuracy] [--json OUT] [--check]
 
 Rows (µs per 120 Hz sample, one torch thread, median and p99 after a warm-up):
     GripForecaster.update      the shipped O(1) streaming path (numpy, float64, normalisation folded in)
@@ -44,7 +44,14 @@ from targets import (  # noqa: E402  (benchmarks/targets.py)
     Target,
 )
 
-from gripmpc.models import DEFAULT_CHECKPOINT, GripForecaster, GripLSTM, Normalizer, load_forecaster  # noqa: E402
+from gripmpc.models import (  # noqa: E402
+    DEFAULT_CHECKPOINT,
+    Checkpoint,
+    GripForecaster,
+    GripLSTM,
+    Normalizer,
+    load_checkpoint,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 CARD_MASSES = (0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0)  # [kg] the model card's weight classes
@@ -183,19 +190,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.checkpoint is None and not DEFAULT_CHECKPOINT.is_file():
         print(f"note: {DEFAULT_CHECKPOINT} missing; timing a randomly initialised 2 x 40 network")
         torch.manual_seed(0)
-        forecaster = GripForecaster(GripLSTM(), Normalizer(np.zeros(6), np.ones(6), 0.0, 1.0))
+        checkpoint = Checkpoint.from_module(GripLSTM(), Normalizer(np.zeros(6), np.ones(6), 0.0, 1.0))
     else:
-        forecaster = load_forecaster(args.checkpoint)
+        checkpoint = load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT)
+    forecaster = GripForecaster(checkpoint)
     print(f"forecaster: {forecaster!r}")
 
     rng = np.random.default_rng(0)
     n = args.samples + args.warmup
     wrenches = list(rng.normal(0.0, 1.0, (n, 6)) * np.array([0.1, 2.0, 0.8, 0.02, 0.02, 0.02]))
     L, H = forecaster.num_layers, forecaster.hidden_size
-    model32 = GripLSTM(forecaster.config)
-    model32.load_state_dict({k: v.float() for k, v in forecaster._torch.state_dict().items()})  # noqa: SLF001
-    model32.eval()
-    sd = {k: v.numpy() for k, v in forecaster._torch.state_dict().items()}  # noqa: SLF001
+    model32 = checkpoint.module()  # the float32 torch network, eval mode
+    sd = {k: v.astype(np.float64) for k, v in checkpoint.weights.items()}
     rows = {}
 
     forecaster.reset()
