@@ -115,6 +115,15 @@ def test_format_1_still_loads_to_the_same_arrays(tmp_path):
         assert a.files == b.files and all(_same_bits(a[k], b[k]) for k in a.files)
 
 
+def test_format_1_float64_tensors_load_as_the_float32_network_held_them(tmp_path):
+    """A format-1 file of a ``.double()`` network: load_state_dict used to cast its tensors into GripLSTM's
+    float32 parameters; the loader does the same."""
+    model = _model()
+    old = save_format_1(tmp_path / "old64.pt", _model().double(), _norm())
+    weights = load_checkpoint(old).weights
+    assert all(_same_bits(weights[k], v.numpy()) for k, v in model.state_dict().items())
+
+
 def test_the_shipped_checkpoint_is_the_format_1_file_converted_bit_for_bit():
     """forecaster.npz holds exactly the weights, normalisation, config and metadata of the forecaster.pt it
     replaced (kept as a test fixture), read here with torch directly, not with the loader."""
