@@ -101,7 +101,13 @@ class Checkpoint:
         return model.eval()
 
     def save(self, path: str | Path) -> Path:
-        """Write this checkpoint to ``path`` in format 2, atomically (see :func:`save_checkpoint`)."""
+        """Write this checkpoint to ``path`` (``*.npz``) in format 2, atomically (as :func:`save_checkpoint`);
+        ``load_checkpoint("old.pt").save("new.npz")`` converts a format-1 file.
+
+        Raises:
+            ValueError: naming ``path`` if it does not end in ``.npz``, or the entry if ``train`` is not plain
+                or a weight does not fit the config.
+        """
         return _write(Path(path), self)
 
 
