@@ -97,9 +97,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs < 3:
         parser.error(f"--runs: must be >= 3 (two workers' first runs carry the start-up), got {args.runs}")
 
-    import torch
-
-    torch.set_num_threads(1)
     from gripmpc.campaigns.spec import load_spec
 
     spec = load_spec("population")

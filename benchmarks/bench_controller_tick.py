@@ -106,9 +106,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
 
-    import torch
-
-    torch.set_num_threads(1)
     from gripmpc.control import GripMPCConfig
     from gripmpc.systems.controller import GripController
     from gripmpc.systems.predictor import GripForcePredictor, PredictorConfig

@@ -320,9 +320,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs < 1:
         parser.error(f"--runs: must be >= 1, got {args.runs}")
 
-    import torch
-
-    torch.set_num_threads(1)
     from gripmpc.sim.run import simulate
     from gripmpc.sim.scenario import load_scenario
 

@@ -95,9 +95,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.release and args.spec:
         parser.error("--release: only with one scenario repeated (a spec's runs build their diagrams inside)")
 
-    import torch
-
-    torch.set_num_threads(1)
     bench = BenchRun(args, argv, threads=1)
     run = make_runner(args.spec, args.set, args.release)
     rss, wall, cpu, outcomes = [], [], [], {}
