@@ -4,13 +4,20 @@ Runs ``--runs`` handovers one after another in this one process, as a campaign w
 recycled would: by default the same scenario each time (identical work, so any growth is the process's
 own, not the runs'), with ``--spec NAME`` the runs of a campaign spec in order
 (``gripmpc.campaigns.engine.run_one``). After each run (and a ``gc.collect()``) it reads the resident
-memory now (``/proc/self/statm``, not the peak) and the run's wall and CPU time, and fits straight lines
-over the runs after the first ``--warmup``:
+memory now (``/proc/self/statm``, not the peak), the Python objects the garbage collector tracks
+(``gc.get_objects()``) and the run's wall and CPU time, and fits straight lines over the runs after the
+first ``--warmup``:
 
     RSS slope       MB per run (x 1000: what a 1000-run campaign in one worker would add)
-    time slope      CPU s per run per run, as % of the mean run per 1000 runs
+    object slope    tracked Python objects left behind per run: a leak's count, which the machine's speed
+                    does not move
+    time slope      CPU s per run per run, as % of the mean run per 1000 runs, with its 95 % interval
+                    (least squares, independent runs assumed): the machine's speed drifts over minutes and
+                    moves this figure as a growth would, so the object slope is the leak's evidence and the
+                    time slope what it costs
 
-Targets: RSS slope <= 0.1 MB/run (under 100 MB over 1000 runs) and CPU-time growth <= 10 % per 1000 runs.
+Targets: RSS slope <= 0.1 MB/run (under 100 MB over 1000 runs), object slope <= 1 per run, and CPU-time
+growth <= 10 % per 1000 runs.
 ``--check`` exits 1 when one is missed. pydrake 1.51 keeps every diagram with a Python system alive; with
 ``--release`` each run's diagram is let go by :func:`gripmpc.systems.lifetime.release_diagram` (what is then
 left is kept by the systems whose output-port callbacks still hold them: see that module).
@@ -29,7 +36,12 @@ from pathlib import Path
 
 import numpy as np
 from machine import BenchRun, bench_parser, machine_line  # benchmarks/machine.py, beside this script
-from targets import MAX_RSS_SLOPE_MB_PER_RUN, MAX_TIME_GROWTH_PERCENT_PER_1000, Target
+from targets import (
+    MAX_OBJECT_SLOPE_PER_RUN,
+    MAX_RSS_SLOPE_MB_PER_RUN,
+    MAX_TIME_GROWTH_PERCENT_PER_1000,
+    Target,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
@@ -44,6 +56,17 @@ def slope(y: np.ndarray) -> float:
     """Least-squares slope of ``y`` against its index (per run)."""
     x = np.arange(len(y), dtype=float)
     return float(np.polyfit(x, y, 1)[0]) if len(y) > 1 else float("nan")
+
+
+def slope_half_width(y: np.ndarray) -> float:
+    """Half-width of the 95 % interval of :func:`slope` (normal approximation, independent samples)."""
+    y = np.asarray(y, dtype=float)
+    if len(y) < 3:
+        return float("nan")
+    x = np.arange(len(y), dtype=float)
+    residual = y - np.polyval(np.polyfit(x, y, 1), x)
+    variance = float(residual @ residual) / (len(y) - 2)
+    return 1.96 * float(np.sqrt(variance / float(((x - x.mean()) ** 2).sum())))
 
 
 def make_runner(spec_name: str | None, scenario_overrides: list[str], release: bool):
@@ -97,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
 
     bench = BenchRun(args, argv, threads=1)
     run = make_runner(args.spec, args.set, args.release)
-    rss, wall, cpu, outcomes = [], [], [], {}
-    print(f"{'run':>6}{'RSS MB':>9}{'wall s':>9}{'CPU s':>8}  outcome")
+    rss, objects, wall, cpu, outcomes = [], [], [], [], {}
+    print(f"{'run':>6}{'RSS MB':>9}{'objects':>9}{'wall s':>9}{'CPU s':>8}  outcome")
     for index in range(args.runs):
         t0, c0 = time.perf_counter(), time.process_time()
         outcome = run(index)
@@ -106,13 +129,19 @@ def main(argv: list[str] | None = None) -> int:
         cpu.append(time.process_time() - c0)
         gc.collect()
         rss.append(resident_mb())
+        objects.append(len(gc.get_objects()))
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
         if index % args.every == 0 or index == args.runs - 1:
-            print(f"{index:>6}{rss[-1]:9.1f}{wall[-1]:9.2f}{cpu[-1]:8.2f}  {outcome}", flush=True)
+            print(
+                f"{index:>6}{rss[-1]:9.1f}{objects[-1]:9d}{wall[-1]:9.2f}{cpu[-1]:8.2f}  {outcome}",
+                flush=True,
+            )
     fitted = slice(args.warmup, None)
     rss_slope = slope(np.asarray(rss[fitted]))
+    object_slope = slope(np.asarray(objects[fitted], dtype=float))
     cpu_fit = np.asarray(cpu[fitted])
     growth = slope(cpu_fit) * 1000 / float(cpu_fit.mean()) * 100
+    growth_95 = slope_half_width(cpu_fit) * 1000 / float(cpu_fit.mean()) * 100
     footer = machine_line(threads=1)
     print(footer)
     print(
@@ -120,11 +149,17 @@ def main(argv: list[str] | None = None) -> int:
         f"slope {rss_slope * 1e3:.1f} kB/run ({rss_slope * 1000:.1f} MB per 1000 runs)"
     )
     print(
+        f"tracked Python objects {objects[args.warmup]} after run {args.warmup}, {objects[-1]} after run "
+        f"{args.runs - 1}: slope {object_slope:+.2f} per run"
+    )
+    print(
         f"CPU time per run {cpu_fit.mean():.3f} s mean, slope {slope(cpu_fit) * 1e3:.3f} ms/run "
-        f"({growth:+.1f} % per 1000 runs); wall {np.mean(wall[fitted]):.3f} s mean; outcomes {outcomes}"
+        f"({growth:+.1f} ± {growth_95:.1f} % per 1000 runs, 95 %); wall {np.mean(wall[fitted]):.3f} s mean; "
+        f"outcomes {outcomes}"
     )
     targets = [
         Target("RSS slope", rss_slope, "<=", MAX_RSS_SLOPE_MB_PER_RUN, "MB/run"),
+        Target("tracked Python objects slope", object_slope, "<=", MAX_OBJECT_SLOPE_PER_RUN, "per run"),
         Target("CPU time growth", growth, "<=", MAX_TIME_GROWTH_PERCENT_PER_1000, "% per 1000 runs"),
     ]
     result = {
@@ -138,7 +173,10 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": wall,
         "cpu_s": cpu,
         "rss_slope_mb_per_run": rss_slope,
+        "objects": objects,
+        "object_slope_per_run": object_slope,
         "cpu_growth_percent_per_1000_runs": growth,
+        "cpu_growth_95_half_width": growth_95,
         "cpu_s_per_run_mean": float(cpu_fit.mean()),
         "outcomes": outcomes,
     }

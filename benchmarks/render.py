@@ -826,8 +826,28 @@ def _soak(d: dict) -> list[str]:
             f"{fmt(d['rss_mb'][w], '.1f')} / {fmt(d['rss_mb'][-1], '.1f')}",
         ],
         ["RSS slope [MB per run]", fmt(d["rss_slope_mb_per_run"], ".3g")],
+        *(
+            [
+                [
+                    f"tracked Python objects after run {w} / after run {d['runs'] - 1}",
+                    f"{d['objects'][w]} / {d['objects'][-1]}",
+                ],
+                ["tracked Python objects slope [per run]", fmt(d["object_slope_per_run"], "+.2f")],
+            ]
+            if "objects" in d
+            else []
+        ),
         ["CPU time per run, mean [s]", fmt(d.get("cpu_s_per_run_mean"), ".3f")],
-        ["CPU time growth [% per 1000 runs]", fmt(d["cpu_growth_percent_per_1000_runs"], "+.1f")],
+        [
+            "CPU time growth [% per 1000 runs]"
+            + (
+                " ± 95 % interval (the machine's drift moves it too)"
+                if "cpu_growth_95_half_width" in d
+                else ""
+            ),
+            fmt(d["cpu_growth_percent_per_1000_runs"], "+.1f")
+            + (f" ± {fmt(d['cpu_growth_95_half_width'], '.1f')}" if "cpu_growth_95_half_width" in d else ""),
+        ],
         ["outcomes", ", ".join(f"{k} {v}" for k, v in d["outcomes"].items())],
     ]
     return [

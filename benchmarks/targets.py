@@ -74,6 +74,7 @@ RECIPE_EPOCHS = 100
 # bench_soak: one worker process, many runs.
 MAX_RSS_SLOPE_MB_PER_RUN = 0.1
 MAX_TIME_GROWTH_PERCENT_PER_1000 = 10.0
+MAX_OBJECT_SLOPE_PER_RUN = 1.0  # Python objects the collector tracks, left behind per run
 
 _COMPARE = {
     "<=": lambda value, bound: value <= bound,

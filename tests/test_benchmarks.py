@@ -458,3 +458,15 @@ def test_the_forecaster_benchmark_times_the_shipped_mass_input_checkpoint(tmp_pa
     rows = d["rows"]
     ratio = rows["GripForecaster.update"]["median_us"] / rows["plain numpy LSTM step"]["median_us"]
     assert d["ratio_to_numpy"] == pytest.approx(ratio) and "accuracy" not in d
+
+
+def test_the_soaks_growth_interval_is_the_least_squares_slopes():
+    from bench_soak import slope, slope_half_width
+    from scipy import stats
+
+    rng = np.random.default_rng(3)
+    y = 0.8 + 1e-4 * np.arange(150) + rng.normal(0.0, 0.05, 150)
+    fit = stats.linregress(np.arange(150), y)
+    assert slope(y) == pytest.approx(fit.slope, rel=1e-9)
+    assert slope_half_width(y) == pytest.approx(1.96 * fit.stderr, rel=1e-9)
+    assert slope_half_width(2.0 * y) == pytest.approx(2.0 * slope_half_width(y), rel=1e-9)
