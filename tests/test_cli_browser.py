@@ -2,6 +2,10 @@
 1000, shows something (a table, a figure or its one line), checked on the rendered page and its screenshot;
 the replay's bar shows the time and the phase, follows the slider and loops when asked.
 
+The static report is read after a budget of virtual time. The animated replay is driven in real time over the
+DevTools protocol (tests/devtools.py), each test waiting for what it expects: under virtual time, timers race
+ahead of the frames that move the clip, so on a loaded machine it had moved a random amount when read.
+
 Skipped when no Chromium is installed (Debian: ``apt-get install -y chromium``).
 """
 
@@ -10,10 +14,12 @@ import json
 import re
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from devtools import HeadlessPage  # tests/devtools.py
 from PIL import Image
 
 from gripmpc.campaigns import engine
@@ -200,39 +206,56 @@ def replay(tmp_path_factory):
     return out
 
 
-def _bar(dom: str) -> tuple[str, str]:
-    label = re.search(r'<span id="gripmpc-replay-label"[^>]*>(.*?)</span>', dom, re.S).group(1)
-    button = re.search(r'<div id="gripmpc-replay"[^>]*><button[^>]*>(.*?)</button>', dom, re.S).group(1)
-    return html.unescape(label), button
+LABEL = "document.getElementById('gripmpc-replay-label').textContent"
+BUTTON = "document.querySelector('#gripmpc-replay button').textContent"
+LOADED = "typeof viewer !== 'undefined' && !!viewer.animator && viewer.animator.actions.length > 0"
+WATCH_LABEL = """document.addEventListener("DOMContentLoaded", () => {
+  window.shownTimes = [];  // every time the bar's label shows, in order [s]
+  const label = document.getElementById("gripmpc-replay-label");
+  new MutationObserver(() => window.shownTimes.push(parseFloat(label.textContent.slice(4))))
+    .observe(label, {childList: true, characterData: true, subtree: true});
+  %s
+});"""
 
 
-def test_the_replay_shows_its_time_and_phase_and_stops_at_the_end(replay):
-    # 8 s of page time: the 0.6 s clip plays once it has loaded, which a loaded machine takes seconds to do
-    label, button = _bar(rendered(replay, "", budget_ms=8000))
-    assert label == "t = 0.60 s of 0.60 s · withdraw"
-    assert button == "play"  # played once to the end; play starts it again
+def open_replay(page: Path, tmp_path: Path, on_load: str = "") -> HeadlessPage:
+    """``page`` in a headless Chromium in real time, its label's times recorded in ``window.shownTimes``."""
+    return HeadlessPage(CHROMIUM, page.as_uri(), tmp_path / "profile", init_script=WATCH_LABEL % on_load)
 
 
-def test_the_replay_follows_the_slider(replay):
+def test_the_replay_shows_its_time_and_phase_and_stops_at_the_end(replay, tmp_path):
+    with open_replay(replay, tmp_path) as page:
+        end = page.wait_for(f"{LABEL}.startsWith('t = 0.60') && {LABEL}", timeout_s=60)
+        time.sleep(0.5)  # 80 % of the clip again: it must not have started over
+        assert end == page.evaluate(LABEL) == "t = 0.60 s of 0.60 s · withdraw"
+        assert page.evaluate(BUTTON) == "play"  # played once to the end; play starts it again
+        shown = page.evaluate("window.shownTimes")
+    assert len(shown) > 2 and shown == sorted(shown), shown  # the clock ran forward, once
+
+
+def test_the_replay_follows_the_slider(replay, tmp_path):
     """Dragging the slider to 0.3 s pauses the replay there: the label says so and the scene's animation is
-    at 0.3 s (read from Meshcat's animator into the page's title)."""
-    script = (  # once the recording has loaded and played a while (a loaded machine loads it later)
-        "<script>const wait = setInterval(() => {"
-        " if (typeof viewer === 'undefined' || !viewer.animator || !viewer.animator.actions.length) return;"
-        " clearInterval(wait);"
-        " setTimeout(() => { const s = document.querySelector('#gripmpc-replay input[type=range]');"
-        " s.value = 0.3; s.dispatchEvent(new Event('input'));"
-        " setTimeout(() => { document.title = 'at ' + viewer.animator.actions[0].time; }, 300); }, 1500);"
-        " }, 50);</script>"
-    )
-    dom = rendered(replay, script, budget_ms=5000)
-    label, button = _bar(dom)
-    assert label == "t = 0.30 s of 0.60 s · transfer" and button == "play"
-    assert float(re.search(r"<title>at ([0-9.e-]+)</title>", dom).group(1)) == pytest.approx(0.3)
+    at 0.3 s (read from Meshcat's animator)."""
+    with open_replay(replay, tmp_path) as page:
+        page.wait_for(LOADED, timeout_s=60)
+        page.evaluate(
+            "(() => { const s = document.querySelector('#gripmpc-replay input[type=range]');"
+            " s.value = 0.3; s.dispatchEvent(new Event('input')); })()"
+        )
+        time.sleep(0.3)  # half the clip: a replay that kept playing would be elsewhere
+        assert page.evaluate(LABEL) == "t = 0.30 s of 0.60 s · transfer"
+        assert page.evaluate(BUTTON) == "play"
+        assert page.evaluate("viewer.animator.actions[0].time") == pytest.approx(0.3)
 
 
-def test_the_replay_loops_when_asked(replay):
-    script = "<script>document.querySelector('#gripmpc-replay input[type=checkbox]').checked = true;</script>"
-    label, button = _bar(rendered(replay, script, budget_ms=2500))
-    assert button == "pause"  # still playing, 2.5 s into a 0.6 s replay
+def test_the_replay_loops_when_asked(replay, tmp_path):
+    loop = "document.querySelector('#gripmpc-replay input[type=checkbox]').checked = true;"
+    with open_replay(replay, tmp_path, on_load=loop) as page:
+        page.wait_for(LOADED, timeout_s=60)
+        # started over at least twice: a time shown after a later one, twice
+        page.wait_for(
+            "window.shownTimes.filter((t, k, a) => k > 0 && t < a[k - 1]).length >= 2", timeout_s=60
+        )
+        assert page.evaluate(BUTTON) == "pause"  # still playing, past two ends of the clip
+        label = page.evaluate(LABEL)
     assert re.fullmatch(r"t = 0\.\d\d s of 0\.60 s · (reach|transfer|withdraw)", label), label
