@@ -15,6 +15,24 @@ import time
 from pathlib import Path
 
 
+def headless_chromium(chromium: str, profile: Path) -> list[str]:
+    """The command line of a headless Chromium that renders WebGL in software, with its own profile and no
+    network of its own; the caller adds its switches and the page."""
+    return [
+        chromium,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--no-first-run",
+        f"--user-data-dir={profile}",
+        "--use-angle=swiftshader",
+        "--enable-unsafe-swiftshader",
+    ]
+
+
 class DevToolsError(RuntimeError):
     """The browser answered a command with an error, or went away."""
 
@@ -36,21 +54,7 @@ class HeadlessPage:
             os.dup2(answers, 4)
 
         self._proc = subprocess.Popen(
-            [
-                chromium,
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-                "--no-first-run",
-                f"--user-data-dir={profile}",
-                "--use-angle=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--remote-debugging-pipe",
-                "about:blank",
-            ],
+            [*headless_chromium(chromium, profile), "--remote-debugging-pipe", "about:blank"],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from devtools import HeadlessPage  # tests/devtools.py
+from devtools import HeadlessPage, headless_chromium  # tests/devtools.py
 from PIL import Image
 
 from gripmpc.campaigns import engine
@@ -57,17 +57,7 @@ def chromium(page: Path, *extra: str, budget_ms: int = 3000) -> subprocess.Compl
     profile = page.parent / f"profile-{page.stem}-{len(extra)}"
     return subprocess.run(
         [
-            CHROMIUM,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--no-first-run",
-            f"--user-data-dir={profile}",
-            "--use-angle=swiftshader",
-            "--enable-unsafe-swiftshader",
+            *headless_chromium(CHROMIUM, profile),
             "--hide-scrollbars",
             f"--virtual-time-budget={budget_ms}",
             *extra,
