@@ -471,7 +471,10 @@ def grip_tick(
     corrects the actuator-state estimate with the measured grip, solves the MPC (or, once let go with a
     releasing reference, plans an opening gripper), clamps the command to the no-slip floor and ``grip_max``
     (:func:`applied_command`) and stores it all (``_stored``). A non-finite input is a fault (the MPC
-    falls back; the command stays at least the last one and the floor of the last valid load).
+    falls back; the command stays at least the last one and the floor of the last valid load): NaN, inf,
+    or values whose square sum overflows (GripMPC's own test), in the reference, in the wrench's force (its
+    torque too with ``torsion_radius``; or a load that overflows once shaped), or in the estimate the
+    measured grip corrects.
 
     Args:
         state: the memory after the last tick (not modified).
@@ -489,14 +492,21 @@ def grip_tick(
     measured = float(inputs.measured)
     u_prev = state.command
     s = state.copy()
-    fault = 0 if np.isfinite(reference).all() else 1
+    # GripMPC's test of its inputs: NaN, inf, or a square sum that overflows (beyond about 1e154)
+    fault = 0 if math.isfinite(float(reference @ reference)) else 1
     load = wrench[:3].copy()  # the load the jaws supply: the wrench's force part (frames.load_from_wrench)
     released = float(inputs.release) >= 0.5  # NaN >= 0.5 is False
     last_load = s.load
-    if np.isfinite(load).all():
-        load = last_load = shaped_load(s, load, wrench, released, u_prev, p, mpc)
-    elif not fault:
-        fault = 2
+    used = wrench if p.torsion_radius else load  # the torque counts where the twist raises the floor
+    shaped = None
+    if math.isfinite(float(used @ used)):
+        shaped = shaped_load(s, load, wrench, released, u_prev, p, mpc)
+    if shaped is not None and math.isfinite(float(shaped @ shaped)):
+        load = last_load = shaped
+    else:  # a dropped (or absurd) sample: nothing of it is kept, and GripMPC falls back
+        s = state.copy() if shaped is not None else s  # undo what shaping recorded
+        load = np.full(3, math.nan)
+        fault = fault or 2
     let_go = released and s.let_go.let_go(p.let_go)
     # The policy is releasing: complete the release now (the fingers open; no grip to track)
     opening = let_go and float(reference.min()) < p.initial_grip - RELEASING_MARGIN
@@ -505,8 +515,9 @@ def grip_tick(
         if opening:
             reference = np.zeros_like(reference)
     x_est = s.predicted
-    if math.isfinite(measured):
-        x_est = x_est + p.M * (measured - p.C @ x_est - p.D * u_prev)
+    corrected = x_est + p.M * (measured - p.C @ x_est - p.D * u_prev)  # NaN for a NaN measured grip
+    if math.isfinite(float(corrected @ corrected)):
+        x_est = corrected
     elif not fault:
         fault = 3  # prediction only
     if p.lead:

@@ -35,8 +35,9 @@ Safety rules:
   In both cases the plan reports the grip the actuator will really apply and the contact forces the load
   needs, outside the cones where they are: the plan does not lie.
 - ``fallback``: NaN/inf inputs, solver failure, non-finite or unverifiable output: command
-  ``max(last command, no-slip floor of the last valid load)`` (at most grip_max). The next valid tick
-  recovers.
+  ``max(last command, no-slip floor of the last valid load)`` (at most grip_max); a finite load that comes
+  with a non-finite reference or state is valid, and counts if it needs more than the last one. The next
+  valid tick recovers.
 
 Limits: the cones are enforced at the samples (the end of each period); the continuous-time grip between
 samples is not constrained. The load is a force; a load torque is not modelled.
@@ -321,6 +322,7 @@ class GripMPC:
         start = time.perf_counter()
         reference, load, state, last_command = self._checked_inputs(reference, load, state, last_command)
         if not _finite_inputs(reference, load, state, last_command):
+            self._keep_heavier_load(load)
             return self._fallback("non-finite input (NaN or inf)", last_command, state, start)
         floor, floor_value = self._floor_of(load)
         tick = self._begin_tick(load, floor_value, state, last_command)
@@ -404,6 +406,17 @@ class GripMPC:
         self._last_state = state
         u_prev = last_command if last_ok else self._last_command
         return _Tick(state=state, last_command=last_command, u_prev=u_prev, last_ok=last_ok)
+
+    def _keep_heavier_load(self, load: np.ndarray) -> None:
+        """On a tick that falls back for a non-finite reference, state or last command: if its load is finite
+        and needs a higher floor than the last valid load's, it becomes the last valid load (the fallback
+        then holds what this load needs; a lighter one leaves the heavier floor in place)."""
+        if not math.isfinite(float(load.ravel() @ load.ravel())):
+            return
+        _, floor_value = self._floor_of(load)
+        floor_value = floor_value if math.isfinite(floor_value) else self.config.grip_max
+        if floor_value > self._last_valid_floor:
+            self._last_valid_floor, self._last_valid_load = floor_value, load
 
     def _bound_tick(self, tick: "_Tick", floor: np.ndarray, floor_value: float, load: np.ndarray) -> None:
         """Too fast? The fastest admissible rise (rate limit, then grip_max) may not reach the floor in time.

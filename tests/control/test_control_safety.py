@@ -118,6 +118,38 @@ def test_non_finite_inputs_fall_back_to_the_safe_command_and_recover(bad, value)
     assert again.grip.min() >= floor - TOL
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+@pytest.mark.parametrize("bad", ["NaN reference", "reference of 1e200 N", "inf state", "NaN last command"])
+def test_a_heavier_load_that_comes_with_a_bad_input_raises_the_fallback_to_its_floor(bad):
+    """A 3 kg load arrives on a tick whose reference, state or last command GripMPC cannot use (a 1e200 N
+    reference is finite, but its square sum overflows): the fallback holds that load's floor, s 3 g / (2 mu)
+    = 38.26 N by hand, not the floor of the lighter baton held the tick before; a lighter load then keeps
+    the heavier floor."""
+    cfg = GripMPCConfig()
+    mpc = GripMPC(cfg)
+    held = mpc.solve(np.full(70, 12.0), BATON, mpc.steady_state(12.0), last_command=12.0)
+    assert held.status == "optimal"
+    heavy = np.array([0.0, 0.0, 3.0 * 9.81])
+    floor = cfg.safety_factor * 3.0 * 9.81 / (2 * cfg.mu)  # under grip_max: no saturation to hide behind
+    args = {"reference": np.full(70, 12.0), "state": mpc.steady_state(12.0), "last_command": 12.0}
+    if bad == "NaN reference":
+        args["reference"] = np.full(70, np.nan)
+    elif bad == "reference of 1e200 N":
+        args["reference"] = np.full(70, 1e200)
+    elif bad == "inf state":
+        args["state"] = np.array([np.inf, 0.0])
+    else:
+        args["last_command"] = np.nan
+    plan = mpc.solve(args["reference"], heavy, args["state"], last_command=args["last_command"])
+    assert plan.status == "fallback" and "non-finite" in plan.reason
+    for name in ("command", "grip", "contact_forces", "no_slip_floor"):
+        assert np.isfinite(getattr(plan, name)).all(), name
+    np.testing.assert_allclose(plan.command, floor, rtol=1e-12)
+    np.testing.assert_allclose(plan.no_slip_floor, floor, rtol=1e-12)
+    lighter = mpc.solve(np.full(70, np.nan), BATON, None, last_command=5.0)
+    np.testing.assert_allclose(lighter.command, floor, rtol=1e-12)
+
+
 def test_solver_failure_falls_back_and_the_next_tick_recovers():
     """A tick whose solve fails commands max(last command, floor); the next tick, once OSQP converges again,
     is the plan a fresh controller makes from the same state: nothing of the failed tick leaks into it."""
@@ -191,13 +223,16 @@ def test_never_nan_never_below_the_floor_whatever_comes_in(reference, load, last
     if plan.status == "fallback":
         # max(last command, no-slip floor of the last valid load), at most grip_max. By hand: with all inputs
         # finite the last valid load is this one (the solve failed), otherwise the baton of the tick before.
+        # A finite load with a non-finite reference or last command is valid too, and counts if heavier.
         finite = (
             np.isfinite(reference).all() and np.isfinite(load).all() and (last is None or math.isfinite(last))
         )
         floor = float(jaw_floor(load if finite else BATON, 0.5, 1.3))
+        if not finite and np.isfinite(load).all():
+            floor = max(floor, float(jaw_floor(load, 0.5, 1.3)))
         previous = last if last is not None and math.isfinite(last) else float(held.command[0])
         np.testing.assert_allclose(plan.command, min(max(previous, floor), 40.0), rtol=1e-12)
-        assert plan.command.min() >= floor
+        assert plan.command.min() >= min(floor, 40.0)
         np.testing.assert_allclose(plan.no_slip_floor, floor, rtol=1e-12)
 
 
@@ -252,8 +287,8 @@ def test_saturated_and_fallback_plans_report_no_iterations_their_time_and_a_log_
 
 
 def test_a_fallback_never_commands_a_negative_grip_and_remembers_what_it_commanded():
-    mpc = GripMPC(GripMPCConfig())  # no valid load yet: floor 0
-    first = mpc.solve(np.full(70, np.nan), BATON, None, last_command=-5.0)
+    mpc = GripMPC(GripMPCConfig())  # no valid load yet, and none in this tick: floor 0
+    first = mpc.solve(np.full(70, np.nan), np.zeros(3), None, last_command=-5.0)
     np.testing.assert_array_equal(first.command, 0.0)  # max(-5 N, floor 0 N, 0 N)
     second = mpc.solve(np.full(70, np.nan), BATON, None, last_command=15.0)
     np.testing.assert_array_equal(second.command, 15.0)

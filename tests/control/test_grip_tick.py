@@ -262,3 +262,51 @@ def test_a_plan_with_one_non_finite_part_is_stored_finite_and_the_rest_as_planne
                 expected[0] = 20.0
         np.testing.assert_array_equal(values, expected, err_msg=name)
     assert s.contacts.shape == shape
+
+
+@pytest.mark.parametrize(("entry", "value"), [(3, np.nan), (4, np.inf), (5, -np.inf)])
+def test_a_non_finite_torque_is_a_dropped_wrench_where_the_twist_counts(entry, value):
+    """With ``torsion_radius`` the torque raises the floor, so a NaN or inf torque with a finite force is a
+    dropped wrench (fault 2, as a NaN force): the command stays max(last command, floor of the last valid
+    load), and no NaN reaches the state or the status. Without it the torque is not read at all."""
+    params, mpc = tick_params(initial_grip=20.0, torsion_radius=0.0166)
+    held = run(params, mpc, [HOLD] * 5, reference=0.0)
+    bad = HOLD.copy()
+    bad[entry] = value
+    (faulty,) = run(params, mpc, [bad], reference=0.0, state=held[-1])
+    assert faulty.fault == 2
+    assert np.isfinite(faulty.command) and faulty.command >= max(held[-1].command, FLOOR_08) - 1e-9
+    np.testing.assert_array_equal(faulty.load, held[-1].load)
+    assert np.isfinite(faulty.pack_memory()).all() and np.isfinite(faulty.status).all()
+    (back,) = run(params, mpc, [HOLD], reference=0.0, state=faulty)
+    assert back.fault == 0
+    params, mpc = tick_params(initial_grip=20.0)  # the torque ignored: the tick of a zero torque
+    held = run(params, mpc, [HOLD] * 5, reference=0.0)
+    (ignored,) = run(params, mpc, [bad], reference=0.0, state=held[-1])
+    (zero,) = run(*tick_params(initial_grip=20.0), [HOLD], reference=0.0, state=held[-1])
+    assert ignored.fault == 0 and ignored.command == zero.command
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+def test_inputs_whose_square_sum_overflows_are_faults_that_hold_the_floor_of_the_valid_load():
+    """A reference, a wrench or a measured grip of 1e200 is finite, but GripMPC's test of its inputs (a square
+    sum) overflows and it falls back. The tick names the fault (1, 2, 3) as for a NaN, and the command holds
+    the floor of the valid load of this tick: a 3 kg load with a 1e200 N reference needs s 3 g / (2 mu) =
+    38.26 N, by hand, not the 0.8 kg baton's 10.2 N of the tick before."""
+    params, mpc = tick_params(initial_grip=20.0, torsion_radius=0.0166)
+    held = run(params, mpc, [HOLD] * 30, reference=0.0)[-1]
+    assert held.command == pytest.approx(FLOOR_08, abs=0.01)
+    heavy = np.array([0.0, 0.0, 3.0 * G, 0.0, 0.0, 0.0])
+    floor_3kg = CFG.safety_factor * 3.0 * G / (2 * CFG.mu)
+    (huge_reference,) = run(params, mpc, [heavy], reference=1e200, state=held)
+    assert huge_reference.fault == 1 and huge_reference.command >= floor_3kg - 1e-9
+    for wrench in ([0.0, 0.0, 1e200, 0.0, 0.0, 0.0], [0.0, 0.0, 0.8 * G, 0.0, 1e153, 0.0]):
+        (huge_wrench,) = run(
+            params, mpc, [wrench], reference=0.0, state=held
+        )  # the twist overflows the floor
+        assert huge_wrench.fault == 2 and huge_wrench.command >= max(held.command, FLOOR_08) - 1e-9
+        np.testing.assert_array_equal(huge_wrench.load, held.load)
+        assert np.isfinite(huge_wrench.pack_memory()).all() and np.isfinite(huge_wrench.status).all()
+    (huge_measured,) = run(params, mpc, [HOLD], reference=0.0, measured=1e200, state=held)
+    assert huge_measured.fault == 3 and huge_measured.command >= max(held.command, FLOOR_08) - 1e-9
+    np.testing.assert_array_equal(huge_measured.estimate, held.predicted)  # prediction only

@@ -753,3 +753,23 @@ def test_a_lift_at_the_first_tick_of_a_release_with_no_held_load_is_not_held_dow
     _, status = run_ticks(np.array([[0.0, 0.0, -3.0]] * 2), np.ones(2))
     assert status[-1, 6] == 1.0 and status[-1, 7] == 0.0
     np.testing.assert_allclose(status[:, 1], 0.0, atol=1e-9)
+
+
+def test_with_the_pads_torsion_radius_a_nan_torque_is_a_dropped_wrench_not_a_nan_status():
+    """The controller as the builders make it (the pads' torsion radius: the twist raises the floor) gets
+    a wrench with a finite force and a NaN torque: fault 2, reported on the status port, which stays finite;
+    the command holds max(last command, the baton's floor) and the next full wrench recovers."""
+    from gripmpc.systems.actuator import PAD_TORSION_RADIUS
+
+    controller = GripController(initial_grip=20.0, torsion_radius=PAD_TORSION_RADIUS)
+    loop = Loop(controller)
+    for _ in range(20):
+        last = loop.tick(0.0, HOLD)
+    u = loop.tick(0.0, [0.0, 0.0, 0.8 * G, 0.0, np.nan, 0.0])
+    status = loop.status()
+    assert status[3] == 2 and np.isfinite(status).all()
+    assert np.isfinite(u) and u >= max(last, FLOOR_08) - 1e-9
+    out = controller.GetOutputPort("plan").Eval(loop.ctx)
+    assert out.fault == FAULT_REASONS[2] and np.isfinite(out.load).all()
+    loop.tick(0.0, HOLD)
+    assert loop.status()[3] == 0
