@@ -26,6 +26,7 @@ at ~20 Hz only, so the status is checked against the model (:class:`WsgStatusMon
 import dataclasses as dc
 import logging
 import math
+import struct
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -298,11 +299,13 @@ class ControllerStation:
         ]
 
     def _receive(self, kind: str, data: bytes) -> None:
-        """The LCM handler: stamp the arrival, decode once (a malformed message keeps its error)."""
+        """The LCM handler: stamp the arrival, decode once (a malformed message keeps its error: the wrong
+        type's fingerprint is a ValueError, a message cut short a ``struct.error``; either raised here would
+        leave ``HandleSubscriptions`` and stop the loop)."""
         arrival = self._clock()
         try:
             message = _DECODERS[kind].decode(data)
-        except (ValueError, RuntimeError, OSError, IndexError) as e:
+        except (ValueError, RuntimeError, OSError, IndexError, struct.error) as e:
             message = e
         self._pending[kind].append((arrival, data, message))
 

@@ -155,3 +155,29 @@ def test_missed_deadlines_are_counted_and_the_grip_never_drops_below_the_floor(m
     before = s["release"] < 0.5
     assert np.all(s["grip_command"][before] >= s["controller_status"][before, 1] - 1e-9)
     assert m["stale_wrench_events"] == 0  # a stall of 25 ms is within stale_after
+
+
+def test_a_truncated_message_is_counted_malformed_and_the_loop_runs_on(make_pair):
+    """Two wrench messages and one status message cut short by 8 bytes (their fingerprints intact, so
+    decoding fails in ``struct.unpack``, not with the wrong-fingerprint ValueError), and one of another
+    type: each is counted as malformed and skipped, the handover goes on, and before release the command
+    never drops below the baton's no-slip grip, s m g / (2 mu) = 1.3 * 0.8 * 9.81 / (2 * 0.5) N by hand."""
+    seen = {"wrench": -1, "status": -1}
+
+    def truncate(channel, data):
+        kind = "wrench" if channel == "WRIST_FORCE_TORQUE" else "status"
+        seen[kind] += 1
+        if (kind, seen[kind]) in (("wrench", 40), ("wrench", 41), ("status", 3)):
+            return [data[:-8]]
+        if (kind, seen[kind]) == ("wrench", 60):
+            return [lcmt_schunk_wsg_status().encode()]  # the wrong type on the wrench channel
+        return [data]
+
+    pair = make_pair(["simulation_duration=2.0"], up_fault=truncate)
+    pair.run()  # raised struct.error out of HandleSubscriptions before: the loop stopped
+    m, s = pair.station.metrics(), pair.station.signals()
+    assert m["malformed_messages"] == 4
+    assert m["release_start_s"] is not None
+    before = s["release"] < 0.5
+    assert np.all(s["grip_command"][before] >= 1.3 * 0.8 * 9.81 / (2 * 0.5))
+    assert np.all(s["grip_command"][before] >= s["controller_status"][before, 1] - 1e-9)
