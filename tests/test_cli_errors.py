@@ -229,3 +229,87 @@ def test_the_written_scenario_is_what_ran_and_reruns_the_same(tmp_path):
     for key in first:
         np.testing.assert_array_equal(first[key], second[key], err_msg=key)
     assert first["grip_command"][0] == pytest.approx(15.0, abs=0.5)  # the giver held with hold_grip = 15 N
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        # numpy's "expected non-negative integer", from the sensor's random streams in the run
+        (["random_seed=-1"], "scenario.random_seed: expected an integer >= 0, got -1"),
+        # the fingers cannot open that wide: the run "kept" a baton no gripper could hold
+        (["baton.radius=0.1"], "scenario.baton.radius: expected a radius in [0.006062, 0.05841] m"),
+        # the pads cannot reach it: a NaN finger position, and SceneGraph's traceback
+        (["baton.radius=0.003"], "scenario.baton.radius: expected a radius in [0.006062, 0.05841] m"),
+        # was reported as the grip offset's fault
+        (["baton.length=-0.3"], "scenario.baton.length: expected a finite value > 0, got -0.3"),
+        # the sensor's own check named "dropout_probability" / "noise_std" alone
+        (
+            ["sensor.dropout_probability=1.5"],
+            "scenario.sensor.dropout_probability: expected a value in [0, 1), got 1.5",
+        ),
+        (["sensor.noise_std=-1"], "scenario.sensor.noise_std: expected a finite value >= 0, got -1.0"),
+        # Drake aborted the process ("condition 'time_step >= 0' failed", exit status 1)
+        (["plant_config.time_step=-0.001"], "scenario.plant_config.time_step: expected a step in (0,"),
+        (["plant_config.time_step=.nan"], "scenario.plant_config.time_step: expected a step in (0,"),
+        # was "internal_period: expected None or a value in (0, period = 0.00833...], got 0.5"
+        (
+            ["plant_config.time_step=0.5"],
+            "scenario.plant_config.time_step: expected a step in (0, 0.00833333]",
+        ),
+        # Drake aborted the process ("condition 'v_stiction > 0' failed")
+        (
+            ["plant_config.stiction_tolerance=0"],
+            "scenario.plant_config.stiction_tolerance: expected a finite value > 0, got 0.0",
+        ),
+        # a RuntimeError traceback from AddMultibodyPlant
+        (["plant_config.contact_model=foo"], "scenario.plant_config: Unknown contact_model: 'foo'"),
+        # a RuntimeError traceback from ApplySimulatorConfig, after the plant was built
+        (
+            ["simulator_config.integration_scheme=foo"],
+            "scenario.simulator_config.integration_scheme: expected one of (",
+        ),
+        # Drake aborted the process in AdvanceTo ("boundary_time >= context_->get_time()")
+        (
+            ["simulator_config.start_time=5"],
+            "scenario.simulator_config.start_time: expected a time in [0, simulation_duration = 3.0) s, "
+            "got 5.0",
+        ),
+        # the taker never aborted, and the run failed for want of the "kept" its abort time promised
+        (["taker.abort_time=3.5"], "scenario.taker.abort_time = 3.5 s (after the taker's first contact)"),
+        # named "abort_time" alone
+        (["taker.abort_time=-1"], "taker.abort_time: expected null or a finite value >= 0 [s], got -1.0"),
+        # the actuator's check named "open_delay" alone
+        (
+            ["controller.fingers.open_delay=-1"],
+            "scenario.controller.fingers.open_delay: expected a finite time >= 0 [s], got -1.0",
+        ),
+        # passed a campaign's probe, failed in each run as "GripMPCConfig.mu: must be > 0.0"
+        (
+            ["controller.knows_mu=false", "controller.mpc.mu=0"],
+            "scenario.controller.mpc: GripMPCConfig.mu: must be > 0.0, got 0.0",
+        ),
+    ],
+)
+def test_a_value_drake_or_a_system_would_choke_on_is_refused_naming_the_field(
+    items, message, tmp_path, capsys
+):
+    """Each was accepted by validate_scenario and failed later: a traceback from deep inside Drake or numpy,
+    Drake aborting the whole process (a campaign too), an error without the scenario field's name, or a run
+    that is physically meaningless."""
+    with pytest.raises(ValueError) as caught:
+        validate_scenario(load_scenario(overrides=items))
+    assert str(caught.value).startswith(message), caught.value
+    argv = [arg for item in items for arg in ("--set", item)]
+    assert simulate_error(argv, tmp_path, capsys).startswith(message)
+
+
+def test_the_ends_of_the_fingers_travel_pass_validation():
+    """The radius check refuses only batons the giver's fingers cannot hold (the ends are inclusive)."""
+    from gripmpc.sim.scene import baton_radius_range
+
+    low, high = baton_radius_range()
+    for radius in (low, 0.02, high):
+        validate_scenario(load_scenario(overrides=[f"baton.radius={radius!r}"]))
+    for radius in (low * 0.99, high * 1.01):
+        with pytest.raises(ValueError, match=r"scenario\.baton\.radius"):
+            validate_scenario(load_scenario(overrides=[f"baton.radius={radius!r}"]))

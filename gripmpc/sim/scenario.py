@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.multibody.plant import ApplyMultibodyPlantConfig, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from gripmpc.config_fields import did_you_mean
 from gripmpc.config_yaml import (
@@ -36,8 +36,10 @@ from gripmpc.config_yaml import (
     overrides_to_yaml,
     resolve_field_types,
 )
+from gripmpc.data.handover import RATE_HZ
 from gripmpc.outcome import OUTCOMES
 from gripmpc.sim.human_taker import HumanTakerConfig, held_on_after_abort, validate_human_taker
+from gripmpc.sim.scene import GIVER_FINGER_TRAVEL, baton_radius_range
 from gripmpc.sim.taker import TakerConfig, validate_taker
 from gripmpc.systems.builders import ControllerConfig, validate_controller
 
@@ -156,17 +158,24 @@ def validate_scenario(scenario: HandoverScenario) -> None:
 
     Also that the grip controller ticks at the release policy's period and over its reference horizon
     (``controller.mpc.dt``, ``controller.mpc.horizon``; for the ``lstm`` policy this loads the forecaster
-    checkpoint once).
+    checkpoint once); that the baton fits between the giver's fingers
+    (:func:`gripmpc.sim.scene.baton_radius_range`); that the taker's abort falls inside the run; and the
+    ``plant_config`` and ``simulator_config`` values Drake would otherwise abort the process on, or fail on
+    deep inside the build.
 
     Raises:
         ValueError: naming the field (``scenario.<part>.<field>``, ``taker.human.<field>``,
             ``taker.<field>``); for a timing mismatch, both fields.
     """
     s = scenario
+    if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int) or s.random_seed < 0:
+        raise ValueError(f"scenario.random_seed: expected an integer >= 0, got {s.random_seed!r}")
     positive = {
         "simulation_duration": s.simulation_duration,
         "baton.mass": s.baton.mass,
         "baton.mu": s.baton.mu,
+        "baton.radius": s.baton.radius,
+        "baton.length": s.baton.length,
         "output.log_period": s.output.log_period,
         "output.replay_period": s.output.replay_period,
     }
@@ -177,6 +186,14 @@ def validate_scenario(scenario: HandoverScenario) -> None:
         raise ValueError(
             f"scenario.baton.grip_offset: expected 0 <= offset < baton.length/2, got {s.baton.grip_offset}"
         )
+    low, high = baton_radius_range()
+    if not low <= s.baton.radius <= high:
+        raise ValueError(
+            f"scenario.baton.radius: expected a radius in [{low:.4g}, {high:.4g}] m, the giver's fingers' "
+            f"travel (closed {GIVER_FINGER_TRAVEL[0]} m to open {GIVER_FINGER_TRAVEL[1]} m each), got "
+            f"{s.baton.radius}"
+        )
+    _validate_sensor(s.sensor)
     _choice("taker.model", s.taker.model, TAKER_MODELS)
     if s.expected_outcome is not None:
         _choice("expected_outcome", s.expected_outcome, OUTCOMES)
@@ -184,7 +201,82 @@ def validate_scenario(scenario: HandoverScenario) -> None:
         validate_human_taker(s.taker.human, s.taker.abort_time)
     else:
         validate_taker(s.taker.scripted, s.taker.abort_time)
+    if s.taker.abort_time is not None and s.taker.abort_time >= s.simulation_duration:
+        raise ValueError(
+            f"scenario.taker.abort_time = {s.taker.abort_time} s (after the taker's first contact) is not "
+            f"before the end of the run (scenario.simulation_duration = {s.simulation_duration} s): the "
+            "taker would never abort; set abort_time to null for a taker that does not"
+        )
     validate_controller(s.controller, prefix="scenario.controller")
+    _validate_plant_config(s.plant_config)
+    _validate_simulator_config(s.simulator_config, s.simulation_duration)
+
+
+def _validate_sensor(sensor: WristSensorConfig) -> None:
+    """The wrist sensor's faults, named ``scenario.sensor.<field>`` (the sensor checks them again when built,
+    without the scenario's names)."""
+    c = sensor
+    for name in ("noise_std", "quantization"):
+        value = getattr(c, name)
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"scenario.sensor.{name}: expected a finite value >= 0, got {value}")
+    for name in ("bias", "drift_rate"):
+        if not np.isfinite(getattr(c, name)):
+            raise ValueError(f"scenario.sensor.{name}: expected a finite value, got {getattr(c, name)}")
+    if not 0.0 <= c.dropout_probability < 1.0:
+        raise ValueError(
+            f"scenario.sensor.dropout_probability: expected a value in [0, 1), got {c.dropout_probability}"
+        )
+    if not (np.isfinite(c.torque_scale) and c.torque_scale > 0):
+        raise ValueError(
+            f"scenario.sensor.torque_scale: expected a finite value > 0 [m], got {c.torque_scale}"
+        )
+
+
+def _validate_plant_config(config: MultibodyPlantConfig) -> None:
+    """The plant config's numbers that Drake checks by aborting the process (``time_step``,
+    ``stiction_tolerance``, ``sap_near_rigid_threshold``), the step against the wrist sensor's period, then
+    the whole config applied to a throwaway plant (names such as ``contact_model``)."""
+    c = config
+    period = 1.0 / RATE_HZ
+    if not (np.isfinite(c.time_step) and 0 < c.time_step <= period):
+        raise ValueError(
+            f"scenario.plant_config.time_step: expected a step in (0, {period:.6g}] s (a discrete plant, no "
+            f"coarser than the wrist sensor's {RATE_HZ:g} Hz period), got {c.time_step}"
+        )
+    for name, low, strict in (
+        ("penetration_allowance", 0.0, True),
+        ("stiction_tolerance", 0.0, True),
+        ("sap_near_rigid_threshold", 0.0, False),
+    ):
+        value = getattr(c, name)
+        if not (np.isfinite(value) and (value > low if strict else value >= low)):
+            bound = f"> {low:g}" if strict else f">= {low:g}"
+            raise ValueError(f"scenario.plant_config.{name}: expected a finite value {bound}, got {value}")
+    try:
+        ApplyMultibodyPlantConfig(c, MultibodyPlant(time_step=c.time_step))
+    except RuntimeError as e:  # e.g. "Unknown contact_model: 'foo'"
+        raise ValueError(f"scenario.plant_config: {e}") from None
+
+
+def _validate_simulator_config(config: SimulatorConfig, duration: float) -> None:
+    """The simulator config's values Drake fails on in the run (or aborts the process on: a start time at or
+    after the run's end)."""
+    c = config
+    _choice("simulator_config.integration_scheme", c.integration_scheme, GetIntegrationSchemes())
+    for name, value in (("max_step_size", c.max_step_size), ("accuracy", c.accuracy)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"scenario.simulator_config.{name}: expected a finite value > 0, got {value}")
+    if not (np.isfinite(c.target_realtime_rate) and c.target_realtime_rate >= 0):
+        raise ValueError(
+            "scenario.simulator_config.target_realtime_rate: expected a finite value >= 0 (0 = as fast as "
+            f"possible), got {c.target_realtime_rate}"
+        )
+    if not (np.isfinite(c.start_time) and 0 <= c.start_time < duration):
+        raise ValueError(
+            f"scenario.simulator_config.start_time: expected a time in [0, simulation_duration = {duration}) "
+            f"s, got {c.start_time}"
+        )
 
 
 def expected_outcome(scenario: HandoverScenario, signals: dict | None = None) -> str:

@@ -50,6 +50,10 @@ PAD_SPHERE_RADIUS = 0.002
 TAKER_CARRIAGE_JOINTS = ("x", "y", "z")
 FINGER_JOINTS = ("left_finger_slider", "right_finger_slider")
 
+GIVER_FINGER_TRAVEL = (0.004, 0.06)
+"""(closed, open) position [m] of the giver's left finger joint: its pad face's |y_G|, the limits of
+``left_finger_slider`` in ``gripmpc/sim/models/gripper.sdf`` (the right finger mirrors it)."""
+
 
 def configure_parser(parser: Parser) -> Parser:
     """Make ``package://gripmpc/...`` resolve to the model files shipped inside the package.
@@ -103,6 +107,14 @@ def pad_contact_offset(radius: float) -> float:
     sqrt(x^2 + q^2) = radius + PAD_SPHERE_RADIUS.
     """
     return float(np.sqrt((radius + PAD_SPHERE_RADIUS) ** 2 - PAD_SPHERE_X**2))
+
+
+def baton_radius_range() -> tuple[float, float]:
+    """(smallest, largest) baton radius [m] the giver's fingers can hold: the radii at which the pad spheres
+    touch the baton with the finger joints at the ends of their travel (:data:`GIVER_FINGER_TRAVEL`),
+    ``r = sqrt(q^2 + PAD_SPHERE_X^2) - PAD_SPHERE_RADIUS``, the inverse of :func:`pad_contact_offset`."""
+    low, high = (float(np.hypot(q, PAD_SPHERE_X)) - PAD_SPHERE_RADIUS for q in GIVER_FINGER_TRAVEL)
+    return low, high
 
 
 @dc.dataclass(frozen=True)

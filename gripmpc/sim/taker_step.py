@@ -252,7 +252,7 @@ def validate_human_taker(config: HumanTakerConfig, abort_time: float | None) -> 
     if abort_time is not None and not (
         isinstance(abort_time, int | float) and math.isfinite(abort_time) and abort_time >= 0
     ):
-        raise ValueError(f"abort_time: expected None or a finite value >= 0 [s], got {abort_time!r}")
+        raise ValueError(f"taker.abort_time: expected null or a finite value >= 0 [s], got {abort_time!r}")
 
 
 def min_jerk(t, start: float, duration: float):

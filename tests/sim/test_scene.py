@@ -12,12 +12,15 @@ from pydrake.systems.primitives import ConstantVectorSource
 from gripmpc.sim.scenario import HandoverScenario
 from gripmpc.sim.scene import (
     BATON_URL,
+    GIVER_FINGER_TRAVEL,
     GIVER_URL,
     TAKER_URL,
     add_handover_scene,
     add_model,
+    baton_radius_range,
     configure_parser,
     model_mass,
+    pad_contact_offset,
     set_baton_mass_properties,
     set_default_poses,
 )
@@ -260,3 +263,20 @@ def test_add_model_names_a_bad_url():
 
     with pytest.raises(ValueError, match=r"url: expected package://gripmpc/<file>.sdf, got 'baton.sdf'"):
         add_model(Parser(MultibodyPlant(1e-3)), "baton.sdf")
+
+
+def test_the_baton_radius_range_is_the_giver_fingers_travel_in_the_sdf():
+    """GIVER_FINGER_TRAVEL is the finger joints' limits as the plant parses them; a baton at either end of
+    baton_radius_range() is touched by the pads with a finger at that limit."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
+    scene = add_handover_scene(plant, scene_graph)
+    plant.Finalize()
+    left, right = scene.giver_fingers
+    assert (left.position_lower_limits()[0], left.position_upper_limits()[0]) == GIVER_FINGER_TRAVEL
+    assert (-right.position_upper_limits()[0], -right.position_lower_limits()[0]) == GIVER_FINGER_TRAVEL
+    low, high = baton_radius_range()
+    assert pad_contact_offset(low) == pytest.approx(GIVER_FINGER_TRAVEL[0], abs=1e-12)
+    assert pad_contact_offset(high) == pytest.approx(GIVER_FINGER_TRAVEL[1], abs=1e-12)
+    # by hand: r = sqrt(q^2 + 7 mm^2) - 2 mm
+    assert (low, high) == pytest.approx((np.hypot(0.004, 0.007) - 0.002, np.hypot(0.06, 0.007) - 0.002))
