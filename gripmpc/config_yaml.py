@@ -3,6 +3,8 @@
 * :func:`overrides_to_yaml`: ``--set`` items (``key=value``, dotted keys nest) as one YAML document;
 * :func:`resolve_field_types`: nested dataclass fields with their types resolved, as pydrake's
   ``yaml_load_typed`` needs them;
+* :func:`safe_load_unique`: ``yaml.safe_load`` that refuses a key given twice in one mapping (PyYAML and
+  Drake's loader keep the last one silently);
 * :data:`MOVED_FIELDS` and :func:`moved_field`: the scenario's flat keys of before it came in parts, each
   refused with one line naming where it moved (``sensor_bias moved to sensor.bias``).
 """
@@ -51,6 +53,43 @@ MOVED_FIELDS = {
 names are new groups and are recognised by what they hold: ``controller: mpc`` (a value, now
 ``controller.grip_controller``) and ``taker:`` holding the scripted taker's fields (now
 ``taker.scripted``)."""
+
+
+class DuplicateKeyError(yaml.YAMLError):
+    """A mapping key given twice in one YAML document (the message names the key and both lines)."""
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that raises on a mapping key given twice (a merge ``<<`` may still override)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node)
+                except TypeError:  # an unhashable key: SafeLoader's own error follows
+                    continue
+                if first is not key_node:
+                    raise DuplicateKeyError(
+                        f"line {key_node.start_mark.line + 1}: key {key!r} given a second time (first on "
+                        f"line {first.start_mark.line + 1}); the second would silently replace the first"
+                    )
+        return super().construct_mapping(node, deep=deep)
+
+
+def safe_load_unique(text: str):
+    """``yaml.safe_load(text)``, but a key given twice in one mapping is an error.
+
+    Raises:
+        yaml.YAMLError: for text that is not YAML; :class:`DuplicateKeyError` for a repeated key (naming it
+            and both lines).
+    """
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
+
 
 _TAKER_GROUP_KEYS = ("model", "abort_time", "human", "scripted")
 

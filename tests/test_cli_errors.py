@@ -86,6 +86,13 @@ def test_a_bad_set_value_names_the_item_and_the_field(item, message, tmp_path, c
         ("", ": the file is empty: expected scenario fields"),
         ("# only a comment\n", ": the file is empty"),
         ("- baton: {mass: 1.8}\n", ": expected a mapping of scenario fields"),
+        # both loaders kept the second silently: the run was a 1.8 kg baton at the default mu
+        (
+            "baton:\n  mu: 0.3\nbaton:\n  mass: 1.8\n",
+            ": line 3: key 'baton' given a second time (first on line 1); the second would silently "
+            "replace the first",
+        ),
+        ("baton:\n  mass: 0.8\n  mass: 1.8\n", ": line 3: key 'mass' given a second time (first on line 2)"),
     ],
 )
 def test_a_bad_scenario_file_names_the_file_the_line_and_the_field(text, message, tmp_path, capsys):

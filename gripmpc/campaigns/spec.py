@@ -31,7 +31,7 @@ import numpy as np
 import yaml
 
 from gripmpc.config_fields import did_you_mean
-from gripmpc.config_yaml import MOVED_FIELDS, moved_field
+from gripmpc.config_yaml import MOVED_FIELDS, moved_field, safe_load_unique
 from gripmpc.sim.scenario import HandoverScenario, expected_outcome, load_scenario, validate_scenario
 from gripmpc.sim.taker import TakerConfig
 
@@ -160,14 +160,23 @@ def _get(obj, dotted: str):
     return obj
 
 
-def _flatten(data: dict, prefix: str = "") -> dict:
-    out = {}
+def _merge(out: dict, items: dict, where: str) -> None:
+    """Add ``items`` (dotted -> value) to ``out``, refusing a field given twice (``baton.mass`` dotted and
+    ``baton: {mass: ...}`` nested), which would silently keep the later one."""
+    for key, value in items.items():
+        if key in out:
+            raise ValueError(f"{where}.{key}: given twice (dotted and nested); keep one")
+        out[key] = value
+
+
+def _flatten(data: dict, prefix: str = "", where: str = "scenario") -> dict:
+    out: dict = {}
     for key, value in data.items():
         dotted = f"{prefix}{key}"
         if isinstance(value, dict):
-            out.update(_flatten(value, f"{dotted}."))
+            _merge(out, _flatten(value, f"{dotted}.", where), where)
         else:
-            out[dotted] = value
+            _merge(out, {dotted: value}, where)
     return out
 
 
@@ -291,7 +300,7 @@ def parse_spec(data, *, source: str = "spec", root: Path | None = None) -> Campa
     inline = data.get("scenario") or {}
     if not isinstance(inline, dict):
         raise ValueError(f"{source}: scenario: expected a mapping of scenario fields, got {inline!r}")
-    inline = _flatten(inline)
+    inline = _flatten(inline, where=f"{source}: scenario")
     for key in inline:
         _check_field(key, f"{source}: scenario")
     seed = data.get("seed", 0)
@@ -301,7 +310,7 @@ def parse_spec(data, *, source: str = "spec", root: Path | None = None) -> Campa
     if not isinstance(sample, dict):
         raise ValueError(f"{source}: sample: expected a mapping of field -> distribution, got {sample!r}")
     distributions = []
-    for key, entry in _flatten_sample(sample).items():
+    for key, entry in _flatten_sample(sample, where=f"{source}: sample").items():
         if key == "random_seed":
             raise ValueError(f"{source}: sample.random_seed: each run's seed is drawn from the campaign seed")
         _check_field(key, f"{source}: sample")
@@ -313,15 +322,19 @@ def parse_spec(data, *, source: str = "spec", root: Path | None = None) -> Campa
     return spec
 
 
-def _flatten_sample(sample: dict, prefix: str = "") -> dict:
-    """Nested groups in ``sample`` (``taker: {human: {stiffness: {uniform: ...}}}``) -> dotted keys."""
-    out = {}
+def _flatten_sample(sample: dict, prefix: str = "", where: str = "sample") -> dict:
+    """Nested groups in ``sample`` (``taker: {human: {stiffness: {uniform: ...}}}``) -> dotted keys.
+
+    Raises:
+        ValueError: naming ``where`` and the field, if it is given twice (dotted and nested).
+    """
+    out: dict = {}
     for key, value in sample.items():
         dotted = f"{prefix}{key}"
         if isinstance(value, dict) and _is_group(dotted):
-            out.update(_flatten_sample(value, f"{dotted}."))
+            _merge(out, _flatten_sample(value, f"{dotted}.", where), where)
         else:
-            out[dotted] = value
+            _merge(out, {dotted: value}, where)
     return out
 
 
@@ -358,7 +371,7 @@ def load_spec(path: str | Path, *, seed: int | None = None) -> CampaignSpec:
     if not path.exists() and path.parent == Path(".") and shipped.is_file():
         path = shipped
     try:
-        data = yaml.safe_load(path.read_text())
+        data = safe_load_unique(path.read_text())
     except (OSError, yaml.YAMLError) as e:
         raise ValueError(f"spec {path}: {e}") from e
     spec = parse_spec(data, source=f"spec {path}", root=path.parent)

@@ -138,6 +138,8 @@ class SynthConfig:
 
 
 def _validate(config: SynthConfig) -> None:
+    if isinstance(config.seed, bool) or not isinstance(config.seed, int) or config.seed < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {config.seed!r}")
     if config.pairs < 1:
         raise ValueError(f"pairs: must be >= 1, got {config.pairs}")
     if config.per_set < 1:

@@ -35,6 +35,7 @@ from gripmpc.config_yaml import (
     overrides_to_data,
     overrides_to_yaml,
     resolve_field_types,
+    safe_load_unique,
 )
 from gripmpc.data.handover import RATE_HZ
 from gripmpc.outcome import OUTCOMES
@@ -577,7 +578,7 @@ def _parse_file(where: str, text: str) -> tuple[HandoverScenario, frozenset]:
     """A scenario file's ``text`` checked and loaded on the defaults, and the dotted fields it sets; kept
     per (``where``, ``text``): never hand the scenario out, only copies of it (:func:`_load_file`)."""
     try:
-        data = yaml.safe_load(text)
+        data = safe_load_unique(text)
         lines = _key_lines(yaml.compose(text)) if data is not None else {}
     except yaml.YAMLError as e:
         raise ValueError(f"{where}: {e}") from e

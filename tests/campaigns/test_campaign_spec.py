@@ -168,6 +168,29 @@ def test_forced_fields_win_over_drawn_ones_and_keep_the_draws():
         ({"scenario": 3}, "scenario: expected a mapping"),
         ({"seed": -1}, "seed: expected an integer >= 0"),
         ({"base": "no_such_scenario"}, "no_such_scenario"),
+        # passed the probe (the systems check these when built): every run failed instead
+        (
+            {"sample": {"baton.radius": {"uniform": [0.01, 0.2]}}},
+            "sample.baton.radius: value 0.2: scenario.baton.radius: expected a radius in",
+        ),
+        (
+            {"sample": {"sensor.dropout_probability": {"uniform": [0.0, 1.5]}}},
+            "sample.sensor.dropout_probability: value 1.5: scenario.sensor.dropout_probability",
+        ),
+        # Drake aborted the whole campaign ("condition 'time_step >= 0' failed")
+        (
+            {"sample": {"plant_config.time_step": {"uniform": [-0.001, 0.001]}}},
+            "sample.plant_config.time_step: value -0.001: scenario.plant_config.time_step: expected a step",
+        ),
+        # the later of the two silently won
+        (
+            {"sample": {"baton.mass": {"uniform": [0.5, 1.0]}, "baton": {"mass": {"uniform": [1.0, 2.0]}}}},
+            "sample.baton.mass: given twice (dotted and nested)",
+        ),
+        (
+            {"scenario": {"baton.mass": 1.0, "baton": {"mass": 2.0}}},
+            "scenario.baton.mass: given twice (dotted and nested)",
+        ),
     ],
 )
 def test_bad_specs_raise_naming_the_key(changes, message):
@@ -184,6 +207,18 @@ def test_bad_run_index_and_unreadable_file(tmp_path):
     (tmp_path / "bad.yaml").write_text("sample: [1, 2")
     with pytest.raises(ValueError, match="bad.yaml"):
         load_spec(tmp_path / "bad.yaml")
+
+
+def test_a_key_given_twice_in_a_spec_file_names_it_and_both_lines(tmp_path):
+    """yaml.safe_load kept the second ``baton.mass`` and dropped the first without a word."""
+    path = tmp_path / "twice.yaml"
+    path.write_text("sample:\n  baton.mass: {uniform: [0.5, 1.0]}\n  baton.mass: {uniform: [1.0, 2.0]}\n")
+    with pytest.raises(ValueError) as info:
+        load_spec(path)
+    assert str(info.value) == (
+        f"spec {path}: line 3: key 'baton.mass' given a second time (first on line 2); the second would "
+        "silently replace the first"
+    )
 
 
 def test_shipped_specs_load_by_name_and_base_relative_to_the_spec(tmp_path):

@@ -190,6 +190,9 @@ def test_bad_config_names_the_field(tmp_path):
         write_synthetic(tmp_path, SynthConfig(settings=(4,)), progress=False)
     with pytest.raises(ValueError, match="release_share"):
         write_synthetic(tmp_path, SynthConfig(release_share=(0.9, 0.5)), progress=False)
+    # numpy's "expected non-negative integer", naming neither the field nor --seed
+    with pytest.raises(ValueError, match=r"^seed: expected an integer >= 0, got -1$"):
+        write_synthetic(tmp_path, SynthConfig(seed=-1), progress=False)
 
 
 def test_future_giver_grip_is_learnable_from_the_wrench_but_not_trivially():
