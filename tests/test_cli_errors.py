@@ -288,7 +288,7 @@ def test_the_written_scenario_is_what_ran_and_reruns_the_same(tmp_path):
         # the actuator's check named "open_delay" alone
         (
             ["controller.fingers.open_delay=-1"],
-            "scenario.controller.fingers.open_delay: expected a finite time >= 0 [s], got -1.0",
+            "scenario.controller.fingers.open_delay: expected a finite value >= 0.0, got -1.0",
         ),
         # passed a campaign's probe, failed in each run as "GripMPCConfig.mu: must be > 0.0"
         (

@@ -62,7 +62,7 @@ from gripmpc.control.actuator import (
 from gripmpc.control.grasp import Contact, GraspContacts, no_slip_floor, parallel_jaw
 from gripmpc.control.qp import DenseJawQP, GripQP, QpSettings
 
-__all__ = ["GripMPCConfig", "GripPlan", "GripMPC"]
+__all__ = ["GripMPCConfig", "GripPlan", "GripMPC", "validate_mpc_config"]
 
 _log = logging.getLogger(__name__)
 
@@ -165,7 +165,7 @@ class GripMPC:
 
     def __init__(self, config: GripMPCConfig | None = None, actuator=None):
         self.config = config = config if config is not None else GripMPCConfig()
-        _validate(config)
+        validate_mpc_config(config)
         if actuator is None:
             self.actuator = grip_actuator(config.dt, config.actuator_bandwidth_hz, config.actuator_damping)
         else:
@@ -684,7 +684,12 @@ class GripMPC:
         )
 
 
-def _validate(config: GripMPCConfig) -> None:
+def validate_mpc_config(config: GripMPCConfig) -> None:
+    """Check every field of ``config`` (what :class:`GripMPC` checks when built).
+
+    Raises:
+        ValueError: naming the field (``GripMPCConfig.<field>``) and what was wrong.
+    """
     if not isinstance(config, GripMPCConfig):
         raise ValueError(f"config: expected a GripMPCConfig, got {type(config).__name__}")
 

@@ -41,6 +41,7 @@ from gripmpc.data.handover import RATE_HZ
 from gripmpc.outcome import OUTCOMES
 from gripmpc.sim.human_taker import HumanTakerConfig, held_on_after_abort, validate_human_taker
 from gripmpc.sim.scene import GIVER_FINGER_TRAVEL, baton_radius_range
+from gripmpc.sim.sensors import check_sensor_faults
 from gripmpc.sim.taker import TakerConfig, validate_taker
 from gripmpc.systems.builders import ControllerConfig, validate_controller
 
@@ -194,7 +195,7 @@ def validate_scenario(scenario: HandoverScenario) -> None:
             f"travel (closed {GIVER_FINGER_TRAVEL[0]} m to open {GIVER_FINGER_TRAVEL[1]} m each), got "
             f"{s.baton.radius}"
         )
-    _validate_sensor(s.sensor)
+    check_sensor_faults(**dc.asdict(s.sensor), prefix="scenario.sensor.")
     _choice("taker.model", s.taker.model, TAKER_MODELS)
     if s.expected_outcome is not None:
         _choice("expected_outcome", s.expected_outcome, OUTCOMES)
@@ -211,27 +212,6 @@ def validate_scenario(scenario: HandoverScenario) -> None:
     validate_controller(s.controller, prefix="scenario.controller")
     _validate_plant_config(s.plant_config)
     _validate_simulator_config(s.simulator_config, s.simulation_duration)
-
-
-def _validate_sensor(sensor: WristSensorConfig) -> None:
-    """The wrist sensor's faults, named ``scenario.sensor.<field>`` (the sensor checks them again when built,
-    without the scenario's names)."""
-    c = sensor
-    for name in ("noise_std", "quantization"):
-        value = getattr(c, name)
-        if not (np.isfinite(value) and value >= 0):
-            raise ValueError(f"scenario.sensor.{name}: expected a finite value >= 0, got {value}")
-    for name in ("bias", "drift_rate"):
-        if not np.isfinite(getattr(c, name)):
-            raise ValueError(f"scenario.sensor.{name}: expected a finite value, got {getattr(c, name)}")
-    if not 0.0 <= c.dropout_probability < 1.0:
-        raise ValueError(
-            f"scenario.sensor.dropout_probability: expected a value in [0, 1), got {c.dropout_probability}"
-        )
-    if not (np.isfinite(c.torque_scale) and c.torque_scale > 0):
-        raise ValueError(
-            f"scenario.sensor.torque_scale: expected a finite value > 0 [m], got {c.torque_scale}"
-        )
 
 
 def _validate_plant_config(config: MultibodyPlantConfig) -> None:

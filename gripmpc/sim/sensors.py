@@ -201,6 +201,36 @@ class WristForceTorqueSensor(Diagram):
         return self._sampler.true_wrench(self.GetSubsystemContext(self._sampler, context))
 
 
+def check_sensor_faults(
+    *,
+    noise_std: float,
+    bias: float,
+    drift_rate: float,
+    quantization: float,
+    dropout_probability: float,
+    torque_scale: float,
+    prefix: str = "",
+) -> None:
+    """Check the wrist sensor's fault options (as :class:`WristForceTorqueSensor` documents them).
+
+    Raises:
+        ValueError: naming the first option out of range as ``<prefix><name>`` (e.g.
+            ``prefix="scenario.sensor."`` for a scenario's fields).
+    """
+    for name, value in (("noise_std", noise_std), ("quantization", quantization)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"{prefix}{name}: expected a finite value >= 0, got {value}")
+    for name, value in (("bias", bias), ("drift_rate", drift_rate)):
+        if not np.isfinite(value):
+            raise ValueError(f"{prefix}{name}: expected a finite value, got {value}")
+    if not (0.0 <= dropout_probability < 1.0):
+        raise ValueError(
+            f"{prefix}dropout_probability: expected a value in [0, 1), got {dropout_probability}"
+        )
+    if not (np.isfinite(torque_scale) and torque_scale > 0):
+        raise ValueError(f"{prefix}torque_scale: expected a finite value > 0, got {torque_scale}")
+
+
 def _gripper_weight(plant: MultibodyPlant, weld: WeldJoint, gripper: ModelInstanceIndex):
     """(weight (3,) [N] in G, centre of mass (3,) [m] in G, mass [kg]) of the empty gripper, in the plant's
     default context, G being the weld's child frame."""
@@ -243,15 +273,21 @@ class _WristSampler(LeafSystem):
     ):  # the options of WristForceTorqueSensor, which passes every one of them
         """Args and Raises: as :class:`WristForceTorqueSensor`.
 
-        Longer than a screen for a reason: one check per option, in the order (and with the messages) the
-        sensor has always raised them, then the declarations; the gripper's weight is ``_gripper_weight``.
+        The fault options are checked by :func:`check_sensor_faults` (which a scenario's validation calls
+        with its field names), then the periods and the weld, then the declarations; the gripper's weight is
+        ``_gripper_weight``.
         """
         super().__init__()
         if not plant.is_finalized():
             raise ValueError("plant: must be finalized before making a WristForceTorqueSensor")
-        for name, value in (("noise_std", noise_std), ("quantization", quantization)):
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+        check_sensor_faults(
+            noise_std=noise_std,
+            bias=bias,
+            drift_rate=drift_rate,
+            quantization=quantization,
+            dropout_probability=dropout_probability,
+            torque_scale=torque_scale,
+        )
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period: expected a finite value > 0, got {period}")
         if internal_period is not None and not (
@@ -260,13 +296,6 @@ class _WristSampler(LeafSystem):
             raise ValueError(
                 f"internal_period: expected None or a value in (0, period = {period}], got {internal_period}"
             )
-        for name, value in (("bias", bias), ("drift_rate", drift_rate)):
-            if not np.isfinite(value):
-                raise ValueError(f"{name}: expected a finite value, got {value}")
-        if not (0.0 <= dropout_probability < 1.0):
-            raise ValueError(f"dropout_probability: expected a value in [0, 1), got {dropout_probability}")
-        if not (np.isfinite(torque_scale) and torque_scale > 0):
-            raise ValueError(f"torque_scale: expected a finite value > 0, got {torque_scale}")
         child = weld.frame_on_child()
         if not child.GetFixedPoseInBodyFrame().IsExactlyIdentity():
             raise ValueError("weld: its child frame must be the gripper's body frame G")
@@ -405,4 +434,4 @@ class _WristSampler(LeafSystem):
         discrete_state.get_mutable_value(self._count)[0] = k + 1
 
 
-__all__ = ["WristForceTorqueSensor", "reaction_to_wrist_wrench"]
+__all__ = ["WristForceTorqueSensor", "check_sensor_faults", "reaction_to_wrist_wrench"]

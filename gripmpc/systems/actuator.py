@@ -21,6 +21,36 @@ PAD_TORSION_RADIUS = float(np.hypot(PAD_SPHERE_X, PAD_SPHERE_Z))
 the squeeze axis (16.6 mm); the grip controller's torsion radius."""
 
 
+def check_finger_options(
+    *,
+    open_threshold: float = GRIP_THRESHOLD,
+    regrip_threshold: float,
+    open_delay: float,
+    open_force: float,
+    prefix: str = "",
+) -> None:
+    """Check the finger logic's options (as :class:`GripActuator` documents them).
+
+    Raises:
+        ValueError: naming the first option out of range as ``<prefix><name>`` (e.g.
+            ``prefix="scenario.controller.fingers."`` for a scenario's fields).
+    """
+    for name, value, low, strict in (
+        ("open_threshold", open_threshold, 0.0, True),
+        ("open_delay", open_delay, 0.0, False),
+        ("open_force", open_force, 0.0, True),
+    ):
+        if not np.isfinite(value) or value < low or (strict and value == low):
+            raise ValueError(
+                f"{prefix}{name}: expected a finite value {'>' if strict else '>='} {low}, got {value}"
+            )
+    if not (np.isfinite(regrip_threshold) and regrip_threshold >= open_threshold):
+        raise ValueError(
+            f"{prefix}regrip_threshold: expected a finite value >= open_threshold = {open_threshold}, "
+            f"got {regrip_threshold}"
+        )
+
+
 class GripActuator(LeafSystem):
     """The MPC's python-control actuator model (:func:`gripmpc.control.actuator.grip_actuator`) as discrete
     state, driving the two finger joints of a parallel-jaw gripper.
@@ -78,27 +108,20 @@ class GripActuator(LeafSystem):
         """
         super().__init__()
         self._model = grip_actuator(dt, bandwidth_hz, damping)  # ValueError naming dt/bandwidth/damping
-        for name, value, low, strict in (
-            ("initial_grip", initial_grip, 0.0, False),
-            ("open_threshold", open_threshold, 0.0, True),
-            ("open_delay", open_delay, 0.0, False),
-            ("open_force", open_force, 0.0, True),
-        ):
-            if not np.isfinite(value) or value < low or (strict and value == low):
-                raise ValueError(
-                    f"{name}: expected a finite value {'>' if strict else '>='} {low}, got {value}"
-                )
+        if not (np.isfinite(initial_grip) and initial_grip >= 0):
+            raise ValueError(f"initial_grip: expected a finite value >= 0.0, got {initial_grip}")
+        check_finger_options(
+            open_threshold=open_threshold,
+            regrip_threshold=regrip_threshold,
+            open_delay=open_delay,
+            open_force=open_force,
+        )
         self._A = np.asarray(self._model.A, float)
         self._B = np.asarray(self._model.B, float)[:, 0]
         self._C = np.asarray(self._model.C, float)[0]
         if np.any(np.asarray(self._model.D, float) != 0):
             raise ValueError("actuator model: must be strictly proper (D = 0) so its output is state")
         self._dt = float(dt)
-        if not (np.isfinite(regrip_threshold) and regrip_threshold >= open_threshold):
-            raise ValueError(
-                f"regrip_threshold: expected a finite value >= open_threshold = {open_threshold}, "
-                f"got {regrip_threshold}"
-            )
         self._open_threshold = float(open_threshold)
         self._regrip_threshold = float(regrip_threshold)
         self._open_delay = float(open_delay)

@@ -22,9 +22,9 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem
 
 from gripmpc.control import GripMPCConfig
 from gripmpc.control.let_go import validate_let_go
-from gripmpc.control.mpc import _validate as validate_mpc_config
-from gripmpc.data.handover import GRIP_THRESHOLD, RATE_HZ
-from gripmpc.systems.actuator import PAD_TORSION_RADIUS, GripActuator
+from gripmpc.control.mpc import validate_mpc_config
+from gripmpc.data.handover import RATE_HZ
+from gripmpc.systems.actuator import PAD_TORSION_RADIUS, GripActuator, check_finger_options
 from gripmpc.systems.controller import GripController, LetGoConfig
 from gripmpc.systems.policies import FORECASTING_POLICIES, POLICIES, ReleasePolicyConfig
 from gripmpc.systems.predictor import PredictorConfig
@@ -103,27 +103,12 @@ def validate_controller(config: ControllerConfig, *, prefix: str = "controller")
         validate_mpc_config(c.mpc)
     except ValueError as e:  # its messages name GripMPCConfig.<field>
         raise ValueError(f"{prefix}.mpc: {e}") from None
-    _validate_fingers(c.fingers, f"{prefix}.fingers")
+    check_finger_options(**dc.asdict(c.fingers), prefix=f"{prefix}.fingers.")
     try:
         validate_let_go(c.let_go)
     except ValueError as e:  # its messages name let_go.<field>
         raise ValueError(f"{prefix}.{e}") from None
     _check_reference_timing(c, prefix)
-
-
-def _validate_fingers(fingers: FingerConfig, where: str) -> None:
-    """The finger logic's fields, as the grip actuator (:func:`make_grip_actuator`) checks them when built,
-    named ``<where>.<field>``."""
-    f = fingers
-    if not (math.isfinite(f.open_delay) and f.open_delay >= 0):
-        raise ValueError(f"{where}.open_delay: expected a finite time >= 0 [s], got {f.open_delay}")
-    if not (math.isfinite(f.open_force) and f.open_force > 0):
-        raise ValueError(f"{where}.open_force: expected a finite force > 0 [N], got {f.open_force}")
-    if not (math.isfinite(f.regrip_threshold) and f.regrip_threshold >= GRIP_THRESHOLD):
-        raise ValueError(
-            f"{where}.regrip_threshold: expected a finite command >= {GRIP_THRESHOLD} N (the threshold below "
-            f"which the fingers count as released), got {f.regrip_threshold}"
-        )
 
 
 @functools.cache
