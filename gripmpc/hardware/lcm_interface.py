@@ -209,9 +209,28 @@ class WrenchReceiver(LeafSystem):
     over at least :data:`STAMP_CHECK_SPAN` s of arrivals, the stamps' rate is estimated once, from the first
     to the newest: (stamp difference × ``stamp_unit``) / (arrival difference). Outside
     :data:`STAMP_RATE_TOLERANCE` of 1 the unit is wrong: the receiver logs :func:`stamp_unit_report` as an
-    error at that tick and from then on uses no sample (latched: output NaN, ``wrench_valid`` 0, no
-    ``stale_events``; the controller holds the grip of the last valid load, no release). Samples are used
-    before the check as usual (their values are right; only their ages are not).
+    error at that tick and from then on uses no sample (latched until a sender clock restart: output NaN,
+    ``wrench_valid`` 0, no ``stale_events``; the controller holds the grip of the last valid load, no
+    release). Samples are used before the check as usual (their values are right; only their ages are not).
+
+    **Sender clock restart.** A sensor driver that restarts stamps from 0 (or whose clock steps far back)
+    sends messages that are all older than the newest taken. The receiver takes that as a restart when, while
+    the held wrench is stale (older than ``stale_after``, or none), a run of consecutive older messages has
+    stamps that strictly increase, at least :data:`STAMP_CHECK_SAMPLES` of them, arriving over at least
+    :data:`STAMP_CHECK_SPAN` s, and advancing as fast as they arrive (within :data:`STAMP_RATE_TOLERANCE`).
+    The receiver then counts one ``restarts`` and logs a warning, drops the held wrench, the newest stamp and
+    the clock offset estimate, starts the stamp check again from the run's first message, and takes the run's
+    newest message and everything after it on the new clock. The messages of the run before it stay
+    ``out_of_order``, and so does every older message that forms no such run: a single late packet, a burst
+    (it arrives within one tick, so its arrivals span nothing), a shuffled burst, old packets between fresh
+    ones (a newer or repeated stamp ends the run), or any run while the held wrench is still fresh. The
+    restarted clock's wrench is thus used from the later of the tick the held wrench goes stale and the tick
+    its run is complete (:data:`STAMP_CHECK_SAMPLES` messages, the newest :data:`STAMP_CHECK_SPAN` s or more
+    after the first: at 120 Hz, one a tick, the fifth). After a restart, a message stamped no later than the
+    old clock's newest stamp and more than ``stale_after`` s ahead of the new clock is a straggler of the old
+    one: ``out_of_order``. So a wrench of the old clock is never aged with the new clock's offset. A restart
+    also ends a latched stamp-unit fault (the sender was restarted, perhaps with the right unit); a sender
+    restarted in a wrong unit forms no run (its rate does not fit), so it stays stale.
 
     Ports:
         input ``wrench_messages``: abstract (n, 7) :func:`force_torque_rows` that arrived since the last tick.
@@ -221,13 +240,15 @@ class WrenchReceiver(LeafSystem):
             of the controller, so no loop is closed through it.
         output ``wrench_valid``: (1,) 1 while the held wrench is fresh, else 0.
         output ``wrench_age``: (1,) [s] the held wrench's age on this clock (NaN before the first).
-        output ``counts``: (6,) :data:`WRENCH_COUNTS`, running totals.
+        output ``counts``: (7,) :data:`WRENCH_COUNTS`, running totals.
         output ``stamp_check``: (2,) [the stamps' rate [s/s] (NaN until estimated), 1 if it does not fit
             ``stamp_unit`` else 0].
 
     State (one discrete group, updated every ``period`` s at offset 0): the held wrench (6), the newest
-    timestamp [counts], the held sample's time [s], the clock offset [s], the stale flag, the counts (6),
-    then the stamp check (first stamp [counts] and its arrival [s], stamps taken, rate, mismatch flag):
+    timestamp [counts], the held sample's time [s], the clock offset [s], the stale flag, the counts (7),
+    the stamp check (first stamp [counts] and its arrival [s], stamps taken, rate, mismatch flag), then the
+    run of older stamps (length, first stamp [counts] and its arrival [s], newest stamp [counts]) and the
+    newest stamp before the last restart [counts]:
     :class:`gripmpc.hardware.wrench_step.WrenchState`, stepped by
     :func:`gripmpc.hardware.wrench_step.wrench_step`.
     """
@@ -373,6 +394,14 @@ class WrenchReceiver(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         old = self._state_of(context)
         new = self._next.Eval(context)
+        if new.restarts > old.restarts:
+            log.warning(
+                "wrist wrench sensor's clock restarted: its stamps went back from %.0f to %.0f %s and run "
+                "on; clock offset and stamp check started again, its messages taken from now on",
+                old.utime,
+                new.utime,
+                self._unit,
+            )
         if new.mismatch and not old.mismatch:
             log.error("%s", stamp_unit_report(float(new.rate), self._unit))
         elif new.stale and not old.stale and not new.mismatch:

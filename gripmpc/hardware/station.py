@@ -445,6 +445,7 @@ class ControllerStation:
             },
             "deadline_misses": int(self.deadline_misses),
             "stale_wrench_events": counts["stale_events"],
+            "wrench_clock_restarts": counts["restarts"],
             "wrench_messages": counts,
             "malformed_messages": int(self.malformed),
             "stale_ticks": int(np.sum(s["wrench_valid"] < 0.5)) if self.ticks else 0,

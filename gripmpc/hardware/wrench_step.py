@@ -5,7 +5,7 @@ stamp check, as a plain function of a named state (numpy; no Drake).
 tick it unpacks :class:`WrenchState` from its discrete state (:meth:`WrenchState.unpack`), steps on the
 message rows that arrived (:func:`gripmpc.hardware.lcm_interface.force_torque_rows`), and packs the result
 back (:meth:`WrenchState.pack`); its docstring gives the rules (what is rejected, late or stale, the stamp
-unit's check).
+unit's check, the sender clock's restart).
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-SIZE = 21
+SIZE = 27
 """Length of :meth:`WrenchState.pack`."""
 
-COUNT_FIELDS = ("accepted", "duplicated", "out_of_order", "late", "rejected", "stale_events")
+COUNT_FIELDS = ("accepted", "duplicated", "out_of_order", "late", "rejected", "stale_events", "restarts")
 """The running counts of :class:`WrenchState`, in the order of :meth:`WrenchState.counts` (the receiver's
 ``counts`` output)."""
 
@@ -37,7 +37,8 @@ class WrenchParams:
         X: (6, 6) sensor wrench in S -> the wrench the gripper applies, in G about G (the sign included);
             tare: (6,) [N, N·m] subtracted in G.
         check_samples, check_span: the stamps taken and the span [s] of their arrivals the stamp check waits
-            for.
+            for; a run of older stamps must be as long and span as much to be taken as the sender clock's
+            restart (> 0).
         misfits: ``misfits(rate)``: whether stamps that advance ``rate`` s per s of arrivals are in the
             wrong unit.
     """
@@ -69,10 +70,13 @@ class WrenchState:
         sample: [s] when the held wrench was taken, on this clock (-inf: none).
         offset: [s] the clock offset estimate (inf: none yet).
         stale: the held wrench is stale (0/1).
-        accepted, duplicated, out_of_order, late, rejected, stale_events: the running counts.
+        accepted, duplicated, out_of_order, late, rejected, stale_events, restarts: the running counts.
         first_stamp: the stamp check's first stamp [counts]; first_arrival: its arrival [s].
         taken: the stamps taken (newer ones, accepted or late).
         rate: [s/s] the stamps' rate (NaN until estimated); mismatch: it does not fit the unit (0/1).
+        run: the consecutive out-of-order messages whose stamps strictly increase (0: none);
+            run_first_stamp [counts], run_first_arrival [s]: its first; run_stamp [counts]: its newest.
+        before: the newest stamp [counts] of the sender's clock before its last restart (-inf: none).
     All numbers are float64, as in the packed vector (the counters hold whole numbers).
     """
 
@@ -87,11 +91,17 @@ class WrenchState:
     late: float
     rejected: float
     stale_events: float
+    restarts: float
     first_stamp: float
     first_arrival: float
     taken: float
     rate: float
     mismatch: float
+    run: float
+    run_first_stamp: float
+    run_first_arrival: float
+    run_stamp: float
+    before: float
 
     @classmethod
     def initial(cls) -> WrenchState:
@@ -108,22 +118,31 @@ class WrenchState:
             late=0.0,
             rejected=0.0,
             stale_events=0.0,
+            restarts=0.0,
             first_stamp=0.0,
             first_arrival=0.0,
             taken=0.0,
             rate=math.nan,
             mismatch=0.0,
+            run=0.0,
+            run_first_stamp=0.0,
+            run_first_arrival=0.0,
+            run_stamp=0.0,
+            before=-math.inf,
         )
 
     @property
     def counts(self) -> np.ndarray:
-        """(6,) the running counts in the order of :data:`COUNT_FIELDS`."""
+        """(7,) the running counts in the order of :data:`COUNT_FIELDS`."""
         c = self
-        return np.array([c.accepted, c.duplicated, c.out_of_order, c.late, c.rejected, c.stale_events])
+        return np.array(
+            [c.accepted, c.duplicated, c.out_of_order, c.late, c.rejected, c.stale_events, c.restarts]
+        )
 
     def pack(self) -> np.ndarray:
-        """(SIZE,) the state as one vector: held (6), utime, sample, offset, stale, the counts (6), then
-        first_stamp, first_arrival, taken, rate, mismatch."""
+        """(SIZE,) the state as one vector: held (6), utime, sample, offset, stale, the counts (7), then
+        first_stamp, first_arrival, taken, rate, mismatch, then run, run_first_stamp, run_first_arrival,
+        run_stamp, before."""
         return np.concatenate([self.held, self._scalars()])
 
     @classmethod
@@ -155,11 +174,17 @@ class WrenchState:
             self.late,
             self.rejected,
             self.stale_events,
+            self.restarts,
             self.first_stamp,
             self.first_arrival,
             self.taken,
             self.rate,
             self.mismatch,
+            self.run,
+            self.run_first_stamp,
+            self.run_first_arrival,
+            self.run_stamp,
+            self.before,
         ]
 
 
@@ -191,7 +216,10 @@ def wrench_step(state: WrenchState, rows: np.ndarray, t: float, params: WrenchPa
 
 def _take(s: WrenchState, stamp: float, w_S: np.ndarray, t: float, params: WrenchParams) -> None:
     """Take one message (its stamp [counts] and wrench (6,) in S) arriving at ``t`` [s] into ``s``, in place:
-    rejected, duplicated, out of order, late, or accepted (then held)."""
+    rejected, duplicated, out of order, late, or accepted (then held); an older stamp that completes a run
+    showing the sender's clock restarted (:func:`_run_shows_a_restart`) restarts the receiver's view of that
+    clock (:func:`_restart`) and is then taken as the new clock's first; after a restart, a straggler of the
+    old clock is out of order."""
     if not (
         np.isfinite(w_S).all()
         and math.isfinite(stamp)
@@ -203,9 +231,16 @@ def _take(s: WrenchState, stamp: float, w_S: np.ndarray, t: float, params: Wrenc
     if stamp <= s.utime:
         if stamp == s.utime:
             s.duplicated += 1
-        else:
+            s.run = 0.0  # the old clock's stamp again: no run of a new one
+            return
+        if not _run_shows_a_restart(s, stamp, t, params):
             s.out_of_order += 1
+            return
+        _restart(s)
+    elif stamp <= s.before and t + params.stale_after < stamp * params.stamp_s + s.offset < math.inf:
+        s.out_of_order += 1  # a straggler of the clock before the restart, far ahead of the new one
         return
+    s.run = 0.0  # a newer stamp ends any run of older ones
     s.utime = stamp
     check_stamps(s, stamp, t, params)
     if s.mismatch:
@@ -218,6 +253,45 @@ def _take(s: WrenchState, stamp: float, w_S: np.ndarray, t: float, params: Wrenc
     s.accepted += 1
     s.held = params.to_gripper_frame(w_S)
     s.sample = sample_time
+
+
+def _run_shows_a_restart(s: WrenchState, stamp: float, t: float, params: WrenchParams) -> bool:
+    """Add an older stamp [counts] arriving at ``t`` [s] to the run of older stamps in ``s`` (in place; one
+    not above the run's newest starts a new run); whether the run now shows the sender's clock restarted.
+
+    It does when, while the held wrench is stale at ``t`` (older than ``stale_after``, or none), the run holds
+    at least ``check_samples`` stamps, strictly increasing, whose arrivals span at least ``check_span`` s, and
+    the stamps advance as fast as they arrive (their rate, first to newest, does not ``misfit`` the unit). A
+    single late packet is a run of one; a burst of old packets, sorted or shuffled, arrives within one tick
+    (no span) or does not increase; a fresh stream interleaved with old packets breaks the run.
+    """
+    if s.run > 0 and stamp > s.run_stamp:
+        s.run += 1
+    else:
+        s.run, s.run_first_stamp, s.run_first_arrival = 1.0, stamp, t
+    s.run_stamp = stamp
+    span = t - s.run_first_arrival
+    return (
+        not (t - s.sample <= params.stale_after)
+        and s.run >= params.check_samples
+        and span >= params.check_span - 1e-9
+        and span > 0.0
+        and not params.misfits((stamp - s.run_first_stamp) * params.stamp_s / span)
+    )
+
+
+def _restart(s: WrenchState) -> None:
+    """The sender's clock restarted (in place): count it, and forget all of its old clock, the held wrench,
+    the newest stamp (kept as ``before``) and the clock offset estimate; the stamp check starts again from the
+    run's first stamp and arrival (the new clock's first messages; the run's newest, taken next, completes
+    it). A later message stamped at or before ``before`` and more than ``stale_after`` ahead of the new clock
+    is a straggler of the old one: out of order."""
+    s.restarts += 1
+    s.before = s.utime
+    s.held, s.sample = np.full(6, np.nan), -math.inf
+    s.utime, s.offset = -math.inf, math.inf
+    s.first_stamp, s.first_arrival, s.taken = s.run_first_stamp, s.run_first_arrival, s.run - 1.0
+    s.rate, s.mismatch = math.nan, 0.0
 
 
 def check_stamps(s: WrenchState, stamp: float, t: float, params: WrenchParams) -> None:

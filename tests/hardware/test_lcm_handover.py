@@ -35,7 +35,7 @@ def test_a_clean_link_counts_no_boundary_event_and_the_grip_stays_on_the_floor(c
     m = station.metrics()
     assert m["wrench_messages"]["accepted"] == station.ticks - 1  # every sample but the last one sent
     assert {k: v for k, v in m["wrench_messages"].items() if k != "accepted"} == dict.fromkeys(
-        ("duplicated", "out_of_order", "late", "rejected", "stale_events"), 0
+        ("duplicated", "out_of_order", "late", "rejected", "stale_events", "restarts"), 0
     )
     assert (m["force_not_reached_events"], m["slip_events"], m["deadline_misses"]) == (0, 0, 0)
     s = station.signals()

@@ -136,6 +136,7 @@ def test_duplicated_out_of_order_late_nan_and_absurd_messages_are_never_used():
         "late": 0,
         "rejected": 2,
         "stale_events": 0,
+        "restarts": 0,
     }
     # The link stalls for 10 ticks, then its backlog arrives at once, in order: the samples older than
     # stale_after on arrival (the clocks' offset was learnt from the prompt ones) are late and unused.

@@ -107,7 +107,7 @@ def test_the_state_packs_in_its_layout_and_the_step_leaves_it_alone():
     p = _params()
     s0 = WrenchState.initial()
     s = wrench_step(s0, np.array([_row(1000.0), _row(1000.0)]), 1.0, p)
-    counted = WrenchState(np.zeros(6), *range(1, 16))  # every scalar a different number
+    counted = WrenchState(np.zeros(6), *range(1, SIZE - 5))  # every scalar a different number
     assert dict(zip(COUNT_FIELDS, counted.counts, strict=True)) == {
         n: getattr(counted, n) for n in COUNT_FIELDS
     }
@@ -116,10 +116,11 @@ def test_the_state_packs_in_its_layout_and_the_step_leaves_it_alone():
     v = s.pack()
     assert v.shape == (SIZE,)
     np.testing.assert_array_equal(v[:10], [1.0, 2.0, 3.0, 0.1, 0.2, 0.3, 1000.0, 1.0, 0.0, 0.0])
-    np.testing.assert_array_equal(v[10:16], [1, 1, 0, 0, 0, 0])  # accepted, duplicated, ...
-    np.testing.assert_array_equal(v[16:], [1000.0, 1.0, 1.0, np.nan, 0.0])
+    np.testing.assert_array_equal(v[10:17], [1, 1, 0, 0, 0, 0, 0])  # accepted, duplicated, ..., restarts
+    np.testing.assert_array_equal(v[17:22], [1000.0, 1.0, 1.0, np.nan, 0.0])  # the stamp check
+    np.testing.assert_array_equal(v[22:], [0.0, 0.0, 0.0, 0.0, -math.inf])  # no run, no restart
     np.testing.assert_array_equal(WrenchState.unpack(v).pack(), v)
-    with pytest.raises(ValueError, match="wrench receiver state: expected 21 values, got 20"):
+    with pytest.raises(ValueError, match="wrench receiver state: expected 27 values, got 26"):
         WrenchState.unpack(v[:-1])
 
 
