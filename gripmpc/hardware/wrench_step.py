@@ -76,7 +76,8 @@ class WrenchState:
         rate: [s/s] the stamps' rate (NaN until estimated); mismatch: it does not fit the unit (0/1).
         run: the consecutive out-of-order messages whose stamps strictly increase (0: none);
             run_first_stamp [counts], run_first_arrival [s]: its first; run_stamp [counts]: its newest.
-        before: the newest stamp [counts] of the sender's clock before its last restart (-inf: none).
+        before: [counts] the sender's old clock at its last restart, by the offset estimate then (the newest
+            stamp it can have sent; -inf: none).
     All numbers are float64, as in the packed vector (the counters hold whole numbers).
     """
 
@@ -236,7 +237,7 @@ def _take(s: WrenchState, stamp: float, w_S: np.ndarray, t: float, params: Wrenc
         if not _run_shows_a_restart(s, stamp, t, params):
             s.out_of_order += 1
             return
-        _restart(s)
+        _restart(s, t, params)
     elif stamp <= s.before and t + params.stale_after < stamp * params.stamp_s + s.offset < math.inf:
         s.out_of_order += 1  # a straggler of the clock before the restart, far ahead of the new one
         return
@@ -280,14 +281,15 @@ def _run_shows_a_restart(s: WrenchState, stamp: float, t: float, params: WrenchP
     )
 
 
-def _restart(s: WrenchState) -> None:
-    """The sender's clock restarted (in place): count it, and forget all of its old clock, the held wrench,
-    the newest stamp (kept as ``before``) and the clock offset estimate; the stamp check starts again from the
-    run's first stamp and arrival (the new clock's first messages; the run's newest, taken next, completes
-    it). A later message stamped at or before ``before`` and more than ``stale_after`` ahead of the new clock
-    is a straggler of the old one: out of order."""
+def _restart(s: WrenchState, t: float, params: WrenchParams) -> None:
+    """The sender's clock restarted at ``t`` [s] (in place): count it, and forget all of its old clock, the
+    held wrench, the newest stamp and the clock offset estimate, keeping as ``before`` the old clock's time
+    then (by that estimate; at least the newest stamp). The stamp check starts again from the run's first
+    stamp and arrival (the new clock's first messages; the run's newest, taken next, completes it). A later
+    message stamped at or before ``before`` and more than ``stale_after`` ahead of the new clock is a
+    straggler of the old one, sent before the restart: out of order."""
     s.restarts += 1
-    s.before = s.utime
+    s.before = max(s.utime, (t - s.offset) / params.stamp_s)  # the old clock's now (offset inf: -inf)
     s.held, s.sample = np.full(6, np.nan), -math.inf
     s.utime, s.offset = -math.inf, math.inf
     s.first_stamp, s.first_arrival, s.taken = s.run_first_stamp, s.run_first_arrival, s.run - 1.0

@@ -603,6 +603,35 @@ def test_the_receiver_logs_stale_fresh_again_and_a_wrong_unit_once_each(caplog):
     assert lines == [("ERROR", receiver.stamp_report(wrong.context))]
 
 
+def test_a_sender_clock_restart_is_counted_logged_once_and_its_messages_used(caplog):
+    """A 120 Hz stream in ms stops for 30 ticks (stale: one warning), then its driver stamps from 0 again:
+    the fifth new message (4 ticks, 33 ms >= STAMP_CHECK_SPAN, after STAMP_CHECK_SAMPLES = 4) restarts the
+    clock: one warning naming both stamps, the wrench of the new clock, one ``restarts``."""
+    t = Ticker(WrenchReceiver(stale_after=0.05, stamp_unit="ms"))
+    with caplog.at_level(logging.INFO, logger="gripmpc.hardware.lcm_interface"):
+        for k in range(20):
+            t.tick([ft(round(k * DT * 1e3) + 10**6, f=(0, 0, 1.0))])
+        for _ in range(30):
+            t.tick()
+        outs = [t.tick([ft(round(i * DT * 1e3), f=(0, 0, 2.0))]) for i in range(40)]
+    assert [o["wrench_valid"][0] for o in outs[:5]] == [0.0, 0.0, 0.0, 0.0, 1.0]
+    assert all(o["wrench"][2] == 2.0 for o in outs[4:])
+    counts = dict(zip(WRENCH_COUNTS, outs[-1]["counts"], strict=True))
+    assert counts == {
+        **dict.fromkeys(WRENCH_COUNTS, 0),
+        "accepted": 20 + 36,
+        "out_of_order": 4,
+        "stale_events": 1,
+        "restarts": 1,
+    }
+    levels = [(r.levelname, r.getMessage()) for r in caplog.records]
+    assert [lv for lv, _ in levels] == ["WARNING", "WARNING", "INFO"]  # stale, restarted, fresh again
+    assert levels[1][1].startswith(
+        f"wrist wrench sensor's clock restarted: its stamps went back from {round(19 * DT * 1e3) + 10**6} "
+        f"to {round(4 * DT * 1e3)} ms and run on"
+    )
+
+
 def test_the_command_receiver_counts_each_newer_finite_command_once_and_keeps_the_newest():
     """In one tick: a command, the same stamp again, an older one, a NaN force, a NaN target, then a newer
     one: two taken (the first and the last), the last one's grip (6 N / 2 = 3 N, scaled by 0.5: 1.5 N)."""
