@@ -23,6 +23,7 @@ import dataclasses as dc
 import json
 import logging
 import math
+import struct
 import time
 from pathlib import Path
 
@@ -213,7 +214,7 @@ class StandIn:
         for data in self._pending:
             try:
                 messages.append(lcmt_schunk_wsg_command.decode(data))
-            except (ValueError, RuntimeError, IndexError) as e:
+            except (ValueError, RuntimeError, IndexError, struct.error) as e:  # cut short: struct.error
                 log.warning("%s: malformed command ignored: %s", self.config.command_channel, e)
         self._pending.clear()
         if not self.started and not messages:

@@ -4,12 +4,14 @@ Each test runs a handover in lock step with one kind of fault and asserts what t
 what it counted, which data it used, and the grip it kept.
 """
 
+import math
+
 import numpy as np
 import pytest
-from drake import lcmt_force_torque, lcmt_schunk_wsg_status
+from drake import lcmt_force_torque, lcmt_schunk_wsg_command, lcmt_schunk_wsg_status
 
 from gripmpc.hardware import HardwareConfig, StandInConfig
-from gripmpc.hardware.lcm_interface import STAMP_UNITS
+from gripmpc.hardware.lcm_interface import STAMP_CHECK_SAMPLES, STAMP_CHECK_SPAN, STAMP_UNITS
 
 STALE_AFTER = 0.05
 DT = 1.0 / 120.0
@@ -64,6 +66,43 @@ def test_a_wrench_that_stops_holds_the_grip_never_releases_further_says_so_and_r
     assert np.all(s["controller_status"][ticks, 3] == 2)  # the controller's fault: non-finite wrench
     assert s["wrench_valid"][ticks[-1] + 1 :].min() == 1.0  # fresh again once messages return
     assert not m["faulted"]
+
+
+def test_a_sensor_driver_restart_recovers_the_wrench_and_the_grip_stays_on_the_floor(make_pair):
+    """The sensor's driver is away from 1.0 s to 1.2 s (during the hold), then stamps from 0 again: stale
+    once, then the wrench of the new clock is used from its message STAMP_CHECK_SAMPLES and STAMP_CHECK_SPAN
+    s after its first (one a tick: the ticks counted by hand from the constants), one restart; no sample
+    older than stale_after is ever used, and the grip never drops below the no-slip floor."""
+    gone, back = round(1.0 / STAMP_S), round(1.2 / STAMP_S)  # [counts of the sender's stamps]
+
+    def restart(f, i, msg, data):
+        if msg.timestamp < gone:
+            return [data]
+        if msg.timestamp < back:
+            return []
+        msg.timestamp -= back  # the new clock: 0 at 1.2 s
+        return [msg.encode()]
+
+    fault = WrenchFault("WRIST_FORCE_TORQUE", restart)
+    pair = make_pair(["simulation_duration=2.0"], up_fault=fault)
+    pair.run()
+    m, s = pair.station.metrics(), pair.station.signals()
+    assert (m["wrench_clock_restarts"], m["stale_wrench_events"]) == (1, 1)
+    assert m["wrench_messages"]["restarts"] == 1
+    bound = max(STAMP_CHECK_SAMPLES - 1, math.ceil(STAMP_CHECK_SPAN / DT - 1e-9))  # ticks: 4
+    first_new = min(ts for ts in fault.sent if ts >= back) * STAMP_S  # sent then, on the robot's clock
+    arrival = min(s["t"][s["t"] > first_new - 1e-9])  # lock step: the next tick of the controller
+    stale = (s["wrench_valid"] < 0.5) & (s["t"] > 0.5)
+    assert s["t"][stale][-1] == pytest.approx(arrival + (bound - 1) * DT)  # fresh at arrival + bound ticks
+    assert m["wrench_messages"]["out_of_order"] == bound  # the run before the message that restarts
+    t, used = used_timestamps(s, fault.sent)  # the stamps as sent, before the fault rewrote them
+    assert np.all(np.diff(used) >= 0)  # never an old clock's sample after a new one
+    assert np.all(t - used * STAMP_S <= STALE_AFTER + 1e-6)  # never one older than stale_after
+    assert np.any(used * STAMP_S >= 1.2) and m["release_start_s"] is not None and not m["faulted"]
+    before = s["release"] < 0.5
+    assert np.all(s["grip_command"][before] >= 1.3 * 0.8 * 9.81 / (2 * 0.5))  # s m g / (2 mu), by hand
+    assert np.all(s["grip_command"][before] >= s["controller_status"][before, 1] - 1e-9)
+    assert pair.standin.result()["metrics"]["outcome"] == "transferred"
 
 
 def _mixed_plan(f: WrenchFault, i: int, msg, data: bytes) -> list:
@@ -155,6 +194,23 @@ def test_missed_deadlines_are_counted_and_the_grip_never_drops_below_the_floor(m
     before = s["release"] < 0.5
     assert np.all(s["grip_command"][before] >= s["controller_status"][before, 1] - 1e-9)
     assert m["stale_wrench_events"] == 0  # a stall of 25 ms is within stale_after
+
+
+def test_the_stand_in_skips_a_command_cut_short_and_takes_the_next(make_pair, caplog):
+    """A WSG command cut short by 8 bytes (its fingerprint intact: ``struct.error`` in decoding) reaches the
+    stand-in robot, then a whole one: the first is logged and skipped, the second taken (it stopped the
+    stand-in before)."""
+    pair = make_pair()
+    channel = pair.station.config.command_channel
+    whole = lcmt_schunk_wsg_command()
+    whole.utime, whole.target_position_mm, whole.force = 1, 0.0, 10.0
+    pair.lcm_robot.Publish(channel, whole.encode()[:-8])
+    pair.lcm_robot.HandleSubscriptions(0)
+    assert pair.standin.tick() is False  # nothing taken: still waiting for a first command
+    pair.lcm_robot.Publish(channel, whole.encode())
+    pair.lcm_robot.HandleSubscriptions(0)
+    assert pair.standin.tick() is True and pair.standin.commands == 1
+    assert [r.getMessage().split(":")[0] for r in caplog.records if r.levelname == "WARNING"] == [channel]
 
 
 def test_a_truncated_message_is_counted_malformed_and_the_loop_runs_on(make_pair):
