@@ -227,10 +227,11 @@ class WrenchReceiver(LeafSystem):
     restarted clock's wrench is thus used from the later of the tick the held wrench goes stale and the tick
     its run is complete (:data:`STAMP_CHECK_SAMPLES` messages, the newest :data:`STAMP_CHECK_SPAN` s or more
     after the first: at 120 Hz, one a tick, the fifth). After a restart, a message stamped no later than the
-    old clock's newest stamp and more than ``stale_after`` s ahead of the new clock is a straggler of the old
-    one: ``out_of_order``. So a wrench of the old clock is never aged with the new clock's offset. A restart
-    also ends a latched stamp-unit fault (the sender was restarted, perhaps with the right unit); a sender
-    restarted in a wrong unit forms no run (its rate does not fit), so it stays stale.
+    old clock's time at the restart (by its offset estimate) and more than ``stale_after`` s ahead of the new
+    clock is a straggler of the old one, sent before the restart: ``out_of_order``. So a wrench of the old
+    clock is never aged with the new clock's offset. A restart also ends a latched stamp-unit fault (the
+    sender was restarted, perhaps with the right unit); a sender restarted in a wrong unit forms no run (its
+    rate does not fit), so it stays stale.
 
     Ports:
         input ``wrench_messages``: abstract (n, 7) :func:`force_torque_rows` that arrived since the last tick.

@@ -156,6 +156,12 @@ class TickGrid:
         live = last is not None and self.nominal - self.expected_arrival(last[1]) < 2.5 * self.period
         return self.nominal + (self.grace if live else 0.0)
 
+    def restart_stream(self) -> None:
+        """Forget the stream (its offset estimate and newest sample): the sender's clock restarted, as the
+        wrench receiver found (its ``restarts`` count); the next sample puts the grid on the new clock's
+        stream, as the first one did. Until then the watchdog ticks on time."""
+        self.delay, self._last = None, None
+
     def periods_past(self, now: float) -> int:
         """Whole periods since the next tick's nominal time (ticks whose time has passed entirely)."""
         return max(0, math.floor((now - self.nominal) / self.period))
@@ -278,6 +284,7 @@ def run_controller(
             clock_drift=c.clock_drift,
         )
         next_status = clock()
+        restarts = 0  # the wrench receiver's sender clock restarts, as the grid has followed them
         try:
             while not should_stop() and (duration is None or station.ticks * dt < duration - 1e-9):
                 while not grid.ready(now := clock(), samples := station.pending_wrench_samples()):
@@ -285,6 +292,11 @@ def run_controller(
                 behind = grid.periods_past(clock())
                 station.tick(deadline=grid.nominal + dt, catch_up=behind)
                 grid.advance(1 + behind)
+                if (
+                    station.counts()["restarts"] > restarts
+                ):  # the sensor's clock restarted: follow the new one
+                    restarts = station.counts()["restarts"]
+                    grid.restart_stream()
                 if status_stream is not None and c.status_line_period > 0 and clock() >= next_status:
                     print(station.status_line(), file=status_stream, flush=True)
                     next_status += c.status_line_period

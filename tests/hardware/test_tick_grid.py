@@ -15,8 +15,10 @@ DT = 1.0 / 120.0
 POLL = 50e-6  # [s] how often the driver asks the grid
 
 
-def drive(stream, seconds, *, start=0.0):
-    """Run a grid over ``stream`` for ``seconds``; (tick times, newest arrival each tick took or NaN)."""
+def drive(stream, seconds, *, start=0.0, restart_at=None):
+    """Run a grid over ``stream`` for ``seconds``; (tick times, newest arrival each tick took or NaN). At
+    the first tick from ``restart_at`` [s] on, the grid is told the sender's clock restarted, as the loop
+    tells it when the wrench receiver counts a restart."""
     grid = TickGrid(start, DT, slack=0.25 * DT, grace=0.25 * DT, gain=0.1, clock_drift=1e-4)
     stream = sorted(stream)
     pending, i, ticks, took = [], 0, [], []
@@ -29,6 +31,9 @@ def drive(stream, seconds, *, start=0.0):
             took.append(max(a for a, _ in pending) if pending else np.nan)
             pending = []
             grid.advance(1 + grid.periods_past(now))
+            if restart_at is not None and now >= restart_at:
+                grid.restart_stream()
+                restart_at = None
     return np.array(ticks), np.array(took)
 
 
@@ -78,6 +83,23 @@ def test_when_the_wrench_stops_the_watchdog_waits_the_grace_once_then_ticks_on_t
     assert silent[1] - last == pytest.approx(2 * DT + 0.25 * DT, abs=1.5 * POLL)  # one missing: still waits
     assert silent[2] - last == pytest.approx(3 * DT, abs=1.5 * POLL)  # two missing: the stream has stopped
     assert np.allclose(np.diff(silent[2:]), DT, atol=1.5 * POLL)
+
+
+def test_after_the_sender_clock_restarts_the_grid_locks_onto_the_new_stream():
+    # A second of samples, then the driver restarts: stamps from 0 again, in another phase (3.6 ms later in
+    # the period). The receiver finds the restart a few ticks on (here at 1.05 s); from then on every sample
+    # of the new clock ticks on its arrival again. Without being told, the grid sees only old stamps and
+    # ticks on the wall clock, samples waiting up to a period.
+    new = [(1.0 + 0.0036 + a, u) for a, u in steady(240)]
+    stream = steady(120) + new
+    arrivals = np.array([a for a, _ in new])
+    for told, waits in ((True, False), (False, True)):
+        ticks, took = drive(stream, 3.0, restart_at=1.05 if told else None)
+        after = arrivals[(arrivals > 1.1) & (arrivals < 2.9)]
+        lat = ticks[np.searchsorted(ticks, after)] - after
+        assert (lat.max() > 0.25 * DT) == waits
+        if told:
+            assert lat.max() <= 2 * POLL
 
 
 def test_before_the_first_sample_the_watchdog_ticks_on_time():
