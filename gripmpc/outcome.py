@@ -41,7 +41,8 @@ Terms (all thresholds are :class:`JudgeConfig` fields):
 Outcome classes, decided in this order (the first that applies is the outcome):
     1. ``dropped``: ``lowest_baton_drop_m`` > drop_height (the centre went that far below its height at the
        first sample at ANY time, even if it was caught later), or in the rest window the baton touches neither
-       hand (no contact flag set on any sample).
+       hand (no contact flag set on any sample), or ``free_fall_mm`` > free_fall_mm (it fell that far while it
+       touched neither hand: let go before anyone held it, then caught lower down).
     2. ``yanked``: ``max_slip_mm`` > yank_slip_mm (dragged through the giver's fingers).
     3. ``sunk``: ``taker_slip_mm`` > sink_slip_mm (slid in the taker's hand), or at the end the taker touches
        throughout, the giver not at all, and the baton is not at rest relative to H (sliding out).
@@ -101,6 +102,13 @@ Metrics (``Verdict.metrics``, JSON-ready; judged over the whole run unless state
     giver_load_share_final, taker_load_share_final: share of the weight carried, mean over the rest window.
     final_baton_height_m: baton centre z_W at the last sample; lowest_baton_drop_m: its height at the first
         sample minus its lowest height [m].
+    free_fall_mm: how far the baton fell while it touched neither hand, summed over every run of samples
+        with no contact flag set that follows a sample with one set: its height at that last touching sample
+        minus its lowest height from the run's first sample to the next touching sample (the end, if none),
+        when that is positive [mm]. A baton nobody touches is in free fall, whatever its height against the
+        start: this counts the fall of a baton let go before the taker held it and caught lower down, which
+        ``lowest_baton_drop_m`` misses when the catch comes within drop_height, or after a lift. A contact
+        that chatters for a sample loses about g dt^2 / 2 (0.34 mm at 120 Hz).
     baton_mass [kg], mu [-]: as given in the signals.
 """
 
@@ -169,6 +177,9 @@ class JudgeConfig:
     yank_slip_mm: float = 2.0  # [mm] dragged more than this through the giver's fingers -> yanked
     sink_slip_mm: float = 10.0  # [mm] slid more than this in the taker's hand -> sunk
     drop_height: float = 0.1  # [m] centre more than this below its start height at any time -> dropped
+    # [mm] fell more than this in all while touching neither hand -> dropped: as far as a slide in the taker's
+    # hand that is sunk (sink_slip_mm), and some 20 times the sub-millimetre fall of a contact that chatters
+    free_fall_mm: float = 10.0
     rest_speed: float = 0.01  # [m/s] faster than this relative to the holding hand at the end = not at rest
     rest_window: float = 0.1  # [s] the end state is judged over the last this-many seconds, > 0
     carry_fraction: float = 0.5  # [-] at the end the lone holder carries at least this share of the weight
@@ -281,6 +292,7 @@ def judge(signals: Mapping, config: JudgeConfig = JudgeConfig()) -> Verdict:
         "taker_load_share_final": float(taker_share),
         "final_baton_height_m": float(z[-1]),
         "lowest_baton_drop_m": float(z[0] - z.min()),
+        "free_fall_mm": _free_fall_mm(z, giver | taker),
         "baton_mass": float(s["baton_mass"]),
         "mu": float(s["mu"]),
     }
@@ -345,6 +357,11 @@ def _classify(
         )
     if touches_nothing:
         return "dropped", f"{window} the baton touches neither hand"
+    if m["free_fall_mm"] > c.free_fall_mm:
+        return "dropped", (
+            f"baton fell {m['free_fall_mm']:.1f} mm while it touched neither hand (> {c.free_fall_mm:g} mm), "
+            "though it was caught"
+        )
     if m["max_slip_mm"] is not None and m["max_slip_mm"] > c.yank_slip_mm:
         return (
             "yanked",
@@ -646,6 +663,18 @@ def _min_no_slip_margin(s: dict, c: JudgeConfig, *, before_release: bool = False
     F_G = np.einsum("nji,nj->ni", s["gripper_rotation_W"][carrying], F_W[carrying])  # R_WG^T F_W
     floor = no_slip_floor(F_G, parallel_jaw(mu=float(s["mu"])), 1.0)  # ||(F_x, F_z)|| / (2 mu) per sample
     return float((s["giver_squeeze"][carrying] - floor).min())
+
+
+def _free_fall_mm(z: np.ndarray, touching: np.ndarray) -> float:
+    """free_fall_mm (module docstring) of the centre heights ``z`` (n,) [m] given ``touching`` (n,): either
+    hand's contact flag."""
+    fall = 0.0
+    free = np.flatnonzero(~touching[1:] & touching[:-1]) + 1  # (r,) first sample of each run after a touch
+    for a in free:
+        after = np.flatnonzero(touching[a:])
+        stop = a + int(after[0]) + 1 if after.size else len(z)  # up to and with the next touching sample
+        fall += max(float(z[a - 1] - z[a:stop].min()), 0.0)
+    return fall * 1e3
 
 
 def _release_and_transfer(s: dict) -> dict:

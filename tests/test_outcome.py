@@ -6,6 +6,7 @@ at the real pad layout, the taker's grasp frame H 5 cm below the baton's centre,
 per phase. Phases are given as sample indices so that expected times are exact multiples of dt.
 """
 
+import dataclasses as dc
 import json
 import math
 import subprocess
@@ -345,6 +346,85 @@ def test_a_baton_caught_after_a_dip_is_dropped_though_it_ends_in_the_takers_hand
     assert verdict.metrics["taker_load_share_final"] == pytest.approx(1.0)
     assert verdict.outcome == "dropped"
     assert f"{dip:.3f}" in verdict.reason
+
+
+def released_before_the_taker_touches(gap: int = 9, lift: float = 0.0) -> dict:
+    """The giver's arm raises the baton by ``lift`` [m] over samples 60-100 (G moves with it); the giver lets
+    go at sample 120 before the waiting taker's fingers have closed (neither hand touches the baton), the
+    baton falls freely for ``gap`` samples, and the taker's fingers catch it and hold it at rest to the end,
+    carrying all its weight."""
+    s = make_signals()
+    k = np.arange(N)
+    raised = BATON_W + lift * ramp(N, 60, 100)[:, None] * [0.0, 0.0, 1.0]
+    s["gripper_position_W"] = raised - BATON_W
+    move_baton(s, raised)
+    s["release"] = (k >= RELEASE - 5).astype(float)
+    s["giver_in_contact"] = k < RELEASE
+    set_giver_share(s, (k < RELEASE).astype(float))
+    free_fall(s, RELEASE)
+    p = s["baton_position_W"].copy()
+    p[RELEASE + gap :, 2] = p[RELEASE + gap, 2]  # caught at the sample its fingers touch
+    move_baton(s, p)
+    s["taker_in_contact"] = k >= RELEASE + gap
+    s["taker_grip"] = np.where(k >= RELEASE + gap, 20.0, 0.0)
+    s["taker_force_on_baton_W"] = np.where(k[:, None] >= RELEASE + gap, [0.0, 0.0, WEIGHT], 0.0)
+    s["taker_hand_position_W"] = np.where(k[:, None] >= RELEASE + gap, p, raised) + (HAND_W - BATON_W)
+    return s
+
+
+def test_a_baton_let_go_before_the_taker_touches_it_is_dropped_though_caught_within_drop_height():
+    """Held by nobody for 9 samples, it falls g (9 dt)^2 / 2 = 27.6 mm, well within drop_height, and ends at
+    rest in the taker's hand carrying all its weight: a judge of the height against the start, or of the end,
+    sees a transfer."""
+    verdict = judge(released_before_the_taker_touches())
+    fall = 0.5 * GRAVITY * (9 * DT) ** 2  # from the last touching sample to the catch, by hand
+    assert verdict.metrics["lowest_baton_drop_m"] == pytest.approx(fall) and fall < JudgeConfig().drop_height
+    assert verdict.metrics["free_fall_mm"] == pytest.approx(fall * 1e3)
+    assert verdict.outcome == "dropped", verdict.reason
+    assert (
+        verdict.reason == "baton fell 27.6 mm while it touched neither hand (> 10 mm), though it was caught"
+    )
+
+
+def test_a_free_fall_after_a_lift_is_dropped_though_it_ends_above_drop_height_below_the_start():
+    """Raised 5 cm, then let go before the taker touches it: 15 samples of free fall (76.6 mm) leave it only
+    26.6 mm below its starting height."""
+    m = judge(released_before_the_taker_touches(gap=15, lift=0.05)).metrics
+    fall = 0.5 * GRAVITY * (15 * DT) ** 2
+    assert m["lowest_baton_drop_m"] == pytest.approx(fall - 0.05)
+    assert m["free_fall_mm"] == pytest.approx(fall * 1e3)
+    assert m["outcome"] == "dropped"
+
+
+def test_falls_while_touching_neither_hand_add_up_and_a_chattering_contact_is_no_drop():
+    """A free fall of 4 samples (5.45 mm) alone is no drop; two of them, the taker's fingers touching the
+    baton for one sample between them, add up to 10.9 mm: dropped (a judge of each fall apart sees a
+    transfer). Contacts that chatter off for single samples while the baton is held lose no height."""
+    step = 0.5 * GRAVITY * (4 * DT) ** 2  # 5.45 mm
+    once = released_before_the_taker_touches(gap=4)
+    assert judge(once).metrics["free_fall_mm"] == pytest.approx(step * 1e3)
+    assert judge(once).outcome == "transferred"
+    s = released_before_the_taker_touches(gap=9)
+    k = np.arange(N)
+    z = s["baton_position_W"][:, 2].copy()
+    fall = 0.5 * GRAVITY * (DT * np.arange(1, 5)) ** 2  # (4,) after 1..4 samples of free fall
+    z[RELEASE : RELEASE + 4] = BATON_W[2] - fall
+    z[RELEASE + 4] = BATON_W[2] - step  # the taker's fingers touch it here, for one sample
+    z[RELEASE + 5 : RELEASE + 9] = BATON_W[2] - step - fall
+    z[RELEASE + 9 :] = BATON_W[2] - 2 * step  # caught
+    p = s["baton_position_W"].copy()
+    p[:, 2] = z
+    move_baton(s, p)
+    s["taker_in_contact"] = (k == RELEASE + 4) | (k >= RELEASE + 9)
+    s["taker_force_on_baton_W"] = np.where(s["taker_in_contact"][:, None], [0.0, 0.0, WEIGHT], 0.0)
+    verdict = judge(s)
+    assert verdict.metrics["free_fall_mm"] == pytest.approx(2 * step * 1e3)
+    assert verdict.outcome == "dropped", verdict.reason
+    assert judge(s, JudgeConfig(free_fall_mm=2 * step * 1e3)).outcome == "transferred"  # "more than"
+    chatter = clean_transfer()
+    chatter["taker_in_contact"][[180, 190, 200]] = False
+    assert judge(chatter).metrics["free_fall_mm"] == 0.0
+    assert judge(chatter).outcome == "transferred"
 
 
 def test_a_baton_touching_neither_hand_at_the_end_is_dropped_before_it_fell_far():
@@ -717,7 +797,9 @@ def test_bad_config_raises_naming_the_field():
 def test_thresholds_come_from_the_config():
     assert judge(yank(0.003), JudgeConfig(yank_slip_mm=4.0)).outcome == "transferred"
     assert judge(sink(0.012), JudgeConfig(sink_slip_mm=15.0)).outcome == "transferred"
-    assert judge(dip_and_catch(), JudgeConfig(drop_height=0.3)).outcome == "transferred"
+    caught = dip_and_catch()  # fell 0.213 m touching neither hand
+    assert judge(caught, JudgeConfig(drop_height=0.3, free_fall_mm=300.0)).outcome == "transferred"
+    assert judge(caught, JudgeConfig(drop_height=0.3)).outcome == "dropped"
 
 
 def test_import_loads_neither_drake_nor_torch():
@@ -735,8 +817,15 @@ def test_each_threshold_is_exclusive_a_metric_equal_to_it_does_not_trip_it():
     s = dip_and_catch()
     z = s["baton_position_W"][:, 2]
     drop = float(z[0] - z.min())  # 0.213 m, the metric by hand
-    assert judge(s, JudgeConfig(drop_height=drop)).outcome == "transferred"
-    assert judge(s, JudgeConfig(drop_height=np.nextafter(drop, 0.0))).outcome == "dropped"
+    free = JudgeConfig(free_fall_mm=1e3)  # the free fall (also 213 mm) judged apart, below
+    assert judge(s, dc.replace(free, drop_height=drop)).outcome == "transferred"
+    assert judge(s, dc.replace(free, drop_height=np.nextafter(drop, 0.0))).outcome == "dropped"
+    fall_mm = judge(s).metrics["free_fall_mm"]
+    assert fall_mm == pytest.approx(drop * 1e3)  # it fell from the giver's last touch to the catch
+    assert judge(s, JudgeConfig(drop_height=1.0, free_fall_mm=fall_mm)).outcome == "transferred"
+    assert (
+        judge(s, JudgeConfig(drop_height=1.0, free_fall_mm=np.nextafter(fall_mm, 0.0))).outcome == "dropped"
+    )
     for run, field, metric, tripped in (
         (yank(0.003), "yank_slip_mm", "max_slip_mm", "yanked"),
         (sink(0.012), "sink_slip_mm", "taker_slip_mm", "sunk"),
@@ -1008,6 +1097,7 @@ def test_metrics_keys_are_the_documented_ones():
         "taker_load_share_final",
         "final_baton_height_m",
         "lowest_baton_drop_m",
+        "free_fall_mm",
         "baton_mass",
         "mu",
     ]
