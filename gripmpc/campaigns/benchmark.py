@@ -40,6 +40,9 @@ PAIRED_METRICS = (
 )
 """The metrics compared run by run against the default policy."""
 
+BENCHMARK_OUTPUTS = ("benchmark.json", "benchmark.md", "benchmark.png")
+"""What a benchmark writes into its folder (beside a folder per policy)."""
+
 BOOTSTRAP = 2000
 """Bootstrap resamples of the paired differences."""
 
@@ -119,6 +122,7 @@ def run_benchmark(
     engine: str = "local",
     address: str | None = None,
     resume: bool = False,
+    run_timeout: float | None = None,
     default_policy: str = "lstm",
     progress: bool = True,
 ) -> dict:
@@ -129,7 +133,8 @@ def run_benchmark(
         policies: release policies (names in :data:`gripmpc.systems.policies.POLICIES`).
         runs: runs per policy.
         out: output folder.
-        workers, engine, address, resume: as for :func:`run_campaign` (each policy resumes on its own).
+        workers, engine, address, resume, run_timeout: as for :func:`run_campaign` (each policy resumes on
+            its own).
         default_policy: the policy the others are paired against (it must be among ``policies``).
         progress: progress on stderr, each line naming the policy that runs (``campaign (policy ramp, 4 of
             5): ...``).
@@ -139,10 +144,15 @@ def run_benchmark(
 
     Raises:
         ValueError: naming the policy that is unknown or repeated, or a default policy not among them.
+        CampaignInterrupted: on Ctrl-C or SIGTERM (see :func:`run_campaign`).
     """
     _check_policies(policies, default_policy)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    for (
+        name
+    ) in BENCHMARK_OUTPUTS:  # an older benchmark's: never beside policies' campaigns they do not sum up
+        (out / name).unlink(missing_ok=True)
     summaries, feasible, infeasible, records = {}, {}, {}, {}
     for k, name in enumerate(policies, start=1):
         policy_spec = spec.with_forced({"controller.release_policy": name})
@@ -155,6 +165,7 @@ def run_benchmark(
                 engine=engine,
                 address=address,
                 resume=resume,
+                run_timeout=run_timeout,
                 progress=progress,
             )
         written = write_report(policy_spec, campaign, out / name, title=f"gripmpc benchmark: policy {name}")

@@ -24,17 +24,22 @@ Both give the same records for the same spec and seed (up to the timing and work
 :data:`RUN_DEPENDENT_METRICS`).
 """
 
+import contextlib
 import dataclasses as dc
 import json
 import logging
 import multiprocessing
 import os
+import shutil
+import signal
 import sys
+import threading
 import time
 import traceback
+from collections import deque
 from collections.abc import Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import connection
+from multiprocessing.connection import Connection
 from pathlib import Path
 
 from gripmpc.campaigns.spec import CampaignSpec, feasibility
@@ -58,6 +63,14 @@ RUN_DEPENDENT_METRICS = (
 
 RECYCLE = 50
 """Default runs per worker process before it is replaced."""
+
+WORKER_DEATHS = 2
+"""Times a run's worker process may die under it before the run is recorded as an error (once may be a kill
+from outside or the out-of-memory killer, and the run gets a fresh worker; twice is the run)."""
+
+REPORT_OUTPUTS = ("summary.json", "feasibility.json", "report.html", "cases")
+"""What :func:`gripmpc.campaigns.report.write_report` writes into a campaign's folder: a campaign removes
+an older campaign's before it starts, so a summary never sits beside runs it does not describe."""
 
 RAY_INSTALL = 'pip install "gripmpc[cluster]"'
 
@@ -148,30 +161,146 @@ def _failed(record: dict) -> bool:
     return bool(record["error"]) or not record["metrics"]["ok"]
 
 
-def _local(spec: CampaignSpec, indices: list[int], workers: int, recycle: int) -> Iterator[dict]:
+def _serve(run, spec: CampaignSpec, conn) -> None:
+    """A local worker process: run each index the campaign sends on ``conn`` and send back its record, until
+    it sends None or its end of the pipe closes (the campaign ended, however it ended)."""
+    _worker_setup()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the campaign's: it stops its workers itself
+    while True:
+        try:
+            index = conn.recv()
+        except (EOFError, OSError):
+            return
+        if index is None:
+            return
+        try:
+            conn.send(run(spec, index))
+        except (BrokenPipeError, OSError):
+            return
+
+
+@dc.dataclass
+class _Worker:
+    """One local worker process, its end of the pipe, and the run it is on (None: idle)."""
+
+    process: multiprocessing.process.BaseProcess
+    conn: Connection
+    runs: int = 0
+    index: int | None = None
+    started: float = 0.0  # time.monotonic() [s] when it was given ``index``
+
+
+def _start_worker(context, run, spec: CampaignSpec) -> _Worker:
+    mine, theirs = context.Pipe()
+    process = context.Process(target=_serve, args=(run, spec, theirs), daemon=True)
+    process.start()
+    theirs.close()  # the worker's end lives in the worker alone: its death closes the pipe
+    return _Worker(process, mine)
+
+
+def _stop(worker: _Worker, *, kill: bool) -> None:
+    """End ``worker``'s process: ask it (``kill`` False: it finishes tearing down), or kill it at once."""
+    if not kill:
+        try:
+            worker.conn.send(None)
+        except OSError:
+            pass
+        worker.process.join(10.0)
+    if worker.process.is_alive():
+        worker.process.kill()
+        worker.process.join()
+    worker.conn.close()
+
+
+def exit_reason(exitcode: int | None) -> str:
+    """How a process ended, in words: ``killed by SIGSEGV``, ``exit code 3``."""
+    if exitcode is None:
+        return "exit status unknown"
+    if exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exit code {exitcode}"
+
+
+def _error_record(index: int, error: str) -> dict:
+    """The record of a run that left no record of its own (its worker died, or it ran out of time)."""
+    return {"index": index, "values": None, "metrics": None, "outcome": None, "error": error}
+
+
+def _local(
+    spec: CampaignSpec, indices: list[int], workers: int, recycle: int, run_timeout: float | None
+) -> Iterator[dict]:
     if sys.platform == "win32":
         context = multiprocessing.get_context("spawn")
     else:
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(list(FORKSERVER_PRELOAD))
-    # Workers are recycled by giving each pool workers * recycle runs and starting a fresh pool for the next
-    # ones. (ProcessPoolExecutor's own max_tasks_per_child hangs on Python 3.11 once the workers reach it: the
-    # pool stops replacing them and the campaign waits forever.)
-    chunk = workers * recycle
-    for start in range(0, len(indices), chunk):
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_setup) as pool:
-            pending = {pool.submit(run_one, spec, i) for i in indices[start : start + chunk]}
-            try:
-                while pending:
-                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for future in done:
-                        yield future.result()
-            except BrokenProcessPool as e:
-                for future in pending:
-                    future.cancel()
-                raise RuntimeError(
-                    f"a worker process died ({e}); the finished runs are in runs.jsonl: rerun with --resume"
-                ) from e
+    # A pool of our own (not ProcessPoolExecutor): each worker is given one run at a time, so the campaign
+    # knows which run a worker that dies was on (a pool breaks as a whole and loses every pending run), can
+    # stop a run that overruns run_timeout, replaces each worker after `recycle` runs (the pool's own
+    # max_tasks_per_child hangs on Python 3.11), and kills its workers at once when it is stopped.
+    run = run_one  # looked up here, so a test can stand in another module-level function
+    todo = deque(indices)
+    died: dict[int, list[str]] = {}
+    idle: list[_Worker] = []
+    busy: list[_Worker] = []
+    finished = False
+    try:
+        while todo or busy:
+            while todo and len(busy) < workers:
+                worker = idle.pop() if idle else _start_worker(context, run, spec)
+                worker.index, worker.started = todo.popleft(), time.monotonic()
+                worker.conn.send(worker.index)
+                busy.append(worker)
+            timeout = None
+            if run_timeout is not None:
+                timeout = max(0.0, min(w.started for w in busy) + run_timeout - time.monotonic())
+            ready = set(connection.wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout))
+            for worker in list(busy):
+                index, record = worker.index, None
+                if worker.conn in ready:
+                    try:
+                        record = worker.conn.recv()
+                    except (EOFError, OSError):  # the pipe closed: the process is dead
+                        pass
+                if record is not None:
+                    busy.remove(worker)
+                    worker.index, worker.runs = None, worker.runs + 1
+                    if worker.runs >= recycle:
+                        _stop(worker, kill=False)
+                    else:
+                        idle.append(worker)
+                    yield record
+                elif worker.conn in ready or worker.process.sentinel in ready:
+                    busy.remove(worker)
+                    worker.process.join()
+                    how = exit_reason(worker.process.exitcode)
+                    worker.conn.close()
+                    died.setdefault(index, []).append(how)
+                    if len(died[index]) < WORKER_DEATHS:
+                        log.warning("run %d: its worker process died (%s); running it again", index, how)
+                        todo.appendleft(index)
+                    else:
+                        yield _error_record(
+                            index,
+                            f"WorkerDied: the worker process died running this run, {len(died[index])} "
+                            f"times ({'; '.join(died[index])}): a crash in native code, os._exit, the "
+                            "out-of-memory killer or a kill",
+                        )
+                elif run_timeout is not None and time.monotonic() - worker.started >= run_timeout:
+                    busy.remove(worker)
+                    _stop(worker, kill=True)
+                    yield _error_record(
+                        index,
+                        f"RunTimeout: still running after {run_timeout:g} s (run_timeout); its worker "
+                        "process was killed",
+                    )
+        finished = True
+    finally:  # normal end: the idle workers stop; stopped (Ctrl-C, an error writing a record): all killed
+        for worker in idle + busy:
+            _stop(worker, kill=not finished)
 
 
 def import_ray():
@@ -198,10 +327,14 @@ def _ray(ray, spec: CampaignSpec, indices: list[int], workers: int, recycle: int
     try:
         task = ray.remote(num_cpus=1, max_calls=recycle)(_run_in_ray_worker)
         spec_ref = ray.put(spec)
-        pending = [task.remote(spec_ref, i) for i in indices]
+        index = {task.remote(spec_ref, i): i for i in indices}
+        pending = list(index)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+            try:
+                yield ray.get(done[0])
+            except ray.exceptions.RayError as e:  # its worker died, more often than Ray retries a task
+                yield _error_record(index[done[0]], f"{type(e).__name__}: {str(e).strip().splitlines()[0]}")
     finally:
         if started:
             ray.shutdown()
@@ -215,13 +348,21 @@ def iterate_runs(
     engine: str = "local",
     address: str | None = None,
     recycle: int = RECYCLE,
+    run_timeout: float | None = None,
 ) -> Iterator[dict]:
     """Yield the records of runs ``indices`` of ``spec`` as they finish (in any order).
 
+    A run whose worker process dies (a crash in native code, ``os._exit``, a kill) is given a fresh worker;
+    if that one dies too (:data:`WORKER_DEATHS`), the run is recorded as an error saying how the process
+    ended, and the campaign goes on. On Ray, a task Ray gives up on is recorded so too.
+
+    Args:
+        run_timeout: with the local engine, the longest a run may take [s] before its worker is killed and
+            the run recorded as an error (None: no limit); Ray's tasks have none.
+
     Raises:
-        ValueError: for an unknown engine, workers or recycle < 1, ``address`` without ``engine="ray"``, or
-            Ray missing (the message names the install command).
-        RuntimeError: if a local worker process dies (not an exception in a run: those are recorded).
+        ValueError: for an unknown engine, workers or recycle < 1, run_timeout <= 0, ``address`` without
+            ``engine="ray"``, or Ray missing (the message names the install command).
     """
     if engine not in ENGINES:
         raise ValueError(f"engine: expected one of {ENGINES}, got {engine!r}")
@@ -229,15 +370,17 @@ def iterate_runs(
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
     if isinstance(recycle, bool) or not isinstance(recycle, int) or recycle < 1:
         raise ValueError(f"recycle: expected an integer >= 1, got {recycle!r}")
+    if run_timeout is not None and not (isinstance(run_timeout, int | float) and run_timeout > 0):
+        raise ValueError(f"run_timeout: expected a time > 0 [s] or None, got {run_timeout!r}")
     if address and engine != "ray":
         raise ValueError(f"address: only --engine ray connects to a cluster, got engine {engine!r}")
     ray = import_ray() if engine == "ray" else None
     indices = list(indices)
     if not indices:
-        return iter(())
+        return (record for record in ())  # a generator all the same: it has close()
     if engine == "ray":
         return _ray(ray, spec, indices, workers, recycle, address)
-    return _local(spec, indices, workers, recycle)
+    return _local(spec, indices, workers, recycle, run_timeout)
 
 
 def read_records(path: Path) -> dict[int, dict]:
@@ -253,6 +396,51 @@ def read_records(path: Path) -> dict[int, dict]:
         if isinstance(record, dict) and set(record) == set(RECORD_KEYS):
             records[record["index"]] = record
     return records
+
+
+class CampaignInterrupted(Exception):
+    """Ctrl-C (SIGINT) or SIGTERM stopped a campaign: its workers are gone, the runs that finished are in its
+    runs.jsonl, its campaign.json says ``"complete": false`` and no report was written.
+
+    Attributes:
+        signum: the signal that stopped it.
+    """
+
+    def __init__(self, message: str, signum: int):
+        super().__init__(message)
+        self.signum = signum
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread as Ctrl-C raises KeyboardInterrupt."""
+
+
+@contextlib.contextmanager
+def _sigterm_stops():
+    """Within: SIGTERM stops the campaign as Ctrl-C does, so its workers are killed and its files closed
+    (the default SIGTERM ends the process at once and leaves the workers running). Only the main thread can
+    set a handler; elsewhere SIGTERM is left as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminated(signum, frame):
+        raise _Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _remove_report(out: Path) -> None:
+    for name in REPORT_OUTPUTS:
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()
 
 
 @dc.dataclass
@@ -292,6 +480,7 @@ def run_campaign(
     address: str | None = None,
     resume: bool = False,
     recycle: int = RECYCLE,
+    run_timeout: float | None = None,
     progress: bool = True,
 ) -> Campaign:
     """Run runs 0 .. ``runs``-1 of ``spec``, appending each record to ``out/runs.jsonl`` as it finishes.
@@ -299,18 +488,23 @@ def run_campaign(
     Args:
         spec: the campaign.
         runs: number of runs, >= 1.
-        out: output folder (``runs.jsonl``, ``campaign.json``: the spec as run).
+        out: output folder (``runs.jsonl``; ``campaign.json``: the spec as run, the runs asked for and
+            ``complete``, false until every run has its record). An older campaign's report files there
+            (:data:`REPORT_OUTPUTS`) are removed first.
         workers: processes (local) or CPUs of a local Ray instance.
         engine: ``local`` or ``ray``; address: a running Ray cluster (``ray``; None: start a local instance).
         resume: keep the records already in ``out/runs.jsonl`` and run only the missing indices (the folder
             must hold the same spec and seed); False starts ``runs.jsonl`` afresh.
         recycle: runs per worker process before it is replaced.
+        run_timeout: the longest a run may take [s] (local engine; None: no limit), see :func:`iterate_runs`.
         progress: progress on stderr (:class:`gripmpc.progress.Progress`: a bar on a terminal, a line every
             few seconds otherwise).
 
     Raises:
         ValueError: for bad arguments (see :func:`iterate_runs`), ``runs`` < 1, or ``resume`` into a folder of
             another campaign.
+        CampaignInterrupted: on Ctrl-C or SIGTERM (the message says how many runs finished and where).
+        OSError: if ``out`` cannot be written (a file, no access, a full disk).
     """
     from gripmpc.progress import Progress
 
@@ -325,12 +519,15 @@ def run_campaign(
     done: dict[int, dict] = {}
     if resume and path.is_file():
         previous = json.loads(meta.read_text()) if meta.is_file() else None
+        if isinstance(previous, dict):
+            previous = {k: v for k, v in previous.items() if k not in ("runs", "complete")}
         if previous != json.loads(json.dumps(ident)):
             raise ValueError(
                 f"--resume {out}: it holds another campaign (spec or seed differ); use another --out"
             )
         done = {i: r for i, r in read_records(path).items() if i < runs}
-    meta.write_text(json.dumps(ident, indent=2))
+    _remove_report(out)
+    meta.write_text(json.dumps({**ident, "runs": runs, "complete": False}, indent=2))
     if not resume:
         path.write_text("")
     todo = [i for i in range(runs) if i not in done]
@@ -338,19 +535,33 @@ def run_campaign(
     failed = sum(1 for r in done.values() if _failed(r))
     bar.update(len(done), postfix=f"{failed} not as expected")
     start = time.perf_counter()
-    with path.open("a") as stream:
-        for record in iterate_runs(
-            spec, todo, workers=workers, engine=engine, address=address, recycle=recycle
-        ):
-            stream.write(json.dumps(record) + "\n")
-            stream.flush()
-            done[record["index"]] = record
-            failed += _failed(record)
-            bar.update(1, postfix=f"{failed} not as expected")
-            if record["error"]:
-                log.warning("run %d failed: %s", record["index"], record["error"].strip().splitlines()[-1])
+    records = iterate_runs(
+        spec, todo, workers=workers, engine=engine, address=address, recycle=recycle, run_timeout=run_timeout
+    )
+    try:
+        # closing: however the loop ends, the engine stops its workers before this returns or raises
+        with _sigterm_stops(), contextlib.closing(records), path.open("a") as stream:
+            for record in records:
+                stream.write(json.dumps(record) + "\n")
+                stream.flush()
+                done[record["index"]] = record
+                failed += _failed(record)
+                bar.update(1, postfix=f"{failed} not as expected")
+                if record["error"]:
+                    log.warning(
+                        "run %d failed: %s", record["index"], record["error"].strip().splitlines()[-1]
+                    )
+    except KeyboardInterrupt as e:
+        bar.close()
+        signum = signal.SIGTERM if isinstance(e, _Terminated) else signal.SIGINT
+        raise CampaignInterrupted(
+            f"{out}: stopped by {signal.Signals(signum).name} after {len(done)} of {runs} runs: their "
+            f"records are in {path}, no report was written; rerun with --resume to run the rest",
+            signum,
+        ) from None
     wall = time.perf_counter() - start
     bar.close()
+    meta.write_text(json.dumps({**ident, "runs": runs, "complete": True}, indent=2))
     return Campaign(
         records=[done[i] for i in sorted(done)], wall_s=wall, ran=len(todo), engine=engine, workers=workers
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from gripmpc.cli.catalog import release_policies, resolve_named_file, shipped_specs, spec_folder
@@ -14,9 +15,14 @@ from gripmpc.cli.common import (
     percent,
     positive_int,
     print_json,
+    seconds,
     text_table,
     wrote_line,
 )
+
+RUN_TIMEOUT = 600.0
+"""``--run-timeout`` by default [s]: a run of the shipped specs takes 1-2 s; one still running after this is
+stuck, and is recorded as an error instead of holding the campaign up for ever."""
 
 DEFAULT_POLICIES = "lstm,threshold,loadshare,ramp,hold"
 """``--policies`` of ``gripmpc benchmark`` by default: the learned forecast and the hand-written policies (the
@@ -82,6 +88,27 @@ def campaign_summary(spec, feasibility: dict, summary: dict, written: list[Path]
     return lines
 
 
+def stopped(command):
+    """``command``, returning 128 + the signal's number, after saying on stderr what was kept, when Ctrl-C or
+    SIGTERM stops its campaign (instead of a traceback)."""
+
+    def run(args: argparse.Namespace) -> int:
+        from gripmpc.campaigns.engine import CampaignInterrupted
+
+        try:
+            return command(args)
+        except CampaignInterrupted as e:
+            print(f"gripmpc: {e}", file=sys.stderr)
+            return 128 + e.signum
+
+    return run
+
+
+def _run_timeout(args: argparse.Namespace) -> float | None:
+    return args.run_timeout or None  # 0: no limit
+
+
+@stopped
 def run_campaign_command(args: argparse.Namespace) -> int:
     from gripmpc.campaigns.engine import run_campaign
     from gripmpc.campaigns.report import write_report
@@ -95,6 +122,7 @@ def run_campaign_command(args: argparse.Namespace) -> int:
         engine=args.engine,
         address=args.address,
         resume=args.resume,
+        run_timeout=_run_timeout(args),
         progress=not args.quiet,
     )
     written = write_report(spec, campaign, args.out)
@@ -139,6 +167,7 @@ def benchmark_summary(result: dict, out: Path) -> list[str]:
     return lines
 
 
+@stopped
 def run_benchmark_command(args: argparse.Namespace) -> int:
     from gripmpc.campaigns.benchmark import run_benchmark
 
@@ -153,6 +182,7 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
         engine=args.engine,
         address=args.address,
         resume=args.resume,
+        run_timeout=_run_timeout(args),
         default_policy=args.default_policy,
         progress=not args.quiet,
     )
@@ -186,6 +216,14 @@ def add_campaign_options(parser: argparse.ArgumentParser) -> None:
         "--address", help="with --engine ray: a running Ray cluster (e.g. auto, ray://host:10001)"
     )
     parser.add_argument("--resume", action="store_true", help="keep the runs already in --out, run the rest")
+    parser.add_argument(
+        "--run-timeout",
+        type=seconds,
+        default=RUN_TIMEOUT,
+        metavar="SECONDS",
+        help=f"a run still going after this is stopped and recorded as an error (local engine; default "
+        f"{RUN_TIMEOUT:g}, 0: no limit)",
+    )
     parser.add_argument("--seed", type=int, help="campaign seed (default: the spec's)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
