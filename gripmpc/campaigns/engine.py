@@ -14,10 +14,13 @@ that ends as expected is feasible: a giver ended it well; of any other run
 recorded with ``outcome`` None, ``metrics`` None and its traceback in ``error``; the campaign goes on.
 
 Engines:
-    local: ``concurrent.futures.ProcessPoolExecutor`` (``forkserver``: no worker inherits the parent's
-        threads or Drake objects), the workers replaced after about ``recycle`` runs each (a fresh pool for
-        every ``workers * recycle`` runs), so memory a run leaves behind (Python LeafSystems can leak, about
-        3 MB per run here) cannot pile up.
+    local: ``workers`` processes of the engine's own (``forkserver``: no worker inherits the parent's
+        threads or Drake objects), each given one run at a time and replaced after ``recycle`` runs, so
+        memory a run leaves behind (Python LeafSystems can leak, about 3 MB per run here) cannot pile up. A
+        run whose worker dies is run again in a fresh one (:data:`WORKER_DEATHS`), a run past
+        ``run_timeout`` is stopped, and Ctrl-C or SIGTERM kills the workers at once
+        (:class:`CampaignInterrupted`). A script that runs a campaign needs ``if __name__ == "__main__":``
+        (each worker imports it): without it every worker dies at start.
     ray: one remote task per run (``max_calls=recycle``), on the cluster at ``address`` or on a local Ray
         instance with ``workers`` CPUs. Every node needs gripmpc installed (the same version).
 Both give the same records for the same spec and seed (up to the timing and worker fields, see
