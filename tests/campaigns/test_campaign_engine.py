@@ -16,25 +16,29 @@ from gripmpc.campaigns.report import SUMMARY_KEYS, case_path, write_report
 from gripmpc.campaigns.spec import parse_spec
 
 RUNS = 4
-BAD_GRIP_MAX = -5.0  # GripMPCConfig rejects it when the diagram is built (the spec's probe cannot see it)
+# Each valid alone, so the spec's probe (each sampled value on the base) passes them: together they break
+# GripMPCConfig's margin < grip_rate_max * dt (0.01 N >= 1 N/s * 1/120 s), which the run's build rejects.
+MARGIN = 0.01  # [N]
+BAD_RATE = 1.0  # [N/s]
 
 
 def _crash_spec():
-    """A short-duration spec whose first RUNS draws give exactly one run with a grip_max the builder
-    rejects."""
+    """A short-duration spec whose first RUNS draws give exactly one run with a grip rate limit the builder
+    rejects beside the margin."""
     data = {
         "scenario": {"simulation_duration": 1.2},
         "sample": {
             "baton.mass": {"uniform": [0.6, 1.2]},
             "baton.mu": {"uniform": [0.4, 0.8]},
-            "controller.mpc.grip_max": {"choice": [40.0, 40.0, 40.0, BAD_GRIP_MAX]},
+            "controller.mpc.margin": {"choice": [MARGIN]},
+            "controller.mpc.grip_rate_max": {"choice": [300.0, 300.0, 300.0, BAD_RATE]},
         },
     }
     spec = parse_spec(data, source="crash.yaml")
     for seed in range(100):
-        draws = [spec.with_seed(seed).draw(i)["controller.mpc.grip_max"] for i in range(RUNS)]
-        if draws.count(BAD_GRIP_MAX) == 1:
-            return spec.with_seed(seed), draws.index(BAD_GRIP_MAX)
+        draws = [spec.with_seed(seed).draw(i)["controller.mpc.grip_rate_max"] for i in range(RUNS)]
+        if draws.count(BAD_RATE) == 1:
+            return spec.with_seed(seed), draws.index(BAD_RATE)
     raise AssertionError("no seed below 100 gives exactly one bad run")
 
 
@@ -74,8 +78,8 @@ def test_runs_jsonl_has_one_record_per_run_with_exact_keys(local):
 def test_a_crashing_run_is_recorded_with_its_traceback_and_the_others_finish(local):
     bad = next(r for r in local.campaign.records if r["index"] == local.bad)
     assert bad["outcome"] is None and bad["metrics"] is None
-    assert bad["values"]["controller.mpc.grip_max"] == BAD_GRIP_MAX
-    assert bad["error"].startswith("Traceback") and "GripMPCConfig.grip_max" in bad["error"]
+    assert bad["values"]["controller.mpc.grip_rate_max"] == BAD_RATE
+    assert bad["error"].startswith("Traceback") and "GripMPCConfig.margin" in bad["error"]
     others = [r for r in local.campaign.records if r["index"] != local.bad]
     assert len(others) == RUNS - 1 and all(r["error"] is None for r in others)
 
@@ -109,7 +113,7 @@ def test_a_case_file_reproduces_its_run_through_gripmpc_simulate(local, tmp_path
         cli.main(["simulate", "--scenario", str(case_path(local.out, local.bad)), "--out", str(tmp_path)])
         == 2
     )
-    assert "GripMPCConfig.grip_max" in capsys.readouterr().err
+    assert "GripMPCConfig.margin" in capsys.readouterr().err
 
 
 def test_resume_of_a_finished_campaign_runs_nothing(local):
