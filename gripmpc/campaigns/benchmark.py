@@ -149,9 +149,8 @@ def run_benchmark(
     _check_policies(policies, default_policy)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    for (
-        name
-    ) in BENCHMARK_OUTPUTS:  # an older benchmark's: never beside policies' campaigns they do not sum up
+    # An older benchmark's outputs go first: never beside policies' campaigns they do not sum up.
+    for name in BENCHMARK_OUTPUTS:
         (out / name).unlink(missing_ok=True)
     summaries, feasible, infeasible, records = {}, {}, {}, {}
     for k, name in enumerate(policies, start=1):
