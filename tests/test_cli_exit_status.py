@@ -8,7 +8,9 @@ tests/models/test_cli.py; this file covers the rest of the contract.
 import contextlib
 import io
 import json
+import re
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -165,6 +167,28 @@ def test_a_closed_stdout_pipe_is_not_an_error(synth, monkeypatch):
     monkeypatch.setattr("sys.stdout", _ClosedPipe())
     assert main(["data", "info", str(synth[0])]) == 0
     assert sys.stdout is None
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["simulate"], ["campaign", "robustness", "--runs", "1"], ["data", "synth"]],
+    ids=["simulate", "campaign", "data-synth"],
+)
+@pytest.mark.parametrize("inside", [False, True], ids=["the-folder", "a-parent"])
+def test_an_output_folder_where_a_file_stands_is_named_with_what_is_wrong(command, inside, tmp_path, capsys):
+    """The output folder (or one of its parents) is a file: exit 2, one line naming the path, no errno."""
+    stands = tmp_path / "results"
+    stands.write_text("not a folder")
+    out = stands / "run" if inside else stands
+    argv = [*command, str(out)] if command[0] == "data" else [*command, "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    # the path it tried to make: the folder, or one inside it (data synth makes its sets' folders first)
+    line = re.fullmatch(
+        r"gripmpc: error: (\S+): (File exists|Not a directory): a file stands where a folder must go\n", err
+    )
+    assert line and Path(line.group(1)).is_relative_to(out), err
+    assert stands.read_text() == "not a folder"
 
 
 def test_evaluate_prints_the_command_that_reproduces_it_with_every_option(synth, tmp_path, capsys):

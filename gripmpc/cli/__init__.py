@@ -102,5 +102,14 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout = None
         return 0
     except OSError as e:  # an output path that cannot be written (a file where a folder must go, no access)
-        print(f"gripmpc: error: {e}", file=sys.stderr)
+        print(f"gripmpc: error: {os_error_message(e)}", file=sys.stderr)
         return 2
+
+
+def os_error_message(error: OSError) -> str:
+    """``PATH: what went wrong`` for an OSError from writing the outputs, saying so where a file stands in
+    a folder's place (``mkdir`` of an existing file, or a file among the path's folders)."""
+    what = error.strerror or str(error)
+    if isinstance(error, FileExistsError | NotADirectoryError):
+        what += ": a file stands where a folder must go"
+    return f"{error.filename}: {what}" if error.filename is not None else what
