@@ -670,9 +670,9 @@ def _free_fall_mm(z: np.ndarray, touching: np.ndarray) -> float:
     hand's contact flag."""
     fall = 0.0
     free = np.flatnonzero(~touching[1:] & touching[:-1]) + 1  # (r,) first sample of each run after a touch
-    for a in free:
-        after = np.flatnonzero(touching[a:])
-        stop = a + int(after[0]) + 1 if after.size else len(z)  # up to and with the next touching sample
+    touches = np.flatnonzero(touching)
+    for a, k in zip(free, np.searchsorted(touches, free), strict=True):
+        stop = int(touches[k]) + 1 if k < touches.size else len(z)  # up to and with the next touching sample
         fall += max(float(z[a - 1] - z[a:stop].min()), 0.0)
     return fall * 1e3
 

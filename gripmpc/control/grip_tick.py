@@ -498,13 +498,14 @@ def grip_tick(
     released = float(inputs.release) >= 0.5  # NaN >= 0.5 is False
     last_load = s.load
     used = wrench if p.torsion_radius else load  # the torque counts where the twist raises the floor
-    shaped = None
-    if math.isfinite(float(used @ used)):
-        shaped = shaped_load(s, load, wrench, released, u_prev, p, mpc)
+    shaped = (
+        shaped_load(s, load, wrench, released, u_prev, p, mpc) if math.isfinite(float(used @ used)) else None
+    )
     if shaped is not None and math.isfinite(float(shaped @ shaped)):
         load = last_load = shaped
     else:  # a dropped (or absurd) sample: nothing of it is kept, and GripMPC falls back
-        s = state.copy() if shaped is not None else s  # undo what shaping recorded
+        if shaped is not None:
+            s = state.copy()  # undo what shaping recorded
         load = np.full(3, math.nan)
         fault = fault or 2
     let_go = released and s.let_go.let_go(p.let_go)
